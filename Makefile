@@ -1,0 +1,55 @@
+# The whole set-up on a fresh machine: `make run` or `make test` (each builds .venv first).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+BUILD := build
+STAMP := $(VENV)/.platoon-setup
+MSG_STAMP := $(VENV)/.platoon-msgs
+OUT ?= runs
+
+.PHONY: setup run test test-slow test-all clean msgs bench
+
+setup: $(STAMP)
+
+$(VENV)/.deps: requirements.txt constraints.txt
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] >= (3, 10), "Python >= 3.10 needed"' 
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	@touch $@
+
+# platoon_msgs: plain CMake + rosidl against the venv, installed into the venv itself.
+$(MSG_STAMP): $(VENV)/.deps $(wildcard msg_schemas/msg/*.msg) msg_schemas/CMakeLists.txt msg_schemas/package.xml
+	@rm -rf $(BUILD)/platoon_msgs
+	CMAKE_PREFIX_PATH=$(abspath $(VENV)) AMENT_PREFIX_PATH=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH \
+	  cmake -S msg_schemas -B $(BUILD)/platoon_msgs -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
+	  -DPython3_EXECUTABLE=$(abspath $(PY)) -DBUILD_TESTING=OFF > $(BUILD)/platoon_msgs.log 2>&1 \
+	  || (tail -30 $(BUILD)/platoon_msgs.log; exit 1)
+	cmake --build $(BUILD)/platoon_msgs -j2 >> $(BUILD)/platoon_msgs.log 2>&1 || (tail -30 $(BUILD)/platoon_msgs.log; exit 1)
+	cmake --install $(BUILD)/platoon_msgs >> $(BUILD)/platoon_msgs.log 2>&1 || (tail -30 $(BUILD)/platoon_msgs.log; exit 1)
+	@touch $@
+
+$(STAMP): $(MSG_STAMP) setup.py package.xml
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@$(PY) -c 'import platoon_msgs.msg, platoon_ros; print("setup ok")' 2>/dev/null \
+	  || $(PY) -c 'import platoon_msgs.msg, platoon_ros'
+	@touch $@
+
+msgs: $(MSG_STAMP)
+
+run: setup
+	$(VENV)/bin/platoon demo --out $(OUT)
+
+test: setup
+	$(PY) -m pytest -q -m "not slow" test
+
+test-slow: setup
+	$(PY) -m pytest -q -m slow test
+
+test-all: setup
+	$(PY) -m pytest -q test
+
+bench: setup
+	$(PY) bench/run.py
+
+clean:
+	rm -rf $(BUILD) $(VENV) runs

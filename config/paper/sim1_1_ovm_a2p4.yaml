@@ -1,0 +1,15 @@
+# Simulation 1.1: OVM on the ring, a = 2.4 (figures 11-14)
+name: sim1_1_ovm_a2p4
+description: 'Simulation 1.1: OVM on the ring, a = 2.4 (figures 11-14)'
+road: {type: ring, length: 264.0}
+vehicles: {count: 12, length: 5.0}
+model: {type: ovm, a: 2.4, b: 0.0}
+optimal_velocity: {type: cosine, h_min: 7.0, h_max: 37.0, v_max: 20.0}
+leader: {type: ring_follow}
+initial:
+  headway: 22.0
+  perturbation:
+    position: [0.0, 5.0]
+    velocity: [0.0, 5.0]
+    seed: 1
+simulation: {dt: 0.1, duration: 60.0}

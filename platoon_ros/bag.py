@@ -1,0 +1,309 @@
+"""rosbag2 bags: a directory with ``metadata.yaml`` (format version 9) and one MCAP file.
+
+:class:`BagWriter` takes already-serialized CDR messages and writes them as they are
+(never deserializing), in chunks, optionally zstd-compressed. Every complete chunk of
+an MCAP file is readable even if the writer dies before ``close``. :func:`read_run`
+reads a run's ``/world/states`` and ``/world/scenario`` back into arrays.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from mcap.writer import CompressionType, Writer
+
+from platoon_ros.msgdefs import message_definition
+
+STATES_TOPIC = "/world/states"
+SCENARIO_TOPIC = "/world/scenario"
+EVENTS_TOPIC = "/world/events"
+CLOCK_TOPIC = "/clock"
+
+PLATOON_STATE = "platoon_msgs/msg/PlatoonState"
+VEHICLE_STATE = "platoon_msgs/msg/VehicleState"
+ACCELERATION_COMMAND = "platoon_msgs/msg/AccelerationCommand"
+WORLD_EVENT = "platoon_msgs/msg/WorldEvent"
+STRING = "std_msgs/msg/String"
+CLOCK = "rosgraph_msgs/msg/Clock"
+
+
+class BagError(Exception):
+    """A bag could not be written or read; ``str(err)`` is a one-line explanation."""
+
+
+@dataclass(frozen=True)
+class Qos:
+    """The offered QoS recorded for a topic (rosbag2 metadata v9 fields)."""
+
+    reliability: str = "reliable"
+    durability: str = "volatile"
+    history: str = "keep_last"
+    depth: int = 100
+
+    def as_dict(self) -> dict:
+        zero = {"sec": 0, "nsec": 0}  # rosbag2's way of saying "default"
+        return {
+            "history": self.history, "depth": self.depth, "reliability": self.reliability,
+            "durability": self.durability, "deadline": zero, "lifespan": zero,
+            "liveliness": "automatic", "liveliness_lease_duration": zero,
+            "avoid_ros_namespace_conventions": False,
+        }
+
+
+TRANSIENT_LOCAL = Qos(durability="transient_local", depth=1)
+
+
+class BagWriter:
+    """Write a rosbag2 (MCAP) bag into ``directory``, which must not exist or be empty."""
+
+    def __init__(self, directory: str | Path, compression: str | None = None, chunk_size: int = 1 << 20):
+        self.directory = Path(directory)
+        if self.directory.exists() and (not self.directory.is_dir() or any(self.directory.iterdir())):
+            raise BagError(f"output {str(self.directory)!r} exists and is not an empty directory")
+        if compression not in (None, "none", "zstd", "lz4"):
+            raise BagError(f"compression {compression!r}: must be none, zstd or lz4")
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.file_name = f"{self.directory.name}_0.mcap"
+        self._file = open(self.directory / self.file_name, "wb")
+        kind = {None: CompressionType.NONE, "none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
+                "lz4": CompressionType.LZ4}[compression]
+        self.compression = "" if kind == CompressionType.NONE else compression
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kind)
+        self._writer.start(profile="ros2", library="platoon_ros")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._topics: dict[str, dict] = {}
+        self._counts: dict[str, int] = {}
+        self._first: int | None = None
+        self._last: int | None = None
+        self._sequence = 0
+        self.closed = False
+
+    def add_topic(self, topic: str, msgtype: str, qos: Qos = Qos()) -> None:
+        if topic in self._channels:
+            return
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._writer.register_schema(
+                name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode())
+        qos_text = yaml.safe_dump([qos.as_dict()], sort_keys=False)
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
+            metadata={"offered_qos_profiles": qos_text})
+        self._topics[topic] = {"name": topic, "type": msgtype, "serialization_format": "cdr",
+                               "offered_qos_profiles": [qos.as_dict()], "type_description_hash": ""}
+        self._counts[topic] = 0
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes, publish_time_ns: int | None = None) -> None:
+        self._writer.add_message(channel_id=self._channels[topic], log_time=timestamp_ns, data=data,
+                                 publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
+                                 sequence=self._sequence)
+        self._sequence += 1
+        self._counts[topic] += 1
+        if self._first is None or timestamp_ns < self._first:
+            self._first = timestamp_ns
+        if self._last is None or timestamp_ns > self._last:
+            self._last = timestamp_ns
+
+    def counts(self) -> dict[str, int]:
+        return dict(self._counts)
+
+    def close(self, custom_data: dict[str, str] | None = None) -> Path:
+        """Finish the MCAP file (summary, index) and write metadata.yaml. Idempotent."""
+        if self.closed:
+            return self.directory
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        self.closed = True
+        start = self._first or 0
+        duration = (self._last or 0) - start
+        total = sum(self._counts.values())
+        info = {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": total,
+            "topics_with_message_count": [
+                {"topic_metadata": self._topics[t], "message_count": self._counts[t]} for t in self._topics
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self.file_name],
+            "files": [{"path": self.file_name, "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration}, "message_count": total}],
+            "custom_data": dict(custom_data or {}),
+            "ros_distro": "kilted",
+        }
+        text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
+        tmp = self.directory / "metadata.yaml.tmp"
+        tmp.write_text(text)
+        tmp.replace(self.directory / "metadata.yaml")
+        return self.directory
+
+
+@dataclass
+class RecordedRun:
+    """A run read back from a bag. Arrays have shape (states, count)."""
+
+    path: Path
+    scenario: dict
+    step: np.ndarray
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    events: list[dict] = field(default_factory=list)
+    complete: bool = True
+
+
+def mcap_file(path: str | Path) -> Path:
+    """The MCAP file of a bag directory (or the file itself)."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise BagError(f"bag {str(path)!r}: no such file or directory")
+    meta = path / "metadata.yaml"
+    if meta.is_file():
+        try:
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            files = info["relative_file_paths"]
+        except Exception:
+            raise BagError(f"bag {str(path)!r}: metadata.yaml is not rosbag2 metadata") from None
+        if info.get("storage_identifier") != "mcap":
+            raise BagError(f"bag {str(path)!r}: storage {info.get('storage_identifier')!r} is not mcap")
+        return path / files[0]
+    found = sorted(path.glob("*.mcap"))
+    if not found:
+        raise BagError(f"bag {str(path)!r}: no metadata.yaml and no .mcap file")
+    return found[0]
+
+
+def iter_raw(path: str | Path, topics: set[str] | None = None):
+    """Yield (topic, msgtype, log_time_ns, data) in file order, streaming.
+
+    A file cut short (a writer killed hard, a truncated copy) yields every message of its
+    complete chunks and then stops; ``iter_raw.last_complete`` tells which happened.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    f = mcap_file(path)
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    complete = False
+    with open(f, "rb") as stream:
+        try:
+            for record in StreamReader(stream, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+                elif isinstance(record, Message):
+                    topic, msgtype = channels[record.channel_id]
+                    if topics is None or topic in topics:
+                        yield topic, msgtype, record.log_time, record.data
+                elif isinstance(record, Footer):
+                    complete = True
+        except (McapError, EOFError, ValueError, KeyError, OSError) as err:
+            if not channels and not schemas:
+                raise BagError(f"bag {str(path)!r}: not a readable MCAP file ({type(err).__name__})") from None
+            complete = False
+    iter_raw.last_complete = complete
+
+
+iter_raw.last_complete = True
+
+
+def read_run(path: str | Path) -> RecordedRun:
+    """A run's scenario and ``/world/states`` as arrays (partial if the bag was cut short)."""
+    from platoon_ros import cdr
+
+    scenario_text = None
+    steps, stamps, xs, vs, accs = [], [], [], [], []
+    events: list[dict] = []
+    for topic, msgtype, _t, data in iter_raw(path, {STATES_TOPIC, SCENARIO_TOPIC, EVENTS_TOPIC}):
+        if topic == STATES_TOPIC:
+            stamp, step, x, v, a = cdr.decode_platoon_state(data)
+            steps.append(step)
+            stamps.append(stamp)
+            xs.append(x)
+            vs.append(v)
+            accs.append(a)
+        elif topic == SCENARIO_TOPIC and scenario_text is None:
+            scenario_text = _decode_string(data)
+        elif topic == EVENTS_TOPIC:
+            events.append(_decode_event(data))
+    complete = iter_raw.last_complete
+    if scenario_text is None:
+        raise BagError(f"bag {str(path)!r}: no {SCENARIO_TOPIC} message (not a platoon_ros run?)")
+    if not xs:
+        raise BagError(f"bag {str(path)!r}: no {STATES_TOPIC} messages")
+    scenario = yaml.safe_load(scenario_text)
+    order = np.argsort(np.asarray(steps), kind="stable")
+    return RecordedRun(
+        path=Path(path), scenario=scenario, step=np.asarray(steps)[order],
+        time=np.asarray(stamps, dtype=np.int64)[order] / 1e9,
+        position=np.vstack(xs)[order], velocity=np.vstack(vs)[order], acceleration=np.vstack(accs)[order],
+        events=events, complete=complete,
+    )
+
+
+def _decode_string(data: bytes) -> str:
+    import struct
+
+    (n,) = struct.unpack_from("<I", data, 4)
+    return bytes(data[8:8 + n - 1]).decode()
+
+
+def _decode_event(data: bytes) -> dict:
+    from platoon_ros.msgdefs import decode
+
+    msg = decode(WORLD_EVENT, data)
+    return {"step": msg.step, "category": msg.category, "kind": msg.kind, "vehicle_id": msg.vehicle_id,
+            "value": msg.value, "detail": msg.detail}
+
+
+def write_run(result, directory: str | Path, compression: str | None = None, run: int = 0,
+              clock: bool = False) -> Path:
+    """Write an in-process run (``engine.RunResult``) as the ROS runtime records it.
+
+    ``/world/scenario`` first (stamp 0), then ``/world/states`` for steps 0..steps, with
+    collisions on ``/world/events`` at the step they happen.
+    """
+    from platoon_ros import cdr
+    from platoon_ros.scenario import dump
+
+    s = result.scenario
+    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    w = BagWriter(directory, compression)
+    try:
+        w.add_topic(SCENARIO_TOPIC, STRING, TRANSIENT_LOCAL)
+        w.add_topic(STATES_TOPIC, PLATOON_STATE)
+        w.add_topic(EVENTS_TOPIC, WORLD_EVENT)
+        if clock:
+            w.add_topic(CLOCK_TOPIC, CLOCK)
+        w.write(SCENARIO_TOPIC, 0, cdr.string(dump(s)))
+        pos, vel, acc = result.position[:, run], result.velocity[:, run], result.acceleration[:, run]
+        collisions: dict[int, list] = {}
+        for r, step, k, h in result.collisions:
+            if r == run:
+                collisions.setdefault(step, []).append((k, h))
+        for j in range(pos.shape[0]):
+            t = j * dt_ns
+            if clock:
+                w.write(CLOCK_TOPIC, t, cdr.clock(t))
+            w.write(STATES_TOPIC, t, cdr.platoon_state(t, j, pos[j], vel[j], acc[j]))
+            for k, h in collisions.get(j, ()):
+                w.write(EVENTS_TOPIC, t, cdr.world_event(
+                    t, j, 0, "collision", k, h, f"vehicle {k} headway {h:.3f} m < vehicle length"))
+    finally:
+        w.close({"backend": "inprocess"})
+    return Path(directory)

@@ -1,0 +1,68 @@
+"""The ``platoon`` command: one subcommand per job, each in its own module.
+
+Every subcommand module has ``add_parser(subparsers)``, which registers its arguments
+and sets ``func``. Bad input anywhere ends in one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Subcommand modules, in the order ``platoon --help`` lists them.
+COMMANDS = [
+    "platoon_ros.commands.run",
+    "platoon_ros.commands.demo",
+    "platoon_ros.commands.bag",
+]
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not usage + error
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="platoon",
+        description="Look-to-the-leader platoons (Hui & Zhang) as ROS 2 software: run scenarios on an "
+                    "in-process engine or a distributed ROS 2 graph, record MCAP bags, analyse them.",
+        epilog="Run 'platoon COMMAND --help' for each command's options.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from platoon_ros.bag import BagError
+    from platoon_ros.scenario import ScenarioError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UsageError, ScenarioError, BagError) as err:
+        print(f"platoon {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"platoon {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+def main_exit() -> None:
+    """Console-script entry point."""
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``platoon`` CLI, one module each (see ``platoon_ros.cli``)."""

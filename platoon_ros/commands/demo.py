@@ -1,0 +1,65 @@
+"""``platoon demo``: the paper's headline comparison, OVM against P-OVM on the ring at one a."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("demo", help="the headline comparison: ring road, N = 12, OVM vs P-OVM at the same a",
+                       description="Run the ring road (N = 12, L = 264 m) under OVM and P-OVM at the same "
+                                   "sensitivity a, record both, and say whether the perturbation grew or decayed.")
+    p.add_argument("--out", default="runs/demo", metavar="DIR", help="parent directory of the two bags "
+                                                                    "(default: %(default)s; replaced if present)")
+    p.add_argument("-a", "--sensitivity", type=float, default=0.8, help="sensitivity a (default: %(default)s)")
+    p.add_argument("--backend", choices=("inprocess", "ros"), default="inprocess",
+                   help="engine to run on (default: %(default)s)")
+    p.set_defaults(func=main)
+
+
+def perturbation_trend(position: np.ndarray, ring_length: float, dt: float, window: float = 5.0) -> tuple[float, float]:
+    """Headway standard deviation over the first and the last ``window`` seconds."""
+    from platoon_ros.model.platoon import headways
+
+    h = headways(position, ring_length)
+    w = max(1, int(round(window / dt)))
+    return float(h[:w].std()), float(h[-w:].std())
+
+
+def main(args) -> int:
+    from platoon_ros.cli import UsageError
+    from platoon_ros.commands.run import prepare_out, run_inprocess
+    from platoon_ros.scenario import load_scenario
+    from platoon_ros import bag
+
+    config = Path(__file__).resolve().parents[2] / "config" / "ring_povm.yaml"
+    if not config.is_file():
+        from ament_index_python.packages import get_package_share_directory
+
+        config = Path(get_package_share_directory("platoon_ros")) / "config" / "ring_povm.yaml"
+    if not args.sensitivity > 0:
+        raise UsageError(f"--sensitivity {args.sensitivity!r}: must be > 0")
+    root = Path(args.out)
+    rows = []
+    for model in ("ovm", "povm"):
+        s = load_scenario(config, [f"model.type={model}", f"model.a={args.sensitivity}", f"name=ring_{model}"])
+        out = prepare_out(str(root / model), force=True)
+        if args.backend == "ros":
+            from platoon_ros.ros import launcher
+
+            code = launcher.run(s, out, compression=None, args=None)
+            if code:
+                return code
+        else:
+            run_inprocess(s, out, None)
+        run = bag.read_run(out)
+        first, last = perturbation_trend(run.position, s["road"]["length"], s["simulation"]["dt"])
+        rows.append((model, first, last, out))
+    print()
+    print(f"Ring road, N = 12, a = {args.sensitivity}: headway standard deviation, first 5 s -> last 5 s")
+    for model, first, last, out in rows:
+        verdict = "GREW" if last > first else "DECAYED"
+        print(f"  {model.upper():5s} {first:8.3f} m -> {last:8.3f} m   perturbation {verdict}   bag: {out}")
+    return 0

@@ -1,0 +1,17 @@
+"""The paper's integrator: forward Euler for velocity, Heun for position (Section 4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def step(position, velocity, acceleration, dt):
+    """One step: v' = v + a dt; x' = x + (v + v') dt / 2. Returns (x', v')."""
+    new_velocity = velocity + acceleration * dt
+    new_position = position + 0.5 * (velocity + new_velocity) * dt
+    return new_position, new_velocity
+
+
+def sinusoid_leader_velocity(step_index, dt, v0, amplitude, period):
+    """The open-road leader's velocity at step j: exactly v0 + A sin(2 pi j dt / p)."""
+    return v0 + amplitude * np.sin(2.0 * np.pi * np.asarray(step_index) * dt / period)

@@ -1,0 +1,84 @@
+"""A resolved scenario turned into the objects the math needs, shared by every engine."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from platoon_ros.model.channel import ChannelPlan, LinkImpairment
+from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.optimal_velocity import OptimalVelocity, make_optimal_velocity
+
+
+@dataclass(frozen=True)
+class Platoon:
+    """The fixed facts of a run: who drives how, on which road, with which V."""
+
+    model: str
+    a: float
+    b: float
+    count: int
+    vehicle_length: float
+    ring_length: float | None  # None on the open road
+    V: OptimalVelocity
+    dt: float
+    steps: int
+    leader: dict
+
+    @property
+    def ring(self) -> bool:
+        return self.ring_length is not None
+
+    @classmethod
+    def from_scenario(cls, s: dict) -> "Platoon":
+        from platoon_ros.scenario import steps_of
+
+        ring = s["road"]["type"] == "ring"
+        return cls(
+            model=s["model"]["type"], a=s["model"]["a"], b=s["model"]["b"],
+            count=s["vehicles"]["count"], vehicle_length=s["vehicles"]["length"],
+            ring_length=s["road"]["length"] if ring else None,
+            V=make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"]),
+            dt=s["simulation"]["dt"], steps=steps_of(s), leader=dict(s["leader"]),
+        )
+
+
+def initial_state(s: dict) -> tuple[np.ndarray, np.ndarray]:
+    """x_i(0) = h i + r_i, v_i(0) = V(h) + r'_i, r and r' uniform on the perturbation ranges.
+
+    r is drawn first (all N), then r', from numpy's default_rng(seed). On the open road the
+    leader's v(0) is the sinusoid's v0 + A sin(0) = v0.
+    """
+    p = Platoon.from_scenario(s)
+    h = s["initial"]["headway"]
+    pert = s["initial"]["perturbation"]
+    rng = np.random.default_rng(pert["seed"])
+    r = rng.uniform(pert["position"][0], pert["position"][1], p.count)
+    rv = rng.uniform(pert["velocity"][0], pert["velocity"][1], p.count)
+    ids = np.arange(1, p.count + 1)
+    x = h * ids + r
+    v = float(p.V(h)) + rv
+    if not p.ring:
+        v[-1] = p.leader["v0"]
+    return x, v
+
+
+def channel_plan(s: dict) -> ChannelPlan:
+    p = Platoon.from_scenario(s)
+    net = s["network"]
+    return ChannelPlan(p.count, p.steps, p.dt, LinkImpairment(**net["leader"]),
+                       LinkImpairment(**net["predecessor"]), net["seed"])
+
+
+def disturbance_plan(s: dict) -> DisturbancePlan:
+    p = Platoon.from_scenario(s)
+    return DisturbancePlan(s["disturbances"], p.count, p.steps, p.dt)
+
+
+def headways(position: np.ndarray, ring_length: float | None) -> np.ndarray:
+    """h_i = x_{i+1} - x_i along the last axis; the ring leader's is x_1 + L - x_N, the open one's NaN."""
+    h = np.empty_like(position)
+    h[..., :-1] = position[..., 1:] - position[..., :-1]
+    h[..., -1] = position[..., 0] + ring_length - position[..., -1] if ring_length is not None else np.nan
+    return h

@@ -1,0 +1,319 @@
+"""Scenario files: load, apply ``--set`` overrides, fill defaults, validate once.
+
+A scenario is a YAML mapping (see README "Scenario files"). ``load_scenario`` returns the
+*resolved* scenario, a plain dict with every default filled in, which every run keeps
+(in its bag, on ``/world/scenario``). Any problem raises :class:`ScenarioError`, whose
+message is one line naming the key and the value.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from platoon_ros.model.control import MODELS
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid. ``str(err)`` is a one-line explanation."""
+
+
+ROAD_TYPES = ("ring", "open")
+OV_TYPES = ("cosine", "triangular", "tanh")
+LEADER_TYPES = ("ring_follow", "sinusoid")
+TIME_MODES = ("lockstep", "realtime")
+
+_LINK = {"delay": 0.0, "jitter": 0.0, "loss": 0.0}
+
+# Defaults for every key; None means "derived" (filled in by _derive).
+DEFAULTS: dict[str, Any] = {
+    "name": None,
+    "description": "",
+    "road": {"type": "ring", "length": None},
+    "vehicles": {"count": 12, "length": 5.0},
+    "model": {"type": "povm", "a": 0.8, "b": 0.0},
+    "optimal_velocity": None,
+    "leader": None,
+    "initial": {"headway": None, "perturbation": {"position": [0.0, 0.0], "velocity": [0.0, 0.0], "seed": 1}},
+    "simulation": {"dt": 0.1, "duration": 60.0, "time_mode": "lockstep"},
+    "network": {"leader": dict(_LINK), "predecessor": dict(_LINK), "seed": None},
+    "disturbances": [],
+    "faults": [],
+}
+
+_OV_KEYS = {
+    "cosine": {"type": "cosine", "h_min": 7.0, "h_max": 37.0, "v_max": 20.0},
+    "triangular": {"type": "triangular", "v_max": 30.0, "rho_c": 5.0 / 37.0, "rho_max": 5.0 / 7.0},
+    "tanh": {"type": "tanh", "v_max": 20.0, "h_c": 22.0, "width": 8.0},
+}
+_LEADER_KEYS = {
+    "ring_follow": {"type": "ring_follow"},
+    "sinusoid": {"type": "sinusoid", "v0": 15.0, "amplitude": 5.0, "period": 10.0},
+}
+_DISTURBANCE_KEYS = {"time", "vehicle", "set_velocity", "acceleration", "duration"}
+
+
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
+    """Read a scenario file, apply ``dotted.key=value`` overrides and resolve it."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r}: no such file")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ScenarioError(f"scenario file {str(path)!r}: not valid YAML{where}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"scenario file {str(path)!r}: must be a mapping of keys, got {type(raw).__name__}")
+    raw.setdefault("name", path.stem)
+    return resolve(raw, overrides)
+
+
+def resolve(raw: dict, overrides: list[str] | None = None) -> dict:
+    """Apply overrides to a raw scenario mapping, fill defaults and validate."""
+    raw = copy.deepcopy(raw)
+    for item in overrides or []:
+        apply_override(raw, item)
+    merged = _merge(DEFAULTS, raw, "")
+    _derive(merged)
+    _validate(merged)
+    return merged
+
+
+def apply_override(raw: dict, item: str) -> None:
+    """Apply one ``dotted.key=value`` (value parsed as YAML) in place."""
+    if "=" not in item:
+        raise ScenarioError(f"--set {item!r}: expected dotted.key=value")
+    key, _, text = item.partition("=")
+    key = key.strip()
+    parts = key.split(".")
+    if not key or any(not p for p in parts):
+        raise ScenarioError(f"--set {item!r}: empty key")
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError:
+        raise ScenarioError(f"--set {key}={text!r}: value is not valid YAML") from None
+    node = raw
+    for p in parts[:-1]:
+        if p not in node or node[p] is None:
+            node[p] = {}
+        if not isinstance(node[p], dict):
+            raise ScenarioError(f"--set {key}: {p!r} is not a mapping")
+        node = node[p]
+    node[parts[-1]] = value
+
+
+def dump(scenario: dict) -> str:
+    """The resolved scenario as YAML text (what ``/world/scenario`` carries)."""
+    return yaml.safe_dump(scenario, sort_keys=False)
+
+
+def steps_of(scenario: dict) -> int:
+    """Number of integration steps; a run publishes steps + 1 states (0..steps)."""
+    sim = scenario["simulation"]
+    return int(round(sim["duration"] / sim["dt"]))
+
+
+# --- internals --------------------------------------------------------------------------
+
+def _merge(default: Any, given: Any, prefix: str) -> Any:
+    if isinstance(default, dict) and default:
+        if given is None:
+            given = {}
+        if not isinstance(given, dict):
+            raise ScenarioError(f"{prefix or 'scenario'} = {given!r}: must be a mapping")
+        out = {}
+        for key in given:
+            if key not in default:
+                raise ScenarioError(f"{_join(prefix, key)}: unknown key (known: {', '.join(default)})")
+        for key, dval in default.items():
+            out[key] = _merge(dval, given.get(key), _join(prefix, key)) if key in given else copy.deepcopy(dval)
+        return out
+    return copy.deepcopy(given) if given is not None else copy.deepcopy(default)
+
+
+def _join(prefix: str, key: Any) -> str:
+    return f"{prefix}.{key}" if prefix else str(key)
+
+
+def _derive(s: dict) -> None:
+    road = s["road"]
+    ring = road.get("type") == "ring"
+    if s["optimal_velocity"] is None:
+        s["optimal_velocity"] = {"type": "cosine" if ring else "triangular"}
+    s["optimal_velocity"] = _typed(s["optimal_velocity"], _OV_KEYS, "optimal_velocity")
+    if s["leader"] is None:
+        s["leader"] = {"type": "ring_follow" if ring else "sinusoid"}
+    s["leader"] = _typed(s["leader"], _LEADER_KEYS, "leader")
+    count = s["vehicles"]["count"]
+    if ring and road["length"] is None:
+        road["length"] = 264.0
+    if s["initial"]["headway"] is None:
+        if ring and _is_number(road["length"]) and _is_int(count) and count > 0:
+            s["initial"]["headway"] = float(road["length"]) / count
+        elif not ring:
+            s["initial"]["headway"] = 22.0
+    if s["network"]["seed"] is None:
+        s["network"]["seed"] = s["initial"]["perturbation"]["seed"]
+    if s["name"] is None:
+        s["name"] = "scenario"
+
+
+def _typed(given: Any, table: dict, key: str) -> dict:
+    if not isinstance(given, dict):
+        raise ScenarioError(f"{key} = {given!r}: must be a mapping with a 'type'")
+    kind = given.get("type")
+    if kind not in table:
+        raise ScenarioError(f"{key}.type = {kind!r}: must be one of {', '.join(table)}")
+    out = dict(table[kind])
+    for k, v in given.items():
+        if k not in out:
+            raise ScenarioError(f"{key}.{k}: unknown key for type {kind} (known: {', '.join(out)})")
+        out[k] = v
+    return out
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _num(s: dict, dotted: str, *, positive=False, nonneg=False, below_one=False) -> float:
+    node: Any = s
+    for p in dotted.split("."):
+        node = node[p]
+    if not _is_number(node) or not math.isfinite(node):
+        raise ScenarioError(f"{dotted} = {node!r}: must be a finite number")
+    if positive and node <= 0:
+        raise ScenarioError(f"{dotted} = {node!r}: must be > 0")
+    if nonneg and node < 0:
+        raise ScenarioError(f"{dotted} = {node!r}: must be >= 0")
+    if below_one and not (0 <= node < 1):
+        raise ScenarioError(f"{dotted} = {node!r}: must be in [0, 1)")
+    return float(node)
+
+
+def _set_float(s: dict, dotted: str, **kw) -> None:
+    parts = dotted.split(".")
+    node = s
+    for p in parts[:-1]:
+        node = node[p]
+    node[parts[-1]] = _num(s, dotted, **kw)
+
+
+def _validate(s: dict) -> None:
+    if not isinstance(s["name"], str) or not s["name"]:
+        raise ScenarioError(f"name = {s['name']!r}: must be a non-empty string")
+    if not isinstance(s["description"], str):
+        raise ScenarioError(f"description = {s['description']!r}: must be a string")
+    road = s["road"]
+    if road["type"] not in ROAD_TYPES:
+        raise ScenarioError(f"road.type = {road['type']!r}: must be one of {', '.join(ROAD_TYPES)}")
+    ring = road["type"] == "ring"
+    count = s["vehicles"]["count"]
+    if not _is_int(count) or count < 2:
+        raise ScenarioError(f"vehicles.count = {count!r}: must be a whole number >= 2")
+    _set_float(s, "vehicles.length", positive=True)
+    model = s["model"]
+    if model["type"] not in MODELS:
+        raise ScenarioError(f"model.type = {model['type']!r}: must be one of {', '.join(MODELS)}")
+    _set_float(s, "model.a", nonneg=True)
+    _set_float(s, "model.b", nonneg=True)
+    if model["a"] + model["b"] <= 0:
+        raise ScenarioError(f"model.a = {model['a']!r}: a + b must be > 0")
+    ov = s["optimal_velocity"]
+    for k in ov:
+        if k != "type":
+            _set_float(s, f"optimal_velocity.{k}", positive=True)
+    if ov["type"] == "cosine" and ov["h_max"] <= ov["h_min"]:
+        raise ScenarioError(f"optimal_velocity.h_max = {ov['h_max']!r}: must be > h_min = {ov['h_min']!r}")
+    if ov["type"] == "triangular" and not ov["rho_c"] < ov["rho_max"]:
+        raise ScenarioError(f"optimal_velocity.rho_max = {ov['rho_max']!r}: must be > rho_c = {ov['rho_c']!r}")
+    leader = s["leader"]
+    if ring and leader["type"] != "ring_follow":
+        raise ScenarioError(f"leader.type = {leader['type']!r}: the ring's leader must be ring_follow")
+    if not ring and leader["type"] == "ring_follow":
+        raise ScenarioError("leader.type = 'ring_follow': only on road.type ring (open road: sinusoid)")
+    if leader["type"] == "sinusoid":
+        _set_float(s, "leader.v0", nonneg=True)
+        _set_float(s, "leader.amplitude", nonneg=True)
+        _set_float(s, "leader.period", positive=True)
+    if ring:
+        _set_float(s, "road.length", positive=True)
+    elif road["length"] is not None:
+        raise ScenarioError(f"road.length = {road['length']!r}: the open road has no length (leave it out)")
+    _set_float(s, "initial.headway", positive=True)
+    if ring and abs(s["initial"]["headway"] - road["length"] / count) > 1e-9:
+        raise ScenarioError(f"initial.headway = {s['initial']['headway']!r}: on the ring it must equal "
+                            f"road.length / vehicles.count = {road['length'] / count!r}")
+    pert = s["initial"]["perturbation"]
+    for k in ("position", "velocity"):
+        rng = pert[k]
+        if (not isinstance(rng, list) or len(rng) != 2 or not all(_is_number(v) and math.isfinite(v) for v in rng)
+                or rng[0] > rng[1]):
+            raise ScenarioError(f"initial.perturbation.{k} = {rng!r}: must be a range [low, high] of numbers")
+        pert[k] = [float(v) for v in rng]
+    for k in ("perturbation.seed",):
+        if not _is_int(pert["seed"]) or pert["seed"] < 0:
+            raise ScenarioError(f"initial.{k} = {pert['seed']!r}: must be a whole number >= 0")
+    sim = s["simulation"]
+    _set_float(s, "simulation.dt", positive=True)
+    _set_float(s, "simulation.duration", positive=True)
+    if sim["duration"] < sim["dt"]:
+        raise ScenarioError(f"simulation.duration = {sim['duration']!r}: must be at least one step (dt = {sim['dt']!r})")
+    if steps_of(s) > 10_000_000:
+        raise ScenarioError(f"simulation.duration = {sim['duration']!r}: more than 10^7 steps")
+    if sim["time_mode"] not in TIME_MODES:
+        raise ScenarioError(f"simulation.time_mode = {sim['time_mode']!r}: must be one of {', '.join(TIME_MODES)}")
+    net = s["network"]
+    for link in ("leader", "predecessor"):
+        _set_float(s, f"network.{link}.delay", nonneg=True)
+        _set_float(s, f"network.{link}.jitter", nonneg=True)
+        _set_float(s, f"network.{link}.loss", below_one=True)
+    if not _is_int(net["seed"]) or net["seed"] < 0:
+        raise ScenarioError(f"network.seed = {net['seed']!r}: must be a whole number >= 0")
+    if not isinstance(s["disturbances"], list):
+        raise ScenarioError(f"disturbances = {s['disturbances']!r}: must be a list of events")
+    for n, ev in enumerate(s["disturbances"]):
+        _validate_disturbance(s, n, ev)
+    if not isinstance(s["faults"], list):
+        raise ScenarioError(f"faults = {s['faults']!r}: must be a list")
+
+
+def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
+    key = f"disturbances[{n}]"
+    if not isinstance(ev, dict):
+        raise ScenarioError(f"{key} = {ev!r}: must be a mapping")
+    for k in ev:
+        if k not in _DISTURBANCE_KEYS:
+            raise ScenarioError(f"{key}.{k}: unknown key (known: {', '.join(sorted(_DISTURBANCE_KEYS))})")
+    for k in ("time", "vehicle"):
+        if k not in ev:
+            raise ScenarioError(f"{key}.{k}: missing")
+    t = ev["time"]
+    if not _is_number(t) or not math.isfinite(t) or t < 0 or t > s["simulation"]["duration"]:
+        raise ScenarioError(f"{key}.time = {t!r}: must be a number in [0, simulation.duration]")
+    v = ev["vehicle"]
+    if not _is_int(v) or not 1 <= v <= s["vehicles"]["count"]:
+        raise ScenarioError(f"{key}.vehicle = {v!r}: must be a vehicle id in 1..{s['vehicles']['count']}")
+    has_set, has_acc = "set_velocity" in ev, "acceleration" in ev
+    if has_set == has_acc:
+        raise ScenarioError(f"{key}: give exactly one of set_velocity or acceleration (with duration)")
+    if has_set and (not _is_number(ev["set_velocity"]) or not math.isfinite(ev["set_velocity"])):
+        raise ScenarioError(f"{key}.set_velocity = {ev['set_velocity']!r}: must be a finite number")
+    if has_acc:
+        if not _is_number(ev["acceleration"]) or not math.isfinite(ev["acceleration"]):
+            raise ScenarioError(f"{key}.acceleration = {ev['acceleration']!r}: must be a finite number")
+        d = ev.get("duration")
+        if not _is_number(d) or not d > 0:
+            raise ScenarioError(f"{key}.duration = {d!r}: must be a number > 0")

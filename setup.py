@@ -1,0 +1,32 @@
+"""platoon_ros: an ament_python package (pip- and colcon-installable)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "platoon_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(include=["platoon_ros", "platoon_ros.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config/paper", glob("config/paper/*.yaml")),
+        ("share/" + package_name + "/msg", glob("msg_schemas/msg/*.msg")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="platoon_ros developers",
+    maintainer_email="platoon-ros@example.com",
+    description="Look-to-the-leader platoon control as ROS 2 software",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    entry_points={
+        "console_scripts": [
+            "platoon = platoon_ros.cli:main_exit",
+        ],
+    },
+)

@@ -1,0 +1,28 @@
+"""Shared fixtures: the repository paths and a runner for the ``platoon`` CLI as a user calls it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / "config"
+PAPER = CONFIG / "paper"
+VENV_BIN = Path(sys.executable).parent
+
+
+def platoon_cli(*args: str, timeout: float = 120, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run ``.venv/bin/platoon ARGS`` in a subprocess, capturing its output."""
+    full_env = dict(os.environ)
+    full_env.update(env or {})
+    return subprocess.run([str(VENV_BIN / "platoon"), *args], capture_output=True, text=True, timeout=timeout,
+                          env=full_env)
+
+
+@pytest.fixture
+def paper_dir() -> Path:
+    return PAPER
