@@ -19,7 +19,7 @@ $(VENV)/.deps: requirements.txt constraints.txt
 
 # platoon_msgs: plain CMake + rosidl against the venv, installed into the venv itself.
 $(MSG_STAMP): $(VENV)/.deps $(wildcard msg_schemas/msg/*.msg) msg_schemas/CMakeLists.txt msg_schemas/package.xml
-	@rm -rf $(BUILD)/platoon_msgs
+	@rm -rf $(BUILD)/platoon_msgs && mkdir -p $(BUILD)
 	CMAKE_PREFIX_PATH=$(abspath $(VENV)) AMENT_PREFIX_PATH=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH \
 	  cmake -S msg_schemas -B $(BUILD)/platoon_msgs -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
 	  -DPython3_EXECUTABLE=$(abspath $(PY)) -DBUILD_TESTING=OFF > $(BUILD)/platoon_msgs.log 2>&1 \
