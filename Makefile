@@ -7,11 +7,20 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all clean msgs bench
+.PHONY: setup run test test-slow test-all clean msgs bench tools
 
 setup: $(STAMP)
 
-$(VENV)/.deps: requirements.txt constraints.txt
+# Build tools for platoon_msgs; installed from Debian's packages when missing (CI runs as root).
+TOOLS := cmake g++ make
+tools:
+	@missing=""; for t in $(TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing build tools:$$missing"; \
+	  (apt-get update -qq && apt-get install -y -qq cmake g++ make) || { echo "need:$$missing (apt-get failed)"; exit 1; }; \
+	fi
+
+$(VENV)/.deps: requirements.txt constraints.txt | tools
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] >= (3, 10), "Python >= 3.10 needed"' 
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
