@@ -9,6 +9,7 @@ reads a run's ``/world/states`` and ``/world/scenario`` back into arrays.
 from __future__ import annotations
 
 import os
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -212,7 +213,7 @@ def iter_raw(path: str | Path, topics: set[str] | None = None):
                         yield topic, msgtype, record.log_time, record.data
                 elif isinstance(record, Footer):
                     complete = True
-        except (McapError, EOFError, ValueError, KeyError, OSError) as err:
+        except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as err:
             if not channels and not schemas:
                 raise BagError(f"bag {str(path)!r}: not a readable MCAP file ({type(err).__name__})") from None
             complete = False
@@ -307,3 +308,91 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
     finally:
         w.close({"backend": "inprocess"})
     return Path(directory)
+
+
+@dataclass
+class TopicInfo:
+    name: str
+    msgtype: str
+    count: int
+
+
+@dataclass
+class BagInfo:
+    """What ``platoon bag info`` prints. ``source`` is "summary" (read from the MCAP summary
+    section) or "stream" (every record read, for a file without a usable summary)."""
+
+    path: Path
+    size: int
+    topics: list[TopicInfo]
+    start_ns: int
+    end_ns: int
+    complete: bool
+    source: str
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics)
+
+    @property
+    def duration_ns(self) -> int:
+        return self.end_ns - self.start_ns
+
+
+def bag_info(path: str | Path) -> BagInfo:
+    """Topics (with zero-message ones), types, counts and time range of a bag.
+
+    Counts come from the MCAP summary's statistics when the file has them; a file cut
+    short (no footer or summary) is streamed instead, and ``complete`` is False.
+    """
+    from mcap.reader import make_reader
+
+    f = mcap_file(path)
+    size = f.stat().st_size
+    try:
+        with open(f, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except Exception:  # no footer or summary (cut short, not MCAP): stream it instead
+        summary = None
+    if summary is not None and summary.statistics is not None:
+        st = summary.statistics
+        schemas = {sid: s.name for sid, s in summary.schemas.items()}
+        topics = [TopicInfo(c.topic, schemas.get(c.schema_id, ""), st.channel_message_counts.get(cid, 0))
+                  for cid, c in sorted(summary.channels.items())]
+        start, end = (st.message_start_time, st.message_end_time) if st.message_count else (0, 0)
+        return BagInfo(f, size, topics, start, end, True, "summary")
+    return _streamed_info(path, f, size)
+
+
+def _streamed_info(path, f: Path, size: int) -> BagInfo:
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, TopicInfo] = {}
+    start = end = None
+    complete = False
+    with open(f, "rb") as stream:
+        try:
+            for record in StreamReader(stream, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels.setdefault(record.id, TopicInfo(record.topic, schemas.get(record.schema_id, ""), 0))
+                elif isinstance(record, Message):
+                    channels[record.channel_id].count += 1
+                    start = record.log_time if start is None else min(start, record.log_time)
+                    end = record.log_time if end is None else max(end, record.log_time)
+                elif isinstance(record, Footer):
+                    complete = True
+        except (McapError, EOFError, ValueError, KeyError, OSError, struct.error):
+            if not channels and not schemas:
+                raise BagError(f"bag {str(path)!r}: not an MCAP file, or cut short before its first "
+                               f"complete chunk") from None
+    return BagInfo(f, size, list(channels.values()), start or 0, end or 0, complete, "stream")
+
+
+def read_topic(path: str | Path, topic: str) -> list[tuple[int, bytes]]:
+    """Every (log_time_ns, data) of one topic, in file order (partial if the file was cut short)."""
+    return [(t, data) for _topic, _type, t, data in iter_raw(path, {topic})]

@@ -13,30 +13,19 @@ def add_parser(sub) -> None:
 
 
 def info_main(args) -> int:
-    from platoon_ros.bag import BagError, iter_raw, mcap_file
+    from platoon_ros.bag import bag_info
 
-    counts: dict[str, list] = {}
-    first = last = None
-    path = mcap_file(args.bag)
-    for topic, msgtype, t, _data in iter_raw(args.bag):
-        entry = counts.setdefault(topic, [msgtype, 0])
-        entry[1] += 1
-        first = t if first is None else min(first, t)
-        last = t if last is None else max(last, t)
-    complete = iter_raw.last_complete
-    if not counts and not complete:
-        raise BagError(f"bag {args.bag!r}: no readable messages")
-    total = sum(c for _, c in counts.values())
-    duration = ((last or 0) - (first or 0)) / 1e9
-    print(f"Files:             {path}")
-    print(f"Bag size:          {path.stat().st_size / 1024:.1f} KiB")
+    info = bag_info(args.bag)
+    print(f"Files:             {info.path}")
+    print(f"Bag size:          {info.size / 1024:.1f} KiB")
     print("Storage id:        mcap")
-    print(f"Duration:          {duration:.3f}s")
-    print(f"Start:             {(first or 0) / 1e9:.3f}")
-    print(f"Messages:          {total}")
-    if not complete:
-        print("Status:            TRUNCATED (summary missing; complete chunks read)")
-    print("Topic information:")
-    for topic, (msgtype, count) in counts.items():
-        print(f"  Topic: {topic} | Type: {msgtype} | Count: {count} | Serialization Format: cdr")
+    print(f"Duration:          {info.duration_ns / 1e9:.3f}s")
+    print(f"Start:             {info.start_ns / 1e9:.3f}")
+    print(f"End:               {info.end_ns / 1e9:.3f}")
+    print(f"Messages:          {info.message_count}")
+    if not info.complete:
+        print("Status:            TRUNCATED (no summary: counted from the complete chunks)")
+    print(f"Topic information: ({len(info.topics)} topics, counts from the {info.source})")
+    for t in info.topics:
+        print(f"  Topic: {t.name} | Type: {t.msgtype} | Count: {t.count} | Serialization Format: cdr")
     return 0
