@@ -1,0 +1,106 @@
+"""ROS_DOMAIN_ID allocation, so that two runs on one machine never see each other.
+
+A run holds an exclusive ``fcntl.flock`` on ``<lock dir>/<id>.lock`` for its whole
+lifetime; the kernel drops the lock when the process dies, however it dies, so a
+crashed run never leaks its id. Ids are tried from a random start over ``DOMAIN_IDS``.
+The lock directory is ``$PLATOON_DOMAIN_LOCK_DIR`` or ``/tmp/platoon_ros-domains``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+from pathlib import Path
+
+# 0..101 are valid for Fast DDS on Linux with the default port mapping (ROS 2 docs);
+# the allocator itself picks from 1..101 and leaves 0 (everyone's default) alone.
+MIN_DOMAIN_ID, MAX_DOMAIN_ID = 0, 101
+DOMAIN_IDS = range(1, MAX_DOMAIN_ID + 1)
+
+
+class DomainUnavailable(RuntimeError):
+    """No domain id could be locked; ``str(err)`` is one line."""
+
+
+def lock_dir() -> Path:
+    return Path(os.environ.get("PLATOON_DOMAIN_LOCK_DIR", "/tmp/platoon_ros-domains"))
+
+
+def validate_domain_id(domain_id: int) -> int:
+    """The id itself, or ValueError with a one-line reason."""
+    if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not (
+            MIN_DOMAIN_ID <= domain_id <= MAX_DOMAIN_ID):
+        raise ValueError(f"--domain-id {domain_id!r}: must be an integer in {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID}")
+    return domain_id
+
+
+class DomainLease:
+    """An exclusively held ROS domain id; release with ``close()`` or a ``with`` block."""
+
+    def __init__(self, domain_id: int, fd: int, path: Path):
+        self.domain_id = domain_id
+        self._fd = fd
+        self.path = path
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> "DomainLease":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _try_lock(domain_id: int) -> DomainLease | None:
+    d = lock_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    try:
+        os.chmod(d, 0o1777)  # shared by every user's runs, like /tmp
+    except OSError:
+        pass
+    path = d / f"{domain_id}.lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return DomainLease(domain_id, fd, path)
+
+
+def acquire(domain_id: int | None = None, ids: range = DOMAIN_IDS) -> DomainLease:
+    """Lock ``domain_id`` (forced), or the first free id from a random start in ``ids``."""
+    if domain_id is not None:
+        validate_domain_id(domain_id)
+        lease = _try_lock(domain_id)
+        if lease is None:
+            raise DomainUnavailable(f"--domain-id {domain_id}: another platoon run on this machine holds it")
+        return lease
+    ordered = list(ids)
+    start = random.randrange(len(ordered))
+    for domain in ordered[start:] + ordered[:start]:
+        lease = _try_lock(domain)
+        if lease is not None:
+            return lease
+    raise DomainUnavailable(f"no free ROS domain id in {ids.start}..{ids.stop - 1}: "
+                            f"every one is held by a run on this machine")
+
+
+def ros_environment(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a run's processes: its domain, discovery on loopback by default.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``ROS_STATIC_PEERS`` pass through when the user
+    set them (a multi-host run in network namespaces sets ``SUBNET`` and its peers);
+    otherwise discovery is ``LOCALHOST``.
+    """
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return env

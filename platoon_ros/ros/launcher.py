@@ -1,0 +1,201 @@
+"""Start a run's world and vehicle processes on a private ROS domain, and see it through.
+
+``run`` is what ``platoon run --backend ros`` (and ``platoon demo``/``paper``) call. It
+allocates a ROS domain (``domain.acquire``), writes the resolved scenario and the nodes'
+parameter files to a private temporary directory, starts the world and one process per
+``vehicles_per_process`` vehicles, each in its own session (so a terminal's Ctrl-C reaches
+only the launcher, which passes it on) and with a parent-death signal (so none outlives a
+launcher killed hard). It waits for the world to finish, forwards SIGINT/SIGTERM, and on
+every exit path stops each child it started by its pid (SIGTERM, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from platoon_ros.ros import domain as domains
+from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
+
+DEFAULT_STEP_TIMEOUT = 5.0
+# How long children get to finish (a world finalizing its bag) before SIGKILL.
+STOP_GRACE_S = 10.0
+
+
+class LaunchError(ValueError):
+    """A bad launcher argument; ``str(err)`` is one line (the CLI turns it into exit 2)."""
+
+
+def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str | None,
+             step_timeout: float, start_hold: float) -> None:
+    from platoon_ros.scenario import TIME_MODES
+
+    if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) \
+            or vehicles_per_process < 1:
+        raise LaunchError(f"--vehicles-per-process {vehicles_per_process!r}: must be an integer >= 1")
+    if domain_id is not None:
+        try:
+            domains.validate_domain_id(domain_id)
+        except ValueError as err:
+            raise LaunchError(str(err)) from None
+    if time_mode is not None and time_mode not in TIME_MODES:
+        raise LaunchError(f"--time-mode {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
+    if not step_timeout > 0:
+        raise LaunchError(f"--step-timeout {step_timeout!r}: must be > 0 seconds")
+    if not start_hold >= 0:
+        raise LaunchError(f"--hold-start {start_hold!r}: must be >= 0 seconds")
+
+
+def vehicle_groups(count: int, per_process: int) -> list[list[int]]:
+    ids = list(range(1, count + 1))
+    return [ids[n:n + per_process] for n in range(0, count, per_process)]
+
+
+class Run:
+    """The processes of one run. ``children`` maps pid -> Popen, in start order (world first)."""
+
+    def __init__(self):
+        self.children: dict[int, subprocess.Popen] = {}
+        self.world: subprocess.Popen | None = None
+        self.signal: int | None = None
+
+    def start(self, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
+        proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=die_with_parent)
+        self.children[proc.pid] = proc
+        return proc
+
+    def forward(self, signum: int, _frame=None) -> None:
+        """SIGINT/SIGTERM to the launcher: the world stops and finalizes its bag."""
+        self.signal = signum
+        if self.world is not None and self.world.poll() is None:
+            self._kill(self.world, signal.SIGINT)
+
+    @staticmethod
+    def _kill(proc: subprocess.Popen, sig: int) -> None:
+        try:
+            os.killpg(proc.pid, sig)  # its own session: the group is the child and anything it started
+        except ProcessLookupError:
+            pass
+
+    def stop_all(self) -> None:
+        """Every child still alive: SIGTERM, a grace period, then SIGKILL; all reaped."""
+        alive = [p for p in self.children.values() if p.poll() is None]
+        for p in alive:
+            self._kill(p, signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for p in alive:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self._kill(p, signal.SIGKILL)
+                p.wait()
+        for p in self.children.values():  # anything left in the groups (none expected)
+            self._kill(p, signal.SIGKILL)
+
+
+def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_per_process: int = 1,
+        domain_id: int | None = None, time_mode: str | None = None, progress: bool = True,
+        step_timeout: float = DEFAULT_STEP_TIMEOUT, start_hold: float = 0.0) -> int:
+    """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
+
+    Returns the exit status: 0 success, 1 the run failed (reason printed), 2 bad input,
+    130 interrupted (the bag is finalized either way).
+    """
+    from platoon_ros.scenario import dump
+
+    validate(vehicles_per_process=vehicles_per_process, domain_id=domain_id, time_mode=time_mode,
+             step_timeout=step_timeout, start_hold=start_hold)
+    try:
+        lease = domains.acquire(domain_id)
+    except domains.DomainUnavailable as err:
+        raise LaunchError(str(err)) from None
+    tmp = Path(tempfile.mkdtemp(prefix="platoon_ros-run-"))
+    launch = Run()
+    previous = {sig: signal.signal(sig, launch.forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+    t0 = time.monotonic()
+    try:
+        scenario_file = tmp / "scenario.yaml"
+        scenario_file.write_text(dump(scenario))
+        summary_file = tmp / "summary.json"
+        world_params = tmp / "world.yaml"
+        world_params.write_text(yaml.safe_dump({"world": {"ros__parameters": {
+            "scenario_file": str(scenario_file), "bag_dir": str(Path(out).absolute()),
+            "compression": compression or "none", "time_mode": time_mode or "",
+            "step_timeout": float(step_timeout), "start_hold": float(start_hold),
+            "progress": bool(progress), "summary_file": str(summary_file)}}}))
+        vehicle_params = tmp / "vehicles.yaml"
+        vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+            "scenario_file": str(scenario_file)}}}))
+        env = domains.ros_environment(lease.domain_id)
+        env[PARENT_ENV] = str(os.getpid())
+        py = sys.executable
+        launch.world = launch.start([py, "-m", "platoon_ros.ros.world_node", "--ros-args",
+                                     "--params-file", str(world_params)], env)
+        groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
+        for ids in groups:
+            launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids", ",".join(map(str, ids)),
+                          "--ros-args", "--params-file", str(vehicle_params)], env)
+        if progress:
+            print(f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
+                  f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}", file=sys.stderr)
+        code = _wait(launch)
+        summary = json.loads(summary_file.read_text()) if summary_file.is_file() else None
+        _report(scenario, out, summary, code, launch, time.monotonic() - t0, lease.domain_id)
+        if code == 0 and launch.signal is not None:
+            code = 130
+        return code
+    finally:
+        launch.stop_all()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        lease.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _wait(launch: Run) -> int:
+    """The world's exit status; a vehicle process dying early is left to the world's step timeout."""
+    while True:
+        try:
+            return launch.world.wait(timeout=0.2)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float,
+            domain_id: int) -> None:
+    if summary is None:
+        print(f"run {scenario['name']}: failed: the world process ended with status {code} "
+              f"and no summary", file=sys.stderr)
+        return
+    status = summary["status"]
+    if status == "error":
+        print(f"platoon run: error: {summary['reason']}", file=sys.stderr)
+        return
+    dead = [(pid, p.returncode) for pid, p in launch.children.items()
+            if p is not launch.world and p.poll() is not None and p.returncode not in (0, None)]
+    head = (f"run {scenario['name']}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
+            f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
+            f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})")
+    print(head)
+    rate = summary.get("steps_per_s", 0.0)
+    print(f"  {summary['steps_done']}/{summary['steps'] + 1} steps in {summary['wall_time_s']:.2f} s "
+          f"({rate:.0f} steps/s; {wall:.2f} s with start-up); {summary['states_published']} states published; "
+          f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
+          + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else ""))
+    if summary.get("bag"):
+        print(f"  bag: {summary['bag']}")
+    if status != "ok":
+        print(f"run {scenario['name']}: {status}: {summary['reason']}", file=sys.stderr)
+    if dead:
+        print(f"  vehicle process(es) that failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
+              file=sys.stderr)

@@ -1,0 +1,25 @@
+"""The QoS of every runtime topic, in one place (README "Topics" lists them).
+
+Lockstep must never drop a message, so every topic is reliable. Per-step topics keep
+the last ``DEPTH`` samples: in lockstep at most one step's message per topic is in
+flight, so 100 leaves a wide margin, and in realtime mode a slow reader loses only
+samples older than 100 steps. ``/world/scenario`` is transient-local, depth 1, so a
+node that joins late still gets it.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from platoon_ros.bag import Qos
+
+DEPTH = 100
+
+STEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                  durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# The same profiles as rosbag2 metadata records them.
+BAG_STEP = Qos(depth=DEPTH)
+BAG_LATCHED = Qos(durability="transient_local", depth=1)

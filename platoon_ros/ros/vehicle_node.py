@@ -1,0 +1,292 @@
+"""``vehicle_node``: one vehicle's controller as an rclpy node (several per process if asked).
+
+Vehicle i subscribes to exactly its ``/vehicle_<i>/ego_state`` and the broadcasts
+``/vehicle_<k>/position`` that its law needs (``model.control.inputs_of``), and publishes
+``/vehicle_<i>/cmd``. It answers step j once it holds its ego state of step j and slot j
+(the ``step`` field) of every input link, whatever order DDS delivered them in. The world
+publishes exactly one message per link per slot, repeating the newest held state under
+loss, so a lost message never stalls a step and the stamp tells a stale one.
+
+Run by hand, ROS-style::
+
+    vehicle_node --ros-args -p vehicle_id:=3 -p scenario_file:=config/ring_povm.yaml
+    vehicle_node --ros-args --params-file vehicles.yaml -p vehicle_id:=3
+    vehicle_node --vehicle-ids 1,2,3 --ros-args -p scenario_file:=...   # three nodes, one process
+
+With ``scenario_file`` empty, the node takes the resolved scenario from ``/world/scenario``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from platoon_ros.model import vehicle as vehicle_model
+from platoon_ros.model.control import inputs_of
+from platoon_ros.model.platoon import Platoon
+from platoon_ros.ros import qos, wire
+from platoon_ros.ros.runtime import POLL_NS, StopFlag, Waiter, node_services, take_all
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+# After the last step, how long a vehicle waits for the world to take its last command.
+LINGER_S = 10.0
+
+
+def ego_topic(i: int) -> str:
+    return f"/vehicle_{i}/ego_state"
+
+
+def position_topic(k: int) -> str:
+    return f"/vehicle_{k}/position"
+
+
+def cmd_topic(i: int) -> str:
+    return f"/vehicle_{i}/cmd"
+
+
+class VehicleController:
+    """One vehicle node's state between steps: what it holds of each link, what it answered."""
+
+    def __init__(self, node, p: Platoon, vehicle_id: int, road: str):
+        from platoon_msgs.msg import AccelerationCommand, VehicleState
+
+        self.node = node
+        self.p = p
+        self.vehicle_id = vehicle_id
+        self.inputs = inputs_of(p.model, road, vehicle_id, p.count)
+        self.dt_ns = int(round(p.dt * 1e9))
+        self.last_step = p.steps
+        self.mode = p.model.encode()
+        self.ego: tuple[int, float, float] | None = None  # (step, position, velocity)
+        self.held: dict[int, tuple[int, float]] = {}  # sender -> (slot, position)
+        self.next_step = 0
+        self.done = False
+        self.cmd_pub = None
+        noop = lambda _msg: None  # noqa: E731 - messages are taken by the wait loop, not callbacks
+        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), noop, qos.STEP, raw=True)
+        self.input_subs = {k: node.create_subscription(VehicleState, position_topic(k), noop, qos.STEP, raw=True)
+                           for k in self.inputs}
+        self._cmd_type = AccelerationCommand
+        self._cmd_matched = False
+
+    def subscriptions(self) -> list:
+        return [self.ego_sub, *self.input_subs.values()]
+
+    def inputs_matched(self) -> bool:
+        return all(s.get_publisher_count() > 0 for s in self.subscriptions())
+
+    def create_command_publisher(self) -> None:
+        """Only once every input is matched: the world's matched cmd subscription then tells
+        it that this vehicle can hear step 0."""
+        self.cmd_pub = self.node.create_publisher(self._cmd_type, cmd_topic(self.vehicle_id), qos.STEP)
+
+    def on_ego(self, data) -> None:
+        _stamp, _vid, x, v, _a, step = wire.decode_vehicle_state(data)
+        self.ego = (step, x, v)
+
+    def on_input(self, k: int, data) -> None:
+        _stamp, _vid, x, _v, _a, slot = wire.decode_vehicle_state(data)
+        held = self.held.get(k)
+        if held is None or slot >= held[0]:
+            self.held[k] = (slot, x)
+
+    def try_answer(self, stop: StopFlag) -> None:
+        """Answer the ego step if every input link's slot has caught up with it."""
+        ego = self.ego
+        if ego is None or self.done or self.cmd_pub is None:
+            return
+        step, x, v = ego
+        if step < self.next_step:
+            return
+        seen = {}
+        for k in self.inputs:
+            held = self.held.get(k)
+            if held is None or held[0] < step:
+                return  # slot `step` of link k has not arrived yet (late, not lost)
+            seen[k] = held[1]
+        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen)
+        if not self._cmd_matched:
+            self._wait_world(stop)
+        self.cmd_pub.publish(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, self.mode))
+        self.next_step = step + 1
+        self.done = step >= self.last_step
+
+    def _wait_world(self, stop: StopFlag) -> None:
+        # Once, before the first command: a volatile sample written before the world's
+        # subscription matched would never reach it.
+        while self.cmd_pub.get_subscription_count() == 0 and not stop.stopped:
+            time.sleep(0.002)
+        self._cmd_matched = True
+
+
+def declare_parameters(node, vehicle_id: int | None):
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    node.declare_parameter("vehicle_id", 0 if vehicle_id is None else vehicle_id, ParameterDescriptor(
+        description="this vehicle's id, 1..N counted from the back; N is the platoon leader", read_only=True))
+    node.declare_parameter("scenario_file", "", ParameterDescriptor(
+        description="scenario YAML (the launcher passes the resolved one); empty: take it from /world/scenario",
+        read_only=True))
+    return int(node.get_parameter("vehicle_id").value), str(node.get_parameter("scenario_file").value)
+
+
+def _vehicle_ids(opts, ros_args: list[str]) -> list[int]:
+    """From --vehicle-ids, else ``-p vehicle_id:=N``, else the params files' ``vehicle_id``."""
+    if opts.vehicle_ids:
+        try:
+            ids = [int(t) for t in opts.vehicle_ids.split(",") if t.strip()]
+        except ValueError:
+            raise UsageError(f"--vehicle-ids {opts.vehicle_ids!r}: must be comma-separated integers") from None
+        if not ids or any(i < 1 for i in ids) or len(set(ids)) != len(ids):
+            raise UsageError(f"--vehicle-ids {opts.vehicle_ids!r}: must be distinct ids >= 1")
+        return ids
+    found = None
+    for n, arg in enumerate(ros_args):
+        if arg in ("-p", "--param") and n + 1 < len(ros_args):
+            m = re.fullmatch(r"(?:[\w/*]*:)?vehicle_id:=(.*)", ros_args[n + 1])
+            if m:
+                found = m.group(1)
+        if arg == "--params-file" and n + 1 < len(ros_args) and found is None:
+            found = _vehicle_id_from_params_file(ros_args[n + 1])
+    if found is None:
+        raise UsageError("no vehicle id: give -p vehicle_id:=N (in --ros-args) or --vehicle-ids 1,2,3")
+    try:
+        vid = int(found)
+    except (TypeError, ValueError):
+        raise UsageError(f"vehicle_id {found!r}: must be an integer >= 1") from None
+    if vid < 1:
+        raise UsageError(f"vehicle_id {vid}: must be an integer >= 1")
+    return [vid]
+
+
+def _vehicle_id_from_params_file(path: str):
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        raise UsageError(f"--params-file {path!r}: not a readable YAML file") from None
+    ids = {str(v["ros__parameters"]["vehicle_id"]) for v in data.values()
+           if isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
+           and "vehicle_id" in v["ros__parameters"]}
+    return ids.pop() if len(ids) == 1 else None
+
+
+class UsageError(Exception):
+    pass
+
+
+def _scenario_from_world(node, stop: StopFlag, timeout_s: float = 30.0) -> dict:
+    from std_msgs.msg import String
+
+    sub = node.create_subscription(String, "/world/scenario", lambda _m: None, qos.LATCHED)
+    waiter = Waiter(node.context, [sub])
+    deadline = time.monotonic() + timeout_s
+    try:
+        while not stop.stopped and time.monotonic() < deadline:
+            for s in waiter.wait():
+                msgs = take_all(s)
+                if msgs:
+                    return yaml.safe_load(msgs[-1].data)
+        raise UsageError(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
+    finally:
+        node.destroy_subscription(sub)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    from platoon_ros.scenario import ScenarioError, load_scenario, resolve
+
+    argv = sys.argv if argv is None else argv
+    parser = argparse.ArgumentParser(prog="vehicle_node", description="one (or several) platoon vehicle nodes")
+    parser.add_argument("--vehicle-ids", help="host these vehicles (comma-separated ids) in this process")
+    opts = parser.parse_args(remove_ros_args(argv)[1:])
+    ros_args = argv[argv.index("--ros-args") + 1:] if "--ros-args" in argv else []
+    stop = StopFlag().install()
+    try:
+        ids = _vehicle_ids(opts, ros_args)
+    except UsageError as err:
+        print(f"vehicle_node: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    nodes = []
+    try:
+        controllers = []
+        scenario = None
+        for vid in ids:
+            node = Node(f"vehicle_{vid}", parameter_overrides=[
+                Parameter("use_sim_time", value=True), Parameter("vehicle_id", value=vid)])
+            nodes.append(node)
+            _vid, scenario_file = declare_parameters(node, vid)
+            if scenario is None:
+                if scenario_file:
+                    scenario = load_scenario(scenario_file)
+                else:
+                    scenario = resolve(_scenario_from_world(node, stop))
+            n = scenario["vehicles"]["count"]
+            if vid > n:
+                raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
+        p = Platoon.from_scenario(scenario)
+        for node, vid in zip(nodes, ids):
+            controllers.append(VehicleController(node, p, vid, scenario["road"]["type"]))
+        return run_controllers(nodes, controllers, stop)
+    except (UsageError, ScenarioError) as err:
+        print(f"vehicle_node: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag) -> int:
+    """The process's loop: one wait set over every hosted vehicle's subscriptions."""
+    route = {}
+    for c in controllers:
+        route[c.ego_sub] = (c, 0)
+        for k, s in c.input_subs.items():
+            route[s] = (c, k)
+    services = [srv for node in nodes for srv in node_services(node)]
+    waiter = Waiter(nodes[0].context, list(route), services)
+    pending = list(controllers)
+    while pending and not stop.stopped:  # match the inputs, then offer the command topic
+        for c in [c for c in pending if c.inputs_matched()]:
+            c.create_command_publisher()
+            pending.remove(c)
+        if pending:
+            waiter.wait(5_000_000)
+    running = len(controllers)
+    while running and not stop.stopped:
+        for sub in waiter.wait(POLL_NS):
+            c, k = route[sub]
+            for data in take_all(sub):
+                if k:
+                    c.on_input(k, data)
+                else:
+                    c.on_ego(data)
+            c.try_answer(stop)
+            if c.done:
+                running = sum(not x.done for x in controllers)
+    if stop.stopped:
+        return EXIT_OK if stop.signal is not None else EXIT_FAILED
+    deadline = time.monotonic() + LINGER_S  # let the world take the last commands before we vanish
+    while (time.monotonic() < deadline and not stop.stopped
+           and any(c.cmd_pub.get_subscription_count() for c in controllers)):
+        waiter.wait(20_000_000)
+    return EXIT_OK
+
+
+def main_exit() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    main_exit()

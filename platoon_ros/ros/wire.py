@@ -1,0 +1,71 @@
+"""Fast CDR (XCDR1, little endian) for the two per-step messages of the runtime.
+
+``VehicleState`` (ego states and broadcasts) and ``AccelerationCommand`` are published
+and taken as raw bytes on the hot path; packing them with one ``struct`` call is far
+cheaper than rclpy's message objects. The tests check these bytes against
+``rclpy.serialization.serialize_message``. Our encoders always write an empty frame_id;
+the decoders accept any.
+"""
+
+from __future__ import annotations
+
+import struct
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"
+# stamp.sec, stamp.nanosec, frame_id (length 1, NUL, 3 pad), vehicle_id, 4 pad, x, v, a, step
+_VEHICLE_STATE = struct.Struct("<4siiIB3xI4xdddQ")
+# stamp.sec, stamp.nanosec, frame_id "", vehicle_id, 4 pad, step, acceleration, mode length
+_COMMAND_HEAD = struct.Struct("<4siiIB3xI4xQdI")
+_HEADER = struct.Struct("<iiI")
+_TAIL_STATE = struct.Struct("<dddQ")
+_TAIL_COMMAND = struct.Struct("<Qd")
+_U32 = struct.Struct("<I")
+
+
+def _sec_nsec(stamp_ns: int) -> tuple[int, int]:
+    return divmod(stamp_ns, 1_000_000_000)
+
+
+def vehicle_state(stamp_ns: int, vehicle_id: int, position: float, velocity: float, acceleration: float,
+                  step: int) -> bytes:
+    sec, nsec = _sec_nsec(stamp_ns)
+    return _VEHICLE_STATE.pack(_ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, position, velocity, acceleration, step)
+
+
+def acceleration_command(stamp_ns: int, vehicle_id: int, step: int, acceleration: float, mode: bytes) -> bytes:
+    """``mode`` is the ASCII mode name (e.g. b"povm"), without NUL."""
+    sec, nsec = _sec_nsec(stamp_ns)
+    return _COMMAND_HEAD.pack(_ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, step, acceleration,
+                              len(mode) + 1) + mode + b"\x00"
+
+
+def _after_header(data) -> int:
+    """Offset (from the buffer start) just past a std_msgs/Header, aligned to 4."""
+    _sec, _nsec, flen = _HEADER.unpack_from(data, 4)
+    off = 16 + flen
+    return off + (-(off - 4) % 4)
+
+
+def _align8(off: int) -> int:
+    return off + (-(off - 4) % 8)
+
+
+def decode_vehicle_state(data) -> tuple[int, int, float, float, float, int]:
+    """(stamp_ns, vehicle_id, position, velocity, acceleration, step)."""
+    sec, nsec, _ = _HEADER.unpack_from(data, 4)
+    off = _after_header(data)
+    (vid,) = _U32.unpack_from(data, off)
+    x, v, a, step = _TAIL_STATE.unpack_from(data, _align8(off + 4))
+    return sec * 1_000_000_000 + nsec, vid, x, v, a, step
+
+
+def decode_command(data) -> tuple[int, int, int, float, str]:
+    """(stamp_ns, vehicle_id, step, acceleration, mode)."""
+    sec, nsec, _ = _HEADER.unpack_from(data, 4)
+    off = _after_header(data)
+    (vid,) = _U32.unpack_from(data, off)
+    off = _align8(off + 4)
+    step, acc = _TAIL_COMMAND.unpack_from(data, off)
+    (n,) = _U32.unpack_from(data, off + 16)
+    mode = bytes(data[off + 20:off + 20 + n - 1]).decode(errors="replace")
+    return sec * 1_000_000_000 + nsec, vid, step, acc, mode
