@@ -21,7 +21,24 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace DIR if it already holds a bag")
     p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default: %(default)s)")
+    add_launcher_arguments(p)
     p.set_defaults(func=main)
+
+
+def add_launcher_arguments(p) -> None:
+    """The ``--backend ros`` launcher's options (README "The ROS 2 runtime")."""
+    g = p.add_argument_group("ROS backend")
+    g.add_argument("--vehicles-per-process", type=int, default=1, metavar="K",
+                   help="host K vehicle nodes in each vehicle process (default: %(default)s, one per vehicle)")
+    g.add_argument("--domain-id", type=int, default=None, metavar="ID",
+                   help="ROS_DOMAIN_ID to use, 0..101 (default: a free one, locked for the run)")
+    g.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
+                   help="lockstep or realtime (default: the scenario's simulation.time_mode)")
+    g.add_argument("--step-timeout", type=float, default=5.0, metavar="S",
+                   help="lockstep: fail the run if a step's commands take longer than S s (default: %(default)s)")
+    g.add_argument("--hold-start", type=float, default=0.0, metavar="S",
+                   help="hold S s between a complete graph and step 0, e.g. to inspect it (default: %(default)s)")
+    g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 
 
 def prepare_out(out: str, force: bool) -> Path:
@@ -45,14 +62,19 @@ def main(args) -> int:
     from platoon_ros.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
-    out = prepare_out(args.out, args.force)
     compression = None if args.compression == "none" else args.compression
     if args.backend == "ros":
+        from platoon_ros.ros import launcher
+
+        options = dict(vehicles_per_process=args.vehicles_per_process, domain_id=args.domain_id,
+                       time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start)
         try:
-            from platoon_ros.ros import launcher
-        except ImportError:
-            raise UsageError("--backend ros: the ROS 2 runtime is not available yet") from None
-        return launcher.run(scenario, out, compression=compression, args=args)
+            launcher.validate(**options)  # before prepare_out touches --out
+            out = prepare_out(args.out, args.force)
+            return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
+        except launcher.LaunchError as err:
+            raise UsageError(str(err)) from None
+    out = prepare_out(args.out, args.force)
     return run_inprocess(scenario, out, compression)
 
 
