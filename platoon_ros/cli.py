@@ -15,6 +15,8 @@ COMMANDS = [
     "platoon_ros.commands.run",
     "platoon_ros.commands.demo",
     "platoon_ros.commands.bag",
+    "platoon_ros.commands.analyze",
+    "platoon_ros.commands.paper",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2

@@ -39,10 +39,10 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
         ax.plot_surface(T, K, H, cmap="viridis", linewidth=0, antialiased=False, rasterized=True)
         ax.set_xlabel("time t [s]")
         ax.set_ylabel("vehicle i")
-        ax.set_zlabel("headway h_i [m]")
+        ax.set_zlabel("headway h_i [m]", labelpad=1)
         ax.set_title(label)
         ax.view_init(elev=28, azim=-125)
-        ax.set_box_aspect(None, zoom=0.85)  # room for the z label
+        ax.set_box_aspect(None, zoom=0.8)  # room for the z label
     for ax in list(axes.flat)[len(panels):]:
         ax.set_visible(False)
     if title:

@@ -1,0 +1,76 @@
+"""``platoon analyze BAG... [--json] [--plot DIR]``: metrics of recorded runs, from the bags alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    from platoon_ros.analysis import DEFAULT_EPSILON, DEFAULT_TRANSIENT
+
+    p = sub.add_parser("analyze", help="headway oscillation, collisions, convergence, growth rate of recorded runs",
+                       description="Analyse recorded runs from their bags alone (the scenario comes from "
+                                   "/world/scenario). Several bags are compared side by side. Metrics: README "
+                                   "'Analysis metrics'.")
+    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory or .mcap file")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one object per bag)")
+    p.add_argument("--plot", metavar="DIR", help="write each run's figures (PNG and SVG) under DIR/<run name>/")
+    p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT, metavar="SECONDS",
+                   help="windowed metrics ignore t < SECONDS (default: %(default)s)")
+    p.add_argument("--epsilon", type=float, default=DEFAULT_EPSILON, metavar="METRES",
+                   help="convergence band around the equilibrium headway (default: %(default)s)")
+    p.add_argument("--vehicle", type=int, metavar="I", help="vehicle of the velocity profile (default: N / 2)")
+    p.set_defaults(func=main)
+
+
+def analyze_bag(path: str, transient: float, epsilon: float):
+    """(Series, metrics dict) of one bag; the metrics also name the bag and say if it was complete."""
+    from platoon_ros import analysis
+    from platoon_ros.bag import read_run
+
+    run = read_run(path)
+    s = analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration)
+    metrics = {"bag": str(path), "complete": bool(run.complete), **analysis.analyze(s, transient, epsilon)}
+    return s, metrics
+
+
+def main(args) -> int:
+    import math
+
+    from platoon_ros import analysis
+    from platoon_ros.cli import UsageError
+
+    if not (math.isfinite(args.transient) and args.transient >= 0):
+        raise UsageError(f"--transient {args.transient!r}: must be a number >= 0")
+    if not (math.isfinite(args.epsilon) and args.epsilon > 0):
+        raise UsageError(f"--epsilon {args.epsilon!r}: must be a number > 0")
+    results, runs = [], []
+    for path in args.bags:
+        s, m = analyze_bag(path, args.transient, args.epsilon)
+        if args.vehicle is not None and not 1 <= args.vehicle <= s.count:
+            raise UsageError(f"--vehicle {args.vehicle}: {path} has vehicles 1..{s.count}")
+        runs.append(s)
+        results.append(m)
+    plots: list[Path] = []
+    if args.plot:
+        from platoon_ros.plots.runs import run_figures
+
+        for s, path in zip(runs, args.bags):
+            plots += run_figures(s, Path(args.plot) / (s.name or Path(path).name), args.vehicle)
+    if args.json:
+        print(json.dumps(results, indent=1))
+    else:
+        labels = [Path(p).name for p in args.bags]
+        print(analysis.comparison_table(results, labels))
+        for m in results:
+            if not m["complete"]:
+                print(f"note: {m['bag']} was cut short; its metrics cover the {m['states']} states read")
+            for c in m["collisions"][:5]:
+                print(f"collision in {Path(m['bag']).name}: vehicle {c['vehicle']} at t = {c['time_s']:.1f} s "
+                      f"(headway {c['headway_m']:.2f} m)")
+            if m["collision_count"] > 5:
+                print(f"  ... {m['collision_count'] - 5} more collision episode(s) in {Path(m['bag']).name}")
+    if plots:
+        print(f"plots ({len(plots)} files): {Path(args.plot)}", flush=True)
+    return 0

@@ -1,0 +1,65 @@
+"""``platoon paper --out DIR``: every experiment of the paper, its figures, Table 1 and the claims checked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("paper", help="reproduce the paper: run all 32 experiments, draw every figure, check claims",
+                       description="Run every scenario of config/paper, record each to a bag under DIR/bags, "
+                                   "analyse the bags, write every figure of the paper under DIR/figures, Table 1 "
+                                   "(DIR/table1.csv) and DIR/report.md, which sets each figure beside the paper's "
+                                   "claim. Exit status 1 if a claim does not hold.")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (must be empty or absent)")
+    p.add_argument("--backend", choices=("inprocess", "ros"), default="inprocess",
+                   help="engine to run the experiments on (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="replace DIR if it holds an earlier paper run")
+    p.set_defaults(func=main)
+
+
+def _prepare(out: str, force: bool) -> Path:
+    import shutil
+
+    from platoon_ros.cli import UsageError
+
+    path = Path(out)
+    if path.exists():
+        if not path.is_dir():
+            raise UsageError(f"--out {out!r}: exists and is not a directory")
+        if any(path.iterdir()):
+            if not force:
+                raise UsageError(f"--out {out!r}: directory is not empty (use --force to replace it)")
+            if not (path / "report.md").exists():
+                raise UsageError(f"--out {out!r}: --force only replaces an earlier paper run, and this is not one")
+            shutil.rmtree(path)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def main(args) -> int:
+    from platoon_ros.cli import EXIT_FAILED, UsageError
+
+    if args.backend == "ros":
+        try:
+            from platoon_ros.ros import launcher  # noqa: F401
+        except ImportError:
+            raise UsageError("--backend ros: the ROS 2 runtime (platoon_ros.ros.launcher) is not available") from None
+    out = _prepare(args.out, args.force)
+    from platoon_ros import paper
+
+    try:
+        result = paper.reproduce(out, args.backend)
+    except FileNotFoundError as err:
+        raise UsageError(str(err)) from None
+    print()
+    for c in result.claims:
+        mark = "HOLDS" if c.holds else "FAILS"
+        print(f"  {mark:5s} {'' if c.gating else '(not gating) '}{c.text}")
+    print(f"Table 1 (P-OVM average oscillation, ours / paper): "
+          + ", ".join(f"a={r['a']:g} p={r['period_s']}: {r['ratio']:.2f}" for r in result.table1))
+    if result.missing:
+        print(f"figures not produced: {', '.join(result.missing)}")
+    print(f"report: {out / 'report.md'}")
+    print(f"figures: {out / 'figures'}")
+    return 0 if result.all_hold else EXIT_FAILED
