@@ -43,6 +43,9 @@ DEFAULTS: dict[str, Any] = {
     "network": {"leader": dict(_LINK), "predecessor": dict(_LINK), "seed": None},
     "disturbances": [],
     "faults": [],
+    # how vehicles and the world answer faults (platoon_ros.model.faults.SAFETY_DEFAULTS)
+    "safety": {"stale_after": 1.0, "max_speed": 60.0, "future_tolerance": 0.0, "step_timeout": 2.0,
+               "timeout_policy": "hold", "brake_deceleration": 3.0},
 }
 
 _OV_KEYS = {
@@ -286,8 +289,10 @@ def _validate(s: dict) -> None:
         raise ScenarioError(f"disturbances = {s['disturbances']!r}: must be a list of events")
     for n, ev in enumerate(s["disturbances"]):
         _validate_disturbance(s, n, ev)
-    if not isinstance(s["faults"], list):
-        raise ScenarioError(f"faults = {s['faults']!r}: must be a list")
+    from platoon_ros.model import faults
+
+    s["safety"] = faults.validate_safety(s["safety"], net, sim["dt"])
+    s["faults"] = faults.validate_faults(s["faults"], count, sim["duration"], sim["dt"])
 
 
 def _validate_disturbance(s: dict, n: int, ev: Any) -> None:

@@ -1,0 +1,346 @@
+"""The fault timeline, the receivers' validation, degradation and timeout policies (pure, no ROS)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG, PAPER
+from platoon_ros.model import faults as F
+from platoon_ros.model.channel import ChannelPlan, LinkImpairment
+from platoon_ros.model.faults import (FaultPlan, Held, LeaderWatch, ReceiverLimits, fallback_law,
+                                      newest_delivered, stamp_rejection, timeout_acceleration,
+                                      validate_broadcast)
+from platoon_ros.model.platoon import channel_plan
+from platoon_ros.scenario import ScenarioError, load_scenario
+
+
+def scenario(faults, *overrides, base=CONFIG / "ring_povm.yaml"):
+    import yaml
+
+    return load_scenario(base, [f"faults={yaml.safe_dump(faults, default_flow_style=True).strip()}", *overrides])
+
+
+# --- schema --------------------------------------------------------------------------------
+
+BAD_FAULTS = [
+    ("{kind: kill_vehicle, time: 1.0, vehicle: 99}", "faults[0].vehicle = 99: must be a vehicle id in 1..12"),
+    ("{kind: kill_vehicle, time: 1.0, vehicle: 0}", "faults[0].vehicle = 0"),
+    ("{kind: kill_vehicle, time: 1.0, vehicle: 2.5}", "faults[0].vehicle = 2.5"),
+    ("{kind: kill_vehicle, time: 1.0}", "faults[0].vehicle: missing"),
+    ("{kind: explode, time: 1.0}", "faults[0].kind = 'explode': must be one of"),
+    ("{time: 1.0, vehicle: 3}", "faults[0].kind: missing"),
+    ("{kind: outage, time: 1.0}", "faults[0].duration: missing"),
+    ("{kind: outage, time: 1.0, duration: -2}", "faults[0].duration = -2"),
+    ("{kind: outage, time: 1.0, duration: .inf}", "faults[0].duration = inf"),
+    ("{kind: outage, time: 100.0, duration: 1}", "faults[0].time = 100.0: must be a number in [0, "),
+    ("{kind: outage, time: -1, duration: 1}", "faults[0].time = -1"),
+    ("{kind: outage, time: '1', duration: 1}", "faults[0].time = '1'"),
+    ("{kind: outage, duration: 1}", "faults[0].time: missing"),
+    ("{kind: drop, time: 1, vehicle: 3, probability: 0}", "faults[0].probability = 0"),
+    ("{kind: drop, time: 1, vehicle: 3, probability: 1.5}", "faults[0].probability = 1.5"),
+    ("{kind: drop, time: 1, vehicle: 3, offset: 1}", "faults[0].offset: unknown key for kind drop"),
+    ("{kind: corrupt, time: 1, vehicle: 3}", "faults[0].value: missing"),
+    ("{kind: corrupt, time: 1, vehicle: 3, value: garbage}", "faults[0].value = 'garbage'"),
+    ("{kind: corrupt, time: 1, vehicle: 3, value: jump, field: velocity}", "faults[0].field = 'velocity'"),
+    ("{kind: corrupt, time: 1, vehicle: 3, value: nan, field: header}", "faults[0].field = 'header'"),
+    ("{kind: corrupt, time: 1, vehicle: 3, value: jump, magnitude: -5}", "faults[0].magnitude = -5"),
+    ("{kind: corrupt, time: 1, vehicle: 3, value: nan, magnitude: 5}", "faults[0].magnitude: not used"),
+    ("{kind: clock_skew, time: 1, vehicle: 3}", "faults[0].offset: missing"),
+    ("{kind: clock_skew, time: 1, vehicle: 3, offset: 0}", "faults[0].offset = 0"),
+    ("{kind: clock_skew, time: 1, vehicle: 3, offset: .nan}", "faults[0].offset = nan"),
+    ("[1, 2]", "faults[0] = [1, 2]: must be a mapping"),
+]
+
+
+@pytest.mark.parametrize("entry,message", BAD_FAULTS)
+def test_bad_fault_entries_name_the_key(entry, message):
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(CONFIG / "ring_povm.yaml", [f"faults=[{{kind: outage, time: 1, duration: 1}}, {entry}]"
+                                                  .replace("faults[0]", "faults[1]")])
+    text = str(err.value)
+    assert message.replace("faults[0]", "faults[1]") in text
+    assert "\n" not in text
+
+
+def test_faults_must_be_a_list():
+    with pytest.raises(ScenarioError, match=r"^faults = 'x': must be a list"):
+        load_scenario(CONFIG / "ring_povm.yaml", ["faults=x"])
+
+
+@pytest.mark.parametrize("override,key", [
+    ("safety.stale_after=0", "safety.stale_after"),
+    ("safety.stale_after=0.01", "safety.stale_after"),  # below one step
+    ("safety.max_speed=-1", "safety.max_speed"),
+    ("safety.timeout_policy=panic", "safety.timeout_policy"),
+    ("safety.brake_deceleration=0", "safety.brake_deceleration"),
+    ("safety.future_tolerance=-1", "safety.future_tolerance"),
+    ("safety.step_timeout=abc", "safety.step_timeout"),
+    ("safety.nope=1", "safety.nope"),
+])
+def test_bad_safety_values_name_the_key(override, key):
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(CONFIG / "ring_povm.yaml", [override])
+    assert str(err.value).startswith(key)
+
+
+def test_defaults_are_filled_in():
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 2.0},
+                  {"kind": "drop", "time": 1.0, "vehicle": 3},
+                  {"kind": "corrupt", "time": 1.0, "vehicle": 3, "value": "jump"},
+                  {"kind": "corrupt", "time": 1.0, "vehicle": 3, "value": "past_stamp"},
+                  {"kind": "clock_skew", "time": 1.0, "vehicle": 3, "offset": -0.5}])
+    outage, drop, jump, past, skew = s["faults"]
+    assert outage["vehicle"] == 12  # the leader by default
+    assert drop == {"kind": "drop", "time": 1.0, "vehicle": 3, "duration": 0.1, "probability": 1.0}
+    assert jump["magnitude"] == 1000.0 and jump["field"] == "position"
+    assert past["magnitude"] == 10.0
+    assert skew["duration"] is None  # until the end of the run
+    assert s["safety"] == F.SAFETY_DEFAULTS
+    # the resolved scenario resolves to itself (it is what the bag stores)
+    from platoon_ros.scenario import resolve
+    assert resolve(s) == s
+
+
+# --- receiver validation -------------------------------------------------------------------
+
+LIM = ReceiverLimits(max_age=1.0, max_speed=60.0, future_tolerance=0.0, period=0.1)
+
+
+@pytest.mark.parametrize("stamp,position,velocity,held,reason", [
+    (1.0, 10.0, 5.0, Held(0.9, 9.5), None),
+    (1.0, math.nan, 5.0, Held(0.9, 9.5), "not_finite"),
+    (1.0, 10.0, math.inf, Held(0.9, 9.5), "not_finite"),
+    (1.0, -math.inf, 5.0, None, "not_finite"),
+    (math.nan, 10.0, 5.0, None, "not_finite"),
+    (1.2, 10.0, 5.0, Held(0.9, 9.5), "future"),         # now is 1.0
+    (0.8, 10.0, 5.0, Held(0.9, 9.5), "out_of_order"),
+    (0.9, 9.5, 5.0, Held(0.9, 9.5), None),              # a republished copy of the held message
+    (-0.5, 10.0, 5.0, None, "stale"),                    # 1.5 s old, limit 1.0 s
+    (1.0, 10.0, 61.0, Held(0.9, 9.5), "speed"),
+    (1.0, 1009.5, 5.0, Held(0.9, 9.5), "jump"),          # +1 km in 0.1 s
+    (1.0, 9.5 + 60.0 * 0.2, 5.0, Held(0.9, 9.5), None),  # exactly max_speed * (dt + period)
+    (1.0, 9.5 + 60.0 * 0.2 + 0.01, 5.0, Held(0.9, 9.5), "jump"),
+])
+def test_validate_broadcast(stamp, position, velocity, held, reason):
+    assert validate_broadcast(1.0, stamp, position, velocity, held, LIM) == reason
+
+
+def test_future_tolerance_and_stale_boundary():
+    lim = ReceiverLimits(1.0, 60.0, 0.3, 0.1)
+    assert stamp_rejection(1.0, 1.3, None, lim) is None
+    assert stamp_rejection(1.0, 1.31, None, lim) == "future"
+    assert stamp_rejection(2.0, 1.0, None, lim) is None      # exactly max_age old
+    assert stamp_rejection(2.0, 0.99, None, lim) == "stale"
+    assert stamp_rejection(2.0, 0.5, 0.5, lim) is None       # held copy again: not judged again
+
+
+# --- degradation ---------------------------------------------------------------------------
+
+def test_leader_watch_degrades_and_recovers():
+    w = LeaderWatch("povm", has_predecessor=True, limit=1.0)
+    assert w.law == "povm"
+    assert w.update(1.0, 0.9) is None and not w.degraded
+    assert w.update(2.0, 1.0) is None  # exactly at the limit: still fresh
+    assert w.update(2.1, 1.0) == "degraded" and w.law == "ovm"
+    assert w.update(2.2, 1.0) is None and w.degraded  # reported once
+    assert w.update(2.3, 2.3) == "recovered" and w.law == "povm"
+    assert w.update(2.4, None) == "degraded"  # nothing held at all is stale too
+
+
+@pytest.mark.parametrize("model,has_pred,expected", [
+    ("povm", True, "ovm"), ("tovm", True, "ovm"), ("povm", False, "povm"), ("ovm", True, "ovm"),
+    ("fovm", True, "fovm"),
+])
+def test_fallback_law(model, has_pred, expected):
+    assert fallback_law(model, has_pred) == expected
+
+
+def test_leader_watch_ignores_laws_without_the_leader():
+    w = LeaderWatch("ovm", True, 1.0)
+    assert w.update(100.0, 0.0) is None and w.law == "ovm"
+
+
+# --- timeout policies ----------------------------------------------------------------------
+
+def test_timeout_policies():
+    assert timeout_acceleration("hold", 0.7, 10.0, 3.0, 0.1) == 0.7
+    assert timeout_acceleration("hold", None, 10.0, 3.0, 0.1) == 0.0
+    assert timeout_acceleration("brake", 0.7, 10.0, 3.0, 0.1) == -3.0
+    assert timeout_acceleration("brake", 0.7, 0.2, 3.0, 0.1) == pytest.approx(-2.0)  # stops, never reverses
+    assert timeout_acceleration("brake", 0.7, 0.0, 3.0, 0.1) == 0.0
+    v = np.array([10.0, 0.1, 0.0])
+    assert np.allclose(timeout_acceleration("brake", None, v, 3.0, 0.1), [-3.0, -1.0, 0.0])
+    with pytest.raises(ValueError):
+        timeout_acceleration("panic", 0.0, 1.0, 3.0, 0.1)
+
+
+# --- the plan ------------------------------------------------------------------------------
+
+def test_no_faults_leave_the_channel_as_it_is():
+    s = load_scenario(PAPER / "sim1_1_povm_a0p8.yaml", ["network.leader.jitter=0.3", "network.leader.loss=0.2",
+                                                         "network.leader.delay=0.2"])
+    base = channel_plan(s)
+    fp = FaultPlan.from_scenario(s, base)
+    assert np.array_equal(fp.channel.source, base.source)
+    assert not fp.changes_channel and not fp.rejections
+    # the delivery rule restated here is the channel's own, for every sender
+    for k in range(1, 13):
+        d = base.links[k].delay_steps(base.dt)
+        assert np.array_equal(newest_delivered(base.arrival[k - 1], base.lost[k - 1], d), base.source[k - 1])
+
+
+def test_outage_holds_the_last_message_and_degrades_then_recovers():
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}])
+    fp = FaultPlan.from_scenario(s)
+    src = fp.channel.source[11]
+    assert list(src[98:102]) == [98, 99, 99, 99]
+    assert np.all(src[100:130] == 99) and src[130] == 130
+    assert np.array_equal(src[:100], np.arange(100)) and np.array_equal(src[130:], np.arange(130, 601))
+    # stale after 1.0 s (no delay, no jitter): age 1.1 s at slot 110; fresh again at slot 130
+    assert np.array_equal(np.flatnonzero(fp.degraded), np.arange(110, 130))
+    ((kind, vid, value, detail),) = fp.events_at(100)
+    assert (kind, vid, detail) == ("outage", 12, "outage on vehicle 12 for steps 100..129") and math.isnan(value)
+    assert fp.channel.source[10, 100] == 100  # other senders untouched
+
+
+def test_outage_under_a_delay_counts_age_beyond_the_delay():
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}], "network.leader.delay=0.5")
+    fp = FaultPlan.from_scenario(s)
+    assert not fp.degraded[:100].any()  # a constant 0.5 s delay alone never counts as stale
+    # last message 99 arrives at slot 104 and stays; stale once older than 0.5 + 1.0 s
+    assert fp.channel.source[11, 130] == 99
+    assert np.array_equal(np.flatnonzero(fp.degraded), np.arange(115, 135))
+
+
+def test_drop_is_seeded_and_partial():
+    faults = [{"kind": "drop", "time": 10.0, "duration": 20.0, "vehicle": 12, "probability": 0.5}]
+    a, b = FaultPlan.from_scenario(scenario(faults)), FaultPlan.from_scenario(scenario(faults))
+    assert np.array_equal(a.channel.source, b.channel.source)
+    dropped = a.link.lost[11, 100:300].mean()
+    assert 0.35 < dropped < 0.65
+    assert not a.link.lost[11, :100].any() and not a.link.lost[11, 300:].any()
+    c = FaultPlan.from_scenario(scenario(faults, "network.seed=2"))
+    assert not np.array_equal(a.link.lost, c.link.lost)
+
+
+def test_reorder_delivers_the_older_message_late_and_receivers_drop_it():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "reorder", "time": 30.0, "duration": 0.4, "vehicle": 12}]))
+    src = fp.channel.source[11]
+    assert list(src[299:305]) == [299, 299, 301, 301, 303, 304]
+    copies = fp.copies(12, 301)
+    assert [(c.step, c.extra) for c in copies] == [(301, None), (300, "reordered")]
+    assert F.Rejection(301, 12, 300, "out_of_order") in fp.rejections
+    assert F.Rejection(303, 12, 302, "out_of_order") in fp.rejections
+    assert len(fp.rejections) == 2
+
+
+def test_duplicates_change_nothing_a_receiver_holds():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "duplicate", "time": 5.0, "duration": 1.0, "vehicle": 11}]))
+    assert [c.extra for c in fp.copies(11, 55)] == [None, "duplicate"]
+    assert fp.copies(11, 60) == fp.copies(11, 60)[:1]
+    assert np.array_equal(fp.channel.source, channel_plan(scenario([])).source)
+    assert not fp.rejections
+
+
+@pytest.mark.parametrize("value,field,reason", [
+    ("nan", "position", "not_finite"), ("inf", "velocity", "not_finite"), ("jump", "position", "jump"),
+    ("future_stamp", "position", "future"), ("past_stamp", "position", "out_of_order"),
+])
+def test_corruption_is_rejected_and_the_previous_message_held(value, field, reason):
+    fp = FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": value,
+                                            "field": field}]))
+    assert fp.rejections == [F.Rejection(200, 12, 200, reason)]
+    assert list(fp.channel.source[11, 199:202]) == [199, 199, 201]
+    (c,) = fp.copies(12, 200)
+    stamp, x, v = F.corrupt(c.corruption, c.stamp, 100.0, 10.0)
+    # the world's corrupted copy fails the receivers' own check for exactly that reason
+    assert validate_broadcast(20.0, stamp, x, v, Held(19.9, 99.0), fp.limits[12]) == reason
+
+
+def test_corruption_under_a_delay_and_a_loss_is_held_every_time_it_is_republished():
+    # the leader's message of step 200 is corrupt and every following message is lost for 0.5 s
+    fp = FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "nan"},
+                                           {"kind": "outage", "time": 20.1, "duration": 0.5}],
+                                          "network.leader.delay=0.3"))
+    assert np.all(fp.channel.source[11, 203:209] == 199)
+    assert [r.slot for r in fp.rejections] == list(range(203, 209))
+
+
+def test_clock_skew_into_the_future_is_rejected_and_degrades():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "clock_skew", "time": 40.0, "vehicle": 12, "offset": 5.0,
+                                            "duration": 2.0}]))
+    src = fp.channel.source[11]
+    assert np.all(src[400:420] == 399) and src[420] == 420
+    assert {r.reason for r in fp.rejections} == {"future"}
+    assert np.array_equal(np.flatnonzero(fp.degraded), np.arange(410, 420))
+
+
+def test_clock_skew_into_the_past_makes_messages_out_of_order_until_they_catch_up():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "clock_skew", "time": 40.0, "vehicle": 12, "offset": -0.3}]))
+    src = fp.channel.source[11]
+    # stamps of steps 400, 401 (39.7, 39.8 s) are older than the held 399's (39.9 s); step 402's
+    # equals it, and an equal stamp replaces the held copy (as the pre-start copies do)
+    assert list(src[399:405]) == [399, 399, 399, 402, 403, 404]
+    assert [r.reason for r in fp.rejections] == ["out_of_order"] * 2
+    assert fp.held_stamp[11, 404] == pytest.approx(40.4 - 0.3)
+
+
+def test_too_small_corruptions_are_refused_at_plan_time():
+    with pytest.raises(ScenarioError, match=r"faults\[0\]\.magnitude = 0\.05: too small"):
+        FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12,
+                                           "value": "past_stamp", "magnitude": 0.05}]))
+    with pytest.raises(ScenarioError, match=r"faults\[0\]\.magnitude = 5\.0: too small to be surely detected"):
+        FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "jump",
+                                           "magnitude": 5.0}]))
+    with pytest.raises(ScenarioError, match="first message is rejected"):
+        FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 0.0, "vehicle": 12, "value": "nan"}]))
+
+
+def test_kills_and_timeout_policy_per_step():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "kill_vehicle", "time": 5.0, "vehicle": 3},
+                                           {"kind": "kill_vehicle", "time": 2.0, "vehicle": 7}],
+                                          "safety.timeout_policy=brake"))
+    assert fp.kills == [(20, 7), (50, 3)]
+    acc = np.ones((2, 12))
+    vel = np.full((2, 12), 10.0)
+    fp.apply_timeouts(19, acc, vel, None)
+    assert np.all(acc == 1.0)
+    fp.apply_timeouts(50, acc, vel, np.zeros((2, 12)))
+    assert np.all(acc[:, [2, 6]] == -3.0) and np.all(np.delete(acc, [2, 6], axis=1) == 1.0)
+    hold = FaultPlan.from_scenario(scenario([{"kind": "kill_vehicle", "time": 5.0, "vehicle": 3}]))
+    acc = np.ones((1, 12))
+    hold.apply_timeouts(60, acc, np.ones((1, 12)), np.full((1, 12), 0.25))
+    assert acc[0, 2] == 0.25 and acc[0, 3] == 1.0
+    ((kind, vid, value, detail),) = hold.events_at(50)
+    assert (kind, vid, detail) == ("kill_vehicle", 3, "kill_vehicle on vehicle 3") and math.isnan(value)
+
+
+def test_models_without_the_leader_never_degrade():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}], "model.type=ovm",
+                                          "model.a=1.0"))
+    assert not fp.degraded.any()
+    assert np.all(fp.channel.source[11, 100:130] == 99)  # the ring leader's broadcast is still held
+
+
+def test_plan_degradation_equals_stepping_leader_watch():
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0},
+                  {"kind": "drop", "time": 30.0, "duration": 10.0, "probability": 0.7, "vehicle": 12}],
+                 "network.leader.jitter=0.2")
+    fp = FaultPlan.from_scenario(s)
+    watch = LeaderWatch("povm", True, fp.limits[12].max_age)
+    stepped = []
+    for j in range(fp.steps + 1):
+        watch.update(j * fp.dt, float(fp.held_stamp[11, j]))
+        stepped.append(watch.degraded)
+    assert np.array_equal(np.asarray(stepped), fp.degraded)
+    assert fp.degraded.any()
+
+
+def test_base_channel_plan_object_is_not_modified():
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}])
+    base = channel_plan(s)
+    before = base.source.copy(), base.lost.copy()
+    FaultPlan(s["faults"], s["safety"], "povm", base, 1)
+    assert np.array_equal(base.source, before[0]) and np.array_equal(base.lost, before[1])
+    assert isinstance(base, ChannelPlan) and LinkImpairment().ideal
