@@ -284,6 +284,8 @@ class WorldNode:
             if not have[i]:
                 self.acc[j, i] = self.last_cmd[i]
                 self.held_commands += 1
+                self.event(j, REACTION, "command_held", i + 1, float(self.last_cmd[i]),
+                           f"vehicle {i + 1}: no command for step {j} by its deadline, last one held")
         self.last_cmd[:] = self.acc[j]
 
     def _take(self, sub, j: int, have) -> None:

@@ -1,0 +1,299 @@
+"""The distributed ROS 2 runtime as a user runs it: ``platoon run --backend ros``.
+
+Every test starts real processes (the launcher, the world, the vehicles) on a domain the
+launcher allocates, on loopback only, and stops whatever it started by pid, on failure too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import CONFIG, PAPER, VENV_BIN, platoon_cli
+from platoon_ros import bag, engine
+from platoon_ros.scenario import load_scenario, resolve
+
+RING = CONFIG / "ring_povm.yaml"
+PROBE = Path(__file__).with_name("ros_probe.py")
+
+
+def children_of(pid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+class LiveRun:
+    """``platoon run --backend ros`` in the background; its stderr goes to a file we can read."""
+
+    def __init__(self, tmp_path: Path, name: str, *args: str):
+        self.out = tmp_path / name
+        self.err_path = tmp_path / f"{name}.stderr"
+        self.err = open(self.err_path, "w")
+        self.proc = subprocess.Popen(
+            [str(VENV_BIN / "platoon"), "run", *args, "--backend", "ros", "--out", str(self.out)],
+            stdout=subprocess.PIPE, stderr=self.err, text=True, start_new_session=True,
+            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+        self.seen: set[int] = {self.proc.pid}
+
+    def stderr(self) -> str:
+        return self.err_path.read_text()
+
+    def wait_for(self, pattern: str, timeout: float = 60) -> re.Match:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = re.search(pattern, self.stderr())
+            if m:
+                return m
+            assert self.proc.poll() is None, f"run ended early: {self.stderr()}"
+            time.sleep(0.05)
+        raise AssertionError(f"no {pattern!r} on stderr within {timeout} s: {self.stderr()}")
+
+    @property
+    def domain_id(self) -> int:
+        return int(self.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1))
+
+    def children(self) -> list[int]:
+        kids = children_of(self.proc.pid)
+        self.seen.update(kids)
+        return kids
+
+    def finish(self, timeout: float = 120) -> tuple[int, str]:
+        stdout, _ = self.proc.communicate(timeout=timeout)
+        return self.proc.returncode, stdout
+
+    def cleanup(self) -> None:
+        for pid in sorted(self.seen, reverse=True):
+            if alive(pid):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        if self.proc.poll() is None:
+            self.proc.wait(timeout=10)
+        self.err.close()
+
+
+@pytest.fixture
+def live(tmp_path):
+    runs: list[LiveRun] = []
+
+    def start(name: str, *args: str) -> LiveRun:
+        run = LiveRun(tmp_path, name, *args)
+        runs.append(run)
+        return run
+
+    yield start
+    for run in runs:
+        run.cleanup()
+
+
+def probe(run: LiveRun, *args: str) -> dict:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    proc = subprocess.run([sys.executable, str(PROBE), *args], capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def assert_equals_engine(path: Path, scenario: dict | None = None) -> None:
+    run = bag.read_run(path)
+    ref = engine.simulate(run.scenario if scenario is None else scenario)
+    steps = ref.position.shape[0]
+    assert run.complete
+    assert list(run.step) == list(range(steps))
+    for name in ("position", "velocity", "acceleration"):
+        got, want = getattr(run, name), getattr(ref, name)[:, 0]
+        assert np.abs(got - want).max() <= 1e-9, name
+
+
+BUILTIN_SUBSCRIPTIONS = {"/clock", "/parameter_events"}
+
+
+def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
+    """While held before step 0: N + 1 processes, each P-OVM follower subscribes to exactly
+    its ego_state and the leader's broadcast, parameters answer; a /world/disturb event is
+    applied and the run still equals the engine given that event."""
+    run = live("povm", str(RING), "--set", "simulation.duration=4", "--hold-start", "6")
+    run.wait_for(r"ROS_DOMAIN_ID=\d+")
+    deadline = time.monotonic() + 30
+    while len(run.children()) < 13 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    good = "{time: 2.0, vehicle: 6, set_velocity: 5.0}"
+    bad = "{time: 2.0, vehicle: 99, set_velocity: 5.0}"
+    graph = probe(run, "vehicle_3", "vehicle_11", "vehicle_12", "world", "--param", "vehicle_3",
+                  "--disturb", good, "--disturb", bad)
+    assert len(run.children()) == 12 + 1
+    for i in (3, 11):
+        subs = set(graph["subscriptions"][f"vehicle_{i}"])
+        assert subs - BUILTIN_SUBSCRIPTIONS == {f"/vehicle_{i}/ego_state", "/vehicle_12/position"}
+        assert f"/vehicle_{i}/cmd" in graph["publications"][f"vehicle_{i}"]
+    # the ring leader closes the ring on vehicle 1
+    assert set(graph["subscriptions"]["vehicle_12"]) - BUILTIN_SUBSCRIPTIONS == {
+        "/vehicle_12/ego_state", "/vehicle_1/position"}
+    world_pubs = set(graph["publications"]["world"])
+    assert {"/clock", "/world/states", "/world/scenario", "/world/events", "/vehicle_1/ego_state",
+            "/vehicle_12/position"} <= world_pubs
+    assert graph["parameters"]["vehicle_id"] == 3 and graph["parameters"]["use_sim_time"] is True
+    assert graph["disturb_matched"]
+    code, stdout = run.finish()
+    assert code == 0, run.stderr()
+    assert "bag: " in stdout and "41/41 steps" in stdout
+    s = load_scenario(RING, ["simulation.duration=4", f"disturbances=[{good}]"])
+    assert_equals_engine(run.out, s)
+    events = bag.read_run(run.out).events
+    kinds = [e["kind"] for e in events]
+    assert "disturbance_accepted" in kinds and "set_velocity" in kinds
+    rejected = [e for e in events if e["kind"] == "disturbance_rejected"]
+    assert len(rejected) == 1 and "vehicle" in rejected[0]["detail"]
+
+
+def test_tovm_graph_with_vehicles_grouped(live):
+    """--vehicles-per-process 5 on N = 12: 3 vehicle processes, still one node (and its own
+    subscriptions) per vehicle: a T-OVM follower hears its predecessor and the leader."""
+    run = live("tovm", str(RING), "--set", "model.type=tovm", "--set", "model.b=0.4",
+               "--set", "simulation.duration=2", "--hold-start", "4", "--vehicles-per-process", "5")
+    graph = probe(run, "vehicle_4", "vehicle_11", "vehicle_12")
+    assert len(run.children()) == 1 + 3
+    assert set(graph["subscriptions"]["vehicle_4"]) - BUILTIN_SUBSCRIPTIONS == {
+        "/vehicle_4/ego_state", "/vehicle_5/position", "/vehicle_12/position"}
+    # vehicle 11's predecessor is the leader: one topic serves both terms
+    assert set(graph["subscriptions"]["vehicle_11"]) - BUILTIN_SUBSCRIPTIONS == {
+        "/vehicle_11/ego_state", "/vehicle_12/position"}
+    code, _ = run.finish()
+    assert code == 0, run.stderr()
+    assert_equals_engine(run.out)
+
+
+def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
+    """Two runs on one machine, each on its own domain: a leader delay of 5 steps (whose
+    delivered stamps lag the slot by 5 steps after the pre-start clamp), and jitter + loss."""
+    delayed = live("delay", str(RING), "--set", "simulation.duration=4", "--set", "network.leader.delay=0.5",
+                   "--vehicles-per-process", "6")
+    lossy = live("lossy", str(RING), "--set", "simulation.duration=4", "--set", "model.type=tovm",
+                 "--set", "model.b=0.3", "--set", "network.predecessor.jitter=0.3",
+                 "--set", "network.leader.loss=0.2", "--set", "network.predecessor.delay=0.2",
+                 "--vehicles-per-process", "6")
+    assert delayed.domain_id != lossy.domain_id
+    for run in (delayed, lossy):
+        code, _ = run.finish()
+        assert code == 0, run.stderr()
+        assert_equals_engine(run.out)
+    slots, stamps = [], []
+    from platoon_ros.msgdefs import decode
+
+    for _topic, msgtype, _t, data in bag.iter_raw(delayed.out, {"/vehicle_12/position"}):
+        msg = decode(msgtype, data)
+        slots.append(msg.step)
+        stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+    assert slots == list(range(41))
+    assert stamps == [max(j - 5, 0) * 100_000_000 for j in slots]
+    # and the other senders are undelayed
+    other = [decode(m, d) for _tp, m, _t, d in bag.iter_raw(delayed.out, {"/vehicle_11/position"})]
+    assert [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in other] == [j * 100_000_000
+                                                                                    for j in range(41)]
+
+
+def test_sigint_leaves_no_process_and_a_finalized_bag(live):
+    run = live("interrupted", str(RING), "--set", "simulation.duration=3000")
+    run.wait_for(r"\[world\] t =")
+    kids = run.children()
+    assert len(kids) == 13
+    run.proc.send_signal(signal.SIGINT)
+    code, stdout = run.finish(timeout=60)
+    assert code == 130, run.stderr()
+    assert "interrupted" in run.stderr()
+    deadline = time.monotonic() + 10
+    while any(alive(p) for p in run.seen) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in run.seen if alive(p)]
+    meta = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([run.out]) as reader:
+        states = [c for c in reader.connections if c.topic == "/world/states"]
+        count = sum(1 for _ in reader.messages(connections=states))
+    rec = bag.read_run(run.out)
+    assert rec.complete
+    assert 0 < count == len(rec.step) == int(meta["custom_data"]["states_published"])
+    assert list(rec.step) == list(range(count))
+    assert meta["custom_data"]["status"] == "interrupted"
+
+
+def test_dead_vehicle_fails_the_run_by_step_timeout(live):
+    """A vehicle process killed mid-run: the world ends the run after --step-timeout with
+    a one-line reason and exit 1, and the bag is finalized."""
+    run = live("dead", str(RING), "--set", "simulation.duration=3000", "--step-timeout", "1")
+    run.wait_for(r"\[world\] t =")
+    vehicles = [k for k in run.children() if b"vehicle_node" in Path(f"/proc/{k}/cmdline").read_bytes()]
+    assert len(vehicles) == 12
+    vehicle = vehicles[0]
+    os.kill(vehicle, signal.SIGKILL)
+    code, _ = run.finish(timeout=60)
+    assert code == 1
+    assert re.search(r"failed: step \d+: no command from vehicle\(s\) \[\d+\] within 1 s", run.stderr())
+    assert not [p for p in run.seen if alive(p)]
+    rec = bag.read_run(run.out)
+    assert rec.complete and any(e["kind"] == "step_timeout" for e in rec.events)
+
+
+def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
+    run = live("realtime", str(RING), "--set", "simulation.duration=2", "--time-mode", "realtime",
+               "--vehicles-per-process", "12")
+    code, stdout = run.finish()
+    assert code == 0, run.stderr()
+    rec = bag.read_run(run.out)
+    assert len(rec.step) == 21
+    held = [(e["step"], e["vehicle_id"]) for e in rec.events if e["kind"] == "command_held"]
+    if not held:
+        assert_equals_engine(run.out)
+    for j, vid in held:  # the hold policy: a missed command repeats the vehicle's last one
+        assert rec.acceleration[j, vid - 1] == (rec.acceleration[j - 1, vid - 1] if j else 0.0)
+
+
+@pytest.mark.parametrize("flag,value,message", [
+    ("--vehicles-per-process", "0", "--vehicles-per-process 0: must be an integer >= 1"),
+    ("--domain-id", "500", "--domain-id 500: must be an integer in 0..101"),
+    ("--step-timeout", "0", "--step-timeout 0.0: must be > 0"),
+])
+def test_bad_launcher_flags_exit_2_with_one_line(tmp_path, flag, value, message):
+    out = tmp_path / "never"
+    proc = platoon_cli("run", str(RING), "--backend", "ros", "--out", str(out), flag, value)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert not out.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", sorted(PAPER.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_paper_scenario_on_ros_equals_the_engine(live, path):
+    run = live(path.stem, str(path), "--vehicles-per-process", "4", "--no-progress")
+    code, _ = run.finish(timeout=600)
+    assert code == 0, run.stderr()
+    assert_equals_engine(run.out)
