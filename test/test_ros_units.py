@@ -1,0 +1,78 @@
+"""The runtime's pieces that need no live graph: wire encoding, the domain allocator."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from platoon_ros.msgdefs import decode
+from platoon_ros.ros import domain, wire
+
+
+def test_vehicle_state_bytes_decode_as_rclpy_serializes_them():
+    from platoon_msgs.msg import VehicleState
+    from rclpy.serialization import serialize_message
+
+    data = wire.vehicle_state(3_000_000_100, 7, 1.5, -2.5, 0.25, 42)
+    msg = decode("platoon_msgs/msg/VehicleState", data)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (3, 100, "")
+    assert (msg.vehicle_id, msg.position, msg.velocity, msg.acceleration, msg.step) == (7, 1.5, -2.5, 0.25, 42)
+    ref = VehicleState(vehicle_id=7, position=1.5, velocity=-2.5, acceleration=0.25, step=42)
+    ref.header.stamp.sec, ref.header.stamp.nanosec = 3, 100
+    theirs = serialize_message(ref)
+    assert len(theirs) == len(data)
+    assert wire.decode_vehicle_state(theirs) == (3_000_000_100, 7, 1.5, -2.5, 0.25, 42)
+    ref.header.frame_id = "base_link"  # the decoder follows any frame_id length
+    assert wire.decode_vehicle_state(serialize_message(ref)) == (3_000_000_100, 7, 1.5, -2.5, 0.25, 42)
+
+
+def test_acceleration_command_bytes_decode_as_rclpy_serializes_them():
+    from platoon_msgs.msg import AccelerationCommand
+    from rclpy.serialization import serialize_message
+
+    data = wire.acceleration_command(1_200_000_000, 3, 12, -0.75, b"tovm")
+    msg = decode("platoon_msgs/msg/AccelerationCommand", data)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 200_000_000)
+    assert (msg.vehicle_id, msg.step, msg.acceleration, msg.mode) == (3, 12, -0.75, "tovm")
+    ref = AccelerationCommand(vehicle_id=3, step=12, acceleration=-0.75, mode="tovm")
+    ref.header.stamp.sec, ref.header.stamp.nanosec = 1, 200_000_000
+    ref.header.frame_id = "x"
+    assert wire.decode_command(serialize_message(ref)) == (1_200_000_000, 3, 12, -0.75, "tovm")
+
+
+def test_domain_leases_are_exclusive_and_released(tmp_path, monkeypatch):
+    monkeypatch.setenv("PLATOON_DOMAIN_LOCK_DIR", str(tmp_path))
+    ids = range(40, 43)
+    leases = [domain.acquire(ids=ids) for _ in ids]
+    assert sorted(lease.domain_id for lease in leases) == [40, 41, 42]
+    with pytest.raises(domain.DomainUnavailable, match="no free ROS domain id in 40..42"):
+        domain.acquire(ids=ids)
+    with pytest.raises(domain.DomainUnavailable, match="--domain-id 41: another platoon run"):
+        domain.acquire(41)
+    # another process sees the lock too (flock is per open file, across processes)
+    other = subprocess.run([sys.executable, "-c", "from platoon_ros.ros import domain; domain.acquire(41)"],
+                           capture_output=True, text=True, env={"PLATOON_DOMAIN_LOCK_DIR": str(tmp_path),
+                                                                "PATH": "/usr/bin:/bin"})
+    assert other.returncode != 0 and "another platoon run" in other.stderr
+    leases[1].close()
+    again = domain.acquire(41)
+    assert again.domain_id == 41
+    again.close()
+    for lease in leases:
+        lease.close()
+
+
+@pytest.mark.parametrize("bad", [-1, 102, 500, True, 1.5])
+def test_domain_id_out_of_range_is_refused(bad):
+    with pytest.raises(ValueError, match="must be an integer in 0..101"):
+        domain.validate_domain_id(bad)
+
+
+def test_run_environment_keeps_discovery_on_loopback_unless_overridden():
+    env = domain.ros_environment(33, base={"PATH": "/bin"})
+    assert env["ROS_DOMAIN_ID"] == "33" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    env = domain.ros_environment(33, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                                           "ROS_STATIC_PEERS": "10.99.0.2"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_STATIC_PEERS"] == "10.99.0.2"
