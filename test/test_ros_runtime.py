@@ -297,3 +297,48 @@ def test_every_paper_scenario_on_ros_equals_the_engine(live, path):
     code, _ = run.finish(timeout=600)
     assert code == 0, run.stderr()
     assert_equals_engine(run.out)
+
+
+def test_nodes_run_by_hand_one_terminal_each(tmp_path):
+    """world_node and vehicle_node started the way a ROS user would, without the launcher:
+    -p on the command line, a --params-file, and a vehicle that takes the scenario from
+    /world/scenario. The run equals the engine."""
+    from platoon_ros.ros import domain
+    from platoon_ros.scenario import dump
+
+    s = load_scenario(RING, ["vehicles.count=3", "road.length=66", "simulation.duration=3",
+                             "initial.perturbation={position: [0, 2], velocity: [0, 1], seed: 4}"])
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(dump(s))
+    params = tmp_path / "v2.yaml"
+    params.write_text(yaml.safe_dump({"vehicle_2": {"ros__parameters": {"vehicle_id": 2,
+                                                                         "scenario_file": str(scenario)}}}))
+    out = tmp_path / "by_hand"
+    procs = []
+    with domain.acquire() as lease:
+        env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        try:
+            for argv in ([VENV_BIN / "world_node", "--ros-args", "-p", f"scenario_file:={scenario}",
+                          "-p", f"bag_dir:={out}", "-p", "progress:=false"],
+                         [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=1",
+                          "-p", f"scenario_file:={scenario}"],
+                         [VENV_BIN / "vehicle_node", "--ros-args", "--params-file", str(params)],
+                         [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=3"]):
+                procs.append(subprocess.Popen([str(a) for a in argv], env=env, stdout=subprocess.PIPE,
+                                              stderr=subprocess.PIPE, text=True))
+            codes = [p.wait(timeout=90) for p in procs]
+            assert codes == [0, 0, 0, 0], [p.stderr.read() for p in procs]
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+    assert_equals_engine(out, s)
+
+
+def test_vehicle_node_without_an_id_is_a_usage_error():
+    proc = subprocess.run([str(VENV_BIN / "vehicle_node"), "--ros-args", "-p", "scenario_file:=x.yaml"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("vehicle_node: error: no vehicle id: give -p vehicle_id:=N "
+                                   "(in --ros-args) or --vehicle-ids 1,2,3")
