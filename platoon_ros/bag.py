@@ -112,6 +112,18 @@ class BagWriter:
     def counts(self) -> dict[str, int]:
         return dict(self._counts)
 
+    def flush(self) -> None:
+        """End the open chunk (if it holds messages) and push the file to the OS.
+
+        After this, everything written so far is in complete chunks on disk, so a writer
+        killed hard loses only what came later. Uses mcap 1.6's chunk finaliser (pinned).
+        """
+        finalize = getattr(self._writer, "_Writer__finalize_chunk", None)
+        if finalize is not None and not self.closed:
+            finalize()
+        if not self.closed:
+            self._file.flush()
+
     def close(self, custom_data: dict[str, str] | None = None) -> Path:
         """Finish the MCAP file (summary, index) and write metadata.yaml. Idempotent."""
         if self.closed:

@@ -17,6 +17,8 @@ COMMANDS = [
     "platoon_ros.commands.bag",
     "platoon_ros.commands.analyze",
     "platoon_ros.commands.paper",
+    "platoon_ros.commands.record",
+    "platoon_ros.commands.replay",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2

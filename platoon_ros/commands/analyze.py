@@ -13,7 +13,12 @@ def add_parser(sub) -> None:
                        description="Analyse recorded runs from their bags alone (the scenario comes from "
                                    "/world/scenario). Several bags are compared side by side. Metrics: README "
                                    "'Analysis metrics'.")
-    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory or .mcap file")
+    p.add_argument("bags", nargs="*", metavar="BAG", help="bag directory or .mcap file")
+    p.add_argument("--live", action="store_true", help="instead of bags, analyse the run on the ROS 2 domain "
+                   "(/world/scenario, /world/states, e.g. from 'platoon replay') once it is complete")
+    p.add_argument("--timeout", type=float, metavar="S", help="--live: give up waiting after S seconds and "
+                   "analyse what arrived")
+    p.add_argument("--domain-id", type=int, metavar="ID", help="--live: ROS domain (default: $ROS_DOMAIN_ID)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one object per bag)")
     p.add_argument("--plot", metavar="DIR", help="write each run's figures (PNG and SVG) under DIR/<run name>/")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT, metavar="SECONDS",
@@ -45,6 +50,10 @@ def main(args) -> int:
         raise UsageError(f"--transient {args.transient!r}: must be a number >= 0")
     if not (math.isfinite(args.epsilon) and args.epsilon > 0):
         raise UsageError(f"--epsilon {args.epsilon!r}: must be a number > 0")
+    if args.live:
+        return _live(args)
+    if not args.bags:
+        raise UsageError("give at least one BAG, or --live")
     results, runs = [], []
     for path in args.bags:
         s, m = analyze_bag(path, args.transient, args.epsilon)
@@ -73,4 +82,33 @@ def main(args) -> int:
                 print(f"  ... {m['collision_count'] - 5} more collision episode(s) in {Path(m['bag']).name}")
     if plots:
         print(f"plots ({len(plots)} files): {Path(args.plot)}", flush=True)
+    return 0
+
+
+def _live(args) -> int:
+    import sys
+
+    from platoon_ros.cli import EXIT_FAILED, UsageError
+
+    if args.bags:
+        raise UsageError("--live analyses the live domain: give no BAG with it")
+    if args.timeout is not None and not args.timeout > 0:
+        raise UsageError(f"--timeout {args.timeout!r}: must be > 0")
+    from platoon_ros.ros.analysis_node import analyze_live
+
+    try:
+        m = analyze_live(args.transient, args.epsilon, args.timeout, args.domain_id,
+                         ready=lambda: print("listening on /world/scenario and /world/states", file=sys.stderr,
+                                             flush=True))
+    except RuntimeError as err:
+        print(f"platoon analyze: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    if args.json:
+        print(json.dumps([m], indent=1))
+    else:
+        from platoon_ros import analysis
+
+        print(analysis.comparison_table([m], ["live"]))
+        if not m["complete"]:
+            print(f"note: the run was incomplete; its metrics cover the {m['states']} states received")
     return 0

@@ -1,0 +1,103 @@
+"""A live analysis node: the offline metrics of :mod:`platoon_ros.analysis`, computed from a live graph.
+
+It takes ``/world/scenario`` (transient-local) and ``/world/states`` (raw bytes, decoded with
+the same CDR decoder the bag reader uses), keeps every state by its step, and when the run
+is complete (steps + 1 states), on a signal, or at a timeout, hands the arrays to
+:func:`platoon_ros.analysis.analyze`, the same function ``platoon analyze`` calls on a bag.
+Fed by ``platoon replay``, it gives the same numbers as the offline analysis of that bag.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import yaml
+
+from platoon_ros import analysis, cdr
+from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC, _decode_string
+
+
+class LiveAnalysis:
+    def __init__(self, node):
+        from platoon_msgs.msg import PlatoonState
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+
+        self.scenario: dict | None = None
+        self.states: dict[int, tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.stopping = False
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        step = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+        node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, latched, raw=True)
+        node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, step, raw=True)
+
+    def _on_scenario(self, data: bytes) -> None:
+        if self.scenario is None:
+            self.scenario = yaml.safe_load(_decode_string(data))
+
+    def _on_state(self, data: bytes) -> None:
+        stamp, step, x, v, a = cdr.decode_platoon_state(data)
+        self.states[int(step)] = (stamp, x.copy(), v.copy(), a.copy())
+
+    @property
+    def expected(self) -> int | None:
+        if self.scenario is None:
+            return None
+        from platoon_ros.scenario import steps_of
+
+        return steps_of(self.scenario) + 1
+
+    @property
+    def complete(self) -> bool:
+        return self.expected is not None and len(self.states) >= self.expected
+
+    def result(self, transient: float, epsilon: float) -> dict:
+        """The metrics of what arrived (``complete`` says whether it was the whole run)."""
+        if self.scenario is None:
+            raise RuntimeError(f"no {SCENARIO_TOPIC} received")
+        if not self.states:
+            raise RuntimeError(f"no {STATES_TOPIC} received")
+        steps = sorted(self.states)
+        stamp = np.array([self.states[j][0] for j in steps], dtype=np.int64) / 1e9
+        pos, vel, acc = (np.vstack([self.states[j][i] for j in steps]) for i in (1, 2, 3))
+        s = analysis.series(self.scenario, stamp, pos, vel, acc)
+        return {"bag": None, "complete": self.complete, **analysis.analyze(s, transient, epsilon)}
+
+
+def analyze_live(transient: float, epsilon: float, timeout: float | None, domain_id: int | None = None,
+                 ready=None) -> dict:
+    """Subscribe, wait until the run is complete (or a signal, or ``timeout`` s), return the metrics.
+
+    ``ready`` is called once the subscriptions exist (e.g. to print that the node is listening).
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node("platoon_analysis", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        live = LiveAnalysis(node)
+
+        def stop(_signum, _frame):
+            live.stopping = True
+
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)
+        if ready is not None:
+            ready()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not live.stopping and not live.complete:
+            executor.spin_once(timeout_sec=0.05)
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+        return live.result(transient, epsilon)
+    finally:
+        context.try_shutdown()

@@ -1,0 +1,192 @@
+"""Replay a bag into a live ROS 2 graph, like ``ros2 bag play``: raw bytes, recorded timing.
+
+Each recorded message is published as its serialized bytes (``Publisher.publish(bytes)``),
+never deserialized, at ``(log_time - first log_time) / rate`` after the start. Topics that
+were recorded transient-local are republished transient-local, so a late subscriber still
+gets ``/world/scenario``. ``clock`` publishes ``/clock`` (rosgraph_msgs/Clock) with each
+message's log time before the message, for nodes on ``use_sim_time``.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from platoon_ros import cdr
+from platoon_ros.bag import CLOCK, CLOCK_TOPIC, BagError, iter_raw, mcap_file
+
+PUBLISHER_DEPTH = 1000
+
+
+@dataclass
+class ReplayOptions:
+    bag: Path
+    rate: float = 1.0
+    topics: list[str] | None = None
+    loop: bool = False
+    clock: bool = False
+    wait_subscribers: int = 0  # before the first message, wait until every publisher has this many
+    wait_timeout: float = 30.0
+    log: object = field(default=sys.stdout)
+
+
+@dataclass(frozen=True)
+class RecordedTopic:
+    name: str
+    msgtype: str
+    latched: bool
+    best_effort: bool
+
+
+def recorded_topics(bag: Path) -> dict[str, RecordedTopic]:
+    """The bag's topics with their type and the QoS they were recorded with (from the MCAP channels)."""
+    from mcap.records import Channel, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, str] = {}
+    out: dict[str, RecordedTopic] = {}
+    with open(mcap_file(bag), "rb") as stream:
+        try:
+            for record in StreamReader(stream, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel) and record.topic not in out:
+                    qos = yaml.safe_load(record.metadata.get("offered_qos_profiles", "") or "[]") or [{}]
+                    first = qos[0] if isinstance(qos, list) and qos and isinstance(qos[0], dict) else {}
+                    out[record.topic] = RecordedTopic(
+                        record.topic, schemas.get(record.schema_id, ""),
+                        first.get("durability") == "transient_local", first.get("reliability") == "best_effort")
+        except Exception:  # a file cut short: the channels seen so far
+            pass
+    return out
+
+
+def _message_class(msgtype: str):
+    import importlib
+
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _profile(topic: RecordedTopic):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=1 if topic.latched else PUBLISHER_DEPTH,
+        reliability=ReliabilityPolicy.BEST_EFFORT if topic.best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.latched else DurabilityPolicy.VOLATILE)
+
+
+class Player:
+    """Publishers for a bag's topics and the loop that publishes them on time."""
+
+    def __init__(self, node, options: ReplayOptions):
+        self.node = node
+        self.options = options
+        self.stopping = False
+        topics = recorded_topics(options.bag)
+        if not topics:
+            raise BagError(f"bag {str(options.bag)!r}: no topics")
+        if options.topics:
+            unknown = [t for t in options.topics if t not in topics]
+            if unknown:
+                raise BagError(f"--topics: {', '.join(unknown)} not in the bag (it has {', '.join(topics)})")
+            topics = {t: topics[t] for t in options.topics}
+        self.topics = topics
+        self.publishers = {}
+        for t in topics.values():
+            try:
+                cls = _message_class(t.msgtype)
+            except (ImportError, AttributeError, ValueError):
+                raise BagError(f"topic {t.name}: message type {t.msgtype!r} is not installed here") from None
+            self.publishers[t.name] = node.create_publisher(cls, t.name, _profile(t))
+        self.clock_publisher = None
+        if options.clock and CLOCK_TOPIC not in self.publishers:
+            from rosgraph_msgs.msg import Clock
+
+            self.clock_publisher = node.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self.published = 0
+
+    def wait_for_subscribers(self, executor) -> bool:
+        want = self.options.wait_subscribers
+        if want <= 0:
+            return True
+        deadline = time.monotonic() + self.options.wait_timeout
+        while not self.stopping and time.monotonic() < deadline:
+            if all(p.get_subscription_count() >= want for p in self.publishers.values()):
+                return True
+            executor.spin_once(timeout_sec=0.05)
+        return False
+
+    def play_once(self, executor) -> None:
+        start_wall = None
+        first = None
+        for topic, _msgtype, t, data in iter_raw(self.options.bag, set(self.topics)):
+            if self.stopping:
+                return
+            if first is None:
+                first, start_wall = t, time.monotonic()
+            due = start_wall + (t - first) / 1e9 / self.options.rate
+            while not self.stopping:
+                wait = due - time.monotonic()
+                if wait <= 0:
+                    break
+                executor.spin_once(timeout_sec=min(wait, 0.05))
+            if self.stopping:
+                return
+            if self.clock_publisher is not None:
+                self.clock_publisher.publish(cdr.clock(t))
+            self.publishers[topic].publish(bytes(data))
+            self.published += 1
+
+    def wait_acked(self, timeout: float) -> None:
+        """Before the publishers go: every reliable sample acknowledged by its readers (or timeout)."""
+        from rclpy.duration import Duration
+
+        for topic, publisher in self.publishers.items():
+            if not self.topics[topic].best_effort:
+                publisher.wait_for_all_acked(Duration(seconds=timeout))
+
+    def play(self, executor) -> None:
+        while not self.stopping:
+            self.play_once(executor)
+            if not self.options.loop:
+                break
+
+
+def replay(options: ReplayOptions, domain_id: int | None = None, ack_timeout: float = 5.0) -> int:
+    """Publish the bag (again and again with ``loop``) until done or a signal. Returns an exit status."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node("platoon_replay", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        player = Player(node, options)
+
+        def stop(_signum, _frame):
+            player.stopping = True
+
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)
+        print(f"replaying {options.bag} at rate {options.rate:g} ({len(player.publishers)} topics"
+              f"{', looping' if options.loop else ''})", file=options.log, flush=True)
+        if not player.wait_for_subscribers(executor) and not player.stopping:
+            print(f"warning: not every topic had {options.wait_subscribers} subscriber(s) after "
+                  f"{options.wait_timeout:g} s; playing anyway", file=options.log, flush=True)
+        player.play(executor)
+        if not player.stopping:
+            player.wait_acked(ack_timeout)
+        print(f"replay done: {player.published} messages published", file=options.log, flush=True)
+    finally:
+        context.try_shutdown()
+    return 0
