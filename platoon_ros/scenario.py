@@ -173,7 +173,7 @@ def _typed(given: Any, table: dict, key: str) -> dict:
     if not isinstance(given, dict):
         raise ScenarioError(f"{key} = {given!r}: must be a mapping with a 'type'")
     kind = given.get("type")
-    if kind not in table:
+    if not isinstance(kind, str) or kind not in table:
         raise ScenarioError(f"{key}.type = {kind!r}: must be one of {', '.join(table)}")
     out = dict(table[kind])
     for k, v in given.items():
