@@ -20,6 +20,8 @@ from platoon_ros.model.platoon import headways
 
 DEFAULT_TRANSIENT = 10.0  # s: windowed metrics ignore t < this
 DEFAULT_EPSILON = 0.1  # m: convergence band around the equilibrium headway
+NEUTRAL_RATE = 1e-3  # 1/s: |growth rate| up to this is neither stable nor unstable
+CONVERGE_HOLD = 5.0  # s: converged only if inside the band for at least this long at the end
 
 
 @dataclass(frozen=True)
@@ -116,13 +118,19 @@ def collisions(headway: np.ndarray, time: np.ndarray, vehicle_length: float) -> 
     return sorted(out, key=lambda c: (c["step"], c["vehicle"]))
 
 
-def time_to_converge(deviation: np.ndarray, time: np.ndarray, epsilon: float) -> float | None:
-    """The first time after which every |deviation| stays <= epsilon to the end; None if it never does."""
+def time_to_converge(deviation: np.ndarray, time: np.ndarray, epsilon: float, hold: float = 0.0) -> float | None:
+    """The first time after which every |deviation| stays <= epsilon to the end of the series.
+
+    None if the series ends outside the band, or has been inside it for less than ``hold``
+    seconds at the end (a wave passing through the band at the last sample is not convergence).
+    """
     outside = np.any(np.abs(np.asarray(deviation)) > epsilon, axis=1)
     if not outside.any():
         return float(time[0])
     last = int(np.nonzero(outside)[0][-1])
-    return None if last + 1 >= len(time) else float(time[last + 1])
+    if last + 1 >= len(time) or time[-1] - time[last + 1] < hold - 1e-9:
+        return None
+    return float(time[last + 1])
 
 
 def max_abs(values: np.ndarray) -> tuple[float, int]:
@@ -150,6 +158,13 @@ def growth_rate(deviation: np.ndarray, time: np.ndarray, transient: float = 0.0)
     if t.size < 2 or not np.all(energy > 0):
         return math.nan
     return float(np.polyfit(t, np.log(energy), 1)[0] / 2.0)
+
+
+def stability(rate: float | None) -> bool | None:
+    """True if the growth rate is below -NEUTRAL_RATE, False above +NEUTRAL_RATE, None (neutral) between."""
+    if rate is None or math.isnan(rate) or abs(rate) <= NEUTRAL_RATE:
+        return None
+    return rate < 0
 
 
 # --- everything at once ------------------------------------------------------------------
@@ -202,13 +217,13 @@ def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DE
         "min_headway_time_s": t_min,
         "collision_count": len(hits),
         "collisions": [{**c, "vehicle": int(cols[c["vehicle"] - 1]) + 1} for c in hits],
-        "converge_time_s": time_to_converge(dev, s.time, epsilon),
+        "converge_time_s": time_to_converge(dev, s.time, epsilon, CONVERGE_HOLD),
         "max_abs_acceleration_mps2": acc_max,
         "max_abs_acceleration_vehicle": acc_k + 1,
         "max_abs_jerk_mps3": jerk_max,
         "max_abs_jerk_vehicle": jerk_k + 1,
         "growth_rate_per_s": None if math.isnan(rate) else rate,
-        "stable": None if math.isnan(rate) else bool(rate < 0),
+        "stable": stability(rate),
         "amplification": amplification,
     }
 

@@ -239,10 +239,10 @@ def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> lis
     rate = {n: m["growth_rate_per_s"] for n, m in metrics.items()}
 
     def grows(n):
-        return rate[n] is not None and rate[n] > 0
+        return analysis.stability(rate[n]) is False
 
     def decays(n):
-        return rate[n] is not None and rate[n] < 0
+        return analysis.stability(rate[n]) is True
 
     # OVM on the ring
     ovm = [f"sim1_1_ovm_a{a}" for a in RING_A]
@@ -250,8 +250,8 @@ def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> lis
     holds = grows(ovm[0]) and grows(ovm[1]) and grows(ovm[2]) and decays(ovm[3])
     claims.append(Claim("ovm_stability", "OVM is unstable at a = 0.4, 0.8, 1.6 and stable at a = 2.4.",
                         ("11", "13"), holds,
-                        "Unstable means a positive perturbation growth rate (the fitted slope of the log "
-                        "deviation energy, t >= 10 s), stable a negative one.\n\n" + "\n".join(rows)))
+                        "Unstable means a growth rate above +0.001 1/s (half the fitted slope of the log "
+                        "deviation energy, t >= 10 s), stable one below -0.001 1/s (README: `stable`).\n\n" + "\n".join(rows)))
 
     povm = [f"sim1_1_povm_a{a}" for a in RING_A]
     rows, _ = _stability_rows(povm, metrics, scenarios)
