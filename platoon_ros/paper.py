@@ -410,8 +410,8 @@ def write_report(result: PaperResult, backend: str) -> Path:
         if c.gating:
             continue
         lines += [f"### {c.text}", "", f"Supported by this run: **{'yes' if c.holds else 'no'}**. {c.evidence}", ""]
-    lines += ["## Figures not tied to a claim", ""]
-    claimed = {f for c in result.claims for f in c.figures}
+    lines += ["## The other figures", ""]
+    claimed = {f for c in result.claims if c.gating for f in c.figures}
     for fid, paths in result.figures.items():
         if fid not in claimed:
             lines += [f"### Figure {fid}: {spec[fid].caption}", "", f"![{fid}]({_rel(paths[0], out)})", ""]
