@@ -19,6 +19,7 @@ COMMANDS = [
     "platoon_ros.commands.paper",
     "platoon_ros.commands.record",
     "platoon_ros.commands.replay",
+    "platoon_ros.commands.stability",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2

@@ -57,3 +57,157 @@ def neutral_lines_figure(stem, V_prime=math.pi / 3, N: int = 12, V_prime_max: fl
     ax.set_title("T-OVM neutral stability lines (stable above)")
     ax.legend(fontsize=7, loc="upper left")
     return save(fig, stem)
+
+
+def heatmap_ab_figure(stem, model: str = "tovm", N: int = 12, V_prime=math.pi / 3, a_max: float = 3.0,
+                      b_max: float = 1.5, resolution: int = 61) -> list[Path]:
+    """Largest real part (zero mode excluded) of the ring over (a, b); the zero contour is the neutral line."""
+    a = np.linspace(a_max / resolution, a_max, resolution)
+    b = np.linspace(0.0, b_max, resolution)
+    A, B = np.meshgrid(a, b)
+    grid = st.ring_max_real_part(model, A, B, N, V_prime)
+    fig, ax = figure()
+    lim = float(np.max(np.abs(grid)))
+    mesh = ax.pcolormesh(a, b, grid, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="auto")
+    fig.colorbar(mesh, ax=ax, label="max Re(λ)  (1/s)")
+    if grid.min() < 0 < grid.max():
+        ax.contour(a, b, grid, levels=[0.0], colors="k", linewidths=1.2)
+    if model == "tovm":
+        aa = np.linspace(1e-3, a_max, 400)
+        ax.plot(aa, np.sqrt(2 * V_prime * aa) - aa, "k--", lw=1, label="(a+b)²/a = 2V' (Theorem 3.3)")
+        ax.legend(fontsize=8, loc="upper right")
+    ax.set_ylim(0, b_max)
+    ax.set_xlabel("a  (1/s)")
+    ax.set_ylabel("b  (1/s)")
+    ax.set_title(f"{model.upper()} ring, N = {N}, V' = {V_prime:.3f}: largest real part (solid: zero)")
+    return save(fig, stem)
+
+
+def heatmap_ha_figure(stem, V, model: str = "ovm", b: float = 0.0, N: int = 12, h_range=(7.5, 36.5),
+                      a_max: float = 3.0, resolution: int = 61) -> list[Path]:
+    """Largest real part over (equilibrium headway h, a) for the OV function V at V'(h)."""
+    h = np.linspace(h_range[0], h_range[1], resolution)
+    a = np.linspace(a_max / resolution, a_max, resolution)
+    H, A = np.meshgrid(h, a)
+    grid = st.ring_max_real_part(model, A, b, N, V.derivative(H))
+    fig, ax = figure()
+    lim = float(np.max(np.abs(grid)))
+    mesh = ax.pcolormesh(h, a, grid, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="auto")
+    fig.colorbar(mesh, ax=ax, label="max Re(λ)  (1/s)")
+    if grid.min() < 0 < grid.max():
+        ax.contour(h, a, grid, levels=[0.0], colors="k", linewidths=1.2)
+    ax.set_xlabel("equilibrium headway h = L/N  (m)")
+    ax.set_ylabel("a  (1/s)")
+    ax.set_title(f"{model.upper()} ring, N = {N}, b = {b:g}: largest real part (solid: zero)")
+    return save(fig, stem)
+
+
+def critical_delay_figure(stem, V, model: str, a_values, b_values=(0.0,), link: str = "leader", N: int = 12,
+                          ring_length: float = 264.0, tau_max: float = 5.0, dt: float = 0.1) -> list[Path]:
+    """tau*(a) (continuous, Chebyshev + Newton) and the discrete d* dt, one line per b.
+
+    Points where no instability was found up to ``tau_max`` are drawn as open triangles at the top.
+    """
+    from platoon_ros.model import delay as dl
+
+    fig, ax = figure()
+    for idx, b in enumerate(b_values):
+        cont, disc = [], []
+        for a in a_values:
+            terms = st.platoon_terms(model, a, b, N, True, ring_length)
+            kw = {"ring_length": ring_length}
+            cont.append(dl.critical_delay(terms, V, link, kw, tau_max=tau_max).value)
+            disc.append(dl.discrete_critical_delay(terms, V, link, kw, dt, int(round(tau_max / dt))).value)
+        cont, disc = np.array(cont), np.array(disc)
+        color = f"C{idx}"
+        ok = np.isfinite(cont)
+        ax.plot(np.asarray(a_values)[ok], cont[ok], "-o", color=color, ms=3, label=f"b = {b:g}: continuous τ*")
+        okd = np.isfinite(disc)
+        ax.plot(np.asarray(a_values)[okd], disc[okd], "s", color=color, mfc="none", ms=5,
+                label=f"b = {b:g}: discrete d* Δt")
+        ax.plot(np.asarray(a_values)[~ok], np.full((~ok).sum(), tau_max), "^", color=color, mfc="none", ms=6)
+    ax.plot([], [], "^", color="k", mfc="none", label=f"stable up to {tau_max:g} s")
+    ax.set_ylim(0, tau_max * 1.05)
+    ax.set_xlabel("a  (1/s)")
+    ax.set_ylabel(f"critical delay on the {link} link  (s)")
+    ax.set_title(f"{model.upper()} ring, N = {N}: critical delay")
+    ax.legend(fontsize=7)
+    return save(fig, stem)
+
+
+def safe_delay_figure(stem, results) -> list[Path]:
+    """Safe delay against a; ``results`` maps a label to a ``safe_delay.SafeDelay``.
+
+    Unbounded points (no collision up to the search bound) are drawn as open triangles at the bound.
+    """
+    fig, ax = figure()
+    top = 0.0
+    for idx, (label, r) in enumerate(results.items()):
+        color = f"C{idx}"
+        sec = r.seconds
+        bounded = r.bounded & (r.steps >= 0)
+        ax.plot(r.a[bounded], sec[bounded], "-o", color=color, ms=3, label=label)
+        bound = r.max_steps * r.dt
+        top = max(top, bound)
+        ax.plot(r.a[~r.bounded], np.full((~r.bounded).sum(), bound), "^", color=color, mfc="none", ms=6)
+        neg = r.steps < 0
+        ax.plot(r.a[neg], np.zeros(neg.sum()), "x", color=color, ms=6)
+    ax.plot([], [], "^", color="k", mfc="none", label="no collision up to the bound")
+    ax.plot([], [], "x", color="k", label="collides without delay")
+    ax.set_ylim(-0.5, top * 1.08)
+    ax.set_xlabel("a  (1/s)")
+    ax.set_ylabel("safe leader delay  (s)")
+    ax.set_title("largest leader delay without collision (engine, bisection)")
+    ax.legend(fontsize=7)
+    return save(fig, stem)
+
+
+def frequency_response_figure(stem, cases, omega_max: float = 4.0, dt: float | None = 0.1) -> list[Path]:
+    """Head-to-tail |h_1 / h_N-1| against omega; ``cases`` maps a label to an open-road Linearisation."""
+    from platoon_ros.model import string_stability as ss
+
+    omega = np.linspace(omega_max / 500, omega_max, 500)
+    fig, ax = figure()
+    for idx, (label, lin) in enumerate(cases.items()):
+        ax.semilogy(omega, ss.head_to_tail(lin, omega, dt), color=f"C{idx % 10}",
+                    ls="-" if not lin.delay else "--", label=label)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("ω  (rad/s)")
+    ax.set_ylabel("head-to-tail |G(iω)| = |h₁ / h_{N-1}|")
+    ax.set_title("open road: spacing amplification, last over first follower"
+                 + (f" (discrete time, Δt = {dt:g})" if dt else ""))
+    ax.legend(fontsize=7)
+    return save(fig, stem)
+
+
+def scenario_figures(s: dict, directory) -> list[Path]:
+    """The figures that fit a scenario: ring -> neutral lines, heat maps, critical delays;
+    open road -> frequency responses of ovm/povm/tovm with and without the scenario's delays."""
+    from platoon_ros.model.platoon import Platoon
+    from platoon_ros.stability_report import link_delays, scenario_terms
+
+    p = Platoon.from_scenario(s)
+    out_dir = Path(directory)
+    paths: list[Path] = []
+    if p.ring:
+        h = p.ring_length / p.count
+        vp = float(p.V.derivative(h))
+        paths += neutral_lines_figure(out_dir / "neutral_lines", V_prime=vp, N=p.count)
+        paths += heatmap_ab_figure(out_dir / "heatmap_ab", "tovm", p.count, vp)
+        paths += heatmap_ha_figure(out_dir / "heatmap_ha", p.V, p.model, p.b, p.count)
+        model = p.model if p.model in ("povm", "tovm") else "tovm"
+        a_values = np.linspace(0.2, 3.0, 8)
+        bs = (p.b,) if model == "tovm" else (0.0,)
+        paths += critical_delay_figure(out_dir / "critical_delay", p.V, model, a_values, bs, "leader", p.count,
+                                       p.ring_length, dt=p.dt)
+    else:
+        delays = link_delays(s) or {"leader": 0.5}
+        cases = {}
+        for model, b in (("ovm", 0.0), ("povm", 0.0), ("tovm", p.b if p.b > 0 else 0.4)):
+            terms = st.platoon_terms(model, p.a, b, p.count, False)
+            for dly in ({}, delays):
+                lin = st.linearise_about(terms, p.V, dly, leader_velocity=p.leader["v0"])
+                tag = ", ".join(f"{k} {v:g} s" for k, v in dly.items()) or "no delay"
+                cases[f"{model} a={p.a:g}" + (f" b={b:g}" if model == "tovm" else "") + f" ({tag})"] = lin
+        paths += frequency_response_figure(out_dir / "frequency_response", cases, dt=p.dt)
+    return paths

@@ -1,0 +1,109 @@
+"""``platoon stability``: linear and string stability of a scenario, with communication delay."""
+
+from __future__ import annotations
+
+import json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("stability", help="linear/string stability of a scenario (eigenvalues, delay, frequency response)",
+                       description="Analyse SCENARIO.yaml at its equilibrium: eigenvalues of the linearised platoon "
+                                   "(continuous time and the exact one-step map of the integrator), the paper's "
+                                   "closed-form criterion, delays from network.*.delay, and on the open road the "
+                                   "frequency response from the leader to every follower.")
+    p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="dotted.key=value",
+                   help="override a scenario key, e.g. --set network.leader.delay=0.5 (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--critical-delay", action="store_true",
+                   help="also compute the critical delay tau* on the leader and the predecessor link")
+    p.add_argument("--safe-delay", action="store_true",
+                   help="also compute the safe delay (no collision) on the leader link by simulation")
+    p.add_argument("--plots", metavar="DIR", help="write the stability figures (PNG + SVG) to DIR")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from platoon_ros.scenario import load_scenario
+    from platoon_ros.stability_report import analyse
+
+    s = load_scenario(args.scenario, args.overrides)
+    report = analyse(s, critical_delays=args.critical_delay)
+    if args.safe_delay:
+        from platoon_ros.safe_delay import safe_delay
+
+        report["safe_delay"] = safe_delay(s, s["model"]["a"], s["model"]["b"], "leader").as_dict()
+    if args.plots:
+        from platoon_ros.plots import stability as figs
+
+        report["plots"] = [str(x) for x in figs.scenario_figures(s, args.plots)]
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(format_report(report))
+    return 0
+
+
+def _fmt_delay(d: dict) -> str:
+    return f"{d['seconds']:g} s ({d['steps']} steps)"
+
+
+def format_report(r: dict) -> str:
+    lines = [f"stability {r['scenario']}: {r['model']} on the {r['road']} road, N={r['N']}, a={r['a']:g}, "
+             f"b={r['b']:g}, dt={r['dt']:g} s"]
+    lines.append(f"  delays: leader {_fmt_delay(r['delay']['leader'])}, "
+                 f"predecessor {_fmt_delay(r['delay']['predecessor'])}")
+    if r["ignored_impairments"]:
+        lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
+    e = r["equilibrium"]
+    kind = "uniform" if e["uniform"] else "delayed relative"
+    lines.append(f"  {kind} equilibrium: v = {e['velocity']:.4f} m/s, headways {e['headway_min']:.4f}.."
+                 f"{e['headway_max']:.4f} m, V' {e['V_prime_min']:.4f}..{e['V_prime_max']:.4f} 1/s")
+    c = r["continuous"]
+    zm = ", zero mode excluded" if c["zero_mode_excluded"] else ""
+    lines.append(f"  continuous time: max Re(lambda) = {c['max_real_part']:+.6f} 1/s{zm} -> {c['verdict']}")
+    lines.append(f"    ({c['method']})")
+    d = r["discrete"]
+    lines.append(f"  discrete time: spectral radius = {d['spectral_radius']:.8f} per step "
+                 f"(growth {d['growth_rate']:+.6f} 1/s) -> {d['verdict']}")
+    lines.append(f"    ({d['method']}, {d['state_dimension']} states)")
+    if "criterion" in r:
+        k = r["criterion"]
+        verdict = "stable" if k["stable"] else "unstable"
+        lines.append(f"  criterion ({k['theorem']}): {k['formula']}: {k['lhs']:.4f} vs {k['rhs']:.4f} "
+                     f"(V'(h) = {k['V_prime']:.4f}) -> {verdict}")
+        agree = "agrees with" if k["agrees_with_finite_N"] else "DISAGREES with"
+        note = f"; {k['note']}" if k["note"] else ""
+        lines.append(f"    {agree} the finite-N eigenvalues{note}")
+    if "string" in r:
+        g = r["string"]
+        lines.append(f"  string stability (leader A = {g['amplitude']:g} m/s, p = {g['period']:g} s, "
+                     f"omega = {g['omega']:.4f} rad/s):")
+        amps = ", ".join(f"{x:.3f}" for x in g["predicted_headway_amplitude_discrete"])
+        lines.append(f"    predicted headway amplitudes, followers 1..N-1 (m, discrete time): {amps}")
+        lines.append(f"    head-to-tail |h_1/h_N-1| at omega = {g['head_to_tail_at_omega']:.4f}; "
+                     f"max over omega = {g['head_to_tail_max']:.4f} at {g['head_to_tail_argmax_omega']:.3f} rad/s"
+                     f" -> {'string stable' if g['string_stable'] else 'string unstable'}")
+        lo, hi = g["perceived_gap_range"]
+        lin = "inside" if g["linear_range"] else "LEAVES"
+        lines.append(f"    perceived gaps swing {lo:.2f}..{hi:.2f} m: {lin} the range where V' is constant")
+    if "critical_delay" in r:
+        for lk, cd in r["critical_delay"].items():
+            cont = f"{cd['continuous']:.4f} s" if cd["continuous"] is not None else \
+                f"none up to {cd['continuous_searched_to']:g} s"
+            disc = f"{cd['discrete_steps']} steps ({cd['discrete']:g} s)" if cd["discrete"] is not None else \
+                f"none up to {cd['discrete_searched_to']:g} s"
+            lines.append(f"  critical delay on the {lk} link: continuous {cont}; discrete {disc}")
+    if "safe_delay" in r:
+        sd = r["safe_delay"]
+        if sd["steps"][0] < 0:
+            txt = "collides even without delay"
+        elif not sd["bounded"][0]:
+            txt = f"no collision up to {sd['max_steps'] * sd['dt']:g} s"
+        else:
+            txt = (f"{sd['seconds'][0]:g} s ({sd['steps'][0]} steps); min headway {sd['min_headway_safe'][0]:.3f} m "
+                   f"there, {sd['min_headway_above'][0]:.3f} m one step more")
+        lines.append(f"  safe delay on the leader link (simulation): {txt}")
+    for path in r.get("plots", []):
+        lines.append(f"  wrote {path}")
+    return "\n".join(lines)

@@ -1,0 +1,107 @@
+"""The safe delay: the largest link delay at which a scenario's platoon never collides, by simulation.
+
+A collision is a headway below the vehicle length at any step of the run (README
+"Conventions"). The channel works in whole steps (d = round(tau / dt)), so the search is a
+bisection over integers d in [0, max_steps] on the reference engine, vectorised: every
+sensitivity whose bisection probes the same d runs in one ``engine.simulate`` call.
+The bisection assumes collisions are monotone in the delay (a collision at d implies one at
+every d' > d); ``scan_collisions`` checks that on a grid.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from platoon_ros import engine
+from platoon_ros.model.platoon import headways
+
+LINK_KEYS = {"leader": "leader", "predecessor": "predecessor"}
+
+
+@dataclass(frozen=True)
+class SafeDelay:
+    """Per sensitivity: the largest safe delay in steps and seconds.
+
+    ``steps`` is -1 when the platoon collides even without delay, and ``max_steps`` with
+    ``bounded=False`` when no collision happened up to the search bound.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    link: str
+    dt: float
+    steps: np.ndarray
+    max_steps: int
+    min_headway_safe: np.ndarray      # min headway over the run at the safe delay
+    min_headway_above: np.ndarray     # ... at one step more (NaN when unbounded)
+
+    @property
+    def seconds(self) -> np.ndarray:
+        return np.where(self.steps >= 0, self.steps * self.dt, np.nan)
+
+    @property
+    def bounded(self) -> np.ndarray:
+        return self.steps < self.max_steps
+
+    def as_dict(self) -> dict:
+        return {"link": self.link, "dt": self.dt, "max_steps": self.max_steps,
+                "a": self.a.tolist(), "b": self.b.tolist(), "steps": self.steps.tolist(),
+                "seconds": [None if math.isnan(x) else x for x in self.seconds.tolist()],
+                "bounded": self.bounded.tolist(),
+                "min_headway_safe": self.min_headway_safe.tolist(),
+                "min_headway_above": [None if math.isnan(x) else x for x in self.min_headway_above.tolist()]}
+
+
+def with_delay(s: dict, link: str, delay: float) -> dict:
+    """A copy of the resolved scenario with ``network.<link>.delay`` set."""
+    out = copy.deepcopy(s)
+    out["network"][LINK_KEYS[link]]["delay"] = float(delay)
+    return out
+
+
+def min_headways(s: dict, a, b, link: str, steps: int) -> np.ndarray:
+    """Smallest headway over the whole run for each (a, b), with the link delayed by ``steps``."""
+    r = engine.simulate(with_delay(s, link, steps * s["simulation"]["dt"]), a=a, b=b)
+    ring = s["road"].get("length") if s["road"]["type"] == "ring" else None
+    return np.nanmin(headways(r.position, ring), axis=(0, 2))
+
+
+def safe_delay(s: dict, a, b=None, link: str = "leader", max_steps: int = 300) -> SafeDelay:
+    """Bisection on the delay in steps for every (a, b): no collision at ``steps``, one at ``steps + 1``."""
+    a = np.atleast_1d(np.asarray(a, dtype=float))
+    b = np.atleast_1d(np.asarray(s["model"]["b"] if b is None else b, dtype=float))
+    a, b = (x.copy() for x in np.broadcast_arrays(a, b))
+    length = s["vehicles"]["length"]
+    dt = s["simulation"]["dt"]
+    h0 = min_headways(s, a, b, link, 0)
+    hmax = min_headways(s, a, b, link, max_steps)
+    lo = np.where(h0 >= length, 0, -1)              # largest known safe d
+    hi = np.where(hmax >= length, max_steps + 1, max_steps)  # smallest known colliding d
+    h_lo = np.where(lo >= 0, h0, h0)
+    h_hi = np.where(hmax < length, hmax, np.nan)
+    lo = np.where(hmax >= length, max_steps, lo)
+    h_lo = np.where(hmax >= length, hmax, h_lo)
+    active = (lo >= 0) & (hi - lo > 1)
+    while active.any():
+        mid = (lo + hi) // 2
+        for d in np.unique(mid[active]):
+            idx = np.nonzero(active & (mid == d))[0]
+            h = min_headways(s, a[idx], b[idx], link, int(d))
+            safe = h >= length
+            lo[idx[safe]] = d
+            h_lo[idx[safe]] = h[safe]
+            hi[idx[~safe]] = d
+            h_hi[idx[~safe]] = h[~safe]
+        active = (lo >= 0) & (hi - lo > 1)
+    return SafeDelay(a, b, link, dt, lo, max_steps, h_lo, h_hi)
+
+
+def scan_collisions(s: dict, a, b, link: str, steps) -> np.ndarray:
+    """Boolean (len(steps), len(a)): a collision at each delay of a grid (for checking monotonicity)."""
+    a = np.atleast_1d(np.asarray(a, dtype=float))
+    b = np.broadcast_to(np.asarray(b, dtype=float), a.shape)
+    return np.array([min_headways(s, a, b, link, int(d)) < s["vehicles"]["length"] for d in steps])

@@ -1,0 +1,129 @@
+"""The stability analysis of one resolved scenario, as a plain dict (what ``platoon stability`` prints).
+
+ROS-free. Ring: linear stability about the (delayed) relative equilibrium, continuous and
+discrete time, beside the closed-form criterion of the matching theorem. Open road: the
+followers' stability and the string stability (frequency responses at the leader's period).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from platoon_ros.model import delay as dl
+from platoon_ros.model import stability as st
+from platoon_ros.model import string_stability as ss
+from platoon_ros.model.platoon import Platoon
+
+NEUTRAL_TOL = 1e-9
+
+
+def verdict(growth: float) -> str:
+    """'stable' / 'unstable' / 'neutral' from a growth rate (1/s)."""
+    if growth < -NEUTRAL_TOL:
+        return "stable"
+    if growth > NEUTRAL_TOL:
+        return "unstable"
+    return "neutral"
+
+
+def _complex_list(values, k: int = 6) -> list[list[float]]:
+    return [[float(z.real), float(z.imag)] for z in list(values)[:k]]
+
+
+def scenario_terms(p: Platoon) -> tuple[st.Terms, dict]:
+    """The platoon's terms and the keyword arguments that fix its equilibrium."""
+    terms = st.platoon_terms(p.model, p.a, p.b, p.count, p.ring, p.ring_length or 0.0)
+    kwargs = {"ring_length": p.ring_length} if p.ring else {"leader_velocity": p.leader["v0"]}
+    return terms, kwargs
+
+
+def link_delays(s: dict) -> dict[str, float]:
+    net = s["network"]
+    return {lk: float(net[lk]["delay"]) for lk in st.LINKS if net[lk]["delay"] > 0}
+
+
+def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> dict:
+    """Everything ``platoon stability`` reports for a resolved scenario (JSON-ready)."""
+    p = Platoon.from_scenario(s)
+    terms, eq_kwargs = scenario_terms(p)
+    delays = link_delays(s)
+    try:
+        lin = st.linearise_about(terms, p.V, delays, **eq_kwargs)
+    except st.EquilibriumError as err:
+        from platoon_ros.scenario import ScenarioError
+        raise ScenarioError(f"{s['name']}: {err}") from None
+    eq = lin.equilibrium
+    impaired = [lk for lk in st.LINKS if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0]
+    roots = dl.rightmost_roots(lin)
+    rho = st.spectral_radius(lin, p.dt)
+    disc_growth = math.log(rho) / p.dt if rho > 0 else -math.inf
+    out: dict = {
+        "scenario": s["name"], "model": p.model, "road": "ring" if p.ring else "open", "N": p.count,
+        "a": p.a, "b": p.b, "dt": p.dt,
+        "delay": {lk: {"seconds": delays.get(lk, 0.0), "steps": int(round(delays.get(lk, 0.0) / p.dt))}
+                  for lk in st.LINKS},
+        "ignored_impairments": impaired,
+        "equilibrium": {
+            "velocity": eq.velocity,
+            "headway_min": float(np.nanmin(eq.headway)), "headway_max": float(np.nanmax(eq.headway)),
+            "headways": [None if math.isnan(h) else float(h) for h in eq.headway],
+            "perceived_gap_min": float(eq.gap.min()), "perceived_gap_max": float(eq.gap.max()),
+            "V_prime_min": float(eq.slope.min()), "V_prime_max": float(eq.slope.max()),
+            "uniform": bool(np.nanmax(eq.headway) - np.nanmin(eq.headway) < 1e-9),
+        },
+        "continuous": {
+            "max_real_part": roots.max_real_part, "verdict": verdict(roots.max_real_part),
+            "method": ("eigenvalues of the linearised system" if not lin.K else
+                       f"Chebyshev discretisation of the DDE generator (M = {roots.chebyshev_nodes}) "
+                       f"+ Newton on det Delta(lambda) = 0"),
+            "rightmost_roots": _complex_list(roots.roots),
+            "zero_mode_excluded": p.ring,
+        },
+        "discrete": {
+            "spectral_radius": rho, "growth_rate": disc_growth, "verdict": verdict(disc_growth),
+            "method": "one-step map of forward Euler velocity + Heun position"
+                      + (", augmented with the channel's delay line" if lin.K else ""),
+            "state_dimension": st.one_step_map(lin, p.dt)[0].shape[0],
+            "zero_mode_excluded": p.ring,
+        },
+    }
+    if p.ring:
+        vp_uniform = float(p.V.derivative(p.ring_length / p.count))
+        crit = st.ring_criterion(p.model, p.a, p.b, vp_uniform)
+        c = crit.as_dict()
+        c["V_prime"] = vp_uniform
+        c["agrees_with_finite_N"] = crit.stable == (out["continuous"]["verdict"] == "stable")
+        c["note"] = ("criterion is for the undelayed uniform equilibrium" if delays else
+                     ("asymptotic in N: finite N = %d can differ" % p.count if crit.asymptotic else ""))
+        out["criterion"] = c
+    else:
+        A, period = p.leader["amplitude"], p.leader["period"]
+        omega = 2.0 * math.pi / period
+        pred_d = ss.predicted_amplitudes(lin, A, period, p.dt)
+        pred_c = ss.predicted_amplitudes(lin, A, period)
+        grid = np.linspace(omega_max / 400, omega_max, 400)
+        htt = ss.head_to_tail(lin, grid, p.dt)
+        lo, hi, within = ss.linear_range(lin, p.V, A, period, p.dt)
+        out["string"] = {
+            "period": period, "omega": omega, "amplitude": A,
+            "predicted_headway_amplitude_discrete": pred_d.tolist(),
+            "predicted_headway_amplitude_continuous": pred_c.tolist(),
+            "head_to_tail_at_omega": float(ss.head_to_tail(lin, omega, p.dt)[0]),
+            "head_to_tail_max": float(htt.max()), "head_to_tail_argmax_omega": float(grid[np.argmax(htt)]),
+            "string_stable": bool(htt.max() <= 1.0 + 1e-12),
+            "perceived_gap_range": [lo, hi], "linear_range": within,
+        }
+    if critical_delays:
+        out["critical_delay"] = {}
+        for lk in st.LINKS:
+            cont = dl.critical_delay(terms, p.V, lk, eq_kwargs)
+            disc = dl.discrete_critical_delay(terms, p.V, lk, eq_kwargs, p.dt)
+            out["critical_delay"][lk] = {
+                "continuous": None if not cont.finite else cont.value,
+                "continuous_searched_to": cont.searched_to,
+                "discrete_steps": disc.steps, "discrete": None if not disc.finite else disc.value,
+                "discrete_searched_to": disc.searched_to,
+            }
+    return out
