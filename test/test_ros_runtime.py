@@ -140,10 +140,7 @@ def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
     its ego_state and the leader's broadcast, parameters answer; a /world/disturb event is
     applied and the run still equals the engine given that event."""
     run = live("povm", str(RING), "--set", "simulation.duration=4", "--hold-start", "6")
-    run.wait_for(r"ROS_DOMAIN_ID=\d+")
-    deadline = time.monotonic() + 30
-    while len(run.children()) < 13 and time.monotonic() < deadline:
-        time.sleep(0.1)
+    run.wait_for(r"graph complete: 12 vehicles matched; holding")
     good = "{time: 2.0, vehicle: 6, set_velocity: 5.0}"
     bad = "{time: 2.0, vehicle: 99, set_velocity: 5.0}"
     graph = probe(run, "vehicle_3", "vehicle_11", "vehicle_12", "world", "--param", "vehicle_3",
@@ -178,6 +175,7 @@ def test_tovm_graph_with_vehicles_grouped(live):
     subscriptions) per vehicle: a T-OVM follower hears its predecessor and the leader."""
     run = live("tovm", str(RING), "--set", "model.type=tovm", "--set", "model.b=0.4",
                "--set", "simulation.duration=2", "--hold-start", "4", "--vehicles-per-process", "5")
+    run.wait_for(r"graph complete: 12 vehicles matched; holding")
     graph = probe(run, "vehicle_4", "vehicle_11", "vehicle_12")
     assert len(run.children()) == 1 + 3
     assert set(graph["subscriptions"]["vehicle_4"]) - BUILTIN_SUBSCRIPTIONS == {

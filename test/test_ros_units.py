@@ -73,6 +73,8 @@ def test_domain_id_out_of_range_is_refused(bad):
 def test_run_environment_keeps_discovery_on_loopback_unless_overridden():
     env = domain.ros_environment(33, base={"PATH": "/bin"})
     assert env["ROS_DOMAIN_ID"] == "33" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM"
     env = domain.ros_environment(33, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
                                            "ROS_STATIC_PEERS": "10.99.0.2"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_STATIC_PEERS"] == "10.99.0.2"
+    assert "FASTDDS_BUILTIN_TRANSPORTS" not in env  # a multi-host run needs its UDP transport

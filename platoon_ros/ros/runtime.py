@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import threading
 from collections.abc import Iterable
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -53,35 +54,62 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
 
 
 class Waiter:
-    """Wait on a fixed set of subscriptions (and services, which it answers itself).
+    """Wait on a fixed set of subscriptions; ``wait`` returns those that have data.
 
-    ``wait`` returns the subscriptions that have data; take it with :func:`take_all`.
-    Services are the nodes' parameter services, answered inline so that parameters can
-    be inspected on a live run.
+    Take the data with :func:`take_all`.
     """
 
-    def __init__(self, context, subscriptions: Iterable, services: Iterable = ()):
-        self._context = context
+    def __init__(self, context, subscriptions: Iterable):
         self._subs = list(subscriptions)
-        self._srvs = list(services)
         self._sub_by_ptr = {s.handle.pointer: s for s in self._subs}
-        self._srv_by_ptr = {s.handle.pointer: s for s in self._srvs}
         self._sub_handles = [s.handle for s in self._subs]
-        self._srv_handles = [s.handle for s in self._srvs]
-        self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, len(self._srvs), 0, context.handle)
+        self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, context.handle)
 
     def wait(self, timeout_ns: int = POLL_NS) -> list:
         ws = self._ws
         ws.clear_entities()
         for h in self._sub_handles:
             ws.add_subscription(h)
-        for h in self._srv_handles:
-            ws.add_service(h)
         ws.wait(timeout_ns)
+        by_ptr = self._sub_by_ptr
+        return [by_ptr[ptr] for ptr in ws.get_ready_entities("subscription")]
+
+
+class ServiceThread:
+    """Answers the nodes' parameter services on a thread of its own, off the hot path.
+
+    It spends its life blocked in ``wait`` (which releases the GIL), so it costs the step
+    loop nothing; ``ros2 param get``-style clients can inspect a live run.
+    """
+
+    def __init__(self, context, nodes: Iterable):
+        self._srvs = [srv for node in nodes for srv in node.services]
+        self._by_ptr = {s.handle.pointer: s for s in self._srvs}
+        self._ws = _rclpy.WaitSet(0, 0, 0, 0, len(self._srvs), 0, context.handle)
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name="parameter-services", daemon=True)
+
+    def start(self) -> "ServiceThread":
         if self._srvs:
+            self._thread.start()
+        return self
+
+    def _loop(self) -> None:
+        while self._running:
+            ws = self._ws
+            ws.clear_entities()
+            for s in self._srvs:
+                ws.add_service(s.handle)
+            ws.wait(POLL_NS)
+            if not self._running:
+                return
             for ptr in ws.get_ready_entities("service"):
-                _serve(self._srv_by_ptr[ptr])
-        return [self._sub_by_ptr[ptr] for ptr in ws.get_ready_entities("subscription")]
+                _serve(self._by_ptr[ptr])
+
+    def stop(self) -> None:
+        self._running = False
+        if self._thread.is_alive():
+            self._thread.join(timeout=2 * POLL_NS / 1e9)
 
 
 def take_all(sub) -> list:
@@ -103,7 +131,3 @@ def _serve(srv) -> None:
     if header is None:
         return
     srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-
-
-def node_services(node) -> list:
-    return list(node.services)

@@ -30,7 +30,7 @@ from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, StopFlag, Waiter, node_services, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, take_all
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -84,6 +84,7 @@ class VehicleController:
         """Only once every input is matched: the world's matched cmd subscription then tells
         it that this vehicle can hear step 0."""
         self.cmd_pub = self.node.create_publisher(self._cmd_type, cmd_topic(self.vehicle_id), qos.STEP)
+        self._publish_raw = self.cmd_pub.handle.publish_raw  # rclpy's publish() minus its type checks
 
     def on_ego(self, data) -> None:
         _stamp, _vid, x, v, _a, step = wire.decode_vehicle_state(data)
@@ -112,7 +113,7 @@ class VehicleController:
         acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen)
         if not self._cmd_matched:
             self._wait_world(stop)
-        self.cmd_pub.publish(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, self.mode))
+        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, self.mode))
         self.next_step = step + 1
         self.done = step >= self.last_step
 
@@ -237,7 +238,11 @@ def main(argv: list[str] | None = None) -> int:
         p = Platoon.from_scenario(scenario)
         for node, vid in zip(nodes, ids):
             controllers.append(VehicleController(node, p, vid, scenario["road"]["type"]))
-        return run_controllers(nodes, controllers, stop)
+        services = ServiceThread(nodes[0].context, nodes).start()
+        try:
+            return run_controllers(nodes, controllers, stop)
+        finally:
+            services.stop()
     except (UsageError, ScenarioError) as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -254,8 +259,7 @@ def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag)
         route[c.ego_sub] = (c, 0)
         for k, s in c.input_subs.items():
             route[s] = (c, k)
-    services = [srv for node in nodes for srv in node_services(node)]
-    waiter = Waiter(nodes[0].context, list(route), services)
+    waiter = Waiter(nodes[0].context, list(route))
     pending = list(controllers)
     while pending and not stop.stopped:  # match the inputs, then offer the command topic
         for c in [c for c in pending if c.inputs_matched()]:

@@ -36,7 +36,7 @@ from platoon_ros.model.control import inputs_of
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, StopFlag, Waiter, node_services, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, take_all
 from platoon_ros.ros.vehicle_node import cmd_topic, ego_topic, position_topic
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -106,7 +106,13 @@ class WorldNode:
                         for i in range(1, n + 1)]
         self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP)
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
-        self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb], node_services(node))
+        self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb])
+        # rclpy's publish() minus its type checks, on the hot path
+        self.raw_clock = self.pub_clock.handle.publish_raw
+        self.raw_states = self.pub_states.handle.publish_raw
+        self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
+        self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
+        self.pending: list[tuple[str, int, bytes]] = []  # bag records written while vehicles compute
         self.bag: bagio.BagWriter | None = None
         self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
         self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
@@ -201,16 +207,12 @@ class WorldNode:
         self._collisions(j)
         x, v = pos[j].tolist(), vel[j].tolist()
         applied = acc[j - 1].tolist() if j else [0.0] * self.n
-        bag = self.bag
         clock = cdr.clock(t_ns)
-        self.pub_clock.publish(clock)
-        if bag is not None:
-            bag.write(bagio.CLOCK_TOPIC, t_ns, clock)
+        self.raw_clock(clock)
         encode = wire.vehicle_state
-        for i, pub in enumerate(self.pub_ego):
-            pub.publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
         dt = self.p.dt
-        for k, pub in enumerate(self.pub_pos):
+        broadcasts = []
+        for k, publish in enumerate(self.raw_pos):
             s = self.source[k][j]
             if s >= 0:
                 if s == j:
@@ -222,19 +224,30 @@ class WorldNode:
                 xs = float(pos[0, k] + vel[0, k] * (s * dt))
                 vs, a_s = float(vel[0, k]), 0.0
             data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, j)
-            pub.publish(data)
-            if bag is not None:
-                bag.write(self.pos_topics[k], t_ns, data)
+            publish(data)
+            broadcasts.append(data)
+        # the ego states last: a vehicle woken by its ego state mostly holds its inputs already
+        for i, publish in enumerate(self.raw_ego):
+            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
+        bag = self.bag
+        if bag is not None:  # while the vehicles compute: this step's broadcasts, the last step's rest
+            write = bag.write
+            for topic, stamp, data in self.pending:
+                write(topic, stamp, data)
+            self.pending = []
+            write(bagio.CLOCK_TOPIC, t_ns, clock)
+            for topic, data in zip(self.pos_topics, broadcasts):
+                write(topic, t_ns, data)
         if realtime:
             self._collect_realtime(j)
         else:
             self._collect_lockstep(j)
         world_model.apply_overrides(dist, j, acc[j])
         states = cdr.platoon_state(t_ns, j, pos[j], vel[j], acc[j])
-        self.pub_states.publish(states)
+        self.raw_states(states)
         self.states_published += 1
         if bag is not None:
-            bag.write(bagio.STATES_TOPIC, t_ns, states)
+            self.pending.append((bagio.STATES_TOPIC, t_ns, states))
         if j < self.steps:
             pos[j + 1], vel[j + 1] = world_model.advance(self.p, dist, j, pos[j], vel[j], acc[j], self.profile)
 
@@ -297,7 +310,7 @@ class WorldNode:
         for data in take_all(sub):
             _stamp, vid, step, a, _mode = wire.decode_command(data)
             if bag is not None:
-                bag.write(self.cmd_topics[i], max(j, 0) * self.dt_ns, data)
+                self.pending.append((self.cmd_topics[i], max(j, 0) * self.dt_ns, data))
             if have is not None and step == j and not have[i]:
                 self.acc[j, i] = a
                 have[i] = True
@@ -311,7 +324,7 @@ class WorldNode:
         data = cdr.world_event(t_ns, max(j, 0), category, kind, vid, value, detail)
         self.pub_events.publish(data)
         if self.bag is not None:
-            self.bag.write(bagio.EVENTS_TOPIC, t_ns, data)
+            self.pending.append((bagio.EVENTS_TOPIC, t_ns, data))
         self.events.append((j, kind, vid))
 
     def _collisions(self, j: int) -> None:
@@ -369,6 +382,9 @@ class WorldNode:
             "bag": str(self.bag.directory) if self.bag is not None else "",
         }
         if self.bag is not None:
+            for topic, stamp, data in self.pending:
+                self.bag.write(topic, stamp, data)
+            self.pending = []
             self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
                             "states_published": str(self.states_published),
                             "steps_done": str(done), "held_commands": str(self.held_commands)})
@@ -398,6 +414,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     world = None
+    services = None
     summary_file = ""
     status, reason, code = "ok", "", EXIT_OK
     try:
@@ -414,10 +431,15 @@ def main(argv: list[str] | None = None) -> int:
             raise ScenarioError(f"parameter step_timeout = {prm['step_timeout']!r}: must be > 0")
         compression = None if prm["compression"] in ("", "none") else prm["compression"]
         world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
+        services = ServiceThread(node.context, [node]).start()
         world.publish_scenario()
         if prm["bag_dir"]:
             world.open_bag(prm["bag_dir"], compression)
         world.wait_graph(float(prm["graph_timeout"]))
+        if prm["progress"]:
+            print(f"[world] graph complete: {world.n} vehicles matched"
+                  + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
+                  file=sys.stderr, flush=True)
         if prm["start_hold"] > 0:
             world.hold(float(prm["start_hold"]))
         world.run(bool(prm["progress"]))
@@ -436,6 +458,8 @@ def main(argv: list[str] | None = None) -> int:
             tmp.replace(summary_file)
         elif reason:
             print(f"world_node: {status}: {reason}", file=sys.stderr)
+        if services is not None:
+            services.stop()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
