@@ -191,6 +191,8 @@ def mcap_file(path: str | Path) -> Path:
             raise BagError(f"bag {str(path)!r}: metadata.yaml is not rosbag2 metadata") from None
         if info.get("storage_identifier") != "mcap":
             raise BagError(f"bag {str(path)!r}: storage {info.get('storage_identifier')!r} is not mcap")
+        if not isinstance(files, list) or not files or not (path / str(files[0])).is_file():
+            raise BagError(f"bag {str(path)!r}: metadata.yaml names {files!r}, which is not in the directory")
         return path / files[0]
     found = sorted(path.glob("*.mcap"))
     if not found:
@@ -214,7 +216,8 @@ def iter_raw(path: str | Path, topics: set[str] | None = None):
     complete = False
     with open(f, "rb") as stream:
         try:
-            for record in StreamReader(stream, skip_magic=False).records:
+            # CRCs checked: a chunk with damaged bytes ends the read like a cut (complete = False)
+            for record in StreamReader(stream, skip_magic=False, validate_crcs=True).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel):
@@ -242,24 +245,38 @@ def read_run(path: str | Path) -> RecordedRun:
     scenario_text = None
     steps, stamps, xs, vs, accs = [], [], [], [], []
     events: list[dict] = []
-    for topic, msgtype, _t, data in iter_raw(path, {STATES_TOPIC, SCENARIO_TOPIC, EVENTS_TOPIC}):
-        if topic == STATES_TOPIC:
-            stamp, step, x, v, a = cdr.decode_platoon_state(data)
-            steps.append(step)
-            stamps.append(stamp)
-            xs.append(x)
-            vs.append(v)
-            accs.append(a)
-        elif topic == SCENARIO_TOPIC and scenario_text is None:
-            scenario_text = _decode_string(data)
-        elif topic == EVENTS_TOPIC:
-            events.append(_decode_event(data))
+    expected = {STATES_TOPIC: PLATOON_STATE, SCENARIO_TOPIC: STRING, EVENTS_TOPIC: WORLD_EVENT}
+    for n, (topic, msgtype, _t, data) in enumerate(iter_raw(path, set(expected))):
+        if msgtype != expected[topic]:
+            raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {expected[topic]}")
+        try:
+            if topic == STATES_TOPIC:
+                stamp, step, x, v, a = cdr.decode_platoon_state(data)
+                steps.append(step)
+                stamps.append(stamp)
+                xs.append(x)
+                vs.append(v)
+                accs.append(a)
+            elif topic == SCENARIO_TOPIC and scenario_text is None:
+                scenario_text = _decode_string(data)
+            elif topic == EVENTS_TOPIC:
+                events.append(_decode_event(data))
+        except Exception as err:  # any decoding failure of bytes that are not what the schema says
+            raise BagError(f"bag {str(path)!r}: message {n} on {topic} is not valid CDR "
+                           f"({type(err).__name__})") from None
     complete = iter_raw.last_complete
     if scenario_text is None:
         raise BagError(f"bag {str(path)!r}: no {SCENARIO_TOPIC} message (not a platoon_ros run?)")
     if not xs:
         raise BagError(f"bag {str(path)!r}: no {STATES_TOPIC} messages")
-    scenario = yaml.safe_load(scenario_text)
+    try:
+        scenario = yaml.safe_load(scenario_text)
+    except yaml.YAMLError:
+        scenario = None
+    if not isinstance(scenario, dict):
+        raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC} does not hold a scenario mapping")
+    if len({len(x) for x in xs}) != 1:
+        raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} messages disagree on the number of vehicles")
     order = np.argsort(np.asarray(steps), kind="stable")
     return RecordedRun(
         path=Path(path), scenario=scenario, step=np.asarray(steps)[order],
