@@ -2,17 +2,20 @@
 
 It is the oracle the distributed runtime is tested against, and the engine for sweeps:
 ``simulate(s, a=..., b=...)`` runs many sensitivities at once, vectorised across runs
-and vehicles. It models the same channel (``model.channel``) and the same disturbances
-as the world node, so a lockstep ROS run equals it step for step.
+and vehicles. It models the same channel (``model.channel``), the same disturbances and
+the same faults (``model.faults``: channel faults after the receivers' validation, OVM
+fallback while the leader is stale, the timeout policy for dead vehicles) as the world
+node, so a lockstep ROS run equals it step for step.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from platoon_ros.model import world
+from platoon_ros.model.faults import FALLBACK_LAW, FaultPlan
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, initial_state
 
@@ -49,17 +52,26 @@ def simulate(s: dict, a=None, b=None) -> RunResult:
     x0, v0 = initial_state(s)
     pos[0], vel[0] = x0, v0
 
-    plan = channel_plan(s)
-    ideal = plan.ideal
+    faults = FaultPlan.from_scenario(s, channel_plan(s))
+    plan = faults.channel  # what receivers hold once they have rejected invalid copies
+    ideal = plan.ideal and not faults.changes_channel
     dist = disturbance_plan(s)
     profile = world.leader_profile(p)
     laws = _Laws(p, a_arr, b_arr)
+    fallback = _Laws(replace(p, model=FALLBACK_LAW), a_arr, b_arr) if faults.degraded.any() else None
+    spare = np.empty((runs, n))
 
     for j in range(steps + 1):
         world.override_velocity(dist, j, vel[j])
         x, v = pos[j], vel[j]
         seen = x if ideal else plan.delivered_positions(j, pos, vel)
-        laws.accelerations(x, v, seen, None if profile is None else profile[j + 1], out=acc[j])
+        leader_next = None if profile is None else profile[j + 1]
+        laws.accelerations(x, v, seen, leader_next, out=acc[j])
+        if fallback is not None and faults.degraded[j]:  # followers on OVM while the leader is stale
+            fallback.accelerations(x, v, seen, leader_next, out=spare)
+            acc[j][:, :-1] = spare[:, :-1]
+        if faults.kills:
+            faults.apply_timeouts(j, acc[j], v, acc[j - 1] if j else None)
         world.apply_overrides(dist, j, acc[j])
         if j < steps:
             pos[j + 1], vel[j + 1] = world.advance(p, dist, j, x, v, acc[j], profile)

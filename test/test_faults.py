@@ -344,3 +344,101 @@ def test_base_channel_plan_object_is_not_modified():
     FaultPlan(s["faults"], s["safety"], "povm", base, 1)
     assert np.array_equal(base.source, before[0]) and np.array_equal(base.lost, before[1])
     assert isinstance(base, ChannelPlan) and LinkImpairment().ideal
+
+
+# --- the in-process engine under faults ----------------------------------------------------
+
+def per_vehicle_twin(s):
+    """The run as the world and vehicle nodes compute it: one vehicle at a time, through
+    ``vehicle.command`` and the plan's tables (no vectorised engine code)."""
+    from platoon_ros.model import vehicle, world
+    from platoon_ros.model.platoon import Platoon, disturbance_plan, initial_state
+
+    p = Platoon.from_scenario(s)
+    fp = FaultPlan.from_scenario(s)
+    dist = disturbance_plan(s)
+    profile = world.leader_profile(p)
+    n, steps = p.count, p.steps
+    pos, vel, acc = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
+    pos[0], vel[0] = initial_state(s)
+    for j in range(steps + 1):
+        world.override_velocity(dist, j, vel[j])
+        inputs = {k: fp.channel.delivered(k, j, pos, vel, acc)[1] for k in range(1, n + 1)}
+        for i in range(1, n + 1):
+            law = fallback_law(p.model, i < n) if fp.degraded[j] and i < n else p.model
+            if fp.killed_from[i - 1] <= j:
+                acc[j, i - 1] = timeout_acceleration(fp.timeout_policy, acc[j - 1, i - 1] if j else None,
+                                                     vel[j, i - 1], fp.brake_deceleration, p.dt)
+            else:
+                acc[j, i - 1] = vehicle.command(p, i, j, pos[j, i - 1], vel[j, i - 1], inputs, model=law)
+        world.apply_overrides(dist, j, acc[j])
+        if j < steps:
+            pos[j + 1], vel[j + 1] = world.advance(p, dist, j, pos[j], vel[j], acc[j], profile)
+    return fp, pos, vel, acc
+
+
+ENGINE_CASES = {
+    "outage_povm": ([{"kind": "outage", "time": 10.0, "duration": 3.0}], []),
+    "outage_tovm_delay": ([{"kind": "outage", "time": 10.0, "duration": 3.0}],
+                          ["model.type=tovm", "model.a=0.6", "model.b=0.6", "network.leader.delay=0.3"]),
+    "everything": ([{"kind": "drop", "time": 5.0, "duration": 5.0, "vehicle": 12, "probability": 0.6},
+                    {"kind": "reorder", "time": 12.0, "duration": 1.0, "vehicle": 11},
+                    {"kind": "duplicate", "time": 12.0, "duration": 1.0, "vehicle": 12},
+                    {"kind": "corrupt", "time": 15.0, "duration": 0.5, "vehicle": 12, "value": "jump"},
+                    {"kind": "corrupt", "time": 16.0, "vehicle": 1, "value": "inf", "field": "velocity"},
+                    {"kind": "clock_skew", "time": 18.0, "duration": 1.5, "vehicle": 12, "offset": 3.0},
+                    {"kind": "kill_vehicle", "time": 25.0, "vehicle": 4}],
+                   ["network.leader.jitter=0.2", "simulation.duration=30"]),
+    "kill_brake": ([{"kind": "kill_vehicle", "time": 5.0, "vehicle": 12}],
+                   ["safety.timeout_policy=brake", "simulation.duration=20"]),
+    "open_road_outage": ([{"kind": "outage", "time": 10.0, "duration": 2.0},
+                          {"kind": "kill_vehicle", "time": 20.0, "vehicle": 3}], []),
+}
+
+
+@pytest.mark.parametrize("case", sorted(ENGINE_CASES))
+def test_engine_equals_its_per_vehicle_twin_under_faults(case):
+    from platoon_ros.engine import simulate
+
+    faults, overrides = ENGINE_CASES[case]
+    base = PAPER / "open_povm_a1p2_p10.yaml" if case.startswith("open") else CONFIG / "ring_povm.yaml"
+    s = scenario(faults, *overrides, base=base)
+    fp, pos, vel, acc = per_vehicle_twin(s)
+    r = simulate(s)
+    assert np.allclose(r.position[:, 0], pos, rtol=0, atol=1e-9)
+    assert np.allclose(r.velocity[:, 0], vel, rtol=0, atol=1e-9)
+    assert np.allclose(r.acceleration[:, 0], acc, rtol=0, atol=1e-9)
+    # and the faults did change the run
+    clean = simulate(load_scenario(base, overrides))
+    assert not np.allclose(clean.position, r.position)
+
+
+def test_engine_degrades_to_ovm_exactly_while_the_leader_is_stale():
+    from platoon_ros.engine import simulate
+    from platoon_ros.model import control
+    from platoon_ros.model.platoon import Platoon
+
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}])
+    r = simulate(s)
+    p = Platoon.from_scenario(s)
+    x, v, a = r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0]
+    i = 5  # vehicle 6
+    for j in (105, 115, 125, 135):
+        ovm = control.ovm(p.V, p.a, x[j, i + 1] - x[j, i], v[j, i])
+        povm = control.povm(p.V, p.a, x[min(j, 99), -1] - x[j, i], 12 - 6, v[j, i])
+        expected = ovm if 110 <= j < 130 else povm if j < 130 else None
+        if j == 135:
+            expected = control.povm(p.V, p.a, x[j, -1] - x[j, i], 6, v[j, i])
+        assert a[j, i] == pytest.approx(float(expected), abs=1e-12), j
+
+
+def test_engine_without_faults_is_untouched_by_the_fault_layer():
+    from platoon_ros.engine import simulate
+
+    s = load_scenario(PAPER / "sim1_1_povm_a0p8.yaml", ["network.leader.delay=0.5"])
+    dup = scenario([{"kind": "duplicate", "time": 1.0, "duration": 50.0, "vehicle": 12}],
+                   "network.leader.delay=0.5", base=PAPER / "sim1_1_povm_a0p8.yaml")
+    a, b = simulate(s), simulate(dup)
+    assert np.array_equal(a.position, b.position)  # duplicates change nothing a receiver holds
+    fp = FaultPlan.from_scenario(s)
+    assert fp.channel is fp.link and not fp.active  # shared, not copied

@@ -340,7 +340,8 @@ class FaultPlan:
     Attributes (arrays indexed [sender - 1, step or slot]):
       ``link``: the ChannelPlan the world publishes (outage, drop, reorder applied).
       ``channel``: the ChannelPlan receivers act on (``link`` after validation).
-      ``held_stamp``: stamp (s) of the message receivers hold after each slot.
+      ``held_stamp``: stamp (s) of the message receivers hold after each slot (None without
+      channel faults; :meth:`held_stamps` works in both cases).
       ``degraded``: (steps + 1,) bool, slots at which leader-law followers run OVM.
       ``kills``: [(step, vehicle)]; ``killed_from``: (count,) first dead step (steps + 1: never).
       ``skew``: clock offset (s) on the stamp of each described step.
@@ -358,10 +359,14 @@ class FaultPlan:
         self.brake_deceleration = safety["brake_deceleration"]
         self.limits = {k: ReceiverLimits(link.delay + link.jitter + safety["stale_after"], safety["max_speed"],
                                          safety["future_tolerance"], dt) for k, link in base.links.items()}
-        lost = base.lost.copy()
-        arrival = base.arrival.copy()
-        self.skew = np.zeros((n, steps + 1))
-        self.duplicated = np.zeros((n, steps + 1), dtype=bool)
+        # Without channel faults nothing below writes to these, so the base arrays are shared
+        # (no copies: a fault-free run of 10^7 steps costs nothing here).
+        self.changes_channel = any(f["kind"] != "kill_vehicle" for f in faults)
+        lost = base.lost.copy() if self.changes_channel else base.lost
+        arrival = base.arrival.copy() if self.changes_channel else base.arrival
+        shape = (n, steps + 1)
+        self.skew = np.zeros(shape) if self.changes_channel else np.broadcast_to(0.0, shape)
+        self.duplicated = np.zeros(shape, dtype=bool) if self.changes_channel else np.broadcast_to(False, shape)
         self.corruptions: dict[tuple[int, int], Corruption] = {}
         self.late: dict[tuple[int, int], list[int]] = {}  # (sender, slot) -> reordered steps arriving then
         self.kills: list[tuple[int, int]] = []
@@ -392,23 +397,32 @@ class FaultPlan:
             elif f["kind"] == "clock_skew":
                 self.skew[k - 1, start:end] += f["offset"]
         self.kills.sort()
-        self.link = copy.copy(base)
-        self.link.lost, self.link.arrival = lost, arrival
-        self.link.source = base.source.copy()
-        for k in touched:
-            self.link.source[k - 1] = newest_delivered(arrival[k - 1], lost[k - 1], base.links[k].delay_steps(dt))
-        self.channel = copy.copy(self.link)
-        self.channel.source = self.link.source.copy()
-        slots = np.arange(steps + 1)
-        self.held_stamp = np.maximum(self.link.source, 0) * dt + self._skew_of(self.link.source)
         self.rejections: list[Rejection] = []
-        for k in sorted(touched):
-            self._receive(k)
-        self.changes_channel = bool(touched)
+        if self.changes_channel:
+            self.link = copy.copy(base)
+            self.link.lost, self.link.arrival = lost, arrival
+            self.link.source = base.source.copy()
+            for k in touched:
+                self.link.source[k - 1] = newest_delivered(arrival[k - 1], lost[k - 1],
+                                                           base.links[k].delay_steps(dt))
+            self.channel = copy.copy(self.link)
+            self.channel.source = self.link.source.copy()
+            self.held_stamp = np.maximum(self.link.source, 0) * dt + self._skew_of(self.link.source)
+            for k in sorted(touched):
+                self._receive(k)
+        else:
+            self.link = self.channel = base
+            self.held_stamp = None  # see held_stamps()
         self.degraded = np.zeros(steps + 1, dtype=bool)
         if model in LEADER_LAWS:
-            age = slots * dt - self.held_stamp[n - 1]
+            age = np.arange(steps + 1) * dt - self.held_stamps(n)
             self.degraded = age > self.limits[n].max_age + _EPS
+
+    def held_stamps(self, k: int) -> np.ndarray:
+        """Stamp (s) of the message receivers hold from sender k after each slot."""
+        if self.held_stamp is not None:
+            return self.held_stamp[k - 1]
+        return np.maximum(self.channel.source[k - 1], 0) * self.dt
 
     @classmethod
     def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> "FaultPlan":

@@ -1,0 +1,208 @@
+"""Multi-host: DDS between Linux network namespaces on a private test subnet.
+
+Each "host" is a namespace whose only interfaces are loopback and a veth on a bridge that
+lives in another namespace (``test/netns.py``). Discovery is ``SUBNET`` and Fast DDS is
+limited to UDPv4 (no shared memory, which would bypass the network), so every message
+crosses a veth. Nothing is sent on the machine's own interfaces: the namespaces have no
+route to them. Everything created is removed, also on failure.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import netns
+from conftest import CONFIG
+
+PY = sys.executable
+
+
+@pytest.fixture(scope="module")
+def can_netns():
+    try:
+        netns.probe()
+    except netns.Unavailable as err:
+        pytest.skip(f"network namespaces not available here: {err}")
+
+
+@pytest.fixture
+def lab(can_netns):
+    before = netns.namespaces()
+    made = []
+
+    def make(hosts: int, isolated: int = 0) -> netns.Lab:
+        lb = netns.Lab(hosts, isolated)
+        made.append(lb)
+        return lb
+    try:
+        yield make
+    finally:
+        for lb in made:
+            lb.close()
+        assert netns.namespaces() <= before, "namespaces left behind"
+
+
+def dds_env(domain_id: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+               FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PLATOON_PARENT_PID=str(os.getpid()))
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+class Procs:
+    """Processes started in namespaces; all stopped (by pid, their own process group) on close."""
+
+    def __init__(self):
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, lab: netns.Lab, ns: str, argv: list[str], env: dict, **kw) -> subprocess.Popen:
+        p = subprocess.Popen([*lab.prefix(ns), *argv], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+        self.procs.append(p)
+        return p
+
+    def close(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        deadline = time.monotonic() + 10
+        for p in self.procs:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+@pytest.fixture
+def procs():
+    ps = Procs()
+    try:
+        yield ps
+    finally:
+        ps.close()
+
+
+TALKER = textwrap.dedent("""
+    import sys, time, rclpy
+    from std_msgs.msg import String
+    rclpy.init()
+    node = rclpy.create_node("talker")
+    pub = node.create_publisher(String, "/chatter", 10)
+    end = time.monotonic() + float(sys.argv[1])
+    n = 0
+    while time.monotonic() < end:
+        pub.publish(String(data=f"hello {n}"))
+        n += 1
+        time.sleep(0.05)
+    print(n, flush=True)
+""")
+
+LISTENER = textwrap.dedent("""
+    import sys, time, rclpy
+    from std_msgs.msg import String
+    rclpy.init()
+    node = rclpy.create_node("listener")
+    got = []
+    node.create_subscription(String, "/chatter", lambda m: got.append(m.data), 10)
+    end = time.monotonic() + float(sys.argv[1])
+    while time.monotonic() < end and len(got) < int(sys.argv[2]):
+        rclpy.spin_once(node, timeout_sec=0.1)
+    print(len(got), got[0] if got else "-", flush=True)
+""")
+
+
+def test_talker_and_listener_on_two_hosts(lab, procs, tmp_path):
+    lb = lab(hosts=2, isolated=1)
+    env = dds_env(np.random.randint(30, 100))
+    talker = procs.start(lb, lb.hosts[0], [PY, "-c", TALKER, "25"], env)
+    listener = procs.start(lb, lb.hosts[1], [PY, "-c", LISTENER, "25", "5"], env)
+    # the control: same domain, same machine, no link to the bridge -> must hear nothing
+    deaf = procs.start(lb, lb.isolated[0], [PY, "-c", LISTENER, "6", "1"], env)
+    out, err = listener.communicate(timeout=60)
+    assert listener.returncode == 0, err
+    count, first = out.split()[:2]
+    assert int(count) >= 5 and first.startswith("hello"), out
+    d_out, d_err = deaf.communicate(timeout=60)
+    assert deaf.returncode == 0, d_err
+    assert d_out.split()[0] == "0", f"a namespace without a link received messages: {d_out}"
+    # and the messages did cross the veth
+    assert lb.tx_bytes(lb.hosts[0]) > 0 and lb.tx_bytes(lb.hosts[1]) > 0
+    os.killpg(talker.pid, signal.SIGTERM)
+
+
+def test_netem_delay_on_the_veth(lab):
+    lb = lab(hosts=1)
+    refusal = lb.netem(lb.hosts[0], 50.0, 1.0)
+    if refusal is not None:
+        pytest.skip(f"tc netem not available in this kernel: 'tc qdisc add ... netem' says {refusal!r}")
+    pytest.fail("tc netem works here: write the delay/loss comparison of issue 6 item 5")  # pragma: no cover
+
+
+# --- the platoon run: world on one host, vehicles on others ---------------------------------
+
+def start_run(lb: netns.Lab, procs: Procs, scenario: dict, out: Path, tmp: Path, domain_id: int,
+              groups: list[list[int]]):
+    """The launcher's job, by hand: world_node in the first host, one vehicle_node process per
+    group in the next hosts (round robin), each under ``ip netns exec``."""
+    from platoon_ros.scenario import dump
+
+    scenario_file = tmp / "scenario.yaml"
+    scenario_file.write_text(dump(scenario))
+    world_params = tmp / "world.yaml"
+    world_params.write_text(yaml.safe_dump({"world": {"ros__parameters": {
+        "scenario_file": str(scenario_file), "bag_dir": str(out), "compression": "none", "time_mode": "lockstep",
+        "step_timeout": 30.0, "start_hold": 0.0, "progress": False, "summary_file": str(tmp / "summary.json")}}}))
+    vehicle_params = tmp / "vehicles.yaml"
+    vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(scenario_file)}}}))
+    env = dds_env(domain_id)
+    world = procs.start(lb, lb.hosts[0], [PY, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file",
+                                          str(world_params)], env)
+    vehicles = []
+    for n, ids in enumerate(groups):
+        host = lb.hosts[1 + n % (len(lb.hosts) - 1)]
+        vehicles.append(procs.start(lb, host, [PY, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
+                                               ",".join(map(str, ids)), "--ros-args", "--params-file",
+                                               str(vehicle_params)], env))
+    return world, vehicles
+
+
+@pytest.mark.parametrize("overrides", [["simulation.duration=3"],
+                                       ["simulation.duration=3", "network.leader.delay=0.3", "model.type=tovm",
+                                        "model.b=0.4"]], ids=["ideal", "leader_delay"])
+def test_world_and_vehicles_on_separate_hosts_equal_the_engine(lab, procs, tmp_path, overrides):
+    from platoon_ros import bag, engine
+    from platoon_ros.ros import domain
+    from platoon_ros.scenario import load_scenario
+
+    s = load_scenario(CONFIG / "ring_povm.yaml", overrides)
+    lb = lab(hosts=4)
+    out = tmp_path / "bag"
+    with domain.acquire(None) as lease:
+        world, vehicles = start_run(lb, procs, s, out, tmp_path, lease.domain_id,
+                                    [[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]])
+        try:
+            w_out, w_err = world.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            pytest.fail("the world did not finish within 120 s")
+    assert world.returncode == 0, w_err[-2000:]
+    for v in vehicles:  # the vehicle processes end with the run
+        v.wait(timeout=30)
+    run = bag.read_run(out)
+    assert run.complete and len(run.step) == 31
+    ref = engine.simulate(s)
+    assert np.allclose(run.position, ref.position[:, 0], rtol=0, atol=1e-9)
+    assert np.allclose(run.velocity, ref.velocity[:, 0], rtol=0, atol=1e-9)
+    # the broadcasts went over the network: every host sent on its veth
+    assert all(lb.tx_bytes(h) > 0 for h in lb.hosts)
