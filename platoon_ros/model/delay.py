@@ -175,7 +175,8 @@ def rightmost_roots(lin: st.Linearisation, M: int = 16, count: int = 8) -> Roots
 
 @dataclass(frozen=True)
 class CriticalDelay:
-    """Smallest delay on ``link`` at which the rightmost root (or rho) crosses into instability.
+    """Smallest delay on ``link`` ("leader", "predecessor" or "leader+predecessor": every link)
+    at which the rightmost root (or rho) crosses into instability.
 
     ``value`` is math.inf when none was found up to ``searched_to`` (s).
     """
@@ -190,16 +191,21 @@ class CriticalDelay:
         return math.isfinite(self.value)
 
 
+def _links(link) -> tuple[str, ...]:
+    return (link,) if isinstance(link, str) else tuple(link)
+
+
 def _lin_at(terms, V, link, tau, eq_kwargs):
-    return st.linearise_about(terms, V, {link: tau}, **eq_kwargs)
+    """Linearisation about the relative equilibrium with delay tau on ``link`` (a name or a tuple)."""
+    return st.linearise_about(terms, V, {lk: tau for lk in _links(link)}, **eq_kwargs)
 
 
-def growth_rate(terms, V, link: str, tau: float, eq_kwargs: dict, M: int = 16) -> float:
+def growth_rate(terms, V, link, tau: float, eq_kwargs: dict, M: int = 16) -> float:
     """Largest real part (zero mode excluded) with delay tau on ``link``, about its delayed equilibrium."""
     return rightmost_roots(_lin_at(terms, V, link, tau, eq_kwargs), M, count=4).max_real_part
 
 
-def critical_delay(terms, V, link: str, eq_kwargs: dict, tau_max: float = 5.0, scan: int = 26,
+def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: int = 26,
                    M: int = 16) -> CriticalDelay:
     """tau* for a delay on ``link``: the first sign change of the growth rate on a scan, then Brent.
 
@@ -207,29 +213,29 @@ def critical_delay(terms, V, link: str, eq_kwargs: dict, tau_max: float = 5.0, s
     """
     sigma0 = growth_rate(terms, V, link, 0.0, eq_kwargs)
     if sigma0 >= 0.0:
-        return CriticalDelay(link, 0.0, 0.0)
+        return CriticalDelay("+".join(_links(link)), 0.0, 0.0)
     grid = np.linspace(0.0, tau_max, scan)
     prev_tau, prev = 0.0, sigma0
     for tau in grid[1:]:
         try:
             sig = growth_rate(terms, V, link, tau, eq_kwargs, M)
         except st.EquilibriumError:
-            return CriticalDelay(link, math.inf, prev_tau)
+            return CriticalDelay("+".join(_links(link)), math.inf, prev_tau)
         if sig >= 0.0:
             root = optimize.brentq(lambda t: growth_rate(terms, V, link, t, eq_kwargs, M), prev_tau, tau,
                                    xtol=1e-6)
-            return CriticalDelay(link, float(root), float(tau))
+            return CriticalDelay("+".join(_links(link)), float(root), float(tau))
         prev_tau, prev = tau, sig
-    return CriticalDelay(link, math.inf, tau_max)
+    return CriticalDelay("+".join(_links(link)), math.inf, tau_max)
 
 
-def discrete_critical_delay(terms, V, link: str, eq_kwargs: dict, dt: float, max_steps: int = 50) -> CriticalDelay:
+def discrete_critical_delay(terms, V, link, eq_kwargs: dict, dt: float, max_steps: int = 50) -> CriticalDelay:
     """The smallest delay in whole steps d at which rho of the augmented one-step map exceeds 1."""
     for d in range(0, max_steps + 1):
         try:
             lin = _lin_at(terms, V, link, d * dt, eq_kwargs)
         except st.EquilibriumError:
-            return CriticalDelay(link, math.inf, (d - 1) * dt, None)
+            return CriticalDelay("+".join(_links(link)), math.inf, (d - 1) * dt, None)
         if st.spectral_radius(lin, dt) >= 1.0:
-            return CriticalDelay(link, d * dt, d * dt, d)
-    return CriticalDelay(link, math.inf, max_steps * dt, None)
+            return CriticalDelay("+".join(_links(link)), d * dt, d * dt, d)
+    return CriticalDelay("+".join(_links(link)), math.inf, max_steps * dt, None)

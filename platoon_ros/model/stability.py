@@ -223,12 +223,19 @@ def equilibrium(terms: Terms, V, delay: dict[str, float] | None = None, *, ring_
         h0 = float(grid[np.argmin(np.abs(V(grid) - v))])
         x = -h0 * (n - 1 - np.arange(n, dtype=float))
         free = np.arange(n - 1)
-    ok = True
-    for frac in np.linspace(0.0, 1.0, continuation_steps + 1 if delay else 1):
-        dl = {lk: frac * val for lk, val in delay.items()}
-        x, v, ok = _newton(terms, V, x, v, dl, free, fixed_velocity=not terms.ring)
-        if not ok:
-            break
+    x, v, ok = _newton(terms, V, x, v, {}, free, fixed_velocity=not terms.ring)
+    # continuation in the delay from 0; a failed Newton step is retried with half the step
+    frac, step = 0.0, 1.0 / continuation_steps
+    while ok and delay and frac < 1.0:
+        target = min(1.0, frac + step)
+        xt, vt, good = _newton(terms, V, x, v, {lk: target * val for lk, val in delay.items()}, free,
+                               fixed_velocity=not terms.ring)
+        if good:
+            x, v, frac = xt, vt, target
+            step = min(2.0 * step, 1.0 / continuation_steps)
+        else:
+            step *= 0.5
+            ok = step > 1e-4
     if not ok:
         raise EquilibriumError(f"no relative equilibrium found for delays {delay}")
     g = terms.gaps(x, v, delay)
