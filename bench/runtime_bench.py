@@ -1,0 +1,128 @@
+"""The ROS runtime's lockstep step cost, start-up and recording cost.
+
+A run here is what ``platoon run --backend ros`` starts (``platoon_ros.ros.launcher.run``): one
+``world_node`` and ``vehicle_node`` processes of ``vehicles_per_process`` vehicles each, on a
+domain from the runtime's allocator, with the launcher's environment (``domain.ros_environment``:
+loopback discovery, its transport choice). It is started here from the launcher's own pieces
+(``Run``, ``vehicle_groups``) rather than through ``launcher.run``, for one reason: the world
+node's ``bag_dir`` parameter is empty to run without recording, which the launcher (always
+recording) has no flag for. Everything else is passed as the launcher passes it.
+
+Step cost comes from the difference of two run lengths, so start-up and shutdown cancel:
+``(T(long) - T(short)) / (long - short)`` with T launch-to-exit. The world's own stepping wall
+time (``wall_time_s`` of its summary, step 0 to the end) is kept as a cross-check. Start-up is
+launch-to-exit minus the world's stepping time: launch to step 0 with every subscription matched,
+plus the world's teardown (an upper bound; without a bag the teardown is a few ms).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+
+def scenario(count: int, steps: int, a: float = 2.4) -> dict:
+    """The benchmark ring: the paper's cosine V, h = 22 m (L = 22 N), OVM (the peer's law), a = 2.4 (stable)."""
+    from platoon_ros.scenario import load_scenario
+
+    paper = Path(__file__).resolve().parent.parent / "config" / "paper"
+    return load_scenario(paper / "sim1_1_ovm_a2p4.yaml", [
+        f"vehicles.count={count}", f"road.length={22.0 * count}", f"model.a={a}",
+        f"simulation.duration={steps * 0.1:.1f}", "simulation.time_mode=lockstep"])
+
+
+def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_dir: Path | None = None,
+              profile_rate: int = 250, profile_after: float = 5.0) -> dict:
+    """One run: seconds from launch to the world's exit, the world's summary, the bag size.
+
+    With ``profile_dir``, py-spy samples the world and the first vehicle process from
+    ``profile_after`` s after launch (past start-up) to the end, into raw stack-count files there.
+    """
+    from platoon_ros.ros import domain as domains
+    from platoon_ros.ros.launcher import Run, vehicle_groups
+    from platoon_ros.ros.runtime import PARENT_ENV
+    from platoon_ros.scenario import dump
+    import os
+    import sys
+
+    with domains.acquire() as lease, tempfile.TemporaryDirectory(prefix="platoon_bench_run-") as tmp_name:
+        tmp = Path(tmp_name)
+        (tmp / "scenario.yaml").write_text(dump(s))
+        bag = tmp / "bag"
+        summary_file = tmp / "summary.json"
+        (tmp / "world.yaml").write_text(yaml.safe_dump({"world": {"ros__parameters": {
+            "scenario_file": str(tmp / "scenario.yaml"), "bag_dir": str(bag) if record else "",
+            "compression": "none", "time_mode": "lockstep", "step_timeout": 10.0, "start_hold": 0.0,
+            "progress": False, "summary_file": str(summary_file)}}}))
+        (tmp / "vehicles.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+            "scenario_file": str(tmp / "scenario.yaml")}}}))
+        env = domains.ros_environment(lease.domain_id)
+        env[PARENT_ENV] = str(os.getpid())
+        py = sys.executable
+        launch = Run()
+        spies: list[subprocess.Popen] = []
+        try:
+            t0 = time.monotonic()
+            launch.world = launch.start([py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file",
+                                         str(tmp / "world.yaml")], env)
+            groups = vehicle_groups(s["vehicles"]["count"], per_process)
+            procs = [launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
+                                   ",".join(map(str, ids)), "--ros-args", "--params-file",
+                                   str(tmp / "vehicles.yaml")], env) for ids in groups]
+            if profile_dir is not None:
+                time.sleep(profile_after)
+                spies = [_spy(launch.world.pid, profile_dir / "world.txt", profile_rate),
+                         _spy(procs[0].pid, profile_dir / f"vehicles_{len(groups[0])}.txt", profile_rate)]
+            code = launch.world.wait(timeout=timeout)
+            total = time.monotonic() - t0
+        except subprocess.TimeoutExpired:
+            raise RuntimeError(f"the run did not finish within {timeout:g} s") from None
+        finally:
+            launch.stop_all()
+            for spy in spies:
+                try:
+                    spy.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    spy.kill()
+                    spy.wait()
+        if not summary_file.is_file():
+            raise RuntimeError(f"the world ended with status {code} and no summary")
+        summary = json.loads(summary_file.read_text())
+        if summary.get("status") != "ok":
+            raise RuntimeError(f"the world ended {summary.get('status')}: {summary.get('reason')}")
+        bag_bytes = sum(f.stat().st_size for f in bag.iterdir()) if record else 0
+        return {"total_s": total, "world_wall_s": float(summary["wall_time_s"]),
+                "steps_done": int(summary["steps_done"]), "startup_s": total - float(summary["wall_time_s"]),
+                "processes": 1 + len(groups), "bag_bytes": bag_bytes}
+
+
+def _spy(pid: int, out: Path, rate: int) -> subprocess.Popen:
+    import sys
+
+    spy = str(Path(sys.executable).parent / "py-spy")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen([spy, "record", "--pid", str(pid), "--rate", str(rate), "--format", "raw",
+                             "--nonblocking", "--output", str(out)], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def step_cost(count: int, per_process: int, record: bool, short: int, long: int, repeats: int,
+              timeout_per_step: float = 0.05) -> dict:
+    """Interleaved short/long runs; the per-repeat step cost (T(long) - T(short)) / (long - short)."""
+    costs, world_costs, startups, runs = [], [], [], []
+    for _ in range(repeats):
+        pair = {}
+        for steps in (short, long):
+            r = run_graph(scenario(count, steps), per_process, record, timeout=60 + steps * timeout_per_step)
+            pair[steps] = r
+            runs.append({"steps": steps, **r})
+            startups.append(r["startup_s"])
+            world_costs.append(r["world_wall_s"] / r["steps_done"])
+        costs.append((pair[long]["total_s"] - pair[short]["total_s"]) / (long - short))
+    return {"count": count, "per_process": per_process, "record": record, "short": short, "long": long,
+            "step_s": costs, "world_step_s": world_costs, "startup_s": startups, "runs": runs}

@@ -1,0 +1,71 @@
+"""The benchmark runs end to end on tiny sizes and writes a well-formed table and JSON.
+
+Not a timed test: it checks that every section produced its numbers (positive, finite, from real
+runs: the rclpy floor, the ROS graph, SUMO over TraCI and libsumo, the engine, a bag), that the
+targets and ratios were computed from them, and that bad flags end in one line and status 2.
+"""
+
+import json
+import math
+import statistics
+import subprocess
+import sys
+
+from conftest import REPO
+
+BENCH = REPO / "bench" / "run.py"
+
+
+def run_bench(*args, timeout=300):
+    return subprocess.run([sys.executable, str(BENCH), *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_quick_benchmark_writes_every_measurement_table_and_json(tmp_path):
+    done = run_bench("--quick", "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads((tmp_path / "results.json").read_text())
+    assert result["quick"] is True and not result["errors"]
+    rows = {m["key"]: m for m in result["measurements"]}
+    for key in ("floor.rclpy_round_trip", "floor.waitset_round_trip", "engine.single", "engine.sweep_povm",
+                "analysis.total", "analysis.read", "peer.traci_n12", "peer.traci_subscriptions_n12",
+                "peer.libsumo_n12", "peer.libsumo_no_control_n12", "runtime.n12_k12_norec",
+                "runtime.n12_k12_rec", "startup.n12_k12_rec"):
+        m = rows[key]
+        assert m["value"] is not None and math.isfinite(m["value"]) and m["value"] > 0, m
+        assert m["value"] == statistics.median(m["samples"])
+    # the graph ran every step of both lengths, and the recorded run left a real bag
+    runs = rows["runtime.n12_k12_rec"]["extra"]["runs"]
+    assert [r["steps_done"] for r in runs] == [21, 41]
+    assert all(r["bag_bytes"] > 0 for r in runs)
+    assert all(r["bag_bytes"] == 0 for r in rows["runtime.n12_k12_norec"]["extra"]["runs"])
+    # SUMO kept the ring intact: every vehicle still had its leader at the end
+    assert "ring intact at the end: True" in rows["peer.traci_n12"]["note"]
+    # targets and ratios come from this run's numbers
+    targets = {t["target"]: t for t in result["targets"]}
+    rec = next(t for name, t in targets.items() if name.startswith("recording cost, N = 12, 1 vehicle"))
+    want = 100 * (rows["runtime.n12_k12_rec"]["value"] - rows["runtime.n12_k12_norec"]["value"]) \
+        / rows["runtime.n12_k12_norec"]["value"]
+    assert math.isclose(rec["measured"], want) and rec["met"] in (True, False)
+    ratio = next(r for r in result["ratios"] if r["key"] == "runtime.n12_k12_rec")
+    assert math.isclose(ratio["vs_traci"], rows["runtime.n12_k12_rec"]["value"] / rows["peer.traci_n12"]["value"])
+    assert math.isclose(ratio["vs_floor"],
+                        rows["runtime.n12_k12_rec"]["value"] / rows["floor.rclpy_round_trip"]["value"])
+    md = (tmp_path / "RESULTS.md").read_text()
+    for heading in ("## Machine", "## Targets (issue 7)", "## Ratios (same run)", "## Every measurement"):
+        assert heading in md
+    assert result["machine"]["cpu"] in md and f"{result['machine']['cores']} cores" in md
+    table = [line for line in md.splitlines() if line.startswith("| floor |")]
+    assert len(table) == 4 and all(line.count("|") == 8 for line in table)
+
+
+def test_bad_flags_are_one_line_and_status_2(tmp_path):
+    done = run_bench("--only", "floor,nonsense", "--out", str(tmp_path))
+    assert done.returncode == 2 and "nonsense" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    done = run_bench("--repeats", "3", "--out", str(tmp_path))
+    assert done.returncode == 2 and "--repeats" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    done = run_bench("--quick")
+    assert done.returncode == 2 and "--out" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    f = tmp_path / "file"
+    f.write_text("x")
+    done = run_bench("--quick", "--out", str(f))
+    assert done.returncode == 2 and "not a directory" in done.stderr
