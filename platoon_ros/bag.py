@@ -326,6 +326,12 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
         for r, step, k, h in result.collisions:
             if r == run:
                 collisions.setdefault(step, []).append((k, h))
+        faults: dict[int, list] = {}  # injected faults and the reactions to them, as the world records them
+        if s.get("faults"):
+            from platoon_ros.model.faults import FaultPlan
+
+            for step, category, kind, k, value, detail in FaultPlan.from_scenario(s).timeline():
+                faults.setdefault(step, []).append((category, kind, k, value, detail))
         for j in range(pos.shape[0]):
             t = j * dt_ns
             if clock:
@@ -334,6 +340,8 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
             for k, h in collisions.get(j, ()):
                 w.write(EVENTS_TOPIC, t, cdr.world_event(
                     t, j, 0, "collision", k, h, f"vehicle {k} headway {h:.3f} m < vehicle length"))
+            for category, kind, k, value, detail in faults.get(j, ()):
+                w.write(EVENTS_TOPIC, t, cdr.world_event(t, j, category, kind, k, value, detail))
     finally:
         w.close({"backend": "inprocess"})
     return Path(directory)

@@ -442,3 +442,54 @@ def test_engine_without_faults_is_untouched_by_the_fault_layer():
     assert np.array_equal(a.position, b.position)  # duplicates change nothing a receiver holds
     fp = FaultPlan.from_scenario(s)
     assert fp.channel is fp.link and not fp.active  # shared, not copied
+
+
+def test_world_copies_through_receivers_give_the_plans_table():
+    """What integration must reproduce: the world publishes ``FaultPlan.published`` (real values,
+    corruptions applied), each vehicle keeps a ``Receiver`` per sender; the steps they hold are
+    the plan's ``channel`` table, and their rejections are the plan's."""
+    from platoon_ros.engine import simulate
+
+    faults, overrides = ENGINE_CASES["everything"]
+    s = scenario(faults, *overrides)
+    fp = FaultPlan.from_scenario(s)
+    r = simulate(s)
+    pos, vel, acc = r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0]
+    rejections = []
+    for k in range(1, 13):
+        rx = F.Receiver(fp.limits[k])
+        for j in range(fp.steps + 1):
+            for (stamp, x, v, a), c in zip(fp.published(k, j, pos, vel, acc), fp.copies(k, j)):
+                reason = rx.offer(j * fp.dt, stamp, x, v)
+                if reason:
+                    rejections.append(F.Rejection(j, k, c.step, reason))
+            held = fp.channel.delivered(k, j, pos, vel, acc)
+            assert rx.held.position == pytest.approx(held[1], abs=1e-12), (k, j)
+    assert sorted(rejections, key=lambda r: (r.slot, r.sender)) == \
+        sorted(fp.rejections, key=lambda r: (r.slot, r.sender))
+    assert {r.reason for r in rejections} >= {"jump", "not_finite", "future", "out_of_order"}
+
+
+def test_timeline_names_every_fault_and_reaction():
+    fp = FaultPlan.from_scenario(scenario([{"kind": "outage", "time": 10.0, "duration": 3.0},
+                                           {"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "nan"},
+                                           {"kind": "kill_vehicle", "time": 30.0, "vehicle": 5}]))
+    kinds = [(e[0], e[1], e[2], e[3]) for e in fp.timeline()]
+    assert kinds == [(100, F.FAULT, "outage", 12), (110, F.REACTION, "degraded", 0),
+                     (130, F.REACTION, "recovered", 0), (200, F.FAULT, "corrupt", 12),
+                     (200, F.REACTION, "rejected", 12), (300, F.FAULT, "kill_vehicle", 5),
+                     (300, F.REACTION, "timeout_policy", 5)]
+    degraded = fp.timeline()[1]
+    assert degraded[4] == pytest.approx(1.1)  # the leader message's age when followers fell back
+
+
+def test_inprocess_bag_records_faults_and_reactions(tmp_path):
+    from platoon_ros import bag
+    from platoon_ros.engine import simulate
+
+    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}], "simulation.duration=20")
+    bag.write_run(simulate(s), tmp_path / "run")
+    run = bag.read_run(tmp_path / "run")
+    faults = [(e["step"], e["category"], e["kind"]) for e in run.events if e["category"] in (F.FAULT, F.REACTION)]
+    assert faults == [(100, F.FAULT, "outage"), (110, F.REACTION, "degraded"), (130, F.REACTION, "recovered")]
+    assert run.scenario["faults"] == s["faults"]

@@ -41,6 +41,8 @@ FAULT_KINDS = ("kill_vehicle", "outage", "drop", "duplicate", "reorder", "corrup
 CORRUPTIONS = ("nan", "inf", "jump", "future_stamp", "past_stamp")
 CORRUPT_FIELDS = ("position", "velocity")
 TIMEOUT_POLICIES = ("hold", "brake")
+# WorldEvent categories (platoon_msgs/msg/WorldEvent.msg)
+FAULT, REACTION = 2, 3
 # Laws that read the leader's broadcast, and so degrade when it goes stale.
 LEADER_LAWS = ("povm", "tovm")
 FALLBACK_LAW = "ovm"
@@ -246,6 +248,28 @@ def validate_broadcast(now: float, stamp: float, position: float, velocity: floa
 def fallback_law(model: str, has_predecessor: bool) -> str:
     """The law a follower runs while its leader's messages are stale: OVM where it has a predecessor."""
     return FALLBACK_LAW if model in LEADER_LAWS and has_predecessor else model
+
+
+class Receiver:
+    """What a vehicle keeps of one sender's broadcasts: the newest copy that passes
+    :func:`validate_broadcast`, and the reason each rejected copy was refused.
+
+    ``offer(now, stamp, position, velocity)`` once per incoming copy; it returns the
+    rejection reason (log it) or None. ``held`` is the message the controller uses.
+    """
+
+    def __init__(self, limits: ReceiverLimits):
+        self.limits = limits
+        self.held: Held | None = None
+        self.rejected = 0
+
+    def offer(self, now: float, stamp: float, position: float, velocity: float) -> str | None:
+        reason = validate_broadcast(now, stamp, position, velocity, self.held, self.limits)
+        if reason is None:
+            self.held = Held(stamp, position)
+        else:
+            self.rejected += 1
+        return reason
 
 
 class LeaderWatch:
@@ -533,6 +557,56 @@ class FaultPlan:
             span = "" if f["kind"] == "kill_vehicle" else f" for steps {start}..{end - 1}"
             out.append((f["kind"], f["vehicle"], math.nan if value is None else float(value),
                         f"{what} on vehicle {f['vehicle']}{span}"))
+        return out
+
+
+    def published(self, k: int, j: int, position, velocity, acceleration) -> list[tuple[float, float, float, float]]:
+        """(stamp s, position, velocity, acceleration) of each copy the world publishes for sender k
+        at slot j, in order, corruptions applied. Histories index as ``history[step][k - 1]``;
+        a pre-start copy carries the step-0 state extrapolated back (``ChannelPlan.delivered``)."""
+        out = []
+        for c in self.copies(k, j):
+            if c.step >= 0:
+                x, v = float(position[c.step][k - 1]), float(velocity[c.step][k - 1])
+                a = float(acceleration[c.step - 1][k - 1]) if c.step else 0.0
+            else:
+                x = float(position[0][k - 1] + velocity[0][k - 1] * c.step * self.dt)
+                v, a = float(velocity[0][k - 1]), 0.0
+            stamp, x, v = corrupt(c.corruption, c.stamp, x, v)
+            out.append((stamp, x, v, a))
+        return out
+
+    def timeline(self) -> list[tuple[int, int, str, int, float, str]]:
+        """Every fault and every reaction, as (step, category, kind, vehicle, value, detail) in step
+        order, for ``/world/events`` (categories of ``platoon_msgs/WorldEvent``: FAULT, REACTION).
+
+        Reactions: 'rejected' (receivers of a sender refused a copy; value = the step it described),
+        'degraded' / 'recovered' (leader-law followers to OVM and back; value = leader message age),
+        'timeout_policy' (the world applies hold or brake to a dead vehicle from that step).
+        """
+        out = []
+        for j in sorted({self._interval(f)[0] for f in self.faults}):
+            for kind, vid, value, detail in self.events_at(j):
+                out.append((j, FAULT, kind, vid, value, detail))
+        for r in self.rejections:
+            out.append((r.slot, REACTION, "rejected", r.sender, float(r.step),
+                        f"receivers of vehicle {r.sender} rejected its message of step {r.step}: {r.reason}"))
+        change = np.flatnonzero(np.diff(np.concatenate(([False], self.degraded))))
+        for j in change:
+            j = int(j)
+            age = j * self.dt - float(self.held_stamps(self.count)[j])
+            if self.degraded[j]:
+                out.append((j, REACTION, "degraded", 0, age, f"leader message {age:.3g} s old: followers "
+                            f"fall back from {self.model} to {FALLBACK_LAW}"))
+            else:
+                out.append((j, REACTION, "recovered", 0, age, f"fresh leader message: followers back to "
+                            f"{self.model}"))
+        for step, vid in self.kills:
+            if step <= self.steps:
+                out.append((step, REACTION, "timeout_policy", vid, self.brake_deceleration
+                            if self.timeout_policy == "brake" else math.nan,
+                            f"vehicle {vid} does not answer: the world applies '{self.timeout_policy}'"))
+        out.sort(key=lambda e: (e[0], e[1]))
         return out
 
 
