@@ -56,41 +56,45 @@ class SafeDelay:
                 "min_headway_above": [None if math.isnan(x) else x for x in self.min_headway_above.tolist()]}
 
 
-def with_delay(s: dict, link: str, delay: float) -> dict:
-    """A copy of the resolved scenario with ``network.<link>.delay`` set."""
+def with_delay(s: dict, link: str, delay: float, model: str | None = None) -> dict:
+    """A copy of the resolved scenario with ``network.<link>.delay`` (and optionally model.type) set."""
     out = copy.deepcopy(s)
     out["network"][LINK_KEYS[link]]["delay"] = float(delay)
+    if model is not None:
+        out["model"]["type"] = model
     return out
 
 
-def min_headways(s: dict, a, b, link: str, steps: int) -> np.ndarray:
+def min_headways(s: dict, a, b, link: str, steps: int, model: str | None = None) -> np.ndarray:
     """Smallest headway over the whole run for each (a, b), with the link delayed by ``steps``."""
-    r = engine.simulate(with_delay(s, link, steps * s["simulation"]["dt"]), a=a, b=b)
+    r = engine.simulate(with_delay(s, link, steps * s["simulation"]["dt"], model), a=a, b=b)
     ring = s["road"].get("length") if s["road"]["type"] == "ring" else None
     return np.nanmin(headways(r.position, ring), axis=(0, 2))
 
 
-def safe_delay(s: dict, a, b=None, link: str = "leader", max_steps: int = 300) -> SafeDelay:
-    """Bisection on the delay in steps for every (a, b): no collision at ``steps``, one at ``steps + 1``."""
+def safe_delay(s: dict, a, b=None, link: str = "leader", max_steps: int = 300, model: str | None = None) -> SafeDelay:
+    """Bisection on the delay in steps for every (a, b): no collision at ``steps``, one at ``steps + 1``.
+
+    ``model`` replaces the scenario's model.type (the initial condition and road stay the scenario's).
+    """
     a = np.atleast_1d(np.asarray(a, dtype=float))
     b = np.atleast_1d(np.asarray(s["model"]["b"] if b is None else b, dtype=float))
     a, b = (x.copy() for x in np.broadcast_arrays(a, b))
     length = s["vehicles"]["length"]
     dt = s["simulation"]["dt"]
-    h0 = min_headways(s, a, b, link, 0)
-    hmax = min_headways(s, a, b, link, max_steps)
-    lo = np.where(h0 >= length, 0, -1)              # largest known safe d
-    hi = np.where(hmax >= length, max_steps + 1, max_steps)  # smallest known colliding d
-    h_lo = np.where(lo >= 0, h0, h0)
+    h0 = min_headways(s, a, b, link, 0, model)
+    hmax = min_headways(s, a, b, link, max_steps, model)
+    # lo: largest delay known safe (-1: collides without delay); hi: smallest known to collide
+    lo = np.where(h0 < length, -1, np.where(hmax >= length, max_steps, 0))
+    hi = np.where(hmax >= length, max_steps + 1, max_steps)
+    h_lo = np.where(hmax >= length, hmax, h0)
     h_hi = np.where(hmax < length, hmax, np.nan)
-    lo = np.where(hmax >= length, max_steps, lo)
-    h_lo = np.where(hmax >= length, hmax, h_lo)
     active = (lo >= 0) & (hi - lo > 1)
     while active.any():
         mid = (lo + hi) // 2
         for d in np.unique(mid[active]):
             idx = np.nonzero(active & (mid == d))[0]
-            h = min_headways(s, a[idx], b[idx], link, int(d))
+            h = min_headways(s, a[idx], b[idx], link, int(d), model)
             safe = h >= length
             lo[idx[safe]] = d
             h_lo[idx[safe]] = h[safe]

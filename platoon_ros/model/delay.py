@@ -229,13 +229,28 @@ def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: 
     return CriticalDelay("+".join(_links(link)), math.inf, tau_max)
 
 
-def discrete_critical_delay(terms, V, link, eq_kwargs: dict, dt: float, max_steps: int = 50) -> CriticalDelay:
-    """The smallest delay in whole steps d at which rho of the augmented one-step map exceeds 1."""
-    for d in range(0, max_steps + 1):
+def discrete_critical_delay(terms, V, link, eq_kwargs: dict, dt: float, max_steps: int = 50,
+                            stride: int = 1) -> CriticalDelay:
+    """The smallest delay in whole steps d at which rho of the augmented one-step map reaches 1.
+
+    Scans d = 0, stride, 2 stride, ... and then every step of the first bracket; with stride 1
+    (the default) no d is skipped.
+    """
+    name = "+".join(_links(link))
+
+    def unstable(d: int) -> bool:
+        return st.spectral_radius(_lin_at(terms, V, link, d * dt, eq_kwargs), dt) >= 1.0
+
+    prev = -1
+    for d in list(range(0, max_steps + 1, stride)) + ([max_steps] if max_steps % stride else []):
         try:
-            lin = _lin_at(terms, V, link, d * dt, eq_kwargs)
+            bad = unstable(d)
         except st.EquilibriumError:
-            return CriticalDelay("+".join(_links(link)), math.inf, (d - 1) * dt, None)
-        if st.spectral_radius(lin, dt) >= 1.0:
-            return CriticalDelay("+".join(_links(link)), d * dt, d * dt, d)
-    return CriticalDelay("+".join(_links(link)), math.inf, max_steps * dt, None)
+            return CriticalDelay(name, math.inf, max(prev, 0) * dt, None)
+        if bad:
+            for k in range(prev + 1, d):
+                if unstable(k):
+                    return CriticalDelay(name, k * dt, k * dt, k)
+            return CriticalDelay(name, d * dt, d * dt, d)
+        prev = d
+    return CriticalDelay(name, math.inf, max_steps * dt, None)

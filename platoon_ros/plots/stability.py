@@ -102,36 +102,38 @@ def heatmap_ha_figure(stem, V, model: str = "ovm", b: float = 0.0, N: int = 12, 
     return save(fig, stem)
 
 
-def critical_delay_figure(stem, V, model: str, a_values, b_values=(0.0,), link: str = "leader", N: int = 12,
-                          ring_length: float = 264.0, tau_max: float = 5.0, dt: float = 0.1) -> list[Path]:
-    """tau*(a) (continuous, Chebyshev + Newton) and the discrete d* dt, one line per b.
+def critical_delay_figure(stem, V, cases, a_values, tau_max: float = 5.0, dt: float = 0.1,
+                          stride: int = 1) -> list[Path]:
+    """tau*(a) (continuous: Chebyshev + Newton) and the discrete d* dt, one colour per case.
 
-    Points where no instability was found up to ``tau_max`` are drawn as open triangles at the top.
+    ``cases``: dicts with label, model, b, N, ring_length and link ("leader", "predecessor" or a
+    tuple for several). Points with no instability up to ``tau_max`` are open triangles at the top.
     """
     from platoon_ros.model import delay as dl
 
+    a_values = np.asarray(a_values, dtype=float)
     fig, ax = figure()
-    for idx, b in enumerate(b_values):
+    for idx, case in enumerate(cases):
         cont, disc = [], []
         for a in a_values:
-            terms = st.platoon_terms(model, a, b, N, True, ring_length)
-            kw = {"ring_length": ring_length}
-            cont.append(dl.critical_delay(terms, V, link, kw, tau_max=tau_max).value)
-            disc.append(dl.discrete_critical_delay(terms, V, link, kw, dt, int(round(tau_max / dt))).value)
+            terms = st.platoon_terms(case["model"], a, case["b"], case["N"], True, case["ring_length"])
+            kw = {"ring_length": case["ring_length"]}
+            cont.append(dl.critical_delay(terms, V, case["link"], kw, tau_max=tau_max).value)
+            disc.append(dl.discrete_critical_delay(terms, V, case["link"], kw, dt, int(round(tau_max / dt)),
+                                                   stride).value)
         cont, disc = np.array(cont), np.array(disc)
         color = f"C{idx}"
-        ok = np.isfinite(cont)
-        ax.plot(np.asarray(a_values)[ok], cont[ok], "-o", color=color, ms=3, label=f"b = {b:g}: continuous τ*")
-        okd = np.isfinite(disc)
-        ax.plot(np.asarray(a_values)[okd], disc[okd], "s", color=color, mfc="none", ms=5,
-                label=f"b = {b:g}: discrete d* Δt")
-        ax.plot(np.asarray(a_values)[~ok], np.full((~ok).sum(), tau_max), "^", color=color, mfc="none", ms=6)
-    ax.plot([], [], "^", color="k", mfc="none", label=f"stable up to {tau_max:g} s")
+        ok, okd = np.isfinite(cont), np.isfinite(disc)
+        ax.plot(a_values[ok], cont[ok], "-o", color=color, ms=3, label=f"{case['label']}: τ* (continuous)")
+        ax.plot(a_values[okd], disc[okd], "s", color=color, mfc="none", ms=5, label=f"{case['label']}: d*Δt")
+        ax.plot(a_values[~ok], np.full((~ok).sum(), tau_max * (1.0 - 0.015 * idx)), "^", color=color, mfc="none",
+                ms=6)
+    ax.plot([], [], "^", color="k", mfc="none", label=f"no instability up to {tau_max:g} s")
     ax.set_ylim(0, tau_max * 1.05)
     ax.set_xlabel("a  (1/s)")
-    ax.set_ylabel(f"critical delay on the {link} link  (s)")
-    ax.set_title(f"{model.upper()} ring, N = {N}: critical delay")
-    ax.legend(fontsize=7)
+    ax.set_ylabel("critical delay  (s)")
+    ax.set_title(f"critical delay: continuous τ* and discrete d*Δt (Δt = {dt:g} s)")
+    ax.legend(fontsize=6)
     return save(fig, stem)
 
 
@@ -149,7 +151,8 @@ def safe_delay_figure(stem, results) -> list[Path]:
         ax.plot(r.a[bounded], sec[bounded], "-o", color=color, ms=3, label=label)
         bound = r.max_steps * r.dt
         top = max(top, bound)
-        ax.plot(r.a[~r.bounded], np.full((~r.bounded).sum(), bound), "^", color=color, mfc="none", ms=6)
+        ax.plot(r.a[~r.bounded], np.full((~r.bounded).sum(), bound * (1.0 - 0.02 * idx)), "^", color=color,
+                mfc="none", ms=6)
         neg = r.steps < 0
         ax.plot(r.a[neg], np.zeros(neg.sum()), "x", color=color, ms=6)
     ax.plot([], [], "^", color="k", mfc="none", label="no collision up to the bound")
@@ -168,8 +171,12 @@ def frequency_response_figure(stem, cases, omega_max: float = 4.0, dt: float | N
 
     omega = np.linspace(omega_max / 500, omega_max, 500)
     fig, ax = figure()
-    for idx, (label, lin) in enumerate(cases.items()):
-        ax.semilogy(omega, ss.head_to_tail(lin, omega, dt), color=f"C{idx % 10}",
+    models = []
+    for label, lin in cases.items():
+        key = label.split(" (")[0]
+        if key not in models:
+            models.append(key)
+        ax.semilogy(omega, ss.head_to_tail(lin, omega, dt), color=f"C{models.index(key) % 10}",
                     ls="-" if not lin.delay else "--", label=label)
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("ω  (rad/s)")
@@ -195,11 +202,22 @@ def scenario_figures(s: dict, directory) -> list[Path]:
         paths += neutral_lines_figure(out_dir / "neutral_lines", V_prime=vp, N=p.count)
         paths += heatmap_ab_figure(out_dir / "heatmap_ab", "tovm", p.count, vp)
         paths += heatmap_ha_figure(out_dir / "heatmap_ha", p.V, p.model, p.b, p.count)
-        model = p.model if p.model in ("povm", "tovm") else "tovm"
-        a_values = np.linspace(0.2, 3.0, 8)
-        bs = (p.b,) if model == "tovm" else (0.0,)
-        paths += critical_delay_figure(out_dir / "critical_delay", p.V, model, a_values, bs, "leader", p.count,
-                                       p.ring_length, dt=p.dt)
+        cases = [dict(label=f"{p.model} N={p.count} {lk} link", model=p.model, b=p.b, N=p.count,
+                      ring_length=p.ring_length, link=lk) for lk in ("leader", "predecessor")]
+        # small rings, where a finite tau* exists (string unstable but finite-N stable)
+        cases.append(dict(label="tovm b=0.2 N=3 leader link", model="tovm", b=0.2, N=3, ring_length=3 * h,
+                          link="leader"))
+        cases.append(dict(label="ovm N=3 every link", model="ovm", b=0.0, N=3, ring_length=3 * h,
+                          link=("leader", "predecessor")))
+        paths += critical_delay_figure(out_dir / "critical_delay", p.V, cases, np.linspace(0.3, 2.4, 8),
+                                       dt=p.dt, stride=5)
+        from platoon_ros.safe_delay import safe_delay
+
+        a_values = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.2, 1.6, 2.4])
+        results = {"P-OVM": safe_delay(s, a_values, 0.0, "leader", model="povm"),
+                   "T-OVM b = 0.1": safe_delay(s, a_values, 0.1, "leader", model="tovm"),
+                   "T-OVM b = 0.4": safe_delay(s, a_values, 0.4, "leader", model="tovm")}
+        paths += safe_delay_figure(out_dir / "safe_delay", results)
     else:
         delays = link_delays(s) or {"leader": 0.5}
         cases = {}
