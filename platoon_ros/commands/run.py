@@ -22,6 +22,9 @@ def add_parser(sub) -> None:
     p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default: %(default)s)")
     add_launcher_arguments(p)
+    from platoon_ros.live import add_arguments as add_live_arguments
+
+    add_live_arguments(p)  # --foxglove [PORT]: the live view
     p.set_defaults(func=main)
 
 
@@ -71,10 +74,18 @@ def main(args) -> int:
         try:
             launcher.validate(**options)  # before prepare_out touches --out
             out = prepare_out(args.out, args.force)
+            if args.foxglove is not None:
+                from platoon_ros import live
+
+                return live.run_ros(scenario, out, compression, options, args, launcher)
             return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
         except launcher.LaunchError as err:
             raise UsageError(str(err)) from None
     out = prepare_out(args.out, args.force)
+    if args.foxglove is not None:
+        from platoon_ros import live
+
+        return live.run_inprocess(scenario, out, compression, args)
     return run_inprocess(scenario, out, compression)
 
 
