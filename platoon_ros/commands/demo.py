@@ -29,10 +29,11 @@ def perturbation_trend(position: np.ndarray, ring_length: float, dt: float, wind
 
 
 def main(args) -> int:
+    from platoon_ros import analysis, bag
     from platoon_ros.cli import UsageError
     from platoon_ros.commands.run import prepare_out, run_inprocess
+    from platoon_ros.plots import runs
     from platoon_ros.scenario import load_scenario
-    from platoon_ros import bag
 
     config = Path(__file__).resolve().parents[2] / "config" / "ring_povm.yaml"
     if not config.is_file():
@@ -42,14 +43,14 @@ def main(args) -> int:
     if not args.sensitivity > 0:
         raise UsageError(f"--sensitivity {args.sensitivity!r}: must be > 0")
     root = Path(args.out)
-    rows = []
+    rows, results, series = [], [], []
     for model in ("ovm", "povm"):
         s = load_scenario(config, [f"model.type={model}", f"model.a={args.sensitivity}", f"name=ring_{model}"])
         out = prepare_out(str(root / model), force=True)
         if args.backend == "ros":
             from platoon_ros.ros import launcher
 
-            code = launcher.run(s, out, compression=None, args=None)
+            code = launcher.run(s, out, progress=False)
             if code:
                 return code
         else:
@@ -57,9 +58,26 @@ def main(args) -> int:
         run = bag.read_run(out)
         first, last = perturbation_trend(run.position, s["road"]["length"], s["simulation"]["dt"])
         rows.append((model, first, last, out))
+        series.append(analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration))
+        results.append({"bag": str(out), **analysis.analyze(series[-1])})
     print()
     print(f"Ring road, N = 12, a = {args.sensitivity}: headway standard deviation, first 5 s -> last 5 s")
     for model, first, last, out in rows:
         verdict = "GREW" if last > first else "DECAYED"
         print(f"  {model.upper():5s} {first:8.3f} m -> {last:8.3f} m   perturbation {verdict}   bag: {out}")
+    print()
+    print("Analysis (platoon analyze; README 'Analysis metrics'):")
+    print(analysis.comparison_table(results, [m.upper() for m, *_ in rows]))
+    plot_dir = root / "plots"
+    paths = runs.headway_surfaces([(s, f"{s.model.upper()}, a = {s.a:g}") for s in series],
+                                  plot_dir / "headway_surfaces", "Headway profile: OVM vs P-OVM")
+    paths += runs.velocity_profiles([(s, f"{s.model.upper()}, a = {s.a:g}") for s in series], 6,
+                                    plot_dir / "velocity_v6", "Velocity of vehicle 6")
+    for s in series:
+        paths += runs.space_time(s, plot_dir / f"space_time_{s.model}", f"Space-time diagram: {s.model.upper()}")
+    print()
+    print(f"Plots ({len(paths)} files) in {plot_dir}:")
+    for p in paths:
+        if p.suffix == ".png":
+            print(f"  {p}")
     return 0
