@@ -115,3 +115,12 @@ def test_paper_refuses_a_non_empty_out(tmp_path):
     r = platoon_cli("paper", "--out", str(tmp_path))
     assert r.returncode == 2 and "not empty" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert (tmp_path / "x").read_text() == "keep me"
+
+
+@pytest.mark.slow
+def test_paper_on_the_ros_backend(tmp_path):
+    r = platoon_cli("paper", "--out", str(tmp_path / "ros"), "--backend", "ros", timeout=3000,
+                    env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    claims = json.loads((tmp_path / "ros" / "claims.json").read_text())
+    assert claims["backend"] == "ros" and claims["all_hold"]

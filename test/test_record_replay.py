@@ -289,3 +289,32 @@ def test_bag_info_of_a_truncated_file(tmp_path):
     (tmp_path / "tiny.mcap").write_bytes(data[:5])
     tiny = platoon_cli("bag", "info", str(tmp_path / "tiny.mcap"))
     assert tiny.returncode == 2 and "cut short" in tiny.stderr and "Traceback" not in tiny.stderr
+
+
+@pytest.mark.slow
+def test_record_a_live_ros_runtime_run(tmp_path, procs):
+    """platoon record on a real distributed run: /world/states has steps + 1 messages, equal to the run's bag."""
+    from platoon_ros.ros import domain
+
+    lease = domain.acquire()
+    domain_id = lease.domain_id
+    lease.close()  # the launcher locks it for the run
+    env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec")], env)
+    _wait_line(rec, "recording to")
+    run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
+                 str(tmp_path / "run"), "--set", "simulation.duration=5", "--domain-id", str(domain_id),
+                 "--hold-start", "3", "--no-progress"], env)
+    out, err = run.communicate(timeout=180)
+    assert run.returncode == 0, err
+    code, rec_out, rec_err = _stop(rec)
+    assert code == 0, rec_err
+    recorded = bag.read_run(tmp_path / "rec")
+    own = bag.read_run(tmp_path / "run")
+    assert len(recorded.step) == 51 == len(own.step)
+    import numpy as np
+
+    np.testing.assert_array_equal(recorded.position, own.position)
+    np.testing.assert_array_equal(recorded.velocity, own.velocity)
+    topics = {t.name for t in bag.bag_info(tmp_path / "rec").topics}
+    assert {"/world/states", "/world/scenario"} <= topics and len(topics) > 3  # the vehicles' topics too
