@@ -95,12 +95,14 @@ def launches(tmp_path):
 def test_two_concurrent_runs_get_different_domains_and_never_cross(launches):
     from platoon_ros.ros import domain
 
-    a = launches("iso_a", "--set", "simulation.duration=8", "--hold-start", "3")
-    b = launches("iso_b", "--set", "vehicles.count=6", "--set", "road.length=132", "--set", "simulation.duration=8", "--hold-start", "3")
+    # realtime: each run lasts 10 s of wall clock, so the probe is surely listening for most of it
+    a = launches("iso_a", "--set", "simulation.duration=10", "--time-mode", "realtime")
+    b = launches("iso_b", "--set", "vehicles.count=6", "--set", "road.length=132", "--set", "simulation.duration=10",
+                 "--time-mode", "realtime")
     da, db = a.domain_id(), b.domain_id()
     assert da != db
     env = domain.ros_environment(da, {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    probe = subprocess.Popen([sys.executable, "-c", LISTEN, "90", "80"], env=env, stdout=subprocess.PIPE,
+    probe = subprocess.Popen([sys.executable, "-c", LISTEN, "90", "100"], env=env, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         out, err = probe.communicate(timeout=120)
@@ -112,9 +114,9 @@ def test_two_concurrent_runs_get_different_domains_and_never_cross(launches):
     seen = json.loads(out)
     assert seen["names"] == ["iso_a"]            # A's latched scenario, and not B's
     assert set(seen["counts"]) == {"12"}         # only 12-vehicle states: none of B's 6-vehicle ones
-    assert seen["counts"]["12"] >= 10 and seen["last"] == 80
+    assert seen["counts"]["12"] >= 20 and seen["last"] == 100
     for launch, n in ((a, 12), (b, 6)):
         assert launch.proc.wait(timeout=120) == 0, launch.err_path.read_text()
         run = bag.read_run(launch.out)
-        assert run.complete and run.position.shape == (81, n)
+        assert run.complete and run.position.shape == (101, n)
         assert run.scenario["name"] == launch.out.name

@@ -317,7 +317,11 @@ VALUE_ACTIONS = _value_actions()
 IDS = [f"{' '.join(c)} {o}" for c, o, _ in VALUE_ACTIONS]
 
 
-@pytest.mark.parametrize("command,option,action", VALUE_ACTIONS, ids=IDS)
+REQUIRED_VALUE = [(c, o, a) for c, o, a in VALUE_ACTIONS if a.nargs != "?"]  # '?': the value is optional
+
+
+@pytest.mark.parametrize("command,option,action", REQUIRED_VALUE,
+                         ids=[f"{' '.join(c)} {o}" for c, o, _ in REQUIRED_VALUE])
 def test_every_flag_without_its_value(command, option, action):
     code, err = run_cli([*command, option])
     line = assert_one_line_naming(code, err, option)
