@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 
 from platoon_ros import cdr
-from platoon_ros.bag import CLOCK, CLOCK_TOPIC, BagError, iter_raw, mcap_file
+from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_file
 
 PUBLISHER_DEPTH = 1000
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterable
 
@@ -45,6 +46,20 @@ class StopFlag:
             self.signal = signal.SIGTERM
             return True
         return False
+
+
+def init_rclpy(argv: list[str], prog: str) -> bool:
+    """rclpy.init without its signal handlers; bad ROS arguments print one line and give False."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # rclpy raises its RCLError for unparsable --ros-args
+        reason = str(err).split(", at ")[0].replace("failed to initialize rcl: ", "")
+        print(f"{prog}: error: bad ROS arguments: {reason}", file=sys.stderr)
+        return False
+    return True
 
 
 def die_with_parent(sig: int = signal.SIGTERM) -> None:

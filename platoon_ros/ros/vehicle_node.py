@@ -30,7 +30,7 @@ from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -201,7 +201,6 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
     from platoon_ros.scenario import ScenarioError, load_scenario, resolve
@@ -217,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    if not init_rclpy(argv, "vehicle_node"):
+        return EXIT_USAGE
     nodes = []
     try:
         controllers = []

@@ -36,7 +36,7 @@ from platoon_ros.model.control import inputs_of
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
 from platoon_ros.ros.vehicle_node import cmd_topic, ego_topic, position_topic
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -405,13 +405,13 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from rclpy.signals import SignalHandlerOptions
 
     from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
 
     argv = sys.argv if argv is None else argv
     stop = StopFlag().install()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    if not init_rclpy(argv, "world_node"):
+        return EXIT_USAGE
     node = None
     world = None
     services = None
