@@ -56,7 +56,7 @@ def test_domain_leases_are_exclusive_and_released(tmp_path, monkeypatch):
                            capture_output=True, text=True, env={"PLATOON_DOMAIN_LOCK_DIR": str(tmp_path),
                                                                 "PATH": "/usr/bin:/bin"})
     assert other.returncode != 0 and "another platoon run" in other.stderr
-    leases[1].close()
+    next(lease for lease in leases if lease.domain_id == 41).close()
     again = domain.acquire(41)
     assert again.domain_id == 41
     again.close()
