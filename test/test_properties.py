@@ -328,14 +328,15 @@ def test_every_flag_without_its_value(command, option, action):
     assert "expected" in line and "argument" in line
 
 
-TYPED = [(c, o, a) for c, o, a in VALUE_ACTIONS if a.choices or a.type in (int, float)]
+TYPED = [(c, o, a) for c, o, a in VALUE_ACTIONS if a.choices or a.type not in (None, str)]
+NUMERIC = {(c[0], o) for c, o, a in VALUE_ACTIONS if a.type not in (None, str)}
 
 
 @pytest.mark.parametrize("command,option,action", TYPED, ids=[f"{' '.join(c)} {o}" for c, o, _ in TYPED])
 def test_every_typed_flag_with_a_value_of_the_wrong_type(command, option, action):
     code, err = run_cli([*command, option, "not-a-valid-value"])
     line = assert_one_line_naming(code, err, option)
-    assert "invalid" in line
+    assert "not-a-valid-value" in line
 
 
 RUN = ["run", str(CONFIG / "ring_povm.yaml")]
@@ -347,6 +348,9 @@ OUT_OF_RANGE = {
     ("run", "--domain-id"): (ROS_RUN, ["-1", "102", "100000"], True),
     ("run", "--step-timeout"): (ROS_RUN, ["0", "-1", "nan"], True),
     ("run", "--hold-start"): (ROS_RUN, ["-1", "nan"], True),
+    ("run", "--foxglove"): (RUN + ["--out", "{out}"], ["70000", "-1"], True),
+    ("run", "--foxglove-rate"): (RUN + ["--out", "{out}"], ["0", "-1", "nan"], True),
+    ("run", "--foxglove-wait"): (RUN + ["--out", "{out}"], ["-1", "nan"], True),
     ("demo", "--sensitivity"): (["demo", "--out", "{out}"], ["0", "-1", "nan"], True),
     ("analyze", "--transient"): (["analyze", "{bag}"], ["-1", "nan", "inf"], True),
     ("analyze", "--epsilon"): (["analyze", "{bag}"], ["0", "-1", "nan"], True),
@@ -363,8 +367,7 @@ OUT_OF_RANGE = {
 
 
 def test_every_numeric_flag_has_out_of_range_cases():
-    numeric = {(c[0], o) for c, o, a in VALUE_ACTIONS if a.type in (int, float)}
-    assert numeric <= set(OUT_OF_RANGE), f"add out-of-range cases for {sorted(numeric - set(OUT_OF_RANGE))}"
+    assert NUMERIC <= set(OUT_OF_RANGE), f"add out-of-range cases for {sorted(NUMERIC - set(OUT_OF_RANGE))}"
 
 
 @pytest.fixture(scope="module")
