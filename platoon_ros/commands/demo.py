@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="runs/demo", metavar="DIR", help="parent directory of the two bags "
                                                                     "(default: %(default)s; replaced if present)")
     p.add_argument("-a", "--sensitivity", type=float, default=0.8, help="sensitivity a (default: %(default)s)")
-    p.add_argument("--backend", choices=("inprocess", "ros"), default="inprocess",
+    p.add_argument("--backend", choices=("inprocess", "ros"), default="ros",
                    help="engine to run on (default: %(default)s)")
     p.set_defaults(func=main)
 

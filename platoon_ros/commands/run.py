@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
     p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="dotted.key=value",
                    help="override a scenario key, e.g. --set model.a=1.6 (repeatable; value is YAML)")
-    p.add_argument("--backend", choices=BACKENDS, default="inprocess",
+    p.add_argument("--backend", choices=BACKENDS, default="ros",
                    help="inprocess: numpy reference engine; ros: one ROS 2 node per vehicle (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="bag directory to create")
     p.add_argument("--force", action="store_true", help="replace DIR if it already holds a bag")
