@@ -340,3 +340,22 @@ def test_vehicle_node_without_an_id_is_a_usage_error():
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("vehicle_node: error: no vehicle id: give -p vehicle_id:=N "
                                    "(in --ros-args) or --vehicle-ids 1,2,3")
+
+
+def test_launcher_killed_hard_takes_its_children_along(live):
+    """SIGKILL gives the launcher no chance to clean up: the parent-death signal stops the
+    world (which still finalizes its bag) and every vehicle process."""
+    run = live("orphans", str(RING), "--set", "simulation.duration=3000", "--vehicles-per-process", "4")
+    run.wait_for(r"\[world\] t =")
+    kids = run.children()
+    assert len(kids) == 1 + 3
+    run.proc.kill()
+    run.proc.wait(timeout=10)
+    deadline = time.monotonic() + 20
+    while any(alive(p) for p in kids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in kids if alive(p)]
+    meta = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["custom_data"]["status"] == "interrupted"
+    rec = bag.read_run(run.out)
+    assert rec.complete and len(rec.step) == int(meta["custom_data"]["states_published"])
