@@ -493,3 +493,57 @@ def test_inprocess_bag_records_faults_and_reactions(tmp_path):
     faults = [(e["step"], e["category"], e["kind"]) for e in run.events if e["category"] in (F.FAULT, F.REACTION)]
     assert faults == [(100, F.FAULT, "outage"), (110, F.REACTION, "degraded"), (130, F.REACTION, "recovered")]
     assert run.scenario["faults"] == s["faults"]
+
+
+# --- properties of any valid timeline ------------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_times = st.floats(0.0, 5.0).map(lambda t: round(t, 1))
+_durations = st.floats(0.1, 3.0).map(lambda t: round(t, 1))
+_vehicles = st.integers(1, 12)
+FAULT_ENTRY = st.one_of(
+    st.fixed_dictionaries({"kind": st.just("kill_vehicle"), "time": _times, "vehicle": _vehicles}),
+    st.fixed_dictionaries({"kind": st.just("outage"), "time": _times, "duration": _durations},
+                          optional={"vehicle": _vehicles}),
+    st.fixed_dictionaries({"kind": st.just("drop"), "time": _times, "vehicle": _vehicles, "duration": _durations,
+                           "probability": st.floats(0.05, 1.0)}),
+    st.fixed_dictionaries({"kind": st.sampled_from(["duplicate", "reorder"]), "time": _times, "vehicle": _vehicles,
+                           "duration": _durations}),
+    st.fixed_dictionaries({"kind": st.just("corrupt"), "time": st.floats(0.2, 5.0).map(lambda t: round(t, 1)),
+                           "vehicle": _vehicles, "value": st.sampled_from(F.CORRUPTIONS)},
+                          optional={"duration": _durations}),
+    st.fixed_dictionaries({"kind": st.just("clock_skew"), "time": _times, "vehicle": _vehicles,
+                           "offset": st.sampled_from([-5.0, -0.3, 0.2, 4.0])}, optional={"duration": _durations}),
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(FAULT_ENTRY, max_size=5), st.sampled_from(["povm", "tovm", "ovm"]),
+       st.sampled_from([0.0, 0.3]), st.sampled_from(["hold", "brake"]))
+def test_any_valid_timeline_gives_a_causal_plan_and_a_finite_run(faults, model, delay, policy):
+    from platoon_ros.engine import simulate
+
+    try:
+        s = scenario(faults, "simulation.duration=6", f"model.type={model}", "model.b=0.3",
+                     f"network.leader.delay={delay}", f"safety.timeout_policy={policy}")
+        fp = FaultPlan.from_scenario(s)
+    except ScenarioError as err:  # refused at plan time: one line, naming a fault
+        assert "\n" not in str(err) and str(err).startswith("faults")
+        return
+    base = channel_plan(s)
+    j = np.arange(fp.steps + 1)
+    for k in range(1, 13):
+        d = base.links[k].delay_steps(fp.dt)
+        src = fp.channel.source[k - 1]
+        assert np.all(src <= j - d)  # nothing is held before the channel could deliver it
+        assert np.all(np.diff(fp.held_stamps(k)) >= -1e-9)  # receivers never go back in time
+        assert np.all(j * fp.dt - fp.held_stamps(k) >= -fp.limits[k].future_tolerance - 1e-9)
+        if not any(f["vehicle"] == k and f["kind"] != "kill_vehicle" for f in s["faults"]):
+            assert np.array_equal(src, base.source[k - 1])  # untouched senders keep the channel's table
+    assert {r.reason for r in fp.rejections} <= {"not_finite", "future", "out_of_order", "stale", "jump"}
+    if model == "ovm":
+        assert not fp.degraded.any()
+    r = simulate(s)
+    assert np.isfinite(r.position).all() and np.isfinite(r.velocity).all()
