@@ -44,8 +44,8 @@ DEFAULTS: dict[str, Any] = {
     "disturbances": [],
     "faults": [],
     # how vehicles and the world answer faults (platoon_ros.model.faults.SAFETY_DEFAULTS)
-    "safety": {"stale_after": 1.0, "max_speed": 60.0, "future_tolerance": 0.0, "step_timeout": 2.0,
-               "timeout_policy": "hold", "brake_deceleration": 3.0},
+    "safety": {"stale_after": 1.0, "max_speed": 60.0, "future_tolerance": 0.0, "timeout_policy": "hold",
+               "brake_deceleration": 3.0},
 }
 
 _OV_KEYS = {

@@ -75,7 +75,7 @@ def test_faults_must_be_a_list():
     ("safety.timeout_policy=panic", "safety.timeout_policy"),
     ("safety.brake_deceleration=0", "safety.brake_deceleration"),
     ("safety.future_tolerance=-1", "safety.future_tolerance"),
-    ("safety.step_timeout=abc", "safety.step_timeout"),
+    ("safety.brake_deceleration=abc", "safety.brake_deceleration"),
     ("safety.nope=1", "safety.nope"),
 ])
 def test_bad_safety_values_name_the_key(override, key):

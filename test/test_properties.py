@@ -160,7 +160,7 @@ def test_unknown_keys_are_refused_at_every_level(path, key):
     known = set(node) | ({"type"} if path else set())
     known |= {"h_max", "h_min", "v_max", "length", "headway", "perturbation", "leader", "predecessor", "seed",
               "delay", "jitter", "loss", "disturbances", "faults", "description", "name", "safety",
-              "stale_after", "max_speed", "future_tolerance", "step_timeout", "timeout_policy",
+              "stale_after", "max_speed", "future_tolerance", "timeout_policy",
               "brake_deceleration", "count", "a", "b", "dt", "duration", "time_mode", "position", "velocity",
               "initial", "road", "vehicles", "model", "optimal_velocity", "simulation", "network"}
     assume(key not in known)

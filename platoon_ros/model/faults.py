@@ -51,8 +51,7 @@ SAFETY_DEFAULTS: dict[str, Any] = {
     "stale_after": 1.0,        # s a message may be older than its link's delay + jitter
     "max_speed": 60.0,         # m/s; faster apparent motion is physically impossible
     "future_tolerance": 0.0,   # s a stamp may lie ahead of the receiver's clock
-    "step_timeout": 2.0,       # s (wall clock) the lockstep world waits for a command
-    "timeout_policy": "hold",  # hold | brake
+    "timeout_policy": "hold",  # hold | brake: a vehicle that misses the step timeout (--step-timeout)
     "brake_deceleration": 3.0,  # m/s^2, for timeout_policy brake
 }
 
@@ -163,7 +162,7 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
 def validate_safety(safety: dict, network: dict, dt: float) -> dict:
     """The ``safety:`` mapping checked (unknown keys are refused by the scenario merge)."""
     out = dict(safety)
-    for k in ("stale_after", "max_speed", "step_timeout", "brake_deceleration"):
+    for k in ("stale_after", "max_speed", "brake_deceleration"):
         v = out[k]
         if not _is_number(v) or v <= 0:
             raise ScenarioError(f"safety.{k} = {v!r}: must be a number > 0")
