@@ -138,12 +138,11 @@ def run_scenarios(scenarios: dict[str, dict], bag_dir: Path, backend: str, progr
     from platoon_ros import bag, engine
 
     bags = {}
-    launcher = None
-    if backend == "ros":
-        from platoon_ros.ros import launcher  # noqa: F811 (import checked by the caller)
     for i, (name, s) in enumerate(scenarios.items(), 1):
         out = bag_dir / name
         if backend == "ros":
+            from platoon_ros.ros import launcher
+
             code = launcher.run(s, out, progress=False)
             if code:
                 raise RuntimeError(f"scenario {name}: the ROS runtime exited with status {code}")

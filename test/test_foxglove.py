@@ -72,8 +72,8 @@ def _check_states(states: list[dict], out, steps: int):
 
 def test_inprocess_run_streams_every_state_and_event(tmp_path):
     out = tmp_path / "bag"
-    p, url = _serve(["run", str(PAPER / "sim1_1_ovm_a0p4.yaml"), "--out", str(out), "--foxglove", "0",
-                     "--foxglove-rate", "40"])
+    p, url = _serve(["run", str(PAPER / "sim1_1_ovm_a0p4.yaml"), "--backend", "inprocess", "--out", str(out),
+                     "--foxglove", "0", "--foxglove-rate", "40"])
     try:
         got = asyncio.run(_collect(url, ["/platoon/state", "/platoon/events"], 600))
         stdout, stderr = p.communicate(timeout=60)
@@ -137,6 +137,7 @@ def test_layout_file_is_the_generated_one_and_plots_our_channels():
     (["--foxglove", "0", "--foxglove-rate", "0"], "--foxglove-rate"),
 ])
 def test_bad_foxglove_options(tmp_path, args, needle):
-    r = platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--out", str(tmp_path / "o"), *args)
+    r = platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--backend", "inprocess", "--out", str(tmp_path / "o"),
+                    *args)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
