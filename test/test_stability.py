@@ -220,12 +220,14 @@ def test_chebyshev_roots_are_refined_roots_and_converge():
 
 
 def test_povm_stays_linearly_stable_under_every_leader_delay():
-    """Scanned: a in [0.2, 4], tau up to 20 s, continuous and discrete (dt = 0.1)."""
-    for a in (0.2, 0.8, 2.4, 4.0):
+    """Sampled: a in [0.05, 4], tau up to 60 s, continuous; discrete (dt = 0.1) up to 20 s."""
+    for a in (0.05, 0.2, 0.8, 2.4, 4.0):
         terms = st.platoon_terms("povm", a, 0.0, 12, True, 264.0)
-        for tau in (0.3, 1.0, 3.0, 8.0, 20.0):
+        for tau in (0.3, 1.0, 3.0, 8.0, 20.0, 60.0):
             lin = st.linearise_about(terms, COSINE, {"leader": tau}, **RING)
             assert dl.rightmost_roots(lin).max_real_part < 0
+            if tau > 20.0:
+                continue
             assert st.spectral_radius(lin, 0.1) < 1
 
 
