@@ -52,7 +52,7 @@ def run_scenario_text(text: str) -> tuple[int, str]:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "s.yaml"
         path.write_text(text)
-        return run_cli(["run", str(path), "--out", str(Path(tmp) / "out")])
+        return run_cli(["run", str(path), "--backend", "inprocess", "--out", str(Path(tmp) / "out")])
 
 
 def with_value(path: tuple, value) -> dict:
@@ -270,7 +270,7 @@ def test_valid_faults_still_run(tmp_path):
     raw["simulation"]["duration"] = 12.0
     path = tmp_path / "ok.yaml"
     path.write_text(yaml.safe_dump(raw))
-    code, err = run_cli(["run", str(path), "--out", str(tmp_path / "out")])
+    code, err = run_cli(["run", str(path), "--backend", "inprocess", "--out", str(tmp_path / "out")])
     assert code == 0, err
     assert (tmp_path / "out" / "metadata.yaml").is_file()
 
@@ -288,7 +288,7 @@ def test_valid_faults_still_run(tmp_path):
 def test_real_command_bad_scenarios(tmp_path, text_, key):
     path = tmp_path / "s.yaml"
     path.write_text(text_)
-    proc = platoon_cli("run", str(path), "--out", str(tmp_path / "out"), timeout=60)
+    proc = platoon_cli("run", str(path), "--backend", "inprocess", "--out", str(tmp_path / "out"), timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
     (line,) = proc.stderr.strip().splitlines()
