@@ -74,3 +74,19 @@ def test_analyze_plot_writes_the_run_figures(tmp_path):
     for stem in ("headway_surface", "velocity_v3", "space_time", "headways"):
         _check([d / f"sim1_1_povm_a0p8_{stem}.png", d / f"sim1_1_povm_a0p8_{stem}.svg"])
     assert str(tmp_path / "plots") in r.stdout
+
+
+def test_demo_ends_with_the_analysis_summary_and_the_plot_paths(tmp_path):
+    r = platoon_cli("demo", "--backend", "inprocess", "--out", str(tmp_path / "demo"), timeout=300)
+    assert r.returncode == 0, r.stderr
+    tail = r.stdout[r.stdout.index("Analysis (platoon analyze"):]
+    assert "growth rate [1/s]" in tail and "collisions" in tail
+    growth = [line for line in tail.splitlines() if line.startswith("growth rate")][0].split()
+    assert float(growth[-2]) > 0 > float(growth[-1])  # OVM grows, P-OVM decays at a = 0.8
+    pngs = [line.strip() for line in tail.splitlines() if line.strip().endswith(".png")]
+    assert len(pngs) == 4
+    for p in pngs:
+        from pathlib import Path
+
+        _check([Path(p), Path(p).with_suffix(".svg")])
+    assert r.stdout.rstrip().splitlines()[-1].strip() == pngs[-1]  # the plot paths end the output
