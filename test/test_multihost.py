@@ -37,7 +37,6 @@ def can_netns():
 
 @pytest.fixture
 def lab(can_netns):
-    before = netns.namespaces()
     made = []
 
     def make(hosts: int, isolated: int = 0) -> netns.Lab:
@@ -49,7 +48,8 @@ def lab(can_netns):
     finally:
         for lb in made:
             lb.close()
-        assert netns.namespaces() <= before, "namespaces left behind"
+        left = {ns for ns in netns.namespaces() for lb in made if ns.startswith(lb.tag)}
+        assert not left, f"namespaces left behind: {sorted(left)}"
 
 
 def dds_env(domain_id: int) -> dict:
