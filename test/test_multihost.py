@@ -206,3 +206,18 @@ def test_world_and_vehicles_on_separate_hosts_equal_the_engine(lab, procs, tmp_p
     assert np.allclose(run.velocity, ref.velocity[:, 0], rtol=0, atol=1e-9)
     # the broadcasts went over the network: every host sent on its veth
     assert all(lb.tx_bytes(h) > 0 for h in lb.hosts)
+
+
+def test_the_lab_never_touches_the_root_namespace_and_cleans_up_on_failure(can_netns):
+    def root_links() -> set[str]:
+        out = subprocess.run(["ip", "-o", "link", "show"], capture_output=True, text=True, check=True).stdout
+        return {line.split(":")[1].strip().split("@")[0] for line in out.splitlines()}
+
+    before = root_links()
+    with pytest.raises(RuntimeError, match="boom"):
+        with netns.Lab(hosts=2, isolated=1) as lb:
+            tag = lb.tag
+            assert len(lb.hosts) == 2 and all(ns in netns.namespaces() for ns in lb.hosts + [lb.bridge])
+            assert root_links() == before  # every veth lives inside the lab's namespaces
+            raise RuntimeError("boom")
+    assert not {ns for ns in netns.namespaces() if ns.startswith(tag)}
