@@ -359,3 +359,27 @@ def test_launcher_killed_hard_takes_its_children_along(live):
     assert meta["custom_data"]["status"] == "interrupted"
     rec = bag.read_run(run.out)
     assert rec.complete and len(rec.step) == int(meta["custom_data"]["states_published"])
+
+
+def test_a_vehicle_process_that_cannot_start_ends_the_run_at_once(tmp_path, monkeypatch, capfd):
+    """A vehicle process exiting with an error (here: it cannot read its scenario) is noticed
+    by the launcher, which stops the world instead of waiting out the graph timeout."""
+    from platoon_ros.ros import launcher
+
+    s = load_scenario(RING, ["simulation.duration=2"])
+    real_start = launcher.Run.start
+
+    def start(self, argv, env):
+        if "platoon_ros.ros.vehicle_node" in argv and len(self.children) == 2:
+            argv = [*argv, "-p", f"scenario_file:={tmp_path / 'missing.yaml'}"]  # the second vehicle process
+        return real_start(self, argv, env)
+
+    monkeypatch.setattr(launcher.Run, "start", start)
+    code = launcher.run(s, tmp_path / "bag", vehicles_per_process=6, progress=False)
+    assert code == 1
+    err = capfd.readouterr().err
+    assert re.search(r"failed: the process of vehicle\(s\) \[7, 8, 9, 10, 11, 12\] \(pid \d+\) exited with "
+                     r"status 2 during the run", err), err
+    assert "graph did not complete" not in err  # stopped at once, not by the world's graph timeout
+    assert yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"]["custom_data"]["status"] == "interrupted"

@@ -67,6 +67,8 @@ class Run:
         self.children: dict[int, subprocess.Popen] = {}
         self.world: subprocess.Popen | None = None
         self.signal: int | None = None
+        self.failed: tuple[int, int] | None = None  # (pid, status) of a vehicle process that failed
+        self.groups: dict[int, list[int]] = {}  # vehicle process pid -> its vehicle ids
 
     def start(self, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
         proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True,
@@ -77,6 +79,9 @@ class Run:
     def forward(self, signum: int, _frame=None) -> None:
         """SIGINT/SIGTERM to the launcher: the world stops and finalizes its bag."""
         self.signal = signum
+        self.stop_world()
+
+    def stop_world(self) -> None:
         if self.world is not None and self.world.poll() is None:
             self._kill(self.world, signal.SIGINT)
 
@@ -143,14 +148,20 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
                                      "--params-file", str(world_params)], env)
         groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
         for ids in groups:
-            launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids", ",".join(map(str, ids)),
-                          "--ros-args", "--params-file", str(vehicle_params)], env)
+            proc = launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids", ",".join(map(str, ids)),
+                                 "--ros-args", "--params-file", str(vehicle_params)], env)
+            launch.groups[proc.pid] = ids
         if progress:
             print(f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
                   f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}", file=sys.stderr)
         code = _wait(launch)
         summary = json.loads(summary_file.read_text()) if summary_file.is_file() else None
         _report(scenario, out, summary, code, launch, time.monotonic() - t0, lease.domain_id)
+        if launch.failed is not None:
+            pid, status = launch.failed
+            print(f"run {scenario['name']}: failed: the process of vehicle(s) {launch.groups[pid]} (pid {pid}) "
+                  f"exited with status {status} during the run", file=sys.stderr)
+            return 1
         if code == 0 and launch.signal is not None:
             code = 130
         return code
@@ -163,12 +174,24 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
 
 
 def _wait(launch: Run) -> int:
-    """The world's exit status; a vehicle process dying early is left to the world's step timeout."""
+    """The world's exit status.
+
+    A vehicle process that exits with an error status (bad parameters, a scenario it cannot
+    load) would never answer: the world is told to stop at once (it finalizes the bag) and
+    the failure is kept in ``launch.failed``. A vehicle process killed by a signal is a
+    fault the world's step timeout (and its policy) answers, so it is left to the world.
+    """
     while True:
         try:
             return launch.world.wait(timeout=0.2)
         except subprocess.TimeoutExpired:
-            continue
+            pass
+        if launch.failed is None:
+            for pid, proc in launch.children.items():
+                if proc is not launch.world and (proc.poll() or 0) > 0:
+                    launch.failed = (pid, proc.returncode)
+                    launch.stop_world()
+                    break
 
 
 def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float,
@@ -194,7 +217,7 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
           + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else ""))
     if summary.get("bag"):
         print(f"  bag: {summary['bag']}")
-    if status != "ok":
+    if status != "ok" and launch.failed is None:
         print(f"run {scenario['name']}: {status}: {summary['reason']}", file=sys.stderr)
     if dead:
         print(f"  vehicle process(es) that failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
