@@ -308,8 +308,8 @@ def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> lis
                      f"{_f(t['headway_std_m'])} | {_f(f['headway_std_m'])} |")
     claims.append(Claim("tovm_beats_fovm", "At the same (a, b), T-OVM suppresses the disturbance (stable) while "
                         "F-OVM does not.", ("add1", "add2"), holds,
-                        "Holds when T-OVM's growth rate is negative, F-OVM's positive, and T-OVM's headway "
-                        "std (t >= 10 s) is the smaller.\n\n" + "\n".join(lines)))
+                        "Holds when T-OVM is stable (growth rate below -0.001 1/s), F-OVM unstable (above "
+                        "+0.001 1/s), and T-OVM's headway std (t >= 10 s) is the smaller, for both pairs.\n\n" + "\n".join(lines)))
 
     # open road ordering (Table 1: P-OVM)
     ours = {(a, p): metrics[f"open_povm_a{str(a).replace('.', 'p')}_p{p}"]["headway_std_m"]
@@ -337,9 +337,15 @@ def _observations(metrics: dict[str, dict]) -> list[Claim]:
     times = [metrics[f"sim1_1_povm_a{a}"]["converge_time_s"] for a in RING_A]
     faster = all(t is not None for t in times) and all(t1 > t2 for t1, t2 in zip(times, times[1:]))
     eps = metrics["sim1_1_povm_a0p4"]["epsilon_m"]
+    text = (f"Time for every headway to stay within {eps:g} m of 22 m, a = 0.4, 0.8, 1.6, 2.4: "
+            + ", ".join(_f(t, 1) + " s" for t in times) + ". Growth rates: "
+            + ", ".join(_f(metrics[f"sim1_1_povm_a{a}"]["growth_rate_per_s"]) for a in RING_A) + " 1/s.")
+    eig = [_ring_eigen_max("povm", float(a.replace("p", ".")), 0.0, 12, math.pi / 3) for a in RING_A]
+    if all(e is not None for e in eig):
+        text += (" Largest real parts of the linearised N = 12 ring: " + ", ".join(_f(e) for e in eig)
+                 + " 1/s: the slowest mode sets the late decay, and it is not fastest at the greatest a.")
     out.append(Claim("povm_convergence", "P-OVM converges to equilibrium faster for greater a.", ("12", "14"),
-                     faster, f"Time for every headway to stay within {eps:g} m of 22 m, a = 0.4, 0.8, 1.6, 2.4: "
-                     + ", ".join(_f(t, 1) + " s" for t in times) + ".", gating=False))
+                     faster, text, gating=False))
     smaller = all(metrics[f"open_povm_a{a}_p{p}"]["headway_std_m"] < metrics[f"open_ovm_a{a}_p{p}"]["headway_std_m"]
                   for a in ("1p2", "2p4") for p in PERIODS)
     out.append(Claim("open_povm_smaller", "On the open road, P-OVM's oscillations are smaller than OVM's.",
