@@ -99,14 +99,14 @@ def ov_function(V, stem: str | Path, vehicle_length: float, h_max: float, title:
     left.set_xlabel("headway h [m]")
     left.set_ylabel("optimal velocity V(h) [m/s]")
     left.set_title("optimal velocity function")
-    density = 1000.0 / h  # vehicles per km
-    flow = 3600.0 * v / h  # vehicles per hour
+    density = np.linspace(1.0, 1000.0 / vehicle_length, 600)  # vehicles per km, from a nearly empty road
+    flow = 3600.0 * density / 1000.0 * np.asarray(V(1000.0 / density), dtype=float)  # vehicles per hour
     right.plot(density, flow, color="C1")
     right.set_xlabel("density k [veh/km]")
     right.set_ylabel("flow q [veh/h]")
     right.set_title("fundamental diagram")
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=1.04)
     return save(fig, stem)
 
 
