@@ -359,12 +359,7 @@ def test_open_road_amplitudes_match_frequency_response(name, tmp_path):
     bag.write_run(engine.simulate(s), tmp_path / "bag")
     rec = bag.read_run(tmp_path / "bag")
     h = headways(rec.position, None)[:, :-1]
-    window = rec.time >= rec.time[-1] - 20.0   # after the transient
-    w = 2 * math.pi / period
-    t = rec.time[window]
-    X = np.column_stack([np.ones(t.size), np.cos(w * t), np.sin(w * t)])
-    coef = np.linalg.lstsq(X, h[window], rcond=None)[0]
-    measured = np.hypot(coef[1], coef[2])
+    measured = ss.measured_amplitudes(rec.time, h, period, window=20.0)  # the last 20 s: after the transient
     assert np.allclose(measured, predicted, rtol=0.05)
 
 

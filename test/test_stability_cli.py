@@ -84,11 +84,24 @@ def test_open_road_report():
     assert r["string"]["string_stable"] is True
 
 
+def test_measure_compares_a_bag_with_the_prediction(tmp_path):
+    from platoon_ros import bag, engine
+    from platoon_ros.scenario import load_scenario
+
+    path = PAPER / "open_ovm_a2p4_p15.yaml"
+    bag.write_run(engine.simulate(load_scenario(path)), tmp_path / "run")
+    r = _json(str(path), "--measure", str(tmp_path / "run"))
+    assert max(abs(e) for e in r["measured"]["relative_error"]) < 1e-6  # OVM: exactly linear, transient gone
+    proc = platoon_cli("stability", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--measure", str(tmp_path / "run"))
+    assert proc.returncode == 2 and "only open-road" in proc.stderr
+
+
 @pytest.mark.parametrize("args, message", [
     (["no_such.yaml"], "no such file"),
     ([str(CONFIG / "ring_povm.yaml"), "--set", "model.a=-1"], "model.a"),
     ([str(CONFIG / "ring_povm.yaml"), "--set", "network.leader.delay=abc"], "network.leader.delay"),
     ([str(CONFIG / "ring_povm.yaml"), "--bogus"], "unrecognized arguments"),
+    ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--measure", "/nonexistent/bag"], "no such file"),
 ])
 def test_bad_input_is_one_line_exit_2(args, message):
     proc = platoon_cli("stability", *args)

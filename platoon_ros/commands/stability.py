@@ -20,6 +20,9 @@ def add_parser(sub) -> None:
     p.add_argument("--safe-delay", action="store_true",
                    help="also compute the safe delay (no collision) on the leader link by simulation")
     p.add_argument("--plots", metavar="DIR", help="write the stability figures (PNG + SVG) to DIR")
+    p.add_argument("--measure", metavar="BAG",
+                   help="open road: also measure the follower amplitudes in a recorded run of this scenario "
+                        "(last max(20 s, one period)) and compare them with the prediction")
     p.set_defaults(func=main)
 
 
@@ -33,6 +36,8 @@ def main(args) -> int:
         from platoon_ros.safe_delay import safe_delay
 
         report["safe_delay"] = safe_delay(s, s["model"]["a"], s["model"]["b"], "leader").as_dict()
+    if args.measure:
+        report["measured"] = measure_bag(args.measure, report)
     if args.plots:
         from platoon_ros.plots import stability as figs
 
@@ -42,6 +47,26 @@ def main(args) -> int:
     else:
         print(format_report(report))
     return 0
+
+
+def measure_bag(path: str, report: dict) -> dict:
+    """Follower headway amplitudes measured from a bag against the report's discrete-time prediction."""
+    from platoon_ros import bag
+    from platoon_ros.cli import UsageError
+    from platoon_ros.model.platoon import headways
+    from platoon_ros.model.string_stability import measured_amplitudes
+
+    if "string" not in report:
+        raise UsageError("--measure: only open-road scenarios have a frequency response to compare with")
+    run = bag.read_run(path)
+    n = report["N"]
+    if run.position.shape[1] != n:
+        raise UsageError(f"--measure {path!r}: the bag has {run.position.shape[1]} vehicles, the scenario {n}")
+    g = report["string"]
+    measured = measured_amplitudes(run.time, headways(run.position, None)[:, :-1], g["period"])
+    predicted = g["predicted_headway_amplitude_discrete"]
+    return {"bag": str(path), "headway_amplitude": measured.tolist(),
+            "relative_error": [float(m / p - 1.0) for m, p in zip(measured, predicted)]}
 
 
 def _fmt_delay(d: dict) -> str:
@@ -87,6 +112,11 @@ def format_report(r: dict) -> str:
         lo, hi = g["perceived_gap_range"]
         lin = "inside" if g["linear_range"] else "LEAVES"
         lines.append(f"    perceived gaps swing {lo:.2f}..{hi:.2f} m: {lin} the range where V' is constant")
+    if "measured" in r:
+        m = r["measured"]
+        amps = ", ".join(f"{x:.3f}" for x in m["headway_amplitude"])
+        worst = max(abs(e) for e in m["relative_error"])
+        lines.append(f"    measured in {m['bag']}: {amps} (largest deviation from the prediction {worst:.2%})")
     if "critical_delay" in r:
         for lk, cd in r["critical_delay"].items():
             cont = f"{cd['continuous']:.4f} s" if cd["continuous"] is not None else \

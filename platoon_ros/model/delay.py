@@ -254,3 +254,14 @@ def discrete_critical_delay(terms, V, link, eq_kwargs: dict, dt: float, max_step
             return CriticalDelay(name, d * dt, d * dt, d)
         prev = d
     return CriticalDelay(name, math.inf, max_steps * dt, None)
+
+
+def critical_delay_map(model: str, a_values, b_values, N: int, V, ring_length: float, link,
+                       tau_max: float = 5.0) -> np.ndarray:
+    """tau*(a, b) on the ring over a grid, shape (len(b_values), len(a_values)); inf where none up to tau_max."""
+    out = np.empty((len(b_values), len(a_values)))
+    for i, b in enumerate(b_values):
+        for j, a in enumerate(a_values):
+            terms = st.platoon_terms(model, float(a), float(b), N, True, ring_length)
+            out[i, j] = critical_delay(terms, V, link, {"ring_length": ring_length}, tau_max=tau_max).value
+    return out

@@ -125,3 +125,21 @@ def linear_range(lin: st.Linearisation, V, amplitude: float, period: float, dt: 
         if np.max(np.abs(samples - s0)) > 1e-9:
             within = False
     return float(lo.min()), float(hi.max()), within
+
+
+def measured_amplitudes(time, headway, period: float, window: float | None = None) -> np.ndarray:
+    """Amplitude of each column of ``headway`` at the leader's frequency, by least squares.
+
+    Fits c + p cos(omega t) + q sin(omega t) over the last ``window`` seconds (default: the
+    longer of 20 s and one period, which keeps clear of the start's transient in a 60 s run)
+    and returns hypot(p, q).
+    """
+    time = np.asarray(time, dtype=float)
+    headway = np.asarray(headway, dtype=float)
+    window = max(20.0, period) if window is None else window
+    keep = time >= time[-1] - window
+    w = 2.0 * np.pi / period
+    t = time[keep]
+    X = np.column_stack([np.ones(t.size), np.cos(w * t), np.sin(w * t)])
+    coef = np.linalg.lstsq(X, headway[keep], rcond=None)[0]
+    return np.hypot(coef[1], coef[2])
