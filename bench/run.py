@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import sys
 import time
 import traceback
@@ -34,11 +35,10 @@ SIZES = {
         "engine_laws": ("povm", "ovm", "tovm", "fovm"),
         "bag_steps": 36000, "bag_repeats": 5,
         "peer": [(12, 3000, 5), (100, 1500, 3)],  # (count, steps, repeats)
-        # (count, vehicles per process, record, short steps, long steps, repeats)
-        "runtime": [(12, 1, False, 3000, 6000, 3), (12, 1, True, 3000, 6000, 3),
-                    (12, 12, False, 3000, 6000, 3), (12, 12, True, 3000, 6000, 3),
-                    (50, 25, True, 1500, 3000, 2), (50, 50, True, 1500, 3000, 2),
-                    (100, 50, True, 1000, 2000, 2), (100, 100, True, 1000, 2000, 2)],
+        # (count, vehicles per process, recording modes (interleaved), short steps, long steps, repeats)
+        "runtime": [(12, 1, (False, True), 3000, 6000, 3), (12, 12, (False, True), 3000, 6000, 3),
+                    (50, 25, (True,), 1500, 3000, 2),
+                    (100, 50, (True,), 1000, 2000, 2), (100, 100, (True,), 1000, 2000, 2)],
         "cli_steps": 3000,
         "profile_runs": [(12, 1, 3000), (12, 12, 3000), (100, 50, 1000)],
     },
@@ -48,7 +48,7 @@ SIZES = {
         "engine_laws": ("povm",),
         "bag_steps": 300, "bag_repeats": 1,
         "peer": [(12, 30, 1)],
-        "runtime": [(12, 12, False, 20, 40, 1), (12, 12, True, 20, 40, 1)],
+        "runtime": [(12, 12, (False, True), 20, 40, 1)],
         "cli_steps": 0,
         "profile_runs": [],
     },
@@ -136,26 +136,35 @@ def bench_runtime(z: dict) -> list[Measurement]:
     import runtime_bench
 
     rows = []
-    for count, k, record, short, long, repeats in z["runtime"]:
-        key = f"runtime.n{count}_k{k}_{'rec' if record else 'norec'}"
-        label = (f"ROS runtime lockstep N = {count}, {-(-count // k)} vehicle process(es) of {k}, "
-                 f"{'recording' if record else 'no recording'}")
+    for count, k, records, short, long, repeats in z["runtime"]:
+        procs = -(-count // k)
         try:
-            r = runtime_bench.step_cost(count, k, record, short, long, repeats)
+            got = runtime_bench.step_cost(count, k, records, short, long, repeats)
         except Exception as err:  # one failing configuration must not hide the others
-            rows.append(unavailable(key, "runtime", label, "ms/step", f"{type(err).__name__}: {err}"))
+            for rec in records:
+                key = f"runtime.n{count}_k{k}_{'rec' if rec else 'norec'}"
+                rows.append(unavailable(key, "runtime", f"ROS runtime lockstep N = {count}, {procs} vehicle "
+                                        f"process(es)", "ms/step", f"{type(err).__name__}: {err}"))
             continue
-        diff = [(b["world_wall_s"] - a["world_wall_s"]) / (long - short)
-                for a, b in zip(r["runs"][0::2], r["runs"][1::2])]
-        rows.append(measurement(key, "runtime", label, [d * 1e3 for d in diff], "ms/step",
-                                f"world stepping time, {long} minus {short} steps; launch-to-exit difference "
-                                f"{median(r['step_s']) * 1e3:.3f} ms/step", count=count, per_process=k,
-                                record=record, launch_to_exit_step_ms=[c * 1e3 for c in r["step_s"]],
-                                world_step_ms=[c * 1e3 for c in r["world_step_s"]], runs=r["runs"]))
-        rows.append(measurement(key.replace("runtime.", "startup."), "runtime",
-                                f"start-up, launch to step 0 (N = {count}, {-(-count // k)} vehicle process(es))",
-                                r["startup_s"], "s", "launch-to-exit minus the world's stepping time (upper bound)",
-                                count=count, per_process=k, record=record))
+        for rec, r in got.items():
+            key = f"runtime.n{count}_k{k}_{'rec' if rec else 'norec'}"
+            label = (f"ROS runtime lockstep N = {count}, {procs} vehicle process(es) of {k}, "
+                     f"{'recording' if rec else 'no recording'}")
+            rows.append(measurement(key, "runtime", label, [c * 1e3 for c in r["world_step_s"]], "ms/step",
+                                    f"world stepping time, {long} minus {short} steps; from launch-to-exit "
+                                    f"times {median(r['launch_step_s']) * 1e3:.3f} ms/step", count=count,
+                                    per_process=k, record=rec,
+                                    launch_to_exit_step_ms=[c * 1e3 for c in r["launch_step_s"]], runs=r["runs"]))
+            rows.append(measurement(key.replace("runtime.", "startup."), "runtime",
+                                    f"start-up, launch to step 0 (N = {count}, {procs} vehicle process(es), "
+                                    f"{'recording' if rec else 'no recording'})", r["startup_s"], "s",
+                                    "launch-to-exit minus the world's stepping time (upper bound)",
+                                    count=count, per_process=k, record=rec))
+        if len(got) == 2:
+            ratios = [100.0 * (a - b) / b for a, b in zip(got[True]["world_step_s"], got[False]["world_step_s"])]
+            rows.append(measurement(f"recording.n{count}_k{k}", "runtime", f"recording cost, N = {count}, {procs} "
+                                    "vehicle process(es): step with / without - 1, per interleaved repeat",
+                                    ratios, "%", count=count, per_process=k))
     if z["cli_steps"]:
         import subprocess
         import tempfile
@@ -235,9 +244,8 @@ def targets(rows: dict[str, Measurement]) -> list[dict]:
         None if v("peer.traci_n100") is None else 1e3 / v("peer.traci_n100"), "steps/s", "higher")
     add("start-up, N = 12, one process per vehicle: < 5 s", v("startup.n12_k1_rec"), 5.0, "s", "lower")
     for k in (1, 12):
-        rec, norec = v(f"runtime.n12_k{k}_rec"), v(f"runtime.n12_k{k}_norec")
-        cost = None if rec is None or norec is None else 100.0 * (rec - norec) / norec
-        add(f"recording cost, N = 12, {12 // k} vehicle process(es): < 10 % of the step", cost, 10.0, "%", "lower")
+        add(f"recording cost, N = 12, {12 // k} vehicle process(es): < 10 % of the step",
+            v(f"recording.n12_k{k}"), 10.0, "%", "lower")
     sweeps = [m for k, m in rows.items() if k.startswith("engine.sweep_") and m.value is not None]
     if sweeps:
         worst = min(sweeps, key=lambda m: m.value)
@@ -252,7 +260,7 @@ def ratio_table(rows: dict[str, Measurement]) -> list[dict]:
     floor = rows.get("floor.rclpy_round_trip")
     out = []
     for key, m in rows.items():
-        if not key.startswith("runtime.n") or m.value is None:
+        if not key.startswith("runtime.n") or m.value is None or "count" not in m.extra:
             continue
         n = m.extra.get("count")
         peer = rows.get(f"peer.traci_n{n}")
@@ -292,7 +300,9 @@ def markdown(result: dict, findings: str) -> str:
              "- packages: " + ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v),
              f"- load average at start: {', '.join(f'{x:.2f}' for x in m['load_average_at_start'])} "
              "(a shared machine: other engineers' tests ran concurrently; every value is a median of repeats, "
-             "and comparisons are ratios between numbers of this one run)", ""]
+             "and comparisons are ratios between numbers of this one run)",
+             "- 1-minute load average at the start and end of each section: " + ", ".join(
+                 f"{k} {a:.1f} -> {b:.1f}" for k, (a, b) in result.get("section_load", {}).items()), ""]
     lines += ["## Targets (issue 7)", "", "| target | measured | limit | met | margin |", "|---|---|---|---|---|"]
     for t in result["targets"]:
         met = "-" if t["met"] is None else ("**met**" if t["met"] else "**missed**")
@@ -375,13 +385,14 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     result = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
               "quick": args.quick, "sections": sections, "machine": describe(), "sizes": _jsonable(z),
-              "errors": []}
+              "errors": [], "section_load": {}}
     rows: list[Measurement] = []
     runners = {"floor": bench_floor, "engine": bench_engine, "analysis": bench_analysis, "peer": bench_peer,
                "runtime": bench_runtime, "profile": lambda zz: bench_profile(zz, out_dir)}
     for name in sections:
         t = time.monotonic()
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
+        load_before = os.getloadavg()[0]
         try:
             got = runners[name](z)
         except (BenchError, Exception) as err:  # report and go on: one section must not lose the others
@@ -391,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
                 traceback.print_exc(file=sys.stderr)
             continue
         rows += got
+        result["section_load"][name] = [load_before, os.getloadavg()[0]]
         for m in got:
             print(f"[bench]   {m.label}: {_fmt(m.value, m.unit)} {m.unit} {m.note if m.value is None else ''}",
                   file=sys.stderr)

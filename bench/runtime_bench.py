@@ -111,18 +111,27 @@ def _spy(pid: int, out: Path, rate: int) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def step_cost(count: int, per_process: int, record: bool, short: int, long: int, repeats: int,
-              timeout_per_step: float = 0.05) -> dict:
-    """Interleaved short/long runs; the per-repeat step cost (T(long) - T(short)) / (long - short)."""
-    costs, world_costs, startups, runs = [], [], [], []
+def step_cost(count: int, per_process: int, records: tuple[bool, ...], short: int, long: int, repeats: int,
+              timeout_per_step: float = 0.05) -> dict[bool, dict]:
+    """Per recording mode: the step cost of each repeat from a short and a long run.
+
+    Runs are interleaved (for each repeat, each length, each mode), so that the machine's drift
+    hits recording and not recording alike. Per repeat: ``world_step_s`` = (W(long) - W(short)) /
+    (long - short) with W the world's stepping time, ``launch_step_s`` the same with launch-to-exit
+    times; ``startup_s`` of every run.
+    """
+    out = {rec: {"count": count, "per_process": per_process, "record": rec, "short": short, "long": long,
+                 "world_step_s": [], "launch_step_s": [], "startup_s": [], "runs": []} for rec in records}
     for _ in range(repeats):
-        pair = {}
+        pair: dict[bool, dict[int, dict]] = {rec: {} for rec in records}
         for steps in (short, long):
-            r = run_graph(scenario(count, steps), per_process, record, timeout=60 + steps * timeout_per_step)
-            pair[steps] = r
-            runs.append({"steps": steps, **r})
-            startups.append(r["startup_s"])
-            world_costs.append(r["world_wall_s"] / r["steps_done"])
-        costs.append((pair[long]["total_s"] - pair[short]["total_s"]) / (long - short))
-    return {"count": count, "per_process": per_process, "record": record, "short": short, "long": long,
-            "step_s": costs, "world_step_s": world_costs, "startup_s": startups, "runs": runs}
+            for rec in records:
+                r = run_graph(scenario(count, steps), per_process, rec, timeout=60 + steps * timeout_per_step)
+                pair[rec][steps] = r
+                out[rec]["runs"].append({"steps": steps, **r})
+                out[rec]["startup_s"].append(r["startup_s"])
+        for rec in records:
+            a, b = pair[rec][short], pair[rec][long]
+            out[rec]["world_step_s"].append((b["world_wall_s"] - a["world_wall_s"]) / (long - short))
+            out[rec]["launch_step_s"].append((b["total_s"] - a["total_s"]) / (long - short))
+    return out
