@@ -111,6 +111,7 @@ class Player:
 
             self.clock_publisher = node.create_publisher(Clock, CLOCK_TOPIC, 10)
         self.published = 0
+        self.truncated_noted = False
 
     def wait_for_subscribers(self, executor) -> bool:
         want = self.options.wait_subscribers
@@ -143,6 +144,10 @@ class Player:
                 self.clock_publisher.publish(cdr.clock(t))
             self.publishers[topic].publish(bytes(data))
             self.published += 1
+        if not iter_raw.last_complete and not self.truncated_noted:
+            self.truncated_noted = True
+            print(f"note: {self.options.bag} is TRUNCATED (cut short): replaying the messages of its complete "
+                  f"chunks", file=self.options.log, flush=True)
 
     def wait_acked(self, timeout: float) -> None:
         """Before the publishers go: every reliable sample acknowledged by its readers (or timeout)."""
