@@ -200,6 +200,28 @@ def mcap_file(path: str | Path) -> Path:
     return found[0]
 
 
+class _BoundedFile:
+    """A read-only file whose reads never ask for more bytes than are left in it, so that a
+    damaged length field inside a record cannot make the MCAP reader allocate gigabytes."""
+
+    def __init__(self, f):
+        self._f = f
+        self._size = os.fstat(f.fileno()).st_size
+
+    def read(self, n: int = -1) -> bytes:
+        left = max(0, self._size - self._f.tell())
+        return self._f.read(left if n is None or n < 0 else min(n, left))
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._f.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def seekable(self) -> bool:
+        return True
+
+
 def iter_raw(path: str | Path, topics: set[str] | None = None):
     """Yield (topic, msgtype, log_time_ns, data) in file order, streaming.
 
@@ -216,8 +238,10 @@ def iter_raw(path: str | Path, topics: set[str] | None = None):
     complete = False
     with open(f, "rb") as stream:
         try:
-            # CRCs checked: a chunk with damaged bytes ends the read like a cut (complete = False)
-            for record in StreamReader(stream, skip_magic=False, validate_crcs=True).records:
+            # CRCs checked: a chunk with damaged bytes ends the read like a cut (complete = False);
+            # no record is larger than the file, so a damaged length cannot ask for gigabytes
+            for record in StreamReader(_BoundedFile(stream), skip_magic=False, validate_crcs=True,
+                                       record_size_limit=f.stat().st_size).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel):
@@ -239,7 +263,11 @@ iter_raw.last_complete = True
 
 
 def read_run(path: str | Path) -> RecordedRun:
-    """A run's scenario and ``/world/states`` as arrays (partial if the bag was cut short)."""
+    """A run's scenario and ``/world/states`` as arrays.
+
+    Partial (``complete`` False) if the bag was cut short or damaged: then the arrays hold the
+    consecutive steps read before the first missing one, never a run with a hole in it.
+    """
     from platoon_ros import cdr
 
     scenario_text = None
@@ -278,6 +306,10 @@ def read_run(path: str | Path) -> RecordedRun:
     if len({len(x) for x in xs}) != 1:
         raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} messages disagree on the number of vehicles")
     order = np.argsort(np.asarray(steps), kind="stable")
+    gaps = np.flatnonzero(np.diff(np.asarray(steps)[order]) != 1)
+    if gaps.size:  # a skipped (damaged) chunk: keep the consecutive prefix and say it is partial
+        order = order[:gaps[0] + 1]
+        complete = False
     return RecordedRun(
         path=Path(path), scenario=scenario, step=np.asarray(steps)[order],
         time=np.asarray(stamps, dtype=np.int64)[order] / 1e9,
@@ -382,13 +414,13 @@ def bag_info(path: str | Path) -> BagInfo:
     Counts come from the MCAP summary's statistics when the file has them; a file cut
     short (no footer or summary) is streamed instead, and ``complete`` is False.
     """
-    from mcap.reader import make_reader
+    from mcap.reader import SeekingReader
 
     f = mcap_file(path)
     size = f.stat().st_size
     try:
         with open(f, "rb") as stream:
-            summary = make_reader(stream).get_summary()
+            summary = SeekingReader(_BoundedFile(stream), record_size_limit=size).get_summary()
     except Exception:  # no footer or summary (cut short, not MCAP): stream it instead
         summary = None
     if summary is not None and summary.statistics is not None:
@@ -412,7 +444,8 @@ def _streamed_info(path, f: Path, size: int) -> BagInfo:
     complete = False
     with open(f, "rb") as stream:
         try:
-            for record in StreamReader(stream, skip_magic=False).records:
+            for record in StreamReader(_BoundedFile(stream), skip_magic=False, validate_crcs=True,
+                                       record_size_limit=size).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel):

@@ -21,6 +21,11 @@ def ros_env() -> dict:
     return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(random.randint(30, 99))}
 
 
+class _Good(tuple):
+    def __repr__(self) -> str:  # keep hypothesis' failure reports short
+        return "<the good bag and its MCAP bytes>"
+
+
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     """A real 20 s run (201 states, several 4 KiB chunks) and its MCAP bytes."""
@@ -37,7 +42,7 @@ def good(tmp_path_factory):
                                                          r.acceleration[j, 0]))
     w.close()
     (mcap,) = out.glob("*.mcap")
-    return out, mcap.read_bytes()
+    return _Good((out, mcap.read_bytes()))
 
 
 def make_case(kind: str, root, good) -> str:
@@ -244,3 +249,63 @@ def test_the_good_bag_is_fine(good):
     proc = platoon_cli("bag", "info", str(out), timeout=60)
     assert proc.returncode == 0 and "TRUNCATED" not in proc.stdout
     assert "Count: 201" in proc.stdout
+
+
+# --- any cut, any damaged byte: an error or a true prefix, never garbage ---------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+PROPERTY = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                          HealthCheck.too_slow])
+
+
+def _read_or_error(path, truth):
+    """read_run and bag_info on ``path``: a BagError (one line), or data that is a prefix of ``truth``."""
+    try:
+        run = bagio.read_run(path)
+    except bagio.BagError as err:
+        assert "\n" not in str(err)
+        run = None
+    if run is not None:
+        m = len(run.step)
+        assert list(run.step) == list(range(m))  # a true prefix: no hole, nothing invented
+        assert not run.complete or m == len(truth.step)  # "complete" only when nothing is missing
+        assert (run.position == truth.position[:m]).all() and (run.velocity == truth.velocity[:m]).all()
+    try:
+        info = bagio.bag_info(path)
+    except bagio.BagError as err:
+        assert "\n" not in str(err)
+        info = None
+    return run, info
+
+
+@pytest.fixture(scope="module")
+def good_truth(good):
+    return bagio.read_run(good[0])
+
+
+@PROPERTY
+@given(st.floats(0.0, 1.0))
+def test_any_cut_reads_a_true_prefix_or_fails_cleanly(good, good_truth, tmp_path_factory, fraction):
+    data = good[1]
+    cut = int(len(data) * fraction)
+    path = tmp_path_factory.mktemp("cut") / "t.mcap"
+    path.write_bytes(data[:cut])
+    run, info = _read_or_error(path, good_truth)
+    if cut < len(data):
+        assert run is None or not run.complete
+        assert info is None or not info.complete or info.message_count == 202
+    else:
+        assert run.complete and len(run.step) == 201
+
+
+@PROPERTY
+@given(st.floats(0.0, 1.0), st.binary(min_size=1, max_size=16))
+def test_any_damaged_bytes_read_a_true_prefix_or_fail_cleanly(good, good_truth, tmp_path_factory, where, junk):
+    b = bytearray(good[1])
+    i = min(int(len(b) * where), len(b) - len(junk))
+    b[i:i + len(junk)] = junk
+    path = tmp_path_factory.mktemp("flip") / "f.mcap"
+    path.write_bytes(bytes(b))
+    _read_or_error(path, good_truth)
