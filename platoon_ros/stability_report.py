@@ -57,7 +57,11 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
     eq = lin.equilibrium
     impaired = [lk for lk in st.LINKS if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0]
     roots = dl.rightmost_roots(lin)
-    rho = st.spectral_radius(lin, p.dt)
+    # the engine's channel delays by whole steps: discrete time linearises about that delay's equilibrium
+    steps = {lk: int(round(tau / p.dt)) for lk, tau in delays.items()}
+    lin_d = lin if all(abs(n * p.dt - delays[lk]) < 1e-12 for lk, n in steps.items()) else \
+        st.linearise_about(terms, p.V, {lk: n * p.dt for lk, n in steps.items()}, **eq_kwargs)
+    rho = st.spectral_radius(lin_d, p.dt)
     disc_growth = math.log(rho) / p.dt if rho > 0 else -math.inf
     out: dict = {
         "scenario": s["name"], "model": p.model, "road": "ring" if p.ring else "open", "N": p.count,
@@ -84,8 +88,8 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
         "discrete": {
             "spectral_radius": rho, "growth_rate": disc_growth, "verdict": verdict(disc_growth),
             "method": "one-step map of forward Euler velocity + Heun position"
-                      + (", augmented with the channel's delay line" if lin.K else ""),
-            "state_dimension": st.one_step_map(lin, p.dt)[0].shape[0],
+                      + (", augmented with the channel's delay line" if lin_d.K else ""),
+            "state_dimension": st.one_step_map(lin_d, p.dt)[0].shape[0],
             "zero_mode_excluded": p.ring,
         },
     }
@@ -101,16 +105,16 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
     else:
         A, period = p.leader["amplitude"], p.leader["period"]
         omega = 2.0 * math.pi / period
-        pred_d = ss.predicted_amplitudes(lin, A, period, p.dt)
+        pred_d = ss.predicted_amplitudes(lin_d, A, period, p.dt)
         pred_c = ss.predicted_amplitudes(lin, A, period)
         grid = np.linspace(omega_max / 400, omega_max, 400)
-        htt = ss.head_to_tail(lin, grid, p.dt)
-        lo, hi, within = ss.linear_range(lin, p.V, A, period, p.dt)
+        htt = ss.head_to_tail(lin_d, grid, p.dt)
+        lo, hi, within = ss.linear_range(lin_d, p.V, A, period, p.dt)
         out["string"] = {
             "period": period, "omega": omega, "amplitude": A,
             "predicted_headway_amplitude_discrete": pred_d.tolist(),
             "predicted_headway_amplitude_continuous": pred_c.tolist(),
-            "head_to_tail_at_omega": float(ss.head_to_tail(lin, omega, p.dt)[0]),
+            "head_to_tail_at_omega": float(ss.head_to_tail(lin_d, omega, p.dt)[0]),
             "head_to_tail_max": float(htt.max()), "head_to_tail_argmax_omega": float(grid[np.argmax(htt)]),
             "string_stable": bool(htt.max() <= 1.0 + 1e-12),
             "perceived_gap_range": [lo, hi], "linear_range": within,

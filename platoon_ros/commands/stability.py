@@ -94,7 +94,7 @@ def format_report(r: dict) -> str:
     lines.append(f"    ({d['method']}, {d['state_dimension']} states)")
     if "criterion" in r:
         k = r["criterion"]
-        verdict = "stable" if k["stable"] else "unstable"
+        verdict = "satisfied (stable)" if k["stable"] else "not satisfied"
         lines.append(f"  criterion ({k['theorem']}): {k['formula']}: {k['lhs']:.4f} vs {k['rhs']:.4f} "
                      f"(V'(h) = {k['V_prime']:.4f}) -> {verdict}")
         agree = "agrees with" if k["agrees_with_finite_N"] else "DISAGREES with"
