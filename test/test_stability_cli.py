@@ -201,3 +201,20 @@ def test_delayed_ring_on_ros_lockstep_matches_discrete_prediction(tmp_path, step
     predicted = math.log(st.spectral_radius(lin, 0.1)) / 0.1
     assert (measured > 0) == grows
     assert measured == pytest.approx(predicted, rel=0.02)
+
+
+def test_discrete_answer_uses_the_channels_whole_steps():
+    """delay 0.3 s at dt = 0.5 s: the channel delays by round(0.6) = 1 step, so discrete time uses 0.5 s."""
+    r = _json(str(CONFIG / "ring_povm.yaml"), "--set", "simulation.dt=0.5", "--set", "network.leader.delay=0.3")
+    assert r["delay"]["leader"]["steps"] == 1
+    terms = st.platoon_terms("povm", 0.8, 0.0, 12, True, 264.0)
+    at_step = st.linearise_about(terms, COSINE, {"leader": 0.5}, ring_length=264.0)
+    assert r["discrete"]["spectral_radius"] == pytest.approx(st.spectral_radius(at_step, 0.5), abs=1e-12)
+    exact = st.linearise_about(terms, COSINE, {"leader": 0.3}, ring_length=264.0)
+    assert r["continuous"]["max_real_part"] == pytest.approx(dl.rightmost_roots(exact).max_real_part, abs=1e-10)
+
+
+def test_critical_delay_map():
+    grid = dl.critical_delay_map("tovm", [0.3, 0.9], [0.2], 3, COSINE, 66.0, "leader", tau_max=4.0)
+    assert grid.shape == (1, 2)
+    assert 0.9 < grid[0, 0] < grid[0, 1] < 4.0  # more sensitivity tolerates more delay here
