@@ -102,6 +102,7 @@ def test_measure_compares_a_bag_with_the_prediction(tmp_path):
     ([str(CONFIG / "ring_povm.yaml"), "--set", "network.leader.delay=abc"], "network.leader.delay"),
     ([str(CONFIG / "ring_povm.yaml"), "--bogus"], "unrecognized arguments"),
     ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--measure", "/nonexistent/bag"], "no such file"),
+    ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--set", "leader.v0=40"], "no follower gap has V(g)"),
 ])
 def test_bad_input_is_one_line_exit_2(args, message):
     proc = platoon_cli("stability", *args)

@@ -20,7 +20,7 @@ so the state is the N - 1 followers and there is no zero mode.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -220,7 +220,11 @@ def equilibrium(terms: Terms, V, delay: dict[str, float] | None = None, *, ring_
         x = np.zeros(n)
         # start from the undelayed gap of a pure-OVM follower, refined below
         grid = np.linspace(0.5, 500.0, 20000)
-        h0 = float(grid[np.argmin(np.abs(V(grid) - v))])
+        values = V(grid)
+        if not values.min() <= v <= values.max():
+            raise EquilibriumError(f"no follower gap has V(g) = leader velocity {v:g} m/s "
+                                   f"(V ranges over {values.min():g}..{values.max():g} m/s)")
+        h0 = float(grid[np.argmin(np.abs(values - v))])
         x = -h0 * (n - 1 - np.arange(n, dtype=float))
         free = np.arange(n - 1)
     x, v, ok = _newton(terms, V, x, v, {}, free, fixed_velocity=not terms.ring)
@@ -237,7 +241,8 @@ def equilibrium(terms: Terms, V, delay: dict[str, float] | None = None, *, ring_
             step *= 0.5
             ok = step > 1e-4
     if not ok:
-        raise EquilibriumError(f"no relative equilibrium found for delays {delay}")
+        what = ", ".join(f"{lk} delay {t:g} s" for lk, t in delay.items()) or "no delay"
+        raise EquilibriumError(f"Newton found no relative equilibrium ({what})")
     g = terms.gaps(x, v, delay)
     hw = np.empty(n)
     hw[:-1] = np.diff(x)

@@ -22,7 +22,8 @@ def _split(lin: st.Linearisation):
     """Follower-block and leader-column parts of K0 and of each delayed K."""
     m = lin.n_state
     n = lin.terms.count
-    assert not lin.terms.ring, "frequency responses are for the open road"
+    if lin.terms.ring:
+        raise ValueError("frequency responses are for the open road (the leader is the input)")
     K0 = lin.K0[:m, :m]
     B0 = lin.K0[:m, n - 1]
     Ks = {lk: (M[:m, :m], M[:m, n - 1]) for lk, M in lin.K.items()}
@@ -80,7 +81,6 @@ def gap_response(lin: st.Linearisation, omega, dt: float | None = None) -> np.nd
     Y = position_response(lin, omega, dt)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     t = lin.terms
-    n = t.count
     steps = st.delay_steps(lin, dt) if dt is not None else {}
     out = np.empty((omega.size, t.sensitivity.size), dtype=complex)
     for idx, w in enumerate(omega):
@@ -94,7 +94,6 @@ def gap_response(lin: st.Linearisation, omega, dt: float | None = None) -> np.nd
         y = np.append(Y[idx], leader)
         sh = np.array([shift.get(lk, 1.0) for lk in t.link])
         out[idx] = (y[t.sender] * sh - y[t.receiver]) / t.divisor
-    assert n == Y.shape[1] + 1
     return out
 
 

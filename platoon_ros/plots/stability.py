@@ -191,7 +191,7 @@ def scenario_figures(s: dict, directory) -> list[Path]:
     """The figures that fit a scenario: ring -> neutral lines, heat maps, critical delays;
     open road -> frequency responses of ovm/povm/tovm with and without the scenario's delays."""
     from platoon_ros.model.platoon import Platoon
-    from platoon_ros.stability_report import link_delays, scenario_terms
+    from platoon_ros.stability_report import link_delays
 
     p = Platoon.from_scenario(s)
     out_dir = Path(directory)
