@@ -334,12 +334,32 @@ def test_nodes_run_by_hand_one_terminal_each(tmp_path):
     assert_equals_engine(out, s)
 
 
-def test_vehicle_node_without_an_id_is_a_usage_error():
-    proc = subprocess.run([str(VENV_BIN / "vehicle_node"), "--ros-args", "-p", "scenario_file:=x.yaml"],
-                          capture_output=True, text=True, timeout=60)
+@pytest.mark.parametrize("argv,message", [
+    (["vehicle_node", "--ros-args", "-p", "scenario_file:=x.yaml"],
+     "vehicle_node: error: no vehicle id: give -p vehicle_id:=N (in --ros-args) or --vehicle-ids 1,2,3"),
+    (["vehicle_node", "--vehicle-ids", "a,b"], "vehicle_node: error: --vehicle-ids 'a,b': must be comma-separated"),
+    (["vehicle_node", "--ros-args", "-p", "vehicle_id:=40", "-p", f"scenario_file:={RING}"],
+     "vehicle_node: error: vehicle_id 40: the scenario has vehicles 1..12"),
+    (["vehicle_node", "--ros-args", "-p", "vehicle_id:=4", "-p", "scenario_file:=3"],
+     "vehicle_node: error: bad parameter: Trying to set parameter 'scenario_file' to '3' of type 'INTEGER'"),
+    (["world_node"], "world_node: error: parameter scenario_file: required"),
+    (["world_node", "--ros-args", "-p", "scenario_file:=nope.yaml"],
+     "world_node: error: scenario file 'nope.yaml': no such file"),
+    (["world_node", "--ros-args", "-p", f"scenario_file:={RING}", "-p", "step_timeout:=abc"],
+     "world_node: error: bad parameter: Trying to set parameter 'step_timeout' to 'abc'"),
+    (["world_node", "--ros-args", "-p", f"scenario_file:={RING}", "-p", "time_mode:=fast"],
+     "world_node: error: parameter time_mode = 'fast': must be one of lockstep, realtime"),
+], ids=lambda v: " ".join(v) if isinstance(v, list) else "")
+def test_nodes_refuse_bad_input_with_one_line_and_exit_2(argv, message):
+    from platoon_ros.ros import domain
+
+    with domain.acquire() as lease:  # some of these create a node before they find the error
+        env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        proc = subprocess.run([str(VENV_BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=60,
+                              env=env)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == ("vehicle_node: error: no vehicle id: give -p vehicle_id:=N "
-                                   "(in --ros-args) or --vehicle-ids 1,2,3")
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message), proc.stderr
 
 
 def test_launcher_killed_hard_takes_its_children_along(live):

@@ -199,6 +199,7 @@ def _scenario_from_world(node, stop: StopFlag, timeout_s: float = 30.0) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.utilities import remove_ros_args
@@ -245,6 +246,9 @@ def main(argv: list[str] | None = None) -> int:
             services.stop()
     except (UsageError, ScenarioError) as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except ParameterException as err:
+        print(f"vehicle_node: error: bad parameter: {str(err).splitlines()[0]}", file=sys.stderr)
         return EXIT_USAGE
     finally:
         for node in nodes:

@@ -403,6 +403,7 @@ def declare_parameters(node) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
@@ -445,6 +446,8 @@ def main(argv: list[str] | None = None) -> int:
         world.run(bool(prm["progress"]))
     except (ScenarioError, bagio.BagError) as err:
         status, reason, code = "error", str(err), EXIT_USAGE
+    except ParameterException as err:
+        status, reason, code = "error", f"bad parameter: {str(err).splitlines()[0]}", EXIT_USAGE
     except RunFailed as err:
         status, reason, code = "failed", str(err), EXIT_FAILED
     except Interrupted:
