@@ -85,6 +85,18 @@ def main(args) -> int:
     return 0
 
 
+def check_domain_id(domain_id: int | None) -> None:
+    """UsageError unless ``domain_id`` is None or a ROS domain id the runtime accepts."""
+    from platoon_ros.cli import UsageError
+    from platoon_ros.ros.domain import validate_domain_id
+
+    if domain_id is not None:
+        try:
+            validate_domain_id(domain_id)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+
+
 def _live(args) -> int:
     import sys
 
@@ -94,6 +106,7 @@ def _live(args) -> int:
         raise UsageError("--live analyses the live domain: give no BAG with it")
     if args.timeout is not None and not args.timeout > 0:
         raise UsageError(f"--timeout {args.timeout!r}: must be > 0")
+    check_domain_id(args.domain_id)
     from platoon_ros.ros.analysis_node import analyze_live
 
     try:

@@ -26,14 +26,14 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     from platoon_ros.cli import UsageError
+    from platoon_ros.commands.analyze import check_domain_id
     from platoon_ros.commands.run import prepare_out
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration {args.duration!r}: must be a number > 0")
     if not (math.isfinite(args.flush_period) and args.flush_period > 0):
         raise UsageError(f"--flush-period {args.flush_period!r}: must be a number > 0")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise UsageError(f"--domain-id {args.domain_id}: must be in 0..232")
+    check_domain_id(args.domain_id)
     for t in args.topics or ():
         if not t.startswith("/"):
             raise UsageError(f"--topics {t!r}: a topic name starts with '/'")

@@ -25,13 +25,13 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     from platoon_ros.bag import bag_info
     from platoon_ros.cli import UsageError
+    from platoon_ros.commands.analyze import check_domain_id
 
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise UsageError(f"--rate {args.rate!r}: must be a number > 0")
     if args.wait_subscribers < 0:
         raise UsageError(f"--wait-subscribers {args.wait_subscribers}: must be >= 0")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise UsageError(f"--domain-id {args.domain_id}: must be in 0..232")
+    check_domain_id(args.domain_id)
     info = bag_info(args.bag)  # a clear error for a missing or unreadable bag, before ROS starts
     if info.message_count == 0:
         raise UsageError(f"bag {args.bag!r}: has no messages")
