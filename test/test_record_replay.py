@@ -204,7 +204,8 @@ def test_recorder_killed_hard_leaves_complete_chunks_readable(tmp_path, ros_env,
 
 def test_recorder_sigterm_finalizes_and_records_only_the_chosen_topics(tmp_path, ros_env, procs):
     source, _ = _source_bag(tmp_path, duration=3.0)
-    rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/world/states"], ros_env)
+    rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/world/states",
+                 "--compression", "zstd"], ros_env)
     _wait_line(rec, "recording to")
     other = procs([PLATOON, "replay", str(source), "--loop", "--topics", "/world/scenario", "/world/events"],
                   ros_env)  # topics on the domain that the recorder must leave alone
@@ -218,6 +219,15 @@ def test_recorder_sigterm_finalizes_and_records_only_the_chosen_topics(tmp_path,
     assert [t.name for t in info.topics] == ["/world/states"] and info.complete
     assert info.topics[0].count == 31
     assert (tmp_path / "rec" / "metadata.yaml").is_file()
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    with open(info.path, "rb") as f:
+        chunks = list(make_reader(f).get_summary().chunk_indexes)
+    assert chunks and all(c.compression == "zstd" for c in chunks)
+    with AnyReader([tmp_path / "rec"]) as reader:
+        steps = [reader.deserialize(raw, c.msgtype).step for c, _t, raw in reader.messages()]
+    assert steps == list(range(31))
 
 
 def test_replay_clock_and_loop(tmp_path, ros_env, procs):
