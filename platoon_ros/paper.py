@@ -250,7 +250,8 @@ def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> lis
     claims.append(Claim("ovm_stability", "OVM is unstable at a = 0.4, 0.8, 1.6 and stable at a = 2.4.",
                         ("11", "13"), holds,
                         "Unstable means a growth rate above +0.001 1/s (half the fitted slope of the log "
-                        "deviation energy, t >= 10 s), stable one below -0.001 1/s (README: `stable`).\n\n" + "\n".join(rows)))
+                        "deviation energy, t >= 10 s), stable one below -0.001 1/s (README: `stable`).\n\n"
+                        + "\n".join(rows)))
 
     povm = [f"sim1_1_povm_a{a}" for a in RING_A]
     rows, _ = _stability_rows(povm, metrics, scenarios)
@@ -309,7 +310,8 @@ def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> lis
     claims.append(Claim("tovm_beats_fovm", "At the same (a, b), T-OVM suppresses the disturbance (stable) while "
                         "F-OVM does not.", ("add1", "add2"), holds,
                         "Holds when T-OVM is stable (growth rate below -0.001 1/s), F-OVM unstable (above "
-                        "+0.001 1/s), and T-OVM's headway std (t >= 10 s) is the smaller, for both pairs.\n\n" + "\n".join(lines)))
+                        "+0.001 1/s), and T-OVM's headway std (t >= 10 s) is the smaller, for both pairs.\n\n"
+                        + "\n".join(lines)))
 
     # open road ordering (Table 1: P-OVM)
     ours = {(a, p): metrics[f"open_povm_a{str(a).replace('.', 'p')}_p{p}"]["headway_std_m"]
