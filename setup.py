@@ -27,8 +27,8 @@ setup(
     entry_points={
         "console_scripts": [
             "platoon = platoon_ros.cli:main_exit",
-            "vehicle_node = platoon_ros.ros.vehicle_node:main_exit",
-            "world_node = platoon_ros.ros.world_node:main_exit",
+            "vehicle_node = platoon_ros.ros.entry:vehicle",
+            "world_node = platoon_ros.ros.entry:world",
         ],
     },
 )

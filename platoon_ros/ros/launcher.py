@@ -164,7 +164,7 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
             return 1
         if code == 0 and launch.signal is not None:
             code = 130
-        return code
+        return 1 if code < 0 else code  # the world killed by a signal: the run failed
     finally:
         launch.stop_all()
         for sig, handler in previous.items():
@@ -197,8 +197,9 @@ def _wait(launch: Run) -> int:
 def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float,
             domain_id: int) -> None:
     if summary is None:
-        print(f"run {scenario['name']}: failed: the world process ended with status {code} "
-              f"and no summary", file=sys.stderr)
+        how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
+        print(f"run {scenario['name']}: failed: the world process {how} before its summary "
+              f"(its bag writer still finalizes the bag)", file=sys.stderr)
         return
     status = summary["status"]
     if status == "error":

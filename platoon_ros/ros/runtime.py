@@ -31,8 +31,12 @@ class StopFlag:
         self._parent = int(os.environ.get(PARENT_ENV, "0") or 0)
 
     def install(self) -> "StopFlag":
+        from platoon_ros.ros.entry import EARLY
+
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._on_signal)
+        if EARLY:  # a stop request that came while the process was still importing
+            self.signal = EARLY[0]
         return self
 
     def _on_signal(self, signum, _frame) -> None:

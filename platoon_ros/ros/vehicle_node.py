@@ -18,6 +18,11 @@ With ``scenario_file`` empty, the node takes the resolved scenario from ``/world
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # started as a program: hold on to a stop request during start-up
+    from platoon_ros.ros.entry import guard
+
+    guard()
+
 import argparse
 import re
 import sys

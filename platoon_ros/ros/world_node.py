@@ -14,10 +14,16 @@ Each step j (README "The lockstep mechanism"):
    ``model.world.advance``, exactly as ``engine.simulate`` does.
 
 It records the run itself (``bag_dir``): the very bytes it publishes and the command
-bytes it takes, so the bag is what was on the wire.
+bytes it takes, so the bag is what was on the wire. A child process writes the file
+(``bag_pipe``), fed one pipe write per step, so the step loop never waits on the MCAP writer.
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__":  # started as a program: hold on to a stop request during start-up
+    from platoon_ros.ros.entry import guard
+
+    guard()
 
 import json
 import math
@@ -36,6 +42,7 @@ from platoon_ros.model.control import inputs_of
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
+from platoon_ros.ros.bag_pipe import PipeRecorder, RecorderError
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
 from platoon_ros.ros.vehicle_node import cmd_topic, ego_topic, position_topic
 
@@ -112,8 +119,8 @@ class WorldNode:
         self.raw_states = self.pub_states.handle.publish_raw
         self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
         self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
-        self.pending: list[tuple[str, int, bytes]] = []  # bag records written while vehicles compute
-        self.bag: bagio.BagWriter | None = None
+        self.bag: PipeRecorder | None = None
+        self.bag_dir = ""
         self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
         self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
         self.queued_disturbances: list[str] = []
@@ -127,18 +134,23 @@ class WorldNode:
 
     # ----- set-up -------------------------------------------------------------------------------------
     def open_bag(self, directory: str, compression: str | None) -> None:
+        """Start the bag's writer process (``bag_pipe``) and record the scenario first."""
+        from dataclasses import asdict
+
         from platoon_ros.scenario import dump
 
-        b = self.bag = bagio.BagWriter(directory, compression)
-        b.add_topic(bagio.SCENARIO_TOPIC, bagio.STRING, qos.BAG_LATCHED)
-        b.add_topic(bagio.STATES_TOPIC, bagio.PLATOON_STATE, qos.BAG_STEP)
-        b.add_topic(bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, qos.BAG_STEP)
-        b.add_topic(bagio.CLOCK_TOPIC, bagio.CLOCK, qos.BAG_STEP)
-        for t in self.pos_topics:
-            b.add_topic(t, bagio.VEHICLE_STATE, qos.BAG_STEP)
-        for t in self.cmd_topics:
-            b.add_topic(t, bagio.ACCELERATION_COMMAND, qos.BAG_STEP)
-        b.write(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
+        step, latched = asdict(qos.BAG_STEP), asdict(qos.BAG_LATCHED)
+        topics = [(bagio.SCENARIO_TOPIC, bagio.STRING, latched), (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
+                  (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step), (bagio.CLOCK_TOPIC, bagio.CLOCK, step)]
+        topics += [(t, bagio.VEHICLE_STATE, step) for t in self.pos_topics]
+        topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
+        try:
+            self.bag = PipeRecorder(directory, compression, topics)
+        except RecorderError as err:
+            raise bagio.BagError(str(err)) from None
+        self.bag_dir = str(Path(directory))
+        self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
+        self.bag.flush()
 
     def publish_scenario(self) -> None:
         from platoon_ros.scenario import dump
@@ -181,6 +193,7 @@ class WorldNode:
     # ----- the run ------------------------------------------------------------------------------------
     def run(self, progress: bool) -> None:
         self.t_start = time.monotonic()
+        self.cpu_start = time.process_time()
         last_report = self.t_start
         realtime = self.time_mode == "realtime"
         for j in range(self.steps + 1):
@@ -192,6 +205,7 @@ class WorldNode:
                     last_report = now
                     self.report_progress(now)
         self.t_end = time.monotonic()
+        self.cpu_s = time.process_time() - self.cpu_start
 
     def step(self, j: int, realtime: bool) -> None:
         if self.stop.stopped:
@@ -230,14 +244,12 @@ class WorldNode:
         for i, publish in enumerate(self.raw_ego):
             publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
         bag = self.bag
-        if bag is not None:  # while the vehicles compute: this step's broadcasts, the last step's rest
-            write = bag.write
-            for topic, stamp, data in self.pending:
-                write(topic, stamp, data)
-            self.pending = []
-            write(bagio.CLOCK_TOPIC, t_ns, clock)
+        if bag is not None:  # one pipe write per step: the last step's commands and states, this one's broadcasts
+            add = bag.add
+            add(bagio.CLOCK_TOPIC, t_ns, clock)
             for topic, data in zip(self.pos_topics, broadcasts):
-                write(topic, t_ns, data)
+                add(topic, t_ns, data)
+            bag.flush()
         if realtime:
             self._collect_realtime(j)
         else:
@@ -247,7 +259,7 @@ class WorldNode:
         self.raw_states(states)
         self.states_published += 1
         if bag is not None:
-            self.pending.append((bagio.STATES_TOPIC, t_ns, states))
+            bag.add(bagio.STATES_TOPIC, t_ns, states)
         if j < self.steps:
             pos[j + 1], vel[j + 1] = world_model.advance(self.p, dist, j, pos[j], vel[j], acc[j], self.profile)
 
@@ -310,7 +322,7 @@ class WorldNode:
         for data in take_all(sub):
             _stamp, vid, step, a, _mode = wire.decode_command(data)
             if bag is not None:
-                self.pending.append((self.cmd_topics[i], max(j, 0) * self.dt_ns, data))
+                bag.add(self.cmd_topics[i], max(j, 0) * self.dt_ns, data)
             if have is not None and step == j and not have[i]:
                 self.acc[j, i] = a
                 have[i] = True
@@ -324,7 +336,7 @@ class WorldNode:
         data = cdr.world_event(t_ns, max(j, 0), category, kind, vid, value, detail)
         self.pub_events.publish(data)
         if self.bag is not None:
-            self.pending.append((bagio.EVENTS_TOPIC, t_ns, data))
+            self.bag.add(bagio.EVENTS_TOPIC, t_ns, data)
         self.events.append((j, kind, vid))
 
     def _collisions(self, j: int) -> None:
@@ -379,16 +391,21 @@ class WorldNode:
             "wall_time_s": wall, "steps_per_s": done / wall if wall > 0 else 0.0,
             "collisions": collisions, "events": len(self.events),
             "held_commands": self.held_commands, "late_commands": self.late_commands,
-            "bag": str(self.bag.directory) if self.bag is not None else "",
+            "world_cpu_s": getattr(self, "cpu_s", None),
+            "bag": self.bag_dir,
         }
         if self.bag is not None:
-            for topic, stamp, data in self.pending:
-                self.bag.write(topic, stamp, data)
-            self.pending = []
+            try:
+                self._close_bag(status, done)
+            except RecorderError as err:
+                summary.update(status="failed", reason=f"{reason}; bag: {err}".lstrip("; "))
+        return summary
+
+    def _close_bag(self, status: str, done: int) -> None:
+        if self.bag is not None:
             self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
                             "states_published": str(self.states_published),
                             "steps_done": str(done), "held_commands": str(self.held_commands)})
-        return summary
 
 
 def declare_parameters(node) -> dict:
