@@ -30,8 +30,9 @@ def probe() -> None:
     if os.geteuid() != 0:
         raise Unavailable("network namespaces need root (CAP_NET_ADMIN, CAP_SYS_ADMIN)")
     with Lab(hosts=1) as lab:
-        if not lab.hosts:
-            raise Unavailable("could not create a namespace")
+        proc = subprocess.run([*lab.prefix(lab.hosts[0]), "true"], capture_output=True, text=True, timeout=30)
+        if proc.returncode != 0:  # e.g. no CAP_SYS_ADMIN for the mount namespace 'ip netns exec' makes
+            raise Unavailable(f"'ip netns exec' fails: {proc.stderr.strip() or proc.returncode}")
 
 
 class Lab:
