@@ -32,7 +32,7 @@ def time_analysis(steps: int, repeats: int, cli: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="platoon_bench_bag-") as tmp:
         bag = make_bag(Path(tmp), steps)
         size = sum(f.stat().st_size for f in bag.iterdir())
-        read_s, metrics_s, total_s, cli_s = [], [], [], []
+        read_s, metrics_s, total_s, cli_s, cpu_s = [], [], [], [], []
         analyze_bag(str(bag), analysis.DEFAULT_TRANSIENT, analysis.DEFAULT_EPSILON)  # warm-up
         for _ in range(repeats):
             t = time.perf_counter()
@@ -43,9 +43,10 @@ def time_analysis(steps: int, repeats: int, cli: bool = True) -> dict:
             t2 = time.perf_counter()
             read_s.append(t1 - t)
             metrics_s.append(t2 - t1)
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             analyze_bag(str(bag), analysis.DEFAULT_TRANSIENT, analysis.DEFAULT_EPSILON)
             total_s.append(time.perf_counter() - t)
+            cpu_s.append(time.process_time() - c)
             if cli:
                 import sys
 
@@ -56,5 +57,5 @@ def time_analysis(steps: int, repeats: int, cli: bool = True) -> dict:
                 if done.returncode != 0:
                     raise RuntimeError(f"platoon analyze failed: {done.stderr.strip()[-200:]}")
         return {"states": int(run.position.shape[0]), "vehicles": int(run.position.shape[1]), "bag_bytes": size,
-                "read_s": read_s, "metrics_s": metrics_s, "total_s": total_s, "cli_s": cli_s,
+                "read_s": read_s, "metrics_s": metrics_s, "total_s": total_s, "cli_s": cli_s, "cpu_s": cpu_s,
                 "metric_keys": sorted(m)}

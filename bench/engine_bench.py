@@ -16,21 +16,24 @@ SWEEP_FILES = {  # one scenario per law; the sweep varies a (and keeps the file'
 }
 
 
-def vehicle_steps_per_s(scenario: dict, runs: int, repeats: int) -> tuple[list[float], int]:
-    """Rates of ``repeats`` timed calls of ``engine.simulate`` (after one untimed warm-up)."""
+def vehicle_steps_per_s(scenario: dict, runs: int, repeats: int) -> tuple[list[float], int, list[float]]:
+    """Rates of ``repeats`` timed calls of ``engine.simulate`` (after one untimed warm-up): per
+    wall-clock second, and per CPU second of this process (less sensitive to a loaded machine)."""
     from platoon_ros.engine import simulate
 
     a = np.linspace(0.4, 2.4, runs) if runs > 1 else None
     simulate(scenario, a=a)  # warm-up: first-touch page faults of the VM, imports, caches
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = simulate(scenario, a=a)
-        elapsed = time.perf_counter() - t
+        elapsed, cpu = time.perf_counter() - t, time.process_time() - c
         steps = r.position.shape[0] - 1
-        rates.append(r.position.shape[1] * r.position.shape[2] * steps / elapsed)
+        work = r.position.shape[1] * r.position.shape[2] * steps
+        rates.append(work / elapsed)
+        cpu_rates.append(work / max(cpu, 1e-9))
         del r
-    return rates, steps
+    return rates, steps, cpu_rates
 
 
 def load(name: str, steps: int):

@@ -40,7 +40,8 @@ SIZES = {
                     (50, 25, (True,), 1500, 3000, 2),
                     (100, 50, (True,), 1000, 2000, 2), (100, 100, (True,), 1000, 2000, 2)],
         "cli_steps": 3000,
-        "profile_runs": [(12, 1, 3000), (12, 12, 3000), (100, 50, 1000)],
+        # (count, vehicles per process, steps): long enough to outlast start-up plus the attach delay
+        "profile_runs": [(12, 1, 4000), (12, 12, 10000), (100, 50, 1500)],
     },
     "quick": {
         "floor_trips": 50, "floor_batches": 2, "floor_warmup": 20,
@@ -81,16 +82,17 @@ def bench_engine(z: dict) -> list[Measurement]:
 
     rows = []
     s = engine_bench.load(engine_bench.SWEEP_FILES["povm"], z["engine_single_steps"])
-    rates, steps = engine_bench.vehicle_steps_per_s(s, 1, z["engine_repeats"])
+    rates, steps, cpu = engine_bench.vehicle_steps_per_s(s, 1, z["engine_repeats"])
     rows.append(measurement("engine.single", "engine", f"engine, one run, P-OVM ring N = 12, {steps} steps",
-                            rates, "vehicle-steps/s"))
+                            rates, "vehicle-steps/s", f"per CPU second: {median(cpu):.3g}", per_cpu_second=cpu))
     for law in z["engine_laws"]:
         s = engine_bench.load(engine_bench.SWEEP_FILES[law], z["engine_sweep_steps"])
-        rates, steps = engine_bench.vehicle_steps_per_s(s, z["engine_sweep_runs"], z["engine_repeats"])
+        rates, steps, cpu = engine_bench.vehicle_steps_per_s(s, z["engine_sweep_runs"], z["engine_repeats"])
         rows.append(measurement(f"engine.sweep_{law}", "engine",
                                 f"engine, sweep of {z['engine_sweep_runs']} runs vectorised, {law.upper()} ring "
                                 f"N = 12, {steps} steps", rates, "vehicle-steps/s",
-                                "a = linspace(0.4, 2.4); first call untimed"))
+                                f"a = linspace(0.4, 2.4); first call untimed; per CPU second: {median(cpu):.3g}",
+                                per_cpu_second=cpu))
     return rows
 
 
@@ -101,7 +103,8 @@ def bench_analysis(z: dict) -> list[Measurement]:
     what = f"{r['states']} states x {r['vehicles']} vehicles, {r['bag_bytes'] / 1e6:.1f} MB bag"
     return [
         measurement("analysis.total", "analysis", f"analyse a bag ({what}): read + metrics, in process",
-                    r["total_s"], "s", "commands.analyze.analyze_bag, what 'platoon analyze' runs per bag"),
+                    r["total_s"], "s", "commands.analyze.analyze_bag, what 'platoon analyze' runs per bag; "
+                    f"CPU time {median(r['cpu_s']):.3g} s", cpu_s=r["cpu_s"]),
         measurement("analysis.read", "analysis", "  of which bag.read_run", r["read_s"], "s"),
         measurement("analysis.metrics", "analysis", "  of which analysis.series + analysis.analyze", r["metrics_s"], "s"),
         measurement("analysis.cli", "analysis", "'platoon analyze BAG --json', the whole command",
@@ -198,7 +201,7 @@ def bench_profile(z: dict, out_dir: Path) -> list[Measurement]:
     for count, k, steps in z["profile_runs"]:
         d = out_dir / "profiles" / f"n{count}_k{k}"
         r = runtime_bench.run_graph(runtime_bench.scenario(count, steps), k, True, timeout=120 + steps * 0.1,
-                                    profile_dir=d)
+                                    profile_dir=d, profile_after=3.0)
         summary = {name: profile_summary.summarize(d / f"{name}.txt") for name in
                    ("world", f"vehicles_{min(k, count)}")}
         rows.append(Measurement(f"profile.n{count}_k{k}", "profile",
