@@ -265,7 +265,7 @@ class WorldNode:
 
     def _collect_lockstep(self, j: int) -> None:
         have = [False] * self.n
-        self._have, self._got = have, 0
+        self._got = 0
         deadline = time.monotonic() + self.step_timeout
         waiter, take = self.waiter, self._take
         while self._got < self.n:
@@ -295,7 +295,7 @@ class WorldNode:
         """Wait until the wall-clock end of step j; a vehicle whose step-j command has not come
         by then keeps its last command (hold policy)."""
         have = [False] * self.n
-        self._have, self._got = have, 0
+        self._got = 0
         deadline = self.t_start + (j + 1) * self.p.dt
         while True:
             left = deadline - time.monotonic()
