@@ -379,6 +379,14 @@ def test_launcher_killed_hard_takes_its_children_along(live):
     assert meta["custom_data"]["status"] == "interrupted"
     rec = bag.read_run(run.out)
     assert rec.complete and len(rec.step) == int(meta["custom_data"]["states_published"])
+    # its private directory outlives it, until the next launch removes it
+    import tempfile
+
+    left = list(Path(tempfile.gettempdir()).glob(f"platoon_ros-run-{run.proc.pid}-*"))
+    assert len(left) == 1
+    nxt = live("next", str(RING), "--set", "simulation.duration=0.5", "--vehicles-per-process", "12")
+    assert nxt.finish()[0] == 0, nxt.stderr()
+    assert not left[0].exists()
 
 
 def test_a_vehicle_process_that_cannot_start_ends_the_run_at_once(tmp_path, monkeypatch, capfd):

@@ -55,6 +55,20 @@ def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str
         raise LaunchError(f"--hold-start {start_hold!r}: must be >= 0 seconds")
 
 
+RUN_DIR_PREFIX = "platoon_ros-run-"
+
+
+def _remove_stale_run_dirs() -> None:
+    """Temporary directories of launchers that died without cleaning up (SIGKILL)."""
+    for d in Path(tempfile.gettempdir()).glob(f"{RUN_DIR_PREFIX}*-*"):
+        try:
+            pid = int(d.name[len(RUN_DIR_PREFIX):].split("-", 1)[0])
+        except ValueError:
+            continue
+        if pid != os.getpid() and not Path(f"/proc/{pid}").exists():
+            shutil.rmtree(d, ignore_errors=True)
+
+
 def vehicle_groups(count: int, per_process: int) -> list[list[int]]:
     ids = list(range(1, count + 1))
     return [ids[n:n + per_process] for n in range(0, count, per_process)]
@@ -124,7 +138,8 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
         lease = domains.acquire(domain_id)
     except domains.DomainUnavailable as err:
         raise LaunchError(str(err)) from None
-    tmp = Path(tempfile.mkdtemp(prefix="platoon_ros-run-"))
+    _remove_stale_run_dirs()
+    tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()
     previous = {sig: signal.signal(sig, launch.forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
