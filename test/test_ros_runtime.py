@@ -413,16 +413,13 @@ def test_a_vehicle_process_that_cannot_start_ends_the_run_at_once(tmp_path, monk
         "rosbag2_bagfile_information"]["custom_data"]["status"] == "interrupted"
 
 
-def test_world_killed_hard_still_leaves_a_finalized_bag(live):
-    """The bag is written by the world's child process, which finalizes it when the world
-    disappears (custom_data status world_lost); the launcher fails the run and cleans up."""
+def test_world_killed_hard_fails_the_run_and_keeps_the_complete_chunks(live):
+    """SIGKILL of the world: the launcher fails the run with the reason and stops the vehicles;
+    every complete MCAP chunk of the bag is still readable (the file just has no summary)."""
     run = live("world_lost", str(RING), "--set", "simulation.duration=3000", "--vehicles-per-process", "6")
-    run.wait_for(r"\[world\] t =")
+    run.wait_for(r"\[world\] t = .* step (1[5-9]\d\d|[2-9]\d\d\d|\d{5,})/")  # past a few 1 MiB chunks
     world = [k for k in run.children() if b"world_node" in Path(f"/proc/{k}/cmdline").read_bytes()]
     assert len(world) == 1
-    writer = children_of(world[0])
-    assert len(writer) == 1 and b"bag_pipe" in Path(f"/proc/{writer[0]}/cmdline").read_bytes()
-    run.seen.update(writer)
     os.kill(world[0], signal.SIGKILL)
     code, _ = run.finish(timeout=60)
     assert code == 1
@@ -431,7 +428,8 @@ def test_world_killed_hard_still_leaves_a_finalized_bag(live):
     while any(alive(p) for p in run.seen) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not [p for p in run.seen if alive(p)]
-    meta = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["custom_data"]["status"] == "world_lost"
+    assert not (run.out / "metadata.yaml").exists()
     rec = bag.read_run(run.out)
-    assert rec.complete and len(rec.step) > 0 and list(rec.step) == list(range(len(rec.step)))
+    assert not rec.complete and len(rec.step) > 0 and list(rec.step) == list(range(len(rec.step)))
+    ref = engine.simulate(rec.scenario)
+    assert np.abs(rec.position - ref.position[:len(rec.step), 0]).max() <= 1e-9

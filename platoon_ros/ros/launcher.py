@@ -214,7 +214,7 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
     if summary is None:
         how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
         print(f"run {scenario['name']}: failed: the world process {how} before its summary "
-              f"(its bag writer still finalizes the bag)", file=sys.stderr)
+              f"(the bag's complete chunks stay readable)", file=sys.stderr)
         return
     status = summary["status"]
     if status == "error":

@@ -14,8 +14,8 @@ Each step j (README "The lockstep mechanism"):
    ``model.world.advance``, exactly as ``engine.simulate`` does.
 
 It records the run itself (``bag_dir``): the very bytes it publishes and the command
-bytes it takes, so the bag is what was on the wire. A child process writes the file
-(``bag_pipe``), fed one pipe write per step, so the step loop never waits on the MCAP writer.
+bytes it takes, so the bag is what was on the wire. Records are queued and written once per
+step, right after the step's messages are published, while the vehicles compute.
 """
 
 from __future__ import annotations
@@ -42,7 +42,6 @@ from platoon_ros.model.control import inputs_of
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.bag_pipe import PipeRecorder, RecorderError
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
 from platoon_ros.ros.vehicle_node import cmd_topic, ego_topic, position_topic
 
@@ -62,6 +61,29 @@ PARAMETERS = {
     "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
     "summary_file": ("", "write the run summary as JSON here at the end", True),
 }
+
+
+class StepRecorder:
+    """The run's bag: ``add`` queues a record, ``flush`` writes the queue (once per step)."""
+
+    def __init__(self, directory: str, compression: str | None, topics: list[tuple[str, str, dict]]):
+        self.writer = bagio.BagWriter(directory, compression)
+        for name, msgtype, qos_fields in topics:
+            self.writer.add_topic(name, msgtype, bagio.Qos(**qos_fields))
+        self._queue: list[tuple[str, int, bytes]] = []
+
+    def add(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        self._queue.append((topic, log_time_ns, data))
+
+    def flush(self) -> None:
+        write = self.writer.write
+        for topic, log_time_ns, data in self._queue:
+            write(topic, log_time_ns, data)
+        self._queue = []
+
+    def close(self, custom_data: dict[str, str]) -> None:
+        self.flush()
+        self.writer.close(custom_data)
 
 
 class RunFailed(Exception):
@@ -119,7 +141,7 @@ class WorldNode:
         self.raw_states = self.pub_states.handle.publish_raw
         self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
         self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
-        self.bag: PipeRecorder | None = None
+        self.bag: StepRecorder | None = None
         self.bag_dir = ""
         self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
         self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
@@ -134,7 +156,7 @@ class WorldNode:
 
     # ----- set-up -------------------------------------------------------------------------------------
     def open_bag(self, directory: str, compression: str | None) -> None:
-        """Start the bag's writer process (``bag_pipe``) and record the scenario first."""
+        """Open the bag and record the scenario first."""
         from dataclasses import asdict
 
         from platoon_ros.scenario import dump
@@ -144,10 +166,7 @@ class WorldNode:
                   (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step), (bagio.CLOCK_TOPIC, bagio.CLOCK, step)]
         topics += [(t, bagio.VEHICLE_STATE, step) for t in self.pos_topics]
         topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
-        try:
-            self.bag = PipeRecorder(directory, compression, topics)
-        except RecorderError as err:
-            raise bagio.BagError(str(err)) from None
+        self.bag = StepRecorder(directory, compression, topics)
         self.bag_dir = str(Path(directory))
         self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
         self.bag.flush()
@@ -244,7 +263,7 @@ class WorldNode:
         for i, publish in enumerate(self.raw_ego):
             publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
         bag = self.bag
-        if bag is not None:  # one pipe write per step: the last step's commands and states, this one's broadcasts
+        if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add
             add(bagio.CLOCK_TOPIC, t_ns, clock)
             for topic, data in zip(self.pos_topics, broadcasts):
@@ -394,11 +413,7 @@ class WorldNode:
             "world_cpu_s": getattr(self, "cpu_s", None),
             "bag": self.bag_dir,
         }
-        if self.bag is not None:
-            try:
-                self._close_bag(status, done)
-            except RecorderError as err:
-                summary.update(status="failed", reason=f"{reason}; bag: {err}".lstrip("; "))
+        self._close_bag(status, done)
         return summary
 
     def _close_bag(self, status: str, done: int) -> None:
