@@ -88,3 +88,17 @@ def test_cli_refuses_to_overwrite_without_force(tmp_path):
     again = platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--out", str(out))
     assert again.returncode == 2 and "--force" in again.stderr
     assert platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--out", str(out), "--force").returncode == 0
+
+
+def test_closed_pipe_is_not_a_traceback(tmp_path):
+    """`platoon ... | head` must not print a BrokenPipeError traceback."""
+    import subprocess
+
+    from conftest import VENV_BIN
+
+    out = tmp_path / "bag"
+    assert platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--backend", "inprocess", "--out", str(out)).returncode == 0
+    bags = " ".join([str(out)] * 80)  # > 64 KiB of JSON, more than a pipe buffers
+    cmd = f"{VENV_BIN / 'platoon'} analyze {bags} --json | head -c 1 >/dev/null"
+    proc = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in proc.stderr and "BrokenPipeError" not in proc.stderr, proc.stderr
