@@ -38,7 +38,10 @@ def add_launcher_arguments(p) -> None:
     g.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
                    help="lockstep or realtime (default: the scenario's simulation.time_mode)")
     g.add_argument("--step-timeout", type=float, default=5.0, metavar="S",
-                   help="lockstep: fail the run if a step's commands take longer than S s (default: %(default)s)")
+                   help="lockstep: a vehicle whose command takes longer than S s falls under safety.timeout_policy "
+                        "(default: %(default)s)")
+    g.add_argument("--supervise", action="store_true",
+                   help="restart a vehicle process that dies (by a signal); it rejoins the run")
     g.add_argument("--hold-start", type=float, default=0.0, metavar="S",
                    help="hold S s between a complete graph and step 0, e.g. to inspect it (default: %(default)s)")
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
@@ -70,9 +73,11 @@ def main(args) -> int:
         from platoon_ros.ros import launcher
 
         options = dict(vehicles_per_process=args.vehicles_per_process, domain_id=args.domain_id,
-                       time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start)
+                       time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start,
+                       supervise=args.supervise)
         try:
             launcher.validate(**options)  # before prepare_out touches --out
+            launcher.validate_faults(scenario, args.vehicles_per_process)
             out = prepare_out(args.out, args.force)
             if args.foxglove is not None:
                 from platoon_ros import live

@@ -147,7 +147,7 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
                 raise ScenarioError(f"{key}.magnitude = {m!r}: must be a number > 0 "
                                     f"({'metres' if value == 'jump' else 'seconds'})")
             out["magnitude"] = float(m)
-        elif "magnitude" in f:
+        elif f.get("magnitude") is not None:  # None: how a resolved scenario stores "unused"
             raise ScenarioError(f"{key}.magnitude: not used by value {value} (only jump, future_stamp, past_stamp)")
         else:
             out["magnitude"] = None
@@ -446,6 +446,18 @@ class FaultPlan:
         if self.held_stamp is not None:
             return self.held_stamp[k - 1]
         return np.maximum(self.channel.source[k - 1], 0) * self.dt
+
+    @staticmethod
+    def limits_of(s: dict) -> dict[int, ReceiverLimits]:
+        """Each sender's :class:`ReceiverLimits` of a resolved scenario (as the plan's ``limits``),
+        without building the plan: what a vehicle node's receivers use."""
+        n, dt, safety, net = s["vehicles"]["count"], s["simulation"]["dt"], s["safety"], s["network"]
+        out = {}
+        for k in range(1, n + 1):
+            link = net["leader"] if k == n else net["predecessor"]
+            out[k] = ReceiverLimits(link["delay"] + link["jitter"] + safety["stale_after"], safety["max_speed"],
+                                    safety["future_tolerance"], dt)
+        return out
 
     @classmethod
     def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> "FaultPlan":

@@ -27,6 +27,8 @@ from platoon_ros.ros import domain as domains
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
 DEFAULT_STEP_TIMEOUT = 5.0
+# --supervise: how many times one vehicle process is restarted at most.
+MAX_RESTARTS = 3
 # How long children get to finish (a world finalizing its bag) before SIGKILL.
 STOP_GRACE_S = 10.0
 
@@ -36,7 +38,7 @@ class LaunchError(ValueError):
 
 
 def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str | None,
-             step_timeout: float, start_hold: float) -> None:
+             step_timeout: float, start_hold: float, supervise: bool = False) -> None:
     from platoon_ros.scenario import TIME_MODES
 
     if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) \
@@ -83,6 +85,36 @@ class Run:
         self.signal: int | None = None
         self.failed: tuple[int, int] | None = None  # (pid, status) of a vehicle process that failed
         self.groups: dict[int, list[int]] = {}  # vehicle process pid -> its vehicle ids
+        self.argv: dict[int, list[str]] = {}  # vehicle process pid -> how it was started
+        self.env: dict[str, str] = {}
+        self.pids_file: Path | None = None
+        self.supervise = False
+        self.restarts: list[tuple[list[int], int, int, int]] = []  # (vehicle ids, old pid, signal, new pid)
+
+    def start_vehicles(self, argv: list[str], ids: list[int]) -> subprocess.Popen:
+        proc = self.start(argv, self.env)
+        self.groups[proc.pid] = ids
+        self.argv[proc.pid] = argv
+        return proc
+
+    def write_pids(self) -> None:
+        """{vehicle id: pid} for the world (kill_vehicle faults, dead-process detection, rejoins)."""
+        if self.pids_file is None:
+            return
+        pids = {vid: pid for pid, ids in self.groups.items() for vid in ids}
+        tmp = self.pids_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps(pids))
+        tmp.replace(self.pids_file)
+
+    def restart(self, pid: int) -> None:
+        """--supervise: start a vehicle process that died by a signal again (it rejoins the run)."""
+        old = self.children.pop(pid)
+        ids, argv = self.groups.pop(pid), self.argv.pop(pid)
+        proc = self.start_vehicles(argv, ids)
+        self.restarts.append((ids, pid, -old.returncode, proc.pid))
+        self.write_pids()
+        print(f"[launcher] vehicle(s) {ids}: process {pid} died by signal {-old.returncode}; restarted as "
+              f"pid {proc.pid}", file=sys.stderr, flush=True)
 
     def start(self, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
         proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True,
@@ -122,18 +154,30 @@ class Run:
             self._kill(p, signal.SIGKILL)
 
 
+def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
+    """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too."""
+    kills = [f["vehicle"] for f in scenario.get("faults", []) if f["kind"] == "kill_vehicle"]
+    if kills and vehicles_per_process > 1:
+        ids = next(g for g in vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process) if kills[0] in g)
+        raise LaunchError(f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {ids} (one process): "
+                          f"use --vehicles-per-process 1")
+
+
 def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_per_process: int = 1,
         domain_id: int | None = None, time_mode: str | None = None, progress: bool = True,
-        step_timeout: float = DEFAULT_STEP_TIMEOUT, start_hold: float = 0.0) -> int:
+        step_timeout: float = DEFAULT_STEP_TIMEOUT, start_hold: float = 0.0, supervise: bool = False) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
     Returns the exit status: 0 success, 1 the run failed (reason printed), 2 bad input,
-    130 interrupted (the bag is finalized either way).
+    3 the run finished but faults were seen (named in the summary), 130 interrupted (the
+    bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
+    signal (at most ``MAX_RESTARTS`` times each); it rejoins the run.
     """
     from platoon_ros.scenario import dump
 
     validate(vehicles_per_process=vehicles_per_process, domain_id=domain_id, time_mode=time_mode,
-             step_timeout=step_timeout, start_hold=start_hold)
+             step_timeout=step_timeout, start_hold=start_hold, supervise=supervise)
+    validate_faults(scenario, vehicles_per_process)
     try:
         lease = domains.acquire(domain_id)
     except domains.DomainUnavailable as err:
@@ -152,20 +196,22 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
             "scenario_file": str(scenario_file), "bag_dir": str(Path(out).absolute()),
             "compression": compression or "none", "time_mode": time_mode or "",
             "step_timeout": float(step_timeout), "start_hold": float(start_hold),
-            "progress": bool(progress), "summary_file": str(summary_file)}}}))
+            "progress": bool(progress), "summary_file": str(summary_file),
+            "pids_file": str(tmp / "pids.json")}}}))
         vehicle_params = tmp / "vehicles.yaml"
         vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
             "scenario_file": str(scenario_file)}}}))
         env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
+        launch.env, launch.pids_file, launch.supervise = env, tmp / "pids.json", supervise
         py = sys.executable
         launch.world = launch.start([py, "-m", "platoon_ros.ros.world_node", "--ros-args",
                                      "--params-file", str(world_params)], env)
         groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
         for ids in groups:
-            proc = launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids", ",".join(map(str, ids)),
-                                 "--ros-args", "--params-file", str(vehicle_params)], env)
-            launch.groups[proc.pid] = ids
+            launch.start_vehicles([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
+                                   ",".join(map(str, ids)), "--ros-args", "--params-file", str(vehicle_params)], ids)
+        launch.write_pids()
         if progress:
             print(f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
                   f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}", file=sys.stderr)
@@ -202,11 +248,16 @@ def _wait(launch: Run) -> int:
         except subprocess.TimeoutExpired:
             pass
         if launch.failed is None:
-            for pid, proc in launch.children.items():
-                if proc is not launch.world and (proc.poll() or 0) > 0:
+            for pid, proc in list(launch.children.items()):
+                if proc is launch.world or proc.poll() is None:
+                    continue
+                if proc.returncode > 0:
                     launch.failed = (pid, proc.returncode)
                     launch.stop_world()
                     break
+                if proc.returncode < 0 and launch.supervise and launch.signal is None and \
+                        sum(launch.groups[pid] == r[0] for r in launch.restarts) < MAX_RESTARTS:
+                    launch.restart(pid)
 
 
 def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float,
@@ -222,6 +273,8 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
         return
     dead = [(pid, p.returncode) for pid, p in launch.children.items()
             if p is not launch.world and p.poll() is not None and p.returncode not in (0, None)]
+    if status == "faults":
+        print(f"run {scenario['name']}: {summary['reason']} (exit status 3)", file=sys.stderr)
     head = (f"run {scenario['name']}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
             f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
             f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})")
@@ -231,9 +284,16 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
           f"({rate:.0f} steps/s; {wall:.2f} s with start-up); {summary['states_published']} states published; "
           f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
           + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else ""))
+    if summary.get("faults"):
+        print("  faults: " + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
+              + "; reactions: " + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
+              + (f"; dead vehicle(s) {summary['dead_vehicles']}" if summary.get("dead_vehicles") else "")
+              + (f"; {summary['ignored_commands']} command(s) ignored" if summary.get("ignored_commands") else ""))
+    for ids, old, sig, new in launch.restarts:
+        print(f"  restarted: vehicle(s) {ids}, pid {old} (signal {sig}) -> pid {new}")
     if summary.get("bag"):
         print(f"  bag: {summary['bag']}")
-    if status != "ok" and launch.failed is None:
+    if status not in ("ok", "faults") and launch.failed is None:
         print(f"run {scenario['name']}: {status}: {summary['reason']}", file=sys.stderr)
     if dead:
         print(f"  vehicle process(es) that failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),

@@ -5,6 +5,12 @@ the last ``DEPTH`` samples: in lockstep at most one step's message per topic is 
 flight, so 100 leaves a wide margin, and in realtime mode a slow reader loses only
 samples older than 100 steps. ``/world/scenario`` is transient-local, depth 1, so a
 node that joins late still gets it.
+
+Two per-step topics are transient-local too, for vehicles that join mid-run: the broadcasts
+``/vehicle_<k>/position`` (``BROADCAST``, depth 100: a P-OVM follower that subscribes to its
+predecessor only when it degrades, or a restarted vehicle, still gets slot j and the slots
+before it) and the ego states (``EGO``, depth 1: a restarted vehicle gets the step it must
+answer). In lockstep one ego state per vehicle is in flight at a time, so depth 1 drops nothing.
 """
 
 from __future__ import annotations
@@ -17,9 +23,14 @@ DEPTH = 100
 
 STEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                   durability=DurabilityPolicy.VOLATILE)
+BROADCAST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EGO = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 # The same profiles as rosbag2 metadata records them.
 BAG_STEP = Qos(depth=DEPTH)
+BAG_BROADCAST = Qos(durability="transient_local", depth=DEPTH)
 BAG_LATCHED = Qos(durability="transient_local", depth=1)

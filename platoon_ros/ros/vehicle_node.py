@@ -24,15 +24,19 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
     guard()
 
 import argparse
+import math
 import re
+import struct
 import sys
 import time
 from pathlib import Path
 
 import yaml
 
+from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
+from platoon_ros.model.faults import FAULT, LEADER_LAWS, REACTION, LeaderWatch, Receiver, ReceiverLimits
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
@@ -40,6 +44,18 @@ from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, in
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
 LINGER_S = 10.0
+# Where vehicles report their reactions (rejected input, degraded/recovered); the world
+# republishes them on /world/events and records them.
+VEHICLE_EVENTS_TOPIC = "/vehicles/events"
+# header.frame_id of a broadcast copy that another copy of the same slot follows (duplicate
+# and reorder faults): slot j of a link is complete at its first copy without it.
+MORE_FRAME = "more"
+INFO = 4
+_U32 = struct.Struct("<I")
+
+
+def node_name(i: int) -> str:
+    return f"vehicle_{i}"
 
 
 def ego_topic(i: int) -> str:
@@ -57,27 +73,48 @@ def cmd_topic(i: int) -> str:
 class VehicleController:
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
-    def __init__(self, node, p: Platoon, vehicle_id: int, road: str):
-        from platoon_msgs.msg import AccelerationCommand, VehicleState
+    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict):
+        from platoon_msgs.msg import AccelerationCommand, VehicleState, WorldEvent
 
+        road = scenario["road"]["type"]
         self.node = node
         self.p = p
         self.vehicle_id = vehicle_id
         self.inputs = inputs_of(p.model, road, vehicle_id, p.count)
         self.dt_ns = int(round(p.dt * 1e9))
         self.last_step = p.steps
-        self.mode = p.model.encode()
         self.ego: tuple[int, float, float] | None = None  # (step, position, velocity)
-        self.held: dict[int, tuple[int, float]] = {}  # sender -> (slot, position)
+        self.complete: dict[int, int] = {}  # sender -> newest complete slot
         self.next_step = 0
         self.done = False
         self.cmd_pub = None
-        noop = lambda _msg: None  # noqa: E731 - messages are taken by the wait loop, not callbacks
-        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), noop, qos.STEP, raw=True)
-        self.input_subs = {k: node.create_subscription(VehicleState, position_topic(k), noop, qos.STEP, raw=True)
-                           for k in self.inputs}
+        self._state_type = VehicleState
+        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, qos.EGO, raw=True)
+        self.input_subs = {k: self._subscribe(k) for k in self.inputs}
+        # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
+        # leader-law follower's LeaderWatch, which switches it to OVM on its predecessor while
+        # the leader's messages are stale. The predecessor is subscribed to only then.
+        from platoon_ros.model.faults import FaultPlan
+
+        limits = FaultPlan.limits_of(scenario)
+        self.receivers = {k: Receiver(limits[k]) for k in range(1, p.count + 1)}
+        n = p.count
+        self.leader_watch = None
+        if p.model in LEADER_LAWS and vehicle_id < n:
+            self.leader_watch = LeaderWatch(p.model, True, limits[n].max_age)
+        self.predecessor = vehicle_id + 1 if vehicle_id < n else None
+        self.changed = False  # a subscription was added: the process loop rebuilds its wait set
+        self.event_pub = node.create_publisher(WorldEvent, VEHICLE_EVENTS_TOPIC, qos.STEP)
+        self.log = node.get_logger()
         self._cmd_type = AccelerationCommand
         self._cmd_matched = False
+
+    def _subscribe(self, k: int):
+        return self.node.create_subscription(self._state_type, position_topic(k), _noop, qos.BROADCAST, raw=True)
+
+    def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
+        self.event_pub.handle.publish_raw(cdr.world_event(max(step, 0) * self.dt_ns, max(step, 0), category, kind,
+                                                          self.vehicle_id, value, detail))
 
     def subscriptions(self) -> list:
         return [self.ego_sub, *self.input_subs.values()]
@@ -96,10 +133,20 @@ class VehicleController:
         self.ego = (step, x, v)
 
     def on_input(self, k: int, data) -> None:
-        _stamp, _vid, x, _v, _a, slot = wire.decode_vehicle_state(data)
-        held = self.held.get(k)
-        if held is None or slot >= held[0]:
-            self.held[k] = (slot, x)
+        """One copy of sender k's broadcast, in the order the world published it: validated by
+        k's Receiver against this slot's time (a rejection is logged and reported)."""
+        stamp_ns, _vid, x, v, _a, slot = wire.decode_vehicle_state(data)
+        now = slot * self.p.dt
+        stamp = stamp_ns / 1e9
+        reason = self.receivers[k].offer(now, stamp, x, v)
+        if reason is not None:
+            detail = (f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped {stamp:.3f} s "
+                      f"at slot {slot}: {reason}")
+            self.log.warning(detail)
+            self.report(slot, REACTION, "rejected", float(k), detail)
+        if _U32.unpack_from(data, 12)[0] <= 1:  # an empty frame_id: the slot's last copy
+            if slot > self.complete.get(k, -1):
+                self.complete[k] = slot
 
     def try_answer(self, stop: StopFlag) -> None:
         """Answer the ego step if every input link's slot has caught up with it."""
@@ -109,25 +156,56 @@ class VehicleController:
         step, x, v = ego
         if step < self.next_step:
             return
-        seen = {}
+        complete = self.complete
         for k in self.inputs:
-            held = self.held.get(k)
-            if held is None or held[0] < step:
+            if complete.get(k, -1) < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
-            seen[k] = held[1]
-        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen)
+        law = self.p.model
+        watch = self.leader_watch
+        if watch is not None:
+            leader = self.receivers[self.p.count].held
+            change = watch.update(step * self.p.dt, None if leader is None else leader.stamp)
+            if change is not None:
+                age = math.inf if leader is None else step * self.p.dt - leader.stamp
+                detail = (f"vehicle {self.vehicle_id}: leader message {age:.3g} s old, falls back from "
+                          f"{self.p.model} to {watch.law}" if change == "degraded" else
+                          f"vehicle {self.vehicle_id}: fresh leader message, back to {self.p.model}")
+                self.log.warning(detail)
+                self.report(step, REACTION, change, age, detail)
+            law = watch.law
+            k = self.predecessor
+            if law != self.p.model:
+                if k not in self.input_subs:
+                    self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
+                    self.changed = True
+                if complete.get(k, -1) < step:
+                    return
+        seen = {}
+        for k in self.input_subs:
+            held = self.receivers[k].held
+            if held is None:
+                return
+            seen[k] = held.position
+        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, model=law)
         if not self._cmd_matched:
             self._wait_world(stop)
-        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, self.mode))
+        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
         self.next_step = step + 1
         self.done = step >= self.last_step
+        if self.done:
+            self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
 
     def _wait_world(self, stop: StopFlag) -> None:
         # Once, before the first command: a volatile sample written before the world's
         # subscription matched would never reach it.
-        while self.cmd_pub.get_subscription_count() == 0 and not stop.stopped:
+        while (self.cmd_pub.get_subscription_count() == 0 or self.event_pub.get_subscription_count() == 0) \
+                and not stop.stopped:
             time.sleep(0.002)
         self._cmd_matched = True
+
+
+def _noop(_msg) -> None:
+    """Messages are taken by the wait loop, not by callbacks."""
 
 
 def declare_parameters(node, vehicle_id: int | None):
@@ -243,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
         p = Platoon.from_scenario(scenario)
         for node, vid in zip(nodes, ids):
-            controllers.append(VehicleController(node, p, vid, scenario["road"]["type"]))
+            controllers.append(VehicleController(node, p, vid, scenario))
         services = ServiceThread(nodes[0].context, nodes).start()
         try:
             return run_controllers(nodes, controllers, stop)
@@ -263,12 +341,16 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag) -> int:
     """The process's loop: one wait set over every hosted vehicle's subscriptions."""
-    route = {}
-    for c in controllers:
-        route[c.ego_sub] = (c, 0)
-        for k, s in c.input_subs.items():
-            route[s] = (c, k)
-    waiter = Waiter(nodes[0].context, list(route))
+    def wait_set():
+        route = {}
+        for c in controllers:
+            route[c.ego_sub] = (c, 0)
+            for k, s in c.input_subs.items():
+                route[s] = (c, k)
+            c.changed = False
+        return route, Waiter(nodes[0].context, list(route))
+
+    route, waiter = wait_set()
     pending = list(controllers)
     while pending and not stop.stopped:  # match the inputs, then offer the command topic
         for c in [c for c in pending if c.inputs_matched()]:
@@ -286,6 +368,9 @@ def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag)
                 else:
                     c.on_ego(data)
             c.try_answer(stop)
+            if c.changed:  # a degraded follower subscribed to its predecessor
+                route, waiter = wait_set()
+                break
             if c.done:
                 running = sum(not x.done for x in controllers)
     if stop.stopped:

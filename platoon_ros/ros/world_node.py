@@ -27,6 +27,9 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
 
 import json
 import math
+import os
+import select
+import signal
 import sys
 import time
 from pathlib import Path
@@ -40,13 +43,19 @@ from platoon_ros.model import world as world_model
 from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.control import inputs_of
 from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
-from platoon_ros.ros.vehicle_node import cmd_topic, ego_topic, position_topic
+from platoon_ros.ros.vehicle_node import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, node_name,
+                                          position_topic)
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+# 3: the run finished, but faults were seen (injected, or a vehicle that died or went silent)
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_FAULTS, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DISTURB_TOPIC = "/world/disturb"
+# How long the world waits for a killed vehicle's process to be gone, and at the end of the
+# run for every live vehicle's last events.
+KILL_WAIT_S = 5.0
 COLLISION, DISTURBANCE, FAULT, REACTION, INFO = 0, 1, 2, 3, 4
 
 PARAMETERS = {
@@ -60,6 +69,8 @@ PARAMETERS = {
     "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
     "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
     "summary_file": ("", "write the run summary as JSON here at the end", True),
+    "pids_file": ("", "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
+                  "processes and a dead one is noticed at once; re-read when a vehicle is dead", True),
 }
 
 
@@ -110,6 +121,17 @@ class WorldNode:
         self.steps = p.steps
         self.dt_ns = int(round(p.dt * 1e9))
         self.plan = channel_plan(scenario)
+        self.fp = FaultPlan.from_scenario(scenario, self.plan)
+        self.faulty_channel = self.fp.changes_channel
+        self.fault_events: dict[int, list] = {}
+        for f_step, category, kind, vid, value, detail in self.fp.timeline():
+            if category == FAULT:  # reactions are the vehicles' and the world's own, reported as they happen
+                self.fault_events.setdefault(f_step, []).append((kind, vid, value, detail))
+        self.kills: dict[int, list[int]] = {}
+        for k_step, vid in self.fp.kills:
+            self.kills.setdefault(k_step, []).append(vid)
+        safety = scenario["safety"]
+        self.policy, self.brake = safety["timeout_policy"], safety["brake_deceleration"]
         self.dist = disturbance_plan(scenario)
         self.profile = world_model.leader_profile(p)
         self.pos = np.empty((p.steps + 1, n))
@@ -129,13 +151,15 @@ class WorldNode:
         self.pub_states = node.create_publisher(PlatoonState, bagio.STATES_TOPIC, qos.STEP)
         self.pub_scenario = node.create_publisher(String, bagio.SCENARIO_TOPIC, qos.LATCHED)
         self.pub_events = node.create_publisher(WorldEvent, bagio.EVENTS_TOPIC, qos.STEP)
-        self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.STEP) for i in range(1, n + 1)]
-        self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.STEP) for k in range(1, n + 1)]
+        self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
+        self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST)
+                        for k in range(1, n + 1)]
         self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, qos.STEP, raw=True)
                         for i in range(1, n + 1)]
         self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP)
+        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, qos.STEP, raw=True)
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
-        self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb])
+        self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
         self.raw_clock = self.pub_clock.handle.publish_raw
         self.raw_states = self.pub_states.handle.publish_raw
@@ -150,9 +174,23 @@ class WorldNode:
         self.held_commands = 0
         self.late_commands = 0
         self.states_published = 0
-        self.events: list[tuple[int, str, int]] = []  # (step, kind, vehicle)
+        self.events: list[tuple[int, str, int, int]] = []  # (step, kind, vehicle, category)
         self.step_done = -1
         self.below = np.zeros(n, dtype=bool)
+        # Liveness: a dead vehicle is not waited for; the timeout policy answers for it.
+        self.dead = [False] * n
+        self.rejoining: dict[int, int] = {}  # vehicle index -> new pid, after a restart
+        self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
+        self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
+        self.pids_file = ""
+        self.pids_mtime = 0.0
+        # Command identity: the publisher gid of the node that runs each vehicle.
+        self.cmd_gid: list[bytes | None] = [None] * n
+        self.rogue_reported: set[bytes] = set()
+        self.ignored_commands = 0
+        self.vehicle_events = 0
+        self.finished: set[int] = set()  # vehicles that said they sent their last command
+        self._state_type = VehicleState
 
     # ----- set-up -------------------------------------------------------------------------------------
     def open_bag(self, directory: str, compression: str | None) -> None:
@@ -164,12 +202,119 @@ class WorldNode:
         step, latched = asdict(qos.BAG_STEP), asdict(qos.BAG_LATCHED)
         topics = [(bagio.SCENARIO_TOPIC, bagio.STRING, latched), (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
                   (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step), (bagio.CLOCK_TOPIC, bagio.CLOCK, step)]
-        topics += [(t, bagio.VEHICLE_STATE, step) for t in self.pos_topics]
+        topics += [(t, bagio.VEHICLE_STATE, asdict(qos.BAG_BROADCAST)) for t in self.pos_topics]
         topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
         self.bag = StepRecorder(directory, compression, topics)
         self.bag_dir = str(Path(directory))
         self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
         self.bag.flush()
+
+    # ----- liveness and identity -----------------------------------------------------------------------
+    def read_pids(self) -> bool:
+        """(Re)read ``pids_file``; True if it exists. A dead vehicle with a new pid is rejoining."""
+        try:
+            mtime = os.stat(self.pids_file).st_mtime
+        except OSError:
+            return False
+        if mtime == self.pids_mtime:
+            return True
+        self.pids_mtime = mtime
+        try:
+            pids = {int(k): int(v) for k, v in json.loads(Path(self.pids_file).read_text()).items()}
+        except (OSError, ValueError):
+            return False
+        for vid, pid in pids.items():
+            i = vid - 1
+            if not 0 <= i < self.n or self.pids.get(vid) == pid:
+                continue
+            self.pids[vid] = pid
+            old = self.pidfds.pop(i, None)
+            if old is not None:
+                os.close(old)
+            try:
+                self.pidfds[i] = os.pidfd_open(pid)
+            except OSError:
+                continue
+            if self.dead[i]:
+                self.rejoining[i] = pid
+        return True
+
+    def exited(self) -> list[int]:
+        """Indices of live vehicles whose process has exited (a pidfd turns readable)."""
+        fds = {fd: i for i, fd in self.pidfds.items() if not self.dead[i]}
+        if not fds:
+            return []
+        poller = select.poll()
+        for fd in fds:
+            poller.register(fd, select.POLLIN)
+        return sorted(fds[fd] for fd, _ev in poller.poll(0))
+
+    def bind_commands(self, i: int) -> bool:
+        """Take the gid of vehicle i+1's command publisher from the graph: the endpoint on its
+        cmd topic of the node named ``vehicle_<i+1>`` (newest if several). True once bound."""
+        infos = [e for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
+                 if e.node_name == node_name(i + 1)]
+        if not infos:
+            return False
+        known = self.cmd_gid[i]
+        gids = [bytes(e.endpoint_gid) for e in infos]
+        fresh = [g for g in gids if g != known]
+        self.cmd_gid[i] = fresh[-1] if fresh and (known is None or self.dead[i]) else (known or gids[-1])
+        return True
+
+    def mark_dead(self, j: int, i: int, kind: str, detail: str) -> None:
+        vid = i + 1
+        self.dead[i] = True
+        self.event(j, FAULT, kind, vid, math.nan, detail)
+        self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
+                   f"vehicle {vid} does not answer: the world applies '{self.policy}' from step {j}")
+
+    def apply_policy(self, j: int) -> None:
+        for i in range(self.n):
+            if self.dead[i]:
+                prev = self.acc[j - 1, i] if j else None
+                self.acc[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
+
+    def kill(self, j: int, vid: int) -> None:
+        """A ``kill_vehicle`` fault: SIGKILL the vehicle's process (pid from the launcher) and wait
+        until it is gone, before step j is published; from step j the policy answers for it."""
+        i = vid - 1
+        pid, fd = self.pids.get(vid), self.pidfds.get(i)
+        how = "no pid known (run without the launcher): its commands are ignored from now on"
+        if pid is not None and fd is not None:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            gone = select.poll()
+            gone.register(fd, select.POLLIN)
+            how = (f"process {pid} killed" if gone.poll(KILL_WAIT_S * 1000)
+                   else f"process {pid} sent SIGKILL but still there after {KILL_WAIT_S:g} s")
+        self.dead[i] = True
+        self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
+                   f"vehicle {vid} killed ({how}): the world applies '{self.policy}' from step {j}")
+
+    def await_rejoin(self, j: int) -> None:
+        """A restarted vehicle process (new pid): wait (up to graph_timeout) until its node is in the
+        graph again, then wait for it from step j on."""
+        for i, pid in list(self.rejoining.items()):
+            deadline = time.monotonic() + self.graph_timeout
+            while not (self.bind_commands(i) and self.sub_cmd[i].get_publisher_count() >= 1):
+                if self.stop.stopped:
+                    raise Interrupted()
+                if time.monotonic() > deadline or self.pidfds.get(i) is None or self._gone(i):
+                    break
+                self._idle(20_000_000)
+            else:
+                self.dead[i] = False
+                self.event(j, REACTION, "rejoined", i + 1, float(pid),
+                           f"vehicle {i + 1} restarted (pid {pid}) and rejoins at step {j}")
+            del self.rejoining[i]
+
+    def _gone(self, i: int) -> bool:
+        poller = select.poll()
+        poller.register(self.pidfds[i], select.POLLIN)
+        return bool(poller.poll(0))
 
     def publish_scenario(self) -> None:
         from platoon_ros.scenario import dump
@@ -182,7 +327,11 @@ class WorldNode:
             return False
         if any(p.get_subscription_count() < self.listeners[k] for k, p in enumerate(self.pub_pos, 1)):
             return False
-        return all(s.get_publisher_count() >= 1 for s in self.sub_cmd)
+        if not all(s.get_publisher_count() >= 1 for s in self.sub_cmd):
+            return False
+        if self.pids_file and not self.read_pids():
+            return False
+        return all(self.cmd_gid[i] is not None or self.bind_commands(i) for i in range(self.n))
 
     def wait_graph(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -244,8 +393,18 @@ class WorldNode:
         self.raw_clock(clock)
         encode = wire.vehicle_state
         dt = self.p.dt
+        if self.pids_file and any(self.dead):
+            self.read_pids()  # a restarted vehicle process has a new pid
+        for vid in self.kills.get(j, ()):
+            self.kill(j, vid)
+        for kind, vid, value, detail in self.fault_events.get(j, ()):
+            self.event(j, FAULT, kind, vid, value, detail)
+        if self.rejoining:
+            self.await_rejoin(j)
         broadcasts = []
-        for k, publish in enumerate(self.raw_pos):
+        if self.faulty_channel:
+            broadcasts = self._publish_faulty(j)
+        for k, publish in enumerate(() if self.faulty_channel else self.raw_pos):
             s = self.source[k][j]
             if s >= 0:
                 if s == j:
@@ -258,7 +417,7 @@ class WorldNode:
                 vs, a_s = float(vel[0, k]), 0.0
             data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, j)
             publish(data)
-            broadcasts.append(data)
+            broadcasts.append((self.pos_topics[k], data))
         # the ego states last: a vehicle woken by its ego state mostly holds its inputs already
         for i, publish in enumerate(self.raw_ego):
             publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
@@ -266,7 +425,7 @@ class WorldNode:
         if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add
             add(bagio.CLOCK_TOPIC, t_ns, clock)
-            for topic, data in zip(self.pos_topics, broadcasts):
+            for topic, data in broadcasts:
                 add(topic, t_ns, data)
             bag.flush()
         if realtime:
@@ -282,33 +441,77 @@ class WorldNode:
         if j < self.steps:
             pos[j + 1], vel[j + 1] = world_model.advance(self.p, dist, j, pos[j], vel[j], acc[j], self.profile)
 
+    def _publish_faulty(self, j: int) -> list[tuple[str, bytes]]:
+        """Every copy the fault plan publishes at slot j (``FaultPlan.published``: outages, drops,
+        duplicates, reordering, corruptions, clock skew). All copies of a slot but the last carry
+        ``header.frame_id = MORE_FRAME``, so a receiver knows when slot j of a link is complete."""
+        out = []
+        encode = wire.vehicle_state
+        for k, publish in enumerate(self.raw_pos):
+            copies = self.fp.published(k + 1, j, self.pos, self.vel, self.acc)
+            last = len(copies) - 1
+            for c, (stamp, x, v, a) in enumerate(copies):
+                stamp_ns = int(round(stamp * 1e9))
+                if c < last:
+                    data = self._state_with_frame(stamp_ns, k + 1, x, v, a, j, MORE_FRAME)
+                else:
+                    data = encode(stamp_ns, k + 1, x, v, a, j)
+                publish(data)
+                out.append((self.pos_topics[k], data))
+        return out
+
+    def _state_with_frame(self, stamp_ns, vid, x, v, a, j, frame) -> bytes:
+        from rclpy.serialization import serialize_message
+
+        msg = self._state_type()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.header.frame_id = frame
+        msg.vehicle_id, msg.position, msg.velocity, msg.acceleration, msg.step = vid, x, v, a, j
+        return serialize_message(msg)
+
     def _collect_lockstep(self, j: int) -> None:
-        have = [False] * self.n
-        self._got = 0
+        dead = self.dead
+        have = list(dead)  # the dead are not waited for
+        self._got = sum(have)
         deadline = time.monotonic() + self.step_timeout
         waiter, take = self.waiter, self._take
         while self._got < self.n:
-            for sub in waiter.wait(POLL_NS):
+            ready = waiter.wait(POLL_NS)
+            for sub in ready:
                 take(sub, j, have)
             if self._got >= self.n:
                 break
             if self.stop.stopped:
                 raise Interrupted()
+            if not ready and self.pidfds:  # a quiet wait: has a process we wait for died?
+                for i in self.exited():
+                    if not have[i]:
+                        self.mark_dead(j, i, "vehicle_dead", f"vehicle {i + 1}'s process "
+                                       f"(pid {self.pids.get(i + 1)}) exited before answering step {j}")
+                        have[i] = True
+                        self._got += 1
             if time.monotonic() > deadline:
-                missing = [i + 1 for i in range(self.n) if not have[i]]
-                if not self.on_step_timeout(j, missing):
-                    raise RunFailed(f"step {j}: no command from vehicle(s) {missing} within "
-                                    f"{self.step_timeout:g} s (step_timeout)")
+                self.on_step_timeout(j, [i + 1 for i in range(self.n) if not have[i]])
                 break
+        if any(dead):
+            self.apply_policy(j)
         self.last_cmd[:] = self.acc[j]
 
-    def on_step_timeout(self, j: int, missing: list[int]) -> bool:
-        """The hook for a missed lockstep deadline: fill ``self.acc[j]`` for ``missing`` and
-        return True to go on, or return False to end the run (the policy for now)."""
+    def on_step_timeout(self, j: int, missing: list[int]) -> None:
+        """A missed lockstep deadline: each missing vehicle is marked dead (later steps do not
+        wait for it) and falls under ``safety.timeout_policy`` from step j on."""
         for vid in missing:
-            self.event(j, FAULT, "step_timeout", vid, self.step_timeout,
-                       f"vehicle {vid} sent no command for step {j} within {self.step_timeout:g} s")
-        return False
+            self.mark_dead(j, vid - 1, "step_timeout",
+                           f"vehicle {vid} sent no command for step {j} within {self.step_timeout:g} s")
+
+    def finish_events(self) -> None:
+        """After the last step: take every live vehicle's last events (each says 'finished' after
+        its last command), so the bag holds every reaction; at most step_timeout s."""
+        deadline = time.monotonic() + self.step_timeout
+        while any(not self.dead[i] and i + 1 not in self.finished for i in range(self.n)):
+            if time.monotonic() > deadline or self.stop.stopped:
+                return
+            self._idle(20_000_000)
 
     def _collect_realtime(self, j: int) -> None:
         """Wait until the wall-clock end of step j; a vehicle whose step-j command has not come
@@ -325,29 +528,77 @@ class WorldNode:
             if self.stop.stopped:
                 raise Interrupted()
         for i in range(self.n):
+            if self.dead[i]:
+                continue
             if not have[i]:
                 self.acc[j, i] = self.last_cmd[i]
                 self.held_commands += 1
                 self.event(j, REACTION, "command_held", i + 1, float(self.last_cmd[i]),
                            f"vehicle {i + 1}: no command for step {j} by its deadline, last one held")
+        if any(self.dead):
+            self.apply_policy(j)
         self.last_cmd[:] = self.acc[j]
 
     def _take(self, sub, j: int, have) -> None:
         if sub is self.sub_disturb:
             self.queued_disturbances.extend(m.data for m in take_all(sub))
             return
+        if sub is self.sub_vevents:
+            self._take_vehicle_events(j)
+            return
         i = self.cmd_route[sub]
         bag = self.bag
-        for data in take_all(sub):
+        handle, msg_type = sub.handle, sub.msg_type
+        while True:
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                return
+            data, info = got
+            gid = bytes(info["publisher_gid"]["data"])
+            if gid != self.cmd_gid[i] and not self._from_vehicle(i, gid, j):
+                continue
             _stamp, vid, step, a, _mode = wire.decode_command(data)
             if bag is not None:
                 bag.add(self.cmd_topics[i], max(j, 0) * self.dt_ns, data)
-            if have is not None and step == j and not have[i]:
+            if self.dead[i]:
+                self.ignored_commands += 1
+            elif have is not None and step == j and not have[i]:
                 self.acc[j, i] = a
                 have[i] = True
                 self._got += 1
             elif j >= 0 and step < j:
                 self.late_commands += 1
+
+    def _from_vehicle(self, i: int, gid: bytes, j: int) -> bool:
+        """A command from a publisher we have not bound: vehicle i's node (re)started, or a rogue."""
+        if self.bind_commands(i) and gid == self.cmd_gid[i]:
+            return True
+        self.ignored_commands += 1
+        if gid not in self.rogue_reported:
+            self.rogue_reported.add(gid)
+            who = [f"{e.node_namespace.rstrip('/')}/{e.node_name}"
+                   for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
+                   if bytes(e.endpoint_gid) == gid]
+            self.event(j, FAULT, "foreign_command", i + 1, math.nan,
+                       f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
+                       f"({who[0] if who else 'unknown node'}, gid {gid.hex()}): ignored")
+        return False
+
+    def _take_vehicle_events(self, j: int) -> None:
+        """Reactions the vehicles report (rejections, degraded/recovered): republished on
+        ``/world/events`` and recorded, as they are."""
+        from platoon_ros.bag import _decode_event
+
+        for data in take_all(self.sub_vevents):
+            e = _decode_event(bytes(data))
+            if e["kind"] == "finished":
+                self.finished.add(e["vehicle_id"])
+                continue
+            self.pub_events.handle.publish_raw(data)
+            if self.bag is not None:
+                self.bag.add(bagio.EVENTS_TOPIC, e["step"] * self.dt_ns, bytes(data))
+            self.vehicle_events += 1
+            self.events.append((e["step"], e["kind"], e["vehicle_id"], e["category"]))
 
     # ----- events -------------------------------------------------------------------------------------
     def event(self, j: int, category: int, kind: str, vid: int, value: float, detail: str) -> None:
@@ -356,7 +607,7 @@ class WorldNode:
         self.pub_events.publish(data)
         if self.bag is not None:
             self.bag.add(bagio.EVENTS_TOPIC, t_ns, data)
-        self.events.append((j, kind, vid))
+        self.events.append((j, kind, vid, category))
 
     def _collisions(self, j: int) -> None:
         h = headways(self.pos[j], self.p.ring_length)
@@ -410,17 +661,28 @@ class WorldNode:
             "wall_time_s": wall, "steps_per_s": done / wall if wall > 0 else 0.0,
             "collisions": collisions, "events": len(self.events),
             "held_commands": self.held_commands, "late_commands": self.late_commands,
+            "faults": self._counts(FAULT), "reactions": self._counts(REACTION),
+            "dead_vehicles": [i + 1 for i in range(self.n) if self.dead[i]],
+            "ignored_commands": self.ignored_commands,
             "world_cpu_s": getattr(self, "cpu_s", None),
             "bag": self.bag_dir,
         }
         self._close_bag(status, done)
         return summary
 
+    def _counts(self, category: int) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for e in self.events:
+            if e[3] == category:
+                out[e[1]] = out.get(e[1], 0) + 1
+        return out
+
     def _close_bag(self, status: str, done: int) -> None:
         if self.bag is not None:
             self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
                             "states_published": str(self.states_published),
-                            "steps_done": str(done), "held_commands": str(self.held_commands)})
+                            "steps_done": str(done), "held_commands": str(self.held_commands),
+                            "faults": json.dumps(self._counts(FAULT))})
 
 
 def declare_parameters(node) -> dict:
@@ -464,6 +726,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ScenarioError(f"parameter step_timeout = {prm['step_timeout']!r}: must be > 0")
         compression = None if prm["compression"] in ("", "none") else prm["compression"]
         world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
+        world.pids_file = prm["pids_file"]
+        world.graph_timeout = float(prm["graph_timeout"])
         services = ServiceThread(node.context, [node]).start()
         world.publish_scenario()
         if prm["bag_dir"]:
@@ -476,6 +740,10 @@ def main(argv: list[str] | None = None) -> int:
         if prm["start_hold"] > 0:
             world.hold(float(prm["start_hold"]))
         world.run(bool(prm["progress"]))
+        world.finish_events()
+        if world._counts(FAULT):
+            status, reason, code = "faults", "finished with faults: " + ", ".join(
+                f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
     except (ScenarioError, bagio.BagError) as err:
         status, reason, code = "error", str(err), EXIT_USAGE
     except ParameterException as err:
