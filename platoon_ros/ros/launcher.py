@@ -296,5 +296,5 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
     if status not in ("ok", "faults") and launch.failed is None:
         print(f"run {scenario['name']}: {status}: {summary['reason']}", file=sys.stderr)
     if dead:
-        print(f"  vehicle process(es) that failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
+        print(f"  vehicle process(es) that died or failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
               file=sys.stderr)

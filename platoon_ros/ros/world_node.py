@@ -180,6 +180,8 @@ class WorldNode:
         # Liveness: a dead vehicle is not waited for; the timeout policy answers for it.
         self.dead = [False] * n
         self.rejoining: dict[int, int] = {}  # vehicle index -> new pid, after a restart
+        self.rejoin_step = -1
+        self.graph_timeout = 60.0
         self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
         self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
         self.pids_file = ""
@@ -249,18 +251,18 @@ class WorldNode:
             poller.register(fd, select.POLLIN)
         return sorted(fds[fd] for fd, _ev in poller.poll(0))
 
-    def bind_commands(self, i: int) -> bool:
-        """Take the gid of vehicle i+1's command publisher from the graph: the endpoint on its
-        cmd topic of the node named ``vehicle_<i+1>`` (newest if several). True once bound."""
-        infos = [e for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
-                 if e.node_name == node_name(i + 1)]
-        if not infos:
-            return False
-        known = self.cmd_gid[i]
-        gids = [bytes(e.endpoint_gid) for e in infos]
-        fresh = [g for g in gids if g != known]
-        self.cmd_gid[i] = fresh[-1] if fresh and (known is None or self.dead[i]) else (known or gids[-1])
-        return True
+    def vehicle_gids(self, i: int) -> list[bytes]:
+        """Gids of the publishers on vehicle i+1's cmd topic that belong to the node named ``vehicle_<i+1>``."""
+        return [bytes(e.endpoint_gid) for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
+                if e.node_name == node_name(i + 1)]
+
+    def bind_commands(self, i: int, old: bytes | None = None) -> bool:
+        """Bind vehicle i+1's commands to the gid of its node's cmd publisher (one other than
+        ``old``, after a restart). True once bound; only then are its commands applied."""
+        gids = [g for g in self.vehicle_gids(i) if g != old]
+        if gids:
+            self.cmd_gid[i] = gids[-1]
+        return bool(gids)
 
     def mark_dead(self, j: int, i: int, kind: str, detail: str) -> None:
         vid = i + 1
@@ -299,7 +301,10 @@ class WorldNode:
         graph again, then wait for it from step j on."""
         for i, pid in list(self.rejoining.items()):
             deadline = time.monotonic() + self.graph_timeout
-            while not (self.bind_commands(i) and self.sub_cmd[i].get_publisher_count() >= 1):
+            self.event(j, REACTION, "restarted", i + 1, float(pid),
+                       f"vehicle {i + 1}'s process was restarted as pid {pid}: waiting for it to rejoin")
+            old = self.cmd_gid[i]
+            while not self.bind_commands(i, old):
                 if self.stop.stopped:
                     raise Interrupted()
                 if time.monotonic() > deadline or self.pidfds.get(i) is None or self._gone(i):
@@ -307,6 +312,7 @@ class WorldNode:
                 self._idle(20_000_000)
             else:
                 self.dead[i] = False
+                self.rejoin_step = j  # its first answer may take longer: graph_timeout, not step_timeout
                 self.event(j, REACTION, "rejoined", i + 1, float(pid),
                            f"vehicle {i + 1} restarted (pid {pid}) and rejoins at step {j}")
             del self.rejoining[i]
@@ -395,10 +401,10 @@ class WorldNode:
         dt = self.p.dt
         if self.pids_file and any(self.dead):
             self.read_pids()  # a restarted vehicle process has a new pid
-        for vid in self.kills.get(j, ()):
-            self.kill(j, vid)
         for kind, vid, value, detail in self.fault_events.get(j, ()):
             self.event(j, FAULT, kind, vid, value, detail)
+        for vid in self.kills.get(j, ()):
+            self.kill(j, vid)
         if self.rejoining:
             self.await_rejoin(j)
         broadcasts = []
@@ -473,7 +479,8 @@ class WorldNode:
         dead = self.dead
         have = list(dead)  # the dead are not waited for
         self._got = sum(have)
-        deadline = time.monotonic() + self.step_timeout
+        t0 = time.monotonic()
+        deadline = t0 + (self.graph_timeout if j == self.rejoin_step else self.step_timeout)
         waiter, take = self.waiter, self._take
         while self._got < self.n:
             ready = waiter.wait(POLL_NS)
@@ -495,6 +502,9 @@ class WorldNode:
                 break
         if any(dead):
             self.apply_policy(j)
+        if j == self.rejoin_step:
+            self.event(j, INFO, "rejoin_wait", 0, time.monotonic() - t0,
+                       f"step {j}: {time.monotonic() - t0:.3f} s until a rejoining vehicle answered")
         self.last_cmd[:] = self.acc[j]
 
     def on_step_timeout(self, j: int, missing: list[int]) -> None:
@@ -570,10 +580,11 @@ class WorldNode:
                 self.late_commands += 1
 
     def _from_vehicle(self, i: int, gid: bytes, j: int) -> bool:
-        """A command from a publisher we have not bound: vehicle i's node (re)started, or a rogue."""
-        if self.bind_commands(i) and gid == self.cmd_gid[i]:
-            return True
+        """A command from a publisher that is not bound to vehicle i: ignored; reported unless it
+        is vehicle i's own restarted node before it has rejoined."""
         self.ignored_commands += 1
+        if (self.dead[i] or i in self.rejoining) and gid in self.vehicle_gids(i):
+            return False
         if gid not in self.rogue_reported:
             self.rogue_reported.add(gid)
             who = [f"{e.node_namespace.rstrip('/')}/{e.node_name}"
