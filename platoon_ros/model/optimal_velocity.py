@@ -3,13 +3,38 @@
 Every function works elementwise on numpy arrays and on plain floats, and has a
 ``derivative`` used by the stability analysis. They are used exactly as defined:
 no clamping of headways, so a negative headway gives V = 0 as the formulas say.
+
+``scalar(h)`` is the same function on one Python float, without numpy's per-call overhead
+(about 4 us for a 0-d array against 0.2 us): a vehicle node evaluates V once or twice per
+step on scalars. It does exactly ``__call__``'s operations in the same order, so it returns
+the same bits (``test/test_fast_paths.py`` checks it): Python float arithmetic is IEEE double
+like numpy's, and ``math.cos`` is used only where it agrees with ``np.cos`` (checked at import,
+see ``_COS``). ``tanh`` keeps ``np.tanh``: numpy's SIMD tanh differs from ``math.tanh`` in the
+last bit for about one value in ten.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+
+
+def _pick_cos():
+    """``math.cos`` if it gives ``np.cos``'s bits on a dense sample of [0, pi] (the only range
+    ``CosineOV`` uses), else a float wrapper of ``np.cos``, so the scalar path never differs."""
+    x = np.linspace(0.0, np.pi, 4097)
+    x = np.concatenate([x, np.random.default_rng(7).uniform(0.0, np.pi, 4096)])
+    if np.array_equal(np.cos(x), np.array([math.cos(t) for t in x.tolist()])):
+        return math.cos
+    return lambda t: float(np.cos(t))
+
+
+_COS = _pick_cos()
+_PI = float(np.pi)
+_INF = math.inf
 
 
 @dataclass(frozen=True)
@@ -24,6 +49,15 @@ class CosineOV:
         h = np.asarray(headway, dtype=float)
         s = np.clip((h - self.h_min) / (self.h_max - self.h_min), 0.0, 1.0)
         return 0.5 * self.v_max * (1.0 - np.cos(np.pi * s))
+
+    def scalar(self, h: float) -> float:
+        """``__call__`` on one float (``np.clip`` keeps NaN, as these comparisons do)."""
+        s = (h - self.h_min) / (self.h_max - self.h_min)
+        if s < 0.0:
+            s = 0.0
+        elif s > 1.0:
+            s = 1.0
+        return 0.5 * self.v_max * (1.0 - _COS(_PI * s))
 
     def derivative(self, headway):
         h = np.asarray(headway, dtype=float)
@@ -53,6 +87,15 @@ class TriangularOV:
             congested = self.v_max * self.rho_c * (rho - self.rho_max) / (rho * (self.rho_c - self.rho_max))
         return np.where(rho <= self.rho_c, self.v_max, np.where(rho >= self.rho_max, 0.0, congested))
 
+    def scalar(self, h: float) -> float:
+        """``__call__`` on one float: the same branches (NaN and h <= 0 give rho = inf, V = 0)."""
+        rho = self.length / h if h > 0 else _INF
+        if rho <= self.rho_c:
+            return float(self.v_max)
+        if rho >= self.rho_max:
+            return 0.0
+        return self.v_max * self.rho_c * (rho - self.rho_max) / (rho * (self.rho_c - self.rho_max))
+
     def derivative(self, headway):
         # In the congested branch V = c (1 - rho_max h / l) with c = v_max rho_c / (rho_c - rho_max).
         h = np.asarray(headway, dtype=float)
@@ -74,6 +117,14 @@ class TanhOV:
     def __call__(self, headway):
         h = np.asarray(headway, dtype=float)
         return 0.5 * self.v_max * (np.tanh((h - self.h_c) / self.width) + np.tanh(self.h_c / self.width))
+
+    @cached_property
+    def _tanh_offset(self) -> float:
+        return float(np.tanh(self.h_c / self.width))
+
+    def scalar(self, h: float) -> float:
+        """``__call__`` on one float; tanh itself stays numpy's (see the module docstring)."""
+        return 0.5 * self.v_max * (float(np.tanh((h - self.h_c) / self.width)) + self._tanh_offset)
 
     def derivative(self, headway):
         h = np.asarray(headway, dtype=float)

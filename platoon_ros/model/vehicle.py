@@ -1,7 +1,10 @@
 """One vehicle's controller: its acceleration from its own state and the broadcasts it holds.
 
 This is what a vehicle node runs each step. The in-process engine computes the same
-laws on whole arrays (``platoon_ros.engine``); both end in ``model.control``.
+laws on whole arrays (``platoon_ros.engine``); both end in ``model.control``. On one
+vehicle's Python floats the laws run with V's ``scalar`` form (pure float arithmetic, the
+same operations in the same order, so the same bits as numpy's path; about 1 us a command
+instead of about 5 us).
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
             return float((v_next - velocity) / p.dt)
         ahead = inputs[1] + p.ring_length
         second = inputs[2] + p.ring_length if model == "fovm" else None
-        return float(control.ring_leader_acceleration(model, p.V, p.a, p.b, position, velocity, ahead, second))
+        return float(control.ring_leader_acceleration(model, p.V.scalar, p.a, p.b, position, velocity, ahead,
+                                                      second))
     i = vehicle_id
     pred = inputs.get(i + 1)
     leader = inputs.get(n)
@@ -40,5 +44,5 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
             second = inputs[i + 2 - n] + p.ring_length
         else:
             second = 2.0 * pred - position  # open road: vehicle N-1 has one vehicle ahead
-    return float(control.follower_acceleration(model, p.V, p.a, p.b, position, velocity, pred, leader, second,
-                                               n - i))
+    return float(control.follower_acceleration(model, p.V.scalar, p.a, p.b, position, velocity, pred, leader,
+                                               second, n - i))
