@@ -143,6 +143,7 @@ class Run:
         alive = [p for p in self.children.values() if p.poll() is None]
         for p in alive:
             self._kill(p, signal.SIGTERM)
+            self._kill(p, signal.SIGCONT)  # a stopped (SIGSTOP) process acts on the SIGTERM only once continued
         deadline = time.monotonic() + STOP_GRACE_S
         for p in alive:
             try:

@@ -178,6 +178,8 @@ class VehicleController:
                 if k not in self.input_subs:
                     self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
                     self.changed = True
+                    self.report(step, INFO, "subscribed", float(k), f"vehicle {self.vehicle_id} subscribes to "
+                                f"{position_topic(k)} for {watch.law} (its leader's messages are stale)")
                 if complete.get(k, -1) < step:
                     return
         seen = {}

@@ -1,0 +1,243 @@
+"""Faults on the distributed ROS 2 runtime (README "Faults and failure behaviour").
+
+Every test runs real processes (``platoon run --backend ros``) on a domain the launcher
+allocates, on loopback only, and stops whatever it started by pid, on failure too (the
+``live`` fixture of test_ros_runtime.py).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from conftest import CONFIG, platoon_cli
+from platoon_ros import bag, engine
+from platoon_ros.model.control import inputs_of
+from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
+from platoon_ros.ros import wire
+from platoon_ros.scenario import load_scenario
+from test_ros_runtime import alive, live  # noqa: F401  (the fixture)
+
+RING = CONFIG / "ring_povm.yaml"
+INFO = 4
+
+
+def faults_arg(faults: list[dict]) -> str:
+    return "faults=" + yaml.safe_dump(faults, default_flow_style=True, width=10_000).strip()
+
+
+def assert_equals_engine(rec, scenario: dict) -> None:
+    r = engine.simulate(scenario)
+    for got, want in ((rec.position, r.position), (rec.velocity, r.velocity), (rec.acceleration, r.acceleration)):
+        assert got.shape == want[:, 0].shape
+        assert np.max(np.abs(got - want[:, 0])) <= 1e-9
+
+
+def states_complete(out: Path, rec) -> None:
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert rec.complete and list(rec.step) == list(range(len(rec.step)))
+    assert len(rec.step) == int(meta["custom_data"]["states_published"])
+
+
+def commands(out: Path, vehicle: int) -> dict[int, tuple[float, str]]:
+    """step -> (acceleration, mode) of every command of the vehicle recorded in the bag."""
+    out_ = {}
+    for _t, data in bag.read_topic(out, f"/vehicle_{vehicle}/cmd"):
+        _stamp, vid, step, a, mode = wire.decode_command(data)
+        assert vid == vehicle
+        out_[step] = (a, mode)
+    return out_
+
+
+CHANNEL_FAULTS = [
+    {"kind": "outage", "time": 1.0, "duration": 2.0},  # the leader, by default
+    {"kind": "drop", "time": 3.5, "duration": 0.5, "vehicle": 12, "probability": 0.6},
+    {"kind": "corrupt", "time": 4.2, "vehicle": 12, "value": "nan"},
+    {"kind": "corrupt", "time": 4.6, "vehicle": 12, "value": "jump"},
+    {"kind": "duplicate", "time": 5.0, "duration": 0.3, "vehicle": 12},
+    {"kind": "reorder", "time": 5.0, "duration": 0.4, "vehicle": 11},
+    {"kind": "clock_skew", "time": 5.4, "vehicle": 12, "offset": 3.0, "duration": 0.2},
+]
+
+
+def test_channel_faults_equal_the_engine_and_are_recorded_with_every_reaction(live):  # noqa: F811
+    overrides = ["simulation.duration=6", faults_arg(CHANNEL_FAULTS)]
+    s = load_scenario(RING, overrides)
+    fp = FaultPlan.from_scenario(s)
+    run = live("channel", str(RING), *[a for o in overrides for a in ("--set", o)])
+    code, stdout = run.finish(timeout=120)
+    assert code == 3, run.stderr()  # finished, with faults
+    assert "faults: outage x1, drop x1, corrupt x2, duplicate x1, reorder x1, clock_skew x1" in stdout
+    rec = bag.read_run(run.out)
+    assert_equals_engine(rec, s)
+    states_complete(run.out, rec)
+
+    # every injected fault, at its step, as the plan's timeline has it
+    faults = [(e["step"], e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] == FAULT]
+    assert faults == [(j, kind, vid) for j, cat, kind, vid, _v, _d in fp.timeline() if cat == FAULT]
+
+    # degradation: every follower falls back to OVM exactly while the leader is stale, says so in
+    # its commands' mode, subscribes to its predecessor then (not before), and comes back
+    first, back = np.flatnonzero(np.diff(np.r_[False, fp.degraded]))
+    reactions = Counter((e["step"], e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] == REACTION)
+    for i in range(1, 12):
+        assert reactions[(first, "degraded", i)] == 1 and reactions[(back, "recovered", i)] == 1
+        cmds = commands(run.out, i)
+        assert sorted(cmds) == list(range(fp.steps + 1))
+        assert [cmds[j][1] for j in range(fp.steps + 1)] == ["ovm" if d else "povm" for d in fp.degraded]
+    assert {m for _a, m in commands(run.out, 12).values()} == {"povm"}
+    subscribed = sorted((e["step"], e["vehicle_id"], e["value"]) for e in rec.events if e["kind"] == "subscribed")
+    assert subscribed == [(first, i, float(i + 1)) for i in range(1, 11)]  # vehicle 11's predecessor is the leader
+
+    # rejections: each receiver of the sender reports each copy the plan says receivers reject
+    got = Counter()
+    for e in rec.events:
+        if e["kind"] == "rejected":
+            got[(e["vehicle_id"], e["step"], int(e["value"]), e["detail"].rsplit(": ", 1)[1])] += 1
+    want = Counter()
+    for r in fp.rejections:
+        listeners = [i for i in range(1, 12) if r.sender in inputs_of("povm", "ring", i, 12)]
+        listeners += [r.sender - 1] if r.sender - 1 not in listeners and r.slot >= first else []
+        for i in listeners:
+            want[(i, r.slot, r.sender, r.reason)] += 1
+    assert got == want
+    assert {reason for *_x, reason in got} == {"not_finite", "jump", "out_of_order", "future"}
+    assert "vehicle 3 rejected vehicle 12's message" in run.stderr()  # the rclpy logger too
+
+
+def test_kill_vehicle_kills_its_process_and_the_policy_equals_the_engine(live):  # noqa: F811
+    overrides = ["simulation.duration=4", "safety.timeout_policy=brake",
+                 faults_arg([{"kind": "kill_vehicle", "time": 1.5, "vehicle": 5}])]
+    run = live("kill", str(RING), *[a for o in overrides for a in ("--set", o)])
+    code, stdout = run.finish(timeout=120)
+    assert code == 3, run.stderr()
+    assert "faults: kill_vehicle x1; reactions: timeout_policy x1; dead vehicle(s) [5]" in stdout
+    assert "finished with faults: kill_vehicle x1 (exit status 3)" in run.stderr()
+    rec = bag.read_run(run.out)
+    assert_equals_engine(rec, load_scenario(RING, overrides))
+    states_complete(run.out, rec)
+    (policy,) = [e for e in rec.events if e["kind"] == "timeout_policy"]
+    assert policy["step"] == 15 and policy["vehicle_id"] == 5
+    pid = int(re.search(r"process (\d+) killed", policy["detail"]).group(1))
+    assert f"pid {pid} status -9" in run.stderr()  # that process died by SIGKILL
+    assert not alive(pid)
+    assert max(commands(run.out, 5)) == 14  # it never answered the kill step
+
+
+def test_kill_vehicle_refuses_a_process_that_hosts_other_vehicles(tmp_path):
+    r = platoon_cli("run", str(RING), "--out", str(tmp_path / "x"), "--vehicles-per-process", "4",
+                    "--set", faults_arg([{"kind": "kill_vehicle", "time": 1.0, "vehicle": 6}]))
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "platoon run: error: faults: kill_vehicle of vehicle 6 would kill vehicles [5, 6, 7, 8] (one process): "
+        "use --vehicles-per-process 1"]
+    assert not (tmp_path / "x").exists()
+
+
+def vehicle_pids(run) -> list[int]:
+    """Once the run is stepping (its first progress line, after about a second)."""
+    run.wait_for(r"\[world\] t =")
+    return [k for k in run.children() if b"vehicle_node" in Path(f"/proc/{k}/cmdline").read_bytes()]
+
+
+def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_engine(live):  # noqa: F811
+    overrides = ["simulation.duration=40", "safety.timeout_policy=brake"]
+    run = live("outside", str(RING), *[a for o in overrides for a in ("--set", o)])
+    pids = vehicle_pids(run)
+    os.kill(pids[4], signal.SIGKILL)
+    code, stdout = run.finish(timeout=120)
+    assert code == 3, run.stderr()
+    assert "faults: vehicle_dead x1" in stdout
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    (dead,) = [e for e in rec.events if e["kind"] == "vehicle_dead"]
+    vid, j = dead["vehicle_id"], dead["step"]
+    assert 0 <= j < 400
+    # the world applied brake from the step it found the process dead: the engine's kill at that step
+    assert_equals_engine(rec, load_scenario(RING, [*overrides, faults_arg([{"kind": "kill_vehicle",
+                                                                             "time": j * 0.1, "vehicle": vid}])]))
+
+
+def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F811
+    """SIGSTOP: the process is alive but silent, so only the step timeout can notice it."""
+    run = live("stalled", str(RING), "--set", "simulation.duration=40", "--step-timeout", "1")
+    pids = vehicle_pids(run)
+    os.kill(pids[2], signal.SIGSTOP)
+    code, stdout = run.finish(timeout=120)
+    assert code == 3, run.stderr()
+    assert "faults: step_timeout x1; reactions: timeout_policy x1" in stdout
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    (timeout,) = [e for e in rec.events if e["kind"] == "step_timeout"]
+    vid, j = timeout["vehicle_id"], timeout["step"]
+    a = rec.acceleration[:, vid - 1]
+    assert np.all(a[j:] == a[j - 1])  # hold: the last applied acceleration, to the end
+    assert_equals_engine(rec, load_scenario(RING, ["simulation.duration=40", faults_arg(
+        [{"kind": "kill_vehicle", "time": j * 0.1, "vehicle": vid}])]))
+
+
+def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
+    run = live("supervised", str(RING), "--set", "simulation.duration=40", "--supervise")
+    pids = vehicle_pids(run)
+    os.kill(pids[4], signal.SIGKILL)
+    code, stdout = run.finish(timeout=180)
+    assert code == 3, run.stderr()
+    assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pids[4]} \(signal 9\) -> pid \d+", stdout)
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    assert len(rec.step) == 401
+    kinds = [(e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] in (FAULT, REACTION)]
+    vid = kinds[0][1]
+    assert kinds == [("vehicle_dead", vid), ("timeout_policy", vid), ("restarted", vid), ("rejoined", vid)]
+    dead = next(e["step"] for e in rec.events if e["kind"] == "vehicle_dead")
+    back = next(e["step"] for e in rec.events if e["kind"] == "rejoined")
+    a = rec.acceleration[:, vid - 1]
+    assert np.all(a[dead:back] == a[dead - 1])  # held while it was gone
+    cmds = commands(run.out, vid)
+    assert all(a[j] == cmds[j][0] for j in range(back, 401))  # its commands are applied again
+    assert "dead vehicle(s)" not in stdout
+
+
+ROGUE = """
+import sys, time
+import rclpy
+from platoon_msgs.msg import AccelerationCommand
+from platoon_ros.ros import qos
+rclpy.init()
+node = rclpy.create_node("rogue")
+pub = node.create_publisher(AccelerationCommand, "/vehicle_3/cmd", qos.STEP)
+print("ready", flush=True)
+while True:
+    for step in range(60):
+        pub.publish(AccelerationCommand(vehicle_id=3, step=step, acceleration=50.0, mode="rogue"))
+        time.sleep(0.002)
+"""
+
+
+def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # noqa: F811
+    run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "3")
+    env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
+    rogue = subprocess.Popen([sys.executable, "-c", ROGUE], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert rogue.stdout.readline().strip() == "ready"
+        code, stdout = run.finish(timeout=120)
+    finally:
+        rogue.kill()
+        rogue.wait(timeout=10)
+    assert code == 3, run.stderr()
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    assert_equals_engine(rec, load_scenario(RING, ["simulation.duration=5"]))
+    (foreign,) = [e for e in rec.events if e["kind"] == "foreign_command"]
+    assert foreign["vehicle_id"] == 3 and "/rogue" in foreign["detail"]
+    assert "faults: foreign_command x1" in stdout and "command(s) ignored" in stdout
+    assert {m for _a, m in commands(run.out, 3).values()} == {"povm"}  # the bag holds only vehicle 3's own
