@@ -243,21 +243,28 @@ def test_sigint_leaves_no_process_and_a_finalized_bag(live):
     assert meta["custom_data"]["status"] == "interrupted"
 
 
-def test_dead_vehicle_fails_the_run_by_step_timeout(live):
-    """A vehicle process killed mid-run: the world ends the run after --step-timeout with
-    a one-line reason and exit 1, and the bag is finalized."""
+def test_dead_vehicle_falls_under_the_policy_and_an_interrupt_still_finalizes_the_bag(live):
+    """A vehicle process killed mid-run no longer ends the run: the world notices the dead process,
+    applies the timeout policy and goes on (test_ros_faults.py checks the policy against the engine);
+    SIGINT then stops the run with no process left behind and a finalized bag that names the fault."""
     run = live("dead", str(RING), "--set", "simulation.duration=3000", "--step-timeout", "1")
     run.wait_for(r"\[world\] t =")
     vehicles = [k for k in run.children() if b"vehicle_node" in Path(f"/proc/{k}/cmdline").read_bytes()]
     assert len(vehicles) == 12
-    vehicle = vehicles[0]
-    os.kill(vehicle, signal.SIGKILL)
+    os.kill(vehicles[0], signal.SIGKILL)
+    first = run.stderr().count("[world] t =")
+    while run.stderr().count("[world] t =") < first + 2:  # still stepping after the death
+        assert run.proc.poll() is None, run.stderr()
+        time.sleep(0.05)
+    os.kill(run.proc.pid, signal.SIGINT)
     code, _ = run.finish(timeout=60)
-    assert code == 1
-    assert re.search(r"failed: step \d+: no command from vehicle\(s\) \[\d+\] within 1 s", run.stderr())
+    assert code == 130
     assert not [p for p in run.seen if alive(p)]
     rec = bag.read_run(run.out)
-    assert rec.complete and any(e["kind"] == "step_timeout" for e in rec.events)
+    meta = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert rec.complete and meta["custom_data"]["status"] == "interrupted"
+    assert len(rec.step) == int(meta["custom_data"]["states_published"])
+    assert [e["kind"] for e in rec.events if e["category"] in (2, 3)] == ["vehicle_dead", "timeout_policy"]
 
 
 def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
