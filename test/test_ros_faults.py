@@ -27,7 +27,6 @@ from platoon_ros.scenario import load_scenario
 from test_ros_runtime import alive, live  # noqa: F401  (the fixture)
 
 RING = CONFIG / "ring_povm.yaml"
-INFO = 4
 
 
 def faults_arg(faults: list[dict]) -> str:

@@ -5,7 +5,14 @@ Vehicle i subscribes to exactly its ``/vehicle_<i>/ego_state`` and the broadcast
 ``/vehicle_<i>/cmd``. It answers step j once it holds its ego state of step j and slot j
 (the ``step`` field) of every input link, whatever order DDS delivered them in. The world
 publishes exactly one message per link per slot, repeating the newest held state under
-loss, so a lost message never stalls a step and the stamp tells a stale one.
+loss, so a lost message never stalls a step and the stamp tells a stale one (under duplicate
+and reorder faults, the slot's last copy is the one without ``frame_id = "more"``).
+
+Each incoming copy goes through a ``model.faults.Receiver`` per sender (NaN/inf, future, out
+of order, stale, impossible speed or jump are rejected, logged and reported on
+``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is stale runs OVM on its
+predecessor (``LeaderWatch``), subscribing to it then if it did not already; the command's
+``mode`` names the law that produced it.
 
 Run by hand, ROS-style::
 
@@ -36,7 +43,7 @@ import yaml
 from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
-from platoon_ros.model.faults import FAULT, LEADER_LAWS, REACTION, LeaderWatch, Receiver, ReceiverLimits
+from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all

@@ -2,14 +2,19 @@
 
 Each step j (README "The lockstep mechanism"):
 
-1. apply the ``set_velocity`` disturbances of step j (scenario and ``/world/disturb``);
+1. apply the ``set_velocity`` disturbances of step j (scenario and ``/world/disturb``); record
+   the faults that start at j (``model.faults.FaultPlan``), kill the processes of
+   ``kill_vehicle`` faults (by pid, from the launcher's ``pids_file``);
 2. publish ``/clock`` (j dt), every ``/vehicle_<i>/ego_state`` (undelayed, step j) and, for
-   every sender k, exactly one ``/vehicle_<k>/position``: what the channel
-   (``model.channel.ChannelPlan``) delivers at slot j, with ``step = j`` and the stamp of
-   the moment it describes;
-3. collect ``/vehicle_<i>/cmd`` of step j from every vehicle (by the ``step`` field). In
-   lockstep it waits for all of them, at most ``step_timeout`` s; in realtime it takes what
-   arrived by the wall-clock deadline and holds the last command of any vehicle that missed it;
+   every sender k, what the channel delivers at slot j (``model.channel.ChannelPlan``), with
+   ``step = j`` and the stamp of the moment it describes: exactly one message, or under
+   channel faults every copy of ``FaultPlan.published`` (all but the last marked
+   ``frame_id = "more"``);
+3. collect ``/vehicle_<i>/cmd`` of step j from every live vehicle (by the ``step`` field, and
+   only from the publisher bound to vehicle i's node). In lockstep it waits for all of them;
+   a vehicle that misses ``step_timeout`` or whose process exits is dead from then on and
+   ``safety.timeout_policy`` answers for it. In realtime it takes what arrived by the
+   wall-clock deadline and holds the last command of any vehicle that missed it;
 4. apply acceleration disturbances, publish ``/world/states`` of step j and integrate with
    ``model.world.advance``, exactly as ``engine.simulate`` does.
 
