@@ -16,6 +16,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from conftest import CONFIG, platoon_cli
@@ -240,3 +241,22 @@ def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # n
     assert foreign["vehicle_id"] == 3 and "/rogue" in foreign["detail"]
     assert "faults: foreign_command x1" in stdout and "command(s) ignored" in stdout
     assert {m for _a, m in commands(run.out, 3).values()} == {"povm"}  # the bag holds only vehicle 3's own
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["outage_tovm_delay", "everything", "kill_brake", "open_road_outage"])
+def test_engine_fault_cases_on_ros_equal_the_engine(live, case):  # noqa: F811
+    """The fault cases the engine is checked on against its per-vehicle twin (test_faults.py), on ROS."""
+    from test_faults import ENGINE_CASES
+
+    from conftest import PAPER
+
+    faults, overrides = ENGINE_CASES[case]
+    base = PAPER / "open_povm_a1p2_p10.yaml" if case.startswith("open") else RING
+    sets = [faults_arg(faults), *overrides]
+    run = live(case, str(base), *[a for o in sets for a in ("--set", o)])
+    code, _stdout = run.finish(timeout=600)
+    assert code == 3, run.stderr()
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    assert_equals_engine(rec, load_scenario(base, sets))
