@@ -13,6 +13,7 @@ import os
 import signal
 import sys
 import threading
+from collections import deque
 from collections.abc import Iterable
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -21,6 +22,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 POLL_NS = 200_000_000
 PARENT_ENV = "PLATOON_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
+# consume an iterator in C (runs map() without a Python loop)
+_drain = deque(maxlen=0).extend
 
 
 class StopFlag:
@@ -76,6 +79,13 @@ class Waiter:
     """Wait on a fixed set of subscriptions; ``wait`` returns those that have data.
 
     Take the data with :func:`take_all`.
+
+    The wait set cannot stay populated between waits: ``rcl_wait`` sets every entry that was
+    not ready to NULL, and rclpy offers no way to restore them, so each wait clears it and adds
+    every subscription again (measured here: about 1 us per subscription, 100 us a wake-up at
+    100 subscriptions; ``rcl_wait`` itself costs more). The refill runs as ``map`` over the
+    bound ``add_subscription`` methods, drained in C, with no Python loop and no attribute
+    look-ups per wake-up.
     """
 
     def __init__(self, context, subscriptions: Iterable):
@@ -83,15 +93,16 @@ class Waiter:
         self._sub_by_ptr = {s.handle.pointer: s for s in self._subs}
         self._sub_handles = [s.handle for s in self._subs]
         self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, context.handle)
+        ws = self._ws
+        self._clear, self._add, self._wait = ws.clear_entities, ws.add_subscription, ws.wait
+        self._ready = ws.get_ready_entities
 
     def wait(self, timeout_ns: int = POLL_NS) -> list:
-        ws = self._ws
-        ws.clear_entities()
-        for h in self._sub_handles:
-            ws.add_subscription(h)
-        ws.wait(timeout_ns)
+        self._clear()
+        _drain(map(self._add, self._sub_handles))
+        self._wait(timeout_ns)
         by_ptr = self._sub_by_ptr
-        return [by_ptr[ptr] for ptr in ws.get_ready_entities("subscription")]
+        return [by_ptr[ptr] for ptr in self._ready("subscription")]
 
 
 class ServiceThread:

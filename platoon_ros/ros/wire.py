@@ -22,21 +22,38 @@ _TAIL_COMMAND = struct.Struct("<Qd")
 _U32 = struct.Struct("<I")
 
 
+_pack_state = _VEHICLE_STATE.pack
+_NS = 1_000_000_000
+
+
 def _sec_nsec(stamp_ns: int) -> tuple[int, int]:
-    return divmod(stamp_ns, 1_000_000_000)
+    return divmod(stamp_ns, _NS)
 
 
 def vehicle_state(stamp_ns: int, vehicle_id: int, position: float, velocity: float, acceleration: float,
                   step: int) -> bytes:
-    sec, nsec = _sec_nsec(stamp_ns)
-    return _VEHICLE_STATE.pack(_ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, position, velocity, acceleration, step)
+    sec, nsec = divmod(stamp_ns, _NS)
+    return _pack_state(_ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, position, velocity, acceleration, step)
+
+
+# mode bytes -> the whole command's pack (the mode string, its NUL and the length in one Struct),
+# built once per mode: a command is one pack call, no concatenation.
+_COMMAND_PACKS: dict[bytes, tuple] = {}
+
+
+def _command_pack(mode: bytes):
+    got = _COMMAND_PACKS.get(mode)
+    if got is None:
+        got = _COMMAND_PACKS[mode] = (struct.Struct(f"<4siiIB3xI4xQdI{len(mode) + 1}s").pack, len(mode) + 1,
+                                      bytes(mode) + b"\x00")
+    return got
 
 
 def acceleration_command(stamp_ns: int, vehicle_id: int, step: int, acceleration: float, mode: bytes) -> bytes:
     """``mode`` is the ASCII mode name (e.g. b"povm"), without NUL."""
-    sec, nsec = _sec_nsec(stamp_ns)
-    return _COMMAND_HEAD.pack(_ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, step, acceleration,
-                              len(mode) + 1) + mode + b"\x00"
+    pack, length, mode_z = _COMMAND_PACKS.get(mode) or _command_pack(mode)
+    sec, nsec = divmod(stamp_ns, _NS)
+    return pack(_ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, step, acceleration, length, mode_z)
 
 
 def _after_header(data) -> int:
