@@ -58,8 +58,7 @@ from platoon_ros.ros.vehicle_node import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_
 # 3: the run finished, but faults were seen (injected, or a vehicle that died or went silent)
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_FAULTS, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 DISTURB_TOPIC = "/world/disturb"
-# How long the world waits for a killed vehicle's process to be gone, and at the end of the
-# run for every live vehicle's last events.
+# How long the world waits for a killed vehicle's process to be gone.
 KILL_WAIT_S = 5.0
 COLLISION, DISTURBANCE, FAULT, REACTION, INFO = 0, 1, 2, 3, 4
 
