@@ -200,7 +200,8 @@ def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
     dead = next(e["step"] for e in rec.events if e["kind"] == "vehicle_dead")
     back = next(e["step"] for e in rec.events if e["kind"] == "rejoined")
     a = rec.acceleration[:, vid - 1]
-    assert np.all(a[dead:back] == a[dead - 1])  # held while it was gone
+    assert back == dead + 1  # supervised lockstep waits for the restart: it misses only the step it died at
+    assert a[dead] == a[dead - 1]  # held while it was gone
     cmds = commands(run.out, vid)
     assert all(a[j] == cmds[j][0] for j in range(back, 401))  # its commands are applied again
     assert "dead vehicle(s)" not in stdout
@@ -223,12 +224,18 @@ while True:
 
 
 def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # noqa: F811
-    run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "3")
-    env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    from platoon_ros.ros import domain as domains
+
+    lease = domains.acquire(None)  # a free domain for the rogue, which is there before the run starts
+    domain = lease.domain_id
+    lease.close()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
     rogue = subprocess.Popen([sys.executable, "-c", ROGUE], env=env, stdout=subprocess.PIPE, text=True)
     try:
         assert rogue.stdout.readline().strip() == "ready"
+        run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "1",
+                   "--domain-id", str(domain))
         code, stdout = run.finish(timeout=120)
     finally:
         rogue.kill()

@@ -198,7 +198,7 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
             "compression": compression or "none", "time_mode": time_mode or "",
             "step_timeout": float(step_timeout), "start_hold": float(start_hold),
             "progress": bool(progress), "summary_file": str(summary_file),
-            "pids_file": str(tmp / "pids.json")}}}))
+            "pids_file": str(tmp / "pids.json"), "supervised": bool(supervise)}}}))
         vehicle_params = tmp / "vehicles.yaml"
         vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
             "scenario_file": str(scenario_file)}}}))

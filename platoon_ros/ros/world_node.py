@@ -73,6 +73,8 @@ PARAMETERS = {
     "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
     "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
     "summary_file": ("", "write the run summary as JSON here at the end", True),
+    "supervised": (False, "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
+                   "(up to graph_timeout) for a dead process's restart before the next step", True),
     "pids_file": ("", "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
                   "processes and a dead one is noticed at once; re-read when a vehicle is dead", True),
 }
@@ -185,6 +187,8 @@ class WorldNode:
         self.dead = [False] * n
         self.rejoining: dict[int, int] = {}  # vehicle index -> new pid, after a restart
         self.rejoin_step = -1
+        self.supervised = False
+        self.restart_due: set[int] = set()  # dead processes the supervising launcher will restart
         self.graph_timeout = 60.0
         self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
         self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
@@ -297,6 +301,8 @@ class WorldNode:
             how = (f"process {pid} killed" if gone.poll(KILL_WAIT_S * 1000)
                    else f"process {pid} sent SIGKILL but still there after {KILL_WAIT_S:g} s")
         self.dead[i] = True
+        if self.supervised and pid is not None and self.time_mode == "lockstep":
+            self.restart_due.add(i)
         self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
                    f"vehicle {vid} killed ({how}): the world applies '{self.policy}' from step {j}")
 
@@ -320,6 +326,17 @@ class WorldNode:
                 self.event(j, REACTION, "rejoined", i + 1, float(pid),
                            f"vehicle {i + 1} restarted (pid {pid}) and rejoins at step {j}")
             del self.rejoining[i]
+
+    def await_restart(self) -> None:
+        """Supervised lockstep: before the next step, wait (up to graph_timeout) until the launcher
+        has restarted the dead processes, so a vehicle misses exactly the step at which it died."""
+        deadline = time.monotonic() + self.graph_timeout
+        while not self.restart_due <= set(self.rejoining) and time.monotonic() < deadline:
+            if self.stop.stopped:
+                raise Interrupted()
+            self.read_pids()
+            self._idle(20_000_000)
+        self.restart_due.clear()
 
     def _gone(self, i: int) -> bool:
         poller = select.poll()
@@ -403,6 +420,8 @@ class WorldNode:
         self.raw_clock(clock)
         encode = wire.vehicle_state
         dt = self.p.dt
+        if self.restart_due:
+            self.await_restart()
         if self.pids_file and any(self.dead):
             self.read_pids()  # a restarted vehicle process has a new pid
         for kind, vid, value, detail in self.fault_events.get(j, ()):
@@ -499,6 +518,8 @@ class WorldNode:
                     if not have[i]:
                         self.mark_dead(j, i, "vehicle_dead", f"vehicle {i + 1}'s process "
                                        f"(pid {self.pids.get(i + 1)}) exited before answering step {j}")
+                        if self.supervised and self.time_mode == "lockstep":
+                            self.restart_due.add(i)
                         have[i] = True
                         self._got += 1
             if time.monotonic() > deadline:
@@ -742,6 +763,7 @@ def main(argv: list[str] | None = None) -> int:
         compression = None if prm["compression"] in ("", "none") else prm["compression"]
         world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
         world.pids_file = prm["pids_file"]
+        world.supervised = bool(prm["supervised"])
         world.graph_timeout = float(prm["graph_timeout"])
         services = ServiceThread(node.context, [node]).start()
         world.publish_scenario()
