@@ -215,7 +215,8 @@ from platoon_ros.ros import qos
 rclpy.init()
 node = rclpy.create_node("rogue")
 pub = node.create_publisher(AccelerationCommand, "/vehicle_3/cmd", qos.STEP)
-print("ready", flush=True)
+mine = [e for e in node.get_publishers_info_by_topic("/vehicle_3/cmd") if e.node_name == "rogue"]
+print("ready", bytes(mine[0].endpoint_gid).hex(), flush=True)
 while True:
     for step in range(60):
         pub.publish(AccelerationCommand(vehicle_id=3, step=step, acceleration=50.0, mode="rogue"))
@@ -233,7 +234,8 @@ def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # n
            "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
     rogue = subprocess.Popen([sys.executable, "-c", ROGUE], env=env, stdout=subprocess.PIPE, text=True)
     try:
-        assert rogue.stdout.readline().strip() == "ready"
+        ready, gid = rogue.stdout.readline().split()
+        assert ready == "ready"
         run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "1",
                    "--domain-id", str(domain))
         code, stdout = run.finish(timeout=120)
@@ -245,7 +247,8 @@ def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # n
     states_complete(run.out, rec)
     assert_equals_engine(rec, load_scenario(RING, ["simulation.duration=5"]))
     (foreign,) = [e for e in rec.events if e["kind"] == "foreign_command"]
-    assert foreign["vehicle_id"] == 3 and "/rogue" in foreign["detail"]
+    # named by its gid (and by its node name when the world's graph cache already knows it)
+    assert foreign["vehicle_id"] == 3 and f"gid {gid})" in foreign["detail"]
     assert "faults: foreign_command x1" in stdout and "command(s) ignored" in stdout
     assert {m for _a, m in commands(run.out, 3).values()} == {"povm"}  # the bag holds only vehicle 3's own
 
