@@ -70,10 +70,15 @@ def _first_subscriber_listener():
     class FirstSubscriber(ServerListener):
         def __init__(self):
             self.subscribed = threading.Event()
+            self.unsubscribed = threading.Event()
 
         def on_subscribe(self, client, channel) -> None:
             if channel.topic == STATE_TOPIC:
                 self.subscribed.set()
+
+        def on_unsubscribe(self, client, channel) -> None:
+            if channel.topic == STATE_TOPIC:
+                self.unsubscribed.set()
 
     return FirstSubscriber()
 
@@ -145,7 +150,11 @@ class LiveView:
     def publish_event(self, event: dict, log_time_ns: int | None = None) -> None:
         self.events.log(event, log_time=log_time_ns)
 
-    def close(self) -> None:
+    def close(self, linger: float = 2.0) -> None:
+        """Stop serving. A subscribed client gets up to ``linger`` s to receive the tail of the
+        stream (stopping at once drops what is still queued) or to leave on its own."""
+        if self.listener.subscribed.is_set():
+            self.listener.unsubscribed.wait(linger)
         self.server.stop()
 
 
