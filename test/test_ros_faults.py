@@ -149,7 +149,8 @@ def vehicle_pids(run) -> list[int]:
 
 
 def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_engine(live):  # noqa: F811
-    overrides = ["simulation.duration=40", "safety.timeout_policy=brake"]
+    # 2000 steps: the kill, sent after the first progress line (~1 s in), must land mid-run even at 400+ steps/s
+    overrides = ["simulation.duration=200", "safety.timeout_policy=brake"]
     run = live("outside", str(RING), *[a for o in overrides for a in ("--set", o)])
     pids = vehicle_pids(run)
     os.kill(pids[4], signal.SIGKILL)
@@ -160,7 +161,7 @@ def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_
     states_complete(run.out, rec)
     (dead,) = [e for e in rec.events if e["kind"] == "vehicle_dead"]
     vid, j = dead["vehicle_id"], dead["step"]
-    assert 0 <= j < 400
+    assert 0 <= j < 2000
     # the world applied brake from the step it found the process dead: the engine's kill at that step
     assert_equals_engine(rec, load_scenario(RING, [*overrides, faults_arg([{"kind": "kill_vehicle",
                                                                              "time": j * 0.1, "vehicle": vid}])]))
@@ -168,7 +169,7 @@ def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_
 
 def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F811
     """SIGSTOP: the process is alive but silent, so only the step timeout can notice it."""
-    run = live("stalled", str(RING), "--set", "simulation.duration=40", "--step-timeout", "1")
+    run = live("stalled", str(RING), "--set", "simulation.duration=200", "--step-timeout", "1")
     pids = vehicle_pids(run)
     os.kill(pids[2], signal.SIGSTOP)
     code, stdout = run.finish(timeout=120)
@@ -180,7 +181,7 @@ def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F
     vid, j = timeout["vehicle_id"], timeout["step"]
     a = rec.acceleration[:, vid - 1]
     assert np.all(a[j:] == a[j - 1])  # hold: the last applied acceleration, to the end
-    assert_equals_engine(rec, load_scenario(RING, ["simulation.duration=40", faults_arg(
+    assert_equals_engine(rec, load_scenario(RING, ["simulation.duration=200", faults_arg(
         [{"kind": "kill_vehicle", "time": j * 0.1, "vehicle": vid}])]))
 
 
