@@ -186,7 +186,7 @@ def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F
 
 
 def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
-    run = live("supervised", str(RING), "--set", "simulation.duration=40", "--supervise")
+    run = live("supervised", str(RING), "--set", "simulation.duration=200", "--supervise")  # kill lands mid-run
     pids = vehicle_pids(run)
     os.kill(pids[4], signal.SIGKILL)
     code, stdout = run.finish(timeout=180)
@@ -194,7 +194,7 @@ def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
     assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pids[4]} \(signal 9\) -> pid \d+", stdout)
     rec = bag.read_run(run.out)
     states_complete(run.out, rec)
-    assert len(rec.step) == 401
+    assert len(rec.step) == 2001
     kinds = [(e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] in (FAULT, REACTION)]
     vid = kinds[0][1]
     assert kinds == [("vehicle_dead", vid), ("timeout_policy", vid), ("restarted", vid), ("rejoined", vid)]
@@ -204,7 +204,7 @@ def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
     assert back == dead + 1  # supervised lockstep waits for the restart: it misses only the step it died at
     assert a[dead] == a[dead - 1]  # held while it was gone
     cmds = commands(run.out, vid)
-    assert all(a[j] == cmds[j][0] for j in range(back, 401))  # its commands are applied again
+    assert all(a[j] == cmds[j][0] for j in range(back, 2001))  # its commands are applied again
     assert "dead vehicle(s)" not in stdout
 
 
