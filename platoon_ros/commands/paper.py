@@ -19,20 +19,9 @@ def add_parser(sub) -> None:
 
 
 def _prepare(out: str, force: bool) -> Path:
-    import shutil
+    from platoon_ros.commands.run import prepare_out
 
-    from platoon_ros.cli import UsageError
-
-    path = Path(out)
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(f"--out {out!r}: exists and is not a directory")
-        if any(path.iterdir()):
-            if not force:
-                raise UsageError(f"--out {out!r}: directory is not empty (use --force to replace it)")
-            if not (path / "report.md").exists():
-                raise UsageError(f"--out {out!r}: --force only replaces an earlier paper run, and this is not one")
-            shutil.rmtree(path)
+    path = prepare_out(out, force, lambda p: (p / "report.md").exists(), "an earlier paper run")
     path.mkdir(parents=True, exist_ok=True)
     return path
 

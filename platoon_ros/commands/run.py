@@ -47,7 +47,12 @@ def add_launcher_arguments(p) -> None:
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 
 
-def prepare_out(out: str, force: bool) -> Path:
+def _is_bag(path: Path) -> bool:
+    return (path / "metadata.yaml").exists() or bool(list(path.glob("*.mcap")))
+
+
+def prepare_out(out: str, force: bool, replaceable=_is_bag, what: str = "a bag directory") -> Path:
+    """``--out`` checked: absent or empty, or (with ``force``) one that ``replaceable`` recognises, removed."""
     from platoon_ros.cli import UsageError
 
     path = Path(out)
@@ -57,8 +62,8 @@ def prepare_out(out: str, force: bool) -> Path:
         if any(path.iterdir()):
             if not force:
                 raise UsageError(f"--out {out!r}: directory is not empty (use --force to replace it)")
-            if not (path / "metadata.yaml").exists() and not list(path.glob("*.mcap")):
-                raise UsageError(f"--out {out!r}: --force only replaces a bag directory, and this is not one")
+            if not replaceable(path):
+                raise UsageError(f"--out {out!r}: --force only replaces {what}, and this is not one")
             shutil.rmtree(path)
     return path
 
