@@ -440,3 +440,53 @@ def test_world_killed_hard_fails_the_run_and_keeps_the_complete_chunks(live):
     assert not rec.complete and len(rec.step) > 0 and list(rec.step) == list(range(len(rec.step)))
     ref = engine.simulate(rec.scenario)
     assert np.abs(rec.position - ref.position[:len(rec.step), 0]).max() <= 1e-9
+
+def _thread_policies(pid: int) -> dict[str, int]:
+    """{thread name (tid): scheduling policy} of every thread of a process."""
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            out[f"{(task / 'comm').read_text().strip()} ({task.name})"] = os.sched_getscheduler(int(task.name))
+        except OSError:  # a thread that just ended
+            pass
+    return out
+
+
+@pytest.mark.parametrize("setting,policy", [(None, os.SCHED_BATCH), ("batch", os.SCHED_BATCH),
+                                            ("normal", os.SCHED_OTHER)])
+def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_path, setting, policy):
+    """PLATOON_SCHED (default batch) is set before rclpy starts, so every DDS thread inherits it."""
+    from platoon_ros.ros import domain
+
+    env = {k: v for k, v in os.environ.items() if k != "PLATOON_SCHED"}
+    if setting is not None:
+        env["PLATOON_SCHED"] = setting
+    with domain.acquire() as lease:  # a vehicle that waits for a world that never comes
+        env.update({"ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+        proc = subprocess.Popen([str(VENV_BIN / "vehicle_node"), "--ros-args", "-p", "vehicle_id:=2", "-p",
+                                 f"scenario_file:={RING}"], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 60
+            while not any(name.startswith("dds.") for name in _thread_policies(proc.pid)):  # Fast DDS's
+                assert proc.poll() is None, proc.stderr.read()
+                assert time.monotonic() < deadline, "the vehicle never started its DDS threads"
+                time.sleep(0.05)
+            policies = _thread_policies(proc.pid)
+            assert set(policies.values()) == {policy}, policies
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+@pytest.mark.parametrize("prog", ["world_node", "vehicle_node"])
+def test_a_bad_scheduling_policy_is_refused_with_one_line(prog):
+    proc = subprocess.run([str(VENV_BIN / prog), "--ros-args", "-p", "vehicle_id:=1"], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "PLATOON_SCHED": "fifo"})
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"{prog}: error: PLATOON_SCHED = 'fifo': must be one of batch, normal"], proc.stderr

@@ -21,6 +21,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 # Longest single wait, so that stop flags and a dead parent are noticed promptly.
 POLL_NS = 200_000_000
 PARENT_ENV = "PLATOON_PARENT_PID"
+SCHED_ENV = "PLATOON_SCHED"
+SCHED_POLICIES = ("batch", "normal")
 _PR_SET_PDEATHSIG = 1
 # consume an iterator in C (runs map() without a Python loop)
 _drain = deque(maxlen=0).extend
@@ -66,6 +68,36 @@ def init_rclpy(argv: list[str], prog: str) -> bool:
         reason = str(err).split(", at ")[0].replace("failed to initialize rcl: ", "")
         print(f"{prog}: error: bad ROS arguments: {reason}", file=sys.stderr)
         return False
+    return True
+
+
+def set_scheduling(prog: str) -> bool:
+    """Put this process under ``SCHED_BATCH`` (``$PLATOON_SCHED``: ``batch``, the default, or
+    ``normal``); False, after one line on stderr, for any other value.
+
+    It covers the threads there are and, called before rclpy creates a node, the DDS threads
+    created later, which inherit it.
+    Why: a lockstep step is a burst of many small deliveries between 13 processes on 2 cores.
+    Under the default policy every delivery wakes its reader, which preempts the sender
+    mid-burst (the world's publish loop, a vehicle's command); ``SCHED_BATCH`` lets a woken
+    thread wait for the running one to block, so a burst is sent, then read (bench/RESULTS.md:
+    up to 1.6x fewer milliseconds per step). It needs no privileges and changes no result.
+    """
+    policy = os.environ.get(SCHED_ENV, "batch")
+    if policy not in SCHED_POLICIES:
+        print(f"{prog}: error: {SCHED_ENV} = {policy!r}: must be one of {', '.join(SCHED_POLICIES)}",
+              file=sys.stderr)
+        return False
+    if policy == "batch" and hasattr(os, "SCHED_BATCH"):
+        try:  # every thread there is (numpy's start at import), and so every later one
+            tids = [int(t) for t in os.listdir("/proc/self/task")]
+        except OSError:
+            tids = [0]
+        for tid in tids:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+            except OSError:  # a thread that just ended, or a sandbox that forbids it: only slower
+                pass
     return True
 
 

@@ -46,7 +46,7 @@ from platoon_ros.model.control import inputs_of
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, take_all
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -309,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    if not init_rclpy(argv, "vehicle_node"):
+    if not set_scheduling("vehicle_node") or not init_rclpy(argv, "vehicle_node"):
         return EXIT_USAGE
     nodes = []
     try:

@@ -51,7 +51,7 @@ from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, take_all
 from platoon_ros.ros.vehicle_node import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, node_name,
                                           position_topic)
 
@@ -741,7 +741,7 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv if argv is None else argv
     stop = StopFlag().install()
-    if not init_rclpy(argv, "world_node"):
+    if not set_scheduling("world_node") or not init_rclpy(argv, "world_node"):
         return EXIT_USAGE
     node = None
     world = None
