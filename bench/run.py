@@ -36,12 +36,17 @@ SIZES = {
         "bag_steps": 36000, "bag_repeats": 5,
         "peer": [(12, 3000, 5), (100, 1500, 3)],  # (count, steps, repeats)
         # (count, vehicles per process, recording modes (interleaved), short steps, long steps, repeats)
+        # (count, vehicles per process, recording modes (interleaved), short steps, long steps, repeats[,
+        # environment]): the last row is the first one under the default scheduler, for comparison
         "runtime": [(12, 1, (False, True), 3000, 6000, 3), (12, 12, (False, True), 3000, 6000, 3),
                     (50, 25, (True,), 1500, 3000, 2),
-                    (100, 50, (True,), 1000, 2000, 2), (100, 100, (True,), 1000, 2000, 2)],
+                    (100, 50, (True,), 1000, 2000, 2), (100, 100, (True,), 1000, 2000, 2),
+                    (12, 1, (False,), 3000, 6000, 3, {"PLATOON_SCHED": "normal"})],
         "cli_steps": 3000,
         # (count, vehicles per process, steps): long enough to outlast start-up plus the attach delay
         "profile_runs": [(12, 1, 4000), (12, 12, 10000), (100, 50, 1500)],
+        # (count, vehicles per process, steps, window start s, window length s): CPU time by thread
+        "thread_cpu_runs": [(12, 1, 8000, 6.0, 6.0)],
     },
     "quick": {
         "floor_trips": 50, "floor_batches": 2, "floor_warmup": 20,
@@ -49,9 +54,10 @@ SIZES = {
         "engine_laws": ("povm",),
         "bag_steps": 300, "bag_repeats": 1,
         "peer": [(12, 30, 1)],
-        "runtime": [(12, 12, (False, True), 20, 40, 1)],
+        "runtime": [(12, 12, (False, True), 20, 40, 1), (3, 3, (False,), 20, 40, 1, {"PLATOON_SCHED": "normal"})],
         "cli_steps": 0,
         "profile_runs": [],
+        "thread_cpu_runs": [(12, 12, 6000, 1.5, 0.5)],
     },
 }
 
@@ -139,20 +145,24 @@ def bench_runtime(z: dict) -> list[Measurement]:
     import runtime_bench
 
     rows = []
-    for count, k, records, short, long, repeats in z["runtime"]:
+    for count, k, records, short, long, repeats, *env in z["runtime"]:
         procs = -(-count // k)
+        env = env[0] if env else {}
+        # a row under another environment says so in its key and label
+        suffix = "".join(f"_{name.removeprefix('PLATOON_').lower()}_{value}" for name, value in env.items())
+        told = "".join(f", {name}={value}" for name, value in env.items())
         try:
-            got = runtime_bench.step_cost(count, k, records, short, long, repeats)
+            got = runtime_bench.step_cost(count, k, records, short, long, repeats, env_extra=env)
         except Exception as err:  # one failing configuration must not hide the others
             for rec in records:
-                key = f"runtime.n{count}_k{k}_{'rec' if rec else 'norec'}"
+                key = f"runtime.n{count}_k{k}_{'rec' if rec else 'norec'}{suffix}"
                 rows.append(unavailable(key, "runtime", f"ROS runtime lockstep N = {count}, {procs} vehicle "
-                                        f"process(es)", "ms/step", f"{type(err).__name__}: {err}"))
+                                        f"process(es){told}", "ms/step", f"{type(err).__name__}: {err}"))
             continue
         for rec, r in got.items():
-            key = f"runtime.n{count}_k{k}_{'rec' if rec else 'norec'}"
+            key = f"runtime.n{count}_k{k}_{'rec' if rec else 'norec'}{suffix}"
             label = (f"ROS runtime lockstep N = {count}, {procs} vehicle process(es) of {k}, "
-                     f"{'recording' if rec else 'no recording'}")
+                     f"{'recording' if rec else 'no recording'}{told}")
             rows.append(measurement(key, "runtime", label, [c * 1e3 for c in r["world_step_s"]], "ms/step",
                                     f"world stepping time, {long} minus {short} steps; from launch-to-exit "
                                     f"times {median(r['launch_step_s']) * 1e3:.3f} ms/step", count=count,
@@ -160,12 +170,12 @@ def bench_runtime(z: dict) -> list[Measurement]:
                                     launch_to_exit_step_ms=[c * 1e3 for c in r["launch_step_s"]], runs=r["runs"]))
             rows.append(measurement(key.replace("runtime.", "startup."), "runtime",
                                     f"start-up, launch to step 0 (N = {count}, {procs} vehicle process(es), "
-                                    f"{'recording' if rec else 'no recording'})", r["startup_s"], "s",
+                                    f"{'recording' if rec else 'no recording'}{told})", r["startup_s"], "s",
                                     "launch-to-exit minus the world's stepping time (upper bound)",
                                     count=count, per_process=k, record=rec))
         if len(got) == 2:
             ratios = [100.0 * (a - b) / b for a, b in zip(got[True]["world_step_s"], got[False]["world_step_s"])]
-            rows.append(measurement(f"recording.n{count}_k{k}", "runtime", f"recording cost, N = {count}, {procs} "
+            rows.append(measurement(f"recording.n{count}_k{k}{suffix}", "runtime", f"recording cost, N = {count}, {procs} "
                                     "vehicle process(es): step with / without - 1, per interleaved repeat",
                                     ratios, "%", count=count, per_process=k))
     if z["cli_steps"]:
@@ -209,6 +219,16 @@ def bench_profile(z: dict, out_dir: Path) -> list[Measurement]:
                                 r["world_wall_s"] / r["steps_done"] * 1e3, "ms/step",
                                 [r["world_wall_s"] / r["steps_done"] * 1e3], "sampled (--nonblocking, 250 Hz)",
                                 {"processes": summary}))
+    for count, k, steps, start, length in z["thread_cpu_runs"]:
+        r = runtime_bench.run_graph(runtime_bench.scenario(count, steps), k, False, timeout=120 + steps * 0.1,
+                                    cpu_window=(start, length))
+        step_ms = r["world_wall_s"] / r["steps_done"] * 1e3
+        shares = r["thread_cpu"]
+        rows.append(Measurement(f"threads.n{count}_k{k}", "profile",
+                                f"CPU by thread, N = {count}, {-(-count // k)} vehicle process(es), no recording: "
+                                "cores busy in all", sum(shares.values()), "cores", [sum(shares.values())],
+                                f"/proc CPU times over {length:g} s of the run; {step_ms:.2f} ms/step",
+                                {"step_ms": step_ms, "shares": shares, "vehicle_processes": -(-count // k)}))
     return rows
 
 
@@ -327,7 +347,7 @@ def markdown(result: dict, findings: str) -> str:
                      f"{len(s)} | {rng} | {row['note']} |")
     if result["errors"]:
         lines += ["", "## Sections that failed", ""] + [f"- {e}" for e in result["errors"]]
-    profiles = [r for r in result["measurements"] if r["section"] == "profile"]
+    profiles = [r for r in result["measurements"] if r["key"].startswith("profile.")]
     if profiles:
         import profile_summary
 
@@ -336,6 +356,18 @@ def markdown(result: dict, findings: str) -> str:
             lines += [f"### {r['label']} ({_fmt(r['value'])} ms/step)", ""]
             for proc, summ in r["extra"]["processes"].items():
                 lines += profile_summary.markdown(proc, summ) + [""]
+    for r in result["measurements"]:
+        if r["key"].startswith("threads.") and r["value"] is not None:
+            x = r["extra"]
+            lines += ["", f"### {r['label'].split(':')[0]} ({x['step_ms']:.2f} ms/step)", "",
+                      "| process, thread | share of one core | CPU per step, us | per vehicle process, us |",
+                      "|---|---|---|---|"]
+            for name, share in x["shares"].items():
+                per_step = share * x["step_ms"] * 1e3
+                per_proc = per_step / x["vehicle_processes"] if name.startswith("vehicle") else None
+                lines.append(f"| {name} | {share:.2f} | {per_step:.0f} | "
+                             f"{'-' if per_proc is None else f'{per_proc:.0f}'} |")
+            lines.append(f"| all | {r['value']:.2f} (of 2 cores) | {r['value'] * x['step_ms'] * 1e3:.0f} | |")
     if findings:
         lines += ["", findings.strip(), ""]
     return "\n".join(lines) + "\n"

@@ -18,6 +18,7 @@ plus the world's teardown (an upper bound; without a bag the teardown is a few m
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import tempfile
 import time
@@ -37,17 +38,21 @@ def scenario(count: int, steps: int, a: float = 2.4) -> dict:
 
 
 def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_dir: Path | None = None,
-              profile_rate: int = 250, profile_after: float = 5.0) -> dict:
+              profile_rate: int = 250, profile_after: float = 5.0, env_extra: dict | None = None,
+              cpu_window: tuple[float, float] | None = None) -> dict:
     """One run: seconds from launch to the world's exit, the world's summary, the bag size.
 
     With ``profile_dir``, py-spy samples the world and the first vehicle process from
     ``profile_after`` s after launch (past start-up) to the end, into raw stack-count files there.
+    ``env_extra`` is added to the processes' environment (``PLATOON_SCHED=normal``, say).
+    With ``cpu_window = (start, length)``, the CPU time of every thread of every process is read
+    from /proc ``start`` s after launch and ``length`` s later: ``thread_cpu`` in the result,
+    {"world main": share of one core, "vehicle dds.shm": ..., ...}, summed over processes.
     """
     from platoon_ros.ros import domain as domains
     from platoon_ros.ros.launcher import Run, vehicle_groups
     from platoon_ros.ros.runtime import PARENT_ENV
     from platoon_ros.scenario import dump
-    import os
     import sys
 
     with domains.acquire() as lease, tempfile.TemporaryDirectory(prefix="platoon_bench_run-") as tmp_name:
@@ -63,6 +68,7 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
             "scenario_file": str(tmp / "scenario.yaml")}}}))
         env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
+        env.update(env_extra or {})
         py = sys.executable
         launch = Run()
         spies: list[subprocess.Popen] = []
@@ -74,6 +80,14 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
             procs = [launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
                                    ",".join(map(str, ids)), "--ros-args", "--params-file",
                                    str(tmp / "vehicles.yaml")], env) for ids in groups]
+            thread_cpu = None
+            if cpu_window is not None:
+                time.sleep(cpu_window[0])
+                pids = {launch.world.pid: "world", **{p.pid: "vehicle" for p in procs}}
+                first, t_first = _thread_times(pids), time.monotonic()
+                time.sleep(cpu_window[1])
+                last, t_last = _thread_times(pids), time.monotonic()
+                thread_cpu = _shares(first, last, t_last - t_first)
             if profile_dir is not None:
                 time.sleep(profile_after)
                 spies = [_spy(launch.world.pid, profile_dir / "world.txt", profile_rate),
@@ -98,7 +112,39 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
         bag_bytes = sum(f.stat().st_size for f in bag.iterdir()) if record else 0
         return {"total_s": total, "world_wall_s": float(summary["wall_time_s"]),
                 "steps_done": int(summary["steps_done"]), "startup_s": total - float(summary["wall_time_s"]),
-                "processes": 1 + len(groups), "bag_bytes": bag_bytes}
+                "processes": 1 + len(groups), "bag_bytes": bag_bytes, "thread_cpu": thread_cpu}
+
+
+def _thread_times(pids: dict[int, str]) -> dict[tuple[int, int], tuple[str, float]]:
+    """{(pid, tid): (process kind + thread class, CPU seconds so far)} from /proc/<pid>/task/*/stat."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for pid, kind in pids.items():
+        try:
+            tids = os.listdir(f"/proc/{pid}/task")
+        except OSError:
+            continue
+        for tid in tids:
+            try:
+                stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+            except OSError:
+                continue
+            name = stat[stat.index("(") + 1:stat.rindex(")")]
+            fields = stat[stat.rindex(")") + 2:].split()
+            # Fast DDS names its threads dds.<job>.<port>: class them by job (shm receive, events, ...)
+            cls = "main" if tid == str(pid) else (".".join(name.split(".")[:2]) if name.startswith("dds.")
+                                                  else "other")
+            out[(pid, int(tid))] = (f"{kind} {cls}", (int(fields[11]) + int(fields[12])) / tick)
+    return out
+
+
+def _shares(first: dict, last: dict, seconds: float) -> dict[str, float]:
+    """Share of one core per thread class between two :func:`_thread_times` readings."""
+    out: dict[str, float] = {}
+    for key, (cls, cpu) in last.items():
+        if key in first:
+            out[cls] = out.get(cls, 0.0) + (cpu - first[key][1]) / seconds
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def _spy(pid: int, out: Path, rate: int) -> subprocess.Popen:
@@ -112,7 +158,7 @@ def _spy(pid: int, out: Path, rate: int) -> subprocess.Popen:
 
 
 def step_cost(count: int, per_process: int, records: tuple[bool, ...], short: int, long: int, repeats: int,
-              timeout_per_step: float = 0.05) -> dict[bool, dict]:
+              timeout_per_step: float = 0.05, env_extra: dict | None = None) -> dict[bool, dict]:
     """Per recording mode: the step cost of each repeat from a short and a long run.
 
     Runs are interleaved (for each repeat, each length, each mode), so that the machine's drift
@@ -126,7 +172,8 @@ def step_cost(count: int, per_process: int, records: tuple[bool, ...], short: in
         pair: dict[bool, dict[int, dict]] = {rec: {} for rec in records}
         for steps in (short, long):
             for rec in records:
-                r = run_graph(scenario(count, steps), per_process, rec, timeout=60 + steps * timeout_per_step)
+                r = run_graph(scenario(count, steps), per_process, rec, timeout=60 + steps * timeout_per_step,
+                              env_extra=env_extra)
                 pair[rec][steps] = r
                 out[rec]["runs"].append({"steps": steps, **r})
                 out[rec]["startup_s"].append(r["startup_s"])

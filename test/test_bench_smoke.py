@@ -50,7 +50,18 @@ def test_quick_benchmark_writes_every_measurement_table_and_json(tmp_path):
     assert math.isclose(ratio["vs_traci"], rows["runtime.n12_k12_rec"]["value"] / rows["peer.traci_n12"]["value"])
     assert math.isclose(ratio["vs_floor"],
                         rows["runtime.n12_k12_rec"]["value"] / rows["floor.rclpy_round_trip"]["value"])
+    # a configuration under another environment is its own row, and ran under it
+    normal = rows["runtime.n3_k3_norec_sched_normal"]
+    assert normal["value"] > 0 and "PLATOON_SCHED=normal" in normal["label"]
+    # CPU by thread, read from /proc while the graph stepped: the world's and the vehicles' own
+    # threads and Fast DDS's, summing to the total
+    threads = rows["threads.n12_k12"]
+    shares = threads["extra"]["shares"]
+    assert shares["world main"] > 0 and shares["vehicle main"] > 0
+    assert any(name.startswith("vehicle dds.") for name in shares)
+    assert math.isclose(threads["value"], sum(shares.values()))
     md = (tmp_path / "RESULTS.md").read_text()
+    assert "### CPU by thread, N = 12, 1 vehicle process(es), no recording" in md
     for heading in ("## Machine", "## Targets (issue 7)", "## Ratios (same run)", "## Every measurement"):
         assert heading in md
     assert result["machine"]["cpu"] in md and f"{result['machine']['cores']} cores" in md
