@@ -199,28 +199,24 @@ def _port(text: str) -> int:
     return port
 
 
-def _positive(text: str) -> float:
-    import argparse
+def _number(allowed, rule: str):
+    """An argparse type: a finite float for which ``allowed(value)`` holds, else 'must be <rule>'."""
+    def parse(text: str) -> float:
+        import argparse
 
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
-    return value
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (math.isfinite(value) and allowed(value)):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be {rule}")
+        return value
+
+    return parse
 
 
-def _non_negative(text: str) -> float:
-    import argparse
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
-    return value
+_positive = _number(lambda v: v > 0, "> 0")
+_non_negative = _number(lambda v: v >= 0, ">= 0")
 
 
 def add_arguments(parser) -> None:

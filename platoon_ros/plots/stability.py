@@ -59,19 +59,24 @@ def neutral_lines_figure(stem, V_prime=math.pi / 3, N: int = 12, V_prime_max: fl
     return save(fig, stem)
 
 
+def _real_part_map(x, y, grid):
+    """A largest-real-part grid over (x, y): diverging colours centred on 0, the zero contour in black."""
+    fig, ax = figure()
+    lim = float(np.max(np.abs(grid)))
+    mesh = ax.pcolormesh(x, y, grid, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="auto")
+    fig.colorbar(mesh, ax=ax, label="max Re(λ)  (1/s)")
+    if grid.min() < 0 < grid.max():
+        ax.contour(x, y, grid, levels=[0.0], colors="k", linewidths=1.2)
+    return fig, ax
+
+
 def heatmap_ab_figure(stem, model: str = "tovm", N: int = 12, V_prime=math.pi / 3, a_max: float = 3.0,
                       b_max: float = 1.5, resolution: int = 61) -> list[Path]:
     """Largest real part (zero mode excluded) of the ring over (a, b); the zero contour is the neutral line."""
     a = np.linspace(a_max / resolution, a_max, resolution)
     b = np.linspace(0.0, b_max, resolution)
     A, B = np.meshgrid(a, b)
-    grid = st.ring_max_real_part(model, A, B, N, V_prime)
-    fig, ax = figure()
-    lim = float(np.max(np.abs(grid)))
-    mesh = ax.pcolormesh(a, b, grid, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="auto")
-    fig.colorbar(mesh, ax=ax, label="max Re(λ)  (1/s)")
-    if grid.min() < 0 < grid.max():
-        ax.contour(a, b, grid, levels=[0.0], colors="k", linewidths=1.2)
+    fig, ax = _real_part_map(a, b, st.ring_max_real_part(model, A, B, N, V_prime))
     if model == "tovm":
         aa = np.linspace(1e-3, a_max, 400)
         ax.plot(aa, np.sqrt(2 * V_prime * aa) - aa, "k--", lw=1, label="(a+b)²/a = 2V' (Theorem 3.3)")
@@ -89,13 +94,7 @@ def heatmap_ha_figure(stem, V, model: str = "ovm", b: float = 0.0, N: int = 12, 
     h = np.linspace(h_range[0], h_range[1], resolution)
     a = np.linspace(a_max / resolution, a_max, resolution)
     H, A = np.meshgrid(h, a)
-    grid = st.ring_max_real_part(model, A, b, N, V.derivative(H))
-    fig, ax = figure()
-    lim = float(np.max(np.abs(grid)))
-    mesh = ax.pcolormesh(h, a, grid, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="auto")
-    fig.colorbar(mesh, ax=ax, label="max Re(λ)  (1/s)")
-    if grid.min() < 0 < grid.max():
-        ax.contour(h, a, grid, levels=[0.0], colors="k", linewidths=1.2)
+    fig, ax = _real_part_map(h, a, st.ring_max_real_part(model, A, b, N, V.derivative(H)))
     ax.set_xlabel("equilibrium headway h = L/N  (m)")
     ax.set_ylabel("a  (1/s)")
     ax.set_title(f"{model.upper()} ring, N = {N}, b = {b:g}: largest real part (solid: zero)")

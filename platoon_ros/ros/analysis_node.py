@@ -9,7 +9,6 @@ Fed by ``platoon replay``, it gives the same numbers as the offline analysis of 
 
 from __future__ import annotations
 
-import signal
 import time
 
 import numpy as np
@@ -22,18 +21,14 @@ from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC, _decode_string
 class LiveAnalysis:
     def __init__(self, node):
         from platoon_msgs.msg import PlatoonState
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from platoon_ros.ros import qos
         from std_msgs.msg import String
 
         self.scenario: dict | None = None
         self.states: dict[int, tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.stopping = False
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        step = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-        node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, latched, raw=True)
-        node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, step, raw=True)
+        node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, qos.LATCHED, raw=True)
+        node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, qos.OBSERVER, raw=True)
 
     def _on_scenario(self, data: bytes) -> None:
         if self.scenario is None:
@@ -74,23 +69,11 @@ def analyze_live(transient: float, epsilon: float, timeout: float | None, domain
 
     ``ready`` is called once the subscriptions exist (e.g. to print that the node is listening).
     """
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from platoon_ros.ros.runtime import stop_on_signals, tool_node
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = rclpy.create_node("platoon_analysis", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+    with tool_node("platoon_analysis", domain_id) as (node, executor):
         live = LiveAnalysis(node)
-
-        def stop(_signum, _frame):
-            live.stopping = True
-
-        signal.signal(signal.SIGINT, stop)
-        signal.signal(signal.SIGTERM, stop)
+        stop_on_signals(live)
         if ready is not None:
             ready()
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -99,5 +82,3 @@ def analyze_live(transient: float, epsilon: float, timeout: float | None, domain
             if deadline is not None and time.monotonic() >= deadline:
                 break
         return live.result(transient, epsilon)
-    finally:
-        context.try_shutdown()

@@ -20,19 +20,15 @@ from platoon_ros.live import LiveView, state_message
 class FoxgloveBridge:
     def __init__(self, node, view: LiveView):
         from platoon_msgs.msg import PlatoonState, WorldEvent
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from platoon_ros.ros import qos
         from std_msgs.msg import String
 
         self.view = view
         self.scenario: dict | None = None
         self.pending: list[bytes] = []  # states that arrived before the scenario
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        step = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-        node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, latched, raw=True)
-        node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, step, raw=True)
-        node.create_subscription(WorldEvent, EVENTS_TOPIC, self._on_event, step, raw=True)
+        node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, qos.LATCHED, raw=True)
+        node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, qos.OBSERVER, raw=True)
+        node.create_subscription(WorldEvent, EVENTS_TOPIC, self._on_event, qos.OBSERVER, raw=True)
 
     def _on_scenario(self, data: bytes) -> None:
         if self.scenario is None:

@@ -29,6 +29,10 @@ EGO = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Reliabili
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Observers outside the step loop (live analysis, the Foxglove bridge) spin an executor and may
+# fall behind a fast run: a deeper queue, so that they miss nothing while they catch up.
+OBSERVER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 # The same profiles as rosbag2 metadata records them.
 BAG_STEP = Qos(depth=DEPTH)

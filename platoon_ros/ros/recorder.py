@@ -15,7 +15,6 @@ bag (summary, index, metadata.yaml).
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -129,30 +128,17 @@ class Recorder:
 
 def record(options: RecorderOptions, domain_id: int | None = None) -> int:
     """Record until a signal (or ``duration``); the bag is finalized either way. Returns an exit status."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from platoon_ros.ros.runtime import stop_on_signals, tool_node
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    recorder = None
-    try:
-        node = rclpy.create_node(options.node_name, context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+    with tool_node(options.node_name, domain_id) as (node, executor):
         recorder = Recorder(node, options)
-
-        def stop(_signum, _frame):
-            recorder.stopping = True
-
-        signal.signal(signal.SIGINT, stop)
-        signal.signal(signal.SIGTERM, stop)
-        recorder._log(f"recording to {options.out} (topics: {', '.join(options.topics) if options.topics else 'all'})")
-        recorder.spin(executor)
-    finally:
-        if recorder is not None:
+        try:
+            stop_on_signals(recorder)
+            recorder._log(f"recording to {options.out} "
+                          f"(topics: {', '.join(options.topics) if options.topics else 'all'})")
+            recorder.spin(executor)
+        finally:
             path = recorder.close()
             counts = recorder.writer.counts()
             recorder._log(f"bag closed: {path} ({sum(counts.values())} messages on {len(counts)} topics)")
-        context.try_shutdown()
     return 0

@@ -9,7 +9,6 @@ message's log time before the message, for nodes on ``use_sim_time``.
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -166,23 +165,11 @@ class Player:
 
 def replay(options: ReplayOptions, domain_id: int | None = None, ack_timeout: float = 5.0) -> int:
     """Publish the bag (again and again with ``loop``) until done or a signal. Returns an exit status."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from platoon_ros.ros.runtime import stop_on_signals, tool_node
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = rclpy.create_node("platoon_replay", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+    with tool_node("platoon_replay", domain_id) as (node, executor):
         player = Player(node, options)
-
-        def stop(_signum, _frame):
-            player.stopping = True
-
-        signal.signal(signal.SIGINT, stop)
-        signal.signal(signal.SIGTERM, stop)
+        stop_on_signals(player)
         print(f"replaying {options.bag} at rate {options.rate:g} ({len(player.publishers)} topics"
               f"{', looping' if options.loop else ''})", file=options.log, flush=True)
         if not player.wait_for_subscribers(executor) and not player.stopping:
@@ -192,6 +179,4 @@ def replay(options: ReplayOptions, domain_id: int | None = None, ack_timeout: fl
         if not player.stopping:
             player.wait_acked(ack_timeout)
         print(f"replay done: {player.published} messages published", file=options.log, flush=True)
-    finally:
-        context.try_shutdown()
     return 0

@@ -14,7 +14,8 @@ import signal
 import sys
 import threading
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
@@ -99,6 +100,35 @@ def set_scheduling(prog: str) -> bool:
             except OSError:  # a thread that just ended, or a sandbox that forbids it: only slower
                 pass
     return True
+
+
+@contextmanager
+def tool_node(name: str, domain_id: int | None) -> Iterator[tuple]:
+    """For the tools (record, replay, live analysis): an rclpy context of their own, a node
+    named ``name`` and a single-threaded executor, as ``(node, executor)``; the context is
+    shut down on the way out, whatever happened."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node(name, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        yield node, executor
+    finally:
+        context.try_shutdown()
+
+
+def stop_on_signals(target) -> None:
+    """SIGINT and SIGTERM set ``target.stopping``: the tool's loop ends and it finalizes."""
+    def stop(_signum, _frame):
+        target.stopping = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
 
 
 def die_with_parent(sig: int = signal.SIGTERM) -> None:
