@@ -30,7 +30,6 @@ EVENTS_TOPIC = "/platoon/events"
 SCENARIO_TOPIC = "/platoon/scenario"
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
-BRIDGE_START_HOLD = 3.0  # s, see run_ros
 
 _NUMBERS = {"type": "array", "items": {"type": ["number", "null"]}}
 STATE_SCHEMA = {
@@ -282,13 +281,8 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     view = _open_view(args)
     bridge = BridgeThread(view, domain_id)
     bridge.start()
-    options = {**options, "domain_id": domain_id}
-    if not options.get("start_hold"):
-        # The world does not wait for outside subscribers of /world/states; holding before step 0
-        # gives DDS discovery (periodic announcements every few seconds) time to match the bridge.
-        options["start_hold"] = BRIDGE_START_HOLD
-        print(f"foxglove: holding {BRIDGE_START_HOLD:g} s before step 0 so the bridge is matched "
-              f"(--hold-start overrides)", flush=True)
+    # step 0 waits until the bridge is matched on /world/states: it gets every step
+    options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}
     try:
         return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
     finally:

@@ -153,6 +153,35 @@ def test_live_analysis_of_a_replay_equals_the_offline_analysis(tmp_path, ros_env
     assert online == offline
 
 
+def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path, procs):
+    """--wait-observers 1: step 0 waits for 'platoon analyze --live', started after the run, so the
+    live analysis sees every state and equals the offline analysis of the run's own bag."""
+    from platoon_ros.ros import domain
+
+    lease = domain.acquire()
+    domain_id = lease.domain_id
+    lease.close()  # the launcher locks it for the run
+    env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
+                 str(tmp_path / "run"), "--set", "simulation.duration=5", "--vehicles-per-process", "12",
+                 "--domain-id", str(domain_id), "--wait-observers", "1"], env)
+    deadline = time.monotonic() + 60
+    while "graph complete" not in (line := run.stderr.readline()):
+        assert time.monotonic() < deadline and line, "the run did not start"
+    # the vehicles are matched and the world waits: without an observer it would be done by now
+    assert "waiting for 1 observer(s) on /world/states" in line
+    time.sleep(1.0)
+    assert run.poll() is None
+    live = procs([PLATOON, "analyze", "--live", "--json", "--timeout", "90", "--domain-id", str(domain_id)], env)
+    out, err = live.communicate(timeout=120)
+    assert live.returncode == 0, err
+    assert run.wait(timeout=60) == 0, run.stderr.read()
+    online = json.loads(out)[0]
+    offline = json.loads(platoon_cli("analyze", str(tmp_path / "run"), "--json").stdout)[0]
+    assert online.pop("bag") is None and offline.pop("bag") == str(tmp_path / "run")
+    assert online["complete"] is True and online == offline
+
+
 def test_recorder_killed_hard_leaves_complete_chunks_readable(tmp_path, ros_env, procs):
     source, _ = _source_bag(tmp_path)
     rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/world/states",
@@ -314,7 +343,7 @@ def test_record_a_live_ros_runtime_run(tmp_path, procs):
     _wait_line(rec, "recording to")
     run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
                  str(tmp_path / "run"), "--set", "simulation.duration=5", "--domain-id", str(domain_id),
-                 "--hold-start", "3", "--no-progress"], env)
+                 "--wait-observers", "1", "--no-progress"], env)
     out, err = run.communicate(timeout=180)
     assert run.returncode == 0, err
     code, rec_out, rec_err = _stop(rec)

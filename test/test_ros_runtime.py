@@ -285,6 +285,7 @@ def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
     ("--vehicles-per-process", "0", "--vehicles-per-process 0: must be an integer >= 1"),
     ("--domain-id", "500", "--domain-id 500: must be an integer in 0..101"),
     ("--step-timeout", "0", "--step-timeout 0.0: must be > 0"),
+    ("--wait-observers", "-1", "--wait-observers -1: must be an integer >= 0"),
 ])
 def test_bad_launcher_flags_exit_2_with_one_line(tmp_path, flag, value, message):
     out = tmp_path / "never"

@@ -44,6 +44,10 @@ def add_launcher_arguments(p) -> None:
                    help="restart a vehicle process that dies (by a signal); it rejoins the run")
     g.add_argument("--hold-start", type=float, default=0.0, metavar="S",
                    help="hold S s between a complete graph and step 0, e.g. to inspect it (default: %(default)s)")
+    g.add_argument("--wait-observers", type=int, default=0, metavar="K",
+                   help="step 0 waits until /world/states has K subscribers beside "
+                        "the run, e.g. a 'platoon record' or 'platoon analyze --live' started on its domain "
+                        "(default: %(default)s)")
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 
 
@@ -79,7 +83,7 @@ def main(args) -> int:
 
         options = dict(vehicles_per_process=args.vehicles_per_process, domain_id=args.domain_id,
                        time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start,
-                       supervise=args.supervise)
+                       supervise=args.supervise, observers=args.wait_observers)
         try:
             launcher.validate(**options)  # before prepare_out touches --out
             launcher.validate_faults(scenario, args.vehicles_per_process)

@@ -38,7 +38,7 @@ class LaunchError(ValueError):
 
 
 def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str | None,
-             step_timeout: float, start_hold: float, supervise: bool = False) -> None:
+             step_timeout: float, start_hold: float, supervise: bool = False, observers: int = 0) -> None:
     from platoon_ros.scenario import TIME_MODES
 
     if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) \
@@ -55,6 +55,8 @@ def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str
         raise LaunchError(f"--step-timeout {step_timeout!r}: must be > 0 seconds")
     if not start_hold >= 0:
         raise LaunchError(f"--hold-start {start_hold!r}: must be >= 0 seconds")
+    if isinstance(observers, bool) or not isinstance(observers, int) or observers < 0:
+        raise LaunchError(f"--wait-observers {observers!r}: must be an integer >= 0")
 
 
 RUN_DIR_PREFIX = "platoon_ros-run-"
@@ -166,18 +168,21 @@ def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
 
 def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_per_process: int = 1,
         domain_id: int | None = None, time_mode: str | None = None, progress: bool = True,
-        step_timeout: float = DEFAULT_STEP_TIMEOUT, start_hold: float = 0.0, supervise: bool = False) -> int:
+        step_timeout: float = DEFAULT_STEP_TIMEOUT, start_hold: float = 0.0, supervise: bool = False,
+        observers: int = 0) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
     Returns the exit status: 0 success, 1 the run failed (reason printed), 2 bad input,
     3 the run finished but faults were seen (named in the summary), 130 interrupted (the
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
-    signal (at most ``MAX_RESTARTS`` times each); it rejoins the run.
+    signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
+    waits (like the graph, up to its timeout) until /world/states has that many subscribers
+    beside the run.
     """
     from platoon_ros.scenario import dump
 
     validate(vehicles_per_process=vehicles_per_process, domain_id=domain_id, time_mode=time_mode,
-             step_timeout=step_timeout, start_hold=start_hold, supervise=supervise)
+             step_timeout=step_timeout, start_hold=start_hold, supervise=supervise, observers=observers)
     validate_faults(scenario, vehicles_per_process)
     try:
         lease = domains.acquire(domain_id)
@@ -198,7 +203,7 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
             "compression": compression or "none", "time_mode": time_mode or "",
             "step_timeout": float(step_timeout), "start_hold": float(start_hold),
             "progress": bool(progress), "summary_file": str(summary_file),
-            "pids_file": str(tmp / "pids.json"), "supervised": bool(supervise)}}}))
+            "pids_file": str(tmp / "pids.json"), "supervised": bool(supervise), "observers": int(observers)}}}))
         vehicle_params = tmp / "vehicles.yaml"
         vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
             "scenario_file": str(scenario_file)}}}))

@@ -71,6 +71,8 @@ PARAMETERS = {
     "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
     "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
     "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
+    "observers": (0, "step 0 also waits (up to graph_timeout) until /world/states has this many subscribers "
+                  "(a live view, a recorder, a live analysis started beside the run)", True),
     "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
     "summary_file": ("", "write the run summary as JSON here at the end", True),
     "supervised": (False, "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
@@ -190,6 +192,7 @@ class WorldNode:
         self.supervised = False
         self.restart_due: set[int] = set()  # dead processes the supervising launcher will restart
         self.graph_timeout = 60.0
+        self.observers = 0  # subscribers of /world/states that step 0 waits for
         self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
         self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
         self.pids_file = ""
@@ -373,6 +376,17 @@ class WorldNode:
         ego = [i for i, p in enumerate(self.pub_ego, 1) if p.get_subscription_count() < 1]
         cmd = [i for i, s in enumerate(self.sub_cmd, 1) if s.get_publisher_count() < 1]
         return f"no ego_state subscriber for vehicle(s) {ego or '-'}, no cmd publisher for vehicle(s) {cmd or '-'}"
+
+    def wait_observers(self, timeout_s: float) -> None:
+        """Until /world/states, the topic every observer of a run reads, has ``observers``
+        subscribers: a live view, recorder or live analysis then gets every step from step 0."""
+        deadline = time.monotonic() + timeout_s
+        while (seen := self.pub_states.get_subscription_count()) < self.observers:
+            if self.stop.stopped:
+                raise Interrupted()
+            if time.monotonic() > deadline:
+                raise RunFailed(f"{seen} of {self.observers} observer(s) on /world/states within {timeout_s:g} s")
+            self._idle(20_000_000)
 
     def hold(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -765,6 +779,9 @@ def main(argv: list[str] | None = None) -> int:
         world.pids_file = prm["pids_file"]
         world.supervised = bool(prm["supervised"])
         world.graph_timeout = float(prm["graph_timeout"])
+        if prm["observers"] < 0:
+            raise ScenarioError(f"parameter observers = {prm['observers']}: must be >= 0")
+        world.observers = int(prm["observers"])
         services = ServiceThread(node.context, [node]).start()
         world.publish_scenario()
         if prm["bag_dir"]:
@@ -772,8 +789,11 @@ def main(argv: list[str] | None = None) -> int:
         world.wait_graph(float(prm["graph_timeout"]))
         if prm["progress"]:
             print(f"[world] graph complete: {world.n} vehicles matched"
+                  + (f"; waiting for {world.observers} observer(s) on /world/states"
+                     if world.observers else "")
                   + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
                   file=sys.stderr, flush=True)
+        world.wait_observers(float(prm["graph_timeout"]))
         if prm["start_hold"] > 0:
             world.hold(float(prm["start_hold"]))
         world.run(bool(prm["progress"]))
