@@ -348,6 +348,7 @@ OUT_OF_RANGE = {
     ("run", "--domain-id"): (ROS_RUN, ["-1", "102", "100000"], True),
     ("run", "--step-timeout"): (ROS_RUN, ["0", "-1", "nan"], True),
     ("run", "--hold-start"): (ROS_RUN, ["-1", "nan"], True),
+    ("run", "--wait-observers"): (ROS_RUN, ["-1", "-100"], True),
     ("run", "--foxglove"): (RUN + ["--out", "{out}"], ["70000", "-1"], True),
     ("run", "--foxglove-rate"): (RUN + ["--out", "{out}"], ["0", "-1", "nan"], True),
     ("run", "--foxglove-wait"): (RUN + ["--out", "{out}"], ["-1", "nan"], True),

@@ -185,6 +185,31 @@ def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F
         [{"kind": "kill_vehicle", "time": j * 0.1, "vehicle": vid}])]))
 
 
+def test_supervise_kills_and_restarts_a_stalled_vehicle_which_rejoins(live):  # noqa: F811
+    """SIGSTOP under --supervise: the step timeout finds it silent, the world kills the process (by
+    its pid), the launcher restarts it, and it rejoins the run."""
+    run = live("stalled_supervised", str(RING), "--set", "simulation.duration=200", "--step-timeout", "1",
+               "--supervise")
+    pids = vehicle_pids(run)
+    os.kill(pids[2], signal.SIGSTOP)
+    code, stdout = run.finish(timeout=180)
+    assert code == 3, run.stderr()
+    assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pids[2]} \(signal 9\) -> pid \d+", stdout), stdout
+    assert not alive(pids[2])
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    assert len(rec.step) == 2001
+    kinds = [(e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] in (FAULT, REACTION)]
+    vid = kinds[0][1]
+    assert kinds == [("step_timeout", vid), ("timeout_policy", vid), ("stalled_killed", vid), ("restarted", vid),
+                     ("rejoined", vid)]
+    (timeout,) = [e for e in rec.events if e["kind"] == "step_timeout"]
+    (back,) = [e for e in rec.events if e["kind"] == "rejoined"]
+    assert back["step"] == timeout["step"] + 1  # it misses only the step at which it was found silent
+    cmds = commands(run.out, vid)
+    assert timeout["step"] not in cmds and back["step"] in cmds and max(cmds) == 2000
+
+
 def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
     run = live("supervised", str(RING), "--set", "simulation.duration=200", "--supervise")  # kill lands mid-run
     pids = vehicle_pids(run)

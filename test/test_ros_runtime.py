@@ -141,11 +141,11 @@ def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
     applied and the run still equals the engine given that event."""
     run = live("povm", str(RING), "--set", "simulation.duration=4", "--hold-start", "6")
     run.wait_for(r"graph complete: 12 vehicles matched; holding")
+    assert len(run.children()) == 12 + 1  # before the probe, which may outlast the hold on a loaded machine
     good = "{time: 2.0, vehicle: 6, set_velocity: 5.0}"
     bad = "{time: 2.0, vehicle: 99, set_velocity: 5.0}"
     graph = probe(run, "vehicle_3", "vehicle_11", "vehicle_12", "world", "--param", "vehicle_3",
                   "--disturb", good, "--disturb", bad)
-    assert len(run.children()) == 12 + 1
     for i in (3, 11):
         subs = set(graph["subscriptions"][f"vehicle_{i}"])
         assert subs - BUILTIN_SUBSCRIPTIONS == {f"/vehicle_{i}/ego_state", "/vehicle_12/position"}
@@ -176,8 +176,8 @@ def test_tovm_graph_with_vehicles_grouped(live):
     run = live("tovm", str(RING), "--set", "model.type=tovm", "--set", "model.b=0.4",
                "--set", "simulation.duration=2", "--hold-start", "4", "--vehicles-per-process", "5")
     run.wait_for(r"graph complete: 12 vehicles matched; holding")
+    assert len(run.children()) == 1 + 3  # before the probe, which may outlast the hold on a loaded machine
     graph = probe(run, "vehicle_4", "vehicle_11", "vehicle_12")
-    assert len(run.children()) == 1 + 3
     assert set(graph["subscriptions"]["vehicle_4"]) - BUILTIN_SUBSCRIPTIONS == {
         "/vehicle_4/ego_state", "/vehicle_5/position", "/vehicle_12/position"}
     # vehicle 11's predecessor is the leader: one topic serves both terms

@@ -548,10 +548,33 @@ class WorldNode:
 
     def on_step_timeout(self, j: int, missing: list[int]) -> None:
         """A missed lockstep deadline: each missing vehicle is marked dead (later steps do not
-        wait for it) and falls under ``safety.timeout_policy`` from step j on."""
+        wait for it) and falls under ``safety.timeout_policy`` from step j on. Supervised, a
+        vehicle whose process is alive but silent (stalled) is killed, so the launcher restarts it."""
         for vid in missing:
             self.mark_dead(j, vid - 1, "step_timeout",
                            f"vehicle {vid} sent no command for step {j} within {self.step_timeout:g} s")
+            if self.supervised and self.time_mode == "lockstep":
+                self._kill_stalled(j, vid)
+
+    def _kill_stalled(self, j: int, vid: int) -> None:
+        i, pid = vid - 1, self.pids.get(vid)
+        if pid is None or i not in self.pidfds or self._gone(i):
+            return  # no pid known, or it is dying anyway: the pidfd path restarts it
+        others = sorted(v for v, p in self.pids.items() if p == pid and v != vid)
+        if others:  # killing it would kill healthy vehicles too
+            self.event(j, INFO, "stalled_kept", vid, float(pid), f"vehicle {vid}'s process {pid} is silent but "
+                       f"also runs vehicle(s) {others}: not killed, so not restarted")
+            return
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        gone = select.poll()
+        gone.register(self.pidfds[i], select.POLLIN)
+        gone.poll(KILL_WAIT_S * 1000)
+        self.restart_due.add(i)
+        self.event(j, REACTION, "stalled_killed", vid, float(pid), f"vehicle {vid}'s process {pid} is alive but "
+                   f"silent: killed, so that the supervising launcher restarts it")
 
     def finish_events(self) -> None:
         """After the last step: take every live vehicle's last events (each says 'finished' after
