@@ -78,3 +78,55 @@ def test_run_environment_keeps_discovery_on_loopback_unless_overridden():
                                            "ROS_STATIC_PEERS": "10.99.0.2"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_STATIC_PEERS"] == "10.99.0.2"
     assert "FASTDDS_BUILTIN_TRANSPORTS" not in env  # a multi-host run needs its UDP transport
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in env  # nor is its loss repair slowed by periodic heartbeats
+
+
+def test_run_environment_names_the_fastdds_profile_on_loopback_unless_the_user_has_one():
+    env = domain.ros_environment(33, base={"PATH": "/bin"})
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(domain.FASTDDS_PROFILE) and domain.FASTDDS_PROFILE.is_file()
+    own = domain.ros_environment(33, base={"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"})
+    assert own["FASTDDS_DEFAULT_PROFILES_FILE"] == "/etc/mine.xml"
+
+
+def test_the_fastdds_profile_parses_and_its_writers_reach_readers_without_it():
+    """Fast DDS prints XMLPARSER errors (and ignores the file) for anything it does not accept. A
+    writer under the profile (periodic heartbeats only) must still deliver to a reliable reader
+    in a process without it: the profile changes nothing that QoS matching compares."""
+    import subprocess
+    import sys
+
+    talker = (
+        "import rclpy, time\n"
+        "from rclpy.node import Node\n"
+        "from std_msgs.msg import String\n"
+        "rclpy.init()\n"
+        "n = Node('profile_talker')\n"
+        "p = n.create_publisher(String, '/profile_probe', 10)\n"
+        "end = time.monotonic() + 30\n"
+        "while time.monotonic() < end:\n"
+        "    p.publish(String(data='hello'))\n"
+        "    time.sleep(0.05)\n")
+    listener = (
+        "import rclpy\n"
+        "from rclpy.node import Node\n"
+        "from std_msgs.msg import String\n"
+        "rclpy.init()\n"
+        "n = Node('profile_listener')\n"
+        "got = []\n"
+        "n.create_subscription(String, '/profile_probe', lambda m: got.append(m.data), 10)\n"
+        "while not got:\n"
+        "    rclpy.spin_once(n, timeout_sec=0.1)\n"
+        "print(got[0], flush=True)\n")
+    with domain.acquire() as lease:
+        env = domain.ros_environment(lease.domain_id)
+        plain = {k: v for k, v in env.items() if k != "FASTDDS_DEFAULT_PROFILES_FILE"}
+        talk = subprocess.Popen([sys.executable, "-c", talker], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            heard = subprocess.run([sys.executable, "-c", listener], env=plain, capture_output=True, text=True,
+                                   timeout=30)
+        finally:
+            talk.kill()
+            _, talk_err = talk.communicate(timeout=10)
+    assert heard.returncode == 0 and heard.stdout.strip() == "hello", heard.stderr
+    assert "XMLPARSER" not in talk_err and "Error" not in talk_err, talk_err
