@@ -61,6 +61,8 @@ DISTURB_TOPIC = "/world/disturb"
 # How long the world waits for a killed vehicle's process to be gone.
 KILL_WAIT_S = 5.0
 COLLISION, DISTURBANCE, FAULT, REACTION, INFO = 0, 1, 2, 3, 4
+# What rmw reports as the node of an endpoint whose node discovery has not named yet.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
 PARAMETERS = {
     # name: (default, description, read_only)
@@ -645,8 +647,14 @@ class WorldNode:
         """A command from a publisher that is not bound to vehicle i: ignored; reported unless it
         is vehicle i's own restarted node before it has rejoined."""
         self.ignored_commands += 1
-        if (self.dead[i] or i in self.rejoining) and gid in self.vehicle_gids(i):
-            return False
+        if self.dead[i] or i in self.rejoining:
+            names = {bytes(e.endpoint_gid): e.node_name
+                     for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])}
+            # its own restarted node, or one whose node the graph does not know yet (a sample can
+            # arrive before discovery names its node): not reported now; a foreign one is on its
+            # next command
+            if names.get(gid, UNKNOWN_NODE) in (node_name(i + 1), UNKNOWN_NODE):
+                return False
         if gid not in self.rogue_reported:
             self.rogue_reported.add(gid)
             who = [f"{e.node_namespace.rstrip('/')}/{e.node_name}"
