@@ -10,7 +10,6 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(include=["platoon_ros", "platoon_ros.*"]),
-    package_data={"platoon_ros.ros": ["fastdds_profile.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),

@@ -281,7 +281,7 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     view = _open_view(args)
     bridge = BridgeThread(view, domain_id)
     bridge.start()
-    # step 0 waits until the bridge is matched on /world/states: it gets every step
+    # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
     options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}
     try:
         return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)

@@ -169,7 +169,7 @@ def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path,
     while "graph complete" not in (line := run.stderr.readline()):
         assert time.monotonic() < deadline and line, "the run did not start"
     # the vehicles are matched and the world waits: without an observer it would be done by now
-    assert "waiting for 1 observer(s) on /world/states" in line
+    assert "waiting for 1 observer(s) on /world/states and /world/scenario" in line
     time.sleep(1.0)
     assert run.poll() is None
     live = procs([PLATOON, "analyze", "--live", "--json", "--timeout", "90", "--domain-id", str(domain_id)], env)

@@ -45,8 +45,8 @@ def add_launcher_arguments(p) -> None:
     g.add_argument("--hold-start", type=float, default=0.0, metavar="S",
                    help="hold S s between a complete graph and step 0, e.g. to inspect it (default: %(default)s)")
     g.add_argument("--wait-observers", type=int, default=0, metavar="K",
-                   help="step 0 waits until /world/states has K subscribers beside "
-                        "the run, e.g. a 'platoon record' or 'platoon analyze --live' started on its domain "
+                   help="step 0 waits until /world/states and /world/scenario each have K readers "
+                        "beside the run, e.g. a 'platoon record' or 'platoon analyze --live' started on its domain "
                         "(default: %(default)s)")
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 

@@ -23,9 +23,6 @@ class DomainUnavailable(RuntimeError):
     """No domain id could be locked; ``str(err)`` is one line."""
 
 
-# Writer timing for runs on loopback (see ros_environment).
-FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
-
 def lock_dir() -> Path:
     return Path(os.environ.get("PLATOON_DOMAIN_LOCK_DIR", "/tmp/platoon_ros-domains"))
 
@@ -104,15 +101,11 @@ def ros_environment(domain_id: int, base: dict[str, str] | None = None) -> dict[
     otherwise discovery is ``LOCALHOST``. On loopback, Fast DDS is told to use only its
     shared-memory transport (``FASTDDS_BUILTIN_TRANSPORTS=SHM``, unless set): about 15 %
     faster per step here and quicker to discover. Other processes with the default
-    transports (UDP + SHM) on the same machine still see the run. There too, unless set,
-    ``FASTDDS_DEFAULT_PROFILES_FILE`` names ``fastdds_profile.xml`` beside this module:
-    periodic heartbeats instead of one per sample (the file says why; a few to 20 % per step).
+    transports (UDP + SHM) on the same machine still see the run.
     """
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and not env.get("ROS_STATIC_PEERS"):
         env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
-        if FASTDDS_PROFILE.is_file():
-            env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILE))
     return env

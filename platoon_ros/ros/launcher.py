@@ -176,8 +176,8 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
     3 the run finished but faults were seen (named in the summary), 130 interrupted (the
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
     signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
-    waits (like the graph, up to its timeout) until /world/states has that many subscribers
-    beside the run.
+    waits (like the graph, up to its timeout) until /world/states and /world/scenario each
+    have that many readers beside the run.
     """
     from platoon_ros.scenario import dump
 

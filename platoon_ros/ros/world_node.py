@@ -60,6 +60,8 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_FAULTS, EXIT_INTERRUPTED = 0, 1, 2, 3, 13
 DISTURB_TOPIC = "/world/disturb"
 # How long the world waits for a killed vehicle's process to be gone.
 KILL_WAIT_S = 5.0
+# How long, at the end, for outside readers to acknowledge every state and event (flush_observers).
+OBSERVER_ACK_S = 5.0
 COLLISION, DISTURBANCE, FAULT, REACTION, INFO = 0, 1, 2, 3, 4
 # What rmw reports as the node of an endpoint whose node discovery has not named yet.
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
@@ -73,8 +75,8 @@ PARAMETERS = {
     "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
     "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
     "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
-    "observers": (0, "step 0 also waits (up to graph_timeout) until /world/states has this many subscribers "
-                  "(a live view, a recorder, a live analysis started beside the run)", True),
+    "observers": (0, "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
+                  "have this many readers that are not vehicles (a live view, a recorder, a live analysis)", True),
     "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
     "summary_file": ("", "write the run summary as JSON here at the end", True),
     "supervised": (False, "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
@@ -194,7 +196,7 @@ class WorldNode:
         self.supervised = False
         self.restart_due: set[int] = set()  # dead processes the supervising launcher will restart
         self.graph_timeout = 60.0
-        self.observers = 0  # subscribers of /world/states that step 0 waits for
+        self.observers = 0  # readers of /world/states and /world/scenario that step 0 waits for
         self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
         self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
         self.pids_file = ""
@@ -380,15 +382,24 @@ class WorldNode:
         return f"no ego_state subscriber for vehicle(s) {ego or '-'}, no cmd publisher for vehicle(s) {cmd or '-'}"
 
     def wait_observers(self, timeout_s: float) -> None:
-        """Until /world/states, the topic every observer of a run reads, has ``observers``
-        subscribers: a live view, recorder or live analysis then gets every step from step 0."""
+        """Until ``observers`` readers of the run are matched on both topics an observer needs:
+        /world/states and the latched /world/scenario (counted without vehicle nodes, which may
+        read it too). A live view, recorder or live analysis then gets every step from step 0,
+        and the scenario even if the run is over before it would have matched later."""
         deadline = time.monotonic() + timeout_s
-        while (seen := self.pub_states.get_subscription_count()) < self.observers:
+        while (seen := self.observers_matched()) < self.observers:
             if self.stop.stopped:
                 raise Interrupted()
             if time.monotonic() > deadline:
-                raise RunFailed(f"{seen} of {self.observers} observer(s) on /world/states within {timeout_s:g} s")
+                raise RunFailed(f"{seen} of {self.observers} observer(s) on /world/states and /world/scenario "
+                                f"within {timeout_s:g} s")
             self._idle(20_000_000)
+
+    def observers_matched(self) -> int:
+        vehicles = {node_name(i) for i in range(1, self.n + 1)}
+        scenario = sum(1 for e in self.node.get_subscriptions_info_by_topic(bagio.SCENARIO_TOPIC)
+                       if e.node_name not in vehicles)
+        return min(self.pub_states.get_subscription_count(), scenario)
 
     def hold(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -586,6 +597,17 @@ class WorldNode:
             if time.monotonic() > deadline or self.stop.stopped:
                 return
             self._idle(20_000_000)
+
+    def flush_observers(self, timeout_s: float = OBSERVER_ACK_S) -> None:
+        """Before the world exits: its reliable readers (observers of /world/states, /world/events,
+        /world/scenario) acknowledge every sample. A reader that the world counted as matched may
+        not have matched the world yet when the first steps went out; it gets them repaired from
+        the writer's history, which needs the writer alive until then."""
+        from rclpy.duration import Duration
+
+        for pub in (self.pub_states, self.pub_events, self.pub_scenario):
+            if pub.get_subscription_count():
+                pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
 
     def _collect_realtime(self, j: int) -> None:
         """Wait until the wall-clock end of step j; a vehicle whose step-j command has not come
@@ -820,7 +842,7 @@ def main(argv: list[str] | None = None) -> int:
         world.wait_graph(float(prm["graph_timeout"]))
         if prm["progress"]:
             print(f"[world] graph complete: {world.n} vehicles matched"
-                  + (f"; waiting for {world.observers} observer(s) on /world/states"
+                  + (f"; waiting for {world.observers} observer(s) on /world/states and /world/scenario"
                      if world.observers else "")
                   + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
                   file=sys.stderr, flush=True)
@@ -829,6 +851,7 @@ def main(argv: list[str] | None = None) -> int:
             world.hold(float(prm["start_hold"]))
         world.run(bool(prm["progress"]))
         world.finish_events()
+        world.flush_observers()
         if world._counts(FAULT):
             status, reason, code = "faults", "finished with faults: " + ", ".join(
                 f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
