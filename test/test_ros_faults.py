@@ -68,11 +68,15 @@ CHANNEL_FAULTS = [
 ]
 
 
-def test_channel_faults_equal_the_engine_and_are_recorded_with_every_reaction(live):  # noqa: F811
+@pytest.mark.parametrize("per_process", [1, 4], ids=["one process per vehicle", "4 vehicles per process"])
+def test_channel_faults_equal_the_engine_and_are_recorded_with_every_reaction(live, per_process):  # noqa: F811
+    """Also with several vehicles per process, whose degraded followers subscribe to their
+    predecessors inside one shared wait loop (which then rebuilds its wait set)."""
     overrides = ["simulation.duration=6", faults_arg(CHANNEL_FAULTS)]
     s = load_scenario(RING, overrides)
     fp = FaultPlan.from_scenario(s)
-    run = live("channel", str(RING), *[a for o in overrides for a in ("--set", o)])
+    run = live("channel", str(RING), *[a for o in overrides for a in ("--set", o)],
+               "--vehicles-per-process", str(per_process))
     code, stdout = run.finish(timeout=120)
     assert code == 3, run.stderr()  # finished, with faults
     assert "faults: outage x1, drop x1, corrupt x2, duplicate x1, reorder x1, clock_skew x1" in stdout
@@ -130,6 +134,30 @@ def test_kill_vehicle_kills_its_process_and_the_policy_equals_the_engine(live): 
     assert f"pid {pid} status -9" in run.stderr()  # that process died by SIGKILL
     assert not alive(pid)
     assert max(commands(run.out, 5)) == 14  # it never answered the kill step
+
+
+def test_kill_vehicle_in_realtime_mode_kills_its_process_and_brakes_it(live):  # noqa: F811
+    """Realtime (wall-clock) steps: the killed vehicle falls under the brake policy from the kill
+    step on, as in lockstep; the others are applied or held, as realtime mode does."""
+    overrides = ["simulation.duration=3", "safety.timeout_policy=brake",
+                 faults_arg([{"kind": "kill_vehicle", "time": 1.5, "vehicle": 5}])]
+    run = live("kill_rt", str(RING), *[a for o in overrides for a in ("--set", o)], "--time-mode", "realtime")
+    code, stdout = run.finish(timeout=120)
+    assert code == 3, run.stderr()
+    assert "faults: kill_vehicle x1" in stdout and "dead vehicle(s) [5]" in stdout
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    assert len(rec.step) == 31
+    (kill,) = [e for e in rec.events if e["kind"] == "kill_vehicle"]
+    (policy,) = [e for e in rec.events if e["kind"] == "timeout_policy"]
+    assert kill["step"] == policy["step"] == 15 and policy["vehicle_id"] == 5
+    s = load_scenario(RING, overrides)
+    from platoon_ros.model.faults import timeout_acceleration
+
+    brake, dt = s["safety"]["brake_deceleration"], s["simulation"]["dt"]
+    for j in range(15, 31):  # the world's brake, from the state it integrated
+        assert rec.acceleration[j, 4] == timeout_acceleration("brake", None, rec.velocity[j, 4], brake, dt)
+    assert max(commands(run.out, 5)) < 15  # nothing from vehicle 5 from the kill step on
 
 
 def test_kill_vehicle_refuses_a_process_that_hosts_other_vehicles(tmp_path):
