@@ -176,17 +176,24 @@ def vehicle_pids(run) -> list[int]:
     return [k for k in run.children() if b"vehicle_node" in Path(f"/proc/{k}/cmdline").read_bytes()]
 
 
+def signal_a_vehicle_mid_run(run, index: int, sig: int, timeout: float = 120):
+    """Send ``sig`` to the run's index-th vehicle process once it steps; the run must finish with
+    faults (exit 3) and complete states. Returns (that pid, the launcher's stdout, the bag)."""
+    pid = vehicle_pids(run)[index]
+    os.kill(pid, sig)
+    code, stdout = run.finish(timeout=timeout)
+    assert code == 3, run.stderr()
+    rec = bag.read_run(run.out)
+    states_complete(run.out, rec)
+    return pid, stdout, rec
+
+
 def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_engine(live):  # noqa: F811
     # 2000 steps: the kill, sent after the first progress line (~1 s in), must land mid-run even at 400+ steps/s
     overrides = ["simulation.duration=200", "safety.timeout_policy=brake"]
     run = live("outside", str(RING), *[a for o in overrides for a in ("--set", o)])
-    pids = vehicle_pids(run)
-    os.kill(pids[4], signal.SIGKILL)
-    code, stdout = run.finish(timeout=120)
-    assert code == 3, run.stderr()
+    _pid, stdout, rec = signal_a_vehicle_mid_run(run, 4, signal.SIGKILL)
     assert "faults: vehicle_dead x1" in stdout
-    rec = bag.read_run(run.out)
-    states_complete(run.out, rec)
     (dead,) = [e for e in rec.events if e["kind"] == "vehicle_dead"]
     vid, j = dead["vehicle_id"], dead["step"]
     assert 0 <= j < 2000
@@ -198,13 +205,8 @@ def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_
 def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F811
     """SIGSTOP: the process is alive but silent, so only the step timeout can notice it."""
     run = live("stalled", str(RING), "--set", "simulation.duration=200", "--step-timeout", "1")
-    pids = vehicle_pids(run)
-    os.kill(pids[2], signal.SIGSTOP)
-    code, stdout = run.finish(timeout=120)
-    assert code == 3, run.stderr()
+    _pid, stdout, rec = signal_a_vehicle_mid_run(run, 2, signal.SIGSTOP)
     assert "faults: step_timeout x1; reactions: timeout_policy x1" in stdout
-    rec = bag.read_run(run.out)
-    states_complete(run.out, rec)
     (timeout,) = [e for e in rec.events if e["kind"] == "step_timeout"]
     vid, j = timeout["vehicle_id"], timeout["step"]
     a = rec.acceleration[:, vid - 1]
@@ -218,14 +220,9 @@ def test_supervise_kills_and_restarts_a_stalled_vehicle_which_rejoins(live):  # 
     its pid), the launcher restarts it, and it rejoins the run."""
     run = live("stalled_supervised", str(RING), "--set", "simulation.duration=200", "--step-timeout", "1",
                "--supervise")
-    pids = vehicle_pids(run)
-    os.kill(pids[2], signal.SIGSTOP)
-    code, stdout = run.finish(timeout=180)
-    assert code == 3, run.stderr()
-    assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pids[2]} \(signal 9\) -> pid \d+", stdout), stdout
-    assert not alive(pids[2])
-    rec = bag.read_run(run.out)
-    states_complete(run.out, rec)
+    pid, stdout, rec = signal_a_vehicle_mid_run(run, 2, signal.SIGSTOP, timeout=180)
+    assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pid} \(signal 9\) -> pid \d+", stdout), stdout
+    assert not alive(pid)
     assert len(rec.step) == 2001
     kinds = [(e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] in (FAULT, REACTION)]
     vid = kinds[0][1]
@@ -240,13 +237,8 @@ def test_supervise_kills_and_restarts_a_stalled_vehicle_which_rejoins(live):  # 
 
 def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
     run = live("supervised", str(RING), "--set", "simulation.duration=200", "--supervise")  # kill lands mid-run
-    pids = vehicle_pids(run)
-    os.kill(pids[4], signal.SIGKILL)
-    code, stdout = run.finish(timeout=180)
-    assert code == 3, run.stderr()
-    assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pids[4]} \(signal 9\) -> pid \d+", stdout)
-    rec = bag.read_run(run.out)
-    states_complete(run.out, rec)
+    pid, stdout, rec = signal_a_vehicle_mid_run(run, 4, signal.SIGKILL, timeout=180)
+    assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pid} \(signal 9\) -> pid \d+", stdout)
     assert len(rec.step) == 2001
     kinds = [(e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] in (FAULT, REACTION)]
     vid = kinds[0][1]

@@ -296,22 +296,26 @@ class WorldNode:
         """A ``kill_vehicle`` fault: SIGKILL the vehicle's process (pid from the launcher) and wait
         until it is gone, before step j is published; from step j the policy answers for it."""
         i = vid - 1
-        pid, fd = self.pids.get(vid), self.pidfds.get(i)
+        pid = self.pids.get(vid)
         how = "no pid known (run without the launcher): its commands are ignored from now on"
-        if pid is not None and fd is not None:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            gone = select.poll()
-            gone.register(fd, select.POLLIN)
-            how = (f"process {pid} killed" if gone.poll(KILL_WAIT_S * 1000)
+        if pid is not None and i in self.pidfds:
+            how = (f"process {pid} killed" if self._sigkill(i, pid)
                    else f"process {pid} sent SIGKILL but still there after {KILL_WAIT_S:g} s")
         self.dead[i] = True
         if self.supervised and pid is not None and self.time_mode == "lockstep":
             self.restart_due.add(i)
         self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
                    f"vehicle {vid} killed ({how}): the world applies '{self.policy}' from step {j}")
+
+    def _sigkill(self, i: int, pid: int) -> bool:
+        """SIGKILL vehicle i+1's process and wait (up to KILL_WAIT_S) until its pidfd says it is gone."""
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        gone = select.poll()
+        gone.register(self.pidfds[i], select.POLLIN)
+        return bool(gone.poll(KILL_WAIT_S * 1000))
 
     def await_rejoin(self, j: int) -> None:
         """A restarted vehicle process (new pid): wait (up to graph_timeout) until its node is in the
@@ -578,13 +582,7 @@ class WorldNode:
             self.event(j, INFO, "stalled_kept", vid, float(pid), f"vehicle {vid}'s process {pid} is silent but "
                        f"also runs vehicle(s) {others}: not killed, so not restarted")
             return
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        gone = select.poll()
-        gone.register(self.pidfds[i], select.POLLIN)
-        gone.poll(KILL_WAIT_S * 1000)
+        self._sigkill(i, pid)
         self.restart_due.add(i)
         self.event(j, REACTION, "stalled_killed", vid, float(pid), f"vehicle {vid}'s process {pid} is alive but "
                    f"silent: killed, so that the supervising launcher restarts it")
@@ -669,22 +667,21 @@ class WorldNode:
         """A command from a publisher that is not bound to vehicle i: ignored; reported unless it
         is vehicle i's own restarted node before it has rejoined."""
         self.ignored_commands += 1
-        if self.dead[i] or i in self.rejoining:
-            names = {bytes(e.endpoint_gid): e.node_name
-                     for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])}
-            # its own restarted node, or one whose node the graph does not know yet (a sample can
-            # arrive before discovery names its node): not reported now; a foreign one is on its
-            # next command
-            if names.get(gid, UNKNOWN_NODE) in (node_name(i + 1), UNKNOWN_NODE):
-                return False
-        if gid not in self.rogue_reported:
-            self.rogue_reported.add(gid)
-            who = [f"{e.node_namespace.rstrip('/')}/{e.node_name}"
-                   for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
-                   if bytes(e.endpoint_gid) == gid]
-            self.event(j, FAULT, "foreign_command", i + 1, math.nan,
-                       f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
-                       f"({who[0] if who else 'unknown node'}, gid {gid.hex()}): ignored")
+        if gid in self.rogue_reported:
+            return False
+        node = next((e for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
+                     if bytes(e.endpoint_gid) == gid), None)
+        name = UNKNOWN_NODE if node is None else node.node_name
+        # its own restarted node, or one whose node the graph does not know yet (a sample can
+        # arrive before discovery names its node): not reported now; a foreign one is on its
+        # next command
+        if (self.dead[i] or i in self.rejoining) and name in (node_name(i + 1), UNKNOWN_NODE):
+            return False
+        self.rogue_reported.add(gid)
+        who = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
+        self.event(j, FAULT, "foreign_command", i + 1, math.nan,
+                   f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
+                   f"({who}, gid {gid.hex()}): ignored")
         return False
 
     def _take_vehicle_events(self, j: int) -> None:
