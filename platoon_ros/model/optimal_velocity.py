@@ -59,6 +59,17 @@ class CosineOV:
             s = 1.0
         return 0.5 * self.v_max * (1.0 - _COS(_PI * s))
 
+    def inplace(self, h: np.ndarray) -> np.ndarray:
+        """``__call__`` written into ``h`` itself (a float64 array): the same operations, no temporaries."""
+        np.subtract(h, self.h_min, out=h)
+        np.divide(h, self.h_max - self.h_min, out=h)
+        np.clip(h, 0.0, 1.0, out=h)
+        np.multiply(np.pi, h, out=h)
+        np.cos(h, out=h)
+        np.subtract(1.0, h, out=h)
+        np.multiply(0.5 * self.v_max, h, out=h)
+        return h
+
     def derivative(self, headway):
         h = np.asarray(headway, dtype=float)
         inside = (h > self.h_min) & (h < self.h_max)

@@ -1,0 +1,61 @@
+"""The registry of controllers: the built-in laws, and users' own through entry points.
+
+A user's package adds a controller without editing this one by declaring, in its packaging
+metadata, an entry point in the group ``platoon_ros.controllers`` that names a
+:class:`~platoon_ros.model.controllers.base.Controller` subclass::
+
+    [project.entry-points."platoon_ros.controllers"]
+    fvdm = "my_package.fvdm:FVDM"
+
+``model.type`` in a scenario names a registered controller (by its ``name``).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib.metadata import entry_points
+
+from platoon_ros.errors import InputError
+from platoon_ros.model.controllers.base import Controller, Input, Observation, Param
+from platoon_ros.model.controllers.fovm import FOVM
+from platoon_ros.model.controllers.ovm import OVM
+from platoon_ros.model.controllers.povm import POVM
+from platoon_ros.model.controllers.tovm import TOVM
+
+GROUP = "platoon_ros.controllers"
+BUILT_IN: tuple[type[Controller], ...] = (OVM, POVM, TOVM, FOVM)
+
+__all__ = ["GROUP", "BUILT_IN", "Controller", "Input", "Observation", "Param", "ControllerError", "registry", "get"]
+
+
+class ControllerError(InputError):
+    """A controller that cannot be loaded or is not registered."""
+
+
+@lru_cache(maxsize=1)
+def registry() -> dict[str, type[Controller]]:
+    """Every registered controller by name: the built-ins first, then entry points."""
+    out: dict[str, type[Controller]] = {c.name: c for c in BUILT_IN}
+    for ep in sorted(entry_points(group=GROUP), key=lambda e: e.name):
+        if ep.value.startswith("platoon_ros.model.controllers."):
+            continue  # our own, listed above
+        try:
+            cls = ep.load()
+        except Exception as err:  # a broken plugin must not take the others down
+            raise ControllerError(f"controller entry point {ep.name!r} ({ep.value}): cannot be loaded: "
+                                  f"{type(err).__name__}: {err}") from None
+        if not (isinstance(cls, type) and issubclass(cls, Controller)) or not getattr(cls, "name", ""):
+            raise ControllerError(f"controller entry point {ep.name!r} ({ep.value}): not a Controller subclass "
+                                  f"with a name")
+        if cls.name in out and out[cls.name] is not cls:
+            raise ControllerError(f"controller entry point {ep.name!r}: the name {cls.name!r} is taken")
+        out[cls.name] = cls
+    return out
+
+
+def get(name: str) -> Controller:
+    """An instance of the controller registered as ``name``."""
+    known = registry()
+    if name not in known:
+        raise ControllerError(f"model.type = {name!r}: must be one of {', '.join(known)}")
+    return known[name]()

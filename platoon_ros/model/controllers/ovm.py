@@ -1,0 +1,23 @@
+"""OVM, the optimal velocity model (Bando et al. 1995): a [V(x_{i+1} - x_i) - v_i]."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
+
+SENSITIVITY = Param("a", 0.8, 0.0, unit="1/s", doc="sensitivity: how fast the speed follows V(headway)")
+
+
+class OVM(Controller):
+    name = "ovm"
+    summary = "a [V(x_{i+1} - x_i) - v_i]"
+    source = "Bando, Hasebe, Nakayama, Shibata, Sugiyama (1995), Phys. Rev. E 51, 1035"
+    params = (SENSITIVITY,)
+    inputs = (Input("predecessor", ("position",)),)
+
+    def acceleration(self, k: Params, obs: Observation) -> Any:
+        u = obs.V(obs.predecessor.position - obs.position)
+        u -= obs.velocity
+        u *= k["a"]
+        return u

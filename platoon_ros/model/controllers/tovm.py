@@ -1,0 +1,40 @@
+"""T-OVM, the leader plus the predecessor (Hui & Zhang):
+a [V(x_{i+1} - x_i) - v_i] + b [V((x_N - x_i) / (N - i)) - v_i]."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
+from platoon_ros.model.controllers.ovm import OVM, SENSITIVITY
+
+LEADER_SENSITIVITY = Param("b", 0.0, 0.0, unit="1/s", doc="sensitivity to the leader term")
+
+
+class TOVM(Controller):
+    name = "tovm"
+    summary = "a [V(x_{i+1} - x_i) - v_i] + b [V((x_N - x_i) / (N - i)) - v_i]"
+    source = "Hui & Zhang, A new platooning model for connected and autonomous vehicles to improve string stability"
+    params = (SENSITIVITY, LEADER_SENSITIVITY)
+    inputs = (Input("predecessor", ("position",)), Input("leader", ("position",)))
+
+    def acceleration(self, k: Params, obs: Observation) -> Any:
+        x, v = obs.position, obs.velocity
+        u = obs.V(obs.predecessor.position - x)
+        u -= v
+        u *= k["a"]
+        gap = obs.leader.position - x
+        gap /= obs.vehicles_to_leader
+        w = obs.V(gap)
+        w -= v
+        w *= k["b"]
+        u += w
+        return u
+
+    def ring_closure(self, k: Params) -> tuple[Controller, dict[str, Any]]:
+        """The ring leader follows vehicle 1 by OVM with a + b (the paper's Theorem 3.3)."""
+        return OVM(), {"a": k["a"] + k["b"]}
+
+    def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]]:
+        """While the leader's broadcast is stale: OVM on the predecessor with a."""
+        return OVM(), {"a": k["a"]}

@@ -1,0 +1,121 @@
+"""The step kernel: the one place that owns the order of a step.
+
+Step j of a run, for a batch of runs that share their shapes:
+
+1. :meth:`StepKernel.begin`: the ``set_velocity`` disturbances of step j overwrite v_j;
+2. :meth:`StepKernel.delivered`: what the channel (after the fault plan and the receivers'
+   checks) delivers from every sender at slot j: position, velocity, acceleration;
+3. an acceleration source writes the commands of step j into ``acceleration[j]``: the
+   in-process engine's :class:`~platoon_ros.model.fleet.Fleet` computes them, the world
+   node collects them from the vehicle nodes;
+4. :meth:`StepKernel.finish`: the timeout policy answers for dead vehicles, acceleration
+   disturbances replace commands, and the integrator advances to step j + 1.
+
+The in-process engine and the world node are two drivers of this kernel; neither writes the
+order of a step itself.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from platoon_ros.model import world
+from platoon_ros.model.faults import FaultPlan, timeout_acceleration
+from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, initial_state
+
+
+class StepKernel:
+    """The state histories of ``runs`` runs of one scenario and the order of their steps.
+
+    ``position``, ``velocity``, ``acceleration`` have shape (steps + 1, runs, N);
+    ``acceleration[j]`` is applied from step j to j + 1.
+    """
+
+    def __init__(self, scenario: dict, runs: int = 1):
+        p = self.p = Platoon.from_scenario(scenario)
+        self.runs, self.n, self.steps = runs, p.count, p.steps
+        self.plan = channel_plan(scenario)
+        self.faults = FaultPlan.from_scenario(scenario, self.plan)
+        self.channel = self.faults.channel  # what receivers hold once they rejected invalid copies
+        self.ideal = self.plan.ideal and not self.faults.changes_channel
+        self.disturbances = disturbance_plan(scenario)
+        self.leader_profile = world.leader_profile(p)
+        shape = (p.steps + 1, runs, p.count)
+        self.position = np.empty(shape)
+        self.velocity = np.empty(shape)
+        self.acceleration = np.empty(shape)
+        self.position[0], self.velocity[0] = initial_state(scenario)
+        self._sender = np.arange(p.count)
+
+    # --- the step, in order ---------------------------------------------------------------
+    def begin(self, j: int) -> None:
+        """Step j starts: its ``set_velocity`` disturbances overwrite v_j."""
+        world.override_velocity(self.disturbances, j, self.velocity[j])
+
+    def delivered(self, j: int, fields: set[str] | frozenset[str] = frozenset({"position"})) -> dict[str, np.ndarray]:
+        """Each sender's broadcast as receivers hold it at slot j: field -> (runs, N) array.
+
+        A message describing step s carries x_s, v_s and the acceleration applied from s - 1
+        to s; before any real message, the step-0 state extrapolated back at constant velocity
+        (``model.channel``) with zero acceleration.
+        """
+        out: dict[str, np.ndarray] = {}
+        if self.ideal:
+            if "position" in fields:
+                out["position"] = self.position[j]
+            if "velocity" in fields:
+                out["velocity"] = self.velocity[j]
+            if "acceleration" in fields:
+                out["acceleration"] = self.acceleration[j - 1] if j else np.zeros((self.runs, self.n))
+            return out
+        s = self.channel.source[:, j]
+        idx = self._sender
+        if "position" in fields:
+            out["position"] = self.channel.delivered_positions(j, self.position, self.velocity)
+        if "velocity" in fields:
+            real = self.velocity[np.maximum(s, 0), :, idx].T
+            out["velocity"] = np.where(s >= 0, real, self.velocity[0][:, idx])
+        if "acceleration" in fields:
+            real = self.acceleration[np.maximum(s - 1, 0), :, idx].T
+            out["acceleration"] = np.where(s >= 1, real, 0.0)
+        return out
+
+    def leader_velocity_next(self, j: int) -> np.ndarray | None:
+        """The open-road leader's prescribed velocity at step j + 1 (None on the ring)."""
+        return None if self.leader_profile is None else self.leader_profile[j + 1]
+
+    def dead(self, j: int) -> np.ndarray:
+        """(N,) which vehicles the fault plan has killed by step j."""
+        return self.faults.killed_from <= j
+
+    def finish(self, j: int, dead: np.ndarray | None = None) -> None:
+        """Step j ends: dead vehicles get the timeout policy, acceleration disturbances replace
+        commands, and the state advances to step j + 1 (not after the last step)."""
+        acc = self.acceleration[j]
+        if dead is not None and dead.any():
+            previous = self.acceleration[j - 1][..., dead] if j else None
+            acc[..., dead] = timeout_acceleration(self.faults.timeout_policy, previous, self.velocity[j][..., dead],
+                                                  self.faults.brake_deceleration, self.p.dt)
+        world.apply_overrides(self.disturbances, j, acc)
+        if j < self.steps:
+            self.position[j + 1], self.velocity[j + 1] = world.advance(
+                self.p, self.disturbances, j, self.position[j], self.velocity[j], acc, self.leader_profile)
+
+    def degraded(self, j: int) -> bool:
+        """Whether leader-law followers run their fallback at slot j (the leader's broadcast is stale)."""
+        return bool(self.faults.degraded[j])
+
+
+def run_batch(kernel: StepKernel, source: Any) -> None:
+    """Drive ``kernel`` through every step with a vectorised acceleration ``source``
+    (``source.commands(x, v, delivered, degraded, leader_velocity_next, out)``)."""
+    fields = frozenset(f for fs in source.needs.values() for f in fs) | {"position"}
+    kills = bool(kernel.faults.kills)
+    for j in range(kernel.steps + 1):
+        kernel.begin(j)
+        x, v = kernel.position[j], kernel.velocity[j]
+        source.commands(x, v, kernel.delivered(j, fields), kernel.degraded(j), kernel.leader_velocity_next(j),
+                        kernel.acceleration[j])
+        kernel.finish(j, kernel.dead(j) if kills else None)
