@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import PAPER
-from platoon_ros.engine import _cosine_into, find_collisions, simulate
+from platoon_ros.engine import find_collisions, simulate
 from platoon_ros.model import control, world
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
@@ -118,6 +118,6 @@ def test_in_place_cosine_V_is_the_cosine_V():
     h = np.concatenate([np.linspace(-50.0, 90.0, 10001), [7.0, 37.0, 22.0, -0.0, 0.0, np.inf, -np.inf, np.nan]])
     out = h.copy()
     with np.errstate(invalid="ignore"):
-        _cosine_into(V, out)
+        V.inplace(out)
         want = V(h)
     assert np.array_equal(bits(out), bits(want))
