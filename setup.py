@@ -30,5 +30,12 @@ setup(
             "vehicle_node = platoon_ros.ros.entry:vehicle",
             "world_node = platoon_ros.ros.entry:world",
         ],
+        # controllers (model.type); a user's package registers its own in this group
+        "platoon_ros.controllers": [
+            "ovm = platoon_ros.model.controllers.ovm:OVM",
+            "povm = platoon_ros.model.controllers.povm:POVM",
+            "tovm = platoon_ros.model.controllers.tovm:TOVM",
+            "fovm = platoon_ros.model.controllers.fovm:FOVM",
+        ],
     },
 )

@@ -20,6 +20,7 @@ COMMANDS = [
     "platoon_ros.commands.record",
     "platoon_ros.commands.replay",
     "platoon_ros.commands.stability",
+    "platoon_ros.commands.controllers",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
