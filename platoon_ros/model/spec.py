@@ -1,0 +1,208 @@
+"""The typed scenario: what a validated scenario file says, as a tree of frozen dataclasses.
+
+``platoon_ros.scenario`` validates a YAML file once, at the edge, and returns a
+:class:`Scenario`; everything downstream reads its fields, never raw keys. ``to_dict()``
+gives the resolved mapping (every default filled in) that a bag stores on ``/world/scenario``;
+``Scenario.from_dict`` reads such a mapping back (it must already be valid).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Road:
+    type: str  # "ring" | "open"
+    length: float | None  # the ring's circumference (m); None on the open road
+
+    @property
+    def ring(self) -> bool:
+        return self.type == "ring"
+
+
+@dataclass(frozen=True)
+class Vehicles:
+    count: int
+    length: float
+
+
+@dataclass(frozen=True)
+class Model:
+    """``type`` names a registered controller; ``params`` holds every parameter it declares."""
+
+    type: str
+    params: Mapping[str, float]
+
+    def __getitem__(self, name: str) -> float:
+        return self.params[name]
+
+
+@dataclass(frozen=True)
+class OptimalVelocity:
+    type: str  # "cosine" | "triangular" | "tanh"
+    params: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class Leader:
+    type: str  # "ring_follow" | "sinusoid"
+    v0: float | None = None
+    amplitude: float | None = None
+    period: float | None = None
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    position: tuple[float, float]
+    velocity: tuple[float, float]
+    seed: int
+
+
+@dataclass(frozen=True)
+class Initial:
+    headway: float
+    perturbation: Perturbation
+
+
+@dataclass(frozen=True)
+class Simulation:
+    dt: float
+    duration: float
+    time_mode: str  # "lockstep" | "realtime"
+
+    @property
+    def steps(self) -> int:
+        """Integration steps; a run records steps + 1 states (0..steps)."""
+        return int(round(self.duration / self.dt))
+
+
+@dataclass(frozen=True)
+class Link:
+    delay: float = 0.0
+    jitter: float = 0.0
+    loss: float = 0.0
+
+
+@dataclass(frozen=True)
+class Network:
+    leader: Link
+    predecessor: Link
+    seed: int
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    time: float
+    vehicle: int
+    set_velocity: float | None = None
+    acceleration: float | None = None
+    duration: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"time": self.time, "vehicle": self.vehicle}
+        for key in ("set_velocity", "acceleration", "duration"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        return out
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One entry of the fault timeline; ``keys`` are the keys its kind has (in order)."""
+
+    kind: str
+    time: float
+    vehicle: int
+    keys: tuple[str, ...]
+    duration: float | None = None
+    probability: float | None = None
+    value: str | None = None
+    field: str | None = None
+    magnitude: float | None = None
+    offset: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {key: getattr(self, key) for key in self.keys}
+
+
+@dataclass(frozen=True)
+class Safety:
+    stale_after: float
+    max_speed: float
+    future_tolerance: float
+    timeout_policy: str  # "hold" | "brake"
+    brake_deceleration: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    road: Road
+    vehicles: Vehicles
+    model: Model
+    optimal_velocity: OptimalVelocity
+    leader: Leader
+    initial: Initial
+    simulation: Simulation
+    network: Network
+    safety: Safety
+    disturbances: tuple[Disturbance, ...] = ()
+    faults: tuple[Fault, ...] = field(default=())
+
+    @property
+    def steps(self) -> int:
+        return self.simulation.steps
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved mapping, in the order of the scenario file's sections."""
+        link = lambda k: {"delay": k.delay, "jitter": k.jitter, "loss": k.loss}  # noqa: E731
+        leader: dict[str, Any] = {"type": self.leader.type}
+        if self.leader.type == "sinusoid":
+            leader.update(v0=self.leader.v0, amplitude=self.leader.amplitude, period=self.leader.period)
+        p = self.initial.perturbation
+        return {
+            "name": self.name,
+            "description": self.description,
+            "road": {"type": self.road.type, "length": self.road.length},
+            "vehicles": {"count": self.vehicles.count, "length": self.vehicles.length},
+            "model": {"type": self.model.type, **self.model.params},
+            "optimal_velocity": {"type": self.optimal_velocity.type, **self.optimal_velocity.params},
+            "leader": leader,
+            "initial": {"headway": self.initial.headway,
+                        "perturbation": {"position": list(p.position), "velocity": list(p.velocity), "seed": p.seed}},
+            "simulation": {"dt": self.simulation.dt, "duration": self.simulation.duration,
+                           "time_mode": self.simulation.time_mode},
+            "network": {"leader": link(self.network.leader), "predecessor": link(self.network.predecessor),
+                        "seed": self.network.seed},
+            "disturbances": [d.to_dict() for d in self.disturbances],
+            "faults": [f.to_dict() for f in self.faults],
+            "safety": {"stale_after": self.safety.stale_after, "max_speed": self.safety.max_speed,
+                       "future_tolerance": self.safety.future_tolerance,
+                       "timeout_policy": self.safety.timeout_policy,
+                       "brake_deceleration": self.safety.brake_deceleration},
+        }
+
+    @classmethod
+    def from_dict(cls, s: Mapping[str, Any]) -> Scenario:
+        """The typed form of a resolved (already validated) scenario mapping."""
+        m, ov, ld, ini, net = s["model"], s["optimal_velocity"], s["leader"], s["initial"], s["network"]
+        pert = ini["perturbation"]
+        return cls(
+            name=s["name"], description=s["description"],
+            road=Road(s["road"]["type"], s["road"]["length"]),
+            vehicles=Vehicles(s["vehicles"]["count"], s["vehicles"]["length"]),
+            model=Model(m["type"], {k: v for k, v in m.items() if k != "type"}),
+            optimal_velocity=OptimalVelocity(ov["type"], {k: v for k, v in ov.items() if k != "type"}),
+            leader=Leader(ld["type"], ld.get("v0"), ld.get("amplitude"), ld.get("period")),
+            initial=Initial(ini["headway"], Perturbation(tuple(pert["position"]), tuple(pert["velocity"]),
+                                                         pert["seed"])),
+            simulation=Simulation(**s["simulation"]),
+            network=Network(Link(**net["leader"]), Link(**net["predecessor"]), net["seed"]),
+            safety=Safety(**s["safety"]),
+            disturbances=tuple(Disturbance(**d) for d in s["disturbances"]),
+            faults=tuple(Fault(keys=tuple(f), **f) for f in s["faults"]),
+        )
