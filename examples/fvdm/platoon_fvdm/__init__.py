@@ -1,0 +1,1 @@
+"""An example platoon_ros controller plugin: the full velocity difference model."""
