@@ -68,25 +68,48 @@ class Fleet:
                 needs[inp.source].update(inp.fields)
         self.needs = needs
         self._buffers = {(src, f): np.empty(shape) for src in ("predecessor", "second_ahead") for f in needs[src]}
+        # each role's controller state from the step before (0.0 at step 0): the followers' law over
+        # every column, its fallback, the ring closure over the leader's column
+        self.memory: dict[str, dict[str, Any]] = {
+            "law": {m: np.zeros(shape) for m in self.law.memory},
+            "fallback": {m: np.zeros(shape) for m in (self.fallback[0].memory if self.fallback else ())},
+            "closure": {m: np.zeros((runs, 1)) for m in (self.closure[0].memory if self.closure else ())},
+        }
+
+    @property
+    def fields(self) -> frozenset[str]:
+        """Every broadcast field some vehicle's law reads."""
+        return frozenset(f for fs in self.needs.values() for f in fs) | {"position"}
+
+    def _evaluate(self, role: str, law: Controller, k: dict[str, Any], obs: Observation) -> Any:
+        if not law.memory:
+            return law.acceleration(k, obs)
+        obs.memory = self.memory[role]
+        u, new = law.acceleration(k, obs)
+        self.memory[role] = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
+        return u
 
     def commands(self, x: np.ndarray, v: np.ndarray, delivered: dict[str, np.ndarray], degraded: bool,
-                 leader_velocity_next: np.ndarray | None, out: np.ndarray) -> None:
+                 leader_velocity_next: np.ndarray | None, out: np.ndarray, own_acceleration: Any = 0.0,
+                 own_command: Any = 0.0) -> None:
         """Write every vehicle's command into ``out`` (runs, N). ``x``, ``v``: the true state;
-        ``delivered``: field -> (runs, N) array of what each sender's broadcast says."""
+        ``delivered``: field -> (runs, N) array of what each sender's broadcast says;
+        ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
         p = self.p
         obs = Observation(position=x, velocity=v, vehicles_to_leader=self.to_leader, V=self.V, ops=NUMPY_OPS,
                           dt=p.dt, vehicle_length=p.vehicle_length,
                           predecessor=self._neighbour("predecessor", x, delivered),
                           leader=Neighbour(**{f: delivered[f][:, -1:] for f in self.needs["leader"]}),
-                          second_ahead=self._neighbour("second_ahead", x, delivered))
-        out[...] = self.law.acceleration(self.k, obs)
+                          second_ahead=self._neighbour("second_ahead", x, delivered),
+                          acceleration=own_acceleration, command=own_command)
+        out[...] = self._evaluate("law", self.law, self.k, obs)
         if degraded and self.fallback is not None:  # followers while the leader is stale
             law, k = self.fallback
-            out[:, :-1] = law.acceleration(k, obs)[:, :-1]
+            out[:, :-1] = self._evaluate("fallback", law, k, obs)[:, :-1]
         if p.ring:
             if self.closure is not None:
                 law, k = self.closure
-                out[:, -1:] = law.acceleration(k, _last_column(obs))
+                out[:, -1:] = self._evaluate("closure", law, k, _last_column(obs))
         else:
             np.subtract(leader_velocity_next, v[:, -1], out=out[:, -1])
             np.divide(out[:, -1], p.dt, out=out[:, -1])
@@ -131,9 +154,10 @@ def _last_column(obs: Observation) -> Observation:
         return a[:, -1:] if isinstance(a, np.ndarray) and a.ndim == 2 and a.shape[1] > 1 else a
 
     def nb(n: Neighbour) -> Neighbour:
-        return Neighbour(cut(n.position), cut(n.velocity), cut(n.acceleration))
+        return Neighbour(cut(n.position), cut(n.velocity), cut(n.acceleration), cut(n.command))
 
     return Observation(position=cut(obs.position), velocity=cut(obs.velocity),
                        vehicles_to_leader=obs.vehicles_to_leader[-1:], V=obs.V, ops=obs.ops, dt=obs.dt,
                        vehicle_length=obs.vehicle_length, predecessor=nb(obs.predecessor), leader=nb(obs.leader),
-                       second_ahead=nb(obs.second_ahead))
+                       second_ahead=nb(obs.second_ahead), acceleration=cut(obs.acceleration),
+                       command=cut(obs.command))

@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
 
 SOURCES = ("predecessor", "leader", "second_ahead")
-FIELDS = ("position", "velocity", "acceleration")
+# What a broadcast describing step s carries: x_s, v_s, the acceleration applied from s - 1 to s
+# and the command the sender's controller gave at s - 1 (they differ under actuator lag).
+FIELDS = ("position", "velocity", "acceleration", "command")
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,7 @@ class Neighbour:
     position: Any = None
     velocity: Any = None
     acceleration: Any = None
+    command: Any = None
 
 
 class Ops(Protocol):
@@ -91,10 +94,13 @@ class Ops(Protocol):
 class Observation:
     """What one batch of vehicles knows at one step.
 
-    ``position``, ``velocity``: the vehicles' own (true) state; ``predecessor``, ``leader``,
-    ``second_ahead``: the neighbours' broadcasts as delivered (only the declared fields are
-    filled); ``vehicles_to_leader``: N - i; ``V``: the optimal velocity function. ``V(h)``
-    may reuse ``h``'s memory (pass it a fresh expression, never an input array).
+    ``position``, ``velocity``: the vehicles' own (true) state; ``acceleration``, ``command``:
+    their own applied acceleration and command of the step before (0 at step 0);
+    ``predecessor``, ``leader``, ``second_ahead``: the neighbours' broadcasts as delivered
+    (only the declared fields are filled); ``vehicles_to_leader``: N - i; ``V``: the optimal
+    velocity function; ``memory``: the controller's own state from the step before (its
+    ``memory`` names, 0.0 at step 0). ``V(h)`` may reuse ``h``'s memory (pass it a fresh
+    expression, never an input array).
     """
 
     position: Any
@@ -107,6 +113,9 @@ class Observation:
     predecessor: Neighbour = field(default_factory=Neighbour)
     leader: Neighbour = field(default_factory=Neighbour)
     second_ahead: Neighbour = field(default_factory=Neighbour)
+    acceleration: Any = 0.0
+    command: Any = 0.0
+    memory: dict[str, Any] = field(default_factory=dict)
 
 
 Params = Mapping[str, Any]
@@ -116,7 +125,9 @@ class Controller:
     """A control law. Subclasses set the class attributes and define :meth:`acceleration`.
 
     ``name``: what ``model.type`` names; ``summary``: its formula in one line; ``source``: where
-    it comes from; ``params``: its parameters; ``inputs``: the broadcasts it reads.
+    it comes from; ``params``: its parameters; ``inputs``: the broadcasts it reads; ``memory``:
+    the names of the state it carries from step to step (a filter, say): then
+    :meth:`acceleration` returns ``(command, {name: new value})`` instead of the command alone.
     """
 
     name: ClassVar[str]
@@ -124,6 +135,7 @@ class Controller:
     source: ClassVar[str] = ""
     params: ClassVar[tuple[Param, ...]] = ()
     inputs: ClassVar[tuple[Input, ...]] = ()
+    memory: ClassVar[tuple[str, ...]] = ()
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
         """The commanded acceleration (m/s^2) of every vehicle of ``obs``; ``k`` maps each
@@ -157,7 +169,8 @@ class Controller:
         return {"name": cls.name, "summary": cls.summary, "source": cls.source,
                 "params": [{"name": p.name, "default": p.default, "low": _finite(p.low), "high": _finite(p.high),
                             "low_open": p.low_open, "unit": p.unit, "doc": p.doc} for p in cls.params],
-                "inputs": [{"source": i.source, "fields": list(i.fields)} for i in cls.inputs]}
+                "inputs": [{"source": i.source, "fields": list(i.fields)} for i in cls.inputs],
+                "memory": list(cls.memory)}
 
 
 def _finite(x: float) -> float | None:
