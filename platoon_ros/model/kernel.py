@@ -139,7 +139,7 @@ class StepKernel:
             u[..., dead] = timeout_acceleration(self.faults.timeout_policy, previous, self.velocity[j][..., dead],
                                                 self.faults.brake_deceleration, self.p.dt)
         acc = self.acceleration[j]
-        if u is not acc:
+        if self.command is not self.acceleration:
             self._actuate(j, u, acc)
         world.apply_overrides(self.disturbances, j, acc)
         if j < self.steps:

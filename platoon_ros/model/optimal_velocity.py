@@ -63,7 +63,8 @@ class CosineOV:
         """``__call__`` written into ``h`` itself (a float64 array): the same operations, no temporaries."""
         np.subtract(h, self.h_min, out=h)
         np.divide(h, self.h_max - self.h_min, out=h)
-        np.clip(h, 0.0, 1.0, out=h)
+        np.maximum(h, 0.0, out=h)  # np.clip(h, 0, 1), without its per-call overhead
+        np.minimum(h, 1.0, out=h)
         np.multiply(np.pi, h, out=h)
         np.cos(h, out=h)
         np.subtract(1.0, h, out=h)

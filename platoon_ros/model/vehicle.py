@@ -67,7 +67,8 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
                                                      p.leader["period"])
         return float((v_next - velocity) / p.dt)
     law, k = law_of(p, vehicle_id, model)
-    obs = Observation(position=position, velocity=velocity, vehicles_to_leader=n - vehicle_id, V=p.V.scalar,
+    to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
+    obs = Observation(position=position, velocity=velocity, vehicles_to_leader=to_leader, V=p.V.scalar,
                       ops=FLOAT_OPS, dt=p.dt, vehicle_length=p.vehicle_length)
     for inp in law.inputs:
         setattr(obs, inp.source, Neighbour(position=_neighbour_position(p, vehicle_id, inp.source, position,
@@ -78,7 +79,7 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
 def _neighbour_position(p: Platoon, i: int, source: str, position: float, inputs: Mapping[int, float]) -> float:
     n = p.count
     if source == "leader":
-        return inputs[n]
+        return inputs[1] + p.ring_length if i == n else inputs[n]  # (the ring leader's is vehicle 1)
     ahead = i + 1 if source == "predecessor" else i + 2
     if ahead <= n:
         return inputs[ahead]

@@ -117,6 +117,19 @@ class Observation:
     command: Any = 0.0
     memory: dict[str, Any] = field(default_factory=dict)
 
+    # The gaps a law most often needs, head to head (the engine computes them without copies).
+    def headway(self) -> Any:
+        """x_{i+1} - x_i, a fresh value (``V`` may consume it)."""
+        return self.predecessor.position - self.position
+
+    def leader_gap(self) -> Any:
+        """x_N - x_i, a fresh value."""
+        return self.leader.position - self.position
+
+    def second_gap(self) -> Any:
+        """x_{i+2} - x_i, a fresh value."""
+        return self.second_ahead.position - self.position
+
 
 Params = Mapping[str, Any]
 
@@ -143,10 +156,12 @@ class Controller:
         raise NotImplementedError
 
     def ring_closure(self, k: Params) -> tuple[Controller, dict[str, Any]]:
-        """The law (and its parameters) by which the ring leader follows vehicle 1 (at x_1 + L).
-        Default: the controller itself, when it reads only its predecessor."""
-        if any(i.source != "predecessor" for i in self.inputs):
-            raise NotImplementedError(f"{self.name}: reads more than its predecessor; define ring_closure")
+        """The law (and its parameters) by which the ring leader follows vehicle 1.
+
+        The ring leader sees vehicle 1 (at x_1 + L) as its predecessor and as its leader, vehicle 2
+        (at x_2 + L) as its second vehicle ahead, and N - i = 1. Default: the controller itself
+        with the same parameters (P-OVM then is OVM with a). Return the controller itself with
+        other parameters (T-OVM: a + b, 0), or another controller."""
         return self, dict(k)
 
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]] | None:

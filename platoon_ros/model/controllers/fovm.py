@@ -20,11 +20,11 @@ class FOVM(Controller):
     inputs = (Input("predecessor", ("position",)), Input("second_ahead", ("position",)))
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
-        x, v = obs.position, obs.velocity
-        u = obs.V(obs.predecessor.position - x)
+        v = obs.velocity
+        u = obs.V(obs.headway())
         u -= v
         u *= k["a"]
-        half = obs.second_ahead.position - x
+        half = obs.second_gap()
         half *= 0.5
         w = obs.V(half)
         w -= v

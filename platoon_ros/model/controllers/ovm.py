@@ -17,7 +17,7 @@ class OVM(Controller):
     inputs = (Input("predecessor", ("position",)),)
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
-        u = obs.V(obs.predecessor.position - obs.position)
+        u = obs.V(obs.headway())
         u -= obs.velocity
         u *= k["a"]
         return u

@@ -19,11 +19,11 @@ class TOVM(Controller):
     inputs = (Input("predecessor", ("position",)), Input("leader", ("position",)))
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
-        x, v = obs.position, obs.velocity
-        u = obs.V(obs.predecessor.position - x)
+        v = obs.velocity
+        u = obs.V(obs.headway())
         u -= v
         u *= k["a"]
-        gap = obs.leader.position - x
+        gap = obs.leader_gap()
         gap /= obs.vehicles_to_leader
         w = obs.V(gap)
         w -= v
@@ -32,8 +32,9 @@ class TOVM(Controller):
         return u
 
     def ring_closure(self, k: Params) -> tuple[Controller, dict[str, Any]]:
-        """The ring leader follows vehicle 1 by OVM with a + b (the paper's Theorem 3.3)."""
-        return OVM(), {"a": k["a"] + k["b"]}
+        """The ring leader follows vehicle 1 by OVM with a + b (the paper's Theorem 3.3): T-OVM
+        with (a + b, 0), whose two terms then read the same vehicle."""
+        return self, {"a": k["a"] + k["b"], "b": 0.0 * k["b"]}
 
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]]:
         """While the leader's broadcast is stale: OVM on the predecessor with a."""
