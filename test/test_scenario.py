@@ -50,7 +50,7 @@ def test_defaults_are_filled_and_kept():
     assert s["network"]["seed"] == 1
     assert s["simulation"]["time_mode"] == "lockstep"
     o = load_scenario(PAPER / "open_ovm_a1p2_p5.yaml")
-    assert o["optimal_velocity"]["length"] if "length" in o["optimal_velocity"] else True
+    assert o["optimal_velocity"] == {"type": "triangular", "v_max": 30.0, "rho_c": 5 / 37, "rho_max": 5 / 7}
     assert o["leader"] == {"type": "sinusoid", "v0": 15.0, "amplitude": 5.0, "period": 5.0}
 
 
