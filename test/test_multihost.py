@@ -123,9 +123,18 @@ LISTENER = textwrap.dedent("""
 """)
 
 
-def test_talker_and_listener_on_two_hosts(lab, procs, tmp_path):
+@pytest.fixture
+def lease():
+    """A ROS domain leased for the whole test (the allocator's lock, released at teardown)."""
+    from platoon_ros.ros import domain
+
+    with domain.acquire() as held:
+        yield held
+
+
+def test_talker_and_listener_on_two_hosts(lease, lab, procs, tmp_path):  # lease first: released last
     lb = lab(hosts=2, isolated=1)
-    env = dds_env(np.random.randint(30, 100))
+    env = dds_env(lease.domain_id)
     talker = procs.start(lb, lb.hosts[0], [PY, "-c", TALKER, "25"], env)
     listener = procs.start(lb, lb.hosts[1], [PY, "-c", LISTENER, "25", "5"], env)
     # the control: same domain, same machine, no link to the bridge -> must hear nothing
@@ -140,14 +149,6 @@ def test_talker_and_listener_on_two_hosts(lab, procs, tmp_path):
     # and the messages did cross the veth
     assert lb.tx_bytes(lb.hosts[0]) > 0 and lb.tx_bytes(lb.hosts[1]) > 0
     os.killpg(talker.pid, signal.SIGTERM)
-
-
-def test_netem_delay_on_the_veth(lab):
-    lb = lab(hosts=1)
-    refusal = lb.netem(lb.hosts[0], 50.0, 1.0)
-    if refusal is not None:
-        pytest.skip(f"tc netem not available in this kernel: 'tc qdisc add ... netem' says {refusal!r}")
-    pytest.fail("tc netem works here: write the delay/loss comparison of issue 6 item 5")  # pragma: no cover
 
 
 # --- the platoon run: world on one host, vehicles on others ---------------------------------
@@ -178,34 +179,61 @@ def start_run(lb: netns.Lab, procs: Procs, scenario: dict, out: Path, tmp: Path,
     return world, vehicles
 
 
-@pytest.mark.parametrize("overrides", [["simulation.duration=3"],
-                                       ["simulation.duration=3", "network.leader.delay=0.3", "model.type=tovm",
-                                        "model.b=0.4"]], ids=["ideal", "leader_delay"])
-def test_world_and_vehicles_on_separate_hosts_equal_the_engine(lab, procs, tmp_path, overrides):
+def run_across_hosts(lb: netns.Lab, procs: Procs, overrides: list[str], tmp_path: Path, domain_id: int):
+    """World on host 1, three vehicle processes on the others; the run and its engine twin,
+    the twin built from the scenario file and the overrides."""
     from platoon_ros import bag, engine
-    from platoon_ros.ros import domain
     from platoon_ros.scenario import load_scenario
 
     s = load_scenario(CONFIG / "ring_povm.yaml", overrides)
-    lb = lab(hosts=4)
     out = tmp_path / "bag"
-    with domain.acquire(None) as lease:
-        world, vehicles = start_run(lb, procs, s, out, tmp_path, lease.domain_id,
-                                    [[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]])
-        try:
-            w_out, w_err = world.communicate(timeout=120)
-        except subprocess.TimeoutExpired:
-            pytest.fail("the world did not finish within 120 s")
+    world, vehicles = start_run(lb, procs, s, out, tmp_path, domain_id,
+                                [[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]])
+    try:
+        w_out, w_err = world.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the world did not finish within 120 s")
     assert world.returncode == 0, w_err[-2000:]
     for v in vehicles:  # the vehicle processes end with the run
         v.wait(timeout=30)
-    run = bag.read_run(out)
-    assert run.complete and len(run.step) == 31
-    ref = engine.simulate(s)
-    assert np.allclose(run.position, ref.position[:, 0], rtol=0, atol=1e-9)
-    assert np.allclose(run.velocity, ref.velocity[:, 0], rtol=0, atol=1e-9)
+    return bag.read_run(out), engine.simulate(s)
+
+
+def assert_bits_equal(run, ref) -> None:
+    assert run.complete and list(run.step) == list(range(ref.position.shape[0]))
+    for name in ("position", "velocity", "acceleration"):
+        assert getattr(run, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), name
+
+
+@pytest.mark.parametrize("overrides", [["simulation.duration=3"],
+                                       ["simulation.duration=3", "network.leader.delay=0.3", "model.type=tovm",
+                                        "model.b=0.4"]], ids=["ideal", "leader_delay"])
+def test_world_and_vehicles_on_separate_hosts_equal_the_engine(lease, lab, procs, tmp_path, overrides):
+    lb = lab(hosts=4)
+    run, ref = run_across_hosts(lb, procs, overrides, tmp_path, lease.domain_id)
+    assert len(run.step) == 31
+    assert_bits_equal(run, ref)
     # the broadcasts went over the network: every host sent on its veth
     assert all(lb.tx_bytes(h) > 0 for h in lb.hosts)
+
+
+def test_netem_delay_and_loss_on_every_veth_leave_a_lockstep_run_equal_to_its_twin(lease, lab, procs, tmp_path):
+    """Real network delay and packet loss (tc netem on each host's eth0) only slow a lockstep
+    run down: reliable DDS resends what is lost and the world waits for every command, so the
+    states stay bit for bit the engine's. Skipped, with the kernel's answer, where netem is missing."""
+    lb = lab(hosts=4)
+    for host in lb.hosts:
+        refusal = lb.netem(host, 20.0, 2.0)
+        if refusal is not None:
+            pytest.skip(f"tc netem not available in this kernel: 'tc qdisc add ... netem' says {refusal!r}")
+    run, ref = run_across_hosts(lb, procs, ["simulation.duration=2"], tmp_path, lease.domain_id)
+    assert_bits_equal(run, ref)
+    for host in lb.hosts:  # the qdisc was in the path: netem itself sent packets
+        shown = subprocess.run(["tc", "-n", host, "-s", "qdisc", "show", "dev", "eth0"], capture_output=True,
+                               text=True, check=True, timeout=30).stdout
+        assert "netem" in shown and "delay 20" in shown, shown
+        sent = int(shown.split("Sent ", 1)[1].split()[0])
+        assert sent > 0, shown
 
 
 def test_the_lab_never_touches_the_root_namespace_and_cleans_up_on_failure(can_netns):

@@ -38,7 +38,7 @@ def assert_equals_engine(rec, scenario: dict) -> None:
     r = engine.simulate(scenario)
     for got, want in ((rec.position, r.position), (rec.velocity, r.velocity), (rec.acceleration, r.acceleration)):
         assert got.shape == want[:, 0].shape
-        assert np.max(np.abs(got - want[:, 0])) <= 1e-9
+        assert got.tobytes() == want[:, 0].tobytes()  # bit for bit
 
 
 def states_complete(out: Path, rec) -> None:

@@ -121,15 +121,19 @@ def probe(run: LiveRun, *args: str) -> dict:
     return json.loads(proc.stdout)
 
 
-def assert_equals_engine(path: Path, scenario: dict | None = None) -> None:
+def assert_equals_engine(path: Path, scenario: dict, stored: bool = True) -> None:
+    """The bag's states equal, bit for bit, the engine's run of ``scenario``: build it from the
+    scenario file and the run's overrides (never from the bag's own /world/scenario). ``stored``:
+    the bag's scenario is that one too (not so when disturbances came in over /world/disturb)."""
     run = bag.read_run(path)
-    ref = engine.simulate(run.scenario if scenario is None else scenario)
+    ref = engine.simulate(scenario)
     steps = ref.position.shape[0]
     assert run.complete
     assert list(run.step) == list(range(steps))
     for name in ("position", "velocity", "acceleration"):
         got, want = getattr(run, name), getattr(ref, name)[:, 0]
-        assert np.abs(got - want).max() <= 1e-9, name
+        assert got.shape == want.shape and got.tobytes() == want.tobytes(), name
+    assert not stored or run.scenario == scenario
 
 
 BUILTIN_SUBSCRIPTIONS = {"/clock", "/parameter_events"}
@@ -162,7 +166,7 @@ def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
     assert code == 0, run.stderr()
     assert "bag: " in stdout and "41/41 steps" in stdout
     s = load_scenario(RING, ["simulation.duration=4", f"disturbances=[{good}]"])
-    assert_equals_engine(run.out, s)
+    assert_equals_engine(run.out, s, stored=False)
     events = bag.read_run(run.out).events
     kinds = [e["kind"] for e in events]
     assert "disturbance_accepted" in kinds and "set_velocity" in kinds
@@ -185,7 +189,7 @@ def test_tovm_graph_with_vehicles_grouped(live):
         "/vehicle_11/ego_state", "/vehicle_12/position"}
     code, _ = run.finish()
     assert code == 0, run.stderr()
-    assert_equals_engine(run.out)
+    assert_equals_engine(run.out, load_scenario(RING, ["model.type=tovm", "model.b=0.4", "simulation.duration=2"]))
 
 
 def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
@@ -198,10 +202,13 @@ def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
                  "--set", "network.leader.loss=0.2", "--set", "network.predecessor.delay=0.2",
                  "--vehicles-per-process", "6")
     assert delayed.domain_id != lossy.domain_id
-    for run in (delayed, lossy):
+    twins = {delayed: ["simulation.duration=4", "network.leader.delay=0.5"],
+             lossy: ["simulation.duration=4", "model.type=tovm", "model.b=0.3", "network.predecessor.jitter=0.3",
+                     "network.leader.loss=0.2", "network.predecessor.delay=0.2"]}
+    for run, overrides in twins.items():
         code, _ = run.finish()
         assert code == 0, run.stderr()
-        assert_equals_engine(run.out)
+        assert_equals_engine(run.out, load_scenario(RING, overrides))
     slots, stamps = [], []
     from platoon_ros.msgdefs import decode
 
@@ -276,7 +283,8 @@ def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
     assert len(rec.step) == 21
     held = [(e["step"], e["vehicle_id"]) for e in rec.events if e["kind"] == "command_held"]
     if not held:
-        assert_equals_engine(run.out)
+        # --time-mode changes the launch, not the stored scenario
+        assert_equals_engine(run.out, load_scenario(RING, ["simulation.duration=2"]))
     for j, vid in held:  # the hold policy: a missed command repeats the vehicle's last one
         assert rec.acceleration[j, vid - 1] == (rec.acceleration[j - 1, vid - 1] if j else 0.0)
 
@@ -302,7 +310,7 @@ def test_every_paper_scenario_on_ros_equals_the_engine(live, path):
     run = live(path.stem, str(path), "--vehicles-per-process", "4", "--no-progress")
     code, _ = run.finish(timeout=600)
     assert code == 0, run.stderr()
-    assert_equals_engine(run.out)
+    assert_equals_engine(run.out, load_scenario(path))
 
 
 def test_nodes_run_by_hand_one_terminal_each(tmp_path):
@@ -439,8 +447,8 @@ def test_world_killed_hard_fails_the_run_and_keeps_the_complete_chunks(live):
     assert not (run.out / "metadata.yaml").exists()
     rec = bag.read_run(run.out)
     assert not rec.complete and len(rec.step) > 0 and list(rec.step) == list(range(len(rec.step)))
-    ref = engine.simulate(rec.scenario)
-    assert np.abs(rec.position - ref.position[:len(rec.step), 0]).max() <= 1e-9
+    ref = engine.simulate(load_scenario(RING, ["simulation.duration=3000"]))
+    assert rec.position.tobytes() == ref.position[:len(rec.step), 0].tobytes()
 
 def _thread_policies(pid: int) -> dict[str, int]:
     """{thread name (tid): scheduling policy} of every thread of a process."""
