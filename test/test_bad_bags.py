@@ -4,7 +4,7 @@ line and exit 2, or read what is readable and say TRUNCATED; never a traceback o
 from __future__ import annotations
 
 import os
-import random
+import contextlib
 import re
 import sqlite3
 
@@ -17,8 +17,13 @@ from platoon_ros import cdr, engine
 from platoon_ros.scenario import load_scenario
 
 
-def ros_env() -> dict:
-    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(random.randint(30, 99))}
+@contextlib.contextmanager
+def ros_env():
+    """Loopback and a ROS domain leased for as long as the block uses it."""
+    from platoon_ros.ros import domain
+
+    with domain.acquire() as lease:
+        yield {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(lease.domain_id)}
 
 
 class _Good(tuple):
@@ -187,7 +192,8 @@ def test_analyze_refuses_what_is_not_a_run(kind, tmp_path, good):
 @pytest.mark.parametrize("kind", BAD)
 def test_replay_refuses_what_is_not_a_bag(kind, tmp_path, good):
     path = make_case(kind, tmp_path, good)
-    assert_one_line_error(platoon_cli("replay", path, "--rate", "1000", timeout=60, env=ros_env()), "replay")
+    with ros_env() as env:
+        assert_one_line_error(platoon_cli("replay", path, "--rate", "1000", timeout=60, env=env), "replay")
 
 
 @pytest.mark.parametrize("kind", PARTIAL)
@@ -218,7 +224,8 @@ def assert_partial_or_error(proc, command: str) -> None:
 @pytest.mark.parametrize("kind", PARTIAL)
 def test_replay_of_a_truncated_bag_says_so(kind, tmp_path, good):
     path = make_case(kind, tmp_path, good)
-    assert_partial_or_error(platoon_cli("replay", path, "--rate", "1000", timeout=60, env=ros_env()), "replay")
+    with ros_env() as env:
+        assert_partial_or_error(platoon_cli("replay", path, "--rate", "1000", timeout=60, env=env), "replay")
 
 
 @pytest.mark.parametrize("kind", FLIPPED)

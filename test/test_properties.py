@@ -383,7 +383,7 @@ def small_bag(tmp_path_factory):
 
 @pytest.mark.parametrize("key", sorted(OUT_OF_RANGE), ids=lambda k: " ".join(k))
 def test_numeric_flags_out_of_range(key, small_bag, tmp_path):
-    import random
+    from platoon_ros.ros import domain
 
     argv, values, in_process = OUT_OF_RANGE[key]
     for value in values:
@@ -391,8 +391,9 @@ def test_numeric_flags_out_of_range(key, small_bag, tmp_path):
         if in_process:
             code, err = run_cli(args)
         else:
-            env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(random.randint(30, 99))}
-            proc = platoon_cli(*args, timeout=60, env=env)
+            with domain.acquire() as lease:  # held while the tool may touch the domain
+                env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(lease.domain_id)}
+                proc = platoon_cli(*args, timeout=60, env=env)
             code, err = proc.returncode, proc.stderr
         assert_one_line_naming(code, err, key[1])
         assert not (tmp_path / "out").exists(), f"{key} {value} created --out"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -158,16 +159,18 @@ def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path,
     live analysis sees every state and equals the offline analysis of the run's own bag."""
     from platoon_ros.ros import domain
 
-    lease = domain.acquire()
-    domain_id = lease.domain_id
-    lease.close()  # the launcher locks it for the run
-    env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    # the launcher leases the run's domain and holds it; the observer joins the domain it names
     run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
                  str(tmp_path / "run"), "--set", "simulation.duration=5", "--vehicles-per-process", "12",
-                 "--domain-id", str(domain_id), "--wait-observers", "1"], env)
+                 "--wait-observers", "1"], {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     deadline = time.monotonic() + 60
+    domain_id = None
     while "graph complete" not in (line := run.stderr.readline()):
         assert time.monotonic() < deadline and line, "the run did not start"
+        if m := re.search(r"ROS_DOMAIN_ID=(\d+)", line):
+            domain_id = int(m.group(1))
+    assert domain_id is not None
+    env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     # the vehicles are matched and the world waits: without an observer it would be done by now
     assert "waiting for 1 observer(s) on /world/states and /world/scenario" in line
     time.sleep(1.0)
@@ -335,15 +338,17 @@ def test_record_a_live_ros_runtime_run(tmp_path, procs):
     """platoon record on a real distributed run: /world/states has steps + 1 messages, equal to the run's bag."""
     from platoon_ros.ros import domain
 
-    lease = domain.acquire()
-    domain_id = lease.domain_id
-    lease.close()  # the launcher locks it for the run
-    env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    # the launcher leases the run's domain and holds it; step 0 waits for the recorder, started
+    # on the domain the launcher names
+    run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
+                 str(tmp_path / "run"), "--set", "simulation.duration=5", "--wait-observers", "1"],
+                {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    deadline = time.monotonic() + 60
+    while not (m := re.search(r"ROS_DOMAIN_ID=(\d+)", line := run.stderr.readline())):
+        assert time.monotonic() < deadline and line, "the run did not name its domain"
+    env = domain.ros_environment(int(m.group(1))) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec")], env)
     _wait_line(rec, "recording to")
-    run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
-                 str(tmp_path / "run"), "--set", "simulation.duration=5", "--domain-id", str(domain_id),
-                 "--wait-observers", "1", "--no-progress"], env)
     out, err = run.communicate(timeout=180)
     assert run.returncode == 0, err
     code, rec_out, rec_err = _stop(rec)

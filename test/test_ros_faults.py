@@ -261,6 +261,11 @@ from platoon_ros.ros import qos
 rclpy.init()
 node = rclpy.create_node("rogue")
 pub = node.create_publisher(AccelerationCommand, "/vehicle_3/cmd", qos.STEP)
+# also an observer of the run, so that --wait-observers 1 holds step 0 until the world knows it
+from platoon_msgs.msg import PlatoonState
+from std_msgs.msg import String
+node.create_subscription(PlatoonState, "/world/states", lambda m: None, qos.OBSERVER, raw=True)
+node.create_subscription(String, "/world/scenario", lambda m: None, qos.LATCHED, raw=True)
 mine = [e for e in node.get_publishers_info_by_topic("/vehicle_3/cmd") if e.node_name == "rogue"]
 print("ready", bytes(mine[0].endpoint_gid).hex(), flush=True)
 while True:
@@ -271,19 +276,14 @@ while True:
 
 
 def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # noqa: F811
-    from platoon_ros.ros import domain as domains
-
-    lease = domains.acquire(None)  # a free domain for the rogue, which is there before the run starts
-    domain = lease.domain_id
-    lease.close()
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    # the launcher leases the domain and holds it; step 0 waits until the rogue is matched
+    run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "1", "--wait-observers", "1")
+    env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
     rogue = subprocess.Popen([sys.executable, "-c", ROGUE], env=env, stdout=subprocess.PIPE, text=True)
     try:
         ready, gid = rogue.stdout.readline().split()
         assert ready == "ready"
-        run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "1",
-                   "--domain-id", str(domain))
         code, stdout = run.finish(timeout=120)
     finally:
         rogue.kill()

@@ -37,7 +37,7 @@ CASES = {
 DISTURBED = (CONFIG / "ring_povm.yaml", RING5 + [DISTURBANCES], 5)
 
 
-def run_on_ros(live, name, path, overrides, per_process):
+def run_on_ros(live, name, path, overrides, per_process):  # noqa: F811
     args = [str(path), "--vehicles-per-process", str(per_process), "--no-progress"]
     for o in overrides:
         args += ["--set", o]
@@ -60,7 +60,7 @@ def assert_bits_equal(recorded, ref):
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_ros_lockstep_is_bit_identical_to_the_engine(live, case):
+def test_ros_lockstep_is_bit_identical_to_the_engine(live, case):  # noqa: F811
     path, overrides, per_process = CASES[case]
     s = load_scenario(path, overrides)
     ref = engine.simulate(s)
@@ -69,7 +69,7 @@ def test_ros_lockstep_is_bit_identical_to_the_engine(live, case):
     assert recorded.scenario == s
 
 
-def test_disturbance_timeline_on_ros_follows_the_documented_rule(live):
+def test_disturbance_timeline_on_ros_follows_the_documented_rule(live):  # noqa: F811
     """set_velocity at t = 3 s sets vehicle 2's velocity at step 30; acceleration -2.5 for 1.5 s
     replaces vehicle 5's applied acceleration for steps 60..74; and the run equals the engine."""
     path, overrides, per_process = DISTURBED

@@ -13,7 +13,6 @@ cannot) and update README "Security (SROS2)".
 from __future__ import annotations
 
 import os
-import random
 import shutil
 import subprocess
 import sys
@@ -112,8 +111,11 @@ NODE = textwrap.dedent("""
 
 def create_node(env_extra: dict) -> str:
     env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_SECURITY")}
-    env.update(ROS_DOMAIN_ID=str(random.randint(30, 99)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **env_extra)
-    proc = subprocess.run([sys.executable, "-c", NODE], capture_output=True, text=True, timeout=60, env=env)
+    from platoon_ros.ros import domain
+
+    with domain.acquire() as lease:  # held for the node's whole life
+        env.update(ROS_DOMAIN_ID=str(lease.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **env_extra)
+        proc = subprocess.run([sys.executable, "-c", NODE], capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.strip()
 
