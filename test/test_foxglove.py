@@ -65,9 +65,11 @@ def _check_states(states: list[dict], out, steps: int):
     run = bag.read_run(out)
     assert [m["step"] for m in states] == list(range(steps + 1))  # every step, in order
     h = headways(run.position, run.scenario["road"]["length"])
-    np.testing.assert_allclose(np.array([m["headway"] for m in states], dtype=float), h, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(np.array([m["velocity"] for m in states]), run.velocity, rtol=0, atol=1e-12)
-    np.testing.assert_allclose([m["time"] for m in states], run.time, atol=1e-9)
+    # JSON numbers round-trip doubles exactly, so the live view carries the bag's bits
+    np.testing.assert_array_equal(np.array([m["headway"] for m in states], dtype=float), h)
+    np.testing.assert_array_equal(np.array([m["velocity"] for m in states]), run.velocity)
+    # time is j dt live and whole nanoseconds in the bag: equal to rounding only
+    np.testing.assert_allclose([m["time"] for m in states], run.time, rtol=0, atol=1e-12)
 
 
 def test_inprocess_run_streams_every_state_and_event(tmp_path):

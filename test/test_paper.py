@@ -7,7 +7,7 @@ import json
 import re
 
 import pytest
-from conftest import platoon_cli
+from conftest import PAPER, platoon_cli
 
 from platoon_ros import paper
 
@@ -124,3 +124,15 @@ def test_paper_on_the_ros_backend(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     claims = json.loads((tmp_path / "ros" / "claims.json").read_text())
     assert claims["backend"] == "ros" and claims["all_hold"]
+    # every bag the claims were read from equals, bit for bit, the engine's run of its file
+    from platoon_ros import bag, engine
+    from platoon_ros.scenario import load_scenario
+
+    files = sorted(PAPER.glob("*.yaml"))
+    assert len(files) == 32
+    for f in files:
+        s = load_scenario(f)
+        rec, ref = bag.read_run(tmp_path / "ros" / "bags" / s["name"]), engine.simulate(s)
+        assert rec.complete and len(rec.step) == ref.position.shape[0], f.name
+        for name in ("position", "velocity", "acceleration"):
+            assert getattr(rec, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), (f.name, name)

@@ -191,6 +191,12 @@ def test_delayed_ring_on_ros_lockstep_matches_discrete_prediction(tmp_path, step
                 os.kill(proc.pid, signal.SIGKILL)
                 proc.wait()
     run = bag.read_run(out)
+    from platoon_ros import engine
+    from platoon_ros.scenario import load_scenario
+
+    ref = engine.simulate(load_scenario(scen))  # the ROS run is the engine's, bit for bit
+    assert run.position.tobytes() == ref.position[:, 0].tobytes()
+    assert run.velocity.tobytes() == ref.velocity[:, 0].tobytes()
     terms = st.platoon_terms("ovm", 1.2, 0.0, 3, True, 66.0)
     links = {"leader": tau, "predecessor": tau}
     lin = st.linearise_about(terms, COSINE, links, ring_length=66.0)
