@@ -184,10 +184,13 @@ def test_no_faults_leave_the_channel_as_it_is():
     fp = FaultPlan.from_scenario(s, base)
     assert np.array_equal(fp.channel.source, base.source)
     assert not fp.changes_channel and not fp.rejections
-    # the delivery rule restated here is the channel's own, for every sender
+    # the fault layer's delivery rule is the channel's, and both are the independent oracle's
+    from test_channel_oracle import oracle_source
+
     for k in range(1, 13):
         d = base.links[k].delay_steps(base.dt)
         assert np.array_equal(newest_delivered(base.arrival[k - 1], base.lost[k - 1], d), base.source[k - 1])
+        assert base.source[k - 1].tolist() == oracle_source(base.steps, base.dt, base.links[k], s["network"]["seed"], k)
 
 
 def test_outage_holds_the_last_message_and_degrades_then_recovers():
@@ -348,33 +351,74 @@ def test_base_channel_plan_object_is_not_modified():
 
 # --- the in-process engine under faults ----------------------------------------------------
 
-def per_vehicle_twin(s):
-    """The run as the world and vehicle nodes compute it: one vehicle at a time, through
-    ``vehicle.command`` and the plan's tables (no vectorised engine code)."""
-    from platoon_ros.model import vehicle, world
-    from platoon_ros.model.platoon import Platoon, disturbance_plan, initial_state
+def cosine_v(h, c):
+    """README "Optimal velocity functions": the paper's cosine V (eq. ovf1)."""
+    if h <= c["h_min"]:
+        return 0.0
+    if h >= c["h_max"]:
+        return c["v_max"]
+    return c["v_max"] / 2 * (1 - math.cos(math.pi * (h - c["h_min"]) / (c["h_max"] - c["h_min"])))
 
-    p = Platoon.from_scenario(s)
-    fp = FaultPlan.from_scenario(s)
-    dist = disturbance_plan(s)
-    profile = world.leader_profile(p)
-    n, steps = p.count, p.steps
-    pos, vel, acc = np.empty((steps + 1, n)), np.empty((steps + 1, n)), np.empty((steps + 1, n))
-    pos[0], vel[0] = initial_state(s)
+
+def triangular_v(h, c, length):
+    """README: V_I with occupancy rho = l / h."""
+    rho = length / h
+    if rho <= c["rho_c"]:
+        return c["v_max"]
+    if rho >= c["rho_max"]:
+        return 0.0
+    return c["v_max"] * c["rho_c"] * (rho - c["rho_max"]) / (rho * (c["rho_c"] - c["rho_max"]))
+
+
+def independent_loop(s, fp, x0, v0):
+    """The documented equations, one vehicle at a time in plain Python (no product code but the
+    fault plan's tables, whose rules the tests above check by hand): README "The models",
+    "Conventions" (ring closure, open-road leader, Euler velocity and Heun position), "The channel
+    model" (delivered = the source step's state, pre-start states extrapolated), degradation of
+    leader-listening followers to OVM, and the kill timeout policies (hold, brake)."""
+    n, dt = s["vehicles"]["count"], s["simulation"]["dt"]
+    steps = round(s["simulation"]["duration"] / dt)
+    a, b, law = s["model"]["a"], s["model"]["b"], s["model"]["type"]
+    ov, ring = s["optimal_velocity"], s["road"]["type"] == "ring"
+    length = s["vehicles"]["length"]
+    V = (lambda h: cosine_v(h, ov)) if ov["type"] == "cosine" else (lambda h: triangular_v(h, ov, length))
+    L = s["road"]["length"] if ring else None
+    ld = s["leader"]
+    brake, policy = s["safety"]["brake_deceleration"], s["safety"]["timeout_policy"]
+    x = [[float(q) for q in x0]]
+    v = [[float(q) for q in v0]]
+    acc = []
     for j in range(steps + 1):
-        world.override_velocity(dist, j, vel[j])
-        inputs = {k: fp.channel.delivered(k, j, pos, vel, acc)[1] for k in range(1, n + 1)}
+        def seen(k):  # sender k's position as the channel delivers it at slot j
+            src = int(fp.channel.source[k - 1, j])
+            return x[src][k - 1] if src >= 0 else x[0][k - 1] + v[0][k - 1] * src * dt
+        row = []
         for i in range(1, n + 1):
-            law = fallback_law(p.model, i < n) if fp.degraded[j] and i < n else p.model
+            xi, vi = x[j][i - 1], v[j][i - 1]
             if fp.killed_from[i - 1] <= j:
-                acc[j, i - 1] = timeout_acceleration(fp.timeout_policy, acc[j - 1, i - 1] if j else None,
-                                                     vel[j, i - 1], fp.brake_deceleration, p.dt)
-            else:
-                acc[j, i - 1] = vehicle.command(p, i, j, pos[j, i - 1], vel[j, i - 1], inputs, model=law)
-        world.apply_overrides(dist, j, acc[j])
+                if policy == "hold":
+                    row.append(acc[j - 1][i - 1] if j else 0.0)
+                else:  # brake, but never reverse
+                    row.append(-min(brake, max(vi, 0.0) / dt))
+                continue
+            if i == n and not ring:
+                row.append((ld["v0"] + ld["amplitude"] * math.sin(2 * math.pi * (j + 1) * dt / ld["period"]) - vi) / dt)
+                continue
+            if i == n:  # ring closure: OVM on vehicle 1, sensitivity a (ovm, povm) or a + b (tovm)
+                row.append((a + b if law == "tovm" else a) * (V(seen(1) + L - xi) - vi))
+                continue
+            mine = "ovm" if fp.degraded[j] and law in ("povm", "tovm") else law
+            own = a * (V(seen(i + 1) - xi) - vi)
+            look = V((seen(n) - xi) / (n - i)) - vi
+            row.append({"ovm": own, "povm": a * look, "tovm": own + b * look}[mine])
+        acc.append(row)
         if j < steps:
-            pos[j + 1], vel[j + 1] = world.advance(p, dist, j, pos[j], vel[j], acc[j], profile)
-    return fp, pos, vel, acc
+            v_next = [v[j][i] + row[i] * dt for i in range(n)]
+            if not ring:  # the open-road leader's velocity is the sinusoid exactly
+                v_next[-1] = ld["v0"] + ld["amplitude"] * math.sin(2 * math.pi * (j + 1) * dt / ld["period"])
+            x.append([x[j][i] + (v[j][i] + v_next[i]) * dt / 2 for i in range(n)])
+            v.append(v_next)
+    return np.array(x), np.array(v), np.array(acc)
 
 
 ENGINE_CASES = {
@@ -397,14 +441,14 @@ ENGINE_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(ENGINE_CASES))
-def test_engine_equals_its_per_vehicle_twin_under_faults(case):
+def test_engine_equals_an_independent_per_vehicle_loop_under_faults(case):
     from platoon_ros.engine import simulate
 
     faults, overrides = ENGINE_CASES[case]
     base = PAPER / "open_povm_a1p2_p10.yaml" if case.startswith("open") else CONFIG / "ring_povm.yaml"
     s = scenario(faults, *overrides, base=base)
-    fp, pos, vel, acc = per_vehicle_twin(s)
     r = simulate(s)
+    pos, vel, acc = independent_loop(s, FaultPlan.from_scenario(s), r.position[0, 0], r.velocity[0, 0])
     assert np.allclose(r.position[:, 0], pos, rtol=0, atol=1e-9)
     assert np.allclose(r.velocity[:, 0], vel, rtol=0, atol=1e-9)
     assert np.allclose(r.acceleration[:, 0], acc, rtol=0, atol=1e-9)
