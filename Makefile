@@ -7,7 +7,7 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all clean msgs bench tools
+.PHONY: setup run test test-slow test-all test-ci clean msgs bench tools
 
 setup: $(STAMP)
 
@@ -48,14 +48,18 @@ msgs: $(MSG_STAMP)
 run: setup
 	$(VENV)/bin/platoon demo --out $(OUT)
 
+# -rs: every skip prints its reason (e.g. no tc netem in this kernel)
 test: setup
-	$(PY) -m pytest -q -m "not slow" test
+	$(PY) -m pytest -q -rs -m "not slow" test
 
 test-slow: setup
-	$(PY) -m pytest -q -m slow test
+	$(PY) -m pytest -q -rs -m slow --durations=10 test
 
 test-all: setup
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -rs test
+
+# what CI runs (.ci/run): the fast set, then the slow set (docs/design/testing.md has the budget)
+test-ci: test test-slow
 
 bench: setup
 	$(PY) bench/run.py
