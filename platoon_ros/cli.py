@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+from platoon_ros.errors import InputError, PlatoonError
+
 # Subcommand modules, in the order ``platoon --help`` lists them.
 COMMANDS = [
     "platoon_ros.commands.run",
@@ -25,7 +27,7 @@ COMMANDS = [
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
-class UsageError(Exception):
+class UsageError(InputError):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
@@ -50,15 +52,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from platoon_ros.bag import BagError
-    from platoon_ros.scenario import ScenarioError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (UsageError, ScenarioError, BagError) as err:
-        print(f"platoon {args.command}: error: {err}", file=sys.stderr)
+    except (InputError, BagError) as err:  # ScenarioError, UsageError, any bad input: one line
+        print(f"platoon {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_USAGE
+    except PlatoonError as err:  # a failure the package raised on purpose, not bad input
+        print(f"platoon {args.command}: error: {_one_line(err)}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print(f"platoon {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -68,6 +72,14 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_FAILED
+
+
+def _one_line(err: Exception) -> str:
+    from platoon_ros.untrusted import SHOW_CHARS
+
+    text = " ".join(str(err).split())  # one line whatever the message held
+    limit = 8 * SHOW_CHARS  # a message quoting several short values; never a whole file
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def main_exit() -> None:

@@ -15,11 +15,21 @@ from typing import Any
 
 import yaml
 
+from platoon_ros.errors import InputError
 from platoon_ros.model.control import MODELS
+from platoon_ros.untrusted import load_yaml, load_yaml_file, show
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file or override is invalid. ``str(err)`` is a one-line explanation."""
+
+
+# Input limits (docs/reference/input-limits.md). The file size, nesting and alias bounds are
+# platoon_ros.untrusted's.
+MAX_VEHICLES = 1000
+MAX_STEPS = 10_000_000
+MAX_STATE_VALUES = 20_000_000  # vehicles.count * (steps + 1): each state array is at most 160 MB
+MAX_ACCELERATION = 100.0  # m/s^2, about 10 g: no vehicle brakes or accelerates harder
 
 
 ROAD_TYPES = ("ring", "open")
@@ -63,18 +73,16 @@ _DISTURBANCE_KEYS = {"time", "vehicle", "set_velocity", "acceleration", "duratio
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
     """Read a scenario file, apply ``dotted.key=value`` overrides and resolve it."""
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"scenario file {str(path)!r}: no such file")
     try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ScenarioError(f"scenario file {str(path)!r}: not valid YAML{where}") from None
+        raw = load_yaml_file(path, "scenario file")
+    except ScenarioError:
+        raise
+    except InputError as err:
+        raise ScenarioError(str(err)) from None
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
-        raise ScenarioError(f"scenario file {str(path)!r}: must be a mapping of keys, got {type(raw).__name__}")
+        raise ScenarioError(f"scenario file {show(str(path))}: must be a mapping of keys, got {type(raw).__name__}")
     raw.setdefault("name", path.stem)
     return resolve(raw, overrides)
 
@@ -93,22 +101,22 @@ def resolve(raw: dict, overrides: list[str] | None = None) -> dict:
 def apply_override(raw: dict, item: str) -> None:
     """Apply one ``dotted.key=value`` (value parsed as YAML) in place."""
     if "=" not in item:
-        raise ScenarioError(f"--set {item!r}: expected dotted.key=value")
+        raise ScenarioError(f"--set {show(item)}: expected dotted.key=value")
     key, _, text = item.partition("=")
     key = key.strip()
     parts = key.split(".")
     if not key or any(not p for p in parts):
-        raise ScenarioError(f"--set {item!r}: empty key")
+        raise ScenarioError(f"--set {show(item)}: empty key")
     try:
-        value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError:
-        raise ScenarioError(f"--set {key}={text!r}: value is not valid YAML") from None
+        value = load_yaml(text, f"--set {show(key)}") if text.strip() else None
+    except InputError as err:
+        raise ScenarioError(str(err)) from None
     node = raw
     for p in parts[:-1]:
         if p not in node or node[p] is None:
             node[p] = {}
         if not isinstance(node[p], dict):
-            raise ScenarioError(f"--set {key}: {p!r} is not a mapping")
+            raise ScenarioError(f"--set {show(key)}: {show(p)} is not a mapping")
         node = node[p]
     node[parts[-1]] = value
 
@@ -131,11 +139,11 @@ def _merge(default: Any, given: Any, prefix: str) -> Any:
         if given is None:
             given = {}
         if not isinstance(given, dict):
-            raise ScenarioError(f"{prefix or 'scenario'} = {given!r}: must be a mapping")
+            raise ScenarioError(f"{prefix or 'scenario'} = {show(given)}: must be a mapping")
         out = {}
         for key in given:
             if key not in default:
-                raise ScenarioError(f"{_join(prefix, key)}: unknown key (known: {', '.join(default)})")
+                raise ScenarioError(f"{_join(prefix, _key(key))}: unknown key (known: {', '.join(default)})")
         for key, dval in default.items():
             out[key] = _merge(dval, given.get(key), _join(prefix, key)) if key in given else copy.deepcopy(dval)
         return out
@@ -144,6 +152,11 @@ def _merge(default: Any, given: Any, prefix: str) -> Any:
 
 def _join(prefix: str, key: Any) -> str:
     return f"{prefix}.{key}" if prefix else str(key)
+
+
+def _key(key: Any) -> str:
+    """A key from the file as it goes into a message: short, and quoted only when it is not a plain name."""
+    return key if isinstance(key, str) and key.isidentifier() and len(key) <= 40 else show(key)
 
 
 def _derive(s: dict) -> None:
@@ -171,14 +184,14 @@ def _derive(s: dict) -> None:
 
 def _typed(given: Any, table: dict, key: str) -> dict:
     if not isinstance(given, dict):
-        raise ScenarioError(f"{key} = {given!r}: must be a mapping with a 'type'")
+        raise ScenarioError(f"{key} = {show(given)}: must be a mapping with a 'type'")
     kind = given.get("type")
     if not isinstance(kind, str) or kind not in table:
-        raise ScenarioError(f"{key}.type = {kind!r}: must be one of {', '.join(table)}")
+        raise ScenarioError(f"{key}.type = {show(kind)}: must be one of {', '.join(table)}")
     out = dict(table[kind])
     for k, v in given.items():
         if k not in out:
-            raise ScenarioError(f"{key}.{k}: unknown key for type {kind} (known: {', '.join(out)})")
+            raise ScenarioError(f"{key}.{_key(k)}: unknown key for type {kind} (known: {', '.join(out)})")
         out[k] = v
     return out
 
@@ -196,13 +209,13 @@ def _num(s: dict, dotted: str, *, positive=False, nonneg=False, below_one=False)
     for p in dotted.split("."):
         node = node[p]
     if not _is_number(node) or not math.isfinite(node):
-        raise ScenarioError(f"{dotted} = {node!r}: must be a finite number")
+        raise ScenarioError(f"{dotted} = {show(node)}: must be a finite number")
     if positive and node <= 0:
-        raise ScenarioError(f"{dotted} = {node!r}: must be > 0")
+        raise ScenarioError(f"{dotted} = {show(node)}: must be > 0")
     if nonneg and node < 0:
-        raise ScenarioError(f"{dotted} = {node!r}: must be >= 0")
+        raise ScenarioError(f"{dotted} = {show(node)}: must be >= 0")
     if below_one and not (0 <= node < 1):
-        raise ScenarioError(f"{dotted} = {node!r}: must be in [0, 1)")
+        raise ScenarioError(f"{dotted} = {show(node)}: must be in [0, 1)")
     return float(node)
 
 
@@ -216,35 +229,37 @@ def _set_float(s: dict, dotted: str, **kw) -> None:
 
 def _validate(s: dict) -> None:
     if not isinstance(s["name"], str) or not s["name"]:
-        raise ScenarioError(f"name = {s['name']!r}: must be a non-empty string")
+        raise ScenarioError(f"name = {show(s['name'])}: must be a non-empty string")
     if not isinstance(s["description"], str):
-        raise ScenarioError(f"description = {s['description']!r}: must be a string")
+        raise ScenarioError(f"description = {show(s['description'])}: must be a string")
     road = s["road"]
     if road["type"] not in ROAD_TYPES:
-        raise ScenarioError(f"road.type = {road['type']!r}: must be one of {', '.join(ROAD_TYPES)}")
+        raise ScenarioError(f"road.type = {show(road['type'])}: must be one of {', '.join(ROAD_TYPES)}")
     ring = road["type"] == "ring"
     count = s["vehicles"]["count"]
     if not _is_int(count) or count < 2:
-        raise ScenarioError(f"vehicles.count = {count!r}: must be a whole number >= 2")
+        raise ScenarioError(f"vehicles.count = {show(count)}: must be a whole number >= 2")
+    if count > MAX_VEHICLES:
+        raise ScenarioError(f"vehicles.count = {count}: over the limit of {MAX_VEHICLES} vehicles")
     _set_float(s, "vehicles.length", positive=True)
     model = s["model"]
     if model["type"] not in MODELS:
-        raise ScenarioError(f"model.type = {model['type']!r}: must be one of {', '.join(MODELS)}")
+        raise ScenarioError(f"model.type = {show(model['type'])}: must be one of {', '.join(MODELS)}")
     _set_float(s, "model.a", nonneg=True)
     _set_float(s, "model.b", nonneg=True)
     if model["a"] + model["b"] <= 0:
-        raise ScenarioError(f"model.a = {model['a']!r}: a + b must be > 0")
+        raise ScenarioError(f"model.a = {show(model['a'])}: a + b must be > 0")
     ov = s["optimal_velocity"]
     for k in ov:
         if k != "type":
             _set_float(s, f"optimal_velocity.{k}", positive=True)
     if ov["type"] == "cosine" and ov["h_max"] <= ov["h_min"]:
-        raise ScenarioError(f"optimal_velocity.h_max = {ov['h_max']!r}: must be > h_min = {ov['h_min']!r}")
+        raise ScenarioError(f"optimal_velocity.h_max = {show(ov['h_max'])}: must be > h_min = {show(ov['h_min'])}")
     if ov["type"] == "triangular" and not ov["rho_c"] < ov["rho_max"]:
-        raise ScenarioError(f"optimal_velocity.rho_max = {ov['rho_max']!r}: must be > rho_c = {ov['rho_c']!r}")
+        raise ScenarioError(f"optimal_velocity.rho_max = {show(ov['rho_max'])}: must be > rho_c = {show(ov['rho_c'])}")
     leader = s["leader"]
     if ring and leader["type"] != "ring_follow":
-        raise ScenarioError(f"leader.type = {leader['type']!r}: the ring's leader must be ring_follow")
+        raise ScenarioError(f"leader.type = {show(leader['type'])}: the ring's leader must be ring_follow")
     if not ring and leader["type"] == "ring_follow":
         raise ScenarioError("leader.type = 'ring_follow': only on road.type ring (open road: sinusoid)")
     if leader["type"] == "sinusoid":
@@ -254,71 +269,80 @@ def _validate(s: dict) -> None:
     if ring:
         _set_float(s, "road.length", positive=True)
     elif road["length"] is not None:
-        raise ScenarioError(f"road.length = {road['length']!r}: the open road has no length (leave it out)")
+        raise ScenarioError(f"road.length = {show(road['length'])}: the open road has no length (leave it out)")
     _set_float(s, "initial.headway", positive=True)
     if ring and abs(s["initial"]["headway"] - road["length"] / count) > 1e-9:
-        raise ScenarioError(f"initial.headway = {s['initial']['headway']!r}: on the ring it must equal "
-                            f"road.length / vehicles.count = {road['length'] / count!r}")
+        raise ScenarioError(f"initial.headway = {show(s['initial']['headway'])}: on the ring it must equal "
+                            f"road.length / vehicles.count = {show(road['length'] / count)}")
     pert = s["initial"]["perturbation"]
     for k in ("position", "velocity"):
         rng = pert[k]
         if (not isinstance(rng, list) or len(rng) != 2 or not all(_is_number(v) and math.isfinite(v) for v in rng)
                 or rng[0] > rng[1]):
-            raise ScenarioError(f"initial.perturbation.{k} = {rng!r}: must be a range [low, high] of numbers")
+            raise ScenarioError(f"initial.perturbation.{k} = {show(rng)}: must be a range [low, high] of numbers")
         pert[k] = [float(v) for v in rng]
     for k in ("perturbation.seed",):
         if not _is_int(pert["seed"]) or pert["seed"] < 0:
-            raise ScenarioError(f"initial.{k} = {pert['seed']!r}: must be a whole number >= 0")
+            raise ScenarioError(f"initial.{k} = {show(pert['seed'])}: must be a whole number >= 0")
     sim = s["simulation"]
     _set_float(s, "simulation.dt", positive=True)
     _set_float(s, "simulation.duration", positive=True)
     if sim["duration"] < sim["dt"]:
-        raise ScenarioError(f"simulation.duration = {sim['duration']!r}: must be at least one step (dt = {sim['dt']!r})")
-    if steps_of(s) > 10_000_000:
-        raise ScenarioError(f"simulation.duration = {sim['duration']!r}: more than 10^7 steps")
+        raise ScenarioError(f"simulation.duration = {show(sim['duration'])}: must be at least one step "
+                            f"(simulation.dt = {show(sim['dt'])})")
+    steps = sim["duration"] / sim["dt"]  # a float: round() of 1e300 / 1e-300 would be inf
+    if steps > MAX_STEPS + 0.5:
+        raise ScenarioError(f"simulation.duration / simulation.dt = {sim['duration']:g} / {sim['dt']:g} = {steps:.3g} "
+                            f"steps: over the limit of 10^7 steps (raise simulation.dt or shorten simulation.duration)")
+    if count * (steps_of(s) + 1) > MAX_STATE_VALUES:
+        raise ScenarioError(f"vehicles.count * (simulation.duration / simulation.dt + 1) = {count} * "
+                            f"{steps_of(s) + 1}: over the limit of {MAX_STATE_VALUES:,} state values")
     if sim["time_mode"] not in TIME_MODES:
-        raise ScenarioError(f"simulation.time_mode = {sim['time_mode']!r}: must be one of {', '.join(TIME_MODES)}")
+        raise ScenarioError(f"simulation.time_mode = {show(sim['time_mode'])}: must be one of {', '.join(TIME_MODES)}")
     net = s["network"]
     for link in ("leader", "predecessor"):
         _set_float(s, f"network.{link}.delay", nonneg=True)
         _set_float(s, f"network.{link}.jitter", nonneg=True)
         _set_float(s, f"network.{link}.loss", below_one=True)
     if not _is_int(net["seed"]) or net["seed"] < 0:
-        raise ScenarioError(f"network.seed = {net['seed']!r}: must be a whole number >= 0")
-    if not isinstance(s["disturbances"], list):
-        raise ScenarioError(f"disturbances = {s['disturbances']!r}: must be a list of events")
-    for n, ev in enumerate(s["disturbances"]):
-        _validate_disturbance(s, n, ev)
+        raise ScenarioError(f"network.seed = {show(net['seed'])}: must be a whole number >= 0")
     from platoon_ros.model import faults
 
-    s["safety"] = faults.validate_safety(s["safety"], net, sim["dt"])
+    s["safety"] = faults.validate_safety(s["safety"], net, sim["dt"])  # first: it bounds set_velocity
+    if not isinstance(s["disturbances"], list):
+        raise ScenarioError(f"disturbances = {show(s['disturbances'])}: must be a list of events")
+    for n, ev in enumerate(s["disturbances"]):
+        _validate_disturbance(s, n, ev)
     s["faults"] = faults.validate_faults(s["faults"], count, sim["duration"], sim["dt"])
 
 
 def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
     key = f"disturbances[{n}]"
     if not isinstance(ev, dict):
-        raise ScenarioError(f"{key} = {ev!r}: must be a mapping")
+        raise ScenarioError(f"{key} = {show(ev)}: must be a mapping")
     for k in ev:
         if k not in _DISTURBANCE_KEYS:
-            raise ScenarioError(f"{key}.{k}: unknown key (known: {', '.join(sorted(_DISTURBANCE_KEYS))})")
+            raise ScenarioError(f"{key}.{_key(k)}: unknown key (known: {', '.join(sorted(_DISTURBANCE_KEYS))})")
     for k in ("time", "vehicle"):
         if k not in ev:
             raise ScenarioError(f"{key}.{k}: missing")
     t = ev["time"]
     if not _is_number(t) or not math.isfinite(t) or t < 0 or t > s["simulation"]["duration"]:
-        raise ScenarioError(f"{key}.time = {t!r}: must be a number in [0, simulation.duration]")
+        raise ScenarioError(f"{key}.time = {show(t)}: must be a number in [0, simulation.duration]")
     v = ev["vehicle"]
     if not _is_int(v) or not 1 <= v <= s["vehicles"]["count"]:
-        raise ScenarioError(f"{key}.vehicle = {v!r}: must be a vehicle id in 1..{s['vehicles']['count']}")
+        raise ScenarioError(f"{key}.vehicle = {show(v)}: must be a vehicle id in 1..{s['vehicles']['count']}")
     has_set, has_acc = "set_velocity" in ev, "acceleration" in ev
     if has_set == has_acc:
         raise ScenarioError(f"{key}: give exactly one of set_velocity or acceleration (with duration)")
-    if has_set and (not _is_number(ev["set_velocity"]) or not math.isfinite(ev["set_velocity"])):
-        raise ScenarioError(f"{key}.set_velocity = {ev['set_velocity']!r}: must be a finite number")
+    vmax = s["safety"]["max_speed"]
+    if has_set and (not _is_number(ev["set_velocity"]) or not abs(ev["set_velocity"]) <= vmax):
+        raise ScenarioError(f"{key}.set_velocity = {show(ev['set_velocity'])}: must be a number in "
+                            f"[-safety.max_speed, safety.max_speed] = [-{vmax:g}, {vmax:g}] m/s")
     if has_acc:
-        if not _is_number(ev["acceleration"]) or not math.isfinite(ev["acceleration"]):
-            raise ScenarioError(f"{key}.acceleration = {ev['acceleration']!r}: must be a finite number")
+        if not _is_number(ev["acceleration"]) or not abs(ev["acceleration"]) <= MAX_ACCELERATION:
+            raise ScenarioError(f"{key}.acceleration = {show(ev['acceleration'])}: must be a number in "
+                                f"[-{MAX_ACCELERATION:g}, {MAX_ACCELERATION:g}] m/s^2")
         d = ev.get("duration")
-        if not _is_number(d) or not d > 0:
-            raise ScenarioError(f"{key}.duration = {d!r}: must be a number > 0")
+        if not _is_number(d) or not 0 < d < math.inf:
+            raise ScenarioError(f"{key}.duration = {show(d)}: must be a finite number > 0")

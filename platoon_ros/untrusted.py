@@ -27,6 +27,7 @@ from platoon_ros.errors import InputError
 MAX_FILE_BYTES = 1 << 20  # a scenario, a sweep file, a bag's metadata.yaml
 MAX_DEPTH = 50
 MAX_NODES = 200_000  # YAML nodes with every alias expanded
+MAX_INT_CHARS = 64  # an integer literal (longer ones cost quadratic time, or fail in int())
 SHOW_CHARS = 80
 
 _repr = reprlib.Repr()
@@ -37,7 +38,11 @@ _repr.maxstring, _repr.maxother, _repr.maxlong = SHOW_CHARS, SHOW_CHARS, SHOW_CH
 def show(value: Any, limit: int = SHOW_CHARS) -> str:
     """``repr(value)`` for an error message: never longer than about ``limit`` characters,
     and never walking more than a few levels of a nested value."""
-    text = _repr.repr(value)
+    try:
+        text = _repr.repr(value)
+    except ValueError:  # an int past Python's digit limit for str()
+        text = f"<{type(value).__name__} of about {int(value.bit_length() * 0.30103)} digits>" \
+            if isinstance(value, int) else f"<{type(value).__name__}>"
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
@@ -121,7 +126,13 @@ class _BoundedLoader(yaml.SafeLoader):
             raise _Limit(f"more than {self.max_nodes} values once its aliases are expanded")
         return node
 
+    def construct_yaml_int(self, node: Any) -> Any:
+        if len(node.value) > MAX_INT_CHARS:
+            raise _Limit(f"an integer of more than {MAX_INT_CHARS} characters at line {node.start_mark.line + 1}")
+        return super().construct_yaml_int(node)
 
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
 _BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
