@@ -176,28 +176,57 @@ class RecordedRun:
 
 
 def mcap_file(path: str | Path) -> Path:
-    """The MCAP file of a bag directory (or the file itself)."""
+    """The MCAP file of a bag directory (or the file itself): a regular file, never a FIFO or
+    device (opening one would block or read forever); metadata.yaml is read within
+    ``platoon_ros.untrusted``'s bounds."""
+    from platoon_ros.errors import InputError
+    from platoon_ros.untrusted import load_yaml_file, show
+
     path = Path(path)
-    if path.is_file():
+    kind = _file_kind(path)
+    if kind == "file":
         return path
-    if not path.is_dir():
-        raise BagError(f"bag {str(path)!r}: no such file or directory")
+    if kind is None:
+        raise BagError(f"bag {show(str(path))}: no such file or directory")
+    if kind != "dir":
+        raise BagError(f"bag {show(str(path))}: is not a regular file or a directory (a FIFO, socket or device)")
     meta = path / "metadata.yaml"
-    if meta.is_file():
+    if _file_kind(meta) is not None:
         try:
-            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            info = load_yaml_file(meta, "metadata.yaml")["rosbag2_bagfile_information"]
             files = info["relative_file_paths"]
+        except InputError as err:
+            raise BagError(f"bag {show(str(path))}: {err}") from None
         except Exception:
-            raise BagError(f"bag {str(path)!r}: metadata.yaml is not rosbag2 metadata") from None
-        if info.get("storage_identifier") != "mcap":
-            raise BagError(f"bag {str(path)!r}: storage {info.get('storage_identifier')!r} is not mcap")
-        if not isinstance(files, list) or not files or not (path / str(files[0])).is_file():
-            raise BagError(f"bag {str(path)!r}: metadata.yaml names {files!r}, which is not in the directory")
+            raise BagError(f"bag {show(str(path))}: metadata.yaml is not rosbag2 metadata") from None
+        if not isinstance(info, dict) or info.get("storage_identifier") != "mcap":
+            storage = info.get("storage_identifier") if isinstance(info, dict) else None
+            raise BagError(f"bag {show(str(path))}: storage {show(storage)} is not mcap")
+        if not isinstance(files, list) or not files or not isinstance(files[0], str) \
+                or _file_kind(path / files[0]) != "file":
+            raise BagError(f"bag {show(str(path))}: metadata.yaml names {show(files)}, which is not a regular "
+                           f"file in the directory")
         return path / files[0]
     found = sorted(path.glob("*.mcap"))
     if not found:
-        raise BagError(f"bag {str(path)!r}: no metadata.yaml and no .mcap file")
+        raise BagError(f"bag {show(str(path))}: no metadata.yaml and no .mcap file")
+    if _file_kind(found[0]) != "file":
+        raise BagError(f"bag {show(str(path))}: {show(found[0].name)} is not a regular file (a FIFO, socket or "
+                       f"device)")
     return found[0]
+
+
+def _file_kind(path: Path) -> str | None:
+    """'file', 'dir', 'other' (FIFO, socket, device) or None (absent), following symbolic links."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError:
+        return "other"
+    return "file" if stat.S_ISREG(mode) else "dir" if stat.S_ISDIR(mode) else "other"
 
 
 class _BoundedFile:

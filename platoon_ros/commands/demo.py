@@ -11,8 +11,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="the headline comparison: ring road, N = 12, OVM vs P-OVM at the same a",
                        description="Run the ring road (N = 12, L = 264 m) under OVM and P-OVM at the same "
                                    "sensitivity a, record both, and say whether the perturbation grew or decayed.")
-    p.add_argument("--out", default="runs/demo", metavar="DIR", help="parent directory of the two bags "
-                                                                    "(default: %(default)s; replaced if present)")
+    p.add_argument("--out", default="runs/demo", metavar="DIR",
+                   help="parent directory of the two bags and the plots (default: %(default)s); an earlier demo "
+                        "there is replaced: exactly the files its DIR/.platoon-manifest.json lists")
     p.add_argument("-a", "--sensitivity", type=float, default=0.8, help="sensitivity a (default: %(default)s)")
     p.add_argument("--backend", choices=("inprocess", "ros"), default="ros",
                    help="engine to run on (default: %(default)s)")
@@ -29,11 +30,8 @@ def perturbation_trend(position: np.ndarray, ring_length: float, dt: float, wind
 
 
 def main(args) -> int:
-    from platoon_ros import analysis, bag
+    from platoon_ros import outdir
     from platoon_ros.cli import UsageError
-    from platoon_ros.commands.run import prepare_out, run_inprocess
-    from platoon_ros.plots import runs
-    from platoon_ros.scenario import load_scenario
 
     config = Path(__file__).resolve().parents[2] / "config" / "ring_povm.yaml"
     if not config.is_file():
@@ -42,11 +40,23 @@ def main(args) -> int:
         config = Path(get_package_share_directory("platoon_ros")) / "config" / "ring_povm.yaml"
     if not args.sensitivity > 0:
         raise UsageError(f"--sensitivity {args.sensitivity!r}: must be > 0")
-    root = Path(args.out)
+    root = outdir.prepare_tree(args.out, True, "demo")
+    try:
+        return _demo(args, config, root)
+    finally:  # interrupted too: what was written so far stays replaceable
+        outdir.write_manifest(root, "demo")
+
+
+def _demo(args, config: Path, root: Path) -> int:
+    from platoon_ros import analysis, bag
+    from platoon_ros.commands.run import prepare_out, run_inprocess
+    from platoon_ros.plots import runs
+    from platoon_ros.scenario import load_scenario
+
     rows, results, series = [], [], []
     for model in ("ovm", "povm"):
         s = load_scenario(config, [f"model.type={model}", f"model.a={args.sensitivity}", f"name=ring_{model}"])
-        out = prepare_out(str(root / model), force=True)
+        out = prepare_out(str(root / model), force=False)  # the tree was emptied above
         if args.backend == "ros":
             from platoon_ros.ros import launcher
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 
 def add_parser(sub) -> None:
     p = sub.add_parser("paper", help="reproduce the paper: run all 32 experiments, draw every figure, check claims",
@@ -11,19 +9,14 @@ def add_parser(sub) -> None:
                                    "analyse the bags, write every figure of the paper under DIR/figures, Table 1 "
                                    "(DIR/table1.csv) and DIR/report.md, which sets each figure beside the paper's "
                                    "claim. Exit status 1 if a claim does not hold.")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (must be empty or absent)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (must be empty or absent); "
+                   "every file written is listed in DIR/.platoon-manifest.json")
     p.add_argument("--backend", choices=("inprocess", "ros"), default="inprocess",
                    help="engine to run the experiments on (default: %(default)s)")
-    p.add_argument("--force", action="store_true", help="replace DIR if it holds an earlier paper run")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier paper run in DIR: remove exactly the files its manifest lists "
+                        "(anything else in DIR: refused, nothing removed)")
     p.set_defaults(func=main)
-
-
-def _prepare(out: str, force: bool) -> Path:
-    from platoon_ros.commands.run import prepare_out
-
-    path = prepare_out(out, force, lambda p: (p / "report.md").exists(), "an earlier paper run")
-    path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 def main(args) -> int:
@@ -34,13 +27,15 @@ def main(args) -> int:
             from platoon_ros.ros import launcher  # noqa: F401
         except ImportError:
             raise UsageError("--backend ros: the ROS 2 runtime (platoon_ros.ros.launcher) is not available") from None
-    out = _prepare(args.out, args.force)
-    from platoon_ros import paper
+    from platoon_ros import outdir, paper
 
+    out = outdir.prepare_tree(args.out, args.force, "paper")
     try:
         result = paper.reproduce(out, args.backend)
     except FileNotFoundError as err:
         raise UsageError(str(err)) from None
+    finally:  # interrupted too: what was written so far stays replaceable by --force
+        outdir.write_manifest(out, "paper")
     print()
     for c in result.claims:
         mark = "HOLDS" if c.holds else "FAILS"

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 
@@ -18,7 +17,8 @@ def add_parser(sub) -> None:
     p.add_argument("--backend", choices=BACKENDS, default="ros",
                    help="inprocess: numpy reference engine; ros: one ROS 2 node per vehicle (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="bag directory to create")
-    p.add_argument("--force", action="store_true", help="replace DIR if it already holds a bag")
+    p.add_argument("--force", action="store_true", help="replace the bag in DIR: remove its metadata.yaml and the files it names (anything else "
+                        "in DIR: refused, nothing removed)")
     p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default: %(default)s)")
     add_launcher_arguments(p)
@@ -51,25 +51,12 @@ def add_launcher_arguments(p) -> None:
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 
 
-def _is_bag(path: Path) -> bool:
-    return (path / "metadata.yaml").exists() or bool(list(path.glob("*.mcap")))
+def prepare_out(out: str, force: bool) -> Path:
+    """``--out`` checked and writable: absent or empty, or (with ``force``) a bag this tool wrote,
+    whose files alone are removed (:func:`platoon_ros.outdir.prepare_bag_dir`)."""
+    from platoon_ros.outdir import prepare_bag_dir
 
-
-def prepare_out(out: str, force: bool, replaceable=_is_bag, what: str = "a bag directory") -> Path:
-    """``--out`` checked: absent or empty, or (with ``force``) one that ``replaceable`` recognises, removed."""
-    from platoon_ros.cli import UsageError
-
-    path = Path(out)
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(f"--out {out!r}: exists and is not a directory")
-        if any(path.iterdir()):
-            if not force:
-                raise UsageError(f"--out {out!r}: directory is not empty (use --force to replace it)")
-            if not replaceable(path):
-                raise UsageError(f"--out {out!r}: --force only replaces {what}, and this is not one")
-            shutil.rmtree(path)
-    return path
+    return prepare_bag_dir(out, force)
 
 
 def main(args) -> int:
@@ -85,7 +72,7 @@ def main(args) -> int:
                        time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start,
                        supervise=args.supervise, observers=args.wait_observers)
         try:
-            launcher.validate(**options)  # before prepare_out touches --out
+            launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched
             launcher.validate_faults(scenario, args.vehicles_per_process)
             out = prepare_out(args.out, args.force)
             if args.foxglove is not None:

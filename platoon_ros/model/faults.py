@@ -36,6 +36,7 @@ import numpy as np
 
 from platoon_ros.model.channel import ChannelPlan
 from platoon_ros.scenario import ScenarioError
+from platoon_ros.untrusted import show
 
 FAULT_KINDS = ("kill_vehicle", "outage", "drop", "duplicate", "reorder", "corrupt", "clock_skew")
 CORRUPTIONS = ("nan", "inf", "jump", "future_stamp", "past_stamp")
@@ -89,62 +90,63 @@ def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list
     ``faults[2].vehicle = 99: must be a vehicle id in 1..12``.
     """
     if not isinstance(faults, list):
-        raise ScenarioError(f"faults = {faults!r}: must be a list of fault entries")
+        raise ScenarioError(f"faults = {show(faults)}: must be a list of fault entries")
     return [_validate_fault(n, f, count, duration, dt) for n, f in enumerate(faults)]
 
 
 def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> dict:
     key = f"faults[{n}]"
     if not isinstance(f, dict):
-        raise ScenarioError(f"{key} = {f!r}: must be a mapping with a kind and a time")
+        raise ScenarioError(f"{key} = {show(f)}: must be a mapping with a kind and a time")
     kind = f.get("kind")
     if "kind" not in f:
         raise ScenarioError(f"{key}.kind: missing (one of {', '.join(FAULT_KINDS)})")
     if not isinstance(kind, str) or kind not in FAULT_KINDS:
-        raise ScenarioError(f"{key}.kind = {kind!r}: must be one of {', '.join(FAULT_KINDS)}")
+        raise ScenarioError(f"{key}.kind = {show(kind)}: must be one of {', '.join(FAULT_KINDS)}")
     spec = _KIND_KEYS[kind]
     known = (*_COMMON, *spec)
     for k in f:
         if k not in known:
-            raise ScenarioError(f"{key}.{k}: unknown key for kind {kind} (known: {', '.join(known)})")
+            raise ScenarioError(f"{key}.{show(k) if not (isinstance(k, str) and k.isidentifier()) else k}: "
+                                f"unknown key for kind {kind} (known: {', '.join(known)})")
     for k, (required, _d) in {"time": (True, None), **spec}.items():
         if required and k not in f:
             raise ScenarioError(f"{key}.{k}: missing (kind {kind} needs it)")
     out: dict[str, Any] = {"kind": kind}
     t = f["time"]
     if not _is_number(t) or not 0 <= t <= duration:
-        raise ScenarioError(f"{key}.time = {t!r}: must be a number in [0, simulation.duration = {duration!r}]")
+        raise ScenarioError(f"{key}.time = {show(t)}: must be a number in [0, simulation.duration = {show(duration)}]")
     out["time"] = float(t)
     vehicle = f.get("vehicle", count)
     if not _is_int(vehicle) or not 1 <= vehicle <= count:
-        raise ScenarioError(f"{key}.vehicle = {vehicle!r}: must be a vehicle id in 1..{count}")
+        raise ScenarioError(f"{key}.vehicle = {show(vehicle)}: must be a vehicle id in 1..{count}")
     out["vehicle"] = vehicle
     if "duration" in spec:
         d = f.get("duration", None if kind == "clock_skew" else dt)
         if d is not None or kind != "clock_skew":
             if not _is_number(d) or d <= 0:
-                raise ScenarioError(f"{key}.duration = {d!r}: must be a number > 0 (seconds)")
+                raise ScenarioError(f"{key}.duration = {show(d)}: must be a number > 0 (seconds)")
             d = float(d)
         out["duration"] = d
     if kind == "drop":
         p = f.get("probability", 1.0)
         if not _is_number(p) or not 0 < p <= 1:
-            raise ScenarioError(f"{key}.probability = {p!r}: must be a number in (0, 1]")
+            raise ScenarioError(f"{key}.probability = {show(p)}: must be a number in (0, 1]")
         out["probability"] = float(p)
     if kind == "corrupt":
         value = f["value"]
         if not isinstance(value, str) or value not in CORRUPTIONS:
-            raise ScenarioError(f"{key}.value = {value!r}: must be one of {', '.join(CORRUPTIONS)}")
+            raise ScenarioError(f"{key}.value = {show(value)}: must be one of {', '.join(CORRUPTIONS)}")
         out["value"] = value
         fld = f.get("field", "position")
         if fld not in CORRUPT_FIELDS or (fld != "position" and value not in ("nan", "inf")):
             allowed = ", ".join(CORRUPT_FIELDS) if value in ("nan", "inf") else "position"
-            raise ScenarioError(f"{key}.field = {fld!r}: must be {allowed} for value {value}")
+            raise ScenarioError(f"{key}.field = {show(fld)}: must be {allowed} for value {value}")
         out["field"] = fld
         if value in _DEFAULT_MAGNITUDE:
             m = f.get("magnitude", _DEFAULT_MAGNITUDE[value])
             if not _is_number(m) or m <= 0:
-                raise ScenarioError(f"{key}.magnitude = {m!r}: must be a number > 0 "
+                raise ScenarioError(f"{key}.magnitude = {show(m)}: must be a number > 0 "
                                     f"({'metres' if value == 'jump' else 'seconds'})")
             out["magnitude"] = float(m)
         elif f.get("magnitude") is not None:  # None: how a resolved scenario stores "unused"
@@ -154,7 +156,7 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
     if kind == "clock_skew":
         off = f["offset"]
         if not _is_number(off) or off == 0:
-            raise ScenarioError(f"{key}.offset = {off!r}: must be a non-zero number of seconds")
+            raise ScenarioError(f"{key}.offset = {show(off)}: must be a non-zero number of seconds")
         out["offset"] = float(off)
     return out
 
@@ -165,17 +167,17 @@ def validate_safety(safety: dict, network: dict, dt: float) -> dict:
     for k in ("stale_after", "max_speed", "brake_deceleration"):
         v = out[k]
         if not _is_number(v) or v <= 0:
-            raise ScenarioError(f"safety.{k} = {v!r}: must be a number > 0")
+            raise ScenarioError(f"safety.{k} = {show(v)}: must be a number > 0")
         out[k] = float(v)
     v = out["future_tolerance"]
     if not _is_number(v) or v < 0:
-        raise ScenarioError(f"safety.future_tolerance = {v!r}: must be a number >= 0 (seconds)")
+        raise ScenarioError(f"safety.future_tolerance = {show(v)}: must be a number >= 0 (seconds)")
     out["future_tolerance"] = float(v)
     if out["timeout_policy"] not in TIMEOUT_POLICIES:
-        raise ScenarioError(f"safety.timeout_policy = {out['timeout_policy']!r}: must be one of "
+        raise ScenarioError(f"safety.timeout_policy = {show(out['timeout_policy'])}: must be one of "
                             f"{', '.join(TIMEOUT_POLICIES)}")
     if out["stale_after"] < dt:
-        raise ScenarioError(f"safety.stale_after = {out['stale_after']!r}: must be at least one step (dt = {dt!r})")
+        raise ScenarioError(f"safety.stale_after = {show(out['stale_after'])}: must be at least one step (dt = {show(dt)})")
     return out
 
 

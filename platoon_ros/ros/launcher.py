@@ -37,13 +37,28 @@ class LaunchError(ValueError):
     """A bad launcher argument; ``str(err)`` is one line (the CLI turns it into exit 2)."""
 
 
+# A run starts at most this many vehicle processes (docs/reference/input-limits.md).
+MAX_PROCESSES = 128
+
+
 def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str | None,
-             step_timeout: float, start_hold: float, supervise: bool = False, observers: int = 0) -> None:
-    from platoon_ros.scenario import TIME_MODES
+             step_timeout: float, start_hold: float, supervise: bool = False, observers: int = 0,
+             count: int | None = None) -> None:
+    """The launcher's options checked (``count``: the scenario's vehicles.count, for the limits)."""
+    from platoon_ros.scenario import MAX_VEHICLES, TIME_MODES
 
     if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) \
             or vehicles_per_process < 1:
         raise LaunchError(f"--vehicles-per-process {vehicles_per_process!r}: must be an integer >= 1")
+    if count is not None:
+        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_VEHICLES:
+            raise LaunchError(f"vehicles.count = {count!r}: must be a whole number in 1..{MAX_VEHICLES}")
+        processes = -(-count // vehicles_per_process)
+        if processes > MAX_PROCESSES:
+            need = -(-count // MAX_PROCESSES)
+            raise LaunchError(f"--vehicles-per-process {vehicles_per_process}: {count} vehicles would need "
+                              f"{processes} vehicle processes, over the limit of {MAX_PROCESSES} (raise "
+                              f"--vehicles-per-process to at least {need})")
     if domain_id is not None:
         try:
             domains.validate_domain_id(domain_id)
@@ -182,7 +197,8 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
     from platoon_ros.scenario import dump
 
     validate(vehicles_per_process=vehicles_per_process, domain_id=domain_id, time_mode=time_mode,
-             step_timeout=step_timeout, start_hold=start_hold, supervise=supervise, observers=observers)
+             step_timeout=step_timeout, start_hold=start_hold, supervise=supervise, observers=observers,
+             count=scenario["vehicles"]["count"])
     validate_faults(scenario, vehicles_per_process)
     try:
         lease = domains.acquire(domain_id)
