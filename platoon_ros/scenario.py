@@ -28,7 +28,7 @@ class ScenarioError(InputError):
 # platoon_ros.untrusted's.
 MAX_VEHICLES = 1000
 MAX_STEPS = 10_000_000
-MAX_STATE_VALUES = 20_000_000  # vehicles.count * (steps + 1): each state array is at most 160 MB
+MAX_STATE_VALUES = 25_000_000  # vehicles.count * (steps + 1): each state array is at most 200 MB
 MAX_ACCELERATION = 100.0  # m/s^2, about 10 g: no vehicle brakes or accelerates harder
 
 
@@ -108,7 +108,7 @@ def apply_override(raw: dict, item: str) -> None:
     if not key or any(not p for p in parts):
         raise ScenarioError(f"--set {show(item)}: empty key")
     try:
-        value = load_yaml(text, f"--set {show(key)}") if text.strip() else None
+        value = load_yaml(text, f"--set {key if len(key) <= 80 else show(key)}") if text.strip() else None
     except InputError as err:
         raise ScenarioError(str(err)) from None
     node = raw
@@ -292,7 +292,8 @@ def _validate(s: dict) -> None:
                             f"(simulation.dt = {show(sim['dt'])})")
     steps = sim["duration"] / sim["dt"]  # a float: round() of 1e300 / 1e-300 would be inf
     if steps > MAX_STEPS + 0.5:
-        raise ScenarioError(f"simulation.duration / simulation.dt = {sim['duration']:g} / {sim['dt']:g} = {steps:.3g} "
+        shown = f"{steps:,.0f}" if steps < 1e15 else f"{steps:.3g}"
+        raise ScenarioError(f"simulation.duration / simulation.dt = {sim['duration']:g} / {sim['dt']:g} = {shown} "
                             f"steps: over the limit of 10^7 steps (raise simulation.dt or shorten simulation.duration)")
     if count * (steps_of(s) + 1) > MAX_STATE_VALUES:
         raise ScenarioError(f"vehicles.count * (simulation.duration / simulation.dt + 1) = {count} * "

@@ -107,7 +107,8 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
     known = (*_COMMON, *spec)
     for k in f:
         if k not in known:
-            raise ScenarioError(f"{key}.{show(k) if not (isinstance(k, str) and k.isidentifier()) else k}: "
+            name = k if isinstance(k, str) and k.isidentifier() and len(k) <= 40 else show(k)
+            raise ScenarioError(f"{key}.{name}: "
                                 f"unknown key for kind {kind} (known: {', '.join(known)})")
     for k, (required, _d) in {"time": (True, None), **spec}.items():
         if required and k not in f:
