@@ -180,38 +180,38 @@ def mcap_file(path: str | Path) -> Path:
     device (opening one would block or read forever); metadata.yaml is read within
     ``platoon_ros.untrusted``'s bounds."""
     from platoon_ros.errors import InputError
-    from platoon_ros.untrusted import load_yaml_file, show
+    from platoon_ros.untrusted import load_yaml_file, show, show_path
 
     path = Path(path)
     kind = _file_kind(path)
     if kind == "file":
         return path
     if kind is None:
-        raise BagError(f"bag {show(str(path))}: no such file or directory")
+        raise BagError(f"bag {show_path(path)}: no such file or directory")
     if kind != "dir":
-        raise BagError(f"bag {show(str(path))}: is not a regular file or a directory (a FIFO, socket or device)")
+        raise BagError(f"bag {show_path(path)}: is not a regular file or a directory (a FIFO, socket or device)")
     meta = path / "metadata.yaml"
     if _file_kind(meta) is not None:
         try:
             info = load_yaml_file(meta, "metadata.yaml")["rosbag2_bagfile_information"]
             files = info["relative_file_paths"]
         except InputError as err:
-            raise BagError(f"bag {show(str(path))}: {err}") from None
+            raise BagError(f"bag {show_path(path)}: {err}") from None
         except Exception:
-            raise BagError(f"bag {show(str(path))}: metadata.yaml is not rosbag2 metadata") from None
+            raise BagError(f"bag {show_path(path)}: metadata.yaml is not rosbag2 metadata") from None
         if not isinstance(info, dict) or info.get("storage_identifier") != "mcap":
             storage = info.get("storage_identifier") if isinstance(info, dict) else None
-            raise BagError(f"bag {show(str(path))}: storage {show(storage)} is not mcap")
+            raise BagError(f"bag {show_path(path)}: storage {show(storage)} is not mcap")
         if not isinstance(files, list) or not files or not isinstance(files[0], str) \
                 or _file_kind(path / files[0]) != "file":
-            raise BagError(f"bag {show(str(path))}: metadata.yaml names {show(files)}, which is not a regular "
+            raise BagError(f"bag {show_path(path)}: metadata.yaml names {show(files)}, which is not a regular "
                            f"file in the directory")
         return path / files[0]
     found = sorted(path.glob("*.mcap"))
     if not found:
-        raise BagError(f"bag {show(str(path))}: no metadata.yaml and no .mcap file")
+        raise BagError(f"bag {show_path(path)}: no metadata.yaml and no .mcap file")
     if _file_kind(found[0]) != "file":
-        raise BagError(f"bag {show(str(path))}: {show(found[0].name)} is not a regular file (a FIFO, socket or "
+        raise BagError(f"bag {show_path(path)}: {show(found[0].name)} is not a regular file (a FIFO, socket or "
                        f"device)")
     return found[0]
 

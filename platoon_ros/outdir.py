@@ -22,7 +22,7 @@ from pathlib import Path, PurePosixPath
 from typing import NoReturn
 
 from platoon_ros.errors import InputError
-from platoon_ros.untrusted import load_yaml_file, read_text, show
+from platoon_ros.untrusted import load_yaml_file, read_text, show, show_path
 
 MANIFEST = ".platoon-manifest.json"
 METADATA = "metadata.yaml"
@@ -35,7 +35,7 @@ class OutDirError(InputError):
 
 
 def _refuse(out: str | os.PathLike, message: str, flag: str = "--out") -> NoReturn:
-    raise OutDirError(f"{flag} {show(str(out))}: {message}")
+    raise OutDirError(f"{flag} {show_path(out)}: {message}")
 
 
 def check_target(out: str | os.PathLike, flag: str = "--out") -> Path:

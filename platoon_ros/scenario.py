@@ -17,7 +17,7 @@ import yaml
 
 from platoon_ros.errors import InputError
 from platoon_ros.model.control import MODELS
-from platoon_ros.untrusted import load_yaml, load_yaml_file, show
+from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
 
 class ScenarioError(InputError):
@@ -82,7 +82,7 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
-        raise ScenarioError(f"scenario file {show(str(path))}: must be a mapping of keys, got {type(raw).__name__}")
+        raise ScenarioError(f"scenario file {show_path(path)}: must be a mapping of keys, got {type(raw).__name__}")
     raw.setdefault("name", path.stem)
     return resolve(raw, overrides)
 

@@ -46,9 +46,15 @@ def show(value: Any, limit: int = SHOW_CHARS) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+def show_path(path: str | os.PathLike[str], limit: int = 2 * SHOW_CHARS) -> str:
+    """A path for an error message: quoted, and if long cut at the front, so its file name stays."""
+    text = repr(str(path))
+    return text if len(text) <= limit else "'..." + text[-(limit - 4):]
+
+
 def read_text(path: str | os.PathLike[str], what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
     """The UTF-8 text of a regular file of at most ``max_bytes`` bytes, or :class:`InputError`."""
-    name = f"{what} {show(str(path))}"
+    name = f"{what} {show_path(path)}"
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -172,5 +178,5 @@ def load_yaml_file(path: str | os.PathLike[str], what: str = "file", *, max_byte
                    max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES) -> Any:
     """:func:`read_text` then :func:`load_yaml`, errors naming the file."""
     text = read_text(path, what, max_bytes)
-    return load_yaml(text, f"{what} {show(str(Path(path)))}", max_bytes=max_bytes, max_depth=max_depth,
+    return load_yaml(text, f"{what} {show_path(Path(path))}", max_bytes=max_bytes, max_depth=max_depth,
                      max_nodes=max_nodes)
