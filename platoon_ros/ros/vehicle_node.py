@@ -36,9 +36,6 @@ import re
 import struct
 import sys
 import time
-from pathlib import Path
-
-import yaml
 
 from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
@@ -258,10 +255,15 @@ def _vehicle_ids(opts, ros_args: list[str]) -> list[int]:
 
 
 def _vehicle_id_from_params_file(path: str):
+    from platoon_ros.errors import InputError
+    from platoon_ros.untrusted import load_yaml_file
+
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError):
-        raise UsageError(f"--params-file {path!r}: not a readable YAML file") from None
+        data = load_yaml_file(path, "--params-file") or {}
+    except InputError as err:
+        raise UsageError(str(err)) from None
+    if not isinstance(data, dict):
+        raise UsageError(f"--params-file {path!r}: not a YAML mapping of node names")
     ids = {str(v["ros__parameters"]["vehicle_id"]) for v in data.values()
            if isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
            and "vehicle_id" in v["ros__parameters"]}
@@ -282,8 +284,17 @@ def _scenario_from_world(node, stop: StopFlag, timeout_s: float = 30.0) -> dict:
         while not stop.stopped and time.monotonic() < deadline:
             for s in waiter.wait():
                 msgs = take_all(s)
-                if msgs:
-                    return yaml.safe_load(msgs[-1].data)
+                if msgs:  # from the network: bounded parsing, and resolve() validates it
+                    from platoon_ros.errors import InputError
+                    from platoon_ros.untrusted import load_yaml
+
+                    try:
+                        scenario = load_yaml(msgs[-1].data, "/world/scenario")
+                    except InputError as err:
+                        raise UsageError(str(err)) from None
+                    if not isinstance(scenario, dict):
+                        raise UsageError("/world/scenario: not a scenario mapping")
+                    return scenario
         raise UsageError(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
     finally:
         node.destroy_subscription(sub)
