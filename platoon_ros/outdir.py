@@ -84,7 +84,10 @@ def _entries(path: Path, out, flag: str) -> list[tuple[str, os.stat_result]]:
             if len(found) >= MAX_ENTRIES:
                 _refuse(out, f"holds more than {MAX_ENTRIES} entries: not an output of this tool; "
                              f"nothing was removed", flag)
-            st = os.lstat(directory / name)
+            try:
+                st = os.lstat(directory / name)
+            except OSError as err:  # removed or replaced while we looked
+                _refuse(out, f"{show(str(rel / name))} cannot be examined ({err.strerror}); nothing was removed", flag)
             found.append((str(rel / name), st))
             if stat.S_ISDIR(st.st_mode):
                 if depth >= MAX_DEPTH:
