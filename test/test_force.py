@@ -268,3 +268,24 @@ def test_a_bad_manifest_removes_nothing(tmp_path, manifest, needle):
         outdir.prepare_tree(root, True, "paper")
     assert "\n" not in str(err.value)
     assert snapshot(root) == before and victim.read_text() == "outside"
+
+
+def test_demo_replaces_only_its_own_output(tmp_path):
+    out = tmp_path / "demo"
+    first = platoon_cli("demo", "--backend", "inprocess", "--out", str(out), timeout=300)
+    assert first.returncode == 0, first.stderr
+    data = json.loads((out / outdir.MANIFEST).read_text())
+    assert data["command"] == "demo"
+    assert ({f["path"] for f in data["files"]}, set(data["dirs"])) == on_disk(out)
+    assert {"ovm/metadata.yaml", "povm/metadata.yaml", "plots/velocity_v6.png"} <= {f["path"] for f in data["files"]}
+    mine = out / "plots" / "mine.txt"
+    mine.write_text("the user's")
+    before = snapshot(out)
+    line = one_line_error(platoon_cli("demo", "--backend", "inprocess", "--out", str(out), timeout=60), "demo")
+    assert "'plots/mine.txt'" in line and "removes nothing" in line
+    assert snapshot(out) == before
+    mine.unlink()
+    second = platoon_cli("demo", "--backend", "inprocess", "--out", str(out), timeout=300)
+    assert second.returncode == 0, second.stderr
+    data = json.loads((out / outdir.MANIFEST).read_text())
+    assert ({f["path"] for f in data["files"]}, set(data["dirs"])) == on_disk(out)
