@@ -30,6 +30,7 @@ MAX_VEHICLES = 1000
 MAX_STEPS = 10_000_000
 MAX_STATE_VALUES = 25_000_000  # vehicles.count * (steps + 1): each state array is at most 200 MB
 MAX_ACCELERATION = 100.0  # m/s^2, about 10 g: no vehicle brakes or accelerates harder
+MAX_EVENTS = 10_000  # entries of disturbances, and of faults
 
 
 ROAD_TYPES = ("ring", "open")
@@ -312,6 +313,9 @@ def _validate(s: dict) -> None:
     s["safety"] = faults.validate_safety(s["safety"], net, sim["dt"])  # first: it bounds set_velocity
     if not isinstance(s["disturbances"], list):
         raise ScenarioError(f"disturbances = {show(s['disturbances'])}: must be a list of events")
+    for k in ("disturbances", "faults"):
+        if isinstance(s[k], list) and len(s[k]) > MAX_EVENTS:
+            raise ScenarioError(f"{k}: {len(s[k])} entries, over the limit of {MAX_EVENTS}")
     for n, ev in enumerate(s["disturbances"]):
         _validate_disturbance(s, n, ev)
     s["faults"] = faults.validate_faults(s["faults"], count, sim["duration"], sim["dt"])

@@ -251,6 +251,19 @@ def test_the_size_limits():
                              "simulation.duration=5000000.5"])
 
 
+def test_the_event_limits():
+    import yaml
+
+    raw = yaml.safe_load(Path(RING).read_text())
+    dist = {"time": 1.0, "vehicle": 2, "set_velocity": 5.0}
+    ok = sc.resolve({**raw, "disturbances": [dist] * 10000})
+    assert len(ok["disturbances"]) == 10000
+    with pytest.raises(ScenarioError, match="disturbances: 10001 entries, over the limit of 10000"):
+        sc.resolve({**raw, "disturbances": [dist] * 10001})
+    with pytest.raises(ScenarioError, match="faults: 10001 entries, over the limit of 10000"):
+        sc.resolve({**raw, "faults": [{"kind": "kill_vehicle", "time": 1.0, "vehicle": 2}] * 10001})
+
+
 def validate(count: int, per_process: int) -> None:
     launcher.validate(vehicles_per_process=per_process, domain_id=None, time_mode=None, step_timeout=5.0,
                       start_hold=0.0, count=count)
