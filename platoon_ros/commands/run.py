@@ -17,8 +17,9 @@ def add_parser(sub) -> None:
     p.add_argument("--backend", choices=BACKENDS, default="ros",
                    help="inprocess: numpy reference engine; ros: one ROS 2 node per vehicle (default: %(default)s)")
     p.add_argument("--out", required=True, metavar="DIR", help="bag directory to create")
-    p.add_argument("--force", action="store_true", help="replace the bag in DIR: remove its metadata.yaml and the files it names (anything else "
-                        "in DIR: refused, nothing removed)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the bag in DIR: remove its metadata.yaml and the files it names "
+                        "(anything else in DIR: refused, nothing removed)")
     p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
                    help="MCAP chunk compression (default: %(default)s)")
     add_launcher_arguments(p)

@@ -178,7 +178,8 @@ def validate_safety(safety: dict, network: dict, dt: float) -> dict:
         raise ScenarioError(f"safety.timeout_policy = {show(out['timeout_policy'])}: must be one of "
                             f"{', '.join(TIMEOUT_POLICIES)}")
     if out["stale_after"] < dt:
-        raise ScenarioError(f"safety.stale_after = {show(out['stale_after'])}: must be at least one step (dt = {show(dt)})")
+        raise ScenarioError(f"safety.stale_after = {show(out['stale_after'])}: must be at least one step "
+                            f"(dt = {show(dt)})")
     return out
 
 
