@@ -27,6 +27,7 @@ from platoon_ros.errors import InputError
 MAX_FILE_BYTES = 1 << 20  # a scenario, a sweep file, a bag's metadata.yaml
 MAX_DEPTH = 50
 MAX_NODES = 200_000  # YAML nodes with every alias expanded
+MAX_INT_CHARS = 64  # an integer literal (longer ones cost quadratic time, or fail in int())
 SHOW_CHARS = 80
 
 _repr = reprlib.Repr()
@@ -37,13 +38,23 @@ _repr.maxstring, _repr.maxother, _repr.maxlong = SHOW_CHARS, SHOW_CHARS, SHOW_CH
 def show(value: Any, limit: int = SHOW_CHARS) -> str:
     """``repr(value)`` for an error message: never longer than about ``limit`` characters,
     and never walking more than a few levels of a nested value."""
-    text = _repr.repr(value)
+    try:
+        text = _repr.repr(value)
+    except ValueError:  # an int past Python's digit limit for str()
+        text = f"<{type(value).__name__} of about {int(value.bit_length() * 0.30103)} digits>" \
+            if isinstance(value, int) else f"<{type(value).__name__}>"
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def show_path(path: str | os.PathLike[str], limit: int = 2 * SHOW_CHARS) -> str:
+    """A path for an error message: quoted, and if long cut at the front, so its file name stays."""
+    text = repr(str(path))
+    return text if len(text) <= limit else "'..." + text[-(limit - 4):]
 
 
 def read_text(path: str | os.PathLike[str], what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
     """The UTF-8 text of a regular file of at most ``max_bytes`` bytes, or :class:`InputError`."""
-    name = f"{what} {show(str(path))}"
+    name = f"{what} {show_path(path)}"
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -121,7 +132,13 @@ class _BoundedLoader(yaml.SafeLoader):
             raise _Limit(f"more than {self.max_nodes} values once its aliases are expanded")
         return node
 
+    def construct_yaml_int(self, node: Any) -> Any:
+        if len(node.value) > MAX_INT_CHARS:
+            raise _Limit(f"an integer of more than {MAX_INT_CHARS} characters at line {node.start_mark.line + 1}")
+        return super().construct_yaml_int(node)
 
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
 _BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
@@ -161,5 +178,5 @@ def load_yaml_file(path: str | os.PathLike[str], what: str = "file", *, max_byte
                    max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES) -> Any:
     """:func:`read_text` then :func:`load_yaml`, errors naming the file."""
     text = read_text(path, what, max_bytes)
-    return load_yaml(text, f"{what} {show(str(Path(path)))}", max_bytes=max_bytes, max_depth=max_depth,
+    return load_yaml(text, f"{what} {show_path(Path(path))}", max_bytes=max_bytes, max_depth=max_depth,
                      max_nodes=max_nodes)
