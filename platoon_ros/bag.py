@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from platoon_ros.msgdefs import message_definition
@@ -58,10 +59,27 @@ class Qos:
 TRANSIENT_LOCAL = Qos(durability="transient_local", depth=1)
 
 
-class BagWriter:
-    """Write a rosbag2 (MCAP) bag into ``directory``, which must not exist or be empty."""
+# A chunk spans at most this much log time (simulated time for a run, wall time for
+# ``platoon record``): what a writer killed hard or a full disk can lose.
+CHUNK_NS = 1_000_000_000
 
-    def __init__(self, directory: str | Path, compression: str | None = None, chunk_size: int = 1 << 20):
+
+class BagWriteFailed(BagError):
+    """Writing the bag failed (a full disk, an I/O error); the complete chunks stay readable."""
+
+
+class BagWriter:
+    """Write a rosbag2 (MCAP) bag into ``directory``, which must not exist or be empty.
+
+    Chunks end at ``chunk_size`` bytes or when a message's log time is ``chunk_ns`` past the
+    first message of the open chunk, whichever comes first; each ended chunk is handed to the
+    OS at once (mcap's public ``Writer.flush``). A write that fails (ENOSPC, EIO) marks the
+    writer failed (``failed`` holds the one-line reason, ``durable`` the per-topic counts of
+    the complete chunks) and raises :class:`BagWriteFailed`; nothing is written after that.
+    """
+
+    def __init__(self, directory: str | Path, compression: str | None = None, chunk_size: int = 1 << 20,
+                 chunk_ns: int = CHUNK_NS):
         self.directory = Path(directory)
         if self.directory.exists() and (not self.directory.is_dir() or any(self.directory.iterdir())):
             raise BagError(f"output {str(self.directory)!r} exists and is not an empty directory")
@@ -73,35 +91,60 @@ class BagWriter:
         kind = {None: CompressionType.NONE, "none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
                 "lz4": CompressionType.LZ4}[compression]
         self.compression = "" if kind == CompressionType.NONE else compression
+        self.chunk_ns = chunk_ns
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=kind)
-        self._writer.start(profile="ros2", library="platoon_ros")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._topics: dict[str, dict] = {}
         self._counts: dict[str, int] = {}
+        self.durable: dict[str, int] = {}  # per topic: messages in chunks handed to the OS
+        self._chunk_start: int | None = None  # log time of the open chunk's first message
         self._first: int | None = None
         self._last: int | None = None
         self._sequence = 0
+        self.failed: str | None = None
         self.closed = False
+        self._guard(lambda: self._writer.start(profile="ros2", library="platoon_ros"))
+
+    def _guard(self, action):
+        """Run a write; an OSError fails the writer for good (one-line reason)."""
+        if self.failed is not None:
+            raise BagWriteFailed(self.failed)
+        try:
+            return action()
+        except OSError as err:
+            import errno
+
+            name = errno.errorcode.get(err.errno, "") if err.errno else ""
+            self.failed = (f"writing {str(self.directory / self.file_name)!r} failed: "
+                           f"{err.strerror or type(err).__name__}" + (f" ({name})" if name else ""))
+            raise BagWriteFailed(self.failed) from None
 
     def add_topic(self, topic: str, msgtype: str, qos: Qos = Qos()) -> None:
         if topic in self._channels:
             return
         if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._writer.register_schema(
-                name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode())
+            self._schemas[msgtype] = self._guard(lambda: self._writer.register_schema(
+                name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode()))
         qos_text = yaml.safe_dump([qos.as_dict()], sort_keys=False)
-        self._channels[topic] = self._writer.register_channel(
+        self._channels[topic] = self._guard(lambda: self._writer.register_channel(
             topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
-            metadata={"offered_qos_profiles": qos_text})
+            metadata={"offered_qos_profiles": qos_text}))
         self._topics[topic] = {"name": topic, "type": msgtype, "serialization_format": "cdr",
                                "offered_qos_profiles": [qos.as_dict()], "type_description_hash": ""}
         self._counts[topic] = 0
+        self.durable[topic] = 0
 
     def write(self, topic: str, timestamp_ns: int, data: bytes, publish_time_ns: int | None = None) -> None:
-        self._writer.add_message(channel_id=self._channels[topic], log_time=timestamp_ns, data=data,
-                                 publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
-                                 sequence=self._sequence)
+        if self._chunk_start is None:
+            self._chunk_start = timestamp_ns
+        elif timestamp_ns - self._chunk_start >= self.chunk_ns:
+            self.flush()
+            self._chunk_start = timestamp_ns
+        channel = self._channels[topic]
+        self._guard(lambda: self._writer.add_message(
+            channel_id=channel, log_time=timestamp_ns, data=data,
+            publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns, sequence=self._sequence))
         self._sequence += 1
         self._counts[topic] += 1
         if self._first is None or timestamp_ns < self._first:
@@ -115,27 +158,57 @@ class BagWriter:
     def flush(self) -> None:
         """End the open chunk (if it holds messages) and push the file to the OS.
 
-        After this, everything written so far is in complete chunks on disk, so a writer
-        killed hard loses only what came later. Uses mcap 1.6's chunk finaliser (pinned).
+        After this, everything written so far is in complete chunks the OS holds, so a writer
+        killed hard loses only what came later (a machine that loses power may lose more).
         """
-        finalize = getattr(self._writer, "_Writer__finalize_chunk", None)
-        if finalize is not None and not self.closed:
-            finalize()
-        if not self.closed:
-            self._file.flush()
+        if self.closed:
+            return
+        self._guard(self._writer.flush)
+        self._chunk_start = None
+        self.durable = dict(self._counts)
 
     def close(self, custom_data: dict[str, str] | None = None) -> Path:
-        """Finish the MCAP file (summary, index) and write metadata.yaml. Idempotent."""
+        """Finish the MCAP file (summary, index) and write metadata.yaml. Idempotent.
+
+        Never raises for a failed write: a writer that failed (before or now) gets no summary,
+        its metadata.yaml (if the disk takes it) counts the complete chunks and its
+        ``custom_data`` says ``status: failed`` with the ``reason``; check :attr:`failed`.
+        """
         if self.closed:
             return self.directory
+        if self.failed is None:
+            try:
+                self._guard(self._finish)
+            except BagWriteFailed:
+                pass
+        self.closed = True
+        if self.failed is not None:
+            try:
+                self._file.close()  # may push part of a chunk: readers stop before it
+            except OSError:
+                pass
+        counts = dict(self.durable if self.failed is not None else self._counts)
+        custom = dict(custom_data or {})
+        if self.failed is not None and custom.get("status") != "failed":  # keep a caller's fuller reason
+            custom.update(status="failed", reason=self.failed)
+        try:
+            self._write_metadata(counts, custom)
+        except OSError:
+            if self.failed is None:
+                self.failed = f"writing {str(self.directory / 'metadata.yaml')!r} failed"
+        return self.directory
+
+    def _finish(self) -> None:
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
-        self.closed = True
+        self.durable = dict(self._counts)
+
+    def _write_metadata(self, counts: dict[str, int], custom_data: dict[str, str]) -> None:
         start = self._first or 0
         duration = (self._last or 0) - start
-        total = sum(self._counts.values())
+        total = sum(counts.values())
         info = {
             "version": 9,
             "storage_identifier": "mcap",
@@ -143,21 +216,24 @@ class BagWriter:
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": total,
             "topics_with_message_count": [
-                {"topic_metadata": self._topics[t], "message_count": self._counts[t]} for t in self._topics
+                {"topic_metadata": self._topics[t], "message_count": counts[t]} for t in self._topics
             ],
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.file_name],
             "files": [{"path": self.file_name, "starting_time": {"nanoseconds_since_epoch": start},
                        "duration": {"nanoseconds": duration}, "message_count": total}],
-            "custom_data": dict(custom_data or {}),
+            "custom_data": custom_data,
             "ros_distro": "kilted",
         }
         text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
         tmp = self.directory / "metadata.yaml.tmp"
-        tmp.write_text(text)
-        tmp.replace(self.directory / "metadata.yaml")
-        return self.directory
+        try:
+            tmp.write_text(text)
+            tmp.replace(self.directory / "metadata.yaml")
+        except OSError:
+            tmp.unlink(missing_ok=True)  # ours, half written
+            raise
 
 
 @dataclass
@@ -222,41 +298,95 @@ class _BoundedFile:
         return True
 
 
+class _Scan:
+    """One streaming pass over an MCAP file, every CRC checked: the one definition of a
+    *complete* bag, used by :func:`read_run` (``analyze``), :func:`bag_info` and replay.
+
+    Complete means: the stream reaches the footer and the closing magic without an error
+    (so every chunk and the data section passed their CRCs), and, if the file has summary
+    statistics, they agree with the messages read. Anything else (a cut at any byte, a
+    damaged or skipped chunk) is incomplete; ``problem`` says what, in a few words.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = path
+        self.file = mcap_file(path)
+        self.size = self.file.stat().st_size
+        self.schemas: dict[int, str] = {}
+        self.channels: dict[int, tuple[str, str]] = {}  # id -> (topic, type), in order of appearance
+        self.counts: dict[int, int] = {}
+        self.start: int | None = None
+        self.end: int | None = None
+        self.complete = False
+        self.problem = "not read yet"
+
+    def messages(self, topics: set[str] | None = None, data: bool = True):
+        """Yield (topic, msgtype, log_time_ns, data) of ``topics`` (None: all) in file order."""
+        from mcap.exceptions import McapError
+        from mcap.records import Channel, Footer, Message, Schema, Statistics
+
+        stats = None
+        footer = False
+        self.problem = ""
+        with open(self.file, "rb") as stream:
+            try:
+                # no record is larger than the file, so a damaged length cannot ask for gigabytes
+                for record in StreamReader(_BoundedFile(stream), skip_magic=False, validate_crcs=True,
+                                           record_size_limit=self.size).records:
+                    if isinstance(record, Message):
+                        cid = record.channel_id
+                        topic, msgtype = self.channels[cid]
+                        self.counts[cid] += 1
+                        t = record.log_time
+                        self.start = t if self.start is None or t < self.start else self.start
+                        self.end = t if self.end is None or t > self.end else self.end
+                        if data and (topics is None or topic in topics):
+                            yield topic, msgtype, t, record.data
+                    elif isinstance(record, Schema):
+                        self.schemas[record.id] = record.name
+                    elif isinstance(record, Channel):
+                        if record.id not in self.channels:
+                            self.channels[record.id] = (record.topic, self.schemas.get(record.schema_id, ""))
+                            self.counts[record.id] = 0
+                    elif isinstance(record, Statistics):
+                        stats = record
+                    elif isinstance(record, Footer):
+                        footer = True
+            except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as err:
+                if not self.channels and not self.schemas:
+                    raise BagError(f"bag {str(self.path)!r}: not a readable MCAP file, or cut short before its "
+                                   f"first complete chunk ({type(err).__name__})") from None
+                footer = False
+                self.problem = f"unreadable from byte {stream.tell()} of {self.size} ({type(err).__name__})"
+        if footer and stats is not None and (
+                stats.message_count != sum(self.counts.values())
+                or any(stats.channel_message_counts.get(c, 0) != n for c, n in self.counts.items())):
+            footer = False
+            self.problem = (f"the summary counts {stats.message_count} messages, the chunks hold "
+                            f"{sum(self.counts.values())}")
+        self.complete = footer
+        if not footer and not self.problem:
+            self.problem = "no footer"
+
+
+def is_complete(path: str | Path) -> bool:
+    """True if the bag's MCAP file is whole and undamaged (see :class:`_Scan`)."""
+    scan = _Scan(path)
+    for _ in scan.messages(data=False):
+        pass
+    return scan.complete
+
+
 def iter_raw(path: str | Path, topics: set[str] | None = None):
     """Yield (topic, msgtype, log_time_ns, data) in file order, streaming.
 
-    A file cut short (a writer killed hard, a truncated copy) yields every message of its
-    complete chunks and then stops; ``iter_raw.last_complete`` tells which happened.
+    A file cut short (a writer killed hard, a truncated copy) or damaged yields every message
+    of its complete chunks and then stops; ``iter_raw.last_complete`` tells which happened.
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
-
-    f = mcap_file(path)
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    complete = False
-    with open(f, "rb") as stream:
-        try:
-            # CRCs checked: a chunk with damaged bytes ends the read like a cut (complete = False);
-            # no record is larger than the file, so a damaged length cannot ask for gigabytes
-            for record in StreamReader(_BoundedFile(stream), skip_magic=False, validate_crcs=True,
-                                       record_size_limit=f.stat().st_size).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
-                elif isinstance(record, Message):
-                    topic, msgtype = channels[record.channel_id]
-                    if topics is None or topic in topics:
-                        yield topic, msgtype, record.log_time, record.data
-                elif isinstance(record, Footer):
-                    complete = True
-        except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as err:
-            if not channels and not schemas:
-                raise BagError(f"bag {str(path)!r}: not a readable MCAP file ({type(err).__name__})") from None
-            complete = False
-    iter_raw.last_complete = complete
+    scan = _Scan(path)
+    iter_raw.last_complete = False
+    yield from scan.messages(topics)
+    iter_raw.last_complete = scan.complete
 
 
 iter_raw.last_complete = True
@@ -274,7 +404,8 @@ def read_run(path: str | Path) -> RecordedRun:
     steps, stamps, xs, vs, accs = [], [], [], [], []
     events: list[dict] = []
     expected = {STATES_TOPIC: PLATOON_STATE, SCENARIO_TOPIC: STRING, EVENTS_TOPIC: WORLD_EVENT}
-    for n, (topic, msgtype, _t, data) in enumerate(iter_raw(path, set(expected))):
+    scan = _Scan(path)
+    for n, (topic, msgtype, _t, data) in enumerate(scan.messages(set(expected))):
         if msgtype != expected[topic]:
             raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {expected[topic]}")
         try:
@@ -292,7 +423,7 @@ def read_run(path: str | Path) -> RecordedRun:
         except Exception as err:  # any decoding failure of bytes that are not what the schema says
             raise BagError(f"bag {str(path)!r}: message {n} on {topic} is not valid CDR "
                            f"({type(err).__name__})") from None
-    complete = iter_raw.last_complete
+    complete = scan.complete
     if scenario_text is None:
         raise BagError(f"bag {str(path)!r}: no {SCENARIO_TOPIC} message (not a platoon_ros run?)")
     if not xs:
@@ -307,9 +438,12 @@ def read_run(path: str | Path) -> RecordedRun:
         raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} messages disagree on the number of vehicles")
     order = np.argsort(np.asarray(steps), kind="stable")
     gaps = np.flatnonzero(np.diff(np.asarray(steps)[order]) != 1)
-    if gaps.size:  # a skipped (damaged) chunk: keep the consecutive prefix and say it is partial
-        order = order[:gaps[0] + 1]
-        complete = False
+    if gaps.size:
+        if complete:  # a whole, undamaged file with a hole: not a run this tool can analyse
+            at = np.asarray(steps)[order]
+            raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} goes from step {at[gaps[0]]} to step "
+                           f"{at[gaps[0] + 1]} (states missing, though the file is complete)")
+        order = order[:gaps[0] + 1]  # a damaged file: the consecutive prefix (it is partial anyway)
     return RecordedRun(
         path=Path(path), scenario=scenario, step=np.asarray(steps)[order],
         time=np.asarray(stamps, dtype=np.int64)[order] / 1e9,
@@ -375,7 +509,9 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
             for category, kind, k, value, detail in faults.get(j, ()):
                 w.write(EVENTS_TOPIC, t, cdr.world_event(t, j, category, kind, k, value, detail))
     finally:
-        w.close({"backend": "inprocess"})
+        w.close({"backend": "inprocess", "status": "ok"})
+    if w.failed is not None:  # a failure during close (a failure while writing raised already)
+        raise BagWriteFailed(w.failed)
     return Path(directory)
 
 
@@ -388,8 +524,8 @@ class TopicInfo:
 
 @dataclass
 class BagInfo:
-    """What ``platoon bag info`` prints. ``source`` is "summary" (read from the MCAP summary
-    section) or "stream" (every record read, for a file without a usable summary)."""
+    """What ``platoon bag info`` prints. Counts are always of the messages read; ``source``
+    says whether they match the summary (complete) or stop at the first unreadable byte."""
 
     path: Path
     size: int
@@ -398,6 +534,7 @@ class BagInfo:
     end_ns: int
     complete: bool
     source: str
+    problem: str = ""  # why it is not complete
 
     @property
     def message_count(self) -> int:
@@ -411,56 +548,48 @@ class BagInfo:
 def bag_info(path: str | Path) -> BagInfo:
     """Topics (with zero-message ones), types, counts and time range of a bag.
 
-    Counts come from the MCAP summary's statistics when the file has them; a file cut
-    short (no footer or summary) is streamed instead, and ``complete`` is False.
+    Every record is read (CRCs checked), so ``complete`` is exactly ``read_run``'s: a file
+    cut short or damaged is counted up to its first unreadable byte and ``complete`` is False.
     """
-    from mcap.reader import SeekingReader
+    scan = _Scan(path)
+    for _ in scan.messages(data=False):
+        pass
+    topics = [TopicInfo(topic, msgtype, scan.counts[cid]) for cid, (topic, msgtype) in scan.channels.items()]
+    return BagInfo(scan.file, scan.size, topics, scan.start or 0, scan.end or 0, scan.complete,
+                   "chunks, matching the summary" if scan.complete else "complete chunks",
+                   "" if scan.complete else scan.problem)
 
-    f = mcap_file(path)
-    size = f.stat().st_size
+
+def run_status(path: str | Path) -> tuple[str, str]:
+    """(``custom_data.status``, ``custom_data.reason``) from a bag directory's metadata.yaml.
+
+    ("", "") for a bare .mcap file, a bag whose writer left no metadata.yaml (killed hard:
+    the file is then incomplete too) or metadata without these keys (another recorder).
+    """
+    from platoon_ros.errors import PlatoonError
+    from platoon_ros.untrusted import load_yaml_file
+
+    meta = Path(path) / "metadata.yaml"
+    if not meta.is_file():
+        return "", ""
     try:
-        with open(f, "rb") as stream:
-            summary = SeekingReader(_BoundedFile(stream), record_size_limit=size).get_summary()
-    except Exception:  # no footer or summary (cut short, not MCAP): stream it instead
-        summary = None
-    if summary is not None and summary.statistics is not None:
-        st = summary.statistics
-        schemas = {sid: s.name for sid, s in summary.schemas.items()}
-        topics = [TopicInfo(c.topic, schemas.get(c.schema_id, ""), st.channel_message_counts.get(cid, 0))
-                  for cid, c in sorted(summary.channels.items())]
-        start, end = (st.message_start_time, st.message_end_time) if st.message_count else (0, 0)
-        return BagInfo(f, size, topics, start, end, True, "summary")
-    return _streamed_info(path, f, size)
+        custom = load_yaml_file(meta, "metadata")["rosbag2_bagfile_information"]["custom_data"]
+    except (PlatoonError, KeyError, TypeError):
+        return "", ""
+    if not isinstance(custom, dict):
+        return "", ""
+    return _one_line(custom.get("status")), _one_line(custom.get("reason"))
 
 
-def _streamed_info(path, f: Path, size: int) -> BagInfo:
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
+def _one_line(value) -> str:
+    from platoon_ros.untrusted import show
 
-    schemas: dict[int, str] = {}
-    channels: dict[int, TopicInfo] = {}
-    start = end = None
-    complete = False
-    with open(f, "rb") as stream:
-        try:
-            for record in StreamReader(_BoundedFile(stream), skip_magic=False, validate_crcs=True,
-                                       record_size_limit=size).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    channels.setdefault(record.id, TopicInfo(record.topic, schemas.get(record.schema_id, ""), 0))
-                elif isinstance(record, Message):
-                    channels[record.channel_id].count += 1
-                    start = record.log_time if start is None else min(start, record.log_time)
-                    end = record.log_time if end is None else max(end, record.log_time)
-                elif isinstance(record, Footer):
-                    complete = True
-        except (McapError, EOFError, ValueError, KeyError, OSError, struct.error):
-            if not channels and not schemas:
-                raise BagError(f"bag {str(path)!r}: not an MCAP file, or cut short before its first "
-                               f"complete chunk") from None
-    return BagInfo(f, size, list(channels.values()), start or 0, end or 0, complete, "stream")
+    if value is None or value == "":
+        return ""
+    if not isinstance(value, str):
+        return show(value, 300)
+    line = value.splitlines()[0] if value.strip() else ""
+    return line if len(line) <= 300 else line[:297] + "..."
 
 
 def read_topic(path: str | Path, topic: str) -> list[tuple[int, bytes]]:

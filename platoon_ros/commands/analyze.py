@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+from platoon_ros.jsonout import dumps
 
 
 def add_parser(sub) -> None:
@@ -19,7 +20,8 @@ def add_parser(sub) -> None:
     p.add_argument("--timeout", type=float, metavar="S", help="--live: give up waiting after S seconds and "
                    "analyse what arrived")
     p.add_argument("--domain-id", type=int, metavar="ID", help="--live: ROS domain (default: $ROS_DOMAIN_ID)")
-    p.add_argument("--json", action="store_true", help="print the metrics as JSON (a list, one object per bag)")
+    p.add_argument("--json", action="store_true", help="print the metrics as strict JSON (a list, one object per bag; a non-finite "
+                   "number is null)")
     p.add_argument("--plot", metavar="DIR", help="write each run's figures (PNG and SVG) under DIR/<run name>/")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT, metavar="SECONDS",
                    help="windowed metrics ignore t < SECONDS (default: %(default)s)")
@@ -32,11 +34,13 @@ def add_parser(sub) -> None:
 def analyze_bag(path: str, transient: float, epsilon: float):
     """(Series, metrics dict) of one bag; the metrics also name the bag and say if it was complete."""
     from platoon_ros import analysis
-    from platoon_ros.bag import read_run
+    from platoon_ros.bag import read_run, run_status
 
     run = read_run(path)
     s = analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration)
-    metrics = {"bag": str(path), "complete": bool(run.complete), **analysis.analyze(s, transient, epsilon)}
+    status, reason = run_status(path)
+    metrics = {"bag": str(path), "complete": bool(run.complete), "status": status, "reason": reason,
+               **analysis.analyze(s, transient, epsilon)}
     return s, metrics
 
 
@@ -68,13 +72,17 @@ def main(args) -> int:
         for s, path in zip(runs, args.bags):
             plots += run_figures(s, Path(args.plot) / (s.name or Path(path).name), args.vehicle)
     if args.json:
-        print(json.dumps(results, indent=1))
+        print(dumps(results, indent=1))
     else:
         labels = [Path(p).name for p in args.bags]
         print(analysis.comparison_table(results, labels))
         for m in results:
             if not m["complete"]:
-                print(f"note: {m['bag']} was cut short; its metrics cover the {m['states']} states read")
+                print(f"note: {m['bag']} was cut short (TRUNCATED); its metrics cover the {m['states']} "
+                      f"states read")
+            if m["status"] not in ("", "ok"):
+                print(f"note: {m['bag']}: the run's status is {m['status']}"
+                      + (f": {m['reason']}" if m["reason"] else ""))
             for c in m["collisions"][:5]:
                 print(f"collision in {Path(m['bag']).name}: vehicle {c['vehicle']} at t = {c['time_s']:.1f} s "
                       f"(headway {c['headway_m']:.2f} m)")
@@ -117,7 +125,7 @@ def _live(args) -> int:
         print(f"platoon analyze: {err}", file=sys.stderr)
         return EXIT_FAILED
     if args.json:
-        print(json.dumps([m], indent=1))
+        print(dumps([m], indent=1))
     else:
         from platoon_ros import analysis
 

@@ -13,9 +13,10 @@ def add_parser(sub) -> None:
 
 
 def info_main(args) -> int:
-    from platoon_ros.bag import bag_info
+    from platoon_ros.bag import bag_info, run_status
 
     info = bag_info(args.bag)
+    status, reason = run_status(args.bag)
     print(f"Files:             {info.path}")
     print(f"Bag size:          {info.size / 1024:.1f} KiB")
     print("Storage id:        mcap")
@@ -24,7 +25,9 @@ def info_main(args) -> int:
     print(f"End:               {info.end_ns / 1e9:.3f}")
     print(f"Messages:          {info.message_count}")
     if not info.complete:
-        print("Status:            TRUNCATED (no summary: counted from the complete chunks)")
+        print(f"Status:            TRUNCATED ({info.problem}: counted up to there)")
+    if status:
+        print(f"Run status:        {status}" + (f" ({reason})" if reason else ""))
     print(f"Topic information: ({len(info.topics)} topics, counts from the {info.source})")
     for t in info.topics:
         print(f"  Topic: {t.name} | Type: {t.msgtype} | Count: {t.count} | Serialization Format: cdr")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+from platoon_ros.jsonout import dumps
 
 
 def add_parser(sub) -> None:
@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
     p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="dotted.key=value",
                    help="override a scenario key, e.g. --set network.leader.delay=0.5 (repeatable)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--json", action="store_true", help="print the report as strict JSON (a non-finite number is null)")
     p.add_argument("--critical-delay", action="store_true",
                    help="also compute the critical delay tau* on the leader and the predecessor link")
     p.add_argument("--safe-delay", action="store_true",
@@ -43,7 +43,7 @@ def main(args) -> int:
 
         report["plots"] = [str(x) for x in figs.scenario_figures(s, args.plots)]
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(dumps(report, indent=2))
     else:
         print(format_report(report))
     return 0

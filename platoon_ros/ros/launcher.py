@@ -90,6 +90,7 @@ class Run:
         self.argv: dict[int, list[str]] = {}  # vehicle process pid -> how it was started
         self.env: dict[str, str] = {}
         self.pids_file: Path | None = None
+        self.stop_reason_file: Path | None = None  # why the launcher stops the world (read by it)
         self.supervise = False
         self.restarts: list[tuple[list[int], int, int, int]] = []  # (vehicle ids, old pid, signal, new pid)
 
@@ -98,6 +99,21 @@ class Run:
         self.groups[proc.pid] = ids
         self.argv[proc.pid] = argv
         return proc
+
+    def failure(self) -> str:
+        """The one-line reason of ``failed``."""
+        pid, status = self.failed
+        return (f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} "
+                f"during the run")
+
+    def stop_for_failure(self, pid: int, status: int) -> None:
+        """A vehicle process failed: tell the world why (it records that as the run's status), then stop it."""
+        self.failed = (pid, status)
+        if self.stop_reason_file is not None:
+            tmp = self.stop_reason_file.with_suffix(".tmp")
+            tmp.write_text(self.failure() + "\n")
+            tmp.replace(self.stop_reason_file)
+        self.stop_world()
 
     def write_pids(self) -> None:
         """{vehicle id: pid} for the world (kill_vehicle faults, dead-process detection, rejoins)."""
@@ -203,13 +219,15 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
             "compression": compression or "none", "time_mode": time_mode or "",
             "step_timeout": float(step_timeout), "start_hold": float(start_hold),
             "progress": bool(progress), "summary_file": str(summary_file),
-            "pids_file": str(tmp / "pids.json"), "supervised": bool(supervise), "observers": int(observers)}}}))
+            "pids_file": str(tmp / "pids.json"), "supervised": bool(supervise), "observers": int(observers),
+            "stop_reason_file": str(tmp / "stop_reason.txt")}}}))
         vehicle_params = tmp / "vehicles.yaml"
         vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
             "scenario_file": str(scenario_file)}}}))
         env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
         launch.env, launch.pids_file, launch.supervise = env, tmp / "pids.json", supervise
+        launch.stop_reason_file = tmp / "stop_reason.txt"
         py = sys.executable
         launch.world = launch.start([py, "-m", "platoon_ros.ros.world_node", "--ros-args",
                                      "--params-file", str(world_params)], env)
@@ -222,12 +240,11 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
             print(f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
                   f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}", file=sys.stderr)
         code = _wait(launch)
-        summary = json.loads(summary_file.read_text()) if summary_file.is_file() else None
+        summary = _read_summary(summary_file)
         _report(scenario, out, summary, code, launch, time.monotonic() - t0, lease.domain_id)
         if launch.failed is not None:
-            pid, status = launch.failed
-            print(f"run {scenario['name']}: failed: the process of vehicle(s) {launch.groups[pid]} (pid {pid}) "
-                  f"exited with status {status} during the run", file=sys.stderr)
+            if summary is None or summary.get("status") != "failed":  # else the world's line said it
+                print(f"run {scenario['name']}: failed: {launch.failure()}", file=sys.stderr)
             return 1
         if code == 0 and launch.signal is not None:
             code = 130
@@ -258,20 +275,29 @@ def _wait(launch: Run) -> int:
                 if proc is launch.world or proc.poll() is None:
                     continue
                 if proc.returncode > 0:
-                    launch.failed = (pid, proc.returncode)
-                    launch.stop_world()
+                    launch.stop_for_failure(pid, proc.returncode)
                     break
                 if proc.returncode < 0 and launch.supervise and launch.signal is None and \
                         sum(launch.groups[pid] == r[0] for r in launch.restarts) < MAX_RESTARTS:
                     launch.restart(pid)
 
 
+def _read_summary(path: Path) -> dict | None:
+    """The world's summary.json, or None if it left none (killed) or an unreadable one."""
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if isinstance(summary, dict) and "status" in summary else None
+
+
 def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float,
             domain_id: int) -> None:
+    name = scenario["name"]
     if summary is None:
         how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
-        print(f"run {scenario['name']}: failed: the world process {how} before its summary "
-              f"(the bag's complete chunks stay readable)", file=sys.stderr)
+        print(f"run {name}: failed: the world process {how} before its summary; the bag {out} has no footer "
+              f"(TRUNCATED: its complete chunks stay readable)", file=sys.stderr)
         return
     status = summary["status"]
     if status == "error":
@@ -280,16 +306,12 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
     dead = [(pid, p.returncode) for pid, p in launch.children.items()
             if p is not launch.world and p.poll() is not None and p.returncode not in (0, None)]
     if status == "faults":
-        print(f"run {scenario['name']}: {summary['reason']} (exit status 3)", file=sys.stderr)
-    head = (f"run {scenario['name']}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
+        print(f"run {name}: {summary['reason']} (exit status 3)", file=sys.stderr)
+    head = (f"run {name}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
             f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
             f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})")
     print(head)
-    rate = summary.get("steps_per_s", 0.0)
-    print(f"  {summary['steps_done']}/{summary['steps'] + 1} steps in {summary['wall_time_s']:.2f} s "
-          f"({rate:.0f} steps/s; {wall:.2f} s with start-up); {summary['states_published']} states published; "
-          f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
-          + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else ""))
+    print("  " + _steps_line(summary, wall))
     if summary.get("faults"):
         print("  faults: " + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
               + "; reactions: " + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
@@ -298,9 +320,23 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
     for ids, old, sig, new in launch.restarts:
         print(f"  restarted: vehicle(s) {ids}, pid {old} (signal {sig}) -> pid {new}")
     if summary.get("bag"):
-        print(f"  bag: {summary['bag']}")
-    if status not in ("ok", "faults") and launch.failed is None:
-        print(f"run {scenario['name']}: {status}: {summary['reason']}", file=sys.stderr)
+        print(f"  bag: {summary['bag']} (status {status})")
+    if status not in ("ok", "faults"):
+        print(f"run {name}: {status}: {summary['reason']}", file=sys.stderr)
     if dead:
-        print(f"  vehicle process(es) that died or failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
+        print("  vehicle process(es) that died or failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
               file=sys.stderr)
+
+
+def _steps_line(summary: dict, wall: float) -> str:
+    """Steps, times and counts; a run that never reached step 0 says so instead of printing times."""
+    done, total = summary.get("steps_done", 0), summary.get("steps", -1) + 1
+    run_s, rate = summary.get("wall_time_s"), summary.get("steps_per_s")
+    if not done or run_s is None or run_s < 0:
+        return f"no step run (0/{total} steps; {wall:.2f} s with start-up)"
+    return (f"{done}/{total} steps in {run_s:.2f} s ({rate or 0:.0f} steps/s; {wall:.2f} s with start-up); "
+            f"{summary['states_published']} states published; "
+            f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
+            + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
+            + (f"; {summary['states_in_bag']} states in the bag" if summary.get("bag")
+               and summary.get("states_in_bag", done) != done else ""))

@@ -7,10 +7,12 @@ with raw subscriptions (the callback gets the serialized CDR bytes) and hands th
 publishers': transient-local when every publisher offers it (so latched topics such as
 ``/world/scenario`` arrive), best-effort when any publisher is best-effort.
 
-Durability: chunks are small and the open chunk is closed and flushed every
-``flush_period`` seconds, so a recorder killed hard (SIGKILL) leaves every message up to
-the last flush in complete, readable chunks. SIGINT and SIGTERM end it with a finalized
-bag (summary, index, metadata.yaml).
+Durability: chunks are small, end after one second of log (wall) time, and the open chunk
+is closed and flushed every ``flush_period`` seconds (mcap's public ``Writer.flush``), so a
+recorder killed hard (SIGKILL) leaves every message up to the last flush in complete,
+readable chunks. SIGINT and SIGTERM end it with a finalized bag (summary, index,
+metadata.yaml). A failed write (a full disk) stops the recording with one line and exit
+status 1; the bag keeps its complete chunks.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from platoon_ros.bag import BagWriter, Qos
+from platoon_ros.bag import BagWriter, BagWriteFailed, Qos
 from platoon_ros.msgdefs import MessageDefinitionError, message_definition
 
 # ros2 bag record -a leaves these out too: they are the graph's own chatter.
@@ -74,10 +76,11 @@ class Recorder:
         self.subscriptions: dict[str, object] = {}
         self.skipped: set[str] = set()
         self.stopping = False
+        self.failed: str | None = None
         self._wanted = set(options.topics) if options.topics else None
         self.discover()
         node.create_timer(options.discovery_period, self.discover)
-        node.create_timer(options.flush_period, self.writer.flush)
+        node.create_timer(options.flush_period, lambda: self._guarded(self.writer.flush))
 
     def _log(self, text: str) -> None:
         print(text, file=self.options.log, flush=True)
@@ -108,10 +111,18 @@ class Recorder:
                 cls, topic, self._callback(topic), profile, raw=True)
             self._log(f"subscribed to {topic} ({msgtype})")
 
+    def _guarded(self, write) -> None:
+        """A write; a failed one stops the recording (the reason is kept for the exit line)."""
+        if self.stopping:
+            return
+        try:
+            write()
+        except BagWriteFailed as err:
+            self.failed, self.stopping = str(err), True
+
     def _callback(self, topic: str):
         def on_message(data: bytes) -> None:
-            if not self.stopping:
-                self.writer.write(topic, time.time_ns(), data)
+            self._guarded(lambda: self.writer.write(topic, time.time_ns(), data))
         return on_message
 
     def spin(self, executor) -> None:
@@ -139,6 +150,11 @@ def record(options: RecorderOptions, domain_id: int | None = None) -> int:
             recorder.spin(executor)
         finally:
             path = recorder.close()
-            counts = recorder.writer.counts()
+            if recorder.failed is None and recorder.writer.failed is not None:
+                recorder.failed = recorder.writer.failed
+            counts = recorder.writer.durable if recorder.failed else recorder.writer.counts()
             recorder._log(f"bag closed: {path} ({sum(counts.values())} messages on {len(counts)} topics)")
+    if recorder.failed:
+        print(f"platoon record: failed: {recorder.failed}", file=sys.stderr)
+        return 1
     return 0

@@ -43,7 +43,7 @@ import numpy as np
 import yaml
 
 from platoon_ros import bag as bagio
-from platoon_ros import cdr
+from platoon_ros import cdr, jsonout
 from platoon_ros.model import world as world_model
 from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.control import inputs_of
@@ -83,30 +83,58 @@ PARAMETERS = {
                    "(up to graph_timeout) for a dead process's restart before the next step", True),
     "pids_file": ("", "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
                   "processes and a dead one is noticed at once; re-read when a vehicle is dead", True),
+    "stop_reason_file": ("", "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
+                         "process failed): the run then ends 'failed' with that reason, not 'interrupted'", True),
 }
 
 
 class StepRecorder:
-    """The run's bag: ``add`` queues a record, ``flush`` writes the queue (once per step)."""
+    """The run's bag: ``add`` queues a record, ``flush`` writes the queue (once per step).
+
+    Chunks end every second of simulated time (``bagio.CHUNK_NS`` of log time) and are handed
+    to the OS at once, so a world killed hard loses at most the last second. A failed write
+    (a full disk) raises ``bagio.BagWriteFailed`` once; the bag then keeps its complete chunks.
+    """
 
     def __init__(self, directory: str, compression: str | None, topics: list[tuple[str, str, dict]]):
         self.writer = bagio.BagWriter(directory, compression)
         for name, msgtype, qos_fields in topics:
             self.writer.add_topic(name, msgtype, bagio.Qos(**qos_fields))
         self._queue: list[tuple[str, int, bytes]] = []
+        # test hook (no real trigger for an unexpected world exception exists): raise at this flush
+        hook = os.environ.get("PLATOON_TEST_WORLD_RAISE_AT_FLUSH", "")
+        self._raise_at = int(hook) if hook.isdigit() else -1
+        self._flushes = 0
 
     def add(self, topic: str, log_time_ns: int, data: bytes) -> None:
         self._queue.append((topic, log_time_ns, data))
 
     def flush(self) -> None:
+        self._flushes += 1
+        if self._flushes == self._raise_at:
+            raise ZeroDivisionError(f"PLATOON_TEST_WORLD_RAISE_AT_FLUSH={self._raise_at}: injected")
         write = self.writer.write
-        for topic, log_time_ns, data in self._queue:
+        queue, self._queue = self._queue, []
+        for topic, log_time_ns, data in queue:
             write(topic, log_time_ns, data)
-        self._queue = []
 
-    def close(self, custom_data: dict[str, str]) -> None:
-        self.flush()
+    def sync(self) -> None:
+        """End the open chunk now (the scenario, before step 0)."""
+        self.writer.flush()
+
+    def states_durable(self) -> int:
+        """States in complete chunks: what the bag keeps whatever happens next."""
+        return self.writer.durable.get(bagio.STATES_TOPIC, 0)
+
+    def close(self, custom_data: dict[str, str]) -> str | None:
+        """Write what is queued and finalize; the one-line reason if the bag could not be written."""
+        if self.writer.failed is None:
+            try:
+                self.flush()
+            except bagio.BagWriteFailed:
+                pass
         self.writer.close(custom_data)
+        return self.writer.failed
 
 
 class RunFailed(Exception):
@@ -225,6 +253,7 @@ class WorldNode:
         self.bag_dir = str(Path(directory))
         self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
         self.bag.flush()
+        self.bag.sync()  # a bag that is readable at all holds the scenario
 
     # ----- liveness and identity -----------------------------------------------------------------------
     def read_pids(self) -> bool:
@@ -752,13 +781,20 @@ class WorldNode:
               f"{rate:7.0f} steps/s  real-time factor {sim / wall:6.1f}x", file=sys.stderr, flush=True)
 
     def close(self, status: str, reason: str) -> dict:
-        wall = getattr(self, "t_end", time.monotonic()) - getattr(self, "t_start", time.monotonic())
+        """Finalize the bag (``custom_data`` status and reason) and return the run summary. A bag
+        that cannot be written (a full disk) turns the status into ``failed`` with that reason."""
+        start = getattr(self, "t_start", None)
+        wall = None if start is None else getattr(self, "t_end", time.monotonic()) - start
         done = self.step_done + 1
+        if self.bag is not None:
+            failed = self._close_bag(status, reason, done)
+            if failed is not None and status != "failed":
+                status, reason = "failed", self._bag_failure(failed)
         collisions = sum(1 for e in self.events if e[1] == "collision")
-        summary = {
+        return {
             "status": status, "reason": reason, "time_mode": self.time_mode,
             "steps": self.steps, "steps_done": done, "states_published": self.states_published,
-            "wall_time_s": wall, "steps_per_s": done / wall if wall > 0 else 0.0,
+            "wall_time_s": wall, "steps_per_s": done / wall if wall else None,
             "collisions": collisions, "events": len(self.events),
             "held_commands": self.held_commands, "late_commands": self.late_commands,
             "faults": self._counts(FAULT), "reactions": self._counts(REACTION),
@@ -766,9 +802,14 @@ class WorldNode:
             "ignored_commands": self.ignored_commands,
             "world_cpu_s": getattr(self, "cpu_s", None),
             "bag": self.bag_dir,
+            "states_in_bag": self.bag.states_durable() if self.bag is not None else 0,
         }
-        self._close_bag(status, done)
-        return summary
+
+    def _bag_failure(self, why: str) -> str:
+        """The one-line reason of a failed recording: what failed, and what the bag still holds."""
+        kept = self.bag.states_durable() if self.bag is not None else 0
+        held = f"steps 0..{kept - 1}" if kept else "no state"
+        return f"recording stopped after step {self.step_done}: {why}; the bag holds {held}"
 
     def _counts(self, category: int) -> dict[str, int]:
         out: dict[str, int] = {}
@@ -777,12 +818,12 @@ class WorldNode:
                 out[e[1]] = out.get(e[1], 0) + 1
         return out
 
-    def _close_bag(self, status: str, done: int) -> None:
-        if self.bag is not None:
-            self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
-                            "states_published": str(self.states_published),
-                            "steps_done": str(done), "held_commands": str(self.held_commands),
-                            "faults": json.dumps(self._counts(FAULT))})
+    def _close_bag(self, status: str, reason: str, done: int) -> str | None:
+        """The reason the bag could not be written, or None."""
+        return self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
+                               "reason": reason, "states_published": str(self.states_published),
+                               "steps_done": str(done), "held_commands": str(self.held_commands),
+                               "faults": json.dumps(self._counts(FAULT))})
 
 
 def declare_parameters(node) -> dict:
@@ -811,6 +852,7 @@ def main(argv: list[str] | None = None) -> int:
     world = None
     services = None
     summary_file = ""
+    prm: dict = {}
     status, reason, code = "ok", "", EXIT_OK
     try:
         node = Node("world", parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -852,6 +894,8 @@ def main(argv: list[str] | None = None) -> int:
         if world._counts(FAULT):
             status, reason, code = "faults", "finished with faults: " + ", ".join(
                 f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
+    except bagio.BagWriteFailed as err:  # a full disk: the complete chunks stay readable
+        status, reason, code = "failed", world._bag_failure(str(err)) if world else str(err), EXIT_FAILED
     except (ScenarioError, bagio.BagError) as err:
         status, reason, code = "error", str(err), EXIT_USAGE
     except ParameterException as err:
@@ -860,21 +904,53 @@ def main(argv: list[str] | None = None) -> int:
         status, reason, code = "failed", str(err), EXIT_FAILED
     except Interrupted:
         done = world.step_done if world is not None else -1
-        status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", EXIT_INTERRUPTED
+        why = _stop_reason(prm.get("stop_reason_file", "") if prm else "")
+        if why:  # the launcher stopped the run because a process of it failed
+            status, reason, code = "failed", why, EXIT_FAILED
+        else:
+            status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", \
+                EXIT_INTERRUPTED
+    except Exception as err:  # a bug or an unforeseen failure: still a finalized bag that says so
+        status, reason, code = "crashed", _one_line(err), EXIT_FAILED
     finally:
-        summary = world.close(status, reason) if world is not None else {"status": status, "reason": reason}
+        try:
+            summary = world.close(status, reason) if world is not None else {"status": status, "reason": reason}
+        except Exception as err:  # noqa: BLE001 - the summary must still be written
+            summary = {"status": "crashed", "reason": f"finalizing the run: {_one_line(err)}"}
+        if summary["status"] != status and code in (EXIT_OK, EXIT_FAULTS, EXIT_INTERRUPTED):
+            code = EXIT_FAILED  # the bag could not be finalized
         if summary_file:
             tmp = Path(summary_file + ".tmp")
-            tmp.write_text(json.dumps(summary))
+            tmp.write_text(jsonout.dumps(summary))
             tmp.replace(summary_file)
-        elif reason:
-            print(f"world_node: {status}: {reason}", file=sys.stderr)
+        elif summary["reason"]:
+            print(f"world_node: {summary['status']}: {summary['reason']}", file=sys.stderr)
         if services is not None:
             services.stop()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _one_line(err: BaseException) -> str:
+    """``Type: message``, first line, at most 300 characters."""
+    text = str(err).strip().splitlines()
+    line = f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+    return line if len(line) <= 300 else line[:297] + "..."
+
+
+def _stop_reason(path: str) -> str:
+    """The launcher's one-line reason for stopping the run (written before its SIGINT), or ""."""
+    if not path:
+        return ""
+    try:
+        with open(path, "rb") as f:
+            text = f.read(1000).decode("utf-8", "replace")
+    except OSError:
+        return ""
+    lines = text.strip().splitlines()
+    return lines[0] if lines else ""
 
 
 def main_exit() -> None:
