@@ -524,8 +524,9 @@ class TopicInfo:
 
 @dataclass
 class BagInfo:
-    """What ``platoon bag info`` prints. Counts are always of the messages read; ``source``
-    says whether they match the summary (complete) or stop at the first unreadable byte."""
+    """What ``platoon bag info`` prints. Counts are always of the messages read (CRCs checked);
+    ``source`` is "summary" when they are the summary's (complete), else "stream" (counted up
+    to the first unreadable byte)."""
 
     path: Path
     size: int
@@ -556,7 +557,7 @@ def bag_info(path: str | Path) -> BagInfo:
         pass
     topics = [TopicInfo(topic, msgtype, scan.counts[cid]) for cid, (topic, msgtype) in scan.channels.items()]
     return BagInfo(scan.file, scan.size, topics, scan.start or 0, scan.end or 0, scan.complete,
-                   "chunks, matching the summary" if scan.complete else "complete chunks",
+                   "summary" if scan.complete else "stream",
                    "" if scan.complete else scan.problem)
 
 

@@ -210,8 +210,9 @@ def test_analyze_cli_json_matches_the_library_and_compares_bags(tmp_path):
     run = bag.read_run(a)
     expected = analysis.analyze(analysis.series(run.scenario, run.time, run.position, run.velocity,
                                                 run.acceleration))
-    assert {k: v for k, v in got[0].items() if k not in ("bag", "complete")} == json.loads(json.dumps(expected))
-    assert got[0]["complete"] is True
+    assert {k: v for k, v in got[0].items() if k not in ("bag", "complete", "status", "reason")} == \
+        json.loads(json.dumps(expected))
+    assert got[0]["complete"] is True and (got[0]["status"], got[0]["reason"]) == ("ok", "")
     table = platoon_cli("analyze", str(a), str(b))
     assert table.returncode == 0, table.stderr
     lines = table.stdout.splitlines()

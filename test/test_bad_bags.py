@@ -224,7 +224,7 @@ def test_replay_of_a_truncated_bag_says_so(kind, tmp_path, good):
 @pytest.mark.parametrize("kind", FLIPPED)
 def test_corrupted_bytes_give_an_error_or_a_stated_partial_read(kind, tmp_path, good):
     """Damaged chunk bytes fail the chunk's CRC: the read stops there and says so, never
-    returning the garbage as data. (``bag info`` reads the summary only, so it does not see them.)"""
+    returning the garbage as data; ``bag info`` reads every chunk too and says TRUNCATED."""
     path = make_case(kind, tmp_path, good)
     run = bagio.read_run(path)
     assert not run.complete and len(run.step) < 201
@@ -232,6 +232,7 @@ def test_corrupted_bytes_give_an_error_or_a_stated_partial_read(kind, tmp_path, 
     assert_partial_or_error(platoon_cli("analyze", path, timeout=60), "analyze")
     info = platoon_cli("bag", "info", path, timeout=60)
     assert info.returncode == 0 and "Traceback" not in info.stderr
+    assert "TRUNCATED" in info.stdout
 
 
 @pytest.mark.parametrize("kind,topic,count", [("mcap_without_our_topics", "/chatter", 10),
@@ -293,9 +294,9 @@ def test_any_cut_reads_a_true_prefix_or_fails_cleanly(good, good_truth, tmp_path
     path = tmp_path_factory.mktemp("cut") / "t.mcap"
     path.write_bytes(data[:cut])
     run, info = _read_or_error(path, good_truth)
-    if cut < len(data):
+    if cut < len(data):  # any cut, even of the last byte, is incomplete for both
         assert run is None or not run.complete
-        assert info is None or not info.complete or info.message_count == 202
+        assert info is None or not info.complete
     else:
         assert run.complete and len(run.step) == 201
 
@@ -308,4 +309,6 @@ def test_any_damaged_bytes_read_a_true_prefix_or_fail_cleanly(good, good_truth, 
     b[i:i + len(junk)] = junk
     path = tmp_path_factory.mktemp("flip") / "f.mcap"
     path.write_bytes(bytes(b))
-    _read_or_error(path, good_truth)
+    run, info = _read_or_error(path, good_truth)
+    if run is not None and info is not None:  # one definition of complete
+        assert run.complete == info.complete

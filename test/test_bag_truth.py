@@ -14,7 +14,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +45,7 @@ def info_of(path) -> tuple[bool, int, str]:
     """(TRUNCATED?, message count, stdout) of ``platoon bag info``."""
     proc = platoon_cli("bag", "info", str(path), timeout=60)
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
-    count = int(re.search(r"^Messages:\s+(\d+)$", proc.stdout, re.M).group(1))
+    count = int(re.search(r"^Messages:\s+(\d+)$", proc.stdout, re.MULTILINE).group(1))
     return "TRUNCATED" in proc.stdout, count, proc.stdout
 
 
@@ -85,7 +84,7 @@ def chunk_offsets(data: bytes) -> list[tuple[int, int]]:
 
 
 def cases(good, root: Path) -> dict[str, Path]:
-    out, data = good
+    _, data = good
     chunks = chunk_offsets(data)
     assert len(chunks) == 31  # steps 0..300, ten per second of simulated time
     made = {}
@@ -112,7 +111,7 @@ def test_truncated_exactly_when_analyze_says_incomplete(good, tmp_path):
     including a cut of one byte (the last byte of the closing magic)."""
     truth = engine.simulate(load_scenario(RING, ["simulation.duration=30"]))
     for name, path in cases(good, tmp_path).items():
-        truncated, count, text = info_of(path)
+        truncated, _, text = info_of(path)
         m = analyze_json(path)
         assert truncated == (not m["complete"]), (name, text, m["complete"])
         assert truncated == (name != "complete"), (name, text)
@@ -247,7 +246,7 @@ def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, c
     assert code == 1, err
     assert "RuntimeError: vehicle crashed on purpose" in err  # the vehicle's own traceback
     m = re.search(r"^run ring_povm: failed: (the process of vehicle\(s\) \[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12\] "
-                  r"\(pid \d+\) exited with status 1 during the run)$", err, re.M)
+                  r"\(pid \d+\) exited with status 1 during the run)$", err, re.MULTILINE)
     assert m, err
     assert err.count("run ring_povm: failed") == 1
     meta = custom_data(tmp_path / "bag")
@@ -273,9 +272,9 @@ def test_a_vehicle_that_cannot_start_fails_the_run_and_no_times_are_printed(tmp_
     monkeypatch.setattr(launcher.Run, "start", start)
     code = launcher.run(load_scenario(RING, ["simulation.duration=5"]), tmp_path / "bag", vehicles_per_process=12,
                         progress=False)
-    out, err = capfd.readouterr()
+    out, _ = capfd.readouterr()
     assert code == 1
-    assert re.search(r"^  no step run \(0/51 steps; \d+\.\d\d s with start-up\)$", out, re.M), out
+    assert re.search(r"^  no step run \(0/51 steps; \d+\.\d\d s with start-up\)$", out, re.MULTILINE), out
     assert not re.search(r"-0\.00|steps in", out)
     assert custom_data(tmp_path / "bag")["status"] == "failed"
 
@@ -287,9 +286,9 @@ def test_a_vehicle_killed_by_sigsegv_is_a_fault_the_bag_and_the_launcher_name(li
     run.wait_for(r"\[world\] t =")
     pids = [k for k in run.children() if b"vehicle_node" in Path(f"/proc/{k}/cmdline").read_bytes()]
     os.kill(pids[4], signal.SIGSEGV)
-    code, stdout = run.finish()
+    code, _ = run.finish()
     assert code == 3, run.stderr()
-    assert re.search(rf"vehicle process\(es\) that died or failed: pid {pids[4]} status -11$", run.stderr(), re.M)
+    assert re.search(rf"vehicle process\(es\) that died or failed: pid {pids[4]} status -11$", run.stderr(), re.MULTILINE)
     assert "run ring_povm: finished with faults: vehicle_dead x1 (exit status 3)" in run.stderr()
     meta = custom_data(run.out)
     assert (meta["status"], meta["reason"]) == ("faults", "finished with faults: vehicle_dead x1")
@@ -306,7 +305,7 @@ def test_the_world_killed_hard_leaves_a_bag_every_view_calls_truncated(live):  #
     assert re.search(r"failed: the world process was killed by signal 9 before its summary; the bag .* has no "
                      r"footer \(TRUNCATED: its complete chunks stay readable\)", run.stderr())
     assert not (run.out / "metadata.yaml").exists()
-    truncated, count, _ = info_of(run.out)
+    truncated, _, _ = info_of(run.out)
     m = analyze_json(run.out)
     assert truncated and not m["complete"] and m["status"] == "" and m["states"] >= 300
     assert m["states"] % 10 == 0  # whole seconds: complete chunks only
@@ -318,7 +317,8 @@ def test_the_world_killed_hard_leaves_a_bag_every_view_calls_truncated(live):  #
 def small_disk(tmp_path):
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True, text=True)
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True, text=True,
+                          check=False)
     if proc.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
     try:

@@ -150,6 +150,7 @@ def test_live_analysis_of_a_replay_equals_the_offline_analysis(tmp_path, ros_env
     online = json.loads(out)[0]
     offline = json.loads(platoon_cli("analyze", str(source), "--json").stdout)[0]
     assert online.pop("bag") is None and offline.pop("bag") == str(source)
+    assert (offline.pop("status"), offline.pop("reason")) == ("ok", "")  # from the bag's metadata only
     assert online == offline
 
 
@@ -179,6 +180,7 @@ def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path,
     online = json.loads(out)[0]
     offline = json.loads(platoon_cli("analyze", str(tmp_path / "run"), "--json").stdout)[0]
     assert online.pop("bag") is None and offline.pop("bag") == str(tmp_path / "run")
+    assert (offline.pop("status"), offline.pop("reason")) == ("ok", "")  # from the bag's metadata only
     assert online["complete"] is True and online == offline
 
 

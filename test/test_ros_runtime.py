@@ -418,7 +418,7 @@ def test_a_vehicle_process_that_cannot_start_ends_the_run_at_once(tmp_path, monk
                      r"status 2 during the run", err), err
     assert "graph did not complete" not in err  # stopped at once, not by the world's graph timeout
     assert yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
-        "rosbag2_bagfile_information"]["custom_data"]["status"] == "interrupted"
+        "rosbag2_bagfile_information"]["custom_data"]["status"] == "failed"  # not "interrupted": it says why
 
 
 def test_world_killed_hard_fails_the_run_and_keeps_the_complete_chunks(live):

@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from platoon_ros.bag import BagWriter, BagWriteFailed, Qos
+from platoon_ros.bag import BagWriteFailed, BagWriter, Qos
 from platoon_ros.msgdefs import MessageDefinitionError, message_definition
 
 # ros2 bag record -a leaves these out too: they are the graph's own chatter.

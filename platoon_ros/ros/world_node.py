@@ -910,7 +910,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", \
                 EXIT_INTERRUPTED
-    except Exception as err:  # a bug or an unforeseen failure: still a finalized bag that says so
+    except Exception as err:  # noqa: BLE001 - a bug or an unforeseen failure: a finalized bag that says so
         status, reason, code = "crashed", _one_line(err), EXIT_FAILED
     finally:
         try:
