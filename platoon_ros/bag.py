@@ -68,6 +68,10 @@ class BagWriteFailed(BagError):
     """Writing the bag failed (a full disk, an I/O error); the complete chunks stay readable."""
 
 
+def _raise(err: BaseException):
+    raise err
+
+
 class BagWriter:
     """Write a rosbag2 (MCAP) bag into ``directory``, which must not exist or be empty.
 
@@ -141,10 +145,14 @@ class BagWriter:
         elif timestamp_ns - self._chunk_start >= self.chunk_ns:
             self.flush()
             self._chunk_start = timestamp_ns
-        channel = self._channels[topic]
-        self._guard(lambda: self._writer.add_message(
-            channel_id=channel, log_time=timestamp_ns, data=data,
-            publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns, sequence=self._sequence))
+        if self.failed is not None:
+            raise BagWriteFailed(self.failed)
+        try:  # inline, not _guard: this is the hot path
+            self._writer.add_message(channel_id=self._channels[topic], log_time=timestamp_ns, data=data,
+                                     publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
+                                     sequence=self._sequence)
+        except OSError as err:
+            self._guard(lambda: _raise(err))
         self._sequence += 1
         self._counts[topic] += 1
         if self._first is None or timestamp_ns < self._first:
