@@ -22,7 +22,7 @@ import yaml
 
 from conftest import CONFIG, platoon_cli
 from platoon_ros import bag as bagio
-from platoon_ros import engine, jsonout
+from platoon_ros import cdr, engine, jsonout
 from platoon_ros.scenario import load_scenario
 from test_ros_runtime import live  # noqa: F401  (the fixture)
 
@@ -186,10 +186,24 @@ def test_analyze_json_of_an_overflowing_run_is_strict(tmp_path):
     assert got["status"] == "ok" and got["complete"] is True
 
 
-def test_stability_json_is_strict():
-    proc = platoon_cli("stability", str(RING), "--json", "--critical-delay")
+def test_stability_json_measured_on_an_overflowing_run_is_strict(tmp_path):
+    """--measure on a run whose headways overflow: the non-finite amplitudes and errors are null,
+    the finite ones are the library's."""
+    from platoon_ros.commands.stability import measure_bag
+    from platoon_ros.stability_report import analyse
+
+    scenario = CONFIG / "open_tovm_delay.yaml"
+    out = tmp_path / "inf"
+    over = "disturbances=[{time: 1.0, vehicle: 3, set_velocity: 1.0e+308}]"
+    proc = platoon_cli("run", str(scenario), "--backend", "inprocess", "--out", str(out), "--set", over)
     assert proc.returncode == 0, proc.stderr
-    strict_loads(proc.stdout)
+    proc = platoon_cli("stability", str(scenario), "--json", "--measure", str(out))
+    assert proc.returncode == 0, proc.stderr
+    got = strict_loads(proc.stdout)["measured"]
+    ref = measure_bag(str(out), analyse(load_scenario(scenario)))
+    for key in ("headway_amplitude", "relative_error"):
+        assert any(not math.isfinite(v) for v in ref[key])  # the case does overflow
+        assert got[key] == [v if math.isfinite(v) else None for v in ref[key]]
 
 
 # --- crashes on the ROS graph -------------------------------------------------------------------------
@@ -350,3 +364,40 @@ def test_a_full_disk_ends_the_run_with_one_line_and_keeps_the_complete_chunks(sm
     assert (run.position == ref.position[:kept + 1, 0]).all()
     truncated, _, _ = info_of(out)
     assert truncated and analyze_json(out)["complete"] is False
+
+
+def test_a_full_disk_stops_platoon_record_with_one_line(small_disk, tmp_path):
+    """The recorder on a 256 KiB disk, fed by a looping replay: it stops by itself, exit 1, one
+    line; what it kept is readable and counted in the order it was published."""
+    from platoon_ros.ros import domain
+    from test_ros_runtime import VENV_BIN
+
+    source = tmp_path / "source"
+    bagio.write_run(engine.simulate(load_scenario(RING, ["simulation.duration=60"])), source)
+    lease = domain.acquire()
+    env = {**os.environ, **domain.ros_environment(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    platoon = str(VENV_BIN / "platoon")
+    rec = play = None
+    try:
+        rec = subprocess.Popen([platoon, "record", "--out", str(small_disk / "rec"), "--topics", bagio.STATES_TOPIC],
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert "recording to" in rec.stdout.readline()
+        play = subprocess.Popen([platoon, "replay", str(source), "--rate", "50", "--loop", "--wait-subscribers", "1",
+                                 "--topics", bagio.STATES_TOPIC], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        out, err = rec.communicate(timeout=180)
+    finally:
+        for p in (play, rec):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
+        lease.close()
+    assert rec.returncode == 1, err
+    assert re.fullmatch(r"platoon record: failed: writing '.*rec_0\.mcap' failed: No space left on device "
+                        r"\(ENOSPC\)\n", err), err
+    m = re.search(r"bag closed: .* \((\d+) messages on 1 topics\)", out)
+    assert m, out
+    steps = [cdr.decode_platoon_state(data)[1] for _t, _type, _ts, data in bagio.iter_raw(small_disk / "rec")]
+    assert not bagio.iter_raw.last_complete
+    assert len(steps) == int(m.group(1)) > 0  # the count it printed is what is readable
+    assert steps == [j % 601 for j in range(steps[0], steps[0] + len(steps))]  # in order, none lost inside
