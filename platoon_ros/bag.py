@@ -109,6 +109,7 @@ class BagWriter:
         self.failed: str | None = None
         self.closed = False
         self._guard(lambda: self._writer.start(profile="ros2", library="platoon_ros"))
+        self._pos = self._file.tell()  # where the file ends: a change means a chunk was written
 
     def _guard(self, action):
         """Run a write; an OSError fails the writer for good (one-line reason)."""
@@ -155,6 +156,11 @@ class BagWriter:
             self._guard(lambda: _raise(err))
         self._sequence += 1
         self._counts[topic] += 1
+        if self._file.tell() != self._pos:  # mcap ended a chunk by size (this message is in it)
+            self._guard(self._file.flush)
+            self._pos = self._file.tell()
+            self._chunk_start = None
+            self.durable = dict(self._counts)
         if self._first is None or timestamp_ns < self._first:
             self._first = timestamp_ns
         if self._last is None or timestamp_ns > self._last:
@@ -172,6 +178,7 @@ class BagWriter:
         if self.closed:
             return
         self._guard(self._writer.flush)
+        self._pos = self._file.tell()
         self._chunk_start = None
         self.durable = dict(self._counts)
 
