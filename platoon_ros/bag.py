@@ -68,6 +68,26 @@ class BagWriteFailed(BagError):
     """Writing the bag failed (a full disk, an I/O error); the complete chunks stay readable."""
 
 
+class _CountingFile:
+    """The bag file as mcap's Writer sees it: counts the bytes written, so that the writer can
+    tell (without a syscall per message) that mcap ended a chunk."""
+
+    def __init__(self, f):
+        self._f = f
+        self.written = 0
+
+    def write(self, data) -> int:
+        n = self._f.write(data)
+        self.written += len(data)
+        return n
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def flush(self) -> None:
+        self._f.flush()
+
+
 def _raise(err: BaseException):
     raise err
 
@@ -96,7 +116,8 @@ class BagWriter:
                 "lz4": CompressionType.LZ4}[compression]
         self.compression = "" if kind == CompressionType.NONE else compression
         self.chunk_ns = chunk_ns
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kind)
+        self._out = _CountingFile(self._file)
+        self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._topics: dict[str, dict] = {}
@@ -109,7 +130,7 @@ class BagWriter:
         self.failed: str | None = None
         self.closed = False
         self._guard(lambda: self._writer.start(profile="ros2", library="platoon_ros"))
-        self._pos = self._file.tell()  # where the file ends: a change means a chunk was written
+        self._pos = self._out.written  # a change means mcap wrote a chunk
 
     def _guard(self, action):
         """Run a write; an OSError fails the writer for good (one-line reason)."""
@@ -156,9 +177,9 @@ class BagWriter:
             self._guard(lambda: _raise(err))
         self._sequence += 1
         self._counts[topic] += 1
-        if self._file.tell() != self._pos:  # mcap ended a chunk by size (this message is in it)
+        if self._out.written != self._pos:  # mcap ended a chunk by size (this message is in it)
             self._guard(self._file.flush)
-            self._pos = self._file.tell()
+            self._pos = self._out.written
             self._chunk_start = None
             self.durable = dict(self._counts)
         if self._first is None or timestamp_ns < self._first:
@@ -178,7 +199,7 @@ class BagWriter:
         if self.closed:
             return
         self._guard(self._writer.flush)
-        self._pos = self._file.tell()
+        self._pos = self._out.written
         self._chunk_start = None
         self.durable = dict(self._counts)
 
