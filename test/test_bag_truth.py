@@ -293,6 +293,19 @@ def test_a_vehicle_that_cannot_start_fails_the_run_and_no_times_are_printed(tmp_
     assert custom_data(tmp_path / "bag")["status"] == "failed"
 
 
+def test_the_steps_line_never_prints_a_negative_or_meaningless_time():
+    from platoon_ros.ros.launcher import _steps_line
+
+    base = {"steps": 50, "states_published": 5, "collisions": 0, "events": 1, "bag": "b", "states_in_bag": 5}
+    assert _steps_line({**base, "steps_done": 0, "wall_time_s": None, "steps_per_s": None}, 3.2) == \
+        "no step run (0/51 steps; 3.20 s with start-up)"
+    assert _steps_line({**base, "steps_done": 5, "wall_time_s": -0.0, "steps_per_s": None}, 3.2) == \
+        "5/51 steps (3.20 s with start-up); 5 states published; 0 collision event(s), 1 event(s)"
+    assert _steps_line({**base, "steps_done": 5, "wall_time_s": 0.5, "steps_per_s": 10.0, "states_in_bag": 3}, 3.2) \
+        == ("5/51 steps in 0.50 s (10 steps/s; 3.20 s with start-up); 5 states published; 0 collision event(s), "
+            "1 event(s); 3 states in the bag")
+
+
 def test_a_vehicle_killed_by_sigsegv_is_a_fault_the_bag_and_the_launcher_name(live):  # noqa: F811
     """Without --supervise a vehicle process that dies by a signal is the world's to answer (its
     timeout policy): the run finishes with faults (exit 3), never 'ok'."""

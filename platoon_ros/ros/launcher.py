@@ -332,9 +332,10 @@ def _steps_line(summary: dict, wall: float) -> str:
     """Steps, times and counts; a run that never reached step 0 says so instead of printing times."""
     done, total = summary.get("steps_done", 0), summary.get("steps", -1) + 1
     run_s, rate = summary.get("wall_time_s"), summary.get("steps_per_s")
-    if not done or run_s is None or run_s < 0:
+    if not done:
         return f"no step run (0/{total} steps; {wall:.2f} s with start-up)"
-    return (f"{done}/{total} steps in {run_s:.2f} s ({rate or 0:.0f} steps/s; {wall:.2f} s with start-up); "
+    timed = f" in {run_s:.2f} s ({rate or 0:.0f} steps/s; " if run_s is not None and run_s > 0 else " ("
+    return (f"{done}/{total} steps{timed}{wall:.2f} s with start-up); "
             f"{summary['states_published']} states published; "
             f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
             + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
