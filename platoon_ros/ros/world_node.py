@@ -113,6 +113,9 @@ class StepRecorder:
         self._flushes += 1
         if self._flushes == self._raise_at:
             raise ZeroDivisionError(f"PLATOON_TEST_WORLD_RAISE_AT_FLUSH={self._raise_at}: injected")
+        self._write_queue()
+
+    def _write_queue(self) -> None:
         write = self.writer.write
         queue, self._queue = self._queue, []
         for topic, log_time_ns, data in queue:
@@ -130,7 +133,7 @@ class StepRecorder:
         """Write what is queued and finalize; the one-line reason if the bag could not be written."""
         if self.writer.failed is None:
             try:
-                self.flush()
+                self._write_queue()
             except bagio.BagWriteFailed:
                 pass
         self.writer.close(custom_data)
