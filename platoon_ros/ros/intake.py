@@ -1,0 +1,234 @@
+"""Total, bounded reading of what the world takes from the network (docs/design/world-intake.md).
+
+Anything on the run's domain may publish on the world's inputs (``/vehicle_<i>/cmd``,
+``/vehicles/events``, ``/world/disturb``). Every decoder here either returns plain values
+of bounded size or raises :class:`Malformed` with one short line; none raises anything
+else on any bytes. :class:`Budget` rate-limits each sender of each input.
+
+``wire.decode_command`` stays the hot-path decoder of trusted bytes (bags, tests); the
+world uses :func:`command`, which checks every length against the buffer first.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+from typing import Any
+
+from platoon_ros.errors import InputError
+from platoon_ros.untrusted import load_yaml, show
+
+MAX_COMMAND_BYTES = 256  # a command is 48 bytes plus its mode name
+MAX_EVENT_BYTES = 4096
+MAX_DISTURB_BYTES = 4096  # the YAML text of one /world/disturb request
+MAX_FRAME_ID = 64
+MAX_MODE = 32
+MAX_KIND = 64
+MAX_DETAIL = 1024  # a vehicle's event detail (its own are one line of < 200 characters)
+DISTURB_DEPTH, DISTURB_NODES = 4, 64  # a disturbance is one flat mapping of at most 5 keys
+DETAIL_CHARS = 80  # what of a refused input goes into the refusal's detail
+CATEGORIES = range(5)  # COLLISION .. INFO
+
+_CDR_LE = b"\x00\x01"
+_KIND = re.compile(r"[a-z][a-z0-9_]*\Z")
+_I32_U32_U32 = struct.Struct("<iII")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_F64 = struct.Struct("<d")
+
+
+class Malformed(InputError):
+    """Bytes or text from the network that are not what the input accepts; ``str`` is one line."""
+
+
+def cut(text: str, limit: int = DETAIL_CHARS) -> str:
+    """``text`` on one line, at most ``limit`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+class _Cdr:
+    """A cursor over XCDR1 little-endian bytes; alignment counts from after the 4-byte
+    encapsulation header. Every read checks the buffer's end."""
+
+    def __init__(self, data: bytes, max_bytes: int, what: str):
+        self.what = what
+        if len(data) > max_bytes:
+            raise Malformed(f"{what}: {len(data)} bytes, over the limit of {max_bytes}")
+        if len(data) < 8 or data[:2] != _CDR_LE:
+            raise Malformed(f"{what}: not little-endian CDR ({len(data)} bytes)")
+        self.data, self.off = data, 4
+
+    def _take(self, fmt: struct.Struct, align: int):
+        self.off += -(self.off - 4) % align
+        if self.off + fmt.size > len(self.data):
+            raise Malformed(f"{self.what}: truncated at byte {self.off}")
+        (value,) = fmt.unpack_from(self.data, self.off)
+        self.off += fmt.size
+        return value
+
+    def u8(self) -> int:
+        if self.off >= len(self.data):
+            raise Malformed(f"{self.what}: truncated at byte {self.off}")
+        self.off += 1
+        return self.data[self.off - 1]
+
+    def u32(self) -> int:
+        return self._take(_U32, 4)
+
+    def u64(self) -> int:
+        return self._take(_U64, 8)
+
+    def f64(self) -> float:
+        return self._take(_F64, 8)
+
+    def string(self, max_len: int, field: str) -> str:
+        n = self.u32()
+        if not 1 <= n <= max_len + 1:
+            raise Malformed(f"{self.what}: {field} of {n} bytes (at most {max_len})")
+        end = self.off + n
+        if end > len(self.data) or self.data[end - 1] != 0:
+            raise Malformed(f"{self.what}: {field} runs past the message or lacks its NUL")
+        raw = self.data[self.off:end - 1]
+        self.off = end
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise Malformed(f"{self.what}: {field} is not UTF-8") from None
+        if "\x00" in text:
+            raise Malformed(f"{self.what}: {field} holds a NUL")
+        return text
+
+    def header(self) -> int:
+        sec, nsec, _ = _I32_U32_U32.unpack_from(self.data, 4) if len(self.data) >= 16 else (0, 0, 0)
+        self.off = 12
+        self.string(MAX_FRAME_ID, "header.frame_id")
+        if not 0 <= nsec < 1_000_000_000:
+            raise Malformed(f"{self.what}: header.stamp.nanosec = {nsec}")
+        return sec * 1_000_000_000 + nsec
+
+    def end(self) -> None:
+        if len(self.data) - self.off > 7:  # the writer may pad to a multiple of 4 or 8
+            raise Malformed(f"{self.what}: {len(self.data) - self.off} bytes after the message")
+
+
+def command(data: bytes) -> tuple[int, int, float]:
+    """(vehicle_id, step, acceleration) of an AccelerationCommand, or :class:`Malformed`.
+    The acceleration may be any double (NaN included): the caller judges it."""
+    c = _Cdr(data, MAX_COMMAND_BYTES, "command")
+    c.header()
+    vid, step, acc = c.u32(), c.u64(), c.f64()
+    c.string(MAX_MODE, "mode")
+    c.end()
+    return vid, step, acc
+
+
+def event(data: bytes) -> tuple[int, int, str, int, float, str]:
+    """(step, category, kind, vehicle_id, value, detail) of a WorldEvent, or :class:`Malformed`."""
+    c = _Cdr(data, MAX_EVENT_BYTES, "event")
+    c.header()
+    step, category = c.u64(), c.u8()
+    kind = c.string(MAX_KIND, "kind")
+    vid, value = c.u32(), c.f64()
+    detail = c.string(MAX_DETAIL, "detail")
+    c.end()
+    if category not in CATEGORIES:
+        raise Malformed(f"event: category {category} (known: 0..4)")
+    if not _KIND.match(kind):
+        raise Malformed(f"event: kind {show(kind, 40)} is not a lower-case name")
+    return step, category, kind, vid, value, detail
+
+
+def string(data: bytes, max_len: int = MAX_DISTURB_BYTES, what: str = "message") -> str:
+    """The text of a std_msgs/String, at most ``max_len`` bytes, or :class:`Malformed`."""
+    c = _Cdr(data, max_len + 16, what)
+    text = c.string(max_len, "text")
+    c.end()
+    return text
+
+
+def disturbance(text: str, scenario: dict, j: int) -> dict:
+    """One ``/world/disturb`` request: a disturbance as the scenario's (``_validate_disturbance``),
+    not in the past of step j, and physically bounded: ``|set_velocity| <= safety.max_speed``,
+    ``|acceleration| * duration <= safety.max_speed``, ``duration <= simulation.duration``.
+    Raises :class:`InputError` (or the scenario's error) with one line."""
+    from platoon_ros.scenario import _validate_disturbance
+
+    ev = load_yaml(text, "disturbance", max_bytes=MAX_DISTURB_BYTES, max_depth=DISTURB_DEPTH,
+                   max_nodes=DISTURB_NODES)
+    _validate_disturbance(scenario, 0, ev)
+    dt, max_speed = scenario["simulation"]["dt"], scenario["safety"]["max_speed"]
+    if "set_velocity" in ev and not abs(ev["set_velocity"]) <= max_speed:
+        raise InputError(f"set_velocity = {show(ev['set_velocity'])}: |v| must be <= safety.max_speed "
+                         f"= {max_speed:g} m/s")
+    if "acceleration" in ev:
+        if not ev["duration"] <= scenario["simulation"]["duration"]:
+            raise InputError(f"duration = {show(ev['duration'])}: must be <= simulation.duration")
+        if not abs(ev["acceleration"]) * ev["duration"] <= max_speed:
+            raise InputError(f"acceleration = {show(ev['acceleration'])} for {show(ev['duration'])} s: "
+                             f"|a| * duration must be <= safety.max_speed = {max_speed:g} m/s")
+    start = int(round(ev["time"] / dt))
+    if start < j:
+        raise InputError(f"time = {show(ev['time'])}: already past (the world is at t = {j * dt:g} s)")
+    return ev
+
+
+def max_acceleration(scenario: dict) -> float:
+    """The largest |acceleration| a command may ask for: one that changes the speed by
+    ``safety.max_speed`` within one step. Beyond it (or NaN, inf) a command is refused."""
+    return scenario["safety"]["max_speed"] / scenario["simulation"]["dt"]
+
+
+class Budget:
+    """Per-sender token buckets of one input: each sender may send ``burst`` messages at once,
+    refilled by ``per_step`` per world step begun and ``per_second`` per wall-clock second.
+    At most ``max_senders`` are tracked apart; later ones share one bucket (so many writers
+    cannot grow memory). :meth:`spend` says OK, REFUSED, or REPORT (refused, and the first
+    refusal of that sender for ``window_s`` seconds: the caller reports a ``flood``)."""
+
+    OK, REFUSED, REPORT = 0, 1, 2
+    OTHERS = b"*"
+
+    def __init__(self, per_step: float, per_second: float, burst: float, window_s: float = 1.0,
+                 max_senders: int = 256):
+        self.per_step, self.per_second, self.burst, self.window_s = per_step, per_second, burst, window_s
+        self.max_senders = max_senders
+        self._state: dict[bytes, list] = {}  # sender -> [tokens, steps, time, refused, last report]
+
+    def spend(self, sender: bytes, steps: int, now: float) -> int:
+        st = self._state.get(sender)
+        if st is None:
+            if len(self._state) >= self.max_senders:
+                sender = self.OTHERS
+                st = self._state.get(sender)
+            if st is None:
+                st = self._state[sender] = [self.burst, steps, now, 0, -math.inf]
+        tokens = min(self.burst, st[0] + self.per_step * (steps - st[1]) + self.per_second * (now - st[2]))
+        st[1], st[2] = steps, now
+        if tokens >= 1.0:
+            st[0] = tokens - 1.0
+            return self.OK
+        st[0] = tokens
+        st[3] += 1
+        if now - st[4] >= self.window_s:
+            st[4] = now
+            return self.REPORT
+        return self.REFUSED
+
+    def refused(self, sender: bytes) -> int:
+        """Messages of ``sender`` refused so far (all late senders together under OTHERS)."""
+        st = self._state.get(sender) or self._state.get(self.OTHERS)
+        return 0 if st is None else st[3]
+
+    def limits(self) -> str:
+        return f"{self.burst:g} at once, then {self.per_step:g} per step + {self.per_second:g} per second"
+
+
+def reported_once(seen: set, key: Any, cap: int = 1024) -> bool:
+    """True the first time ``key`` is seen (at most ``cap`` keys are remembered; past that,
+    nothing new is reported, so a sender with many identities cannot grow memory)."""
+    if key in seen or len(seen) >= cap:
+        return False
+    seen.add(key)
+    return True
