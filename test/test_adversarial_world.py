@@ -1,0 +1,218 @@
+"""The world survives anything on its domain (docs/design/world-intake.md).
+
+Each test starts a real lockstep run (``platoon run --backend ros``, the ``live`` fixture of
+test_ros_runtime.py, on a domain the launcher leases) and attacks it from a separate rclpy
+process (adversary_world.py) once the run is at a given step, or runs real vehicle processes
+whose messages are poisoned (poison_site/sitecustomize.py). A refused input must leave the run
+equal, bit for bit, to its twin ``engine.simulate(load_scenario(file, overrides))``, be
+recorded on ``/world/events`` with a short detail naming the sender, and give the exit status
+that says so (3: faults were seen).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from platoon_ros import bag, engine
+from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
+from platoon_ros.ros import wire
+from platoon_ros.scenario import load_scenario
+from test_ros_runtime import live  # noqa: F401  (the fixture)
+
+RING = CONFIG / "ring_povm.yaml"
+HERE = Path(__file__).resolve().parent
+ADVERSARY = HERE / "adversary_world.py"
+POISON_SITE = HERE / "poison_site"
+SMALL = ["vehicles.count=4", "road.length=88"]
+INFO = 4
+# every event the world writes is a line; the longest of its own (a foreign sender's node and gid) is < 200
+MAX_DETAIL = 200
+
+
+def sets(overrides: list[str]) -> list[str]:
+    return [a for o in overrides for a in ("--set", o)]
+
+
+def attack(run, at_step: int, *attacks: str) -> dict:
+    """Run the adversary on the run's domain until it is done; its JSON report."""
+    env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    proc = subprocess.Popen([sys.executable, str(ADVERSARY), "--at-step", str(at_step), *attacks], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 0, err
+    report = json.loads(out.strip().splitlines()[-1])
+    assert report["matched"], report  # every attacked topic had the world's subscription
+    return report
+
+
+def assert_equals(rec, ref) -> None:
+    """Bit for bit: the states of every step, as the bag holds them, are the reference's."""
+    assert rec.complete and list(rec.step) == list(range(ref.position.shape[0]))
+    for name in ("position", "velocity", "acceleration"):
+        assert np.array_equal(getattr(rec, name), getattr(ref, name)[:, 0]), name
+
+
+def finished(run, timeout: float = 180) -> tuple[int, str, bag.RecordedRun]:
+    code, stdout = run.finish(timeout=timeout)
+    rec = bag.read_run(run.out)
+    for e in rec.events:
+        assert len(e["detail"]) <= MAX_DETAIL, e
+    return code, stdout, rec
+
+
+def test_malformed_bytes_and_poison_on_every_input_are_refused_and_the_run_equals_its_twin(live):  # noqa: F811
+    overrides = [*SMALL, "simulation.duration=30"]
+    run = live("poison", str(RING), *sets(overrides), "--wait-observers", "1")
+    report = attack(run, 50, "events-raw", "events-poison", "events-alien", "cmd-raw", "cmd-poison",
+                    "disturb-raw", "disturb-deep", "disturb-laughs", "disturb-huge")
+    code, stdout, rec = finished(run)
+    assert 50 <= report["attacked_at"] < 300  # mid-run
+    assert code == 3, run.stderr()
+    assert_equals(rec, engine.simulate(load_scenario(RING, overrides)))
+    gid = report["gid"]
+    by_gid = {g: [e for e in rec.events if g in e["detail"]] for g in gid.values()}
+    # every input refused, each sender named by its gid and node, at or after the attack's step
+    for name in ("events-raw", "events-poison", "events-alien"):
+        (e,) = by_gid[gid[name]]
+        assert (e["kind"], e["category"], e["vehicle_id"]) == ("foreign_event", FAULT, 0)
+        assert "/adversary" in e["detail"] and e["step"] >= 50
+    # one foreign_command per foreign publisher, however many commands it sent
+    for name in ("cmd-raw", "cmd-poison"):
+        (e,) = by_gid[gid[name]]
+        assert (e["kind"], e["category"], e["vehicle_id"]) == ("foreign_command", FAULT, 2)
+    reasons = {"disturb-raw": "request: text of 4294967280 bytes (at most 4096)",
+               "disturb-deep": "request: 40012 bytes, over the limit of 4112",
+               "disturb-laughs": "disturbance: more than 64 values once its aliases are expanded",
+               "disturb-huge": "set_velocity = 1e+308: |v| must be <= safety.max_speed = 60 m/s"}
+    for name, reason in reasons.items():
+        got = by_gid[gid[name]]
+        assert got and all((e["kind"], e["category"]) == ("disturbance_rejected", INFO) for e in got)
+        assert got[0]["detail"].endswith(reason), got[0]["detail"]
+    # nothing of the poison went out as it came: no vehicle 99, no 100 kB detail, no step 10**15
+    assert all(e["vehicle_id"] <= 4 and e["step"] <= 300 for e in rec.events)
+    assert Counter(e["kind"] for e in rec.events if e["category"] == FAULT) == {"foreign_event": 3,
+                                                                               "foreign_command": 2}
+    assert "foreign_event x3" in stdout and "foreign_command x2" in stdout
+    assert {m for _a, m in commands(run.out, 2).values()} == {"povm"}  # only vehicle 2's own
+
+
+def commands(out: Path, vehicle: int) -> dict[int, tuple[float, str]]:
+    got = {}
+    for _t, data in bag.read_topic(out, f"/vehicle_{vehicle}/cmd"):
+        _stamp, vid, step, a, mode = wire.decode_command(data)
+        assert vid == vehicle
+        got[step] = (a, mode)
+    return got
+
+
+def test_a_flood_on_the_world_inputs_is_reported_and_neither_stalls_nor_evicts_the_vehicles(live):  # noqa: F811
+    """A sender publishing as fast as it can on /vehicles/events and on vehicle 2's cmd topic
+    (the topic vehicle 2 itself answers on) until the run ends: every step still gets every
+    vehicle's own command, the run equals its twin, and each flood is one ``flood`` fault per
+    second and sender at most."""
+    overrides = [*SMALL, "simulation.duration=40"]
+    run = live("flood", str(RING), *sets(overrides), "--wait-observers", "1")
+    report = attack(run, 20, "flood-events", "flood-cmd")
+    code, stdout, rec = finished(run)
+    assert code == 3, run.stderr()
+    assert_equals(rec, engine.simulate(load_scenario(RING, overrides)))
+    assert report["sent"]["flood-events"] >= 2000 and report["sent"]["flood-cmd"] >= 2000
+    floods = [e for e in rec.events if e["kind"] == "flood"]
+    for name, topic in (("flood-events", "/vehicles/events"), ("flood-cmd", "/vehicle_2/cmd")):
+        mine = [e for e in floods if report["gid"][name] in e["detail"]]
+        assert mine and all(e["category"] == FAULT and e["detail"].startswith(topic) for e in mine), floods
+        assert len(mine) <= 12  # once per 1 s window, over a run of a few seconds
+        assert all(e["value"] >= 1 for e in mine)  # the count of dropped messages
+    kinds = Counter(e["kind"] for e in rec.events if e["category"] == FAULT)
+    assert set(kinds) == {"flood", "foreign_event", "foreign_command"}, kinds  # no vehicle timed out
+    assert sorted(commands(run.out, 2)) == list(range(401))
+
+
+def poisoned_env(monkeypatch, commands: str = "", events: str = "") -> None:
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(POISON_SITE), os.environ.get("PYTHONPATH", "")]))
+    if commands:
+        monkeypatch.setenv("PLATOON_TEST_POISON", commands)
+    if events:
+        monkeypatch.setenv("PLATOON_TEST_POISON_EVENT", events)
+
+
+def test_a_nan_or_absurd_acceleration_of_a_vehicle_is_never_integrated(live, monkeypatch):  # noqa: F811
+    """Vehicle 2 sends NaN for step 40, vehicle 3 sends 1e6 m/s^2 for step 60 and -inf for 61
+    (limit: safety.max_speed / dt = 600 m/s^2): each command is refused as if it were missing,
+    so 'hold' answers for that one step. The twin is the engine with that hold as a one-step
+    acceleration disturbance, computed from the engine itself."""
+    poisoned_env(monkeypatch, commands="2:40:nan,3:60:1e6,3:61:-inf")
+    overrides = [*SMALL, "simulation.duration=10"]
+    run = live("nan", str(RING), *sets(overrides))
+    code, stdout, rec = finished(run)
+    assert code == 3, run.stderr()
+    s = load_scenario(RING, overrides)
+    held: list[dict] = []
+    for vid, step in ((2, 40), (3, 60), (3, 61)):  # hold: the acceleration applied at the step before
+        ref = engine.simulate(load_scenario(RING, [*overrides, f"disturbances={json.dumps(held)}"]))
+        held.append({"time": step * 0.1, "vehicle": vid, "duration": 0.1,
+                     "acceleration": float(ref.acceleration[step - 1, 0, vid - 1])})
+    twin = engine.simulate(load_scenario(RING, [*overrides, f"disturbances={json.dumps(held)}"]))
+    assert not np.array_equal(twin.position, engine.simulate(s).position)  # the hold made a difference
+    assert_equals(rec, twin)
+    faults = [(e["step"], e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] == FAULT]
+    assert faults == [(40, "invalid_command", 2), (60, "invalid_command", 3), (61, "invalid_command", 3)]
+    values = [e["value"] for e in rec.events if e["kind"] == "invalid_command"]
+    assert math.isnan(values[0]) and values[1:] == [1e6, -math.inf]
+    replaced = [(e["step"], e["vehicle_id"], e["value"]) for e in rec.events if e["category"] == REACTION]
+    assert replaced == [(step, h["vehicle"], h["acceleration"]) for step, h in zip((40, 60, 61), held)]
+    assert "faults: invalid_command x3; reactions: command_replaced x3" in stdout
+    assert "dead vehicle(s)" not in stdout  # not marked dead: it answers the next step again
+    assert sorted(commands(run.out, 2)) == [j for j in range(101) if j != 40]  # a refused command is not recorded
+
+
+def test_vehicle_events_with_absurd_fields_are_refused_not_republished(live, monkeypatch):  # noqa: F811
+    """Under a leader outage every follower reports 'degraded' then 'recovered'. Vehicle 1's
+    'degraded' has a 2000-character detail, vehicle 2's claims to be vehicle 3's, vehicle 3's
+    says step 10**12: each is refused (malformed_event), their 'recovered' are republished."""
+    poisoned_env(monkeypatch, events="1:degraded:detail,2:degraded:vehicle,3:degraded:step")
+    overrides = [*SMALL, "simulation.duration=5", "faults=[{kind: outage, time: 1.0, duration: 2.0}]"]
+    run = live("events", str(RING), *sets(overrides))
+    code, stdout, rec = finished(run)
+    assert code == 3, run.stderr()
+    assert_equals(rec, engine.simulate(load_scenario(RING, overrides)))
+    fp = FaultPlan.from_scenario(load_scenario(RING, overrides))
+    first = int(np.flatnonzero(fp.degraded)[0])  # the step the followers degrade at
+    bad = sorted((e["vehicle_id"], e["detail"].split(": ", 1)[1]) for e in rec.events if e["kind"] == "malformed_event")
+    assert bad == [(1, "event: detail of 2001 bytes (at most 1024)"),
+                   (2, f"event degraded: vehicle_id 3, step {first} from vehicle 2's node"),
+                   (3, "event degraded: vehicle_id 3, step 1000000000000 from vehicle 3's node")]
+    assert all("/vehicle_" in e["detail"] and "gid " in e["detail"] for e in rec.events if e["kind"] == "malformed_event")
+    kinds = Counter((e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] == REACTION)
+    assert kinds == {("recovered", 1): 1, ("recovered", 2): 1, ("recovered", 3): 1}
+    assert "faults: outage x1, malformed_event x3" in stdout
+
+
+@pytest.mark.slow
+def test_a_nan_acceleration_in_realtime_mode_holds_the_last_command(live, monkeypatch):  # noqa: F811
+    """Realtime: a refused command is a missing one, so the last command is held at the deadline."""
+    poisoned_env(monkeypatch, commands="2:15:nan")
+    overrides = [*SMALL, "simulation.duration=3", "simulation.time_mode=realtime"]
+    run = live("nan_rt", str(RING), *sets(overrides))
+    code, _stdout, rec = finished(run)
+    assert code == 3, run.stderr()
+    assert rec.acceleration[15, 1] == rec.acceleration[14, 1]
+    held = [e for e in rec.events if e["kind"] == "command_held" and e["vehicle_id"] == 2]
+    assert 15 in [e["step"] for e in held]
+    assert [(e["step"], e["kind"]) for e in rec.events if e["category"] == FAULT] == [(15, "invalid_command")]
+    assert np.isfinite(rec.position).all() and np.isfinite(rec.velocity).all()
