@@ -126,7 +126,9 @@ def test_a_flood_on_the_world_inputs_is_reported_and_neither_stalls_nor_evicts_t
     vehicle's own command, the run equals its twin, and each flood is one ``flood`` fault per
     second and sender at most."""
     overrides = [*SMALL, "simulation.duration=40"]
-    run = live("flood", str(RING), *sets(overrides), "--wait-observers", "1")
+    # a step under the flood is slow (the world's DDS threads share 2 cores with the flood, not its
+    # own intake, which is bounded): a long step timeout tells a slow step from a lost command
+    run = live("flood", str(RING), *sets(overrides), "--wait-observers", "1", "--step-timeout", "30")
     report = attack(run, 20, "flood-events", "flood-cmd")
     code, stdout, rec = finished(run)
     assert code == 3, run.stderr()

@@ -70,6 +70,17 @@ UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 MAX_TAKE = 64
 MAX_QUEUED_DISTURBANCES = 64
 
+
+def intake_qos():
+    """The world's inputs keep every sample until it is taken (KEEP_ALL; memory bounded by the
+    DDS resource limits): a reader that is full refuses new samples and reliable writers resend
+    them, so one flooding writer makes the others wait instead of pushing an honest vehicle's
+    command out of a KEEP_LAST history (seen: a lost command, a vehicle timed out)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
 PARAMETERS = {
     # name: (default, description, read_only)
     "scenario_file": ("", "scenario YAML to run (the launcher passes the resolved one)", True),
@@ -170,10 +181,12 @@ class WorldNode:
         self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
         self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST)
                         for k in range(1, n + 1)]
-        self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, qos.STEP, raw=True)
+        intake_profile = intake_qos()
+        self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, intake_profile, raw=True)
                         for i in range(1, n + 1)]
-        self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP, raw=True)
-        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, qos.STEP, raw=True)
+        self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, intake_profile, raw=True)
+        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile,
+                                                    raw=True)
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
         self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
