@@ -33,8 +33,8 @@ import sys
 import time
 
 import rclpy
-from rclpy.duration import Duration
 from platoon_msgs.msg import AccelerationCommand, PlatoonState, WorldEvent
+from rclpy.duration import Duration
 from std_msgs.msg import String
 
 from platoon_ros import cdr

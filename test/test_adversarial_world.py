@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG
+from test_ros_runtime import live  # noqa: F401  (the fixture)
+
 from platoon_ros import bag, engine
 from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
 from platoon_ros.ros import wire
 from platoon_ros.scenario import load_scenario
-from test_ros_runtime import live  # noqa: F401  (the fixture)
 
 RING = CONFIG / "ring_povm.yaml"
 HERE = Path(__file__).resolve().parent
@@ -130,7 +130,7 @@ def test_a_flood_on_the_world_inputs_is_reported_and_neither_stalls_nor_evicts_t
     # own intake, which is bounded): a long step timeout tells a slow step from a lost command
     run = live("flood", str(RING), *sets(overrides), "--wait-observers", "1", "--step-timeout", "30")
     report = attack(run, 20, "flood-events", "flood-cmd")
-    code, stdout, rec = finished(run)
+    code, _stdout, rec = finished(run)
     assert code == 3, run.stderr()
     assert_equals(rec, engine.simulate(load_scenario(RING, overrides)))
     assert report["sent"]["flood-events"] >= 2000 and report["sent"]["flood-cmd"] >= 2000

@@ -1,0 +1,266 @@
+"""The world's intake: every message it takes from the network (docs/design/world-intake.md).
+
+``WorldIntake`` is the part of ``world_node.WorldNode`` that takes ``/vehicle_<i>/cmd``,
+``/vehicles/events`` and ``/world/disturb``: bounded per wake-up, rate-limited per sender,
+decoded totally (``intake``), and every refusal reported as an event naming the sender.
+It uses the node's state (``self.n``, ``self.acc``, ``self.dead``, the subscriptions,
+``self.event`` ...), set up by ``WorldNode.__init__``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import yaml
+
+from platoon_ros import bag as bagio
+from platoon_ros import cdr
+from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.faults import FAULT, REACTION, timeout_acceleration
+from platoon_ros.ros import intake
+from platoon_ros.ros.vehicle_node import VEHICLE_EVENTS_TOPIC, node_name
+
+INFO = 4  # WorldEvent.INFO
+DISTURB_TOPIC = "/world/disturb"
+# What rmw reports as the node of an endpoint whose node discovery has not named yet.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+# Messages taken from one subscription per wake-up: a flooded topic cannot keep the wait loop
+# from the others, from its deadline or from the stop flag.
+MAX_TAKE = 64
+MAX_QUEUED_DISTURBANCES = 64
+
+
+def intake_qos():
+    """The world's inputs keep every sample until it is taken (KEEP_ALL; memory bounded by the
+    DDS resource limits): a reader that is full refuses new samples and reliable writers resend
+    them, so one flooding writer makes the others wait instead of pushing an honest vehicle's
+    command out of a KEEP_LAST history (seen: a lost command, a vehicle timed out). Fast DDS
+    holds at most 5000 samples per such reader (its default resource limit, measured here)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class WorldIntake:
+    def init_intake(self) -> None:
+        """Events are taken only from publishers of the vehicle nodes (gid -> vehicle index);
+        every input has a per-sender budget."""
+        n = self.n
+        self.event_vehicle: dict[bytes, int] = {}
+        self.vehicle_index = {node_name(i + 1): i for i in range(n)}
+        self.max_acc = intake.max_acceleration(self.s)
+        self.budgets = {"cmd": intake.Budget(per_step=4, per_second=50, burst=200),
+                        "events": intake.Budget(per_step=32, per_second=200, burst=2000),
+                        "disturb": intake.Budget(per_step=1, per_second=10, burst=20)}
+        self.reported: set = set()  # (kind, sender, reason) of malformed events, reported once
+
+    def _take(self, sub, j: int, have) -> None:
+        """At most MAX_TAKE messages of one subscription (the wait loop comes back for more)."""
+        if sub is self.sub_disturb:
+            self._take_disturbances(j)
+            return
+        if sub is self.sub_vevents:
+            self._take_vehicle_events(j)
+            return
+        i = self.cmd_route[sub]
+        bag = self.bag
+        handle, msg_type = sub.handle, sub.msg_type
+        spend, steps, now = self.budgets["cmd"].spend, self.step_done + 1, time.monotonic()
+        for _ in range(MAX_TAKE):
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                return
+            data, info = got
+            gid = bytes(info["publisher_gid"]["data"])
+            verdict = spend(gid + b"%d" % i, steps, now)
+            if verdict:
+                self._flood(verdict, "cmd", gid + b"%d" % i, gid, self.cmd_topics[i], j, i + 1)
+                continue
+            if gid != self.cmd_gid[i] and not self._from_vehicle(i, gid, j):
+                continue
+            try:
+                vid, step, a = intake.command(data)
+                if vid != i + 1 or step > self.steps or (j >= 0 and step > j):
+                    raise intake.Malformed(f"command: vehicle_id {vid}, step {step} (the world is at step {j})")
+            except intake.Malformed as err:
+                self._refused(j, FAULT, "malformed_command", i + 1, math.nan, self.cmd_topics[i], gid, str(err))
+                continue
+            if not -self.max_acc <= a <= self.max_acc:  # NaN, inf or absurd: never integrated
+                self._refuse_acceleration(j, i, step, a, gid, have)
+                continue
+            if bag is not None:
+                bag.add(self.cmd_topics[i], max(j, 0) * self.dt_ns, data)
+            if self.dead[i]:
+                self.ignored_commands += 1
+            elif have is not None and step == j and not have[i]:
+                self.acc[j, i] = a
+                have[i] = True
+                self._got += 1
+            elif j >= 0 and step < j:
+                self.late_commands += 1
+
+    def _refuse_acceleration(self, j: int, i: int, step: int, a: float, gid: bytes, have) -> None:
+        """A command of vehicle i+1's own node whose acceleration is not finite or beyond
+        ``intake.max_acceleration``: treated as a missing command. In lockstep the timeout policy
+        answers for this one step (the vehicle is not marked dead); in realtime the last command
+        is held at the deadline (``command_held``)."""
+        self._refused(j, FAULT, "invalid_command", i + 1, a, self.cmd_topics[i], gid,
+                      f"acceleration {a!r} for step {step} (|a| must be <= {self.max_acc:g} m/s^2)")
+        if have is None or step != j or have[i] or self.dead[i] or self.time_mode == "realtime":
+            return
+        prev = self.acc[j - 1, i] if j else None
+        self.acc[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
+        have[i] = True
+        self._got += 1
+        self.event(j, REACTION, "command_replaced", i + 1, float(self.acc[j, i]),
+                   f"vehicle {i + 1}: its command for step {j} refused, the world applies '{self.policy}' for it")
+
+    def _publisher(self, topic: str, gid: bytes):
+        return next((e for e in self.node.get_publishers_info_by_topic(topic) if bytes(e.endpoint_gid) == gid), None)
+
+    def _who(self, topic: str, gid: bytes, node=False) -> str:
+        """The sender as the graph knows it: its node's name (if discovery named it) and gid."""
+        node = self._publisher(topic, gid) if node is False else node
+        name = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
+        return f"{name}, gid {gid.hex()}"
+
+    def _refused(self, j: int, category: int, kind: str, vid: int, value: float, topic: str, gid: bytes,
+                 reason: str) -> None:
+        """A refused input: one event naming the input, the sender and the reason (cut short)."""
+        self.event(j, category, kind, vid, value, f"{topic} from {self._who(topic, gid)}: {intake.cut(reason)}")
+
+    def _flood(self, verdict: int, budget: str, key: bytes, gid: bytes, topic: str, j: int, vid: int) -> None:
+        """A message over its sender's budget: dropped; a ``flood`` fault once per window and sender."""
+        b = self.budgets[budget]
+        if verdict == b.REPORT:
+            self.event(j, FAULT, "flood", vid, float(b.refused(key)),
+                       f"{topic} from {self._who(topic, gid)}: over its budget ({b.limits()}); its messages "
+                       f"are dropped (value: dropped so far)")
+
+    def _from_vehicle(self, i: int, gid: bytes, j: int) -> bool:
+        """A command from a publisher that is not bound to vehicle i: ignored; reported unless it
+        is vehicle i's own restarted node before it has rejoined."""
+        self.ignored_commands += 1
+        if gid in self.rogue_reported:
+            return False
+        node = self._publisher(self.cmd_topics[i], gid)
+        name = UNKNOWN_NODE if node is None else node.node_name
+        # its own restarted node, or one whose node the graph does not know yet (a sample can
+        # arrive before discovery names its node): not reported now; a foreign one is on its
+        # next command
+        if (self.dead[i] or i in self.rejoining) and name in (node_name(i + 1), UNKNOWN_NODE):
+            return False
+        if intake.reported_once(self.rogue_reported, gid):
+            self.event(j, FAULT, "foreign_command", i + 1, math.nan,
+                       f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
+                       f"({self._who(self.cmd_topics[i], gid, node)}): ignored")
+        return False
+
+    def bind_events(self, i: int) -> bool:
+        """Accept ``/vehicles/events`` from every publisher of vehicle i+1's node; True if it has one."""
+        gids = [bytes(e.endpoint_gid) for e in self.node.get_publishers_info_by_topic(VEHICLE_EVENTS_TOPIC)
+                if e.node_name == node_name(i + 1)]
+        for g in gids:
+            self.event_vehicle[g] = i
+        return bool(gids)
+
+    def _event_sender(self, gid: bytes, j: int) -> int | None:
+        """Vehicle index whose node published ``gid`` on /vehicles/events, or None (a foreign
+        sender, reported once; or a node discovery has not named yet while a vehicle is dead
+        or rejoining: a restarted vehicle's, dropped quietly)."""
+        node = self._publisher(VEHICLE_EVENTS_TOPIC, gid)
+        i = None if node is None else self.vehicle_index.get(node.node_name)
+        if i is not None:
+            if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
+                self.event_vehicle[gid] = i
+            return i
+        if node is None and (any(self.dead) or self.rejoining):
+            return None
+        if intake.reported_once(self.rogue_reported, gid):
+            self.event(j, FAULT, "foreign_event", 0, math.nan,
+                       f"{VEHICLE_EVENTS_TOPIC} from a publisher that is no vehicle node of this run "
+                       f"({self._who(VEHICLE_EVENTS_TOPIC, gid, node)}): ignored")
+        return None
+
+    def _take_vehicle_events(self, j: int) -> None:
+        """Reactions the vehicles report (rejections, degraded/recovered): checked, then
+        republished on ``/world/events`` and recorded (re-encoded, so only checked fields go out)."""
+        handle, msg_type = self.sub_vevents.handle, self.sub_vevents.msg_type
+        spend, steps, now = self.budgets["events"].spend, self.step_done + 1, time.monotonic()
+        for _ in range(MAX_TAKE):
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                return
+            data, info = got
+            gid = bytes(info["publisher_gid"]["data"])
+            verdict = spend(gid, steps, now)
+            if verdict:
+                self._flood(verdict, "events", gid, gid, VEHICLE_EVENTS_TOPIC, j, 0)
+                continue
+            i = self.event_vehicle.get(gid)
+            if i is None:
+                i = self._event_sender(gid, j)
+                if i is None:
+                    continue
+            try:
+                step, category, kind, vid, value, detail = intake.event(data)
+                if vid != i + 1 or step > self.steps:
+                    raise intake.Malformed(f"event {kind}: vehicle_id {vid}, step {step} from vehicle {i + 1}'s node")
+            except intake.Malformed as err:
+                if intake.reported_once(self.reported, ("malformed_event", gid, str(err)[:40])):
+                    self._refused(j, FAULT, "malformed_event", i + 1, math.nan, VEHICLE_EVENTS_TOPIC, gid, str(err))
+                continue
+            if kind == "finished":
+                self.finished.add(vid)
+                continue
+            out = cdr.world_event(step * self.dt_ns, step, category, kind, vid, value, detail)
+            self.pub_events.handle.publish_raw(out)
+            if self.bag is not None:
+                self.bag.add(bagio.EVENTS_TOPIC, step * self.dt_ns, out)
+            self.vehicle_events += 1
+            self.events.append((step, kind, vid, category))
+
+    def _take_disturbances(self, j: int) -> None:
+        """Queue ``/world/disturb`` requests (parsed and applied at the next step's start)."""
+        handle, msg_type = self.sub_disturb.handle, self.sub_disturb.msg_type
+        spend, steps, now = self.budgets["disturb"].spend, self.step_done + 1, time.monotonic()
+        for _ in range(MAX_TAKE):
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                return
+            data, info = got
+            gid = bytes(info["publisher_gid"]["data"])
+            verdict = spend(gid, steps, now)
+            if verdict:
+                self._flood(verdict, "disturb", gid, gid, DISTURB_TOPIC, j, 0)
+                continue
+            if len(self.queued_disturbances) >= MAX_QUEUED_DISTURBANCES:
+                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid,
+                              f"more than {MAX_QUEUED_DISTURBANCES} requests wait for the next step")
+                continue
+            self.queued_disturbances.append((bytes(data), gid))
+
+    def _apply_runtime_disturbances(self, j: int) -> None:
+        """``/world/disturb`` messages: one YAML disturbance each (``intake.disturbance``:
+        bounded, validated like the scenario's, physically bounded); a refusal is reported
+        with its reason cut short, and never stops the run."""
+        queued, self.queued_disturbances = self.queued_disturbances, []
+        for data, gid in queued:
+            try:
+                ev = intake.disturbance(intake.string(data, what="request"), self.s, j)
+            except Exception as err:  # noqa: BLE001 - whatever a request does, it is refused, never fatal
+                reason = str(err) if isinstance(err, ValueError) else f"refused ({type(err).__name__})"
+                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid,
+                              reason.replace("disturbances[0]", "disturbance"))
+                continue
+            add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
+            d = self.dist
+            d.velocity = np.where(np.isfinite(add.velocity), add.velocity, d.velocity)
+            d.acceleration = np.where(np.isfinite(add.acceleration), add.acceleration, d.acceleration)
+            d.any_velocity = d.any_velocity or add.any_velocity
+            d.any_acceleration = d.any_acceleration or add.any_acceleration
+            self.event(j, INFO, "disturbance_accepted", ev["vehicle"], math.nan,
+                       f"{DISTURB_TOPIC}: {intake.cut(yaml.safe_dump(ev, default_flow_style=True), 200)}")
