@@ -218,3 +218,157 @@ def test_a_nan_acceleration_in_realtime_mode_holds_the_last_command(live, monkey
     assert 15 in [e["step"] for e in held]
     assert [(e["step"], e["kind"]) for e in rec.events if e["category"] == FAULT] == [(15, "invalid_command")]
     assert np.isfinite(rec.position).all() and np.isfinite(rec.velocity).all()
+
+
+# ----- the decoders and limits of platoon_ros.ros.intake, without a ROS graph -----------------------
+
+def serialized(msg) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    return serialize_message(msg)
+
+
+def a_command(frame: str = "", mode: str = "povm", vid: int = 2, step: int = 7, acc: float = -1.25):
+    from platoon_msgs.msg import AccelerationCommand
+
+    m = AccelerationCommand(vehicle_id=vid, step=step, acceleration=acc, mode=mode)
+    m.header.frame_id = frame
+    m.header.stamp.sec, m.header.stamp.nanosec = 3, 500
+    return serialized(m)
+
+
+def an_event(detail: str = "vehicle 3 rejected vehicle 12's message: jump", kind: str = "rejected",
+             category: int = 3, frame: str = ""):
+    from platoon_msgs.msg import WorldEvent
+
+    m = WorldEvent(step=42, category=category, kind=kind, vehicle_id=3, value=12.0, detail=detail)
+    m.header.frame_id = frame
+    return serialized(m)
+
+
+def test_intake_decodes_what_rclpy_serializes():
+    from platoon_ros.ros import intake
+
+    for frame, mode in (("", "povm"), ("more", "ovm"), ("x" * 64, "m" * 32), ("ab", "")):
+        assert intake.command(a_command(frame, mode)) == (2, 7, -1.25)
+    assert intake.command(a_command(acc=math.inf))[2] == math.inf  # decoded; the world judges it
+    for detail, frame in (("", ""), ("é" * 512, "f"), ("d" * 1024, "")):
+        assert intake.event(an_event(detail, frame=frame)) == (42, 3, "rejected", 3, 12.0, detail)
+    from std_msgs.msg import String
+
+    assert intake.string(serialized(String(data="{time: 1, vehicle: 2, set_velocity: 3}"))) == \
+        "{time: 1, vehicle: 2, set_velocity: 3}"
+
+
+@pytest.mark.parametrize(("data", "reason"), [
+    (b"", "command: not little-endian CDR (0 bytes)"),
+    (b"\x00\x00\x00\x00" + bytes(60), "command: not little-endian CDR (64 bytes)"),  # big endian
+    (b"\x00\x01\x00\x00" + b"\x00" * 8 + b"\xf0\xff\xff\xff" + bytes(40),
+     "command: header.frame_id of 4294967280 bytes (at most 64)"),
+    (a_command()[:40], "command: truncated at byte 36"),  # the acceleration is at 36..44
+    (a_command() + bytes(8), "command: 8 bytes after the message"),
+    (a_command() + bytes(300), "command: 353 bytes, over the limit of 256"),
+    (a_command("x" * 65), "command: header.frame_id of 66 bytes (at most 64)"),
+    (a_command(mode="m" * 33), "command: mode of 34 bytes (at most 32)"),
+    (an_event("d" * 1025), "event: detail of 1026 bytes (at most 1024)"),
+    (an_event(kind="Bad Kind"), "event: kind 'Bad Kind' is not a lower-case name"),
+    (an_event(category=9), "event: category 9 (known: 0..4)"),
+    (an_event().replace(b"jump\x00", b"jump\xff"), "event: detail runs past the message or lacks its NUL"),
+    (an_event().replace(b"rejected", b"reject\xff\xfe"), "event: kind is not UTF-8"),
+])
+def test_intake_refuses_malformed_bytes_with_one_line(data, reason):
+    from platoon_ros.ros import intake
+
+    decode = intake.event if reason.startswith("event") else intake.command
+    with pytest.raises(intake.Malformed) as err:
+        decode(data)
+    assert str(err.value) == reason
+
+
+def test_intake_decoders_are_total_on_every_prefix_and_on_random_damage():
+    """Whatever the bytes, a decoder returns or raises Malformed: never another exception."""
+    import random
+
+    from platoon_ros.ros import intake
+
+    rng = random.Random(13)
+    for decode, good in ((intake.command, a_command("more", "ovm")), (intake.event, an_event()),
+                         (intake.string, serialized(__import__("std_msgs.msg").msg.String(data="abc")))):
+        samples = [good[:k] for k in range(len(good))]
+        for _ in range(3000):
+            b = bytearray(good)
+            for _ in range(rng.randint(1, 4)):
+                b[rng.randrange(len(b))] = rng.randrange(256)
+            samples.append(bytes(b))
+        samples += [bytes(rng.randrange(256) for _ in range(rng.randrange(80))) for _ in range(1000)]
+        refused = 0
+        for data in samples:
+            try:
+                decode(data)
+            except intake.Malformed as err:
+                refused += 1
+                assert "\n" not in str(err) and len(str(err)) <= 80
+        assert refused >= len(good)  # every proper prefix at least
+
+
+def disturbance_scenario():
+    return load_scenario(RING, [*SMALL, "simulation.duration=30"])
+
+
+@pytest.mark.parametrize(("text", "reason"), [
+    ("- " * 2000 + "x", "disturbance: nested deeper than 4 levels"),
+    ("[" * 2000 + "]" * 2000, "disturbance: nested deeper than 4 levels"),
+    ("x" * 5000, "disturbance: 5000 characters, over the limit of 4096"),
+    ("{time: 3, vehicle: 2, set_velocity: [&a [l,l,l,l,l,l,l,l,l], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
+     "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b]]}", "disturbance: more than 64 values once its aliases are expanded"),
+    ("{time: 3, vehicle: 2, set_velocity: 1e308}",
+     "set_velocity = 1e+308: |v| must be <= safety.max_speed = 60 m/s"),
+    ("{time: 3, vehicle: 2, set_velocity: -60.5}",
+     "set_velocity = -60.5: |v| must be <= safety.max_speed = 60 m/s"),
+    ("{time: 3, vehicle: 2, acceleration: 40, duration: 2}",
+     "acceleration = 40 for 2 s: |a| * duration must be <= safety.max_speed = 60 m/s"),
+    ("{time: 3, vehicle: 2, acceleration: -1, duration: 1e300}", "duration = 1e+300: must be <= simulation.duration"),
+    ("{time: 1.0, vehicle: 2, set_velocity: 3}", "time = 1.0: already past (the world is at t = 2 s)"),
+    ("{time: 3, vehicle: 2, set_velocity: " + "9" * 400 + "}", "disturbance: int too large to convert to float"),
+    ("{time: 3, vehicle: 5, set_velocity: 3}", "disturbance.vehicle = 5: must be a vehicle id in 1..4"),
+    ("{time: 3, vehicle: 2, set_velocity: 3, x: 1}",
+     "disturbance.x: unknown key (known: acceleration, duration, set_velocity, time, vehicle)"),
+    ("{time: 3, vehicle: 2, set_velocity: .nan}", "disturbance.set_velocity = nan: must be a finite number"),
+])
+def test_intake_refuses_bad_disturbances_with_one_line(text, reason):
+    from platoon_ros.ros import intake
+
+    with pytest.raises(intake.InputError) as err:
+        intake.disturbance(text, disturbance_scenario(), 20)
+    assert str(err.value) == reason
+
+
+def test_intake_accepts_a_bounded_disturbance_and_the_acceleration_limit_is_max_speed_per_step():
+    from platoon_ros.ros import intake
+
+    s = disturbance_scenario()
+    assert intake.disturbance("{time: 2.0, vehicle: 2, set_velocity: -60}", s, 20) == \
+        {"time": 2.0, "vehicle": 2, "set_velocity": -60}
+    assert intake.disturbance("{time: 3, vehicle: 4, acceleration: -30, duration: 2}", s, 20)["duration"] == 2
+    assert intake.max_acceleration(s) == 60.0 / 0.1
+
+
+def test_budget_by_hand():
+    """burst 3, 1 token per step, 2 per second: spends and refusals computed by hand."""
+    from platoon_ros.ros.intake import Budget
+
+    b = Budget(per_step=1, per_second=2, burst=3, window_s=1.0, max_senders=2)
+    ok, refused, report = Budget.OK, Budget.REFUSED, Budget.REPORT
+    assert [b.spend(b"a", 0, 10.0) for _ in range(5)] == [ok, ok, ok, report, refused]
+    assert b.spend(b"a", 2, 10.0) == ok and b.spend(b"a", 2, 10.0) == ok  # 2 steps: 2 tokens
+    assert b.spend(b"a", 2, 10.0) == refused  # still within the report window
+    assert b.spend(b"a", 2, 10.25) == refused  # 0.25 s: half a token
+    assert b.spend(b"a", 2, 10.5) == ok  # 0.5 s in all: one token
+    assert b.spend(b"a", 2, 11.0) == ok and b.spend(b"a", 2, 11.0) == report  # a new window: reported again
+    assert b.refused(b"a") == 5
+    assert b.spend(b"a", 100, 99.0) == ok  # refilled, but never past the burst
+    assert [b.spend(b"a", 100, 99.0) for _ in range(3)] == [ok, ok, report]
+    # beyond max_senders, new senders share one bucket
+    assert b.spend(b"b", 0, 10.0) == ok
+    assert [b.spend(s, 0, 10.0) for s in (b"c", b"d", b"e", b"f")] == [ok, ok, ok, report]
+    assert b.refused(b"zzz") == 1

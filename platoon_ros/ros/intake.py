@@ -152,12 +152,17 @@ def disturbance(text: str, scenario: dict, j: int) -> dict:
     """One ``/world/disturb`` request: a disturbance as the scenario's (``_validate_disturbance``),
     not in the past of step j, and physically bounded: ``|set_velocity| <= safety.max_speed``,
     ``|acceleration| * duration <= safety.max_speed``, ``duration <= simulation.duration``.
-    Raises :class:`InputError` (or the scenario's error) with one line."""
-    from platoon_ros.scenario import _validate_disturbance
+    Raises :class:`InputError` with one line (not cut: the caller cuts it)."""
+    from platoon_ros.scenario import ScenarioError, _validate_disturbance
 
     ev = load_yaml(text, "disturbance", max_bytes=MAX_DISTURB_BYTES, max_depth=DISTURB_DEPTH,
                    max_nodes=DISTURB_NODES)
-    _validate_disturbance(scenario, 0, ev)
+    try:
+        _validate_disturbance(scenario, 0, ev)
+    except ScenarioError as err:
+        raise InputError(str(err).replace("disturbances[0]", "disturbance")) from None
+    except (OverflowError, TypeError) as err:  # an integer too large for a float, say
+        raise InputError(f"disturbance: {cut(str(err), 60)}") from None
     dt, max_speed = scenario["simulation"]["dt"], scenario["safety"]["max_speed"]
     if "set_velocity" in ev and not abs(ev["set_velocity"]) <= max_speed:
         raise InputError(f"set_velocity = {show(ev['set_velocity'])}: |v| must be <= safety.max_speed "

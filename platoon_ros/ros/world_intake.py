@@ -251,10 +251,12 @@ class WorldIntake:
         for data, gid in queued:
             try:
                 ev = intake.disturbance(intake.string(data, what="request"), self.s, j)
-            except Exception as err:  # noqa: BLE001 - whatever a request does, it is refused, never fatal
-                reason = str(err) if isinstance(err, ValueError) else f"refused ({type(err).__name__})"
+            except intake.InputError as err:
+                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, str(err))
+                continue
+            except Exception as err:  # noqa: BLE001 - defensive: a request is refused, never fatal
                 self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid,
-                              reason.replace("disturbances[0]", "disturbance"))
+                              f"refused ({type(err).__name__})")
                 continue
             add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
             d = self.dist
