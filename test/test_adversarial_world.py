@@ -153,33 +153,40 @@ def poisoned_env(monkeypatch, commands: str = "", events: str = "") -> None:
         monkeypatch.setenv("PLATOON_TEST_POISON_EVENT", events)
 
 
-def test_a_nan_or_absurd_acceleration_of_a_vehicle_is_never_integrated(live, monkeypatch):  # noqa: F811
-    """Vehicle 2 sends NaN for step 40, vehicle 3 sends 1e6 m/s^2 for step 60 and -inf for 61
-    (limit: safety.max_speed / dt = 600 m/s^2): each command is refused as if it were missing,
-    so 'hold' answers for that one step. The twin is the engine with that hold as a one-step
-    acceleration disturbance, computed from the engine itself."""
-    poisoned_env(monkeypatch, commands="2:40:nan,3:60:1e6,3:61:-inf")
+def test_a_nan_absurd_or_malformed_command_of_a_vehicle_is_never_integrated(live, monkeypatch):  # noqa: F811
+    """Real vehicle processes send, for one step each: NaN (vehicle 2, step 40), 1e6 m/s^2 and
+    -inf (vehicle 3, steps 60 and 61; the limit is safety.max_speed / dt = 600 m/s^2), a
+    command cut to 30 bytes (vehicle 4, step 50) and one naming vehicle 2 (vehicle 1, step 70).
+    Each is refused as if it were missing, so 'hold' answers for that one step. The twin is
+    the engine with each hold as a one-step acceleration disturbance, computed by the engine."""
+    poisoned = [(2, 40, "nan", "invalid_command"), (4, 50, "truncate", "malformed_command"),
+                (3, 60, "1e6", "invalid_command"), (3, 61, "-inf", "invalid_command"),
+                (1, 70, "vehicle", "malformed_command")]
+    poisoned_env(monkeypatch, commands=",".join(f"{v}:{j}:{x}" for v, j, x, _k in poisoned))
     overrides = [*SMALL, "simulation.duration=10"]
     run = live("nan", str(RING), *sets(overrides))
     code, stdout, rec = finished(run)
     assert code == 3, run.stderr()
-    s = load_scenario(RING, overrides)
     held: list[dict] = []
-    for vid, step in ((2, 40), (3, 60), (3, 61)):  # hold: the acceleration applied at the step before
+    for vid, step, _x, _k in poisoned:  # hold: the acceleration applied at the step before
         ref = engine.simulate(load_scenario(RING, [*overrides, f"disturbances={json.dumps(held)}"]))
         held.append({"time": step * 0.1, "vehicle": vid, "duration": 0.1,
                      "acceleration": float(ref.acceleration[step - 1, 0, vid - 1])})
     twin = engine.simulate(load_scenario(RING, [*overrides, f"disturbances={json.dumps(held)}"]))
-    assert not np.array_equal(twin.position, engine.simulate(s).position)  # the hold made a difference
+    assert not np.array_equal(twin.position, engine.simulate(load_scenario(RING, overrides)).position)
     assert_equals(rec, twin)
-    faults = [(e["step"], e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] == FAULT]
-    assert faults == [(40, "invalid_command", 2), (60, "invalid_command", 3), (61, "invalid_command", 3)]
+    faults = [(e["vehicle_id"], e["step"], e["kind"]) for e in rec.events if e["category"] == FAULT]
+    assert faults == [(v, j, k) for v, j, _x, k in poisoned]
     values = [e["value"] for e in rec.events if e["kind"] == "invalid_command"]
     assert math.isnan(values[0]) and values[1:] == [1e6, -math.inf]
-    replaced = [(e["step"], e["vehicle_id"], e["value"]) for e in rec.events if e["category"] == REACTION]
-    assert replaced == [(step, h["vehicle"], h["acceleration"]) for step, h in zip((40, 60, 61), held)]
-    assert "faults: invalid_command x3; reactions: command_replaced x3" in stdout
-    assert "dead vehicle(s)" not in stdout  # not marked dead: it answers the next step again
+    details = [e["detail"] for e in rec.events if e["kind"] == "malformed_command"]
+    assert details[0].startswith("/vehicle_4/cmd from /vehicle_4, gid ")
+    assert details[0].endswith(": command: truncated at byte 28")  # its step is at 28..36
+    assert details[1].endswith(": command: vehicle_id 2, step 70 (the world is at step 70)")
+    replaced = [(e["vehicle_id"], e["step"], e["value"]) for e in rec.events if e["category"] == REACTION]
+    assert replaced == [(v, j, h["acceleration"]) for (v, j, _x, _k), h in zip(poisoned, held)]
+    assert "reactions: command_replaced x5" in stdout
+    assert "dead vehicle(s)" not in stdout  # not marked dead: each answers the next step again
     assert sorted(commands(run.out, 2)) == [j for j in range(101) if j != 40]  # a refused command is not recorded
 
 

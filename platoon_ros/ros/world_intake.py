@@ -87,6 +87,7 @@ class WorldIntake:
                     raise intake.Malformed(f"command: vehicle_id {vid}, step {step} (the world is at step {j})")
             except intake.Malformed as err:
                 self._refused(j, FAULT, "malformed_command", i + 1, math.nan, self.cmd_topics[i], gid, str(err))
+                self._stand_in(j, i, have)  # its own node's only message while the world waits: its answer
                 continue
             if not -self.max_acc <= a <= self.max_acc:  # NaN, inf or absurd: never integrated
                 self._refuse_acceleration(j, i, step, a, gid, have)
@@ -104,12 +105,18 @@ class WorldIntake:
 
     def _refuse_acceleration(self, j: int, i: int, step: int, a: float, gid: bytes, have) -> None:
         """A command of vehicle i+1's own node whose acceleration is not finite or beyond
-        ``intake.max_acceleration``: treated as a missing command. In lockstep the timeout policy
-        answers for this one step (the vehicle is not marked dead); in realtime the last command
-        is held at the deadline (``command_held``)."""
+        ``intake.max_acceleration``: never integrated, treated as a missing command."""
         self._refused(j, FAULT, "invalid_command", i + 1, a, self.cmd_topics[i], gid,
                       f"acceleration {a!r} for step {step} (|a| must be <= {self.max_acc:g} m/s^2)")
-        if have is None or step != j or have[i] or self.dead[i] or self.time_mode == "realtime":
+        if step == j:
+            self._stand_in(j, i, have)
+
+    def _stand_in(self, j: int, i: int, have) -> None:
+        """Vehicle i+1's step-j command was refused: in lockstep the timeout policy answers for
+        this one step (the vehicle is not marked dead, so the next step waits for it again); in
+        realtime nothing is done here, and at the deadline the last command is held
+        (``command_held``), as for any missing command."""
+        if have is None or have[i] or self.dead[i] or self.time_mode == "realtime":
             return
         prev = self.acc[j - 1, i] if j else None
         self.acc[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
