@@ -11,7 +11,8 @@ Each step j (README "The lockstep mechanism"):
    channel faults every copy of ``FaultPlan.published`` (all but the last marked
    ``frame_id = "more"``);
 3. collect ``/vehicle_<i>/cmd`` of step j from every live vehicle (by the ``step`` field, and
-   only from the publisher bound to vehicle i's node). In lockstep it waits for all of them;
+   only from the publisher bound to vehicle i's node; every input is checked and rate-limited,
+   docs/design/world-intake.md). In lockstep it waits for all of them;
    a vehicle that misses ``step_timeout`` or whose process exits is dead from then on and
    ``safety.timeout_policy`` answers for it. In realtime it takes what arrived by the
    wall-clock deadline and holds the last command of any vehicle that missed it;
