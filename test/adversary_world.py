@@ -75,7 +75,7 @@ def main() -> int:
     ap.add_argument("--dt", type=float, default=0.1)
     ap.add_argument("attacks", nargs="+")
     opts = ap.parse_args()
-    dt_ns = int(round(opts.dt * 1e9))
+    dt_ns = round(opts.dt * 1e9)
     rclpy.init()
     node = rclpy.create_node("adversary")
     out: dict = {"matched": False, "attacked_at": None, "gid": {}, "sent": {}}

@@ -299,7 +299,8 @@ def test_intake_decoders_are_total_on_every_prefix_and_on_random_damage():
     from platoon_ros.ros import intake
 
     rng = random.Random(13)
-    for decode, good in ((intake.command, a_command("more", "ovm")), (intake.event, an_event()),
+    for decode, good in ((intake.command, a_command()), (intake.command, a_command("more", "ovm")),
+                         (intake.event, an_event()),
                          (intake.string, serialized(__import__("std_msgs.msg").msg.String(data="abc")))):
         samples = [good[:k] for k in range(len(good))]
         for _ in range(3000):
@@ -311,10 +312,16 @@ def test_intake_decoders_are_total_on_every_prefix_and_on_random_damage():
         refused = 0
         for data in samples:
             try:
-                decode(data)
+                got = decode(data)
             except intake.Malformed as err:
                 refused += 1
+                got = None
                 assert "\n" not in str(err) and len(str(err)) <= 80
+            if decode is intake.command:  # the one-unpack fast path agrees with the general reader
+                try:
+                    assert intake._command(data) == got
+                except intake.Malformed:
+                    assert got is None
         assert refused >= len(good)  # every proper prefix at least
 
 
@@ -326,8 +333,8 @@ def disturbance_scenario():
     ("- " * 2000 + "x", "disturbance: nested deeper than 4 levels"),
     ("[" * 2000 + "]" * 2000, "disturbance: nested deeper than 4 levels"),
     ("x" * 5000, "disturbance: 5000 characters, over the limit of 4096"),
-    ("{time: 3, vehicle: 2, set_velocity: [&a [l,l,l,l,l,l,l,l,l], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
-     "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b]]}", "disturbance: more than 64 values once its aliases are expanded"),
+    (("{time: 3, vehicle: 2, set_velocity: [&a [l,l,l,l,l,l,l,l,l], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
+      "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b]]}"), "disturbance: more than 64 values once its aliases are expanded"),
     ("{time: 3, vehicle: 2, set_velocity: 1e308}",
      "set_velocity = 1e+308: |v| must be <= safety.max_speed = 60 m/s"),
     ("{time: 3, vehicle: 2, set_velocity: -60.5}",

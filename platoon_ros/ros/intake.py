@@ -113,9 +113,28 @@ class _Cdr:
             raise Malformed(f"{self.what}: {len(self.data) - self.off} bytes after the message")
 
 
+# The layout our vehicles send (empty frame_id), checked in one unpack on the hot path:
+# encapsulation, sec, nsec, frame_id length 1 and its NUL, vehicle_id, step, acceleration, mode length.
+_COMMAND = struct.Struct("<2s2xiIIB3xI4xQdI")
+
+
 def command(data: bytes) -> tuple[int, int, float]:
     """(vehicle_id, step, acceleration) of an AccelerationCommand, or :class:`Malformed`.
     The acceleration may be any double (NaN included): the caller judges it."""
+    if _COMMAND.size <= len(data) <= MAX_COMMAND_BYTES:
+        enc, _sec, nsec, flen, nul, vid, step, acc, mlen = _COMMAND.unpack_from(data)
+        if (enc == _CDR_LE and flen == 1 and nul == 0 and nsec < 1_000_000_000 and 1 <= mlen <= MAX_MODE + 1
+                and 0 <= len(data) - _COMMAND.size - mlen <= 7 and data[_COMMAND.size + mlen - 1] == 0):
+            try:
+                mode = data[_COMMAND.size:_COMMAND.size + mlen - 1].decode("utf-8")
+            except UnicodeDecodeError:
+                mode = "\x00"
+            if "\x00" not in mode:
+                return vid, step, acc
+    return _command(data)  # any other layout, or the precise reason it is refused
+
+
+def _command(data: bytes) -> tuple[int, int, float]:
     c = _Cdr(data, MAX_COMMAND_BYTES, "command")
     c.header()
     vid, step, acc = c.u32(), c.u64(), c.f64()
@@ -173,7 +192,7 @@ def disturbance(text: str, scenario: dict, j: int) -> dict:
         if not abs(ev["acceleration"]) * ev["duration"] <= max_speed:
             raise InputError(f"acceleration = {show(ev['acceleration'])} for {show(ev['duration'])} s: "
                              f"|a| * duration must be <= safety.max_speed = {max_speed:g} m/s")
-    start = int(round(ev["time"] / dt))
+    start = round(ev["time"] / dt)
     if start < j:
         raise InputError(f"time = {show(ev['time'])}: already past (the world is at t = {j * dt:g} s)")
     return ev

@@ -44,6 +44,12 @@ def intake_qos():
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def _describe(node, gid: bytes) -> str:
+    """A sender as the graph knows it: its node's name (if discovery named it) and its gid."""
+    name = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
+    return f"{name}, gid {gid.hex()}"
+
+
 class WorldIntake:
     def init_intake(self) -> None:
         """Events are taken only from publishers of the vehicle nodes (gid -> vehicle index);
@@ -128,11 +134,8 @@ class WorldIntake:
     def _publisher(self, topic: str, gid: bytes):
         return next((e for e in self.node.get_publishers_info_by_topic(topic) if bytes(e.endpoint_gid) == gid), None)
 
-    def _who(self, topic: str, gid: bytes, node=False) -> str:
-        """The sender as the graph knows it: its node's name (if discovery named it) and gid."""
-        node = self._publisher(topic, gid) if node is False else node
-        name = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
-        return f"{name}, gid {gid.hex()}"
+    def _who(self, topic: str, gid: bytes) -> str:
+        return _describe(self._publisher(topic, gid), gid)
 
     def _refused(self, j: int, category: int, kind: str, vid: int, value: float, topic: str, gid: bytes,
                  reason: str) -> None:
@@ -163,7 +166,7 @@ class WorldIntake:
         if intake.reported_once(self.rogue_reported, gid):
             self.event(j, FAULT, "foreign_command", i + 1, math.nan,
                        f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
-                       f"({self._who(self.cmd_topics[i], gid, node)}): ignored")
+                       f"({_describe(node, gid)}): ignored")
         return False
 
     def bind_events(self, i: int) -> bool:
@@ -189,7 +192,7 @@ class WorldIntake:
         if intake.reported_once(self.rogue_reported, gid):
             self.event(j, FAULT, "foreign_event", 0, math.nan,
                        f"{VEHICLE_EVENTS_TOPIC} from a publisher that is no vehicle node of this run "
-                       f"({self._who(VEHICLE_EVENTS_TOPIC, gid, node)}): ignored")
+                       f"({_describe(node, gid)}): ignored")
         return None
 
     def _take_vehicle_events(self, j: int) -> None:
