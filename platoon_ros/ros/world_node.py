@@ -49,7 +49,7 @@ from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.control import inputs_of
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
-from platoon_ros.ros import intake, qos, wire
+from platoon_ros.ros import qos, wire
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 from platoon_ros.ros.vehicle_node import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, node_name,
                                           position_topic)
