@@ -212,7 +212,6 @@ def test_vehicle_events_with_absurd_fields_are_refused_not_republished(live, mon
     assert "faults: outage x1, malformed_event x3" in stdout
 
 
-@pytest.mark.slow
 def test_a_nan_acceleration_in_realtime_mode_holds_the_last_command(live, monkeypatch):  # noqa: F811
     """Realtime: a refused command is a missing one, so the last command is held at the deadline."""
     poisoned_env(monkeypatch, commands="2:15:nan")
