@@ -169,13 +169,15 @@ class WorldIntake:
                        f"({_describe(node, gid)}): ignored")
         return False
 
-    def bind_events(self, i: int) -> bool:
-        """Accept ``/vehicles/events`` from every publisher of vehicle i+1's node; True if it has one."""
+    def bind_events(self, i: int, old: set[bytes] | frozenset = frozenset()) -> bool:
+        """Accept ``/vehicles/events`` from every publisher of vehicle i+1's node; True if it has
+        one that is not in ``old`` (the gids of its node before a restart)."""
         gids = [bytes(e.endpoint_gid) for e in self.node.get_publishers_info_by_topic(VEHICLE_EVENTS_TOPIC)
                 if e.node_name == node_name(i + 1)]
         for g in gids:
-            self.event_vehicle[g] = i
-        return bool(gids)
+            if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
+                self.event_vehicle[g] = i
+        return any(g not in old for g in gids)
 
     def _event_sender(self, gid: bytes, j: int) -> int | None:
         """Vehicle index whose node published ``gid`` on /vehicles/events, or None (a foreign

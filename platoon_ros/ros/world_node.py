@@ -326,7 +326,9 @@ class WorldNode(WorldIntake):
             self.event(j, REACTION, "restarted", i + 1, float(pid),
                        f"vehicle {i + 1}'s process was restarted as pid {pid}: waiting for it to rejoin")
             old = self.cmd_gid[i]
-            while not self.bind_commands(i, old):
+            old_events = {g for g, k in self.event_vehicle.items() if k == i}
+            # both of its new node's publishers: an event the world cannot name would be foreign
+            while not (self.bind_commands(i, old) and self.bind_events(i, old_events)):
                 if self.stop.stopped:
                     raise Interrupted()
                 if time.monotonic() > deadline or self.pidfds.get(i) is None or self._gone(i):
@@ -334,7 +336,6 @@ class WorldNode(WorldIntake):
                 self._idle(20_000_000)
             else:
                 self.dead[i] = False
-                self.bind_events(i)  # its new node's events publisher, if discovery has it already
                 self.rejoin_step = j  # its first answer may take longer: graph_timeout, not step_timeout
                 self.event(j, REACTION, "rejoined", i + 1, float(pid),
                            f"vehicle {i + 1} restarted (pid {pid}) and rejoins at step {j}")
