@@ -12,11 +12,23 @@ import struct
 import numpy as np
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE
+_NS = 1_000_000_000
+# builtin_interfaces/Time.sec is an int32; an event's step a uint64, its vehicle id a uint32
+_MAX_STAMP_NS = (2**31 - 1) * _NS
+_MIN_STAMP_NS = -(2**31) * _NS
+_U64, _U32 = 2**64 - 1, 2**32 - 1
+# An event's kind and detail are cut to these many characters (a report never grows unbounded).
+MAX_KIND, MAX_DETAIL = 64, 1000
+
+
+def _clamp(value: int, low: int, high: int) -> int:
+    return low if value < low else high if value > high else value
 
 
 def _header(stamp_ns: int, frame_id: str) -> bytes:
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    fid = frame_id.encode() + b"\x00"
+    # clamped into Time's range: an event about an absurd stamp or step must still encode
+    sec, nsec = divmod(_clamp(int(stamp_ns), _MIN_STAMP_NS, _MAX_STAMP_NS), _NS)
+    fid = frame_id.encode(errors="replace") + b"\x00"
     return struct.pack("<iiI", sec, nsec, len(fid)) + fid
 
 
@@ -28,7 +40,7 @@ def _pad(buf: bytearray, align: int) -> None:
 
 
 def _string(buf: bytearray, text: str) -> None:
-    raw = text.encode() + b"\x00"
+    raw = text.encode(errors="replace") + b"\x00"
     _pad(buf, 4)
     buf.extend(struct.pack("<I", len(raw)))
     buf.extend(raw)
@@ -62,23 +74,26 @@ def string(text: str) -> bytes:
 
 def world_event(stamp_ns: int, step: int, category: int, kind: str, vehicle_id: int, value: float,
                 detail: str) -> bytes:
-    """platoon_msgs/msg/WorldEvent."""
+    """platoon_msgs/msg/WorldEvent. Total: integers are clamped into their fields' ranges, kind
+    and detail cut to ``MAX_KIND`` / ``MAX_DETAIL`` characters (an event reports bad input)."""
+    if len(detail) > MAX_DETAIL:
+        detail = detail[:MAX_DETAIL - 3] + "..."
     buf = bytearray(_ENCAPSULATION)
     buf.extend(_header(stamp_ns, ""))
     _pad(buf, 8)
-    buf.extend(struct.pack("<QB", step, category))
-    _string(buf, kind)
+    buf.extend(struct.pack("<QB", _clamp(int(step), 0, _U64), _clamp(int(category), 0, 255)))
+    _string(buf, kind[:MAX_KIND])
     _pad(buf, 4)
-    buf.extend(struct.pack("<I", vehicle_id))
+    buf.extend(struct.pack("<I", _clamp(int(vehicle_id), 0, _U32)))
     _pad(buf, 8)
-    buf.extend(struct.pack("<d", value))
+    buf.extend(struct.pack("<d", float(value)))
     _string(buf, detail)
     return bytes(buf)
 
 
 def clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/msg/Clock."""
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nsec = divmod(_clamp(int(stamp_ns), _MIN_STAMP_NS, _MAX_STAMP_NS), _NS)
     return _ENCAPSULATION + struct.pack("<iI", sec, nsec)
 
 

@@ -220,6 +220,19 @@ def stamp_rejection(now: float, stamp: float, held_stamp: float | None, limits: 
     return None
 
 
+def slot_limit(next_step: int, ego_step: int | None, last_step: int) -> int:
+    """The newest slot a vehicle may take: the world publishes slot j only after it took step
+    j - 1's commands (lockstep), so at most the step the vehicle answers next, or its newest ego
+    state's step (a restarted vehicle; one behind in realtime); never past the run's last step."""
+    newest = next_step if ego_step is None else max(next_step, ego_step)
+    return min(newest, last_step)
+
+
+def slot_rejection(slot: int, limit: int) -> str | None:
+    """'ahead' when a copy's slot is past :func:`slot_limit` (a copy that cannot have been sent yet)."""
+    return "ahead" if slot > limit else None
+
+
 def validate_broadcast(now: float, stamp: float, position: float, velocity: float, held: Held | None,
                        limits: ReceiverLimits) -> str | None:
     """Why a receiver must reject this copy of a broadcast, or None if it may use it.

@@ -8,9 +8,12 @@ publishes exactly one message per link per slot, repeating the newest held state
 loss, so a lost message never stalls a step and the stamp tells a stale one (under duplicate
 and reorder faults, the slot's last copy is the one without ``frame_id = "more"``).
 
-Each incoming copy goes through a ``model.faults.Receiver`` per sender (NaN/inf, future, out
-of order, stale, impossible speed or jump are rejected, logged and reported on
-``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is stale runs OVM on its
+Every input is the world's: a copy from any other publisher (``intake.bind_world``) is refused
+and reported once per sender as ``foreign_broadcast``; bytes that do not decode, a wrong
+vehicle id or a slot the run cannot be at yet are refused and change nothing
+(docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
+per sender (NaN/inf, future, out of order, stale, impossible speed or jump are rejected,
+logged and reported on ``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is stale runs OVM on its
 predecessor (``LeaderWatch``), subscribing to it then if it did not already; the command's
 ``mode`` names the law that produced it.
 
@@ -33,20 +36,21 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
 import argparse
 import math
 import re
-import struct
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import yaml
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
-from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver
+from platoon_ros.model.faults import FAULT, LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
-from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, take_all
+from platoon_ros.ros import intake, qos, wire
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -58,7 +62,12 @@ VEHICLE_EVENTS_TOPIC = "/vehicles/events"
 # and reorder faults): slot j of a link is complete at its first copy without it.
 MORE_FRAME = "more"
 INFO = 4
-_U32 = struct.Struct("<I")
+# The vehicle's readers keep more than the writers (depth is not matched): a burst of forged
+# copies must not push the world's own out of the reader's history before they are taken.
+INPUT_EGO = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+INPUT_BROADCAST = INPUT_EGO
+TICK_S = 0.1  # how often the loop reports floods and foreign senders whose name discovery gave late
 
 
 def node_name(i: int) -> str:
@@ -96,7 +105,14 @@ class VehicleController:
         self.done = False
         self.cmd_pub = None
         self._state_type = VehicleState
-        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, qos.EGO, raw=True)
+        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, INPUT_EGO, raw=True)
+        # Who may publish the inputs: the world's gid per topic (0: the ego state, k: sender k),
+        # bound before the command publisher is offered (bind_world); refused copies by reason.
+        self.world_prefix: bytes | None = None
+        self.world_gid: dict[int, bytes] = {}
+        self.book = intake.SenderBook()
+        self.refused: Counter = Counter()
+        self.next_tick = 0.0
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
         # leader-law follower's LeaderWatch, which switches it to OVM on its predecessor while
@@ -117,11 +133,105 @@ class VehicleController:
         self._cmd_matched = False
 
     def _subscribe(self, k: int):
-        return self.node.create_subscription(self._state_type, position_topic(k), _noop, qos.BROADCAST, raw=True)
+        return self.node.create_subscription(self._state_type, position_topic(k), _noop, INPUT_BROADCAST, raw=True)
 
     def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
-        self.event_pub.handle.publish_raw(cdr.world_event(max(step, 0) * self.dt_ns, max(step, 0), category, kind,
+        step = min(max(step, 0), self.last_step)  # never an absurd step from the input it reports
+        self.event_pub.handle.publish_raw(cdr.world_event(step * self.dt_ns, step, category, kind,
                                                           self.vehicle_id, value, detail))
+
+    def topic_of(self, k: int) -> str:
+        return position_topic(k) if k else ego_topic(self.vehicle_id)
+
+    def bind(self) -> bool:
+        """Bind every input topic to the world's publisher; False while the graph cannot tell it."""
+        topics = {0: ego_topic(self.vehicle_id), **{k: position_topic(k) for k in self.input_subs}}
+        self.world_prefix, self.world_gid = intake.bind_world(self.node, topics)
+        return self.world_prefix is not None
+
+    def take(self, sub, k: int) -> bool:
+        """Up to ``intake.MAX_TAKE`` copies of one input (k: sender k, 0: the ego state), each
+        checked for its publisher first; True if more may be waiting."""
+        handle, msg_type = sub.handle, sub.msg_type
+        world = self.world_gid.get(k)
+        for _ in range(intake.MAX_TAKE):
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                return False
+            data, info = got
+            gid = bytes(info["publisher_gid"]["data"])
+            if gid != world:
+                if not self._late_bind(k, gid):
+                    self.foreign(k, gid, data)
+                    continue
+                world = gid
+            if k:
+                self.on_input(k, data)
+            else:
+                self.on_ego(data)
+        return True
+
+    def _late_bind(self, k: int, gid: bytes) -> bool:
+        """A topic subscribed mid-run (a degraded follower's predecessor): bound at its first copy
+        from the world's participant that the graph names /world."""
+        if k in self.world_gid or gid[:intake.PREFIX] != self.world_prefix:
+            return False
+        if (gid, "/" + intake.WORLD_NODE) not in intake.endpoints(self.node, self.topic_of(k)):
+            return False
+        self.world_gid[k] = gid
+        return True
+
+    def foreign(self, k: int, gid: bytes, data) -> None:
+        """A copy from a publisher that is not the world's: refused; reported once per sender
+        (when discovery names its node, or after NAME_WAIT_S), floods counted."""
+        now = time.monotonic()
+        self.refused["foreign"] += 1
+        s = self.book.get(gid, self.topic_of(k), now)
+        if not s.refused:
+            s.first = intake.describe(data)
+        if self.book.admit(s, now) and not s.foreign_reported and s.name == intake.UNKNOWN_NODE:
+            s.name = next((name for g, name in intake.endpoints(self.node, s.topic) if g == gid), s.name)
+            if s.name != intake.UNKNOWN_NODE:
+                s.foreign_reported = True
+                self._report_foreign(s)
+
+    def _report_foreign(self, s) -> None:
+        who = "unknown node" if s.name == intake.UNKNOWN_NODE else s.name
+        detail = (f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
+                  f"world's ({who}, gid {s.gid.hex()}); its first: {s.first}")
+        self.log.warning(detail)
+        self.report(self.next_step, FAULT, "foreign_broadcast", float(_sender_of(s.topic)), detail)
+
+    def refuse(self, k: int, reason: str, what: str) -> None:
+        """A copy from the world's publisher that cannot be used (it does not decode, names another
+        vehicle, or a slot the run cannot be at): it changes nothing; reported (rate-limited)."""
+        self.refused[reason] += 1
+        self.rejected_report(k, f"vehicle {self.vehicle_id} refused a copy on {self.topic_of(k)}: {reason} ({what})")
+
+    def rejected_report(self, k: int, detail: str, slot: int | None = None) -> None:
+        now = time.monotonic()
+        s = self.book.get(self.world_gid.get(k, b"world"), self.topic_of(k), now)
+        s.name = "/" + intake.WORLD_NODE
+        if self.book.admit(s, now):
+            self.log.warning(detail)
+            self.report(self.next_step if slot is None else slot, REACTION, "rejected", float(k), detail)
+
+    def tick(self, final: bool = False) -> None:
+        """Floods over the last window and foreign senders named late, as events."""
+        now = time.monotonic()
+        if now < self.next_tick and not final:
+            return
+        self.next_tick = now + TICK_S
+        for s in self.book.pending_foreign(now, final):
+            if s.name == intake.UNKNOWN_NODE:  # one more look: discovery may know it by now
+                s.name = next((name for g, name in intake.endpoints(self.node, s.topic) if g == s.gid), s.name)
+            self._report_foreign(s)
+        for s, count in self.book.due(now + (intake.WINDOW_S if final else 0.0)):
+            who = "unknown node" if s.name == intake.UNKNOWN_NODE else s.name
+            detail = (f"vehicle {self.vehicle_id}: {count} refused copies on {s.topic} from {who} (gid "
+                      f"{s.gid.hex() or 'pooled senders'}) over {intake.RATE:g}/s, not reported one by one")
+            self.log.warning(detail)
+            self.report(self.next_step, FAULT, "flood", float(count), detail)
 
     def subscriptions(self) -> list:
         return [self.ego_sub, *self.input_subs.values()]
@@ -136,24 +246,43 @@ class VehicleController:
         self._publish_raw = self.cmd_pub.handle.publish_raw  # rclpy's publish() minus its type checks
 
     def on_ego(self, data) -> None:
-        _stamp, _vid, x, v, _a, step = wire.decode_vehicle_state(data)
+        """The world's ego state: used if it decodes, is this vehicle's, finite, not older than the
+        held one and within the run; else refused (it changes nothing)."""
+        got = wire.read_vehicle_state(data)
+        if got is None:
+            return self.refuse(0, "malformed", intake.describe(data))
+        _stamp, vid, x, v, _a, step, _last = got
+        reason = ("wrong_vehicle" if vid != self.vehicle_id else "beyond_run" if step > self.last_step
+                  else "not_finite" if not (math.isfinite(x) and math.isfinite(v))
+                  else "out_of_order" if self.ego is not None and step < self.ego[0] else None)
+        if reason is not None:
+            return self.refuse(0, reason, intake.describe(data))
+        if self.ego is None:
+            self.changed = True  # its inputs join the wait set now (run_controllers)
         self.ego = (step, x, v)
 
     def on_input(self, k: int, data) -> None:
-        """One copy of sender k's broadcast, in the order the world published it: validated by
-        k's Receiver against this slot's time (a rejection is logged and reported)."""
-        stamp_ns, _vid, x, v, _a, slot = wire.decode_vehicle_state(data)
+        """One copy of sender k's broadcast from the world, in the order it published them.
+        Refused (changing nothing) if it does not decode, names another vehicle or is for a slot
+        past ``faults.slot_limit``; else validated by k's Receiver against its slot's time (a
+        rejection is logged and reported, and the slot's last copy completes the slot)."""
+        got = wire.read_vehicle_state(data)
+        if got is None:
+            return self.refuse(k, "malformed", intake.describe(data))
+        stamp_ns, vid, x, v, _a, slot, last = got
+        if vid != k:
+            return self.refuse(k, "wrong_vehicle", intake.describe(data))
+        ego = self.ego
+        if slot > slot_limit(self.next_step, None if ego is None else ego[0], self.last_step):
+            return self.refuse(k, "ahead", intake.describe(data))
         now = slot * self.p.dt
         stamp = stamp_ns / 1e9
         reason = self.receivers[k].offer(now, stamp, x, v)
         if reason is not None:
-            detail = (f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped {stamp:.3f} s "
-                      f"at slot {slot}: {reason}")
-            self.log.warning(detail)
-            self.report(slot, REACTION, "rejected", float(k), detail)
-        if _U32.unpack_from(data, 12)[0] <= 1:  # an empty frame_id: the slot's last copy
-            if slot > self.complete.get(k, -1):
-                self.complete[k] = slot
+            self.rejected_report(k, f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped "
+                                 f"{stamp:.3f} s at slot {slot}: {reason}", slot)
+        if last and slot > self.complete.get(k, -1):  # an empty frame_id: the slot's last copy
+            self.complete[k] = slot
 
     def try_answer(self, stop: StopFlag) -> None:
         """Answer the ego step if every input link's slot has caught up with it."""
@@ -184,7 +313,7 @@ class VehicleController:
             if law != self.p.model:
                 if k not in self.input_subs:
                     self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
-                    self.changed = True
+                    self.changed = True  # bound to the world's gid at its first copy (_late_bind)
                     self.report(step, INFO, "subscribed", float(k), f"vehicle {self.vehicle_id} subscribes to "
                                 f"{position_topic(k)} for {watch.law} (its leader's messages are stale)")
                 if complete.get(k, -1) < step:
@@ -202,6 +331,7 @@ class VehicleController:
         self.next_step = step + 1
         self.done = step >= self.last_step
         if self.done:
+            self.tick(final=True)  # every refusal is reported before 'finished'
             self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
 
     def _wait_world(self, stop: StopFlag) -> None:
@@ -215,6 +345,12 @@ class VehicleController:
 
 def _noop(_msg) -> None:
     """Messages are taken by the wait loop, not by callbacks."""
+
+
+def _sender_of(topic: str) -> int:
+    """k of /vehicle_<k>/position; 0 for an ego state topic."""
+    m = re.fullmatch(r"/vehicle_(\d+)/position", topic)
+    return int(m.group(1)) if m else 0
 
 
 def declare_parameters(node, vehicle_id: int | None):
@@ -272,18 +408,41 @@ class UsageError(Exception):
     pass
 
 
+def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
+    """The node name of publisher gid on topic, once discovery has named it (until deadline)."""
+    while True:
+        name = next((n for g, n in intake.endpoints(node, topic) if g == gid), intake.UNKNOWN_NODE)
+        if name != intake.UNKNOWN_NODE or time.monotonic() > deadline:
+            return name
+        time.sleep(0.01)  # discovery names it within milliseconds; nothing to wait on instead
+
+
 def _scenario_from_world(node, stop: StopFlag, timeout_s: float = 30.0) -> dict:
+    """The resolved scenario the world latches on /world/scenario: only from the node named
+    /world, parsed with the bounded YAML loader (anything else is bad input)."""
     from std_msgs.msg import String
+
+    from platoon_ros.errors import InputError
+    from platoon_ros.untrusted import load_yaml
 
     sub = node.create_subscription(String, "/world/scenario", lambda _m: None, qos.LATCHED)
     waiter = Waiter(node.context, [sub])
     deadline = time.monotonic() + timeout_s
     try:
         while not stop.stopped and time.monotonic() < deadline:
-            for s in waiter.wait():
-                msgs = take_all(s)
-                if msgs:
-                    return yaml.safe_load(msgs[-1].data)
+            for s in waiter.wait(POLL_NS):
+                while (got := s.handle.take_message(s.msg_type, False)) is not None:
+                    msg, info = got
+                    gid = bytes(info["publisher_gid"]["data"])
+                    if _publisher_name(node, "/world/scenario", gid, deadline) != "/" + intake.WORLD_NODE:
+                        continue  # not the world's
+                    try:
+                        scenario = load_yaml(msg.data, "/world/scenario")
+                    except InputError as err:
+                        raise UsageError(str(err)) from None
+                    if not isinstance(scenario, dict):
+                        raise UsageError("/world/scenario: not a scenario mapping")
+                    return scenario
         raise UsageError(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
     finally:
         node.destroy_subscription(sub)
@@ -351,31 +510,32 @@ def main(argv: list[str] | None = None) -> int:
 def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag) -> int:
     """The process's loop: one wait set over every hosted vehicle's subscriptions."""
     def wait_set():
-        route = {}
+        # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
+        # only once it holds an ego state, so a restarted one knows the step the run is at
+        route = {c.ego_sub: (c, 0) for c in controllers}
         for c in controllers:
-            route[c.ego_sub] = (c, 0)
-            for k, s in c.input_subs.items():
-                route[s] = (c, k)
+            if c.ego is not None:
+                for k, s in c.input_subs.items():
+                    route[s] = (c, k)
             c.changed = False
         return route, Waiter(nodes[0].context, list(route))
 
     route, waiter = wait_set()
     pending = list(controllers)
-    while pending and not stop.stopped:  # match the inputs, then offer the command topic
-        for c in [c for c in pending if c.inputs_matched()]:
+    while pending and not stop.stopped:  # match the inputs, bind them to the world, then offer the command topic
+        for c in [c for c in pending if c.inputs_matched() and c.bind()]:
             c.create_command_publisher()
             pending.remove(c)
         if pending:
             waiter.wait(5_000_000)
     running = len(controllers)
     while running and not stop.stopped:
-        for sub in waiter.wait(POLL_NS):
+        ready = waiter.wait(POLL_NS)
+        for c in controllers:
+            c.tick()
+        for sub in ready:
             c, k = route[sub]
-            for data in take_all(sub):
-                if k:
-                    c.on_input(k, data)
-                else:
-                    c.on_ego(data)
+            c.take(sub, k)
             c.try_answer(stop)
             if c.changed:  # a degraded follower subscribed to its predecessor
                 route, waiter = wait_set()

@@ -20,6 +20,9 @@ _HEADER = struct.Struct("<iiI")
 _TAIL_STATE = struct.Struct("<dddQ")
 _TAIL_COMMAND = struct.Struct("<Qd")
 _U32 = struct.Struct("<I")
+# The whole of a VehicleState with an empty frame_id (what our encoder writes): one unpack.
+_STATE_EXACT = struct.Struct("<2s2xiiI1s3xI4xdddQ")
+_CDR_LE = b"\x00\x01"
 
 
 _pack_state = _VEHICLE_STATE.pack
@@ -86,3 +89,50 @@ def decode_command(data) -> tuple[int, int, int, float, str]:
     (n,) = _U32.unpack_from(data, off + 16)
     mode = bytes(data[off + 20:off + 20 + n - 1]).decode(errors="replace")
     return sec * 1_000_000_000 + nsec, vid, step, acc, mode
+
+
+def read_vehicle_state(data) -> tuple[int, int, float, float, float, int, bool] | None:
+    """Total decoder for bytes from the network: (stamp_ns, vehicle_id, position, velocity,
+    acceleration, step, last) or None when the bytes are not a little-endian CDR VehicleState
+    (too short, an impossible frame_id length, nanoseconds >= 1 s). ``last``: the frame_id is
+    empty (the slot's last copy). Values are not judged here (NaN, huge steps: the caller's)."""
+    try:
+        if len(data) == 60:  # the common case, our own encoding: one unpack
+            enc, sec, nsec, flen, nul, vid, x, v, a, step = _STATE_EXACT.unpack(data)
+            if enc == _CDR_LE and flen == 1 and nul == b"\x00" and nsec < _NS:
+                return sec * _NS + nsec, vid, x, v, a, step, True
+        if data[:2] != _CDR_LE:
+            return None
+        sec, nsec, flen = _HEADER.unpack_from(data, 4)
+        if nsec >= _NS:
+            return None
+        off = 16 + flen  # past the end when flen is absurd: unpack_from raises
+        off += -(off - 4) % 4
+        (vid,) = _U32.unpack_from(data, off)
+        x, v, a, step = _TAIL_STATE.unpack_from(data, _align8(off + 4))
+    except (struct.error, TypeError, ValueError):
+        return None
+    return sec * _NS + nsec, vid, x, v, a, step, flen <= 1
+
+
+def read_command(data) -> tuple[int, int, int, float, str] | None:
+    """Total :func:`decode_command` for bytes from the network: the same tuple, or None when the
+    bytes are not a little-endian CDR AccelerationCommand (the mode is cut to 64 characters)."""
+    try:
+        if data[:2] != _CDR_LE:
+            return None
+        sec, nsec, flen = _HEADER.unpack_from(data, 4)
+        if nsec >= _NS:
+            return None
+        off = 16 + flen
+        off += -(off - 4) % 4
+        (vid,) = _U32.unpack_from(data, off)
+        off = _align8(off + 4)
+        step, acc = _TAIL_COMMAND.unpack_from(data, off)
+        (n,) = _U32.unpack_from(data, off + 16)
+        if n < 1 or off + 20 + n > len(data):
+            return None
+        mode = bytes(data[off + 20:off + 20 + min(n - 1, 64)]).decode(errors="replace")
+    except (struct.error, TypeError, ValueError):
+        return None
+    return sec * _NS + nsec, vid, step, acc, mode
