@@ -25,7 +25,7 @@ PREFIX = 12  # bytes of a Fast DDS gid naming its participant (the rest names th
 MAX_TAKE = 64
 # Per sender: refused copies reported one by one, at most RATE per second after a burst of BURST;
 # beyond, counted and reported as 'flood' once per WINDOW_S.
-RATE, BURST, WINDOW_S = 20.0, 20.0, 1.0
+RATE, BURST, WINDOW_S = 50.0, 100.0, 1.0
 MAX_SENDERS = 64  # tracked gids; any further ones share one entry (b"")
 NAME_WAIT_S = 1.0  # a foreign sender's report waits this long for discovery to name its node
 

@@ -62,9 +62,11 @@ VEHICLE_EVENTS_TOPIC = "/vehicles/events"
 # and reorder faults): slot j of a link is complete at its first copy without it.
 MORE_FRAME = "more"
 INFO = 4
-# The vehicle's readers keep more than the writers (depth is not matched): a burst of forged
-# copies must not push the world's own out of the reader's history before they are taken.
-INPUT_EGO = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+# The vehicle's readers keep every sample until taken (KEEP_ALL; history is not matched
+# against the writers'): when forged copies fill a reader, DDS refuses further samples and the
+# world's reliable writer resends its own, instead of the reader dropping its oldest sample,
+# which may be the world's (a lost slot would stall lockstep).
+INPUT_EGO = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INPUT_BROADCAST = INPUT_EGO
 TICK_S = 0.1  # how often the loop reports floods and foreign senders whose name discovery gave late
