@@ -53,7 +53,8 @@ def malformed() -> list[bytes]:
     big_endian[1] = 0
     bad_nsec = bytearray(good)
     bad_nsec[8:12] = struct.pack("<I", 2_000_000_000)
-    return [b"\x00\x01\x00\x00\x01\x02\x03", b"", bytes(good[:40]), bytes(absurd_len), bytes(big_endian),
+    # (no empty payload: Fast DDS never acknowledges one, which would block the rest of this stream)
+    return [b"\x00\x01\x00\x00\x01\x02\x03", bytes(good[:40]), bytes(absurd_len), bytes(big_endian),
             bytes(bad_nsec), b"\xff" * 4096]
 
 

@@ -174,6 +174,8 @@ def test_refused_copies_from_the_world_gid_change_nothing(controller):
         c.on_ego(data)
     assert c.ego == (0, 0.0, 10.0)
     assert c.refused["beyond_run"] == 1 and c.refused["not_finite"] == 1
+    c.tick(final=True)
+    assert c.reported == {"rejected": 12}  # each one reported (under the burst), none as foreign
 
 
 def test_content_rejections_complete_their_slot_but_never_move_the_held_message(controller):
@@ -186,6 +188,8 @@ def test_content_rejections_complete_their_slot_but_never_move_the_held_message(
     c.next_step = 2
     c.on_input(4, state(0.2, 4, 68.0, 10.0, 2, frame="more"))  # a copy the slot's last one follows
     assert c.receivers[4].held.position == 68.0 and c.complete == {4: 1}
+    c.tick(final=True)
+    assert c.reported == {"rejected": 1}
 
 
 def test_foreign_copies_are_refused_before_decoding_and_counted(controller):
@@ -198,6 +202,7 @@ def test_foreign_copies_are_refused_before_decoding_and_counted(controller):
     assert s.first.startswith("7 bytes that are not a VehicleState")
     c.tick(final=True)  # the name is unknown (no such endpoint): reported anyway, and the flood
     assert s.foreign_reported and s.flooded == 0
+    assert c.reported == {"foreign_broadcast": 1, "flood": 1}
 
 
 # ----- the pieces, against hand computation ---------------------------------------------------

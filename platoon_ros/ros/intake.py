@@ -8,13 +8,24 @@ binds each topic to that publisher's gid; a copy from any other writer is refuse
 :class:`SenderBook` keeps, per sender gid, a token bucket over the copies the vehicle refuses
 from it: while it has tokens, a refusal is reported one by one; beyond it, refusals are only
 counted and reported once per window as ``flood``. Its memory is bounded (``MAX_SENDERS``).
+
+:class:`GuardedInputs` is the controller's intake (``vehicle_node.VehicleController``): it
+takes at most ``MAX_TAKE`` copies of one subscription per wake-up, refuses what is not the
+world's before decoding it, and reports refusals; :func:`scenario_from_world` takes the
+scenario only from the world, through the bounded YAML loader.
 """
 
 from __future__ import annotations
 
+import re
+import time
 from dataclasses import dataclass, field
 
-from platoon_ros.ros import wire
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from platoon_ros.model.faults import FAULT, REACTION
+from platoon_ros.ros import qos, wire
+from platoon_ros.ros.runtime import POLL_NS, Waiter
 from platoon_ros.untrusted import show
 
 WORLD_NODE = "world"
@@ -28,6 +39,14 @@ MAX_TAKE = 64
 RATE, BURST, WINDOW_S = 50.0, 100.0, 1.0
 MAX_SENDERS = 64  # tracked gids; any further ones share one entry (b"")
 NAME_WAIT_S = 1.0  # a foreign sender's report waits this long for discovery to name its node
+# The vehicle's readers keep every sample until taken (KEEP_ALL; history is not matched
+# against the writers'): when forged copies fill a reader, DDS refuses further samples and the
+# world's reliable writer resends its own, instead of the reader dropping its oldest sample,
+# which may be the world's (a lost slot would stall lockstep).
+INPUT_EGO = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+INPUT_BROADCAST = INPUT_EGO
+TICK_S = 0.1  # how often the loop reports floods and foreign senders whose name discovery gave late
 
 
 @dataclass
@@ -134,3 +153,157 @@ def describe(data) -> str:
         return f"{len(data)} bytes that are not a VehicleState ({show(bytes(data[:16]))})"
     stamp_ns, vid, x, v, _a, step, _last = got
     return f"vehicle_id {vid}, step {show(step)}, stamp {stamp_ns / 1e9:.6g} s, x {x:.6g}, v {v:.6g}"
+
+
+def ego_topic(i: int) -> str:
+    return f"/vehicle_{i}/ego_state"
+
+
+def position_topic(k: int) -> str:
+    return f"/vehicle_{k}/position"
+
+
+def _sender_of(topic: str) -> int:
+    """k of /vehicle_<k>/position; 0 for an ego state topic."""
+    m = re.fullmatch(r"/vehicle_(\d+)/position", topic)
+    return int(m.group(1)) if m else 0
+
+
+class GuardedInputs:
+    """The intake half of ``vehicle_node.VehicleController``: who may publish its inputs, what
+    is refused, and how refusals are reported (it uses the controller's node, ids, receivers)."""
+
+    def topic_of(self, k: int) -> str:
+        return position_topic(k) if k else ego_topic(self.vehicle_id)
+
+    def bind(self) -> bool:
+        """Bind every input topic to the world's publisher; False while the graph cannot tell it."""
+        topics = {0: ego_topic(self.vehicle_id), **{k: position_topic(k) for k in self.input_subs}}
+        self.world_prefix, self.world_gid = bind_world(self.node, topics)
+        return self.world_prefix is not None
+
+    def take(self, sub, k: int) -> bool:
+        """Up to ``MAX_TAKE`` copies of one input (k: sender k, 0: the ego state), each
+        checked for its publisher first; True if more may be waiting."""
+        handle, msg_type = sub.handle, sub.msg_type
+        world = self.world_gid.get(k)
+        for _ in range(MAX_TAKE):
+            got = handle.take_message(msg_type, True)
+            if got is None:
+                return False
+            data, info = got
+            gid = bytes(info["publisher_gid"]["data"])
+            if gid != world:
+                if not self._late_bind(k, gid):
+                    self.foreign(k, gid, data)
+                    continue
+                world = gid
+            if k:
+                self.on_input(k, data)
+            else:
+                self.on_ego(data)
+        return True
+
+    def _late_bind(self, k: int, gid: bytes) -> bool:
+        """A topic subscribed mid-run (a degraded follower's predecessor): bound at its first copy
+        from the world's participant that the graph names /world."""
+        if k in self.world_gid or gid[:PREFIX] != self.world_prefix:
+            return False
+        if (gid, "/" + WORLD_NODE) not in endpoints(self.node, self.topic_of(k)):
+            return False
+        self.world_gid[k] = gid
+        return True
+
+    def foreign(self, k: int, gid: bytes, data) -> None:
+        """A copy from a publisher that is not the world's: refused; reported once per sender
+        (when discovery names its node, or after NAME_WAIT_S), floods counted."""
+        now = time.monotonic()
+        self.refused["foreign"] += 1
+        s = self.book.get(gid, self.topic_of(k), now)
+        if not s.refused:
+            s.first = describe(data)
+        if self.book.admit(s, now) and not s.foreign_reported and s.name == UNKNOWN_NODE:
+            s.name = next((name for g, name in endpoints(self.node, s.topic) if g == gid), s.name)
+            if s.name != UNKNOWN_NODE:
+                s.foreign_reported = True
+                self._report_foreign(s)
+
+    def _report_foreign(self, s) -> None:
+        who = "unknown node" if s.name == UNKNOWN_NODE else s.name
+        detail = (f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
+                  f"world's ({who}, gid {s.gid.hex()}); its first: {s.first}")
+        self.log.warning(detail)
+        self.report(self.next_step, FAULT, "foreign_broadcast", float(_sender_of(s.topic)), detail)
+
+    def refuse(self, k: int, reason: str, what: str) -> None:
+        """A copy from the world's publisher that cannot be used (it does not decode, names another
+        vehicle, or a slot the run cannot be at): it changes nothing; reported (rate-limited)."""
+        self.refused[reason] += 1
+        self.rejected_report(k, f"vehicle {self.vehicle_id} refused a copy on {self.topic_of(k)}: {reason} ({what})")
+
+    def rejected_report(self, k: int, detail: str, slot: int | None = None) -> None:
+        now = time.monotonic()
+        s = self.book.get(self.world_gid.get(k, b"world"), self.topic_of(k), now)
+        s.name, s.foreign_reported = "/" + WORLD_NODE, True  # the world's: not foreign
+        if self.book.admit(s, now):
+            self.log.warning(detail)
+            self.report(self.next_step if slot is None else slot, REACTION, "rejected", float(k), detail)
+
+    def tick(self, final: bool = False) -> None:
+        """Floods over the last window and foreign senders named late, as events."""
+        now = time.monotonic()
+        if now < self.next_tick and not final:
+            return
+        self.next_tick = now + TICK_S
+        for s in self.book.pending_foreign(now, final):
+            if s.name == UNKNOWN_NODE:  # one more look: discovery may know it by now
+                s.name = next((name for g, name in endpoints(self.node, s.topic) if g == s.gid), s.name)
+            self._report_foreign(s)
+        for s, count in self.book.due(now + (WINDOW_S if final else 0.0)):
+            who = "unknown node" if s.name == UNKNOWN_NODE else s.name
+            detail = (f"vehicle {self.vehicle_id}: {count} refused copies on {s.topic} from {who} (gid "
+                      f"{s.gid.hex() or 'pooled senders'}) over {RATE:g}/s, not reported one by one")
+            self.log.warning(detail)
+            self.report(self.next_step, FAULT, "flood", float(count), detail)
+
+
+def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
+    """The node name of publisher gid on topic, once discovery has named it (until deadline)."""
+    while True:
+        name = next((n for g, n in endpoints(node, topic) if g == gid), UNKNOWN_NODE)
+        if name != UNKNOWN_NODE or time.monotonic() > deadline:
+            return name
+        time.sleep(0.01)  # discovery names it within milliseconds; nothing to wait on instead
+
+
+def scenario_from_world(node, stop, usage_error, timeout_s: float = 30.0) -> dict:
+    """The resolved scenario the world latches on /world/scenario: only from the node named
+    /world, parsed with the bounded YAML loader (anything else is bad input)."""
+    from std_msgs.msg import String
+
+    from platoon_ros.errors import InputError
+    from platoon_ros.untrusted import load_yaml
+
+    sub = node.create_subscription(String, "/world/scenario", lambda _m: None, qos.LATCHED)
+    waiter = Waiter(node.context, [sub])
+    deadline = time.monotonic() + timeout_s
+    try:
+        while not stop.stopped and time.monotonic() < deadline:
+            for s in waiter.wait(POLL_NS):
+                while (got := s.handle.take_message(s.msg_type, False)) is not None:
+                    msg, info = got
+                    gid = bytes(info["publisher_gid"]["data"])
+                    if _publisher_name(node, "/world/scenario", gid, deadline) != "/" + WORLD_NODE:
+                        continue  # not the world's
+                    try:
+                        scenario = load_yaml(msg.data, "/world/scenario")
+                    except InputError as err:
+                        raise usage_error(str(err)) from None
+                    if not isinstance(scenario, dict):
+                        raise usage_error("/world/scenario: not a scenario mapping")
+                    return scenario
+        raise usage_error(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
+    finally:
+        node.destroy_subscription(sub)
+
+

@@ -42,14 +42,14 @@ from collections import Counter
 from pathlib import Path
 
 import yaml
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
-from platoon_ros.model.faults import FAULT, LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
+from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import intake, qos, wire
+from platoon_ros.ros.intake import ego_topic, position_topic  # noqa: F401  (world_node imports them here)
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -62,33 +62,17 @@ VEHICLE_EVENTS_TOPIC = "/vehicles/events"
 # and reorder faults): slot j of a link is complete at its first copy without it.
 MORE_FRAME = "more"
 INFO = 4
-# The vehicle's readers keep every sample until taken (KEEP_ALL; history is not matched
-# against the writers'): when forged copies fill a reader, DDS refuses further samples and the
-# world's reliable writer resends its own, instead of the reader dropping its oldest sample,
-# which may be the world's (a lost slot would stall lockstep).
-INPUT_EGO = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-INPUT_BROADCAST = INPUT_EGO
-TICK_S = 0.1  # how often the loop reports floods and foreign senders whose name discovery gave late
 
 
 def node_name(i: int) -> str:
     return f"vehicle_{i}"
 
 
-def ego_topic(i: int) -> str:
-    return f"/vehicle_{i}/ego_state"
-
-
-def position_topic(k: int) -> str:
-    return f"/vehicle_{k}/position"
-
-
 def cmd_topic(i: int) -> str:
     return f"/vehicle_{i}/cmd"
 
 
-class VehicleController:
+class VehicleController(intake.GuardedInputs):
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
     def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict):
@@ -107,7 +91,7 @@ class VehicleController:
         self.done = False
         self.cmd_pub = None
         self._state_type = VehicleState
-        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, INPUT_EGO, raw=True)
+        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True)
         # Who may publish the inputs: the world's gid per topic (0: the ego state, k: sender k),
         # bound before the command publisher is offered (bind_world); refused copies by reason.
         self.world_prefix: bytes | None = None
@@ -115,6 +99,7 @@ class VehicleController:
         self.book = intake.SenderBook()
         self.refused: Counter = Counter()
         self.next_tick = 0.0
+        self.reported: Counter = Counter()  # kind -> events this vehicle sent
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
         # leader-law follower's LeaderWatch, which switches it to OVM on its predecessor while
@@ -135,105 +120,13 @@ class VehicleController:
         self._cmd_matched = False
 
     def _subscribe(self, k: int):
-        return self.node.create_subscription(self._state_type, position_topic(k), _noop, INPUT_BROADCAST, raw=True)
+        return self.node.create_subscription(self._state_type, position_topic(k), _noop, intake.INPUT_BROADCAST, raw=True)
 
     def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
         step = min(max(step, 0), self.last_step)  # never an absurd step from the input it reports
+        self.reported[kind] += 1
         self.event_pub.handle.publish_raw(cdr.world_event(step * self.dt_ns, step, category, kind,
                                                           self.vehicle_id, value, detail))
-
-    def topic_of(self, k: int) -> str:
-        return position_topic(k) if k else ego_topic(self.vehicle_id)
-
-    def bind(self) -> bool:
-        """Bind every input topic to the world's publisher; False while the graph cannot tell it."""
-        topics = {0: ego_topic(self.vehicle_id), **{k: position_topic(k) for k in self.input_subs}}
-        self.world_prefix, self.world_gid = intake.bind_world(self.node, topics)
-        return self.world_prefix is not None
-
-    def take(self, sub, k: int) -> bool:
-        """Up to ``intake.MAX_TAKE`` copies of one input (k: sender k, 0: the ego state), each
-        checked for its publisher first; True if more may be waiting."""
-        handle, msg_type = sub.handle, sub.msg_type
-        world = self.world_gid.get(k)
-        for _ in range(intake.MAX_TAKE):
-            got = handle.take_message(msg_type, True)
-            if got is None:
-                return False
-            data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            if gid != world:
-                if not self._late_bind(k, gid):
-                    self.foreign(k, gid, data)
-                    continue
-                world = gid
-            if k:
-                self.on_input(k, data)
-            else:
-                self.on_ego(data)
-        return True
-
-    def _late_bind(self, k: int, gid: bytes) -> bool:
-        """A topic subscribed mid-run (a degraded follower's predecessor): bound at its first copy
-        from the world's participant that the graph names /world."""
-        if k in self.world_gid or gid[:intake.PREFIX] != self.world_prefix:
-            return False
-        if (gid, "/" + intake.WORLD_NODE) not in intake.endpoints(self.node, self.topic_of(k)):
-            return False
-        self.world_gid[k] = gid
-        return True
-
-    def foreign(self, k: int, gid: bytes, data) -> None:
-        """A copy from a publisher that is not the world's: refused; reported once per sender
-        (when discovery names its node, or after NAME_WAIT_S), floods counted."""
-        now = time.monotonic()
-        self.refused["foreign"] += 1
-        s = self.book.get(gid, self.topic_of(k), now)
-        if not s.refused:
-            s.first = intake.describe(data)
-        if self.book.admit(s, now) and not s.foreign_reported and s.name == intake.UNKNOWN_NODE:
-            s.name = next((name for g, name in intake.endpoints(self.node, s.topic) if g == gid), s.name)
-            if s.name != intake.UNKNOWN_NODE:
-                s.foreign_reported = True
-                self._report_foreign(s)
-
-    def _report_foreign(self, s) -> None:
-        who = "unknown node" if s.name == intake.UNKNOWN_NODE else s.name
-        detail = (f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
-                  f"world's ({who}, gid {s.gid.hex()}); its first: {s.first}")
-        self.log.warning(detail)
-        self.report(self.next_step, FAULT, "foreign_broadcast", float(_sender_of(s.topic)), detail)
-
-    def refuse(self, k: int, reason: str, what: str) -> None:
-        """A copy from the world's publisher that cannot be used (it does not decode, names another
-        vehicle, or a slot the run cannot be at): it changes nothing; reported (rate-limited)."""
-        self.refused[reason] += 1
-        self.rejected_report(k, f"vehicle {self.vehicle_id} refused a copy on {self.topic_of(k)}: {reason} ({what})")
-
-    def rejected_report(self, k: int, detail: str, slot: int | None = None) -> None:
-        now = time.monotonic()
-        s = self.book.get(self.world_gid.get(k, b"world"), self.topic_of(k), now)
-        s.name = "/" + intake.WORLD_NODE
-        if self.book.admit(s, now):
-            self.log.warning(detail)
-            self.report(self.next_step if slot is None else slot, REACTION, "rejected", float(k), detail)
-
-    def tick(self, final: bool = False) -> None:
-        """Floods over the last window and foreign senders named late, as events."""
-        now = time.monotonic()
-        if now < self.next_tick and not final:
-            return
-        self.next_tick = now + TICK_S
-        for s in self.book.pending_foreign(now, final):
-            if s.name == intake.UNKNOWN_NODE:  # one more look: discovery may know it by now
-                s.name = next((name for g, name in intake.endpoints(self.node, s.topic) if g == s.gid), s.name)
-            self._report_foreign(s)
-        for s, count in self.book.due(now + (intake.WINDOW_S if final else 0.0)):
-            who = "unknown node" if s.name == intake.UNKNOWN_NODE else s.name
-            detail = (f"vehicle {self.vehicle_id}: {count} refused copies on {s.topic} from {who} (gid "
-                      f"{s.gid.hex() or 'pooled senders'}) over {intake.RATE:g}/s, not reported one by one")
-            self.log.warning(detail)
-            self.report(self.next_step, FAULT, "flood", float(count), detail)
 
     def subscriptions(self) -> list:
         return [self.ego_sub, *self.input_subs.values()]
@@ -349,12 +242,6 @@ def _noop(_msg) -> None:
     """Messages are taken by the wait loop, not by callbacks."""
 
 
-def _sender_of(topic: str) -> int:
-    """k of /vehicle_<k>/position; 0 for an ego state topic."""
-    m = re.fullmatch(r"/vehicle_(\d+)/position", topic)
-    return int(m.group(1)) if m else 0
-
-
 def declare_parameters(node, vehicle_id: int | None):
     from rcl_interfaces.msg import ParameterDescriptor
 
@@ -410,46 +297,6 @@ class UsageError(Exception):
     pass
 
 
-def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
-    """The node name of publisher gid on topic, once discovery has named it (until deadline)."""
-    while True:
-        name = next((n for g, n in intake.endpoints(node, topic) if g == gid), intake.UNKNOWN_NODE)
-        if name != intake.UNKNOWN_NODE or time.monotonic() > deadline:
-            return name
-        time.sleep(0.01)  # discovery names it within milliseconds; nothing to wait on instead
-
-
-def _scenario_from_world(node, stop: StopFlag, timeout_s: float = 30.0) -> dict:
-    """The resolved scenario the world latches on /world/scenario: only from the node named
-    /world, parsed with the bounded YAML loader (anything else is bad input)."""
-    from std_msgs.msg import String
-
-    from platoon_ros.errors import InputError
-    from platoon_ros.untrusted import load_yaml
-
-    sub = node.create_subscription(String, "/world/scenario", lambda _m: None, qos.LATCHED)
-    waiter = Waiter(node.context, [sub])
-    deadline = time.monotonic() + timeout_s
-    try:
-        while not stop.stopped and time.monotonic() < deadline:
-            for s in waiter.wait(POLL_NS):
-                while (got := s.handle.take_message(s.msg_type, False)) is not None:
-                    msg, info = got
-                    gid = bytes(info["publisher_gid"]["data"])
-                    if _publisher_name(node, "/world/scenario", gid, deadline) != "/" + intake.WORLD_NODE:
-                        continue  # not the world's
-                    try:
-                        scenario = load_yaml(msg.data, "/world/scenario")
-                    except InputError as err:
-                        raise UsageError(str(err)) from None
-                    if not isinstance(scenario, dict):
-                        raise UsageError("/world/scenario: not a scenario mapping")
-                    return scenario
-        raise UsageError(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
-    finally:
-        node.destroy_subscription(sub)
-
-
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.exceptions import ParameterException
@@ -485,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
                 if scenario_file:
                     scenario = load_scenario(scenario_file)
                 else:
-                    scenario = resolve(_scenario_from_world(node, stop))
+                    scenario = resolve(intake.scenario_from_world(node, stop, UsageError))
             n = scenario["vehicles"]["count"]
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
