@@ -193,3 +193,6 @@ def test_wire_encoders_bytes_unchanged(stamp, vid, x, v, a, step, mode):
     assert wire.decode_vehicle_state(wire.vehicle_state(stamp, vid, x, v, a, step)) == (stamp, vid, x, v, a, step)
     assert wire.decode_command(wire.acceleration_command(stamp, vid, step, a, mode)) == (
         stamp, vid, step, a, mode.decode())
+    # the total decoders (network input) read the very same bytes the same way
+    assert wire.read_vehicle_state(_reference_state(stamp, vid, x, v, a, step)) == (stamp, vid, x, v, a, step, True)
+    assert wire.read_command(_reference_command(stamp, vid, step, a, mode)) == (stamp, vid, step, a, mode.decode())
