@@ -89,6 +89,8 @@ def test_a_forged_broadcast_1000_steps_ahead_is_refused_and_the_run_equals_its_t
     code, stdout, gid, _sent, rec = attacked_run(live, "ahead", "ahead", LEADER, 3)
     assert code == 3, stdout
     assert_foreign_refused(rec, stdout, gid, LEADER, [1, 2, 3])
+    assert all("its first: vehicle_id 4, step 1000, stamp 100 s" in e["detail"]
+               for e in rec.events if e["kind"] == "foreign_broadcast")  # delivered: its copy is described
     assert not [e for e in rec.events if e["kind"] == "collision"]
 
 
@@ -104,6 +106,8 @@ def test_copies_for_the_next_slots_complete_nothing_and_the_run_equals_its_twin(
     code, stdout, gid, _sent, rec = attacked_run(live, "next", "next", LEADER, 3)
     assert code == 3, stdout
     assert_foreign_refused(rec, stdout, gid, LEADER, [1, 2, 3])
+    assert all("its first: vehicle_id 4, step 0, stamp 0 s, x nan" in e["detail"]
+               for e in rec.events if e["kind"] == "foreign_broadcast")
 
 
 @pytest.mark.slow
