@@ -3,9 +3,10 @@
     python test/adversary.py ATTACK TOPIC LISTENERS [--steps N] [--seconds S]
 
 It runs on the domain of its environment (``ROS_DOMAIN_ID``, loopback discovery), as node
-``/adversary``. It creates a publisher on TOPIC with the vehicles' QoS, waits until LISTENERS
-vehicle readers have matched it, prints ``ready <gid hex>`` once a first batch of ATTACK's copies is acknowledged by every one of them
-(so it is in their queues at step 0), and only then subscribes to ``/world/states`` and
+``/adversary``. It creates a publisher on TOPIC with the world's QoS, waits until LISTENERS
+vehicle readers have matched it, prints ``ready <gid hex>`` once a first batch of ATTACK's
+copies is acknowledged by every one of them (so it is in their queues at step 0), and only
+then subscribes to ``/world/states`` and
 ``/world/scenario``: the run's ``--wait-observers 1`` waits for these, so step 0 comes after
 the first batch, and the poison reaches the vehicles during the run. Then, every time a new
 world state arrives (step j), it publishes ATTACK's copies:
@@ -39,7 +40,8 @@ def vehicle_state(stamp_s: float, vid: int, x: float, v: float, step: int, frame
 
     m = VehicleState()
     sec = math.floor(stamp_s) if math.isfinite(stamp_s) else 0
-    m.header.stamp.sec, m.header.stamp.nanosec = int(sec), int((stamp_s - sec) * 1e9) if math.isfinite(stamp_s) else 0
+    nsec = int((stamp_s - sec) * 1e9) if math.isfinite(stamp_s) else 0
+    m.header.stamp.sec, m.header.stamp.nanosec = int(sec), nsec
     m.header.frame_id = frame
     m.vehicle_id, m.position, m.velocity, m.acceleration, m.step = vid, x, v, 0.0, step
     return serialize_message(m)

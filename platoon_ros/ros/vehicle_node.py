@@ -13,9 +13,9 @@ and reported once per sender as ``foreign_broadcast``; bytes that do not decode,
 vehicle id or a slot the run cannot be at yet are refused and change nothing
 (docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
 per sender (NaN/inf, future, out of order, stale, impossible speed or jump are rejected,
-logged and reported on ``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is stale runs OVM on its
-predecessor (``LeaderWatch``), subscribing to it then if it did not already; the command's
-``mode`` names the law that produced it.
+logged and reported on ``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is
+stale runs OVM on its predecessor (``LeaderWatch``), subscribing to it then if it did not
+already; the command's ``mode`` names the law that produced it.
 
 Run by hand, ROS-style::
 
@@ -120,7 +120,8 @@ class VehicleController(intake.GuardedInputs):
         self._cmd_matched = False
 
     def _subscribe(self, k: int):
-        return self.node.create_subscription(self._state_type, position_topic(k), _noop, intake.INPUT_BROADCAST, raw=True)
+        return self.node.create_subscription(self._state_type, position_topic(k), _noop, intake.INPUT_BROADCAST,
+                                             raw=True)
 
     def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
         step = min(max(step, 0), self.last_step)  # never an absurd step from the input it reports
