@@ -25,7 +25,8 @@ from hypothesis import strategies as st
 from conftest import CONFIG
 from platoon_ros import bag, cdr, engine
 from platoon_ros.model.faults import FAULT, REACTION, slot_limit, slot_rejection
-from platoon_ros.ros import intake, wire
+from platoon_ros.ros import vehicle_intake as intake
+from platoon_ros.ros import wire
 from platoon_ros.scenario import load_scenario
 from test_ros_runtime import live  # noqa: F401  (the fixture)
 

@@ -8,7 +8,7 @@ publishes exactly one message per link per slot, repeating the newest held state
 loss, so a lost message never stalls a step and the stamp tells a stale one (under duplicate
 and reorder faults, the slot's last copy is the one without ``frame_id = "more"``).
 
-Every input is the world's: a copy from any other publisher (``intake.bind_world``) is refused
+Every input is the world's: a copy from any other publisher (``vehicle_intake.bind_world``) is refused
 and reported once per sender as ``foreign_broadcast``; bytes that do not decode, a wrong
 vehicle id or a slot the run cannot be at yet are refused and change nothing
 (docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
@@ -48,8 +48,9 @@ from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.control import inputs_of
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
-from platoon_ros.ros import intake, qos, wire
-from platoon_ros.ros.intake import ego_topic, position_topic  # noqa: F401  (world_node imports them here)
+from platoon_ros.ros import qos, wire
+from platoon_ros.ros import vehicle_intake as intake
+from platoon_ros.ros.vehicle_intake import ego_topic, position_topic  # noqa: F401  (world_node imports them here)
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
