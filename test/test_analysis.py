@@ -181,12 +181,12 @@ def test_analyze_engine_runs_agrees_with_engine_and_with_the_paper_picture():
     assert m["max_abs_acceleration_mps2"] == pytest.approx(float(np.abs(r.acceleration).max()))
 
 
-def test_every_json_key_is_documented_in_the_readme():
+def test_every_json_key_is_documented():
     s = _ring_scenario()
     r = engine.simulate(s)
     m = analysis.analyze(analysis.series(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0]))
-    readme = (REPO / "README.md").read_text()
-    section = readme[readme.index("## Analysis metrics"):]
+    doc = (REPO / "docs" / "reference" / "metrics.md").read_text()
+    section = doc[doc.index("## Keys"):]
     section = section[:section.index("\n## ", 4)]
     first_cells = re.findall(r"^\| (`[^|]*`) \|", section, flags=re.M)
     documented = {k for cell in first_cells for k in re.findall(r"`([a-z_0-9]+)`", cell)}
