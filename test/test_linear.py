@@ -388,3 +388,30 @@ def test_bad_input_is_one_line(kwargs, message):
 def test_no_equilibrium_is_an_equilibrium_error():
     with pytest.raises(linear.EquilibriumError):
         linear.analyse(controllers.get("ovm"), {"a": 1.0}, V_I, 10, None, DT, leader_velocity=40.0)
+
+
+@pytest.mark.parametrize("law, k, delay", [
+    (FVDM(), {"a": 1.0, "b": 0.3}, {"leader": 0.3, "predecessor": 0.2}),
+    (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {"leader": 0.2, "predecessor": 0.1}),
+])
+def test_engine_open_road_follows_the_discrete_response(law, k, delay, monkeypatch):
+    """The leader's v0 + A sin(omega t) on the real kernel and channel, the Fleet running a user's law:
+    after the transient every headway is h* + A Im(H e^{i omega t}), H from ``position_response``."""
+    n, A, period = 6, 1.0, 10.0
+    s = resolve({"name": "t", "road": {"type": "open"}, "vehicles": {"count": n},
+                 "model": {"type": "ovm", "a": k["a"], "b": 0.0}, "optimal_velocity": {"type": "triangular"},
+                 "leader": {"type": "sinusoid", "v0": 15.0, "amplitude": A, "period": period},
+                 "initial": {"headway": 22.0}, "simulation": {"dt": DT, "duration": 80.0},
+                 "network": {"leader": {"delay": delay["leader"]}, "predecessor": {"delay": delay["predecessor"]}}})
+    monkeypatch.setitem(controllers.registry(), law.name, type(law))
+    kernel = StepKernel(s)
+    run_batch(kernel, Fleet(dataclasses.replace(kernel.p, model=law.name), k, 1))
+    r = linear.analyse(law, k, kernel.p.V, n, None, DT, delay, leader_velocity=15.0)
+    assert r.verdict == "stable"
+    Y = ls.position_response(r.model, 2 * math.pi / period, discrete=True)[0]
+    t = np.arange(kernel.position.shape[0]) * DT
+    predicted = r.equilibrium.headway[:-1] + A * np.imag((Y[1:] - Y[:-1])[None, :]
+                                                          * np.exp(2j * math.pi * t[:, None] / period))
+    h = np.diff(kernel.position[:, 0], axis=1)
+    late = t >= 60.0
+    assert np.max(np.abs(h[late] - predicted[late])) < 1e-6
