@@ -16,7 +16,10 @@ import numpy as np
 import pytest
 
 from platoon_ros.errors import InputError
-from platoon_ros.model import controllers, linear, linear_string as ls, stability as st, string_stability as ss
+from platoon_ros.model import controllers, linear
+from platoon_ros.model import linear_string as ls
+from platoon_ros.model import stability as st
+from platoon_ros.model import string_stability as ss
 from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
 from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
@@ -233,7 +236,7 @@ def test_assembly_gives_the_fleets_bits(model, ring_length):
     out = np.empty((runs, n))
     fleet = Fleet(p, params(model, 0.8, 0.4), runs)
     fleet.commands(x, v, delivered, False, np.full(runs, 10.0), out)
-    pl = linear.Platoon(controllers.get(model), params(model, 0.8, 0.4), COSINE, n, ring_length, DT)
+    pl = linear.Assembly(controllers.get(model), params(model, 0.8, 0.4), COSINE, n, ring_length, DT)
     mine = pl.accelerations(x, v, pl.assemble(x, delivered))
     cols = slice(None) if ring_length else slice(0, n - 1)  # the open-road leader is prescribed
     assert np.array_equal(mine[:, cols], out[:, cols])
@@ -415,3 +418,18 @@ def test_engine_open_road_follows_the_discrete_response(law, k, delay, monkeypat
     h = np.diff(kernel.position[:, 0], axis=1)
     late = t >= 60.0
     assert np.max(np.abs(h[late] - predicted[late])) < 1e-6
+
+
+@pytest.mark.parametrize("name", sorted(controllers.registry()))
+def test_every_registered_law_gives_a_json_report(name):
+    """What ``platoon stability --json`` will print for each registered law (ring and open road)."""
+    import json
+
+    law = controllers.get(name)
+    for r in (linear.analyse(law, {}, COSINE, 12, 264.0, DT),
+              linear.analyse(law, {}, V_I, 10, None, DT, {"leader": 0.2}, leader_velocity=15.0)):
+        out = json.loads(json.dumps(r.as_dict(), allow_nan=False))
+        assert out["law"] == name and out["continuous"]["verdict"] in ("stable", "unstable", "neutral")
+        assert out["discrete"]["verdict"] in ("stable", "unstable", "neutral")
+        assert out["equilibrium"]["residual"] < 1e-9
+        assert (out["string"] is None) == out["ring"]

@@ -19,25 +19,27 @@ to follower |Y_i / Y_N|, and head to tail |H_1 / H_{N-1}| with headways H_i = Y_
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import optimize
 
-from platoon_ros.model.linear import FIELDS, LinearModel
+from platoon_ros.model.linear import LinearModel
 
 TOLERANCE = 1e-9  # a peak of 1 + 1e-9 still counts as <= 1 (rounding)
 
 
-def position_response(lm: LinearModel, omega, discrete: bool) -> np.ndarray:
+def position_response(lm: LinearModel, omega: Any, discrete: bool) -> np.ndarray:
     """Complex position amplitudes of every vehicle per unit leader velocity, (len(omega), N); the
     leader's column is its own (Heun) position."""
-    pl, J = lm.platoon, lm.jacobian
+    pl, J = lm.assembly, lm.jacobian
     if pl.ring:
         raise ValueError("frequency responses are for the open road (the leader is the input)")
     if discrete and lm.lag_tau > 0:
         raise NotImplementedError("the engine has no actuator lag yet: its discrete response is not defined")
     n, m, dt = pl.n, pl.n - 1, pl.dt
     w = np.atleast_1d(np.asarray(omega, dtype=float))
+    z: Any
     if discrete:
         z = np.exp(1j * w * dt)
         shift = z[:, None] ** (-lm.delay_steps[None, :].astype(float))            # (W, N)
@@ -46,7 +48,7 @@ def position_response(lm: LinearModel, omega, discrete: bool) -> np.ndarray:
         acc_msg = lhs_own / z                                                      # a one step older
         leader = 0.5 * dt * (z + 1.0) / (z - 1.0)
     else:
-        s = 1j * w
+        s: Any = 1j * w
         shift = np.exp(-s[:, None] * lm.tau[None, :])
         lhs_own = s * s * (1.0 + lm.lag_tau * s)
         vel, acc_msg, leader = s, s * s, 1.0 / s
@@ -77,7 +79,7 @@ class Peak:
     def stable(self) -> bool:
         return self.value <= 1.0 + TOLERANCE
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"max": self.value, "omega": self.omega, "follower": self.follower, "string_stable": self.stable}
 
 
@@ -96,7 +98,7 @@ class StringStability:
         """The README's verdict: head-to-tail max |h_1 / h_{N-1}| <= 1."""
         return self.head_to_tail.stable
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"time": self.time, "string_stable": self.stable, "head_to_tail": self.head_to_tail.as_dict(),
                 "predecessor": self.predecessor.as_dict(), "leader": self.leader.as_dict(),
                 "leader_per_follower": self.leader_per_follower.tolist()}
@@ -111,7 +113,7 @@ def default_omega(dt: float, discrete: bool, count: int = 600) -> np.ndarray:
 def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: np.ndarray) -> Peak:
     """The grid maximum, refined by a bounded scalar search between its grid neighbours."""
     col = values if values.ndim == 2 else values[:, None]
-    j, c = np.unravel_index(int(np.nanargmax(col)), col.shape)
+    j, c = (int(i) for i in np.unravel_index(int(np.nanargmax(col)), col.shape))
     best, where = float(col[j, c]), float(omega[j])
     lo, hi = omega[max(j - 1, 0)], omega[min(j + 1, omega.size - 1)]
     if hi > lo:
@@ -124,8 +126,8 @@ def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: 
     return Peak(best, where, 0 if values.ndim == 1 else int(c) + 1)
 
 
-def string_stability(lm: LinearModel, discrete: bool, omega=None) -> StringStability:
-    omega = default_omega(lm.platoon.dt, discrete) if omega is None else np.asarray(omega, dtype=float)
+def string_stability(lm: LinearModel, discrete: bool, omega: Any = None) -> StringStability:
+    omega = default_omega(lm.assembly.dt, discrete) if omega is None else np.asarray(omega, dtype=float)
     r = ratios(position_response(lm, omega, discrete))
     return StringStability("discrete" if discrete else "continuous",
                            _peak(lm, omega, discrete, "head_to_tail", r["head_to_tail"]),
@@ -134,4 +136,4 @@ def string_stability(lm: LinearModel, discrete: bool, omega=None) -> StringStabi
                            np.nanmax(r["leader"], axis=0))
 
 
-__all__ = ["FIELDS", "position_response", "ratios", "string_stability", "StringStability", "Peak"]
+__all__ = ["position_response", "ratios", "string_stability", "StringStability", "Peak"]
