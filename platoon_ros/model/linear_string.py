@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import optimize
 
 from platoon_ros.model.linear import LinearModel
 
@@ -111,18 +110,21 @@ def default_omega(dt: float, discrete: bool, count: int = 600) -> np.ndarray:
 
 
 def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: np.ndarray) -> Peak:
-    """The grid maximum, refined by a bounded scalar search between its grid neighbours."""
+    """The grid maximum, refined by zooming (3 times, 64 points) between its grid neighbours."""
     col = values if values.ndim == 2 else values[:, None]
     j, c = (int(i) for i in np.unravel_index(int(np.nanargmax(col)), col.shape))
     best, where = float(col[j, c]), float(omega[j])
-    lo, hi = omega[max(j - 1, 0)], omega[min(j + 1, omega.size - 1)]
-    if hi > lo:
-        def neg(w: float) -> float:
-            r = ratios(position_response(lm, [w], discrete))[key]
-            return -float(r.reshape(-1)[c])
-        res = optimize.minimize_scalar(neg, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
-        if -res.fun > best:
-            best, where = float(-res.fun), float(res.x)
+    lo, hi = float(omega[max(j - 1, 0)]), float(omega[min(j + 1, omega.size - 1)])
+    for _ in range(3):
+        if not hi > lo:
+            break
+        grid = np.linspace(lo, hi, 64)
+        r = ratios(position_response(lm, grid, discrete))[key]
+        r = r if r.ndim == 2 else r[:, None]
+        k = int(np.nanargmax(r[:, c]))
+        if r[k, c] > best:
+            best, where = float(r[k, c]), float(grid[k])
+        lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)])
     return Peak(best, where, 0 if values.ndim == 1 else int(c) + 1)
 
 
