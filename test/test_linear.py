@@ -89,6 +89,17 @@ class Anchored(Controller):
         return u - 1e-3 * (obs.position - 132.0)
 
 
+class LeaderOnly(Controller):
+    """Reads the leader and defines no ring closure: it cannot run on a ring."""
+
+    name = "leader_only_test"
+    params = (Param("a", 1.0, 0.0),)
+    inputs = (Input("leader", ("position",)),)
+
+    def acceleration(self, k: Params, obs: Observation) -> Any:
+        return k["a"] * (obs.V((obs.leader.position - obs.position) / obs.vehicles_to_leader) - obs.velocity)
+
+
 def homogeneous_ring_max_real(kp: float, kv_pred: float, kv_own: float, n: int) -> float:
     """Closed form: a_i = kp (y_{i+1} - y_i) + kv_pred v_{i+1} + kv_own v_i on a ring, Fourier mode
     y_i = e^{i theta i}: lambda^2 - (kv_own + kv_pred e^{i theta}) lambda - kp (e^{i theta} - 1) = 0."""
@@ -353,6 +364,9 @@ def test_povm_string_stable():
     r = road("povm", 1.2)
     assert r.string["discrete"].stable and r.string["continuous"].stable
     assert r.verdict == "stable" and r.discrete_verdict == "stable" and not r.zero_mode_deflated
+    J = r.jacobian  # P-OVM reads only the leader: a V'/(N - i) on x_N; the prescribed leader's row is 0
+    assert np.allclose(J.delivered["position"][:-1, -1], 1.2 / (9 - np.arange(9)), atol=1e-9)
+    assert not J.delivered["position"][:, :-1].any() and not J.delivered["position"][-1].any()
 
 
 # --------------------------------------------------------------------------- lag, bad input
@@ -379,6 +393,10 @@ def test_actuator_lag_continuous_closed_form():
     ({"lag_tau": -1.0}, "lag_tau = -1.0"),
     ({"ring_length": None}, "leader_velocity"),
     ({"ring_length": None, "leader_velocity": 40.0}, "no gap of vehicle 9 behind a leader at 40 m/s"),
+    ({"ring_length": "264"}, "ring_length = '264'"),
+    ({"ring_length": None, "leader_velocity": math.inf}, "leader_velocity = inf"),
+    ({"vehicle_length": -1.0}, "vehicle_length = -1.0"),
+    ({"controller": LeaderOnly()}, "leader_only_test on the ring: leader_only_test: reads more than its predecessor"),
 ])
 def test_bad_input_is_one_line(kwargs, message):
     args = {"controller": controllers.get("ovm"), "params": {"a": 1.0}, "V": V_I, "count": 10,

@@ -41,15 +41,20 @@ class Assembly:
                  ring_length: float | None, dt: float, vehicle_length: float = 5.0):
         if isinstance(count, bool) or not isinstance(count, int) or count < 2:
             raise InputError(f"count = {count!r}: must be an integer >= 2")
-        if ring_length is not None and not (math.isfinite(ring_length) and ring_length > 0):
+        if ring_length is not None and not (_number(ring_length) and ring_length > 0):
             raise InputError(f"ring_length = {ring_length!r}: must be a finite number > 0 (or None: open road)")
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        if not (_number(dt) and dt > 0):
             raise InputError(f"dt = {dt!r}: must be a finite number > 0")
+        if not (_number(vehicle_length) and vehicle_length >= 0):
+            raise InputError(f"vehicle_length = {vehicle_length!r}: must be a finite number >= 0")
         self.law, self.k = controller, _checked_params(controller, params)
         self.V, self.n, self.L, self.dt = array_V(V), count, ring_length, float(dt)
         self.ring = ring_length is not None
         self.vehicle_length = float(vehicle_length)
-        self.closure = controller.ring_closure(self.k) if self.ring else None
+        try:
+            self.closure = controller.ring_closure(self.k) if self.ring else None
+        except NotImplementedError as err:  # a law that reads more than its predecessor, without a closure
+            raise InputError(f"{controller.name} on the ring: {err}") from None
         laws = [self.law] + ([self.closure[0]] if self.closure else [])
         self.reads = tuple((s, f) for s in SOURCES for f in FIELDS
                            if any(f in law.reads(s) for law in laws))
@@ -61,11 +66,6 @@ class Assembly:
     def dynamic(self) -> np.ndarray:
         """Indices of the vehicles whose state evolves (the open-road leader is an input)."""
         return np.arange(self.n if self.ring else self.n - 1)
-
-    @staticmethod
-    def link(sender: int, n: int) -> str:
-        """The channel link a sender's broadcasts travel on (README "The channel model")."""
-        return "leader" if sender == n - 1 else "predecessor"
 
     def assemble(self, x: np.ndarray, delivered: Mapping[str, np.ndarray]) -> dict[tuple[str, str], np.ndarray]:
         """Each (source, field) the laws read, per vehicle, from every sender's delivered ``field``
@@ -129,6 +129,10 @@ class Assembly:
         return self.accelerations(x, vv, self.assemble(x, delivered))
 
 
+def _number(x: Any) -> bool:
+    return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+
+
 def _checked_params(controller: Controller, params: Mapping[str, Any]) -> dict[str, float]:
     known = {p.name: p for p in controller.params}
     unknown = sorted(set(params) - set(known))
@@ -155,7 +159,8 @@ class Jacobian:
 
 
 def jacobian(pl: Assembly, x: np.ndarray, velocity: float, tau: np.ndarray, step: float = 1e-3) -> Jacobian:
-    """Central differences at steps h and h/2, Richardson-extrapolated (error O(h^4)), in one call."""
+    """Central differences at steps h and h/2, Richardson-extrapolated (error O(h^4)), in one call.
+    The open-road leader's row is zero: its command is prescribed, not a law's."""
     n = pl.n
     vv = np.full((1, n), float(velocity))
     delivered = {"position": (x - velocity * tau)[None, :], "velocity": vv.copy(), "acceleration": np.zeros((1, n))}
@@ -184,6 +189,10 @@ def jacobian(pl: Assembly, x: np.ndarray, velocity: float, tau: np.ndarray, step
             own_x += d[j] * c_own
         elif f == "velocity":
             own_v += d[j] * c_own
+    if not pl.ring:
+        own_x[-1] = own_v[-1] = 0.0
+        for f in FIELDS:
+            out[f][-1] = 0.0
     return Jacobian(own_x, own_v, out)
 
 
@@ -291,7 +300,7 @@ def _continue_in_delay(pl: Assembly, x: np.ndarray, v: float, tau: np.ndarray, s
 
 def open_equilibrium(pl: Assembly, leader_velocity: float, delay: Mapping[str, float] | None = None) -> Equilibrium:
     """The leader at 0 cruising at v0; follower N-1, then N-2, ..., at the gap where its command is 0."""
-    if not (isinstance(leader_velocity, (int, float)) and math.isfinite(leader_velocity)):
+    if not _number(leader_velocity):
         raise InputError(f"leader_velocity = {leader_velocity!r}: must be a finite number (m/s)")
     n, v0 = pl.n, float(leader_velocity)
     tau = link_delays(n, delay)
