@@ -6,7 +6,7 @@ Vehicles start where ours do (``model.platoon.initial_state``: x_i = h i + r_i, 
 length 5 m, ``insertionChecks="none"``, ``--time-to-teleport -1``, collisions ignored, speed mode 32
 and the ballistic update (x' = x + (v + v') dt / 2, the paper's Heun rule). Each step the
 controller reads every vehicle's speed and leader, takes the head-to-head headway as
-``getLeader`` gap + minGap + leader length, computes a [V(h) - v] with ``model.control.ovm``
+``getLeader`` gap + minGap + leader length, computes OVM's a [V(h) - v]
 and the scenario's V, and sets v + a dt with ``setSpeed``.
 
 Styles: ``traci`` (plain per-vehicle calls: getSpeed, getLeader, setSpeed), ``traci_subscriptions``
@@ -17,7 +17,6 @@ calls, in process) and ``libsumo_no_control`` (SUMO's own car-following, nobody 
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import tempfile
 import time
@@ -91,7 +90,6 @@ def ring_scenario(count: int, steps: int, a: float = 2.4) -> dict:
 
 def run(style: str, scenario: dict, steps: int) -> dict:
     """Drive ``steps`` steps; returns the seconds of the stepping loop alone and a sanity check."""
-    from platoon_ros.model import control
     from platoon_ros.model.platoon import Platoon
 
     p = Platoon.from_scenario(scenario)
@@ -145,7 +143,7 @@ def run(style: str, scenario: dict, steps: int) -> dict:
                         v[k] = api.vehicle.getSpeed(vid)
                         leader = api.vehicle.getLeader(vid, L)
                         h[k] = leader[1] + MIN_GAP + length_of[leader[0]] if leader and leader[0] else math.nan
-                acc = control.ovm(V, a, h, v)
+                acc = a * (V(h) - v)  # OVM
                 target = v + acc * dt
                 for k, vid in enumerate(ids):
                     api.vehicle.setSpeed(vid, float(target[k]))

@@ -1,7 +1,7 @@
 name: ring_ovm
 road: {type: ring, length: 264.0}
 vehicles: {count: 12, length: 5.0}
-model: {type: ovm, a: 0.8, b: 0.0}
+model: {type: ovm, a: 0.8}
 optimal_velocity: {type: cosine, h_min: 7.0, h_max: 37.0, v_max: 20.0}
 leader: {type: ring_follow}
 initial: {headway: 22.0, perturbation: {position: [0.0, 5.0], velocity: [0.0, 5.0], seed: 1}}

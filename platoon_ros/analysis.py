@@ -70,7 +70,7 @@ def series(scenario: dict, time, position, velocity, acceleration) -> Series:
         v_eq = float(scenario["leader"]["v0"])
     return Series(
         name=str(scenario.get("name", "")), model=scenario["model"]["type"],
-        a=float(scenario["model"]["a"]), b=float(scenario["model"]["b"]), road=scenario["road"]["type"],
+        a=float(scenario["model"]["a"]), b=float(scenario["model"].get("b", 0.0)), road=scenario["road"]["type"],
         time=np.asarray(time, dtype=float), position=position, velocity=np.asarray(velocity, dtype=float),
         acceleration=np.asarray(acceleration, dtype=float), headway=headways(position, length),
         vehicle_length=float(scenario["vehicles"]["length"]), equilibrium_headway=h_eq,

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from platoon_ros.model import controllers
 from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
@@ -45,8 +44,8 @@ def simulate(s: dict, a=None, b=None) -> RunResult:
     b_arr = np.atleast_1d(np.asarray(p.b if b is None else b, dtype=float))
     a_arr, b_arr = np.broadcast_arrays(a_arr, b_arr)
     kernel = StepKernel(s, runs=a_arr.size)
-    names = {prm.name for prm in controllers.get(p.model).params}
-    params = {k: v for k, v in (("a", a_arr), ("b", b_arr)) if k in names}
+    params: dict = dict(p.params or {})
+    params.update((k, v) for k, v in (("a", a_arr), ("b", b_arr)) if k in params)
     run_batch(kernel, Fleet(p, params, a_arr.size))
     time = np.arange(p.steps + 1) * p.dt
     return RunResult(s, time, kernel.position, kernel.velocity, kernel.acceleration,

@@ -78,7 +78,7 @@ def safe_delay(s: dict, a, b=None, link: str = "leader", max_steps: int = 300, m
     ``model`` replaces the scenario's model.type (the initial condition and road stay the scenario's).
     """
     a = np.atleast_1d(np.asarray(a, dtype=float))
-    b = np.atleast_1d(np.asarray(s["model"]["b"] if b is None else b, dtype=float))
+    b = np.atleast_1d(np.asarray(s["model"].get("b", 0.0) if b is None else b, dtype=float))
     a, b = (x.copy() for x in np.broadcast_arrays(a, b))
     length = s["vehicles"]["length"]
     dt = s["simulation"]["dt"]

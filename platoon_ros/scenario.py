@@ -16,7 +16,7 @@ from typing import Any
 import yaml
 
 from platoon_ros.errors import InputError
-from platoon_ros.model.control import MODELS
+from platoon_ros.model import controllers
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
 
@@ -46,7 +46,7 @@ DEFAULTS: dict[str, Any] = {
     "description": "",
     "road": {"type": "ring", "length": None},
     "vehicles": {"count": 12, "length": 5.0},
-    "model": {"type": "povm", "a": 0.8, "b": 0.0},
+    "model": None,  # {type: a registered controller, its parameters}; default povm
     "optimal_velocity": None,
     "leader": None,
     "initial": {"headway": None, "perturbation": {"position": [0.0, 0.0], "velocity": [0.0, 0.0], "seed": 1}},
@@ -163,6 +163,8 @@ def _key(key: Any) -> str:
 def _derive(s: dict) -> None:
     road = s["road"]
     ring = road.get("type") == "ring"
+    s["model"] = _typed(s["model"] if s["model"] is not None else {"type": DEFAULT_CONTROLLER}, _controller_keys(),
+                        "model", what="controller")
     if s["optimal_velocity"] is None:
         s["optimal_velocity"] = {"type": "cosine" if ring else "triangular"}
     s["optimal_velocity"] = _typed(s["optimal_velocity"], _OV_KEYS, "optimal_velocity")
@@ -183,7 +185,19 @@ def _derive(s: dict) -> None:
         s["name"] = "scenario"
 
 
-def _typed(given: Any, table: dict, key: str) -> dict:
+DEFAULT_CONTROLLER = "povm"
+
+
+def _controller_keys() -> dict[str, dict[str, Any]]:
+    """Every registered controller's keys and defaults, as ``model:`` takes them."""
+    try:
+        registry = controllers.registry()
+    except controllers.ControllerError as err:
+        raise ScenarioError(str(err)) from None
+    return {name: {"type": name, **cls.defaults()} for name, cls in registry.items()}
+
+
+def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
     if not isinstance(given, dict):
         raise ScenarioError(f"{key} = {show(given)}: must be a mapping with a 'type'")
     kind = given.get("type")
@@ -192,9 +206,23 @@ def _typed(given: Any, table: dict, key: str) -> dict:
     out = dict(table[kind])
     for k, v in given.items():
         if k not in out:
-            raise ScenarioError(f"{key}.{_key(k)}: unknown key for type {kind} (known: {', '.join(out)})")
+            raise ScenarioError(f"{key}.{_key(k)}: unknown key for {what} {kind} (known: {', '.join(out)})")
         out[k] = v
     return out
+
+
+def _validate_model(s: dict) -> None:
+    """Each parameter of the controller against its declared range, then the controller's own check."""
+    model = s["model"]
+    law = controllers.registry()[model["type"]]
+    for prm in law.params:
+        reason = prm.check(model[prm.name])
+        if reason is not None:
+            raise ScenarioError(f"model.{prm.name} = {show(model[prm.name])}: {reason} (controller {law.name})")
+        model[prm.name] = float(model[prm.name])
+    reason = law.check({prm.name: model[prm.name] for prm in law.params})
+    if reason is not None:
+        raise ScenarioError(f"model: {reason} (controller {law.name})")
 
 
 def _is_number(v: Any) -> bool:
@@ -243,13 +271,7 @@ def _validate(s: dict) -> None:
     if count > MAX_VEHICLES:
         raise ScenarioError(f"vehicles.count = {count}: over the limit of {MAX_VEHICLES} vehicles")
     _set_float(s, "vehicles.length", positive=True)
-    model = s["model"]
-    if model["type"] not in MODELS:
-        raise ScenarioError(f"model.type = {show(model['type'])}: must be one of {', '.join(MODELS)}")
-    _set_float(s, "model.a", nonneg=True)
-    _set_float(s, "model.b", nonneg=True)
-    if model["a"] + model["b"] <= 0:
-        raise ScenarioError(f"model.a = {show(model['a'])}: a + b must be > 0")
+    _validate_model(s)
     ov = s["optimal_velocity"]
     for k in ov:
         if k != "type":

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import CONFIG, PAPER
+from conftest import PAPER
 from platoon_ros.engine import simulate
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.platoon import headways

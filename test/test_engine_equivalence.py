@@ -1,6 +1,6 @@
 """The optimised engine computes exactly what the paper's laws say, bit for bit.
 
-``reference_simulate`` is the plain per-step loop over ``model.control`` (the engine as it
+``reference_simulate`` is the plain per-step loop over the paper's laws (``paper_laws``) (the engine as it
 was before it was optimised, allocation and all). ``engine.simulate`` must give the same
 bits for every paper scenario, channel impairment, disturbance, model, V and sweep, because
 the ROS runtime's equality with the engine depends on its exact semantics.
@@ -11,7 +11,8 @@ import pytest
 
 from conftest import PAPER
 from platoon_ros.engine import find_collisions, simulate
-from platoon_ros.model import control, world
+import paper_laws as control
+from platoon_ros.model import world
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.scenario import load_scenario

@@ -18,7 +18,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from platoon_ros.model import control, vehicle
+import paper_laws as control
+from platoon_ros.model import vehicle
 from platoon_ros.model import optimal_velocity as ov
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon

@@ -378,7 +378,7 @@ def independent_loop(s, fp, x0, v0):
     leader-listening followers to OVM, and the kill timeout policies (hold, brake)."""
     n, dt = s["vehicles"]["count"], s["simulation"]["dt"]
     steps = round(s["simulation"]["duration"] / dt)
-    a, b, law = s["model"]["a"], s["model"]["b"], s["model"]["type"]
+    a, b, law = s["model"]["a"], s["model"].get("b", 0.0), s["model"]["type"]
     ov, ring = s["optimal_velocity"], s["road"]["type"] == "ring"
     length = s["vehicles"]["length"]
     V = (lambda h: cosine_v(h, ov)) if ov["type"] == "cosine" else (lambda h: triangular_v(h, ov, length))
@@ -459,7 +459,7 @@ def test_engine_equals_an_independent_per_vehicle_loop_under_faults(case):
 
 def test_engine_degrades_to_ovm_exactly_while_the_leader_is_stale():
     from platoon_ros.engine import simulate
-    from platoon_ros.model import control
+    import paper_laws as control
     from platoon_ros.model.platoon import Platoon
 
     s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}])
@@ -570,7 +570,8 @@ def test_any_valid_timeline_gives_a_causal_plan_and_a_finite_run(faults, model, 
     from platoon_ros.engine import simulate
 
     try:
-        s = scenario(faults, "simulation.duration=6", f"model.type={model}", "model.b=0.3",
+        s = scenario(faults, "simulation.duration=6", f"model.type={model}",
+                     *(["model.b=0.3"] if model in ("tovm", "fovm") else []),
                      f"network.leader.delay={delay}", f"safety.timeout_policy={policy}")
         fp = FaultPlan.from_scenario(s)
     except ScenarioError as err:  # refused at plan time: one line, naming a fault

@@ -89,17 +89,6 @@ class Anchored(Controller):
         return u - 1e-3 * (obs.position - 132.0)
 
 
-class LeaderOnly(Controller):
-    """Reads the leader and defines no ring closure: it cannot run on a ring."""
-
-    name = "leader_only_test"
-    params = (Param("a", 1.0, 0.0),)
-    inputs = (Input("leader", ("position",)),)
-
-    def acceleration(self, k: Params, obs: Observation) -> Any:
-        return k["a"] * (obs.V((obs.leader.position - obs.position) / obs.vehicles_to_leader) - obs.velocity)
-
-
 def homogeneous_ring_max_real(kp: float, kv_pred: float, kv_own: float, n: int) -> float:
     """Closed form: a_i = kp (y_{i+1} - y_i) + kv_pred v_{i+1} + kv_own v_i on a ring, Fourier mode
     y_i = e^{i theta i}: lambda^2 - (kv_own + kv_pred e^{i theta}) lambda - kp (e^{i theta} - 1) = 0."""
@@ -258,7 +247,7 @@ def _engine_follows_map(law: Controller, k: dict, delay: dict, monkeypatch) -> f
     linear; return the largest gap between its positions and the one-step map's prediction."""
     n, L = 5, 110.0
     s = resolve({"name": "t", "road": {"type": "ring", "length": L}, "vehicles": {"count": n},
-                 "model": {"type": "ovm", "a": k["a"], "b": 0.0}, "optimal_velocity": {"type": "triangular"},
+                 "model": {"type": "ovm", "a": k["a"]}, "optimal_velocity": {"type": "triangular"},
                  "initial": {"perturbation": {"position": [0.0, 0.5], "velocity": [0.0, 0.5], "seed": 4}},
                  "simulation": {"dt": DT, "duration": 15.0},
                  "network": {"leader": {"delay": delay.get("leader", 0.0)},
@@ -383,7 +372,7 @@ def test_actuator_lag_continuous_closed_form():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"params": {"a": -1.0}}, "parameter a = -1.0: must be in [0, inf]"),
+    ({"params": {"a": -1.0}}, "parameter a = -1.0: must be in (0, inf]"),
     ({"params": {"c": 1.0}}, "unknown parameter 'c'"),
     ({"delay": {"leeder": 0.5}}, "delay link 'leeder'"),
     ({"delay": {"leader": -0.5}}, "delay['leader'] = -0.5"),
@@ -396,7 +385,6 @@ def test_actuator_lag_continuous_closed_form():
     ({"ring_length": "264"}, "ring_length = '264'"),
     ({"ring_length": None, "leader_velocity": math.inf}, "leader_velocity = inf"),
     ({"vehicle_length": -1.0}, "vehicle_length = -1.0"),
-    ({"controller": LeaderOnly()}, "leader_only_test on the ring: leader_only_test: reads more than its predecessor"),
 ])
 def test_bad_input_is_one_line(kwargs, message):
     args = {"controller": controllers.get("ovm"), "params": {"a": 1.0}, "V": V_I, "count": 10,
@@ -420,7 +408,7 @@ def test_engine_open_road_follows_the_discrete_response(law, k, delay, monkeypat
     after the transient every headway is h* + A Im(H e^{i omega t}), H from ``position_response``."""
     n, A, period = 6, 1.0, 10.0
     s = resolve({"name": "t", "road": {"type": "open"}, "vehicles": {"count": n},
-                 "model": {"type": "ovm", "a": k["a"], "b": 0.0}, "optimal_velocity": {"type": "triangular"},
+                 "model": {"type": "ovm", "a": k["a"]}, "optimal_velocity": {"type": "triangular"},
                  "leader": {"type": "sinusoid", "v0": 15.0, "amplitude": A, "period": period},
                  "initial": {"headway": 22.0}, "simulation": {"dt": DT, "duration": 80.0},
                  "network": {"leader": {"delay": delay["leader"]}, "predecessor": {"delay": delay["predecessor"]}}})

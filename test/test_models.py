@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from platoon_ros.model import control, integrator
+from platoon_ros.model import controllers, integrator, vehicle
+from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
 
 V = CosineOV(h_min=7.0, h_max=37.0, v_max=20.0)
@@ -42,43 +43,55 @@ def test_tanh_ov_is_bando():
     assert T.derivative(2.0) == pytest.approx(1.0)
 
 
+def _platoon(model: str, a: float, b: float = 0.0, n: int = 12, ring: bool = True) -> Platoon:
+    params = {"a": a} if model in ("ovm", "povm") else {"a": a, "b": b}
+    return Platoon(model=model, a=a, b=b, count=n, vehicle_length=5.0, ring_length=22.0 * n if ring else None,
+                   V=V, dt=0.1, steps=10, leader={"v0": 15.0, "amplitude": 5.0, "period": 10.0}, params=params)
+
+
 def test_ovm_step_by_hand():
-    # a [V(h) - v] = 0.8 (10 - 8) = 1.6
-    assert control.ovm(V, 0.8, 22.0, 8.0) == pytest.approx(1.6)
+    # vehicle 3 at x = 0 behind vehicle 4 at 22 m: a [V(22) - v] = 0.8 (10 - 8) = 1.6
+    assert vehicle.command(_platoon("ovm", 0.8), 3, 0, 0.0, 8.0, {4: 22.0}) == pytest.approx(1.6)
 
 
 def test_povm_uses_average_spacing_to_leader():
     # vehicle 3 of 12: gap to leader 9 * 22 m, average 22 m -> V = 10
-    assert control.povm(V, 0.5, 9 * 22.0, 9, 12.0) == pytest.approx(0.5 * (10.0 - 12.0))
+    got = vehicle.command(_platoon("povm", 0.5), 3, 0, 0.0, 12.0, {12: 9 * 22.0})
+    assert got == pytest.approx(0.5 * (10.0 - 12.0))
 
 
 def test_tovm_sums_both_terms():
-    h, gap, n, v = 14.5, 8 * 22.0, 8, 9.0
+    h, gap, v = 14.5, 8 * 22.0, 9.0  # vehicle 4 of 12: 8 vehicles to the leader
     expected = 0.6 * (V(h) - v) + 0.3 * (10.0 - v)
-    assert control.tovm(V, 0.6, 0.3, h, gap, n, v) == pytest.approx(expected)
+    assert vehicle.command(_platoon("tovm", 0.6, 0.3), 4, 0, 0.0, v, {5: h, 12: gap}) == pytest.approx(expected)
 
 
 def test_fovm_two_ahead_uses_half_gap():
     expected = 0.8 * (V(20.0) - 9.0) + 0.4 * (V(22.0) - 9.0)
-    assert control.fovm(V, 0.8, 0.4, 20.0, 44.0, 9.0) == pytest.approx(expected)
+    assert vehicle.command(_platoon("fovm", 0.8, 0.4), 3, 0, 0.0, 9.0, {4: 20.0, 5: 44.0}) == pytest.approx(expected)
 
 
 def test_ring_leader_closure_sensitivity():
-    # tovm's leader follows vehicle 1 by OVM with a + b
-    assert control.ring_leader_acceleration("tovm", V, 0.5, 0.1, 0.0, 9.0, 22.0, None) == pytest.approx(0.6 * 1.0)
-    assert control.ring_leader_acceleration("povm", V, 0.5, 0.1, 0.0, 9.0, 22.0, None) == pytest.approx(0.5 * 1.0)
+    # the ring leader (12) at 22 * 12 - 22 follows vehicle 1 at 0 + L, 22 m ahead, V = 10, v = 9:
+    # tovm's by OVM with a + b, povm's by OVM with a
+    x = 22.0 * 11
+    assert vehicle.command(_platoon("tovm", 0.5, 0.1), 12, 0, x, 9.0, {1: 0.0}) == pytest.approx(0.6 * 1.0)
+    assert vehicle.command(_platoon("povm", 0.5), 12, 0, x, 9.0, {1: 0.0}) == pytest.approx(0.5 * 1.0)
 
 
 def test_inputs_of_each_law():
-    assert control.inputs_of("povm", "ring", 3, 12) == (12,)
-    assert control.inputs_of("tovm", "ring", 3, 12) == (4, 12)
-    assert control.inputs_of("tovm", "ring", 11, 12) == (12,)
-    assert control.inputs_of("ovm", "open", 3, 12) == (4,)
-    assert control.inputs_of("fovm", "ring", 11, 12) == (12, 1)
-    assert control.inputs_of("fovm", "open", 9, 10) == (10,)
-    assert control.inputs_of("povm", "ring", 12, 12) == (1,)
-    assert control.inputs_of("fovm", "ring", 12, 12) == (1, 2)
-    assert control.inputs_of("povm", "open", 10, 10) == ()
+    def senders(model: str, road: str, i: int, n: int) -> tuple[int, ...]:
+        return vehicle.senders_of(controllers.get(model), road, i, n)
+
+    assert senders("povm", "ring", 3, 12) == (12,)
+    assert senders("tovm", "ring", 3, 12) == (4, 12)
+    assert senders("tovm", "ring", 11, 12) == (12,)
+    assert senders("ovm", "open", 3, 12) == (4,)
+    assert senders("fovm", "ring", 11, 12) == (12, 1)
+    assert senders("fovm", "open", 9, 10) == (10,)
+    assert senders("povm", "ring", 12, 12) == (1,)
+    assert senders("fovm", "ring", 12, 12) == (1, 2)
+    assert senders("povm", "open", 10, 10) == ()
 
 
 def test_integrator_constant_acceleration_is_exact():

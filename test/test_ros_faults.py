@@ -21,7 +21,8 @@ import yaml
 
 from conftest import CONFIG, platoon_cli
 from platoon_ros import bag, engine
-from platoon_ros.model.control import inputs_of
+from platoon_ros.model import controllers
+from platoon_ros.model.vehicle import senders_of
 from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
 from platoon_ros.ros import wire
 from platoon_ros.scenario import load_scenario
@@ -108,7 +109,7 @@ def test_channel_faults_equal_the_engine_and_are_recorded_with_every_reaction(li
             got[(e["vehicle_id"], e["step"], int(e["value"]), e["detail"].rsplit(": ", 1)[1])] += 1
     want = Counter()
     for r in fp.rejections:
-        listeners = [i for i in range(1, 12) if r.sender in inputs_of("povm", "ring", i, 12)]
+        listeners = [i for i in range(1, 12) if r.sender in senders_of(controllers.get("povm"), "ring", i, 12)]
         listeners += [r.sender - 1] if r.sender - 1 not in listeners and r.slot >= first else []
         for i in listeners:
             want[(i, r.slot, r.sender, r.reason)] += 1

@@ -7,7 +7,6 @@ launcher allocates, on loopback only, and stops whatever it started by pid, on f
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import signal
@@ -21,7 +20,7 @@ import yaml
 
 from conftest import CONFIG, PAPER, VENV_BIN, platoon_cli
 from platoon_ros import bag, engine
-from platoon_ros.scenario import load_scenario, resolve
+from platoon_ros.scenario import load_scenario
 
 RING = CONFIG / "ring_povm.yaml"
 PROBE = Path(__file__).with_name("ros_probe.py")

@@ -9,7 +9,8 @@ import pytest
 
 from conftest import PAPER
 from platoon_ros import engine
-from platoon_ros.model import control, delay as dl, stability as st, string_stability as ss
+import paper_laws as control
+from platoon_ros.model import delay as dl, stability as st, string_stability as ss
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, headways
 from platoon_ros.scenario import load_scenario, resolve
@@ -71,7 +72,7 @@ def test_tovm_criterion_is_the_large_n_limit():
 # --------------------------------------------------------------------------- the Jacobian is the engine's law
 
 def _numeric_ring_jacobian(model, a, b, n=12, L=264.0, eps=1e-6):
-    """Central differences of model.control's laws (the engine's) about the uniform equilibrium."""
+    """Central differences of the paper's laws (paper_laws) about the uniform equilibrium."""
     h = L / n
     x0 = h * np.arange(1, n + 1)
     v0 = np.full(n, float(COSINE(h)))

@@ -4,7 +4,7 @@ description: 'Open road, sinusoidal leader: OVM, a = 2.4, period 20 s (figures 3
   Table 1)'
 road: {type: open}
 vehicles: {count: 10, length: 5.0}
-model: {type: ovm, a: 2.4, b: 0.0}
+model: {type: ovm, a: 2.4}
 optimal_velocity: {type: triangular, v_max: 30.0, rho_c: 0.13513513513513514, rho_max: 0.7142857142857143}
 leader: {type: sinusoid, v0: 15.0, amplitude: 5.0, period: 20.0}
 initial:

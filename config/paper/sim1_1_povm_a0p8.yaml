@@ -3,7 +3,7 @@ name: sim1_1_povm_a0p8
 description: 'Simulation 1.1: POVM on the ring, a = 0.8 (figures 11-14)'
 road: {type: ring, length: 264.0}
 vehicles: {count: 12, length: 5.0}
-model: {type: povm, a: 0.8, b: 0.0}
+model: {type: povm, a: 0.8}
 optimal_velocity: {type: cosine, h_min: 7.0, h_max: 37.0, v_max: 20.0}
 leader: {type: ring_follow}
 initial:

@@ -35,7 +35,7 @@ def main(args) -> int:
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
-        report["safe_delay"] = safe_delay(s, s["model"]["a"], s["model"]["b"], "leader").as_dict()
+        report["safe_delay"] = safe_delay(s, s["model"]["a"], s["model"].get("b", 0.0), "leader").as_dict()
     if args.measure:
         report["measured"] = measure_bag(args.measure, report)
     if args.plots:

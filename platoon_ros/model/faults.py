@@ -205,6 +205,8 @@ class Held:
 
     stamp: float
     position: float
+    velocity: float = math.nan
+    acceleration: float = 0.0
 
 
 def stamp_rejection(now: float, stamp: float, held_stamp: float | None, limits: ReceiverLimits) -> str | None:
@@ -279,10 +281,11 @@ class Receiver:
         self.held: Held | None = None
         self.rejected = 0
 
-    def offer(self, now: float, stamp: float, position: float, velocity: float) -> str | None:
+    def offer(self, now: float, stamp: float, position: float, velocity: float,
+              acceleration: float = 0.0) -> str | None:
         reason = validate_broadcast(now, stamp, position, velocity, self.held, self.limits)
         if reason is None:
-            self.held = Held(stamp, position)
+            self.held = Held(stamp, position, velocity, acceleration)
         else:
             self.rejected += 1
         return reason

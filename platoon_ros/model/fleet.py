@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import controllers
-from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
+from platoon_ros.model.controllers.base import Controller, Observation
 from platoon_ros.model.platoon import Platoon
 
 

@@ -74,7 +74,10 @@ class Assembly:
         for src, f in self.reads:
             seen = delivered[f]
             if src == "leader":
-                out[(src, f)] = np.repeat(seen[:, -1:], n, axis=1)
+                buf = np.repeat(seen[:, -1:], n, axis=1)
+                if self.ring:  # the ring leader's leader is vehicle 1, at x_1 + L
+                    buf[:, -1] = seen[:, 0] + self.L if f == "position" else seen[:, 0]
+                out[(src, f)] = buf
                 continue
             shift = 1 if src == "predecessor" else 2
             buf = np.empty_like(seen)
@@ -96,7 +99,10 @@ class Assembly:
         n, i = self.n, np.arange(self.n)
         c_sender, c_own = np.ones(n), np.zeros(n)
         if src == "leader":
-            return np.full(n, n - 1), c_sender, c_own
+            sender = np.full(n, n - 1)
+            if self.ring:
+                sender[-1] = 0
+            return sender, c_sender, c_own
         shift = 1 if src == "predecessor" else 2
         sender = i + shift
         if self.ring:

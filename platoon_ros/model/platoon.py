@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ class Platoon:
     dt: float
     steps: int
     leader: dict
+    params: Mapping[str, float] | None = None  # every parameter of the controller (a, b: the paper laws')
 
     @property
     def ring(self) -> bool:
@@ -35,8 +37,9 @@ class Platoon:
         from platoon_ros.scenario import steps_of
 
         ring = s["road"]["type"] == "ring"
+        params = {k: v for k, v in s["model"].items() if k != "type"}
         return cls(
-            model=s["model"]["type"], a=s["model"]["a"], b=s["model"]["b"],
+            model=s["model"]["type"], a=params.get("a", 0.0), b=params.get("b", 0.0), params=params,
             count=s["vehicles"]["count"], vehicle_length=s["vehicles"]["length"],
             ring_length=s["road"]["length"] if ring else None,
             V=make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"]),

@@ -24,9 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from platoon_ros.model.control import MODELS
 
 LINKS = ("leader", "predecessor")
+# The paper's laws, whose terms are written out here (model.linear analyses any controller).
+MODELS = ("ovm", "povm", "tovm", "fovm")
 
 
 @dataclass(frozen=True)

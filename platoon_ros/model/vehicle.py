@@ -33,7 +33,7 @@ FLOAT_OPS = _FloatOps()
 
 def params_of(p: Platoon, law: Controller) -> dict[str, float]:
     """The scenario's parameters that ``law`` declares."""
-    given = {"a": p.a, "b": p.b}
+    given = p.params if p.params is not None else {"a": p.a, "b": p.b}
     return {prm.name: given.get(prm.name, prm.default) for prm in law.params}
 
 
@@ -53,12 +53,43 @@ def law_of(p: Platoon, vehicle_id: int, model: str | None = None) -> tuple[Contr
     return law, k
 
 
+def senders_of(law: Controller, road: str, vehicle_id: int, count: int) -> tuple[int, ...]:
+    """The vehicles whose broadcasts ``vehicle_id`` needs to run ``law``, in the order it reads them.
+
+    Followers: predecessor i + 1, leader N, second ahead i + 2 (wrapping on the ring; on the open
+    road vehicle N - 1 extrapolates from N). The ring leader reads vehicle 1 as its predecessor and
+    leader, vehicle 2 as its second ahead; the open-road leader is prescribed and reads nobody.
+    """
+    n, i, ring = count, vehicle_id, road == "ring"
+    if i == n and not ring:
+        return ()
+    out: list[int] = []
+    for inp in law.inputs:
+        if inp.source == "leader":
+            k = 1 if i == n else n
+        else:
+            k = i + (1 if inp.source == "predecessor" else 2)
+            if k > n:
+                k = k - n if ring else n
+        if k not in out:
+            out.append(k)
+    return tuple(out)
+
+
+def inputs_of(p: Platoon, road: str, vehicle_id: int) -> tuple[int, ...]:
+    """:func:`senders_of` for the law ``vehicle_id`` runs in the scenario ``p``."""
+    return senders_of(law_of(p, vehicle_id)[0], road, vehicle_id, p.count)
+
+
 def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: float,
-            inputs: Mapping[int, float], model: str | None = None) -> float:
-    """Acceleration of ``vehicle_id`` at ``step``; ``inputs`` maps sender id -> delivered position.
+            inputs: Mapping[int, Any], model: str | None = None, acceleration: float = 0.0,
+            last_command: float = 0.0, memory: dict[str, float] | None = None) -> float:
+    """Acceleration of ``vehicle_id`` at ``step``; ``inputs`` maps sender id -> the held broadcast
+    (with ``position``, ``velocity``, ``acceleration``) or just its position.
 
     ``model`` names the law to run when it is not the scenario's (a follower degraded to its
-    controller's fallback, "ovm" for P-OVM and T-OVM).
+    controller's fallback, "ovm" for P-OVM and T-OVM). ``acceleration``, ``last_command``: the
+    vehicle's own of the step before; ``memory``: the law's state, updated in place.
     """
     n = p.count
     if vehicle_id == n and not p.ring:
@@ -69,20 +100,38 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
     law, k = law_of(p, vehicle_id, model)
     to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
     obs = Observation(position=position, velocity=velocity, vehicles_to_leader=to_leader, V=p.V.scalar,
-                      ops=FLOAT_OPS, dt=p.dt, vehicle_length=p.vehicle_length)
+                      ops=FLOAT_OPS, dt=p.dt, vehicle_length=p.vehicle_length, acceleration=acceleration,
+                      command=last_command)
     for inp in law.inputs:
-        setattr(obs, inp.source, Neighbour(position=_neighbour_position(p, vehicle_id, inp.source, position,
-                                                                        inputs)))
-    return float(law.acceleration(k, obs))
+        setattr(obs, inp.source, _neighbour(p, vehicle_id, inp.source, inp.fields, position, inputs))
+    if not law.memory:
+        return float(law.acceleration(k, obs))
+    state = memory if memory is not None else {}
+    obs.memory = {m: state.get(m, 0.0) for m in law.memory}
+    u, new = law.acceleration(k, obs)
+    state.update((m, float(new[m])) for m in law.memory)
+    return float(u)
 
 
-def _neighbour_position(p: Platoon, i: int, source: str, position: float, inputs: Mapping[int, float]) -> float:
+def _neighbour(p: Platoon, i: int, source: str, fields: tuple[str, ...], position: float,
+               inputs: Mapping[int, Any]) -> Neighbour:
+    """The ``source`` neighbour of vehicle i as the engine's Fleet builds it, from the held broadcasts."""
     n = p.count
     if source == "leader":
-        return inputs[1] + p.ring_length if i == n else inputs[n]  # (the ring leader's is vehicle 1)
-    ahead = i + 1 if source == "predecessor" else i + 2
-    if ahead <= n:
-        return inputs[ahead]
-    if p.ring:
-        return inputs[ahead - n] + p.ring_length
-    return 2.0 * inputs[n] - position  # open road: vehicle N-1 has one vehicle ahead
+        k, shift = (1, p.ring_length) if i == n else (n, None)  # (the ring leader's is vehicle 1)
+    else:
+        k = i + 1 if source == "predecessor" else i + 2
+        shift = None
+        if k > n:
+            k, shift = (k - n, p.ring_length) if p.ring else (n, "extrapolate")
+    held = inputs[k]
+    got: dict[str, float] = {}
+    for f in fields:
+        value = getattr(held, f) if hasattr(held, "position") else held  # (a bare position)
+        if f == "position":
+            if shift == "extrapolate":  # open road: vehicle N-1 sees x_N + (x_N - x_{N-1})
+                value = 2.0 * value - position
+            elif shift is not None:
+                value = value + shift
+        got[f] = value
+    return Neighbour(**got)

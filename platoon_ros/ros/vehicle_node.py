@@ -1,7 +1,7 @@
 """``vehicle_node``: one vehicle's controller as an rclpy node (several per process if asked).
 
 Vehicle i subscribes to exactly its ``/vehicle_<i>/ego_state`` and the broadcasts
-``/vehicle_<k>/position`` that its law needs (``model.control.inputs_of``), and publishes
+``/vehicle_<k>/position`` that its law needs (``model.vehicle.inputs_of``, from the controller's inputs), and publishes
 ``/vehicle_<i>/cmd``. It answers step j once it holds its ego state of step j and slot j
 (the ``step`` field) of every input link, whatever order DDS delivered them in. The world
 publishes exactly one message per link per slot, repeating the newest held state under
@@ -43,7 +43,6 @@ from collections import Counter
 
 from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
-from platoon_ros.model.control import inputs_of
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
@@ -81,10 +80,12 @@ class VehicleController(intake.GuardedInputs):
         self.node = node
         self.p = p
         self.vehicle_id = vehicle_id
-        self.inputs = inputs_of(p.model, road, vehicle_id, p.count)
+        self.inputs = vehicle_model.inputs_of(p, road, vehicle_id)
         self.dt_ns = int(round(p.dt * 1e9))
         self.last_step = p.steps
-        self.ego: tuple[int, float, float] | None = None  # (step, position, velocity)
+        self.ego: tuple[int, float, float, float] | None = None  # (step, position, velocity, acceleration)
+        self.last_command = 0.0  # what this vehicle commanded at the step before
+        self.memory: dict[str, float] = {}  # its controller's state from step to step
         self.complete: dict[int, int] = {}  # sender -> newest complete slot
         self.next_step = 0
         self.done = False
@@ -146,7 +147,7 @@ class VehicleController(intake.GuardedInputs):
         got = wire.read_vehicle_state(data)
         if got is None:
             return self.refuse(0, "malformed", intake.describe(data))
-        _stamp, vid, x, v, _a, step, _last = got
+        _stamp, vid, x, v, a, step, _last = got
         reason = ("wrong_vehicle" if vid != self.vehicle_id else "beyond_run" if step > self.last_step
                   else "not_finite" if not (math.isfinite(x) and math.isfinite(v))
                   else "out_of_order" if self.ego is not None and step < self.ego[0] else None)
@@ -154,7 +155,7 @@ class VehicleController(intake.GuardedInputs):
             return self.refuse(0, reason, intake.describe(data))
         if self.ego is None:
             self.changed = True  # its inputs join the wait set now (run_controllers)
-        self.ego = (step, x, v)
+        self.ego = (step, x, v, a)
 
     def on_input(self, k: int, data) -> None:
         """One copy of sender k's broadcast from the world, in the order it published them.
@@ -164,7 +165,7 @@ class VehicleController(intake.GuardedInputs):
         got = wire.read_vehicle_state(data)
         if got is None:
             return self.refuse(k, "malformed", intake.describe(data))
-        stamp_ns, vid, x, v, _a, slot, last = got
+        stamp_ns, vid, x, v, a, slot, last = got
         if vid != k:
             return self.refuse(k, "wrong_vehicle", intake.describe(data))
         ego = self.ego
@@ -172,7 +173,7 @@ class VehicleController(intake.GuardedInputs):
             return self.refuse(k, "ahead", intake.describe(data))
         now = slot * self.p.dt
         stamp = stamp_ns / 1e9
-        reason = self.receivers[k].offer(now, stamp, x, v)
+        reason = self.receivers[k].offer(now, stamp, x, v, a)
         if reason is not None:
             self.rejected_report(k, f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped "
                                  f"{stamp:.3f} s at slot {slot}: {reason}", slot)
@@ -184,7 +185,7 @@ class VehicleController(intake.GuardedInputs):
         ego = self.ego
         if ego is None or self.done or self.cmd_pub is None:
             return
-        step, x, v = ego
+        step, x, v, own_acc = ego
         if step < self.next_step:
             return
         complete = self.complete
@@ -218,8 +219,10 @@ class VehicleController(intake.GuardedInputs):
             held = self.receivers[k].held
             if held is None:
                 return
-            seen[k] = held.position
-        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, model=law)
+            seen[k] = held
+        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, model=law, acceleration=own_acc,
+                                    last_command=self.last_command, memory=self.memory)
+        self.last_command = acc
         if not self._cmd_matched:
             self._wait_world(stop)
         self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))

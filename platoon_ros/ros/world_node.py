@@ -46,7 +46,7 @@ from platoon_ros import bag as bagio
 from platoon_ros import cdr, jsonout
 from platoon_ros.model import world as world_model
 from platoon_ros.model.channel import stamp_step
-from platoon_ros.model.control import inputs_of
+from platoon_ros.model.vehicle import inputs_of
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
@@ -183,7 +183,7 @@ class WorldNode(WorldIntake):
         # which vehicles listen to sender k's broadcast
         self.listeners = {k: 0 for k in range(1, n + 1)}
         for i in range(1, n + 1):
-            for k in inputs_of(p.model, self.road, i, n):
+            for k in inputs_of(p, self.road, i):
                 self.listeners[k] += 1
 
         noop = lambda _m: None  # noqa: E731 - taken by the wait loop

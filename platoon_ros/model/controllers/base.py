@@ -155,6 +155,11 @@ class Controller:
         parameter name to a float or an array broadcasting against the observation."""
         raise NotImplementedError
 
+    @classmethod
+    def check(cls, k: Params) -> str | None:
+        """Why this combination of parameters is not allowed (each already in its range), or None."""
+        return None
+
     def ring_closure(self, k: Params) -> tuple[Controller, dict[str, Any]]:
         """The law (and its parameters) by which the ring leader follows vehicle 1.
 

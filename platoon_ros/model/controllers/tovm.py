@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
-from platoon_ros.model.controllers.ovm import OVM, SENSITIVITY
+from platoon_ros.model.controllers.ovm import OVM, TERM_SENSITIVITY
 
 LEADER_SENSITIVITY = Param("b", 0.0, 0.0, unit="1/s", doc="sensitivity to the leader term")
 
@@ -15,8 +15,12 @@ class TOVM(Controller):
     name = "tovm"
     summary = "a [V(x_{i+1} - x_i) - v_i] + b [V((x_N - x_i) / (N - i)) - v_i]"
     source = "Hui & Zhang, A new platooning model for connected and autonomous vehicles to improve string stability"
-    params = (SENSITIVITY, LEADER_SENSITIVITY)
+    params = (TERM_SENSITIVITY, LEADER_SENSITIVITY)
     inputs = (Input("predecessor", ("position",)), Input("leader", ("position",)))
+
+    @classmethod
+    def check(cls, k: Params) -> str | None:
+        return None if k["a"] + k["b"] > 0 else f"a + b = {k['a'] + k['b']:g}: must be > 0"
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
         v = obs.velocity

@@ -1,4 +1,9 @@
-"""The control laws of the paper, as pure elementwise functions.
+"""The paper's control laws written out plainly: the reference the controllers are checked against.
+
+This was ``platoon_ros.model.control`` before the laws became controllers
+(``platoon_ros.model.controllers``); the tests keep it as an independent statement of the
+paper's equations, laid out differently from the controllers (one function per law, the
+ring closure apart).
 
 Numbering follows the paper: vehicles 1..N from the back, N is the platoon leader.
 ``vehicles_to_leader`` is N - i for follower i. Every function takes numpy arrays or
