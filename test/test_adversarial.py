@@ -177,7 +177,7 @@ def test_refused_copies_from_the_world_gid_change_nothing(controller):
     for data in (b"\x01", state(0.1, 2, 0.0, 10.0, 1), state(0.1, 1, 0.0, 10.0, STEPS + 1),
                  state(0.1, 1, math.inf, 10.0, 1)):
         c.on_ego(data)
-    assert c.ego == (0, 0.0, 10.0)
+    assert c.ego == (0, 0.0, 10.0, 0.0)  # (step, position, velocity, applied acceleration)
     assert c.refused["beyond_run"] == 1 and c.refused["not_finite"] == 1
     c.tick(final=True)
     assert c.reported == {"rejected": 12}  # each one reported (under the burst), none as foreign

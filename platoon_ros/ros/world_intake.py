@@ -3,7 +3,7 @@
 ``WorldIntake`` is the part of ``world_node.WorldNode`` that takes ``/vehicle_<i>/cmd``,
 ``/vehicles/events`` and ``/world/disturb``: bounded per wake-up, rate-limited per sender,
 decoded totally (``intake``), and every refusal reported as an event naming the sender.
-It uses the node's state (``self.n``, ``self.acc``, ``self.dead``, the subscriptions,
+It uses the node's state (``self.n``, ``self.cmd``, ``self.dead``, the subscriptions,
 ``self.event`` ...), set up by ``WorldNode.__init__``.
 """
 
@@ -103,7 +103,7 @@ class WorldIntake:
             if self.dead[i]:
                 self.ignored_commands += 1
             elif have is not None and step == j and not have[i]:
-                self.acc[j, i] = a
+                self.cmd[j, i] = a
                 have[i] = True
                 self._got += 1
             elif j >= 0 and step < j:
@@ -125,10 +125,10 @@ class WorldIntake:
         if have is None or have[i] or self.dead[i] or self.time_mode == "realtime":
             return
         prev = self.acc[j - 1, i] if j else None
-        self.acc[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
+        self.cmd[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
         have[i] = True
         self._got += 1
-        self.event(j, REACTION, "command_replaced", i + 1, float(self.acc[j, i]),
+        self.event(j, REACTION, "command_replaced", i + 1, float(self.cmd[j, i]),
                    f"vehicle {i + 1}: its command for step {j} refused, the world applies '{self.policy}' for it")
 
     def _publisher(self, topic: str, gid: bytes):

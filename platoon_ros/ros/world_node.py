@@ -16,8 +16,9 @@ Each step j (README "The lockstep mechanism"):
    a vehicle that misses ``step_timeout`` or whose process exits is dead from then on and
    ``safety.timeout_policy`` answers for it. In realtime it takes what arrived by the
    wall-clock deadline and holds the last command of any vehicle that missed it;
-4. apply acceleration disturbances, publish ``/world/states`` of step j and integrate with
-   ``model.world.advance``, exactly as ``engine.simulate`` does.
+4. hand the commands to the step kernel (``model.kernel.StepKernel.finish``: timeout policy,
+   vehicle dynamics, acceleration disturbances, integration), the very kernel ``engine.simulate``
+   drives, and publish ``/world/states`` of step j.
 
 It records the run itself (``bag_dir``): the very bytes it publishes and the command
 bytes it takes, so the bag is what was on the wire. Records are queued and written once per
@@ -44,11 +45,10 @@ import numpy as np
 
 from platoon_ros import bag as bagio
 from platoon_ros import cdr, jsonout
-from platoon_ros.model import world as world_model
 from platoon_ros.model.channel import stamp_step
+from platoon_ros.model.kernel import StepKernel
+from platoon_ros.model.platoon import headways
 from platoon_ros.model.vehicle import inputs_of
-from platoon_ros.model.faults import FaultPlan, timeout_acceleration
-from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 from platoon_ros.ros.vehicle_node import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, node_name,
@@ -156,12 +156,15 @@ class WorldNode(WorldIntake):
         self.stop = stop
         self.time_mode = time_mode
         self.step_timeout = step_timeout
-        p = self.p = Platoon.from_scenario(scenario)
+        # The step kernel owns the order of a step and the state; this node is its driver on the
+        # network: it publishes what the kernel's channel delivers and collects the commands.
+        kernel = self.kernel = StepKernel(scenario, runs=1)
+        p = self.p = kernel.p
         n = self.n = p.count
         self.steps = p.steps
         self.dt_ns = int(round(p.dt * 1e9))
-        self.plan = channel_plan(scenario)
-        self.fp = FaultPlan.from_scenario(scenario, self.plan)
+        self.plan = kernel.plan
+        self.fp = kernel.faults
         self.faulty_channel = self.fp.changes_channel
         self.fault_events: dict[int, list] = {}
         for f_step, category, kind, vid, value, detail in self.fp.timeline():
@@ -172,12 +175,10 @@ class WorldNode(WorldIntake):
             self.kills.setdefault(k_step, []).append(vid)
         safety = scenario["safety"]
         self.policy, self.brake = safety["timeout_policy"], safety["brake_deceleration"]
-        self.dist = disturbance_plan(scenario)
-        self.profile = world_model.leader_profile(p)
-        self.pos = np.empty((p.steps + 1, n))
-        self.vel = np.empty((p.steps + 1, n))
-        self.acc = np.zeros((p.steps + 1, n))
-        self.pos[0], self.vel[0] = initial_state(scenario)
+        self.dist = kernel.disturbances  # /world/disturb adds to it
+        # (steps + 1, N) views of the kernel's one run
+        self.pos, self.vel = kernel.position[:, 0, :], kernel.velocity[:, 0, :]
+        self.acc, self.cmd = kernel.acceleration[:, 0, :], kernel.command[:, 0, :]
         self.source = self.plan.source.tolist()  # python ints: cheap to index on the hot path
         self.road = scenario["road"]["type"]
         # which vehicles listen to sender k's broadcast
@@ -318,12 +319,6 @@ class WorldNode(WorldIntake):
         self.event(j, FAULT, kind, vid, math.nan, detail)
         self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
                    f"vehicle {vid} does not answer: the world applies '{self.policy}' from step {j}")
-
-    def apply_policy(self, j: int) -> None:
-        for i in range(self.n):
-            if self.dead[i]:
-                prev = self.acc[j - 1, i] if j else None
-                self.acc[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
 
     def kill(self, j: int, vid: int) -> None:
         """A ``kill_vehicle`` fault: SIGKILL the vehicle's process (pid from the launcher) and wait
@@ -477,9 +472,9 @@ class WorldNode(WorldIntake):
         t_ns = j * self.dt_ns
         if self.queued_disturbances:
             self._apply_runtime_disturbances(j)
-        dist = self.dist
+        dist, kernel = self.dist, self.kernel
         pos, vel, acc = self.pos, self.vel, self.acc
-        world_model.override_velocity(dist, j, vel[j])
+        kernel.begin(j)
         for vid, kind, value in dist.events_at(j):
             self.event(j, DISTURBANCE, kind, vid, value, f"{kind} {value:g} on vehicle {vid}")
         self._collisions(j)
@@ -530,14 +525,13 @@ class WorldNode(WorldIntake):
             self._collect_realtime(j)
         else:
             self._collect_lockstep(j)
-        world_model.apply_overrides(dist, j, acc[j])
+        self.last_cmd[:] = self.cmd[j]
+        kernel.finish(j, np.array(self.dead) if any(self.dead) else None)  # policy, dynamics, overrides, advance
         states = cdr.platoon_state(t_ns, j, pos[j], vel[j], acc[j])
         self.raw_states(states)
         self.states_published += 1
         if bag is not None:
             bag.add(bagio.STATES_TOPIC, t_ns, states)
-        if j < self.steps:
-            pos[j + 1], vel[j + 1] = world_model.advance(self.p, dist, j, pos[j], vel[j], acc[j], self.profile)
 
     def _publish_faulty(self, j: int) -> list[tuple[str, bytes]]:
         """Every copy the fault plan publishes at slot j (``FaultPlan.published``: outages, drops,
@@ -594,12 +588,9 @@ class WorldNode(WorldIntake):
             if time.monotonic() > deadline:
                 self.on_step_timeout(j, [i + 1 for i in range(self.n) if not have[i]])
                 break
-        if any(dead):
-            self.apply_policy(j)
         if j == self.rejoin_step:
             self.event(j, INFO, "rejoin_wait", 0, time.monotonic() - t0,
                        f"step {j}: {time.monotonic() - t0:.3f} s until a rejoining vehicle answered")
-        self.last_cmd[:] = self.acc[j]
 
     def on_step_timeout(self, j: int, missing: list[int]) -> None:
         """A missed lockstep deadline: each missing vehicle is marked dead (later steps do not
@@ -663,13 +654,10 @@ class WorldNode(WorldIntake):
             if self.dead[i]:
                 continue
             if not have[i]:
-                self.acc[j, i] = self.last_cmd[i]
+                self.cmd[j, i] = self.last_cmd[i]
                 self.held_commands += 1
                 self.event(j, REACTION, "command_held", i + 1, float(self.last_cmd[i]),
                            f"vehicle {i + 1}: no command for step {j} by its deadline, last one held")
-        if any(self.dead):
-            self.apply_policy(j)
-        self.last_cmd[:] = self.acc[j]
 
     # ----- events -------------------------------------------------------------------------------------
     def event(self, j: int, category: int, kind: str, vid: int, value: float, detail: str) -> None:
