@@ -20,17 +20,9 @@ from mcap.writer import CompressionType, Writer
 
 from platoon_ros.msgdefs import message_definition
 
-STATES_TOPIC = "/world/states"
-SCENARIO_TOPIC = "/world/scenario"
-EVENTS_TOPIC = "/world/events"
-CLOCK_TOPIC = "/clock"
-
-PLATOON_STATE = "platoon_msgs/msg/PlatoonState"
-VEHICLE_STATE = "platoon_msgs/msg/VehicleState"
-ACCELERATION_COMMAND = "platoon_msgs/msg/AccelerationCommand"
-WORLD_EVENT = "platoon_msgs/msg/WorldEvent"
-STRING = "std_msgs/msg/String"
-CLOCK = "rosgraph_msgs/msg/Clock"
+from platoon_ros.ros.interface import (ACCELERATION_COMMAND, CLOCK, CLOCK_TOPIC, EVENTS_TOPIC,  # noqa: F401
+                                       PLATOON_STATE, SCENARIO_TOPIC, STATES_TOPIC, STRING, VEHICLE_STATE,
+                                       WORLD_EVENT)
 
 
 class BagError(Exception):

@@ -98,7 +98,7 @@ def test_malformed_bytes_and_poison_on_every_input_are_refused_and_the_run_equal
     reasons = {"disturb-raw": "request: text of 4294967280 bytes (at most 4096)",
                "disturb-deep": "request: 40012 bytes, over the limit of 4112",
                "disturb-laughs": "disturbance: more than 64 values once its aliases are expanded",
-               "disturb-huge": "set_velocity = 1e+308: |v| must be <= safety.max_speed = 60 m/s"}
+               "disturb-huge": "disturbance.set_velocity = 1e+308: must be a number in [-safety.max_speed, sa..."}
     for name, reason in reasons.items():
         got = by_gid[gid[name]]
         assert got and all((e["kind"], e["category"]) == ("disturbance_rejected", INFO) for e in got)
@@ -335,18 +335,19 @@ def disturbance_scenario():
     (("{time: 3, vehicle: 2, set_velocity: [&a [l,l,l,l,l,l,l,l,l], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
       "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b]]}"), "disturbance: more than 64 values once its aliases are expanded"),
     ("{time: 3, vehicle: 2, set_velocity: 1e308}",
-     "set_velocity = 1e+308: |v| must be <= safety.max_speed = 60 m/s"),
+     "disturbance.set_velocity = 1e+308: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s"),
     ("{time: 3, vehicle: 2, set_velocity: -60.5}",
-     "set_velocity = -60.5: |v| must be <= safety.max_speed = 60 m/s"),
+     "disturbance.set_velocity = -60.5: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s"),
     ("{time: 3, vehicle: 2, acceleration: 40, duration: 2}",
      "acceleration = 40 for 2 s: |a| * duration must be <= safety.max_speed = 60 m/s"),
     ("{time: 3, vehicle: 2, acceleration: -1, duration: 1e300}", "duration = 1e+300: must be <= simulation.duration"),
     ("{time: 1.0, vehicle: 2, set_velocity: 3}", "time = 1.0: already past (the world is at t = 2 s)"),
-    ("{time: 3, vehicle: 2, set_velocity: " + "9" * 400 + "}", "disturbance: int too large to convert to float"),
+    ("{time: 3, vehicle: 2, set_velocity: " + "9" * 400 + "}", "disturbance: an integer of more than 64 characters at line 1"),
     ("{time: 3, vehicle: 5, set_velocity: 3}", "disturbance.vehicle = 5: must be a vehicle id in 1..4"),
     ("{time: 3, vehicle: 2, set_velocity: 3, x: 1}",
      "disturbance.x: unknown key (known: acceleration, duration, set_velocity, time, vehicle)"),
-    ("{time: 3, vehicle: 2, set_velocity: .nan}", "disturbance.set_velocity = nan: must be a finite number"),
+    ("{time: 3, vehicle: 2, set_velocity: .nan}",
+     "disturbance.set_velocity = nan: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s"),
 ])
 def test_intake_refuses_bad_disturbances_with_one_line(text, reason):
     from platoon_ros.ros import intake

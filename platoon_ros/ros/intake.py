@@ -183,9 +183,7 @@ def disturbance(text: str, scenario: dict, j: int) -> dict:
     except (OverflowError, TypeError) as err:  # an integer too large for a float, say
         raise InputError(f"disturbance: {cut(str(err), 60)}") from None
     dt, max_speed = scenario["simulation"]["dt"], scenario["safety"]["max_speed"]
-    if "set_velocity" in ev and not abs(ev["set_velocity"]) <= max_speed:
-        raise InputError(f"set_velocity = {show(ev['set_velocity'])}: |v| must be <= safety.max_speed "
-                         f"= {max_speed:g} m/s")
+    # (set_velocity within safety.max_speed: the scenario's own rule, checked above)
     if "acceleration" in ev:
         if not ev["duration"] <= scenario["simulation"]["duration"]:
             raise InputError(f"duration = {show(ev['duration'])}: must be <= simulation.duration")

@@ -25,11 +25,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from platoon_ros.model.faults import FAULT, REACTION
 from platoon_ros.ros import qos, wire
+from platoon_ros.ros.interface import UNKNOWN_NODE, ego_topic, position_topic  # noqa: F401 (vehicle_node re-exports)
 from platoon_ros.ros.runtime import POLL_NS, Waiter
 from platoon_ros.untrusted import show
 
 WORLD_NODE = "world"
-UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name for an endpoint whose node discovery has not named yet
 PREFIX = 12  # bytes of a Fast DDS gid naming its participant (the rest names the endpoint)
 # Copies taken from one subscription per wake-up: an attacker filling one topic cannot keep
 # the loop from the ego state and the other links for longer than this many takes.
@@ -153,14 +153,6 @@ def describe(data) -> str:
         return f"{len(data)} bytes that are not a VehicleState ({show(bytes(data[:16]))})"
     stamp_ns, vid, x, v, _a, step, _last = got
     return f"vehicle_id {vid}, step {show(step)}, stamp {stamp_ns / 1e9:.6g} s, x {x:.6g}, v {v:.6g}"
-
-
-def ego_topic(i: int) -> str:
-    return f"/vehicle_{i}/ego_state"
-
-
-def position_topic(k: int) -> str:
-    return f"/vehicle_{k}/position"
 
 
 def _sender_of(topic: str) -> int:

@@ -55,19 +55,8 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 LINGER_S = 10.0
 # Where vehicles report their reactions (rejected input, degraded/recovered); the world
 # republishes them on /world/events and records them.
-VEHICLE_EVENTS_TOPIC = "/vehicles/events"
-# header.frame_id of a broadcast copy that another copy of the same slot follows (duplicate
-# and reorder faults): slot j of a link is complete at its first copy without it.
-MORE_FRAME = "more"
-INFO = 4
-
-
-def node_name(i: int) -> str:
-    return f"vehicle_{i}"
-
-
-def cmd_topic(i: int) -> str:
-    return f"/vehicle_{i}/cmd"
+from platoon_ros.ros.interface import (INFO, MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic,  # noqa: E402,F401
+                                       node_name)
 
 
 class VehicleController(intake.GuardedInputs):

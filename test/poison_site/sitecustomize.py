@@ -41,9 +41,12 @@ if (_COMMANDS or _EVENTS) and "platoon_ros.ros.vehicle_node" in getattr(sys, "or
 
         def _poisoned_event(stamp_ns, step, category, kind, vehicle_id, value, detail):
             field = _SPOIL.get((vehicle_id, kind))
-            if field == "detail":
-                detail = "x" * 2000
-            elif field == "vehicle":
+            if field == "detail":  # past the encoder's own cut: the detail (the last field) spliced in
+                import struct
+
+                data = _event(stamp_ns, step, category, kind, vehicle_id, value, "")
+                return data[:-5] + struct.pack("<I", 2001) + b"x" * 2000 + b"\0"
+            if field == "vehicle":
                 vehicle_id += 1
             elif field == "step":
                 step = 10**12

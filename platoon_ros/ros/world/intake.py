@@ -20,12 +20,8 @@ from platoon_ros import cdr
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.faults import FAULT, REACTION, timeout_acceleration
 from platoon_ros.ros import intake
-from platoon_ros.ros.vehicle_node import VEHICLE_EVENTS_TOPIC, node_name
+from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC, node_name  # noqa: F401
 
-INFO = 4  # WorldEvent.INFO
-DISTURB_TOPIC = "/world/disturb"
-# What rmw reports as the node of an endpoint whose node discovery has not named yet.
-UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 # Messages taken from one subscription per wake-up: a flooded topic cannot keep the wait loop
 # from the others, from its deadline or from the stop flag.
 MAX_TAKE = 64

@@ -1,0 +1,431 @@
+"""``world_node`` (this package): the true state, the physics, the disturbances and the channel of a run.
+
+Each step j (README "The lockstep mechanism"):
+
+1. apply the ``set_velocity`` disturbances of step j (scenario and ``/world/disturb``); record
+   the faults that start at j (``model.faults.FaultPlan``), kill the processes of
+   ``kill_vehicle`` faults (by pid, from the launcher's ``pids_file``);
+2. publish ``/clock`` (j dt), every ``/vehicle_<i>/ego_state`` (undelayed, step j) and, for
+   every sender k, what the channel delivers at slot j (``model.channel.ChannelPlan``), with
+   ``step = j`` and the stamp of the moment it describes: exactly one message, or under
+   channel faults every copy of ``FaultPlan.published`` (all but the last marked
+   ``frame_id = "more"``);
+3. collect ``/vehicle_<i>/cmd`` of step j from every live vehicle (by the ``step`` field, and
+   only from the publisher bound to vehicle i's node; every input is checked and rate-limited,
+   docs/design/world-intake.md). In lockstep it waits for all of them;
+   a vehicle that misses ``step_timeout`` or whose process exits is dead from then on and
+   ``safety.timeout_policy`` answers for it. In realtime it takes what arrived by the
+   wall-clock deadline and holds the last command of any vehicle that missed it;
+4. hand the commands to the step kernel (``model.kernel.StepKernel.finish``: timeout policy,
+   vehicle dynamics, acceleration disturbances, integration), the very kernel ``engine.simulate``
+   drives, and publish ``/world/states`` of step j.
+
+It records the run itself (``bag_dir``): the very bytes it publishes and the command
+bytes it takes, so the bag is what was on the wire. Records are queued and written once per
+step, right after the step's messages are published, while the vehicles compute.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from platoon_ros import bag as bagio
+from platoon_ros import cdr, jsonout
+from platoon_ros.model.channel import stamp_step
+from platoon_ros.model.kernel import StepKernel
+from platoon_ros.model.vehicle import inputs_of
+from platoon_ros.ros import qos, wire
+from platoon_ros.ros.interface import (DISTURBANCE, FAULT, MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, position_topic)
+from platoon_ros.ros.runtime import ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.world.outcome import (EXIT_FAILED, EXIT_FAULTS, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE,
+                                           Interrupted, RunFailed)
+from platoon_ros.ros.world.collect import Collection
+from platoon_ros.ros.world.graph import GraphWaits
+from platoon_ros.ros.world.intake import DISTURB_TOPIC, WorldIntake, intake_qos  # noqa: F401
+from platoon_ros.ros.world.liveness import Liveness
+from platoon_ros.ros.world.recording import StepRecorder
+from platoon_ros.ros.world.reporting import Reporting
+
+PARAMETERS = {
+    # name: (default, description, read_only)
+    "scenario_file": ("", "scenario YAML to run (the launcher passes the resolved one)", True),
+    "bag_dir": ("", "record the run to this rosbag2 directory (must not exist or be empty); empty: no bag", True),
+    "compression": ("none", "MCAP chunk compression: none, zstd or lz4", True),
+    "time_mode": ("", "lockstep or realtime; empty: the scenario's simulation.time_mode", True),
+    "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
+    "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
+    "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
+    "observers": (0, "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
+                  "have this many readers that are not vehicles (a live view, a recorder, a live analysis)", True),
+    "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
+    "summary_file": ("", "write the run summary as JSON here at the end", True),
+    "supervised": (False, "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
+                   "(up to graph_timeout) for a dead process's restart before the next step", True),
+    "pids_file": ("", "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
+                  "processes and a dead one is noticed at once; re-read when a vehicle is dead", True),
+    "stop_reason_file": ("", "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
+                         "process failed): the run then ends 'failed' with that reason, not 'interrupted'", True),
+}
+
+
+class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
+    """The world of one run: the step kernel's driver on the ROS graph."""
+
+    def __init__(self, node, scenario: dict, time_mode: str, step_timeout: float, stop: StopFlag):
+        from platoon_msgs.msg import AccelerationCommand, PlatoonState, VehicleState, WorldEvent
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+
+        self.node = node
+        self.s = scenario
+        self.stop = stop
+        self.time_mode = time_mode
+        self.step_timeout = step_timeout
+        # The step kernel owns the order of a step and the state; this node is its driver on the
+        # network: it publishes what the kernel's channel delivers and collects the commands.
+        kernel = self.kernel = StepKernel(scenario, runs=1)
+        p = self.p = kernel.p
+        n = self.n = p.count
+        self.steps = p.steps
+        self.dt_ns = int(round(p.dt * 1e9))
+        self.plan = kernel.plan
+        self.fp = kernel.faults
+        self.faulty_channel = self.fp.changes_channel
+        self.fault_events: dict[int, list] = {}
+        for f_step, category, kind, vid, value, detail in self.fp.timeline():
+            if category == FAULT:  # reactions are the vehicles' and the world's own, reported as they happen
+                self.fault_events.setdefault(f_step, []).append((kind, vid, value, detail))
+        self.kills: dict[int, list[int]] = {}
+        for k_step, vid in self.fp.kills:
+            self.kills.setdefault(k_step, []).append(vid)
+        safety = scenario["safety"]
+        self.policy, self.brake = safety["timeout_policy"], safety["brake_deceleration"]
+        self.dist = kernel.disturbances  # /world/disturb adds to it
+        # (steps + 1, N) views of the kernel's one run
+        self.pos, self.vel = kernel.position[:, 0, :], kernel.velocity[:, 0, :]
+        self.acc, self.cmd = kernel.acceleration[:, 0, :], kernel.command[:, 0, :]
+        self.source = self.plan.source.tolist()  # python ints: cheap to index on the hot path
+        self.road = scenario["road"]["type"]
+        # which vehicles listen to sender k's broadcast
+        self.listeners = {k: 0 for k in range(1, n + 1)}
+        for i in range(1, n + 1):
+            for k in inputs_of(p, self.road, i):
+                self.listeners[k] += 1
+
+        noop = lambda _m: None  # noqa: E731 - taken by the wait loop
+        self.pub_clock = node.create_publisher(Clock, "/clock", qos.STEP)
+        self.pub_states = node.create_publisher(PlatoonState, bagio.STATES_TOPIC, qos.STEP)
+        self.pub_scenario = node.create_publisher(String, bagio.SCENARIO_TOPIC, qos.LATCHED)
+        self.pub_events = node.create_publisher(WorldEvent, bagio.EVENTS_TOPIC, qos.STEP)
+        self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
+        self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST)
+                        for k in range(1, n + 1)]
+        intake_profile = intake_qos()
+        self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, intake_profile, raw=True)
+                        for i in range(1, n + 1)]
+        # operator requests, off the step's critical path: KEEP_LAST bounds what a flood can queue
+        self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP, raw=True)
+        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile,
+                                                    raw=True)
+        self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
+        self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
+        # rclpy's publish() minus its type checks, on the hot path
+        self.raw_clock = self.pub_clock.handle.publish_raw
+        self.raw_states = self.pub_states.handle.publish_raw
+        self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
+        self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
+        self.bag: StepRecorder | None = None
+        self.bag_dir = ""
+        self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
+        self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
+        self.queued_disturbances: list[tuple[bytes, bytes]] = []  # (CDR, sender gid)
+        self.last_cmd = np.zeros(n)
+        self.held_commands = 0
+        self.late_commands = 0
+        self.states_published = 0
+        self.events: list[tuple[int, str, int, int]] = []  # (step, kind, vehicle, category)
+        self.step_done = -1
+        self.below = np.zeros(n, dtype=bool)
+        # Liveness: a dead vehicle is not waited for; the timeout policy answers for it.
+        self.dead = [False] * n
+        self.rejoining: dict[int, int] = {}  # vehicle index -> new pid, after a restart
+        self.rejoin_step = -1
+        self.supervised = False
+        self.restart_due: set[int] = set()  # dead processes the supervising launcher will restart
+        self.graph_timeout = 60.0
+        self.observers = 0  # readers of /world/states and /world/scenario that step 0 waits for
+        self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
+        self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
+        self.pids_file = ""
+        self.pids_mtime = 0.0
+        # Command identity: the publisher gid of the node that runs each vehicle.
+        self.cmd_gid: list[bytes | None] = [None] * n
+        self.rogue_reported: set[bytes] = set()
+        self.ignored_commands = 0
+        self.vehicle_events = 0
+        self.finished: set[int] = set()  # vehicles that said they sent their last command
+        self.init_intake()
+        self._state_type = VehicleState
+
+    def open_bag(self, directory: str, compression: str | None) -> None:
+        """Open the bag and record the scenario first."""
+        from dataclasses import asdict
+
+        from platoon_ros.scenario import dump
+
+        step, latched = asdict(qos.BAG_STEP), asdict(qos.BAG_LATCHED)
+        topics = [(bagio.SCENARIO_TOPIC, bagio.STRING, latched), (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
+                  (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step), (bagio.CLOCK_TOPIC, bagio.CLOCK, step)]
+        topics += [(t, bagio.VEHICLE_STATE, asdict(qos.BAG_BROADCAST)) for t in self.pos_topics]
+        topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
+        self.bag = StepRecorder(directory, compression, topics)
+        self.bag_dir = str(Path(directory))
+        self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
+        self.bag.flush()
+        self.bag.sync()  # a bag that is readable at all holds the scenario
+
+    def run(self, progress: bool) -> None:
+        self.t_start = time.monotonic()
+        self.cpu_start = time.process_time()
+        last_report = self.t_start
+        realtime = self.time_mode == "realtime"
+        for j in range(self.steps + 1):
+            self.step(j, realtime)
+            self.step_done = j
+            if progress:
+                now = time.monotonic()
+                if now - last_report >= 1.0:
+                    last_report = now
+                    self.report_progress(now)
+        self.t_end = time.monotonic()
+        self.cpu_s = time.process_time() - self.cpu_start
+
+    def step(self, j: int, realtime: bool) -> None:
+        if self.stop.stopped:
+            raise Interrupted()
+        t_ns = j * self.dt_ns
+        if self.queued_disturbances:
+            self._apply_runtime_disturbances(j)
+        dist, kernel = self.dist, self.kernel
+        pos, vel, acc = self.pos, self.vel, self.acc
+        kernel.begin(j)
+        for vid, kind, value in dist.events_at(j):
+            self.event(j, DISTURBANCE, kind, vid, value, f"{kind} {value:g} on vehicle {vid}")
+        self._collisions(j)
+        x, v = pos[j].tolist(), vel[j].tolist()
+        applied = acc[j - 1].tolist() if j else [0.0] * self.n
+        clock = cdr.clock(t_ns)
+        self.raw_clock(clock)
+        encode = wire.vehicle_state
+        dt = self.p.dt
+        if self.restart_due:
+            self.await_restart()
+        if self.pids_file and any(self.dead):
+            self.read_pids()  # a restarted vehicle process has a new pid
+        for kind, vid, value, detail in self.fault_events.get(j, ()):
+            self.event(j, FAULT, kind, vid, value, detail)
+        for vid in self.kills.get(j, ()):
+            self.kill(j, vid)
+        if self.rejoining:
+            self.await_rejoin(j)
+        broadcasts = []
+        if self.faulty_channel:
+            broadcasts = self._publish_faulty(j)
+        for k, publish in enumerate(() if self.faulty_channel else self.raw_pos):
+            s = self.source[k][j]
+            if s >= 0:
+                if s == j:
+                    xs, vs, a_s = x[k], v[k], applied[k]
+                else:
+                    xs, vs = float(pos[s, k]), float(vel[s, k])
+                    a_s = float(acc[s - 1, k]) if s else 0.0
+            else:  # before the first real message: the step-0 state extrapolated back
+                xs = float(pos[0, k] + vel[0, k] * (s * dt))
+                vs, a_s = float(vel[0, k]), 0.0
+            data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, j)
+            publish(data)
+            broadcasts.append((self.pos_topics[k], data))
+        # the ego states last: a vehicle woken by its ego state mostly holds its inputs already
+        for i, publish in enumerate(self.raw_ego):
+            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
+        bag = self.bag
+        if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
+            add = bag.add
+            add(bagio.CLOCK_TOPIC, t_ns, clock)
+            for topic, data in broadcasts:
+                add(topic, t_ns, data)
+            bag.flush()
+        if realtime:
+            self._collect_realtime(j)
+        else:
+            self._collect_lockstep(j)
+        self.last_cmd[:] = self.cmd[j]
+        kernel.finish(j, np.array(self.dead) if any(self.dead) else None)  # policy, dynamics, overrides, advance
+        states = cdr.platoon_state(t_ns, j, pos[j], vel[j], acc[j])
+        self.raw_states(states)
+        self.states_published += 1
+        if bag is not None:
+            bag.add(bagio.STATES_TOPIC, t_ns, states)
+
+    def _publish_faulty(self, j: int) -> list[tuple[str, bytes]]:
+        """Every copy the fault plan publishes at slot j (``FaultPlan.published``: outages, drops,
+        duplicates, reordering, corruptions, clock skew). All copies of a slot but the last carry
+        ``header.frame_id = MORE_FRAME``, so a receiver knows when slot j of a link is complete."""
+        out = []
+        encode = wire.vehicle_state
+        for k, publish in enumerate(self.raw_pos):
+            copies = self.fp.published(k + 1, j, self.pos, self.vel, self.acc)
+            last = len(copies) - 1
+            for c, (stamp, x, v, a) in enumerate(copies):
+                stamp_ns = int(round(stamp * 1e9))
+                if c < last:
+                    data = self._state_with_frame(stamp_ns, k + 1, x, v, a, j, MORE_FRAME)
+                else:
+                    data = encode(stamp_ns, k + 1, x, v, a, j)
+                publish(data)
+                out.append((self.pos_topics[k], data))
+        return out
+
+    def _state_with_frame(self, stamp_ns, vid, x, v, a, j, frame) -> bytes:
+        from rclpy.serialization import serialize_message
+
+        msg = self._state_type()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.header.frame_id = frame
+        msg.vehicle_id, msg.position, msg.velocity, msg.acceleration, msg.step = vid, x, v, a, j
+        return serialize_message(msg)
+
+def declare_parameters(node) -> dict:
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    out = {}
+    for name, (default, description, read_only) in PARAMETERS.items():
+        node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=read_only))
+        out[name] = node.get_parameter(name).value
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
+
+    argv = sys.argv if argv is None else argv
+    stop = StopFlag().install()
+    if not set_scheduling("world_node") or not init_rclpy(argv, "world_node"):
+        return EXIT_USAGE
+    node = None
+    world = None
+    services = None
+    summary_file = ""
+    prm: dict = {}
+    status, reason, code = "ok", "", EXIT_OK
+    try:
+        node = Node("world", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        prm = declare_parameters(node)
+        summary_file = prm["summary_file"]
+        if not prm["scenario_file"]:
+            raise ScenarioError("parameter scenario_file: required (-p scenario_file:=FILE.yaml)")
+        scenario = load_scenario(prm["scenario_file"])
+        time_mode = prm["time_mode"] or scenario["simulation"]["time_mode"]
+        if time_mode not in TIME_MODES:
+            raise ScenarioError(f"parameter time_mode = {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
+        if not prm["step_timeout"] > 0:
+            raise ScenarioError(f"parameter step_timeout = {prm['step_timeout']!r}: must be > 0")
+        compression = None if prm["compression"] in ("", "none") else prm["compression"]
+        world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
+        world.pids_file = prm["pids_file"]
+        world.supervised = bool(prm["supervised"])
+        world.graph_timeout = float(prm["graph_timeout"])
+        if prm["observers"] < 0:
+            raise ScenarioError(f"parameter observers = {prm['observers']}: must be >= 0")
+        world.observers = int(prm["observers"])
+        services = ServiceThread(node.context, [node]).start()
+        world.publish_scenario()
+        if prm["bag_dir"]:
+            world.open_bag(prm["bag_dir"], compression)
+        world.wait_graph(float(prm["graph_timeout"]))
+        if prm["progress"]:
+            print(f"[world] graph complete: {world.n} vehicles matched"
+                  + (f"; waiting for {world.observers} observer(s) on /world/states and /world/scenario"
+                     if world.observers else "")
+                  + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
+                  file=sys.stderr, flush=True)
+        world.wait_observers(float(prm["graph_timeout"]))
+        if prm["start_hold"] > 0:
+            world.hold(float(prm["start_hold"]))
+        world.run(bool(prm["progress"]))
+        world.finish_events()
+        world.flush_observers()
+        if world._counts(FAULT):
+            status, reason, code = "faults", "finished with faults: " + ", ".join(
+                f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
+    except bagio.BagWriteFailed as err:  # a full disk: the complete chunks stay readable
+        status, reason, code = "failed", world._bag_failure(str(err)) if world else str(err), EXIT_FAILED
+    except (ScenarioError, bagio.BagError) as err:
+        status, reason, code = "error", str(err), EXIT_USAGE
+    except ParameterException as err:
+        status, reason, code = "error", f"bad parameter: {str(err).splitlines()[0]}", EXIT_USAGE
+    except RunFailed as err:
+        status, reason, code = "failed", str(err), EXIT_FAILED
+    except Interrupted:
+        done = world.step_done if world is not None else -1
+        why = _stop_reason(prm.get("stop_reason_file", "") if prm else "")
+        if why:  # the launcher stopped the run because a process of it failed
+            status, reason, code = "failed", why, EXIT_FAILED
+        else:
+            status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", \
+                EXIT_INTERRUPTED
+    except Exception as err:  # noqa: BLE001 - a bug or an unforeseen failure: a finalized bag that says so
+        status, reason, code = "crashed", _one_line(err), EXIT_FAILED
+    finally:
+        try:
+            summary = world.close(status, reason) if world is not None else {"status": status, "reason": reason}
+        except Exception as err:  # noqa: BLE001 - the summary must still be written
+            summary = {"status": "crashed", "reason": f"finalizing the run: {_one_line(err)}"}
+        if summary["status"] != status and code in (EXIT_OK, EXIT_FAULTS, EXIT_INTERRUPTED):
+            code = EXIT_FAILED  # the bag could not be finalized
+        if summary_file:
+            tmp = Path(summary_file + ".tmp")
+            tmp.write_text(jsonout.dumps(summary))
+            tmp.replace(summary_file)
+        elif summary["reason"]:
+            print(f"world_node: {summary['status']}: {summary['reason']}", file=sys.stderr)
+        if services is not None:
+            services.stop()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _one_line(err: BaseException) -> str:
+    """``Type: message``, first line, at most 300 characters."""
+    text = str(err).strip().splitlines()
+    line = f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+    return line if len(line) <= 300 else line[:297] + "..."
+
+
+def _stop_reason(path: str) -> str:
+    """The launcher's one-line reason for stopping the run (written before its SIGINT), or ""."""
+    if not path:
+        return ""
+    try:
+        with open(path, "rb") as f:
+            text = f.read(1000).decode("utf-8", "replace")
+    except OSError:
+        return ""
+    lines = text.strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def main_exit() -> None:
+    sys.exit(main())
+
