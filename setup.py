@@ -36,6 +36,11 @@ setup(
             "povm = platoon_ros.model.controllers.povm:POVM",
             "tovm = platoon_ros.model.controllers.tovm:TOVM",
             "fovm = platoon_ros.model.controllers.fovm:FOVM",
+            "idm = platoon_ros.model.controllers.idm:IDM",
+            "acc = platoon_ros.model.controllers.acc:ACC",
+            "cacc_ploeg = platoon_ros.model.controllers.cacc_ploeg:CACCPloeg",
+            "cacc_path = platoon_ros.model.controllers.cacc_path:CACCPath",
+            "follower_stopper = platoon_ros.model.controllers.follower_stopper:FollowerStopper",
         ],
     },
 )

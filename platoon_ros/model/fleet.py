@@ -32,6 +32,7 @@ class _NumpyOps:
     sqrt = staticmethod(np.sqrt)
     exp = staticmethod(np.exp)
     where = staticmethod(np.where)
+    power = staticmethod(np.power)
 
 
 NUMPY_OPS = _NumpyOps()

@@ -12,6 +12,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from platoon_ros.model import controllers, integrator
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
 from platoon_ros.model.platoon import Platoon
@@ -26,6 +28,11 @@ class _FloatOps:
     @staticmethod
     def where(c: Any, a: Any, b: Any) -> Any:
         return a if c else b
+
+    @staticmethod
+    def power(a: Any, b: Any) -> Any:
+        # numpy's (SIMD) pow, not math.pow: they differ in the last bit for about one value in twenty
+        return float(np.power(a, b))
 
 
 FLOAT_OPS = _FloatOps()

@@ -16,14 +16,20 @@ from functools import lru_cache
 from importlib.metadata import entry_points
 
 from platoon_ros.errors import InputError
+from platoon_ros.model.controllers.acc import ACC
 from platoon_ros.model.controllers.base import Controller, Input, Observation, Param
+from platoon_ros.model.controllers.cacc_path import CACCPath
+from platoon_ros.model.controllers.cacc_ploeg import CACCPloeg
+from platoon_ros.model.controllers.follower_stopper import FollowerStopper
 from platoon_ros.model.controllers.fovm import FOVM
+from platoon_ros.model.controllers.idm import IDM
 from platoon_ros.model.controllers.ovm import OVM
 from platoon_ros.model.controllers.povm import POVM
 from platoon_ros.model.controllers.tovm import TOVM
 
 GROUP = "platoon_ros.controllers"
-BUILT_IN: tuple[type[Controller], ...] = (OVM, POVM, TOVM, FOVM)
+# the paper's laws, then the ones the field compares against
+BUILT_IN: tuple[type[Controller], ...] = (OVM, POVM, TOVM, FOVM, IDM, ACC, CACCPloeg, CACCPath, FollowerStopper)
 
 __all__ = ["GROUP", "BUILT_IN", "Controller", "Input", "Observation", "Param", "ControllerError", "registry", "get"]
 

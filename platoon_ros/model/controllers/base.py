@@ -3,8 +3,8 @@
 A controller is defined once and used as it is by the in-process engine (arrays over
 (runs, vehicles)), by the vehicle node (a batch of one: plain Python floats) and by the
 stability analysis. Its :meth:`Controller.acceleration` may use only arithmetic operators and
-the functions of the :class:`Observation` it is given (``obs.V``, ``obs.ops``), so the same
-code runs on numpy arrays and on floats, with the same bits.
+the functions of the :class:`Observation` it is given (``obs.V``, ``obs.ops``: maximum, minimum,
+sqrt, exp, where, power), so the same code runs on numpy arrays and on floats, with the same bits.
 
 Vehicle i's neighbours, as a controller names them (vehicles numbered 1..N from the back):
 
@@ -88,6 +88,7 @@ class Ops(Protocol):
     def sqrt(self, a: Any) -> Any: ...
     def exp(self, a: Any) -> Any: ...
     def where(self, c: Any, a: Any, b: Any) -> Any: ...
+    def power(self, a: Any, b: Any) -> Any: ...
 
 
 @dataclass
