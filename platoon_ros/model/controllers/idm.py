@@ -1,5 +1,6 @@
 """IDM, the Intelligent Driver Model (Treiber, Hennecke, Helbing 2000):
-a_max [1 - (v_i / v0)^delta - (s* / s)^2], s* = s0 + max(0, v_i T + v_i (v_i - v_{i+1}) / (2 sqrt(a_max decel)))."""
+a_max [1 - (v_i / v0)^delta - (s* / s)^2], s* = s0 + max(0, v_i T + v_i (v_i - v_{i+1}) / (2 sqrt(a_max decel))),
+and never below -v_i / dt (the vehicle stops within the step instead of reversing)."""
 
 from __future__ import annotations
 
@@ -41,4 +42,6 @@ class IDM(Controller):
         # max(v, 0): the IDM is defined for v >= 0 (forward Euler may step below) and the power stays real
         free = ops.power(ops.maximum(v, 0.0) / k["v0"], k["delta"])
         r = s_star / s
-        return k["a_max"] * (1.0 - free - r * r)
+        u = k["a_max"] * (1.0 - free - r * r)
+        # stop, never reverse, within the step (speeds in SUMO and FLOW never go below 0)
+        return ops.maximum(u, -v / obs.dt)
