@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, REPO
+
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.acc import ACC
 from platoon_ros.model.controllers.base import Neighbour, Observation
@@ -272,14 +272,14 @@ def test_power_op_on_floats_is_numpys():
     rng = np.random.default_rng(5)
     base, exponent = rng.uniform(0.0, 3.0, 4000), rng.uniform(0.1, 8.0, 4000)
     on_arrays = NUMPY_OPS.power(base, exponent)
-    on_floats = [FLOAT_OPS.power(b, e) for b, e in zip(base.tolist(), exponent.tolist())]
+    on_floats = [FLOAT_OPS.power(b, e) for b, e in zip(base.tolist(), exponent.tolist(), strict=True)]
     assert all(isinstance(f, float) for f in on_floats)
     assert np.array_equal(on_arrays, np.array(on_floats))
     # with the free-road term dominating, the IDM itself carries those bits through
     k = {**IDM.defaults(), "v0": 4.0, "delta": 2.7}
     v = rng.uniform(4.0, 12.0, (1, 400))
     got = IDM().acceleration(k, obs(np.full_like(v, 1e6), v, v, ops=NUMPY_OPS))
-    assert all(IDM().acceleration(k, obs(1e6, float(x), float(x))) == g for x, g in zip(v[0], got[0]))
+    assert all(IDM().acceleration(k, obs(1e6, float(x), float(x))) == g for x, g in zip(v[0], got[0], strict=True))
 
 
 # --- declarations -------------------------------------------------------------------------------

@@ -18,7 +18,8 @@ class FollowerStopper(Controller):
     name = "follower_stopper"
     summary = "clip((v_cmd(s, v_{i+1}, v_i) - v_i) / dt, -decel, accel), v_cmd piecewise in the gap s"
     source = ("Stern et al. (2018), Dissipation of stop-and-go waves via control of autonomous vehicles: field "
-              "experiments, Transp. Res. C 89, 205; as FLOW's FollowerStopper (flow/controllers/velocity_controllers.py)")
+              "experiments, Transp. Res. C 89, 205; as FLOW's FollowerStopper "
+              "(flow/controllers/velocity_controllers.py)")
     params = (
         Param("v_des", 15.0, 0.0, unit="m/s", doc="desired velocity"),
         Param("dx_1_0", 4.5, 0.0, unit="m", doc="gap below which the command is 0 (at dv- = 0)"),

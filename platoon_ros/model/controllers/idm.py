@@ -20,7 +20,8 @@ def gap(obs: Observation) -> Any:
 
 class IDM(Controller):
     name = "idm"
-    summary = "a_max [1 - (v_i/v0)^delta - (s*/s)^2], s* = s0 + max(0, v_i T + v_i (v_i - v_{i+1}) / (2 sqrt(a_max decel)))"
+    summary = ("a_max [1 - (v_i/v0)^delta - (s*/s)^2], "
+               "s* = s0 + max(0, v_i T + v_i (v_i - v_{i+1}) / (2 sqrt(a_max decel))); >= -v_i/dt")
     source = ("Treiber, Hennecke, Helbing (2000), Phys. Rev. E 62, 1805; as FLOW's IDMController "
               "(flow/controllers/car_following_models.py)")
     params = (
