@@ -1,18 +1,21 @@
 """``vehicle_node``: one vehicle's controller as an rclpy node (several per process if asked).
 
 Vehicle i subscribes to exactly its ``/vehicle_<i>/ego_state`` and the broadcasts
-``/vehicle_<k>/position`` that its law needs (``model.control.inputs_of``), and publishes
+``/vehicle_<k>/position`` that its law needs (``model.vehicle.inputs_of``, from the controller's inputs), and publishes
 ``/vehicle_<i>/cmd``. It answers step j once it holds its ego state of step j and slot j
 (the ``step`` field) of every input link, whatever order DDS delivered them in. The world
 publishes exactly one message per link per slot, repeating the newest held state under
 loss, so a lost message never stalls a step and the stamp tells a stale one (under duplicate
 and reorder faults, the slot's last copy is the one without ``frame_id = "more"``).
 
-Each incoming copy goes through a ``model.faults.Receiver`` per sender (NaN/inf, future, out
-of order, stale, impossible speed or jump are rejected, logged and reported on
-``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is stale runs OVM on its
-predecessor (``LeaderWatch``), subscribing to it then if it did not already; the command's
-``mode`` names the law that produced it.
+Every input is the world's: a copy from any other publisher (``vehicle_intake.bind_world``) is refused
+and reported once per sender as ``foreign_broadcast``; bytes that do not decode, a wrong
+vehicle id or a slot the run cannot be at yet are refused and change nothing
+(docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
+per sender (NaN/inf, future, out of order, stale, impossible speed or jump are rejected,
+logged and reported on ``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is
+stale runs OVM on its predecessor (``LeaderWatch``), subscribing to it then if it did not
+already; the command's ``mode`` names the law that produced it.
 
 Run by hand, ROS-style::
 
@@ -33,20 +36,19 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
 import argparse
 import math
 import re
-import struct
 import sys
 import time
-from pathlib import Path
+from collections import Counter
 
-import yaml
 
 from platoon_ros import cdr
 from platoon_ros.model import vehicle as vehicle_model
-from platoon_ros.model.control import inputs_of
-from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver
+from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, take_all
+from platoon_ros.ros import vehicle_intake as intake
+from platoon_ros.ros.vehicle_intake import ego_topic, position_topic  # noqa: F401  (world_node imports them here)
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -58,26 +60,17 @@ VEHICLE_EVENTS_TOPIC = "/vehicles/events"
 # and reorder faults): slot j of a link is complete at its first copy without it.
 MORE_FRAME = "more"
 INFO = 4
-_U32 = struct.Struct("<I")
 
 
 def node_name(i: int) -> str:
     return f"vehicle_{i}"
 
 
-def ego_topic(i: int) -> str:
-    return f"/vehicle_{i}/ego_state"
-
-
-def position_topic(k: int) -> str:
-    return f"/vehicle_{k}/position"
-
-
 def cmd_topic(i: int) -> str:
     return f"/vehicle_{i}/cmd"
 
 
-class VehicleController:
+class VehicleController(intake.GuardedInputs):
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
     def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict):
@@ -87,16 +80,26 @@ class VehicleController:
         self.node = node
         self.p = p
         self.vehicle_id = vehicle_id
-        self.inputs = inputs_of(p.model, road, vehicle_id, p.count)
+        self.inputs = vehicle_model.inputs_of(p, road, vehicle_id)
         self.dt_ns = int(round(p.dt * 1e9))
         self.last_step = p.steps
-        self.ego: tuple[int, float, float] | None = None  # (step, position, velocity)
+        self.ego: tuple[int, float, float, float] | None = None  # (step, position, velocity, acceleration)
+        self.last_command = 0.0  # what this vehicle commanded at the step before
+        self.memory: dict[str, float] = {}  # its controller's state from step to step
         self.complete: dict[int, int] = {}  # sender -> newest complete slot
         self.next_step = 0
         self.done = False
         self.cmd_pub = None
         self._state_type = VehicleState
-        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, qos.EGO, raw=True)
+        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True)
+        # Who may publish the inputs: the world's gid per topic (0: the ego state, k: sender k),
+        # bound before the command publisher is offered (bind_world); refused copies by reason.
+        self.world_prefix: bytes | None = None
+        self.world_gid: dict[int, bytes] = {}
+        self.book = intake.SenderBook()
+        self.refused: Counter = Counter()
+        self.next_tick = 0.0
+        self.reported: Counter = Counter()  # kind -> events this vehicle sent
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
         # leader-law follower's LeaderWatch, which switches it to OVM on its predecessor while
@@ -117,10 +120,13 @@ class VehicleController:
         self._cmd_matched = False
 
     def _subscribe(self, k: int):
-        return self.node.create_subscription(self._state_type, position_topic(k), _noop, qos.BROADCAST, raw=True)
+        return self.node.create_subscription(self._state_type, position_topic(k), _noop, intake.INPUT_BROADCAST,
+                                             raw=True)
 
     def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
-        self.event_pub.handle.publish_raw(cdr.world_event(max(step, 0) * self.dt_ns, max(step, 0), category, kind,
+        step = min(max(step, 0), self.last_step)  # never an absurd step from the input it reports
+        self.reported[kind] += 1
+        self.event_pub.handle.publish_raw(cdr.world_event(step * self.dt_ns, step, category, kind,
                                                           self.vehicle_id, value, detail))
 
     def subscriptions(self) -> list:
@@ -136,31 +142,50 @@ class VehicleController:
         self._publish_raw = self.cmd_pub.handle.publish_raw  # rclpy's publish() minus its type checks
 
     def on_ego(self, data) -> None:
-        _stamp, _vid, x, v, _a, step = wire.decode_vehicle_state(data)
-        self.ego = (step, x, v)
+        """The world's ego state: used if it decodes, is this vehicle's, finite, not older than the
+        held one and within the run; else refused (it changes nothing)."""
+        got = wire.read_vehicle_state(data)
+        if got is None:
+            return self.refuse(0, "malformed", intake.describe(data))
+        _stamp, vid, x, v, a, step, _last = got
+        reason = ("wrong_vehicle" if vid != self.vehicle_id else "beyond_run" if step > self.last_step
+                  else "not_finite" if not (math.isfinite(x) and math.isfinite(v))
+                  else "out_of_order" if self.ego is not None and step < self.ego[0] else None)
+        if reason is not None:
+            return self.refuse(0, reason, intake.describe(data))
+        if self.ego is None:
+            self.changed = True  # its inputs join the wait set now (run_controllers)
+        self.ego = (step, x, v, a)
 
     def on_input(self, k: int, data) -> None:
-        """One copy of sender k's broadcast, in the order the world published it: validated by
-        k's Receiver against this slot's time (a rejection is logged and reported)."""
-        stamp_ns, _vid, x, v, _a, slot = wire.decode_vehicle_state(data)
+        """One copy of sender k's broadcast from the world, in the order it published them.
+        Refused (changing nothing) if it does not decode, names another vehicle or is for a slot
+        past ``faults.slot_limit``; else validated by k's Receiver against its slot's time (a
+        rejection is logged and reported, and the slot's last copy completes the slot)."""
+        got = wire.read_vehicle_state(data)
+        if got is None:
+            return self.refuse(k, "malformed", intake.describe(data))
+        stamp_ns, vid, x, v, a, slot, last = got
+        if vid != k:
+            return self.refuse(k, "wrong_vehicle", intake.describe(data))
+        ego = self.ego
+        if slot > slot_limit(self.next_step, None if ego is None else ego[0], self.last_step):
+            return self.refuse(k, "ahead", intake.describe(data))
         now = slot * self.p.dt
         stamp = stamp_ns / 1e9
-        reason = self.receivers[k].offer(now, stamp, x, v)
+        reason = self.receivers[k].offer(now, stamp, x, v, a)
         if reason is not None:
-            detail = (f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped {stamp:.3f} s "
-                      f"at slot {slot}: {reason}")
-            self.log.warning(detail)
-            self.report(slot, REACTION, "rejected", float(k), detail)
-        if _U32.unpack_from(data, 12)[0] <= 1:  # an empty frame_id: the slot's last copy
-            if slot > self.complete.get(k, -1):
-                self.complete[k] = slot
+            self.rejected_report(k, f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped "
+                                 f"{stamp:.3f} s at slot {slot}: {reason}", slot)
+        if last and slot > self.complete.get(k, -1):  # an empty frame_id: the slot's last copy
+            self.complete[k] = slot
 
     def try_answer(self, stop: StopFlag) -> None:
         """Answer the ego step if every input link's slot has caught up with it."""
         ego = self.ego
         if ego is None or self.done or self.cmd_pub is None:
             return
-        step, x, v = ego
+        step, x, v, own_acc = ego
         if step < self.next_step:
             return
         complete = self.complete
@@ -184,7 +209,7 @@ class VehicleController:
             if law != self.p.model:
                 if k not in self.input_subs:
                     self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
-                    self.changed = True
+                    self.changed = True  # bound to the world's gid at its first copy (_late_bind)
                     self.report(step, INFO, "subscribed", float(k), f"vehicle {self.vehicle_id} subscribes to "
                                 f"{position_topic(k)} for {watch.law} (its leader's messages are stale)")
                 if complete.get(k, -1) < step:
@@ -194,14 +219,17 @@ class VehicleController:
             held = self.receivers[k].held
             if held is None:
                 return
-            seen[k] = held.position
-        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, model=law)
+            seen[k] = held
+        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, model=law, acceleration=own_acc,
+                                    last_command=self.last_command, memory=self.memory)
+        self.last_command = acc
         if not self._cmd_matched:
             self._wait_world(stop)
         self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
         self.next_step = step + 1
         self.done = step >= self.last_step
         if self.done:
+            self.tick(final=True)  # every refusal is reported before 'finished'
             self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
 
     def _wait_world(self, stop: StopFlag) -> None:
@@ -258,10 +286,15 @@ def _vehicle_ids(opts, ros_args: list[str]) -> list[int]:
 
 
 def _vehicle_id_from_params_file(path: str):
+    from platoon_ros.errors import InputError
+    from platoon_ros.untrusted import load_yaml_file
+
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError):
-        raise UsageError(f"--params-file {path!r}: not a readable YAML file") from None
+        data = load_yaml_file(path, "--params-file") or {}
+    except InputError as err:
+        raise UsageError(str(err)) from None
+    if not isinstance(data, dict):
+        raise UsageError(f"--params-file {path!r}: not a YAML mapping of node names")
     ids = {str(v["ros__parameters"]["vehicle_id"]) for v in data.values()
            if isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
            and "vehicle_id" in v["ros__parameters"]}
@@ -270,23 +303,6 @@ def _vehicle_id_from_params_file(path: str):
 
 class UsageError(Exception):
     pass
-
-
-def _scenario_from_world(node, stop: StopFlag, timeout_s: float = 30.0) -> dict:
-    from std_msgs.msg import String
-
-    sub = node.create_subscription(String, "/world/scenario", lambda _m: None, qos.LATCHED)
-    waiter = Waiter(node.context, [sub])
-    deadline = time.monotonic() + timeout_s
-    try:
-        while not stop.stopped and time.monotonic() < deadline:
-            for s in waiter.wait():
-                msgs = take_all(s)
-                if msgs:
-                    return yaml.safe_load(msgs[-1].data)
-        raise UsageError(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
-    finally:
-        node.destroy_subscription(sub)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -324,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
                 if scenario_file:
                     scenario = load_scenario(scenario_file)
                 else:
-                    scenario = resolve(_scenario_from_world(node, stop))
+                    scenario = resolve(intake.scenario_from_world(node, stop, UsageError))
             n = scenario["vehicles"]["count"]
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
@@ -351,31 +367,32 @@ def main(argv: list[str] | None = None) -> int:
 def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag) -> int:
     """The process's loop: one wait set over every hosted vehicle's subscriptions."""
     def wait_set():
-        route = {}
+        # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
+        # only once it holds an ego state, so a restarted one knows the step the run is at
+        route = {c.ego_sub: (c, 0) for c in controllers}
         for c in controllers:
-            route[c.ego_sub] = (c, 0)
-            for k, s in c.input_subs.items():
-                route[s] = (c, k)
+            if c.ego is not None:
+                for k, s in c.input_subs.items():
+                    route[s] = (c, k)
             c.changed = False
         return route, Waiter(nodes[0].context, list(route))
 
     route, waiter = wait_set()
     pending = list(controllers)
-    while pending and not stop.stopped:  # match the inputs, then offer the command topic
-        for c in [c for c in pending if c.inputs_matched()]:
+    while pending and not stop.stopped:  # match the inputs, bind them to the world, then offer the command topic
+        for c in [c for c in pending if c.inputs_matched() and c.bind()]:
             c.create_command_publisher()
             pending.remove(c)
         if pending:
             waiter.wait(5_000_000)
     running = len(controllers)
     while running and not stop.stopped:
-        for sub in waiter.wait(POLL_NS):
+        ready = waiter.wait(POLL_NS)
+        for c in controllers:
+            c.tick()
+        for sub in ready:
             c, k = route[sub]
-            for data in take_all(sub):
-                if k:
-                    c.on_input(k, data)
-                else:
-                    c.on_ego(data)
+            c.take(sub, k)
             c.try_answer(stop)
             if c.changed:  # a degraded follower subscribed to its predecessor
                 route, waiter = wait_set()

@@ -11,7 +11,8 @@ Each step j (README "The lockstep mechanism"):
    channel faults every copy of ``FaultPlan.published`` (all but the last marked
    ``frame_id = "more"``);
 3. collect ``/vehicle_<i>/cmd`` of step j from every live vehicle (by the ``step`` field, and
-   only from the publisher bound to vehicle i's node). In lockstep it waits for all of them;
+   only from the publisher bound to vehicle i's node; every input is checked and rate-limited,
+   docs/design/world-intake.md). In lockstep it waits for all of them;
    a vehicle that misses ``step_timeout`` or whose process exits is dead from then on and
    ``safety.timeout_policy`` answers for it. In realtime it takes what arrived by the
    wall-clock deadline and holds the last command of any vehicle that missed it;
@@ -40,31 +41,27 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from platoon_ros import bag as bagio
-from platoon_ros import cdr
+from platoon_ros import cdr, jsonout
 from platoon_ros.model import world as world_model
 from platoon_ros.model.channel import stamp_step
-from platoon_ros.model.control import inputs_of
-from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.vehicle import inputs_of
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, take_all
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 from platoon_ros.ros.vehicle_node import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, node_name,
                                           position_topic)
+from platoon_ros.ros.world_intake import DISTURB_TOPIC, UNKNOWN_NODE, WorldIntake, intake_qos  # noqa: F401
 
 # 3: the run finished, but faults were seen (injected, or a vehicle that died or went silent)
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_FAULTS, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-DISTURB_TOPIC = "/world/disturb"
 # How long the world waits for a killed vehicle's process to be gone.
 KILL_WAIT_S = 5.0
 # How long, at the end, for outside readers to acknowledge every state and event (flush_observers).
 OBSERVER_ACK_S = 5.0
 COLLISION, DISTURBANCE, FAULT, REACTION, INFO = 0, 1, 2, 3, 4
-# What rmw reports as the node of an endpoint whose node discovery has not named yet.
-UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
 PARAMETERS = {
     # name: (default, description, read_only)
@@ -83,30 +80,61 @@ PARAMETERS = {
                    "(up to graph_timeout) for a dead process's restart before the next step", True),
     "pids_file": ("", "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
                   "processes and a dead one is noticed at once; re-read when a vehicle is dead", True),
+    "stop_reason_file": ("", "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
+                         "process failed): the run then ends 'failed' with that reason, not 'interrupted'", True),
 }
 
 
 class StepRecorder:
-    """The run's bag: ``add`` queues a record, ``flush`` writes the queue (once per step)."""
+    """The run's bag: ``add`` queues a record, ``flush`` writes the queue (once per step).
+
+    Chunks end every second of simulated time (``bagio.CHUNK_NS`` of log time) and are handed
+    to the OS at once, so a world killed hard loses at most the last second. A failed write
+    (a full disk) raises ``bagio.BagWriteFailed`` once; the bag then keeps its complete chunks.
+    """
 
     def __init__(self, directory: str, compression: str | None, topics: list[tuple[str, str, dict]]):
         self.writer = bagio.BagWriter(directory, compression)
         for name, msgtype, qos_fields in topics:
             self.writer.add_topic(name, msgtype, bagio.Qos(**qos_fields))
         self._queue: list[tuple[str, int, bytes]] = []
+        # test hook (no real trigger for an unexpected world exception exists): raise at this flush
+        hook = os.environ.get("PLATOON_TEST_WORLD_RAISE_AT_FLUSH", "")
+        self._raise_at = int(hook) if hook.isdigit() else -1
+        self._flushes = 0
 
     def add(self, topic: str, log_time_ns: int, data: bytes) -> None:
         self._queue.append((topic, log_time_ns, data))
 
     def flush(self) -> None:
-        write = self.writer.write
-        for topic, log_time_ns, data in self._queue:
-            write(topic, log_time_ns, data)
-        self._queue = []
+        self._flushes += 1
+        if self._flushes == self._raise_at:
+            raise ZeroDivisionError(f"PLATOON_TEST_WORLD_RAISE_AT_FLUSH={self._raise_at}: injected")
+        self._write_queue()
 
-    def close(self, custom_data: dict[str, str]) -> None:
-        self.flush()
+    def _write_queue(self) -> None:
+        write = self.writer.write
+        queue, self._queue = self._queue, []
+        for topic, log_time_ns, data in queue:
+            write(topic, log_time_ns, data)
+
+    def sync(self) -> None:
+        """End the open chunk now (the scenario, before step 0)."""
+        self.writer.flush()
+
+    def states_durable(self) -> int:
+        """States in complete chunks: what the bag keeps whatever happens next."""
+        return self.writer.durable.get(bagio.STATES_TOPIC, 0)
+
+    def close(self, custom_data: dict[str, str]) -> str | None:
+        """Write what is queued and finalize; the one-line reason if the bag could not be written."""
+        if self.writer.failed is None:
+            try:
+                self._write_queue()
+            except bagio.BagWriteFailed:
+                pass
         self.writer.close(custom_data)
+        return self.writer.failed
 
 
 class RunFailed(Exception):
@@ -117,7 +145,7 @@ class Interrupted(Exception):
     pass
 
 
-class WorldNode:
+class WorldNode(WorldIntake):
     def __init__(self, node, scenario: dict, time_mode: str, step_timeout: float, stop: StopFlag):
         from platoon_msgs.msg import AccelerationCommand, PlatoonState, VehicleState, WorldEvent
         from rosgraph_msgs.msg import Clock
@@ -155,7 +183,7 @@ class WorldNode:
         # which vehicles listen to sender k's broadcast
         self.listeners = {k: 0 for k in range(1, n + 1)}
         for i in range(1, n + 1):
-            for k in inputs_of(p.model, self.road, i, n):
+            for k in inputs_of(p, self.road, i):
                 self.listeners[k] += 1
 
         noop = lambda _m: None  # noqa: E731 - taken by the wait loop
@@ -166,10 +194,13 @@ class WorldNode:
         self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
         self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST)
                         for k in range(1, n + 1)]
-        self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, qos.STEP, raw=True)
+        intake_profile = intake_qos()
+        self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, intake_profile, raw=True)
                         for i in range(1, n + 1)]
-        self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP)
-        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, qos.STEP, raw=True)
+        # operator requests, off the step's critical path: KEEP_LAST bounds what a flood can queue
+        self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP, raw=True)
+        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile,
+                                                    raw=True)
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
         self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
@@ -181,7 +212,7 @@ class WorldNode:
         self.bag_dir = ""
         self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
         self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
-        self.queued_disturbances: list[str] = []
+        self.queued_disturbances: list[tuple[bytes, bytes]] = []  # (CDR, sender gid)
         self.last_cmd = np.zeros(n)
         self.held_commands = 0
         self.late_commands = 0
@@ -207,6 +238,7 @@ class WorldNode:
         self.ignored_commands = 0
         self.vehicle_events = 0
         self.finished: set[int] = set()  # vehicles that said they sent their last command
+        self.init_intake()
         self._state_type = VehicleState
 
     # ----- set-up -------------------------------------------------------------------------------------
@@ -225,6 +257,7 @@ class WorldNode:
         self.bag_dir = str(Path(directory))
         self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
         self.bag.flush()
+        self.bag.sync()  # a bag that is readable at all holds the scenario
 
     # ----- liveness and identity -----------------------------------------------------------------------
     def read_pids(self) -> bool:
@@ -325,7 +358,9 @@ class WorldNode:
             self.event(j, REACTION, "restarted", i + 1, float(pid),
                        f"vehicle {i + 1}'s process was restarted as pid {pid}: waiting for it to rejoin")
             old = self.cmd_gid[i]
-            while not self.bind_commands(i, old):
+            old_events = {g for g, k in self.event_vehicle.items() if k == i}
+            # both of its new node's publishers: an event the world cannot name would be foreign
+            while not (self.bind_commands(i, old) and self.bind_events(i, old_events)):
                 if self.stop.stopped:
                     raise Interrupted()
                 if time.monotonic() > deadline or self.pidfds.get(i) is None or self._gone(i):
@@ -369,7 +404,10 @@ class WorldNode:
             return False
         if self.pids_file and not self.read_pids():
             return False
-        return all(self.cmd_gid[i] is not None or self.bind_commands(i) for i in range(self.n))
+        if not all(self.cmd_gid[i] is not None or self.bind_commands(i) for i in range(self.n)):
+            return False
+        bound = set(self.event_vehicle.values())
+        return all(i in bound or self.bind_events(i) for i in range(self.n))
 
     def wait_graph(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -633,73 +671,6 @@ class WorldNode:
             self.apply_policy(j)
         self.last_cmd[:] = self.acc[j]
 
-    def _take(self, sub, j: int, have) -> None:
-        if sub is self.sub_disturb:
-            self.queued_disturbances.extend(m.data for m in take_all(sub))
-            return
-        if sub is self.sub_vevents:
-            self._take_vehicle_events(j)
-            return
-        i = self.cmd_route[sub]
-        bag = self.bag
-        handle, msg_type = sub.handle, sub.msg_type
-        while True:
-            got = handle.take_message(msg_type, True)
-            if got is None:
-                return
-            data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            if gid != self.cmd_gid[i] and not self._from_vehicle(i, gid, j):
-                continue
-            _stamp, vid, step, a, _mode = wire.decode_command(data)
-            if bag is not None:
-                bag.add(self.cmd_topics[i], max(j, 0) * self.dt_ns, data)
-            if self.dead[i]:
-                self.ignored_commands += 1
-            elif have is not None and step == j and not have[i]:
-                self.acc[j, i] = a
-                have[i] = True
-                self._got += 1
-            elif j >= 0 and step < j:
-                self.late_commands += 1
-
-    def _from_vehicle(self, i: int, gid: bytes, j: int) -> bool:
-        """A command from a publisher that is not bound to vehicle i: ignored; reported unless it
-        is vehicle i's own restarted node before it has rejoined."""
-        self.ignored_commands += 1
-        if gid in self.rogue_reported:
-            return False
-        node = next((e for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
-                     if bytes(e.endpoint_gid) == gid), None)
-        name = UNKNOWN_NODE if node is None else node.node_name
-        # its own restarted node, or one whose node the graph does not know yet (a sample can
-        # arrive before discovery names its node): not reported now; a foreign one is on its
-        # next command
-        if (self.dead[i] or i in self.rejoining) and name in (node_name(i + 1), UNKNOWN_NODE):
-            return False
-        self.rogue_reported.add(gid)
-        who = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
-        self.event(j, FAULT, "foreign_command", i + 1, math.nan,
-                   f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
-                   f"({who}, gid {gid.hex()}): ignored")
-        return False
-
-    def _take_vehicle_events(self, j: int) -> None:
-        """Reactions the vehicles report (rejections, degraded/recovered): republished on
-        ``/world/events`` and recorded, as they are."""
-        from platoon_ros.bag import _decode_event
-
-        for data in take_all(self.sub_vevents):
-            e = _decode_event(bytes(data))
-            if e["kind"] == "finished":
-                self.finished.add(e["vehicle_id"])
-                continue
-            self.pub_events.handle.publish_raw(data)
-            if self.bag is not None:
-                self.bag.add(bagio.EVENTS_TOPIC, e["step"] * self.dt_ns, bytes(data))
-            self.vehicle_events += 1
-            self.events.append((e["step"], e["kind"], e["vehicle_id"], e["category"]))
-
     # ----- events -------------------------------------------------------------------------------------
     def event(self, j: int, category: int, kind: str, vid: int, value: float, detail: str) -> None:
         t_ns = max(j, 0) * self.dt_ns
@@ -717,31 +688,6 @@ class WorldNode:
                        f"vehicle {k + 1} headway {h[k]:.3f} m < vehicle length")
         self.below = below
 
-    def _apply_runtime_disturbances(self, j: int) -> None:
-        """``/world/disturb`` messages: one YAML disturbance each, validated like the scenario's."""
-        from platoon_ros.scenario import ScenarioError, _validate_disturbance
-
-        texts, self.queued_disturbances = self.queued_disturbances, []
-        for text in texts:
-            try:
-                ev = yaml.safe_load(text)
-                _validate_disturbance(self.s, 0, ev)
-                start = int(round(ev["time"] / self.p.dt))
-                if start < j:
-                    raise ScenarioError(f"time = {ev['time']!r}: already past (the world is at t = {j * self.p.dt:g} s)")
-            except (yaml.YAMLError, ScenarioError) as err:
-                reason = str(err).replace("disturbances[0]", "disturbance")
-                self.event(j, INFO, "disturbance_rejected", 0, math.nan, f"{DISTURB_TOPIC}: {reason}")
-                continue
-            add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
-            d = self.dist
-            d.velocity = np.where(np.isfinite(add.velocity), add.velocity, d.velocity)
-            d.acceleration = np.where(np.isfinite(add.acceleration), add.acceleration, d.acceleration)
-            d.any_velocity = d.any_velocity or add.any_velocity
-            d.any_acceleration = d.any_acceleration or add.any_acceleration
-            self.event(j, INFO, "disturbance_accepted", ev["vehicle"], math.nan,
-                       f"{DISTURB_TOPIC}: {yaml.safe_dump(ev, default_flow_style=True).strip()}")
-
     # ----- reporting ----------------------------------------------------------------------------------
     def report_progress(self, now: float) -> None:
         done = self.step_done + 1
@@ -752,13 +698,20 @@ class WorldNode:
               f"{rate:7.0f} steps/s  real-time factor {sim / wall:6.1f}x", file=sys.stderr, flush=True)
 
     def close(self, status: str, reason: str) -> dict:
-        wall = getattr(self, "t_end", time.monotonic()) - getattr(self, "t_start", time.monotonic())
+        """Finalize the bag (``custom_data`` status and reason) and return the run summary. A bag
+        that cannot be written (a full disk) turns the status into ``failed`` with that reason."""
+        start = getattr(self, "t_start", None)
+        wall = None if start is None else getattr(self, "t_end", time.monotonic()) - start
         done = self.step_done + 1
+        if self.bag is not None:
+            failed = self._close_bag(status, reason, done)
+            if failed is not None and status != "failed":
+                status, reason = "failed", self._bag_failure(failed)
         collisions = sum(1 for e in self.events if e[1] == "collision")
-        summary = {
+        return {
             "status": status, "reason": reason, "time_mode": self.time_mode,
             "steps": self.steps, "steps_done": done, "states_published": self.states_published,
-            "wall_time_s": wall, "steps_per_s": done / wall if wall > 0 else 0.0,
+            "wall_time_s": wall, "steps_per_s": done / wall if wall else None,
             "collisions": collisions, "events": len(self.events),
             "held_commands": self.held_commands, "late_commands": self.late_commands,
             "faults": self._counts(FAULT), "reactions": self._counts(REACTION),
@@ -766,9 +719,14 @@ class WorldNode:
             "ignored_commands": self.ignored_commands,
             "world_cpu_s": getattr(self, "cpu_s", None),
             "bag": self.bag_dir,
+            "states_in_bag": self.bag.states_durable() if self.bag is not None else 0,
         }
-        self._close_bag(status, done)
-        return summary
+
+    def _bag_failure(self, why: str) -> str:
+        """The one-line reason of a failed recording: what failed, and what the bag still holds."""
+        kept = self.bag.states_durable() if self.bag is not None else 0
+        held = f"steps 0..{kept - 1}" if kept else "no state"
+        return f"recording stopped after step {self.step_done}: {why}; the bag holds {held}"
 
     def _counts(self, category: int) -> dict[str, int]:
         out: dict[str, int] = {}
@@ -777,12 +735,12 @@ class WorldNode:
                 out[e[1]] = out.get(e[1], 0) + 1
         return out
 
-    def _close_bag(self, status: str, done: int) -> None:
-        if self.bag is not None:
-            self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
-                            "states_published": str(self.states_published),
-                            "steps_done": str(done), "held_commands": str(self.held_commands),
-                            "faults": json.dumps(self._counts(FAULT))})
+    def _close_bag(self, status: str, reason: str, done: int) -> str | None:
+        """The reason the bag could not be written, or None."""
+        return self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
+                               "reason": reason, "states_published": str(self.states_published),
+                               "steps_done": str(done), "held_commands": str(self.held_commands),
+                               "faults": json.dumps(self._counts(FAULT))})
 
 
 def declare_parameters(node) -> dict:
@@ -811,6 +769,7 @@ def main(argv: list[str] | None = None) -> int:
     world = None
     services = None
     summary_file = ""
+    prm: dict = {}
     status, reason, code = "ok", "", EXIT_OK
     try:
         node = Node("world", parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -852,6 +811,8 @@ def main(argv: list[str] | None = None) -> int:
         if world._counts(FAULT):
             status, reason, code = "faults", "finished with faults: " + ", ".join(
                 f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
+    except bagio.BagWriteFailed as err:  # a full disk: the complete chunks stay readable
+        status, reason, code = "failed", world._bag_failure(str(err)) if world else str(err), EXIT_FAILED
     except (ScenarioError, bagio.BagError) as err:
         status, reason, code = "error", str(err), EXIT_USAGE
     except ParameterException as err:
@@ -860,21 +821,53 @@ def main(argv: list[str] | None = None) -> int:
         status, reason, code = "failed", str(err), EXIT_FAILED
     except Interrupted:
         done = world.step_done if world is not None else -1
-        status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", EXIT_INTERRUPTED
+        why = _stop_reason(prm.get("stop_reason_file", "") if prm else "")
+        if why:  # the launcher stopped the run because a process of it failed
+            status, reason, code = "failed", why, EXIT_FAILED
+        else:
+            status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", \
+                EXIT_INTERRUPTED
+    except Exception as err:  # noqa: BLE001 - a bug or an unforeseen failure: a finalized bag that says so
+        status, reason, code = "crashed", _one_line(err), EXIT_FAILED
     finally:
-        summary = world.close(status, reason) if world is not None else {"status": status, "reason": reason}
+        try:
+            summary = world.close(status, reason) if world is not None else {"status": status, "reason": reason}
+        except Exception as err:  # noqa: BLE001 - the summary must still be written
+            summary = {"status": "crashed", "reason": f"finalizing the run: {_one_line(err)}"}
+        if summary["status"] != status and code in (EXIT_OK, EXIT_FAULTS, EXIT_INTERRUPTED):
+            code = EXIT_FAILED  # the bag could not be finalized
         if summary_file:
             tmp = Path(summary_file + ".tmp")
-            tmp.write_text(json.dumps(summary))
+            tmp.write_text(jsonout.dumps(summary))
             tmp.replace(summary_file)
-        elif reason:
-            print(f"world_node: {status}: {reason}", file=sys.stderr)
+        elif summary["reason"]:
+            print(f"world_node: {summary['status']}: {summary['reason']}", file=sys.stderr)
         if services is not None:
             services.stop()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _one_line(err: BaseException) -> str:
+    """``Type: message``, first line, at most 300 characters."""
+    text = str(err).strip().splitlines()
+    line = f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+    return line if len(line) <= 300 else line[:297] + "..."
+
+
+def _stop_reason(path: str) -> str:
+    """The launcher's one-line reason for stopping the run (written before its SIGINT), or ""."""
+    if not path:
+        return ""
+    try:
+        with open(path, "rb") as f:
+            text = f.read(1000).decode("utf-8", "replace")
+    except OSError:
+        return ""
+    lines = text.strip().splitlines()
+    return lines[0] if lines else ""
 
 
 def main_exit() -> None:
