@@ -8,7 +8,6 @@ Ploeg filter under constant inputs), and the same law on floats against arrays, 
 from __future__ import annotations
 
 import ast
-import copy
 import importlib
 import math
 
@@ -16,18 +15,17 @@ import numpy as np
 import pytest
 from conftest import CONFIG, REPO
 
+from platoon_ros.engine import simulate
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.acc import ACC
 from platoon_ros.model.controllers.base import Neighbour, Observation
-from platoon_ros.model.controllers.cacc_path import CACCPath, CACCPathRing
+from platoon_ros.model.controllers.cacc_path import CACCPath
 from platoon_ros.model.controllers.cacc_ploeg import CACCPloeg
 from platoon_ros.model.controllers.follower_stopper import FollowerStopper
 from platoon_ros.model.controllers.idm import IDM
-from platoon_ros.model.fleet import NUMPY_OPS, Fleet
-from platoon_ros.model.kernel import StepKernel, run_batch
-from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.fleet import NUMPY_OPS
 from platoon_ros.model.vehicle import FLOAT_OPS
-from platoon_ros.scenario import load_scenario
+from platoon_ros.scenario import ScenarioError, load_scenario
 
 LENGTH = 5.0
 NEW = ("idm", "acc", "cacc_ploeg", "cacc_path", "follower_stopper")
@@ -186,14 +184,13 @@ def test_path_hand_states():
     assert both(CACCPath(), d, gap=9.0, v=15.0, vp=16.0, vl=17.0) == pytest.approx(0.66, rel=1e-14)
 
 
-def test_path_ring_closure_puts_the_predecessor_in_the_leaders_place():
+def test_path_ring_closure_is_the_law_with_the_predecessor_as_leader():
     k = {"spacing": 5.0, "c1": 0.5, "xi": 1.25, "omega_n": 0.25}
     closure, ck = CACCPath().ring_closure(k)
-    assert isinstance(closure, CACCPathRing) and ck == k
-    assert [i.source for i in closure.inputs] == ["predecessor"]
-    # s = 9, v = 20, v_p = 19, u_p = 0.5 (the leader's terms take v_p, u_p):
+    assert type(closure) is CACCPath and ck == k
+    # what the ring leader sees: vehicle 1 as predecessor and leader. s = 9, v = 20, v_1 = 19, u_1 = 0.5:
     # 0.25 + 0.25 - 0.375 (1) - 0.25 (1) - 0.0625 (5 - 9) = 0.5 - 0.625 + 0.25 = 0.125
-    assert both(closure, ck, gap=9.0, v=20.0, vp=19.0, up=0.5, vl=123.0, ul=-45.0) == 0.125
+    assert both(closure, ck, gap=9.0, v=20.0, vp=19.0, up=0.5, vl=19.0, ul=0.5) == 0.125
 
 
 # --- FollowerStopper ---------------------------------------------------------------------------------
@@ -225,6 +222,16 @@ def test_follower_stopper_degenerate_windows_do_not_divide_by_zero():
     assert both(FollowerStopper(), k, gap=5.5, v=10.0, vp=10.0) == pytest.approx(50.0, rel=1e-14)
 
 
+def test_follower_stopper_windows_must_nest():
+    d = FollowerStopper.defaults()
+    assert FollowerStopper.check(d) is None
+    assert FollowerStopper.check({**d, "dx_2_0": 4.0}) == "dx_1_0, dx_2_0, dx_3_0 = 4.5, 4, 6: must not decrease"
+    assert FollowerStopper.check({**d, "d_3": 2.0}) == "d_1, d_2, d_3 = 1.5, 1, 2: must not increase"
+    with pytest.raises(ScenarioError, match=r"^model: d_1, d_2, d_3 = 1, 1, 2: must not increase "
+                                            r"\(controller follower_stopper\)$"):
+        load_scenario(CONFIG / "ring_ovm.yaml", ["model={type: follower_stopper, d_1: 1, d_3: 2}"])
+
+
 # --- arrays against floats, bit for bit ---------------------------------------------------------
 def _random_k(law, rng, runs):
     out = {}
@@ -237,9 +244,9 @@ def _random_k(law, rng, runs):
     return out
 
 
-@pytest.mark.parametrize("name", NEW + ("cacc_path_ring",))
+@pytest.mark.parametrize("name", NEW)
 def test_arrays_and_floats_give_the_same_bits(name):
-    law = CACCPathRing() if name == "cacc_path_ring" else controllers.get(name)
+    law = controllers.get(name)
     rng = np.random.default_rng(sum(map(ord, name)))
     runs, n = 4, 60
     k = _random_k(law, rng, runs)
@@ -334,58 +341,51 @@ def test_setup_py_registers_every_built_in_as_an_entry_point():
         assert getattr(importlib.import_module(module), attr) is cls
 
 
-# --- in the engine: the Fleet runs these laws as written ---------------------------------------------
-def _kernel(model: str, count: int, length: float, duration: float, extra=()):
-    s = load_scenario(CONFIG / "ring_ovm.yaml", [f"vehicles.count={count}", f"road.length={length}",
+# --- in the engine: scenarios name these laws and their parameters ---------------------------------------
+def _run(model: str, count: int, length: float, duration: float, extra=()):
+    s = load_scenario(CONFIG / "ring_ovm.yaml", [f"model={model}", f"vehicles.count={count}", f"road.length={length}",
                                                 f"initial.headway={length / count}",
                                                 f"simulation.duration={duration}", *extra])
-    s = copy.deepcopy(s)
-    s["model"]["type"] = model  # the scenario does not accept these names yet; the kernel does
-    return StepKernel(s, runs=1, keep_commands=True), Platoon.from_scenario(s)
+    r = simulate(s)
+    return r.position[:, 0, :], r.velocity[:, 0, :], r.acceleration[:, 0, :]
 
 
 def test_ploeg_on_the_ring_follows_the_recurrence_in_the_engine():
-    kernel, p = _kernel("cacc_ploeg", 6, 132.0, 4.0)
-    run_batch(kernel, Fleet(p, CACCPloeg.defaults(), 1))
-    x, v, acc, u = (a[:, 0, :] for a in (kernel.position, kernel.velocity, kernel.acceleration, kernel.command))
+    x, v, u = _run("{type: cacc_ploeg, h: 0.5, kp: 0.2, kd: 0.7}", 6, 132.0, 4.0)
+    # ideal dynamics: the command is the applied acceleration, which is also what the broadcast carries
     prev_u = np.zeros(6)
-    prev_a = np.zeros(6)
-    for j in range(kernel.steps + 1):
+    for j in range(x.shape[0]):
         xp = np.append(x[j, 1:], x[j, 0] + 132.0)
         s = xp - x[j] - 5.0
         vp, up = np.roll(v[j], -1), np.roll(prev_u, -1)
-        want = prev_u + 0.1 / 0.5 * (-prev_u + 0.2 * (s - 2.0 - 0.5 * v[j]) + 0.7 * (vp - v[j] - 0.5 * prev_a) + up)
+        want = prev_u + 0.1 / 0.5 * (-prev_u + 0.2 * (s - 2.0 - 0.5 * v[j]) + 0.7 * (vp - v[j] - 0.5 * prev_u) + up)
         np.testing.assert_allclose(u[j], want, rtol=0, atol=1e-12)
-        prev_u, prev_a = u[j], acc[j]
+        prev_u = u[j]
     assert np.abs(u).max() > 0.5  # it did something
 
 
 def test_path_on_the_ring_uses_the_leader_and_its_closure_in_the_engine():
-    kernel, p = _kernel("cacc_path", 5, 110.0, 3.0)
-    run_batch(kernel, Fleet(p, CACCPath.defaults(), 1))
-    x, v, u = (a[:, 0, :] for a in (kernel.position, kernel.velocity, kernel.command))
+    x, v, u = _run("{type: cacc_path}", 5, 110.0, 3.0)
     prev_u = np.zeros(5)
-    for j in range(kernel.steps + 1):
+    for j in range(x.shape[0]):
         xp = np.append(x[j, 1:], x[j, 0] + 110.0)
         eps = 5.0 - (xp - x[j] - 5.0)
         vp, up = np.roll(v[j], -1), np.roll(prev_u, -1)
-        vl, ul = v[j, -1], prev_u[-1]
-        # followers: a3 = -0.3, a4 = -0.1, a5 = -0.04 (xi = 1); the ring leader: v_N, u_N := v_1, u_1
+        vl, ul = np.full(5, v[j, -1]), np.full(5, prev_u[-1])
+        vl[-1], ul[-1] = v[j, 0], prev_u[0]  # the ring leader's leader is vehicle 1
+        # a3 = -0.3, a4 = -0.1, a5 = -0.04 (xi = 1)
         want = 0.5 * up + 0.5 * ul - 0.3 * (v[j] - vp) - 0.1 * (v[j] - vl) - 0.04 * eps
-        want[-1] = 0.5 * up[-1] + 0.5 * up[-1] - 0.3 * (v[j, -1] - vp[-1]) - 0.1 * (v[j, -1] - vp[-1]) - 0.04 * eps[-1]
         np.testing.assert_allclose(u[j], want, rtol=0, atol=1e-12)
         prev_u = u[j]
+    assert np.abs(u).max() > 0.5
 
 
 def test_idm_ring_forms_a_stop_and_go_wave():
     # Sugiyama's ring as FLOW sets it up: 22 vehicles on 230 m, IDM with T = 1 s; a 1 m jitter grows
-    kernel, p = _kernel("idm", 22, 230.0, 300.0, ["initial.perturbation.position=[0.0,1.0]",
-                                                  "initial.perturbation.velocity=[0.0,0.0]"])
-    run_batch(kernel, Fleet(p, {**IDM.defaults(), "T": 1.0}, 1))
-    v = kernel.velocity[:, 0, :]
+    x, v, _ = _run("{type: idm, T: 1.0}", 22, 230.0, 300.0, ["initial.perturbation.position=[0.0,1.0]",
+                                                             "initial.perturbation.velocity=[0.0,0.0]"])
     early, late = v[100].std(), v[-1].std()
     assert early < 0.1 and late > 2.0  # the wave grew thirtyfold
     assert v.min() == 0.0  # some vehicles come to a stop (and never reverse)
-    x = kernel.position[:, 0, :]
     gaps = np.concatenate([np.diff(x, axis=1), (x[:, :1] + 230.0 - x[:, -1:])], axis=1) - 5.0
     assert gaps.min() > 1.0  # stop and go, no collision

@@ -8,17 +8,17 @@ a4 = -(xi + sqrt(xi^2 - 1)) omega_n c1, a5 = -omega_n^2.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from platoon_ros.model.controllers.acc import ACC
 from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
 from platoon_ros.model.controllers.idm import gap
 
-PREDECESSOR = Input("predecessor", ("position", "velocity", "command"))
-
 
 class CACCPath(Controller):
+    """The ring leader has no leader ahead: it sees vehicle 1 (its predecessor, at x_1 + L) as its
+    leader too (the default ring closure), so the predecessor fills both terms, as in T-OVM's closure."""
+
     name = "cacc_path"
     summary = ("(1 - c1) u_{i+1} + c1 u_N + a3 (v_i - v_{i+1}) + a4 (v_i - v_N) - omega_n^2 (spacing - s), "
                "a3 = -(2 xi - c1 (xi + sqrt(xi^2 - 1))) omega_n, a4 = -(xi + sqrt(xi^2 - 1)) omega_n c1")
@@ -30,7 +30,7 @@ class CACCPath(Controller):
         Param("xi", 1.0, 1.0, unit="1", doc="damping ratio"),
         Param("omega_n", 0.2, 0.0, low_open=True, unit="rad/s", doc="bandwidth"),
     )
-    inputs = (PREDECESSOR, Input("leader", ("velocity", "command")))
+    inputs = (Input("predecessor", ("position", "velocity", "command")), Input("leader", ("velocity", "command")))
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
         c1, xi, wn = k["c1"], k["xi"], k["omega_n"]
@@ -43,24 +43,7 @@ class CACCPath(Controller):
         return (1.0 - c1) * pred.command + c1 * lead.command + a3 * (v - pred.velocity) \
             + a4 * (v - lead.velocity) + a5 * epsilon
 
-    def ring_closure(self, k: Params) -> tuple[Controller, dict[str, Any]]:
-        """The ring leader has no leader ahead: it runs the same law with vehicle 1 (its predecessor,
-        at x_1 + L) in the leader's place, as T-OVM's closure puts the predecessor in both terms."""
-        return CACCPathRing(), dict(k)
-
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]]:
         """While the leader's broadcast is stale: ACC with its defaults (a time headway instead of 5 m)."""
         return ACC(), ACC.defaults()
 
-
-class CACCPathRing(Controller):
-    """cacc_path with the predecessor as the leader: the ring leader's closure (not registered)."""
-
-    name = "cacc_path_ring"
-    summary = "cacc_path with u_N, v_N replaced by u_{i+1}, v_{i+1}"
-    source = CACCPath.source
-    params = CACCPath.params
-    inputs = (PREDECESSOR,)
-
-    def acceleration(self, k: Params, obs: Observation) -> Any:
-        return CACCPath().acceleration(k, dataclasses.replace(obs, leader=obs.predecessor))

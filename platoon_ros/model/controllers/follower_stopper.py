@@ -33,6 +33,16 @@ class FollowerStopper(Controller):
     )
     inputs = (Input("predecessor", ("position", "velocity")),)
 
+    @classmethod
+    def check(cls, k: Params) -> str | None:
+        """The windows must nest, dx_1 <= dx_2 <= dx_3, at every closing speed."""
+        if not k["dx_1_0"] <= k["dx_2_0"] <= k["dx_3_0"]:
+            return (f"dx_1_0, dx_2_0, dx_3_0 = {k['dx_1_0']:g}, {k['dx_2_0']:g}, {k['dx_3_0']:g}: "
+                    f"must not decrease")
+        if not k["d_1"] >= k["d_2"] >= k["d_3"]:
+            return f"d_1, d_2, d_3 = {k['d_1']:g}, {k['d_2']:g}, {k['d_3']:g}: must not increase"
+        return None
+
     def acceleration(self, k: Params, obs: Observation) -> Any:
         ops, v, lead = obs.ops, obs.velocity, obs.predecessor.velocity
         dx = gap(obs)
@@ -42,7 +52,7 @@ class FollowerStopper(Controller):
         dx_2 = k["dx_2_0"] + 1.0 / (2.0 * k["d_2"]) * square
         dx_3 = k["dx_3_0"] + 1.0 / (2.0 * k["d_3"]) * square
         w = ops.minimum(ops.maximum(lead, 0.0), k["v_des"])
-        # a branch with a width <= 0 is never taken; the guard only avoids dividing by zero in it
+        # an empty window (equal bounds) is never taken; the guard only avoids dividing by zero in it
         w12, w23 = dx_2 - dx_1, dx_3 - dx_2
         w12, w23 = ops.where(w12 > 0.0, w12, 1.0), ops.where(w23 > 0.0, w23, 1.0)
         v_cmd = ops.where(dx <= dx_1, 0.0,

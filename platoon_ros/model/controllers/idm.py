@@ -14,8 +14,9 @@ GAP_FLOOR = 1e-3
 
 def gap(obs: Observation) -> Any:
     """The bumper-to-bumper gap to the predecessor: x_{i+1} - x_i - l (a fresh value)."""
-    s = obs.predecessor.position - obs.position
-    return s - obs.vehicle_length
+    s = obs.headway()
+    s -= obs.vehicle_length
+    return s
 
 
 class IDM(Controller):
