@@ -13,8 +13,9 @@ import math
 
 import numpy as np
 import pytest
-from conftest import CONFIG, REPO
+from conftest import CONFIG, REPO, platoon_cli
 
+from platoon_ros import bag
 from platoon_ros.engine import simulate
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.acc import ACC
@@ -389,3 +390,23 @@ def test_idm_ring_forms_a_stop_and_go_wave():
     assert v.min() == 0.0  # some vehicles come to a stop (and never reverse)
     gaps = np.concatenate([np.diff(x, axis=1), (x[:, :1] + 230.0 - x[:, -1:])], axis=1) - 5.0
     assert gaps.min() > 1.0  # stop and go, no collision
+
+
+# --- on the ROS graph: the vehicle nodes run the same laws, bit for bit ------------------------------------
+@pytest.mark.parametrize("model", ["{type: idm, T: 1.0, delta: 3.5}", "{type: acc, h: 0.9}",
+                                   "{type: follower_stopper, v_des: 6.0}"])
+def test_predecessor_laws_are_bit_for_bit_equal_on_both_backends(model, tmp_path):
+    # (the CACCs read the predecessor's command, which the ROS broadcast does not carry yet)
+    sets = [f"model={model}", "simulation.duration=20", "vehicles.count=8", "road.length=84", "initial.headway=10.5"]
+    args = [a for s in sets for a in ("--set", s)]
+    a, b = tmp_path / "inprocess", tmp_path / "ros"
+    got = platoon_cli("run", str(CONFIG / "ring_ovm.yaml"), *args, "--backend", "inprocess", "--out", str(a))
+    assert got.returncode == 0, got.stderr
+    got = platoon_cli("run", str(CONFIG / "ring_ovm.yaml"), *args, "--vehicles-per-process", "4", "--out", str(b),
+                      "--no-progress", timeout=300)
+    assert got.returncode == 0, got.stderr
+    ra, rb = bag.read_run(a), bag.read_run(b)
+    assert ra.complete and rb.complete and ra.position.shape == (201, 8)
+    for name in ("position", "velocity", "acceleration"):
+        assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
+    assert np.abs(ra.acceleration).max() > 0.1  # the law acted
