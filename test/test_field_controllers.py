@@ -275,7 +275,7 @@ def test_arrays_and_floats_give_the_same_bits(name):
             assert isinstance(one, float) and one == got[r, i], (name, r, i, kr)
 
 
-def test_power_op_on_floats_is_numpys():
+def test_power_and_exp_ops_on_floats_are_numpys():
     # the IDM's (v / v0)^delta: math's pow and numpy's (SIMD) pow differ in the last bit now and then
     rng = np.random.default_rng(5)
     base, exponent = rng.uniform(0.0, 3.0, 4000), rng.uniform(0.1, 8.0, 4000)
@@ -283,6 +283,9 @@ def test_power_op_on_floats_is_numpys():
     on_floats = [FLOAT_OPS.power(b, e) for b, e in zip(base.tolist(), exponent.tolist(), strict=True)]
     assert all(isinstance(f, float) for f in on_floats)
     assert np.array_equal(on_arrays, np.array(on_floats))
+    # exp likewise (no built-in law uses it; a user's may)
+    x = rng.uniform(-20.0, 20.0, 4000)
+    assert np.array_equal(NUMPY_OPS.exp(x), np.array([FLOAT_OPS.exp(t) for t in x.tolist()]))
     # with the free-road term dominating, the IDM itself carries those bits through
     k = {**IDM.defaults(), "v0": 4.0, "delta": 2.7}
     v = rng.uniform(4.0, 12.0, (1, 400))

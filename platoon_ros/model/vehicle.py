@@ -22,8 +22,12 @@ from platoon_ros.model.platoon import Platoon
 class _FloatOps:
     maximum = staticmethod(max)
     minimum = staticmethod(min)
-    sqrt = staticmethod(math.sqrt)
-    exp = staticmethod(math.exp)
+    sqrt = staticmethod(math.sqrt)  # correctly rounded in both
+
+    @staticmethod
+    def exp(a: Any) -> Any:
+        # numpy's (SIMD) exp, not math.exp: they differ in the last bit for about one value in twenty
+        return float(np.exp(a))
 
     @staticmethod
     def where(c: Any, a: Any, b: Any) -> Any:
