@@ -12,6 +12,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from platoon_ros.model import controllers, integrator
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
 from platoon_ros.model.platoon import Platoon
@@ -20,12 +22,21 @@ from platoon_ros.model.platoon import Platoon
 class _FloatOps:
     maximum = staticmethod(max)
     minimum = staticmethod(min)
-    sqrt = staticmethod(math.sqrt)
-    exp = staticmethod(math.exp)
+    sqrt = staticmethod(math.sqrt)  # correctly rounded in both
+
+    @staticmethod
+    def exp(a: Any) -> Any:
+        # numpy's (SIMD) exp, not math.exp: they differ in the last bit for about one value in twenty
+        return float(np.exp(a))
 
     @staticmethod
     def where(c: Any, a: Any, b: Any) -> Any:
         return a if c else b
+
+    @staticmethod
+    def power(a: Any, b: Any) -> Any:
+        # numpy's (SIMD) pow, not math.pow: they differ in the last bit for about one value in twenty
+        return float(np.power(a, b))
 
 
 FLOAT_OPS = _FloatOps()
