@@ -82,7 +82,7 @@ def test_every_scenario_key_is_in_the_schema_with_its_default():
     doc = _read("docs/reference/scenario-schema.md")
     rows = _rows(_section(doc, "## Top level"))
     leaves = _dotted_leaves(scenario.DEFAULTS)
-    assert len(leaves) > 30
+    assert len(leaves) > 25  # the model section is the controller's own (docs/reference/controllers.md)
     missing = [k for k in leaves if k not in rows]
     assert not missing, f"docs/reference/scenario-schema.md 'Top level' has no row for {missing}"
     for key in leaves:
@@ -223,7 +223,8 @@ CATEGORY_NAMES = ("COLLISION", "DISTURBANCE", "FAULT", "REACTION", "INFO")
 def _emitted_event_kinds() -> set[tuple[str, str]]:
     """(category, kind) of every event the sources emit with a literal kind."""
     found = set()
-    for rel in ("platoon_ros/ros/world_node.py", "platoon_ros/ros/vehicle_node.py", "platoon_ros/model/faults.py"):
+    rels = sorted(str(p.relative_to(REPO)) for p in (REPO / "platoon_ros" / "ros").rglob("*.py"))
+    for rel in [*rels, "platoon_ros/model/faults.py"]:
         src = _read(rel)
         found |= set(re.findall(r"\b(" + "|".join(CATEGORY_NAMES) + r"), \"([a-z_]+)\"", src))
         found |= {("FAULT", k) for k in re.findall(r"self\.mark_dead\([^\"\n]*\"([a-z_]+)\"", src)}

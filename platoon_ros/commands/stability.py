@@ -31,6 +31,10 @@ def main(args) -> int:
     from platoon_ros.stability_report import analyse
 
     s = load_scenario(args.scenario, args.overrides)
+    from platoon_ros.model.stability import MODELS
+
+    if s["model"]["type"] not in MODELS:
+        return _any_law(s, args)
     report = analyse(s, critical_delays=args.critical_delay)
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
@@ -46,6 +50,42 @@ def main(args) -> int:
         print(dumps(report, indent=2))
     else:
         print(format_report(report))
+    return 0
+
+
+def _any_law(s: dict, args) -> int:
+    """A law beyond the paper's: the numerical linearisation (``model.linear``) of its controller."""
+    from platoon_ros.cli import UsageError
+    from platoon_ros.errors import InputError
+    from platoon_ros.model import controllers, linear
+    from platoon_ros.model.platoon import Platoon
+    from platoon_ros.stability_report import link_delays
+
+    for flag, given in (("--critical-delay", args.critical_delay), ("--safe-delay", args.safe_delay),
+                        ("--plots", args.plots), ("--measure", args.measure)):
+        if given:
+            raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s['model']['type']}")
+    p = Platoon.from_scenario(s)
+    law = controllers.get(p.model)
+    leader_v = None if p.ring else float(s["leader"]["v0"])
+    try:
+        r = linear.analyse(law, dict(p.params or {}), p.V, p.count, p.ring_length, p.dt, link_delays(s),
+                           leader_velocity=leader_v, vehicle_length=p.vehicle_length)
+    except (InputError, linear.EquilibriumError) as err:
+        raise UsageError(f"stability of {law.name}: {err}") from None
+    report = {"scenario": s["name"], "method": "numerical linearisation of the controller (model.linear)",
+              **r.as_dict()}
+    if args.json:
+        print(dumps(report, indent=2))
+        return 0
+    c, d = report["continuous"], report["discrete"]
+    print(f"{s['name']}: {law.name} {report['params']}, N = {p.count}, "
+          f"{'ring' if p.ring else 'open road'}; equilibrium v = {report['equilibrium']['velocity']:.4g} m/s")
+    print(f"  continuous time: max Re(lambda) = {c['max_real']:+.4g} 1/s ({c['verdict']})")
+    if d is not None:
+        print(f"  one-step map (dt = {p.dt:g} s): spectral radius {d['spectral_radius']:.6f} ({d['verdict']})")
+    for kind, st in (report["string"] or {}).items():
+        print(f"  string stability ({kind}): {st}")
     return 0
 
 
