@@ -153,15 +153,23 @@ def test_strict_json_maps_non_finite_numbers_to_null():
                                   "e": [2.0, None, "NaN"]}
 
 
+def _overflowing_bag(scenario, out, overrides) -> None:
+    """A bag whose states overflow from step 10 on (vehicle 3 at 1e308 m/s). A scenario can no longer
+    ask for it (a disturbance that makes a state non-finite is refused), but a bag can hold anything."""
+    s = load_scenario(scenario, overrides)
+    r = engine.simulate(s)
+    r.velocity[10:, :, 2] = 1.0e308
+    r.position[11:, 0, 2] = np.cumsum(np.full(r.position.shape[0] - 11, 1.0e308 * 0.1)) + r.position[10, 0, 2]
+    bagio.write_run(r, out)
+
+
 def test_analyze_json_of_an_overflowing_run_is_strict(tmp_path):
-    """set_velocity 1e308 overflows the positions: metrics that are not finite are null, every
-    other one is what the in-process analysis computes."""
+    """States that overflow: metrics that are not finite are null, every other one is what the
+    in-process analysis computes."""
     from platoon_ros.commands.analyze import analyze_bag
 
     out = tmp_path / "inf"
-    proc = platoon_cli("run", str(RING), "--backend", "inprocess", "--out", str(out), "--set", "simulation.duration=5",
-                       "--set", "disturbances=[{time: 1.0, vehicle: 3, set_velocity: 1.0e+308}]")
-    assert proc.returncode == 0, proc.stderr
+    _overflowing_bag(RING, out, ["simulation.duration=5"])
     got = analyze_json(out)
     _, ref = analyze_bag(str(out), 0.0, 0.5)
     loose = json.loads(json.dumps(ref))  # Python's own JSON: NaN/Infinity tokens
@@ -194,9 +202,7 @@ def test_stability_json_measured_on_an_overflowing_run_is_strict(tmp_path):
 
     scenario = CONFIG / "open_tovm_delay.yaml"
     out = tmp_path / "inf"
-    over = "disturbances=[{time: 1.0, vehicle: 3, set_velocity: 1.0e+308}]"
-    proc = platoon_cli("run", str(scenario), "--backend", "inprocess", "--out", str(out), "--set", over)
-    assert proc.returncode == 0, proc.stderr
+    _overflowing_bag(scenario, out, [])
     proc = platoon_cli("stability", str(scenario), "--json", "--measure", str(out))
     assert proc.returncode == 0, proc.stderr
     got = strict_loads(proc.stdout)["measured"]
