@@ -233,7 +233,12 @@ def test_supervise_kills_and_restarts_a_stalled_vehicle_which_rejoins(live):  # 
     (back,) = [e for e in rec.events if e["kind"] == "rejoined"]
     assert back["step"] == timeout["step"] + 1  # it misses only the step at which it was found silent
     cmds = commands(run.out, vid)
-    assert timeout["step"] not in cmds and back["step"] in cmds and max(cmds) == 2000
+    j, a = timeout["step"], rec.acceleration[:, vid - 1]
+    # the step it was silent for is held, whatever comes for it later (the restarted node may still
+    # answer that step's latched ego state: the bag records such a late command, the world ignores it)
+    assert a[j] == a[j - 1]
+    assert back["step"] in cmds and max(cmds) == 2000
+    assert all(a[k] == cmds[k][0] for k in range(back["step"], 2001))  # its commands are applied again
 
 
 def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
