@@ -52,6 +52,9 @@ DEFAULTS: dict[str, Any] = {
     "initial": {"headway": None, "perturbation": {"position": [0.0, 0.0], "velocity": [0.0, 0.0], "seed": 1}},
     "simulation": {"dt": 0.1, "duration": 60.0, "time_mode": "lockstep"},
     "network": {"leader": dict(_LINK), "predecessor": dict(_LINK), "seed": None},
+    # each vehicle's actuator (model.kernel.Dynamics): the command clipped to [-decel_max, accel_max],
+    # then a first-order lag tau (s); the defaults are today's point masses, bit for bit
+    "dynamics": {"tau": 0.0, "accel_max": math.inf, "decel_max": math.inf},
     "disturbances": [],
     "faults": [],
     # how vehicles and the world answer faults (platoon_ros.model.faults.SAFETY_DEFAULTS)
@@ -211,6 +214,19 @@ def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
     return out
 
 
+def _validate_dynamics(s: dict) -> None:
+    d = s["dynamics"]
+    tau = d["tau"]
+    if not _is_number(tau) or not math.isfinite(tau) or tau < 0:
+        raise ScenarioError(f"dynamics.tau = {show(tau)}: must be a finite number of seconds >= 0")
+    d["tau"] = float(tau)
+    for key in ("accel_max", "decel_max"):
+        v = d[key]
+        if not _is_number(v) or math.isnan(v) or not v > 0:
+            raise ScenarioError(f"dynamics.{key} = {show(v)}: must be a number > 0 (m/s^2; .inf: no bound)")
+        d[key] = float(v)
+
+
 def _validate_model(s: dict) -> None:
     """Each parameter of the controller against its declared range, then the controller's own check."""
     model = s["model"]
@@ -272,6 +288,7 @@ def _validate(s: dict) -> None:
         raise ScenarioError(f"vehicles.count = {count}: over the limit of {MAX_VEHICLES} vehicles")
     _set_float(s, "vehicles.length", positive=True)
     _validate_model(s)
+    _validate_dynamics(s)
     ov = s["optimal_velocity"]
     for k in ov:
         if k != "type":

@@ -33,6 +33,10 @@ CASES = {
     "lossy_jittered": (CONFIG / "ring_povm.yaml",
                        RING5 + ["network.leader={delay: 0.1, jitter: 0.3, loss: 0.3}",
                                 "network.predecessor={delay: 0.0, jitter: 0.2, loss: 0.2}", "network.seed=7"], 5),
+    # vehicle dynamics (model.kernel.Dynamics): the world's kernel applies the lag and the bounds
+    "lagged_bounded": (CONFIG / "ring_povm.yaml",
+                       RING5 + ["model.a=1.6", "dynamics={tau: 0.5, accel_max: 0.6, decel_max: 1.2}",
+                                "initial.perturbation={position: [0, 4], velocity: [0, 3], seed: 2}"], 5),
 }
 DISTURBED = (CONFIG / "ring_povm.yaml", RING5 + [DISTURBANCES], 5)
 

@@ -43,6 +43,14 @@ class Dynamics:
     def ideal(cls, count: int) -> Dynamics:
         return cls(np.zeros(count), np.full(count, math.inf), np.full(count, math.inf))
 
+    @classmethod
+    def from_scenario(cls, s: dict) -> Dynamics:
+        """Every vehicle's actuator from a resolved scenario's ``dynamics`` (ideal if it has none)."""
+        n, d = s["vehicles"]["count"], s.get("dynamics")
+        if d is None:
+            return cls.ideal(n)
+        return cls(np.full(n, float(d["tau"])), np.full(n, float(d["accel_max"])), np.full(n, float(d["decel_max"])))
+
     @property
     def trivial(self) -> bool:
         """Point masses: the applied acceleration is the command, bit for bit."""
@@ -73,7 +81,7 @@ class StepKernel:
         self.acceleration = np.empty(shape)
         self.position[0], self.velocity[0] = initial_state(scenario)
         self._sender = np.arange(p.count)
-        self.dynamics = dynamics or Dynamics.ideal(p.count)
+        self.dynamics = dynamics or Dynamics.from_scenario(scenario)
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
         with np.errstate(divide="ignore", over="ignore"):

@@ -94,6 +94,15 @@ class Network:
 
 
 @dataclass(frozen=True)
+class Dynamics:
+    """Each vehicle's actuator (model.kernel.Dynamics): clip to [-decel_max, accel_max], then lag tau."""
+
+    tau: float = 0.0
+    accel_max: float = float("inf")
+    decel_max: float = float("inf")
+
+
+@dataclass(frozen=True)
 class Disturbance:
     time: float
     vehicle: int
@@ -150,6 +159,7 @@ class Scenario:
     simulation: Simulation
     network: Network
     safety: Safety
+    dynamics: Dynamics = Dynamics()
     disturbances: tuple[Disturbance, ...] = ()
     faults: tuple[Fault, ...] = field(default=())
 
@@ -178,6 +188,8 @@ class Scenario:
                            "time_mode": self.simulation.time_mode},
             "network": {"leader": link(self.network.leader), "predecessor": link(self.network.predecessor),
                         "seed": self.network.seed},
+            "dynamics": {"tau": self.dynamics.tau, "accel_max": self.dynamics.accel_max,
+                         "decel_max": self.dynamics.decel_max},
             "disturbances": [d.to_dict() for d in self.disturbances],
             "faults": [f.to_dict() for f in self.faults],
             "safety": {"stale_after": self.safety.stale_after, "max_speed": self.safety.max_speed,
@@ -203,6 +215,7 @@ class Scenario:
             simulation=Simulation(**s["simulation"]),
             network=Network(Link(**net["leader"]), Link(**net["predecessor"]), net["seed"]),
             safety=Safety(**s["safety"]),
+            dynamics=Dynamics(**s.get("dynamics", {})),
             disturbances=tuple(Disturbance(**d) for d in s["disturbances"]),
             faults=tuple(Fault(keys=tuple(f), **f) for f in s["faults"]),
         )
