@@ -16,6 +16,7 @@ from typing import Any
 import yaml
 
 from platoon_ros.errors import InputError
+from platoon_ros import mixed
 from platoon_ros.model import controllers
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
@@ -45,7 +46,7 @@ DEFAULTS: dict[str, Any] = {
     "name": None,
     "description": "",
     "road": {"type": "ring", "length": None},
-    "vehicles": {"count": 12, "length": 5.0},
+    "vehicles": {"count": 12, "length": 5.0, "overrides": [], "mix": None},  # platoon_ros.mixed
     "model": None,  # {type: a registered controller, its parameters}; default povm
     "optimal_velocity": None,
     "leader": None,
@@ -214,31 +215,30 @@ def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
     return out
 
 
-def _validate_dynamics(s: dict) -> None:
-    d = s["dynamics"]
+def _check_dynamics(d: dict, key: str) -> None:
+    """In place: a ``dynamics`` mapping's values checked and made floats."""
     tau = d["tau"]
     if not _is_number(tau) or not math.isfinite(tau) or tau < 0:
-        raise ScenarioError(f"dynamics.tau = {show(tau)}: must be a finite number of seconds >= 0")
+        raise ScenarioError(f"{key}.tau = {show(tau)}: must be a finite number of seconds >= 0")
     d["tau"] = float(tau)
-    for key in ("accel_max", "decel_max"):
-        v = d[key]
+    for name in ("accel_max", "decel_max"):
+        v = d[name]
         if not _is_number(v) or math.isnan(v) or not v > 0:
-            raise ScenarioError(f"dynamics.{key} = {show(v)}: must be a number > 0 (m/s^2; .inf: no bound)")
-        d[key] = float(v)
+            raise ScenarioError(f"{key}.{name} = {show(v)}: must be a number > 0 (m/s^2; .inf: no bound)")
+        d[name] = float(v)
 
 
-def _validate_model(s: dict) -> None:
+def _check_model(model: dict, key: str) -> None:
     """Each parameter of the controller against its declared range, then the controller's own check."""
-    model = s["model"]
     law = controllers.registry()[model["type"]]
     for prm in law.params:
         reason = prm.check(model[prm.name])
         if reason is not None:
-            raise ScenarioError(f"model.{prm.name} = {show(model[prm.name])}: {reason} (controller {law.name})")
+            raise ScenarioError(f"{key}.{prm.name} = {show(model[prm.name])}: {reason} (controller {law.name})")
         model[prm.name] = float(model[prm.name])
     reason = law.check({prm.name: model[prm.name] for prm in law.params})
     if reason is not None:
-        raise ScenarioError(f"model: {reason} (controller {law.name})")
+        raise ScenarioError(f"{key}: {reason} (controller {law.name})")
 
 
 def _is_number(v: Any) -> bool:
@@ -287,8 +287,10 @@ def _validate(s: dict) -> None:
     if count > MAX_VEHICLES:
         raise ScenarioError(f"vehicles.count = {count}: over the limit of {MAX_VEHICLES} vehicles")
     _set_float(s, "vehicles.length", positive=True)
-    _validate_model(s)
-    _validate_dynamics(s)
+    _check_model(s["model"], "model")
+    _check_dynamics(s["dynamics"], "dynamics")
+    mixed.resolve(s, lambda given, key: _typed(given, _controller_keys(), key, what="controller"), _check_model,
+                  _check_dynamics, ScenarioError)
     ov = s["optimal_velocity"]
     for k in ov:
         if k != "type":

@@ -33,6 +33,12 @@ CASES = {
     "lossy_jittered": (CONFIG / "ring_povm.yaml",
                        RING5 + ["network.leader={delay: 0.1, jitter: 0.3, loss: 0.3}",
                                 "network.predecessor={delay: 0.0, jitter: 0.2, loss: 0.2}", "network.seed=7"], 5),
+    # mixed traffic: P-OVM vehicles in OVM traffic, an IDM ring leader, one vehicle with its own lag;
+    # each vehicle node subscribes by its own law
+    "mixed": (CONFIG / "ring_ovm.yaml",
+              ["vehicles.count=6", "road.length=132", "simulation.duration=10",
+               "vehicles.overrides=[{ids: [6], model: {type: idm}}, {ids: [3], dynamics: {tau: 0.4}}]",
+               "vehicles.mix={model: {type: povm, a: 1.2}, fraction: 0.4, seed: 2}"], 2),
     # vehicle dynamics (model.kernel.Dynamics): the world's kernel applies the lag and the bounds
     "lagged_bounded": (CONFIG / "ring_povm.yaml",
                        RING5 + ["model.a=1.6", "dynamics={tau: 0.5, accel_max: 0.6, decel_max: 1.2}",

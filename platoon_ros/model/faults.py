@@ -482,9 +482,13 @@ class FaultPlan:
     @classmethod
     def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> "FaultPlan":
         """The plan of a resolved scenario (``base``: its channel plan, built if not given)."""
-        from platoon_ros.model.platoon import channel_plan
+        from platoon_ros.model.platoon import channel_plan, laws_of
 
-        return cls(s["faults"], s["safety"], s["model"]["type"], base or channel_plan(s), s["network"]["seed"])
+        # the law whose followers degrade: the scenario's, or the first leader law a vehicle runs
+        law = s["model"]["type"]
+        if law not in LEADER_LAWS:
+            law = next((name for name, _k in laws_of(s).values() if name in LEADER_LAWS), law)
+        return cls(s["faults"], s["safety"], law, base or channel_plan(s), s["network"]["seed"])
 
     @property
     def active(self) -> bool:

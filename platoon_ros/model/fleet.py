@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import controllers
-from platoon_ros.model.controllers.base import Controller, Observation
+from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
 from platoon_ros.model.platoon import Platoon
 
 
@@ -68,8 +68,12 @@ class Fleet:
         self.to_leader = to_leader
         self.V = array_V(p.V)
         shape = (runs, self.n)
+        self.groups = [_Group(law, k, cols, p.ring, self.n) for law, k, cols in _override_groups(p)]
         needs = {src: set() for src in ("predecessor", "leader", "second_ahead")}
-        for law in (self.law, *(c[0] for c in (self.closure, self.fallback) if c is not None)):
+        laws = [self.law, *(c[0] for c in (self.closure, self.fallback) if c is not None)]
+        for g in self.groups:
+            laws += [g.law, *(c[0] for c in (g.closure, g.fallback) if c is not None)]
+        for law in laws:
             for inp in law.inputs:
                 needs[inp.source].update(inp.fields)
         self.needs = needs
@@ -132,9 +136,40 @@ class Fleet:
                 last.position, last.velocity = x[:, -1:], v[:, -1:]  # its neighbours: views of the buffers
                 last.acceleration, last.command = _last(own_acceleration), _last(own_command)
                 out[:, -1:] = self._evaluate("closure", law, k, last)
-        else:
+        for g in self.groups:  # vehicles.overrides: each group over its own columns
+            self._evaluate_group(g, x, v, own_acceleration, own_command, degraded, out)
+        if not p.ring:
             np.subtract(leader_velocity_next, v[:, -1], out=out[:, -1])
             np.divide(out[:, -1], p.dt, out=out[:, -1])
+
+    def _evaluate_group(self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any,
+                        degraded: bool, out: np.ndarray) -> None:
+        obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
+        out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
+        if degraded and g.fallback is not None:
+            law, k = g.fallback
+            u = self._evaluate(g.role + ":fallback", law, k, obs)
+            out[:, g.cols[g.followers]] = u[:, g.followers]
+        if g.closure is not None:  # the ring leader, by another law
+            law, k = g.closure
+            last = self._sub_observation(g.cols[-1:], x, v, own_acc, own_cmd)
+            out[:, -1:] = self._evaluate(g.role + ":closure", law, k, last)
+
+    def _sub_observation(self, cols: np.ndarray, x: np.ndarray, v: np.ndarray, own_acc: Any,
+                         own_cmd: Any) -> Observation:
+        """The observation of the vehicles ``cols`` (0-based) alone, from the full-width fields."""
+        shape = x.shape
+
+        def cut(a: Any) -> Any:
+            return a[:, cols] if isinstance(a, np.ndarray) and a.ndim == 2 else a
+
+        hood = {}
+        for src in ("predecessor", "leader", "second_ahead"):
+            got = {f: np.broadcast_to(self.field(src, f), shape)[:, cols] for f in self.needs[src]}
+            hood[src] = Neighbour(**got)
+        return Observation(position=x[:, cols], velocity=v[:, cols], vehicles_to_leader=self.to_leader[cols],
+                           V=self.V, ops=NUMPY_OPS, dt=self.p.dt, vehicle_length=self.p.vehicle_length,
+                           acceleration=cut(own_acc), command=cut(own_cmd), **hood)
 
     def field(self, source: str, f: str) -> np.ndarray:
         """(runs, N): field ``f`` of every vehicle's ``source`` neighbour this step (filled once a step)."""
@@ -266,6 +301,32 @@ class _ArrayObservation(Observation):
             np.add(seen[:, 0], fleet.p.ring_length, out=fleet._col)
             np.subtract(fleet._col, x[:, -1], out=out[:, -1])
         return out
+
+
+class _Group:
+    """Vehicles of ``vehicles.overrides`` that run one controller with one set of parameters."""
+
+    def __init__(self, law: Controller, k: dict[str, Any], cols: np.ndarray, ring: bool, n: int):
+        self.law, self.cols = law, cols
+        self.role = f"group:{law.name}:{cols[0]}"
+        self.closure: tuple[Controller, dict[str, Any]] | None = None
+        has_leader = ring and cols[-1] == n - 1
+        self.followers = cols != n - 1
+        if has_leader:
+            closure, ck = law.ring_closure(k)
+            if type(closure) is type(law):
+                k = {name: _with_last_column(k[name], ck[name], len(cols)) for name in k}
+            else:
+                self.closure = (closure, ck)
+        self.k = k
+        self.fallback = law.fallback(k)
+
+
+def _override_groups(p: Platoon) -> list[tuple[Controller, dict[str, Any], np.ndarray]]:
+    by_law: dict[tuple[str, tuple[tuple[str, float], ...]], list[int]] = {}
+    for vid, (name, params) in sorted((p.overrides or {}).items()):
+        by_law.setdefault((name, tuple(sorted(params.items()))), []).append(vid - 1)
+    return [(controllers.get(name), dict(params), np.array(cols)) for (name, params), cols in by_law.items()]
 
 
 def _column(value: Any) -> Any:

@@ -49,7 +49,12 @@ class Dynamics:
         n, d = s["vehicles"]["count"], s.get("dynamics")
         if d is None:
             return cls.ideal(n)
-        return cls(np.full(n, float(d["tau"])), np.full(n, float(d["accel_max"])), np.full(n, float(d["decel_max"])))
+        out = cls(np.full(n, float(d["tau"])), np.full(n, float(d["accel_max"])), np.full(n, float(d["decel_max"])))
+        for o in s["vehicles"].get("overrides", ()):  # vehicles with dynamics of their own
+            idx = np.asarray(o["ids"]) - 1
+            out.tau[idx], out.accel_max[idx] = o["dynamics"]["tau"], o["dynamics"]["accel_max"]
+            out.decel_max[idx] = o["dynamics"]["decel_max"]
+        return out
 
     @property
     def trivial(self) -> bool:

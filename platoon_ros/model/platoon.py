@@ -27,6 +27,8 @@ class Platoon:
     steps: int
     leader: dict
     params: Mapping[str, float] | None = None  # every parameter of the controller (a, b: the paper laws')
+    # vehicles that run another controller (vehicles.overrides): id -> (controller, its parameters)
+    overrides: Mapping[int, tuple[str, Mapping[str, float]]] | None = None
 
     @property
     def ring(self) -> bool:
@@ -40,11 +42,29 @@ class Platoon:
         params = {k: v for k, v in s["model"].items() if k != "type"}
         return cls(
             model=s["model"]["type"], a=params.get("a", 0.0), b=params.get("b", 0.0), params=params,
+            overrides={vid: law for vid, law in laws_of(s).items() if vid in _overridden(s)} or None,
             count=s["vehicles"]["count"], vehicle_length=s["vehicles"]["length"],
             ring_length=s["road"]["length"] if ring else None,
             V=make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"]),
             dt=s["simulation"]["dt"], steps=steps_of(s), leader=dict(s["leader"]),
         )
+
+
+def _overridden(s: dict) -> set[int]:
+    return {vid for o in s["vehicles"].get("overrides", ()) for vid in o["ids"]}
+
+
+def laws_of(s: dict) -> dict[int, tuple[str, dict[str, float]]]:
+    """vehicle id -> (controller, its parameters), for every vehicle of a resolved scenario
+    (the scenario's ``model``, or the vehicle's ``vehicles.overrides`` entry)."""
+    main = s["model"]
+    out = {vid: (main["type"], {k: v for k, v in main.items() if k != "type"})
+           for vid in range(1, s["vehicles"]["count"] + 1)}
+    for o in s["vehicles"].get("overrides", ()):
+        model = o["model"]
+        for vid in o["ids"]:
+            out[vid] = (model["type"], {k: v for k, v in model.items() if k != "type"})
+    return out
 
 
 def initial_state(s: dict) -> tuple[np.ndarray, np.ndarray]:

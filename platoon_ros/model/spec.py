@@ -24,12 +24,6 @@ class Road:
 
 
 @dataclass(frozen=True)
-class Vehicles:
-    count: int
-    length: float
-
-
-@dataclass(frozen=True)
 class Model:
     """``type`` names a registered controller; ``params`` holds every parameter it declares."""
 
@@ -38,6 +32,36 @@ class Model:
 
     def __getitem__(self, name: str) -> float:
         return self.params[name]
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """Each vehicle's actuator (model.kernel.Dynamics): clip to [-decel_max, accel_max], then lag tau."""
+
+    tau: float = 0.0
+    accel_max: float = float("inf")
+    decel_max: float = float("inf")
+
+
+@dataclass(frozen=True)
+class Override:
+    """Vehicles that run their own controller and dynamics (``vehicles.overrides``)."""
+
+    ids: tuple[int, ...]
+    model: Model
+    dynamics: Dynamics
+
+    def to_dict(self) -> dict[str, Any]:
+        d = self.dynamics
+        return {"ids": list(self.ids), "model": {"type": self.model.type, **self.model.params},
+                "dynamics": {"tau": d.tau, "accel_max": d.accel_max, "decel_max": d.decel_max}}
+
+
+@dataclass(frozen=True)
+class Vehicles:
+    count: int
+    length: float
+    overrides: tuple[Override, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -91,15 +115,6 @@ class Network:
     leader: Link
     predecessor: Link
     seed: int
-
-
-@dataclass(frozen=True)
-class Dynamics:
-    """Each vehicle's actuator (model.kernel.Dynamics): clip to [-decel_max, accel_max], then lag tau."""
-
-    tau: float = 0.0
-    accel_max: float = float("inf")
-    decel_max: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -178,7 +193,8 @@ class Scenario:
             "name": self.name,
             "description": self.description,
             "road": {"type": self.road.type, "length": self.road.length},
-            "vehicles": {"count": self.vehicles.count, "length": self.vehicles.length},
+            "vehicles": {"count": self.vehicles.count, "length": self.vehicles.length,
+                         "overrides": [o.to_dict() for o in self.vehicles.overrides], "mix": None},
             "model": {"type": self.model.type, **self.model.params},
             "optimal_velocity": {"type": self.optimal_velocity.type, **self.optimal_velocity.params},
             "leader": leader,
@@ -206,7 +222,9 @@ class Scenario:
         return cls(
             name=s["name"], description=s["description"],
             road=Road(s["road"]["type"], s["road"]["length"]),
-            vehicles=Vehicles(s["vehicles"]["count"], s["vehicles"]["length"]),
+            vehicles=Vehicles(s["vehicles"]["count"], s["vehicles"]["length"], tuple(
+                Override(tuple(o["ids"]), Model(o["model"]["type"], {k: v for k, v in o["model"].items() if k != "type"}),
+                         Dynamics(**o["dynamics"])) for o in s["vehicles"].get("overrides", ()))),
             model=Model(m["type"], {k: v for k, v in m.items() if k != "type"}),
             optimal_velocity=OptimalVelocity(ov["type"], {k: v for k, v in ov.items() if k != "type"}),
             leader=Leader(ld["type"], ld.get("v0"), ld.get("amplitude"), ld.get("period")),

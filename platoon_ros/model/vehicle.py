@@ -51,11 +51,16 @@ def params_of(p: Platoon, law: Controller) -> dict[str, float]:
 def law_of(p: Platoon, vehicle_id: int, model: str | None = None) -> tuple[Controller, dict[str, float]]:
     """The controller (and parameters) vehicle ``vehicle_id`` runs: the scenario's, its fallback when
     ``model`` names another law (a degraded follower), or the ring closure for the ring leader."""
-    law = controllers.get(p.model)
-    k: dict[str, Any] = params_of(p, law)
+    own = (p.overrides or {}).get(vehicle_id)
+    if own is not None:  # vehicles.overrides: a controller of its own
+        law = controllers.get(own[0])
+        k: dict[str, Any] = dict(own[1])
+    else:
+        law = controllers.get(p.model)
+        k = params_of(p, law)
     if vehicle_id == p.count and p.ring:
         return law.ring_closure(k)
-    if model is not None and model != p.model:
+    if model is not None and model != law.name:
         fallback = law.fallback(k)
         if fallback is not None and fallback[0].name == model:
             return fallback

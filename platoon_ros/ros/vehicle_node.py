@@ -99,8 +99,9 @@ class VehicleController(intake.GuardedInputs):
         self.receivers = {k: Receiver(limits[k]) for k in range(1, p.count + 1)}
         n = p.count
         self.leader_watch = None
-        if p.model in LEADER_LAWS and vehicle_id < n:
-            self.leader_watch = LeaderWatch(p.model, True, limits[n].max_age)
+        self.own_law = vehicle_model.law_of(p, vehicle_id)[0].name  # its own (vehicles.overrides)
+        if self.own_law in LEADER_LAWS and vehicle_id < n:
+            self.leader_watch = LeaderWatch(self.own_law, True, limits[n].max_age)
         self.predecessor = vehicle_id + 1 if vehicle_id < n else None
         self.changed = False  # a subscription was added: the process loop rebuilds its wait set
         self.event_pub = node.create_publisher(WorldEvent, VEHICLE_EVENTS_TOPIC, qos.STEP)
@@ -181,7 +182,7 @@ class VehicleController(intake.GuardedInputs):
         for k in self.inputs:
             if complete.get(k, -1) < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
-        law = self.p.model
+        law = self.own_law
         watch = self.leader_watch
         if watch is not None:
             leader = self.receivers[self.p.count].held
@@ -189,13 +190,13 @@ class VehicleController(intake.GuardedInputs):
             if change is not None:
                 age = math.inf if leader is None else step * self.p.dt - leader.stamp
                 detail = (f"vehicle {self.vehicle_id}: leader message {age:.3g} s old, falls back from "
-                          f"{self.p.model} to {watch.law}" if change == "degraded" else
-                          f"vehicle {self.vehicle_id}: fresh leader message, back to {self.p.model}")
+                          f"{self.own_law} to {watch.law}" if change == "degraded" else
+                          f"vehicle {self.vehicle_id}: fresh leader message, back to {self.own_law}")
                 self.log.warning(detail)
                 self.report(step, REACTION, change, age, detail)
             law = watch.law
             k = self.predecessor
-            if law != self.p.model:
+            if law != self.own_law:
                 if k not in self.input_subs:
                     self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
                     self.changed = True  # bound to the world's gid at its first copy (_late_bind)
