@@ -33,6 +33,11 @@ def main(args) -> int:
     s = load_scenario(args.scenario, args.overrides)
     from platoon_ros.model.stability import MODELS
 
+    if s["vehicles"]["overrides"]:
+        from platoon_ros.cli import UsageError
+
+        raise UsageError("vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
+                         "(every vehicle must run the scenario's model)")
     if s["model"]["type"] not in MODELS:
         return _any_law(s, args)
     report = analyse(s, critical_delays=args.critical_delay)
