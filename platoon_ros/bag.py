@@ -18,6 +18,7 @@ import yaml
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.msgdefs import message_definition
 
 STATES_TOPIC = "/world/states"
@@ -33,8 +34,9 @@ STRING = "std_msgs/msg/String"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
 
-class BagError(Exception):
-    """A bag could not be written or read; ``str(err)`` is a one-line explanation."""
+class BagError(InputError):
+    """A bag that cannot be read, or an output a bag cannot be written to as asked (bad input: exit 2);
+    ``str(err)`` is a one-line explanation."""
 
 
 @dataclass(frozen=True)
@@ -64,8 +66,9 @@ TRANSIENT_LOCAL = Qos(durability="transient_local", depth=1)
 CHUNK_NS = 1_000_000_000
 
 
-class BagWriteFailed(BagError):
-    """Writing the bag failed (a full disk, an I/O error); the complete chunks stay readable."""
+class BagWriteFailed(PlatoonError):
+    """Writing the bag failed (a full disk, an I/O error; not bad input: exit 1); the complete chunks
+    stay readable."""
 
 
 class _CountingFile:

@@ -52,13 +52,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from platoon_ros.bag import BagError
-
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (InputError, BagError) as err:  # ScenarioError, UsageError, any bad input: one line
+    except InputError as err:  # ScenarioError, BagError, LaunchError, UsageError, any bad input: one line
         print(f"platoon {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_USAGE
     except PlatoonError as err:  # a failure the package raised on purpose, not bad input

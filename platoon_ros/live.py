@@ -267,19 +267,20 @@ def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
     return 0
 
 
-def run_ros(scenario: dict, out, compression: str | None, options: dict, args, launcher) -> int:
-    """Run on the ROS graph with the Foxglove bridge node beside it, on the run's domain."""
-    from platoon_ros.ros import domain
-    from platoon_ros.ros.foxglove_bridge import BridgeThread
+def run_ros(scenario: dict, out, compression: str | None, options: dict, args, launcher, bridge_thread) -> int:
+    """Run on the ROS graph with the Foxglove bridge node beside it, on the run's domain.
 
-    try:  # learn a free domain for the bridge; the launcher locks it again for the run
-        lease = domain.acquire(options.get("domain_id"))
-    except domain.DomainUnavailable as err:
-        raise launcher.LaunchError(str(err)) from None
+    ``launcher`` and ``bridge_thread`` (``ros.foxglove_bridge.BridgeThread``) come from the caller:
+    ``ros.foxglove_bridge`` imports this module, so importing it here would be an import cycle.
+    """
+    from platoon_ros.ros import domain
+
+    # learn a free domain for the bridge (DomainUnavailable: exit 1); the launcher locks it again for the run
+    lease = domain.acquire(options.get("domain_id"))
     domain_id = lease.domain_id
     lease.close()
     view = _open_view(args)
-    bridge = BridgeThread(view, domain_id)
+    bridge = bridge_thread(view, domain_id)
     bridge.start()
     # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
     options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}

@@ -13,6 +13,8 @@ import re
 import sys
 from pathlib import Path
 
+from platoon_ros.errors import PlatoonError
+
 PRIMITIVES = {
     "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
     "int32", "uint32", "int64", "uint64", "string", "wstring",
@@ -22,8 +24,8 @@ _SEPARATOR = "=" * 80
 _REPO_MSGS = Path(__file__).resolve().parent.parent / "msg_schemas" / "msg"
 
 
-class MessageDefinitionError(LookupError):
-    """A message type's .msg file could not be found."""
+class MessageDefinitionError(PlatoonError):
+    """A message type's .msg file could not be found (an installation without it)."""
 
 
 def _prefixes() -> list[Path]:

@@ -17,6 +17,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from platoon_ros import analysis
+from platoon_ros.errors import InputError, PlatoonError
+
+
+class ExperimentFailed(PlatoonError):
+    """A scenario's run on the ROS backend did not succeed (one line, exit status 1)."""
+
 
 VELOCITY_VEHICLE = 6  # the paper's velocity profiles are of the 6th vehicle
 EQUILIBRIUM_HEADWAY = 22.0  # the ring's L / N and the open road's equilibrium
@@ -145,7 +151,7 @@ def run_scenarios(scenarios: dict[str, dict], bag_dir: Path, backend: str, progr
 
             code = launcher.run(s, out, progress=False)
             if code:
-                raise RuntimeError(f"scenario {name}: the ROS runtime exited with status {code}")
+                raise ExperimentFailed(f"scenario {name}: the ROS runtime exited with status {code}")
         else:
             bag.write_run(engine.simulate(s), out)
         progress(f"  [{i:2d}/{len(scenarios)}] {name}: {out}")
@@ -452,7 +458,7 @@ def reproduce(out: str | Path, backend: str = "inprocess", config_dir: Path | No
                                                     for a in ("1p2", "2p4") for p in PERIODS}
     absent = sorted(needed - scenarios.keys())
     if absent:
-        raise FileNotFoundError(f"paper scenarios missing: {', '.join(absent)}")
+        raise InputError(f"paper scenarios missing: {', '.join(absent)}")
     progress(f"running {len(scenarios)} scenarios on the {backend} backend")
     bags = run_scenarios(scenarios, out / "bags", backend, progress)
     series = load_series(bags)

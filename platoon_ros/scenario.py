@@ -17,12 +17,9 @@ import yaml
 
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
+from platoon_ros.model.errors import ScenarioError
+from platoon_ros.model.spec import steps_of  # noqa: F401  (re-exported: scenario.steps_of)
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
-
-
-class ScenarioError(InputError):
-    """A scenario file or override is invalid. ``str(err)`` is a one-line explanation."""
-
 
 # Input limits (docs/reference/input-limits.md). The file size, nesting and alias bounds are
 # platoon_ros.untrusted's.
@@ -125,12 +122,6 @@ def apply_override(raw: dict, item: str) -> None:
 def dump(scenario: dict) -> str:
     """The resolved scenario as YAML text (what ``/world/scenario`` carries)."""
     return yaml.safe_dump(scenario, sort_keys=False)
-
-
-def steps_of(scenario: dict) -> int:
-    """Number of integration steps; a run publishes steps + 1 states (0..steps)."""
-    sim = scenario["simulation"]
-    return int(round(sim["duration"] / sim["dt"]))
 
 
 # --- internals --------------------------------------------------------------------------

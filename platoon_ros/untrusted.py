@@ -15,35 +15,18 @@ from __future__ import annotations
 
 import os
 import re
-import reprlib
 import stat
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from platoon_ros.errors import InputError
+from platoon_ros.errors import SHOW_CHARS, InputError, show  # noqa: F401  (show: re-exported)
 
 MAX_FILE_BYTES = 1 << 20  # a scenario, a sweep file, a bag's metadata.yaml
 MAX_DEPTH = 50
 MAX_NODES = 200_000  # YAML nodes with every alias expanded
 MAX_INT_CHARS = 64  # an integer literal (longer ones cost quadratic time, or fail in int())
-SHOW_CHARS = 80
-
-_repr = reprlib.Repr()
-_repr.maxlevel, _repr.maxlist, _repr.maxdict, _repr.maxtuple, _repr.maxset = 3, 6, 6, 6, 6
-_repr.maxstring, _repr.maxother, _repr.maxlong = SHOW_CHARS, SHOW_CHARS, SHOW_CHARS
-
-
-def show(value: Any, limit: int = SHOW_CHARS) -> str:
-    """``repr(value)`` for an error message: never longer than about ``limit`` characters,
-    and never walking more than a few levels of a nested value."""
-    try:
-        text = _repr.repr(value)
-    except ValueError:  # an int past Python's digit limit for str()
-        text = f"<{type(value).__name__} of about {int(value.bit_length() * 0.30103)} digits>" \
-            if isinstance(value, int) else f"<{type(value).__name__}>"
-    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def show_path(path: str | os.PathLike[str], limit: int = 2 * SHOW_CHARS) -> str:
@@ -97,8 +80,8 @@ _FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
     |\.(?:nan|NaN|NAN))$""", re.X)
 
 
-class _Limit(Exception):
-    pass
+class _Limit(InputError):
+    """A bound crossed while composing; :func:`load_yaml` names the document."""
 
 
 class _BoundedLoader(yaml.SafeLoader):

@@ -61,7 +61,6 @@ def prepare_out(out: str, force: bool) -> Path:
 
 
 def main(args) -> int:
-    from platoon_ros.cli import UsageError
     from platoon_ros.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
@@ -72,17 +71,16 @@ def main(args) -> int:
         options = dict(vehicles_per_process=args.vehicles_per_process, domain_id=args.domain_id,
                        time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start,
                        supervise=args.supervise, observers=args.wait_observers)
-        try:
-            launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched
-            launcher.validate_faults(scenario, args.vehicles_per_process)
-            out = prepare_out(args.out, args.force)
-            if args.foxglove is not None:
-                from platoon_ros import live
+        # LaunchError is an InputError: one line, exit status 2
+        launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched
+        launcher.validate_faults(scenario, args.vehicles_per_process)
+        out = prepare_out(args.out, args.force)
+        if args.foxglove is not None:
+            from platoon_ros import live
+            from platoon_ros.ros.foxglove_bridge import BridgeThread
 
-                return live.run_ros(scenario, out, compression, options, args, launcher)
-            return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
-        except launcher.LaunchError as err:
-            raise UsageError(str(err)) from None
+            return live.run_ros(scenario, out, compression, options, args, launcher, BridgeThread)
+        return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
     out = prepare_out(args.out, args.force)
     if args.foxglove is not None:
         from platoon_ros import live

@@ -34,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
+from platoon_ros.errors import InputError, show
 from platoon_ros.model.channel import ChannelPlan
-from platoon_ros.scenario import ScenarioError
-from platoon_ros.untrusted import show
+from platoon_ros.model.errors import ScenarioError
 
 FAULT_KINDS = ("kill_vehicle", "outage", "drop", "duplicate", "reorder", "corrupt", "clock_skew")
 CORRUPTIONS = ("nan", "inf", "jump", "future_stamp", "past_stamp")
@@ -332,7 +332,7 @@ def timeout_acceleration(policy: str, previous_acceleration, velocity, decelerat
         return np.zeros_like(velocity) + (0.0 if previous_acceleration is None else previous_acceleration)
     if policy == "brake":
         return np.minimum(0.0, np.maximum(-deceleration, -np.asarray(velocity, dtype=float) / dt))
-    raise ValueError(f"unknown timeout policy {policy!r}")
+    raise InputError(f"unknown timeout policy {policy!r}")
 
 
 # --- the plan ------------------------------------------------------------------------------

@@ -139,11 +139,12 @@ class Fleet:
         """(runs, N): field ``f`` of every vehicle's ``source`` neighbour this step (filled once a step)."""
         if source == "leader":
             if f not in self.needs["leader"]:
-                raise KeyError(f"{self.law.name}: reads leader.{f} without declaring it in its inputs")
+                raise controllers.ControllerError(
+                    f"{self.law.name}: reads leader.{f} without declaring it in its inputs")
             return self._leader_field(f, self._delivered[f])
         buf = self._buffers.get((source, f))
         if buf is None:
-            raise KeyError(f"{self.law.name}: reads {source}.{f} without declaring it in its inputs")
+            raise controllers.ControllerError(f"{self.law.name}: reads {source}.{f} without declaring it in its inputs")
         if self._filled.get((source, f)) != self._step:
             self._fill(source, 1 if source == "predecessor" else 2, f, buf)
             self._filled[(source, f)] = self._step

@@ -39,6 +39,7 @@ from platoon_ros.model.linear_equilibrium import (
     Equilibrium,
     EquilibriumError,
     Jacobian,
+    LinearModel,
     jacobian,
     link_delays,
     open_equilibrium,
@@ -56,22 +57,6 @@ def verdict(growth: float) -> str:
 
 
 # --------------------------------------------------------------------------- the state-space forms
-
-@dataclass(frozen=True)
-class LinearModel:
-    """The linearisation about ``equilibrium``, restricted to the dynamic vehicles, and its delays."""
-
-    assembly: Assembly
-    equilibrium: Equilibrium
-    jacobian: Jacobian
-    tau: np.ndarray          # per sender (s)
-    delay_steps: np.ndarray  # per sender, d = round(tau / dt), as the channel uses them
-    lag_tau: float = 0.0
-
-    @property
-    def m(self) -> int:
-        return int(self.assembly.dynamic.size)
-
 
 def state_matrix(lm: LinearModel) -> np.ndarray:
     """Continuous time with every delay at zero: z = (y, y') (and the applied acceleration with a lag).

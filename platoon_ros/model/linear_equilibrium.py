@@ -214,6 +214,22 @@ class Equilibrium:
     residual: float      # the largest |commanded acceleration| left (m/s^2)
 
 
+@dataclass(frozen=True)
+class LinearModel:
+    """The linearisation about ``equilibrium``, restricted to the dynamic vehicles, and its delays."""
+
+    assembly: Assembly
+    equilibrium: Equilibrium
+    jacobian: Jacobian
+    tau: np.ndarray          # per sender (s)
+    delay_steps: np.ndarray  # per sender, d = round(tau / dt), as the channel uses them
+    lag_tau: float = 0.0
+
+    @property
+    def m(self) -> int:
+        return int(self.assembly.dynamic.size)
+
+
 def link_delays(n: int, delay: Mapping[str, float] | None) -> np.ndarray:
     """tau per sender (s): the leader's broadcasts on the leader link, the others' on the predecessor link."""
     delay = dict(delay or {})

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from platoon_ros.model.linear import LinearModel
+from platoon_ros.errors import InputError
+from platoon_ros.model.linear_equilibrium import LinearModel
 
 TOLERANCE = 1e-9  # a peak of 1 + 1e-9 still counts as <= 1 (rounding)
 
@@ -33,7 +34,7 @@ def position_response(lm: LinearModel, omega: Any, discrete: bool) -> np.ndarray
     leader's column is its own (Heun) position."""
     pl, J = lm.assembly, lm.jacobian
     if pl.ring:
-        raise ValueError("frequency responses are for the open road (the leader is the input)")
+        raise InputError("frequency responses are for the open road (the leader is the input)")
     if discrete and lm.lag_tau > 0:
         raise NotImplementedError("the engine has no actuator lag yet: its discrete response is not defined")
     n, m, dt = pl.n, pl.n - 1, pl.dt

@@ -21,6 +21,8 @@ from functools import cached_property
 
 import numpy as np
 
+from platoon_ros.errors import InputError
+
 
 def _pick_cos():
     """``math.cos`` if it gives ``np.cos``'s bits on a dense sample of [0, pi] (the only range
@@ -155,4 +157,4 @@ def make_optimal_velocity(spec: dict, vehicle_length: float) -> OptimalVelocity:
         return TriangularOV(spec["v_max"], spec["rho_c"], spec["rho_max"], vehicle_length)
     if kind == "tanh":
         return TanhOV(spec["v_max"], spec["h_c"], spec.get("width", 1.0))
-    raise ValueError(f"unknown optimal velocity type {kind!r}")
+    raise InputError(f"unknown optimal velocity type {kind!r}")

@@ -10,6 +10,7 @@ import numpy as np
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.optimal_velocity import OptimalVelocity, make_optimal_velocity
+from platoon_ros.model.spec import steps_of
 
 
 @dataclass(frozen=True)
@@ -34,8 +35,6 @@ class Platoon:
 
     @classmethod
     def from_scenario(cls, s: dict) -> "Platoon":
-        from platoon_ros.scenario import steps_of
-
         ring = s["road"]["type"] == "ring"
         params = {k: v for k, v in s["model"].items() if k != "type"}
         return cls(

@@ -13,6 +13,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
+def steps_of(scenario: Mapping[str, Any]) -> int:
+    """Number of integration steps of a resolved scenario; a run publishes steps + 1 states (0..steps)."""
+    sim = scenario["simulation"]
+    return int(round(sim["duration"] / sim["dt"]))
+
+
 @dataclass(frozen=True)
 class Road:
     type: str  # "ring" | "open"

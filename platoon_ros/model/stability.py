@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from platoon_ros.errors import InputError, PlatoonError
 
 LINKS = ("leader", "predecessor")
 # The paper's laws, whose terms are written out here (model.linear analyses any controller).
@@ -67,7 +68,7 @@ def platoon_terms(model: str, a: float, b: float, count: int, ring: bool, ring_l
     sensitivity a (ovm, povm) or a + b (tovm), fovm wraps; the open-road leader is an input.
     """
     if model not in MODELS:
-        raise ValueError(f"unknown model {model!r}")
+        raise InputError(f"unknown model {model!r}")
     n = count
     L = ring_length if ring else 0.0
     rows: list[tuple[int, int, float, float, float]] = []
@@ -198,7 +199,7 @@ def _newton(terms, V, position, velocity, delay, free, fixed_velocity, tol=1e-12
     return x, v, bool(np.max(np.abs(f[rows])) < 1e-9)
 
 
-class EquilibriumError(ValueError):
+class EquilibriumError(PlatoonError):
     """No relative equilibrium was found (one-line message)."""
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from platoon_ros.errors import InputError
 from platoon_ros.model import stability as st
 
 
@@ -23,7 +24,7 @@ def _split(lin: st.Linearisation):
     m = lin.n_state
     n = lin.terms.count
     if lin.terms.ring:
-        raise ValueError("frequency responses are for the open road (the leader is the input)")
+        raise InputError("frequency responses are for the open road (the leader is the input)")
     K0 = lin.K0[:m, :m]
     B0 = lin.K0[:m, n - 1]
     Ks = {lk: (M[:m, :m], M[:m, n - 1]) for lk, M in lin.K.items()}

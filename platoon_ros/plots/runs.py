@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from platoon_ros.analysis import Series
+from platoon_ros.errors import InputError
 from platoon_ros.plots import figure, save
 
 SURFACE_POINTS = 150  # time samples drawn per surface: enough for the shape, small SVGs
@@ -56,7 +57,7 @@ def velocity_profiles(panels: list[tuple[Series, str]], vehicle: int, stem: str 
     fig, axes = figure(nrows=rows, ncols=cols, figsize=(5.0 * cols, 3.4 * rows), squeeze=False)
     for ax, (s, label) in zip(axes.flat, panels):
         if not 1 <= vehicle <= s.count:
-            raise ValueError(f"vehicle {vehicle}: the run has vehicles 1..{s.count}")
+            raise InputError(f"vehicle {vehicle}: the run has vehicles 1..{s.count}")
         ax.plot(s.time, s.velocity[:, vehicle - 1], color="C0", lw=1.2, label=f"vehicle {vehicle}")
         ax.axhline(s.equilibrium_velocity, color="0.4", lw=0.8, ls="--", label="equilibrium")
         ax.set_xlabel("time t [s]")

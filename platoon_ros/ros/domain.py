@@ -13,14 +13,16 @@ import os
 import random
 from pathlib import Path
 
+from platoon_ros.errors import InputError, PlatoonError
+
 # 0..101 are valid for Fast DDS on Linux with the default port mapping (ROS 2 docs);
 # the allocator itself picks from 1..101 and leaves 0 (everyone's default) alone.
 MIN_DOMAIN_ID, MAX_DOMAIN_ID = 0, 101
 DOMAIN_IDS = range(1, MAX_DOMAIN_ID + 1)
 
 
-class DomainUnavailable(RuntimeError):
-    """No domain id could be locked; ``str(err)`` is one line."""
+class DomainUnavailable(PlatoonError):
+    """No domain id could be locked (not bad input: exit 1); ``str(err)`` is one line."""
 
 
 def lock_dir() -> Path:
@@ -28,10 +30,10 @@ def lock_dir() -> Path:
 
 
 def validate_domain_id(domain_id: int) -> int:
-    """The id itself, or ValueError with a one-line reason."""
+    """The id itself, or :class:`InputError` (a ValueError) with a one-line reason."""
     if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not (
             MIN_DOMAIN_ID <= domain_id <= MAX_DOMAIN_ID):
-        raise ValueError(f"--domain-id {domain_id!r}: must be an integer in {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID}")
+        raise InputError(f"--domain-id {domain_id!r}: must be an integer in {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID}")
     return domain_id
 
 

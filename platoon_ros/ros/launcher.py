@@ -23,6 +23,7 @@ from pathlib import Path
 
 import yaml
 
+from platoon_ros.errors import InputError
 from platoon_ros.ros import domain as domains
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
@@ -33,8 +34,8 @@ MAX_RESTARTS = 3
 STOP_GRACE_S = 10.0
 
 
-class LaunchError(ValueError):
-    """A bad launcher argument; ``str(err)`` is one line (the CLI turns it into exit 2)."""
+class LaunchError(InputError):
+    """A bad launcher argument; ``str(err)`` is one line (exit status 2)."""
 
 
 # A run starts at most this many vehicle processes (docs/reference/input-limits.md).
@@ -216,10 +217,7 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
              step_timeout=step_timeout, start_hold=start_hold, supervise=supervise, observers=observers,
              count=scenario["vehicles"]["count"])
     validate_faults(scenario, vehicles_per_process)
-    try:
-        lease = domains.acquire(domain_id)
-    except domains.DomainUnavailable as err:
-        raise LaunchError(str(err)) from None
+    lease = domains.acquire(domain_id)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()

@@ -42,6 +42,7 @@ from collections import Counter
 
 
 from platoon_ros import cdr
+from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
@@ -286,7 +287,6 @@ def _vehicle_ids(opts, ros_args: list[str]) -> list[int]:
 
 
 def _vehicle_id_from_params_file(path: str):
-    from platoon_ros.errors import InputError
     from platoon_ros.untrusted import load_yaml_file
 
     try:
@@ -301,8 +301,8 @@ def _vehicle_id_from_params_file(path: str):
     return ids.pop() if len(ids) == 1 else None
 
 
-class UsageError(Exception):
-    pass
+class UsageError(InputError):
+    """A bad flag or parameter of the vehicle process: one line, exit status 2."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.parameter import Parameter
     from rclpy.utilities import remove_ros_args
 
-    from platoon_ros.scenario import ScenarioError, load_scenario, resolve
+    from platoon_ros.scenario import load_scenario, resolve
 
     argv = sys.argv if argv is None else argv
     parser = argparse.ArgumentParser(prog="vehicle_node", description="one (or several) platoon vehicle nodes")
@@ -352,9 +352,12 @@ def main(argv: list[str] | None = None) -> int:
             return run_controllers(nodes, controllers, stop)
         finally:
             services.stop()
-    except (UsageError, ScenarioError) as err:
+    except InputError as err:  # a flag, parameter, scenario or controller: one line, exit 2
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
+    except PlatoonError as err:  # a failure raised on purpose, not bad input: one line, exit 1
+        print(f"vehicle_node: error: {err}", file=sys.stderr)
+        return EXIT_FAILED
     except ParameterException as err:
         print(f"vehicle_node: error: bad parameter: {str(err).splitlines()[0]}", file=sys.stderr)
         return EXIT_USAGE
