@@ -18,7 +18,7 @@ import yaml
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
 from platoon_ros.model.errors import ScenarioError
-from platoon_ros.model.spec import steps_of  # noqa: F401  (re-exported: scenario.steps_of)
+from platoon_ros.model.spec import steps_of  # also re-exported: scenario.steps_of
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
 # Input limits (docs/reference/input-limits.md). The file size, nesting and alias bounds are
