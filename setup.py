@@ -27,8 +27,8 @@ setup(
     entry_points={
         "console_scripts": [
             "platoon = platoon_ros.cli:main_exit",
-            "vehicle_node = platoon_ros.ros.scripts:vehicle",
-            "world_node = platoon_ros.ros.scripts:world",
+            "vehicle_node = platoon_ros.ros.entry:vehicle",
+            "world_node = platoon_ros.ros.entry:world",
         ],
         # controllers (model.type); a user's package registers its own in this group
         "platoon_ros.controllers": [

@@ -126,8 +126,9 @@ def test_model_imports_nothing_above_it():
 
 
 def test_the_leaves_import_nothing_of_the_package():
-    """errors.py (the root, and ``show``) and ros/entry.py (the early signal guard) are leaves:
-    every layer imports them, so they import no module of platoon_ros."""
+    """errors.py (the root, and ``show``) and ros/entry.py (the early signal guard, imported by the
+    node modules and runtime) are leaves: they import no module of platoon_ros (entry's console
+    scripts run a node module with runpy, as ``python -m`` does)."""
     graph, _ = import_graph(PACKAGE)
     assert graph["platoon_ros.errors"] == set()
     assert graph["platoon_ros.ros.entry"] == set()
