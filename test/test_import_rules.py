@@ -152,6 +152,20 @@ def test_nothing_below_commands_imports_commands_or_cli():
     assert offenders == [("platoon_ros.live", "platoon_ros.cli")]
 
 
+def test_the_world_side_and_the_vehicle_side_share_only_leaves():
+    """A node module does not import the other side's node modules; shared names are in ros/names.py."""
+    graph, _ = import_graph(PACKAGE)
+    world = {"platoon_ros.ros.world_node", "platoon_ros.ros.world_intake"}
+    vehicle = {"platoon_ros.ros.vehicle_node", "platoon_ros.ros.vehicle_intake"}
+    crossing = sorted((m, t) for a, b in ((world, vehicle), (vehicle, world)) for m in a for t in graph[m] if t in b)
+    # KNOWN VIOLATIONS in the lead's files (not edited on this branch): both import names that
+    # live in ros/names.py (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, node_name,
+    # position_topic) from ros/vehicle_node.py
+    assert crossing == [("platoon_ros.ros.world_intake", "platoon_ros.ros.vehicle_node"),
+                        ("platoon_ros.ros.world_node", "platoon_ros.ros.vehicle_node")]
+    assert graph["platoon_ros.ros.names"] == set()
+
+
 # --- the walk itself can fail ----------------------------------------------------------------------
 
 def _package(root: Path, files: dict[str, str]) -> Path:

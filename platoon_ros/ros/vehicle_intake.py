@@ -25,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from platoon_ros.model.faults import FAULT, REACTION
 from platoon_ros.ros import qos, wire
+from platoon_ros.ros.names import ego_topic, position_topic
 from platoon_ros.ros.runtime import POLL_NS, Waiter
 from platoon_ros.untrusted import show
 
@@ -153,14 +154,6 @@ def describe(data) -> str:
         return f"{len(data)} bytes that are not a VehicleState ({show(bytes(data[:16]))})"
     stamp_ns, vid, x, v, _a, step, _last = got
     return f"vehicle_id {vid}, step {show(step)}, stamp {stamp_ns / 1e9:.6g} s, x {x:.6g}, v {v:.6g}"
-
-
-def ego_topic(i: int) -> str:
-    return f"/vehicle_{i}/ego_state"
-
-
-def position_topic(k: int) -> str:
-    return f"/vehicle_{k}/position"
 
 
 def _sender_of(topic: str) -> int:

@@ -48,27 +48,15 @@ from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receive
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros import vehicle_intake as intake
-from platoon_ros.ros.vehicle_intake import ego_topic, position_topic  # noqa: F401  (world_node imports them here)
+# the graph's names; re-exported because ros/world_node.py and ros/world_intake.py still import them from here
+from platoon_ros.ros.names import (MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic,  # noqa: F401
+                                   node_name, position_topic)
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
 LINGER_S = 10.0
-# Where vehicles report their reactions (rejected input, degraded/recovered); the world
-# republishes them on /world/events and records them.
-VEHICLE_EVENTS_TOPIC = "/vehicles/events"
-# header.frame_id of a broadcast copy that another copy of the same slot follows (duplicate
-# and reorder faults): slot j of a link is complete at its first copy without it.
-MORE_FRAME = "more"
 INFO = 4
-
-
-def node_name(i: int) -> str:
-    return f"vehicle_{i}"
-
-
-def cmd_topic(i: int) -> str:
-    return f"/vehicle_{i}/cmd"
 
 
 class VehicleController(intake.GuardedInputs):
