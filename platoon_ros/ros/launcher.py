@@ -209,7 +209,8 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
     signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
     waits (like the graph, up to its timeout) until /world/states and /world/scenario each
-    have that many readers beside the run.
+    have that many readers beside the run. Raises :class:`LaunchError` (an InputError) for a bad
+    option and ``domain.DomainUnavailable`` (a PlatoonError) when no domain can be locked.
     """
     from platoon_ros.scenario import dump
 
