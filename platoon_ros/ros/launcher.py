@@ -23,6 +23,7 @@ from pathlib import Path
 
 import yaml
 
+from platoon_ros.errors import InputError
 from platoon_ros.ros import domain as domains
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
@@ -33,8 +34,8 @@ MAX_RESTARTS = 3
 STOP_GRACE_S = 10.0
 
 
-class LaunchError(ValueError):
-    """A bad launcher argument; ``str(err)`` is one line (the CLI turns it into exit 2)."""
+class LaunchError(InputError):
+    """A bad launcher argument; ``str(err)`` is one line (exit status 2)."""
 
 
 # A run starts at most this many vehicle processes (docs/reference/input-limits.md).
@@ -221,7 +222,8 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
     signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
     waits (like the graph, up to its timeout) until /world/states and /world/scenario each
-    have that many readers beside the run.
+    have that many readers beside the run. Raises :class:`LaunchError` (an InputError) for a bad
+    option and ``domain.DomainUnavailable`` (a PlatoonError) when no domain can be locked.
     """
     from platoon_ros.scenario import dump
 
@@ -229,10 +231,7 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
              step_timeout=step_timeout, start_hold=start_hold, supervise=supervise, observers=observers,
              count=scenario["vehicles"]["count"])
     validate_faults(scenario, vehicles_per_process)
-    try:
-        lease = domains.acquire(domain_id)
-    except domains.DomainUnavailable as err:
-        raise LaunchError(str(err)) from None
+    lease = domains.acquire(domain_id)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()

@@ -315,6 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
+    from platoon_ros.errors import InputError, PlatoonError
     from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
 
     argv = sys.argv if argv is None else argv
@@ -369,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
     except bagio.BagWriteFailed as err:  # a full disk: the complete chunks stay readable
         status, reason, code = "failed", world._bag_failure(str(err)) if world else str(err), EXIT_FAILED
-    except (ScenarioError, bagio.BagError) as err:
+    except InputError as err:  # a scenario, a parameter, a bag: one line, exit 2
         status, reason, code = "error", str(err), EXIT_USAGE
     except ParameterException as err:
         status, reason, code = "error", f"bad parameter: {str(err).splitlines()[0]}", EXIT_USAGE
@@ -383,6 +384,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", \
                 EXIT_INTERRUPTED
+    except PlatoonError as err:  # any other failure the package names
+        status, reason, code = "failed", str(err), EXIT_FAILED
     except Exception as err:  # noqa: BLE001 - a bug or an unforeseen failure: a finalized bag that says so
         status, reason, code = "crashed", _one_line(err), EXIT_FAILED
     finally:
