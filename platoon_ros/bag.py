@@ -463,7 +463,7 @@ def read_run(path: str | Path) -> RecordedRun:
     Partial (``complete`` False) if the bag was cut short or damaged: then the arrays hold the
     consecutive steps read before the first missing one, never a run with a hole in it.
     """
-    from platoon_ros import cdr
+    from platoon_ros import codec
 
     scenario_text = None
     steps, stamps, xs, vs, accs = [], [], [], [], []
@@ -475,7 +475,7 @@ def read_run(path: str | Path) -> RecordedRun:
             raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {expected[topic]}")
         try:
             if topic == STATES_TOPIC:
-                stamp, step, x, v, a = cdr.decode_platoon_state(data)
+                stamp, step, x, v, a = codec.decode_platoon_state(data)
                 steps.append(step)
                 stamps.append(stamp)
                 xs.append(x)
@@ -485,9 +485,8 @@ def read_run(path: str | Path) -> RecordedRun:
                 scenario_text = _decode_string(data)
             elif topic == EVENTS_TOPIC:
                 events.append(_decode_event(data))
-        except Exception as err:  # any decoding failure of bytes that are not what the schema says
-            raise BagError(f"bag {str(path)!r}: message {n} on {topic} is not valid CDR "
-                           f"({type(err).__name__})") from None
+        except codec.Malformed as err:  # bytes that are not what the schema says
+            raise BagError(f"bag {str(path)!r}: message {n} on {topic} is not valid CDR ({err})") from None
     complete = scan.complete
     if scenario_text is None:
         raise BagError(f"bag {str(path)!r}: no {SCENARIO_TOPIC} message (not a platoon_ros run?)")
@@ -518,18 +517,18 @@ def read_run(path: str | Path) -> RecordedRun:
 
 
 def _decode_string(data: bytes) -> str:
-    import struct
+    """Old name: ``codec.decode_string`` (raises ``codec.Malformed``)."""
+    from platoon_ros import codec
 
-    (n,) = struct.unpack_from("<I", data, 4)
-    return bytes(data[8:8 + n - 1]).decode()
+    return codec.decode_string(data)
 
 
 def _decode_event(data: bytes) -> dict:
-    from platoon_ros.msgdefs import decode
+    """A WorldEvent's fields as a dict (``codec.decode_event``; raises ``codec.Malformed``)."""
+    from platoon_ros import codec
 
-    msg = decode(WORLD_EVENT, data)
-    return {"step": msg.step, "category": msg.category, "kind": msg.kind, "vehicle_id": msg.vehicle_id,
-            "value": msg.value, "detail": msg.detail}
+    _stamp, step, category, kind, vid, value, detail = codec.decode_event(data)
+    return {"step": step, "category": category, "kind": kind, "vehicle_id": vid, "value": value, "detail": detail}
 
 
 def write_run(result, directory: str | Path, compression: str | None = None, run: int = 0,
@@ -539,7 +538,7 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
     ``/world/scenario`` first (stamp 0), then ``/world/states`` for steps 0..steps, with
     collisions on ``/world/events`` at the step they happen.
     """
-    from platoon_ros import cdr
+    from platoon_ros import codec
     from platoon_ros.scenario import dump
 
     s = result.scenario
@@ -551,7 +550,7 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
         w.add_topic(EVENTS_TOPIC, WORLD_EVENT)
         if clock:
             w.add_topic(CLOCK_TOPIC, CLOCK)
-        w.write(SCENARIO_TOPIC, 0, cdr.string(dump(s)))
+        w.write(SCENARIO_TOPIC, 0, codec.encode_string(dump(s)))
         pos, vel, acc = result.position[:, run], result.velocity[:, run], result.acceleration[:, run]
         collisions: dict[int, list] = {}
         for r, step, k, h in result.collisions:
@@ -566,13 +565,13 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
         for j in range(pos.shape[0]):
             t = j * dt_ns
             if clock:
-                w.write(CLOCK_TOPIC, t, cdr.clock(t))
-            w.write(STATES_TOPIC, t, cdr.platoon_state(t, j, pos[j], vel[j], acc[j]))
+                w.write(CLOCK_TOPIC, t, codec.encode_clock(t))
+            w.write(STATES_TOPIC, t, codec.encode_platoon_state(t, j, pos[j], vel[j], acc[j]))
             for k, h in collisions.get(j, ()):
-                w.write(EVENTS_TOPIC, t, cdr.world_event(
+                w.write(EVENTS_TOPIC, t, codec.encode_event(
                     t, j, 0, "collision", k, h, f"vehicle {k} headway {h:.3f} m < vehicle length"))
             for category, kind, k, value, detail in faults.get(j, ()):
-                w.write(EVENTS_TOPIC, t, cdr.world_event(t, j, category, kind, k, value, detail))
+                w.write(EVENTS_TOPIC, t, codec.encode_event(t, j, category, kind, k, value, detail))
     finally:
         w.close({"backend": "inprocess", "status": "ok"})
     if w.failed is not None:  # a failure during close (a failure while writing raised already)

@@ -89,14 +89,9 @@ def message_definition(msgtype: str) -> str:
     return "\n".join(parts) + "\n"
 
 
-@functools.cache
-def _decoder(msgtype: str):
-    from mcap_ros2._dynamic import generate_dynamic
-
-    pkg, _, name = msgtype.split("/")
-    return generate_dynamic(f"{pkg}/{name}", message_definition(msgtype))[f"{pkg}/{name}"]
-
-
 def decode(msgtype: str, data: bytes):
-    """Decode CDR bytes of ``msgtype`` into a plain object with attribute access (no rclpy)."""
-    return _decoder(msgtype)(data)
+    """Decode CDR bytes of ``msgtype`` into a plain object with attribute access (no rclpy):
+    rosbags' public deserializer, through ``codec.decode`` (raises ``codec.Malformed``)."""
+    from platoon_ros import codec
+
+    return codec.decode(msgtype, data)

@@ -1,7 +1,8 @@
 """A live analysis node: the offline metrics of :mod:`platoon_ros.analysis`, computed from a live graph.
 
 It takes ``/world/scenario`` (transient-local) and ``/world/states`` (raw bytes, decoded with
-the same CDR decoder the bag reader uses), keeps every state by its step, and when the run
+the codec's total decoders the bag reader uses; bytes that do not decode are dropped and
+counted in ``malformed``), keeps every state by its step, and when the run
 is complete (steps + 1 states), on a signal, or at a timeout, hands the arrays to
 :func:`platoon_ros.analysis.analyze`, the same function ``platoon analyze`` calls on a bag.
 Fed by ``platoon replay``, it gives the same numbers as the offline analysis of that bag.
@@ -12,10 +13,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import yaml
 
-from platoon_ros import analysis, cdr
-from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC, _decode_string
+from platoon_ros import analysis, codec
+from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC
+from platoon_ros.errors import InputError
+from platoon_ros.untrusted import load_yaml
 
 
 class LiveAnalysis:
@@ -27,15 +29,21 @@ class LiveAnalysis:
         self.scenario: dict | None = None
         self.states: dict[int, tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.stopping = False
+        self.malformed = 0  # messages that were not what their topic says
         node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, qos.LATCHED, raw=True)
         node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, qos.OBSERVER, raw=True)
 
     def _on_scenario(self, data: bytes) -> None:
         if self.scenario is None:
-            self.scenario = yaml.safe_load(_decode_string(data))
+            self.scenario = scenario_of(data)
+            self.malformed += self.scenario is None
 
     def _on_state(self, data: bytes) -> None:
-        stamp, step, x, v, a = cdr.decode_platoon_state(data)
+        try:
+            stamp, step, x, v, a = codec.decode_platoon_state(data)
+        except codec.Malformed:
+            self.malformed += 1
+            return
         self.states[int(step)] = (stamp, x.copy(), v.copy(), a.copy())
 
     @property
@@ -61,6 +69,15 @@ class LiveAnalysis:
         pos, vel, acc = (np.vstack([self.states[j][i] for j in steps]) for i in (1, 2, 3))
         s = analysis.series(self.scenario, stamp, pos, vel, acc)
         return {"bag": None, "complete": self.complete, **analysis.analyze(s, transient, epsilon)}
+
+
+def scenario_of(data: bytes) -> dict | None:
+    """The scenario mapping a ``/world/scenario`` message holds, or None if it holds none."""
+    try:
+        got = load_yaml(codec.decode_string(data, what=SCENARIO_TOPIC), SCENARIO_TOPIC)
+    except InputError:
+        return None
+    return got if isinstance(got, dict) else None
 
 
 def analyze_live(transient: float, epsilon: float, timeout: float | None, domain_id: int | None = None,

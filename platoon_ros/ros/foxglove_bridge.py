@@ -1,7 +1,7 @@
 """The Foxglove bridge node: ``/world/states`` and ``/world/events`` of a live ROS run, forwarded to a LiveView.
 
-It subscribes raw (the bytes are decoded with the project's CDR decoder, no rclpy message
-objects) and republishes each state as JSON on ``/platoon/state`` and each event on
+It subscribes raw (the bytes are decoded with the codec's total decoders, no rclpy message
+objects; bytes that do not decode are dropped and counted in ``malformed``) and republishes each state as JSON on ``/platoon/state`` and each event on
 ``/platoon/events`` (see :mod:`platoon_ros.live`). ``BridgeThread`` runs it beside the
 launcher in the ``platoon run --backend ros --foxglove`` process, on the run's domain.
 """
@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import threading
 
-import yaml
-
-from platoon_ros import cdr
-from platoon_ros.bag import EVENTS_TOPIC, SCENARIO_TOPIC, STATES_TOPIC, _decode_event, _decode_string
+from platoon_ros import codec
+from platoon_ros.bag import EVENTS_TOPIC, SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.live import LiveView, state_message
+from platoon_ros.ros.analysis_node import scenario_of
+
+MAX_PENDING = 10_000  # states kept while the scenario has not arrived
 
 
 class FoxgloveBridge:
@@ -26,13 +27,17 @@ class FoxgloveBridge:
         self.view = view
         self.scenario: dict | None = None
         self.pending: list[bytes] = []  # states that arrived before the scenario
+        self.malformed = 0
         node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, qos.LATCHED, raw=True)
         node.create_subscription(PlatoonState, STATES_TOPIC, self._on_state, qos.OBSERVER, raw=True)
         node.create_subscription(WorldEvent, EVENTS_TOPIC, self._on_event, qos.OBSERVER, raw=True)
 
     def _on_scenario(self, data: bytes) -> None:
         if self.scenario is None:
-            self.scenario = yaml.safe_load(_decode_string(data))
+            self.scenario = scenario_of(data)
+            if self.scenario is None:
+                self.malformed += 1
+                return
             self.view.publish_scenario(self.scenario)
             for d in self.pending:
                 self._on_state(d)
@@ -40,16 +45,25 @@ class FoxgloveBridge:
 
     def _on_state(self, data: bytes) -> None:
         if self.scenario is None:
-            self.pending.append(bytes(data))
+            if len(self.pending) < MAX_PENDING:
+                self.pending.append(bytes(data))
             return
-        stamp, step, x, v, a = cdr.decode_platoon_state(data)
+        try:
+            stamp, step, x, v, a = codec.decode_platoon_state(data)
+        except codec.Malformed:
+            self.malformed += 1
+            return
         self.view.publish_state(state_message(self.scenario, step, stamp / 1e9, x, v, a), stamp)
 
     def _on_event(self, data: bytes) -> None:
-        e = _decode_event(data)
+        try:
+            _stamp, step, _category, kind, vid, value, detail = codec.decode_event(data)
+        except codec.Malformed:
+            self.malformed += 1
+            return
         dt = self.scenario["simulation"]["dt"] if self.scenario else 0.0
-        self.view.publish_event({"step": e["step"], "time": e["step"] * dt, "kind": e["kind"],
-                                 "vehicle_id": e["vehicle_id"], "value": e["value"], "detail": e["detail"]})
+        self.view.publish_event({"step": step, "time": step * dt, "kind": kind, "vehicle_id": vid, "value": value,
+                                 "detail": detail})
 
 
 class BridgeThread(threading.Thread):

@@ -5,41 +5,32 @@ Anything on the run's domain may publish on the world's inputs (``/vehicle_<i>/c
 of bounded size or raises :class:`Malformed` with one short line; none raises anything
 else on any bytes. :class:`Budget` rate-limits each sender of each input.
 
-``wire.decode_command`` stays the hot-path decoder of trusted bytes (bags, tests); the
-world uses :func:`command`, which checks every length against the buffer first.
+The decoders are :mod:`platoon_ros.codec`'s total decoders, with the intake's limits.
 """
 
 from __future__ import annotations
 
 import math
 import re
-import struct
 from typing import Any
 
+from platoon_ros import codec
 from platoon_ros.errors import InputError
 from platoon_ros.untrusted import load_yaml, show
 
-MAX_COMMAND_BYTES = 256  # a command is 48 bytes plus its mode name
+MAX_COMMAND_BYTES = codec.MAX_COMMAND_BYTES  # a command is 48 bytes plus its mode name
 MAX_EVENT_BYTES = 4096
 MAX_DISTURB_BYTES = 4096  # the YAML text of one /world/disturb request
-MAX_FRAME_ID = 64
-MAX_MODE = 32
+MAX_FRAME_ID = codec.MAX_FRAME_ID
+MAX_MODE = codec.MAX_MODE
 MAX_KIND = 64
 MAX_DETAIL = 1024  # a vehicle's event detail (its own are one line of < 200 characters)
 DISTURB_DEPTH, DISTURB_NODES = 4, 64  # a disturbance is one flat mapping of at most 5 keys
 DETAIL_CHARS = 80  # what of a refused input goes into the refusal's detail
 CATEGORIES = range(5)  # COLLISION .. INFO
 
-_CDR_LE = b"\x00\x01"
 _KIND = re.compile(r"[a-z][a-z0-9_]*\Z")
-_I32_U32_U32 = struct.Struct("<iII")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
-_F64 = struct.Struct("<d")
-
-
-class Malformed(InputError):
-    """Bytes or text from the network that are not what the input accepts; ``str`` is one line."""
+Malformed = codec.Malformed
 
 
 def cut(text: str, limit: int = DETAIL_CHARS) -> str:
@@ -48,110 +39,22 @@ def cut(text: str, limit: int = DETAIL_CHARS) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-class _Cdr:
-    """A cursor over XCDR1 little-endian bytes; alignment counts from after the 4-byte
-    encapsulation header. Every read checks the buffer's end."""
-
-    def __init__(self, data: bytes, max_bytes: int, what: str):
-        self.what = what
-        if len(data) > max_bytes:
-            raise Malformed(f"{what}: {len(data)} bytes, over the limit of {max_bytes}")
-        if len(data) < 8 or data[:2] != _CDR_LE:
-            raise Malformed(f"{what}: not little-endian CDR ({len(data)} bytes)")
-        self.data, self.off = data, 4
-
-    def _take(self, fmt: struct.Struct, align: int):
-        self.off += -(self.off - 4) % align
-        if self.off + fmt.size > len(self.data):
-            raise Malformed(f"{self.what}: truncated at byte {self.off}")
-        (value,) = fmt.unpack_from(self.data, self.off)
-        self.off += fmt.size
-        return value
-
-    def u8(self) -> int:
-        if self.off >= len(self.data):
-            raise Malformed(f"{self.what}: truncated at byte {self.off}")
-        self.off += 1
-        return self.data[self.off - 1]
-
-    def u32(self) -> int:
-        return self._take(_U32, 4)
-
-    def u64(self) -> int:
-        return self._take(_U64, 8)
-
-    def f64(self) -> float:
-        return self._take(_F64, 8)
-
-    def string(self, max_len: int, field: str) -> str:
-        n = self.u32()
-        if not 1 <= n <= max_len + 1:
-            raise Malformed(f"{self.what}: {field} of {n} bytes (at most {max_len})")
-        end = self.off + n
-        if end > len(self.data) or self.data[end - 1] != 0:
-            raise Malformed(f"{self.what}: {field} runs past the message or lacks its NUL")
-        raw = self.data[self.off:end - 1]
-        self.off = end
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            raise Malformed(f"{self.what}: {field} is not UTF-8") from None
-        if "\x00" in text:
-            raise Malformed(f"{self.what}: {field} holds a NUL")
-        return text
-
-    def header(self) -> int:
-        sec, nsec, _ = _I32_U32_U32.unpack_from(self.data, 4) if len(self.data) >= 16 else (0, 0, 0)
-        self.off = 12
-        self.string(MAX_FRAME_ID, "header.frame_id")
-        if not 0 <= nsec < 1_000_000_000:
-            raise Malformed(f"{self.what}: header.stamp.nanosec = {nsec}")
-        return sec * 1_000_000_000 + nsec
-
-    def end(self) -> None:
-        if len(self.data) - self.off > 7:  # the writer may pad to a multiple of 4 or 8
-            raise Malformed(f"{self.what}: {len(self.data) - self.off} bytes after the message")
-
-
-# The layout our vehicles send (empty frame_id), checked in one unpack on the hot path:
-# encapsulation, sec, nsec, frame_id length 1 and its NUL, vehicle_id, step, acceleration, mode length.
-_COMMAND = struct.Struct("<2s2xiIIB3xI4xQdI")
-
-
 def command(data: bytes) -> tuple[int, int, float]:
     """(vehicle_id, step, acceleration) of an AccelerationCommand, or :class:`Malformed`.
     The acceleration may be any double (NaN included): the caller judges it."""
-    if _COMMAND.size <= len(data) <= MAX_COMMAND_BYTES:
-        enc, _sec, nsec, flen, nul, vid, step, acc, mlen = _COMMAND.unpack_from(data)
-        if (enc == _CDR_LE and flen == 1 and nul == 0 and nsec < 1_000_000_000 and 1 <= mlen <= MAX_MODE + 1
-                and 0 <= len(data) - _COMMAND.size - mlen <= 7 and data[_COMMAND.size + mlen - 1] == 0):
-            try:
-                mode = data[_COMMAND.size:_COMMAND.size + mlen - 1].decode("utf-8")
-            except UnicodeDecodeError:
-                mode = "\x00"
-            if "\x00" not in mode:
-                return vid, step, acc
-    return _command(data)  # any other layout, or the precise reason it is refused
+    return codec.decode_command(data)[1:4]
 
 
 def _command(data: bytes) -> tuple[int, int, float]:
-    c = _Cdr(data, MAX_COMMAND_BYTES, "command")
-    c.header()
-    vid, step, acc = c.u32(), c.u64(), c.f64()
-    c.string(MAX_MODE, "mode")
-    c.end()
-    return vid, step, acc
+    """:func:`command` without its one-unpack fast path."""
+    return codec.decode_command_general(data)[1:4]
 
 
 def event(data: bytes) -> tuple[int, int, str, int, float, str]:
-    """(step, category, kind, vehicle_id, value, detail) of a WorldEvent, or :class:`Malformed`."""
-    c = _Cdr(data, MAX_EVENT_BYTES, "event")
-    c.header()
-    step, category = c.u64(), c.u8()
-    kind = c.string(MAX_KIND, "kind")
-    vid, value = c.u32(), c.f64()
-    detail = c.string(MAX_DETAIL, "detail")
-    c.end()
+    """(step, category, kind, vehicle_id, value, detail) of a vehicle's WorldEvent, or :class:`Malformed`
+    (the codec's decoder with the intake's tighter limits, a known category and a lower-case kind)."""
+    _stamp, step, category, kind, vid, value, detail = codec.decode_event(data, MAX_KIND, MAX_DETAIL,
+                                                                          MAX_EVENT_BYTES)
     if category not in CATEGORIES:
         raise Malformed(f"event: category {category} (known: 0..4)")
     if not _KIND.match(kind):
@@ -161,10 +64,7 @@ def event(data: bytes) -> tuple[int, int, str, int, float, str]:
 
 def string(data: bytes, max_len: int = MAX_DISTURB_BYTES, what: str = "message") -> str:
     """The text of a std_msgs/String, at most ``max_len`` bytes, or :class:`Malformed`."""
-    c = _Cdr(data, max_len + 16, what)
-    text = c.string(max_len, "text")
-    c.end()
-    return text
+    return codec.decode_string(data, max_len, what)
 
 
 def disturbance(text: str, scenario: dict, j: int) -> dict:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from platoon_ros import cdr
+from platoon_ros import codec
 from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_file
 
 PUBLISHER_DEPTH = 1000
@@ -140,7 +140,7 @@ class Player:
             if self.stopping:
                 return
             if self.clock_publisher is not None:
-                self.clock_publisher.publish(cdr.clock(t))
+                self.clock_publisher.publish(codec.encode_clock(t))
             self.publishers[topic].publish(bytes(data))
             self.published += 1
         if not iter_raw.last_complete and not self.truncated_noted:
