@@ -21,7 +21,7 @@ MAX_STATE_BYTES = 256  # a VehicleState is 60 bytes with an empty frame_id, 124 
 MAX_COMMAND_BYTES = 256  # a command is 48 bytes plus its mode name
 MAX_MODE = 32
 MAX_VEHICLES = 100_000  # of a PlatoonState (the paper's rings have 12..100)
-_MAX_STAMP_NS, _MIN_STAMP_NS = (2**31 - 1) * NS, -(2**31) * NS
+_MAX_STAMP_NS, _MIN_STAMP_NS = 2**31 * NS - 1, -(2**31) * NS  # Time: int32 sec, nanosec < 1 s
 
 # stamp.sec, stamp.nanosec, frame_id (length 1, NUL, 3 pad), vehicle_id, 4 pad, x, v, a, step
 _STATE = struct.Struct("<4siiIB3xI4xdddQ")
