@@ -5,7 +5,8 @@
     .venv/bin/python bench/run.py --quick --out /tmp/b   # tiny sizes, a few seconds per section (the smoke test)
     .venv/bin/python bench/run.py --only floor,peer      # some sections only
 
-Sections: floor (rclpy round trip), engine (in-process engine), analysis (1-hour bag), peer
+Sections: floor (rclpy round trip), engine (in-process engine), analysis (1-hour bag), codec
+(each message's hand-written encoder/decoder against rosbags' and rclpy's serializers), peer
 (SUMO + TraCI / libsumo), runtime (the ROS graph: step cost, start-up, recording), profile
 (py-spy on a running graph). Every number is a median over repeats; ratios are taken between
 numbers of this same run. Not a test: nothing here asserts a speed.
@@ -26,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import BENCH, BenchError, Measurement, measurement, median, unavailable  # noqa: E402
 
-SECTIONS = ("floor", "engine", "analysis", "peer", "runtime", "profile")
+SECTIONS = ("floor", "engine", "analysis", "codec", "peer", "runtime", "profile")
 
 SIZES = {
     "full": {
@@ -34,6 +35,7 @@ SIZES = {
         "engine_single_steps": 6000, "engine_sweep_runs": 1000, "engine_sweep_steps": 600, "engine_repeats": 7,
         "engine_laws": ("povm", "ovm", "tovm", "fovm"),
         "bag_steps": 36000, "bag_repeats": 5,
+        "codec_calls": 20000, "codec_repeats": 5, "codec_bag_states": 36000,
         "peer": [(12, 3000, 5), (100, 1500, 3)],  # (count, steps, repeats)
         # (count, vehicles per process, recording modes (interleaved), short steps, long steps, repeats)
         # (count, vehicles per process, recording modes (interleaved), short steps, long steps, repeats[,
@@ -53,6 +55,7 @@ SIZES = {
         "engine_single_steps": 50, "engine_sweep_runs": 20, "engine_sweep_steps": 50, "engine_repeats": 2,
         "engine_laws": ("povm",),
         "bag_steps": 300, "bag_repeats": 1,
+        "codec_calls": 200, "codec_repeats": 1, "codec_bag_states": 300,
         "peer": [(12, 30, 1)],
         "runtime": [(12, 12, (False, True), 20, 40, 1), (3, 3, (False,), 20, 40, 1, {"PLATOON_SCHED": "normal"})],
         "cli_steps": 0,
@@ -116,6 +119,30 @@ def bench_analysis(z: dict) -> list[Measurement]:
         measurement("analysis.cli", "analysis", "'platoon analyze BAG --json', the whole command",
                     r["cli_s"], "s", "interpreter start-up and imports included"),
     ]
+
+
+def bench_codec(z: dict) -> list[Measurement]:
+    import codec_bench
+
+    rows = []
+    for r in codec_bench.per_message(z["codec_calls"], z["codec_repeats"]):
+        key = r["type"].split()[0].lower()
+        for op in ("encode", "decode"):
+            for impl in ("codec", "rosbags", "rclpy"):
+                samples = r[f"{impl}_{op}"]
+                label = f"{op} one {r['type']} ({r['bytes']} bytes): {impl}"
+                if samples is None:
+                    rows.append(unavailable(f"codec.{key}_{op}_{impl}", "codec", label, "us", "rclpy not importable"))
+                else:
+                    rows.append(measurement(f"codec.{key}_{op}_{impl}", "codec", label, samples, "us",
+                                            "platoon_ros.codec" if impl == "codec" else "public serializer"))
+    rows.append(measurement("codec.clock_encode_hand", "codec", "encode one Clock by hand (one struct.pack), "
+                            "for comparison", codec_bench.clock_by_hand_us(z["codec_calls"], z["codec_repeats"]), "us"))
+    h = codec_bench.hour_bag_decode(z["codec_bag_states"], z["codec_repeats"])
+    for impl in ("codec", "rosbags"):
+        rows.append(measurement(f"codec.bag_decode_{impl}", "codec", f"decode {h['states']} PlatoonStates of 12 "
+                                f"vehicles (a 1-hour bag's states): {impl}", h[f"{impl}_s"], "s"))
+    return rows
 
 
 def bench_peer(z: dict) -> list[Measurement]:
@@ -423,7 +450,8 @@ def main(argv: list[str] | None = None) -> int:
               "quick": args.quick, "sections": sections, "machine": describe(), "sizes": _jsonable(z),
               "errors": [], "section_load": {}, "commit": _commit()}
     rows: list[Measurement] = []
-    runners = {"floor": bench_floor, "engine": bench_engine, "analysis": bench_analysis, "peer": bench_peer,
+    runners = {"floor": bench_floor, "engine": bench_engine, "analysis": bench_analysis, "codec": bench_codec,
+               "peer": bench_peer,
                "runtime": bench_runtime, "profile": lambda zz: bench_profile(zz, out_dir)}
     for name in sections:
         t = time.monotonic()

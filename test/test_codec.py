@@ -202,9 +202,10 @@ def test_platoon_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, step, 
                                  vehicle_id=np.arange(1, n + 1, dtype=np.uint32),
                                  position=np.array(pos, dtype=np.float64), velocity=np.array(vel, dtype=np.float64),
                                  acceleration=np.array(acc, dtype=np.float64))
-    got_stamp, got_step, x, v, a = codec.decode_platoon_state(ours)
-    assert (got_stamp, got_step) == (stamp, step)
-    assert same_floats(x, pos) and same_floats(v, vel) and same_floats(a, acc)
+    for decode in (codec.decode_platoon_state, codec.decode_platoon_state_general):  # fast path and cursor
+        got_stamp, got_step, x, v, a = decode(ours)
+        assert (got_stamp, got_step) == (stamp, step)
+        assert same_floats(x, pos) and same_floats(v, vel) and same_floats(a, acc)
 
 
 @settings(max_examples=150, deadline=None)
@@ -332,6 +333,10 @@ DECODERS = {
     "command_general": (codec.decode_command_general, codec.encode_command(NS, 2, 7, -1.25, b"povm")),
     "platoon_state": (codec.decode_platoon_state, codec.encode_platoon_state(NS, 3, [1.0, 2.0], [3.0, 4.0],
                                                                              [5.0, 6.0], "f")),
+    "platoon_state_general": (codec.decode_platoon_state_general,
+                              codec.encode_platoon_state(NS, 3, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])),
+    "platoon_state_empty_frame": (codec.decode_platoon_state,
+                                  codec.encode_platoon_state(NS, 3, [1.0, 2.0, 7.0], [3.0, 4.0, 8.0], [5.0, 6.0, 9.0])),
     "event": (codec.decode_event, codec.encode_event(NS, 42, 3, "rejected", 3, 12.0, "détail")),
     "string": (codec.decode_string, codec.encode_string("{time: 1, vehicle: 2}")),
     "clock": (codec.decode_clock, codec.encode_clock(3 * NS + 4)),
@@ -347,13 +352,28 @@ def _bounded(got, data) -> None:
             assert item.nbytes <= len(data)
 
 
+GENERAL = {codec.decode_command: codec.decode_command_general,
+           codec.decode_platoon_state: codec.decode_platoon_state_general}
+
+
 def _decode_or_malformed(decode, data):
     try:
         got = decode(data)
     except codec.Malformed as err:
         assert "\n" not in str(err) and len(str(err)) <= 100, str(err)
-        return None
-    _bounded(got, data)
+        got = None
+    else:
+        _bounded(got, data)
+    if decode in GENERAL:  # a one-unpack fast path accepts exactly what the general reader accepts
+        try:
+            general = GENERAL[decode](data)
+        except codec.Malformed:
+            general = None
+        assert (got is None) == (general is None)
+        if got is not None:
+            assert all(bits(float(a)) == bits(float(b)) if isinstance(a, float) else
+                       (a == b if not hasattr(a, "tobytes") else a.tobytes() == b.tobytes())
+                       for a, b in zip(got, general))
     return got
 
 

@@ -148,9 +148,37 @@ def encode_platoon_state(stamp_ns: int, step: int, position, velocity, accelerat
     return bytes(buf)
 
 
+_HEAD_EMPTY_FRAME = struct.Struct("<2s2xiII1s3xQI")  # through the vehicle count, with frame_id ""
+_u32_at = _U32.unpack_from
+_frombuffer = np.frombuffer
+
+
 def decode_platoon_state(data, max_vehicles: int = MAX_VEHICLES):
     """(stamp_ns, step, position, velocity, acceleration), or :class:`Malformed` (also when the
     four arrays disagree in length). The arrays are read-only views of ``data``."""
+    size = len(data)
+    if type(data) is bytes and 32 <= size <= 64 + 28 * max_vehicles:  # our layout (frame_id ""): no cursor
+        enc, sec, nsec, flen, nul, step, n = _HEAD_EMPTY_FRAME.unpack_from(data)
+        if enc == CDR_LE and flen == 1 and nul == b"\x00" and nsec < NS and n <= max_vehicles:
+            off, n8 = 32 + 4 * n, 8 * n
+            arrays = []
+            for _ in range(3):
+                if off + 4 > size or _u32_at(data, off)[0] != n:
+                    break
+                off += 4
+                if n:
+                    off += -(off - 4) % 8
+                if off + n8 > size:
+                    break
+                arrays.append(_frombuffer(data, "<f8", n, off))
+                off += n8
+            if len(arrays) == 3 and size - off <= 7:
+                return sec * NS + nsec, step, arrays[0], arrays[1], arrays[2]
+    return decode_platoon_state_general(data, max_vehicles)  # any other layout, or why it is refused
+
+
+def decode_platoon_state_general(data, max_vehicles: int = MAX_VEHICLES):
+    """:func:`decode_platoon_state` through the bounded cursor (any frame_id; the precise refusal)."""
     c = Reader(data, 64 + 28 * max_vehicles, "platoon state")
     stamp, _frame = c.header()
     step = c.u64()

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
+
 from platoon_ros.errors import InputError
 
 NS = 1_000_000_000
@@ -84,8 +86,6 @@ class Reader:
 
     def f64_array(self, field: str, max_count: int):
         """A float64[] as a read-only numpy view of the buffer (no copy)."""
-        import numpy as np
-
         n = self.u32()
         if n > max_count:
             raise Malformed(f"{self.what}: {field} of {n} elements (at most {max_count})")
@@ -98,8 +98,6 @@ class Reader:
         return out
 
     def u32_array(self, field: str, max_count: int):
-        import numpy as np
-
         n = self.u32()
         if n > max_count:
             raise Malformed(f"{self.what}: {field} of {n} elements (at most {max_count})")
