@@ -12,6 +12,7 @@ on any machine, not only this one.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ from platoon_ros.model import vehicle
 from platoon_ros.model import optimal_velocity as ov
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon
-from platoon_ros.ros import wire
+from platoon_ros import codec
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
 headway = st.one_of(finite, st.floats(min_value=-100.0, max_value=200.0),
@@ -163,7 +164,7 @@ def test_paper_scenarios_commands_bit_identical(model):
                                 _numpy_command(p, i, 7, x0[i - 1], v, inputs, model))
 
 
-# ----- wire: the precomputed encoders give the bytes of the plain packing -------------------------------------------------
+# ----- codec: the precomputed hand encoders give the bytes of the plain packing -------------------------------------------------
 
 u32 = st.integers(min_value=0, max_value=2**32 - 1)
 anyfloat = st.floats(allow_nan=False)
@@ -189,11 +190,13 @@ def _reference_command(stamp_ns, vid, step, acc, mode: bytes) -> bytes:
        step=st.integers(min_value=0, max_value=2**64 - 1),
        mode=st.sampled_from([b"ovm", b"povm", b"tovm", b"fovm", b"brake", b""]))
 def test_wire_encoders_bytes_unchanged(stamp, vid, x, v, a, step, mode):
-    assert wire.vehicle_state(stamp, vid, x, v, a, step) == _reference_state(stamp, vid, x, v, a, step)
-    assert wire.acceleration_command(stamp, vid, step, a, mode) == _reference_command(stamp, vid, step, a, mode)
-    assert wire.decode_vehicle_state(wire.vehicle_state(stamp, vid, x, v, a, step)) == (stamp, vid, x, v, a, step)
-    assert wire.decode_command(wire.acceleration_command(stamp, vid, step, a, mode)) == (
-        stamp, vid, step, a, mode.decode())
-    # the total decoders (network input) read the very same bytes the same way
-    assert wire.read_vehicle_state(_reference_state(stamp, vid, x, v, a, step)) == (stamp, vid, x, v, a, step, True)
-    assert wire.read_command(_reference_command(stamp, vid, step, a, mode)) == (stamp, vid, step, a, mode.decode())
+    state, command = _reference_state(stamp, vid, x, v, a, step), _reference_command(stamp, vid, step, a, mode)
+    assert codec.encode_vehicle_state(stamp, vid, x, v, a, step) == state
+    assert codec.encode_command(stamp, vid, step, a, mode) == command
+    # the total decoders (network input) read the very same bytes back, bit for bit
+    got = codec.decode_vehicle_state(state)
+    assert got[:2] == (stamp, vid) and got[5:] == (step, "")
+    assert struct.pack("<ddd", *got[2:5]) == struct.pack("<ddd", x, v, a)
+    got = codec.decode_command(command)
+    assert got[:3] == (stamp, vid, step) and got[4] == mode.decode()
+    assert struct.pack("<d", got[3]) == struct.pack("<d", a)
