@@ -123,7 +123,8 @@ def _rclpy_cases() -> dict:
         return m
 
     out = {}
-    for name, make, cls in (("VehicleState", state, VehicleState), ("AccelerationCommand", command, AccelerationCommand),
+    for name, make, cls in (("VehicleState", state, VehicleState),
+                            ("AccelerationCommand", command, AccelerationCommand),
                             ("PlatoonState (N = 12)", platoon, PlatoonState), ("WorldEvent", event, WorldEvent),
                             ("String (scenario, 1 kB)", lambda: String(data="x" * 1000), String),
                             ("Clock", clock, Clock)):

@@ -3,8 +3,9 @@
 For every message type we publish or record, the codec's bytes must equal rosbags'
 ``serialize_cdr`` bytes for the same message (non-empty frame_id and multi-byte UTF-8
 included) and rclpy's ``serialize_message`` bytes on every byte but alignment padding, which
-rclpy leaves uninitialised (ours and rosbags' are zero; the padding offsets are walked by hand); the codec must decode what those write to the same
-field values (floats compared by bits); an MCAP written with our BagWriter must read back
+rclpy leaves uninitialised (ours and rosbags' are zero; the padding offsets are walked by
+hand); the codec must decode what those write to the same field values (floats compared by
+bits); an MCAP written with our BagWriter must read back
 through mcap-ros2's public reader. Every decoder is total: on any bytes it returns values of
 bounded size or raises ``codec.Malformed``, nothing else. And no private attribute of mcap,
 mcap-ros2 or rosbags is used anywhere in the package.
@@ -45,7 +46,7 @@ def bits(x: float) -> bytes:
 
 
 def same_floats(a, b) -> bool:
-    return [bits(float(x)) for x in a] == [bits(float(y)) for y in b]
+    return len(a) == len(b) and all(bits(float(x)) == bits(float(y)) for x, y in zip(a, b, strict=True))
 
 
 # ----- the two references ------------------------------------------------------------------------------
@@ -103,7 +104,7 @@ def header_fields(frame: str):
 def same_as_rclpy(ours: bytes, theirs: bytes, pads: set[int]) -> bool:
     """Equal bytes, but for the padding, which rclpy (Fast CDR) leaves uninitialised; ours is zero."""
     return len(ours) == len(theirs) and all((a == b) if i not in pads else a == 0
-                                            for i, (a, b) in enumerate(zip(ours, theirs)))
+                                            for i, (a, b) in enumerate(zip(ours, theirs, strict=True)))
 
 
 def _stamp(header, stamp_ns, frame=""):
@@ -272,8 +273,8 @@ def test_decoders_read_what_rclpy_writes(stamp, frame, vid, x, step, mode, detai
 
 
 def test_rclpy_deserializes_our_bytes_to_the_message():
-    from rclpy.serialization import deserialize_message
     from platoon_msgs.msg import AccelerationCommand, PlatoonState, VehicleState, WorldEvent
+    from rclpy.serialization import deserialize_message
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
@@ -373,7 +374,7 @@ def _decode_or_malformed(decode, data):
         if got is not None:
             assert all(bits(float(a)) == bits(float(b)) if isinstance(a, float) else
                        (a == b if not hasattr(a, "tobytes") else a.tobytes() == b.tobytes())
-                       for a, b in zip(got, general))
+                       for a, b in zip(got, general, strict=True))
     return got
 
 

@@ -164,7 +164,7 @@ def test_paper_scenarios_commands_bit_identical(model):
                                 _numpy_command(p, i, 7, x0[i - 1], v, inputs, model))
 
 
-# ----- codec: the precomputed hand encoders give the bytes of the plain packing -------------------------------------------------
+# ----- codec: the precomputed hand encoders give the bytes of the plain packing ----------------------------
 
 u32 = st.integers(min_value=0, max_value=2**32 - 1)
 anyfloat = st.floats(allow_nan=False)

@@ -18,13 +18,38 @@ on any bytes it returns plain values of bounded size or raises :class:`Malformed
 :func:`decode` / :func:`encode` give rosbags message objects of any registered type.
 """
 
-from platoon_ros.codec.hand import (MAX_COMMAND_BYTES, MAX_MODE, MAX_STATE_BYTES, MAX_VEHICLES, decode_command,
-                                    decode_command_general, decode_platoon_state, decode_platoon_state_general,
-                                    decode_vehicle_state,
-                                    encode_command, encode_platoon_state, encode_vehicle_state)
-from platoon_ros.codec.public import (CLOCK, MAX_DETAIL, MAX_EVENT_BYTES, MAX_KIND, MAX_STRING_BYTES, STRING,
-                                      WORLD_EVENT, decode, decode_clock, decode_event, decode_string, encode,
-                                      encode_clock, encode_event, encode_string, typestore)
+from platoon_ros.codec.hand import (
+    MAX_COMMAND_BYTES,
+    MAX_MODE,
+    MAX_STATE_BYTES,
+    MAX_VEHICLES,
+    decode_command,
+    decode_command_general,
+    decode_platoon_state,
+    decode_platoon_state_general,
+    decode_vehicle_state,
+    encode_command,
+    encode_platoon_state,
+    encode_vehicle_state,
+)
+from platoon_ros.codec.public import (
+    CLOCK,
+    MAX_DETAIL,
+    MAX_EVENT_BYTES,
+    MAX_KIND,
+    MAX_STRING_BYTES,
+    STRING,
+    WORLD_EVENT,
+    decode,
+    decode_clock,
+    decode_event,
+    decode_string,
+    encode,
+    encode_clock,
+    encode_event,
+    encode_string,
+    typestore,
+)
 from platoon_ros.codec.reader import MAX_FRAME_ID, Malformed, Reader
 
 VEHICLE_STATE = "platoon_msgs/msg/VehicleState"
@@ -35,7 +60,7 @@ __all__ = [
     "ACCELERATION_COMMAND", "CLOCK", "MAX_COMMAND_BYTES", "MAX_DETAIL", "MAX_EVENT_BYTES", "MAX_FRAME_ID",
     "MAX_KIND", "MAX_MODE", "MAX_STATE_BYTES", "MAX_STRING_BYTES", "MAX_VEHICLES", "PLATOON_STATE", "STRING",
     "VEHICLE_STATE", "WORLD_EVENT", "Malformed", "Reader", "decode", "decode_clock", "decode_command",
-    "decode_command_general", "decode_event", "decode_platoon_state", "decode_platoon_state_general", "decode_string", "decode_vehicle_state",
-    "encode", "encode_clock", "encode_command", "encode_event", "encode_platoon_state", "encode_string",
-    "encode_vehicle_state", "typestore",
+    "decode_command_general", "decode_event", "decode_platoon_state", "decode_platoon_state_general",
+    "decode_string", "decode_vehicle_state", "encode", "encode_clock", "encode_command", "encode_event",
+    "encode_platoon_state", "encode_string", "encode_vehicle_state", "typestore",
 ]

@@ -1,9 +1,10 @@
 """The Foxglove bridge node: ``/world/states`` and ``/world/events`` of a live ROS run, forwarded to a LiveView.
 
 It subscribes raw (the bytes are decoded with the codec's total decoders, no rclpy message
-objects; bytes that do not decode are dropped and counted in ``malformed``) and republishes each state as JSON on ``/platoon/state`` and each event on
-``/platoon/events`` (see :mod:`platoon_ros.live`). ``BridgeThread`` runs it beside the
-launcher in the ``platoon run --backend ros --foxglove`` process, on the run's domain.
+objects; bytes that do not decode are dropped and counted in ``malformed``) and republishes
+each state as JSON on ``/platoon/state`` and each event on ``/platoon/events`` (see
+:mod:`platoon_ros.live`). ``BridgeThread`` runs it beside the launcher in the
+``platoon run --backend ros --foxglove`` process, on the run's domain.
 """
 
 from __future__ import annotations
@@ -21,8 +22,9 @@ MAX_PENDING = 10_000  # states kept while the scenario has not arrived
 class FoxgloveBridge:
     def __init__(self, node, view: LiveView):
         from platoon_msgs.msg import PlatoonState, WorldEvent
-        from platoon_ros.ros import qos
         from std_msgs.msg import String
+
+        from platoon_ros.ros import qos
 
         self.view = view
         self.scenario: dict | None = None
