@@ -470,3 +470,38 @@ def test_no_private_attribute_of_mcap_or_rosbags_is_used():
                 if _PRIVATE.search(line):
                     found.append(f"{f.relative_to(REPO)}:{n}: {line.strip()}")
     assert not found, found
+
+
+# ----- the live observers drop what does not decode -----------------------------------------------------
+def test_live_analysis_drops_bytes_that_do_not_decode():
+    """On a real node of its own domain: garbage, truncations and non-scenario YAML are counted
+    and dropped; the good messages still arrive."""
+    import rclpy
+
+    from platoon_ros.ros import domain
+    from platoon_ros.ros.analysis_node import LiveAnalysis, scenario_of
+    from platoon_ros.scenario import dump, load_scenario
+
+    assert scenario_of(codec.encode_string("[1, 2]")) is None  # YAML, but not a mapping
+    assert scenario_of(codec.encode_string("a: [")) is None
+    assert scenario_of(b"\x00\x01\x00\x00\xff\xff\xff\xff") is None
+    lease = domain.acquire()
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=lease.domain_id)
+    try:
+        node = rclpy.create_node("analysis_under_test", context=context)
+        live = LiveAnalysis(node)
+        good_state = codec.encode_platoon_state(NS, 10, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
+        live._on_scenario(b"\x00\x01")
+        live._on_state(good_state[:-9])
+        live._on_state(b"garbage")
+        assert live.malformed == 3 and live.scenario is None and live.states == {}
+        s = load_scenario(REPO / "config" / "ring_povm.yaml")
+        live._on_scenario(codec.encode_string(dump(s)))
+        live._on_state(good_state)
+        assert live.scenario == s and list(live.states) == [10] and live.malformed == 3
+        assert live.states[10][1].tolist() == [1.0, 2.0]
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+        lease.close()
