@@ -49,6 +49,7 @@ from platoon_ros.codec.public import (
     encode_event,
     encode_string,
     typestore,
+    warm,
 )
 from platoon_ros.codec.reader import MAX_FRAME_ID, Malformed, Reader
 
@@ -62,5 +63,5 @@ __all__ = [
     "VEHICLE_STATE", "WORLD_EVENT", "Malformed", "Reader", "decode", "decode_clock", "decode_command",
     "decode_command_general", "decode_event", "decode_platoon_state", "decode_platoon_state_general",
     "decode_string", "decode_vehicle_state", "encode", "encode_clock", "encode_command", "encode_event",
-    "encode_platoon_state", "encode_string", "encode_vehicle_state", "typestore",
+    "encode_platoon_state", "encode_string", "encode_vehicle_state", "typestore", "warm",
 ]

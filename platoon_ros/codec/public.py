@@ -40,6 +40,14 @@ def typestore():
     return store
 
 
+def warm() -> None:
+    """Build the typestore and let rosbags compile the public types' serializers now (about
+    0.1 s, once per process), so that a node's first event or clock does not pay it mid-run."""
+    encode_event(0, 0, 0, "warm", 0, 0.0, "")
+    encode_string("")
+    encode_clock(0)
+
+
 def encode(msgtype: str, msg) -> bytes:
     """CDR bytes of a rosbags message object of ``msgtype``."""
     return bytes(typestore().serialize_cdr(msg, msgtype))
