@@ -20,10 +20,18 @@ from mcap.writer import CompressionType, Writer
 
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.msgdefs import message_definition
-
-from platoon_ros.ros.interface import (ACCELERATION_COMMAND, CLOCK, CLOCK_TOPIC, EVENTS_TOPIC,  # noqa: F401
-                                       PLATOON_STATE, SCENARIO_TOPIC, STATES_TOPIC, STRING, VEHICLE_STATE,
-                                       WORLD_EVENT)
+from platoon_ros.ros.interface import (  # noqa: F401
+    ACCELERATION_COMMAND,
+    CLOCK,
+    CLOCK_TOPIC,
+    EVENTS_TOPIC,
+    PLATOON_STATE,
+    SCENARIO_TOPIC,
+    STATES_TOPIC,
+    STRING,
+    VEHICLE_STATE,
+    WORLD_EVENT,
+)
 
 
 class BagError(InputError):
@@ -169,7 +177,8 @@ class BagWriter:
                                      publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
                                      sequence=self._sequence)
         except OSError as err:
-            self._guard(lambda: _raise(err))
+            failure = err  # bound for the lambda, which _guard calls at once
+            self._guard(lambda: _raise(failure))
         self._sequence += 1
         self._counts[topic] += 1
         if self._out.written != self._pos:  # mcap ended a chunk by size (this message is in it)
@@ -487,10 +496,13 @@ def read_run(path: str | Path) -> RecordedRun:
         raise BagError(f"bag {str(path)!r}: no {SCENARIO_TOPIC} message (not a platoon_ros run?)")
     if not xs:
         raise BagError(f"bag {str(path)!r}: no {STATES_TOPIC} messages")
-    try:
-        scenario = yaml.safe_load(scenario_text)
-    except yaml.YAMLError:
-        scenario = None
+    from platoon_ros.errors import InputError
+    from platoon_ros.untrusted import load_yaml
+
+    try:  # a bag's contents are input too: bounded parsing
+        scenario = load_yaml(scenario_text, f"bag {str(path)!r}: {SCENARIO_TOPIC}")
+    except InputError as err:
+        raise BagError(str(err)) from None
     if not isinstance(scenario, dict):
         raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC} does not hold a scenario mapping")
     if len({len(x) for x in xs}) != 1:

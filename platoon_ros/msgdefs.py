@@ -89,11 +89,3 @@ def message_definition(msgtype: str) -> str:
         pkg, _, name = d.split("/")
         parts.append(f"{_SEPARATOR}\nMSG: {pkg}/{name}\n{msg_text(d).rstrip(chr(10))}")
     return "\n".join(parts) + "\n"
-
-
-def decode(msgtype: str, data: bytes):
-    """Decode CDR bytes of ``msgtype`` into a plain object with attribute access (no rclpy):
-    rosbags' public deserializer, through ``codec.decode`` (raises ``codec.Malformed``)."""
-    from platoon_ros import codec
-
-    return codec.decode(msgtype, data)

@@ -445,8 +445,8 @@ def test_old_entry_points_give_the_codec_bytes_and_values():
     assert issubclass(intake.Malformed, codec.Malformed) and issubclass(codec.Malformed, ValueError)
 
 
-def test_msgdefs_decode_reads_with_rosbags():
-    from platoon_ros.msgdefs import decode
+def test_codec_decode_reads_any_registered_type_with_rosbags():
+    from platoon_ros.codec import decode
 
     m = decode(codec.WORLD_EVENT, codec.encode_event(NS, 1, 4, "info", 0, 0.5, "é"))
     assert (m.header.stamp.sec, m.step, m.category, m.kind, m.value, m.detail) == (1, 1, 4, "info", 0.5, "é")

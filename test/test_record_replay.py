@@ -212,7 +212,7 @@ def test_recorder_killed_hard_leaves_complete_chunks_readable(tmp_path, ros_env,
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
 
-    from platoon_ros.msgdefs import decode
+    from platoon_ros.codec import decode
 
     decoded = 0
     schemas, channel_type = {}, {}
@@ -282,7 +282,7 @@ def test_replay_clock_and_loop(tmp_path, ros_env, procs):
     info = {t.name: t.count for t in bag.bag_info(tmp_path / "rec").topics}
     assert info["/world/states"] > 2 * 11  # more than two passes of the 11 states
     assert info["/clock"] > 0
-    from platoon_ros.msgdefs import decode
+    from platoon_ros.codec import decode
 
     clocks = [decode(bag.CLOCK, d).clock for d in _raw(tmp_path / "rec", "/clock")]
     assert {c.sec * 10**9 + c.nanosec for c in clocks} <= {j * 100_000_000 for j in range(11)}

@@ -208,7 +208,7 @@ def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
         assert code == 0, run.stderr()
         assert_equals_engine(run.out, load_scenario(RING, overrides))
     slots, stamps = [], []
-    from platoon_ros.msgdefs import decode
+    from platoon_ros.codec import decode
 
     for _topic, msgtype, _t, data in bag.iter_raw(delayed.out, {"/vehicle_12/position"}):
         msg = decode(msgtype, data)

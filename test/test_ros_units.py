@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from platoon_ros.msgdefs import decode
+from platoon_ros.codec import decode
 from platoon_ros.ros import domain, wire
 
 

@@ -14,10 +14,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from platoon_ros import codec
 from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_file
+from platoon_ros.errors import InputError
+from platoon_ros.untrusted import load_yaml
 
 PUBLISHER_DEPTH = 1000
 
@@ -55,7 +55,11 @@ def recorded_topics(bag: Path) -> dict[str, RecordedTopic]:
                 if isinstance(record, Schema):
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel) and record.topic not in out:
-                    qos = yaml.safe_load(record.metadata.get("offered_qos_profiles", "") or "[]") or [{}]
+                    try:  # a bag's metadata is input: bounded parsing, and a bad one means "defaults"
+                        qos = load_yaml(record.metadata.get("offered_qos_profiles", "") or "[]",
+                                        "offered_qos_profiles", max_bytes=65536) or [{}]
+                    except InputError:
+                        qos = [{}]
                     first = qos[0] if isinstance(qos, list) and qos and isinstance(qos[0], dict) else {}
                     out[record.topic] = RecordedTopic(
                         record.topic, schemas.get(record.schema_id, ""),

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from platoon_ros import bag as bagio
-from platoon_ros import cdr, jsonout
+from platoon_ros import cdr, codec, jsonout
 from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.kernel import StepKernel
 from platoon_ros.model.vehicle import inputs_of
@@ -283,21 +283,12 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
             for c, (stamp, x, v, a) in enumerate(copies):
                 stamp_ns = int(round(stamp * 1e9))
                 if c < last:
-                    data = self._state_with_frame(stamp_ns, k + 1, x, v, a, j, MORE_FRAME)
+                    data = codec.encode_vehicle_state(stamp_ns, k + 1, x, v, a, j, frame_id=MORE_FRAME)
                 else:
                     data = encode(stamp_ns, k + 1, x, v, a, j)
                 publish(data)
                 out.append((self.pos_topics[k], data))
         return out
-
-    def _state_with_frame(self, stamp_ns, vid, x, v, a, j, frame) -> bytes:
-        from rclpy.serialization import serialize_message
-
-        msg = self._state_type()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        msg.header.frame_id = frame
-        msg.vehicle_id, msg.position, msg.velocity, msg.acceleration, msg.step = vid, x, v, a, j
-        return serialize_message(msg)
 
 def declare_parameters(node) -> dict:
     from rcl_interfaces.msg import ParameterDescriptor
