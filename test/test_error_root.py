@@ -26,7 +26,7 @@ NOT_PLATOON_ERRORS: set[str] = set()
 BAD_INPUT = {
     "platoon_ros.bag.BagError", "platoon_ros.cli.UsageError", "platoon_ros.model.controllers.ControllerError",
     "platoon_ros.model.errors.ScenarioError", "platoon_ros.model.linear_equilibrium.EquilibriumError",
-    "platoon_ros.outdir.OutDirError", "platoon_ros.ros.intake.Malformed", "platoon_ros.ros.launcher.LaunchError",
+    "platoon_ros.outdir.OutDirError", "platoon_ros.codec.reader.Malformed", "platoon_ros.ros.launcher.LaunchError",
     "platoon_ros.ros.vehicle_node.UsageError", "platoon_ros.untrusted._Limit",
 }
 FAILURES = {
