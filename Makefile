@@ -7,7 +7,7 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all test-ci clean msgs bench tools
+.PHONY: setup run test test-slow test-all test-ci lint clean msgs bench tools
 
 setup: $(STAMP)
 
@@ -49,7 +49,12 @@ run: setup
 	$(VENV)/bin/platoon demo --out $(OUT)
 
 # -rs: every skip prints its reason (e.g. no tc netem in this kernel)
-test: setup
+# ruff (settings in pyproject.toml): lint and format, checked before the tests
+lint: setup
+	$(VENV)/bin/ruff check -q .
+	$(VENV)/bin/ruff format --check -q .
+
+test: setup lint
 	$(PY) -m pytest -q -rs -m "not slow" test
 
 test-slow: setup

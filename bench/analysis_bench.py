@@ -56,6 +56,14 @@ def time_analysis(steps: int, repeats: int, cli: bool = True) -> dict:
                 cli_s.append(time.perf_counter() - t)
                 if done.returncode != 0:
                     raise RuntimeError(f"platoon analyze failed: {done.stderr.strip()[-200:]}")
-        return {"states": int(run.position.shape[0]), "vehicles": int(run.position.shape[1]), "bag_bytes": size,
-                "read_s": read_s, "metrics_s": metrics_s, "total_s": total_s, "cli_s": cli_s, "cpu_s": cpu_s,
-                "metric_keys": sorted(m)}
+        return {
+            "states": int(run.position.shape[0]),
+            "vehicles": int(run.position.shape[1]),
+            "bag_bytes": size,
+            "read_s": read_s,
+            "metrics_s": metrics_s,
+            "total_s": total_s,
+            "cli_s": cli_s,
+            "cpu_s": cpu_s,
+            "metric_keys": sorted(m),
+        }

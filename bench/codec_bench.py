@@ -50,40 +50,76 @@ def _cases():
         "VehicleState": (
             lambda: codec.encode_vehicle_state(12_300_000_000, 7, 101.5, 7.25, -0.125, 123),
             codec.decode_vehicle_state,
-            lambda: ts.types[codec.VEHICLE_STATE](header=header(12_300_000_000), vehicle_id=7, position=101.5,
-                                                  velocity=7.25, acceleration=-0.125, step=123),
-            codec.VEHICLE_STATE),
+            lambda: ts.types[codec.VEHICLE_STATE](
+                header=header(12_300_000_000),
+                vehicle_id=7,
+                position=101.5,
+                velocity=7.25,
+                acceleration=-0.125,
+                step=123,
+            ),
+            codec.VEHICLE_STATE,
+        ),
         "AccelerationCommand": (
             lambda: codec.encode_command(12_300_000_000, 7, 123, -0.125, b"povm"),
             codec.decode_command,
-            lambda: ts.types[codec.ACCELERATION_COMMAND](header=header(12_300_000_000), vehicle_id=7, step=123,
-                                                         acceleration=-0.125, mode="povm"),
-            codec.ACCELERATION_COMMAND),
+            lambda: ts.types[codec.ACCELERATION_COMMAND](
+                header=header(12_300_000_000), vehicle_id=7, step=123, acceleration=-0.125, mode="povm"
+            ),
+            codec.ACCELERATION_COMMAND,
+        ),
         "PlatoonState (N = 12)": (
             lambda: codec.encode_platoon_state(12_300_000_000, 123, pos, vel, acc),
             codec.decode_platoon_state,
-            lambda: ts.types[codec.PLATOON_STATE](header=header(12_300_000_000), step=123,
-                                                  vehicle_id=np.arange(1, 13, dtype=np.uint32), position=pos,
-                                                  velocity=vel, acceleration=acc),
-            codec.PLATOON_STATE),
+            lambda: ts.types[codec.PLATOON_STATE](
+                header=header(12_300_000_000),
+                step=123,
+                vehicle_id=np.arange(1, 13, dtype=np.uint32),
+                position=pos,
+                velocity=vel,
+                acceleration=acc,
+            ),
+            codec.PLATOON_STATE,
+        ),
         "WorldEvent": (
             lambda: codec.encode_event(12_300_000_000, 123, 0, "collision", 4, 0.25, "vehicle 4 headway 0.250 m"),
             codec.decode_event,
-            lambda: ts.types[codec.WORLD_EVENT](header=header(12_300_000_000), step=123, category=0, kind="collision",
-                                                vehicle_id=4, value=0.25, detail="vehicle 4 headway 0.250 m"),
-            codec.WORLD_EVENT),
+            lambda: ts.types[codec.WORLD_EVENT](
+                header=header(12_300_000_000),
+                step=123,
+                category=0,
+                kind="collision",
+                vehicle_id=4,
+                value=0.25,
+                detail="vehicle 4 headway 0.250 m",
+            ),
+            codec.WORLD_EVENT,
+        ),
         "String (scenario, 1 kB)": (
-            lambda: codec.encode_string("x" * 1000), codec.decode_string,
-            lambda: ts.types[codec.STRING](data="x" * 1000), codec.STRING),
+            lambda: codec.encode_string("x" * 1000),
+            codec.decode_string,
+            lambda: ts.types[codec.STRING](data="x" * 1000),
+            codec.STRING,
+        ),
         "Clock": (
-            lambda: codec.encode_clock(12_300_000_000), codec.decode_clock,
-            lambda: ts.types[codec.CLOCK](clock=T(sec=12, nanosec=300_000_000)), codec.CLOCK),
+            lambda: codec.encode_clock(12_300_000_000),
+            codec.decode_clock,
+            lambda: ts.types[codec.CLOCK](clock=T(sec=12, nanosec=300_000_000)),
+            codec.CLOCK,
+        ),
     }
     rclpy = _rclpy_cases()
     for name, (enc, dec, rb_msg, msgtype) in made.items():
         data = enc()
-        yield (name, enc, lambda d=data, f=dec: f(d), lambda m=rb_msg, t=msgtype: bytes(ts.serialize_cdr(m(), t)),
-               lambda d=data, t=msgtype: ts.deserialize_cdr(d, t), *rclpy.get(name, (None, None)), data)
+        yield (
+            name,
+            enc,
+            lambda d=data, f=dec: f(d),
+            lambda m=rb_msg, t=msgtype: bytes(ts.serialize_cdr(m(), t)),
+            lambda d=data, t=msgtype: ts.deserialize_cdr(d, t),
+            *rclpy.get(name, (None, None)),
+            data,
+        )
 
 
 def _rclpy_cases() -> dict:
@@ -106,14 +142,20 @@ def _rclpy_cases() -> dict:
         return m
 
     def platoon():
-        m = PlatoonState(step=123, vehicle_id=list(range(1, 13)), position=[i * 20.9 for i in range(12)],
-                         velocity=[7.5] * 12, acceleration=[0.0] * 12)
+        m = PlatoonState(
+            step=123,
+            vehicle_id=list(range(1, 13)),
+            position=[i * 20.9 for i in range(12)],
+            velocity=[7.5] * 12,
+            acceleration=[0.0] * 12,
+        )
         m.header.stamp.sec, m.header.stamp.nanosec = 12, 300_000_000
         return m
 
     def event():
-        m = WorldEvent(step=123, category=0, kind="collision", vehicle_id=4, value=0.25,
-                       detail="vehicle 4 headway 0.250 m")
+        m = WorldEvent(
+            step=123, category=0, kind="collision", vehicle_id=4, value=0.25, detail="vehicle 4 headway 0.250 m"
+        )
         m.header.stamp.sec, m.header.stamp.nanosec = 12, 300_000_000
         return m
 
@@ -123,11 +165,14 @@ def _rclpy_cases() -> dict:
         return m
 
     out = {}
-    for name, make, cls in (("VehicleState", state, VehicleState),
-                            ("AccelerationCommand", command, AccelerationCommand),
-                            ("PlatoonState (N = 12)", platoon, PlatoonState), ("WorldEvent", event, WorldEvent),
-                            ("String (scenario, 1 kB)", lambda: String(data="x" * 1000), String),
-                            ("Clock", clock, Clock)):
+    for name, make, cls in (
+        ("VehicleState", state, VehicleState),
+        ("AccelerationCommand", command, AccelerationCommand),
+        ("PlatoonState (N = 12)", platoon, PlatoonState),
+        ("WorldEvent", event, WorldEvent),
+        ("String (scenario, 1 kB)", lambda: String(data="x" * 1000), String),
+        ("Clock", clock, Clock),
+    ):
         data = serialize_message(make())
         out[name] = (lambda mk=make: serialize_message(mk()), lambda d=data, c=cls: deserialize_message(d, c))
     return out
@@ -138,8 +183,14 @@ def per_message(n: int, repeats: int) -> list[dict]:
     rows = []
     for name, enc, dec, rb_enc, rb_dec, rc_enc, rc_dec, data in _cases():
         row = {"type": name, "bytes": len(data)}
-        for key, fn in (("codec_encode", enc), ("codec_decode", dec), ("rosbags_encode", rb_enc),
-                        ("rosbags_decode", rb_dec), ("rclpy_encode", rc_enc), ("rclpy_decode", rc_dec)):
+        for key, fn in (
+            ("codec_encode", enc),
+            ("codec_decode", dec),
+            ("rosbags_encode", rb_enc),
+            ("rosbags_decode", rb_dec),
+            ("rclpy_encode", rc_enc),
+            ("rclpy_decode", rc_dec),
+        ):
             row[key] = None if fn is None else _per_call_us(fn, n, repeats)
         rows.append(row)
     return rows
@@ -177,13 +228,26 @@ def clock_by_hand_us(n: int, repeats: int) -> list[float]:
 def main(argv: list[str]) -> int:
     n, repeats, states = (500, 2, 300) if "--quick" in argv else (20_000, 5, 36_000)
     med = statistics.median
-    print(f"{'type':26} {'bytes':>5} | {'codec enc':>9} {'rosbags enc':>11} {'rclpy enc':>9} | "
-          f"{'codec dec':>9} {'rosbags dec':>11} {'rclpy dec':>9}   (us per message)")
+    print(
+        f"{'type':26} {'bytes':>5} | {'codec enc':>9} {'rosbags enc':>11} {'rclpy enc':>9} | "
+        f"{'codec dec':>9} {'rosbags dec':>11} {'rclpy dec':>9}   (us per message)"
+    )
     for r in per_message(n, repeats):
-        cells = [f"{med(r[k]):9.2f}" if r[k] else f"{'-':>9}" for k in
-                 ("codec_encode", "rosbags_encode", "rclpy_encode", "codec_decode", "rosbags_decode", "rclpy_decode")]
-        print(f"{r['type']:26} {r['bytes']:5} | {cells[0]} {cells[1]:>11} {cells[2]} | {cells[3]} {cells[4]:>11} "
-              f"{cells[5]}")
+        cells = [
+            f"{med(r[k]):9.2f}" if r[k] else f"{'-':>9}"
+            for k in (
+                "codec_encode",
+                "rosbags_encode",
+                "rclpy_encode",
+                "codec_decode",
+                "rosbags_decode",
+                "rclpy_decode",
+            )
+        ]
+        print(
+            f"{r['type']:26} {r['bytes']:5} | {cells[0]} {cells[1]:>11} {cells[2]} | {cells[3]} {cells[4]:>11} "
+            f"{cells[5]}"
+        )
     print(f"Clock by hand (struct.pack): {med(clock_by_hand_us(n, repeats)):.2f} us")
     h = hour_bag_decode(states, repeats)
     print(f"decode {h['states']} PlatoonStates: codec {med(h['codec_s']):.3f} s, rosbags {med(h['rosbags_s']):.3f} s")

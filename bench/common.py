@@ -42,8 +42,9 @@ def median(samples: list[float]) -> float | None:
     return statistics.median(samples) if samples else None
 
 
-def measurement(key: str, section: str, label: str, samples: list[float], unit: str, note: str = "",
-                **extra) -> Measurement:
+def measurement(
+    key: str, section: str, label: str, samples: list[float], unit: str, note: str = "", **extra
+) -> Measurement:
     return Measurement(key, section, label, median(samples), unit, [float(s) for s in samples], note, extra)
 
 

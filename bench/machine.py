@@ -22,7 +22,7 @@ def describe() -> dict:
     try:
         for line in open("/proc/meminfo"):
             if line.startswith("MemTotal:"):
-                mem_gib = round(int(line.split()[1]) / 1024 ** 2, 1)
+                mem_gib = round(int(line.split()[1]) / 1024**2, 1)
                 break
     except OSError:
         pass
@@ -39,6 +39,12 @@ def describe() -> dict:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": mem_gib, "os": os_name,
-            "python": platform.python_version(), "packages": versions,
-            "load_average_at_start": os.getloadavg()}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "memory_gib": mem_gib,
+        "os": os_name,
+        "python": platform.python_version(),
+        "packages": versions,
+        "load_average_at_start": os.getloadavg(),
+    }

@@ -22,7 +22,7 @@ def _short(frame: str) -> tuple[str, str, str]:
     f = m.group("file")
     for marker in ("platoon_ros/", "rclpy/", "site-packages/", "python3.11/"):
         if marker in f:
-            f = f[f.index(marker):].replace("site-packages/", "")
+            f = f[f.index(marker) :].replace("site-packages/", "")
             break
     return m.group("func"), f, m.group("line") or ""
 
@@ -41,8 +41,9 @@ def summarize(path: Path, top: int = 12) -> dict:
             n = int(count)
         except ValueError:
             continue
-        frames = [_short(f) for f in stack.split(";") if f and not f.startswith("process ")
-                  and not f.startswith("thread ")]
+        frames = [
+            _short(f) for f in stack.split(";") if f and not f.startswith("process ") and not f.startswith("thread ")
+        ]
         if not frames:
             continue
         total += n
@@ -50,23 +51,31 @@ def summarize(path: Path, top: int = 12) -> dict:
         own[f"{func} ({file}:{line})"] += n  # the line tells which C call (publish, wait, take) it sat in
         seen = set()
         for func, file, _line in frames:
-            if "platoon_ros/" in file and func not in ("main", "main_exit", "<module>", "_run_module_as_main",
-                                                         "_run_code"):
+            if "platoon_ros/" in file and func not in (
+                "main",
+                "main_exit",
+                "<module>",
+                "_run_module_as_main",
+                "_run_code",
+            ):
                 label = f"{func} ({file})"
                 if label not in seen:
                     incl[label] += n
                     seen.add(label)
-    share = (lambda c: [(round(100.0 * v / total, 1), k) for k, v in c.most_common(top)]) if total else (
-        lambda c: [])
+    share = (lambda c: [(round(100.0 * v / total, 1), k) for k, v in c.most_common(top)]) if total else (lambda c: [])
     return {"samples": total, "own": share(own), "inclusive": share(incl)}
 
 
 def markdown(name: str, s: dict) -> list[str]:
     if not s.get("samples"):
         return [f"- {name}: no samples ({s.get('error', 'empty profile')})"]
-    lines = [f"**{name}** ({s['samples']} samples): where the samples were (innermost frame) | "
-             "and inclusive time of the project's functions", "",
-             "| own % | innermost frame | incl. % | project function (inclusive) |", "|---|---|---|---|"]
+    lines = [
+        f"**{name}** ({s['samples']} samples): where the samples were (innermost frame) | "
+        "and inclusive time of the project's functions",
+        "",
+        "| own % | innermost frame | incl. % | project function (inclusive) |",
+        "|---|---|---|---|",
+    ]
     rows = max(len(s["own"]), len(s["inclusive"]))
     for i in range(rows):
         o = s["own"][i] if i < len(s["own"]) else ("", "")

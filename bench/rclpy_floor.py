@@ -28,18 +28,41 @@ STYLES = ("executor", "waitset")
 def measure(style: str, trips: int, batches: int, warmup: int, timeout: float = 120.0) -> dict:
     """Round-trip seconds per batch (each the median of ``trips``) and the idle/publish costs."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from common import BenchError, PYTHON, acquire_domain, ros_env
+    from common import PYTHON, BenchError, acquire_domain, ros_env
 
     with acquire_domain() as lease:
         env = ros_env(lease.domain_id)
         me = os.path.abspath(__file__)
-        echo = subprocess.Popen([PYTHON, me, "echo", "--style", style], env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
+        echo = subprocess.Popen(
+            [PYTHON, me, "echo", "--style", style],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
         try:
-            ping = subprocess.run([PYTHON, me, "ping", "--style", style, "--trips", str(trips), "--batches",
-                                   str(batches), "--warmup", str(warmup)], env=env, stdin=subprocess.DEVNULL,
-                                  capture_output=True, text=True, timeout=timeout)
+            ping = subprocess.run(
+                [
+                    PYTHON,
+                    me,
+                    "ping",
+                    "--style",
+                    style,
+                    "--trips",
+                    str(trips),
+                    "--batches",
+                    str(batches),
+                    "--warmup",
+                    str(warmup),
+                ],
+                env=env,
+                stdin=subprocess.DEVNULL,
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+            )
         finally:
             _stop(echo)
         if ping.returncode != 0:

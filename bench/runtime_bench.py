@@ -32,14 +32,29 @@ def scenario(count: int, steps: int, a: float = 2.4) -> dict:
     from platoon_ros.scenario import load_scenario
 
     paper = Path(__file__).resolve().parent.parent / "config" / "paper"
-    return load_scenario(paper / "sim1_1_ovm_a2p4.yaml", [
-        f"vehicles.count={count}", f"road.length={22.0 * count}", f"model.a={a}",
-        f"simulation.duration={steps * 0.1:.1f}", "simulation.time_mode=lockstep"])
+    return load_scenario(
+        paper / "sim1_1_ovm_a2p4.yaml",
+        [
+            f"vehicles.count={count}",
+            f"road.length={22.0 * count}",
+            f"model.a={a}",
+            f"simulation.duration={steps * 0.1:.1f}",
+            "simulation.time_mode=lockstep",
+        ],
+    )
 
 
-def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_dir: Path | None = None,
-              profile_rate: int = 250, profile_after: float = 5.0, env_extra: dict | None = None,
-              cpu_window: tuple[float, float] | None = None) -> dict:
+def run_graph(
+    s: dict,
+    per_process: int,
+    record: bool,
+    timeout: float,
+    profile_dir: Path | None = None,
+    profile_rate: int = 250,
+    profile_after: float = 5.0,
+    env_extra: dict | None = None,
+    cpu_window: tuple[float, float] | None = None,
+) -> dict:
     """One run: seconds from launch to the world's exit, the world's summary, the bag size.
 
     With ``profile_dir``, py-spy samples the world and the first vehicle process from
@@ -49,23 +64,39 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
     from /proc ``start`` s after launch and ``length`` s later: ``thread_cpu`` in the result,
     {"world main": share of one core, "vehicle dds.shm": ..., ...}, summed over processes.
     """
+    import sys
+
     from platoon_ros.ros import domain as domains
     from platoon_ros.ros.launcher import Run, vehicle_groups
     from platoon_ros.ros.runtime import PARENT_ENV
     from platoon_ros.scenario import dump
-    import sys
 
     with domains.acquire() as lease, tempfile.TemporaryDirectory(prefix="platoon_bench_run-") as tmp_name:
         tmp = Path(tmp_name)
         (tmp / "scenario.yaml").write_text(dump(s))
         bag = tmp / "bag"
         summary_file = tmp / "summary.json"
-        (tmp / "world.yaml").write_text(yaml.safe_dump({"world": {"ros__parameters": {
-            "scenario_file": str(tmp / "scenario.yaml"), "bag_dir": str(bag) if record else "",
-            "compression": "none", "time_mode": "lockstep", "step_timeout": 10.0, "start_hold": 0.0,
-            "progress": False, "summary_file": str(summary_file)}}}))
-        (tmp / "vehicles.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-            "scenario_file": str(tmp / "scenario.yaml")}}}))
+        (tmp / "world.yaml").write_text(
+            yaml.safe_dump(
+                {
+                    "world": {
+                        "ros__parameters": {
+                            "scenario_file": str(tmp / "scenario.yaml"),
+                            "bag_dir": str(bag) if record else "",
+                            "compression": "none",
+                            "time_mode": "lockstep",
+                            "step_timeout": 10.0,
+                            "start_hold": 0.0,
+                            "progress": False,
+                            "summary_file": str(summary_file),
+                        }
+                    }
+                }
+            )
+        )
+        (tmp / "vehicles.yaml").write_text(
+            yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(tmp / "scenario.yaml")}}})
+        )
         env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
         env.update(env_extra or {})
@@ -74,12 +105,26 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
         spies: list[subprocess.Popen] = []
         try:
             t0 = time.monotonic()
-            launch.world = launch.start([py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file",
-                                         str(tmp / "world.yaml")], env)
+            launch.world = launch.start(
+                [py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(tmp / "world.yaml")], env
+            )
             groups = vehicle_groups(s["vehicles"]["count"], per_process)
-            procs = [launch.start([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
-                                   ",".join(map(str, ids)), "--ros-args", "--params-file",
-                                   str(tmp / "vehicles.yaml")], env) for ids in groups]
+            procs = [
+                launch.start(
+                    [
+                        py,
+                        "-m",
+                        "platoon_ros.ros.vehicle_node",
+                        "--vehicle-ids",
+                        ",".join(map(str, ids)),
+                        "--ros-args",
+                        "--params-file",
+                        str(tmp / "vehicles.yaml"),
+                    ],
+                    env,
+                )
+                for ids in groups
+            ]
             thread_cpu = None
             if cpu_window is not None:
                 time.sleep(cpu_window[0])
@@ -90,8 +135,10 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
                 thread_cpu = _shares(first, last, t_last - t_first)
             if profile_dir is not None:
                 time.sleep(profile_after)
-                spies = [_spy(launch.world.pid, profile_dir / "world.txt", profile_rate),
-                         _spy(procs[0].pid, profile_dir / f"vehicles_{len(groups[0])}.txt", profile_rate)]
+                spies = [
+                    _spy(launch.world.pid, profile_dir / "world.txt", profile_rate),
+                    _spy(procs[0].pid, profile_dir / f"vehicles_{len(groups[0])}.txt", profile_rate),
+                ]
             code = launch.world.wait(timeout=timeout)
             total = time.monotonic() - t0
         except subprocess.TimeoutExpired:
@@ -110,9 +157,15 @@ def run_graph(s: dict, per_process: int, record: bool, timeout: float, profile_d
         if summary.get("status") != "ok":
             raise RuntimeError(f"the world ended {summary.get('status')}: {summary.get('reason')}")
         bag_bytes = sum(f.stat().st_size for f in bag.iterdir()) if record else 0
-        return {"total_s": total, "world_wall_s": float(summary["wall_time_s"]),
-                "steps_done": int(summary["steps_done"]), "startup_s": total - float(summary["wall_time_s"]),
-                "processes": 1 + len(groups), "bag_bytes": bag_bytes, "thread_cpu": thread_cpu}
+        return {
+            "total_s": total,
+            "world_wall_s": float(summary["wall_time_s"]),
+            "steps_done": int(summary["steps_done"]),
+            "startup_s": total - float(summary["wall_time_s"]),
+            "processes": 1 + len(groups),
+            "bag_bytes": bag_bytes,
+            "thread_cpu": thread_cpu,
+        }
 
 
 def _thread_times(pids: dict[int, str]) -> dict[tuple[int, int], tuple[str, float]]:
@@ -129,11 +182,10 @@ def _thread_times(pids: dict[int, str]) -> dict[tuple[int, int], tuple[str, floa
                 stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
             except OSError:
                 continue
-            name = stat[stat.index("(") + 1:stat.rindex(")")]
-            fields = stat[stat.rindex(")") + 2:].split()
+            name = stat[stat.index("(") + 1 : stat.rindex(")")]
+            fields = stat[stat.rindex(")") + 2 :].split()
             # Fast DDS names its threads dds.<job>.<port>: class them by job (shm receive, events, ...)
-            cls = "main" if tid == str(pid) else (".".join(name.split(".")[:2]) if name.startswith("dds.")
-                                                  else "other")
+            cls = "main" if tid == str(pid) else (".".join(name.split(".")[:2]) if name.startswith("dds.") else "other")
             out[(pid, int(tid))] = (f"{kind} {cls}", (int(fields[11]) + int(fields[12])) / tick)
     return out
 
@@ -152,13 +204,36 @@ def _spy(pid: int, out: Path, rate: int) -> subprocess.Popen:
 
     spy = str(Path(sys.executable).parent / "py-spy")
     out.parent.mkdir(parents=True, exist_ok=True)
-    return subprocess.Popen([spy, "record", "--pid", str(pid), "--rate", str(rate), "--format", "raw",
-                             "--nonblocking", "--output", str(out)], stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [
+            spy,
+            "record",
+            "--pid",
+            str(pid),
+            "--rate",
+            str(rate),
+            "--format",
+            "raw",
+            "--nonblocking",
+            "--output",
+            str(out),
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
-def step_cost(count: int, per_process: int, records: tuple[bool, ...], short: int, long: int, repeats: int,
-              timeout_per_step: float = 0.05, env_extra: dict | None = None) -> dict[bool, dict]:
+def step_cost(
+    count: int,
+    per_process: int,
+    records: tuple[bool, ...],
+    short: int,
+    long: int,
+    repeats: int,
+    timeout_per_step: float = 0.05,
+    env_extra: dict | None = None,
+) -> dict[bool, dict]:
     """Per recording mode: the step cost of each repeat from a short and a long run.
 
     Runs are interleaved (for each repeat, each length, each mode), so that the machine's drift
@@ -166,14 +241,27 @@ def step_cost(count: int, per_process: int, records: tuple[bool, ...], short: in
     (long - short) with W the world's stepping time, ``launch_step_s`` the same with launch-to-exit
     times; ``startup_s`` of every run.
     """
-    out = {rec: {"count": count, "per_process": per_process, "record": rec, "short": short, "long": long,
-                 "world_step_s": [], "launch_step_s": [], "startup_s": [], "runs": []} for rec in records}
+    out = {
+        rec: {
+            "count": count,
+            "per_process": per_process,
+            "record": rec,
+            "short": short,
+            "long": long,
+            "world_step_s": [],
+            "launch_step_s": [],
+            "startup_s": [],
+            "runs": [],
+        }
+        for rec in records
+    }
     for _ in range(repeats):
         pair: dict[bool, dict[int, dict]] = {rec: {} for rec in records}
         for steps in (short, long):
             for rec in records:
-                r = run_graph(scenario(count, steps), per_process, rec, timeout=60 + steps * timeout_per_step,
-                              env_extra=env_extra)
+                r = run_graph(
+                    scenario(count, steps), per_process, rec, timeout=60 + steps * timeout_per_step, env_extra=env_extra
+                )
                 pair[rec][steps] = r
                 out[rec]["runs"].append({"steps": steps, **r})
                 out[rec]["startup_s"].append(r["startup_s"])

@@ -48,31 +48,60 @@ def build_ring(directory: Path, length: float, scenario: dict, laps: int) -> dic
     r = length / (2 * math.pi)
     nodes = [(r * math.cos(k * math.pi / 2), r * math.sin(k * math.pi / 2)) for k in range(4)]
     (directory / "ring.nod.xml").write_text(
-        "<nodes>\n" + "".join(f'  <node id="n{k}" x="{x:.3f}" y="{y:.3f}" type="priority"/>\n'
-                              for k, (x, y) in enumerate(nodes)) + "</nodes>\n")
+        "<nodes>\n"
+        + "".join(f'  <node id="n{k}" x="{x:.3f}" y="{y:.3f}" type="priority"/>\n' for k, (x, y) in enumerate(nodes))
+        + "</nodes>\n"
+    )
     quarter = length / 4
     (directory / "ring.edg.xml").write_text(
-        "<edges>\n" + "".join(f'  <edge id="e{k}" from="n{k}" to="n{(k + 1) % 4}" numLanes="1" speed="{MAX_SPEED}" '
-                              f'length="{quarter:.6f}"/>\n' for k in range(4)) + "</edges>\n")
+        "<edges>\n"
+        + "".join(
+            f'  <edge id="e{k}" from="n{k}" to="n{(k + 1) % 4}" numLanes="1" speed="{MAX_SPEED}" '
+            f'length="{quarter:.6f}"/>\n'
+            for k in range(4)
+        )
+        + "</edges>\n"
+    )
     net = directory / "ring.net.xml"
-    done = subprocess.run([binary("netconvert"), "-n", str(directory / "ring.nod.xml"), "-e",
-                           str(directory / "ring.edg.xml"), "-o", str(net), "--no-internal-links", "true",
-                           "--no-turnarounds", "true", "--offset.disable-normalization", "true",
-                           "--no-warnings", "true"], capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            binary("netconvert"),
+            "-n",
+            str(directory / "ring.nod.xml"),
+            "-e",
+            str(directory / "ring.edg.xml"),
+            "-o",
+            str(net),
+            "--no-internal-links",
+            "true",
+            "--no-turnarounds",
+            "true",
+            "--offset.disable-normalization",
+            "true",
+            "--no-warnings",
+            "true",
+        ],
+        capture_output=True,
+        text=True,
+    )
     if done.returncode != 0:
         raise RuntimeError(f"netconvert failed: {done.stderr.strip().splitlines()[-1:]}")
     x0, v0 = initial_state(scenario)
-    lines = ['<routes>',
-             f'  <vType id="car" length="{VEHICLE_LENGTH}" minGap="{MIN_GAP}" maxSpeed="{MAX_SPEED}" accel="50" decel="50" '
-             'emergencyDecel="50" sigma="0" speedFactor="1" speedDev="0"/>']
+    lines = [
+        "<routes>",
+        f'  <vType id="car" length="{VEHICLE_LENGTH}" minGap="{MIN_GAP}" maxSpeed="{MAX_SPEED}" accel="50" decel="50" '
+        'emergencyDecel="50" sigma="0" speedFactor="1" speedDev="0"/>',
+    ]
     for k in range(4):
         loop = " ".join(f"e{(k + e) % 4}" for e in range(4 * laps))
         lines.append(f'  <route id="r{k}" edges="{loop}"/>')
     for i, (x, v) in enumerate(zip(x0, v0), start=1):
         x = float(x) % length
         edge = min(int(x // quarter), 3)
-        lines.append(f'  <vehicle id="v{i}" type="car" route="r{edge}" depart="0" departLane="0" '
-                     f'departPos="{x - edge * quarter:.6f}" departSpeed="{float(v):.6f}" insertionChecks="none"/>')
+        lines.append(
+            f'  <vehicle id="v{i}" type="car" route="r{edge}" depart="0" departLane="0" '
+            f'departPos="{x - edge * quarter:.6f}" departSpeed="{float(v):.6f}" insertionChecks="none"/>'
+        )
     lines.append("</routes>")
     routes = directory / "ring.rou.xml"
     routes.write_text("\n".join(lines) + "\n")
@@ -83,9 +112,15 @@ def ring_scenario(count: int, steps: int, a: float = 2.4) -> dict:
     """The paper's ring (cosine V, h = 22 m, L = 22 N) under OVM, as ours runs it."""
     from platoon_ros.scenario import load_scenario
 
-    return load_scenario(Path(__file__).resolve().parent.parent / "config" / "paper" / "sim1_1_ovm_a2p4.yaml", [
-        f"vehicles.count={count}", f"road.length={22.0 * count}", f"model.a={a}",
-        f"simulation.duration={steps * 0.1:.1f}"])
+    return load_scenario(
+        Path(__file__).resolve().parent.parent / "config" / "paper" / "sim1_1_ovm_a2p4.yaml",
+        [
+            f"vehicles.count={count}",
+            f"road.length={22.0 * count}",
+            f"model.a={a}",
+            f"simulation.duration={steps * 0.1:.1f}",
+        ],
+    )
 
 
 def run(style: str, scenario: dict, steps: int) -> dict:
@@ -97,9 +132,28 @@ def run(style: str, scenario: dict, steps: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="platoon_bench_sumo-") as tmp:
         laps = math.ceil(steps * dt * MAX_SPEED / L) + 2
         files = build_ring(Path(tmp), L, scenario, laps)
-        args = ["-n", str(files["net"]), "-r", str(files["routes"]), "--step-length", f"{dt}",
-                "--step-method.ballistic", "true", "--time-to-teleport", "-1", "--collision.action", "none",
-                "--no-step-log", "true", "--no-warnings", "true", "--begin", "0", "--seed", "1"]
+        args = [
+            "-n",
+            str(files["net"]),
+            "-r",
+            str(files["routes"]),
+            "--step-length",
+            f"{dt}",
+            "--step-method.ballistic",
+            "true",
+            "--time-to-teleport",
+            "-1",
+            "--collision.action",
+            "none",
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--begin",
+            "0",
+            "--seed",
+            "1",
+        ]
         if style.startswith("libsumo"):
             import libsumo as api
 
@@ -163,8 +217,12 @@ def _headway_check(api, ids, L) -> dict:
         if not leader or not leader[0]:
             return {"headways_ok": False}
         hs.append(leader[1] + MIN_GAP + VEHICLE_LENGTH)
-    return {"headways_ok": bool(abs(sum(hs) - L) < 1e-3 * L), "headway_min": min(hs), "headway_max": max(hs),
-            "speed_mean": float(np.mean([api.vehicle.getSpeed(v) for v in ids]))}
+    return {
+        "headways_ok": bool(abs(sum(hs) - L) < 1e-3 * L),
+        "headway_min": min(hs),
+        "headway_max": max(hs),
+        "speed_mean": float(np.mean([api.vehicle.getSpeed(v) for v in ids])),
+    }
 
 
 if __name__ == "__main__":

@@ -69,16 +69,26 @@ def series(scenario: dict, time, position, velocity, acceleration) -> Series:
     else:
         v_eq = float(scenario["leader"]["v0"])
     return Series(
-        name=str(scenario.get("name", "")), model=scenario["model"]["type"],
-        a=float(scenario["model"]["a"]), b=float(scenario["model"].get("b", 0.0)), road=scenario["road"]["type"],
-        time=np.asarray(time, dtype=float), position=position, velocity=np.asarray(velocity, dtype=float),
-        acceleration=np.asarray(acceleration, dtype=float), headway=headways(position, length),
-        vehicle_length=float(scenario["vehicles"]["length"]), equilibrium_headway=h_eq,
-        equilibrium_velocity=v_eq, considered=np.arange(n if ring else n - 1), ring_length=length,
+        name=str(scenario.get("name", "")),
+        model=scenario["model"]["type"],
+        a=float(scenario["model"]["a"]),
+        b=float(scenario["model"].get("b", 0.0)),
+        road=scenario["road"]["type"],
+        time=np.asarray(time, dtype=float),
+        position=position,
+        velocity=np.asarray(velocity, dtype=float),
+        acceleration=np.asarray(acceleration, dtype=float),
+        headway=headways(position, length),
+        vehicle_length=float(scenario["vehicles"]["length"]),
+        equilibrium_headway=h_eq,
+        equilibrium_velocity=v_eq,
+        considered=np.arange(n if ring else n - 1),
+        ring_length=length,
     )
 
 
 # --- metrics of plain arrays -------------------------------------------------------------
+
 
 def window(time: np.ndarray, transient: float) -> np.ndarray:
     """Boolean mask of the samples at t >= transient (all samples when none would be left)."""
@@ -113,8 +123,10 @@ def collisions(headway: np.ndarray, time: np.ndarray, vehicle_length: float) -> 
     below = np.asarray(headway) < vehicle_length
     starts = below.copy()
     starts[1:] &= ~below[:-1]
-    out = [{"vehicle": int(k) + 1, "step": int(j), "time_s": float(time[j]), "headway_m": float(headway[j, k])}
-           for j, k in zip(*np.nonzero(starts))]
+    out = [
+        {"vehicle": int(k) + 1, "step": int(j), "time_s": float(time[j]), "headway_m": float(headway[j, k])}
+        for j, k in zip(*np.nonzero(starts))
+    ]
     return sorted(out, key=lambda c: (c["step"], c["vehicle"]))
 
 
@@ -168,6 +180,7 @@ def stability(rate: float | None) -> bool | None:
 
 
 # --- everything at once ------------------------------------------------------------------
+
 
 def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DEFAULT_EPSILON) -> dict:
     """Every metric of a run as a dict of plain JSON values (keys: README "Analysis metrics")."""
@@ -245,13 +258,17 @@ def comparison_table(results: list[dict], labels: list[str] | None = None) -> st
     """Metrics of several runs side by side, one column per run, as fixed-width text."""
     labels = labels or [r["name"] for r in results]
     head = ["metric"] + list(labels)
-    rows = [["model"] + [f"{r['model']} a={r['a']:g}" + (f" b={r['b']:g}" if r["model"] in ("tovm", "fovm")
-                                                          else "") for r in results]]
+    rows = [
+        ["model"]
+        + [f"{r['model']} a={r['a']:g}" + (f" b={r['b']:g}" if r["model"] in ("tovm", "fovm") else "") for r in results]
+    ]
     for key, title in SUMMARY_COLUMNS:
         rows.append([title] + [_fmt(r.get(key)) for r in results])
     widths = [max(len(str(row[i])) for row in [head] + rows) for i in range(len(head))]
-    lines = ["  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(row, widths)))
-             for row in [head] + rows]
+    lines = [
+        "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(row, widths)))
+        for row in [head] + rows
+    ]
     return "\n".join(lines)
 
 

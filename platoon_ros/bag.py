@@ -51,9 +51,14 @@ class Qos:
     def as_dict(self) -> dict:
         zero = {"sec": 0, "nsec": 0}  # rosbag2's way of saying "default"
         return {
-            "history": self.history, "depth": self.depth, "reliability": self.reliability,
-            "durability": self.durability, "deadline": zero, "lifespan": zero,
-            "liveliness": "automatic", "liveliness_lease_duration": zero,
+            "history": self.history,
+            "depth": self.depth,
+            "reliability": self.reliability,
+            "durability": self.durability,
+            "deadline": zero,
+            "lifespan": zero,
+            "liveliness": "automatic",
+            "liveliness_lease_duration": zero,
             "avoid_ros_namespace_conventions": False,
         }
 
@@ -105,8 +110,9 @@ class BagWriter:
     the complete chunks) and raises :class:`BagWriteFailed`; nothing is written after that.
     """
 
-    def __init__(self, directory: str | Path, compression: str | None = None, chunk_size: int = 1 << 20,
-                 chunk_ns: int = CHUNK_NS):
+    def __init__(
+        self, directory: str | Path, compression: str | None = None, chunk_size: int = 1 << 20, chunk_ns: int = CHUNK_NS
+    ):
         self.directory = Path(directory)
         if self.directory.exists() and (not self.directory.is_dir() or any(self.directory.iterdir())):
             raise BagError(f"output {str(self.directory)!r} exists and is not an empty directory")
@@ -115,8 +121,12 @@ class BagWriter:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.file_name = f"{self.directory.name}_0.mcap"
         self._file = open(self.directory / self.file_name, "wb")
-        kind = {None: CompressionType.NONE, "none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
-                "lz4": CompressionType.LZ4}[compression]
+        kind = {
+            None: CompressionType.NONE,
+            "none": CompressionType.NONE,
+            "zstd": CompressionType.ZSTD,
+            "lz4": CompressionType.LZ4,
+        }[compression]
         self.compression = "" if kind == CompressionType.NONE else compression
         self.chunk_ns = chunk_ns
         self._out = _CountingFile(self._file)
@@ -145,22 +155,37 @@ class BagWriter:
             import errno
 
             name = errno.errorcode.get(err.errno, "") if err.errno else ""
-            self.failed = (f"writing {str(self.directory / self.file_name)!r} failed: "
-                           f"{err.strerror or type(err).__name__}" + (f" ({name})" if name else ""))
+            self.failed = (
+                f"writing {str(self.directory / self.file_name)!r} failed: "
+                f"{err.strerror or type(err).__name__}" + (f" ({name})" if name else "")
+            )
             raise BagWriteFailed(self.failed) from None
 
     def add_topic(self, topic: str, msgtype: str, qos: Qos = Qos()) -> None:
         if topic in self._channels:
             return
         if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._guard(lambda: self._writer.register_schema(
-                name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode()))
+            self._schemas[msgtype] = self._guard(
+                lambda: self._writer.register_schema(
+                    name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode()
+                )
+            )
         qos_text = yaml.safe_dump([qos.as_dict()], sort_keys=False)
-        self._channels[topic] = self._guard(lambda: self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
-            metadata={"offered_qos_profiles": qos_text}))
-        self._topics[topic] = {"name": topic, "type": msgtype, "serialization_format": "cdr",
-                               "offered_qos_profiles": [qos.as_dict()], "type_description_hash": ""}
+        self._channels[topic] = self._guard(
+            lambda: self._writer.register_channel(
+                topic=topic,
+                message_encoding="cdr",
+                schema_id=self._schemas[msgtype],
+                metadata={"offered_qos_profiles": qos_text},
+            )
+        )
+        self._topics[topic] = {
+            "name": topic,
+            "type": msgtype,
+            "serialization_format": "cdr",
+            "offered_qos_profiles": [qos.as_dict()],
+            "type_description_hash": "",
+        }
         self._counts[topic] = 0
         self.durable[topic] = 0
 
@@ -173,9 +198,13 @@ class BagWriter:
         if self.failed is not None:
             raise BagWriteFailed(self.failed)
         try:  # inline, not _guard: this is the hot path
-            self._writer.add_message(channel_id=self._channels[topic], log_time=timestamp_ns, data=data,
-                                     publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
-                                     sequence=self._sequence)
+            self._writer.add_message(
+                channel_id=self._channels[topic],
+                log_time=timestamp_ns,
+                data=data,
+                publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
+                sequence=self._sequence,
+            )
         except OSError as err:
             failure = err  # bound for the lambda, which _guard calls at once
             self._guard(lambda: _raise(failure))
@@ -261,8 +290,14 @@ class BagWriter:
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.file_name],
-            "files": [{"path": self.file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": total}],
+            "files": [
+                {
+                    "path": self.file_name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": total,
+                }
+            ],
             "custom_data": custom_data,
             "ros_distro": "kilted",
         }
@@ -318,17 +353,22 @@ def mcap_file(path: str | Path) -> Path:
         if not isinstance(info, dict) or info.get("storage_identifier") != "mcap":
             storage = info.get("storage_identifier") if isinstance(info, dict) else None
             raise BagError(f"bag {show_path(path)}: storage {show(storage)} is not mcap")
-        if not isinstance(files, list) or not files or not isinstance(files[0], str) \
-                or _file_kind(path / files[0]) != "file":
-            raise BagError(f"bag {show_path(path)}: metadata.yaml names {show(files)}, which is not a regular "
-                           f"file in the directory")
+        if (
+            not isinstance(files, list)
+            or not files
+            or not isinstance(files[0], str)
+            or _file_kind(path / files[0]) != "file"
+        ):
+            raise BagError(
+                f"bag {show_path(path)}: metadata.yaml names {show(files)}, which is not a regular "
+                f"file in the directory"
+            )
         return path / files[0]
     found = sorted(path.glob("*.mcap"))
     if not found:
         raise BagError(f"bag {show_path(path)}: no metadata.yaml and no .mcap file")
     if _file_kind(found[0]) != "file":
-        raise BagError(f"bag {show_path(path)}: {show(found[0].name)} is not a regular file (a FIFO, socket or "
-                       f"device)")
+        raise BagError(f"bag {show_path(path)}: {show(found[0].name)} is not a regular file (a FIFO, socket or device)")
     return found[0]
 
 
@@ -400,8 +440,9 @@ class _Scan:
         with open(self.file, "rb") as stream:
             try:
                 # no record is larger than the file, so a damaged length cannot ask for gigabytes
-                for record in StreamReader(_BoundedFile(stream), skip_magic=False, validate_crcs=True,
-                                           record_size_limit=self.size).records:
+                for record in StreamReader(
+                    _BoundedFile(stream), skip_magic=False, validate_crcs=True, record_size_limit=self.size
+                ).records:
                     if isinstance(record, Message):
                         cid = record.channel_id
                         topic, msgtype = self.channels[cid]
@@ -423,16 +464,24 @@ class _Scan:
                         footer = True
             except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as err:
                 if not self.channels and not self.schemas:
-                    raise BagError(f"bag {str(self.path)!r}: not a readable MCAP file, or cut short before its "
-                                   f"first complete chunk ({type(err).__name__})") from None
+                    raise BagError(
+                        f"bag {str(self.path)!r}: not a readable MCAP file, or cut short before its "
+                        f"first complete chunk ({type(err).__name__})"
+                    ) from None
                 footer = False
                 self.problem = f"unreadable from byte {stream.tell()} of {self.size} ({type(err).__name__})"
-        if footer and stats is not None and (
+        if (
+            footer
+            and stats is not None
+            and (
                 stats.message_count != sum(self.counts.values())
-                or any(stats.channel_message_counts.get(c, 0) != n for c, n in self.counts.items())):
+                or any(stats.channel_message_counts.get(c, 0) != n for c, n in self.counts.items())
+            )
+        ):
             footer = False
-            self.problem = (f"the summary counts {stats.message_count} messages, the chunks hold "
-                            f"{sum(self.counts.values())}")
+            self.problem = (
+                f"the summary counts {stats.message_count} messages, the chunks hold {sum(self.counts.values())}"
+            )
         self.complete = footer
         if not footer and not self.problem:
             self.problem = "no footer"
@@ -512,14 +561,21 @@ def read_run(path: str | Path) -> RecordedRun:
     if gaps.size:
         if complete:  # a whole, undamaged file with a hole: not a run this tool can analyse
             at = np.asarray(steps)[order]
-            raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} goes from step {at[gaps[0]]} to step "
-                           f"{at[gaps[0] + 1]} (states missing, though the file is complete)")
-        order = order[:gaps[0] + 1]  # a damaged file: the consecutive prefix (it is partial anyway)
+            raise BagError(
+                f"bag {str(path)!r}: {STATES_TOPIC} goes from step {at[gaps[0]]} to step "
+                f"{at[gaps[0] + 1]} (states missing, though the file is complete)"
+            )
+        order = order[: gaps[0] + 1]  # a damaged file: the consecutive prefix (it is partial anyway)
     return RecordedRun(
-        path=Path(path), scenario=scenario, step=np.asarray(steps)[order],
+        path=Path(path),
+        scenario=scenario,
+        step=np.asarray(steps)[order],
         time=np.asarray(stamps, dtype=np.int64)[order] / 1e9,
-        position=np.vstack(xs)[order], velocity=np.vstack(vs)[order], acceleration=np.vstack(accs)[order],
-        events=events, complete=complete,
+        position=np.vstack(xs)[order],
+        velocity=np.vstack(vs)[order],
+        acceleration=np.vstack(accs)[order],
+        events=events,
+        complete=complete,
     )
 
 
@@ -538,8 +594,7 @@ def _decode_event(data: bytes) -> dict:
     return {"step": step, "category": category, "kind": kind, "vehicle_id": vid, "value": value, "detail": detail}
 
 
-def write_run(result, directory: str | Path, compression: str | None = None, run: int = 0,
-              clock: bool = False) -> Path:
+def write_run(result, directory: str | Path, compression: str | None = None, run: int = 0, clock: bool = False) -> Path:
     """Write an in-process run (``engine.RunResult``) as the ROS runtime records it.
 
     ``/world/scenario`` first (stamp 0), then ``/world/states`` for steps 0..steps, with
@@ -575,8 +630,11 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
                 w.write(CLOCK_TOPIC, t, codec.encode_clock(t))
             w.write(STATES_TOPIC, t, codec.encode_platoon_state(t, j, pos[j], vel[j], acc[j]))
             for k, h in collisions.get(j, ()):
-                w.write(EVENTS_TOPIC, t, codec.encode_event(
-                    t, j, 0, "collision", k, h, f"vehicle {k} headway {h:.3f} m < vehicle length"))
+                w.write(
+                    EVENTS_TOPIC,
+                    t,
+                    codec.encode_event(t, j, 0, "collision", k, h, f"vehicle {k} headway {h:.3f} m < vehicle length"),
+                )
             for category, kind, k, value, detail in faults.get(j, ()):
                 w.write(EVENTS_TOPIC, t, codec.encode_event(t, j, category, kind, k, value, detail))
     finally:
@@ -627,9 +685,16 @@ def bag_info(path: str | Path) -> BagInfo:
     for _ in scan.messages(data=False):
         pass
     topics = [TopicInfo(topic, msgtype, scan.counts[cid]) for cid, (topic, msgtype) in scan.channels.items()]
-    return BagInfo(scan.file, scan.size, topics, scan.start or 0, scan.end or 0, scan.complete,
-                   "summary" if scan.complete else "stream",
-                   "" if scan.complete else scan.problem)
+    return BagInfo(
+        scan.file,
+        scan.size,
+        topics,
+        scan.start or 0,
+        scan.end or 0,
+        scan.complete,
+        "summary" if scan.complete else "stream",
+        "" if scan.complete else scan.problem,
+    )
 
 
 def run_status(path: str | Path) -> tuple[str, str]:

@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="platoon",
         description="Look-to-the-leader platoons (Hui & Zhang) as ROS 2 software: run scenarios on an "
-                    "in-process engine or a distributed ROS 2 graph, record MCAP bags, analyse them.",
+        "in-process engine or a distributed ROS 2 graph, record MCAP bags, analyse them.",
         epilog="Run 'platoon COMMAND --help' for each command's options.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -78,7 +78,7 @@ def _one_line(err: Exception) -> str:
 
     text = " ".join(str(err).split())  # one line whatever the message held
     limit = 8 * SHOW_CHARS  # a message quoting several short values; never a whole file
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def main_exit() -> None:

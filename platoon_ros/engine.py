@@ -30,11 +30,17 @@ class RunResult:
     acceleration: np.ndarray
     collisions: list[tuple[int, int, int, float]] = field(default_factory=list)  # (run, step, vehicle, headway)
 
-    def run(self, r: int = 0) -> "RunResult":
+    def run(self, r: int = 0) -> RunResult:
         """One run of a sweep, keeping the (steps + 1, 1, count) shape."""
         sl = slice(r, r + 1)
-        return RunResult(self.scenario, self.time, self.position[:, sl], self.velocity[:, sl],
-                         self.acceleration[:, sl], [c for c in self.collisions if c[0] == r])
+        return RunResult(
+            self.scenario,
+            self.time,
+            self.position[:, sl],
+            self.velocity[:, sl],
+            self.acceleration[:, sl],
+            [c for c in self.collisions if c[0] == r],
+        )
 
 
 def simulate(s: dict, a=None, b=None) -> RunResult:
@@ -48,11 +54,14 @@ def simulate(s: dict, a=None, b=None) -> RunResult:
     params.update((k, v) for k, v in (("a", a_arr), ("b", b_arr)) if k in params)
     run_batch(kernel, Fleet(p, params, a_arr.size))
     time = np.arange(p.steps + 1) * p.dt
-    return RunResult(s, time, kernel.position, kernel.velocity, kernel.acceleration,
-                     find_collisions(kernel.position, p))
+    return RunResult(
+        s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p)
+    )
 
 
-def find_collisions(position: np.ndarray, p: Platoon, block_elements: int = 1 << 17) -> list[tuple[int, int, int, float]]:
+def find_collisions(
+    position: np.ndarray, p: Platoon, block_elements: int = 1 << 17
+) -> list[tuple[int, int, int, float]]:
     """(run, step, vehicle, headway) wherever a headway first drops below the vehicle length.
 
     One entry per episode: a vehicle that stays too close is reported once until it recovers.
@@ -64,8 +73,8 @@ def find_collisions(position: np.ndarray, p: Platoon, block_elements: int = 1 <<
     previous = None  # "below" at the last step of the block before
     h = np.empty((min(block, position.shape[0]),) + position.shape[1:])
     for first in range(0, position.shape[0], block):
-        chunk = position[first:first + block]
-        hb = h[:chunk.shape[0]]
+        chunk = position[first : first + block]
+        hb = h[: chunk.shape[0]]
         _headways_into(chunk, p.ring_length, hb)
         below = hb < p.vehicle_length  # NaN (open-road leader) compares False
         if below.any():

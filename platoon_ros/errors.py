@@ -36,6 +36,9 @@ def show(value: Any, limit: int = SHOW_CHARS) -> str:
     try:
         text = _repr.repr(value)
     except ValueError:  # an int past Python's digit limit for str()
-        text = f"<{type(value).__name__} of about {int(value.bit_length() * 0.30103)} digits>" \
-            if isinstance(value, int) else f"<{type(value).__name__}>"
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+        text = (
+            f"<{type(value).__name__} of about {int(value.bit_length() * 0.30103)} digits>"
+            if isinstance(value, int)
+            else f"<{type(value).__name__}>"
+        )
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -35,16 +35,25 @@ _NUMBERS = {"type": "array", "items": {"type": ["number", "null"]}}
 STATE_SCHEMA = {
     "type": "object",
     "properties": {
-        "step": {"type": "integer"}, "time": {"type": "number", "description": "simulated time [s]"},
-        "position": _NUMBERS, "velocity": _NUMBERS, "acceleration": _NUMBERS,
+        "step": {"type": "integer"},
+        "time": {"type": "number", "description": "simulated time [s]"},
+        "position": _NUMBERS,
+        "velocity": _NUMBERS,
+        "acceleration": _NUMBERS,
         "headway": {**_NUMBERS, "description": "h_i = x_{i+1} - x_i [m], vehicle i at index i - 1"},
         "min_headway": {"type": "number"},
     },
 }
 EVENT_SCHEMA = {
     "type": "object",
-    "properties": {"step": {"type": "integer"}, "time": {"type": "number"}, "kind": {"type": "string"},
-                   "vehicle_id": {"type": "integer"}, "value": {"type": "number"}, "detail": {"type": "string"}},
+    "properties": {
+        "step": {"type": "integer"},
+        "time": {"type": "number"},
+        "kind": {"type": "string"},
+        "vehicle_id": {"type": "integer"},
+        "value": {"type": "number"},
+        "detail": {"type": "string"},
+    },
 }
 
 
@@ -57,9 +66,15 @@ def state_message(scenario: dict, step: int, time_s: float, position, velocity, 
     ring = scenario["road"]["type"] == "ring"
     h = headways(np.asarray(position, dtype=float), scenario["road"]["length"] if ring else None)
     finite = h[np.isfinite(h)]
-    return {"step": int(step), "time": float(time_s), "position": _clean(position), "velocity": _clean(velocity),
-            "acceleration": _clean(acceleration), "headway": _clean(h),
-            "min_headway": float(finite.min()) if finite.size else None}
+    return {
+        "step": int(step),
+        "time": float(time_s),
+        "position": _clean(position),
+        "velocity": _clean(velocity),
+        "acceleration": _clean(acceleration),
+        "headway": _clean(h),
+        "min_headway": float(finite.min()) if finite.size else None,
+    }
 
 
 def _first_subscriber_listener():
@@ -90,27 +105,56 @@ def layout_json(count: int = 12) -> str:
     import foxglove.layouts as fl
 
     def series(field: str, unit: str) -> list:
-        return [fl.PlotSeries(value=f"{STATE_TOPIC}.{field}[{i}]", label=f"{unit} {i + 1}",
-                              timestamp_method="receiveTime") for i in range(count)]
+        return [
+            fl.PlotSeries(value=f"{STATE_TOPIC}.{field}[{i}]", label=f"{unit} {i + 1}", timestamp_method="receiveTime")
+            for i in range(count)
+        ]
 
     def plot(title: str, field: str, unit: str) -> fl.PlotPanel:
-        return fl.PlotPanel(title=title, config=fl.PlotConfig(paths=series(field, unit), show_legend=True,
-                                                              x_axis_val="timestamp"))
+        return fl.PlotPanel(
+            title=title, config=fl.PlotConfig(paths=series(field, unit), show_legend=True, x_axis_val="timestamp")
+        )
 
-    minimum = fl.PlotPanel(title="minimum headway [m]", config=fl.PlotConfig(paths=[
-        fl.PlotSeries(value=f"{STATE_TOPIC}.min_headway", label="min headway", timestamp_method="receiveTime")]))
-    layout = fl.Layout(content=fl.SplitContainer(direction="column", items=[
-        fl.SplitItem(proportion=2, content=fl.SplitContainer(direction="row", items=[
-            fl.SplitItem(content=plot("headway h_i [m]", "headway", "h")),
-            fl.SplitItem(content=plot("velocity v_i [m/s]", "velocity", "v")),
-        ])),
-        fl.SplitItem(proportion=1, content=fl.SplitContainer(direction="row", items=[
-            fl.SplitItem(content=minimum),
-            fl.SplitItem(content=plot("acceleration a_i [m/s^2]", "acceleration", "a")),
-            fl.SplitItem(content=fl.RawMessagesPanel(title="events",
-                                                     config=fl.RawMessagesConfig(topic_path=EVENTS_TOPIC))),
-        ])),
-    ]))
+    minimum = fl.PlotPanel(
+        title="minimum headway [m]",
+        config=fl.PlotConfig(
+            paths=[
+                fl.PlotSeries(value=f"{STATE_TOPIC}.min_headway", label="min headway", timestamp_method="receiveTime")
+            ]
+        ),
+    )
+    layout = fl.Layout(
+        content=fl.SplitContainer(
+            direction="column",
+            items=[
+                fl.SplitItem(
+                    proportion=2,
+                    content=fl.SplitContainer(
+                        direction="row",
+                        items=[
+                            fl.SplitItem(content=plot("headway h_i [m]", "headway", "h")),
+                            fl.SplitItem(content=plot("velocity v_i [m/s]", "velocity", "v")),
+                        ],
+                    ),
+                ),
+                fl.SplitItem(
+                    proportion=1,
+                    content=fl.SplitContainer(
+                        direction="row",
+                        items=[
+                            fl.SplitItem(content=minimum),
+                            fl.SplitItem(content=plot("acceleration a_i [m/s^2]", "acceleration", "a")),
+                            fl.SplitItem(
+                                content=fl.RawMessagesPanel(
+                                    title="events", config=fl.RawMessagesConfig(topic_path=EVENTS_TOPIC)
+                                )
+                            ),
+                        ],
+                    ),
+                ),
+            ],
+        )
+    )
     return json.dumps(json.loads(layout.to_json()), indent=1) + "\n"
 
 
@@ -122,8 +166,9 @@ class LiveView:
 
         self.context = foxglove.Context()
         self.listener = _first_subscriber_listener()
-        self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context,
-                                            server_listener=self.listener)
+        self.server = foxglove.start_server(
+            name=name, host=host, port=port, context=self.context, server_listener=self.listener
+        )
         self.host = host
         self.port = self.server.port
         self.state = foxglove.Channel(STATE_TOPIC, schema=STATE_SCHEMA, context=self.context)
@@ -157,8 +202,9 @@ class LiveView:
         self.server.stop()
 
 
-def stream_result(view: LiveView, result, rate: float = 1.0, run: int = 0, stop: threading.Event | None = None,
-                  log=sys.stdout) -> int:
+def stream_result(
+    view: LiveView, result, rate: float = 1.0, run: int = 0, stop: threading.Event | None = None, log=sys.stdout
+) -> int:
     """Publish an in-process run (``engine.RunResult``) step by step at ``rate`` times its recorded pace."""
     s = result.scenario
     dt = s["simulation"]["dt"]
@@ -175,16 +221,28 @@ def stream_result(view: LiveView, result, rate: float = 1.0, run: int = 0, stop:
         if delay > 0:
             time.sleep(delay)
         t_ns = int(round(j * dt * 1e9))
-        view.publish_state(state_message(s, j, j * dt, result.position[j, run], result.velocity[j, run],
-                                         result.acceleration[j, run]), t_ns)
+        view.publish_state(
+            state_message(s, j, j * dt, result.position[j, run], result.velocity[j, run], result.acceleration[j, run]),
+            t_ns,
+        )
         for k, h in collisions.get(j, ()):
-            view.publish_event({"step": j, "time": j * dt, "kind": "collision", "vehicle_id": int(k),
-                                "value": float(h), "detail": f"vehicle {k} headway {h:.3f} m < vehicle length"}, t_ns)
+            view.publish_event(
+                {
+                    "step": j,
+                    "time": j * dt,
+                    "kind": "collision",
+                    "vehicle_id": int(k),
+                    "value": float(h),
+                    "detail": f"vehicle {k} headway {h:.3f} m < vehicle length",
+                },
+                t_ns,
+            )
     print(f"foxglove: streamed {view.published} states", file=log, flush=True)
     return view.published
 
 
 # --- ``platoon run ... --foxglove [PORT]`` ---------------------------------------------------
+
 
 def _port(text: str) -> int:
     import argparse
@@ -200,6 +258,7 @@ def _port(text: str) -> int:
 
 def _number(allowed, rule: str):
     """An argparse type: a finite float for which ``allowed(value)`` holds, else 'must be <rule>'."""
+
     def parse(text: str) -> float:
         import argparse
 
@@ -221,14 +280,35 @@ _non_negative = _number(lambda v: v >= 0, ">= 0")
 def add_arguments(parser) -> None:
     """The live-view options of ``platoon run`` (validated by argparse: bad values exit 2 at once)."""
     g = parser.add_argument_group("live view (Foxglove WebSocket)")
-    g.add_argument("--foxglove", nargs="?", type=_port, const=DEFAULT_PORT, default=None, metavar="PORT",
-                   help=f"serve the run to Foxglove on ws://HOST:PORT (default port {DEFAULT_PORT}; 0 picks one)")
-    g.add_argument("--foxglove-host", default=DEFAULT_HOST, metavar="HOST",
-                   help="address to listen on (default: %(default)s, loopback only)")
-    g.add_argument("--foxglove-rate", type=_positive, default=1.0, metavar="R",
-                   help="inprocess: stream at R times the recorded pace (default: %(default)s)")
-    g.add_argument("--foxglove-wait", type=_non_negative, default=30.0, metavar="S",
-                   help="wait up to S s for a client to subscribe before the run starts (default: %(default)s)")
+    g.add_argument(
+        "--foxglove",
+        nargs="?",
+        type=_port,
+        const=DEFAULT_PORT,
+        default=None,
+        metavar="PORT",
+        help=f"serve the run to Foxglove on ws://HOST:PORT (default port {DEFAULT_PORT}; 0 picks one)",
+    )
+    g.add_argument(
+        "--foxglove-host",
+        default=DEFAULT_HOST,
+        metavar="HOST",
+        help="address to listen on (default: %(default)s, loopback only)",
+    )
+    g.add_argument(
+        "--foxglove-rate",
+        type=_positive,
+        default=1.0,
+        metavar="R",
+        help="inprocess: stream at R times the recorded pace (default: %(default)s)",
+    )
+    g.add_argument(
+        "--foxglove-wait",
+        type=_non_negative,
+        default=30.0,
+        metavar="S",
+        help="wait up to S s for a client to subscribe before the run starts (default: %(default)s)",
+    )
 
 
 def _open_view(args) -> LiveView:
@@ -238,8 +318,11 @@ def _open_view(args) -> LiveView:
         view = LiveView(args.foxglove, args.foxglove_host)
     except Exception as err:  # port in use, bad address: the SDK's own message
         raise UsageError(f"--foxglove {args.foxglove}: cannot serve on {args.foxglove_host}: {err}") from None
-    print(f"foxglove: serving {view.url} (channels {STATE_TOPIC}, {EVENTS_TOPIC}, {SCENARIO_TOPIC}); "
-          f"layout: config/foxglove_layout.json", flush=True)
+    print(
+        f"foxglove: serving {view.url} (channels {STATE_TOPIC}, {EVENTS_TOPIC}, {SCENARIO_TOPIC}); "
+        f"layout: config/foxglove_layout.json",
+        flush=True,
+    )
     if args.foxglove_wait > 0:
         print(f"foxglove: waiting up to {args.foxglove_wait:g} s for a client", flush=True)
         if not view.wait_for_client(args.foxglove_wait):

@@ -54,8 +54,10 @@ def resolve(s: dict, typed_model: Any, check_model: Any, check_dynamics: Any, er
             raise error(f"{key}.ids = {show(ids)}: must be a non-empty list of vehicle ids")
         for vid in ids:
             if isinstance(vid, bool) or not isinstance(vid, int) or not 1 <= vid <= last:
-                raise error(f"{key}.ids: {show(vid)} is not a vehicle id in 1..{last}"
-                            + ("" if last == n else " (the open-road leader is prescribed)"))
+                raise error(
+                    f"{key}.ids: {show(vid)} is not a vehicle id in 1..{last}"
+                    + ("" if last == n else " (the open-road leader is prescribed)")
+                )
             if vid in taken:
                 raise error(f"{key}.ids: vehicle {vid} is overridden twice")
             taken.add(vid)
@@ -67,8 +69,9 @@ def resolve(s: dict, typed_model: Any, check_model: Any, check_dynamics: Any, er
     vehicles["mix"] = None
 
 
-def _entry(s: dict, o: dict, key: str, typed_model: Any, check_model: Any, check_dynamics: Any,
-           error: type[Exception]) -> dict:
+def _entry(
+    s: dict, o: dict, key: str, typed_model: Any, check_model: Any, check_dynamics: Any, error: type[Exception]
+) -> dict:
     model = typed_model(o["model"], f"{key}.model") if o.get("model") is not None else dict(s["model"])
     check_model(model, f"{key}.model")
     dyn_given = o.get("dynamics") or {}
@@ -82,8 +85,9 @@ def _entry(s: dict, o: dict, key: str, typed_model: Any, check_model: Any, check
     return {"model": model, "dynamics": dynamics}
 
 
-def _mixed(s: dict, mix: Any, taken: set[int], typed_model: Any, check_model: Any, check_dynamics: Any,
-           error: type[Exception]) -> dict:
+def _mixed(
+    s: dict, mix: Any, taken: set[int], typed_model: Any, check_model: Any, check_dynamics: Any, error: type[Exception]
+) -> dict:
     key = "vehicles.mix"
     if not isinstance(mix, dict):
         raise error(f"{key} = {show(mix)}: must be a mapping with a model and a fraction")
@@ -105,8 +109,9 @@ def _mixed(s: dict, mix: Any, taken: set[int], typed_model: Any, check_model: An
     candidates = [i for i in range(1, n) if i not in taken]
     k = int(math.floor(fraction * (n - 1) + 0.5))
     if k > len(candidates):
-        raise error(f"{key}.fraction = {fraction:g}: {k} vehicles, but only {len(candidates)} of 1..{n - 1} "
-                    f"are not overridden")
+        raise error(
+            f"{key}.fraction = {fraction:g}: {k} vehicles, but only {len(candidates)} of 1..{n - 1} are not overridden"
+        )
     if placement == "random":
         chosen = sorted(int(i) for i in np.random.default_rng(seed).choice(candidates, size=k, replace=False))
     else:  # evenly spread over the candidates, from the back

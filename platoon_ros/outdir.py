@@ -82,8 +82,9 @@ def _entries(path: Path, out, flag: str) -> list[tuple[str, os.stat_result]]:
             _refuse(out, f"{show(str(rel) or '.')} cannot be listed ({err.strerror}); nothing was removed", flag)
         for name in names:
             if len(found) >= MAX_ENTRIES:
-                _refuse(out, f"holds more than {MAX_ENTRIES} entries: not an output of this tool; "
-                             f"nothing was removed", flag)
+                _refuse(
+                    out, f"holds more than {MAX_ENTRIES} entries: not an output of this tool; nothing was removed", flag
+                )
             try:
                 st = os.lstat(directory / name)
             except OSError as err:  # removed or replaced while we looked
@@ -91,8 +92,12 @@ def _entries(path: Path, out, flag: str) -> list[tuple[str, os.stat_result]]:
             found.append((str(rel / name), st))
             if stat.S_ISDIR(st.st_mode):
                 if depth >= MAX_DEPTH:
-                    _refuse(out, f"{show(str(rel / name))}: nested deeper than {MAX_DEPTH} levels: not an output "
-                                 f"of this tool; nothing was removed", flag)
+                    _refuse(
+                        out,
+                        f"{show(str(rel / name))}: nested deeper than {MAX_DEPTH} levels: not an output "
+                        f"of this tool; nothing was removed",
+                        flag,
+                    )
                 walk(directory / name, rel / name, depth + 1)
 
     walk(path, PurePosixPath(), 0)
@@ -119,6 +124,7 @@ def _remove(path: Path, files: list[str], dirs: list[str]) -> None:
 
 
 # --- bag directories (run, record) ---------------------------------------------------------
+
 
 def prepare_bag_dir(out: str | os.PathLike, force: bool, flag: str = "--out") -> Path:
     """DIR ready for a new bag: absent or empty, or (``force``) holding only a bag's files, removed."""
@@ -160,6 +166,7 @@ def _bag_files(path: Path, entries, out, flag: str) -> list[str]:
 
 # --- trees with a manifest (paper, demo) -----------------------------------------------------
 
+
 def prepare_tree(out: str | os.PathLike, force: bool, command: str, flag: str = "--out") -> Path:
     """DIR ready for ``platoon COMMAND``: absent or empty, or (``force``) holding only what the
     manifest of an earlier ``platoon COMMAND`` lists, which is removed."""
@@ -168,8 +175,9 @@ def prepare_tree(out: str | os.PathLike, force: bool, command: str, flag: str = 
         entries = _entries(path, out, flag)
         if entries:
             if not force:
-                _refuse(out, f"directory is not empty (use --force to replace an earlier 'platoon {command}' "
-                             f"output)", flag)
+                _refuse(
+                    out, f"directory is not empty (use --force to replace an earlier 'platoon {command}' output)", flag
+                )
             files, dirs = _tree_files(path, entries, out, command, flag)
             _remove(path, files, dirs)
             os.unlink(path / MANIFEST)
@@ -206,8 +214,7 @@ def _read_manifest(path: Path, out, command: str, flag: str) -> tuple[dict[str, 
     try:
         data = json.loads(read_text(path / MANIFEST, MANIFEST))
         if data.get("command") != command:
-            _not_ours(out, MANIFEST, f"is not from 'platoon {command}' (it names {show(data.get('command'))})",
-                      flag)
+            _not_ours(out, MANIFEST, f"is not from 'platoon {command}' (it names {show(data.get('command'))})", flag)
         files = {_rel(f["path"]): (int(f["size"]), int(f["mtime_ns"])) for f in data["files"]}
         dirs = {_rel(d) for d in data["dirs"]}
     except InputError as err:

@@ -36,8 +36,8 @@ class SafeDelay:
     dt: float
     steps: np.ndarray
     max_steps: int
-    min_headway_safe: np.ndarray      # min headway over the run at the safe delay
-    min_headway_above: np.ndarray     # ... at one step more (NaN when unbounded)
+    min_headway_safe: np.ndarray  # min headway over the run at the safe delay
+    min_headway_above: np.ndarray  # ... at one step more (NaN when unbounded)
 
     @property
     def seconds(self) -> np.ndarray:
@@ -48,12 +48,18 @@ class SafeDelay:
         return self.steps < self.max_steps
 
     def as_dict(self) -> dict:
-        return {"link": self.link, "dt": self.dt, "max_steps": self.max_steps,
-                "a": self.a.tolist(), "b": self.b.tolist(), "steps": self.steps.tolist(),
-                "seconds": [None if math.isnan(x) else x for x in self.seconds.tolist()],
-                "bounded": self.bounded.tolist(),
-                "min_headway_safe": self.min_headway_safe.tolist(),
-                "min_headway_above": [None if math.isnan(x) else x for x in self.min_headway_above.tolist()]}
+        return {
+            "link": self.link,
+            "dt": self.dt,
+            "max_steps": self.max_steps,
+            "a": self.a.tolist(),
+            "b": self.b.tolist(),
+            "steps": self.steps.tolist(),
+            "seconds": [None if math.isnan(x) else x for x in self.seconds.tolist()],
+            "bounded": self.bounded.tolist(),
+            "min_headway_safe": self.min_headway_safe.tolist(),
+            "min_headway_above": [None if math.isnan(x) else x for x in self.min_headway_above.tolist()],
+        }
 
 
 def with_delay(s: dict, link: str, delay: float, model: str | None = None) -> dict:

@@ -15,8 +15,8 @@ from typing import Any
 
 import yaml
 
-from platoon_ros.errors import InputError
 from platoon_ros import mixed
+from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
 from platoon_ros.model.errors import ScenarioError
 from platoon_ros.model.spec import steps_of  # also re-exported: scenario.steps_of
@@ -56,8 +56,13 @@ DEFAULTS: dict[str, Any] = {
     "disturbances": [],
     "faults": [],
     # how vehicles and the world answer faults (platoon_ros.model.faults.SAFETY_DEFAULTS)
-    "safety": {"stale_after": 1.0, "max_speed": 60.0, "future_tolerance": 0.0, "timeout_policy": "hold",
-               "brake_deceleration": 3.0},
+    "safety": {
+        "stale_after": 1.0,
+        "max_speed": 60.0,
+        "future_tolerance": 0.0,
+        "timeout_policy": "hold",
+        "brake_deceleration": 3.0,
+    },
 }
 
 _OV_KEYS = {
@@ -130,6 +135,7 @@ def dump(scenario: dict) -> str:
 
 # --- internals --------------------------------------------------------------------------
 
+
 def _merge(default: Any, given: Any, prefix: str) -> Any:
     if isinstance(default, dict) and default:
         if given is None:
@@ -158,8 +164,12 @@ def _key(key: Any) -> str:
 def _derive(s: dict) -> None:
     road = s["road"]
     ring = road.get("type") == "ring"
-    s["model"] = _typed(s["model"] if s["model"] is not None else {"type": DEFAULT_CONTROLLER}, _controller_keys(),
-                        "model", what="controller")
+    s["model"] = _typed(
+        s["model"] if s["model"] is not None else {"type": DEFAULT_CONTROLLER},
+        _controller_keys(),
+        "model",
+        what="controller",
+    )
     if s["optimal_velocity"] is None:
         s["optimal_velocity"] = {"type": "cosine" if ring else "triangular"}
     s["optimal_velocity"] = _typed(s["optimal_velocity"], _OV_KEYS, "optimal_velocity")
@@ -280,8 +290,13 @@ def _validate(s: dict) -> None:
     _set_float(s, "vehicles.length", positive=True)
     _check_model(s["model"], "model")
     _check_dynamics(s["dynamics"], "dynamics")
-    mixed.resolve(s, lambda given, key: _typed(given, _controller_keys(), key, what="controller"), _check_model,
-                  _check_dynamics, ScenarioError)
+    mixed.resolve(
+        s,
+        lambda given, key: _typed(given, _controller_keys(), key, what="controller"),
+        _check_model,
+        _check_dynamics,
+        ScenarioError,
+    )
     ov = s["optimal_velocity"]
     for k in ov:
         if k != "type":
@@ -305,13 +320,19 @@ def _validate(s: dict) -> None:
         raise ScenarioError(f"road.length = {show(road['length'])}: the open road has no length (leave it out)")
     _set_float(s, "initial.headway", positive=True)
     if ring and abs(s["initial"]["headway"] - road["length"] / count) > 1e-9:
-        raise ScenarioError(f"initial.headway = {show(s['initial']['headway'])}: on the ring it must equal "
-                            f"road.length / vehicles.count = {show(road['length'] / count)}")
+        raise ScenarioError(
+            f"initial.headway = {show(s['initial']['headway'])}: on the ring it must equal "
+            f"road.length / vehicles.count = {show(road['length'] / count)}"
+        )
     pert = s["initial"]["perturbation"]
     for k in ("position", "velocity"):
         rng = pert[k]
-        if (not isinstance(rng, list) or len(rng) != 2 or not all(_is_number(v) and math.isfinite(v) for v in rng)
-                or rng[0] > rng[1]):
+        if (
+            not isinstance(rng, list)
+            or len(rng) != 2
+            or not all(_is_number(v) and math.isfinite(v) for v in rng)
+            or rng[0] > rng[1]
+        ):
             raise ScenarioError(f"initial.perturbation.{k} = {show(rng)}: must be a range [low, high] of numbers")
         pert[k] = [float(v) for v in rng]
     for k in ("perturbation.seed",):
@@ -321,16 +342,22 @@ def _validate(s: dict) -> None:
     _set_float(s, "simulation.dt", positive=True)
     _set_float(s, "simulation.duration", positive=True)
     if sim["duration"] < sim["dt"]:
-        raise ScenarioError(f"simulation.duration = {show(sim['duration'])}: must be at least one step "
-                            f"(simulation.dt = {show(sim['dt'])})")
+        raise ScenarioError(
+            f"simulation.duration = {show(sim['duration'])}: must be at least one step "
+            f"(simulation.dt = {show(sim['dt'])})"
+        )
     steps = sim["duration"] / sim["dt"]  # a float: round() of 1e300 / 1e-300 would be inf
     if steps > MAX_STEPS + 0.5:
         shown = f"{steps:,.0f}" if steps < 1e15 else f"{steps:.3g}"
-        raise ScenarioError(f"simulation.duration / simulation.dt = {sim['duration']:g} / {sim['dt']:g} = {shown} "
-                            f"steps: over the limit of 10^7 steps (raise simulation.dt or shorten simulation.duration)")
+        raise ScenarioError(
+            f"simulation.duration / simulation.dt = {sim['duration']:g} / {sim['dt']:g} = {shown} "
+            f"steps: over the limit of 10^7 steps (raise simulation.dt or shorten simulation.duration)"
+        )
     if count * (steps_of(s) + 1) > MAX_STATE_VALUES:
-        raise ScenarioError(f"vehicles.count * (simulation.duration / simulation.dt + 1) = {count} * "
-                            f"{steps_of(s) + 1}: over the limit of {MAX_STATE_VALUES:,} state values")
+        raise ScenarioError(
+            f"vehicles.count * (simulation.duration / simulation.dt + 1) = {count} * "
+            f"{steps_of(s) + 1}: over the limit of {MAX_STATE_VALUES:,} state values"
+        )
     if sim["time_mode"] not in TIME_MODES:
         raise ScenarioError(f"simulation.time_mode = {show(sim['time_mode'])}: must be one of {', '.join(TIME_MODES)}")
     net = s["network"]
@@ -374,12 +401,16 @@ def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
         raise ScenarioError(f"{key}: give exactly one of set_velocity or acceleration (with duration)")
     vmax = s["safety"]["max_speed"]
     if has_set and (not _is_number(ev["set_velocity"]) or not abs(ev["set_velocity"]) <= vmax):
-        raise ScenarioError(f"{key}.set_velocity = {show(ev['set_velocity'])}: must be a number in "
-                            f"[-safety.max_speed, safety.max_speed] = [-{vmax:g}, {vmax:g}] m/s")
+        raise ScenarioError(
+            f"{key}.set_velocity = {show(ev['set_velocity'])}: must be a number in "
+            f"[-safety.max_speed, safety.max_speed] = [-{vmax:g}, {vmax:g}] m/s"
+        )
     if has_acc:
         if not _is_number(ev["acceleration"]) or not abs(ev["acceleration"]) <= MAX_ACCELERATION:
-            raise ScenarioError(f"{key}.acceleration = {show(ev['acceleration'])}: must be a number in "
-                                f"[-{MAX_ACCELERATION:g}, {MAX_ACCELERATION:g}] m/s^2")
+            raise ScenarioError(
+                f"{key}.acceleration = {show(ev['acceleration'])}: must be a number in "
+                f"[-{MAX_ACCELERATION:g}, {MAX_ACCELERATION:g}] m/s^2"
+            )
         d = ev.get("duration")
         if not _is_number(d) or not 0 < d < math.inf:
             raise ScenarioError(f"{key}.duration = {show(d)}: must be a finite number > 0")

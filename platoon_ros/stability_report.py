@@ -53,42 +53,61 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
         lin = st.linearise_about(terms, p.V, delays, **eq_kwargs)
     except st.EquilibriumError as err:
         from platoon_ros.scenario import ScenarioError
+
         raise ScenarioError(f"{s['name']}: {err}") from None
     eq = lin.equilibrium
     impaired = [lk for lk in st.LINKS if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0]
     roots = dl.rightmost_roots(lin)
     # the engine's channel delays by whole steps: discrete time linearises about that delay's equilibrium
     steps = {lk: int(round(tau / p.dt)) for lk, tau in delays.items()}
-    lin_d = lin if all(abs(n * p.dt - delays[lk]) < 1e-12 for lk, n in steps.items()) else \
-        st.linearise_about(terms, p.V, {lk: n * p.dt for lk, n in steps.items()}, **eq_kwargs)
+    lin_d = (
+        lin
+        if all(abs(n * p.dt - delays[lk]) < 1e-12 for lk, n in steps.items())
+        else st.linearise_about(terms, p.V, {lk: n * p.dt for lk, n in steps.items()}, **eq_kwargs)
+    )
     rho = st.spectral_radius(lin_d, p.dt)
     disc_growth = math.log(rho) / p.dt if rho > 0 else -math.inf
     out: dict = {
-        "scenario": s["name"], "model": p.model, "road": "ring" if p.ring else "open", "N": p.count,
-        "a": p.a, "b": p.b, "dt": p.dt,
-        "delay": {lk: {"seconds": delays.get(lk, 0.0), "steps": int(round(delays.get(lk, 0.0) / p.dt))}
-                  for lk in st.LINKS},
+        "scenario": s["name"],
+        "model": p.model,
+        "road": "ring" if p.ring else "open",
+        "N": p.count,
+        "a": p.a,
+        "b": p.b,
+        "dt": p.dt,
+        "delay": {
+            lk: {"seconds": delays.get(lk, 0.0), "steps": int(round(delays.get(lk, 0.0) / p.dt))} for lk in st.LINKS
+        },
         "ignored_impairments": impaired,
         "equilibrium": {
             "velocity": eq.velocity,
-            "headway_min": float(np.nanmin(eq.headway)), "headway_max": float(np.nanmax(eq.headway)),
+            "headway_min": float(np.nanmin(eq.headway)),
+            "headway_max": float(np.nanmax(eq.headway)),
             "headways": [None if math.isnan(h) else float(h) for h in eq.headway],
-            "perceived_gap_min": float(eq.gap.min()), "perceived_gap_max": float(eq.gap.max()),
-            "V_prime_min": float(eq.slope.min()), "V_prime_max": float(eq.slope.max()),
+            "perceived_gap_min": float(eq.gap.min()),
+            "perceived_gap_max": float(eq.gap.max()),
+            "V_prime_min": float(eq.slope.min()),
+            "V_prime_max": float(eq.slope.max()),
             "uniform": bool(np.nanmax(eq.headway) - np.nanmin(eq.headway) < 1e-9),
         },
         "continuous": {
-            "max_real_part": roots.max_real_part, "verdict": verdict(roots.max_real_part),
-            "method": ("eigenvalues of the linearised system" if not lin.K else
-                       f"Chebyshev discretisation of the DDE generator (M = {roots.chebyshev_nodes}) "
-                       f"+ Newton on det Delta(lambda) = 0"),
+            "max_real_part": roots.max_real_part,
+            "verdict": verdict(roots.max_real_part),
+            "method": (
+                "eigenvalues of the linearised system"
+                if not lin.K
+                else f"Chebyshev discretisation of the DDE generator (M = {roots.chebyshev_nodes}) "
+                f"+ Newton on det Delta(lambda) = 0"
+            ),
             "rightmost_roots": _complex_list(roots.roots),
             "zero_mode_excluded": p.ring,
         },
         "discrete": {
-            "spectral_radius": rho, "growth_rate": disc_growth, "verdict": verdict(disc_growth),
+            "spectral_radius": rho,
+            "growth_rate": disc_growth,
+            "verdict": verdict(disc_growth),
             "method": "one-step map of forward Euler velocity + Heun position"
-                      + (", augmented with the channel's delay line" if lin_d.K else ""),
+            + (", augmented with the channel's delay line" if lin_d.K else ""),
             "state_dimension": st.one_step_map(lin_d, p.dt)[0].shape[0],
             "zero_mode_excluded": p.ring,
         },
@@ -99,8 +118,11 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
         c = crit.as_dict()
         c["V_prime"] = vp_uniform
         c["agrees_with_finite_N"] = crit.stable == (out["continuous"]["verdict"] == "stable")
-        c["note"] = ("criterion is for the undelayed uniform equilibrium" if delays else
-                     ("asymptotic in N: finite N = %d can differ" % p.count if crit.asymptotic else ""))
+        c["note"] = (
+            "criterion is for the undelayed uniform equilibrium"
+            if delays
+            else (f"asymptotic in N: finite N = {p.count} can differ" if crit.asymptotic else "")
+        )
         out["criterion"] = c
     else:
         A, period = p.leader["amplitude"], p.leader["period"]
@@ -111,13 +133,17 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
         htt = ss.head_to_tail(lin_d, grid, p.dt)
         lo, hi, within = ss.linear_range(lin_d, p.V, A, period, p.dt)
         out["string"] = {
-            "period": period, "omega": omega, "amplitude": A,
+            "period": period,
+            "omega": omega,
+            "amplitude": A,
             "predicted_headway_amplitude_discrete": pred_d.tolist(),
             "predicted_headway_amplitude_continuous": pred_c.tolist(),
             "head_to_tail_at_omega": float(ss.head_to_tail(lin_d, omega, p.dt)[0]),
-            "head_to_tail_max": float(htt.max()), "head_to_tail_argmax_omega": float(grid[np.argmax(htt)]),
+            "head_to_tail_max": float(htt.max()),
+            "head_to_tail_argmax_omega": float(grid[np.argmax(htt)]),
             "string_stable": bool(htt.max() <= 1.0 + 1e-12),
-            "perceived_gap_range": [lo, hi], "linear_range": within,
+            "perceived_gap_range": [lo, hi],
+            "linear_range": within,
         }
     if critical_delays:
         out["critical_delay"] = {}
@@ -127,7 +153,8 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
             out["critical_delay"][lk] = {
                 "continuous": None if not cont.finite else cont.value,
                 "continuous_searched_to": cont.searched_to,
-                "discrete_steps": disc.steps, "discrete": None if not disc.finite else disc.value,
+                "discrete_steps": disc.steps,
+                "discrete": None if not disc.finite else disc.value,
                 "discrete_searched_to": disc.searched_to,
             }
     return out

@@ -32,7 +32,7 @@ MAX_INT_CHARS = 64  # an integer literal (longer ones cost quadratic time, or fa
 def show_path(path: str | os.PathLike[str], limit: int = 2 * SHOW_CHARS) -> str:
     """A path for an error message: quoted, and if long cut at the front, so its file name stays."""
     text = repr(str(path))
-    return text if len(text) <= limit else "'..." + text[-(limit - 4):]
+    return text if len(text) <= limit else "'..." + text[-(limit - 4) :]
 
 
 def read_text(path: str | os.PathLike[str], what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
@@ -73,11 +73,14 @@ def read_text(path: str | os.PathLike[str], what: str = "file", max_bytes: int =
 
 # YAML 1.1 as people write it: 1e9, 1.0e9, 1.0e+308 and .5 are floats (PyYAML needs a dot
 # and a signed exponent, so "1e9" would be the string '1e9').
-_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
     |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
     |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
     |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""", re.X)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
 
 
 class _Limit(InputError):
@@ -125,8 +128,14 @@ _BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct
 _BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
-def load_yaml(text: str, what: str = "YAML", *, max_bytes: int = MAX_FILE_BYTES, max_depth: int = MAX_DEPTH,
-              max_nodes: int = MAX_NODES) -> Any:
+def load_yaml(
+    text: str,
+    what: str = "YAML",
+    *,
+    max_bytes: int = MAX_FILE_BYTES,
+    max_depth: int = MAX_DEPTH,
+    max_nodes: int = MAX_NODES,
+) -> Any:
     """One YAML document from ``text``, within the bounds, or :class:`InputError`."""
     if len(text) > max_bytes:
         raise InputError(f"{what}: {len(text)} characters, over the limit of {max_bytes}")
@@ -157,9 +166,16 @@ def _flow_depth(text: str) -> int:
     return deepest
 
 
-def load_yaml_file(path: str | os.PathLike[str], what: str = "file", *, max_bytes: int = MAX_FILE_BYTES,
-                   max_depth: int = MAX_DEPTH, max_nodes: int = MAX_NODES) -> Any:
+def load_yaml_file(
+    path: str | os.PathLike[str],
+    what: str = "file",
+    *,
+    max_bytes: int = MAX_FILE_BYTES,
+    max_depth: int = MAX_DEPTH,
+    max_nodes: int = MAX_NODES,
+) -> Any:
     """:func:`read_text` then :func:`load_yaml`, errors naming the file."""
     text = read_text(path, what, max_bytes)
-    return load_yaml(text, f"{what} {show_path(Path(path))}", max_bytes=max_bytes, max_depth=max_depth,
-                     max_nodes=max_nodes)
+    return load_yaml(
+        text, f"{what} {show_path(Path(path))}", max_bytes=max_bytes, max_depth=max_depth, max_nodes=max_nodes
+    )

@@ -56,8 +56,14 @@ def malformed() -> list[bytes]:
     bad_nsec = bytearray(good)
     bad_nsec[8:12] = struct.pack("<I", 2_000_000_000)
     # (no empty payload: Fast DDS never acknowledges one, which would block the rest of this stream)
-    return [b"\x00\x01\x00\x00\x01\x02\x03", bytes(good[:40]), bytes(absurd_len), bytes(big_endian),
-            bytes(bad_nsec), b"\xff" * 4096]
+    return [
+        b"\x00\x01\x00\x00\x01\x02\x03",
+        bytes(good[:40]),
+        bytes(absurd_len),
+        bytes(big_endian),
+        bytes(bad_nsec),
+        b"\xff" * 4096,
+    ]
 
 
 def copies(attack: str, vid: int, j: int) -> list[bytes]:
@@ -68,9 +74,13 @@ def copies(attack: str, vid: int, j: int) -> list[bytes]:
     if attack == "malformed":
         return malformed()
     if attack == "poison":
-        return [vehicle_state(j * DT, vid, math.nan, 10.0, j), vehicle_state(j * DT, vid, 10.0, math.inf, j),
-                vehicle_state(j * DT, vid, 1e308, -1e308, j), vehicle_state(j * DT, vid, math.nan, 0.0, 2**63),
-                vehicle_state(2.0**31 - 1, vid, 5.0, 5.0, 2**64 - 1)]
+        return [
+            vehicle_state(j * DT, vid, math.nan, 10.0, j),
+            vehicle_state(j * DT, vid, 10.0, math.inf, j),
+            vehicle_state(j * DT, vid, 1e308, -1e308, j),
+            vehicle_state(j * DT, vid, math.nan, 0.0, 2**63),
+            vehicle_state(2.0**31 - 1, vid, 5.0, 5.0, 2**64 - 1),
+        ]
     if attack == "ahead":
         slot = j + 1000
         return [vehicle_state(slot * DT, vid, 100.0 + 10.0 * slot * DT, 10.0, slot)]

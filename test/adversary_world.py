@@ -41,13 +41,19 @@ from platoon_ros import cdr
 from platoon_ros.ros import qos, wire
 
 # 9**9 strings once expanded, in a value the validator prints; the anchors keep it at 400 bytes
-LAUGHS_VALUE = ("[&a [lol,lol,lol,lol,lol,lol,lol,lol,lol], "
-                + ", ".join(f"&{c} [{','.join(['*' + p] * 9)}]" for p, c in zip("abcdefgh", "bcdefghi")) + "]")
+LAUGHS_VALUE = (
+    "[&a [lol,lol,lol,lol,lol,lol,lol,lol,lol], "
+    + ", ".join(f"&{c} [{','.join(['*' + p] * 9)}]" for p, c in zip("abcdefgh", "bcdefghi"))
+    + "]"
+)
 # Not CDR of anything: an encapsulation header, then a string length far past the end.
 GARBAGE = b"\x00\x01\x00\x00" + struct.pack("<I", 0xFFFFFFF0) + b"\xff" * 11
 
-TOPICS = {"events": ("/vehicles/events", WorldEvent), "cmd": ("/vehicle_2/cmd", AccelerationCommand),
-          "disturb": ("/world/disturb", String)}
+TOPICS = {
+    "events": ("/vehicles/events", WorldEvent),
+    "cmd": ("/vehicle_2/cmd", AccelerationCommand),
+    "disturb": ("/world/disturb", String),
+}
 FLOOD_S = 8.0
 
 
@@ -91,8 +97,11 @@ def main() -> int:
         for attack in opts.attacks:
             topic, msg_type = TOPICS[attack.split("-")[1] if attack.startswith("flood") else attack.split("-")[0]]
             pub = pubs[attack] = node.create_publisher(msg_type, topic, qos.STEP)
-            mine = [e for e in node.get_publishers_info_by_topic(topic) if e.node_name == "adversary"
-                    and bytes(e.endpoint_gid) not in out["gid"].values()]
+            mine = [
+                e
+                for e in node.get_publishers_info_by_topic(topic)
+                if e.node_name == "adversary" and bytes(e.endpoint_gid) not in out["gid"].values()
+            ]
             out["gid"][attack] = bytes(mine[-1].endpoint_gid).hex()
         deadline = time.monotonic() + 60
         while not all(p.get_subscription_count() >= 1 for p in pubs.values()):
@@ -113,8 +122,11 @@ def main() -> int:
         while floods and time.monotonic() < end and all(p.get_subscription_count() for p in floods.values()):
             for attack, pub in floods.items():
                 j = seen["step"]
-                data = (cdr.world_event(j * dt_ns, j, 3, "degraded", 2, 0.0, "flood") if attack == "flood-events"
-                        else wire.acceleration_command(j * dt_ns, 2, j, 50.0, b"flood"))
+                data = (
+                    cdr.world_event(j * dt_ns, j, 3, "degraded", 2, 0.0, "flood")
+                    if attack == "flood-events"
+                    else wire.acceleration_command(j * dt_ns, 2, j, 50.0, b"flood")
+                )
                 for _ in range(200):
                     pub.publish(data)
                 out["sent"][attack] = out["sent"].get(attack, 0) + 200

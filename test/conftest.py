@@ -19,8 +19,9 @@ def platoon_cli(*args: str, timeout: float = 120, env: dict | None = None) -> su
     """Run ``.venv/bin/platoon ARGS`` in a subprocess, capturing its output."""
     full_env = dict(os.environ)
     full_env.update(env or {})
-    return subprocess.run([str(VENV_BIN / "platoon"), *args], capture_output=True, text=True, timeout=timeout,
-                          env=full_env)
+    return subprocess.run(
+        [str(VENV_BIN / "platoon"), *args], capture_output=True, text=True, timeout=timeout, env=full_env
+    )
 
 
 @pytest.fixture

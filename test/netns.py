@@ -91,8 +91,13 @@ class Lab:
 
     def tx_bytes(self, ns: str) -> int:
         """Bytes sent on host ``ns``'s eth0 so far."""
-        out = subprocess.run(["ip", "netns", "exec", ns, "cat", "/sys/class/net/eth0/statistics/tx_bytes"],
-                             capture_output=True, text=True, check=True, timeout=30).stdout
+        out = subprocess.run(
+            ["ip", "netns", "exec", ns, "cat", "/sys/class/net/eth0/statistics/tx_bytes"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=30,
+        ).stdout
         return int(out.strip())
 
     def netem(self, ns: str, delay_ms: float, loss_percent: float = 0.0) -> str | None:
@@ -108,7 +113,7 @@ class Lab:
             _ip("netns", "del", ns, check=False)
         self._created.clear()
 
-    def __enter__(self) -> "Lab":
+    def __enter__(self) -> Lab:
         return self
 
     def __exit__(self, *exc) -> None:

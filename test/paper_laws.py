@@ -36,16 +36,16 @@ def fovm(V, a, b, headway, two_ahead_gap, velocity):
     return a * (V(headway) - velocity) + b * (V(0.5 * two_ahead_gap) - velocity)
 
 
-def follower_acceleration(model, V, a, b, position, velocity, predecessor_position,
-                          leader_position, second_ahead_position, vehicles_to_leader):
+def follower_acceleration(
+    model, V, a, b, position, velocity, predecessor_position, leader_position, second_ahead_position, vehicles_to_leader
+):
     """Acceleration of a follower under ``model``; inputs the law does not use may be None."""
     if model == "ovm":
         return ovm(V, a, predecessor_position - position, velocity)
     if model == "povm":
         return povm(V, a, leader_position - position, vehicles_to_leader, velocity)
     if model == "tovm":
-        return tovm(V, a, b, predecessor_position - position, leader_position - position,
-                    vehicles_to_leader, velocity)
+        return tovm(V, a, b, predecessor_position - position, leader_position - position, vehicles_to_leader, velocity)
     if model == "fovm":
         return fovm(V, a, b, predecessor_position - position, second_ahead_position - position, velocity)
     raise ValueError(f"unknown model {model!r}")

@@ -33,8 +33,10 @@ def main() -> int:
         while time.monotonic() < deadline:
             names = set(node.get_node_names())
             if all(n in names for n in opts.nodes) and all(
-                    any(t.endswith("/ego_state") for t, _ in node.get_subscriber_names_and_types_by_node(n, "/"))
-                    for n in opts.nodes if n.startswith("vehicle_")):
+                any(t.endswith("/ego_state") for t, _ in node.get_subscriber_names_and_types_by_node(n, "/"))
+                for n in opts.nodes
+                if n.startswith("vehicle_")
+            ):
                 break
             time.sleep(0.1)
         time.sleep(0.5)  # let the rest of discovery settle
@@ -49,9 +51,11 @@ def main() -> int:
                 rclpy.spin_until_future_complete(node, future, timeout_sec=10)
                 if future.done():
                     values = future.result().values
-                    out["parameters"] = {"vehicle_id": values[0].integer_value,
-                                         "scenario_file": values[1].string_value,
-                                         "use_sim_time": values[2].bool_value}
+                    out["parameters"] = {
+                        "vehicle_id": values[0].integer_value,
+                        "scenario_file": values[1].string_value,
+                        "use_sim_time": values[2].bool_value,
+                    }
         if opts.disturb:
             pub = node.create_publisher(String, "/world/disturb", qos.STEP)
             deadline = time.monotonic() + 10

@@ -19,16 +19,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CONFIG
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_ros_runtime import live  # noqa: F401  (the fixture)
 
-from conftest import CONFIG
 from platoon_ros import bag, cdr, engine
 from platoon_ros.model.faults import FAULT, REACTION, slot_limit, slot_rejection
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros import wire
 from platoon_ros.scenario import load_scenario
-from test_ros_runtime import live  # noqa: F401  (the fixture)
 
 ADVERSARY = Path(__file__).resolve().parent / "adversary.py"
 SCENARIO = CONFIG / "ring_povm.yaml"
@@ -50,10 +50,18 @@ def attacked_run(live, name: str, attack: str, topic: str, listeners: int, *extr
     sets = [a for o in OVERRIDES for a in ("--set", o)]
     run = live(name, str(SCENARIO), *sets, "--wait-observers", "1", "--step-timeout", "10")
     domain = run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1)  # the run holds this domain's lease
-    env = {**os.environ, "ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
-    adv = subprocess.Popen([sys.executable, str(ADVERSARY), attack, topic, str(listeners), "--steps", str(STEPS),
-                            *extra], env=env, stdout=subprocess.PIPE, text=True)
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": domain,
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "FASTDDS_BUILTIN_TRANSPORTS": "SHM",
+    }
+    adv = subprocess.Popen(
+        [sys.executable, str(ADVERSARY), attack, topic, str(listeners), "--steps", str(STEPS), *extra],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         ready = adv.stdout.readline().split()
         assert ready and ready[0] == "ready", run.stderr()
@@ -82,16 +90,20 @@ def test_malformed_bytes_on_the_leader_topic_are_refused_and_the_run_equals_its_
     code, stdout, gid, _sent, rec = attacked_run(live, "malformed", "malformed", LEADER, 3)
     assert code == 3, stdout
     assert_foreign_refused(rec, stdout, gid, LEADER, [1, 2, 3])
-    assert "bytes that are not a VehicleState" in next(e for e in rec.events if e["kind"] == "foreign_broadcast")[
-        "detail"]
+    assert (
+        "bytes that are not a VehicleState" in next(e for e in rec.events if e["kind"] == "foreign_broadcast")["detail"]
+    )
 
 
 def test_a_forged_broadcast_1000_steps_ahead_is_refused_and_the_run_equals_its_twin(live):  # noqa: F811
     code, stdout, gid, _sent, rec = attacked_run(live, "ahead", "ahead", LEADER, 3)
     assert code == 3, stdout
     assert_foreign_refused(rec, stdout, gid, LEADER, [1, 2, 3])
-    assert all("its first: vehicle_id 4, step 1000, stamp 100 s" in e["detail"]
-               for e in rec.events if e["kind"] == "foreign_broadcast")  # delivered: its copy is described
+    assert all(
+        "its first: vehicle_id 4, step 1000, stamp 100 s" in e["detail"]
+        for e in rec.events
+        if e["kind"] == "foreign_broadcast"
+    )  # delivered: its copy is described
     assert not [e for e in rec.events if e["kind"] == "collision"]
 
 
@@ -107,8 +119,11 @@ def test_copies_for_the_next_slots_complete_nothing_and_the_run_equals_its_twin(
     code, stdout, gid, _sent, rec = attacked_run(live, "next", "next", LEADER, 3)
     assert code == 3, stdout
     assert_foreign_refused(rec, stdout, gid, LEADER, [1, 2, 3])
-    assert all("its first: vehicle_id 4, step 0, stamp 0 s, x nan" in e["detail"]
-               for e in rec.events if e["kind"] == "foreign_broadcast")
+    assert all(
+        "its first: vehicle_id 4, step 0, stamp 0 s, x nan" in e["detail"]
+        for e in rec.events
+        if e["kind"] == "foreign_broadcast"
+    )
 
 
 @pytest.mark.slow
@@ -126,6 +141,7 @@ def test_a_flood_is_rate_limited_and_reported_and_the_run_equals_its_twin(live):
 
 
 # ----- one vehicle's intake, in-process, with bytes from the world's own gid -----------------
+
 
 @pytest.fixture
 def controller():
@@ -166,16 +182,26 @@ def test_refused_copies_from_the_world_gid_change_nothing(controller):
     c.on_input(4, state(0.0, 4, 66.0, 10.0, 0))
     held, complete = c.receivers[4].held, dict(c.complete)
     assert held.position == 66.0 and complete == {4: 0}
-    bad = [b"\x00\x01\x00\x00\x01\x02\x03", b"", state(0.1, 4, 67.0, 10.0, 1)[:50],  # malformed
-           state(0.1, 3, 67.0, 10.0, 1),  # names another vehicle
-           state(0.1, 4, 67.0, 10.0, 1), state(100.0, 4, 1066.0, 10.0, 1000),  # ahead of the slot limit
-           state(0.1, 4, math.nan, 10.0, 2**63), state(0.0, 4, 66.0, 10.0, 2**64 - 1)]
+    bad = [
+        b"\x00\x01\x00\x00\x01\x02\x03",
+        b"",
+        state(0.1, 4, 67.0, 10.0, 1)[:50],  # malformed
+        state(0.1, 3, 67.0, 10.0, 1),  # names another vehicle
+        state(0.1, 4, 67.0, 10.0, 1),
+        state(100.0, 4, 1066.0, 10.0, 1000),  # ahead of the slot limit
+        state(0.1, 4, math.nan, 10.0, 2**63),
+        state(0.0, 4, 66.0, 10.0, 2**64 - 1),
+    ]
     for data in bad:
         c.on_input(4, data)
     assert c.receivers[4].held is held and c.complete == complete
     assert c.refused == {"malformed": 3, "wrong_vehicle": 1, "ahead": 4}
-    for data in (b"\x01", state(0.1, 2, 0.0, 10.0, 1), state(0.1, 1, 0.0, 10.0, STEPS + 1),
-                 state(0.1, 1, math.inf, 10.0, 1)):
+    for data in (
+        b"\x01",
+        state(0.1, 2, 0.0, 10.0, 1),
+        state(0.1, 1, 0.0, 10.0, STEPS + 1),
+        state(0.1, 1, math.inf, 10.0, 1),
+    ):
         c.on_ego(data)
     assert c.ego == (0, 0.0, 10.0, 0.0)  # (step, position, velocity, applied acceleration)
     assert c.refused["beyond_run"] == 1 and c.refused["not_finite"] == 1
@@ -212,6 +238,7 @@ def test_foreign_copies_are_refused_before_decoding_and_counted(controller):
 
 # ----- the pieces, against hand computation ---------------------------------------------------
 
+
 def test_slot_limit_is_the_next_step_or_the_ego_step_and_never_past_the_run():
     assert slot_limit(0, None, 30) == 0
     assert slot_limit(5, 4, 30) == 5  # lockstep: step 4 answered, slot 5 may come
@@ -247,8 +274,14 @@ def test_read_vehicle_state_is_total_on_any_bytes(data):
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.integers(0, 2**32 - 1), st.floats(), st.floats(), st.integers(0, 2**64 - 1),
-       st.integers(0, 64))
+@given(
+    st.integers(0, 2**31 - 1),
+    st.integers(0, 2**32 - 1),
+    st.floats(),
+    st.floats(),
+    st.integers(0, 2**64 - 1),
+    st.integers(0, 64),
+)
 def test_read_vehicle_state_reads_our_encoding_and_any_frame_id(sec, vid, x, v, step, flen):
     stamp = sec * 1_000_000_000 + 123
     data = wire.vehicle_state(stamp, vid, x, v, 0.5, step)
@@ -285,4 +318,10 @@ def test_an_event_about_absurd_values_still_encodes_within_its_fields():
     sec, _nsec = struct.unpack_from("<iI", data, 4)
     assert sec == 2**31 - 1
     assert _decode_event(cdr.world_event(1_000_000_000, 10, FAULT, "flood", 3, 7.0, "ok")) == {
-        "step": 10, "category": FAULT, "kind": "flood", "vehicle_id": 3, "value": 7.0, "detail": "ok"}
+        "step": 10,
+        "category": FAULT,
+        "kind": "flood",
+        "vehicle_id": 3,
+        "value": 7.0,
+        "detail": "ok",
+    }

@@ -46,8 +46,13 @@ def sets(overrides: list[str]) -> list[str]:
 def attack(run, at_step: int, *attacks: str) -> dict:
     """Run the adversary on the run's domain until it is done; its JSON report."""
     env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    proc = subprocess.Popen([sys.executable, str(ADVERSARY), "--at-step", str(at_step), *attacks], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(ADVERSARY), "--at-step", str(at_step), *attacks],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         out, err = proc.communicate(timeout=120)
     finally:
@@ -78,8 +83,19 @@ def finished(run, timeout: float = 180) -> tuple[int, str, bag.RecordedRun]:
 def test_malformed_bytes_and_poison_on_every_input_are_refused_and_the_run_equals_its_twin(live):  # noqa: F811
     overrides = [*SMALL, "simulation.duration=30"]
     run = live("poison", str(RING), *sets(overrides), "--wait-observers", "1")
-    report = attack(run, 50, "events-raw", "events-poison", "events-alien", "cmd-raw", "cmd-poison",
-                    "disturb-raw", "disturb-deep", "disturb-laughs", "disturb-huge")
+    report = attack(
+        run,
+        50,
+        "events-raw",
+        "events-poison",
+        "events-alien",
+        "cmd-raw",
+        "cmd-poison",
+        "disturb-raw",
+        "disturb-deep",
+        "disturb-laughs",
+        "disturb-huge",
+    )
     code, stdout, rec = finished(run)
     assert 50 <= report["attacked_at"] < 300  # mid-run
     assert code == 3, run.stderr()
@@ -95,18 +111,22 @@ def test_malformed_bytes_and_poison_on_every_input_are_refused_and_the_run_equal
     for name in ("cmd-raw", "cmd-poison"):
         (e,) = by_gid[gid[name]]
         assert (e["kind"], e["category"], e["vehicle_id"]) == ("foreign_command", FAULT, 2)
-    reasons = {"disturb-raw": "request: text of 4294967280 bytes (at most 4096)",
-               "disturb-deep": "request: 40012 bytes, over the limit of 4112",
-               "disturb-laughs": "disturbance: more than 64 values once its aliases are expanded",
-               "disturb-huge": "disturbance.set_velocity = 1e+308: must be a number in [-safety.max_speed, sa..."}
+    reasons = {
+        "disturb-raw": "request: text of 4294967280 bytes (at most 4096)",
+        "disturb-deep": "request: 40012 bytes, over the limit of 4112",
+        "disturb-laughs": "disturbance: more than 64 values once its aliases are expanded",
+        "disturb-huge": "disturbance.set_velocity = 1e+308: must be a number in [-safety.max_speed, sa...",
+    }
     for name, reason in reasons.items():
         got = by_gid[gid[name]]
         assert got and all((e["kind"], e["category"]) == ("disturbance_rejected", INFO) for e in got)
         assert got[0]["detail"].endswith(reason), got[0]["detail"]
     # nothing of the poison went out as it came: no vehicle 99, no 100 kB detail, no step 10**15
     assert all(e["vehicle_id"] <= 4 and e["step"] <= 300 for e in rec.events)
-    assert Counter(e["kind"] for e in rec.events if e["category"] == FAULT) == {"foreign_event": 3,
-                                                                               "foreign_command": 2}
+    assert Counter(e["kind"] for e in rec.events if e["category"] == FAULT) == {
+        "foreign_event": 3,
+        "foreign_command": 2,
+    }
     assert "foreign_event x3" in stdout and "foreign_command x2" in stdout
     assert {m for _a, m in commands(run.out, 2).values()} == {"povm"}  # only vehicle 2's own
 
@@ -159,9 +179,13 @@ def test_a_nan_absurd_or_malformed_command_of_a_vehicle_is_never_integrated(live
     command cut to 30 bytes (vehicle 4, step 50) and one naming vehicle 2 (vehicle 1, step 70).
     Each is refused as if it were missing, so 'hold' answers for that one step. The twin is
     the engine with each hold as a one-step acceleration disturbance, computed by the engine."""
-    poisoned = [(2, 40, "nan", "invalid_command"), (4, 50, "truncate", "malformed_command"),
-                (3, 60, "1e6", "invalid_command"), (3, 61, "-inf", "invalid_command"),
-                (1, 70, "vehicle", "malformed_command")]
+    poisoned = [
+        (2, 40, "nan", "invalid_command"),
+        (4, 50, "truncate", "malformed_command"),
+        (3, 60, "1e6", "invalid_command"),
+        (3, 61, "-inf", "invalid_command"),
+        (1, 70, "vehicle", "malformed_command"),
+    ]
     poisoned_env(monkeypatch, commands=",".join(f"{v}:{j}:{x}" for v, j, x, _k in poisoned))
     overrides = [*SMALL, "simulation.duration=10"]
     run = live("nan", str(RING), *sets(overrides))
@@ -170,8 +194,14 @@ def test_a_nan_absurd_or_malformed_command_of_a_vehicle_is_never_integrated(live
     held: list[dict] = []
     for vid, step, _x, _k in poisoned:  # hold: the acceleration applied at the step before
         ref = engine.simulate(load_scenario(RING, [*overrides, f"disturbances={json.dumps(held)}"]))
-        held.append({"time": step * 0.1, "vehicle": vid, "duration": 0.1,
-                     "acceleration": float(ref.acceleration[step - 1, 0, vid - 1])})
+        held.append(
+            {
+                "time": step * 0.1,
+                "vehicle": vid,
+                "duration": 0.1,
+                "acceleration": float(ref.acceleration[step - 1, 0, vid - 1]),
+            }
+        )
     twin = engine.simulate(load_scenario(RING, [*overrides, f"disturbances={json.dumps(held)}"]))
     assert not np.array_equal(twin.position, engine.simulate(load_scenario(RING, overrides)).position)
     assert_equals(rec, twin)
@@ -203,10 +233,14 @@ def test_vehicle_events_with_absurd_fields_are_refused_not_republished(live, mon
     fp = FaultPlan.from_scenario(load_scenario(RING, overrides))
     first = int(np.flatnonzero(fp.degraded)[0])  # the step the followers degrade at
     bad = sorted((e["vehicle_id"], e["detail"].split(": ", 1)[1]) for e in rec.events if e["kind"] == "malformed_event")
-    assert bad == [(1, "event: detail of 2001 bytes (at most 1024)"),
-                   (2, f"event degraded: vehicle_id 3, step {first} from vehicle 2's node"),
-                   (3, "event degraded: vehicle_id 3, step 1000000000000 from vehicle 3's node")]
-    assert all("/vehicle_" in e["detail"] and "gid " in e["detail"] for e in rec.events if e["kind"] == "malformed_event")
+    assert bad == [
+        (1, "event: detail of 2001 bytes (at most 1024)"),
+        (2, f"event degraded: vehicle_id 3, step {first} from vehicle 2's node"),
+        (3, "event degraded: vehicle_id 3, step 1000000000000 from vehicle 3's node"),
+    ]
+    assert all(
+        "/vehicle_" in e["detail"] and "gid " in e["detail"] for e in rec.events if e["kind"] == "malformed_event"
+    )
     kinds = Counter((e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] == REACTION)
     assert kinds == {("recovered", 1): 1, ("recovered", 2): 1, ("recovered", 3): 1}
     assert "faults: outage x1, malformed_event x3" in stdout
@@ -228,6 +262,7 @@ def test_a_nan_acceleration_in_realtime_mode_holds_the_last_command(live, monkey
 
 # ----- the decoders and limits of platoon_ros.ros.intake, without a ROS graph -----------------------
 
+
 def serialized(msg) -> bytes:
     from rclpy.serialization import serialize_message
 
@@ -243,8 +278,12 @@ def a_command(frame: str = "", mode: str = "povm", vid: int = 2, step: int = 7, 
     return serialized(m)
 
 
-def an_event(detail: str = "vehicle 3 rejected vehicle 12's message: jump", kind: str = "rejected",
-             category: int = 3, frame: str = ""):
+def an_event(
+    detail: str = "vehicle 3 rejected vehicle 12's message: jump",
+    kind: str = "rejected",
+    category: int = 3,
+    frame: str = "",
+):
     from platoon_msgs.msg import WorldEvent
 
     m = WorldEvent(step=42, category=category, kind=kind, vehicle_id=3, value=12.0, detail=detail)
@@ -262,26 +301,33 @@ def test_intake_decodes_what_rclpy_serializes():
         assert intake.event(an_event(detail, frame=frame)) == (42, 3, "rejected", 3, 12.0, detail)
     from std_msgs.msg import String
 
-    assert intake.string(serialized(String(data="{time: 1, vehicle: 2, set_velocity: 3}"))) == \
-        "{time: 1, vehicle: 2, set_velocity: 3}"
+    assert (
+        intake.string(serialized(String(data="{time: 1, vehicle: 2, set_velocity: 3}")))
+        == "{time: 1, vehicle: 2, set_velocity: 3}"
+    )
 
 
-@pytest.mark.parametrize(("data", "reason"), [
-    (b"", "command: not little-endian CDR (0 bytes)"),
-    (b"\x00\x00\x00\x00" + bytes(60), "command: not little-endian CDR (64 bytes)"),  # big endian
-    (b"\x00\x01\x00\x00" + b"\x00" * 8 + b"\xf0\xff\xff\xff" + bytes(40),
-     "command: header.frame_id of 4294967280 bytes (at most 64)"),
-    (a_command()[:40], "command: truncated at byte 36"),  # the acceleration is at 36..44
-    (a_command() + bytes(8), "command: 8 bytes after the message"),
-    (a_command() + bytes(300), "command: 353 bytes, over the limit of 256"),
-    (a_command("x" * 65), "command: header.frame_id of 66 bytes (at most 64)"),
-    (a_command(mode="m" * 33), "command: mode of 34 bytes (at most 32)"),
-    (an_event("d" * 1025), "event: detail of 1026 bytes (at most 1024)"),
-    (an_event(kind="Bad Kind"), "event: kind 'Bad Kind' is not a lower-case name"),
-    (an_event(category=9), "event: category 9 (known: 0..4)"),
-    (an_event().replace(b"jump\x00", b"jump\xff"), "event: detail runs past the message or lacks its NUL"),
-    (an_event().replace(b"rejected", b"reject\xff\xfe"), "event: kind is not UTF-8"),
-])
+@pytest.mark.parametrize(
+    ("data", "reason"),
+    [
+        (b"", "command: not little-endian CDR (0 bytes)"),
+        (b"\x00\x00\x00\x00" + bytes(60), "command: not little-endian CDR (64 bytes)"),  # big endian
+        (
+            b"\x00\x01\x00\x00" + b"\x00" * 8 + b"\xf0\xff\xff\xff" + bytes(40),
+            "command: header.frame_id of 4294967280 bytes (at most 64)",
+        ),
+        (a_command()[:40], "command: truncated at byte 36"),  # the acceleration is at 36..44
+        (a_command() + bytes(8), "command: 8 bytes after the message"),
+        (a_command() + bytes(300), "command: 353 bytes, over the limit of 256"),
+        (a_command("x" * 65), "command: header.frame_id of 66 bytes (at most 64)"),
+        (a_command(mode="m" * 33), "command: mode of 34 bytes (at most 32)"),
+        (an_event("d" * 1025), "event: detail of 1026 bytes (at most 1024)"),
+        (an_event(kind="Bad Kind"), "event: kind 'Bad Kind' is not a lower-case name"),
+        (an_event(category=9), "event: category 9 (known: 0..4)"),
+        (an_event().replace(b"jump\x00", b"jump\xff"), "event: detail runs past the message or lacks its NUL"),
+        (an_event().replace(b"rejected", b"reject\xff\xfe"), "event: kind is not UTF-8"),
+    ],
+)
 def test_intake_refuses_malformed_bytes_with_one_line(data, reason):
     from platoon_ros.ros import intake
 
@@ -298,9 +344,12 @@ def test_intake_decoders_are_total_on_every_prefix_and_on_random_damage():
     from platoon_ros.ros import intake
 
     rng = random.Random(13)
-    for decode, good in ((intake.command, a_command()), (intake.command, a_command("more", "ovm")),
-                         (intake.event, an_event()),
-                         (intake.string, serialized(__import__("std_msgs.msg").msg.String(data="abc")))):
+    for decode, good in (
+        (intake.command, a_command()),
+        (intake.command, a_command("more", "ovm")),
+        (intake.event, an_event()),
+        (intake.string, serialized(__import__("std_msgs.msg").msg.String(data="abc"))),
+    ):
         samples = [good[:k] for k in range(len(good))]
         for _ in range(3000):
             b = bytearray(good)
@@ -328,27 +377,51 @@ def disturbance_scenario():
     return load_scenario(RING, [*SMALL, "simulation.duration=30"])
 
 
-@pytest.mark.parametrize(("text", "reason"), [
-    ("- " * 2000 + "x", "disturbance: nested deeper than 4 levels"),
-    ("[" * 2000 + "]" * 2000, "disturbance: nested deeper than 4 levels"),
-    ("x" * 5000, "disturbance: 5000 characters, over the limit of 4096"),
-    (("{time: 3, vehicle: 2, set_velocity: [&a [l,l,l,l,l,l,l,l,l], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
-      "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b]]}"), "disturbance: more than 64 values once its aliases are expanded"),
-    ("{time: 3, vehicle: 2, set_velocity: 1e308}",
-     "disturbance.set_velocity = 1e+308: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s"),
-    ("{time: 3, vehicle: 2, set_velocity: -60.5}",
-     "disturbance.set_velocity = -60.5: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s"),
-    ("{time: 3, vehicle: 2, acceleration: 40, duration: 2}",
-     "acceleration = 40 for 2 s: |a| * duration must be <= safety.max_speed = 60 m/s"),
-    ("{time: 3, vehicle: 2, acceleration: -1, duration: 1e300}", "duration = 1e+300: must be <= simulation.duration"),
-    ("{time: 1.0, vehicle: 2, set_velocity: 3}", "time = 1.0: already past (the world is at t = 2 s)"),
-    ("{time: 3, vehicle: 2, set_velocity: " + "9" * 400 + "}", "disturbance: an integer of more than 64 characters at line 1"),
-    ("{time: 3, vehicle: 5, set_velocity: 3}", "disturbance.vehicle = 5: must be a vehicle id in 1..4"),
-    ("{time: 3, vehicle: 2, set_velocity: 3, x: 1}",
-     "disturbance.x: unknown key (known: acceleration, duration, set_velocity, time, vehicle)"),
-    ("{time: 3, vehicle: 2, set_velocity: .nan}",
-     "disturbance.set_velocity = nan: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s"),
-])
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [
+        ("- " * 2000 + "x", "disturbance: nested deeper than 4 levels"),
+        ("[" * 2000 + "]" * 2000, "disturbance: nested deeper than 4 levels"),
+        ("x" * 5000, "disturbance: 5000 characters, over the limit of 4096"),
+        (
+            (
+                "{time: 3, vehicle: 2, set_velocity: [&a [l,l,l,l,l,l,l,l,l], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
+                "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b]]}"
+            ),
+            "disturbance: more than 64 values once its aliases are expanded",
+        ),
+        (
+            "{time: 3, vehicle: 2, set_velocity: 1e308}",
+            "disturbance.set_velocity = 1e+308: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s",
+        ),
+        (
+            "{time: 3, vehicle: 2, set_velocity: -60.5}",
+            "disturbance.set_velocity = -60.5: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s",
+        ),
+        (
+            "{time: 3, vehicle: 2, acceleration: 40, duration: 2}",
+            "acceleration = 40 for 2 s: |a| * duration must be <= safety.max_speed = 60 m/s",
+        ),
+        (
+            "{time: 3, vehicle: 2, acceleration: -1, duration: 1e300}",
+            "duration = 1e+300: must be <= simulation.duration",
+        ),
+        ("{time: 1.0, vehicle: 2, set_velocity: 3}", "time = 1.0: already past (the world is at t = 2 s)"),
+        (
+            "{time: 3, vehicle: 2, set_velocity: " + "9" * 400 + "}",
+            "disturbance: an integer of more than 64 characters at line 1",
+        ),
+        ("{time: 3, vehicle: 5, set_velocity: 3}", "disturbance.vehicle = 5: must be a vehicle id in 1..4"),
+        (
+            "{time: 3, vehicle: 2, set_velocity: 3, x: 1}",
+            "disturbance.x: unknown key (known: acceleration, duration, set_velocity, time, vehicle)",
+        ),
+        (
+            "{time: 3, vehicle: 2, set_velocity: .nan}",
+            "disturbance.set_velocity = nan: must be a number in [-safety.max_speed, safety.max_speed] = [-60, 60] m/s",
+        ),
+    ],
+)
 def test_intake_refuses_bad_disturbances_with_one_line(text, reason):
     from platoon_ros.ros import intake
 
@@ -361,8 +434,11 @@ def test_intake_accepts_a_bounded_disturbance_and_the_acceleration_limit_is_max_
     from platoon_ros.ros import intake
 
     s = disturbance_scenario()
-    assert intake.disturbance("{time: 2.0, vehicle: 2, set_velocity: -60}", s, 20) == \
-        {"time": 2.0, "vehicle": 2, "set_velocity": -60}
+    assert intake.disturbance("{time: 2.0, vehicle: 2, set_velocity: -60}", s, 20) == {
+        "time": 2.0,
+        "vehicle": 2,
+        "set_velocity": -60,
+    }
     assert intake.disturbance("{time: 3, vehicle: 4, acceleration: -30, duration: 2}", s, 20)["duration"] == 2
     assert intake.max_acceleration(s) == 60.0 / 0.1
 

@@ -109,7 +109,7 @@ def _ring_scenario():
 
 def test_analyze_a_hand_built_ring_series():
     s = _ring_scenario()
-    dt, n, L = 0.1, 12, 264.0
+    dt, n = 0.1, 12
     t = np.arange(0, 60 + dt / 2, dt)
     x = 22.0 * np.arange(1, n + 1)[None, :] + 10.0 * t[:, None]
     x[:, 5] += 1.5 * np.sin(2 * np.pi * t / 10.0)  # vehicle 6 oscillates, so h_5 and h_6 do
@@ -119,8 +119,7 @@ def test_analyze_a_hand_built_ring_series():
     assert m["equilibrium_headway_m"] == 22.0
     assert m["equilibrium_velocity_mps"] == pytest.approx(10.0)
     by = m["headway_std_by_vehicle_m"]
-    assert by[4] == pytest.approx(1.5 / math.sqrt(2), rel=1e-3) and by[5] == pytest.approx(1.5 / math.sqrt(2),
-                                                                                            rel=1e-3)
+    assert by[4] == pytest.approx(1.5 / math.sqrt(2), rel=1e-3) and by[5] == pytest.approx(1.5 / math.sqrt(2), rel=1e-3)
     assert all(by[k] == pytest.approx(0.0, abs=1e-9) for k in range(12) if k not in (4, 5))
     assert m["headway_std_m"] == pytest.approx(2 * 1.5 / math.sqrt(2) / 12, rel=1e-3)
     assert m["headway_peak_to_peak_m"] == pytest.approx(3.0, rel=1e-3)
@@ -169,8 +168,10 @@ def test_analyze_engine_runs_agrees_with_engine_and_with_the_paper_picture():
     out = {}
     for name, s in (("ovm", unstable), ("povm", stable)):
         r = engine.simulate(s)
-        out[name] = (r, analysis.analyze(analysis.series(s, r.time, r.position[:, 0], r.velocity[:, 0],
-                                                         r.acceleration[:, 0])))
+        out[name] = (
+            r,
+            analysis.analyze(analysis.series(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0])),
+        )
     r, m = out["ovm"]
     assert m["collision_count"] == len(r.collisions) > 0
     assert [(c["step"], c["vehicle"]) for c in m["collisions"]] == [(c[1], c[2]) for c in r.collisions]
@@ -186,8 +187,8 @@ def test_every_json_key_is_documented():
     r = engine.simulate(s)
     m = analysis.analyze(analysis.series(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0]))
     doc = (REPO / "docs" / "reference" / "metrics.md").read_text()
-    section = doc[doc.index("## Keys"):]
-    section = section[:section.index("\n## ", 4)]
+    section = doc[doc.index("## Keys") :]
+    section = section[: section.index("\n## ", 4)]
     first_cells = re.findall(r"^\| (`[^|]*`) \|", section, flags=re.M)
     documented = {k for cell in first_cells for k in re.findall(r"`([a-z_0-9]+)`", cell)}
     assert set(m) | {"bag", "complete"} == documented
@@ -208,10 +209,10 @@ def test_analyze_cli_json_matches_the_library_and_compares_bags(tmp_path):
     got = json.loads(r.stdout)
     assert [g["bag"] for g in got] == [str(a), str(b)]
     run = bag.read_run(a)
-    expected = analysis.analyze(analysis.series(run.scenario, run.time, run.position, run.velocity,
-                                                run.acceleration))
-    assert {k: v for k, v in got[0].items() if k not in ("bag", "complete", "status", "reason")} == \
-        json.loads(json.dumps(expected))
+    expected = analysis.analyze(analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration))
+    assert {k: v for k, v in got[0].items() if k not in ("bag", "complete", "status", "reason")} == json.loads(
+        json.dumps(expected)
+    )
     assert got[0]["complete"] is True and (got[0]["status"], got[0]["reason"]) == ("ok", "")
     table = platoon_cli("analyze", str(a), str(b))
     assert table.returncode == 0, table.stderr
@@ -221,13 +222,16 @@ def test_analyze_cli_json_matches_the_library_and_compares_bags(tmp_path):
     assert "collision in sim1_1_ovm_a0p8" in table.stdout
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["/nonexistent/bag"], "no such file"),
-    (["BAG", "--transient", "-1"], "--transient"),
-    (["BAG", "--epsilon", "0"], "--epsilon"),
-    (["BAG", "--vehicle", "40"], "--vehicle 40"),
-    ([], "give at least one BAG"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["/nonexistent/bag"], "no such file"),
+        (["BAG", "--transient", "-1"], "--transient"),
+        (["BAG", "--epsilon", "0"], "--epsilon"),
+        (["BAG", "--vehicle", "40"], "--vehicle 40"),
+        ([], "give at least one BAG"),
+    ],
+)
 def test_analyze_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
     good = _write_bag(tmp_path, "sim1_1_povm_a0p4.yaml", **{"simulation.duration": 5.0})
     r = platoon_cli("analyze", *[str(good) if x == "BAG" else x for x in args])
@@ -247,8 +251,11 @@ def test_analyze_a_bag_cut_short_reads_what_is_there(tmp_path):
     w.write(bag.SCENARIO_TOPIC, 0, cdr.string(dump(s)))
     r = engine.simulate(s)
     for j in range(r.position.shape[0]):
-        w.write(bag.STATES_TOPIC, j * 100_000_000,
-                cdr.platoon_state(j * 100_000_000, j, r.position[j, 0], r.velocity[j, 0], r.acceleration[j, 0]))
+        w.write(
+            bag.STATES_TOPIC,
+            j * 100_000_000,
+            cdr.platoon_state(j * 100_000_000, j, r.position[j, 0], r.velocity[j, 0], r.acceleration[j, 0]),
+        )
     w.close()
     f = out / f"{out.name}_0.mcap"
     data = f.read_bytes()

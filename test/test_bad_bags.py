@@ -3,15 +3,15 @@ line and exit 2, or read what is readable and say TRUNCATED; never a traceback o
 
 from __future__ import annotations
 
-import os
 import contextlib
+import os
 import re
 import sqlite3
 
 import pytest
 import yaml
-
 from conftest import CONFIG, platoon_cli
+
 from platoon_ros import bag as bagio
 from platoon_ros import cdr, engine
 from platoon_ros.scenario import load_scenario
@@ -43,8 +43,9 @@ def good(tmp_path_factory):
     r = engine.simulate(s)
     for j in range(r.position.shape[0]):
         t = j * 100_000_000
-        w.write(bagio.STATES_TOPIC, t, cdr.platoon_state(t, j, r.position[j, 0], r.velocity[j, 0],
-                                                         r.acceleration[j, 0]))
+        w.write(
+            bagio.STATES_TOPIC, t, cdr.platoon_state(t, j, r.position[j, 0], r.velocity[j, 0], r.acceleration[j, 0])
+        )
     w.close()
     (mcap,) = out.glob("*.mcap")
     return _Good((out, mcap.read_bytes()))
@@ -146,21 +147,37 @@ def make_case(kind: str, root, good) -> str:
         at = {"flipped_early": 0.2, "flipped_middle": 0.5}[kind]
         b = bytearray(data)
         i = int(len(b) * at)
-        b[i:i + 64] = os.urandom(64)
+        b[i : i + 64] = os.urandom(64)
         (d / "f.mcap").write_bytes(bytes(b))
         return str(d / "f.mcap")
     if kind.startswith("truncated_"):  # copies cut short: the writer killed hard, a partial download
-        frac = {"truncated_header": 0.002, "truncated_first_chunk": 0.05, "truncated_middle": 0.5,
-                "truncated_before_summary": 0.93}[kind]
-        (d / "t.mcap").write_bytes(data[:max(9, int(len(data) * frac))])
+        frac = {
+            "truncated_header": 0.002,
+            "truncated_first_chunk": 0.05,
+            "truncated_middle": 0.5,
+            "truncated_before_summary": 0.93,
+        }[kind]
+        (d / "t.mcap").write_bytes(data[: max(9, int(len(data) * frac))])
         return str(d / "t.mcap")
     raise AssertionError(kind)
 
 
 # The result each command must give: 'error' (exit 2, one line) or 'truncated' (exit 0 with TRUNCATED)
-BAD = ["random_file", "random_dir", "text_file", "empty_file", "empty_dir", "missing", "magic_only",
-       "garbage_metadata", "foreign_metadata", "metadata_missing_file", "sqlite3_rosbag2", "sqlite3_file",
-       "truncated_header"]
+BAD = [
+    "random_file",
+    "random_dir",
+    "text_file",
+    "empty_file",
+    "empty_dir",
+    "missing",
+    "magic_only",
+    "garbage_metadata",
+    "foreign_metadata",
+    "metadata_missing_file",
+    "sqlite3_rosbag2",
+    "sqlite3_file",
+    "truncated_header",
+]
 # valid MCAP, but not a platoon_ros run: info lists it, analyze refuses it
 NOT_OURS = ["mcap_without_our_topics", "json_mcap", "states_not_cdr", "scenario_not_yaml"]
 PARTIAL = ["truncated_first_chunk", "truncated_middle", "truncated_before_summary"]
@@ -242,8 +259,9 @@ def test_corrupted_bytes_give_an_error_or_a_stated_partial_read(kind, tmp_path, 
     assert "TRUNCATED" in info.stdout
 
 
-@pytest.mark.parametrize("kind,topic,count", [("mcap_without_our_topics", "/chatter", 10),
-                                              ("json_mcap", "/world/states", 1)])
+@pytest.mark.parametrize(
+    "kind,topic,count", [("mcap_without_our_topics", "/chatter", 10), ("json_mcap", "/world/states", 1)]
+)
 def test_bag_info_of_a_foreign_mcap_lists_its_topics(kind, topic, count, tmp_path, good):
     """A foreign but valid MCAP is still a bag: info describes it (analyze refuses it, above)."""
     path = make_case(kind, tmp_path, good)
@@ -264,8 +282,9 @@ def test_the_good_bag_is_fine(good):
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-PROPERTY = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                          HealthCheck.too_slow])
+PROPERTY = settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+)
 
 
 def _read_or_error(path, truth):
@@ -313,7 +332,7 @@ def test_any_cut_reads_a_true_prefix_or_fails_cleanly(good, good_truth, tmp_path
 def test_any_damaged_bytes_read_a_true_prefix_or_fail_cleanly(good, good_truth, tmp_path_factory, where, junk):
     b = bytearray(good[1])
     i = min(int(len(b) * where), len(b) - len(junk))
-    b[i:i + len(junk)] = junk
+    b[i : i + len(junk)] = junk
     path = tmp_path_factory.mktemp("flip") / "f.mcap"
     path.write_bytes(bytes(b))
     run, info = _read_or_error(path, good_truth)

@@ -13,8 +13,8 @@ import threading
 from pathlib import Path
 
 import pytest
-
 from conftest import CONFIG, VENV_BIN
+
 from platoon_ros import scenario as sc
 from platoon_ros.ros import launcher
 from platoon_ros.scenario import ScenarioError, load_scenario
@@ -28,11 +28,18 @@ MAX_RSS_KB = 400_000  # the CLI itself needs ~100 MB; billion laughs took 3.4 GB
 def platoon(*args: str, timeout: float = HANG_GUARD_S) -> tuple[int, str, int]:
     """(exit status, stderr, peak RSS in kB) of ``platoon ARGS``."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.Popen([str(VENV_BIN / "platoon"), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            stdin=subprocess.DEVNULL, env=env)
+    proc = subprocess.Popen(
+        [str(VENV_BIN / "platoon"), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        env=env,
+    )
     out: dict[str, bytes] = {}
-    readers = [threading.Thread(target=lambda k, s: out.__setitem__(k, s.read()), args=(k, s))
-               for k, s in (("stdout", proc.stdout), ("stderr", proc.stderr))]
+    readers = [
+        threading.Thread(target=lambda k, s: out.__setitem__(k, s.read()), args=(k, s))
+        for k, s in (("stdout", proc.stdout), ("stderr", proc.stderr))
+    ]
     for t in readers:
         t.start()
     for t in readers:
@@ -132,8 +139,9 @@ def test_bad_scenario_files(command, kind, tmp_path):
 
 def test_a_bad_scenario_on_the_ros_backend_starts_nothing(tmp_path):
     path = make_bad_file("billion_laughs", tmp_path / "s.yaml")
-    line = assert_one_line("run", ["run", path, "--backend", "ros", "--out", str(tmp_path / "out")],
-                           "aliases are expanded")
+    line = assert_one_line(
+        "run", ["run", path, "--backend", "ros", "--out", str(tmp_path / "out")], "aliases are expanded"
+    )
     assert "[launcher]" not in line and not (tmp_path / "out").exists()
 
 
@@ -198,24 +206,33 @@ def test_bad_bags(command, kind, tmp_path, good_bag):
 
 # --- values -----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("override, needles", [
-    ("simulation.duration=1.0e9", ("simulation.duration", "10,000,000,000 steps", "limit of 10^7 steps")),
-    ("simulation.duration=1e9", ("simulation.duration", "10,000,000,000 steps", "limit of 10^7 steps")),
-    ("simulation.dt=1e-9", ("simulation.dt", "60,000,000,000 steps", "limit of 10^7 steps")),
-    ("disturbances=[{time: 1, vehicle: 2, set_velocity: 1.0e+308}]",
-     ("disturbances[0].set_velocity = 1e+308", "safety.max_speed", "60")),
-    ("disturbances=[{time: 1, vehicle: 2, acceleration: -1e5, duration: 1}]",
-     ("disturbances[0].acceleration = -100000.0", "[-100, 100] m/s^2")),
-    ("disturbances=[{time: 1, vehicle: 2, acceleration: -3, duration: .inf}]", ("disturbances[0].duration",)),
-    ("vehicles.count=100000", ("vehicles.count = 100000", "limit of 1000 vehicles")),
-    ("model.a=" + "x" * 20000, ("model.a = 'xxxx", "...")),  # the value cut short
-    ("model.a=" + "1" * 100, ("--set model.a", "integer of more than 64 characters")),
-    ("disturbances=" + "[" * 60 + "]" * 60, ("--set disturbances", "nested deeper than 50 levels")),
-    ("faults=[{kind: outage, time: 1, duration: 1, " + "y" * 500 + ": 1}]", ("faults[0].'yyyy", "unknown key")),
-])
+
+@pytest.mark.parametrize(
+    "override, needles",
+    [
+        ("simulation.duration=1.0e9", ("simulation.duration", "10,000,000,000 steps", "limit of 10^7 steps")),
+        ("simulation.duration=1e9", ("simulation.duration", "10,000,000,000 steps", "limit of 10^7 steps")),
+        ("simulation.dt=1e-9", ("simulation.dt", "60,000,000,000 steps", "limit of 10^7 steps")),
+        (
+            "disturbances=[{time: 1, vehicle: 2, set_velocity: 1.0e+308}]",
+            ("disturbances[0].set_velocity = 1e+308", "safety.max_speed", "60"),
+        ),
+        (
+            "disturbances=[{time: 1, vehicle: 2, acceleration: -1e5, duration: 1}]",
+            ("disturbances[0].acceleration = -100000.0", "[-100, 100] m/s^2"),
+        ),
+        ("disturbances=[{time: 1, vehicle: 2, acceleration: -3, duration: .inf}]", ("disturbances[0].duration",)),
+        ("vehicles.count=100000", ("vehicles.count = 100000", "limit of 1000 vehicles")),
+        ("model.a=" + "x" * 20000, ("model.a = 'xxxx", "...")),  # the value cut short
+        ("model.a=" + "1" * 100, ("--set model.a", "integer of more than 64 characters")),
+        ("disturbances=" + "[" * 60 + "]" * 60, ("--set disturbances", "nested deeper than 50 levels")),
+        ("faults=[{kind: outage, time: 1, duration: 1, " + "y" * 500 + ": 1}]", ("faults[0].'yyyy", "unknown key")),
+    ],
+)
 def test_bad_values_name_the_key_in_one_short_line(override, needles, tmp_path):
-    assert_one_line("run", ["run", RING, "--backend", "inprocess", "--set", override, "--out", str(tmp_path / "o")],
-                    needles)
+    assert_one_line(
+        "run", ["run", RING, "--backend", "inprocess", "--set", override, "--out", str(tmp_path / "o")], needles
+    )
 
 
 def test_yaml_1_1_numbers_are_numbers():
@@ -224,8 +241,13 @@ def test_yaml_1_1_numbers_are_numbers():
 
 
 def test_disturbance_bounds_are_inclusive():
-    ok = load_scenario(RING, ["disturbances=[{time: 1, vehicle: 2, set_velocity: -60}, "
-                              "{time: 2, vehicle: 3, acceleration: 100, duration: 1}]"])
+    ok = load_scenario(
+        RING,
+        [
+            "disturbances=[{time: 1, vehicle: 2, set_velocity: -60}, "
+            "{time: 2, vehicle: 3, acceleration: 100, duration: 1}]"
+        ],
+    )
     assert [d.get("set_velocity", d.get("acceleration")) for d in ok["disturbances"]] == [-60, 100]
     with pytest.raises(ScenarioError, match=r"disturbances\[0\].set_velocity = 60.5"):
         load_scenario(RING, ["disturbances=[{time: 1, vehicle: 2, set_velocity: 60.5}]"])
@@ -244,11 +266,18 @@ def test_the_size_limits():
     with pytest.raises(ScenarioError, match="vehicles.count = 1001: over the limit of 1000"):
         load_scenario(RING, ["vehicles.count=1001", "road.length=22022"])
     # 10^7 steps exactly is allowed (2 vehicles), one more is not
-    assert sc.steps_of(load_scenario(RING, ["vehicles.count=2", "road.length=44", "simulation.dt=0.5",
-                                            "simulation.duration=5000000"])) == 10_000_000
+    assert (
+        sc.steps_of(
+            load_scenario(
+                RING, ["vehicles.count=2", "road.length=44", "simulation.dt=0.5", "simulation.duration=5000000"]
+            )
+        )
+        == 10_000_000
+    )
     with pytest.raises(ScenarioError, match=r"= 10,000,001 steps: over the limit of 10\^7 steps"):
-        load_scenario(RING, ["vehicles.count=2", "road.length=44", "simulation.dt=0.5",
-                             "simulation.duration=5000000.5"])
+        load_scenario(
+            RING, ["vehicles.count=2", "road.length=44", "simulation.dt=0.5", "simulation.duration=5000000.5"]
+        )
 
 
 def test_the_event_limits():
@@ -265,16 +294,20 @@ def test_the_event_limits():
 
 
 def validate(count: int, per_process: int) -> None:
-    launcher.validate(vehicles_per_process=per_process, domain_id=None, time_mode=None, step_timeout=5.0,
-                      start_hold=0.0, count=count)
+    launcher.validate(
+        vehicles_per_process=per_process, domain_id=None, time_mode=None, step_timeout=5.0, start_hold=0.0, count=count
+    )
 
 
 def test_the_process_limit():
     assert launcher.MAX_PROCESSES == 128
     validate(128, 1)  # 128 processes
     validate(1000, 8)  # ceil(1000 / 8) = 125
-    with pytest.raises(launcher.LaunchError, match=r"129 vehicle processes, over the limit of 128 \(raise "
-                                                   r"--vehicles-per-process to at least 2\)"):
+    with pytest.raises(
+        launcher.LaunchError,
+        match=r"129 vehicle processes, over the limit of 128 \(raise "
+        r"--vehicles-per-process to at least 2\)",
+    ):
         validate(129, 1)
     with pytest.raises(launcher.LaunchError, match=r"143 vehicle processes.*at least 8"):
         validate(1000, 7)  # ceil(1000 / 7) = 143; ceil(1000 / 128) = 8
@@ -283,13 +316,27 @@ def test_the_process_limit():
 
 
 def test_too_many_processes_is_refused_before_anything_starts(tmp_path):
-    line = assert_one_line("run", ["run", RING, "--backend", "ros", "--set", "vehicles.count=200",
-                                   "--set", "road.length=4400", "--out", str(tmp_path / "o")],
-                           ("200 vehicles would need 200 vehicle processes", "at least 2"))
+    line = assert_one_line(
+        "run",
+        [
+            "run",
+            RING,
+            "--backend",
+            "ros",
+            "--set",
+            "vehicles.count=200",
+            "--set",
+            "road.length=4400",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        ("200 vehicles would need 200 vehicle processes", "at least 2"),
+    )
     assert "[launcher]" not in line and not (tmp_path / "o").exists()
 
 
 # --- --out that cannot be written ----------------------------------------------------------------
+
 
 @pytest.mark.parametrize("backend", ["inprocess", "ros"])
 @pytest.mark.parametrize("case", ["under_a_file", "sysfs", "a_file", "symlink"])
@@ -297,10 +344,12 @@ def test_unusable_out(case, backend, tmp_path):
     (tmp_path / "file").write_text("the user's")
     (tmp_path / "real").mkdir()
     (tmp_path / "link").symlink_to(tmp_path / "real")
-    out, needle = {"under_a_file": (tmp_path / "file" / "bag", "Not a directory"),
-                   "sysfs": (Path("/sys/platoon_ros_test_out"), "cannot be created"),
-                   "a_file": (tmp_path / "file", "not a directory"),
-                   "symlink": (tmp_path / "link", "symbolic link")}[case]
+    out, needle = {
+        "under_a_file": (tmp_path / "file" / "bag", "Not a directory"),
+        "sysfs": (Path("/sys/platoon_ros_test_out"), "cannot be created"),
+        "a_file": (tmp_path / "file", "not a directory"),
+        "symlink": (tmp_path / "link", "symbolic link"),
+    }[case]
     line = assert_one_line("run", ["run", RING, "--backend", backend, "--out", str(out)], ("--out", needle))
     assert "steps in" not in line
     assert (tmp_path / "file").read_text() == "the user's" and list((tmp_path / "real").iterdir()) == []
@@ -313,11 +362,14 @@ def test_read_only_out(backend, tmp_path):
     assert unshare, "util-linux unshare is needed for this test"
     ro = tmp_path / "ro"
     ro.mkdir()
-    script = (f'mount -t tmpfs -o ro tmpfs "{ro}" && exec "{VENV_BIN / "platoon"}" run "{RING}" '
-              f'--backend {backend} --out "{ro}/bag"')
+    script = (
+        f'mount -t tmpfs -o ro tmpfs "{ro}" && exec "{VENV_BIN / "platoon"}" run "{RING}" '
+        f'--backend {backend} --out "{ro}/bag"'
+    )
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.run([unshare, "-rm", "sh", "-c", script], capture_output=True, text=True,
-                          timeout=HANG_GUARD_S, env=env)
+    proc = subprocess.run(
+        [unshare, "-rm", "sh", "-c", script], capture_output=True, text=True, timeout=HANG_GUARD_S, env=env
+    )
     assert proc.returncode == 2, proc.stderr
     (line,) = proc.stderr.strip().splitlines()
     assert line.startswith("platoon run: error: --out") and "Read-only file system" in line, line

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import yaml
-
 from conftest import PAPER, platoon_cli
+
 from platoon_ros import bag, cdr
 from platoon_ros.engine import simulate
 from platoon_ros.scenario import load_scenario
@@ -27,10 +27,13 @@ def test_rosbags_anyreader_reads_states_and_scenario(engine_bag):
         topics = {c.topic: c for c in reader.connections}
         assert topics["/world/states"].msgtype == "platoon_msgs/msg/PlatoonState"
         assert topics["/world/scenario"].msgtype == "std_msgs/msg/String"
-        states = [reader.deserialize(raw, c.msgtype)
-                  for c, _t, raw in reader.messages(connections=[topics["/world/states"]])]
-        (scen,) = [reader.deserialize(raw, c.msgtype).data
-                   for c, _t, raw in reader.messages(connections=[topics["/world/scenario"]])]
+        states = [
+            reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=[topics["/world/states"]])
+        ]
+        (scen,) = [
+            reader.deserialize(raw, c.msgtype).data
+            for c, _t, raw in reader.messages(connections=[topics["/world/scenario"]])
+        ]
     assert len(states) == 601  # steps + 1, from step 0
     assert [m.step for m in states] == list(range(601))
     assert states[10].header.stamp.sec == 1 and states[10].header.stamp.nanosec == 0
@@ -66,8 +69,8 @@ def test_metadata_is_rosbag2_v9(engine_bag):
 
 
 def test_cdr_matches_rclpy_serialization():
-    from rclpy.serialization import deserialize_message, serialize_message
     from platoon_msgs.msg import PlatoonState, WorldEvent
+    from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import String
 
     m = PlatoonState()

@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from conftest import CONFIG, platoon_cli
+from test_ros_runtime import live  # noqa: F401  (the fixture)
+
 from platoon_ros import bag as bagio
 from platoon_ros import cdr, engine, jsonout
 from platoon_ros.scenario import load_scenario
-from test_ros_runtime import live  # noqa: F401  (the fixture)
 
 RING = CONFIG / "ring_povm.yaml"
 
@@ -58,6 +58,7 @@ def analyze_json(path) -> dict:
 
 # --- one definition of complete ---------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     """A 30 s in-process run written as the runtime records it (31 chunks of 1 s) and its bytes."""
@@ -88,8 +89,13 @@ def cases(good, root: Path) -> dict[str, Path]:
     chunks = chunk_offsets(data)
     assert len(chunks) == 31  # steps 0..300, ten per second of simulated time
     made = {}
-    for name, cut in [("one_byte", len(data) - 1), ("nine_bytes", len(data) - 9), ("in_summary", len(data) - 200),
-                      ("after_chunk_7", chunks[7][0] + chunks[7][1]), ("inside_chunk_7", chunks[7][0] + 50)]:
+    for name, cut in [
+        ("one_byte", len(data) - 1),
+        ("nine_bytes", len(data) - 9),
+        ("in_summary", len(data) - 200),
+        ("after_chunk_7", chunks[7][0] + chunks[7][1]),
+        ("inside_chunk_7", chunks[7][0] + 50),
+    ]:
         made[name] = data[:cut]
     b = bytearray(data)  # a byte of chunk 5's records changed: its CRC fails
     b[chunks[5][0] + chunks[5][1] - 20] ^= 0xFF
@@ -145,12 +151,23 @@ def test_chunks_end_every_second_of_log_time(good):
 
 # --- strict JSON --------------------------------------------------------------------------------------
 
+
 def test_strict_json_maps_non_finite_numbers_to_null():
-    value = {"a": math.nan, "b": [math.inf, -math.inf, 1.5], "c": np.float32("inf"), "d": np.array([1.0, np.nan]),
-             "e": (np.float64(2.0), None, "NaN")}
+    value = {
+        "a": math.nan,
+        "b": [math.inf, -math.inf, 1.5],
+        "c": np.float32("inf"),
+        "d": np.array([1.0, np.nan]),
+        "e": (np.float64(2.0), None, "NaN"),
+    }
     text = jsonout.dumps(value)
-    assert strict_loads(text) == {"a": None, "b": [None, None, 1.5], "c": None, "d": [1.0, None],
-                                  "e": [2.0, None, "NaN"]}
+    assert strict_loads(text) == {
+        "a": None,
+        "b": [None, None, 1.5],
+        "c": None,
+        "d": [1.0, None],
+        "e": [2.0, None, "NaN"],
+    }
 
 
 def _overflowing_bag(scenario, out, overrides) -> None:
@@ -214,6 +231,7 @@ def test_stability_json_measured_on_an_overflowing_run_is_strict(tmp_path):
 
 # --- crashes on the ROS graph -------------------------------------------------------------------------
 
+
 def test_a_world_exception_crashes_the_run_and_every_view_says_so(live, monkeypatch):  # noqa: F811
     """No real input makes the world raise, so a test hook raises at its 40th bag flush (step 38)."""
     monkeypatch.setenv("PLATOON_TEST_WORLD_RAISE_AT_FLUSH", "40")
@@ -234,17 +252,19 @@ def test_a_world_exception_crashes_the_run_and_every_view_says_so(live, monkeypa
 
 def _crash_vehicle_at(step: int) -> str:
     """A vehicle process that runs the real vehicle node and raises in its 'step'-th ego state."""
-    return ("import sys\n"
-            "from platoon_ros.ros import vehicle_node as vn\n"
-            "real = vn.VehicleController.on_ego\n"
-            "def on_ego(self, data):\n"
-            "    self.egos = getattr(self, 'egos', 0) + 1\n"
-            f"    if self.egos > {step}:\n"
-            "        raise RuntimeError('vehicle crashed on purpose')\n"
-            "    return real(self, data)\n"
-            "vn.VehicleController.on_ego = on_ego\n"
-            "sys.argv[0] = 'vehicle_node'\n"
-            "vn.main_exit()\n")
+    return (
+        "import sys\n"
+        "from platoon_ros.ros import vehicle_node as vn\n"
+        "real = vn.VehicleController.on_ego\n"
+        "def on_ego(self, data):\n"
+        "    self.egos = getattr(self, 'egos', 0) + 1\n"
+        f"    if self.egos > {step}:\n"
+        "        raise RuntimeError('vehicle crashed on purpose')\n"
+        "    return real(self, data)\n"
+        "vn.VehicleController.on_ego = on_ego\n"
+        "sys.argv[0] = 'vehicle_node'\n"
+        "vn.main_exit()\n"
+    )
 
 
 def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, capfd):
@@ -256,7 +276,7 @@ def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, c
 
     def start(self, argv, env):
         if "platoon_ros.ros.vehicle_node" in argv:
-            argv = [argv[0], "-c", _crash_vehicle_at(50), *argv[argv.index("platoon_ros.ros.vehicle_node") + 1:]]
+            argv = [argv[0], "-c", _crash_vehicle_at(50), *argv[argv.index("platoon_ros.ros.vehicle_node") + 1 :]]
         return real_start(self, argv, env)
 
     monkeypatch.setattr(launcher.Run, "start", start)
@@ -265,8 +285,12 @@ def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, c
     out, err = capfd.readouterr()
     assert code == 1, err
     assert "RuntimeError: vehicle crashed on purpose" in err  # the vehicle's own traceback
-    m = re.search(r"^run ring_povm: failed: (the process of vehicle\(s\) \[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12\] "
-                  r"\(pid \d+\) exited with status 1 during the run)$", err, re.MULTILINE)
+    m = re.search(
+        r"^run ring_povm: failed: (the process of vehicle\(s\) \[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12\] "
+        r"\(pid \d+\) exited with status 1 during the run)$",
+        err,
+        re.MULTILINE,
+    )
     assert m, err
     assert err.count("run ring_povm: failed") == 1
     meta = custom_data(tmp_path / "bag")
@@ -290,8 +314,9 @@ def test_a_vehicle_that_cannot_start_fails_the_run_and_no_times_are_printed(tmp_
         return real_start(self, argv, env)
 
     monkeypatch.setattr(launcher.Run, "start", start)
-    code = launcher.run(load_scenario(RING, ["simulation.duration=5"]), tmp_path / "bag", vehicles_per_process=12,
-                        progress=False)
+    code = launcher.run(
+        load_scenario(RING, ["simulation.duration=5"]), tmp_path / "bag", vehicles_per_process=12, progress=False
+    )
     out, _ = capfd.readouterr()
     assert code == 1
     assert re.search(r"^  no step run \(0/51 steps; \d+\.\d\d s with start-up\)$", out, re.MULTILINE), out
@@ -303,13 +328,18 @@ def test_the_steps_line_never_prints_a_negative_or_meaningless_time():
     from platoon_ros.ros.launcher import _steps_line
 
     base = {"steps": 50, "states_published": 5, "collisions": 0, "events": 1, "bag": "b", "states_in_bag": 5}
-    assert _steps_line({**base, "steps_done": 0, "wall_time_s": None, "steps_per_s": None}, 3.2) == \
-        "no step run (0/51 steps; 3.20 s with start-up)"
-    assert _steps_line({**base, "steps_done": 5, "wall_time_s": -0.0, "steps_per_s": None}, 3.2) == \
-        "5/51 steps (3.20 s with start-up); 5 states published; 0 collision event(s), 1 event(s)"
-    assert _steps_line({**base, "steps_done": 5, "wall_time_s": 0.5, "steps_per_s": 10.0, "states_in_bag": 3}, 3.2) \
-        == ("5/51 steps in 0.50 s (10 steps/s; 3.20 s with start-up); 5 states published; 0 collision event(s), "
-            "1 event(s); 3 states in the bag")
+    assert (
+        _steps_line({**base, "steps_done": 0, "wall_time_s": None, "steps_per_s": None}, 3.2)
+        == "no step run (0/51 steps; 3.20 s with start-up)"
+    )
+    assert (
+        _steps_line({**base, "steps_done": 5, "wall_time_s": -0.0, "steps_per_s": None}, 3.2)
+        == "5/51 steps (3.20 s with start-up); 5 states published; 0 collision event(s), 1 event(s)"
+    )
+    assert _steps_line({**base, "steps_done": 5, "wall_time_s": 0.5, "steps_per_s": 10.0, "states_in_bag": 3}, 3.2) == (
+        "5/51 steps in 0.50 s (10 steps/s; 3.20 s with start-up); 5 states published; 0 collision event(s), "
+        "1 event(s); 3 states in the bag"
+    )
 
 
 def test_a_vehicle_killed_by_sigsegv_is_a_fault_the_bag_and_the_launcher_name(live):  # noqa: F811
@@ -321,7 +351,9 @@ def test_a_vehicle_killed_by_sigsegv_is_a_fault_the_bag_and_the_launcher_name(li
     os.kill(pids[4], signal.SIGSEGV)
     code, _ = run.finish()
     assert code == 3, run.stderr()
-    assert re.search(rf"vehicle process\(es\) that died or failed: pid {pids[4]} status -11$", run.stderr(), re.MULTILINE)
+    assert re.search(
+        rf"vehicle process\(es\) that died or failed: pid {pids[4]} status -11$", run.stderr(), re.MULTILINE
+    )
     assert "run ring_povm: finished with faults: vehicle_dead x1 (exit status 3)" in run.stderr()
     meta = custom_data(run.out)
     assert (meta["status"], meta["reason"]) == ("faults", "finished with faults: vehicle_dead x1")
@@ -335,8 +367,11 @@ def test_the_world_killed_hard_leaves_a_bag_every_view_calls_truncated(live):  #
     os.kill(world, signal.SIGKILL)
     code, _ = run.finish()
     assert code == 1
-    assert re.search(r"failed: the world process was killed by signal 9 before its summary; the bag .* has no "
-                     r"footer \(TRUNCATED: its complete chunks stay readable\)", run.stderr())
+    assert re.search(
+        r"failed: the world process was killed by signal 9 before its summary; the bag .* has no "
+        r"footer \(TRUNCATED: its complete chunks stay readable\)",
+        run.stderr(),
+    )
     assert not (run.out / "metadata.yaml").exists()
     truncated, _, _ = info_of(run.out)
     m = analyze_json(run.out)
@@ -346,12 +381,14 @@ def test_the_world_killed_hard_leaves_a_bag_every_view_calls_truncated(live):  #
 
 # --- a full disk --------------------------------------------------------------------------------------
 
+
 @pytest.fixture
 def small_disk(tmp_path):
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True, text=True,
-                          check=False)
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True, text=True, check=False
+    )
     if proc.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
     try:
@@ -364,15 +401,29 @@ def test_a_full_disk_ends_the_run_with_one_line_and_keeps_the_complete_chunks(sm
     """256 KiB hold about 80 steps of N = 12: the world stops with one line, exit 1, and the bag
     keeps every complete chunk (at most the last second of states is lost)."""
     out = small_disk / "bag"
-    proc = platoon_cli("run", str(RING), "--backend", "ros", "--out", str(out), "--set", "simulation.duration=100",
-                       "--vehicles-per-process", "12", "--no-progress",
-                       env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    proc = platoon_cli(
+        "run",
+        str(RING),
+        "--backend",
+        "ros",
+        "--out",
+        str(out),
+        "--set",
+        "simulation.duration=100",
+        "--vehicles-per-process",
+        "12",
+        "--no-progress",
+        env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("[")]  # [launcher]/[world] progress
     assert len(lines) == 1, proc.stderr
-    m = re.fullmatch(r"run ring_povm: failed: recording stopped after step (\d+): writing '.*bag_0\.mcap' failed: "
-                     r"No space left on device \(ENOSPC\); the bag holds steps 0\.\.(\d+)", lines[0])
+    m = re.fullmatch(
+        r"run ring_povm: failed: recording stopped after step (\d+): writing '.*bag_0\.mcap' failed: "
+        r"No space left on device \(ENOSPC\); the bag holds steps 0\.\.(\d+)",
+        lines[0],
+    )
     assert m, lines[0]
     stopped, kept = int(m.group(1)), int(m.group(2))
     run = bagio.read_run(out)
@@ -380,7 +431,7 @@ def test_a_full_disk_ends_the_run_with_one_line_and_keeps_the_complete_chunks(sm
     assert 0 <= stopped - kept <= 10  # at most one second (10 steps of 0.1 s) lost
     assert (kept + 1) % 10 == 0  # whole chunks of one second
     ref = engine.simulate(run.scenario)
-    assert (run.position == ref.position[:kept + 1, 0]).all()
+    assert (run.position == ref.position[: kept + 1, 0]).all()
     truncated, _, _ = info_of(out)
     assert truncated and analyze_json(out)["complete"] is False
 
@@ -388,8 +439,9 @@ def test_a_full_disk_ends_the_run_with_one_line_and_keeps_the_complete_chunks(sm
 def test_a_full_disk_stops_platoon_record_with_one_line(small_disk, tmp_path):
     """The recorder on a 256 KiB disk, fed by a looping replay: it stops by itself, exit 1, one
     line; what it kept is readable and counted in the order it was published."""
-    from platoon_ros.ros import domain
     from test_ros_runtime import VENV_BIN
+
+    from platoon_ros.ros import domain
 
     source = tmp_path / "source"
     bagio.write_run(engine.simulate(load_scenario(RING, ["simulation.duration=60"])), source)
@@ -398,12 +450,31 @@ def test_a_full_disk_stops_platoon_record_with_one_line(small_disk, tmp_path):
     platoon = str(VENV_BIN / "platoon")
     rec = play = None
     try:
-        rec = subprocess.Popen([platoon, "record", "--out", str(small_disk / "rec"), "--topics", bagio.STATES_TOPIC],
-                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        rec = subprocess.Popen(
+            [platoon, "record", "--out", str(small_disk / "rec"), "--topics", bagio.STATES_TOPIC],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         assert "recording to" in rec.stdout.readline()
-        play = subprocess.Popen([platoon, "replay", str(source), "--rate", "50", "--loop", "--wait-subscribers", "1",
-                                 "--topics", bagio.STATES_TOPIC], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+        play = subprocess.Popen(
+            [
+                platoon,
+                "replay",
+                str(source),
+                "--rate",
+                "50",
+                "--loop",
+                "--wait-subscribers",
+                "1",
+                "--topics",
+                bagio.STATES_TOPIC,
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         out, err = rec.communicate(timeout=180)
     finally:
         for p in (play, rec):
@@ -412,8 +483,11 @@ def test_a_full_disk_stops_platoon_record_with_one_line(small_disk, tmp_path):
                 p.wait(timeout=10)
         lease.close()
     assert rec.returncode == 1, err
-    assert re.fullmatch(r"platoon record: failed: writing '.*rec_0\.mcap' failed: No space left on device "
-                        r"\(ENOSPC\)\n", err), err
+    assert re.fullmatch(
+        r"platoon record: failed: writing '.*rec_0\.mcap' failed: No space left on device "
+        r"\(ENOSPC\)\n",
+        err,
+    ), err
     m = re.search(r"bag closed: .* \((\d+) messages on 1 topics\)", out)
     assert m, out
     steps = [cdr.decode_platoon_state(data)[1] for _t, _type, _ts, data in bagio.iter_raw(small_disk / "rec")]

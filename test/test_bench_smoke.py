@@ -26,10 +26,22 @@ def test_quick_benchmark_writes_every_measurement_table_and_json(tmp_path):
     result = json.loads((tmp_path / "results.json").read_text())
     assert result["quick"] is True and not result["errors"]
     rows = {m["key"]: m for m in result["measurements"]}
-    for key in ("floor.rclpy_round_trip", "floor.waitset_round_trip", "engine.single", "engine.sweep_povm",
-                "analysis.total", "analysis.read", "peer.traci_n12", "peer.traci_subscriptions_n12",
-                "peer.libsumo_n12", "peer.libsumo_no_control_n12", "runtime.n12_k12_norec",
-                "runtime.n12_k12_rec", "startup.n12_k12_rec", "startup.n12_k12_norec"):
+    for key in (
+        "floor.rclpy_round_trip",
+        "floor.waitset_round_trip",
+        "engine.single",
+        "engine.sweep_povm",
+        "analysis.total",
+        "analysis.read",
+        "peer.traci_n12",
+        "peer.traci_subscriptions_n12",
+        "peer.libsumo_n12",
+        "peer.libsumo_no_control_n12",
+        "runtime.n12_k12_norec",
+        "runtime.n12_k12_rec",
+        "startup.n12_k12_rec",
+        "startup.n12_k12_norec",
+    ):
         m = rows[key]
         assert m["value"] is not None and math.isfinite(m["value"]) and m["value"] > 0, m
         assert m["value"] == statistics.median(m["samples"])
@@ -43,13 +55,17 @@ def test_quick_benchmark_writes_every_measurement_table_and_json(tmp_path):
     # targets and ratios come from this run's numbers
     targets = {t["target"]: t for t in result["targets"]}
     rec = next(t for name, t in targets.items() if name.startswith("recording cost, N = 12, 1 vehicle"))
-    want = 100 * (rows["runtime.n12_k12_rec"]["value"] - rows["runtime.n12_k12_norec"]["value"]) \
-        / rows["runtime.n12_k12_norec"]["value"]  # one repeat: the median of one pair is that pair
+    want = (
+        100
+        * (rows["runtime.n12_k12_rec"]["value"] - rows["runtime.n12_k12_norec"]["value"])
+        / rows["runtime.n12_k12_norec"]["value"]
+    )  # one repeat: the median of one pair is that pair
     assert math.isclose(rec["measured"], want) and rec["met"] is (want < 10.0)
     ratio = next(r for r in result["ratios"] if r["key"] == "runtime.n12_k12_rec")
     assert math.isclose(ratio["vs_traci"], rows["runtime.n12_k12_rec"]["value"] / rows["peer.traci_n12"]["value"])
-    assert math.isclose(ratio["vs_floor"],
-                        rows["runtime.n12_k12_rec"]["value"] / rows["floor.rclpy_round_trip"]["value"])
+    assert math.isclose(
+        ratio["vs_floor"], rows["runtime.n12_k12_rec"]["value"] / rows["floor.rclpy_round_trip"]["value"]
+    )
     # a configuration under another environment is its own row, and ran under it
     normal = rows["runtime.n3_k3_norec_sched_normal"]
     assert normal["value"] > 0 and "PLATOON_SCHED=normal" in normal["label"]

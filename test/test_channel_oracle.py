@@ -9,8 +9,8 @@ s < 0 arrive at s + d, d = round(delay / dt). The draws are the documented ones:
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG
+
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.platoon import channel_plan
 from platoon_ros.scenario import load_scenario
@@ -43,6 +43,7 @@ def oracle_source(steps: int, dt: float, link: LinkImpairment, seed: int, k: int
 
 # --- tables computed by hand --------------------------------------------------------------
 
+
 def test_constant_delay_delivers_virtual_then_real_steps():
     plan = ChannelPlan(2, 8, 0.1, IDEAL, LinkImpairment(delay=0.3), seed=7)
     assert plan.source[0].tolist() == [-3, -2, -1, 0, 1, 2, 3, 4, 5]
@@ -66,8 +67,7 @@ def test_bernoulli_loss_holds_the_previous_message():
 def test_jitter_reorders_and_the_newest_stamp_wins():
     # jitter draws of seed 7, sender 1, and the extra slots round(1 + 3 u) they give
     u = draws(7, 101, 1, 10)
-    assert [round(x, 3) for x in u] == [0.519, 0.064, 0.189, 0.869, 0.709, 0.714, 0.184, 0.192, 0.55, 0.738,
-                                        0.38]
+    assert [round(x, 3) for x in u] == [0.519, 0.064, 0.189, 0.869, 0.709, 0.714, 0.184, 0.192, 0.55, 0.738, 0.38]
     # arrivals: s0->3, s1->2, s2->4, s3->7, s4->7, s5->8, s6->8, s7->9, s8->11, s9->12, s10->12
     plan = ChannelPlan(2, 10, 0.1, IDEAL, LinkImpairment(delay=0.1, jitter=0.3), seed=7)
     assert plan.arrival[0].tolist() == [3, 2, 4, 7, 7, 8, 8, 9, 11, 12, 12]
@@ -76,9 +76,16 @@ def test_jitter_reorders_and_the_newest_stamp_wins():
 
 
 def test_leader_link_applies_to_the_leader_only_through_the_scenario():
-    s = load_scenario(CONFIG / "ring_povm.yaml", ["vehicles.count=3", "road.length=66", "simulation.duration=1",
-                                                  "network.leader={delay: 0.1, jitter: 0.3, loss: 0.3}",
-                                                  "network.seed=7"])
+    s = load_scenario(
+        CONFIG / "ring_povm.yaml",
+        [
+            "vehicles.count=3",
+            "road.length=66",
+            "simulation.duration=1",
+            "network.leader={delay: 0.1, jitter: 0.3, loss: 0.3}",
+            "network.seed=7",
+        ],
+    )
     plan = channel_plan(s)
     link = LinkImpairment(delay=0.1, jitter=0.3, loss=0.3)
     # sender 3 (the leader), seed 7: step 0 is lost (loss draw 0.137); jitter draws
@@ -92,9 +99,16 @@ def test_leader_link_applies_to_the_leader_only_through_the_scenario():
 
 # --- the oracle loop over many links ------------------------------------------------------
 
-LINKS = [LinkImpairment(0.0, 0.0, 0.0), LinkImpairment(0.3, 0.0, 0.0), LinkImpairment(0.0, 0.25, 0.0),
-         LinkImpairment(0.0, 0.0, 0.4), LinkImpairment(0.2, 0.5, 0.0), LinkImpairment(0.5, 0.3, 0.25),
-         LinkImpairment(0.05, 1.0, 0.6), LinkImpairment(1.0, 0.0, 0.9)]
+LINKS = [
+    LinkImpairment(0.0, 0.0, 0.0),
+    LinkImpairment(0.3, 0.0, 0.0),
+    LinkImpairment(0.0, 0.25, 0.0),
+    LinkImpairment(0.0, 0.0, 0.4),
+    LinkImpairment(0.2, 0.5, 0.0),
+    LinkImpairment(0.5, 0.3, 0.25),
+    LinkImpairment(0.05, 1.0, 0.6),
+    LinkImpairment(1.0, 0.0, 0.9),
+]
 
 
 @pytest.mark.parametrize("link", LINKS, ids=str)

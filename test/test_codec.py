@@ -35,10 +35,16 @@ u8 = st.integers(min_value=0, max_value=255)
 doubles = st.floats(allow_nan=True, allow_infinity=True)
 # any text a ROS string can carry: no NUL, no lone surrogate; multi-byte UTF-8 drawn often
 texts = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=40)
-frames = st.one_of(st.just(""), st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"),
-                                        min_size=1, max_size=16), st.just("more"), st.just("é☃𝄞"))
-modes = st.one_of(st.sampled_from(["povm", "ovm", "tovm", "fovm", "brake", ""]),
-                  st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=8))
+frames = st.one_of(
+    st.just(""),
+    st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), min_size=1, max_size=16),
+    st.just("more"),
+    st.just("é☃𝄞"),
+)
+modes = st.one_of(
+    st.sampled_from(["povm", "ovm", "tovm", "fovm", "brake", ""]),
+    st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=8),
+)
 
 
 def bits(x: float) -> bytes:
@@ -103,8 +109,9 @@ def header_fields(frame: str):
 
 def same_as_rclpy(ours: bytes, theirs: bytes, pads: set[int]) -> bool:
     """Equal bytes, but for the padding, which rclpy (Fast CDR) leaves uninitialised; ours is zero."""
-    return len(ours) == len(theirs) and all((a == b) if i not in pads else a == 0
-                                            for i, (a, b) in enumerate(zip(ours, theirs, strict=True)))
+    return len(ours) == len(theirs) and all(
+        (a == b) if i not in pads else a == 0 for i, (a, b) in enumerate(zip(ours, theirs, strict=True))
+    )
 
 
 def _stamp(header, stamp_ns, frame=""):
@@ -131,8 +138,13 @@ def rclpy_command(stamp_ns, vid, step, acc, mode):
 def rclpy_platoon(stamp_ns, frame, step, pos, vel, acc):
     from platoon_msgs.msg import PlatoonState
 
-    m = PlatoonState(step=step, vehicle_id=list(range(1, len(pos) + 1)), position=list(pos), velocity=list(vel),
-                     acceleration=list(acc))
+    m = PlatoonState(
+        step=step,
+        vehicle_id=list(range(1, len(pos) + 1)),
+        position=list(pos),
+        velocity=list(vel),
+        acceleration=list(acc),
+    )
     _stamp(m.header, stamp_ns, frame)
     return m
 
@@ -147,8 +159,9 @@ def rclpy_event(stamp_ns, step, category, kind, vid, value, detail):
 
 def rosbags_header(ts, stamp_ns, frame=""):
     sec, nsec = divmod(stamp_ns, NS)
-    return ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
-                                           frame_id=frame)
+    return ts.types["std_msgs/msg/Header"](
+        stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame
+    )
 
 
 def rosbags_bytes(ts, msgtype, **fields) -> bytes:
@@ -162,8 +175,16 @@ def test_vehicle_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, vid, x
     ours = codec.encode_vehicle_state(stamp, vid, x, v, a, step, frame)
     pads = padding(*header_fields(frame), ("p", 4), ("p", 8), ("p", 8), ("p", 8), ("p", 8))
     assert same_as_rclpy(ours, rclpy_bytes(rclpy_state(stamp, frame, vid, x, v, a, step)), pads)
-    assert ours == rosbags_bytes(store, codec.VEHICLE_STATE, header=rosbags_header(store, stamp, frame),
-                                 vehicle_id=vid, position=x, velocity=v, acceleration=a, step=step)
+    assert ours == rosbags_bytes(
+        store,
+        codec.VEHICLE_STATE,
+        header=rosbags_header(store, stamp, frame),
+        vehicle_id=vid,
+        position=x,
+        velocity=v,
+        acceleration=a,
+        step=step,
+    )
     got = codec.decode_vehicle_state(ours)
     assert (got[0], got[1], got[5], got[6]) == (stamp, vid, step, frame) and same_floats(got[2:5], (x, v, a))
 
@@ -174,8 +195,15 @@ def test_command_bytes_equal_rclpy_and_rosbags(store, stamp, vid, step, acc, mod
     ours = codec.encode_command(stamp, vid, step, acc, mode.encode())
     pads = padding(*header_fields(""), ("p", 4), ("p", 8), ("p", 8), ("s", len(mode.encode())))
     assert same_as_rclpy(ours, rclpy_bytes(rclpy_command(stamp, vid, step, acc, mode)), pads)
-    assert ours == rosbags_bytes(store, codec.ACCELERATION_COMMAND, header=rosbags_header(store, stamp),
-                                 vehicle_id=vid, step=step, acceleration=acc, mode=mode)
+    assert ours == rosbags_bytes(
+        store,
+        codec.ACCELERATION_COMMAND,
+        header=rosbags_header(store, stamp),
+        vehicle_id=vid,
+        step=step,
+        acceleration=acc,
+        mode=mode,
+    )
     if len(mode.encode()) <= codec.MAX_MODE:
         got = codec.decode_command(ours)
         assert got[:3] == (stamp, vid, step) and bits(got[3]) == bits(acc) and got[4] == mode
@@ -199,10 +227,16 @@ def test_platoon_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, step, 
     if n == 0:  # rclpy appends 8 uninitialised bytes after a message of empty sequences
         theirs = theirs[:-8]
     assert same_as_rclpy(ours, theirs, pads)
-    assert ours == rosbags_bytes(store, codec.PLATOON_STATE, header=rosbags_header(store, stamp, frame), step=step,
-                                 vehicle_id=np.arange(1, n + 1, dtype=np.uint32),
-                                 position=np.array(pos, dtype=np.float64), velocity=np.array(vel, dtype=np.float64),
-                                 acceleration=np.array(acc, dtype=np.float64))
+    assert ours == rosbags_bytes(
+        store,
+        codec.PLATOON_STATE,
+        header=rosbags_header(store, stamp, frame),
+        step=step,
+        vehicle_id=np.arange(1, n + 1, dtype=np.uint32),
+        position=np.array(pos, dtype=np.float64),
+        velocity=np.array(vel, dtype=np.float64),
+        acceleration=np.array(acc, dtype=np.float64),
+    )
     for decode in (codec.decode_platoon_state, codec.decode_platoon_state_general):  # fast path and cursor
         got_stamp, got_step, x, v, a = decode(ours)
         assert (got_stamp, got_step) == (stamp, step)
@@ -213,11 +247,27 @@ def test_platoon_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, step, 
 @given(stamp=stamps, step=u64, category=u8, kind=texts, vid=u32, value=doubles, detail=texts)
 def test_event_bytes_equal_rclpy_and_rosbags(store, stamp, step, category, kind, vid, value, detail):
     ours = codec.encode_event(stamp, step, category, kind, vid, value, detail)
-    pads = padding(*header_fields(""), ("p", 8), ("p", 1), ("s", len(kind.encode())), ("p", 4), ("p", 8),
-                   ("s", len(detail.encode())))
+    pads = padding(
+        *header_fields(""),
+        ("p", 8),
+        ("p", 1),
+        ("s", len(kind.encode())),
+        ("p", 4),
+        ("p", 8),
+        ("s", len(detail.encode())),
+    )
     assert same_as_rclpy(ours, rclpy_bytes(rclpy_event(stamp, step, category, kind, vid, value, detail)), pads)
-    assert ours == rosbags_bytes(store, codec.WORLD_EVENT, header=rosbags_header(store, stamp), step=step,
-                                 category=category, kind=kind, vehicle_id=vid, value=value, detail=detail)
+    assert ours == rosbags_bytes(
+        store,
+        codec.WORLD_EVENT,
+        header=rosbags_header(store, stamp),
+        step=step,
+        category=category,
+        kind=kind,
+        vehicle_id=vid,
+        value=value,
+        detail=detail,
+    )
     got = codec.decode_event(ours)
     assert got[:5] == (stamp, step, category, kind, vid) and bits(got[5]) == bits(value) and got[6] == detail
 
@@ -282,8 +332,7 @@ def test_rclpy_deserializes_our_bytes_to_the_message():
     assert s == rclpy_state(12_000_000_007, "more", 4, 1.5, -2.0, 0.25, 120)
     c = deserialize_message(codec.encode_command(3 * NS, 2, 30, -0.5, "fövm".encode()), AccelerationCommand)
     assert c == rclpy_command(3 * NS, 2, 30, -0.5, "fövm")
-    p = deserialize_message(codec.encode_platoon_state(5, 9, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0], "wörld"),
-                            PlatoonState)
+    p = deserialize_message(codec.encode_platoon_state(5, 9, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0], "wörld"), PlatoonState)
     assert p == rclpy_platoon(5, "wörld", 9, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])
     e = deserialize_message(codec.encode_event(NS, 7, 2, "collision", 4, 3.25, "vehicle 4 ☃ 0.5 m"), WorldEvent)
     assert e == rclpy_event(NS, 7, 2, "collision", 4, 3.25, "vehicle 4 ☃ 0.5 m")
@@ -301,8 +350,11 @@ def test_every_type_round_trips_through_an_mcap_read_by_mcap_ros2(tmp_path):
     written = [
         ("/v", codec.VEHICLE_STATE, codec.encode_vehicle_state(NS + 5, 3, 1.25, -0.5, 2.0, 11, "more")),
         ("/c", codec.ACCELERATION_COMMAND, codec.encode_command(2 * NS, 3, 12, -1.5, "pövm".encode())),
-        ("/p", codec.PLATOON_STATE, codec.encode_platoon_state(3 * NS, 13, [1.0, 2.5], [0.5, 0.25], [0.0, -1.0],
-                                                               "wörld")),
+        (
+            "/p",
+            codec.PLATOON_STATE,
+            codec.encode_platoon_state(3 * NS, 13, [1.0, 2.5], [0.5, 0.25], [0.0, -1.0], "wörld"),
+        ),
         ("/e", codec.WORLD_EVENT, codec.encode_event(4 * NS, 14, 2, "collision", 2, 0.125, "héadway ☃")),
         ("/s", codec.STRING, codec.encode_string("ring: true # 𝄞\n")),
         ("/k", codec.CLOCK, codec.encode_clock(6 * NS + 7)),
@@ -322,7 +374,14 @@ def test_every_type_round_trips_through_an_mcap_read_by_mcap_ros2(tmp_path):
     assert list(p.vehicle_id) == [1, 2] and list(p.position) == [1.0, 2.5] and list(p.velocity) == [0.5, 0.25]
     assert list(p.acceleration) == [0.0, -1.0]
     assert (e.header.stamp.sec, e.step, e.category, e.kind, e.vehicle_id, e.value, e.detail) == (
-        4, 14, 2, "collision", 2, 0.125, "héadway ☃")
+        4,
+        14,
+        2,
+        "collision",
+        2,
+        0.125,
+        "héadway ☃",
+    )
     assert s.data == "ring: true # 𝄞\n"
     assert (k.clock.sec, k.clock.nanosec) == (6, 7)
 
@@ -332,12 +391,18 @@ DECODERS = {
     "vehicle_state": (codec.decode_vehicle_state, codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 4, "more")),
     "command": (codec.decode_command, codec.encode_command(NS, 2, 7, -1.25, b"povm")),
     "command_general": (codec.decode_command_general, codec.encode_command(NS, 2, 7, -1.25, b"povm")),
-    "platoon_state": (codec.decode_platoon_state, codec.encode_platoon_state(NS, 3, [1.0, 2.0], [3.0, 4.0],
-                                                                             [5.0, 6.0], "f")),
-    "platoon_state_general": (codec.decode_platoon_state_general,
-                              codec.encode_platoon_state(NS, 3, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])),
-    "platoon_state_empty_frame": (codec.decode_platoon_state,
-                                  codec.encode_platoon_state(NS, 3, [1.0, 2.0, 7.0], [3.0, 4.0, 8.0], [5.0, 6.0, 9.0])),
+    "platoon_state": (
+        codec.decode_platoon_state,
+        codec.encode_platoon_state(NS, 3, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0], "f"),
+    ),
+    "platoon_state_general": (
+        codec.decode_platoon_state_general,
+        codec.encode_platoon_state(NS, 3, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0]),
+    ),
+    "platoon_state_empty_frame": (
+        codec.decode_platoon_state,
+        codec.encode_platoon_state(NS, 3, [1.0, 2.0, 7.0], [3.0, 4.0, 8.0], [5.0, 6.0, 9.0]),
+    ),
     "event": (codec.decode_event, codec.encode_event(NS, 42, 3, "rejected", 3, 12.0, "détail")),
     "string": (codec.decode_string, codec.encode_string("{time: 1, vehicle: 2}")),
     "clock": (codec.decode_clock, codec.encode_clock(3 * NS + 4)),
@@ -353,8 +418,10 @@ def _bounded(got, data) -> None:
             assert item.nbytes <= len(data)
 
 
-GENERAL = {codec.decode_command: codec.decode_command_general,
-           codec.decode_platoon_state: codec.decode_platoon_state_general}
+GENERAL = {
+    codec.decode_command: codec.decode_command_general,
+    codec.decode_platoon_state: codec.decode_platoon_state_general,
+}
 
 
 def _decode_or_malformed(decode, data):
@@ -372,9 +439,12 @@ def _decode_or_malformed(decode, data):
             general = None
         assert (got is None) == (general is None)
         if got is not None:
-            assert all(bits(float(a)) == bits(float(b)) if isinstance(a, float) else
-                       (a == b if not hasattr(a, "tobytes") else a.tobytes() == b.tobytes())
-                       for a, b in zip(got, general, strict=True))
+            assert all(
+                bits(float(a)) == bits(float(b))
+                if isinstance(a, float)
+                else (a == b if not hasattr(a, "tobytes") else a.tobytes() == b.tobytes())
+                for a, b in zip(got, general, strict=True)
+            )
     return got
 
 
@@ -437,8 +507,14 @@ def test_old_entry_points_give_the_codec_bytes_and_values():
     assert intake.command(cmd) == (2, 7, -1.25)
     ev = cdr.world_event(NS, 42, 3, "rejected", 3, 12.0, "d")
     assert intake.event(ev) == (42, 3, "rejected", 3, 12.0, "d")
-    assert bag._decode_event(ev) == {"step": 42, "category": 3, "kind": "rejected", "vehicle_id": 3, "value": 12.0,
-                                     "detail": "d"}
+    assert bag._decode_event(ev) == {
+        "step": 42,
+        "category": 3,
+        "kind": "rejected",
+        "vehicle_id": 3,
+        "value": 12.0,
+        "detail": "d",
+    }
     assert bag._decode_string(cdr.string("a: 1")) == intake.string(cdr.string("a: 1")) == "a: 1"
     assert cdr.clock(5) == b"\x00\x01\x00\x00" + struct.pack("<iI", 0, 5)
     assert cdr.decode_platoon_state(cdr.platoon_state(NS, 1, [1.0], [2.0], [3.0]))[:2] == (NS, 1)
@@ -455,8 +531,10 @@ def test_codec_decode_reads_any_registered_type_with_rosbags():
 
 
 # ----- no private API of mcap, mcap-ros2, rosbags -----------------------------------------------------------
-_PRIVATE = re.compile(r"\b(mcap|mcap_ros2|rosbags)(\.\w+)*\._\w|_Writer__|from (mcap|mcap_ros2|rosbags)[\w.]* "
-                      r"import[^\n]*\b_\w|(mcap|mcap_ros2|rosbags)(\.\w+)*\._")
+_PRIVATE = re.compile(
+    r"\b(mcap|mcap_ros2|rosbags)(\.\w+)*\._\w|_Writer__|from (mcap|mcap_ros2|rosbags)[\w.]* "
+    r"import[^\n]*\b_\w|(mcap|mcap_ros2|rosbags)(\.\w+)*\._"
+)
 
 
 def test_no_private_attribute_of_mcap_or_rosbags_is_used():

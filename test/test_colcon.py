@@ -20,12 +20,25 @@ def test_colcon_workspace_builds_both_packages(tmp_path):
         else:
             shutil.copy2(REPO / name, pkg / name)
     (pkg / "msg_schemas" / "COLCON_IGNORE").touch()  # it is built as its own package
-    env = dict(os.environ, PATH=f"{VENV_BIN}:{os.environ['PATH']}", CMAKE_PREFIX_PATH=str(venv),
-               AMENT_PREFIX_PATH=str(venv))
+    env = dict(
+        os.environ, PATH=f"{VENV_BIN}:{os.environ['PATH']}", CMAKE_PREFIX_PATH=str(venv), AMENT_PREFIX_PATH=str(venv)
+    )
     build = subprocess.run(
-        [str(VENV_BIN / "colcon"), "build", "--base-paths", "src",
-         "--cmake-args", f"-DPython3_EXECUTABLE={VENV_BIN / 'python'}", "-DBUILD_TESTING=OFF"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+        [
+            str(VENV_BIN / "colcon"),
+            "build",
+            "--base-paths",
+            "src",
+            "--cmake-args",
+            f"-DPython3_EXECUTABLE={VENV_BIN / 'python'}",
+            "-DBUILD_TESTING=OFF",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     assert "Finished <<< platoon_msgs" in build.stdout and "Finished <<< platoon_ros" in build.stdout
     install = tmp_path / "install"

@@ -70,6 +70,7 @@ def _dotted_leaves(tree: dict, prefix: str = "") -> list[str]:
 
 # --- scenario schema ---------------------------------------------------------------------------
 
+
 def _render_default(value) -> str:
     if isinstance(value, str):
         return f"`{value}`" if value else '`""`'
@@ -132,6 +133,7 @@ def test_every_typed_key_and_fault_key_is_in_the_schema():
 
 # --- ROS parameters ----------------------------------------------------------------------------
 
+
 class _RecordingNode:
     """Stands in for an rclpy node: records what the vehicle node's declare_parameters declares."""
 
@@ -144,6 +146,7 @@ class _RecordingNode:
     def get_parameter(self, name):
         class _P:
             value = self.declared[name][0]
+
         return _P()
 
 
@@ -159,8 +162,9 @@ def test_every_world_parameter_is_documented_with_default_and_read_only():
     from platoon_ros.ros import world_node
 
     rows = _rows(_section(_read("docs/reference/parameters.md"), "## `world_node` (node name `world`)"))
-    assert set(rows) == set(world_node.PARAMETERS), \
+    assert set(rows) == set(world_node.PARAMETERS), (
         f"documented {sorted(rows)} vs declared {sorted(world_node.PARAMETERS)}"
+    )
     for name, (default, _description, read_only) in world_node.PARAMETERS.items():
         default_cell, read_only_cell = rows[name][0], rows[name][1]
         assert default_cell.startswith(_render_param(default)), f"{name}: default {default!r} vs {default_cell!r}"
@@ -180,6 +184,7 @@ def test_every_vehicle_parameter_is_documented():
 
 
 # --- topics ------------------------------------------------------------------------------------
+
 
 def test_every_topic_is_in_the_topic_table_with_its_type():
     from platoon_ros import bag
@@ -206,12 +211,14 @@ def test_every_topic_is_in_the_topic_table_with_its_type():
 
 # --- controllers, events -----------------------------------------------------------------------
 
+
 def test_every_registered_controller_is_in_the_readme_list():
     from platoon_ros.model import controllers
 
     rows = _rows(_section(_read("README.md"), "## Controllers"))
-    assert set(controllers.registry()) <= set(rows), \
+    assert set(controllers.registry()) <= set(rows), (
         f"README 'Controllers' lacks {sorted(set(controllers.registry()) - set(rows))}"
+    )
     for name, cls in controllers.registry().items():
         summary = rows[name][0]
         assert summary == cls.summary, f"{name}: README says {summary!r}, the controller {cls.summary!r}"
@@ -226,8 +233,8 @@ def _emitted_event_kinds() -> set[tuple[str, str]]:
     rels = sorted(str(p.relative_to(REPO)) for p in (REPO / "platoon_ros" / "ros").rglob("*.py"))
     for rel in [*rels, "platoon_ros/model/faults.py"]:
         src = _read(rel)
-        found |= set(re.findall(r"\b(" + "|".join(CATEGORY_NAMES) + r"), \"([a-z_]+)\"", src))
-        found |= {("FAULT", k) for k in re.findall(r"self\.mark_dead\([^\"\n]*\"([a-z_]+)\"", src)}
+        found |= set(re.findall(r"\b(" + "|".join(CATEGORY_NAMES) + r"),\s*\"([a-z_]+)\"", src))
+        found |= {("FAULT", k) for k in re.findall(r"self\.mark_dead\([^\"]*\"([a-z_]+)\"", src)}
     return found
 
 
@@ -248,6 +255,7 @@ def test_every_event_kind_is_in_the_events_reference():
 
 
 # --- README and links --------------------------------------------------------------------------
+
 
 def test_readme_is_short():
     lines = _read("README.md").count("\n")

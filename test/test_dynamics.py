@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, platoon_cli
+
 from platoon_ros import engine
 from platoon_ros.scenario import load_scenario
 
@@ -41,14 +41,18 @@ def test_default_dynamics_are_point_masses():
     assert engine.simulate(s).position.tobytes() == ideal.position.tobytes()
 
 
-@pytest.mark.parametrize("value, message", [
-    ("{tau: -1}", "dynamics.tau = -1: must be a finite number of seconds >= 0"),
-    ("{tau: .nan}", "dynamics.tau = nan: must be a finite number of seconds >= 0"),
-    ("{accel_max: 0}", "dynamics.accel_max = 0: must be a number > 0 (m/s^2; .inf: no bound)"),
-    ("{decel_max: -2}", "dynamics.decel_max = -2: must be a number > 0 (m/s^2; .inf: no bound)"),
-    ("{lag: 1}", "dynamics.lag: unknown key (known: tau, accel_max, decel_max)"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("{tau: -1}", "dynamics.tau = -1: must be a finite number of seconds >= 0"),
+        ("{tau: .nan}", "dynamics.tau = nan: must be a finite number of seconds >= 0"),
+        ("{accel_max: 0}", "dynamics.accel_max = 0: must be a number > 0 (m/s^2; .inf: no bound)"),
+        ("{decel_max: -2}", "dynamics.decel_max = -2: must be a number > 0 (m/s^2; .inf: no bound)"),
+        ("{lag: 1}", "dynamics.lag: unknown key (known: tau, accel_max, decel_max)"),
+    ],
+)
 def test_bad_dynamics_are_one_line(value, message, tmp_path):
-    got = platoon_cli("run", str(RING), "--set", f"dynamics={value}", "--backend", "inprocess",
-                      "--out", str(tmp_path / "x"))
+    got = platoon_cli(
+        "run", str(RING), "--set", f"dynamics={value}", "--backend", "inprocess", "--out", str(tmp_path / "x")
+    )
     assert got.returncode == 2 and got.stderr.strip() == f"platoon run: error: {message}"

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import PAPER
+
 from platoon_ros.engine import simulate
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.platoon import headways
@@ -96,15 +96,20 @@ def test_engine_with_leader_delay_differs_and_delivers_old_positions():
     assert not np.allclose(r0.position, r1.position)
     # at step 0 a follower sees the leader 5 steps back along its initial velocity
     from platoon_ros.model.platoon import channel_plan
+
     plan = channel_plan(delayed)
     seen = plan.delivered_positions(0, r1.position, r1.velocity)
     assert seen[0, -1] == pytest.approx(r1.position[0, 0, -1] - 5 * 0.1 * r1.velocity[0, 0, -1])
 
 
 def test_disturbance_sets_velocity_at_its_step():
-    s = load_scenario(PAPER / "sim1_1_povm_a0p8.yaml",
-                      ["disturbances=[{time: 10.0, vehicle: 6, set_velocity: 5.0}, "
-                       "{time: 20.0, vehicle: 12, acceleration: -3.0, duration: 2.0}]"])
+    s = load_scenario(
+        PAPER / "sim1_1_povm_a0p8.yaml",
+        [
+            "disturbances=[{time: 10.0, vehicle: 6, set_velocity: 5.0}, "
+            "{time: 20.0, vehicle: 12, acceleration: -3.0, duration: 2.0}]"
+        ],
+    )
     r = simulate(s)
     assert r.velocity[100, 0, 5] == 5.0
     assert np.all(r.acceleration[200:220, 0, 11] == -3.0)

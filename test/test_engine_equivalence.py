@@ -7,11 +7,11 @@ the ROS runtime's equality with the engine depends on its exact semantics.
 """
 
 import numpy as np
-import pytest
-
-from conftest import PAPER
-from platoon_ros.engine import find_collisions, simulate
 import paper_laws as control
+import pytest
+from conftest import PAPER
+
+from platoon_ros.engine import find_collisions, simulate
 from platoon_ros.model import world
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, headways, initial_state
@@ -40,12 +40,14 @@ def reference_simulate(s, a=None, b=None):
             second = np.empty_like(fx)
             second[:, :-1] = seen[:, 2:]
             second[:, -1] = seen[:, 0] + L if p.ring else 2.0 * pred[:, -1] - fx[:, -1]
-        acc[j][:, :-1] = control.follower_acceleration(p.model, p.V, a_col, b_col, fx, fv, pred, lead, second,
-                                                       to_leader)
+        acc[j][:, :-1] = control.follower_acceleration(
+            p.model, p.V, a_col, b_col, fx, fv, pred, lead, second, to_leader
+        )
         if p.ring:
             second_l = seen[:, 1] + L if p.model == "fovm" else None
-            acc[j][:, -1] = control.ring_leader_acceleration(p.model, p.V, a_arr, b_arr, x[:, -1], v[:, -1],
-                                                             seen[:, 0] + L, second_l)
+            acc[j][:, -1] = control.ring_leader_acceleration(
+                p.model, p.V, a_arr, b_arr, x[:, -1], v[:, -1], seen[:, 0] + L, second_l
+            )
         else:
             acc[j][:, -1] = (profile[j + 1] - v[:, -1]) / dt
         world.apply_overrides(dist, j, acc[j])
@@ -70,8 +72,10 @@ VARIANTS = [
     [],
     ["network.leader.delay=0.5"],
     ["network.predecessor.jitter=0.3", "network.leader.loss=0.2", "network.predecessor.delay=0.2"],
-    ["disturbances=[{time: 3.0, vehicle: 6, set_velocity: 5.0}, "
-     "{time: 5.0, vehicle: 12, acceleration: -3.0, duration: 2.0}]"],
+    [
+        "disturbances=[{time: 3.0, vehicle: 6, set_velocity: 5.0}, "
+        "{time: 5.0, vehicle: 12, acceleration: -3.0, duration: 2.0}]"
+    ],
     ["vehicles.count=2", "road.length=44"],
     ["vehicles.count=3", "road.length=66"],
     ["optimal_velocity={type: tanh, v_max: 20, h_c: 22, width: 5}"],

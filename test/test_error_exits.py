@@ -20,8 +20,10 @@ from conftest import CONFIG, VENV_BIN
 from platoon_ros.ros import domain
 
 RING = CONFIG / "ring_povm.yaml"
-ALL_HELD = (f"no free ROS domain id in {domain.DOMAIN_IDS.start}..{domain.DOMAIN_IDS.stop - 1}: "
-            f"every one is held by a run on this machine")
+ALL_HELD = (
+    f"no free ROS domain id in {domain.DOMAIN_IDS.start}..{domain.DOMAIN_IDS.stop - 1}: "
+    f"every one is held by a run on this machine"
+)
 
 
 @pytest.fixture
@@ -44,8 +46,9 @@ def every_domain_held(lock_dir):
 
 def platoon(*args: str, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    return subprocess.run([str(VENV_BIN / "platoon"), *args], capture_output=True, text=True, timeout=timeout,
-                          env=env, **kw)
+    return subprocess.run(
+        [str(VENV_BIN / "platoon"), *args], capture_output=True, text=True, timeout=timeout, env=env, **kw
+    )
 
 
 def one_line(stderr: str) -> str:
@@ -57,6 +60,7 @@ def one_line(stderr: str) -> str:
 
 
 # --- another PlatoonError: exit 1 ---------------------------------------------------------------
+
 
 def test_demo_on_ros_with_no_free_domain_is_one_line_and_exit_1(every_domain_held, tmp_path):
     """It used to be a LaunchError traceback: the demo called the launcher outside the CLI's mapping."""
@@ -75,8 +79,17 @@ def test_paper_on_ros_with_no_free_domain_is_one_line_and_exit_1(every_domain_he
 def test_a_held_domain_id_is_one_line_and_exit_1(lock_dir, tmp_path, live):
     """Not bad input (the id is valid; another run holds it): exit 1, with or without the live view."""
     with domain.acquire(7):
-        proc = platoon("run", str(RING), "--backend", "ros", "--domain-id", "7", "--out", str(tmp_path / "bag"),
-                       *(["--foxglove", "0", "--foxglove-wait", "0"] if live else []))
+        proc = platoon(
+            "run",
+            str(RING),
+            "--backend",
+            "ros",
+            "--domain-id",
+            "7",
+            "--out",
+            str(tmp_path / "bag"),
+            *(["--foxglove", "0", "--foxglove-wait", "0"] if live else []),
+        )
     assert proc.returncode == 1, proc.stderr
     assert one_line(proc.stderr) == "platoon run: error: --domain-id 7: another platoon run on this machine holds it"
 
@@ -92,11 +105,13 @@ def test_a_failed_bag_write_in_process_is_exit_1_not_bad_input(tmp_path):
     out = tmp_path / "bag"
     proc = platoon("run", str(RING), "--backend", "inprocess", "--out", str(out), preexec_fn=_limit_file_size)
     assert proc.returncode == 1, proc.stderr
-    assert one_line(proc.stderr) == (f"platoon run: error: writing {str(out / 'bag_0.mcap')!r} failed: "
-                                     f"File too large (EFBIG)")
+    assert one_line(proc.stderr) == (
+        f"platoon run: error: writing {str(out / 'bag_0.mcap')!r} failed: File too large (EFBIG)"
+    )
 
 
 # --- an InputError: exit 2 ----------------------------------------------------------------------
+
 
 def test_a_launcher_argument_is_one_line_and_exit_2(tmp_path):
     out = tmp_path / "bag"
@@ -115,9 +130,12 @@ def test_a_bad_bag_is_one_line_and_exit_2(tmp_path):
 
 # --- the vehicle node's main ----------------------------------------------------------------------
 
+
 def vehicle_node(args: list[str], lease, prelude: str = "") -> subprocess.CompletedProcess:
-    code = (f"import sys\n{prelude}\nfrom platoon_ros.ros import vehicle_node as vn\n"
-            f"sys.argv = ['vehicle_node', *{args!r}]\nvn.main_exit()\n")
+    code = (
+        f"import sys\n{prelude}\nfrom platoon_ros.ros import vehicle_node as vn\n"
+        f"sys.argv = ['vehicle_node', *{args!r}]\nvn.main_exit()\n"
+    )
     env = {**os.environ, **domain.ros_environment(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
 
@@ -136,11 +154,13 @@ def test_vehicle_node_bad_input_is_one_line_and_exit_2(lock_dir, tmp_path):
 
 def test_vehicle_node_other_platoon_error_is_one_line_and_exit_1(lock_dir):
     """A PlatoonError that is not bad input (injected where the node builds its platoon)."""
-    prelude = ("from platoon_ros.errors import PlatoonError\n"
-               "from platoon_ros.model.platoon import Platoon\n"
-               "def refuse(cls, s):\n"
-               "    raise PlatoonError('injected: no platoon today')\n"
-               "Platoon.from_scenario = classmethod(refuse)\n")
+    prelude = (
+        "from platoon_ros.errors import PlatoonError\n"
+        "from platoon_ros.model.platoon import Platoon\n"
+        "def refuse(cls, s):\n"
+        "    raise PlatoonError('injected: no platoon today')\n"
+        "Platoon.from_scenario = classmethod(refuse)\n"
+    )
     with domain.acquire() as lease:
         proc = vehicle_node(["--ros-args", "-p", "vehicle_id:=1", "-p", f"scenario_file:={RING}"], lease, prelude)
     assert proc.returncode == 1, proc.stderr

@@ -24,15 +24,24 @@ NOT_PLATOON_ERRORS: set[str] = set()
 
 # What the brief says each is: bad input (exit 2) or a failure that is not the input's fault (exit 1).
 BAD_INPUT = {
-    "platoon_ros.bag.BagError", "platoon_ros.cli.UsageError", "platoon_ros.model.controllers.ControllerError",
-    "platoon_ros.model.errors.ScenarioError", "platoon_ros.model.linear_equilibrium.EquilibriumError",
-    "platoon_ros.outdir.OutDirError", "platoon_ros.codec.reader.Malformed", "platoon_ros.ros.launcher.LaunchError",
-    "platoon_ros.ros.vehicle_node.UsageError", "platoon_ros.untrusted._Limit",
+    "platoon_ros.bag.BagError",
+    "platoon_ros.cli.UsageError",
+    "platoon_ros.model.controllers.ControllerError",
+    "platoon_ros.model.errors.ScenarioError",
+    "platoon_ros.model.linear_equilibrium.EquilibriumError",
+    "platoon_ros.outdir.OutDirError",
+    "platoon_ros.codec.reader.Malformed",
+    "platoon_ros.ros.launcher.LaunchError",
+    "platoon_ros.ros.vehicle_node.UsageError",
+    "platoon_ros.untrusted._Limit",
 }
 FAILURES = {
-    "platoon_ros.bag.BagWriteFailed", "platoon_ros.model.stability.EquilibriumError",
-    "platoon_ros.msgdefs.MessageDefinitionError", "platoon_ros.paper.ExperimentFailed",
-    "platoon_ros.ros.domain.DomainUnavailable", "platoon_ros.ros.world.outcome.RunFailed",
+    "platoon_ros.bag.BagWriteFailed",
+    "platoon_ros.model.stability.EquilibriumError",
+    "platoon_ros.msgdefs.MessageDefinitionError",
+    "platoon_ros.paper.ExperimentFailed",
+    "platoon_ros.ros.domain.DomainUnavailable",
+    "platoon_ros.ros.world.outcome.RunFailed",
     # control flow (a stop signal), caught in the world's main; a PlatoonError all the same
     "platoon_ros.ros.world.outcome.Interrupted",
 }
@@ -40,7 +49,8 @@ FAILURES = {
 # `raise <built-in exception>` that stays, per (module file, exception name), and why.
 BUILTIN_RAISES = {
     # raised and caught in the same function, which turns it into an OutDirError
-    ("outdir.py", "ValueError"), ("outdir.py", "TypeError"),
+    ("outdir.py", "ValueError"),
+    ("outdir.py", "TypeError"),
     # a test's injected crash (PLATOON_TEST_WORLD_RAISE_AT_FLUSH): it stands for a bug, on purpose not a PlatoonError
     ("ros/world/recording.py", "ZeroDivisionError"),
     # KNOWN VIOLATION: model/controllers/ is another engineer's; Input's own checks should raise ControllerError
@@ -63,8 +73,11 @@ def package_exceptions() -> dict[str, type]:
             if sub not in seen:
                 seen.add(sub)
                 todo.append(sub)
-    return {f"{c.__module__}.{c.__qualname__}": c for c in seen
-            if c.__module__ == "platoon_ros" or c.__module__.startswith("platoon_ros.")}
+    return {
+        f"{c.__module__}.{c.__qualname__}": c
+        for c in seen
+        if c.__module__ == "platoon_ros" or c.__module__.startswith("platoon_ros.")
+    }
 
 
 def _module_of(path: Path) -> str:
@@ -74,14 +87,20 @@ def _module_of(path: Path) -> str:
 
 def source_exception_classes() -> set[str]:
     """``module.Name`` of every top-level class in the source whose bases name an exception."""
-    names = {n for n in dir(builtins) if isinstance(getattr(builtins, n), type)
-             and issubclass(getattr(builtins, n), BaseException)}
+    names = {
+        n
+        for n in dir(builtins)
+        if isinstance(getattr(builtins, n), type) and issubclass(getattr(builtins, n), BaseException)
+    }
     out = set()
     for f in PACKAGE.rglob("*.py"):
         for node in ast.parse(f.read_text()).body:
             if isinstance(node, ast.ClassDef):
-                bases = {b.id if isinstance(b, ast.Name) else b.attr for b in node.bases
-                         if isinstance(b, (ast.Name, ast.Attribute))}
+                bases = {
+                    b.id if isinstance(b, ast.Name) else b.attr
+                    for b in node.bases
+                    if isinstance(b, (ast.Name, ast.Attribute))
+                }
                 if bases & names or any(b.endswith(("Error", "Exception", "Failed")) for b in bases):
                     out.add(f"{_module_of(f)}.{node.name}")
     return out
@@ -89,8 +108,11 @@ def source_exception_classes() -> set[str]:
 
 def builtin_raises() -> list[tuple[str, str, int]]:
     """(file, exception, line) of every ``raise X`` / ``raise X(...)`` with X a built-in exception."""
-    names = {n for n in dir(builtins) if isinstance(getattr(builtins, n), type)
-             and issubclass(getattr(builtins, n), BaseException)}
+    names = {
+        n
+        for n in dir(builtins)
+        if isinstance(getattr(builtins, n), type) and issubclass(getattr(builtins, n), BaseException)
+    }
     out = []
     for f in sorted(PACKAGE.rglob("*.py")):
         for node in ast.walk(ast.parse(f.read_text())):
@@ -115,8 +137,9 @@ def test_bad_input_is_input_error_and_failures_are_not():
     found = package_exceptions()
     assert BAD_INPUT | FAILURES <= set(found)
     assert [n for n in sorted(BAD_INPUT) if not issubclass(found[n], InputError)] == []
-    assert [n for n in sorted(FAILURES) if not issubclass(found[n], PlatoonError)
-            or issubclass(found[n], InputError)] == []
+    assert [
+        n for n in sorted(FAILURES) if not issubclass(found[n], PlatoonError) or issubclass(found[n], InputError)
+    ] == []
     # every PlatoonError of the package is classified above, so a new one has to say which it is
     classified = BAD_INPUT | FAILURES | {"platoon_ros.errors.PlatoonError", "platoon_ros.errors.InputError"}
     assert sorted(n for n, c in found.items() if issubclass(c, PlatoonError)) == sorted(classified)

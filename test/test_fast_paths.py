@@ -15,20 +15,23 @@ import math
 import struct
 
 import numpy as np
+import paper_laws as control
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import paper_laws as control
-from platoon_ros.model import vehicle
+from platoon_ros import codec
 from platoon_ros.model import optimal_velocity as ov
+from platoon_ros.model import vehicle
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon
-from platoon_ros import codec
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
-headway = st.one_of(finite, st.floats(min_value=-100.0, max_value=200.0),
-                    st.sampled_from([0.0, -0.0, math.inf, -math.inf, math.nan, 1e-300, -1e-300, 5e-324]))
+headway = st.one_of(
+    finite,
+    st.floats(min_value=-100.0, max_value=200.0),
+    st.sampled_from([0.0, -0.0, math.inf, -math.inf, math.nan, 1e-300, -1e-300, 5e-324]),
+)
 positive = st.floats(min_value=1e-3, max_value=1e3, allow_nan=False, allow_infinity=False)
 velocity = st.floats(min_value=-100.0, max_value=100.0, allow_nan=False, allow_infinity=False)
 sensitivity = st.floats(min_value=0.0, max_value=10.0, allow_nan=False, allow_infinity=False)
@@ -48,8 +51,12 @@ def cosine(draw):
 @st.composite
 def triangular(draw):
     rho_c = draw(st.floats(min_value=1e-3, max_value=1.0))
-    return TriangularOV(draw(positive), rho_c, rho_c + draw(st.floats(min_value=1e-3, max_value=2.0)),
-                        draw(st.floats(min_value=0.5, max_value=20.0)))
+    return TriangularOV(
+        draw(positive),
+        rho_c,
+        rho_c + draw(st.floats(min_value=1e-3, max_value=2.0)),
+        draw(st.floats(min_value=0.5, max_value=20.0)),
+    )
 
 
 @st.composite
@@ -86,8 +93,18 @@ def test_cos_choice_matches_numpy_here():
 
 
 def _platoon(model: str, V, a: float, b: float, n: int, ring: bool) -> Platoon:
-    return Platoon(model=model, a=a, b=b, count=n, vehicle_length=5.0, ring_length=20.0 * n if ring else None,
-                   V=V, dt=0.1, steps=100, leader={"v0": 15.0, "amplitude": 2.0, "period": 30.0})
+    return Platoon(
+        model=model,
+        a=a,
+        b=b,
+        count=n,
+        vehicle_length=5.0,
+        ring_length=20.0 * n if ring else None,
+        V=V,
+        dt=0.1,
+        steps=100,
+        leader={"v0": 15.0, "amplitude": 2.0, "period": 30.0},
+    )
 
 
 def _numpy_command(p: Platoon, i: int, step: int, x: float, v: float, inputs: dict, model: str) -> float:
@@ -110,9 +127,16 @@ class _NumpyOnly:
 
 
 @settings(max_examples=400, deadline=None)
-@given(V=any_ov, model=st.sampled_from(control.MODELS), law=st.sampled_from([None, "ovm"]),
-       n=st.integers(min_value=2, max_value=120), ring=st.booleans(), a=sensitivity, b=sensitivity,
-       data=st.data())
+@given(
+    V=any_ov,
+    model=st.sampled_from(control.MODELS),
+    law=st.sampled_from([None, "ovm"]),
+    n=st.integers(min_value=2, max_value=120),
+    ring=st.booleans(),
+    a=sensitivity,
+    b=sensitivity,
+    data=st.data(),
+)
 def test_vehicle_command_equals_numpy_laws(V, model, law, n, ring, a, b, data):
     p = _platoon(model, V, a, b, n, ring)
     i = data.draw(st.integers(min_value=1, max_value=n), label="vehicle")
@@ -141,8 +165,9 @@ def test_scalar_laws_equal_array_laws(V, a, b, data):
         arr = control.follower_acceleration(model, V, a, b, X, Vel, P, L, S, T)
         ring = control.ring_leader_acceleration(model, V, a, b, X, Vel, P, S)
         for j in range(k):
-            got = control.follower_acceleration(model, V.scalar, a, b, x[j], v[j], pred[j], lead[j], second[j],
-                                                to_leader[j])
+            got = control.follower_acceleration(
+                model, V.scalar, a, b, x[j], v[j], pred[j], lead[j], second[j], to_leader[j]
+            )
             assert same(got, float(arr[j])), (model, j)
             got = control.ring_leader_acceleration(model, V.scalar, a, b, x[j], v[j], pred[j], second[j])
             assert same(got, float(ring[j])), (model, j)
@@ -160,8 +185,10 @@ def test_paper_scenarios_commands_bit_identical(model):
                 inputs = dict(enumerate(x0, 1))
                 for i in range(1, 13):
                     v = float(rng.uniform(0, 25))
-                    assert same(vehicle.command(p, i, 7, x0[i - 1], v, inputs, model=model),
-                                _numpy_command(p, i, 7, x0[i - 1], v, inputs, model))
+                    assert same(
+                        vehicle.command(p, i, 7, x0[i - 1], v, inputs, model=model),
+                        _numpy_command(p, i, 7, x0[i - 1], v, inputs, model),
+                    )
 
 
 # ----- codec: the precomputed hand encoders give the bytes of the plain packing ----------------------------
@@ -181,14 +208,23 @@ def _reference_command(stamp_ns, vid, step, acc, mode: bytes) -> bytes:
     import struct
 
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
-    return struct.pack("<4siiIB3xI4xQdI", b"\x00\x01\x00\x00", sec, nsec, 1, 0, vid, step, acc,
-                       len(mode) + 1) + mode + b"\x00"
+    return (
+        struct.pack("<4siiIB3xI4xQdI", b"\x00\x01\x00\x00", sec, nsec, 1, 0, vid, step, acc, len(mode) + 1)
+        + mode
+        + b"\x00"
+    )
 
 
 @settings(max_examples=300, deadline=None)
-@given(stamp=st.integers(min_value=0, max_value=2**31 * 10**9 - 1), vid=u32, x=anyfloat, v=anyfloat, a=anyfloat,
-       step=st.integers(min_value=0, max_value=2**64 - 1),
-       mode=st.sampled_from([b"ovm", b"povm", b"tovm", b"fovm", b"brake", b""]))
+@given(
+    stamp=st.integers(min_value=0, max_value=2**31 * 10**9 - 1),
+    vid=u32,
+    x=anyfloat,
+    v=anyfloat,
+    a=anyfloat,
+    step=st.integers(min_value=0, max_value=2**64 - 1),
+    mode=st.sampled_from([b"ovm", b"povm", b"tovm", b"fovm", b"brake", b""]),
+)
 def test_wire_encoders_bytes_unchanged(stamp, vid, x, v, a, step, mode):
     state, command = _reference_state(stamp, vid, x, v, a, step), _reference_command(stamp, vid, step, a, mode)
     assert codec.encode_vehicle_state(stamp, vid, x, v, a, step) == state

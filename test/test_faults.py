@@ -4,13 +4,21 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, PAPER
+
 from platoon_ros.model import faults as F
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
-from platoon_ros.model.faults import (FaultPlan, Held, LeaderWatch, ReceiverLimits, fallback_law,
-                                      newest_delivered, stamp_rejection, timeout_acceleration,
-                                      validate_broadcast)
+from platoon_ros.model.faults import (
+    FaultPlan,
+    Held,
+    LeaderWatch,
+    ReceiverLimits,
+    fallback_law,
+    newest_delivered,
+    stamp_rejection,
+    timeout_acceleration,
+    validate_broadcast,
+)
 from platoon_ros.model.platoon import channel_plan
 from platoon_ros.scenario import ScenarioError, load_scenario
 
@@ -56,8 +64,10 @@ BAD_FAULTS = [
 @pytest.mark.parametrize("entry,message", BAD_FAULTS)
 def test_bad_fault_entries_name_the_key(entry, message):
     with pytest.raises(ScenarioError) as err:
-        load_scenario(CONFIG / "ring_povm.yaml", [f"faults=[{{kind: outage, time: 1, duration: 1}}, {entry}]"
-                                                  .replace("faults[0]", "faults[1]")])
+        load_scenario(
+            CONFIG / "ring_povm.yaml",
+            [f"faults=[{{kind: outage, time: 1, duration: 1}}, {entry}]".replace("faults[0]", "faults[1]")],
+        )
     text = str(err.value)
     assert message.replace("faults[0]", "faults[1]") in text
     assert "\n" not in text
@@ -68,16 +78,19 @@ def test_faults_must_be_a_list():
         load_scenario(CONFIG / "ring_povm.yaml", ["faults=x"])
 
 
-@pytest.mark.parametrize("override,key", [
-    ("safety.stale_after=0", "safety.stale_after"),
-    ("safety.stale_after=0.01", "safety.stale_after"),  # below one step
-    ("safety.max_speed=-1", "safety.max_speed"),
-    ("safety.timeout_policy=panic", "safety.timeout_policy"),
-    ("safety.brake_deceleration=0", "safety.brake_deceleration"),
-    ("safety.future_tolerance=-1", "safety.future_tolerance"),
-    ("safety.brake_deceleration=abc", "safety.brake_deceleration"),
-    ("safety.nope=1", "safety.nope"),
-])
+@pytest.mark.parametrize(
+    "override,key",
+    [
+        ("safety.stale_after=0", "safety.stale_after"),
+        ("safety.stale_after=0.01", "safety.stale_after"),  # below one step
+        ("safety.max_speed=-1", "safety.max_speed"),
+        ("safety.timeout_policy=panic", "safety.timeout_policy"),
+        ("safety.brake_deceleration=0", "safety.brake_deceleration"),
+        ("safety.future_tolerance=-1", "safety.future_tolerance"),
+        ("safety.brake_deceleration=abc", "safety.brake_deceleration"),
+        ("safety.nope=1", "safety.nope"),
+    ],
+)
 def test_bad_safety_values_name_the_key(override, key):
     with pytest.raises(ScenarioError) as err:
         load_scenario(CONFIG / "ring_povm.yaml", [override])
@@ -85,11 +98,15 @@ def test_bad_safety_values_name_the_key(override, key):
 
 
 def test_defaults_are_filled_in():
-    s = scenario([{"kind": "outage", "time": 10.0, "duration": 2.0},
-                  {"kind": "drop", "time": 1.0, "vehicle": 3},
-                  {"kind": "corrupt", "time": 1.0, "vehicle": 3, "value": "jump"},
-                  {"kind": "corrupt", "time": 1.0, "vehicle": 3, "value": "past_stamp"},
-                  {"kind": "clock_skew", "time": 1.0, "vehicle": 3, "offset": -0.5}])
+    s = scenario(
+        [
+            {"kind": "outage", "time": 10.0, "duration": 2.0},
+            {"kind": "drop", "time": 1.0, "vehicle": 3},
+            {"kind": "corrupt", "time": 1.0, "vehicle": 3, "value": "jump"},
+            {"kind": "corrupt", "time": 1.0, "vehicle": 3, "value": "past_stamp"},
+            {"kind": "clock_skew", "time": 1.0, "vehicle": 3, "offset": -0.5},
+        ]
+    )
     outage, drop, jump, past, skew = s["faults"]
     assert outage["vehicle"] == 12  # the leader by default
     assert drop == {"kind": "drop", "time": 1.0, "vehicle": 3, "duration": 0.1, "probability": 1.0}
@@ -99,6 +116,7 @@ def test_defaults_are_filled_in():
     assert s["safety"] == F.SAFETY_DEFAULTS
     # the resolved scenario resolves to itself (it is what the bag stores)
     from platoon_ros.scenario import resolve
+
     assert resolve(s) == s
 
 
@@ -107,21 +125,24 @@ def test_defaults_are_filled_in():
 LIM = ReceiverLimits(max_age=1.0, max_speed=60.0, future_tolerance=0.0, period=0.1)
 
 
-@pytest.mark.parametrize("stamp,position,velocity,held,reason", [
-    (1.0, 10.0, 5.0, Held(0.9, 9.5), None),
-    (1.0, math.nan, 5.0, Held(0.9, 9.5), "not_finite"),
-    (1.0, 10.0, math.inf, Held(0.9, 9.5), "not_finite"),
-    (1.0, -math.inf, 5.0, None, "not_finite"),
-    (math.nan, 10.0, 5.0, None, "not_finite"),
-    (1.2, 10.0, 5.0, Held(0.9, 9.5), "future"),         # now is 1.0
-    (0.8, 10.0, 5.0, Held(0.9, 9.5), "out_of_order"),
-    (0.9, 9.5, 5.0, Held(0.9, 9.5), None),              # a republished copy of the held message
-    (-0.5, 10.0, 5.0, None, "stale"),                    # 1.5 s old, limit 1.0 s
-    (1.0, 10.0, 61.0, Held(0.9, 9.5), "speed"),
-    (1.0, 1009.5, 5.0, Held(0.9, 9.5), "jump"),          # +1 km in 0.1 s
-    (1.0, 9.5 + 60.0 * 0.2, 5.0, Held(0.9, 9.5), None),  # exactly max_speed * (dt + period)
-    (1.0, 9.5 + 60.0 * 0.2 + 0.01, 5.0, Held(0.9, 9.5), "jump"),
-])
+@pytest.mark.parametrize(
+    "stamp,position,velocity,held,reason",
+    [
+        (1.0, 10.0, 5.0, Held(0.9, 9.5), None),
+        (1.0, math.nan, 5.0, Held(0.9, 9.5), "not_finite"),
+        (1.0, 10.0, math.inf, Held(0.9, 9.5), "not_finite"),
+        (1.0, -math.inf, 5.0, None, "not_finite"),
+        (math.nan, 10.0, 5.0, None, "not_finite"),
+        (1.2, 10.0, 5.0, Held(0.9, 9.5), "future"),  # now is 1.0
+        (0.8, 10.0, 5.0, Held(0.9, 9.5), "out_of_order"),
+        (0.9, 9.5, 5.0, Held(0.9, 9.5), None),  # a republished copy of the held message
+        (-0.5, 10.0, 5.0, None, "stale"),  # 1.5 s old, limit 1.0 s
+        (1.0, 10.0, 61.0, Held(0.9, 9.5), "speed"),
+        (1.0, 1009.5, 5.0, Held(0.9, 9.5), "jump"),  # +1 km in 0.1 s
+        (1.0, 9.5 + 60.0 * 0.2, 5.0, Held(0.9, 9.5), None),  # exactly max_speed * (dt + period)
+        (1.0, 9.5 + 60.0 * 0.2 + 0.01, 5.0, Held(0.9, 9.5), "jump"),
+    ],
+)
 def test_validate_broadcast(stamp, position, velocity, held, reason):
     assert validate_broadcast(1.0, stamp, position, velocity, held, LIM) == reason
 
@@ -130,12 +151,13 @@ def test_future_tolerance_and_stale_boundary():
     lim = ReceiverLimits(1.0, 60.0, 0.3, 0.1)
     assert stamp_rejection(1.0, 1.3, None, lim) is None
     assert stamp_rejection(1.0, 1.31, None, lim) == "future"
-    assert stamp_rejection(2.0, 1.0, None, lim) is None      # exactly max_age old
+    assert stamp_rejection(2.0, 1.0, None, lim) is None  # exactly max_age old
     assert stamp_rejection(2.0, 0.99, None, lim) == "stale"
-    assert stamp_rejection(2.0, 0.5, 0.5, lim) is None       # held copy again: not judged again
+    assert stamp_rejection(2.0, 0.5, 0.5, lim) is None  # held copy again: not judged again
 
 
 # --- degradation ---------------------------------------------------------------------------
+
 
 def test_leader_watch_degrades_and_recovers():
     w = LeaderWatch("povm", has_predecessor=True, limit=1.0)
@@ -148,10 +170,16 @@ def test_leader_watch_degrades_and_recovers():
     assert w.update(2.4, None) == "degraded"  # nothing held at all is stale too
 
 
-@pytest.mark.parametrize("model,has_pred,expected", [
-    ("povm", True, "ovm"), ("tovm", True, "ovm"), ("povm", False, "povm"), ("ovm", True, "ovm"),
-    ("fovm", True, "fovm"),
-])
+@pytest.mark.parametrize(
+    "model,has_pred,expected",
+    [
+        ("povm", True, "ovm"),
+        ("tovm", True, "ovm"),
+        ("povm", False, "povm"),
+        ("ovm", True, "ovm"),
+        ("fovm", True, "fovm"),
+    ],
+)
 def test_fallback_law(model, has_pred, expected):
     assert fallback_law(model, has_pred) == expected
 
@@ -162,6 +190,7 @@ def test_leader_watch_ignores_laws_without_the_leader():
 
 
 # --- timeout policies ----------------------------------------------------------------------
+
 
 def test_timeout_policies():
     assert timeout_acceleration("hold", 0.7, 10.0, 3.0, 0.1) == 0.7
@@ -177,9 +206,12 @@ def test_timeout_policies():
 
 # --- the plan ------------------------------------------------------------------------------
 
+
 def test_no_faults_leave_the_channel_as_it_is():
-    s = load_scenario(PAPER / "sim1_1_povm_a0p8.yaml", ["network.leader.jitter=0.3", "network.leader.loss=0.2",
-                                                         "network.leader.delay=0.2"])
+    s = load_scenario(
+        PAPER / "sim1_1_povm_a0p8.yaml",
+        ["network.leader.jitter=0.3", "network.leader.loss=0.2", "network.leader.delay=0.2"],
+    )
     base = channel_plan(s)
     fp = FaultPlan.from_scenario(s, base)
     assert np.array_equal(fp.channel.source, base.source)
@@ -246,13 +278,20 @@ def test_duplicates_change_nothing_a_receiver_holds():
     assert not fp.rejections
 
 
-@pytest.mark.parametrize("value,field,reason", [
-    ("nan", "position", "not_finite"), ("inf", "velocity", "not_finite"), ("jump", "position", "jump"),
-    ("future_stamp", "position", "future"), ("past_stamp", "position", "out_of_order"),
-])
+@pytest.mark.parametrize(
+    "value,field,reason",
+    [
+        ("nan", "position", "not_finite"),
+        ("inf", "velocity", "not_finite"),
+        ("jump", "position", "jump"),
+        ("future_stamp", "position", "future"),
+        ("past_stamp", "position", "out_of_order"),
+    ],
+)
 def test_corruption_is_rejected_and_the_previous_message_held(value, field, reason):
-    fp = FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": value,
-                                            "field": field}]))
+    fp = FaultPlan.from_scenario(
+        scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": value, "field": field}])
+    )
     assert fp.rejections == [F.Rejection(200, 12, 200, reason)]
     assert list(fp.channel.source[11, 199:202]) == [199, 199, 201]
     (c,) = fp.copies(12, 200)
@@ -263,16 +302,23 @@ def test_corruption_is_rejected_and_the_previous_message_held(value, field, reas
 
 def test_corruption_under_a_delay_and_a_loss_is_held_every_time_it_is_republished():
     # the leader's message of step 200 is corrupt and every following message is lost for 0.5 s
-    fp = FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "nan"},
-                                           {"kind": "outage", "time": 20.1, "duration": 0.5}],
-                                          "network.leader.delay=0.3"))
+    fp = FaultPlan.from_scenario(
+        scenario(
+            [
+                {"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "nan"},
+                {"kind": "outage", "time": 20.1, "duration": 0.5},
+            ],
+            "network.leader.delay=0.3",
+        )
+    )
     assert np.all(fp.channel.source[11, 203:209] == 199)
     assert [r.slot for r in fp.rejections] == list(range(203, 209))
 
 
 def test_clock_skew_into_the_future_is_rejected_and_degrades():
-    fp = FaultPlan.from_scenario(scenario([{"kind": "clock_skew", "time": 40.0, "vehicle": 12, "offset": 5.0,
-                                            "duration": 2.0}]))
+    fp = FaultPlan.from_scenario(
+        scenario([{"kind": "clock_skew", "time": 40.0, "vehicle": 12, "offset": 5.0, "duration": 2.0}])
+    )
     src = fp.channel.source[11]
     assert np.all(src[400:420] == 399) and src[420] == 420
     assert {r.reason for r in fp.rejections} == {"future"}
@@ -291,19 +337,24 @@ def test_clock_skew_into_the_past_makes_messages_out_of_order_until_they_catch_u
 
 def test_too_small_corruptions_are_refused_at_plan_time():
     with pytest.raises(ScenarioError, match=r"faults\[0\]\.magnitude = 0\.05: too small"):
-        FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12,
-                                           "value": "past_stamp", "magnitude": 0.05}]))
+        FaultPlan.from_scenario(
+            scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "past_stamp", "magnitude": 0.05}])
+        )
     with pytest.raises(ScenarioError, match=r"faults\[0\]\.magnitude = 5\.0: too small to be surely detected"):
-        FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "jump",
-                                           "magnitude": 5.0}]))
+        FaultPlan.from_scenario(
+            scenario([{"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "jump", "magnitude": 5.0}])
+        )
     with pytest.raises(ScenarioError, match="first message is rejected"):
         FaultPlan.from_scenario(scenario([{"kind": "corrupt", "time": 0.0, "vehicle": 12, "value": "nan"}]))
 
 
 def test_kills_and_timeout_policy_per_step():
-    fp = FaultPlan.from_scenario(scenario([{"kind": "kill_vehicle", "time": 5.0, "vehicle": 3},
-                                           {"kind": "kill_vehicle", "time": 2.0, "vehicle": 7}],
-                                          "safety.timeout_policy=brake"))
+    fp = FaultPlan.from_scenario(
+        scenario(
+            [{"kind": "kill_vehicle", "time": 5.0, "vehicle": 3}, {"kind": "kill_vehicle", "time": 2.0, "vehicle": 7}],
+            "safety.timeout_policy=brake",
+        )
+    )
     assert fp.kills == [(20, 7), (50, 3)]
     acc = np.ones((2, 12))
     vel = np.full((2, 12), 10.0)
@@ -320,16 +371,21 @@ def test_kills_and_timeout_policy_per_step():
 
 
 def test_models_without_the_leader_never_degrade():
-    fp = FaultPlan.from_scenario(scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}], "model.type=ovm",
-                                          "model.a=1.0"))
+    fp = FaultPlan.from_scenario(
+        scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}], "model.type=ovm", "model.a=1.0")
+    )
     assert not fp.degraded.any()
     assert np.all(fp.channel.source[11, 100:130] == 99)  # the ring leader's broadcast is still held
 
 
 def test_plan_degradation_equals_stepping_leader_watch():
-    s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0},
-                  {"kind": "drop", "time": 30.0, "duration": 10.0, "probability": 0.7, "vehicle": 12}],
-                 "network.leader.jitter=0.2")
+    s = scenario(
+        [
+            {"kind": "outage", "time": 10.0, "duration": 3.0},
+            {"kind": "drop", "time": 30.0, "duration": 10.0, "probability": 0.7, "vehicle": 12},
+        ],
+        "network.leader.jitter=0.2",
+    )
     fp = FaultPlan.from_scenario(s)
     watch = LeaderWatch("povm", True, fp.limits[12].max_age)
     stepped = []
@@ -350,6 +406,7 @@ def test_base_channel_plan_object_is_not_modified():
 
 
 # --- the in-process engine under faults ----------------------------------------------------
+
 
 def cosine_v(h, c):
     """README "Optimal velocity functions": the paper's cosine V (eq. ovf1)."""
@@ -389,9 +446,11 @@ def independent_loop(s, fp, x0, v0):
     v = [[float(q) for q in v0]]
     acc = []
     for j in range(steps + 1):
+
         def seen(k):  # sender k's position as the channel delivers it at slot j
             src = int(fp.channel.source[k - 1, j])
             return x[src][k - 1] if src >= 0 else x[0][k - 1] + v[0][k - 1] * src * dt
+
         row = []
         for i in range(1, n + 1):
             xi, vi = x[j][i - 1], v[j][i - 1]
@@ -423,20 +482,30 @@ def independent_loop(s, fp, x0, v0):
 
 ENGINE_CASES = {
     "outage_povm": ([{"kind": "outage", "time": 10.0, "duration": 3.0}], []),
-    "outage_tovm_delay": ([{"kind": "outage", "time": 10.0, "duration": 3.0}],
-                          ["model.type=tovm", "model.a=0.6", "model.b=0.6", "network.leader.delay=0.3"]),
-    "everything": ([{"kind": "drop", "time": 5.0, "duration": 5.0, "vehicle": 12, "probability": 0.6},
-                    {"kind": "reorder", "time": 12.0, "duration": 1.0, "vehicle": 11},
-                    {"kind": "duplicate", "time": 12.0, "duration": 1.0, "vehicle": 12},
-                    {"kind": "corrupt", "time": 15.0, "duration": 0.5, "vehicle": 12, "value": "jump"},
-                    {"kind": "corrupt", "time": 16.0, "vehicle": 1, "value": "inf", "field": "velocity"},
-                    {"kind": "clock_skew", "time": 18.0, "duration": 1.5, "vehicle": 12, "offset": 3.0},
-                    {"kind": "kill_vehicle", "time": 25.0, "vehicle": 4}],
-                   ["network.leader.jitter=0.2", "simulation.duration=30"]),
-    "kill_brake": ([{"kind": "kill_vehicle", "time": 5.0, "vehicle": 12}],
-                   ["safety.timeout_policy=brake", "simulation.duration=20"]),
-    "open_road_outage": ([{"kind": "outage", "time": 10.0, "duration": 2.0},
-                          {"kind": "kill_vehicle", "time": 20.0, "vehicle": 3}], []),
+    "outage_tovm_delay": (
+        [{"kind": "outage", "time": 10.0, "duration": 3.0}],
+        ["model.type=tovm", "model.a=0.6", "model.b=0.6", "network.leader.delay=0.3"],
+    ),
+    "everything": (
+        [
+            {"kind": "drop", "time": 5.0, "duration": 5.0, "vehicle": 12, "probability": 0.6},
+            {"kind": "reorder", "time": 12.0, "duration": 1.0, "vehicle": 11},
+            {"kind": "duplicate", "time": 12.0, "duration": 1.0, "vehicle": 12},
+            {"kind": "corrupt", "time": 15.0, "duration": 0.5, "vehicle": 12, "value": "jump"},
+            {"kind": "corrupt", "time": 16.0, "vehicle": 1, "value": "inf", "field": "velocity"},
+            {"kind": "clock_skew", "time": 18.0, "duration": 1.5, "vehicle": 12, "offset": 3.0},
+            {"kind": "kill_vehicle", "time": 25.0, "vehicle": 4},
+        ],
+        ["network.leader.jitter=0.2", "simulation.duration=30"],
+    ),
+    "kill_brake": (
+        [{"kind": "kill_vehicle", "time": 5.0, "vehicle": 12}],
+        ["safety.timeout_policy=brake", "simulation.duration=20"],
+    ),
+    "open_road_outage": (
+        [{"kind": "outage", "time": 10.0, "duration": 2.0}, {"kind": "kill_vehicle", "time": 20.0, "vehicle": 3}],
+        [],
+    ),
 }
 
 
@@ -458,8 +527,9 @@ def test_engine_equals_an_independent_per_vehicle_loop_under_faults(case):
 
 
 def test_engine_degrades_to_ovm_exactly_while_the_leader_is_stale():
-    from platoon_ros.engine import simulate
     import paper_laws as control
+
+    from platoon_ros.engine import simulate
     from platoon_ros.model.platoon import Platoon
 
     s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}])
@@ -480,8 +550,11 @@ def test_engine_without_faults_is_untouched_by_the_fault_layer():
     from platoon_ros.engine import simulate
 
     s = load_scenario(PAPER / "sim1_1_povm_a0p8.yaml", ["network.leader.delay=0.5"])
-    dup = scenario([{"kind": "duplicate", "time": 1.0, "duration": 50.0, "vehicle": 12}],
-                   "network.leader.delay=0.5", base=PAPER / "sim1_1_povm_a0p8.yaml")
+    dup = scenario(
+        [{"kind": "duplicate", "time": 1.0, "duration": 50.0, "vehicle": 12}],
+        "network.leader.delay=0.5",
+        base=PAPER / "sim1_1_povm_a0p8.yaml",
+    )
     a, b = simulate(s), simulate(dup)
     assert np.array_equal(a.position, b.position)  # duplicates change nothing a receiver holds
     fp = FaultPlan.from_scenario(s)
@@ -509,20 +582,32 @@ def test_world_copies_through_receivers_give_the_plans_table():
                     rejections.append(F.Rejection(j, k, c.step, reason))
             held = fp.channel.delivered(k, j, pos, vel, acc)
             assert rx.held.position == pytest.approx(held[1], abs=1e-12), (k, j)
-    assert sorted(rejections, key=lambda r: (r.slot, r.sender)) == \
-        sorted(fp.rejections, key=lambda r: (r.slot, r.sender))
+    assert sorted(rejections, key=lambda r: (r.slot, r.sender)) == sorted(
+        fp.rejections, key=lambda r: (r.slot, r.sender)
+    )
     assert {r.reason for r in rejections} >= {"jump", "not_finite", "future", "out_of_order"}
 
 
 def test_timeline_names_every_fault_and_reaction():
-    fp = FaultPlan.from_scenario(scenario([{"kind": "outage", "time": 10.0, "duration": 3.0},
-                                           {"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "nan"},
-                                           {"kind": "kill_vehicle", "time": 30.0, "vehicle": 5}]))
+    fp = FaultPlan.from_scenario(
+        scenario(
+            [
+                {"kind": "outage", "time": 10.0, "duration": 3.0},
+                {"kind": "corrupt", "time": 20.0, "vehicle": 12, "value": "nan"},
+                {"kind": "kill_vehicle", "time": 30.0, "vehicle": 5},
+            ]
+        )
+    )
     kinds = [(e[0], e[1], e[2], e[3]) for e in fp.timeline()]
-    assert kinds == [(100, F.FAULT, "outage", 12), (110, F.REACTION, "degraded", 0),
-                     (130, F.REACTION, "recovered", 0), (200, F.FAULT, "corrupt", 12),
-                     (200, F.REACTION, "rejected", 12), (300, F.FAULT, "kill_vehicle", 5),
-                     (300, F.REACTION, "timeout_policy", 5)]
+    assert kinds == [
+        (100, F.FAULT, "outage", 12),
+        (110, F.REACTION, "degraded", 0),
+        (130, F.REACTION, "recovered", 0),
+        (200, F.FAULT, "corrupt", 12),
+        (200, F.REACTION, "rejected", 12),
+        (300, F.FAULT, "kill_vehicle", 5),
+        (300, F.REACTION, "timeout_policy", 5),
+    ]
     degraded = fp.timeline()[1]
     assert degraded[4] == pytest.approx(1.1)  # the leader message's age when followers fell back
 
@@ -549,30 +634,66 @@ _durations = st.floats(0.1, 3.0).map(lambda t: round(t, 1))
 _vehicles = st.integers(1, 12)
 FAULT_ENTRY = st.one_of(
     st.fixed_dictionaries({"kind": st.just("kill_vehicle"), "time": _times, "vehicle": _vehicles}),
-    st.fixed_dictionaries({"kind": st.just("outage"), "time": _times, "duration": _durations},
-                          optional={"vehicle": _vehicles}),
-    st.fixed_dictionaries({"kind": st.just("drop"), "time": _times, "vehicle": _vehicles, "duration": _durations,
-                           "probability": st.floats(0.05, 1.0)}),
-    st.fixed_dictionaries({"kind": st.sampled_from(["duplicate", "reorder"]), "time": _times, "vehicle": _vehicles,
-                           "duration": _durations}),
-    st.fixed_dictionaries({"kind": st.just("corrupt"), "time": st.floats(0.2, 5.0).map(lambda t: round(t, 1)),
-                           "vehicle": _vehicles, "value": st.sampled_from(F.CORRUPTIONS)},
-                          optional={"duration": _durations}),
-    st.fixed_dictionaries({"kind": st.just("clock_skew"), "time": _times, "vehicle": _vehicles,
-                           "offset": st.sampled_from([-5.0, -0.3, 0.2, 4.0])}, optional={"duration": _durations}),
+    st.fixed_dictionaries(
+        {"kind": st.just("outage"), "time": _times, "duration": _durations}, optional={"vehicle": _vehicles}
+    ),
+    st.fixed_dictionaries(
+        {
+            "kind": st.just("drop"),
+            "time": _times,
+            "vehicle": _vehicles,
+            "duration": _durations,
+            "probability": st.floats(0.05, 1.0),
+        }
+    ),
+    st.fixed_dictionaries(
+        {
+            "kind": st.sampled_from(["duplicate", "reorder"]),
+            "time": _times,
+            "vehicle": _vehicles,
+            "duration": _durations,
+        }
+    ),
+    st.fixed_dictionaries(
+        {
+            "kind": st.just("corrupt"),
+            "time": st.floats(0.2, 5.0).map(lambda t: round(t, 1)),
+            "vehicle": _vehicles,
+            "value": st.sampled_from(F.CORRUPTIONS),
+        },
+        optional={"duration": _durations},
+    ),
+    st.fixed_dictionaries(
+        {
+            "kind": st.just("clock_skew"),
+            "time": _times,
+            "vehicle": _vehicles,
+            "offset": st.sampled_from([-5.0, -0.3, 0.2, 4.0]),
+        },
+        optional={"duration": _durations},
+    ),
 )
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(FAULT_ENTRY, max_size=5), st.sampled_from(["povm", "tovm", "ovm"]),
-       st.sampled_from([0.0, 0.3]), st.sampled_from(["hold", "brake"]))
+@given(
+    st.lists(FAULT_ENTRY, max_size=5),
+    st.sampled_from(["povm", "tovm", "ovm"]),
+    st.sampled_from([0.0, 0.3]),
+    st.sampled_from(["hold", "brake"]),
+)
 def test_any_valid_timeline_gives_a_causal_plan_and_a_finite_run(faults, model, delay, policy):
     from platoon_ros.engine import simulate
 
     try:
-        s = scenario(faults, "simulation.duration=6", f"model.type={model}",
-                     *(["model.b=0.3"] if model in ("tovm", "fovm") else []),
-                     f"network.leader.delay={delay}", f"safety.timeout_policy={policy}")
+        s = scenario(
+            faults,
+            "simulation.duration=6",
+            f"model.type={model}",
+            *(["model.b=0.3"] if model in ("tovm", "fovm") else []),
+            f"network.leader.delay={delay}",
+            f"safety.timeout_policy={policy}",
+        )
         fp = FaultPlan.from_scenario(s)
     except ScenarioError as err:  # refused at plan time: one line, naming a fault
         assert "\n" not in str(err) and str(err).startswith("faults")

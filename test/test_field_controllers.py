@@ -35,10 +35,20 @@ NEW = ("idm", "acc", "cacc_ploeg", "cacc_path", "follower_stopper")
 def obs(gap, v, vp=0.0, up=0.0, vl=0.0, ul=0.0, a=0.0, u=None, dt=0.1, ops=FLOAT_OPS):
     """Vehicle at x = 0 with speed v, its predecessor at gap + LENGTH (speed vp, command up),
     the leader (speed vl, command ul); own applied acceleration a; memory u."""
-    return Observation(position=0.0 * v, velocity=v, vehicles_to_leader=1.0, V=None, ops=ops, dt=dt,
-                       vehicle_length=LENGTH, predecessor=Neighbour(gap + LENGTH, vp, None, up),
-                       leader=Neighbour(None, vl, None, ul), acceleration=a, command=0.0,
-                       memory={} if u is None else {"u": u})
+    return Observation(
+        position=0.0 * v,
+        velocity=v,
+        vehicles_to_leader=1.0,
+        V=None,
+        ops=ops,
+        dt=dt,
+        vehicle_length=LENGTH,
+        predecessor=Neighbour(gap + LENGTH, vp, None, up),
+        leader=Neighbour(None, vl, None, ul),
+        acceleration=a,
+        command=0.0,
+        memory={} if u is None else {"u": u},
+    )
 
 
 def both(law, k, **state):
@@ -134,8 +144,13 @@ def test_ploeg_memory_follows_the_recurrence_over_a_sequence():
     k = CACCPloeg.defaults()
     h, kp, kd, dt = k["h"], k["kp"], k["kd"], 0.1
     steps = 40
-    seq = {"gap": rng.uniform(3, 30, steps), "v": rng.uniform(0, 25, steps), "vp": rng.uniform(0, 25, steps),
-           "up": rng.uniform(-3, 2, steps), "a": rng.uniform(-3, 2, steps)}
+    seq = {
+        "gap": rng.uniform(3, 30, steps),
+        "v": rng.uniform(0, 25, steps),
+        "vp": rng.uniform(0, 25, steps),
+        "up": rng.uniform(-3, 2, steps),
+        "a": rng.uniform(-3, 2, steps),
+    }
     law = CACCPloeg()
     mem_f: dict = {}
     mem_a: dict = {"u": np.zeros((1, 1))}
@@ -145,8 +160,7 @@ def test_ploeg_memory_follows_the_recurrence_over_a_sequence():
         o = obs(s, v, vp, up, a=a)
         o.memory = mem_f
         u_f, mem_f = law.acceleration(k, o)
-        oa = obs(np.array([[s]]), np.array([[v]]), np.array([[vp]]), np.array([[up]]), a=np.array([[a]]),
-                 ops=NUMPY_OPS)
+        oa = obs(np.array([[s]]), np.array([[v]]), np.array([[vp]]), np.array([[up]]), a=np.array([[a]]), ops=NUMPY_OPS)
         oa.memory = mem_a
         u_a, mem_a = law.acceleration(k, oa)
         # u_k = u_{k-1} + dt / h (-u_{k-1} + kp (s - 2 - h v) + kd (v_p - v - h a) + u_p)
@@ -216,8 +230,17 @@ def test_follower_stopper_regions_by_hand():
 
 def test_follower_stopper_degenerate_windows_do_not_divide_by_zero():
     # dx_1_0 = dx_2_0 = dx_3_0 and d equal: the ramps are empty; the command jumps 0 -> v_des
-    k = {**FollowerStopper.defaults(), "dx_1_0": 5.0, "dx_2_0": 5.0, "dx_3_0": 5.0, "d_1": 1.0, "d_2": 1.0,
-         "d_3": 1.0, "accel": 100.0, "decel": 100.0}
+    k = {
+        **FollowerStopper.defaults(),
+        "dx_1_0": 5.0,
+        "dx_2_0": 5.0,
+        "dx_3_0": 5.0,
+        "d_1": 1.0,
+        "d_2": 1.0,
+        "d_3": 1.0,
+        "accel": 100.0,
+        "decel": 100.0,
+    }
     assert both(FollowerStopper(), k, gap=5.0, v=1.0, vp=1.0) == -10.0
     assert both(FollowerStopper(), k, gap=5.5, v=1.0, vp=1.0) == 100.0  # (15 - 1) / 0.1 = 140, clipped
     assert both(FollowerStopper(), k, gap=5.5, v=10.0, vp=10.0) == pytest.approx(50.0, rel=1e-14)
@@ -228,8 +251,11 @@ def test_follower_stopper_windows_must_nest():
     assert FollowerStopper.check(d) is None
     assert FollowerStopper.check({**d, "dx_2_0": 4.0}) == "dx_1_0, dx_2_0, dx_3_0 = 4.5, 4, 6: must not decrease"
     assert FollowerStopper.check({**d, "d_3": 2.0}) == "d_1, d_2, d_3 = 1.5, 1, 2: must not increase"
-    with pytest.raises(ScenarioError, match=r"^model: d_1, d_2, d_3 = 1, 1, 2: must not increase "
-                                            r"\(controller follower_stopper\)$"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"^model: d_1, d_2, d_3 = 1, 1, 2: must not increase "
+        r"\(controller follower_stopper\)$",
+    ):
         load_scenario(CONFIG / "ring_ovm.yaml", ["model={type: follower_stopper, d_1: 1, d_3: 2}"])
 
 
@@ -251,10 +277,16 @@ def test_arrays_and_floats_give_the_same_bits(name):
     rng = np.random.default_rng(sum(map(ord, name)))
     runs, n = 4, 60
     k = _random_k(law, rng, runs)
-    state = {"gap": rng.uniform(-1.0, 40.0, (runs, n)), "v": rng.uniform(0.0, 32.0, (runs, n)),
-             "vp": rng.uniform(-1.0, 32.0, (runs, n)), "up": rng.uniform(-4, 3, (runs, n)),
-             "vl": rng.uniform(0, 32, (runs, n)), "ul": rng.uniform(-4, 3, (runs, n)),
-             "a": rng.uniform(-4, 3, (runs, n)), "u": rng.uniform(-4, 3, (runs, n))}
+    state = {
+        "gap": rng.uniform(-1.0, 40.0, (runs, n)),
+        "v": rng.uniform(0.0, 32.0, (runs, n)),
+        "vp": rng.uniform(-1.0, 32.0, (runs, n)),
+        "up": rng.uniform(-4, 3, (runs, n)),
+        "vl": rng.uniform(0, 32, (runs, n)),
+        "ul": rng.uniform(-4, 3, (runs, n)),
+        "a": rng.uniform(-4, 3, (runs, n)),
+        "u": rng.uniform(-4, 3, (runs, n)),
+    }
     state["gap"][0, :3] = [0.0, 1e-4, -1e-3]  # the IDM's guard
     o = obs(ops=NUMPY_OPS, **state)
     o.position = rng.uniform(0, 1000, (runs, n))  # not at 0: the gap is x_p - x - l
@@ -317,8 +349,17 @@ def test_registry_lists_all_nine_laws_and_describes_them():
         "acc": {"h": 1.2, "s0": 2.0, "k_s": 0.2, "k_v": 0.7},
         "cacc_ploeg": {"h": 0.5, "kp": 0.2, "kd": 0.7},
         "cacc_path": {"spacing": 5.0, "c1": 0.5, "xi": 1.0, "omega_n": 0.2},
-        "follower_stopper": {"v_des": 15.0, "dx_1_0": 4.5, "dx_2_0": 5.25, "dx_3_0": 6.0, "d_1": 1.5,
-                             "d_2": 1.0, "d_3": 0.5, "accel": 2.6, "decel": 4.5},
+        "follower_stopper": {
+            "v_des": 15.0,
+            "dx_1_0": 4.5,
+            "dx_2_0": 5.25,
+            "dx_3_0": 6.0,
+            "d_1": 1.5,
+            "d_2": 1.0,
+            "d_3": 0.5,
+            "accel": 2.6,
+            "decel": 4.5,
+        },
     }
     for name, want in defaults.items():
         cls = controllers.registry()[name]
@@ -347,9 +388,17 @@ def test_setup_py_registers_every_built_in_as_an_entry_point():
 
 # --- in the engine: scenarios name these laws and their parameters ---------------------------------------
 def _run(model: str, count: int, length: float, duration: float, extra=()):
-    s = load_scenario(CONFIG / "ring_ovm.yaml", [f"model={model}", f"vehicles.count={count}", f"road.length={length}",
-                                                f"initial.headway={length / count}",
-                                                f"simulation.duration={duration}", *extra])
+    s = load_scenario(
+        CONFIG / "ring_ovm.yaml",
+        [
+            f"model={model}",
+            f"vehicles.count={count}",
+            f"road.length={length}",
+            f"initial.headway={length / count}",
+            f"simulation.duration={duration}",
+            *extra,
+        ],
+    )
     r = simulate(s)
     return r.position[:, 0, :], r.velocity[:, 0, :], r.acceleration[:, 0, :]
 
@@ -386,8 +435,13 @@ def test_path_on_the_ring_uses_the_leader_and_its_closure_in_the_engine():
 
 def test_idm_ring_forms_a_stop_and_go_wave():
     # Sugiyama's ring as FLOW sets it up: 22 vehicles on 230 m, IDM with T = 1 s; a 1 m jitter grows
-    x, v, _ = _run("{type: idm, T: 1.0}", 22, 230.0, 300.0, ["initial.perturbation.position=[0.0,1.0]",
-                                                             "initial.perturbation.velocity=[0.0,0.0]"])
+    x, v, _ = _run(
+        "{type: idm, T: 1.0}",
+        22,
+        230.0,
+        300.0,
+        ["initial.perturbation.position=[0.0,1.0]", "initial.perturbation.velocity=[0.0,0.0]"],
+    )
     early, late = v[100].std(), v[-1].std()
     assert early < 0.1 and late > 2.0  # the wave grew thirtyfold
     assert v.min() == 0.0  # some vehicles come to a stop (and never reverse)
@@ -396,8 +450,9 @@ def test_idm_ring_forms_a_stop_and_go_wave():
 
 
 # --- on the ROS graph: the vehicle nodes run the same laws, bit for bit ------------------------------------
-@pytest.mark.parametrize("model", ["{type: idm, T: 1.0, delta: 3.5}", "{type: acc, h: 0.9}",
-                                   "{type: follower_stopper, v_des: 6.0}"])
+@pytest.mark.parametrize(
+    "model", ["{type: idm, T: 1.0, delta: 3.5}", "{type: acc, h: 0.9}", "{type: follower_stopper, v_des: 6.0}"]
+)
 def test_predecessor_laws_are_bit_for_bit_equal_on_both_backends(model, tmp_path):
     # (the CACCs read the predecessor's command, which the ROS broadcast does not carry yet)
     sets = [f"model={model}", "simulation.duration=20", "vehicles.count=8", "road.length=84", "initial.headway=10.5"]
@@ -405,8 +460,17 @@ def test_predecessor_laws_are_bit_for_bit_equal_on_both_backends(model, tmp_path
     a, b = tmp_path / "inprocess", tmp_path / "ros"
     got = platoon_cli("run", str(CONFIG / "ring_ovm.yaml"), *args, "--backend", "inprocess", "--out", str(a))
     assert got.returncode == 0, got.stderr
-    got = platoon_cli("run", str(CONFIG / "ring_ovm.yaml"), *args, "--vehicles-per-process", "4", "--out", str(b),
-                      "--no-progress", timeout=300)
+    got = platoon_cli(
+        "run",
+        str(CONFIG / "ring_ovm.yaml"),
+        *args,
+        "--vehicles-per-process",
+        "4",
+        "--out",
+        str(b),
+        "--no-progress",
+        timeout=300,
+    )
     assert got.returncode == 0, got.stderr
     ra, rb = bag.read_run(a), bag.read_run(b)
     assert ra.complete and rb.complete and ra.position.shape == (201, 8)

@@ -12,8 +12,8 @@ import os
 from pathlib import Path
 
 import pytest
-
 from conftest import CONFIG, platoon_cli
+
 from platoon_ros import bag, outdir
 from platoon_ros.errors import InputError
 
@@ -79,8 +79,14 @@ def test_without_force_a_bag_is_kept(bag_dir):
 def test_force_refuses_a_bag_dir_with_anything_else(bag_dir, tmp_path, intruder):
     outside = tmp_path / "outside.txt"
     outside.write_text("the user's, outside DIR")
-    name = {"user_file": "notes.txt", "user_mcap": "mine.mcap", "subdir": "sub", "symlink": "link",
-            "fifo": "pipe.mcap", "dangling_symlink": "zzz"}[intruder]
+    name = {
+        "user_file": "notes.txt",
+        "user_mcap": "mine.mcap",
+        "subdir": "sub",
+        "symlink": "link",
+        "fifo": "pipe.mcap",
+        "dangling_symlink": "zzz",
+    }[intruder]
     target = bag_dir / name
     if intruder in ("user_file", "user_mcap"):
         target.write_text("the user's own file")
@@ -153,14 +159,24 @@ def test_a_symlinked_out_is_refused_and_not_followed(bag_dir, tmp_path, backend)
     link = tmp_path / "link"
     link.symlink_to(bag_dir)
     before = snapshot(bag_dir)
-    proc = platoon_cli("run", RING, "--backend", backend, "--out", str(link), "--force", timeout=60,
-                       env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    proc = platoon_cli(
+        "run",
+        RING,
+        "--backend",
+        backend,
+        "--out",
+        str(link),
+        "--force",
+        timeout=60,
+        env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     line = one_line_error(proc, "run")
     assert "symbolic link" in line and "[launcher]" not in proc.stderr
     assert snapshot(bag_dir) == before and link.is_symlink()
 
 
 # --- paper and demo: the manifest -----------------------------------------------------------
+
 
 def manifest_paths(root: Path) -> tuple[set[str], set[str]]:
     data = json.loads((root / outdir.MANIFEST).read_text())
@@ -240,22 +256,33 @@ def write_tree(root: Path, files: dict[str, str], dirs: list[str], command: str 
 def test_prepare_tree_removes_exactly_the_listed_files(tmp_path):
     root = tmp_path / "t"
     root.mkdir()
-    write_tree(root, {"a.txt": "1", "sub/b.txt": "2", "sub/deep/c.txt": "3"}, ["sub", "sub/deep"],
-               extra=[{"path": "gone.txt", "size": 1, "mtime_ns": 1}])  # listed, no longer there
+    write_tree(
+        root,
+        {"a.txt": "1", "sub/b.txt": "2", "sub/deep/c.txt": "3"},
+        ["sub", "sub/deep"],
+        extra=[{"path": "gone.txt", "size": 1, "mtime_ns": 1}],
+    )  # listed, no longer there
     assert outdir.prepare_tree(root, True, "paper") == root
     assert list(root.iterdir()) == []  # DIR itself stays, empty
 
 
-@pytest.mark.parametrize("manifest, needle", [
-    ("{not json", "damaged"),
-    ("[" * 100000 + "]" * 100000, "damaged"),  # nesting past the parser's recursion
-    (json.dumps({"command": "demo", "files": [], "dirs": []}), "not from 'platoon paper'"),
-    (json.dumps({"command": "paper", "files": [{"path": "../x", "size": 1, "mtime_ns": 1}], "dirs": []}),
-     "damaged"),
-    (json.dumps({"command": "paper", "files": [{"path": "/etc/passwd", "size": 1, "mtime_ns": 1}], "dirs": []}),
-     "damaged"),
-    (json.dumps({"command": "paper", "files": "everything", "dirs": []}), "damaged"),
-])
+@pytest.mark.parametrize(
+    "manifest, needle",
+    [
+        ("{not json", "damaged"),
+        ("[" * 100000 + "]" * 100000, "damaged"),  # nesting past the parser's recursion
+        (json.dumps({"command": "demo", "files": [], "dirs": []}), "not from 'platoon paper'"),
+        (
+            json.dumps({"command": "paper", "files": [{"path": "../x", "size": 1, "mtime_ns": 1}], "dirs": []}),
+            "damaged",
+        ),
+        (
+            json.dumps({"command": "paper", "files": [{"path": "/etc/passwd", "size": 1, "mtime_ns": 1}], "dirs": []}),
+            "damaged",
+        ),
+        (json.dumps({"command": "paper", "files": "everything", "dirs": []}), "damaged"),
+    ],
+)
 def test_a_bad_manifest_removes_nothing(tmp_path, manifest, needle):
     victim = tmp_path / "x"
     victim.write_text("outside")

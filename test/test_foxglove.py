@@ -33,8 +33,14 @@ async def _collect(url: str, topics: list[str], last_step: int, timeout: float =
                 channels.update({c["topic"]: c for c in msg["channels"]})
         assert channels["/platoon/state"]["encoding"] == "json"
         subs = {i: t for i, t in enumerate(topics, 1)}
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": i, "channelId": channels[t]["id"]} for i, t in subs.items()]}))
+        await ws.send(
+            json.dumps(
+                {
+                    "op": "subscribe",
+                    "subscriptions": [{"id": i, "channelId": channels[t]["id"]} for i, t in subs.items()],
+                }
+            )
+        )
         while True:
             frame = await asyncio.wait_for(ws.recv(), timeout)
             if not isinstance(frame, bytes):
@@ -51,8 +57,9 @@ def _serve(args: list[str]) -> tuple[subprocess.Popen, str]:
     env_extra = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     import os
 
-    p = subprocess.Popen([PLATOON, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env=os.environ | env_extra)
+    p = subprocess.Popen(
+        [PLATOON, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ | env_extra
+    )
     line = p.stdout.readline()
     m = re.search(r"ws://127\.0\.0\.1:\d+", line)
     if not m:
@@ -74,8 +81,20 @@ def _check_states(states: list[dict], out, steps: int):
 
 def test_inprocess_run_streams_every_state_and_event(tmp_path):
     out = tmp_path / "bag"
-    p, url = _serve(["run", str(PAPER / "sim1_1_ovm_a0p4.yaml"), "--backend", "inprocess", "--out", str(out),
-                     "--foxglove", "0", "--foxglove-rate", "40"])
+    p, url = _serve(
+        [
+            "run",
+            str(PAPER / "sim1_1_ovm_a0p4.yaml"),
+            "--backend",
+            "inprocess",
+            "--out",
+            str(out),
+            "--foxglove",
+            "0",
+            "--foxglove-rate",
+            "40",
+        ]
+    )
     try:
         got = asyncio.run(_collect(url, ["/platoon/state", "/platoon/events"], 600))
         stdout, stderr = p.communicate(timeout=60)
@@ -88,14 +107,26 @@ def test_inprocess_run_streams_every_state_and_event(tmp_path):
     _check_states(got["/platoon/state"], out, 600)
     run = bag.read_run(out)
     collisions = [(e["step"], e["vehicle_id"]) for e in got["/platoon/events"]]
-    assert collisions and collisions == [(e["step"], e["vehicle_id"]) for e in run.events
-                                         if e["kind"] == "collision"]
+    assert collisions and collisions == [(e["step"], e["vehicle_id"]) for e in run.events if e["kind"] == "collision"]
 
 
 def test_ros_run_is_bridged_to_foxglove(tmp_path):
     out = tmp_path / "bag"
-    p, url = _serve(["run", str(CONFIG / "ring_povm.yaml"), "--backend", "ros", "--out", str(out),
-                     "--set", "simulation.duration=3", "--foxglove", "0", "--no-progress"])
+    p, url = _serve(
+        [
+            "run",
+            str(CONFIG / "ring_povm.yaml"),
+            "--backend",
+            "ros",
+            "--out",
+            str(out),
+            "--set",
+            "simulation.duration=3",
+            "--foxglove",
+            "0",
+            "--no-progress",
+        ]
+    )
     try:
         got = asyncio.run(_collect(url, ["/platoon/state"], 30))
         stdout, stderr = p.communicate(timeout=120)
@@ -133,13 +164,17 @@ def test_layout_file_is_the_generated_one_and_plots_our_channels():
     assert any(p["config"].get("topicPath") == EVENTS_TOPIC for p in panels if p["panelType"] == "RawMessages")
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--foxglove", "notaport"], "not a port"),
-    (["--foxglove", "70000"], "0..65535"),
-    (["--foxglove", "0", "--foxglove-rate", "0"], "--foxglove-rate"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--foxglove", "notaport"], "not a port"),
+        (["--foxglove", "70000"], "0..65535"),
+        (["--foxglove", "0", "--foxglove-rate", "0"], "--foxglove-rate"),
+    ],
+)
 def test_bad_foxglove_options(tmp_path, args, needle):
-    r = platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--backend", "inprocess", "--out", str(tmp_path / "o"),
-                    *args)
+    r = platoon_cli(
+        "run", str(CONFIG / "ring_povm.yaml"), "--backend", "inprocess", "--out", str(tmp_path / "o"), *args
+    )
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()

@@ -9,11 +9,11 @@ with new, bit for bit.
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
 import tarfile
-import io
 from pathlib import Path
 
 import pytest
@@ -28,17 +28,30 @@ PINNED = json.loads((HERE / "guard" / "engine_bits.json").read_text())
 
 def _reference_on_this_machine(tmp: Path) -> dict[str, str]:
     repo = HERE.parent
-    got = subprocess.run(["git", "archive", PINNED["commit"], "platoon_ros", "test/guard/cases.py", "config"],
-                         capture_output=True, cwd=repo)
+    got = subprocess.run(
+        ["git", "archive", PINNED["commit"], "platoon_ros", "test/guard/cases.py", "config"],
+        capture_output=True,
+        cwd=repo,
+    )
     if got.returncode != 0:
-        pytest.fail(f"guard: machine {cases.machine()!r} differs from the pinned {PINNED['machine']!r} and the guard "
-                    f"commit {PINNED['commit'][:12]} is not in this clone: {got.stderr.decode().strip()}")
+        pytest.fail(
+            f"guard: machine {cases.machine()!r} differs from the pinned {PINNED['machine']!r} and the guard "
+            f"commit {PINNED['commit'][:12]} is not in this clone: {got.stderr.decode().strip()}"
+        )
     with tarfile.open(fileobj=io.BytesIO(got.stdout)) as tar:
         tar.extractall(tmp, filter="data")
-    code = ("import json, sys; sys.path.insert(0, 'test/guard'); import cases; "
-            "print(json.dumps({n: cases.run_case(n) for n in cases.CASES}))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp,
-                         env={"PYTHONPATH": str(tmp), "PATH": "/usr/bin:/bin"}, timeout=600)
+    code = (
+        "import json, sys; sys.path.insert(0, 'test/guard'); import cases; "
+        "print(json.dumps({n: cases.run_case(n) for n in cases.CASES}))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=tmp,
+        env={"PYTHONPATH": str(tmp), "PATH": "/usr/bin:/bin"},
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)
 

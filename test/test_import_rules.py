@@ -35,7 +35,7 @@ def imported_names(mod: str, f: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = mod.split(".") if f.name == "__init__.py" else mod.split(".")[:-1]
-                base = base[:len(base) - (node.level - 1)]
+                base = base[: len(base) - (node.level - 1)]
                 prefix = ".".join(base + ([node.module] if node.module else []))
             else:
                 prefix = node.module or ""
@@ -104,11 +104,17 @@ def upward_from_model(graph: dict[str, set[str]], pkg: str) -> list[tuple[str, s
     """(model module, what it imports) for every import of the package outside model/ and errors."""
     model = f"{pkg}.model"
     allowed = {f"{pkg}.errors"}
-    return sorted((m, t) for m, targets in graph.items() if m == model or m.startswith(model + ".")
-                  for t in targets if t not in allowed and t != model and not t.startswith(model + "."))
+    return sorted(
+        (m, t)
+        for m, targets in graph.items()
+        if m == model or m.startswith(model + ".")
+        for t in targets
+        if t not in allowed and t != model and not t.startswith(model + ".")
+    )
 
 
 # --- the package ---------------------------------------------------------------------------------
+
 
 def test_the_package_has_no_import_cycle():
     graph, _ = import_graph(PACKAGE)
@@ -137,8 +143,11 @@ def test_the_leaves_import_nothing_of_the_package():
 
 def test_only_ros_imports_rclpy_and_the_generated_messages():
     _, names = import_graph(PACKAGE)
-    ros = {m for m, ns in names.items() if {n.split(".")[0] for n in ns} & {"rclpy", "platoon_msgs", "std_msgs",
-                                                                           "rosgraph_msgs", "rcl_interfaces"}}
+    ros = {
+        m
+        for m, ns in names.items()
+        if {n.split(".")[0] for n in ns} & {"rclpy", "platoon_msgs", "std_msgs", "rosgraph_msgs", "rcl_interfaces"}
+    }
     assert ros and all(m.startswith("platoon_ros.ros.") for m in ros), sorted(ros)
 
 
@@ -165,6 +174,7 @@ def test_the_world_side_and_the_vehicle_side_share_only_leaves():
 
 # --- the walk itself can fail ----------------------------------------------------------------------
 
+
 def _package(root: Path, files: dict[str, str]) -> Path:
     pkg = root / "pkg"
     for rel, text in files.items():
@@ -175,25 +185,35 @@ def _package(root: Path, files: dict[str, str]) -> Path:
 
 
 def test_the_walk_finds_a_cycle_closed_by_function_local_and_relative_imports(tmp_path):
-    pkg = _package(tmp_path, {
-        "__init__.py": "",
-        "a.py": "def f():\n    from pkg.sub import b\n",            # lazy, absolute
-        "sub/__init__.py": "from .. import c\n",                    # relative, from a package
-        "sub/b.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from ..c import thing\n",
-        "c.py": "import pkg.a\n",
-        "d.py": "from pkg import a\n",                               # imports into the ring, not part of it
-    })
+    pkg = _package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "a.py": "def f():\n    from pkg.sub import b\n",  # lazy, absolute
+            "sub/__init__.py": "from .. import c\n",  # relative, from a package
+            "sub/b.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from ..c import thing\n",
+            "c.py": "import pkg.a\n",
+            "d.py": "from pkg import a\n",  # imports into the ring, not part of it
+        },
+    )
     graph, _ = import_graph(pkg)
     assert graph["pkg.a"] == {"pkg.sub", "pkg.sub.b"} and graph["pkg.sub.b"] == graph["pkg.sub"] == {"pkg.c"}
     assert cycles(graph) == [["pkg.a", "pkg.c", "pkg.sub", "pkg.sub.b"]]
 
 
 def test_the_walk_finds_an_upward_import_from_model(tmp_path):
-    pkg = _package(tmp_path, {
-        "__init__.py": "", "errors.py": "", "scenario.py": "",
-        "model/__init__.py": "", "model/ok.py": "from pkg.errors import E\nfrom pkg.model import ok2\n",
-        "model/ok2.py": "", "model/bad.py": "def f():\n    from pkg.scenario import steps_of\n",
-    })
+    pkg = _package(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "errors.py": "",
+            "scenario.py": "",
+            "model/__init__.py": "",
+            "model/ok.py": "from pkg.errors import E\nfrom pkg.model import ok2\n",
+            "model/ok2.py": "",
+            "model/bad.py": "def f():\n    from pkg.scenario import steps_of\n",
+        },
+    )
     graph, _ = import_graph(pkg)
     assert upward_from_model(graph, "pkg") == [("pkg.model.bad", "pkg.scenario")]
     assert cycles(graph) == []

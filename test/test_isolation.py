@@ -18,8 +18,8 @@ import textwrap
 import time
 
 import pytest
-
 from conftest import CONFIG, VENV_BIN
+
 from platoon_ros import bag
 
 LISTEN = textwrap.dedent("""
@@ -52,10 +52,23 @@ class Launch:
         self.err_path = tmp_path / f"{name}.stderr"
         self.err = open(self.err_path, "w")
         self.proc = subprocess.Popen(
-            [str(VENV_BIN / "platoon"), "run", str(CONFIG / "ring_povm.yaml"), "--set", f"name={name}", *args,
-             "--backend", "ros", "--out", str(self.out)],
-            stdout=subprocess.DEVNULL, stderr=self.err, start_new_session=True,
-            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+            [
+                str(VENV_BIN / "platoon"),
+                "run",
+                str(CONFIG / "ring_povm.yaml"),
+                "--set",
+                f"name={name}",
+                *args,
+                "--backend",
+                "ros",
+                "--out",
+                str(self.out),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=self.err,
+            start_new_session=True,
+            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+        )
 
     def domain_id(self, timeout: float = 60) -> int:
         deadline = time.monotonic() + timeout
@@ -85,6 +98,7 @@ def launches(tmp_path):
     def start(name: str, *args: str) -> Launch:
         started.append(Launch(tmp_path, name, *args))
         return started[-1]
+
     try:
         yield start
     finally:
@@ -97,13 +111,28 @@ def test_two_concurrent_runs_get_different_domains_and_never_cross(launches):
 
     # realtime: each run lasts 10 s of wall clock, so the probe is surely listening for most of it
     a = launches("iso_a", "--set", "simulation.duration=10", "--time-mode", "realtime")
-    b = launches("iso_b", "--set", "vehicles.count=6", "--set", "road.length=132", "--set", "simulation.duration=10",
-                 "--time-mode", "realtime")
+    b = launches(
+        "iso_b",
+        "--set",
+        "vehicles.count=6",
+        "--set",
+        "road.length=132",
+        "--set",
+        "simulation.duration=10",
+        "--time-mode",
+        "realtime",
+    )
     da, db = a.domain_id(), b.domain_id()
     assert da != db
     env = domain.ros_environment(da, {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    probe = subprocess.Popen([sys.executable, "-c", LISTEN, "90", "100"], env=env, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+    probe = subprocess.Popen(
+        [sys.executable, "-c", LISTEN, "90", "100"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         out, err = probe.communicate(timeout=120)
     finally:
@@ -112,8 +141,8 @@ def test_two_concurrent_runs_get_different_domains_and_never_cross(launches):
             probe.wait()
     assert probe.returncode == 0, err
     seen = json.loads(out)
-    assert seen["names"] == ["iso_a"]            # A's latched scenario, and not B's
-    assert set(seen["counts"]) == {"12"}         # only 12-vehicle states: none of B's 6-vehicle ones
+    assert seen["names"] == ["iso_a"]  # A's latched scenario, and not B's
+    assert set(seen["counts"]) == {"12"}  # only 12-vehicle states: none of B's 6-vehicle ones
     assert seen["counts"]["12"] >= 20 and seen["last"] == 100
     for launch, n in ((a, 12), (b, 6)):
         assert launch.proc.wait(timeout=120) == 0, launch.err_path.read_text()

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG
+
 from platoon_ros.model.kernel import Dynamics, StepKernel, run_batch
 from platoon_ros.scenario import load_scenario
 
@@ -25,7 +25,10 @@ class Constant:
 
 
 def _kernel(dynamics: Dynamics, n: int = 3) -> StepKernel:
-    s = load_scenario(CONFIG / "ring_ovm.yaml", [f"vehicles.count={n}", "road.length=66", "initial.headway=22", "simulation.duration=3"])
+    s = load_scenario(
+        CONFIG / "ring_ovm.yaml",
+        [f"vehicles.count={n}", "road.length=66", "initial.headway=22", "simulation.duration=3"],
+    )
     return StepKernel(s, runs=2, dynamics=dynamics)
 
 
@@ -72,8 +75,7 @@ class Counting:
 
 
 def test_own_command_and_delivered_command_are_the_step_before():
-    k = StepKernel(load_scenario(CONFIG / "ring_ovm.yaml", ["simulation.duration=1"]), runs=1,
-                   keep_commands=True)
+    k = StepKernel(load_scenario(CONFIG / "ring_ovm.yaml", ["simulation.duration=1"]), runs=1, keep_commands=True)
     src = Counting()
     run_batch(k, src)
     assert k.command[:, 0, 0].tolist() == [float(j + 1) for j in range(k.steps + 1)]

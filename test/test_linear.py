@@ -27,7 +27,7 @@ from platoon_ros.model.optimal_velocity import CosineOV, TriangularOV
 from platoon_ros.model.platoon import Platoon as ScenarioPlatoon
 from platoon_ros.scenario import resolve
 
-COSINE = CosineOV(7.0, 37.0, 20.0)              # the paper's ring V: V(22) = 10, V'(22) = pi / 3
+COSINE = CosineOV(7.0, 37.0, 20.0)  # the paper's ring V: V(22) = 10, V'(22) = pi / 3
 VP = math.pi / 3
 V_I = TriangularOV(30.0, 5.0 / 37.0, 5.0 / 7.0, 5.0)  # the open road's: V_I(22) = 15, V_I' = 1 on (7, 37)
 DT = 0.1
@@ -46,6 +46,7 @@ def road(model: str, a: float, b: float = 0.0, n: int = 10, **kw) -> linear.Anal
 
 
 # --------------------------------------------------------------------------- laws none of the code knows
+
 
 class FVDM(Controller):
     """Jiang, Wu, Zhu (2001): a [V(dx) - v] + lam (v_{i+1} - v_i); long-wave stable iff V'(h) < a/2 + lam."""
@@ -113,11 +114,14 @@ def homogeneous_ring_rho(kp: float, kv_pred: float, kv_own: float, n: int, dt: f
 
 # --------------------------------------------------------------------------- OVM on the paper's ring
 
-@pytest.mark.parametrize("a, readme_re, readme_rho", [(0.4, 0.1398, 1.01473), (0.8, 0.1057, 1.01171),
-                                                      (1.6, 0.0218, 1.00240), (2.4, -0.0220, 0.99789)])
+
+@pytest.mark.parametrize(
+    "a, readme_re, readme_rho",
+    [(0.4, 0.1398, 1.01473), (0.8, 0.1057, 1.01171), (1.6, 0.0218, 1.00240), (2.4, -0.0220, 0.99789)],
+)
 def test_ovm_paper_ring_equals_closed_form(a, readme_re, readme_rho):
     r = ring("ovm", a, 0.0)
-    assert r.equilibrium.velocity == pytest.approx(10.0, abs=1e-12)     # V(22)
+    assert r.equilibrium.velocity == pytest.approx(10.0, abs=1e-12)  # V(22)
     assert np.allclose(r.equilibrium.headway, 22.0, atol=1e-12)
     assert r.zero_mode_deflated and r.eigenvalues.size == 23 and r.discrete_eigenvalues.size == 23
     assert r.max_real == pytest.approx(st.ring_max_real_part("ovm", a, 0.0, 12, VP), abs=1e-8)
@@ -136,7 +140,7 @@ def test_jacobian_entries_equal_the_closed_forms():
     a, b, n = 0.8, 0.4, 12
     J = ring("tovm", a, b).jacobian
     expect = np.zeros((n, n))
-    for i in range(n - 1):                      # followers, index i = vehicle i + 1
+    for i in range(n - 1):  # followers, index i = vehicle i + 1
         expect[i, i + 1] += a * VP
         expect[i, n - 1] += b * VP / (n - 1 - i)
     expect[n - 1, 0] = (a + b) * VP
@@ -169,10 +173,20 @@ def test_bando_criterion_decides_large_rings(scale, stable):
 
 # --------------------------------------------------------------------------- P-OVM, T-OVM, F-OVM: the README's table
 
-TABLE = [("povm", 0.4, 0.0, -0.2000), ("povm", 0.8, 0.0, -0.1239), ("povm", 1.6, 0.0, -0.1127),
-         ("povm", 2.4, 0.0, -0.1097), ("tovm", 0.5, 0.1, 0.0920), ("tovm", 0.1, 0.5, -0.1094),
-         ("tovm", 1.0, 0.2, 0.0138), ("tovm", 0.6, 0.6, -0.0713), ("tovm", 0.8, 0.4, -0.0270),
-         ("tovm", 0.2, 0.4, -0.0503), ("fovm", 0.8, 0.4, 0.0165), ("fovm", 0.2, 0.4, 0.0511)]
+TABLE = [
+    ("povm", 0.4, 0.0, -0.2000),
+    ("povm", 0.8, 0.0, -0.1239),
+    ("povm", 1.6, 0.0, -0.1127),
+    ("povm", 2.4, 0.0, -0.1097),
+    ("tovm", 0.5, 0.1, 0.0920),
+    ("tovm", 0.1, 0.5, -0.1094),
+    ("tovm", 1.0, 0.2, 0.0138),
+    ("tovm", 0.6, 0.6, -0.0713),
+    ("tovm", 0.8, 0.4, -0.0270),
+    ("tovm", 0.2, 0.4, -0.0503),
+    ("fovm", 0.8, 0.4, 0.0165),
+    ("fovm", 0.2, 0.4, 0.0511),
+]
 
 
 @pytest.mark.parametrize("model, a, b, readme", TABLE)
@@ -193,11 +207,15 @@ def test_tovm_0p8_0p4_is_stable_at_12_although_theorem_3_3_says_not():
 
 # --------------------------------------------------------------------------- delays: the augmented one-step map
 
-@pytest.mark.parametrize("model, a, b, delay", [
-    ("povm", 0.8, 0.0, {"leader": 0.5}),                       # d = 5 steps on the leader link
-    ("tovm", 0.5, 0.2, {"leader": 0.5, "predecessor": 0.3}),
-    ("fovm", 0.8, 0.4, {"predecessor": 0.2}),
-])
+
+@pytest.mark.parametrize(
+    "model, a, b, delay",
+    [
+        ("povm", 0.8, 0.0, {"leader": 0.5}),  # d = 5 steps on the leader link
+        ("tovm", 0.5, 0.2, {"leader": 0.5, "predecessor": 0.3}),
+        ("fovm", 0.8, 0.4, {"predecessor": 0.2}),
+    ],
+)
 def test_delayed_ring_equals_stability_one_step_map(model, a, b, delay):
     r = ring(model, a, b, delay=delay)
     lin = st.linearise_about(st.platoon_terms(model, a, b, 12, True, 264.0), COSINE, delay, ring_length=264.0)
@@ -223,6 +241,7 @@ def test_povm_leader_delay_equilibrium_closed_form():
 
 # --------------------------------------------------------------------------- the Fleet's assembly, the engine
 
+
 @pytest.mark.parametrize("model", ["ovm", "povm", "tovm", "fovm"])
 @pytest.mark.parametrize("ring_length", [264.0, None])
 def test_assembly_gives_the_fleets_bits(model, ring_length):
@@ -231,8 +250,7 @@ def test_assembly_gives_the_fleets_bits(model, ring_length):
     rng = np.random.default_rng(5)
     x = 22.0 * np.arange(1, n + 1) + rng.uniform(-3, 3, (runs, n))
     v = 10.0 + rng.uniform(-2, 2, (runs, n))
-    delivered = {"position": x - rng.uniform(0, 2, (runs, n)), "velocity": v + 0.1,
-                 "acceleration": np.zeros((runs, n))}
+    delivered = {"position": x - rng.uniform(0, 2, (runs, n)), "velocity": v + 0.1, "acceleration": np.zeros((runs, n))}
     out = np.empty((runs, n))
     fleet = Fleet(p, params(model, 0.8, 0.4), runs)
     fleet.commands(x, v, delivered, False, np.full(runs, 10.0), out)
@@ -246,12 +264,21 @@ def _engine_follows_map(law: Controller, k: dict, delay: dict, monkeypatch) -> f
     """Drive the real step kernel and channel with the Fleet running ``law`` on a ring where V_I is
     linear; return the largest gap between its positions and the one-step map's prediction."""
     n, L = 5, 110.0
-    s = resolve({"name": "t", "road": {"type": "ring", "length": L}, "vehicles": {"count": n},
-                 "model": {"type": "ovm", "a": k["a"]}, "optimal_velocity": {"type": "triangular"},
-                 "initial": {"perturbation": {"position": [0.0, 0.5], "velocity": [0.0, 0.5], "seed": 4}},
-                 "simulation": {"dt": DT, "duration": 15.0},
-                 "network": {"leader": {"delay": delay.get("leader", 0.0)},
-                             "predecessor": {"delay": delay.get("predecessor", 0.0)}}})
+    s = resolve(
+        {
+            "name": "t",
+            "road": {"type": "ring", "length": L},
+            "vehicles": {"count": n},
+            "model": {"type": "ovm", "a": k["a"]},
+            "optimal_velocity": {"type": "triangular"},
+            "initial": {"perturbation": {"position": [0.0, 0.5], "velocity": [0.0, 0.5], "seed": 4}},
+            "simulation": {"dt": DT, "duration": 15.0},
+            "network": {
+                "leader": {"delay": delay.get("leader", 0.0)},
+                "predecessor": {"delay": delay.get("predecessor", 0.0)},
+            },
+        }
+    )
     monkeypatch.setitem(controllers.registry(), law.name, type(law))
     kernel = StepKernel(s)
     p = dataclasses.replace(kernel.p, model=law.name)
@@ -268,29 +295,35 @@ def _engine_follows_map(law: Controller, k: dict, delay: dict, monkeypatch) -> f
     for f, lag in (("position", d), ("velocity", d), ("acceleration", d + 1)):
         used = np.nonzero(np.any(J.delivered[f] != 0, axis=0) & (lag > 0))[0]
         for ell in range(1, int(lag[used].max()) + 1 if used.size else 1):
-            parts.append({"position": y0[used] - ell * DT * w0[used], "velocity": w0[used],
-                          "acceleration": np.zeros(used.size)}[f])
+            parts.append(
+                {"position": y0[used] - ell * DT * w0[used], "velocity": w0[used], "acceleration": np.zeros(used.size)}[
+                    f
+                ]
+            )
     z = np.concatenate(parts)
     assert z.size == P.shape[0]
     worst = 0.0
     for j in range(kernel.position.shape[0]):
-        worst = max(worst, float(np.max(np.abs(kernel.position[j, 0] - (eq.position + eq.velocity * j * DT
-                                                                         + z[:n])))))
+        worst = max(worst, float(np.max(np.abs(kernel.position[j, 0] - (eq.position + eq.velocity * j * DT + z[:n])))))
         z = P @ z
     return worst
 
 
-@pytest.mark.parametrize("law, k, delay", [
-    (FVDM(), {"a": 1.0, "b": 0.3}, {"leader": 0.3, "predecessor": 0.2}),
-    (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {"predecessor": 0.2}),
-    (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {}),
-])
+@pytest.mark.parametrize(
+    "law, k, delay",
+    [
+        (FVDM(), {"a": 1.0, "b": 0.3}, {"leader": 0.3, "predecessor": 0.2}),
+        (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {"predecessor": 0.2}),
+        (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {}),
+    ],
+)
 def test_engine_follows_the_one_step_map_of_a_users_law(law, k, delay, monkeypatch):
     """Velocity and acceleration broadcasts, delayed: the engine's deviations are P^j z0 (V_I linear)."""
     assert _engine_follows_map(law, k, delay, monkeypatch) < 1e-9
 
 
 # --------------------------------------------------------------------------- a law none of the code knows: FVDM
+
 
 @pytest.mark.parametrize("scale, stable", [(1.02, True), (0.98, False)])
 def test_fvdm_criterion_flips_on_a_large_ring(scale, stable):
@@ -317,9 +350,15 @@ def test_law_without_translation_invariance_keeps_every_mode():
 OMEGA = np.linspace(0.01, 4.0, 400)
 
 
-@pytest.mark.parametrize("model, a, b, delay", [("ovm", 1.2, 0.0, None), ("povm", 1.2, 0.0, None),
-                                                ("tovm", 1.2, 0.4, {"leader": 0.5}),
-                                                ("fovm", 1.2, 0.4, {"leader": 0.5, "predecessor": 0.3})])
+@pytest.mark.parametrize(
+    "model, a, b, delay",
+    [
+        ("ovm", 1.2, 0.0, None),
+        ("povm", 1.2, 0.0, None),
+        ("tovm", 1.2, 0.4, {"leader": 0.5}),
+        ("fovm", 1.2, 0.4, {"leader": 0.5, "predecessor": 0.3}),
+    ],
+)
 def test_headway_responses_equal_string_stability(model, a, b, delay):
     r = road(model, a, b, delay=delay, string=False)
     lin = st.linearise_about(st.platoon_terms(model, a, b, 10, False), V_I, delay, leader_velocity=15.0)
@@ -340,8 +379,8 @@ def test_ovm_string_stability_readme():
     lin = st.linearise_about(st.platoon_terms("ovm", 1.2, 0.0, 10, False), V_I, leader_velocity=15.0)
     assert d.value == pytest.approx(ss.head_to_tail(lin, fine, DT).max(), abs=1e-7)
     # predecessor to follower in closed form: a V' / (s^2 + a s + a V'), peak sqrt(.) at omega^2 = aV' - a^2/2
-    w2 = 1.2 - 1.2 ** 2 / 2
-    peak = 1.2 / math.sqrt((1.2 - w2) ** 2 + 1.2 ** 2 * w2)
+    w2 = 1.2 - 1.2**2 / 2
+    peak = 1.2 / math.sqrt((1.2 - w2) ** 2 + 1.2**2 * w2)
     assert r.string["continuous"].predecessor.value == pytest.approx(peak, abs=1e-8)
     assert r.string["continuous"].predecessor.omega == pytest.approx(math.sqrt(w2), abs=1e-4)
     stable = road("ovm", 2.4)
@@ -360,35 +399,46 @@ def test_povm_string_stable():
 
 # --------------------------------------------------------------------------- lag, bad input
 
+
 def test_actuator_lag_continuous_closed_form():
     """OVM ring with lag T: per mode T lambda^3 + lambda^2 + a lambda - a V'(e - 1) = 0."""
     T, a, n = 0.5, 2.4, 12
     r = ring("ovm", a, 0.0, lag_tau=T)
-    worst = max(float(np.roots([T, 1.0, a, -a * VP * (np.exp(2j * math.pi * j / n) - 1.0)]).real.max())
-                for j in range(1, n))
+    worst = max(
+        float(np.roots([T, 1.0, a, -a * VP * (np.exp(2j * math.pi * j / n) - 1.0)]).real.max()) for j in range(1, n)
+    )
     assert r.max_real == pytest.approx(worst, abs=1e-8) and r.eigenvalues.size == 3 * n - 1
     assert r.spectral_radius is None and r.discrete_verdict is None
     assert ring("ovm", a, 0.0).verdict == "stable" and r.verdict == "unstable"  # the lag destabilises
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"params": {"a": -1.0}}, "parameter a = -1.0: must be in (0, inf]"),
-    ({"params": {"c": 1.0}}, "unknown parameter 'c'"),
-    ({"delay": {"leeder": 0.5}}, "delay link 'leeder'"),
-    ({"delay": {"leader": -0.5}}, "delay['leader'] = -0.5"),
-    ({"delay": {"leader": math.nan}}, "delay['leader'] = nan"),
-    ({"count": 1}, "count = 1"),
-    ({"dt": 0.0}, "dt = 0.0"),
-    ({"lag_tau": -1.0}, "lag_tau = -1.0"),
-    ({"ring_length": None}, "leader_velocity"),
-    ({"ring_length": None, "leader_velocity": 40.0}, "no gap of vehicle 9 behind a leader at 40 m/s"),
-    ({"ring_length": "264"}, "ring_length = '264'"),
-    ({"ring_length": None, "leader_velocity": math.inf}, "leader_velocity = inf"),
-    ({"vehicle_length": -1.0}, "vehicle_length = -1.0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"params": {"a": -1.0}}, "parameter a = -1.0: must be in (0, inf]"),
+        ({"params": {"c": 1.0}}, "unknown parameter 'c'"),
+        ({"delay": {"leeder": 0.5}}, "delay link 'leeder'"),
+        ({"delay": {"leader": -0.5}}, "delay['leader'] = -0.5"),
+        ({"delay": {"leader": math.nan}}, "delay['leader'] = nan"),
+        ({"count": 1}, "count = 1"),
+        ({"dt": 0.0}, "dt = 0.0"),
+        ({"lag_tau": -1.0}, "lag_tau = -1.0"),
+        ({"ring_length": None}, "leader_velocity"),
+        ({"ring_length": None, "leader_velocity": 40.0}, "no gap of vehicle 9 behind a leader at 40 m/s"),
+        ({"ring_length": "264"}, "ring_length = '264'"),
+        ({"ring_length": None, "leader_velocity": math.inf}, "leader_velocity = inf"),
+        ({"vehicle_length": -1.0}, "vehicle_length = -1.0"),
+    ],
+)
 def test_bad_input_is_one_line(kwargs, message):
-    args = {"controller": controllers.get("ovm"), "params": {"a": 1.0}, "V": V_I, "count": 10,
-            "ring_length": 220.0, "dt": DT} | kwargs
+    args = {
+        "controller": controllers.get("ovm"),
+        "params": {"a": 1.0},
+        "V": V_I,
+        "count": 10,
+        "ring_length": 220.0,
+        "dt": DT,
+    } | kwargs
     with pytest.raises(InputError) as err:
         linear.analyse(**args)
     assert message in str(err.value) and "\n" not in str(err.value)
@@ -399,19 +449,30 @@ def test_no_equilibrium_is_an_equilibrium_error():
         linear.analyse(controllers.get("ovm"), {"a": 1.0}, V_I, 10, None, DT, leader_velocity=40.0)
 
 
-@pytest.mark.parametrize("law, k, delay", [
-    (FVDM(), {"a": 1.0, "b": 0.3}, {"leader": 0.3, "predecessor": 0.2}),
-    (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {"leader": 0.2, "predecessor": 0.1}),
-])
+@pytest.mark.parametrize(
+    "law, k, delay",
+    [
+        (FVDM(), {"a": 1.0, "b": 0.3}, {"leader": 0.3, "predecessor": 0.2}),
+        (AccelerationFeedForward(), {"a": 1.0, "b": 0.4}, {"leader": 0.2, "predecessor": 0.1}),
+    ],
+)
 def test_engine_open_road_follows_the_discrete_response(law, k, delay, monkeypatch):
     """The leader's v0 + A sin(omega t) on the real kernel and channel, the Fleet running a user's law:
     after the transient every headway is h* + A Im(H e^{i omega t}), H from ``position_response``."""
     n, A, period = 6, 1.0, 10.0
-    s = resolve({"name": "t", "road": {"type": "open"}, "vehicles": {"count": n},
-                 "model": {"type": "ovm", "a": k["a"]}, "optimal_velocity": {"type": "triangular"},
-                 "leader": {"type": "sinusoid", "v0": 15.0, "amplitude": A, "period": period},
-                 "initial": {"headway": 22.0}, "simulation": {"dt": DT, "duration": 80.0},
-                 "network": {"leader": {"delay": delay["leader"]}, "predecessor": {"delay": delay["predecessor"]}}})
+    s = resolve(
+        {
+            "name": "t",
+            "road": {"type": "open"},
+            "vehicles": {"count": n},
+            "model": {"type": "ovm", "a": k["a"]},
+            "optimal_velocity": {"type": "triangular"},
+            "leader": {"type": "sinusoid", "v0": 15.0, "amplitude": A, "period": period},
+            "initial": {"headway": 22.0},
+            "simulation": {"dt": DT, "duration": 80.0},
+            "network": {"leader": {"delay": delay["leader"]}, "predecessor": {"delay": delay["predecessor"]}},
+        }
+    )
     monkeypatch.setitem(controllers.registry(), law.name, type(law))
     kernel = StepKernel(s)
     run_batch(kernel, Fleet(dataclasses.replace(kernel.p, model=law.name), k, 1))
@@ -419,8 +480,9 @@ def test_engine_open_road_follows_the_discrete_response(law, k, delay, monkeypat
     assert r.verdict == "stable"
     Y = ls.position_response(r.model, 2 * math.pi / period, discrete=True)[0]
     t = np.arange(kernel.position.shape[0]) * DT
-    predicted = r.equilibrium.headway[:-1] + A * np.imag((Y[1:] - Y[:-1])[None, :]
-                                                          * np.exp(2j * math.pi * t[:, None] / period))
+    predicted = r.equilibrium.headway[:-1] + A * np.imag(
+        (Y[1:] - Y[:-1])[None, :] * np.exp(2j * math.pi * t[:, None] / period)
+    )
     h = np.diff(kernel.position[:, 0], axis=1)
     late = t >= 60.0
     assert np.max(np.abs(h[late] - predicted[late])) < 1e-6
@@ -432,8 +494,10 @@ def test_every_registered_law_gives_a_json_report(name):
     import json
 
     law = controllers.get(name)
-    for r in (linear.analyse(law, {}, COSINE, 12, 264.0, DT),
-              linear.analyse(law, {}, V_I, 10, None, DT, {"leader": 0.2}, leader_velocity=15.0)):
+    for r in (
+        linear.analyse(law, {}, COSINE, 12, 264.0, DT),
+        linear.analyse(law, {}, V_I, 10, None, DT, {"leader": 0.2}, leader_velocity=15.0),
+    ):
         out = json.loads(json.dumps(r.as_dict(), allow_nan=False))
         assert out["law"] == name and out["continuous"]["verdict"] in ("stable", "unstable", "neutral")
         assert out["discrete"]["verdict"] in ("stable", "unstable", "neutral")

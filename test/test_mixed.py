@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, PAPER, platoon_cli
+
 from platoon_ros import engine
 from platoon_ros.scenario import load_scenario, resolve
 
@@ -37,8 +37,10 @@ def test_a_mix_becomes_explicit_overrides_and_resolves_again_to_itself():
 def test_each_vehicle_runs_its_own_law_by_hand():
     """Step 0 of a ring where vehicles 2 and 5 run P-OVM (a = 1.2), vehicle 12 (the ring leader) IDM,
     and the rest the scenario's OVM (a = 0.8): every command recomputed from the paper's formulas."""
-    s = load_scenario(RING, [PERTURBED, "vehicles.overrides=[{ids: [2, 5], model: {type: povm, a: 1.2}}, "
-                                        "{ids: [12], model: {type: idm}}]"])
+    s = load_scenario(
+        RING,
+        [PERTURBED, "vehicles.overrides=[{ids: [2, 5], model: {type: povm, a: 1.2}}, {ids: [12], model: {type: idm}}]"],
+    )
     r = engine.simulate(s)
     x, v, a = r.position[0, 0], r.velocity[0, 0], r.acceleration[0, 0]
     n, L = 12, 264.0
@@ -65,22 +67,46 @@ def test_a_vehicle_with_its_own_lag():
     assert np.array_equal(r.acceleration[0, 0, :3], plain.acceleration[0, 0, :3])  # the others are point masses
 
 
-@pytest.mark.parametrize("value, message", [
-    ("vehicles.overrides=[{ids: [3, 3], model: {type: povm}}]", "vehicles.overrides[0].ids: vehicle 3 is overridden twice"),
-    ("vehicles.overrides=[{ids: [13]}]", "vehicles.overrides[0].ids: 13 is not a vehicle id in 1..12"),
-    ("vehicles.overrides=[{ids: [2], model: {type: povm, b: 1}}]",
-     "vehicles.overrides[0].model.b: unknown key for controller povm (known: type, a)"),
-    ("vehicles.overrides=[{ids: [2], colour: red}]", "vehicles.overrides[0].colour: unknown key (known: ids, model, dynamics)"),
-    ("vehicles.mix={model: {type: povm}, fraction: 1.5}", "vehicles.mix.fraction = 1.5: must be a number in [0, 1]"),
-    ("vehicles.mix={fraction: 0.5}", "vehicles.mix.model: missing (the controller the mixed-in vehicles run)"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (
+            "vehicles.overrides=[{ids: [3, 3], model: {type: povm}}]",
+            "vehicles.overrides[0].ids: vehicle 3 is overridden twice",
+        ),
+        ("vehicles.overrides=[{ids: [13]}]", "vehicles.overrides[0].ids: 13 is not a vehicle id in 1..12"),
+        (
+            "vehicles.overrides=[{ids: [2], model: {type: povm, b: 1}}]",
+            "vehicles.overrides[0].model.b: unknown key for controller povm (known: type, a)",
+        ),
+        (
+            "vehicles.overrides=[{ids: [2], colour: red}]",
+            "vehicles.overrides[0].colour: unknown key (known: ids, model, dynamics)",
+        ),
+        (
+            "vehicles.mix={model: {type: povm}, fraction: 1.5}",
+            "vehicles.mix.fraction = 1.5: must be a number in [0, 1]",
+        ),
+        ("vehicles.mix={fraction: 0.5}", "vehicles.mix.model: missing (the controller the mixed-in vehicles run)"),
+    ],
+)
 def test_bad_overrides_are_one_line(value, message, tmp_path):
     got = platoon_cli("run", str(RING), "--set", value, "--backend", "inprocess", "--out", str(tmp_path / "x"))
     assert got.returncode == 2 and got.stderr.strip() == f"platoon run: error: {message}"
 
 
 def test_the_open_road_leader_cannot_be_overridden(tmp_path):
-    got = platoon_cli("run", str(PAPER / "open_povm_a1p2_p10.yaml"), "--set", "vehicles.overrides=[{ids: [10]}]",
-                      "--backend", "inprocess", "--out", str(tmp_path / "x"))
+    got = platoon_cli(
+        "run",
+        str(PAPER / "open_povm_a1p2_p10.yaml"),
+        "--set",
+        "vehicles.overrides=[{ids: [10]}]",
+        "--backend",
+        "inprocess",
+        "--out",
+        str(tmp_path / "x"),
+    )
     assert got.returncode == 2
-    assert "vehicles.overrides[0].ids: 10 is not a vehicle id in 1..9 (the open-road leader is prescribed)" in got.stderr
+    assert (
+        "vehicles.overrides[0].ids: 10 is not a vehicle id in 1..9 (the open-road leader is prescribed)" in got.stderr
+    )

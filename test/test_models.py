@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from platoon_ros.model import controllers, integrator, vehicle
-from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
+from platoon_ros.model.platoon import Platoon
 
 V = CosineOV(h_min=7.0, h_max=37.0, v_max=20.0)
 VI = TriangularOV(v_max=30.0, rho_c=5 / 37, rho_max=5 / 7, length=5.0)
@@ -45,8 +45,19 @@ def test_tanh_ov_is_bando():
 
 def _platoon(model: str, a: float, b: float = 0.0, n: int = 12, ring: bool = True) -> Platoon:
     params = {"a": a} if model in ("ovm", "povm") else {"a": a, "b": b}
-    return Platoon(model=model, a=a, b=b, count=n, vehicle_length=5.0, ring_length=22.0 * n if ring else None,
-                   V=V, dt=0.1, steps=10, leader={"v0": 15.0, "amplitude": 5.0, "period": 10.0}, params=params)
+    return Platoon(
+        model=model,
+        a=a,
+        b=b,
+        count=n,
+        vehicle_length=5.0,
+        ring_length=22.0 * n if ring else None,
+        V=V,
+        dt=0.1,
+        steps=10,
+        leader={"v0": 15.0, "amplitude": 5.0, "period": 10.0},
+        params=params,
+    )
 
 
 def test_ovm_step_by_hand():

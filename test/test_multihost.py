@@ -17,10 +17,9 @@ import textwrap
 import time
 from pathlib import Path
 
+import netns
 import pytest
 import yaml
-
-import netns
 from conftest import CONFIG
 
 PY = sys.executable
@@ -42,6 +41,7 @@ def lab(can_netns):
         lb = netns.Lab(hosts, isolated)
         made.append(lb)
         return lb
+
     try:
         yield make
     finally:
@@ -53,8 +53,12 @@ def lab(can_netns):
 
 def dds_env(domain_id: int) -> dict:
     env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
-               FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PLATOON_PARENT_PID=str(os.getpid()))
+    env.update(
+        ROS_DOMAIN_ID=str(domain_id),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+        FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
+        PLATOON_PARENT_PID=str(os.getpid()),
+    )
     env.pop("ROS_STATIC_PEERS", None)
     return env
 
@@ -66,8 +70,16 @@ class Procs:
         self.procs: list[subprocess.Popen] = []
 
     def start(self, lab: netns.Lab, ns: str, argv: list[str], env: dict, **kw) -> subprocess.Popen:
-        p = subprocess.Popen([*lab.prefix(ns), *argv], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+        p = subprocess.Popen(
+            [*lab.prefix(ns), *argv],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            **kw,
+        )
         self.procs.append(p)
         return p
 
@@ -152,8 +164,10 @@ def test_talker_and_listener_on_two_hosts(lease, lab, procs, tmp_path):  # lease
 
 # --- the platoon run: world on one host, vehicles on others ---------------------------------
 
-def start_run(lb: netns.Lab, procs: Procs, scenario: dict, out: Path, tmp: Path, domain_id: int,
-              groups: list[list[int]]):
+
+def start_run(
+    lb: netns.Lab, procs: Procs, scenario: dict, out: Path, tmp: Path, domain_id: int, groups: list[list[int]]
+):
     """The launcher's job, by hand: world_node in the first host, one vehicle_node process per
     group in the next hosts (round robin), each under ``ip netns exec``."""
     from platoon_ros.scenario import dump
@@ -161,20 +175,50 @@ def start_run(lb: netns.Lab, procs: Procs, scenario: dict, out: Path, tmp: Path,
     scenario_file = tmp / "scenario.yaml"
     scenario_file.write_text(dump(scenario))
     world_params = tmp / "world.yaml"
-    world_params.write_text(yaml.safe_dump({"world": {"ros__parameters": {
-        "scenario_file": str(scenario_file), "bag_dir": str(out), "compression": "none", "time_mode": "lockstep",
-        "step_timeout": 30.0, "start_hold": 0.0, "progress": False, "summary_file": str(tmp / "summary.json")}}}))
+    world_params.write_text(
+        yaml.safe_dump(
+            {
+                "world": {
+                    "ros__parameters": {
+                        "scenario_file": str(scenario_file),
+                        "bag_dir": str(out),
+                        "compression": "none",
+                        "time_mode": "lockstep",
+                        "step_timeout": 30.0,
+                        "start_hold": 0.0,
+                        "progress": False,
+                        "summary_file": str(tmp / "summary.json"),
+                    }
+                }
+            }
+        )
+    )
     vehicle_params = tmp / "vehicles.yaml"
     vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(scenario_file)}}}))
     env = dds_env(domain_id)
-    world = procs.start(lb, lb.hosts[0], [PY, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file",
-                                          str(world_params)], env)
+    world = procs.start(
+        lb, lb.hosts[0], [PY, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(world_params)], env
+    )
     vehicles = []
     for n, ids in enumerate(groups):
         host = lb.hosts[1 + n % (len(lb.hosts) - 1)]
-        vehicles.append(procs.start(lb, host, [PY, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
-                                               ",".join(map(str, ids)), "--ros-args", "--params-file",
-                                               str(vehicle_params)], env))
+        vehicles.append(
+            procs.start(
+                lb,
+                host,
+                [
+                    PY,
+                    "-m",
+                    "platoon_ros.ros.vehicle_node",
+                    "--vehicle-ids",
+                    ",".join(map(str, ids)),
+                    "--ros-args",
+                    "--params-file",
+                    str(vehicle_params),
+                ],
+                env,
+            )
+        )
     return world, vehicles
 
 
@@ -186,8 +230,7 @@ def run_across_hosts(lb: netns.Lab, procs: Procs, overrides: list[str], tmp_path
 
     s = load_scenario(CONFIG / "ring_povm.yaml", overrides)
     out = tmp_path / "bag"
-    world, vehicles = start_run(lb, procs, s, out, tmp_path, domain_id,
-                                [[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]])
+    world, vehicles = start_run(lb, procs, s, out, tmp_path, domain_id, [[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]])
     try:
         w_out, w_err = world.communicate(timeout=120)
     except subprocess.TimeoutExpired:
@@ -204,9 +247,14 @@ def assert_bits_equal(run, ref) -> None:
         assert getattr(run, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), name
 
 
-@pytest.mark.parametrize("overrides", [["simulation.duration=3"],
-                                       ["simulation.duration=3", "network.leader.delay=0.3", "model.type=tovm",
-                                        "model.b=0.4"]], ids=["ideal", "leader_delay"])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["simulation.duration=3"],
+        ["simulation.duration=3", "network.leader.delay=0.3", "model.type=tovm", "model.b=0.4"],
+    ],
+    ids=["ideal", "leader_delay"],
+)
 def test_world_and_vehicles_on_separate_hosts_equal_the_engine(lease, lab, procs, tmp_path, overrides):
     lb = lab(hosts=4)
     run, ref = run_across_hosts(lb, procs, overrides, tmp_path, lease.domain_id)
@@ -228,8 +276,13 @@ def test_netem_delay_and_loss_on_every_veth_leave_a_lockstep_run_equal_to_its_tw
     run, ref = run_across_hosts(lb, procs, ["simulation.duration=2"], tmp_path, lease.domain_id)
     assert_bits_equal(run, ref)
     for host in lb.hosts:  # the qdisc was in the path: netem itself sent packets
-        shown = subprocess.run(["tc", "-n", host, "-s", "qdisc", "show", "dev", "eth0"], capture_output=True,
-                               text=True, check=True, timeout=30).stdout
+        shown = subprocess.run(
+            ["tc", "-n", host, "-s", "qdisc", "show", "dev", "eth0"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=30,
+        ).stdout
         assert "netem" in shown and "delay 20" in shown, shown
         sent = int(shown.split("Sent ", 1)[1].split()[0])
         assert sent > 0, shown

@@ -25,8 +25,13 @@ def test_paper_completes_and_every_claim_holds(paper_run):
     claims = json.loads((out / "claims.json").read_text())
     assert claims["all_hold"] is True
     gating = [c for c in claims["claims"] if c["gating"]]
-    assert {c["id"] for c in gating} == {"ovm_stability", "povm_stability", "tovm_criterion", "tovm_beats_fovm",
-                                         "open_road_ordering"}
+    assert {c["id"] for c in gating} == {
+        "ovm_stability",
+        "povm_stability",
+        "tovm_criterion",
+        "tovm_beats_fovm",
+        "open_road_ordering",
+    }
     assert all(c["holds"] for c in gating), [c for c in gating if not c["holds"]]
     report = (out / "report.md").read_text()
     assert "**Verdict: every claim holds**" in report
@@ -101,10 +106,13 @@ def test_tovm_claim_fails_when_the_simulation_contradicts_the_criterion(paper_ru
     assert not claims["tovm_criterion"].holds
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--backend", "nope"], "invalid choice"),
-    ([], "required"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--backend", "nope"], "invalid choice"),
+        ([], "required"),
+    ],
+)
 def test_paper_usage_errors(args, needle):
     r = platoon_cli("paper", *args)
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
@@ -119,8 +127,15 @@ def test_paper_refuses_a_non_empty_out(tmp_path):
 
 @pytest.mark.slow
 def test_paper_on_the_ros_backend(tmp_path):
-    r = platoon_cli("paper", "--out", str(tmp_path / "ros"), "--backend", "ros", timeout=3000,
-                    env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    r = platoon_cli(
+        "paper",
+        "--out",
+        str(tmp_path / "ros"),
+        "--backend",
+        "ros",
+        timeout=3000,
+        env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     claims = json.loads((tmp_path / "ros" / "claims.json").read_text())
     assert claims["backend"] == "ros" and claims["all_hold"]

@@ -40,14 +40,16 @@ def ring():
 
 def test_headway_surfaces_four_panels(tmp_path, ring):
     other = _series("sim1_1_povm_a0p8.yaml")
-    paths = runs.headway_surfaces([(ring, "OVM a = 0.8"), (other, "P-OVM a = 0.8"), (ring, "c"), (other, "d")],
-                                  tmp_path / "surf", "Figure X")
+    paths = runs.headway_surfaces(
+        [(ring, "OVM a = 0.8"), (other, "P-OVM a = 0.8"), (ring, "c"), (other, "d")], tmp_path / "surf", "Figure X"
+    )
     _check(paths, "headway h_i [m]", "time t [s]", "vehicle i", "OVM a = 0.8", "P-OVM a = 0.8", "Figure X")
 
 
 def test_velocity_profile_of_a_chosen_vehicle(tmp_path, ring):
-    _check(runs.velocity_profiles([(ring, "run")], 6, tmp_path / "v6"), "velocity v_6 [m/s]", "time t [s]",
-           "equilibrium")
+    _check(
+        runs.velocity_profiles([(ring, "run")], 6, tmp_path / "v6"), "velocity v_6 [m/s]", "time t [s]", "equilibrium"
+    )
     with pytest.raises(ValueError, match="vehicle 13"):
         runs.velocity_profiles([(ring, "run")], 13, tmp_path / "bad")
 
@@ -61,8 +63,13 @@ def test_space_time_ring_and_open_road(tmp_path, ring):
 def test_ov_function_and_fundamental_diagram(tmp_path):
     s = load_scenario(PAPER / "open_ovm_a1p2_p10.yaml")
     V = make_optimal_velocity(s["optimal_velocity"], 5.0)
-    _check(runs.ov_function(V, tmp_path / "f2", 5.0, 60.0), "optimal velocity V(h) [m/s]", "headway h [m]",
-           "density k [veh/km]", "flow q [veh/h]")
+    _check(
+        runs.ov_function(V, tmp_path / "f2", 5.0, 60.0),
+        "optimal velocity V(h) [m/s]",
+        "headway h [m]",
+        "density k [veh/km]",
+        "flow q [veh/h]",
+    )
 
 
 def test_analyze_plot_writes_the_run_figures(tmp_path):
@@ -79,7 +86,7 @@ def test_analyze_plot_writes_the_run_figures(tmp_path):
 def test_demo_ends_with_the_analysis_summary_and_the_plot_paths(tmp_path):
     r = platoon_cli("demo", "--backend", "inprocess", "--out", str(tmp_path / "demo"), timeout=300)
     assert r.returncode == 0, r.stderr
-    tail = r.stdout[r.stdout.index("Analysis (platoon analyze"):]
+    tail = r.stdout[r.stdout.index("Analysis (platoon analyze") :]
     assert "growth rate [1/s]" in tail and "collisions" in tail
     growth = [line for line in tail.splitlines() if line.startswith("growth rate")][0].split()
     assert float(growth[-2]) > 0 > float(growth[-1])  # OVM grows, P-OVM decays at a = 0.8

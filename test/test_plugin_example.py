@@ -13,8 +13,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO, platoon_cli
+
 from platoon_ros import bag
 
 EXAMPLE = REPO / "examples" / "fvdm"
@@ -25,9 +25,26 @@ SCENARIO = EXAMPLE / "config" / "ring_fvdm.yaml"
 def plugin_env(tmp_path_factory) -> dict[str, str]:
     target = tmp_path_factory.mktemp("site")
     build = tmp_path_factory.mktemp("build")
-    got = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                          "--no-deps", "--no-build-isolation", "--no-index", "--target", str(target), str(EXAMPLE)],
-                         capture_output=True, text=True, timeout=300, cwd=build)
+    got = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--target",
+            str(target),
+            str(EXAMPLE),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=build,
+    )
     assert got.returncode == 0, got.stderr
     assert (target / "platoon_fvdm" / "fvdm.py").is_file()
     path = os.pathsep.join(p for p in (str(target), os.environ.get("PYTHONPATH", "")) if p)
@@ -40,8 +57,10 @@ def test_platoon_controllers_lists_the_plugin(plugin_env):
     listed = {c["name"]: c for c in json.loads(got.stdout)}
     assert {"ovm", "povm", "tovm", "fovm", "fvdm"} <= set(listed)
     fvdm = listed["fvdm"]
-    assert [(p["name"], p["default"], p["unit"]) for p in fvdm["params"]] == [("kappa", 0.41, "1/s"),
-                                                                             ("lambda", 0.5, "1/s")]
+    assert [(p["name"], p["default"], p["unit"]) for p in fvdm["params"]] == [
+        ("kappa", 0.41, "1/s"),
+        ("lambda", 0.5, "1/s"),
+    ]
     assert fvdm["inputs"] == [{"source": "predecessor", "fields": ["position", "velocity"]}]
     # without the package on the path it is not there, and a scenario naming it is refused in one line
     got = platoon_cli("controllers", "--json")
@@ -51,20 +70,50 @@ def test_platoon_controllers_lists_the_plugin(plugin_env):
 
 
 def test_an_unknown_parameter_names_the_known_ones(plugin_env, tmp_path):
-    got = platoon_cli("run", str(SCENARIO), "--set", "model.a=1", "--backend", "inprocess",
-                      "--out", str(tmp_path / "x"), env=plugin_env)
+    got = platoon_cli(
+        "run",
+        str(SCENARIO),
+        "--set",
+        "model.a=1",
+        "--backend",
+        "inprocess",
+        "--out",
+        str(tmp_path / "x"),
+        env=plugin_env,
+    )
     assert got.returncode == 2
-    assert got.stderr.strip() == ("platoon run: error: model.a: unknown key for controller fvdm "
-                                  "(known: type, kappa, lambda)")
+    assert got.stderr.strip() == (
+        "platoon run: error: model.a: unknown key for controller fvdm (known: type, kappa, lambda)"
+    )
 
 
 def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path):
     a, b = tmp_path / "inprocess", tmp_path / "ros"
-    got = platoon_cli("run", str(SCENARIO), "--set", "simulation.duration=20", "--backend", "inprocess",
-                      "--out", str(a), env=plugin_env)
+    got = platoon_cli(
+        "run",
+        str(SCENARIO),
+        "--set",
+        "simulation.duration=20",
+        "--backend",
+        "inprocess",
+        "--out",
+        str(a),
+        env=plugin_env,
+    )
     assert got.returncode == 0, got.stderr
-    got = platoon_cli("run", str(SCENARIO), "--set", "simulation.duration=20", "--vehicles-per-process", "3",
-                      "--out", str(b), "--no-progress", env=plugin_env, timeout=300)
+    got = platoon_cli(
+        "run",
+        str(SCENARIO),
+        "--set",
+        "simulation.duration=20",
+        "--vehicles-per-process",
+        "3",
+        "--out",
+        str(b),
+        "--no-progress",
+        env=plugin_env,
+        timeout=300,
+    )
     assert got.returncode == 0, got.stderr
     ra, rb = bag.read_run(a), bag.read_run(b)
     assert ra.complete and rb.complete and ra.position.shape == (201, 12)
@@ -78,7 +127,17 @@ def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path
         want = 0.41 * (10.0 * (1.0 - np.cos(np.pi * s)) - v[i]) + 0.5 * (v[i + 1] - v[i])
         assert acc[i] == pytest.approx(want, rel=1e-12, abs=1e-12)
     # the velocity term matters: OVM with a = kappa is another run
-    got = platoon_cli("run", str(SCENARIO), "--set", "simulation.duration=20", "--set", "model={type: ovm, a: 0.41}",
-                      "--backend", "inprocess", "--out", str(tmp_path / "ovm"))
+    got = platoon_cli(
+        "run",
+        str(SCENARIO),
+        "--set",
+        "simulation.duration=20",
+        "--set",
+        "model={type: ovm, a: 0.41}",
+        "--backend",
+        "inprocess",
+        "--out",
+        str(tmp_path / "ovm"),
+    )
     assert got.returncode == 0, got.stderr
     assert not np.array_equal(bag.read_run(tmp_path / "ovm").velocity, ra.velocity)

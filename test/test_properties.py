@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import CONFIG, platoon_cli
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
-from conftest import CONFIG, platoon_cli
 from platoon_ros import cli
 from platoon_ros.model import faults as F
 
@@ -71,8 +71,12 @@ def dotted(path: tuple) -> str:
 # --- values that are wrong for each kind of key -------------------------------------------
 
 text = st.text(st.characters(codec="utf-8", exclude_categories=("Cs",)), max_size=12)
-not_a_number = st.one_of(text.filter(lambda t: _not_yaml_number(t)), st.lists(st.integers(), max_size=3),
-                         st.dictionaries(st.sampled_from(["a", "b"]), st.integers(), min_size=1), st.booleans())
+not_a_number = st.one_of(
+    text.filter(lambda t: _not_yaml_number(t)),
+    st.lists(st.integers(), max_size=3),
+    st.dictionaries(st.sampled_from(["a", "b"]), st.integers(), min_size=1),
+    st.booleans(),
+)
 non_finite = st.sampled_from([math.nan, math.inf, -math.inf])
 negative = st.floats(max_value=-1e-6, allow_nan=False, allow_infinity=False)
 non_positive = st.one_of(negative, st.just(0.0), st.just(0))
@@ -99,8 +103,12 @@ def bad_choice(valid):
 
 
 def bad_whole(minimum):
-    return st.one_of(not_a_number, st.integers(max_value=minimum - 1),
-                     st.floats(allow_nan=False, allow_infinity=False).filter(lambda f: f != int(f)), st.booleans())
+    return st.one_of(
+        not_a_number,
+        st.integers(max_value=minimum - 1),
+        st.floats(allow_nan=False, allow_infinity=False).filter(lambda f: f != int(f)),
+        st.booleans(),
+    )
 
 
 LEAVES = {
@@ -115,9 +123,12 @@ LEAVES = {
     ("optimal_velocity", "h_min"): bad_positive(),
     ("optimal_velocity", "v_max"): bad_positive(),
     ("initial", "perturbation", "seed"): bad_whole(0),
-    ("initial", "perturbation", "position"): st.one_of(not_a_number.filter(lambda v: not isinstance(v, list)),
-                                                       st.just([5.0, 0.0]), st.just([1.0]),
-                                                       st.just([math.nan, 1.0])),
+    ("initial", "perturbation", "position"): st.one_of(
+        not_a_number.filter(lambda v: not isinstance(v, list)),
+        st.just([5.0, 0.0]),
+        st.just([1.0]),
+        st.just([math.nan, 1.0]),
+    ),
     ("simulation", "dt"): bad_positive(),
     ("simulation", "duration"): st.one_of(bad_positive(), st.just(1e300)),
     ("simulation", "time_mode"): bad_choice(("lockstep", "realtime")),
@@ -133,8 +144,19 @@ LEAVES = {
     ("safety", "brake_deceleration"): bad_positive(),
 }
 # mappings whose value may be replaced by a scalar or a list (wrong nesting)
-MAPPINGS = [("road",), ("vehicles",), ("model",), ("optimal_velocity",), ("leader",), ("initial",),
-            ("initial", "perturbation"), ("simulation",), ("network",), ("network", "leader"), ("safety",)]
+MAPPINGS = [
+    ("road",),
+    ("vehicles",),
+    ("model",),
+    ("optimal_velocity",),
+    ("leader",),
+    ("initial",),
+    ("initial", "perturbation"),
+    ("simulation",),
+    ("network",),
+    ("network", "leader"),
+    ("safety",),
+]
 
 
 @FAST
@@ -150,19 +172,54 @@ def test_bad_leaf_values_name_the_key(path, data):
 
 
 @FAST
-@given(st.sampled_from(MAPPINGS + [()]), st.text(st.characters(codec="ascii", categories=("Ll",)), min_size=1,
-                                                 max_size=8))
+@given(
+    st.sampled_from(MAPPINGS + [()]), st.text(st.characters(codec="ascii", categories=("Ll",)), min_size=1, max_size=8)
+)
 def test_unknown_keys_are_refused_at_every_level(path, key):
     raw = yaml.safe_load(yaml.safe_dump(BASE))
     node = raw
     for p in path:
         node = node.setdefault(p, {})
     known = set(node) | ({"type"} if path else set())
-    known |= {"h_max", "h_min", "v_max", "length", "headway", "perturbation", "leader", "predecessor", "seed",
-              "delay", "jitter", "loss", "disturbances", "faults", "description", "name", "safety",
-              "stale_after", "max_speed", "future_tolerance", "timeout_policy",
-              "brake_deceleration", "count", "a", "b", "dt", "duration", "time_mode", "position", "velocity",
-              "initial", "road", "vehicles", "model", "optimal_velocity", "simulation", "network"}
+    known |= {
+        "h_max",
+        "h_min",
+        "v_max",
+        "length",
+        "headway",
+        "perturbation",
+        "leader",
+        "predecessor",
+        "seed",
+        "delay",
+        "jitter",
+        "loss",
+        "disturbances",
+        "faults",
+        "description",
+        "name",
+        "safety",
+        "stale_after",
+        "max_speed",
+        "future_tolerance",
+        "timeout_policy",
+        "brake_deceleration",
+        "count",
+        "a",
+        "b",
+        "dt",
+        "duration",
+        "time_mode",
+        "position",
+        "velocity",
+        "initial",
+        "road",
+        "vehicles",
+        "model",
+        "optimal_velocity",
+        "simulation",
+        "network",
+    }
     assume(key not in known)
     node[key] = 1
     code, err = run_scenario_text(yaml.safe_dump(raw))
@@ -171,16 +228,32 @@ def test_unknown_keys_are_refused_at_every_level(path, key):
 
 
 @FAST
-@given(st.sampled_from(MAPPINGS), st.one_of(st.integers(), st.text(min_size=1, max_size=5).filter(_not_yaml_number),
-                                            st.lists(st.integers(), min_size=1, max_size=3)))
+@given(
+    st.sampled_from(MAPPINGS),
+    st.one_of(
+        st.integers(),
+        st.text(min_size=1, max_size=5).filter(_not_yaml_number),
+        st.lists(st.integers(), min_size=1, max_size=3),
+    ),
+)
 def test_wrong_nesting_names_the_mapping(path, value):
     code, err = run_scenario_text(yaml.safe_dump(with_value(path, value)))
     line = assert_one_line_naming(code, err, dotted(path))
     assert "mapping" in line
 
 
-BROKEN = ["model: {type: povm\n", "road: [1, 2\n", "\tname: tab\n", "name: \"unterminated\n", "a: b: c\n",
-          "- item\n", "name: x\n  bad indent: 1\n", "{\n", "&a [*a\n", "? [\n"]
+BROKEN = [
+    "model: {type: povm\n",
+    "road: [1, 2\n",
+    "\tname: tab\n",
+    'name: "unterminated\n',
+    "a: b: c\n",
+    "- item\n",
+    "name: x\n  bad indent: 1\n",
+    "{\n",
+    "&a [*a\n",
+    "? [\n",
+]
 
 
 @FAST
@@ -205,6 +278,7 @@ def test_broken_yaml_is_one_line(fragment, line_no, at_end):
 
 # --- faults ------------------------------------------------------------------------------
 
+
 def _fault_base(kind: str) -> dict:
     base = {"kind": kind, "time": 10.0}
     if kind != "outage":
@@ -221,16 +295,21 @@ def _fault_base(kind: str) -> dict:
 FAULT_BAD = {
     "kind": bad_choice(F.FAULT_KINDS),
     "time": st.one_of(not_a_number, non_finite, negative, st.floats(60.001, 1e9)),
-    "vehicle": st.one_of(st.integers(max_value=0), st.integers(min_value=13), st.floats(1.5, 2.5), text,
-                         st.booleans()),
+    "vehicle": st.one_of(st.integers(max_value=0), st.integers(min_value=13), st.floats(1.5, 2.5), text, st.booleans()),
     "duration": bad_positive(),
     "probability": st.one_of(not_a_number, non_finite, non_positive, st.floats(1.0001, 1e9)),
     "value": bad_choice(F.CORRUPTIONS),
     "offset": st.one_of(not_a_number, non_finite, st.just(0.0)),
 }
-_FAULT_KEYS_FOR = {"kind": F.FAULT_KINDS, "time": F.FAULT_KINDS, "vehicle": F.FAULT_KINDS,
-                   "duration": ("outage", "drop", "duplicate", "reorder", "corrupt", "clock_skew"),
-                   "probability": ("drop",), "value": ("corrupt",), "offset": ("clock_skew",)}
+_FAULT_KEYS_FOR = {
+    "kind": F.FAULT_KINDS,
+    "time": F.FAULT_KINDS,
+    "vehicle": F.FAULT_KINDS,
+    "duration": ("outage", "drop", "duplicate", "reorder", "corrupt", "clock_skew"),
+    "probability": ("drop",),
+    "value": ("corrupt",),
+    "offset": ("clock_skew",),
+}
 
 
 @settings(max_examples=80, deadline=None)
@@ -249,8 +328,12 @@ def test_bad_fault_entries_name_their_index_and_key(key, data, position):
 @given(st.sampled_from(F.FAULT_KINDS), st.sampled_from(["kind", "time", "vehicle", "duration", "value", "offset"]))
 def test_missing_fault_keys_are_named(kind, key):
     entry = _fault_base(kind)
-    assume(key in entry and not (kind == "outage" and key == "vehicle") and key != "duration" or
-           (key == "duration" and kind == "outage"))
+    assume(
+        key in entry
+        and not (kind == "outage" and key == "vehicle")
+        and key != "duration"
+        or (key == "duration" and kind == "outage")
+    )
     del entry[key]
     code, err = run_scenario_text(yaml.safe_dump(with_value(("faults",), [entry])))
     line = assert_one_line_naming(code, err, f"faults[0].{key}")
@@ -258,8 +341,14 @@ def test_missing_fault_keys_are_named(kind, key):
 
 
 @FAST
-@given(st.one_of(st.integers(), text.filter(_not_yaml_number), st.dictionaries(text, st.integers(), min_size=1),
-                 st.lists(st.one_of(st.integers(), text, st.lists(st.integers())), min_size=1, max_size=3)))
+@given(
+    st.one_of(
+        st.integers(),
+        text.filter(_not_yaml_number),
+        st.dictionaries(text, st.integers(), min_size=1),
+        st.lists(st.one_of(st.integers(), text, st.lists(st.integers())), min_size=1, max_size=3),
+    )
+)
 def test_faults_of_the_wrong_shape(value):
     code, err = run_scenario_text(yaml.safe_dump(with_value(("faults",), value)))
     assert_one_line_naming(code, err, "faults" if not isinstance(value, list) else "faults[0]")
@@ -277,14 +366,20 @@ def test_valid_faults_still_run(tmp_path):
 
 # --- the real command, as a user runs it --------------------------------------------------
 
-@pytest.mark.parametrize("text_,key", [
-    (yaml.safe_dump(with_value(("model", "a"), "fast")), "model.a"),
-    (yaml.safe_dump(with_value(("faults",), [{"kind": "kill_vehicle", "time": 1.0, "vehicle": 99}])),
-     "faults[0].vehicle"),
-    (yaml.safe_dump(with_value(("simulation",), [1, 2])), "simulation"),
-    ("model: {type: povm\n", "not valid YAML"),
-    (yaml.safe_dump(with_value(("safety", "timeout_policy"), "panic")), "safety.timeout_policy"),
-])
+
+@pytest.mark.parametrize(
+    "text_,key",
+    [
+        (yaml.safe_dump(with_value(("model", "a"), "fast")), "model.a"),
+        (
+            yaml.safe_dump(with_value(("faults",), [{"kind": "kill_vehicle", "time": 1.0, "vehicle": 99}])),
+            "faults[0].vehicle",
+        ),
+        (yaml.safe_dump(with_value(("simulation",), [1, 2])), "simulation"),
+        ("model: {type: povm\n", "not valid YAML"),
+        (yaml.safe_dump(with_value(("safety", "timeout_policy"), "panic")), "safety.timeout_policy"),
+    ],
+)
 def test_real_command_bad_scenarios(tmp_path, text_, key):
     path = tmp_path / "s.yaml"
     path.write_text(text_)
@@ -298,6 +393,7 @@ def test_real_command_bad_scenarios(tmp_path, text_, key):
 
 # --- every flag with a wrong value --------------------------------------------------------
 
+
 def _value_actions():
     """(command path, option string, action) of every option that takes a value."""
     out = []
@@ -309,6 +405,7 @@ def _value_actions():
                     walk(sub, [*prefix, name])
             elif a.option_strings and a.nargs != 0:
                 out.append((tuple(prefix), a.option_strings[-1], a))
+
     walk(cli.build_parser(), [])
     return out
 
@@ -320,8 +417,9 @@ IDS = [f"{' '.join(c)} {o}" for c, o, _ in VALUE_ACTIONS]
 REQUIRED_VALUE = [(c, o, a) for c, o, a in VALUE_ACTIONS if a.nargs != "?"]  # '?': the value is optional
 
 
-@pytest.mark.parametrize("command,option,action", REQUIRED_VALUE,
-                         ids=[f"{' '.join(c)} {o}" for c, o, _ in REQUIRED_VALUE])
+@pytest.mark.parametrize(
+    "command,option,action", REQUIRED_VALUE, ids=[f"{' '.join(c)} {o}" for c, o, _ in REQUIRED_VALUE]
+)
 def test_every_flag_without_its_value(command, option, action):
     code, err = run_cli([*command, option])
     line = assert_one_line_naming(code, err, option)

@@ -110,7 +110,7 @@ def test_replay_into_the_recorder_round_trip(tmp_path, ros_env, procs):
         got, sent = _raw(recorded, topic), _raw(source, topic)
         assert len(got) == len(sent), topic
         for g, o in zip(got, sent):
-            assert g[:len(o)] == o and len(g) - len(o) < 4 and not any(g[len(o):]), topic
+            assert g[: len(o)] == o and len(g) - len(o) < 4 and not any(g[len(o) :]), topic
     assert len(_raw(recorded, bag.STATES_TOPIC)) == steps_of(s) + 1
 
     # independent reader 1: rosbags
@@ -126,15 +126,20 @@ def test_replay_into_the_recorder_round_trip(tmp_path, ros_env, procs):
 
     with open(next(recorded.glob("*.mcap")), "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        decoded = [m.vehicle_id.tolist() if hasattr(m.vehicle_id, "tolist") else list(m.vehicle_id)
-                   for _s, _c, _m, m in reader.iter_decoded_messages(topics=[bag.STATES_TOPIC])]
+        decoded = [
+            m.vehicle_id.tolist() if hasattr(m.vehicle_id, "tolist") else list(m.vehicle_id)
+            for _s, _c, _m, m in reader.iter_decoded_messages(topics=[bag.STATES_TOPIC])
+        ]
         summary = reader.get_summary()
     assert len(decoded) == steps_of(s) + 1 and decoded[0] == list(range(1, 13))
     latched = [c for c in summary.channels.values() if c.topic == bag.SCENARIO_TOPIC][0]
     assert "transient_local" in latched.metadata["offered_qos_profiles"]
     info = platoon_cli("bag", "info", str(recorded))
-    assert info.returncode == 0 and f"Topic: /world/states | Type: platoon_msgs/msg/PlatoonState | Count: 601" in \
-        info.stdout and "counts from the summary" in info.stdout
+    assert (
+        info.returncode == 0
+        and "Topic: /world/states | Type: platoon_msgs/msg/PlatoonState | Count: 601" in info.stdout
+        and "counts from the summary" in info.stdout
+    )
 
 
 def test_live_analysis_of_a_replay_equals_the_offline_analysis(tmp_path, ros_env, procs):
@@ -143,8 +148,21 @@ def test_live_analysis_of_a_replay_equals_the_offline_analysis(tmp_path, ros_env
     deadline = time.monotonic() + 30
     while "listening" not in (line := live.stderr.readline()):
         assert time.monotonic() < deadline and line, "analysis node did not start"
-    play = procs([PLATOON, "replay", str(source), "--rate", "30", "--wait-subscribers", "1",
-                  "--topics", "/world/scenario", "/world/states"], ros_env)
+    play = procs(
+        [
+            PLATOON,
+            "replay",
+            str(source),
+            "--rate",
+            "30",
+            "--wait-subscribers",
+            "1",
+            "--topics",
+            "/world/scenario",
+            "/world/states",
+        ],
+        ros_env,
+    )
     assert play.wait(timeout=120) == 0
     out, err = live.communicate(timeout=60)
     assert live.returncode == 0, err
@@ -161,9 +179,24 @@ def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path,
     from platoon_ros.ros import domain
 
     # the launcher leases the run's domain and holds it; the observer joins the domain it names
-    run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
-                 str(tmp_path / "run"), "--set", "simulation.duration=5", "--vehicles-per-process", "12",
-                 "--wait-observers", "1"], {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    run = procs(
+        [
+            PLATOON,
+            "run",
+            str(PAPER / "sim1_1_povm_a0p8.yaml"),
+            "--backend",
+            "ros",
+            "--out",
+            str(tmp_path / "run"),
+            "--set",
+            "simulation.duration=5",
+            "--vehicles-per-process",
+            "12",
+            "--wait-observers",
+            "1",
+        ],
+        {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     deadline = time.monotonic() + 60
     domain_id = None
     while "graph complete" not in (line := run.stderr.readline()):
@@ -189,11 +222,36 @@ def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path,
 
 def test_recorder_killed_hard_leaves_complete_chunks_readable(tmp_path, ros_env, procs):
     source, _ = _source_bag(tmp_path)
-    rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/world/states",
-                 "/world/scenario", "--flush-period", "0.2"], ros_env)
+    rec = procs(
+        [
+            PLATOON,
+            "record",
+            "--out",
+            str(tmp_path / "rec"),
+            "--topics",
+            "/world/states",
+            "/world/scenario",
+            "--flush-period",
+            "0.2",
+        ],
+        ros_env,
+    )
     _wait_line(rec, "recording to")
-    play = procs([PLATOON, "replay", str(source), "--rate", "4", "--wait-subscribers", "1", "--topics",
-                  "/world/states", "/world/scenario"], ros_env)
+    play = procs(
+        [
+            PLATOON,
+            "replay",
+            str(source),
+            "--rate",
+            "4",
+            "--wait-subscribers",
+            "1",
+            "--topics",
+            "/world/states",
+            "/world/scenario",
+        ],
+        ros_env,
+    )
     mcap_path = tmp_path / "rec" / "rec_0.mcap"
     deadline = time.monotonic() + 60
     while not (mcap_path.exists() and mcap_path.stat().st_size > 60_000):  # several flushed chunks
@@ -238,13 +296,18 @@ def test_recorder_killed_hard_leaves_complete_chunks_readable(tmp_path, ros_env,
 
 def test_recorder_sigterm_finalizes_and_records_only_the_chosen_topics(tmp_path, ros_env, procs):
     source, _ = _source_bag(tmp_path, duration=3.0)
-    rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/world/states",
-                 "--compression", "zstd"], ros_env)
+    rec = procs(
+        [PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/world/states", "--compression", "zstd"],
+        ros_env,
+    )
     _wait_line(rec, "recording to")
-    other = procs([PLATOON, "replay", str(source), "--loop", "--topics", "/world/scenario", "/world/events"],
-                  ros_env)  # topics on the domain that the recorder must leave alone
-    play = procs([PLATOON, "replay", str(source), "--rate", "10", "--wait-subscribers", "1", "--topics",
-                  "/world/states"], ros_env)
+    other = procs(
+        [PLATOON, "replay", str(source), "--loop", "--topics", "/world/scenario", "/world/events"], ros_env
+    )  # topics on the domain that the recorder must leave alone
+    play = procs(
+        [PLATOON, "replay", str(source), "--rate", "10", "--wait-subscribers", "1", "--topics", "/world/states"],
+        ros_env,
+    )
     assert play.wait(timeout=120) == 0
     code, out, _ = _stop(rec, signal.SIGTERM)
     assert code == 0 and "bag closed" in out
@@ -268,8 +331,22 @@ def test_replay_clock_and_loop(tmp_path, ros_env, procs):
     source, _ = _source_bag(tmp_path, duration=1.0)
     rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec"), "--topics", "/clock", "/world/states"], ros_env)
     _wait_line(rec, "recording to")
-    play = procs([PLATOON, "replay", str(source), "--rate", "5", "--clock", "--loop", "--wait-subscribers", "1",
-                  "--topics", "/world/states"], ros_env)
+    play = procs(
+        [
+            PLATOON,
+            "replay",
+            str(source),
+            "--rate",
+            "5",
+            "--clock",
+            "--loop",
+            "--wait-subscribers",
+            "1",
+            "--topics",
+            "/world/states",
+        ],
+        ros_env,
+    )
     deadline = time.monotonic() + 60
     lines = []
     while sum("subscribed to" in x for x in lines) < 2:
@@ -288,14 +365,17 @@ def test_replay_clock_and_loop(tmp_path, ros_env, procs):
     assert {c.sec * 10**9 + c.nanosec for c in clocks} <= {j * 100_000_000 for j in range(11)}
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["replay", "/nonexistent/bag"], "no such file"),
-    (["replay", "BAG", "--rate", "0"], "--rate"),
-    (["replay", "BAG", "--topics", "/nope"], "/nope not in the bag"),
-    (["record", "--out", "NONEMPTY"], "not empty"),
-    (["record", "--out", "NEW", "--duration", "-1"], "--duration"),
-    (["record", "--out", "NEW", "--topics", "world"], "starts with '/'"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["replay", "/nonexistent/bag"], "no such file"),
+        (["replay", "BAG", "--rate", "0"], "--rate"),
+        (["replay", "BAG", "--topics", "/nope"], "/nope not in the bag"),
+        (["record", "--out", "NONEMPTY"], "not empty"),
+        (["record", "--out", "NEW", "--duration", "-1"], "--duration"),
+        (["record", "--out", "NEW", "--topics", "world"], "starts with '/'"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(tmp_path, ros_env, args, needle):
     source, _ = _source_bag(tmp_path, duration=1.0)
     (tmp_path / "nonempty").mkdir()
@@ -342,9 +422,22 @@ def test_record_a_live_ros_runtime_run(tmp_path, procs):
 
     # the launcher leases the run's domain and holds it; step 0 waits for the recorder, started
     # on the domain the launcher names
-    run = procs([PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out",
-                 str(tmp_path / "run"), "--set", "simulation.duration=5", "--wait-observers", "1"],
-                {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    run = procs(
+        [
+            PLATOON,
+            "run",
+            str(PAPER / "sim1_1_povm_a0p8.yaml"),
+            "--backend",
+            "ros",
+            "--out",
+            str(tmp_path / "run"),
+            "--set",
+            "simulation.duration=5",
+            "--wait-observers",
+            "1",
+        ],
+        {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     deadline = time.monotonic() + 60
     while not (m := re.search(r"ROS_DOMAIN_ID=(\d+)", line := run.stderr.readline())):
         assert time.monotonic() < deadline and line, "the run did not name its domain"

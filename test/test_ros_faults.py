@@ -18,15 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from conftest import CONFIG, platoon_cli
+from test_ros_runtime import alive, live  # noqa: F401  (the fixture)
+
 from platoon_ros import bag, engine
 from platoon_ros.model import controllers
-from platoon_ros.model.vehicle import senders_of
 from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
+from platoon_ros.model.vehicle import senders_of
 from platoon_ros.ros import wire
 from platoon_ros.scenario import load_scenario
-from test_ros_runtime import alive, live  # noqa: F401  (the fixture)
 
 RING = CONFIG / "ring_povm.yaml"
 
@@ -76,8 +76,9 @@ def test_channel_faults_equal_the_engine_and_are_recorded_with_every_reaction(li
     overrides = ["simulation.duration=6", faults_arg(CHANNEL_FAULTS)]
     s = load_scenario(RING, overrides)
     fp = FaultPlan.from_scenario(s)
-    run = live("channel", str(RING), *[a for o in overrides for a in ("--set", o)],
-               "--vehicles-per-process", str(per_process))
+    run = live(
+        "channel", str(RING), *[a for o in overrides for a in ("--set", o)], "--vehicles-per-process", str(per_process)
+    )
     code, stdout = run.finish(timeout=120)
     assert code == 3, run.stderr()  # finished, with faults
     assert "faults: outage x1, drop x1, corrupt x2, duplicate x1, reorder x1, clock_skew x1" in stdout
@@ -119,8 +120,11 @@ def test_channel_faults_equal_the_engine_and_are_recorded_with_every_reaction(li
 
 
 def test_kill_vehicle_kills_its_process_and_the_policy_equals_the_engine(live):  # noqa: F811
-    overrides = ["simulation.duration=4", "safety.timeout_policy=brake",
-                 faults_arg([{"kind": "kill_vehicle", "time": 1.5, "vehicle": 5}])]
+    overrides = [
+        "simulation.duration=4",
+        "safety.timeout_policy=brake",
+        faults_arg([{"kind": "kill_vehicle", "time": 1.5, "vehicle": 5}]),
+    ]
     run = live("kill", str(RING), *[a for o in overrides for a in ("--set", o)])
     code, stdout = run.finish(timeout=120)
     assert code == 3, run.stderr()
@@ -140,8 +144,11 @@ def test_kill_vehicle_kills_its_process_and_the_policy_equals_the_engine(live): 
 def test_kill_vehicle_in_realtime_mode_kills_its_process_and_brakes_it(live):  # noqa: F811
     """Realtime (wall-clock) steps: the killed vehicle falls under the brake policy from the kill
     step on, as in lockstep; the others are applied or held, as realtime mode does."""
-    overrides = ["simulation.duration=3", "safety.timeout_policy=brake",
-                 faults_arg([{"kind": "kill_vehicle", "time": 1.5, "vehicle": 5}])]
+    overrides = [
+        "simulation.duration=3",
+        "safety.timeout_policy=brake",
+        faults_arg([{"kind": "kill_vehicle", "time": 1.5, "vehicle": 5}]),
+    ]
     run = live("kill_rt", str(RING), *[a for o in overrides for a in ("--set", o)], "--time-mode", "realtime")
     code, stdout = run.finish(timeout=120)
     assert code == 3, run.stderr()
@@ -162,12 +169,21 @@ def test_kill_vehicle_in_realtime_mode_kills_its_process_and_brakes_it(live):  #
 
 
 def test_kill_vehicle_refuses_a_process_that_hosts_other_vehicles(tmp_path):
-    r = platoon_cli("run", str(RING), "--out", str(tmp_path / "x"), "--vehicles-per-process", "4",
-                    "--set", faults_arg([{"kind": "kill_vehicle", "time": 1.0, "vehicle": 6}]))
+    r = platoon_cli(
+        "run",
+        str(RING),
+        "--out",
+        str(tmp_path / "x"),
+        "--vehicles-per-process",
+        "4",
+        "--set",
+        faults_arg([{"kind": "kill_vehicle", "time": 1.0, "vehicle": 6}]),
+    )
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [
         "platoon run: error: faults: kill_vehicle of vehicle 6 would kill vehicles [5, 6, 7, 8] (one process): "
-        "use --vehicles-per-process 1"]
+        "use --vehicles-per-process 1"
+    ]
     assert not (tmp_path / "x").exists()
 
 
@@ -199,8 +215,9 @@ def test_a_vehicle_killed_from_outside_falls_under_brake_and_the_run_equals_the_
     vid, j = dead["vehicle_id"], dead["step"]
     assert 0 <= j < 2000
     # the world applied brake from the step it found the process dead: the engine's kill at that step
-    assert_equals_engine(rec, load_scenario(RING, [*overrides, faults_arg([{"kind": "kill_vehicle",
-                                                                             "time": j * 0.1, "vehicle": vid}])]))
+    assert_equals_engine(
+        rec, load_scenario(RING, [*overrides, faults_arg([{"kind": "kill_vehicle", "time": j * 0.1, "vehicle": vid}])])
+    )
 
 
 def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F811
@@ -212,23 +229,33 @@ def test_a_stalled_vehicle_misses_the_step_timeout_and_is_held(live):  # noqa: F
     vid, j = timeout["vehicle_id"], timeout["step"]
     a = rec.acceleration[:, vid - 1]
     assert np.all(a[j:] == a[j - 1])  # hold: the last applied acceleration, to the end
-    assert_equals_engine(rec, load_scenario(RING, ["simulation.duration=200", faults_arg(
-        [{"kind": "kill_vehicle", "time": j * 0.1, "vehicle": vid}])]))
+    assert_equals_engine(
+        rec,
+        load_scenario(
+            RING, ["simulation.duration=200", faults_arg([{"kind": "kill_vehicle", "time": j * 0.1, "vehicle": vid}])]
+        ),
+    )
 
 
 def test_supervise_kills_and_restarts_a_stalled_vehicle_which_rejoins(live):  # noqa: F811
     """SIGSTOP under --supervise: the step timeout finds it silent, the world kills the process (by
     its pid), the launcher restarts it, and it rejoins the run."""
-    run = live("stalled_supervised", str(RING), "--set", "simulation.duration=200", "--step-timeout", "1",
-               "--supervise")
+    run = live(
+        "stalled_supervised", str(RING), "--set", "simulation.duration=200", "--step-timeout", "1", "--supervise"
+    )
     pid, stdout, rec = signal_a_vehicle_mid_run(run, 2, signal.SIGSTOP, timeout=180)
     assert re.search(rf"restarted: vehicle\(s\) \[\d+\], pid {pid} \(signal 9\) -> pid \d+", stdout), stdout
     assert not alive(pid)
     assert len(rec.step) == 2001
     kinds = [(e["kind"], e["vehicle_id"]) for e in rec.events if e["category"] in (FAULT, REACTION)]
     vid = kinds[0][1]
-    assert kinds == [("step_timeout", vid), ("timeout_policy", vid), ("stalled_killed", vid), ("restarted", vid),
-                     ("rejoined", vid)]
+    assert kinds == [
+        ("step_timeout", vid),
+        ("timeout_policy", vid),
+        ("stalled_killed", vid),
+        ("restarted", vid),
+        ("rejoined", vid),
+    ]
     (timeout,) = [e for e in rec.events if e["kind"] == "step_timeout"]
     (back,) = [e for e in rec.events if e["kind"] == "rejoined"]
     assert back["step"] == timeout["step"] + 1  # it misses only the step at which it was found silent
@@ -284,8 +311,12 @@ while True:
 def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # noqa: F811
     # the launcher leases the domain and holds it; step 0 waits until the rogue is matched
     run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "1", "--wait-observers", "1")
-    env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(run.domain_id),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "FASTDDS_BUILTIN_TRANSPORTS": "SHM",
+    }
     rogue = subprocess.Popen([sys.executable, "-c", ROGUE], env=env, stdout=subprocess.PIPE, text=True)
     try:
         ready, gid = rogue.stdout.readline().split()
@@ -309,9 +340,8 @@ def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # n
 @pytest.mark.parametrize("case", ["outage_tovm_delay", "everything", "kill_brake", "open_road_outage"])
 def test_engine_fault_cases_on_ros_equal_the_engine(live, case):  # noqa: F811
     """The fault cases the engine is checked on against its per-vehicle twin (test_faults.py), on ROS."""
-    from test_faults import ENGINE_CASES
-
     from conftest import PAPER
+    from test_faults import ENGINE_CASES
 
     faults, overrides = ENGINE_CASES[case]
     base = PAPER / "open_povm_a1p2_p10.yaml" if case.startswith("open") else RING

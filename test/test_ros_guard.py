@@ -10,39 +10,64 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, PAPER
-from platoon_ros import bag, engine
-from platoon_ros.scenario import load_scenario
 from test_ros_runtime import live  # noqa: F401  (the fixture: runs stopped by pid, on failure too)
 
+from platoon_ros import bag, engine
+from platoon_ros.scenario import load_scenario
+
 RING5 = ["vehicles.count=5", "road.length=110", "simulation.duration=15"]
-DISTURBANCES = ("disturbances=[{time: 3.0, vehicle: 2, set_velocity: 4.0},"
-                " {time: 6.0, vehicle: 5, acceleration: -2.5, duration: 1.5}]")
+DISTURBANCES = (
+    "disturbances=[{time: 3.0, vehicle: 2, set_velocity: 4.0},"
+    " {time: 6.0, vehicle: 5, acceleration: -2.5, duration: 1.5}]"
+)
 
 CASES = {
     # name: (scenario file, overrides, vehicles per process)
     "ovm": (CONFIG / "ring_ovm.yaml", RING5 + ["model.a=1.0"], 5),
-    "povm_one_process_per_vehicle": (CONFIG / "ring_povm.yaml",
-                                     ["vehicles.count=6", "road.length=132", "simulation.duration=10"], 1),
+    "povm_one_process_per_vehicle": (
+        CONFIG / "ring_povm.yaml",
+        ["vehicles.count=6", "road.length=132", "simulation.duration=10"],
+        1,
+    ),
     "tovm": (CONFIG / "ring_povm.yaml", RING5 + ["model.type=tovm", "model.a=0.6", "model.b=0.6"], 5),
     "fovm": (CONFIG / "ring_povm.yaml", RING5 + ["model.type=fovm", "model.a=0.8", "model.b=0.4"], 3),
     "open_road_povm": (PAPER / "open_povm_a1p2_p10.yaml", ["vehicles.count=5", "simulation.duration=15"], 5),
-    "delayed": (CONFIG / "ring_povm.yaml", RING5 + ["network.leader.delay=0.5",
-                                                    "network.predecessor.delay=0.2"], 5),
-    "lossy_jittered": (CONFIG / "ring_povm.yaml",
-                       RING5 + ["network.leader={delay: 0.1, jitter: 0.3, loss: 0.3}",
-                                "network.predecessor={delay: 0.0, jitter: 0.2, loss: 0.2}", "network.seed=7"], 5),
+    "delayed": (CONFIG / "ring_povm.yaml", RING5 + ["network.leader.delay=0.5", "network.predecessor.delay=0.2"], 5),
+    "lossy_jittered": (
+        CONFIG / "ring_povm.yaml",
+        RING5
+        + [
+            "network.leader={delay: 0.1, jitter: 0.3, loss: 0.3}",
+            "network.predecessor={delay: 0.0, jitter: 0.2, loss: 0.2}",
+            "network.seed=7",
+        ],
+        5,
+    ),
     # mixed traffic: P-OVM vehicles in OVM traffic, an IDM ring leader, one vehicle with its own lag;
     # each vehicle node subscribes by its own law
-    "mixed": (CONFIG / "ring_ovm.yaml",
-              ["vehicles.count=6", "road.length=132", "simulation.duration=10",
-               "vehicles.overrides=[{ids: [6], model: {type: idm}}, {ids: [3], dynamics: {tau: 0.4}}]",
-               "vehicles.mix={model: {type: povm, a: 1.2}, fraction: 0.4, seed: 2}"], 2),
+    "mixed": (
+        CONFIG / "ring_ovm.yaml",
+        [
+            "vehicles.count=6",
+            "road.length=132",
+            "simulation.duration=10",
+            "vehicles.overrides=[{ids: [6], model: {type: idm}}, {ids: [3], dynamics: {tau: 0.4}}]",
+            "vehicles.mix={model: {type: povm, a: 1.2}, fraction: 0.4, seed: 2}",
+        ],
+        2,
+    ),
     # vehicle dynamics (model.kernel.Dynamics): the world's kernel applies the lag and the bounds
-    "lagged_bounded": (CONFIG / "ring_povm.yaml",
-                       RING5 + ["model.a=1.6", "dynamics={tau: 0.5, accel_max: 0.6, decel_max: 1.2}",
-                                "initial.perturbation={position: [0, 4], velocity: [0, 3], seed: 2}"], 5),
+    "lagged_bounded": (
+        CONFIG / "ring_povm.yaml",
+        RING5
+        + [
+            "model.a=1.6",
+            "dynamics={tau: 0.5, accel_max: 0.6, decel_max: 1.2}",
+            "initial.perturbation={position: [0, 4], velocity: [0, 3], seed: 2}",
+        ],
+        5,
+    ),
 }
 DISTURBED = (CONFIG / "ring_povm.yaml", RING5 + [DISTURBANCES], 5)
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import CONFIG, PAPER, VENV_BIN, platoon_cli
+
 from platoon_ros import bag, engine
 from platoon_ros.scenario import load_scenario
 
@@ -56,8 +56,12 @@ class LiveRun:
         self.err = open(self.err_path, "w")
         self.proc = subprocess.Popen(
             [str(VENV_BIN / "platoon"), "run", *args, "--backend", "ros", "--out", str(self.out)],
-            stdout=subprocess.PIPE, stderr=self.err, text=True, start_new_session=True,
-            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+            stdout=subprocess.PIPE,
+            stderr=self.err,
+            text=True,
+            start_new_session=True,
+            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+        )
         self.seen: set[int] = {self.proc.pid}
 
     def stderr(self) -> str:
@@ -146,18 +150,37 @@ def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
     assert len(run.children()) == 12 + 1  # before the probe, which may outlast the hold on a loaded machine
     good = "{time: 2.0, vehicle: 6, set_velocity: 5.0}"
     bad = "{time: 2.0, vehicle: 99, set_velocity: 5.0}"
-    graph = probe(run, "vehicle_3", "vehicle_11", "vehicle_12", "world", "--param", "vehicle_3",
-                  "--disturb", good, "--disturb", bad)
+    graph = probe(
+        run,
+        "vehicle_3",
+        "vehicle_11",
+        "vehicle_12",
+        "world",
+        "--param",
+        "vehicle_3",
+        "--disturb",
+        good,
+        "--disturb",
+        bad,
+    )
     for i in (3, 11):
         subs = set(graph["subscriptions"][f"vehicle_{i}"])
         assert subs - BUILTIN_SUBSCRIPTIONS == {f"/vehicle_{i}/ego_state", "/vehicle_12/position"}
         assert f"/vehicle_{i}/cmd" in graph["publications"][f"vehicle_{i}"]
     # the ring leader closes the ring on vehicle 1
     assert set(graph["subscriptions"]["vehicle_12"]) - BUILTIN_SUBSCRIPTIONS == {
-        "/vehicle_12/ego_state", "/vehicle_1/position"}
+        "/vehicle_12/ego_state",
+        "/vehicle_1/position",
+    }
     world_pubs = set(graph["publications"]["world"])
-    assert {"/clock", "/world/states", "/world/scenario", "/world/events", "/vehicle_1/ego_state",
-            "/vehicle_12/position"} <= world_pubs
+    assert {
+        "/clock",
+        "/world/states",
+        "/world/scenario",
+        "/world/events",
+        "/vehicle_1/ego_state",
+        "/vehicle_12/position",
+    } <= world_pubs
     assert graph["parameters"]["vehicle_id"] == 3 and graph["parameters"]["use_sim_time"] is True
     assert graph["disturb_matched"]
     code, stdout = run.finish()
@@ -175,16 +198,33 @@ def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
 def test_tovm_graph_with_vehicles_grouped(live):
     """--vehicles-per-process 5 on N = 12: 3 vehicle processes, still one node (and its own
     subscriptions) per vehicle: a T-OVM follower hears its predecessor and the leader."""
-    run = live("tovm", str(RING), "--set", "model.type=tovm", "--set", "model.b=0.4",
-               "--set", "simulation.duration=2", "--hold-start", "4", "--vehicles-per-process", "5")
+    run = live(
+        "tovm",
+        str(RING),
+        "--set",
+        "model.type=tovm",
+        "--set",
+        "model.b=0.4",
+        "--set",
+        "simulation.duration=2",
+        "--hold-start",
+        "4",
+        "--vehicles-per-process",
+        "5",
+    )
     run.wait_for(r"graph complete: 12 vehicles matched; holding")
     assert len(run.children()) == 1 + 3  # before the probe, which may outlast the hold on a loaded machine
     graph = probe(run, "vehicle_4", "vehicle_11", "vehicle_12")
     assert set(graph["subscriptions"]["vehicle_4"]) - BUILTIN_SUBSCRIPTIONS == {
-        "/vehicle_4/ego_state", "/vehicle_5/position", "/vehicle_12/position"}
+        "/vehicle_4/ego_state",
+        "/vehicle_5/position",
+        "/vehicle_12/position",
+    }
     # vehicle 11's predecessor is the leader: one topic serves both terms
     assert set(graph["subscriptions"]["vehicle_11"]) - BUILTIN_SUBSCRIPTIONS == {
-        "/vehicle_11/ego_state", "/vehicle_12/position"}
+        "/vehicle_11/ego_state",
+        "/vehicle_12/position",
+    }
     code, _ = run.finish()
     assert code == 0, run.stderr()
     assert_equals_engine(run.out, load_scenario(RING, ["model.type=tovm", "model.b=0.4", "simulation.duration=2"]))
@@ -193,16 +233,46 @@ def test_tovm_graph_with_vehicles_grouped(live):
 def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
     """Two runs on one machine, each on its own domain: a leader delay of 5 steps (whose
     delivered stamps lag the slot by 5 steps after the pre-start clamp), and jitter + loss."""
-    delayed = live("delay", str(RING), "--set", "simulation.duration=4", "--set", "network.leader.delay=0.5",
-                   "--vehicles-per-process", "6")
-    lossy = live("lossy", str(RING), "--set", "simulation.duration=4", "--set", "model.type=tovm",
-                 "--set", "model.b=0.3", "--set", "network.predecessor.jitter=0.3",
-                 "--set", "network.leader.loss=0.2", "--set", "network.predecessor.delay=0.2",
-                 "--vehicles-per-process", "6")
+    delayed = live(
+        "delay",
+        str(RING),
+        "--set",
+        "simulation.duration=4",
+        "--set",
+        "network.leader.delay=0.5",
+        "--vehicles-per-process",
+        "6",
+    )
+    lossy = live(
+        "lossy",
+        str(RING),
+        "--set",
+        "simulation.duration=4",
+        "--set",
+        "model.type=tovm",
+        "--set",
+        "model.b=0.3",
+        "--set",
+        "network.predecessor.jitter=0.3",
+        "--set",
+        "network.leader.loss=0.2",
+        "--set",
+        "network.predecessor.delay=0.2",
+        "--vehicles-per-process",
+        "6",
+    )
     assert delayed.domain_id != lossy.domain_id
-    twins = {delayed: ["simulation.duration=4", "network.leader.delay=0.5"],
-             lossy: ["simulation.duration=4", "model.type=tovm", "model.b=0.3", "network.predecessor.jitter=0.3",
-                     "network.leader.loss=0.2", "network.predecessor.delay=0.2"]}
+    twins = {
+        delayed: ["simulation.duration=4", "network.leader.delay=0.5"],
+        lossy: [
+            "simulation.duration=4",
+            "model.type=tovm",
+            "model.b=0.3",
+            "network.predecessor.jitter=0.3",
+            "network.leader.loss=0.2",
+            "network.predecessor.delay=0.2",
+        ],
+    }
     for run, overrides in twins.items():
         code, _ = run.finish()
         assert code == 0, run.stderr()
@@ -218,8 +288,7 @@ def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
     assert stamps == [max(j - 5, 0) * 100_000_000 for j in slots]
     # and the other senders are undelayed
     other = [decode(m, d) for _tp, m, _t, d in bag.iter_raw(delayed.out, {"/vehicle_11/position"})]
-    assert [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in other] == [j * 100_000_000
-                                                                                    for j in range(41)]
+    assert [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in other] == [j * 100_000_000 for j in range(41)]
 
 
 def test_sigint_leaves_no_process_and_a_finalized_bag(live):
@@ -273,8 +342,16 @@ def test_dead_vehicle_falls_under_the_policy_and_an_interrupt_still_finalizes_th
 
 
 def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
-    run = live("realtime", str(RING), "--set", "simulation.duration=2", "--time-mode", "realtime",
-               "--vehicles-per-process", "12")
+    run = live(
+        "realtime",
+        str(RING),
+        "--set",
+        "simulation.duration=2",
+        "--time-mode",
+        "realtime",
+        "--vehicles-per-process",
+        "12",
+    )
     code, stdout = run.finish()
     assert code == 0, run.stderr()
     rec = bag.read_run(run.out)
@@ -287,12 +364,15 @@ def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
         assert rec.acceleration[j, vid - 1] == (rec.acceleration[j - 1, vid - 1] if j else 0.0)
 
 
-@pytest.mark.parametrize("flag,value,message", [
-    ("--vehicles-per-process", "0", "--vehicles-per-process 0: must be an integer >= 1"),
-    ("--domain-id", "500", "--domain-id 500: must be an integer in 0..101"),
-    ("--step-timeout", "0", "--step-timeout 0.0: must be > 0"),
-    ("--wait-observers", "-1", "--wait-observers -1: must be an integer >= 0"),
-])
+@pytest.mark.parametrize(
+    "flag,value,message",
+    [
+        ("--vehicles-per-process", "0", "--vehicles-per-process 0: must be an integer >= 1"),
+        ("--domain-id", "500", "--domain-id 500: must be an integer in 0..101"),
+        ("--step-timeout", "0", "--step-timeout 0.0: must be > 0"),
+        ("--wait-observers", "-1", "--wait-observers -1: must be an integer >= 0"),
+    ],
+)
 def test_bad_launcher_flags_exit_2_with_one_line(tmp_path, flag, value, message):
     out = tmp_path / "never"
     proc = platoon_cli("run", str(RING), "--backend", "ros", "--out", str(out), flag, value)
@@ -318,26 +398,46 @@ def test_nodes_run_by_hand_one_terminal_each(tmp_path):
     from platoon_ros.ros import domain
     from platoon_ros.scenario import dump
 
-    s = load_scenario(RING, ["vehicles.count=3", "road.length=66", "simulation.duration=3",
-                             "initial.perturbation={position: [0, 2], velocity: [0, 1], seed: 4}"])
+    s = load_scenario(
+        RING,
+        [
+            "vehicles.count=3",
+            "road.length=66",
+            "simulation.duration=3",
+            "initial.perturbation={position: [0, 2], velocity: [0, 1], seed: 4}",
+        ],
+    )
     scenario = tmp_path / "s.yaml"
     scenario.write_text(dump(s))
     params = tmp_path / "v2.yaml"
-    params.write_text(yaml.safe_dump({"vehicle_2": {"ros__parameters": {"vehicle_id": 2,
-                                                                         "scenario_file": str(scenario)}}}))
+    params.write_text(
+        yaml.safe_dump({"vehicle_2": {"ros__parameters": {"vehicle_id": 2, "scenario_file": str(scenario)}}})
+    )
     out = tmp_path / "by_hand"
     procs = []
     with domain.acquire() as lease:
         env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         try:
-            for argv in ([VENV_BIN / "world_node", "--ros-args", "-p", f"scenario_file:={scenario}",
-                          "-p", f"bag_dir:={out}", "-p", "progress:=false"],
-                         [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=1",
-                          "-p", f"scenario_file:={scenario}"],
-                         [VENV_BIN / "vehicle_node", "--ros-args", "--params-file", str(params)],
-                         [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=3"]):
-                procs.append(subprocess.Popen([str(a) for a in argv], env=env, stdout=subprocess.PIPE,
-                                              stderr=subprocess.PIPE, text=True))
+            for argv in (
+                [
+                    VENV_BIN / "world_node",
+                    "--ros-args",
+                    "-p",
+                    f"scenario_file:={scenario}",
+                    "-p",
+                    f"bag_dir:={out}",
+                    "-p",
+                    "progress:=false",
+                ],
+                [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=1", "-p", f"scenario_file:={scenario}"],
+                [VENV_BIN / "vehicle_node", "--ros-args", "--params-file", str(params)],
+                [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=3"],
+            ):
+                procs.append(
+                    subprocess.Popen(
+                        [str(a) for a in argv], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+                    )
+                )
             codes = [p.wait(timeout=90) for p in procs]
             assert codes == [0, 0, 0, 0], [p.stderr.read() for p in procs]
         finally:
@@ -348,29 +448,44 @@ def test_nodes_run_by_hand_one_terminal_each(tmp_path):
     assert_equals_engine(out, s)
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["vehicle_node", "--ros-args", "-p", "scenario_file:=x.yaml"],
-     "vehicle_node: error: no vehicle id: give -p vehicle_id:=N (in --ros-args) or --vehicle-ids 1,2,3"),
-    (["vehicle_node", "--vehicle-ids", "a,b"], "vehicle_node: error: --vehicle-ids 'a,b': must be comma-separated"),
-    (["vehicle_node", "--ros-args", "-p", "vehicle_id:=40", "-p", f"scenario_file:={RING}"],
-     "vehicle_node: error: vehicle_id 40: the scenario has vehicles 1..12"),
-    (["vehicle_node", "--ros-args", "-p", "vehicle_id:=4", "-p", "scenario_file:=3"],
-     "vehicle_node: error: bad parameter: Trying to set parameter 'scenario_file' to '3' of type 'INTEGER'"),
-    (["world_node"], "world_node: error: parameter scenario_file: required"),
-    (["world_node", "--ros-args", "-p", "scenario_file:=nope.yaml"],
-     "world_node: error: scenario file 'nope.yaml': no such file"),
-    (["world_node", "--ros-args", "-p", f"scenario_file:={RING}", "-p", "step_timeout:=abc"],
-     "world_node: error: bad parameter: Trying to set parameter 'step_timeout' to 'abc'"),
-    (["world_node", "--ros-args", "-p", f"scenario_file:={RING}", "-p", "time_mode:=fast"],
-     "world_node: error: parameter time_mode = 'fast': must be one of lockstep, realtime"),
-], ids=lambda v: " ".join(v) if isinstance(v, list) else "")
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (
+            ["vehicle_node", "--ros-args", "-p", "scenario_file:=x.yaml"],
+            "vehicle_node: error: no vehicle id: give -p vehicle_id:=N (in --ros-args) or --vehicle-ids 1,2,3",
+        ),
+        (["vehicle_node", "--vehicle-ids", "a,b"], "vehicle_node: error: --vehicle-ids 'a,b': must be comma-separated"),
+        (
+            ["vehicle_node", "--ros-args", "-p", "vehicle_id:=40", "-p", f"scenario_file:={RING}"],
+            "vehicle_node: error: vehicle_id 40: the scenario has vehicles 1..12",
+        ),
+        (
+            ["vehicle_node", "--ros-args", "-p", "vehicle_id:=4", "-p", "scenario_file:=3"],
+            "vehicle_node: error: bad parameter: Trying to set parameter 'scenario_file' to '3' of type 'INTEGER'",
+        ),
+        (["world_node"], "world_node: error: parameter scenario_file: required"),
+        (
+            ["world_node", "--ros-args", "-p", "scenario_file:=nope.yaml"],
+            "world_node: error: scenario file 'nope.yaml': no such file",
+        ),
+        (
+            ["world_node", "--ros-args", "-p", f"scenario_file:={RING}", "-p", "step_timeout:=abc"],
+            "world_node: error: bad parameter: Trying to set parameter 'step_timeout' to 'abc'",
+        ),
+        (
+            ["world_node", "--ros-args", "-p", f"scenario_file:={RING}", "-p", "time_mode:=fast"],
+            "world_node: error: parameter time_mode = 'fast': must be one of lockstep, realtime",
+        ),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else "",
+)
 def test_nodes_refuse_bad_input_with_one_line_and_exit_2(argv, message):
     from platoon_ros.ros import domain
 
     with domain.acquire() as lease:  # some of these create a node before they find the error
         env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        proc = subprocess.run([str(VENV_BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=60,
-                              env=env)
+        proc = subprocess.run([str(VENV_BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(message), proc.stderr
@@ -420,11 +535,18 @@ def test_a_vehicle_process_that_cannot_start_ends_the_run_at_once(tmp_path, monk
     code = launcher.run(s, tmp_path / "bag", vehicles_per_process=6, progress=False)
     assert code == 1
     err = capfd.readouterr().err
-    assert re.search(r"failed: the process of vehicle\(s\) \[7, 8, 9, 10, 11, 12\] \(pid \d+\) exited with "
-                     r"status 2 during the run", err), err
+    assert re.search(
+        r"failed: the process of vehicle\(s\) \[7, 8, 9, 10, 11, 12\] \(pid \d+\) exited with "
+        r"status 2 during the run",
+        err,
+    ), err
     assert "graph did not complete" not in err  # stopped at once, not by the world's graph timeout
-    assert yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
-        "rosbag2_bagfile_information"]["custom_data"]["status"] == "failed"  # not "interrupted": it says why
+    assert (
+        yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"][
+            "status"
+        ]
+        == "failed"
+    )  # not "interrupted": it says why
 
 
 def test_world_killed_hard_fails_the_run_and_keeps_the_complete_chunks(live):
@@ -446,7 +568,8 @@ def test_world_killed_hard_fails_the_run_and_keeps_the_complete_chunks(live):
     rec = bag.read_run(run.out)
     assert not rec.complete and len(rec.step) > 0 and list(rec.step) == list(range(len(rec.step)))
     ref = engine.simulate(load_scenario(RING, ["simulation.duration=3000"]))
-    assert rec.position.tobytes() == ref.position[:len(rec.step), 0].tobytes()
+    assert rec.position.tobytes() == ref.position[: len(rec.step), 0].tobytes()
+
 
 def _thread_policies(pid: int) -> dict[str, int]:
     """{thread name (tid): scheduling policy} of every thread of a process."""
@@ -459,8 +582,9 @@ def _thread_policies(pid: int) -> dict[str, int]:
     return out
 
 
-@pytest.mark.parametrize("setting,policy", [(None, os.SCHED_BATCH), ("batch", os.SCHED_BATCH),
-                                            ("normal", os.SCHED_OTHER)])
+@pytest.mark.parametrize(
+    "setting,policy", [(None, os.SCHED_BATCH), ("batch", os.SCHED_BATCH), ("normal", os.SCHED_OTHER)]
+)
 def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_path, setting, policy):
     """PLATOON_SCHED (default batch) is set before rclpy starts, so every DDS thread inherits it."""
     from platoon_ros.ros import domain
@@ -470,9 +594,13 @@ def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_pat
         env["PLATOON_SCHED"] = setting
     with domain.acquire() as lease:  # a vehicle that waits for a world that never comes
         env.update({"ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-        proc = subprocess.Popen([str(VENV_BIN / "vehicle_node"), "--ros-args", "-p", "vehicle_id:=2", "-p",
-                                 f"scenario_file:={RING}"], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [str(VENV_BIN / "vehicle_node"), "--ros-args", "-p", "vehicle_id:=2", "-p", f"scenario_file:={RING}"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             deadline = time.monotonic() + 60
             while not any(name.startswith("dds.") for name in _thread_policies(proc.pid)):  # Fast DDS's
@@ -492,8 +620,14 @@ def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_pat
 
 @pytest.mark.parametrize("prog", ["world_node", "vehicle_node"])
 def test_a_bad_scheduling_policy_is_refused_with_one_line(prog):
-    proc = subprocess.run([str(VENV_BIN / prog), "--ros-args", "-p", "vehicle_id:=1"], capture_output=True,
-                          text=True, timeout=60, env={**os.environ, "PLATOON_SCHED": "fifo"})
+    proc = subprocess.run(
+        [str(VENV_BIN / prog), "--ros-args", "-p", "vehicle_id:=1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PLATOON_SCHED": "fifo"},
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        f"{prog}: error: PLATOON_SCHED = 'fifo': must be one of batch, normal"], proc.stderr
+        f"{prog}: error: PLATOON_SCHED = 'fifo': must be one of batch, normal"
+    ], proc.stderr

@@ -52,9 +52,12 @@ def test_domain_leases_are_exclusive_and_released(tmp_path, monkeypatch):
     with pytest.raises(domain.DomainUnavailable, match="--domain-id 41: another platoon run"):
         domain.acquire(41)
     # another process sees the lock too (flock is per open file, across processes)
-    other = subprocess.run([sys.executable, "-c", "from platoon_ros.ros import domain; domain.acquire(41)"],
-                           capture_output=True, text=True, env={"PLATOON_DOMAIN_LOCK_DIR": str(tmp_path),
-                                                                "PATH": "/usr/bin:/bin"})
+    other = subprocess.run(
+        [sys.executable, "-c", "from platoon_ros.ros import domain; domain.acquire(41)"],
+        capture_output=True,
+        text=True,
+        env={"PLATOON_DOMAIN_LOCK_DIR": str(tmp_path), "PATH": "/usr/bin:/bin"},
+    )
     assert other.returncode != 0 and "another platoon run" in other.stderr
     next(lease for lease in leases if lease.domain_id == 41).close()
     again = domain.acquire(41)
@@ -74,7 +77,6 @@ def test_run_environment_keeps_discovery_on_loopback_unless_overridden():
     env = domain.ros_environment(33, base={"PATH": "/bin"})
     assert env["ROS_DOMAIN_ID"] == "33" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM"
-    env = domain.ros_environment(33, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-                                           "ROS_STATIC_PEERS": "10.99.0.2"})
+    env = domain.ros_environment(33, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.99.0.2"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_STATIC_PEERS"] == "10.99.0.2"
     assert "FASTDDS_BUILTIN_TRANSPORTS" not in env  # a multi-host run needs its UDP transport

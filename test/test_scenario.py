@@ -1,8 +1,8 @@
 """Scenario validation: every bad input is one line naming the key, exit status 2."""
 
 import pytest
-
 from conftest import CONFIG, PAPER, platoon_cli
+
 from platoon_ros.scenario import ScenarioError, load_scenario
 
 BAD_OVERRIDES = [
@@ -62,16 +62,19 @@ def test_every_paper_scenario_loads():
         assert s["name"] == f.stem
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["run", "missing.yaml", "--out", "X"], "no such file"),
-    (["run", str(CONFIG / "ring_povm.yaml"), "--set", "model.type=foo", "--out", "X"], "model.type"),
-    (["run", str(CONFIG / "ring_povm.yaml"), "--set", "vehicles.count=-1", "--out", "X"], "vehicles.count"),
-    (["run", str(CONFIG / "ring_povm.yaml"), "--set", "simulation.dt=0", "--out", "X"], "simulation.dt"),
-    (["run", str(CONFIG / "ring_povm.yaml"), "--set", "model.a=x", "--out", "X"], "model.a"),
-    (["run", str(CONFIG / "ring_povm.yaml"), "--set", "nokey", "--out", "X"], "dotted.key=value"),
-    (["run", str(CONFIG / "ring_povm.yaml"), "--backend", "carla", "--out", "X"], "--backend"),
-    (["run", str(CONFIG / "ring_povm.yaml")], "--out"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["run", "missing.yaml", "--out", "X"], "no such file"),
+        (["run", str(CONFIG / "ring_povm.yaml"), "--set", "model.type=foo", "--out", "X"], "model.type"),
+        (["run", str(CONFIG / "ring_povm.yaml"), "--set", "vehicles.count=-1", "--out", "X"], "vehicles.count"),
+        (["run", str(CONFIG / "ring_povm.yaml"), "--set", "simulation.dt=0", "--out", "X"], "simulation.dt"),
+        (["run", str(CONFIG / "ring_povm.yaml"), "--set", "model.a=x", "--out", "X"], "model.a"),
+        (["run", str(CONFIG / "ring_povm.yaml"), "--set", "nokey", "--out", "X"], "dotted.key=value"),
+        (["run", str(CONFIG / "ring_povm.yaml"), "--backend", "carla", "--out", "X"], "--backend"),
+        (["run", str(CONFIG / "ring_povm.yaml")], "--out"),
+    ],
+)
 def test_cli_bad_input_is_one_line_exit_2(args, needle, tmp_path):
     args = [str(tmp_path / a) if a == "X" else a for a in args]
     proc = platoon_cli(*args)
@@ -97,7 +100,9 @@ def test_closed_pipe_is_not_a_traceback(tmp_path):
     from conftest import VENV_BIN
 
     out = tmp_path / "bag"
-    assert platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--backend", "inprocess", "--out", str(out)).returncode == 0
+    assert (
+        platoon_cli("run", str(CONFIG / "ring_povm.yaml"), "--backend", "inprocess", "--out", str(out)).returncode == 0
+    )
     bags = " ".join([str(out)] * 80)  # > 64 KiB of JSON, more than a pipe buffers
     cmd = f"{VENV_BIN / 'platoon'} analyze {bags} --json | head -c 1 >/dev/null"
     proc = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120)

@@ -73,27 +73,77 @@ def make_keystore(root: Path, enclaves: list[str]) -> Path:
     for d in ("public", "private", "enclaves"):
         (ks / d).mkdir(parents=True)
     openssl("ecparam", "-name", "prime256v1", "-genkey", "-noout", "-out", "private/ca.key.pem", cwd=ks)
-    openssl("req", "-x509", "-new", "-key", "private/ca.key.pem", "-out", "public/ca.cert.pem", "-days", "30",
-            "-subj", "/CN=platoon_ros test CA", cwd=ks)
+    openssl(
+        "req",
+        "-x509",
+        "-new",
+        "-key",
+        "private/ca.key.pem",
+        "-out",
+        "public/ca.cert.pem",
+        "-days",
+        "30",
+        "-subj",
+        "/CN=platoon_ros test CA",
+        cwd=ks,
+    )
     for name in ("identity_ca", "permissions_ca"):
         shutil.copy(ks / "public/ca.cert.pem", ks / f"public/{name}.cert.pem")
     (ks / "enclaves/governance.xml").write_text(GOVERNANCE)
-    openssl("smime", "-sign", "-text", "-in", "governance.xml", "-out", "governance.p7s", "-signer",
-            "../public/ca.cert.pem", "-inkey", "../private/ca.key.pem", cwd=ks / "enclaves")
+    openssl(
+        "smime",
+        "-sign",
+        "-text",
+        "-in",
+        "governance.xml",
+        "-out",
+        "governance.p7s",
+        "-signer",
+        "../public/ca.cert.pem",
+        "-inkey",
+        "../private/ca.key.pem",
+        cwd=ks / "enclaves",
+    )
     for enclave in enclaves:
         d = ks / "enclaves" / enclave.strip("/")
         d.mkdir(parents=True)
         cn = enclave.strip("/").replace("/", "_")
         openssl("ecparam", "-name", "prime256v1", "-genkey", "-noout", "-out", "key.pem", cwd=d)
         openssl("req", "-new", "-key", "key.pem", "-out", "req.csr", "-subj", f"/CN={cn}", cwd=d)
-        openssl("x509", "-req", "-in", "req.csr", "-CA", str(ks / "public/ca.cert.pem"), "-CAkey",
-                str(ks / "private/ca.key.pem"), "-CAcreateserial", "-out", "cert.pem", "-days", "30", cwd=d)
+        openssl(
+            "x509",
+            "-req",
+            "-in",
+            "req.csr",
+            "-CA",
+            str(ks / "public/ca.cert.pem"),
+            "-CAkey",
+            str(ks / "private/ca.key.pem"),
+            "-CAcreateserial",
+            "-out",
+            "cert.pem",
+            "-days",
+            "30",
+            cwd=d,
+        )
         for name in ("identity_ca", "permissions_ca"):
             shutil.copy(ks / "public/ca.cert.pem", d / f"{name}.cert.pem")
         shutil.copy(ks / "enclaves/governance.p7s", d / "governance.p7s")
         (d / "permissions.xml").write_text(PERMISSIONS.format(enclave=enclave, cn=cn))
-        openssl("smime", "-sign", "-text", "-in", "permissions.xml", "-out", "permissions.p7s", "-signer",
-                str(ks / "public/ca.cert.pem"), "-inkey", str(ks / "private/ca.key.pem"), cwd=d)
+        openssl(
+            "smime",
+            "-sign",
+            "-text",
+            "-in",
+            "permissions.xml",
+            "-out",
+            "permissions.p7s",
+            "-signer",
+            str(ks / "public/ca.cert.pem"),
+            "-inkey",
+            str(ks / "private/ca.key.pem"),
+            cwd=d,
+        )
         openssl("verify", "-CAfile", str(ks / "public/ca.cert.pem"), "cert.pem", cwd=d)
     return ks
 
@@ -129,19 +179,37 @@ def keystore(tmp_path_factory):
 
 @pytest.mark.parametrize("strategy", ["Enforce", "Permissive"])
 def test_the_wheels_fast_dds_has_no_security_plugins(keystore, strategy):
-    out = create_node({"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": strategy,
-                       "ROS_SECURITY_KEYSTORE": str(keystore), "ROS_SECURITY_ENCLAVE_OVERRIDE": "/talker"})
+    out = create_node(
+        {
+            "ROS_SECURITY_ENABLE": "true",
+            "ROS_SECURITY_STRATEGY": strategy,
+            "ROS_SECURITY_KEYSTORE": str(keystore),
+            "ROS_SECURITY_ENCLAVE_OVERRIDE": "/talker",
+        }
+    )
     assert out.startswith("FAILED") and NO_SECURITY in out, out
 
 
 def test_enforce_without_an_enclave_refuses_to_start(keystore):
-    out = create_node({"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce",
-                       "ROS_SECURITY_KEYSTORE": str(keystore), "ROS_SECURITY_ENCLAVE_OVERRIDE": "/nobody"})
+    out = create_node(
+        {
+            "ROS_SECURITY_ENABLE": "true",
+            "ROS_SECURITY_STRATEGY": "Enforce",
+            "ROS_SECURITY_KEYSTORE": str(keystore),
+            "ROS_SECURITY_ENCLAVE_OVERRIDE": "/nobody",
+        }
+    )
     assert out.startswith("FAILED") and "enclaves/nobody' does not exist" in out, out
 
 
 def test_permissive_without_an_enclave_runs_unsecured(keystore):
     """Permissive mode falls back to plain DDS when it finds no enclave: never use it to mean 'secure'."""
-    out = create_node({"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Permissive",
-                       "ROS_SECURITY_KEYSTORE": str(keystore), "ROS_SECURITY_ENCLAVE_OVERRIDE": "/nobody"})
+    out = create_node(
+        {
+            "ROS_SECURITY_ENABLE": "true",
+            "ROS_SECURITY_STRATEGY": "Permissive",
+            "ROS_SECURITY_KEYSTORE": str(keystore),
+            "ROS_SECURITY_ENCLAVE_OVERRIDE": "/nobody",
+        }
+    )
     assert out == "CREATED", out

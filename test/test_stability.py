@@ -5,23 +5,26 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
-
-from conftest import PAPER
-from platoon_ros import engine
 import paper_laws as control
-from platoon_ros.model import delay as dl, stability as st, string_stability as ss
+import pytest
+from conftest import PAPER
+
+from platoon_ros import engine
+from platoon_ros.model import delay as dl
+from platoon_ros.model import stability as st
+from platoon_ros.model import string_stability as ss
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, headways
 from platoon_ros.scenario import load_scenario, resolve
 
-VP = math.pi / 3          # the paper's V'(22)
+VP = math.pi / 3  # the paper's V'(22)
 COSINE = CosineOV(7.0, 37.0, 20.0)
 RING = {"ring_length": 264.0}
 BOTH = ("leader", "predecessor")
 
 
 # --------------------------------------------------------------------------- the paper's claims (N = 12)
+
 
 @pytest.mark.parametrize("a, stable", [(0.4, False), (0.8, False), (1.6, False), (2.4, True)])
 def test_sim1_1_ovm(a, stable):
@@ -58,9 +61,9 @@ def test_sim1_3_tovm_stable_fovm_unstable(a, b):
     """The paper's claim holds at N = 12, although Theorem 3.3 (asymptotic) calls these T-OVM pairs unstable."""
     assert st.ring_max_real_part("tovm", a, b, 12, VP) < 0
     assert st.ring_spectral_radius("tovm", a, b, 12, VP, 0.1) < 1
-    assert not st.ring_criterion("tovm", a, b, VP).stable       # (a+b)^2/a = 1.8 < 2.094
+    assert not st.ring_criterion("tovm", a, b, VP).stable  # (a+b)^2/a = 1.8 < 2.094
     assert st.ring_max_real_part("fovm", a, b, 12, VP) > 0
-    assert not st.ring_criterion("fovm", a, b, VP).stable       # a + 2b < 2 V'
+    assert not st.ring_criterion("fovm", a, b, VP).stable  # a + 2b < 2 V'
 
 
 def test_tovm_criterion_is_the_large_n_limit():
@@ -70,6 +73,7 @@ def test_tovm_criterion_is_the_large_n_limit():
 
 
 # --------------------------------------------------------------------------- the Jacobian is the engine's law
+
 
 def _numeric_ring_jacobian(model, a, b, n=12, L=264.0, eps=1e-6):
     """Central differences of the paper's laws (paper_laws) about the uniform equilibrium."""
@@ -83,8 +87,7 @@ def _numeric_ring_jacobian(model, a, b, n=12, L=264.0, eps=1e-6):
         second[:-1] = x[2:]
         second[-1] = x[0] + L
         out = np.empty(n)
-        out[:-1] = control.follower_acceleration(model, COSINE, a, b, x[:-1], v[:-1], x[1:], x[-1], second,
-                                                 to_leader)
+        out[:-1] = control.follower_acceleration(model, COSINE, a, b, x[:-1], v[:-1], x[1:], x[-1], second, to_leader)
         out[-1] = control.ring_leader_acceleration(model, COSINE, a, b, x[-1], v[-1], x[0] + L, x[1] + L)
         return out
 
@@ -124,6 +127,7 @@ def test_batched_equals_scalar():
 
 # --------------------------------------------------------------------------- growth rates against the engine
 
+
 def _deviation_energy(result, eq, ring_length):
     h = headways(result.position[:, 0], ring_length)
     return ((h - eq.headway) ** 2).sum(axis=1) + ((result.velocity[:, 0] - eq.velocity) ** 2).sum(axis=1)
@@ -148,9 +152,14 @@ GROWTH_CASES = [  # (file, duration, fit from, perturbation half-range, continuo
 
 @pytest.mark.parametrize("name, duration, t0, eps, cont_ok", GROWTH_CASES)
 def test_growth_rate_matches_prediction(name, duration, t0, eps, cont_ok):
-    s = load_scenario(PAPER / f"{name}.yaml", [f"simulation.duration={duration}",
-                                                f"initial.perturbation.position=[0.0, {eps:.3e}]",
-                                                f"initial.perturbation.velocity=[0.0, {eps:.3e}]"])
+    s = load_scenario(
+        PAPER / f"{name}.yaml",
+        [
+            f"simulation.duration={duration}",
+            f"initial.perturbation.position=[0.0, {eps:.3e}]",
+            f"initial.perturbation.velocity=[0.0, {eps:.3e}]",
+        ],
+    )
     p = Platoon.from_scenario(s)
     lin = st.linearise_about(st.platoon_terms(p.model, p.a, p.b, 12, True, 264.0), p.V, **RING)
     discrete = math.log(st.spectral_radius(lin, p.dt)) / p.dt
@@ -163,14 +172,25 @@ def test_growth_rate_matches_prediction(name, duration, t0, eps, cont_ok):
 def test_engine_equals_one_step_map_with_delay_line():
     """Triangular V is linear on (7, 37): the engine's deviations are exactly P^j z0, delay line included."""
     n, d = 4, 3
-    s = resolve({"name": "t", "road": {"type": "ring", "length": 88.0}, "vehicles": {"count": n},
-                 "model": {"type": "tovm", "a": 1.0, "b": 0.3}, "optimal_velocity": {"type": "triangular"},
-                 "initial": {"perturbation": {"position": [0.0, 0.5], "velocity": [0.0, 0.5], "seed": 4}},
-                 "simulation": {"dt": 0.1, "duration": 20.0},
-                 "network": {"leader": {"delay": 0.1 * d}, "predecessor": {"delay": 0.1}}})
+    s = resolve(
+        {
+            "name": "t",
+            "road": {"type": "ring", "length": 88.0},
+            "vehicles": {"count": n},
+            "model": {"type": "tovm", "a": 1.0, "b": 0.3},
+            "optimal_velocity": {"type": "triangular"},
+            "initial": {"perturbation": {"position": [0.0, 0.5], "velocity": [0.0, 0.5], "seed": 4}},
+            "simulation": {"dt": 0.1, "duration": 20.0},
+            "network": {"leader": {"delay": 0.1 * d}, "predecessor": {"delay": 0.1}},
+        }
+    )
     p = Platoon.from_scenario(s)
-    lin = st.linearise_about(st.platoon_terms("tovm", 1.0, 0.3, n, True, 88.0), p.V,
-                             {"leader": 0.1 * d, "predecessor": 0.1}, ring_length=88.0)
+    lin = st.linearise_about(
+        st.platoon_terms("tovm", 1.0, 0.3, n, True, 88.0),
+        p.V,
+        {"leader": 0.1 * d, "predecessor": 0.1},
+        ring_length=88.0,
+    )
     eq = lin.equilibrium
     P, hist = st.one_step_map(lin, 0.1)
     r = engine.simulate(s)
@@ -188,6 +208,7 @@ def test_engine_equals_one_step_map_with_delay_line():
 
 
 # --------------------------------------------------------------------------- delay: roots and equilibria
+
 
 def test_delayed_equilibrium_balances_every_law():
     terms = st.platoon_terms("tovm", 0.8, 0.4, 12, True, 264.0)
@@ -208,8 +229,7 @@ def test_povm_leader_delay_equilibrium_in_closed_form():
 
 
 def test_chebyshev_roots_are_refined_roots_and_converge():
-    lin = st.linearise_about(st.platoon_terms("ovm", 2.4, 0.0, 12, True, 264.0), COSINE, {"predecessor": 0.7},
-                             **RING)
+    lin = st.linearise_about(st.platoon_terms("ovm", 2.4, 0.0, 12, True, 264.0), COSINE, {"predecessor": 0.7}, **RING)
     r10, r24 = dl.rightmost_roots(lin, M=10), dl.rightmost_roots(lin, M=20)
     assert r10.max_real_part == pytest.approx(r24.max_real_part, abs=1e-10)
     for lam in r24.roots[:4]:
@@ -235,17 +255,24 @@ def test_povm_stays_linearly_stable_under_every_leader_delay():
 def _symmetric_ring(n, a, tau, dt, duration, eps=1e-4):
     """OVM ring with every link delayed alike: the delayed equilibrium stays uniform, so the uniform start
     differs from it only by a uniform velocity offset, and the engine sees the small-signal modes."""
-    return resolve({"name": "t", "road": {"type": "ring", "length": 22.0 * n}, "vehicles": {"count": n},
-                    "model": {"type": "ovm", "a": a},
-                    "initial": {"perturbation": {"position": [0.0, eps], "velocity": [0.0, eps], "seed": 3}},
-                    "simulation": {"dt": dt, "duration": duration},
-                    "network": {lk: {"delay": float(tau)} for lk in BOTH}})
+    return resolve(
+        {
+            "name": "t",
+            "road": {"type": "ring", "length": 22.0 * n},
+            "vehicles": {"count": n},
+            "model": {"type": "ovm", "a": a},
+            "initial": {"perturbation": {"position": [0.0, eps], "velocity": [0.0, eps], "seed": 3}},
+            "simulation": {"dt": dt, "duration": duration},
+            "network": {lk: {"delay": float(tau)} for lk in BOTH},
+        }
+    )
 
 
 def _engine_rate(n, a, tau, dt):
     s = _symmetric_ring(n, a, tau, dt, 300.0)
-    eq = st.equilibrium(st.platoon_terms("ovm", a, 0.0, n, True, 22.0 * n), COSINE, {lk: tau for lk in BOTH},
-                        ring_length=22.0 * n)
+    eq = st.equilibrium(
+        st.platoon_terms("ovm", a, 0.0, n, True, 22.0 * n), COSINE, {lk: tau for lk in BOTH}, ring_length=22.0 * n
+    )
     return _measured_rate(engine.simulate(s), eq, 22.0 * n, 100.0)
 
 
@@ -281,10 +308,17 @@ def test_critical_delay_leader_link_tovm_nonuniform_equilibrium():
     ratios = []
     for fac in (0.8, 1.25):
         tau = round(fac * crit.value / dt) * dt
-        s = resolve({"name": "t", "road": {"type": "ring", "length": 66.0}, "vehicles": {"count": 3},
-                     "model": {"type": "tovm", "a": 0.5, "b": 0.2},
-                     "initial": {"perturbation": {"position": [0.0, 0.01], "velocity": [0.0, 0.01], "seed": 3}},
-                     "simulation": {"dt": dt, "duration": 300.0}, "network": {"leader": {"delay": tau}}})
+        s = resolve(
+            {
+                "name": "t",
+                "road": {"type": "ring", "length": 66.0},
+                "vehicles": {"count": 3},
+                "model": {"type": "tovm", "a": 0.5, "b": 0.2},
+                "initial": {"perturbation": {"position": [0.0, 0.01], "velocity": [0.0, 0.01], "seed": 3}},
+                "simulation": {"dt": dt, "duration": 300.0},
+                "network": {"leader": {"delay": tau}},
+            }
+        )
         eq = st.equilibrium(terms, COSINE, {"leader": tau}, **kw)
         E = _deviation_energy(engine.simulate(s), eq, 66.0)
         ratios.append(E[-1] / E[0])
@@ -300,8 +334,10 @@ def test_no_critical_delay_on_the_papers_ring_for_povm():
 
 # --------------------------------------------------------------------------- safe delay
 
-@pytest.mark.parametrize("name, a, b", [("sim1_1_povm_a0p4", 0.4, 0.0), ("sim1_1_povm_a0p4", 0.2, 0.0),
-                                        ("sim1_2_tovm_a0p1_b0p5", 0.05, 0.1)])
+
+@pytest.mark.parametrize(
+    "name, a, b", [("sim1_1_povm_a0p4", 0.4, 0.0), ("sim1_1_povm_a0p4", 0.2, 0.0), ("sim1_2_tovm_a0p1_b0p5", 0.05, 0.1)]
+)
 def test_safe_delay_no_collision_below_collision_above(name, a, b):
     from platoon_ros.safe_delay import safe_delay
 
@@ -311,8 +347,11 @@ def test_safe_delay_no_collision_below_collision_above(name, a, b):
     assert 0 < steps < 300
     assert r.min_headway_safe[0] >= 5.0 > r.min_headway_above[0]
     for d, collides in ((steps, False), (steps + 1, True)):
-        run = engine.simulate(load_scenario(PAPER / f"{name}.yaml", [f"model.a={a}", f"model.b={b}",
-                                                                     f"network.leader.delay={d * 0.1:.6f}"]))
+        run = engine.simulate(
+            load_scenario(
+                PAPER / f"{name}.yaml", [f"model.a={a}", f"model.b={b}", f"network.leader.delay={d * 0.1:.6f}"]
+            )
+        )
         assert bool(run.collisions) == collides
 
 
@@ -351,8 +390,7 @@ def test_open_road_amplitudes_match_frequency_response(name, tmp_path):
 
     s = load_scenario(PAPER / f"{name}.yaml")
     p = Platoon.from_scenario(s)
-    lin = st.linearise_about(st.platoon_terms(p.model, p.a, p.b, p.count, False), p.V,
-                             leader_velocity=p.leader["v0"])
+    lin = st.linearise_about(st.platoon_terms(p.model, p.a, p.b, p.count, False), p.V, leader_velocity=p.leader["v0"])
     A, period = p.leader["amplitude"], p.leader["period"]
     lo, hi, within = ss.linear_range(lin, p.V, A, period, p.dt)
     assert within and lo > 7.0 and hi < 37.0  # the 5 m/s sinusoids stay on V_I's linear branch

@@ -12,9 +12,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import yaml
-
 from conftest import CONFIG, PAPER, VENV_BIN, platoon_cli
-from platoon_ros.model import delay as dl, stability as st
+
+from platoon_ros.model import delay as dl
+from platoon_ros.model import stability as st
 from platoon_ros.model.optimal_velocity import CosineOV
 from platoon_ros.model.platoon import Platoon, headways
 
@@ -32,11 +33,13 @@ def test_ring_report_text_and_json_agree_with_the_model():
     assert proc.returncode == 0, proc.stderr
     assert "-> unstable" in proc.stdout and "Theorem 3.1" in proc.stdout
     r = _json(str(PAPER / "sim1_1_ovm_a1p6.yaml"))
-    assert r["continuous"]["max_real_part"] == pytest.approx(st.ring_max_real_part("ovm", 1.6, 0.0, 12, math.pi / 3),
-                                                             abs=1e-12)
+    assert r["continuous"]["max_real_part"] == pytest.approx(
+        st.ring_max_real_part("ovm", 1.6, 0.0, 12, math.pi / 3), abs=1e-12
+    )
     assert r["continuous"]["verdict"] == "unstable" and r["discrete"]["verdict"] == "unstable"
-    assert r["discrete"]["spectral_radius"] == pytest.approx(st.ring_spectral_radius("ovm", 1.6, 0, 12, math.pi / 3,
-                                                                                     0.1), abs=1e-12)
+    assert r["discrete"]["spectral_radius"] == pytest.approx(
+        st.ring_spectral_radius("ovm", 1.6, 0, 12, math.pi / 3, 0.1), abs=1e-12
+    )
     assert r["criterion"]["agrees_with_finite_N"] is True
 
 
@@ -62,13 +65,21 @@ def test_delayed_scenario_answers_for_that_delay():
 
 def test_critical_and_safe_delay_options(tmp_path):
     scen = tmp_path / "small.yaml"
-    scen.write_text(yaml.safe_dump({"road": {"type": "ring", "length": 66.0}, "vehicles": {"count": 3},
-                                    "model": {"type": "tovm", "a": 0.5, "b": 0.2}}))
+    scen.write_text(
+        yaml.safe_dump(
+            {
+                "road": {"type": "ring", "length": 66.0},
+                "vehicles": {"count": 3},
+                "model": {"type": "tovm", "a": 0.5, "b": 0.2},
+            }
+        )
+    )
     r = _json(str(scen), "--critical-delay")
     cd = r["critical_delay"]["leader"]
     terms = st.platoon_terms("tovm", 0.5, 0.2, 3, True, 66.0)
-    assert cd["continuous"] == pytest.approx(dl.critical_delay(terms, COSINE, "leader",
-                                                               {"ring_length": 66.0}).value, abs=1e-5)
+    assert cd["continuous"] == pytest.approx(
+        dl.critical_delay(terms, COSINE, "leader", {"ring_length": 66.0}).value, abs=1e-5
+    )
     assert cd["discrete_steps"] == 11
     r = _json(str(PAPER / "sim1_1_povm_a0p4.yaml"), "--safe-delay")
     assert 0 < r["safe_delay"]["steps"][0] < 300
@@ -96,14 +107,17 @@ def test_measure_compares_a_bag_with_the_prediction(tmp_path):
     assert proc.returncode == 2 and "only open-road" in proc.stderr
 
 
-@pytest.mark.parametrize("args, message", [
-    (["no_such.yaml"], "no such file"),
-    ([str(CONFIG / "ring_povm.yaml"), "--set", "model.a=-1"], "model.a"),
-    ([str(CONFIG / "ring_povm.yaml"), "--set", "network.leader.delay=abc"], "network.leader.delay"),
-    ([str(CONFIG / "ring_povm.yaml"), "--bogus"], "unrecognized arguments"),
-    ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--measure", "/nonexistent/bag"], "no such file"),
-    ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--set", "leader.v0=40"], "no follower gap has V(g)"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["no_such.yaml"], "no such file"),
+        ([str(CONFIG / "ring_povm.yaml"), "--set", "model.a=-1"], "model.a"),
+        ([str(CONFIG / "ring_povm.yaml"), "--set", "network.leader.delay=abc"], "network.leader.delay"),
+        ([str(CONFIG / "ring_povm.yaml"), "--bogus"], "unrecognized arguments"),
+        ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--measure", "/nonexistent/bag"], "no such file"),
+        ([str(PAPER / "open_ovm_a1p2_p10.yaml"), "--set", "leader.v0=40"], "no follower gap has V(g)"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(args, message):
     proc = platoon_cli("stability", *args)
     assert proc.returncode == 2
@@ -159,6 +173,7 @@ def test_cli_plots_open_road(tmp_path):
 
 # --------------------------------------------------------------------------- the ROS runtime (slow)
 
+
 @pytest.mark.slow
 @pytest.mark.parametrize("steps, grows", [(6, False), (10, True)])
 def test_delayed_ring_on_ros_lockstep_matches_discrete_prediction(tmp_path, steps, grows):
@@ -168,17 +183,39 @@ def test_delayed_ring_on_ros_lockstep_matches_discrete_prediction(tmp_path, step
 
     tau = steps * 0.1
     scen = tmp_path / "delayed.yaml"
-    scen.write_text(yaml.safe_dump({
-        "name": "delayed", "road": {"type": "ring", "length": 66.0}, "vehicles": {"count": 3},
-        "model": {"type": "ovm", "a": 1.2},
-        "initial": {"perturbation": {"position": [0.0, 1.0e-4], "velocity": [0.0, 1.0e-4], "seed": 3}},
-        "simulation": {"dt": 0.1, "duration": 200.0, "time_mode": "lockstep"},
-        "network": {"leader": {"delay": tau}, "predecessor": {"delay": tau}}}))
+    scen.write_text(
+        yaml.safe_dump(
+            {
+                "name": "delayed",
+                "road": {"type": "ring", "length": 66.0},
+                "vehicles": {"count": 3},
+                "model": {"type": "ovm", "a": 1.2},
+                "initial": {"perturbation": {"position": [0.0, 1.0e-4], "velocity": [0.0, 1.0e-4], "seed": 3}},
+                "simulation": {"dt": 0.1, "duration": 200.0, "time_mode": "lockstep"},
+                "network": {"leader": {"delay": tau}, "predecessor": {"delay": tau}},
+            }
+        )
+    )
     out = tmp_path / "bag"
-    proc = subprocess.Popen([str(VENV_BIN / "platoon"), "run", str(scen), "--backend", "ros", "--out", str(out),
-                             "--vehicles-per-process", "3", "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    proc = subprocess.Popen(
+        [
+            str(VENV_BIN / "platoon"),
+            "run",
+            str(scen),
+            "--backend",
+            "ros",
+            "--out",
+            str(out),
+            "--vehicles-per-process",
+            "3",
+            "--no-progress",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     try:
         _, err = proc.communicate(timeout=900)
         assert proc.returncode == 0, err

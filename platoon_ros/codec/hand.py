@@ -51,8 +51,9 @@ def _pad(buf: bytearray, align: int) -> None:
 
 
 # ----- VehicleState --------------------------------------------------------------------------------------
-def encode_vehicle_state(stamp_ns: int, vehicle_id: int, position: float, velocity: float, acceleration: float,
-                         step: int, frame_id: str = "") -> bytes:
+def encode_vehicle_state(
+    stamp_ns: int, vehicle_id: int, position: float, velocity: float, acceleration: float, step: int, frame_id: str = ""
+) -> bytes:
     """platoon_msgs/msg/VehicleState. The stamp must lie in Time's range (it is a run's time)."""
     if not frame_id:
         sec, nsec = divmod(stamp_ns, NS)
@@ -91,8 +92,11 @@ def _command_pack(mode: bytes):
     if got is None:
         if len(_COMMAND_PACKS) >= 64:  # a vehicle has a handful of modes; never grow without bound
             _COMMAND_PACKS.clear()
-        got = _COMMAND_PACKS[mode] = (struct.Struct(f"<4siiIB3xI4xQdI{len(mode) + 1}s").pack, len(mode) + 1,
-                                      bytes(mode) + b"\x00")
+        got = _COMMAND_PACKS[mode] = (
+            struct.Struct(f"<4siiIB3xI4xQdI{len(mode) + 1}s").pack,
+            len(mode) + 1,
+            bytes(mode) + b"\x00",
+        )
     return got
 
 
@@ -109,10 +113,17 @@ def decode_command(data) -> tuple[int, int, int, float, str]:
     size = _COMMAND_EXACT.size
     if size <= len(data) <= MAX_COMMAND_BYTES and type(data) is bytes:
         enc, sec, nsec, flen, nul, vid, step, acc, mlen = _COMMAND_EXACT.unpack_from(data)
-        if (enc == CDR_LE and flen == 1 and nul == 0 and nsec < NS and 1 <= mlen <= MAX_MODE + 1
-                and 0 <= len(data) - size - mlen <= 7 and data[size + mlen - 1] == 0):
+        if (
+            enc == CDR_LE
+            and flen == 1
+            and nul == 0
+            and nsec < NS
+            and 1 <= mlen <= MAX_MODE + 1
+            and 0 <= len(data) - size - mlen <= 7
+            and data[size + mlen - 1] == 0
+        ):
             try:
-                mode = data[size:size + mlen - 1].decode("utf-8")
+                mode = data[size : size + mlen - 1].decode("utf-8")
             except UnicodeDecodeError:
                 mode = "\x00"
             if "\x00" not in mode:

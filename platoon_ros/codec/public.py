@@ -76,25 +76,33 @@ def _clamp(value: int, low: int, high: int) -> int:
 def _header(stamp_ns: int, frame_id: str = ""):
     t = typestore().types
     sec, nsec = clamp_stamp(stamp_ns)
-    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
-                                    frame_id=_text(frame_id))
+    return t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=_text(frame_id)
+    )
 
 
-def encode_event(stamp_ns: int, step: int, category: int, kind: str, vehicle_id: int, value: float,
-                 detail: str) -> bytes:
+def encode_event(
+    stamp_ns: int, step: int, category: int, kind: str, vehicle_id: int, value: float, detail: str
+) -> bytes:
     """platoon_msgs/msg/WorldEvent. Total: integers are clamped into their fields' ranges, kind
     and detail cut to ``MAX_KIND`` / ``MAX_DETAIL`` characters (an event reports bad input)."""
     if len(detail) > MAX_DETAIL:
-        detail = detail[:MAX_DETAIL - 3] + "..."
+        detail = detail[: MAX_DETAIL - 3] + "..."
     msg = typestore().types[WORLD_EVENT](
-        header=_header(stamp_ns), step=_clamp(int(step), 0, _U64), category=_clamp(int(category), 0, 255),
-        kind=_text(kind[:MAX_KIND]), vehicle_id=_clamp(int(vehicle_id), 0, _U32), value=float(value),
-        detail=_text(detail))
+        header=_header(stamp_ns),
+        step=_clamp(int(step), 0, _U64),
+        category=_clamp(int(category), 0, 255),
+        kind=_text(kind[:MAX_KIND]),
+        vehicle_id=_clamp(int(vehicle_id), 0, _U32),
+        value=float(value),
+        detail=_text(detail),
+    )
     return encode(WORLD_EVENT, msg)
 
 
-def decode_event(data, max_kind: int = 4 * MAX_KIND, max_detail: int = 4 * MAX_DETAIL,
-                 max_bytes: int = MAX_EVENT_BYTES) -> tuple[int, int, int, str, int, float, str]:
+def decode_event(
+    data, max_kind: int = 4 * MAX_KIND, max_detail: int = 4 * MAX_DETAIL, max_bytes: int = MAX_EVENT_BYTES
+) -> tuple[int, int, int, str, int, float, str]:
     """(stamp_ns, step, category, kind, vehicle_id, value, detail), or :class:`Malformed`.
     The limits are in UTF-8 bytes; the defaults admit whatever :func:`encode_event` writes."""
     c = Reader(data, max_bytes, "event")

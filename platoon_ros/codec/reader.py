@@ -74,7 +74,7 @@ class Reader:
         end = self.off + n
         if end > len(self.data) or self.data[end - 1] != 0:
             raise Malformed(f"{self.what}: {field} runs past the message or lacks its NUL")
-        raw = self.data[self.off:end - 1]
+        raw = self.data[self.off : end - 1]
         self.off = end
         try:
             text = raw.decode("utf-8")

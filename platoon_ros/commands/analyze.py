@@ -10,23 +10,44 @@ from platoon_ros.jsonout import dumps
 def add_parser(sub) -> None:
     from platoon_ros.analysis import DEFAULT_EPSILON, DEFAULT_TRANSIENT
 
-    p = sub.add_parser("analyze", help="headway oscillation, collisions, convergence, growth rate of recorded runs",
-                       description="Analyse recorded runs from their bags alone (the scenario comes from "
-                                   "/world/scenario). Several bags are compared side by side. Metrics: README "
-                                   "'Analysis metrics'.")
+    p = sub.add_parser(
+        "analyze",
+        help="headway oscillation, collisions, convergence, growth rate of recorded runs",
+        description="Analyse recorded runs from their bags alone (the scenario comes from "
+        "/world/scenario). Several bags are compared side by side. Metrics: README "
+        "'Analysis metrics'.",
+    )
     p.add_argument("bags", nargs="*", metavar="BAG", help="bag directory or .mcap file")
-    p.add_argument("--live", action="store_true", help="instead of bags, analyse the run on the ROS 2 domain "
-                   "(/world/scenario, /world/states, e.g. from 'platoon replay') once it is complete")
-    p.add_argument("--timeout", type=float, metavar="S", help="--live: give up waiting after S seconds and "
-                   "analyse what arrived")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="instead of bags, analyse the run on the ROS 2 domain "
+        "(/world/scenario, /world/states, e.g. from 'platoon replay') once it is complete",
+    )
+    p.add_argument(
+        "--timeout", type=float, metavar="S", help="--live: give up waiting after S seconds and analyse what arrived"
+    )
     p.add_argument("--domain-id", type=int, metavar="ID", help="--live: ROS domain (default: $ROS_DOMAIN_ID)")
-    p.add_argument("--json", action="store_true", help="print the metrics as strict JSON (a list, one object per bag; a non-finite "
-                   "number is null)")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the metrics as strict JSON (a list, one object per bag; a non-finite number is null)",
+    )
     p.add_argument("--plot", metavar="DIR", help="write each run's figures (PNG and SVG) under DIR/<run name>/")
-    p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT, metavar="SECONDS",
-                   help="windowed metrics ignore t < SECONDS (default: %(default)s)")
-    p.add_argument("--epsilon", type=float, default=DEFAULT_EPSILON, metavar="METRES",
-                   help="convergence band around the equilibrium headway (default: %(default)s)")
+    p.add_argument(
+        "--transient",
+        type=float,
+        default=DEFAULT_TRANSIENT,
+        metavar="SECONDS",
+        help="windowed metrics ignore t < SECONDS (default: %(default)s)",
+    )
+    p.add_argument(
+        "--epsilon",
+        type=float,
+        default=DEFAULT_EPSILON,
+        metavar="METRES",
+        help="convergence band around the equilibrium headway (default: %(default)s)",
+    )
     p.add_argument("--vehicle", type=int, metavar="I", help="vehicle of the velocity profile (default: N / 2)")
     p.set_defaults(func=main)
 
@@ -39,8 +60,13 @@ def analyze_bag(path: str, transient: float, epsilon: float):
     run = read_run(path)
     s = analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration)
     status, reason = run_status(path)
-    metrics = {"bag": str(path), "complete": bool(run.complete), "status": status, "reason": reason,
-               **analysis.analyze(s, transient, epsilon)}
+    metrics = {
+        "bag": str(path),
+        "complete": bool(run.complete),
+        "status": status,
+        "reason": reason,
+        **analysis.analyze(s, transient, epsilon),
+    }
     return s, metrics
 
 
@@ -78,14 +104,16 @@ def main(args) -> int:
         print(analysis.comparison_table(results, labels))
         for m in results:
             if not m["complete"]:
-                print(f"note: {m['bag']} was cut short (TRUNCATED); its metrics cover the {m['states']} "
-                      f"states read")
+                print(f"note: {m['bag']} was cut short (TRUNCATED); its metrics cover the {m['states']} states read")
             if m["status"] not in ("", "ok"):
-                print(f"note: {m['bag']}: the run's status is {m['status']}"
-                      + (f": {m['reason']}" if m["reason"] else ""))
+                print(
+                    f"note: {m['bag']}: the run's status is {m['status']}" + (f": {m['reason']}" if m["reason"] else "")
+                )
             for c in m["collisions"][:5]:
-                print(f"collision in {Path(m['bag']).name}: vehicle {c['vehicle']} at t = {c['time_s']:.1f} s "
-                      f"(headway {c['headway_m']:.2f} m)")
+                print(
+                    f"collision in {Path(m['bag']).name}: vehicle {c['vehicle']} at t = {c['time_s']:.1f} s "
+                    f"(headway {c['headway_m']:.2f} m)"
+                )
             if m["collision_count"] > 5:
                 print(f"  ... {m['collision_count'] - 5} more collision episode(s) in {Path(m['bag']).name}")
     if plots:
@@ -118,9 +146,13 @@ def _live(args) -> int:
     from platoon_ros.ros.analysis_node import analyze_live
 
     try:
-        m = analyze_live(args.transient, args.epsilon, args.timeout, args.domain_id,
-                         ready=lambda: print("listening on /world/scenario and /world/states", file=sys.stderr,
-                                             flush=True))
+        m = analyze_live(
+            args.transient,
+            args.epsilon,
+            args.timeout,
+            args.domain_id,
+            ready=lambda: print("listening on /world/scenario and /world/states", file=sys.stderr, flush=True),
+        )
     except RuntimeError as err:
         print(f"platoon analyze: {err}", file=sys.stderr)
         return EXIT_FAILED

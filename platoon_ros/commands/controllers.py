@@ -6,9 +6,12 @@ import json
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("controllers", help="list the registered controllers (built-in and plugins)",
-                       description="List every registered controller (model.type) with its parameters, "
-                                   "defaults, ranges and the broadcasts it reads.")
+    p = sub.add_parser(
+        "controllers",
+        help="list the registered controllers (built-in and plugins)",
+        description="List every registered controller (model.type) with its parameters, "
+        "defaults, ranges and the broadcasts it reads.",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=main)
 

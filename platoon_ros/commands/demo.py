@@ -8,15 +8,23 @@ import numpy as np
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("demo", help="the headline comparison: ring road, N = 12, OVM vs P-OVM at the same a",
-                       description="Run the ring road (N = 12, L = 264 m) under OVM and P-OVM at the same "
-                                   "sensitivity a, record both, and say whether the perturbation grew or decayed.")
-    p.add_argument("--out", default="runs/demo", metavar="DIR",
-                   help="parent directory of the two bags and the plots (default: %(default)s); an earlier demo "
-                        "there is replaced: exactly the files its DIR/.platoon-manifest.json lists")
+    p = sub.add_parser(
+        "demo",
+        help="the headline comparison: ring road, N = 12, OVM vs P-OVM at the same a",
+        description="Run the ring road (N = 12, L = 264 m) under OVM and P-OVM at the same "
+        "sensitivity a, record both, and say whether the perturbation grew or decayed.",
+    )
+    p.add_argument(
+        "--out",
+        default="runs/demo",
+        metavar="DIR",
+        help="parent directory of the two bags and the plots (default: %(default)s); an earlier demo "
+        "there is replaced: exactly the files its DIR/.platoon-manifest.json lists",
+    )
     p.add_argument("-a", "--sensitivity", type=float, default=0.8, help="sensitivity a (default: %(default)s)")
-    p.add_argument("--backend", choices=("inprocess", "ros"), default="ros",
-                   help="engine to run on (default: %(default)s)")
+    p.add_argument(
+        "--backend", choices=("inprocess", "ros"), default="ros", help="engine to run on (default: %(default)s)"
+    )
     p.set_defaults(func=main)
 
 
@@ -79,10 +87,14 @@ def _demo(args, config: Path, root: Path) -> int:
     print("Analysis (platoon analyze; README 'Analysis metrics'):")
     print(analysis.comparison_table(results, [m.upper() for m, *_ in rows]))
     plot_dir = root / "plots"
-    paths = runs.headway_surfaces([(s, f"{s.model.upper()}, a = {s.a:g}") for s in series],
-                                  plot_dir / "headway_surfaces", "Headway profile: OVM vs P-OVM")
-    paths += runs.velocity_profiles([(s, f"{s.model.upper()}, a = {s.a:g}") for s in series], 6,
-                                    plot_dir / "velocity_v6", "Velocity of vehicle 6")
+    paths = runs.headway_surfaces(
+        [(s, f"{s.model.upper()}, a = {s.a:g}") for s in series],
+        plot_dir / "headway_surfaces",
+        "Headway profile: OVM vs P-OVM",
+    )
+    paths += runs.velocity_profiles(
+        [(s, f"{s.model.upper()}, a = {s.a:g}") for s in series], 6, plot_dir / "velocity_v6", "Velocity of vehicle 6"
+    )
     for s in series:
         paths += runs.space_time(s, plot_dir / f"space_time_{s.model}", f"Space-time diagram: {s.model.upper()}")
     print()

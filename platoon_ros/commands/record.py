@@ -7,19 +7,35 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("record", help="record topics of a live ROS 2 domain to a bag (like ros2 bag record)",
-                       description="Record every topic of the ROS 2 domain (or the chosen ones) to a rosbag2 "
-                                   "directory with an MCAP file, as serialized bytes, discovering new topics "
-                                   "while running. SIGINT/SIGTERM finalize the bag; a hard kill leaves every "
-                                   "complete chunk readable. The domain is ROS_DOMAIN_ID (or --domain-id).")
+    p = sub.add_parser(
+        "record",
+        help="record topics of a live ROS 2 domain to a bag (like ros2 bag record)",
+        description="Record every topic of the ROS 2 domain (or the chosen ones) to a rosbag2 "
+        "directory with an MCAP file, as serialized bytes, discovering new topics "
+        "while running. SIGINT/SIGTERM finalize the bag; a hard kill leaves every "
+        "complete chunk readable. The domain is ROS_DOMAIN_ID (or --domain-id).",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="bag directory to create (absent or empty)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="record only these topics (default: all but "
-                   "/rosout and /parameter_events)")
-    p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
-                   help="MCAP chunk compression (default: %(default)s)")
+    p.add_argument(
+        "--topics",
+        nargs="+",
+        metavar="TOPIC",
+        help="record only these topics (default: all but /rosout and /parameter_events)",
+    )
+    p.add_argument(
+        "--compression",
+        choices=("none", "zstd", "lz4"),
+        default="none",
+        help="MCAP chunk compression (default: %(default)s)",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until a signal)")
-    p.add_argument("--flush-period", type=float, default=0.5, metavar="S",
-                   help="close the open chunk and flush to disk every S seconds (default: %(default)s)")
+    p.add_argument(
+        "--flush-period",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="close the open chunk and flush to disk every S seconds (default: %(default)s)",
+    )
     p.add_argument("--domain-id", type=int, metavar="ID", help="ROS domain (default: $ROS_DOMAIN_ID)")
     p.set_defaults(func=main)
 
@@ -40,7 +56,11 @@ def main(args) -> int:
     out = prepare_out(args.out, force=False)
     from platoon_ros.ros.recorder import RecorderOptions, record
 
-    options = RecorderOptions(out=Path(out), topics=args.topics,
-                              compression=None if args.compression == "none" else args.compression,
-                              duration=args.duration, flush_period=args.flush_period)
+    options = RecorderOptions(
+        out=Path(out),
+        topics=args.topics,
+        compression=None if args.compression == "none" else args.compression,
+        duration=args.duration,
+        flush_period=args.flush_period,
+    )
     return record(options, args.domain_id)

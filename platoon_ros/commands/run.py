@@ -9,19 +9,39 @@ BACKENDS = ("inprocess", "ros")
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("run", help="run one scenario and record it to a rosbag2 (MCAP) bag",
-                       description="Run SCENARIO.yaml and record it to a rosbag2 directory with an MCAP file.")
+    p = sub.add_parser(
+        "run",
+        help="run one scenario and record it to a rosbag2 (MCAP) bag",
+        description="Run SCENARIO.yaml and record it to a rosbag2 directory with an MCAP file.",
+    )
     p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="dotted.key=value",
-                   help="override a scenario key, e.g. --set model.a=1.6 (repeatable; value is YAML)")
-    p.add_argument("--backend", choices=BACKENDS, default="ros",
-                   help="inprocess: numpy reference engine; ros: one ROS 2 node per vehicle (default: %(default)s)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="dotted.key=value",
+        help="override a scenario key, e.g. --set model.a=1.6 (repeatable; value is YAML)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="ros",
+        help="inprocess: numpy reference engine; ros: one ROS 2 node per vehicle (default: %(default)s)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="bag directory to create")
-    p.add_argument("--force", action="store_true",
-                   help="replace the bag in DIR: remove its metadata.yaml and the files it names "
-                        "(anything else in DIR: refused, nothing removed)")
-    p.add_argument("--compression", choices=("none", "zstd", "lz4"), default="none",
-                   help="MCAP chunk compression (default: %(default)s)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the bag in DIR: remove its metadata.yaml and the files it names "
+        "(anything else in DIR: refused, nothing removed)",
+    )
+    p.add_argument(
+        "--compression",
+        choices=("none", "zstd", "lz4"),
+        default="none",
+        help="MCAP chunk compression (default: %(default)s)",
+    )
     add_launcher_arguments(p)
     from platoon_ros.live import add_arguments as add_live_arguments
 
@@ -32,23 +52,53 @@ def add_parser(sub) -> None:
 def add_launcher_arguments(p) -> None:
     """The ``--backend ros`` launcher's options (README "The ROS 2 runtime")."""
     g = p.add_argument_group("ROS backend")
-    g.add_argument("--vehicles-per-process", type=int, default=1, metavar="K",
-                   help="host K vehicle nodes in each vehicle process (default: %(default)s, one per vehicle)")
-    g.add_argument("--domain-id", type=int, default=None, metavar="ID",
-                   help="ROS_DOMAIN_ID to use, 0..101 (default: a free one, locked for the run)")
-    g.add_argument("--time-mode", choices=("lockstep", "realtime"), default=None,
-                   help="lockstep or realtime (default: the scenario's simulation.time_mode)")
-    g.add_argument("--step-timeout", type=float, default=5.0, metavar="S",
-                   help="lockstep: a vehicle whose command takes longer than S s falls under safety.timeout_policy "
-                        "(default: %(default)s)")
-    g.add_argument("--supervise", action="store_true",
-                   help="restart a vehicle process that dies (by a signal); it rejoins the run")
-    g.add_argument("--hold-start", type=float, default=0.0, metavar="S",
-                   help="hold S s between a complete graph and step 0, e.g. to inspect it (default: %(default)s)")
-    g.add_argument("--wait-observers", type=int, default=0, metavar="K",
-                   help="step 0 waits until /world/states and /world/scenario each have K readers "
-                        "beside the run, e.g. a 'platoon record' or 'platoon analyze --live' started on its domain "
-                        "(default: %(default)s)")
+    g.add_argument(
+        "--vehicles-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="host K vehicle nodes in each vehicle process (default: %(default)s, one per vehicle)",
+    )
+    g.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="ID",
+        help="ROS_DOMAIN_ID to use, 0..101 (default: a free one, locked for the run)",
+    )
+    g.add_argument(
+        "--time-mode",
+        choices=("lockstep", "realtime"),
+        default=None,
+        help="lockstep or realtime (default: the scenario's simulation.time_mode)",
+    )
+    g.add_argument(
+        "--step-timeout",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="lockstep: a vehicle whose command takes longer than S s falls under safety.timeout_policy "
+        "(default: %(default)s)",
+    )
+    g.add_argument(
+        "--supervise", action="store_true", help="restart a vehicle process that dies (by a signal); it rejoins the run"
+    )
+    g.add_argument(
+        "--hold-start",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="hold S s between a complete graph and step 0, e.g. to inspect it (default: %(default)s)",
+    )
+    g.add_argument(
+        "--wait-observers",
+        type=int,
+        default=0,
+        metavar="K",
+        help="step 0 waits until /world/states and /world/scenario each have K readers "
+        "beside the run, e.g. a 'platoon record' or 'platoon analyze --live' started on its domain "
+        "(default: %(default)s)",
+    )
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 
 
@@ -68,9 +118,15 @@ def main(args) -> int:
     if args.backend == "ros":
         from platoon_ros.ros import launcher
 
-        options = dict(vehicles_per_process=args.vehicles_per_process, domain_id=args.domain_id,
-                       time_mode=args.time_mode, step_timeout=args.step_timeout, start_hold=args.hold_start,
-                       supervise=args.supervise, observers=args.wait_observers)
+        options = dict(
+            vehicles_per_process=args.vehicles_per_process,
+            domain_id=args.domain_id,
+            time_mode=args.time_mode,
+            step_timeout=args.step_timeout,
+            start_hold=args.hold_start,
+            supervise=args.supervise,
+            observers=args.wait_observers,
+        )
         # LaunchError is an InputError: one line, exit status 2
         launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched
         launcher.validate_faults(scenario, args.vehicles_per_process)
@@ -100,9 +156,12 @@ def run_inprocess(scenario: dict, out: Path, compression: str | None) -> int:
     t2 = time.perf_counter()
     steps = steps_of(scenario)
     n = scenario["vehicles"]["count"]
-    print(f"run {scenario['name']}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
-          f"N={n}, {steps} steps of {scenario['simulation']['dt']} s (backend inprocess)")
-    print(f"  simulated in {t1 - t0:.3f} s, bag written in {t2 - t1:.3f} s; "
-          f"{len(result.collisions)} collision event(s)")
+    print(
+        f"run {scenario['name']}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
+        f"N={n}, {steps} steps of {scenario['simulation']['dt']} s (backend inprocess)"
+    )
+    print(
+        f"  simulated in {t1 - t0:.3f} s, bag written in {t2 - t1:.3f} s; {len(result.collisions)} collision event(s)"
+    )
     print(f"  bag: {out}")
     return 0

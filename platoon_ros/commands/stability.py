@@ -6,23 +6,41 @@ from platoon_ros.jsonout import dumps
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("stability", help="linear/string stability of a scenario (eigenvalues, delay, frequency response)",
-                       description="Analyse SCENARIO.yaml at its equilibrium: eigenvalues of the linearised platoon "
-                                   "(continuous time and the exact one-step map of the integrator), the paper's "
-                                   "closed-form criterion, delays from network.*.delay, and on the open road the "
-                                   "frequency response from the leader to every follower.")
+    p = sub.add_parser(
+        "stability",
+        help="linear/string stability of a scenario (eigenvalues, delay, frequency response)",
+        description="Analyse SCENARIO.yaml at its equilibrium: eigenvalues of the linearised platoon "
+        "(continuous time and the exact one-step map of the integrator), the paper's "
+        "closed-form criterion, delays from network.*.delay, and on the open road the "
+        "frequency response from the leader to every follower.",
+    )
     p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="dotted.key=value",
-                   help="override a scenario key, e.g. --set network.leader.delay=0.5 (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="dotted.key=value",
+        help="override a scenario key, e.g. --set network.leader.delay=0.5 (repeatable)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as strict JSON (a non-finite number is null)")
-    p.add_argument("--critical-delay", action="store_true",
-                   help="also compute the critical delay tau* on the leader and the predecessor link")
-    p.add_argument("--safe-delay", action="store_true",
-                   help="also compute the safe delay (no collision) on the leader link by simulation")
+    p.add_argument(
+        "--critical-delay",
+        action="store_true",
+        help="also compute the critical delay tau* on the leader and the predecessor link",
+    )
+    p.add_argument(
+        "--safe-delay",
+        action="store_true",
+        help="also compute the safe delay (no collision) on the leader link by simulation",
+    )
     p.add_argument("--plots", metavar="DIR", help="write the stability figures (PNG + SVG) to DIR")
-    p.add_argument("--measure", metavar="BAG",
-                   help="open road: also measure the follower amplitudes in a recorded run of this scenario "
-                        "(last max(20 s, one period)) and compare them with the prediction")
+    p.add_argument(
+        "--measure",
+        metavar="BAG",
+        help="open road: also measure the follower amplitudes in a recorded run of this scenario "
+        "(last max(20 s, one period)) and compare them with the prediction",
+    )
     p.set_defaults(func=main)
 
 
@@ -36,8 +54,10 @@ def main(args) -> int:
     if s["vehicles"]["overrides"]:
         from platoon_ros.cli import UsageError
 
-        raise UsageError("vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
-                         "(every vehicle must run the scenario's model)")
+        raise UsageError(
+            "vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
+            "(every vehicle must run the scenario's model)"
+        )
     if s["model"]["type"] not in MODELS:
         return _any_law(s, args)
     report = analyse(s, critical_delays=args.critical_delay)
@@ -66,26 +86,44 @@ def _any_law(s: dict, args) -> int:
     from platoon_ros.model.platoon import Platoon
     from platoon_ros.stability_report import link_delays
 
-    for flag, given in (("--critical-delay", args.critical_delay), ("--safe-delay", args.safe_delay),
-                        ("--plots", args.plots), ("--measure", args.measure)):
+    for flag, given in (
+        ("--critical-delay", args.critical_delay),
+        ("--safe-delay", args.safe_delay),
+        ("--plots", args.plots),
+        ("--measure", args.measure),
+    ):
         if given:
             raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s['model']['type']}")
     p = Platoon.from_scenario(s)
     law = controllers.get(p.model)
     leader_v = None if p.ring else float(s["leader"]["v0"])
     try:
-        r = linear.analyse(law, dict(p.params or {}), p.V, p.count, p.ring_length, p.dt, link_delays(s),
-                           leader_velocity=leader_v, vehicle_length=p.vehicle_length)
+        r = linear.analyse(
+            law,
+            dict(p.params or {}),
+            p.V,
+            p.count,
+            p.ring_length,
+            p.dt,
+            link_delays(s),
+            leader_velocity=leader_v,
+            vehicle_length=p.vehicle_length,
+        )
     except (InputError, linear.EquilibriumError) as err:
         raise UsageError(f"stability of {law.name}: {err}") from None
-    report = {"scenario": s["name"], "method": "numerical linearisation of the controller (model.linear)",
-              **r.as_dict()}
+    report = {
+        "scenario": s["name"],
+        "method": "numerical linearisation of the controller (model.linear)",
+        **r.as_dict(),
+    }
     if args.json:
         print(dumps(report, indent=2))
         return 0
     c, d = report["continuous"], report["discrete"]
-    print(f"{s['name']}: {law.name} {report['params']}, N = {p.count}, "
-          f"{'ring' if p.ring else 'open road'}; equilibrium v = {report['equilibrium']['velocity']:.4g} m/s")
+    print(
+        f"{s['name']}: {law.name} {report['params']}, N = {p.count}, "
+        f"{'ring' if p.ring else 'open road'}; equilibrium v = {report['equilibrium']['velocity']:.4g} m/s"
+    )
     print(f"  continuous time: max Re(lambda) = {c['max_real']:+.4g} 1/s ({c['verdict']})")
     if d is not None:
         print(f"  one-step map (dt = {p.dt:g} s): spectral radius {d['spectral_radius']:.6f} ({d['verdict']})")
@@ -110,8 +148,11 @@ def measure_bag(path: str, report: dict) -> dict:
     g = report["string"]
     measured = measured_amplitudes(run.time, headways(run.position, None)[:, :-1], g["period"])
     predicted = g["predicted_headway_amplitude_discrete"]
-    return {"bag": str(path), "headway_amplitude": measured.tolist(),
-            "relative_error": [float(m / p - 1.0) for m, p in zip(measured, predicted)]}
+    return {
+        "bag": str(path),
+        "headway_amplitude": measured.tolist(),
+        "relative_error": [float(m / p - 1.0) for m, p in zip(measured, predicted)],
+    }
 
 
 def _fmt_delay(d: dict) -> str:
@@ -119,41 +160,54 @@ def _fmt_delay(d: dict) -> str:
 
 
 def format_report(r: dict) -> str:
-    lines = [f"stability {r['scenario']}: {r['model']} on the {r['road']} road, N={r['N']}, a={r['a']:g}, "
-             f"b={r['b']:g}, dt={r['dt']:g} s"]
-    lines.append(f"  delays: leader {_fmt_delay(r['delay']['leader'])}, "
-                 f"predecessor {_fmt_delay(r['delay']['predecessor'])}")
+    lines = [
+        f"stability {r['scenario']}: {r['model']} on the {r['road']} road, N={r['N']}, a={r['a']:g}, "
+        f"b={r['b']:g}, dt={r['dt']:g} s"
+    ]
+    lines.append(
+        f"  delays: leader {_fmt_delay(r['delay']['leader'])}, predecessor {_fmt_delay(r['delay']['predecessor'])}"
+    )
     if r["ignored_impairments"]:
         lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
     e = r["equilibrium"]
     kind = "uniform" if e["uniform"] else "delayed relative"
-    lines.append(f"  {kind} equilibrium: v = {e['velocity']:.4f} m/s, headways {e['headway_min']:.4f}.."
-                 f"{e['headway_max']:.4f} m, V' {e['V_prime_min']:.4f}..{e['V_prime_max']:.4f} 1/s")
+    lines.append(
+        f"  {kind} equilibrium: v = {e['velocity']:.4f} m/s, headways {e['headway_min']:.4f}.."
+        f"{e['headway_max']:.4f} m, V' {e['V_prime_min']:.4f}..{e['V_prime_max']:.4f} 1/s"
+    )
     c = r["continuous"]
     zm = ", zero mode excluded" if c["zero_mode_excluded"] else ""
     lines.append(f"  continuous time: max Re(lambda) = {c['max_real_part']:+.6f} 1/s{zm} -> {c['verdict']}")
     lines.append(f"    ({c['method']})")
     d = r["discrete"]
-    lines.append(f"  discrete time: spectral radius = {d['spectral_radius']:.8f} per step "
-                 f"(growth {d['growth_rate']:+.6f} 1/s) -> {d['verdict']}")
+    lines.append(
+        f"  discrete time: spectral radius = {d['spectral_radius']:.8f} per step "
+        f"(growth {d['growth_rate']:+.6f} 1/s) -> {d['verdict']}"
+    )
     lines.append(f"    ({d['method']}, {d['state_dimension']} states)")
     if "criterion" in r:
         k = r["criterion"]
         verdict = "satisfied (stable)" if k["stable"] else "not satisfied"
-        lines.append(f"  criterion ({k['theorem']}): {k['formula']}: {k['lhs']:.4f} vs {k['rhs']:.4f} "
-                     f"(V'(h) = {k['V_prime']:.4f}) -> {verdict}")
+        lines.append(
+            f"  criterion ({k['theorem']}): {k['formula']}: {k['lhs']:.4f} vs {k['rhs']:.4f} "
+            f"(V'(h) = {k['V_prime']:.4f}) -> {verdict}"
+        )
         agree = "agrees with" if k["agrees_with_finite_N"] else "DISAGREES with"
         note = f"; {k['note']}" if k["note"] else ""
         lines.append(f"    {agree} the finite-N eigenvalues{note}")
     if "string" in r:
         g = r["string"]
-        lines.append(f"  string stability (leader A = {g['amplitude']:g} m/s, p = {g['period']:g} s, "
-                     f"omega = {g['omega']:.4f} rad/s):")
+        lines.append(
+            f"  string stability (leader A = {g['amplitude']:g} m/s, p = {g['period']:g} s, "
+            f"omega = {g['omega']:.4f} rad/s):"
+        )
         amps = ", ".join(f"{x:.3f}" for x in g["predicted_headway_amplitude_discrete"])
         lines.append(f"    predicted headway amplitudes, followers 1..N-1 (m, discrete time): {amps}")
-        lines.append(f"    head-to-tail |h_1/h_N-1| at omega = {g['head_to_tail_at_omega']:.4f}; "
-                     f"max over omega = {g['head_to_tail_max']:.4f} at {g['head_to_tail_argmax_omega']:.3f} rad/s"
-                     f" -> {'string stable' if g['string_stable'] else 'string unstable'}")
+        lines.append(
+            f"    head-to-tail |h_1/h_N-1| at omega = {g['head_to_tail_at_omega']:.4f}; "
+            f"max over omega = {g['head_to_tail_max']:.4f} at {g['head_to_tail_argmax_omega']:.3f} rad/s"
+            f" -> {'string stable' if g['string_stable'] else 'string unstable'}"
+        )
         lo, hi = g["perceived_gap_range"]
         lin = "inside" if g["linear_range"] else "LEAVES"
         lines.append(f"    perceived gaps swing {lo:.2f}..{hi:.2f} m: {lin} the range where V' is constant")
@@ -164,10 +218,16 @@ def format_report(r: dict) -> str:
         lines.append(f"    measured in {m['bag']}: {amps} (largest deviation from the prediction {worst:.2%})")
     if "critical_delay" in r:
         for lk, cd in r["critical_delay"].items():
-            cont = f"{cd['continuous']:.4f} s" if cd["continuous"] is not None else \
-                f"none up to {cd['continuous_searched_to']:g} s"
-            disc = f"{cd['discrete_steps']} steps ({cd['discrete']:g} s)" if cd["discrete"] is not None else \
-                f"none up to {cd['discrete_searched_to']:g} s"
+            cont = (
+                f"{cd['continuous']:.4f} s"
+                if cd["continuous"] is not None
+                else f"none up to {cd['continuous_searched_to']:g} s"
+            )
+            disc = (
+                f"{cd['discrete_steps']} steps ({cd['discrete']:g} s)"
+                if cd["discrete"] is not None
+                else f"none up to {cd['discrete_searched_to']:g} s"
+            )
             lines.append(f"  critical delay on the {lk} link: continuous {cont}; discrete {disc}")
     if "safe_delay" in r:
         sd = r["safe_delay"]
@@ -176,8 +236,10 @@ def format_report(r: dict) -> str:
         elif not sd["bounded"][0]:
             txt = f"no collision up to {sd['max_steps'] * sd['dt']:g} s"
         else:
-            txt = (f"{sd['seconds'][0]:g} s ({sd['steps'][0]} steps); min headway {sd['min_headway_safe'][0]:.3f} m "
-                   f"there, {sd['min_headway_above'][0]:.3f} m one step more")
+            txt = (
+                f"{sd['seconds'][0]:g} s ({sd['steps'][0]} steps); min headway {sd['min_headway_safe'][0]:.3f} m "
+                f"there, {sd['min_headway_above'][0]:.3f} m one step more"
+            )
         lines.append(f"  safe delay on the leader link (simulation): {txt}")
     for path in r.get("plots", []):
         lines.append(f"  wrote {path}")

@@ -46,8 +46,16 @@ class LinkImpairment:
 class ChannelPlan:
     """Which described step of each sender the channel delivers at every slot 0..steps."""
 
-    def __init__(self, count: int, steps: int, dt: float, leader: LinkImpairment,
-                 predecessor: LinkImpairment, seed: int, leader_id: int | None = None):
+    def __init__(
+        self,
+        count: int,
+        steps: int,
+        dt: float,
+        leader: LinkImpairment,
+        predecessor: LinkImpairment,
+        seed: int,
+        leader_id: int | None = None,
+    ):
         self.count = count
         self.steps = steps
         self.dt = dt

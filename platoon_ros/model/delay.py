@@ -91,21 +91,21 @@ def generator_matrix(lin: st.Linearisation, M: int = 16) -> np.ndarray:
         B = K[:, S]  # (m, ns)
         G[m:n, :n] += row[0] * (B @ select)
         for j in range(1, M + 1):
-            G[m:n, n + (j - 1) * ns: n + j * ns] += row[j] * B
+            G[m:n, n + (j - 1) * ns : n + j * ns] += row[j] * B
     for j in range(1, M + 1):
         rows = slice(n + (j - 1) * ns, n + j * ns)
         G[rows, :n] += D[j, 0] * select
-        for l in range(1, M + 1):
-            G[rows, n + (l - 1) * ns: n + l * ns] += D[j, l] * np.eye(ns)
+        for col in range(1, M + 1):
+            G[rows, n + (col - 1) * ns : n + col * ns] += D[j, col] * np.eye(ns)
     return G
 
 
 def characteristic(lin: st.Linearisation, lam: complex) -> tuple[np.ndarray, np.ndarray]:
     """Delta(lambda) and Delta'(lambda) for the dynamic vehicles."""
     m, K0, Ks, c = _dynamic_blocks(lin)
-    I = np.eye(m)
-    Delta = lam * lam * I + lam * np.diag(c) - K0
-    dDelta = 2.0 * lam * I + np.diag(c)
+    eye = np.eye(m)
+    Delta = lam * lam * eye + lam * np.diag(c) - K0
+    dDelta = 2.0 * lam * eye + np.diag(c)
     for lk, K in Ks.items():
         e = np.exp(-lam * lin.delay[lk])
         Delta = Delta - K * e
@@ -132,10 +132,10 @@ def newton_root(lin: st.Linearisation, lam0: complex, tol: float = 1e-12, max_it
 class Roots:
     """Rightmost characteristic roots, refined, the zero mode left out on the ring."""
 
-    roots: np.ndarray          # sorted by decreasing real part
+    roots: np.ndarray  # sorted by decreasing real part
     max_real_part: float
     chebyshev_nodes: int
-    refined: int               # how many candidates Newton refined (converged)
+    refined: int  # how many candidates Newton refined (converged)
 
 
 def rightmost_roots(lin: st.Linearisation, M: int = 16, count: int = 8) -> Roots:
@@ -173,6 +173,7 @@ def rightmost_roots(lin: st.Linearisation, M: int = 16, count: int = 8) -> Roots
 
 # --------------------------------------------------------------------------- critical delays
 
+
 @dataclass(frozen=True)
 class CriticalDelay:
     """Smallest delay on ``link`` ("leader", "predecessor" or "leader+predecessor": every link)
@@ -205,8 +206,7 @@ def growth_rate(terms, V, link, tau: float, eq_kwargs: dict, M: int = 16) -> flo
     return rightmost_roots(_lin_at(terms, V, link, tau, eq_kwargs), M, count=4).max_real_part
 
 
-def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: int = 26,
-                   M: int = 16) -> CriticalDelay:
+def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: int = 26, M: int = 16) -> CriticalDelay:
     """tau* for a delay on ``link``: the first sign change of the growth rate on a scan, then Brent.
 
     If the undelayed platoon is already unstable, tau* = 0.
@@ -215,22 +215,22 @@ def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: 
     if sigma0 >= 0.0:
         return CriticalDelay("+".join(_links(link)), 0.0, 0.0)
     grid = np.linspace(0.0, tau_max, scan)
-    prev_tau, prev = 0.0, sigma0
+    prev_tau = 0.0
     for tau in grid[1:]:
         try:
             sig = growth_rate(terms, V, link, tau, eq_kwargs, M)
         except st.EquilibriumError:
             return CriticalDelay("+".join(_links(link)), math.inf, prev_tau)
         if sig >= 0.0:
-            root = optimize.brentq(lambda t: growth_rate(terms, V, link, t, eq_kwargs, M), prev_tau, tau,
-                                   xtol=1e-6)
+            root = optimize.brentq(lambda t: growth_rate(terms, V, link, t, eq_kwargs, M), prev_tau, tau, xtol=1e-6)
             return CriticalDelay("+".join(_links(link)), float(root), float(tau))
-        prev_tau, prev = tau, sig
+        prev_tau = tau
     return CriticalDelay("+".join(_links(link)), math.inf, tau_max)
 
 
-def discrete_critical_delay(terms, V, link, eq_kwargs: dict, dt: float, max_steps: int = 50,
-                            stride: int = 1) -> CriticalDelay:
+def discrete_critical_delay(
+    terms, V, link, eq_kwargs: dict, dt: float, max_steps: int = 50, stride: int = 1
+) -> CriticalDelay:
     """The smallest delay in whole steps d at which rho of the augmented one-step map reaches 1.
 
     Scans d = 0, stride, 2 stride, ... and then every step of the first bracket; with stride 1
@@ -256,8 +256,9 @@ def discrete_critical_delay(terms, V, link, eq_kwargs: dict, dt: float, max_step
     return CriticalDelay(name, math.inf, max_steps * dt, None)
 
 
-def critical_delay_map(model: str, a_values, b_values, N: int, V, ring_length: float, link,
-                       tau_max: float = 5.0) -> np.ndarray:
+def critical_delay_map(
+    model: str, a_values, b_values, N: int, V, ring_length: float, link, tau_max: float = 5.0
+) -> np.ndarray:
     """tau*(a, b) on the ring over a grid, shape (len(b_values), len(a_values)); inf where none up to tau_max."""
     out = np.empty((len(b_values), len(a_values)))
     for i, b in enumerate(b_values):

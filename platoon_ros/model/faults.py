@@ -49,9 +49,9 @@ LEADER_LAWS = ("povm", "tovm")
 FALLBACK_LAW = "ovm"
 
 SAFETY_DEFAULTS: dict[str, Any] = {
-    "stale_after": 1.0,        # s a message may be older than its link's delay + jitter
-    "max_speed": 60.0,         # m/s; faster apparent motion is physically impossible
-    "future_tolerance": 0.0,   # s a stamp may lie ahead of the receiver's clock
+    "stale_after": 1.0,  # s a message may be older than its link's delay + jitter
+    "max_speed": 60.0,  # m/s; faster apparent motion is physically impossible
+    "future_tolerance": 0.0,  # s a stamp may lie ahead of the receiver's clock
     "timeout_policy": "hold",  # hold | brake: a vehicle that misses the step timeout (--step-timeout)
     "brake_deceleration": 3.0,  # m/s^2, for timeout_policy brake
 }
@@ -64,8 +64,13 @@ _KIND_KEYS: dict[str, dict[str, tuple[bool, Any]]] = {
     "drop": {"vehicle": (True, None), "duration": (False, None), "probability": (False, 1.0)},
     "duplicate": {"vehicle": (True, None), "duration": (False, None)},
     "reorder": {"vehicle": (True, None), "duration": (False, None)},
-    "corrupt": {"vehicle": (True, None), "duration": (False, None), "value": (True, None),
-                "field": (False, "position"), "magnitude": (False, None)},
+    "corrupt": {
+        "vehicle": (True, None),
+        "duration": (False, None),
+        "value": (True, None),
+        "field": (False, "position"),
+        "magnitude": (False, None),
+    },
     "clock_skew": {"vehicle": (True, None), "duration": (False, None), "offset": (True, None)},
 }
 _DEFAULT_MAGNITUDE = {"jump": 1000.0, "future_stamp": 10.0, "past_stamp": 10.0}
@@ -74,6 +79,7 @@ _EPS = 1e-9  # s; stamps are multiples of dt, compared after float arithmetic
 
 
 # --- validation (once, at the edge: called by scenario.resolve) ----------------------------
+
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -108,8 +114,7 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
     for k in f:
         if k not in known:
             name = k if isinstance(k, str) and k.isidentifier() and len(k) <= 40 else show(k)
-            raise ScenarioError(f"{key}.{name}: "
-                                f"unknown key for kind {kind} (known: {', '.join(known)})")
+            raise ScenarioError(f"{key}.{name}: unknown key for kind {kind} (known: {', '.join(known)})")
     for k, (required, _d) in {"time": (True, None), **spec}.items():
         if required and k not in f:
             raise ScenarioError(f"{key}.{k}: missing (kind {kind} needs it)")
@@ -147,8 +152,9 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
         if value in _DEFAULT_MAGNITUDE:
             m = f.get("magnitude", _DEFAULT_MAGNITUDE[value])
             if not _is_number(m) or m <= 0:
-                raise ScenarioError(f"{key}.magnitude = {show(m)}: must be a number > 0 "
-                                    f"({'metres' if value == 'jump' else 'seconds'})")
+                raise ScenarioError(
+                    f"{key}.magnitude = {show(m)}: must be a number > 0 ({'metres' if value == 'jump' else 'seconds'})"
+                )
             out["magnitude"] = float(m)
         elif f.get("magnitude") is not None:  # None: how a resolved scenario stores "unused"
             raise ScenarioError(f"{key}.magnitude: not used by value {value} (only jump, future_stamp, past_stamp)")
@@ -175,15 +181,18 @@ def validate_safety(safety: dict, network: dict, dt: float) -> dict:
         raise ScenarioError(f"safety.future_tolerance = {show(v)}: must be a number >= 0 (seconds)")
     out["future_tolerance"] = float(v)
     if out["timeout_policy"] not in TIMEOUT_POLICIES:
-        raise ScenarioError(f"safety.timeout_policy = {show(out['timeout_policy'])}: must be one of "
-                            f"{', '.join(TIMEOUT_POLICIES)}")
+        raise ScenarioError(
+            f"safety.timeout_policy = {show(out['timeout_policy'])}: must be one of {', '.join(TIMEOUT_POLICIES)}"
+        )
     if out["stale_after"] < dt:
-        raise ScenarioError(f"safety.stale_after = {show(out['stale_after'])}: must be at least one step "
-                            f"(dt = {show(dt)})")
+        raise ScenarioError(
+            f"safety.stale_after = {show(out['stale_after'])}: must be at least one step (dt = {show(dt)})"
+        )
     return out
 
 
 # --- receiver side: what a vehicle applies to every incoming broadcast ---------------------
+
 
 @dataclass(frozen=True)
 class ReceiverLimits:
@@ -239,8 +248,9 @@ def slot_rejection(slot: int, limit: int) -> str | None:
     return "ahead" if slot > limit else None
 
 
-def validate_broadcast(now: float, stamp: float, position: float, velocity: float, held: Held | None,
-                       limits: ReceiverLimits) -> str | None:
+def validate_broadcast(
+    now: float, stamp: float, position: float, velocity: float, held: Held | None, limits: ReceiverLimits
+) -> str | None:
     """Why a receiver must reject this copy of a broadcast, or None if it may use it.
 
     Reasons, checked in this order: 'not_finite' (NaN or inf anywhere), 'future' (stamp ahead
@@ -281,8 +291,9 @@ class Receiver:
         self.held: Held | None = None
         self.rejected = 0
 
-    def offer(self, now: float, stamp: float, position: float, velocity: float,
-              acceleration: float = 0.0) -> str | None:
+    def offer(
+        self, now: float, stamp: float, position: float, velocity: float, acceleration: float = 0.0
+    ) -> str | None:
         reason = validate_broadcast(now, stamp, position, velocity, self.held, self.limits)
         if reason is None:
             self.held = Held(stamp, position, velocity, acceleration)
@@ -321,6 +332,7 @@ class LeaderWatch:
 
 # --- world side: a vehicle that does not answer its step -----------------------------------
 
+
 def timeout_acceleration(policy: str, previous_acceleration, velocity, deceleration: float, dt: float):
     """The acceleration the world applies to a vehicle whose command did not come in time.
 
@@ -337,22 +349,23 @@ def timeout_acceleration(policy: str, previous_acceleration, velocity, decelerat
 
 # --- the plan ------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Corruption:
-    value: str             # nan | inf | jump | future_stamp | past_stamp
-    field: str             # position | velocity
+    value: str  # nan | inf | jump | future_stamp | past_stamp
+    field: str  # position | velocity
     magnitude: float | None  # metres (jump) or seconds (stamps)
-    fault: int             # index in the faults list
+    fault: int  # index in the faults list
 
 
 @dataclass(frozen=True)
 class Copy:
     """One copy of sender k's broadcast that the world publishes at a slot, in publishing order."""
 
-    step: int                       # the step it describes (negative: pre-start extrapolation)
-    stamp: float                    # s, as the receivers see it (clock skew included)
+    step: int  # the step it describes (negative: pre-start extrapolation)
+    stamp: float  # s, as the receivers see it (clock skew included)
     corruption: Corruption | None
-    extra: str | None = None        # None for the slot's regular copy, else 'duplicate' | 'reordered'
+    extra: str | None = None  # None for the slot's regular copy, else 'duplicate' | 'reordered'
 
 
 def corrupt(c: Corruption | None, stamp: float, position: float, velocity: float) -> tuple[float, float, float]:
@@ -400,8 +413,12 @@ class FaultPlan:
         self.count, self.steps, self.dt = n, steps, dt
         self.timeout_policy = safety["timeout_policy"]
         self.brake_deceleration = safety["brake_deceleration"]
-        self.limits = {k: ReceiverLimits(link.delay + link.jitter + safety["stale_after"], safety["max_speed"],
-                                         safety["future_tolerance"], dt) for k, link in base.links.items()}
+        self.limits = {
+            k: ReceiverLimits(
+                link.delay + link.jitter + safety["stale_after"], safety["max_speed"], safety["future_tolerance"], dt
+            )
+            for k, link in base.links.items()
+        }
         # Without channel faults nothing below writes to these, so the base arrays are shared
         # (no copies: a fault-free run of 10^7 steps costs nothing here).
         self.changes_channel = any(f["kind"] != "kill_vehicle" for f in faults)
@@ -446,8 +463,7 @@ class FaultPlan:
             self.link.lost, self.link.arrival = lost, arrival
             self.link.source = base.source.copy()
             for k in touched:
-                self.link.source[k - 1] = newest_delivered(arrival[k - 1], lost[k - 1],
-                                                           base.links[k].delay_steps(dt))
+                self.link.source[k - 1] = newest_delivered(arrival[k - 1], lost[k - 1], base.links[k].delay_steps(dt))
             self.channel = copy.copy(self.link)
             self.channel.source = self.link.source.copy()
             self.held_stamp = np.maximum(self.link.source, 0) * dt + self._skew_of(self.link.source)
@@ -475,12 +491,16 @@ class FaultPlan:
         out = {}
         for k in range(1, n + 1):
             link = net["leader"] if k == n else net["predecessor"]
-            out[k] = ReceiverLimits(link["delay"] + link["jitter"] + safety["stale_after"], safety["max_speed"],
-                                    safety["future_tolerance"], dt)
+            out[k] = ReceiverLimits(
+                link["delay"] + link["jitter"] + safety["stale_after"],
+                safety["max_speed"],
+                safety["future_tolerance"],
+                dt,
+            )
         return out
 
     @classmethod
-    def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> "FaultPlan":
+    def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> FaultPlan:
         """The plan of a resolved scenario (``base``: its channel plan, built if not given)."""
         from platoon_ros.model.platoon import channel_plan, laws_of
 
@@ -540,7 +560,8 @@ class FaultPlan:
                         raise ScenarioError(
                             f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small, a "
                             f"receiver would accept the stamp at t = {now:.6g} s (use more than "
-                            f"safety.stale_after + the link delay)")
+                            f"safety.stale_after + the link delay)"
+                        )
                 elif value == "jump" and reason is None:
                     self._check_jump_detectable(c, held_stamp, limits, now)
                     reason = "jump"
@@ -549,8 +570,10 @@ class FaultPlan:
                 else:
                     self.rejections.append(Rejection(j, k, c.step, reason))
             if held_step is None:
-                raise ScenarioError(f"faults: vehicle {k}'s first message is rejected, so its receivers hold "
-                                    f"nothing valid at t = {now:.6g} s (start the fault after the first step)")
+                raise ScenarioError(
+                    f"faults: vehicle {k}'s first message is rejected, so its receivers hold "
+                    f"nothing valid at t = {now:.6g} s (start the fault after the first step)"
+                )
             self.channel.source[k - 1, j] = held_step
             self.held_stamp[k - 1, j] = held_stamp
 
@@ -558,16 +581,21 @@ class FaultPlan:
         # A jump of m metres is surely rejected when m exceeds the apparent motion of a true
         # message (at most max_speed * elapsed) plus the jump check's own reach.
         if held_stamp is None:
-            raise ScenarioError(f"faults[{c.corruption.fault}].time: a position jump needs an earlier message "
-                                f"to be detected (move it after the first step)")
+            raise ScenarioError(
+                f"faults[{c.corruption.fault}].time: a position jump needs an earlier message "
+                f"to be detected (move it after the first step)"
+            )
         elapsed = abs(c.stamp - held_stamp)
         needed = limits.max_speed * (2 * elapsed + limits.period)
         if c.corruption.magnitude <= needed:
-            raise ScenarioError(f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small "
-                                f"to be surely detected at t = {now:.6g} s (needs > {needed:.6g} m)")
+            raise ScenarioError(
+                f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small "
+                f"to be surely detected at t = {now:.6g} s (needs > {needed:.6g} m)"
+            )
 
-    def apply_timeouts(self, j: int, acceleration: np.ndarray, velocity: np.ndarray,
-                       previous: np.ndarray | None) -> None:
+    def apply_timeouts(
+        self, j: int, acceleration: np.ndarray, velocity: np.ndarray, previous: np.ndarray | None
+    ) -> None:
         """In place: dead vehicles' accelerations at step j replaced by the timeout policy.
 
         Arrays have the vehicle on the last axis; ``previous`` is the acceleration applied at j - 1.
@@ -576,8 +604,9 @@ class FaultPlan:
         if not dead.any():
             return
         prev = None if previous is None else previous[..., dead]
-        acceleration[..., dead] = timeout_acceleration(self.timeout_policy, prev, velocity[..., dead],
-                                                       self.brake_deceleration, self.dt)
+        acceleration[..., dead] = timeout_acceleration(
+            self.timeout_policy, prev, velocity[..., dead], self.brake_deceleration, self.dt
+        )
 
     def events_at(self, j: int) -> list[tuple[str, int, float, str]]:
         """(kind, vehicle, value, detail) of the faults that start at step j, for /world/events."""
@@ -586,14 +615,20 @@ class FaultPlan:
             start, end = self._interval(f)
             if start != j:
                 continue
-            value = {"drop": f.get("probability"), "clock_skew": f.get("offset"),
-                     "corrupt": f.get("magnitude")}.get(f["kind"])
+            value = {"drop": f.get("probability"), "clock_skew": f.get("offset"), "corrupt": f.get("magnitude")}.get(
+                f["kind"]
+            )
             what = f["kind"] + (f" {f['value']}" if f["kind"] == "corrupt" else "")
             span = "" if f["kind"] == "kill_vehicle" else f" for steps {start}..{end - 1}"
-            out.append((f["kind"], f["vehicle"], math.nan if value is None else float(value),
-                        f"{what} on vehicle {f['vehicle']}{span}"))
+            out.append(
+                (
+                    f["kind"],
+                    f["vehicle"],
+                    math.nan if value is None else float(value),
+                    f"{what} on vehicle {f['vehicle']}{span}",
+                )
+            )
         return out
-
 
     def published(self, k: int, j: int, position, velocity, acceleration) -> list[tuple[float, float, float, float]]:
         """(stamp s, position, velocity, acceleration) of each copy the world publishes for sender k
@@ -624,23 +659,45 @@ class FaultPlan:
             for kind, vid, value, detail in self.events_at(j):
                 out.append((j, FAULT, kind, vid, value, detail))
         for r in self.rejections:
-            out.append((r.slot, REACTION, "rejected", r.sender, float(r.step),
-                        f"receivers of vehicle {r.sender} rejected its message of step {r.step}: {r.reason}"))
+            out.append(
+                (
+                    r.slot,
+                    REACTION,
+                    "rejected",
+                    r.sender,
+                    float(r.step),
+                    f"receivers of vehicle {r.sender} rejected its message of step {r.step}: {r.reason}",
+                )
+            )
         change = np.flatnonzero(np.diff(np.concatenate(([False], self.degraded))))
         for j in change:
             j = int(j)
             age = j * self.dt - float(self.held_stamps(self.count)[j])
             if self.degraded[j]:
-                out.append((j, REACTION, "degraded", 0, age, f"leader message {age:.3g} s old: followers "
-                            f"fall back from {self.model} to {FALLBACK_LAW}"))
+                out.append(
+                    (
+                        j,
+                        REACTION,
+                        "degraded",
+                        0,
+                        age,
+                        f"leader message {age:.3g} s old: followers fall back from {self.model} to {FALLBACK_LAW}",
+                    )
+                )
             else:
-                out.append((j, REACTION, "recovered", 0, age, f"fresh leader message: followers back to "
-                            f"{self.model}"))
+                out.append((j, REACTION, "recovered", 0, age, f"fresh leader message: followers back to {self.model}"))
         for step, vid in self.kills:
             if step <= self.steps:
-                out.append((step, REACTION, "timeout_policy", vid, self.brake_deceleration
-                            if self.timeout_policy == "brake" else math.nan,
-                            f"vehicle {vid} does not answer: the world applies '{self.timeout_policy}'"))
+                out.append(
+                    (
+                        step,
+                        REACTION,
+                        "timeout_policy",
+                        vid,
+                        self.brake_deceleration if self.timeout_policy == "brake" else math.nan,
+                        f"vehicle {vid} does not answer: the world applies '{self.timeout_policy}'",
+                    )
+                )
         out.sort(key=lambda e: (e[0], e[1]))
         return out
 

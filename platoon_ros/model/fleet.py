@@ -111,9 +111,17 @@ class Fleet:
         self.memory[role] = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
         return u
 
-    def commands(self, x: np.ndarray, v: np.ndarray, delivered: dict[str, np.ndarray], degraded: bool,
-                 leader_velocity_next: np.ndarray | None, out: np.ndarray, own_acceleration: Any = 0.0,
-                 own_command: Any = 0.0) -> None:
+    def commands(
+        self,
+        x: np.ndarray,
+        v: np.ndarray,
+        delivered: dict[str, np.ndarray],
+        degraded: bool,
+        leader_velocity_next: np.ndarray | None,
+        out: np.ndarray,
+        own_acceleration: Any = 0.0,
+        own_command: Any = 0.0,
+    ) -> None:
         """Write every vehicle's command into ``out`` (runs, N). ``x``, ``v``: the true state;
         ``delivered``: field -> (runs, N) array of what each sender's broadcast says;
         ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
@@ -142,8 +150,9 @@ class Fleet:
             np.subtract(leader_velocity_next, v[:, -1], out=out[:, -1])
             np.divide(out[:, -1], p.dt, out=out[:, -1])
 
-    def _evaluate_group(self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any,
-                        degraded: bool, out: np.ndarray) -> None:
+    def _evaluate_group(
+        self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: bool, out: np.ndarray
+    ) -> None:
         obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
         out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
         if degraded and g.fallback is not None:
@@ -155,8 +164,9 @@ class Fleet:
             last = self._sub_observation(g.cols[-1:], x, v, own_acc, own_cmd)
             out[:, -1:] = self._evaluate(g.role + ":closure", law, k, last)
 
-    def _sub_observation(self, cols: np.ndarray, x: np.ndarray, v: np.ndarray, own_acc: Any,
-                         own_cmd: Any) -> Observation:
+    def _sub_observation(
+        self, cols: np.ndarray, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any
+    ) -> Observation:
         """The observation of the vehicles ``cols`` (0-based) alone, from the full-width fields."""
         shape = x.shape
 
@@ -167,16 +177,26 @@ class Fleet:
         for src in ("predecessor", "leader", "second_ahead"):
             got = {f: np.broadcast_to(self.field(src, f), shape)[:, cols] for f in self.needs[src]}
             hood[src] = Neighbour(**got)
-        return Observation(position=x[:, cols], velocity=v[:, cols], vehicles_to_leader=self.to_leader[cols],
-                           V=self.V, ops=NUMPY_OPS, dt=self.p.dt, vehicle_length=self.p.vehicle_length,
-                           acceleration=cut(own_acc), command=cut(own_cmd), **hood)
+        return Observation(
+            position=x[:, cols],
+            velocity=v[:, cols],
+            vehicles_to_leader=self.to_leader[cols],
+            V=self.V,
+            ops=NUMPY_OPS,
+            dt=self.p.dt,
+            vehicle_length=self.p.vehicle_length,
+            acceleration=cut(own_acc),
+            command=cut(own_cmd),
+            **hood,
+        )
 
     def field(self, source: str, f: str) -> np.ndarray:
         """(runs, N): field ``f`` of every vehicle's ``source`` neighbour this step (filled once a step)."""
         if source == "leader":
             if f not in self.needs["leader"]:
                 raise controllers.ControllerError(
-                    f"{self.law.name}: reads leader.{f} without declaring it in its inputs")
+                    f"{self.law.name}: reads leader.{f} without declaring it in its inputs"
+                )
             return self._leader_field(f, self._delivered[f])
         buf = self._buffers.get((source, f))
         if buf is None:
@@ -225,7 +245,7 @@ class Fleet:
 
     def leader_field(self, source: str, f: str) -> np.ndarray:
         """(runs, 1): field ``f`` of the ring leader's ``source`` neighbour (vehicle 1 or 2, at x + L)."""
-        seen = self._delivered[f][:, (1 if source == "second_ahead" else 0):][:, :1]
+        seen = self._delivered[f][:, (1 if source == "second_ahead" else 0) :][:, :1]
         return seen + self.p.ring_length if f == "position" else seen
 
     def _fresh(self) -> np.ndarray:
@@ -278,12 +298,18 @@ class _ArrayObservation(Observation):
 
     def __init__(self, fleet: Fleet, column: int | None):
         p, last = fleet.p, column is not None
-        super().__init__(position=None, velocity=None, V=fleet.V, ops=NUMPY_OPS, dt=p.dt,
-                         vehicle_length=p.vehicle_length,
-                         vehicles_to_leader=fleet.to_leader[-1:] if last else fleet.to_leader,
-                         predecessor=_LazyNeighbour(fleet, "predecessor", column),  # type: ignore[arg-type]
-                         leader=fleet._leader if not last else _LazyNeighbour(fleet, "leader", -1),  # type: ignore[arg-type]
-                         second_ahead=_LazyNeighbour(fleet, "second_ahead", column))  # type: ignore[arg-type]
+        super().__init__(
+            position=None,
+            velocity=None,
+            V=fleet.V,
+            ops=NUMPY_OPS,
+            dt=p.dt,
+            vehicle_length=p.vehicle_length,
+            vehicles_to_leader=fleet.to_leader[-1:] if last else fleet.to_leader,
+            predecessor=_LazyNeighbour(fleet, "predecessor", column),  # type: ignore[arg-type]
+            leader=fleet._leader if not last else _LazyNeighbour(fleet, "leader", -1),  # type: ignore[arg-type]
+            second_ahead=_LazyNeighbour(fleet, "second_ahead", column),
+        )  # type: ignore[arg-type]
         self._fleet, self._last = fleet, last
 
     def headway(self) -> Any:

@@ -70,8 +70,7 @@ class StepKernel:
     dynamics and no law reading commands, ``command`` is ``acceleration`` itself.
     """
 
-    def __init__(self, scenario: dict, runs: int = 1, dynamics: Dynamics | None = None,
-                 keep_commands: bool = False):
+    def __init__(self, scenario: dict, runs: int = 1, dynamics: Dynamics | None = None, keep_commands: bool = False):
         p = self.p = Platoon.from_scenario(scenario)
         self.runs, self.n, self.steps = runs, p.count, p.steps
         self.plan = channel_plan(scenario)
@@ -149,15 +148,21 @@ class StepKernel:
         u = self.command[j]
         if dead is not None and dead.any():
             previous = self.acceleration[j - 1][..., dead] if j else None
-            u[..., dead] = timeout_acceleration(self.faults.timeout_policy, previous, self.velocity[j][..., dead],
-                                                self.faults.brake_deceleration, self.p.dt)
+            u[..., dead] = timeout_acceleration(
+                self.faults.timeout_policy,
+                previous,
+                self.velocity[j][..., dead],
+                self.faults.brake_deceleration,
+                self.p.dt,
+            )
         acc = self.acceleration[j]
         if self.command is not self.acceleration:
             self._actuate(j, u, acc)
         world.apply_overrides(self.disturbances, j, acc)
         if j < self.steps:
             self.position[j + 1], self.velocity[j + 1] = world.advance(
-                self.p, self.disturbances, j, self.position[j], self.velocity[j], acc, self.leader_profile)
+                self.p, self.disturbances, j, self.position[j], self.velocity[j], acc, self.leader_profile
+            )
 
     def _actuate(self, j: int, u: np.ndarray, out: np.ndarray) -> None:
         d = self.dynamics
@@ -182,6 +187,14 @@ def run_batch(kernel: StepKernel, source: Any) -> None:
         x, v = kernel.position[j], kernel.velocity[j]
         own_acc = kernel.acceleration[j - 1] if j else 0.0
         own_cmd = kernel.command[j - 1] if j else 0.0
-        source.commands(x, v, kernel.delivered(j, fields), kernel.degraded(j), kernel.leader_velocity_next(j),
-                        kernel.command[j], own_acc, own_cmd)
+        source.commands(
+            x,
+            v,
+            kernel.delivered(j, fields),
+            kernel.degraded(j),
+            kernel.leader_velocity_next(j),
+            kernel.command[j],
+            own_acc,
+            own_cmd,
+        )
         kernel.finish(j, kernel.dead(j) if kills else None)

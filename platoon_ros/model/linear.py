@@ -46,9 +46,28 @@ from platoon_ros.model.linear_equilibrium import (
     ring_equilibrium,
 )
 
-__all__ = ["FIELDS", "LINKS", "SOURCES", "NEUTRAL", "Assembly", "Equilibrium", "EquilibriumError", "Jacobian",
-           "jacobian", "link_delays", "open_equilibrium", "ring_equilibrium", "LinearModel", "state_matrix",
-           "one_step_map", "deflate", "Analysis", "linearise", "analyse", "verdict"]
+__all__ = [
+    "FIELDS",
+    "LINKS",
+    "SOURCES",
+    "NEUTRAL",
+    "Assembly",
+    "Equilibrium",
+    "EquilibriumError",
+    "Jacobian",
+    "jacobian",
+    "link_delays",
+    "open_equilibrium",
+    "ring_equilibrium",
+    "LinearModel",
+    "state_matrix",
+    "one_step_map",
+    "deflate",
+    "Analysis",
+    "linearise",
+    "analyse",
+    "verdict",
+]
 NEUTRAL = 1e-9  # |growth rate| (1/s) below which the verdict is "neutral" (README "Stability analysis")
 
 
@@ -57,6 +76,7 @@ def verdict(growth: float) -> str:
 
 
 # --------------------------------------------------------------------------- the state-space forms
+
 
 def state_matrix(lm: LinearModel) -> np.ndarray:
     """Continuous time with every delay at zero: z = (y, y') (and the applied acceleration with a lag).
@@ -70,11 +90,11 @@ def state_matrix(lm: LinearModel) -> np.ndarray:
     eye = np.eye(m)
     if lm.lag_tau > 0:
         A = np.zeros((3 * m, 3 * m))
-        A[:m, m:2 * m] = eye
-        A[m:2 * m, 2 * m:] = eye
-        A[2 * m:, :m] = Kp / lm.lag_tau
-        A[2 * m:, m:2 * m] = Kv / lm.lag_tau
-        A[2 * m:, 2 * m:] = (Ga - eye) / lm.lag_tau
+        A[:m, m : 2 * m] = eye
+        A[m : 2 * m, 2 * m :] = eye
+        A[2 * m :, :m] = Kp / lm.lag_tau
+        A[2 * m :, m : 2 * m] = Kv / lm.lag_tau
+        A[2 * m :, 2 * m :] = (Ga - eye) / lm.lag_tau
         return A
     S = np.linalg.solve(eye - Ga, np.hstack([Kp, Kv])) if np.any(Ga) else np.hstack([Kp, Kv])
     A = np.zeros((2 * m, 2 * m))
@@ -108,19 +128,19 @@ def one_step_map(lm: LinearModel) -> tuple[np.ndarray, np.ndarray]:
             size += used.size * depth
     A = np.zeros((m, size))  # a_j = A @ state
     A[:, :m] = np.diag(J.own_position[:m])
-    A[:, m:2 * m] = np.diag(J.own_velocity[:m])
+    A[:, m : 2 * m] = np.diag(J.own_velocity[:m])
     for f, now in (("position", 0), ("velocity", m)):
         current = lag[f] == 0
-        A[:, now:now + m][:, current] += G[f][:, current]
+        A[:, now : now + m][:, current] += G[f][:, current]
     for f, (senders, _, first) in lines.items():
         for col, k in enumerate(senders):
             A[:, first + (lag[f][k] - 1) * senders.size + col] += G[f][:, k]
     P = np.zeros((size, size))
     P[:m, :m] = np.eye(m)
-    P[:m, m:2 * m] = dt * np.eye(m)
+    P[:m, m : 2 * m] = dt * np.eye(m)
     P[:m] += 0.5 * dt * dt * A
-    P[m:2 * m, m:2 * m] = np.eye(m)
-    P[m:2 * m] += dt * A
+    P[m : 2 * m, m : 2 * m] = np.eye(m)
+    P[m : 2 * m] += dt * A
     mode = np.zeros(size)
     mode[:m] = 1.0
     for f, (senders, depth, first) in lines.items():
@@ -128,7 +148,7 @@ def one_step_map(lm: LinearModel) -> tuple[np.ndarray, np.ndarray]:
         newest = first + np.arange(ns)
         if f == "position":
             P[newest, senders] = 1.0
-            mode[first:first + ns * depth] = 1.0
+            mode[first : first + ns * depth] = 1.0
         elif f == "velocity":
             P[newest, m + senders] = 1.0
         else:
@@ -160,6 +180,7 @@ def translation_mode_continuous(lm: LinearModel, size: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the analysis
+
 
 @dataclass(frozen=True)
 class Analysis:
@@ -193,31 +214,61 @@ class Analysis:
         """A JSON-ready summary (no arrays of eigenvalues beyond the rightmost few)."""
         eq = self.equilibrium
         rightmost = self.eigenvalues[np.argsort(-self.eigenvalues.real)][:6]
-        return {"law": self.model.assembly.law.name, "params": dict(self.model.assembly.k),
-                "count": self.model.assembly.n, "ring": self.model.assembly.ring,
-                "equilibrium": {"velocity": eq.velocity, "headway": [None if math.isnan(h) else float(h)
-                                                                     for h in eq.headway],
-                                "residual": eq.residual},
-                "delay": {"leader": float(self.model.tau[-1]), "predecessor": float(self.model.tau[0]),
-                          "leader_steps": int(self.model.delay_steps[-1]),
-                          "predecessor_steps": int(self.model.delay_steps[0])},
-                "lag_tau": self.model.lag_tau,
-                "continuous": {"max_real": self.max_real, "verdict": self.verdict,
-                               "rightmost": [[float(z.real), float(z.imag)] for z in rightmost],
-                               "delays": "set to zero (delay equation roots: model.delay)"},
-                "discrete": None if self.spectral_radius is None else {
-                    "spectral_radius": self.spectral_radius, "growth": self.discrete_growth,
-                    "verdict": self.discrete_verdict},
-                "zero_mode_deflated": self.zero_mode_deflated,
-                "string": None if self.string is None else {k: v.as_dict() for k, v in self.string.items()}}
+        return {
+            "law": self.model.assembly.law.name,
+            "params": dict(self.model.assembly.k),
+            "count": self.model.assembly.n,
+            "ring": self.model.assembly.ring,
+            "equilibrium": {
+                "velocity": eq.velocity,
+                "headway": [None if math.isnan(h) else float(h) for h in eq.headway],
+                "residual": eq.residual,
+            },
+            "delay": {
+                "leader": float(self.model.tau[-1]),
+                "predecessor": float(self.model.tau[0]),
+                "leader_steps": int(self.model.delay_steps[-1]),
+                "predecessor_steps": int(self.model.delay_steps[0]),
+            },
+            "lag_tau": self.model.lag_tau,
+            "continuous": {
+                "max_real": self.max_real,
+                "verdict": self.verdict,
+                "rightmost": [[float(z.real), float(z.imag)] for z in rightmost],
+                "delays": "set to zero (delay equation roots: model.delay)",
+            },
+            "discrete": None
+            if self.spectral_radius is None
+            else {
+                "spectral_radius": self.spectral_radius,
+                "growth": self.discrete_growth,
+                "verdict": self.discrete_verdict,
+            },
+            "zero_mode_deflated": self.zero_mode_deflated,
+            "string": None if self.string is None else {k: v.as_dict() for k, v in self.string.items()},
+        }
 
 
-def linearise(controller: Controller, params: Mapping[str, Any], V: Any, count: int, ring_length: float | None,
-              dt: float, delay: Mapping[str, float] | None = None, lag_tau: float = 0.0, *,
-              leader_velocity: float | None = None, vehicle_length: float = 5.0, step: float = 1e-3) -> LinearModel:
+def linearise(
+    controller: Controller,
+    params: Mapping[str, Any],
+    V: Any,
+    count: int,
+    ring_length: float | None,
+    dt: float,
+    delay: Mapping[str, float] | None = None,
+    lag_tau: float = 0.0,
+    *,
+    leader_velocity: float | None = None,
+    vehicle_length: float = 5.0,
+    step: float = 1e-3,
+) -> LinearModel:
     """The equilibrium and the numerical Jacobian there (see ``analyse`` for the arguments)."""
-    if isinstance(lag_tau, bool) or not isinstance(lag_tau, (int, float)) or not (math.isfinite(lag_tau)
-                                                                                   and lag_tau >= 0):
+    if (
+        isinstance(lag_tau, bool)
+        or not isinstance(lag_tau, (int, float))
+        or not (math.isfinite(lag_tau) and lag_tau >= 0)
+    ):
         raise InputError(f"lag_tau = {lag_tau!r}: must be a finite number of seconds >= 0")
     pl = Assembly(controller, params, V, count, ring_length, dt, vehicle_length)
     tau = link_delays(count, delay)
@@ -231,10 +282,21 @@ def linearise(controller: Controller, params: Mapping[str, Any], V: Any, count: 
     return LinearModel(pl, eq, J, tau, np.rint(tau / pl.dt).astype(int), float(lag_tau))
 
 
-def analyse(controller: Controller, params: Mapping[str, Any], V: Any, count: int, ring_length: float | None,
-            dt: float, delay: Mapping[str, float] | None = None, lag_tau: float = 0.0, *,
-            leader_velocity: float | None = None, vehicle_length: float = 5.0, omega: Any = None,
-            string: bool = True) -> Analysis:
+def analyse(
+    controller: Controller,
+    params: Mapping[str, Any],
+    V: Any,
+    count: int,
+    ring_length: float | None,
+    dt: float,
+    delay: Mapping[str, float] | None = None,
+    lag_tau: float = 0.0,
+    *,
+    leader_velocity: float | None = None,
+    vehicle_length: float = 5.0,
+    omega: Any = None,
+    string: bool = True,
+) -> Analysis:
     """Linear stability of ``controller`` (any registered or user law) on N = ``count`` vehicles.
 
     ``ring_length``: L of the ring, or None for the open road behind a leader cruising at
@@ -244,8 +306,18 @@ def analyse(controller: Controller, params: Mapping[str, Any], V: Any, count: in
     """
     from platoon_ros.model import linear_string as ls
 
-    lm = linearise(controller, params, V, count, ring_length, dt, delay, lag_tau,
-                   leader_velocity=leader_velocity, vehicle_length=vehicle_length)
+    lm = linearise(
+        controller,
+        params,
+        V,
+        count,
+        ring_length,
+        dt,
+        delay,
+        lag_tau,
+        leader_velocity=leader_velocity,
+        vehicle_length=vehicle_length,
+    )
     ring = lm.assembly.ring
     A = state_matrix(lm)
     deflated = False

@@ -34,11 +34,20 @@ class EquilibriumError(InputError):
 
 # --------------------------------------------------------------------------- the platoon as the Fleet sees it
 
+
 class Assembly:
     """One controller on N vehicles: the Fleet's Observation assembly on (batch, N) arrays."""
 
-    def __init__(self, controller: Controller, params: Mapping[str, Any], V: Any, count: int,
-                 ring_length: float | None, dt: float, vehicle_length: float = 5.0):
+    def __init__(
+        self,
+        controller: Controller,
+        params: Mapping[str, Any],
+        V: Any,
+        count: int,
+        ring_length: float | None,
+        dt: float,
+        vehicle_length: float = 5.0,
+    ):
         if isinstance(count, bool) or not isinstance(count, int) or count < 2:
             raise InputError(f"count = {count!r}: must be an integer >= 2")
         if ring_length is not None and not (_number(ring_length) and ring_length > 0):
@@ -56,8 +65,7 @@ class Assembly:
         except NotImplementedError as err:  # a law that reads more than its predecessor, without a closure
             raise InputError(f"{controller.name} on the ring: {err}") from None
         laws = [self.law] + ([self.closure[0]] if self.closure else [])
-        self.reads = tuple((s, f) for s in SOURCES for f in FIELDS
-                           if any(f in law.reads(s) for law in laws))
+        self.reads = tuple((s, f) for s in SOURCES for f in FIELDS if any(f in law.reads(s) for law in laws))
         to_leader = (count - np.arange(1, count + 1)).astype(float)
         to_leader[-1] = 1.0  # the leader's column: as the Fleet, avoid 0 / 0
         self.to_leader = to_leader
@@ -116,10 +124,19 @@ class Assembly:
     def accelerations(self, x: np.ndarray, v: np.ndarray, nb: Mapping[tuple[str, str], np.ndarray]) -> np.ndarray:
         """Every vehicle's command (batch, N) from assembled neighbour fields; the open-road leader's
         column is not a law's (it is prescribed) and is left as the follower law computes it."""
+
         def obs() -> Observation:
             hood = {s: Neighbour(**{f: nb[(s, f)].copy() for (s2, f) in self.reads if s2 == s}) for s in SOURCES}
-            return Observation(position=x.copy(), velocity=v.copy(), vehicles_to_leader=self.to_leader, V=self.V,
-                               ops=NUMPY_OPS, dt=self.dt, vehicle_length=self.vehicle_length, **hood)
+            return Observation(
+                position=x.copy(),
+                velocity=v.copy(),
+                vehicles_to_leader=self.to_leader,
+                V=self.V,
+                ops=NUMPY_OPS,
+                dt=self.dt,
+                vehicle_length=self.vehicle_length,
+                **hood,
+            )
 
         out = np.array(np.broadcast_to(self.law.acceleration(self.k, obs()), x.shape), dtype=float)
         if self.closure is not None:
@@ -153,6 +170,7 @@ def _checked_params(controller: Controller, params: Mapping[str, Any]) -> dict[s
 
 
 # --------------------------------------------------------------------------- the Jacobian
+
 
 @dataclass(frozen=True)
 class Jacobian:
@@ -204,6 +222,7 @@ def jacobian(pl: Assembly, x: np.ndarray, velocity: float, tau: np.ndarray, step
 
 # --------------------------------------------------------------------------- equilibria
 
+
 @dataclass(frozen=True)
 class Equilibrium:
     """Every vehicle at ``velocity``; positions at t = 0 (ring: x_N = L; open road: the leader at 0)."""
@@ -211,7 +230,7 @@ class Equilibrium:
     position: np.ndarray
     velocity: float
     headway: np.ndarray  # x_{i+1} - x_i (ring leader: x_1 + L - x_N; open-road leader: NaN)
-    residual: float      # the largest |commanded acceleration| left (m/s^2)
+    residual: float  # the largest |commanded acceleration| left (m/s^2)
 
 
 @dataclass(frozen=True)
@@ -221,7 +240,7 @@ class LinearModel:
     assembly: Assembly
     equilibrium: Equilibrium
     jacobian: Jacobian
-    tau: np.ndarray          # per sender (s)
+    tau: np.ndarray  # per sender (s)
     delay_steps: np.ndarray  # per sender, d = round(tau / dt), as the channel uses them
     lag_tau: float = 0.0
 
@@ -253,15 +272,23 @@ def _bracket_root(f_batch: Callable[[np.ndarray], np.ndarray], centre: float, sc
         vals = np.where(np.isfinite(vals), vals, np.nan)
     exact = np.nonzero(vals == 0.0)[0]
     change = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]
-    if exact.size and (not change.size or np.min(np.abs(grid[exact] - centre)) <= np.min(
-            np.abs(grid[change] - centre))):
+    if exact.size and (
+        not change.size or np.min(np.abs(grid[exact] - centre)) <= np.min(np.abs(grid[change] - centre))
+    ):
         return float(grid[exact[np.argmin(np.abs(grid[exact] - centre))]])
     if not change.size:
-        raise EquilibriumError(f"no {label} makes the commanded acceleration 0 "
-                               f"(searched {grid[0]:g}..{grid[-1]:g})")
+        raise EquilibriumError(f"no {label} makes the commanded acceleration 0 (searched {grid[0]:g}..{grid[-1]:g})")
     j = change[np.argmin(np.abs(0.5 * (grid[change] + grid[change + 1]) - centre))]
-    return float(optimize.brentq(lambda s: float(f_batch(np.array([s]))[0]), grid[j], grid[j + 1],
-                                 xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=200))
+    return float(
+        optimize.brentq(
+            lambda s: float(f_batch(np.array([s]))[0]),
+            grid[j],
+            grid[j + 1],
+            xtol=1e-14,
+            rtol=4 * np.finfo(float).eps,
+            maxiter=200,
+        )
+    )
 
 
 def ring_equilibrium(pl: Assembly, delay: Mapping[str, float] | None = None, steps: int = 8) -> Equilibrium:
@@ -282,8 +309,9 @@ def ring_equilibrium(pl: Assembly, delay: Mapping[str, float] | None = None, ste
     return _equilibrium(pl, x, v, tau)
 
 
-def _newton_ring(pl: Assembly, x: np.ndarray, v: float, tau: np.ndarray, tol: float = 1e-12,
-                 iters: int = 40) -> tuple[np.ndarray, float, bool]:
+def _newton_ring(
+    pl: Assembly, x: np.ndarray, v: float, tau: np.ndarray, tol: float = 1e-12, iters: int = 40
+) -> tuple[np.ndarray, float, bool]:
     """Newton over x_1..x_{N-1} and v (x_N fixed: the translation), Jacobians from ``jacobian``."""
     for _ in range(iters):
         r = pl.at_rest(x[None, :], np.array([[v]]), tau)[0]
@@ -315,8 +343,9 @@ def _continue_in_delay(pl: Assembly, x: np.ndarray, v: float, tau: np.ndarray, s
             step *= 0.5
             ok = step > 1e-4
     if not ok:
-        raise EquilibriumError(f"Newton found no relative equilibrium on the ring (delays {tau[-1]:g} s leader, "
-                               f"{tau[0]:g} s predecessor)")
+        raise EquilibriumError(
+            f"Newton found no relative equilibrium on the ring (delays {tau[-1]:g} s leader, {tau[0]:g} s predecessor)"
+        )
     return x, v
 
 
@@ -329,13 +358,15 @@ def open_equilibrium(pl: Assembly, leader_velocity: float, delay: Mapping[str, f
     x = np.zeros(n)
     hint = _gap_hint(pl.V, v0)
     for i in range(n - 2, -1, -1):
+
         def f(gaps: np.ndarray, i: int = i) -> np.ndarray:
             X = np.repeat(x[None, :], gaps.size, axis=0)
             X[:, : i + 1] = x[i + 1] - gaps[:, None] * (1.0 + np.arange(i, -1, -1))[None, :]
             return pl.at_rest(X, np.array([[v0]]), tau)[:, i]
 
-        x[: i + 1] = x[i + 1] - _bracket_root(f, hint, 1e-3, f"gap of vehicle {i + 1} behind a leader at "
-                                                            f"{v0:g} m/s") * (1.0 + np.arange(i, -1, -1))
+        x[: i + 1] = x[i + 1] - _bracket_root(
+            f, hint, 1e-3, f"gap of vehicle {i + 1} behind a leader at {v0:g} m/s"
+        ) * (1.0 + np.arange(i, -1, -1))
     return _equilibrium(pl, x, v0, tau)
 
 

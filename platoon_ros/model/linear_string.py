@@ -42,18 +42,21 @@ def position_response(lm: LinearModel, omega: Any, discrete: bool) -> np.ndarray
     z: Any
     if discrete:
         z = np.exp(1j * w * dt)
-        shift = z[:, None] ** (-lm.delay_steps[None, :].astype(float))            # (W, N)
-        lhs_own = 2.0 * (z - 1.0) ** 2 / (dt * dt * (z + 1.0))                    # 1 / P
-        vel = 2.0 * (z - 1.0) / (dt * (z + 1.0))                                   # q
-        acc_msg = lhs_own / z                                                      # a one step older
+        shift = z[:, None] ** (-lm.delay_steps[None, :].astype(float))  # (W, N)
+        lhs_own = 2.0 * (z - 1.0) ** 2 / (dt * dt * (z + 1.0))  # 1 / P
+        vel = 2.0 * (z - 1.0) / (dt * (z + 1.0))  # q
+        acc_msg = lhs_own / z  # a one step older
         leader = 0.5 * dt * (z + 1.0) / (z - 1.0)
     else:
         s: Any = 1j * w
         shift = np.exp(-s[:, None] * lm.tau[None, :])
         lhs_own = s * s * (1.0 + lm.lag_tau * s)
         vel, acc_msg, leader = s, s * s, 1.0 / s
-    coupling = (J.delivered["position"][None] + vel[:, None, None] * J.delivered["velocity"][None]
-                + acc_msg[:, None, None] * J.delivered["acceleration"][None]) * shift[:, None, :]  # (W, N, N)
+    coupling = (
+        J.delivered["position"][None]
+        + vel[:, None, None] * J.delivered["velocity"][None]
+        + acc_msg[:, None, None] * J.delivered["acceleration"][None]
+    ) * shift[:, None, :]  # (W, N, N)
     M = -coupling[:, :m, :m]
     idx = np.arange(m)
     M[:, idx, idx] += lhs_own[:, None] - J.own_position[None, :m] - vel[:, None] * J.own_velocity[None, :m]
@@ -65,14 +68,17 @@ def position_response(lm: LinearModel, omega: Any, discrete: bool) -> np.ndarray
 def ratios(Y: np.ndarray) -> dict[str, np.ndarray]:
     """|Gamma| against omega: 'predecessor' (W, N-1), 'leader' (W, N-1), 'head_to_tail' (W,)."""
     H = Y[:, 1:] - Y[:, :-1]
-    return {"predecessor": np.abs(Y[:, :-1] / Y[:, 1:]), "leader": np.abs(Y[:, :-1] / Y[:, -1:]),
-            "head_to_tail": np.abs(H[:, 0] / H[:, -1])}
+    return {
+        "predecessor": np.abs(Y[:, :-1] / Y[:, 1:]),
+        "leader": np.abs(Y[:, :-1] / Y[:, -1:]),
+        "head_to_tail": np.abs(H[:, 0] / H[:, -1]),
+    }
 
 
 @dataclass(frozen=True)
 class Peak:
-    value: float   # max over omega (and followers) of |Gamma|
-    omega: float   # where (rad/s)
+    value: float  # max over omega (and followers) of |Gamma|
+    omega: float  # where (rad/s)
     follower: int  # which follower (vehicle number 1..N-1; 0 for head to tail)
 
     @property
@@ -99,9 +105,14 @@ class StringStability:
         return self.head_to_tail.stable
 
     def as_dict(self) -> dict[str, Any]:
-        return {"time": self.time, "string_stable": self.stable, "head_to_tail": self.head_to_tail.as_dict(),
-                "predecessor": self.predecessor.as_dict(), "leader": self.leader.as_dict(),
-                "leader_per_follower": self.leader_per_follower.tolist()}
+        return {
+            "time": self.time,
+            "string_stable": self.stable,
+            "head_to_tail": self.head_to_tail.as_dict(),
+            "predecessor": self.predecessor.as_dict(),
+            "leader": self.leader.as_dict(),
+            "leader_per_follower": self.leader_per_follower.tolist(),
+        }
 
 
 def default_omega(dt: float, discrete: bool, count: int = 600) -> np.ndarray:
@@ -132,11 +143,13 @@ def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: 
 def string_stability(lm: LinearModel, discrete: bool, omega: Any = None) -> StringStability:
     omega = default_omega(lm.assembly.dt, discrete) if omega is None else np.asarray(omega, dtype=float)
     r = ratios(position_response(lm, omega, discrete))
-    return StringStability("discrete" if discrete else "continuous",
-                           _peak(lm, omega, discrete, "head_to_tail", r["head_to_tail"]),
-                           _peak(lm, omega, discrete, "predecessor", r["predecessor"]),
-                           _peak(lm, omega, discrete, "leader", r["leader"]),
-                           np.nanmax(r["leader"], axis=0))
+    return StringStability(
+        "discrete" if discrete else "continuous",
+        _peak(lm, omega, discrete, "head_to_tail", r["head_to_tail"]),
+        _peak(lm, omega, discrete, "predecessor", r["predecessor"]),
+        _peak(lm, omega, discrete, "leader", r["leader"]),
+        np.nanmax(r["leader"], axis=0),
+    )
 
 
 __all__ = ["position_response", "ratios", "string_stability", "StringStability", "Peak"]

@@ -36,16 +36,22 @@ class Platoon:
         return self.ring_length is not None
 
     @classmethod
-    def from_scenario(cls, s: dict) -> "Platoon":
+    def from_scenario(cls, s: dict) -> Platoon:
         ring = s["road"]["type"] == "ring"
         params = {k: v for k, v in s["model"].items() if k != "type"}
         return cls(
-            model=s["model"]["type"], a=params.get("a", 0.0), b=params.get("b", 0.0), params=params,
+            model=s["model"]["type"],
+            a=params.get("a", 0.0),
+            b=params.get("b", 0.0),
+            params=params,
             overrides={vid: law for vid, law in laws_of(s).items() if vid in _overridden(s)} or None,
-            count=s["vehicles"]["count"], vehicle_length=s["vehicles"]["length"],
+            count=s["vehicles"]["count"],
+            vehicle_length=s["vehicles"]["length"],
             ring_length=s["road"]["length"] if ring else None,
             V=make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"]),
-            dt=s["simulation"]["dt"], steps=steps_of(s), leader=dict(s["leader"]),
+            dt=s["simulation"]["dt"],
+            steps=steps_of(s),
+            leader=dict(s["leader"]),
         )
 
 
@@ -57,8 +63,10 @@ def laws_of(s: dict) -> dict[int, tuple[str, dict[str, float]]]:
     """vehicle id -> (controller, its parameters), for every vehicle of a resolved scenario
     (the scenario's ``model``, or the vehicle's ``vehicles.overrides`` entry)."""
     main = s["model"]
-    out = {vid: (main["type"], {k: v for k, v in main.items() if k != "type"})
-           for vid in range(1, s["vehicles"]["count"] + 1)}
+    out = {
+        vid: (main["type"], {k: v for k, v in main.items() if k != "type"})
+        for vid in range(1, s["vehicles"]["count"] + 1)
+    }
     for o in s["vehicles"].get("overrides", ()):
         model = o["model"]
         for vid in o["ids"]:
@@ -89,8 +97,9 @@ def initial_state(s: dict) -> tuple[np.ndarray, np.ndarray]:
 def channel_plan(s: dict) -> ChannelPlan:
     p = Platoon.from_scenario(s)
     net = s["network"]
-    return ChannelPlan(p.count, p.steps, p.dt, LinkImpairment(**net["leader"]),
-                       LinkImpairment(**net["predecessor"]), net["seed"])
+    return ChannelPlan(
+        p.count, p.steps, p.dt, LinkImpairment(**net["leader"]), LinkImpairment(**net["predecessor"]), net["seed"]
+    )
 
 
 def disturbance_plan(s: dict) -> DisturbancePlan:

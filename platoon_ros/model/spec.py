@@ -59,8 +59,11 @@ class Override:
 
     def to_dict(self) -> dict[str, Any]:
         d = self.dynamics
-        return {"ids": list(self.ids), "model": {"type": self.model.type, **self.model.params},
-                "dynamics": {"tau": d.tau, "accel_max": d.accel_max, "decel_max": d.decel_max}}
+        return {
+            "ids": list(self.ids),
+            "model": {"type": self.model.type, **self.model.params},
+            "dynamics": {"tau": d.tau, "accel_max": d.accel_max, "decel_max": d.decel_max},
+        }
 
 
 @dataclass(frozen=True)
@@ -199,25 +202,43 @@ class Scenario:
             "name": self.name,
             "description": self.description,
             "road": {"type": self.road.type, "length": self.road.length},
-            "vehicles": {"count": self.vehicles.count, "length": self.vehicles.length,
-                         "overrides": [o.to_dict() for o in self.vehicles.overrides], "mix": None},
+            "vehicles": {
+                "count": self.vehicles.count,
+                "length": self.vehicles.length,
+                "overrides": [o.to_dict() for o in self.vehicles.overrides],
+                "mix": None,
+            },
             "model": {"type": self.model.type, **self.model.params},
             "optimal_velocity": {"type": self.optimal_velocity.type, **self.optimal_velocity.params},
             "leader": leader,
-            "initial": {"headway": self.initial.headway,
-                        "perturbation": {"position": list(p.position), "velocity": list(p.velocity), "seed": p.seed}},
-            "simulation": {"dt": self.simulation.dt, "duration": self.simulation.duration,
-                           "time_mode": self.simulation.time_mode},
-            "network": {"leader": link(self.network.leader), "predecessor": link(self.network.predecessor),
-                        "seed": self.network.seed},
-            "dynamics": {"tau": self.dynamics.tau, "accel_max": self.dynamics.accel_max,
-                         "decel_max": self.dynamics.decel_max},
+            "initial": {
+                "headway": self.initial.headway,
+                "perturbation": {"position": list(p.position), "velocity": list(p.velocity), "seed": p.seed},
+            },
+            "simulation": {
+                "dt": self.simulation.dt,
+                "duration": self.simulation.duration,
+                "time_mode": self.simulation.time_mode,
+            },
+            "network": {
+                "leader": link(self.network.leader),
+                "predecessor": link(self.network.predecessor),
+                "seed": self.network.seed,
+            },
+            "dynamics": {
+                "tau": self.dynamics.tau,
+                "accel_max": self.dynamics.accel_max,
+                "decel_max": self.dynamics.decel_max,
+            },
             "disturbances": [d.to_dict() for d in self.disturbances],
             "faults": [f.to_dict() for f in self.faults],
-            "safety": {"stale_after": self.safety.stale_after, "max_speed": self.safety.max_speed,
-                       "future_tolerance": self.safety.future_tolerance,
-                       "timeout_policy": self.safety.timeout_policy,
-                       "brake_deceleration": self.safety.brake_deceleration},
+            "safety": {
+                "stale_after": self.safety.stale_after,
+                "max_speed": self.safety.max_speed,
+                "future_tolerance": self.safety.future_tolerance,
+                "timeout_policy": self.safety.timeout_policy,
+                "brake_deceleration": self.safety.brake_deceleration,
+            },
         }
 
     @classmethod
@@ -226,16 +247,27 @@ class Scenario:
         m, ov, ld, ini, net = s["model"], s["optimal_velocity"], s["leader"], s["initial"], s["network"]
         pert = ini["perturbation"]
         return cls(
-            name=s["name"], description=s["description"],
+            name=s["name"],
+            description=s["description"],
             road=Road(s["road"]["type"], s["road"]["length"]),
-            vehicles=Vehicles(s["vehicles"]["count"], s["vehicles"]["length"], tuple(
-                Override(tuple(o["ids"]), Model(o["model"]["type"], {k: v for k, v in o["model"].items() if k != "type"}),
-                         Dynamics(**o["dynamics"])) for o in s["vehicles"].get("overrides", ()))),
+            vehicles=Vehicles(
+                s["vehicles"]["count"],
+                s["vehicles"]["length"],
+                tuple(
+                    Override(
+                        tuple(o["ids"]),
+                        Model(o["model"]["type"], {k: v for k, v in o["model"].items() if k != "type"}),
+                        Dynamics(**o["dynamics"]),
+                    )
+                    for o in s["vehicles"].get("overrides", ())
+                ),
+            ),
             model=Model(m["type"], {k: v for k, v in m.items() if k != "type"}),
             optimal_velocity=OptimalVelocity(ov["type"], {k: v for k, v in ov.items() if k != "type"}),
             leader=Leader(ld["type"], ld.get("v0"), ld.get("amplitude"), ld.get("period")),
-            initial=Initial(ini["headway"], Perturbation(tuple(pert["position"]), tuple(pert["velocity"]),
-                                                         pert["seed"])),
+            initial=Initial(
+                ini["headway"], Perturbation(tuple(pert["position"]), tuple(pert["velocity"]), pert["seed"])
+            ),
             simulation=Simulation(**s["simulation"]),
             network=Network(Link(**net["leader"]), Link(**net["predecessor"]), net["seed"]),
             safety=Safety(**s["safety"]),

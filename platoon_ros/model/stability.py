@@ -98,9 +98,16 @@ def platoon_terms(model: str, a: float, b: float, count: int, ring: bool, ring_l
             rows.append((r, 1, b, 2.0, L))
     arr = np.array(rows, dtype=float)
     sender = arr[:, 1].astype(int)
-    return Terms(count=n, ring=ring, receiver=arr[:, 0].astype(int), sender=sender, sensitivity=arr[:, 2],
-                 divisor=arr[:, 3], offset=arr[:, 4],
-                 link=tuple("leader" if k == n - 1 else "predecessor" for k in sender))
+    return Terms(
+        count=n,
+        ring=ring,
+        receiver=arr[:, 0].astype(int),
+        sender=sender,
+        sensitivity=arr[:, 2],
+        divisor=arr[:, 3],
+        offset=arr[:, 4],
+        link=tuple("leader" if k == n - 1 else "predecessor" for k in sender),
+    )
 
 
 @dataclass
@@ -117,7 +124,7 @@ class Linearisation:
     damping: np.ndarray
     delay: dict[str, float]
     slope: np.ndarray  # V'(g_t) per term
-    equilibrium: "Equilibrium | None" = None
+    equilibrium: Equilibrium | None = None
 
     @property
     def n_state(self) -> int:
@@ -149,6 +156,7 @@ def linearise(terms: Terms, slope, delay: dict[str, float] | None = None, equili
 
 # --------------------------------------------------------------------------- equilibria
 
+
 @dataclass(frozen=True)
 class Equilibrium:
     """A relative equilibrium: every vehicle at ``velocity``, positions at t = 0 (leader at 0 on the open road)."""
@@ -156,8 +164,8 @@ class Equilibrium:
     position: np.ndarray
     velocity: float
     headway: np.ndarray  # x_{i+1} - x_i (ring leader: x_1 + L - x_N; open-road leader: NaN)
-    gap: np.ndarray      # perceived gap per term
-    slope: np.ndarray    # V'(gap) per term
+    gap: np.ndarray  # perceived gap per term
+    slope: np.ndarray  # V'(gap) per term
 
 
 def _residual(terms: Terms, V, position, velocity, delay):
@@ -192,7 +200,7 @@ def _newton(terms, V, position, velocity, delay, free, fixed_velocity, tol=1e-12
         J = _jacobian(terms, V, x, v, delay, g)
         cols = list(free) + ([] if fixed_velocity else [n])
         step = np.linalg.lstsq(J[np.ix_(rows, cols)], -f[rows], rcond=None)[0]
-        x[free] += step[:len(free)]
+        x[free] += step[: len(free)]
         if not fixed_velocity:
             v += step[-1]
     f, _ = _residual(terms, V, x, v, delay)
@@ -203,8 +211,15 @@ class EquilibriumError(PlatoonError):
     """No relative equilibrium was found (one-line message)."""
 
 
-def equilibrium(terms: Terms, V, delay: dict[str, float] | None = None, *, ring_length: float | None = None,
-                leader_velocity: float | None = None, continuation_steps: int = 8) -> Equilibrium:
+def equilibrium(
+    terms: Terms,
+    V,
+    delay: dict[str, float] | None = None,
+    *,
+    ring_length: float | None = None,
+    leader_velocity: float | None = None,
+    continuation_steps: int = 8,
+) -> Equilibrium:
     """The relative equilibrium under the given link delays, by Newton continued in the delay from 0.
 
     Ring: N vehicles on length L, common velocity unknown (at zero delay: h = L/N, v = V(h)).
@@ -224,8 +239,10 @@ def equilibrium(terms: Terms, V, delay: dict[str, float] | None = None, *, ring_
         grid = np.linspace(0.5, 500.0, 20000)
         values = V(grid)
         if not values.min() <= v <= values.max():
-            raise EquilibriumError(f"no follower gap has V(g) = leader velocity {v:g} m/s "
-                                   f"(V ranges over {values.min():g}..{values.max():g} m/s)")
+            raise EquilibriumError(
+                f"no follower gap has V(g) = leader velocity {v:g} m/s "
+                f"(V ranges over {values.min():g}..{values.max():g} m/s)"
+            )
         h0 = float(grid[np.argmin(np.abs(values - v))])
         x = -h0 * (n - 1 - np.arange(n, dtype=float))
         free = np.arange(n - 1)
@@ -234,8 +251,9 @@ def equilibrium(terms: Terms, V, delay: dict[str, float] | None = None, *, ring_
     frac, step = 0.0, 1.0 / continuation_steps
     while ok and delay and frac < 1.0:
         target = min(1.0, frac + step)
-        xt, vt, good = _newton(terms, V, x, v, {lk: target * val for lk, val in delay.items()}, free,
-                               fixed_velocity=not terms.ring)
+        xt, vt, good = _newton(
+            terms, V, x, v, {lk: target * val for lk, val in delay.items()}, free, fixed_velocity=not terms.ring
+        )
         if good:
             x, v, frac = xt, vt, target
             step = min(2.0 * step, 1.0 / continuation_steps)
@@ -258,6 +276,7 @@ def linearise_about(terms: Terms, V, delay=None, **kwargs) -> Linearisation:
 
 
 # --------------------------------------------------------------------------- continuous time, no delay
+
 
 def state_matrix(lin: Linearisation) -> np.ndarray:
     """The 2n x 2n matrix of z = (y, y') with every delay at zero (dynamic vehicles only)."""
@@ -289,7 +308,7 @@ def translation_mode(n_vehicles: int, extra_blocks: int = 0) -> np.ndarray:
     v = np.zeros(2 * n_vehicles + extra_blocks)
     v[:n_vehicles] = 1.0
     if extra_blocks:
-        v[2 * n_vehicles:] = 1.0
+        v[2 * n_vehicles :] = 1.0
     return v
 
 
@@ -351,6 +370,7 @@ def ring_max_real_part(model: str, a, b, N: int, V_prime):
 
 # --------------------------------------------------------------------------- discrete time
 
+
 def delay_steps(lin: Linearisation, dt: float) -> dict[str, int]:
     """Each delayed link's delay in whole steps, d = round(tau / dt), as the channel uses it."""
     return {lk: int(round(t / dt)) for lk, t in lin.delay.items() if int(round(t / dt)) > 0}
@@ -380,7 +400,7 @@ def one_step_map(lin: Linearisation, dt: float) -> tuple[np.ndarray, int]:
     # acceleration row block: acc = G @ state
     G = np.zeros((m, size))
     G[:, :m] = K0
-    G[:, m:2 * m] = -np.diag(lin.damping[:m])
+    G[:, m : 2 * m] = -np.diag(lin.damping[:m])
     for lk, M in delayed.items():
         d = steps[lk]
         base = 2 * m + (d - 1) * ns
@@ -388,10 +408,10 @@ def one_step_map(lin: Linearisation, dt: float) -> tuple[np.ndarray, int]:
             G[:, base + col] += M[:, k]
     P = np.zeros((size, size))
     P[:m, :m] = np.eye(m)
-    P[:m, m:2 * m] = dt * np.eye(m)
+    P[:m, m : 2 * m] = dt * np.eye(m)
     P[:m] += 0.5 * dt * dt * G
-    P[m:2 * m, m:2 * m] = np.eye(m)
-    P[m:2 * m] += dt * G
+    P[m : 2 * m, m : 2 * m] = np.eye(m)
+    P[m : 2 * m] += dt * G
     if D:
         P[2 * m + np.arange(ns), senders] = 1.0  # newest history block <- y_S[j]
         for blk in range(1, D):
@@ -418,15 +438,16 @@ def ring_spectral_radius(model: str, a, b, N: int, V_prime, dt: float):
     A = ring_jacobians(model, a, b, N, V_prime)
     K = A[..., N:, :N]
     C = -A[..., N:, N:]
-    I = np.eye(N)
-    top = np.concatenate([I + 0.5 * dt * dt * K, dt * I - 0.5 * dt * dt * C], axis=-1)
-    bot = np.concatenate([dt * K, I - dt * C], axis=-1)
+    eye = np.eye(N)
+    top = np.concatenate([eye + 0.5 * dt * dt * K, dt * eye - 0.5 * dt * dt * C], axis=-1)
+    bot = np.concatenate([dt * K, eye - dt * C], axis=-1)
     P = np.concatenate([top, bot], axis=-2)
     out = np.abs(np.linalg.eigvals(_deflate_batch(P, translation_mode(N)))).max(axis=-1)
     return float(out) if np.ndim(out) == 0 else out
 
 
 # --------------------------------------------------------------------------- the paper's criteria
+
 
 @dataclass(frozen=True)
 class Criterion:
@@ -440,8 +461,14 @@ class Criterion:
     asymptotic: bool  # true when the theorem is stated for N -> infinity
 
     def as_dict(self) -> dict:
-        return {"theorem": self.theorem, "formula": self.formula, "lhs": self.lhs, "rhs": self.rhs,
-                "stable": self.stable, "asymptotic": self.asymptotic}
+        return {
+            "theorem": self.theorem,
+            "formula": self.formula,
+            "lhs": self.lhs,
+            "rhs": self.rhs,
+            "stable": self.stable,
+            "asymptotic": self.asymptotic,
+        }
 
 
 def ring_criterion(model: str, a: float, b: float, V_prime: float) -> Criterion:
@@ -456,5 +483,6 @@ def ring_criterion(model: str, a: float, b: float, V_prime: float) -> Criterion:
         return Criterion("Theorem 3.3", "(a + b)^2 / a > 2 V'(h)", lhs, two_vp, lhs > two_vp, True)
     # F-OVM: the long-wave expansion of lambda^2 + (a+b) lambda = V'[a(e^{ik}-1) + b/2 (e^{2ik}-1)]
     # gives lambda = i V' k + k^2 V'(V' - a/2 - b)/(a+b) + ..., stable iff a + 2b > 2V'.
-    return Criterion("long-wave (F-OVM; not in the paper)", "a + 2 b > 2 V'(h)", a + 2.0 * b, two_vp,
-                     a + 2.0 * b > two_vp, True)
+    return Criterion(
+        "long-wave (F-OVM; not in the paper)", "a + 2 b > 2 V'(h)", a + 2.0 * b, two_vp, a + 2.0 * b > two_vp, True
+    )

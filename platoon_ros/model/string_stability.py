@@ -45,8 +45,8 @@ def position_response(lin: st.Linearisation, omega, dt: float | None = None) -> 
         if dt is None:
             s = 1j * w
             shift = {lk: np.exp(-s * lin.delay[lk]) for lk in Ks}
-            lhs = s * s * np.eye(m) + s * c            # (s^2 + s C) Y
-            leader = 1.0 / s                            # Y_N = V_N / s
+            lhs = s * s * np.eye(m) + s * c  # (s^2 + s C) Y
+            leader = 1.0 / s  # Y_N = V_N / s
         else:
             z = np.exp(1j * w * dt)
             shift = {lk: z ** (-steps.get(lk, 0)) for lk in Ks}
@@ -54,7 +54,7 @@ def position_response(lin: st.Linearisation, omega, dt: float | None = None) -> 
             P = dt * dt * (z + 1.0) / (2.0 * (z - 1.0) ** 2)
             q = 2.0 * (z - 1.0) / (dt * (z + 1.0))
             lhs = np.eye(m) / P + q * c
-            leader = 0.5 * dt * (z + 1.0) / (z - 1.0)   # the leader's Heun position from its velocity
+            leader = 0.5 * dt * (z + 1.0) / (z - 1.0)  # the leader's Heun position from its velocity
         K = K0.astype(complex).copy()
         B = B0.astype(complex).copy()
         for lk, (Kf, Bf) in Ks.items():

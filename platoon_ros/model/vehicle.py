@@ -97,9 +97,18 @@ def inputs_of(p: Platoon, road: str, vehicle_id: int) -> tuple[int, ...]:
     return senders_of(law_of(p, vehicle_id)[0], road, vehicle_id, p.count)
 
 
-def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: float,
-            inputs: Mapping[int, Any], model: str | None = None, acceleration: float = 0.0,
-            last_command: float = 0.0, memory: dict[str, float] | None = None) -> float:
+def command(
+    p: Platoon,
+    vehicle_id: int,
+    step: int,
+    position: float,
+    velocity: float,
+    inputs: Mapping[int, Any],
+    model: str | None = None,
+    acceleration: float = 0.0,
+    last_command: float = 0.0,
+    memory: dict[str, float] | None = None,
+) -> float:
     """Acceleration of ``vehicle_id`` at ``step``; ``inputs`` maps sender id -> the held broadcast
     (with ``position``, ``velocity``, ``acceleration``) or just its position.
 
@@ -110,14 +119,23 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
     n = p.count
     if vehicle_id == n and not p.ring:
         # The open-road leader tracks the prescribed sinusoid exactly.
-        v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, p.leader["v0"], p.leader["amplitude"],
-                                                     p.leader["period"])
+        v_next = integrator.sinusoid_leader_velocity(
+            step + 1, p.dt, p.leader["v0"], p.leader["amplitude"], p.leader["period"]
+        )
         return float((v_next - velocity) / p.dt)
     law, k = law_of(p, vehicle_id, model)
     to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
-    obs = Observation(position=position, velocity=velocity, vehicles_to_leader=to_leader, V=p.V.scalar,
-                      ops=FLOAT_OPS, dt=p.dt, vehicle_length=p.vehicle_length, acceleration=acceleration,
-                      command=last_command)
+    obs = Observation(
+        position=position,
+        velocity=velocity,
+        vehicles_to_leader=to_leader,
+        V=p.V.scalar,
+        ops=FLOAT_OPS,
+        dt=p.dt,
+        vehicle_length=p.vehicle_length,
+        acceleration=acceleration,
+        command=last_command,
+    )
     for inp in law.inputs:
         setattr(obs, inp.source, _neighbour(p, vehicle_id, inp.source, inp.fields, position, inputs))
     if not law.memory:
@@ -129,8 +147,9 @@ def command(p: Platoon, vehicle_id: int, step: int, position: float, velocity: f
     return float(u)
 
 
-def _neighbour(p: Platoon, i: int, source: str, fields: tuple[str, ...], position: float,
-               inputs: Mapping[int, Any]) -> Neighbour:
+def _neighbour(
+    p: Platoon, i: int, source: str, fields: tuple[str, ...], position: float, inputs: Mapping[int, Any]
+) -> Neighbour:
     """The ``source`` neighbour of vehicle i as the engine's Fleet builds it, from the held broadcasts."""
     n = p.count
     if source == "leader":

@@ -28,8 +28,9 @@ def _grid(count: int) -> tuple[int, int]:
 def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: str = "") -> list[Path]:
     """3-D headway h_i(t) over vehicle and time, one surface per panel (paper figs 11, 12, 21, add1, 31-34)."""
     rows, cols = _grid(len(panels))
-    fig, axes = figure(nrows=rows, ncols=cols, figsize=(5.2 * cols, 4.2 * rows),
-                       subplot_kw={"projection": "3d"}, squeeze=False)
+    fig, axes = figure(
+        nrows=rows, ncols=cols, figsize=(5.2 * cols, 4.2 * rows), subplot_kw={"projection": "3d"}, squeeze=False
+    )
     for ax, (s, label) in zip(axes.flat, panels):
         k = s.considered
         stride = max(1, s.time.size // SURFACE_POINTS)
@@ -44,7 +45,7 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
         ax.set_title(label)
         ax.view_init(elev=28, azim=-125)
         ax.set_box_aspect(None, zoom=0.8)  # room for the z label
-    for ax in list(axes.flat)[len(panels):]:
+    for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
     if title:
         fig.suptitle(title)
@@ -63,7 +64,7 @@ def velocity_profiles(panels: list[tuple[Series, str]], vehicle: int, stem: str 
         ax.set_xlabel("time t [s]")
         ax.set_ylabel(f"velocity v_{vehicle} [m/s]")
         ax.set_title(label)
-    for ax in list(axes.flat)[len(panels):]:
+    for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
     axes.flat[0].legend(loc="best", fontsize=8)
     if title:

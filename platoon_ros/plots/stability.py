@@ -15,8 +15,9 @@ from platoon_ros.plots import figure, save
 FRACTIONS = (0.0, 0.2, 0.4, 0.6, 0.8)
 
 
-def neutral_lines_data(V_prime_max: float = 2.0, S_max: float = 4.0, N: int = 12, resolution: int = 121,
-                       fractions=FRACTIONS):
+def neutral_lines_data(
+    V_prime_max: float = 2.0, S_max: float = 4.0, N: int = 12, resolution: int = 121, fractions=FRACTIONS
+):
     """Grid of the finite-N largest real part over (V'(h), a + b) for each leader fraction b/(a+b).
 
     Returns (V' axis, S axis, {fraction: array (len S, len V')}).
@@ -30,8 +31,9 @@ def neutral_lines_data(V_prime_max: float = 2.0, S_max: float = 4.0, N: int = 12
     return vp, S, out
 
 
-def neutral_lines_figure(stem, V_prime=math.pi / 3, N: int = 12, V_prime_max: float = 2.0, S_max: float = 4.0,
-                         resolution: int = 81) -> list[Path]:
+def neutral_lines_figure(
+    stem, V_prime=math.pi / 3, N: int = 12, V_prime_max: float = 2.0, S_max: float = 4.0, resolution: int = 81
+) -> list[Path]:
     """Figure s1: T-OVM neutral stability lines for b/(a+b) = 0..80 %, closed form and finite N.
 
     Axes: V'(h) horizontally, total sensitivity a + b vertically; stable above each line.
@@ -70,8 +72,15 @@ def _real_part_map(x, y, grid):
     return fig, ax
 
 
-def heatmap_ab_figure(stem, model: str = "tovm", N: int = 12, V_prime=math.pi / 3, a_max: float = 3.0,
-                      b_max: float = 1.5, resolution: int = 61) -> list[Path]:
+def heatmap_ab_figure(
+    stem,
+    model: str = "tovm",
+    N: int = 12,
+    V_prime=math.pi / 3,
+    a_max: float = 3.0,
+    b_max: float = 1.5,
+    resolution: int = 61,
+) -> list[Path]:
     """Largest real part (zero mode excluded) of the ring over (a, b); the zero contour is the neutral line."""
     a = np.linspace(a_max / resolution, a_max, resolution)
     b = np.linspace(0.0, b_max, resolution)
@@ -88,8 +97,16 @@ def heatmap_ab_figure(stem, model: str = "tovm", N: int = 12, V_prime=math.pi / 
     return save(fig, stem)
 
 
-def heatmap_ha_figure(stem, V, model: str = "ovm", b: float = 0.0, N: int = 12, h_range=(7.5, 36.5),
-                      a_max: float = 3.0, resolution: int = 61) -> list[Path]:
+def heatmap_ha_figure(
+    stem,
+    V,
+    model: str = "ovm",
+    b: float = 0.0,
+    N: int = 12,
+    h_range=(7.5, 36.5),
+    a_max: float = 3.0,
+    resolution: int = 61,
+) -> list[Path]:
     """Largest real part over (equilibrium headway h, a) for the OV function V at V'(h)."""
     h = np.linspace(h_range[0], h_range[1], resolution)
     a = np.linspace(a_max / resolution, a_max, resolution)
@@ -101,8 +118,9 @@ def heatmap_ha_figure(stem, V, model: str = "ovm", b: float = 0.0, N: int = 12, 
     return save(fig, stem)
 
 
-def critical_delay_figure(stem, V, cases, a_values, tau_max: float = 5.0, dt: float = 0.1,
-                          stride: int = 1) -> list[Path]:
+def critical_delay_figure(
+    stem, V, cases, a_values, tau_max: float = 5.0, dt: float = 0.1, stride: int = 1
+) -> list[Path]:
     """tau*(a) (continuous: Chebyshev + Newton) and the discrete d* dt, one colour per case.
 
     ``cases``: dicts with label, model, b, N, ring_length and link ("leader", "predecessor" or a
@@ -118,15 +136,15 @@ def critical_delay_figure(stem, V, cases, a_values, tau_max: float = 5.0, dt: fl
             terms = st.platoon_terms(case["model"], a, case["b"], case["N"], True, case["ring_length"])
             kw = {"ring_length": case["ring_length"]}
             cont.append(dl.critical_delay(terms, V, case["link"], kw, tau_max=tau_max).value)
-            disc.append(dl.discrete_critical_delay(terms, V, case["link"], kw, dt, int(round(tau_max / dt)),
-                                                   stride).value)
+            disc.append(
+                dl.discrete_critical_delay(terms, V, case["link"], kw, dt, int(round(tau_max / dt)), stride).value
+            )
         cont, disc = np.array(cont), np.array(disc)
         color = f"C{idx}"
         ok, okd = np.isfinite(cont), np.isfinite(disc)
         ax.plot(a_values[ok], cont[ok], "-o", color=color, ms=3, label=f"{case['label']}: τ* (continuous)")
         ax.plot(a_values[okd], disc[okd], "s", color=color, mfc="none", ms=5, label=f"{case['label']}: d*Δt")
-        ax.plot(a_values[~ok], np.full((~ok).sum(), tau_max * (1.0 - 0.015 * idx)), "^", color=color, mfc="none",
-                ms=6)
+        ax.plot(a_values[~ok], np.full((~ok).sum(), tau_max * (1.0 - 0.015 * idx)), "^", color=color, mfc="none", ms=6)
     ax.plot([], [], "^", color="k", mfc="none", label=f"no instability up to {tau_max:g} s")
     ax.set_ylim(0, tau_max * 1.05)
     ax.set_xlabel("a  (1/s)")
@@ -150,8 +168,9 @@ def safe_delay_figure(stem, results) -> list[Path]:
         ax.plot(r.a[bounded], sec[bounded], "-o", color=color, ms=3, label=label)
         bound = r.max_steps * r.dt
         top = max(top, bound)
-        ax.plot(r.a[~r.bounded], np.full((~r.bounded).sum(), bound * (1.0 - 0.02 * idx)), "^", color=color,
-                mfc="none", ms=6)
+        ax.plot(
+            r.a[~r.bounded], np.full((~r.bounded).sum(), bound * (1.0 - 0.02 * idx)), "^", color=color, mfc="none", ms=6
+        )
         neg = r.steps < 0
         ax.plot(r.a[neg], np.zeros(neg.sum()), "x", color=color, ms=6)
     ax.plot([], [], "^", color="k", mfc="none", label="no collision up to the bound")
@@ -175,13 +194,19 @@ def frequency_response_figure(stem, cases, omega_max: float = 4.0, dt: float | N
         key = label.split(" (")[0]
         if key not in models:
             models.append(key)
-        ax.semilogy(omega, ss.head_to_tail(lin, omega, dt), color=f"C{models.index(key) % 10}",
-                    ls="-" if not lin.delay else "--", label=label)
+        ax.semilogy(
+            omega,
+            ss.head_to_tail(lin, omega, dt),
+            color=f"C{models.index(key) % 10}",
+            ls="-" if not lin.delay else "--",
+            label=label,
+        )
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("ω  (rad/s)")
     ax.set_ylabel("head-to-tail |G(iω)| = |h₁ / h_{N-1}|")
-    ax.set_title("open road: spacing amplification, last over first follower"
-                 + (f" (discrete time, Δt = {dt:g})" if dt else ""))
+    ax.set_title(
+        "open road: spacing amplification, last over first follower" + (f" (discrete time, Δt = {dt:g})" if dt else "")
+    )
     ax.legend(fontsize=7)
     return save(fig, stem)
 
@@ -201,21 +226,35 @@ def scenario_figures(s: dict, directory) -> list[Path]:
         paths += neutral_lines_figure(out_dir / "neutral_lines", V_prime=vp, N=p.count)
         paths += heatmap_ab_figure(out_dir / "heatmap_ab", "tovm", p.count, vp)
         paths += heatmap_ha_figure(out_dir / "heatmap_ha", p.V, p.model, p.b, p.count)
-        cases = [dict(label=f"{p.model} N={p.count} {lk} link", model=p.model, b=p.b, N=p.count,
-                      ring_length=p.ring_length, link=lk) for lk in ("leader", "predecessor")]
+        cases = [
+            dict(
+                label=f"{p.model} N={p.count} {lk} link",
+                model=p.model,
+                b=p.b,
+                N=p.count,
+                ring_length=p.ring_length,
+                link=lk,
+            )
+            for lk in ("leader", "predecessor")
+        ]
         # small rings, where a finite tau* exists (string unstable but finite-N stable)
-        cases.append(dict(label="tovm b=0.2 N=3 leader link", model="tovm", b=0.2, N=3, ring_length=3 * h,
-                          link="leader"))
-        cases.append(dict(label="ovm N=3 every link", model="ovm", b=0.0, N=3, ring_length=3 * h,
-                          link=("leader", "predecessor")))
-        paths += critical_delay_figure(out_dir / "critical_delay", p.V, cases, np.linspace(0.3, 2.4, 8),
-                                       dt=p.dt, stride=5)
+        cases.append(
+            dict(label="tovm b=0.2 N=3 leader link", model="tovm", b=0.2, N=3, ring_length=3 * h, link="leader")
+        )
+        cases.append(
+            dict(label="ovm N=3 every link", model="ovm", b=0.0, N=3, ring_length=3 * h, link=("leader", "predecessor"))
+        )
+        paths += critical_delay_figure(
+            out_dir / "critical_delay", p.V, cases, np.linspace(0.3, 2.4, 8), dt=p.dt, stride=5
+        )
         from platoon_ros.safe_delay import safe_delay
 
         a_values = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.2, 1.6, 2.4])
-        results = {"P-OVM": safe_delay(s, a_values, 0.0, "leader", model="povm"),
-                   "T-OVM b = 0.1": safe_delay(s, a_values, 0.1, "leader", model="tovm"),
-                   "T-OVM b = 0.4": safe_delay(s, a_values, 0.4, "leader", model="tovm")}
+        results = {
+            "P-OVM": safe_delay(s, a_values, 0.0, "leader", model="povm"),
+            "T-OVM b = 0.1": safe_delay(s, a_values, 0.1, "leader", model="tovm"),
+            "T-OVM b = 0.4": safe_delay(s, a_values, 0.4, "leader", model="tovm"),
+        }
         paths += safe_delay_figure(out_dir / "safe_delay", results)
     else:
         delays = link_delays(s) or {"leader": 0.5}

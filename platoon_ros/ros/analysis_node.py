@@ -23,8 +23,9 @@ from platoon_ros.untrusted import load_yaml
 class LiveAnalysis:
     def __init__(self, node):
         from platoon_msgs.msg import PlatoonState
-        from platoon_ros.ros import qos
         from std_msgs.msg import String
+
+        from platoon_ros.ros import qos
 
         self.scenario: dict | None = None
         self.states: dict[int, tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -80,8 +81,9 @@ def scenario_of(data: bytes) -> dict | None:
     return got if isinstance(got, dict) else None
 
 
-def analyze_live(transient: float, epsilon: float, timeout: float | None, domain_id: int | None = None,
-                 ready=None) -> dict:
+def analyze_live(
+    transient: float, epsilon: float, timeout: float | None, domain_id: int | None = None, ready=None
+) -> dict:
     """Subscribe, wait until the run is complete (or a signal, or ``timeout`` s), return the metrics.
 
     ``ready`` is called once the subscriptions exist (e.g. to print that the node is listening).

@@ -31,8 +31,11 @@ def lock_dir() -> Path:
 
 def validate_domain_id(domain_id: int) -> int:
     """The id itself, or :class:`InputError` (a ValueError) with a one-line reason."""
-    if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not (
-            MIN_DOMAIN_ID <= domain_id <= MAX_DOMAIN_ID):
+    if (
+        isinstance(domain_id, bool)
+        or not isinstance(domain_id, int)
+        or not (MIN_DOMAIN_ID <= domain_id <= MAX_DOMAIN_ID)
+    ):
         raise InputError(f"--domain-id {domain_id!r}: must be an integer in {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID}")
     return domain_id
 
@@ -51,7 +54,7 @@ class DomainLease:
             os.close(self._fd)
             self._fd = -1
 
-    def __enter__(self) -> "DomainLease":
+    def __enter__(self) -> DomainLease:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -91,8 +94,9 @@ def acquire(domain_id: int | None = None, ids: range = DOMAIN_IDS) -> DomainLeas
         lease = _try_lock(domain)
         if lease is not None:
             return lease
-    raise DomainUnavailable(f"no free ROS domain id in {ids.start}..{ids.stop - 1}: "
-                            f"every one is held by a run on this machine")
+    raise DomainUnavailable(
+        f"no free ROS domain id in {ids.start}..{ids.stop - 1}: every one is held by a run on this machine"
+    )
 
 
 def ros_environment(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:

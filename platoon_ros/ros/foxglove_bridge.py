@@ -64,8 +64,9 @@ class FoxgloveBridge:
             self.malformed += 1
             return
         dt = self.scenario["simulation"]["dt"] if self.scenario else 0.0
-        self.view.publish_event({"step": step, "time": step * dt, "kind": kind, "vehicle_id": vid, "value": value,
-                                 "detail": detail})
+        self.view.publish_event(
+            {"step": step, "time": step * dt, "kind": kind, "vehicle_id": vid, "value": value, "detail": detail}
+        )
 
 
 class BridgeThread(threading.Thread):

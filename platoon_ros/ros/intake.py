@@ -36,7 +36,7 @@ Malformed = codec.Malformed
 def cut(text: str, limit: int = DETAIL_CHARS) -> str:
     """``text`` on one line, at most ``limit`` characters."""
     text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def command(data: bytes) -> tuple[int, int, float]:
@@ -53,8 +53,7 @@ def _command(data: bytes) -> tuple[int, int, float]:
 def event(data: bytes) -> tuple[int, int, str, int, float, str]:
     """(step, category, kind, vehicle_id, value, detail) of a vehicle's WorldEvent, or :class:`Malformed`
     (the codec's decoder with the intake's tighter limits, a known category and a lower-case kind)."""
-    _stamp, step, category, kind, vid, value, detail = codec.decode_event(data, MAX_KIND, MAX_DETAIL,
-                                                                          MAX_EVENT_BYTES)
+    _stamp, step, category, kind, vid, value, detail = codec.decode_event(data, MAX_KIND, MAX_DETAIL, MAX_EVENT_BYTES)
     if category not in CATEGORIES:
         raise Malformed(f"event: category {category} (known: 0..4)")
     if not _KIND.match(kind):
@@ -74,8 +73,7 @@ def disturbance(text: str, scenario: dict, j: int) -> dict:
     Raises :class:`InputError` with one line (not cut: the caller cuts it)."""
     from platoon_ros.scenario import ScenarioError, _validate_disturbance
 
-    ev = load_yaml(text, "disturbance", max_bytes=MAX_DISTURB_BYTES, max_depth=DISTURB_DEPTH,
-                   max_nodes=DISTURB_NODES)
+    ev = load_yaml(text, "disturbance", max_bytes=MAX_DISTURB_BYTES, max_depth=DISTURB_DEPTH, max_nodes=DISTURB_NODES)
     try:
         _validate_disturbance(scenario, 0, ev)
     except ScenarioError as err:
@@ -88,8 +86,10 @@ def disturbance(text: str, scenario: dict, j: int) -> dict:
         if not ev["duration"] <= scenario["simulation"]["duration"]:
             raise InputError(f"duration = {show(ev['duration'])}: must be <= simulation.duration")
         if not abs(ev["acceleration"]) * ev["duration"] <= max_speed:
-            raise InputError(f"acceleration = {show(ev['acceleration'])} for {show(ev['duration'])} s: "
-                             f"|a| * duration must be <= safety.max_speed = {max_speed:g} m/s")
+            raise InputError(
+                f"acceleration = {show(ev['acceleration'])} for {show(ev['duration'])} s: "
+                f"|a| * duration must be <= safety.max_speed = {max_speed:g} m/s"
+            )
     start = round(ev["time"] / dt)
     if start < j:
         raise InputError(f"time = {show(ev['time'])}: already past (the world is at t = {j * dt:g} s)")
@@ -112,8 +112,7 @@ class Budget:
     OK, REFUSED, REPORT = 0, 1, 2
     OTHERS = b"*"
 
-    def __init__(self, per_step: float, per_second: float, burst: float, window_s: float = 1.0,
-                 max_senders: int = 256):
+    def __init__(self, per_step: float, per_second: float, burst: float, window_s: float = 1.0, max_senders: int = 256):
         self.per_step, self.per_second, self.burst, self.window_s = per_step, per_second, burst, window_s
         self.max_senders = max_senders
         self._state: dict[bytes, list] = {}  # sender -> [tokens, steps, time, refused, last report]

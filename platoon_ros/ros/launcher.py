@@ -42,14 +42,21 @@ class LaunchError(InputError):
 MAX_PROCESSES = 128
 
 
-def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str | None,
-             step_timeout: float, start_hold: float, supervise: bool = False, observers: int = 0,
-             count: int | None = None) -> None:
+def validate(
+    *,
+    vehicles_per_process: int,
+    domain_id: int | None,
+    time_mode: str | None,
+    step_timeout: float,
+    start_hold: float,
+    supervise: bool = False,
+    observers: int = 0,
+    count: int | None = None,
+) -> None:
     """The launcher's options checked (``count``: the scenario's vehicles.count, for the limits)."""
     from platoon_ros.scenario import MAX_VEHICLES, TIME_MODES
 
-    if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) \
-            or vehicles_per_process < 1:
+    if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) or vehicles_per_process < 1:
         raise LaunchError(f"--vehicles-per-process {vehicles_per_process!r}: must be an integer >= 1")
     if count is not None:
         if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_VEHICLES:
@@ -57,9 +64,11 @@ def validate(*, vehicles_per_process: int, domain_id: int | None, time_mode: str
         processes = -(-count // vehicles_per_process)
         if processes > MAX_PROCESSES:
             need = -(-count // MAX_PROCESSES)
-            raise LaunchError(f"--vehicles-per-process {vehicles_per_process}: {count} vehicles would need "
-                              f"{processes} vehicle processes, over the limit of {MAX_PROCESSES} (raise "
-                              f"--vehicles-per-process to at least {need})")
+            raise LaunchError(
+                f"--vehicles-per-process {vehicles_per_process}: {count} vehicles would need "
+                f"{processes} vehicle processes, over the limit of {MAX_PROCESSES} (raise "
+                f"--vehicles-per-process to at least {need})"
+            )
     if domain_id is not None:
         try:
             domains.validate_domain_id(domain_id)
@@ -82,7 +91,7 @@ def _remove_stale_run_dirs() -> None:
     """Temporary directories of launchers that died without cleaning up (SIGKILL)."""
     for d in Path(tempfile.gettempdir()).glob(f"{RUN_DIR_PREFIX}*-*"):
         try:
-            pid = int(d.name[len(RUN_DIR_PREFIX):].split("-", 1)[0])
+            pid = int(d.name[len(RUN_DIR_PREFIX) :].split("-", 1)[0])
         except ValueError:
             continue
         if pid != os.getpid() and not Path(f"/proc/{pid}").exists():
@@ -91,7 +100,7 @@ def _remove_stale_run_dirs() -> None:
 
 def vehicle_groups(count: int, per_process: int) -> list[list[int]]:
     ids = list(range(1, count + 1))
-    return [ids[n:n + per_process] for n in range(0, count, per_process)]
+    return [ids[n : n + per_process] for n in range(0, count, per_process)]
 
 
 class Run:
@@ -119,8 +128,7 @@ class Run:
     def failure(self) -> str:
         """The one-line reason of ``failed``."""
         pid, status = self.failed
-        return (f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} "
-                f"during the run")
+        return f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} during the run"
 
     def stop_for_failure(self, pid: int, status: int) -> None:
         """A vehicle process failed: tell the world why (it records that as the run's status), then stop it."""
@@ -147,12 +155,16 @@ class Run:
         proc = self.start_vehicles(argv, ids)
         self.restarts.append((ids, pid, -old.returncode, proc.pid))
         self.write_pids()
-        print(f"[launcher] vehicle(s) {ids}: process {pid} died by signal {-old.returncode}; restarted as "
-              f"pid {proc.pid}", file=sys.stderr, flush=True)
+        print(
+            f"[launcher] vehicle(s) {ids}: process {pid} died by signal {-old.returncode}; restarted as pid {proc.pid}",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def start(self, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
-        proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True,
-                                preexec_fn=die_with_parent)
+        proc = subprocess.Popen(
+            argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent
+        )
         self.children[proc.pid] = proc
         return proc
 
@@ -201,20 +213,34 @@ def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
     for c in related:
         for inp in c.inputs:
             if "command" in inp.fields:
-                raise LaunchError(f"model.type = {law.name!r}: {c.name} reads its {inp.source}'s command, which "
-                                  f"the ROS broadcast (platoon_msgs/VehicleState) does not carry yet: use "
-                                  f"--backend inprocess")
+                raise LaunchError(
+                    f"model.type = {law.name!r}: {c.name} reads its {inp.source}'s command, which "
+                    f"the ROS broadcast (platoon_msgs/VehicleState) does not carry yet: use "
+                    f"--backend inprocess"
+                )
     kills = [f["vehicle"] for f in scenario.get("faults", []) if f["kind"] == "kill_vehicle"]
     if kills and vehicles_per_process > 1:
         ids = next(g for g in vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process) if kills[0] in g)
-        raise LaunchError(f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {ids} (one process): "
-                          f"use --vehicles-per-process 1")
+        raise LaunchError(
+            f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {ids} (one process): "
+            f"use --vehicles-per-process 1"
+        )
 
 
-def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_per_process: int = 1,
-        domain_id: int | None = None, time_mode: str | None = None, progress: bool = True,
-        step_timeout: float = DEFAULT_STEP_TIMEOUT, start_hold: float = 0.0, supervise: bool = False,
-        observers: int = 0) -> int:
+def run(
+    scenario: dict,
+    out: Path,
+    *,
+    compression: str | None = None,
+    vehicles_per_process: int = 1,
+    domain_id: int | None = None,
+    time_mode: str | None = None,
+    progress: bool = True,
+    step_timeout: float = DEFAULT_STEP_TIMEOUT,
+    start_hold: float = 0.0,
+    supervise: bool = False,
+    observers: int = 0,
+) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
     Returns the exit status: 0 success, 1 the run failed (reason printed), 2 bad input,
@@ -227,9 +253,16 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
     """
     from platoon_ros.scenario import dump
 
-    validate(vehicles_per_process=vehicles_per_process, domain_id=domain_id, time_mode=time_mode,
-             step_timeout=step_timeout, start_hold=start_hold, supervise=supervise, observers=observers,
-             count=scenario["vehicles"]["count"])
+    validate(
+        vehicles_per_process=vehicles_per_process,
+        domain_id=domain_id,
+        time_mode=time_mode,
+        step_timeout=step_timeout,
+        start_hold=start_hold,
+        supervise=supervise,
+        observers=observers,
+        count=scenario["vehicles"]["count"],
+    )
     validate_faults(scenario, vehicles_per_process)
     lease = domains.acquire(domain_id)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
     _remove_stale_run_dirs()
@@ -242,31 +275,60 @@ def run(scenario: dict, out: Path, *, compression: str | None = None, vehicles_p
         scenario_file.write_text(dump(scenario))
         summary_file = tmp / "summary.json"
         world_params = tmp / "world.yaml"
-        world_params.write_text(yaml.safe_dump({"world": {"ros__parameters": {
-            "scenario_file": str(scenario_file), "bag_dir": str(Path(out).absolute()),
-            "compression": compression or "none", "time_mode": time_mode or "",
-            "step_timeout": float(step_timeout), "start_hold": float(start_hold),
-            "progress": bool(progress), "summary_file": str(summary_file),
-            "pids_file": str(tmp / "pids.json"), "supervised": bool(supervise), "observers": int(observers),
-            "stop_reason_file": str(tmp / "stop_reason.txt")}}}))
+        world_params.write_text(
+            yaml.safe_dump(
+                {
+                    "world": {
+                        "ros__parameters": {
+                            "scenario_file": str(scenario_file),
+                            "bag_dir": str(Path(out).absolute()),
+                            "compression": compression or "none",
+                            "time_mode": time_mode or "",
+                            "step_timeout": float(step_timeout),
+                            "start_hold": float(start_hold),
+                            "progress": bool(progress),
+                            "summary_file": str(summary_file),
+                            "pids_file": str(tmp / "pids.json"),
+                            "supervised": bool(supervise),
+                            "observers": int(observers),
+                            "stop_reason_file": str(tmp / "stop_reason.txt"),
+                        }
+                    }
+                }
+            )
+        )
         vehicle_params = tmp / "vehicles.yaml"
-        vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-            "scenario_file": str(scenario_file)}}}))
+        vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(scenario_file)}}}))
         env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
         launch.env, launch.pids_file, launch.supervise = env, tmp / "pids.json", supervise
         launch.stop_reason_file = tmp / "stop_reason.txt"
         py = sys.executable
-        launch.world = launch.start([py, "-m", "platoon_ros.ros.world_node", "--ros-args",
-                                     "--params-file", str(world_params)], env)
+        launch.world = launch.start(
+            [py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(world_params)], env
+        )
         groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
         for ids in groups:
-            launch.start_vehicles([py, "-m", "platoon_ros.ros.vehicle_node", "--vehicle-ids",
-                                   ",".join(map(str, ids)), "--ros-args", "--params-file", str(vehicle_params)], ids)
+            launch.start_vehicles(
+                [
+                    py,
+                    "-m",
+                    "platoon_ros.ros.vehicle_node",
+                    "--vehicle-ids",
+                    ",".join(map(str, ids)),
+                    "--ros-args",
+                    "--params-file",
+                    str(vehicle_params),
+                ],
+                ids,
+            )
         launch.write_pids()
         if progress:
-            print(f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
-                  f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}", file=sys.stderr)
+            print(
+                f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
+                f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}",
+                file=sys.stderr,
+            )
         code = _wait(launch)
         summary = _read_summary(summary_file)
         _report(scenario, out, summary, code, launch, time.monotonic() - t0, lease.domain_id)
@@ -305,8 +367,12 @@ def _wait(launch: Run) -> int:
                 if proc.returncode > 0:
                     launch.stop_for_failure(pid, proc.returncode)
                     break
-                if proc.returncode < 0 and launch.supervise and launch.signal is None and \
-                        sum(launch.groups[pid] == r[0] for r in launch.restarts) < MAX_RESTARTS:
+                if (
+                    proc.returncode < 0
+                    and launch.supervise
+                    and launch.signal is None
+                    and sum(launch.groups[pid] == r[0] for r in launch.restarts) < MAX_RESTARTS
+                ):
                     launch.restart(pid)
 
 
@@ -319,32 +385,45 @@ def _read_summary(path: Path) -> dict | None:
     return summary if isinstance(summary, dict) and "status" in summary else None
 
 
-def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float,
-            domain_id: int) -> None:
+def _report(
+    scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float, domain_id: int
+) -> None:
     name = scenario["name"]
     if summary is None:
         how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
-        print(f"run {name}: failed: the world process {how} before its summary; the bag {out} has no footer "
-              f"(TRUNCATED: its complete chunks stay readable)", file=sys.stderr)
+        print(
+            f"run {name}: failed: the world process {how} before its summary; the bag {out} has no footer "
+            f"(TRUNCATED: its complete chunks stay readable)",
+            file=sys.stderr,
+        )
         return
     status = summary["status"]
     if status == "error":
         print(f"platoon run: error: {summary['reason']}", file=sys.stderr)
         return
-    dead = [(pid, p.returncode) for pid, p in launch.children.items()
-            if p is not launch.world and p.poll() is not None and p.returncode not in (0, None)]
+    dead = [
+        (pid, p.returncode)
+        for pid, p in launch.children.items()
+        if p is not launch.world and p.poll() is not None and p.returncode not in (0, None)
+    ]
     if status == "faults":
         print(f"run {name}: {summary['reason']} (exit status 3)", file=sys.stderr)
-    head = (f"run {name}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
-            f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
-            f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})")
+    head = (
+        f"run {name}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
+        f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
+        f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
+    )
     print(head)
     print("  " + _steps_line(summary, wall))
     if summary.get("faults"):
-        print("  faults: " + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
-              + "; reactions: " + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
-              + (f"; dead vehicle(s) {summary['dead_vehicles']}" if summary.get("dead_vehicles") else "")
-              + (f"; {summary['ignored_commands']} command(s) ignored" if summary.get("ignored_commands") else ""))
+        print(
+            "  faults: "
+            + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
+            + "; reactions: "
+            + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
+            + (f"; dead vehicle(s) {summary['dead_vehicles']}" if summary.get("dead_vehicles") else "")
+            + (f"; {summary['ignored_commands']} command(s) ignored" if summary.get("ignored_commands") else "")
+        )
     for ids, old, sig, new in launch.restarts:
         print(f"  restarted: vehicle(s) {ids}, pid {old} (signal {sig}) -> pid {new}")
     if summary.get("bag"):
@@ -352,8 +431,10 @@ def _report(scenario: dict, out: Path, summary: dict | None, code: int, launch: 
     if status not in ("ok", "faults"):
         print(f"run {name}: {status}: {summary['reason']}", file=sys.stderr)
     if dead:
-        print("  vehicle process(es) that died or failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
-              file=sys.stderr)
+        print(
+            "  vehicle process(es) that died or failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
+            file=sys.stderr,
+        )
 
 
 def _steps_line(summary: dict, wall: float) -> str:
@@ -363,9 +444,14 @@ def _steps_line(summary: dict, wall: float) -> str:
     if not done:
         return f"no step run (0/{total} steps; {wall:.2f} s with start-up)"
     timed = f" in {run_s:.2f} s ({rate or 0:.0f} steps/s; " if run_s is not None and run_s > 0 else " ("
-    return (f"{done}/{total} steps{timed}{wall:.2f} s with start-up); "
-            f"{summary['states_published']} states published; "
-            f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
-            + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
-            + (f"; {summary['states_in_bag']} states in the bag" if summary.get("bag")
-               and summary.get("states_in_bag", done) != done else ""))
+    return (
+        f"{done}/{total} steps{timed}{wall:.2f} s with start-up); "
+        f"{summary['states_published']} states published; "
+        f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
+        + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
+        + (
+            f"; {summary['states_in_bag']} states in the bag"
+            if summary.get("bag") and summary.get("states_in_bag", done) != done
+            else ""
+        )
+    )

@@ -58,11 +58,16 @@ def _qos_for(node, topic: str):
     latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
     best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
     profile = QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SUBSCRIPTION_DEPTH,
         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-    offered = Qos(reliability="best_effort" if best_effort else "reliable",
-                  durability="transient_local" if latched else "volatile", depth=1 if latched else 100)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+    offered = Qos(
+        reliability="best_effort" if best_effort else "reliable",
+        durability="transient_local" if latched else "volatile",
+        depth=1 if latched else 100,
+    )
     return profile, offered
 
 
@@ -108,7 +113,8 @@ class Recorder:
             profile, offered = _qos_for(self.node, topic)
             self.writer.add_topic(topic, msgtype, offered)
             self.subscriptions[topic] = self.node.create_subscription(
-                cls, topic, self._callback(topic), profile, raw=True)
+                cls, topic, self._callback(topic), profile, raw=True
+            )
             self._log(f"subscribed to {topic} ({msgtype})")
 
     def _guarded(self, write) -> None:
@@ -123,6 +129,7 @@ class Recorder:
     def _callback(self, topic: str):
         def on_message(data: bytes) -> None:
             self._guarded(lambda: self.writer.write(topic, time.time_ns(), data))
+
         return on_message
 
     def spin(self, executor) -> None:
@@ -145,8 +152,9 @@ def record(options: RecorderOptions, domain_id: int | None = None) -> int:
         recorder = Recorder(node, options)
         try:
             stop_on_signals(recorder)
-            recorder._log(f"recording to {options.out} "
-                          f"(topics: {', '.join(options.topics) if options.topics else 'all'})")
+            recorder._log(
+                f"recording to {options.out} (topics: {', '.join(options.topics) if options.topics else 'all'})"
+            )
             recorder.spin(executor)
         finally:
             path = recorder.close()

@@ -56,14 +56,20 @@ def recorded_topics(bag: Path) -> dict[str, RecordedTopic]:
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel) and record.topic not in out:
                     try:  # a bag's metadata is input: bounded parsing, and a bad one means "defaults"
-                        qos = load_yaml(record.metadata.get("offered_qos_profiles", "") or "[]",
-                                        "offered_qos_profiles", max_bytes=65536) or [{}]
+                        qos = load_yaml(
+                            record.metadata.get("offered_qos_profiles", "") or "[]",
+                            "offered_qos_profiles",
+                            max_bytes=65536,
+                        ) or [{}]
                     except InputError:
                         qos = [{}]
                     first = qos[0] if isinstance(qos, list) and qos and isinstance(qos[0], dict) else {}
                     out[record.topic] = RecordedTopic(
-                        record.topic, schemas.get(record.schema_id, ""),
-                        first.get("durability") == "transient_local", first.get("reliability") == "best_effort")
+                        record.topic,
+                        schemas.get(record.schema_id, ""),
+                        first.get("durability") == "transient_local",
+                        first.get("reliability") == "best_effort",
+                    )
         except Exception:  # a file cut short: the channels seen so far
             pass
     return out
@@ -80,9 +86,11 @@ def _profile(topic: RecordedTopic):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=1 if topic.latched else PUBLISHER_DEPTH,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1 if topic.latched else PUBLISHER_DEPTH,
         reliability=ReliabilityPolicy.BEST_EFFORT if topic.best_effort else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.latched else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 class Player:
@@ -149,8 +157,11 @@ class Player:
             self.published += 1
         if not iter_raw.last_complete and not self.truncated_noted:
             self.truncated_noted = True
-            print(f"note: {self.options.bag} is TRUNCATED (cut short): replaying the messages of its complete "
-                  f"chunks", file=self.options.log, flush=True)
+            print(
+                f"note: {self.options.bag} is TRUNCATED (cut short): replaying the messages of its complete chunks",
+                file=self.options.log,
+                flush=True,
+            )
 
     def wait_acked(self, timeout: float) -> None:
         """Before the publishers go: every reliable sample acknowledged by its readers (or timeout)."""
@@ -174,11 +185,19 @@ def replay(options: ReplayOptions, domain_id: int | None = None, ack_timeout: fl
     with tool_node("platoon_replay", domain_id) as (node, executor):
         player = Player(node, options)
         stop_on_signals(player)
-        print(f"replaying {options.bag} at rate {options.rate:g} ({len(player.publishers)} topics"
-              f"{', looping' if options.loop else ''})", file=options.log, flush=True)
+        print(
+            f"replaying {options.bag} at rate {options.rate:g} ({len(player.publishers)} topics"
+            f"{', looping' if options.loop else ''})",
+            file=options.log,
+            flush=True,
+        )
         if not player.wait_for_subscribers(executor) and not player.stopping:
-            print(f"warning: not every topic had {options.wait_subscribers} subscriber(s) after "
-                  f"{options.wait_timeout:g} s; playing anyway", file=options.log, flush=True)
+            print(
+                f"warning: not every topic had {options.wait_subscribers} subscriber(s) after "
+                f"{options.wait_timeout:g} s; playing anyway",
+                file=options.log,
+                flush=True,
+            )
         player.play(executor)
         if not player.stopping:
             player.wait_acked(ack_timeout)

@@ -36,7 +36,7 @@ class StopFlag:
         self.signal: int | None = None
         self._parent = int(os.environ.get(PARENT_ENV, "0") or 0)
 
-    def install(self) -> "StopFlag":
+    def install(self) -> StopFlag:
         from platoon_ros.ros.entry import EARLY
 
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -86,8 +86,7 @@ def set_scheduling(prog: str) -> bool:
     """
     policy = os.environ.get(SCHED_ENV, "batch")
     if policy not in SCHED_POLICIES:
-        print(f"{prog}: error: {SCHED_ENV} = {policy!r}: must be one of {', '.join(SCHED_POLICIES)}",
-              file=sys.stderr)
+        print(f"{prog}: error: {SCHED_ENV} = {policy!r}: must be one of {', '.join(SCHED_POLICIES)}", file=sys.stderr)
         return False
     if policy == "batch" and hasattr(os, "SCHED_BATCH"):
         try:  # every thread there is (numpy's start at import), and so every later one
@@ -124,6 +123,7 @@ def tool_node(name: str, domain_id: int | None) -> Iterator[tuple]:
 
 def stop_on_signals(target) -> None:
     """SIGINT and SIGTERM set ``target.stopping``: the tool's loop ends and it finalizes."""
+
     def stop(_signum, _frame):
         target.stopping = True
 
@@ -181,7 +181,7 @@ class ServiceThread:
         self._running = True
         self._thread = threading.Thread(target=self._loop, name="parameter-services", daemon=True)
 
-    def start(self) -> "ServiceThread":
+    def start(self) -> ServiceThread:
         if self._srvs:
             self._thread.start()
         return self

@@ -43,8 +43,9 @@ NAME_WAIT_S = 1.0  # a foreign sender's report waits this long for discovery to 
 # against the writers'): when forged copies fill a reader, DDS refuses further samples and the
 # world's reliable writer resends its own, instead of the reader dropping its oldest sample,
 # which may be the world's (a lost slot would stall lockstep).
-INPUT_EGO = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+INPUT_EGO = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 INPUT_BROADCAST = INPUT_EGO
 TICK_S = 0.1  # how often the loop reports floods and foreign senders whose name discovery gave late
 
@@ -105,8 +106,13 @@ class SenderBook:
     def pending_foreign(self, now: float, final: bool) -> list[Sender]:
         """Foreign senders not reported yet whose node name is known, or that waited NAME_WAIT_S
         (``final``: all of them, the vehicle is finishing)."""
-        out = [s for s in self.senders.values() if s.refused and not s.foreign_reported
-               and (final or s.name != UNKNOWN_NODE or now - s.first_seen >= NAME_WAIT_S)]
+        out = [
+            s
+            for s in self.senders.values()
+            if s.refused
+            and not s.foreign_reported
+            and (final or s.name != UNKNOWN_NODE or now - s.first_seen >= NAME_WAIT_S)
+        ]
         for s in out:
             s.foreign_reported = True
         return out
@@ -222,8 +228,10 @@ class GuardedInputs:
 
     def _report_foreign(self, s) -> None:
         who = "unknown node" if s.name == UNKNOWN_NODE else s.name
-        detail = (f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
-                  f"world's ({who}, gid {s.gid.hex()}); its first: {s.first}")
+        detail = (
+            f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
+            f"world's ({who}, gid {s.gid.hex()}); its first: {s.first}"
+        )
         self.log.warning(detail)
         self.report(self.next_step, FAULT, "foreign_broadcast", float(_sender_of(s.topic)), detail)
 
@@ -253,8 +261,10 @@ class GuardedInputs:
             self._report_foreign(s)
         for s, count in self.book.due(now + (WINDOW_S if final else 0.0)):
             who = "unknown node" if s.name == UNKNOWN_NODE else s.name
-            detail = (f"vehicle {self.vehicle_id}: {count} refused copies on {s.topic} from {who} (gid "
-                      f"{s.gid.hex() or 'pooled senders'}) over {RATE:g}/s, not reported one by one")
+            detail = (
+                f"vehicle {self.vehicle_id}: {count} refused copies on {s.topic} from {who} (gid "
+                f"{s.gid.hex() or 'pooled senders'}) over {RATE:g}/s, not reported one by one"
+            )
             self.log.warning(detail)
             self.report(self.next_step, FAULT, "flood", float(count), detail)
 
@@ -297,5 +307,3 @@ def scenario_from_world(node, stop, usage_error, timeout_s: float = 30.0) -> dic
         raise usage_error(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
     finally:
         node.destroy_subscription(sub)
-
-

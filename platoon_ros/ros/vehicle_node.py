@@ -40,7 +40,6 @@ import sys
 import time
 from collections import Counter
 
-
 from platoon_ros import cdr
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import vehicle as vehicle_model
@@ -48,8 +47,15 @@ from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receive
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros import vehicle_intake as intake
-from platoon_ros.ros.interface import (INFO, MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic,  # noqa: F401
-                                       node_name, position_topic)
+from platoon_ros.ros.interface import (  # noqa: F401
+    INFO,
+    MORE_FRAME,
+    VEHICLE_EVENTS_TOPIC,
+    cmd_topic,
+    ego_topic,
+    node_name,
+    position_topic,
+)
 from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -108,14 +114,16 @@ class VehicleController(intake.GuardedInputs):
         self._cmd_matched = False
 
     def _subscribe(self, k: int):
-        return self.node.create_subscription(self._state_type, position_topic(k), _noop, intake.INPUT_BROADCAST,
-                                             raw=True)
+        return self.node.create_subscription(
+            self._state_type, position_topic(k), _noop, intake.INPUT_BROADCAST, raw=True
+        )
 
     def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
         step = min(max(step, 0), self.last_step)  # never an absurd step from the input it reports
         self.reported[kind] += 1
-        self.event_pub.handle.publish_raw(cdr.world_event(step * self.dt_ns, step, category, kind,
-                                                          self.vehicle_id, value, detail))
+        self.event_pub.handle.publish_raw(
+            cdr.world_event(step * self.dt_ns, step, category, kind, self.vehicle_id, value, detail)
+        )
 
     def subscriptions(self) -> list:
         return [self.ego_sub, *self.input_subs.values()]
@@ -136,9 +144,17 @@ class VehicleController(intake.GuardedInputs):
         if got is None:
             return self.refuse(0, "malformed", intake.describe(data))
         _stamp, vid, x, v, a, step, _last = got
-        reason = ("wrong_vehicle" if vid != self.vehicle_id else "beyond_run" if step > self.last_step
-                  else "not_finite" if not (math.isfinite(x) and math.isfinite(v))
-                  else "out_of_order" if self.ego is not None and step < self.ego[0] else None)
+        reason = (
+            "wrong_vehicle"
+            if vid != self.vehicle_id
+            else "beyond_run"
+            if step > self.last_step
+            else "not_finite"
+            if not (math.isfinite(x) and math.isfinite(v))
+            else "out_of_order"
+            if self.ego is not None and step < self.ego[0]
+            else None
+        )
         if reason is not None:
             return self.refuse(0, reason, intake.describe(data))
         if self.ego is None:
@@ -163,8 +179,12 @@ class VehicleController(intake.GuardedInputs):
         stamp = stamp_ns / 1e9
         reason = self.receivers[k].offer(now, stamp, x, v, a)
         if reason is not None:
-            self.rejected_report(k, f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped "
-                                 f"{stamp:.3f} s at slot {slot}: {reason}", slot)
+            self.rejected_report(
+                k,
+                f"vehicle {self.vehicle_id} rejected vehicle {k}'s message stamped "
+                f"{stamp:.3f} s at slot {slot}: {reason}",
+                slot,
+            )
         if last and slot > self.complete.get(k, -1):  # an empty frame_id: the slot's last copy
             self.complete[k] = slot
 
@@ -187,9 +207,12 @@ class VehicleController(intake.GuardedInputs):
             change = watch.update(step * self.p.dt, None if leader is None else leader.stamp)
             if change is not None:
                 age = math.inf if leader is None else step * self.p.dt - leader.stamp
-                detail = (f"vehicle {self.vehicle_id}: leader message {age:.3g} s old, falls back from "
-                          f"{self.own_law} to {watch.law}" if change == "degraded" else
-                          f"vehicle {self.vehicle_id}: fresh leader message, back to {self.own_law}")
+                detail = (
+                    f"vehicle {self.vehicle_id}: leader message {age:.3g} s old, falls back from "
+                    f"{self.own_law} to {watch.law}"
+                    if change == "degraded"
+                    else f"vehicle {self.vehicle_id}: fresh leader message, back to {self.own_law}"
+                )
                 self.log.warning(detail)
                 self.report(step, REACTION, change, age, detail)
             law = watch.law
@@ -198,8 +221,14 @@ class VehicleController(intake.GuardedInputs):
                 if k not in self.input_subs:
                     self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
                     self.changed = True  # bound to the world's gid at its first copy (_late_bind)
-                    self.report(step, INFO, "subscribed", float(k), f"vehicle {self.vehicle_id} subscribes to "
-                                f"{position_topic(k)} for {watch.law} (its leader's messages are stale)")
+                    self.report(
+                        step,
+                        INFO,
+                        "subscribed",
+                        float(k),
+                        f"vehicle {self.vehicle_id} subscribes to "
+                        f"{position_topic(k)} for {watch.law} (its leader's messages are stale)",
+                    )
                 if complete.get(k, -1) < step:
                     return
         seen = {}
@@ -208,8 +237,18 @@ class VehicleController(intake.GuardedInputs):
             if held is None:
                 return
             seen[k] = held
-        acc = vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, model=law, acceleration=own_acc,
-                                    last_command=self.last_command, memory=self.memory)
+        acc = vehicle_model.command(
+            self.p,
+            self.vehicle_id,
+            step,
+            x,
+            v,
+            seen,
+            model=law,
+            acceleration=own_acc,
+            last_command=self.last_command,
+            memory=self.memory,
+        )
         self.last_command = acc
         if not self._cmd_matched:
             self._wait_world(stop)
@@ -223,8 +262,9 @@ class VehicleController(intake.GuardedInputs):
     def _wait_world(self, stop: StopFlag) -> None:
         # Once, before the first command: a volatile sample written before the world's
         # subscription matched would never reach it.
-        while (self.cmd_pub.get_subscription_count() == 0 or self.event_pub.get_subscription_count() == 0) \
-                and not stop.stopped:
+        while (
+            self.cmd_pub.get_subscription_count() == 0 or self.event_pub.get_subscription_count() == 0
+        ) and not stop.stopped:
             time.sleep(0.002)
         self._cmd_matched = True
 
@@ -236,11 +276,21 @@ def _noop(_msg) -> None:
 def declare_parameters(node, vehicle_id: int | None):
     from rcl_interfaces.msg import ParameterDescriptor
 
-    node.declare_parameter("vehicle_id", 0 if vehicle_id is None else vehicle_id, ParameterDescriptor(
-        description="this vehicle's id, 1..N counted from the back; N is the platoon leader", read_only=True))
-    node.declare_parameter("scenario_file", "", ParameterDescriptor(
-        description="scenario YAML (the launcher passes the resolved one); empty: take it from /world/scenario",
-        read_only=True))
+    node.declare_parameter(
+        "vehicle_id",
+        0 if vehicle_id is None else vehicle_id,
+        ParameterDescriptor(
+            description="this vehicle's id, 1..N counted from the back; N is the platoon leader", read_only=True
+        ),
+    )
+    node.declare_parameter(
+        "scenario_file",
+        "",
+        ParameterDescriptor(
+            description="scenario YAML (the launcher passes the resolved one); empty: take it from /world/scenario",
+            read_only=True,
+        ),
+    )
     return int(node.get_parameter("vehicle_id").value), str(node.get_parameter("scenario_file").value)
 
 
@@ -282,9 +332,11 @@ def _vehicle_id_from_params_file(path: str):
         raise UsageError(str(err)) from None
     if not isinstance(data, dict):
         raise UsageError(f"--params-file {path!r}: not a YAML mapping of node names")
-    ids = {str(v["ros__parameters"]["vehicle_id"]) for v in data.values()
-           if isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
-           and "vehicle_id" in v["ros__parameters"]}
+    ids = {
+        str(v["ros__parameters"]["vehicle_id"])
+        for v in data.values()
+        if isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict) and "vehicle_id" in v["ros__parameters"]
+    }
     return ids.pop() if len(ids) == 1 else None
 
 
@@ -305,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vehicle_node", description="one (or several) platoon vehicle nodes")
     parser.add_argument("--vehicle-ids", help="host these vehicles (comma-separated ids) in this process")
     opts = parser.parse_args(remove_ros_args(argv)[1:])
-    ros_args = argv[argv.index("--ros-args") + 1:] if "--ros-args" in argv else []
+    ros_args = argv[argv.index("--ros-args") + 1 :] if "--ros-args" in argv else []
     stop = StopFlag().install()
     try:
         ids = _vehicle_ids(opts, ros_args)
@@ -319,8 +371,10 @@ def main(argv: list[str] | None = None) -> int:
         controllers = []
         scenario = None
         for vid in ids:
-            node = Node(f"vehicle_{vid}", parameter_overrides=[
-                Parameter("use_sim_time", value=True), Parameter("vehicle_id", value=vid)])
+            node = Node(
+                f"vehicle_{vid}",
+                parameter_overrides=[Parameter("use_sim_time", value=True), Parameter("vehicle_id", value=vid)],
+            )
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
             if scenario is None:
@@ -356,6 +410,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag) -> int:
     """The process's loop: one wait set over every hosted vehicle's subscriptions."""
+
     def wait_set():
         # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
         # only once it holds an ego state, so a restarted one knows the step the run is at
@@ -392,8 +447,11 @@ def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag)
     if stop.stopped:
         return EXIT_OK if stop.signal is not None else EXIT_FAILED
     deadline = time.monotonic() + LINGER_S  # let the world take the last commands before we vanish
-    while (time.monotonic() < deadline and not stop.stopped
-           and any(c.cmd_pub.get_subscription_count() for c in controllers)):
+    while (
+        time.monotonic() < deadline
+        and not stop.stopped
+        and any(c.cmd_pub.get_subscription_count() for c in controllers)
+    ):
         waiter.wait(20_000_000)
     return EXIT_OK
 

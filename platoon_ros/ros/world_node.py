@@ -1,7 +1,7 @@
 """``world_node``: the world of a run (the package ``platoon_ros.ros.world``), as a program.
 
-    world_node --ros-args -p scenario_file:=config/ring_povm.yaml -p bag_dir:=runs/x
-    python -m platoon_ros.ros.world_node --ros-args --params-file world.yaml
+world_node --ros-args -p scenario_file:=config/ring_povm.yaml -p bag_dir:=runs/x
+python -m platoon_ros.ros.world_node --ros-args --params-file world.yaml
 """
 
 from __future__ import annotations

@@ -48,11 +48,13 @@ def registry() -> dict[str, type[Controller]]:
         try:
             cls = ep.load()
         except Exception as err:  # a broken plugin must not take the others down
-            raise ControllerError(f"controller entry point {ep.name!r} ({ep.value}): cannot be loaded: "
-                                  f"{type(err).__name__}: {err}") from None
+            raise ControllerError(
+                f"controller entry point {ep.name!r} ({ep.value}): cannot be loaded: {type(err).__name__}: {err}"
+            ) from None
         if not (isinstance(cls, type) and issubclass(cls, Controller)) or not getattr(cls, "name", ""):
-            raise ControllerError(f"controller entry point {ep.name!r} ({ep.value}): not a Controller subclass "
-                                  f"with a name")
+            raise ControllerError(
+                f"controller entry point {ep.name!r} ({ep.value}): not a Controller subclass with a name"
+            )
         if cls.name in out and out[cls.name] is not cls:
             raise ControllerError(f"controller entry point {ep.name!r}: the name {cls.name!r} is taken")
         out[cls.name] = cls

@@ -11,8 +11,10 @@ from platoon_ros.model.controllers.idm import gap
 class ACC(Controller):
     name = "acc"
     summary = "k_s (s - s0 - h v_i) + k_v (v_{i+1} - v_i), s = x_{i+1} - x_i - l"
-    source = ("constant time headway ACC (Rajamani, Vehicle Dynamics and Control, 2nd ed. 2012, ch. 6; "
-              "Plexe's _acc is k_v = 1/h, k_s = lambda/h, s0 = 2 m)")
+    source = (
+        "constant time headway ACC (Rajamani, Vehicle Dynamics and Control, 2nd ed. 2012, ch. 6; "
+        "Plexe's _acc is k_v = 1/h, k_s = lambda/h, s0 = 2 m)"
+    )
     params = (
         Param("h", 1.2, 0.0, unit="s", doc="time headway"),
         Param("s0", 2.0, 0.0, unit="m", doc="gap at standstill"),

@@ -187,11 +187,25 @@ class Controller:
     @classmethod
     def describe(cls) -> dict[str, Any]:
         """Everything ``platoon controllers --json`` prints about this controller."""
-        return {"name": cls.name, "summary": cls.summary, "source": cls.source,
-                "params": [{"name": p.name, "default": p.default, "low": _finite(p.low), "high": _finite(p.high),
-                            "low_open": p.low_open, "unit": p.unit, "doc": p.doc} for p in cls.params],
-                "inputs": [{"source": i.source, "fields": list(i.fields)} for i in cls.inputs],
-                "memory": list(cls.memory)}
+        return {
+            "name": cls.name,
+            "summary": cls.summary,
+            "source": cls.source,
+            "params": [
+                {
+                    "name": p.name,
+                    "default": p.default,
+                    "low": _finite(p.low),
+                    "high": _finite(p.high),
+                    "low_open": p.low_open,
+                    "unit": p.unit,
+                    "doc": p.doc,
+                }
+                for p in cls.params
+            ],
+            "inputs": [{"source": i.source, "fields": list(i.fields)} for i in cls.inputs],
+            "memory": list(cls.memory),
+        }
 
 
 def _finite(x: float) -> float | None:

@@ -20,10 +20,14 @@ class CACCPath(Controller):
     leader too (the default ring closure), so the predecessor fills both terms, as in T-OVM's closure."""
 
     name = "cacc_path"
-    summary = ("(1 - c1) u_{i+1} + c1 u_N + a3 (v_i - v_{i+1}) + a4 (v_i - v_N) - omega_n^2 (spacing - s), "
-               "a3 = -(2 xi - c1 (xi + sqrt(xi^2 - 1))) omega_n, a4 = -(xi + sqrt(xi^2 - 1)) omega_n c1")
-    source = ("Rajamani, Tan, Law, Zhang (2000), Demonstration of integrated longitudinal and lateral control "
-              "for the operation of automated vehicles in platoons, IEEE TCST 8(4); as Plexe's MSCFModel_CC::_cacc")
+    summary = (
+        "(1 - c1) u_{i+1} + c1 u_N + a3 (v_i - v_{i+1}) + a4 (v_i - v_N) - omega_n^2 (spacing - s), "
+        "a3 = -(2 xi - c1 (xi + sqrt(xi^2 - 1))) omega_n, a4 = -(xi + sqrt(xi^2 - 1)) omega_n c1"
+    )
+    source = (
+        "Rajamani, Tan, Law, Zhang (2000), Demonstration of integrated longitudinal and lateral control "
+        "for the operation of automated vehicles in platoons, IEEE TCST 8(4); as Plexe's MSCFModel_CC::_cacc"
+    )
     params = (
         Param("spacing", 5.0, 0.0, unit="m", doc="desired gap (constant spacing)"),
         Param("c1", 0.5, 0.0, 1.0, unit="1", doc="weight of the leader's acceleration against the predecessor's"),
@@ -40,10 +44,14 @@ class CACCPath(Controller):
         a5 = -wn * wn
         v, pred, lead = obs.velocity, obs.predecessor, obs.leader
         epsilon = -gap(obs) + k["spacing"]
-        return (1.0 - c1) * pred.command + c1 * lead.command + a3 * (v - pred.velocity) \
-            + a4 * (v - lead.velocity) + a5 * epsilon
+        return (
+            (1.0 - c1) * pred.command
+            + c1 * lead.command
+            + a3 * (v - pred.velocity)
+            + a4 * (v - lead.velocity)
+            + a5 * epsilon
+        )
 
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]]:
         """While the leader's broadcast is stale: ACC with its defaults (a time headway instead of 5 m)."""
         return ACC(), ACC.defaults()
-

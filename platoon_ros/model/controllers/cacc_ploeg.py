@@ -21,8 +21,10 @@ STANDSTILL = 2.0  # m: the gap at standstill, fixed in Plexe's _ploeg
 class CACCPloeg(Controller):
     name = "cacc_ploeg"
     summary = "u_i += (1/h) (-u_i + kp (s - (2 + h v_i)) + kd (v_{i+1} - v_i - h a_i) + u_{i+1}) dt"
-    source = ("Ploeg, Scheepers, van Nunen, van de Wouw, Nijmeijer (2011), Design and experimental evaluation "
-              "of cooperative adaptive cruise control, IEEE ITSC; as Plexe's MSCFModel_CC::_ploeg")
+    source = (
+        "Ploeg, Scheepers, van Nunen, van de Wouw, Nijmeijer (2011), Design and experimental evaluation "
+        "of cooperative adaptive cruise control, IEEE ITSC; as Plexe's MSCFModel_CC::_ploeg"
+    )
     params = (
         Param("h", 0.5, 0.0, low_open=True, unit="s", doc="time headway"),
         Param("kp", 0.2, 0.0, unit="1/s^2", doc="gain on the spacing error"),
@@ -35,8 +37,12 @@ class CACCPloeg(Controller):
         u = obs.memory.get("u", 0.0)
         h, v = k["h"], obs.velocity
         # Plexe's order of operations, term by term
-        term = -u + k["kp"] * (gap(obs) - (STANDSTILL + h * v)) \
-            + k["kd"] * (obs.predecessor.velocity - v - h * obs.acceleration) + obs.predecessor.command
+        term = (
+            -u
+            + k["kp"] * (gap(obs) - (STANDSTILL + h * v))
+            + k["kd"] * (obs.predecessor.velocity - v - h * obs.acceleration)
+            + obs.predecessor.command
+        )
         new = u + (1.0 / h * term) * obs.dt
         return new, {"u": new}
 

@@ -17,9 +17,11 @@ from platoon_ros.model.controllers.idm import gap
 class FollowerStopper(Controller):
     name = "follower_stopper"
     summary = "clip((v_cmd(s, v_{i+1}, v_i) - v_i) / dt, -decel, accel), v_cmd piecewise in the gap s"
-    source = ("Stern et al. (2018), Dissipation of stop-and-go waves via control of autonomous vehicles: field "
-              "experiments, Transp. Res. C 89, 205; as FLOW's FollowerStopper "
-              "(flow/controllers/velocity_controllers.py)")
+    source = (
+        "Stern et al. (2018), Dissipation of stop-and-go waves via control of autonomous vehicles: field "
+        "experiments, Transp. Res. C 89, 205; as FLOW's FollowerStopper "
+        "(flow/controllers/velocity_controllers.py)"
+    )
     params = (
         Param("v_des", 15.0, 0.0, unit="m/s", doc="desired velocity"),
         Param("dx_1_0", 4.5, 0.0, unit="m", doc="gap below which the command is 0 (at dv- = 0)"),
@@ -37,8 +39,7 @@ class FollowerStopper(Controller):
     def check(cls, k: Params) -> str | None:
         """The windows must nest, dx_1 <= dx_2 <= dx_3, at every closing speed."""
         if not k["dx_1_0"] <= k["dx_2_0"] <= k["dx_3_0"]:
-            return (f"dx_1_0, dx_2_0, dx_3_0 = {k['dx_1_0']:g}, {k['dx_2_0']:g}, {k['dx_3_0']:g}: "
-                    f"must not decrease")
+            return f"dx_1_0, dx_2_0, dx_3_0 = {k['dx_1_0']:g}, {k['dx_2_0']:g}, {k['dx_3_0']:g}: must not decrease"
         if not k["d_1"] >= k["d_2"] >= k["d_3"]:
             return f"d_1, d_2, d_3 = {k['d_1']:g}, {k['d_2']:g}, {k['d_3']:g}: must not increase"
         return None
@@ -55,8 +56,14 @@ class FollowerStopper(Controller):
         # an empty window (equal bounds) is never taken; the guard only avoids dividing by zero in it
         w12, w23 = dx_2 - dx_1, dx_3 - dx_2
         w12, w23 = ops.where(w12 > 0.0, w12, 1.0), ops.where(w23 > 0.0, w23, 1.0)
-        v_cmd = ops.where(dx <= dx_1, 0.0,
-                          ops.where(dx <= dx_2, w * (dx - dx_1) / w12,
-                                    ops.where(dx <= dx_3, w + (k["v_des"] - v) * (dx - dx_2) / w23, k["v_des"])))
+        v_cmd = ops.where(
+            dx <= dx_1,
+            0.0,
+            ops.where(
+                dx <= dx_2,
+                w * (dx - dx_1) / w12,
+                ops.where(dx <= dx_3, w + (k["v_des"] - v) * (dx - dx_2) / w23, k["v_des"]),
+            ),
+        )
         u = (v_cmd - v) / obs.dt
         return ops.minimum(ops.maximum(u, -k["decel"]), k["accel"])

@@ -21,10 +21,14 @@ def gap(obs: Observation) -> Any:
 
 class IDM(Controller):
     name = "idm"
-    summary = ("a_max [1 - (v_i/v0)^delta - (s*/s)^2], "
-               "s* = s0 + max(0, v_i T + v_i (v_i - v_{i+1}) / (2 sqrt(a_max decel))); >= -v_i/dt")
-    source = ("Treiber, Hennecke, Helbing (2000), Phys. Rev. E 62, 1805; as FLOW's IDMController "
-              "(flow/controllers/car_following_models.py)")
+    summary = (
+        "a_max [1 - (v_i/v0)^delta - (s*/s)^2], "
+        "s* = s0 + max(0, v_i T + v_i (v_i - v_{i+1}) / (2 sqrt(a_max decel))); >= -v_i/dt"
+    )
+    source = (
+        "Treiber, Hennecke, Helbing (2000), Phys. Rev. E 62, 1805; as FLOW's IDMController "
+        "(flow/controllers/car_following_models.py)"
+    )
     params = (
         Param("v0", 30.0, 0.0, low_open=True, unit="m/s", doc="desired velocity"),
         Param("T", 1.5, 0.0, unit="s", doc="safe time headway"),

@@ -6,8 +6,7 @@ from typing import Any
 
 from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
 
-SENSITIVITY = Param("a", 0.8, 0.0, unit="1/s", doc="sensitivity: how fast the speed follows V(headway)",
-                    low_open=True)
+SENSITIVITY = Param("a", 0.8, 0.0, unit="1/s", doc="sensitivity: how fast the speed follows V(headway)", low_open=True)
 # in a two-term law one sensitivity may be 0, as long as a + b > 0
 TERM_SENSITIVITY = Param("a", 0.8, 0.0, unit="1/s", doc="sensitivity to the predecessor term")
 

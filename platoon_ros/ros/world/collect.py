@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import time
 
-
-from platoon_ros.ros.interface import (INFO, REACTION)
+from platoon_ros.ros.interface import INFO, REACTION
 from platoon_ros.ros.runtime import POLL_NS
-from platoon_ros.ros.world.outcome import (Interrupted)
+from platoon_ros.ros.world.outcome import Interrupted
 
 
 class Collection:
-    """Command collection: the commands of step j, waited for in lockstep or taken until the (a part of ``WorldNode``; it uses the node's state)."""
+    """The commands of a step, in lockstep or by the realtime deadline. (Part of ``WorldNode``.)"""
 
     def _collect_lockstep(self, j: int) -> None:
         dead = self.dead
@@ -32,8 +31,12 @@ class Collection:
             if not ready and self.pidfds:  # a quiet wait: has a process we wait for died?
                 for i in self.exited():
                     if not have[i]:
-                        self.mark_dead(j, i, "vehicle_dead", f"vehicle {i + 1}'s process "
-                                       f"(pid {self.pids.get(i + 1)}) exited before answering step {j}")
+                        self.mark_dead(
+                            j,
+                            i,
+                            "vehicle_dead",
+                            f"vehicle {i + 1}'s process (pid {self.pids.get(i + 1)}) exited before answering step {j}",
+                        )
                         if self.supervised and self.time_mode == "lockstep":
                             self.restart_due.add(i)
                         have[i] = True
@@ -42,8 +45,14 @@ class Collection:
                 self.on_step_timeout(j, [i + 1 for i in range(self.n) if not have[i]])
                 break
         if j == self.rejoin_step:
-            self.event(j, INFO, "rejoin_wait", 0, time.monotonic() - t0,
-                       f"step {j}: {time.monotonic() - t0:.3f} s until a rejoining vehicle answered")
+            self.event(
+                j,
+                INFO,
+                "rejoin_wait",
+                0,
+                time.monotonic() - t0,
+                f"step {j}: {time.monotonic() - t0:.3f} s until a rejoining vehicle answered",
+            )
 
     def _collect_realtime(self, j: int) -> None:
         """Wait until the wall-clock end of step j; a vehicle whose step-j command has not come
@@ -65,5 +74,11 @@ class Collection:
             if not have[i]:
                 self.cmd[j, i] = self.last_cmd[i]
                 self.held_commands += 1
-                self.event(j, REACTION, "command_held", i + 1, float(self.last_cmd[i]),
-                           f"vehicle {i + 1}: no command for step {j} by its deadline, last one held")
+                self.event(
+                    j,
+                    REACTION,
+                    "command_held",
+                    i + 1,
+                    float(self.last_cmd[i]),
+                    f"vehicle {i + 1}: no command for step {j} by its deadline, last one held",
+                )

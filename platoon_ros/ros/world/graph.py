@@ -5,16 +5,15 @@ from __future__ import annotations
 
 import time
 
-
 from platoon_ros import bag as bagio
 from platoon_ros import cdr
-from platoon_ros.ros.interface import (node_name)
+from platoon_ros.ros.interface import node_name
 from platoon_ros.ros.runtime import POLL_NS
-from platoon_ros.ros.world.outcome import (OBSERVER_ACK_S, Interrupted, RunFailed)
+from platoon_ros.ros.world.outcome import OBSERVER_ACK_S, Interrupted, RunFailed
 
 
 class GraphWaits:
-    """Before step 0 and after the last step: the graph and the observers the world waits for, and the (a part of ``WorldNode``; it uses the node's state)."""
+    """Waits before step 0 and after the last step. (Part of ``WorldNode``.)"""
 
     def publish_scenario(self) -> None:
         from platoon_ros.scenario import dump
@@ -60,14 +59,17 @@ class GraphWaits:
             if self.stop.stopped:
                 raise Interrupted()
             if time.monotonic() > deadline:
-                raise RunFailed(f"{seen} of {self.observers} observer(s) on /world/states and /world/scenario "
-                                f"within {timeout_s:g} s")
+                raise RunFailed(
+                    f"{seen} of {self.observers} observer(s) on /world/states and /world/scenario "
+                    f"within {timeout_s:g} s"
+                )
             self._idle(20_000_000)
 
     def observers_matched(self) -> int:
         vehicles = {node_name(i) for i in range(1, self.n + 1)}
-        scenario = sum(1 for e in self.node.get_subscriptions_info_by_topic(bagio.SCENARIO_TOPIC)
-                       if e.node_name not in vehicles)
+        scenario = sum(
+            1 for e in self.node.get_subscriptions_info_by_topic(bagio.SCENARIO_TOPIC) if e.node_name not in vehicles
+        )
         return min(self.pub_states.get_subscription_count(), scenario)
 
     def hold(self, seconds: float) -> None:

@@ -36,8 +36,9 @@ def intake_qos():
     holds at most 5000 samples per such reader (its default resource limit, measured here)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+    )
 
 
 def _describe(node, gid: bytes) -> str:
@@ -54,9 +55,11 @@ class WorldIntake:
         self.event_vehicle: dict[bytes, int] = {}
         self.vehicle_index = {node_name(i + 1): i for i in range(n)}
         self.max_acc = intake.max_acceleration(self.s)
-        self.budgets = {"cmd": intake.Budget(per_step=4, per_second=50, burst=200),
-                        "events": intake.Budget(per_step=32, per_second=200, burst=2000),
-                        "disturb": intake.Budget(per_step=1, per_second=10, burst=20)}
+        self.budgets = {
+            "cmd": intake.Budget(per_step=4, per_second=50, burst=200),
+            "events": intake.Budget(per_step=32, per_second=200, burst=2000),
+            "disturb": intake.Budget(per_step=1, per_second=10, burst=20),
+        }
         self.reported: set = set()  # (kind, sender, reason) of malformed events, reported once
 
     def _take(self, sub, j: int, have) -> None:
@@ -108,8 +111,16 @@ class WorldIntake:
     def _refuse_acceleration(self, j: int, i: int, step: int, a: float, gid: bytes, have) -> None:
         """A command of vehicle i+1's own node whose acceleration is not finite or beyond
         ``intake.max_acceleration``: never integrated, treated as a missing command."""
-        self._refused(j, FAULT, "invalid_command", i + 1, a, self.cmd_topics[i], gid,
-                      f"acceleration {a!r} for step {step} (|a| must be <= {self.max_acc:g} m/s^2)")
+        self._refused(
+            j,
+            FAULT,
+            "invalid_command",
+            i + 1,
+            a,
+            self.cmd_topics[i],
+            gid,
+            f"acceleration {a!r} for step {step} (|a| must be <= {self.max_acc:g} m/s^2)",
+        )
         if step == j:
             self._stand_in(j, i, have)
 
@@ -124,8 +135,14 @@ class WorldIntake:
         self.cmd[j, i] = timeout_acceleration(self.policy, prev, self.vel[j, i], self.brake, self.p.dt)
         have[i] = True
         self._got += 1
-        self.event(j, REACTION, "command_replaced", i + 1, float(self.cmd[j, i]),
-                   f"vehicle {i + 1}: its command for step {j} refused, the world applies '{self.policy}' for it")
+        self.event(
+            j,
+            REACTION,
+            "command_replaced",
+            i + 1,
+            float(self.cmd[j, i]),
+            f"vehicle {i + 1}: its command for step {j} refused, the world applies '{self.policy}' for it",
+        )
 
     def _publisher(self, topic: str, gid: bytes):
         return next((e for e in self.node.get_publishers_info_by_topic(topic) if bytes(e.endpoint_gid) == gid), None)
@@ -133,8 +150,9 @@ class WorldIntake:
     def _who(self, topic: str, gid: bytes) -> str:
         return _describe(self._publisher(topic, gid), gid)
 
-    def _refused(self, j: int, category: int, kind: str, vid: int, value: float, topic: str, gid: bytes,
-                 reason: str) -> None:
+    def _refused(
+        self, j: int, category: int, kind: str, vid: int, value: float, topic: str, gid: bytes, reason: str
+    ) -> None:
         """A refused input: one event naming the input, the sender and the reason (cut short)."""
         self.event(j, category, kind, vid, value, f"{topic} from {self._who(topic, gid)}: {intake.cut(reason)}")
 
@@ -142,9 +160,15 @@ class WorldIntake:
         """A message over its sender's budget: dropped; a ``flood`` fault once per window and sender."""
         b = self.budgets[budget]
         if verdict == b.REPORT:
-            self.event(j, FAULT, "flood", vid, float(b.refused(key)),
-                       f"{topic} from {self._who(topic, gid)}: over its budget ({b.limits()}); its messages "
-                       f"are dropped (value: dropped so far)")
+            self.event(
+                j,
+                FAULT,
+                "flood",
+                vid,
+                float(b.refused(key)),
+                f"{topic} from {self._who(topic, gid)}: over its budget ({b.limits()}); its messages "
+                f"are dropped (value: dropped so far)",
+            )
 
     def _from_vehicle(self, i: int, gid: bytes, j: int) -> bool:
         """A command from a publisher that is not bound to vehicle i: ignored; reported unless it
@@ -160,16 +184,25 @@ class WorldIntake:
         if (self.dead[i] or i in self.rejoining) and name in (node_name(i + 1), UNKNOWN_NODE):
             return False
         if intake.reported_once(self.rogue_reported, gid):
-            self.event(j, FAULT, "foreign_command", i + 1, math.nan,
-                       f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
-                       f"({_describe(node, gid)}): ignored")
+            self.event(
+                j,
+                FAULT,
+                "foreign_command",
+                i + 1,
+                math.nan,
+                f"a command on {self.cmd_topics[i]} from a publisher that is not vehicle {i + 1}'s node "
+                f"({_describe(node, gid)}): ignored",
+            )
         return False
 
     def bind_events(self, i: int, old: set[bytes] | frozenset = frozenset()) -> bool:
         """Accept ``/vehicles/events`` from every publisher of vehicle i+1's node; True if it has
         one that is not in ``old`` (the gids of its node before a restart)."""
-        gids = [bytes(e.endpoint_gid) for e in self.node.get_publishers_info_by_topic(VEHICLE_EVENTS_TOPIC)
-                if e.node_name == node_name(i + 1)]
+        gids = [
+            bytes(e.endpoint_gid)
+            for e in self.node.get_publishers_info_by_topic(VEHICLE_EVENTS_TOPIC)
+            if e.node_name == node_name(i + 1)
+        ]
         for g in gids:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[g] = i
@@ -188,9 +221,15 @@ class WorldIntake:
         if node is None and (any(self.dead) or self.rejoining):
             return None
         if intake.reported_once(self.rogue_reported, gid):
-            self.event(j, FAULT, "foreign_event", 0, math.nan,
-                       f"{VEHICLE_EVENTS_TOPIC} from a publisher that is no vehicle node of this run "
-                       f"({_describe(node, gid)}): ignored")
+            self.event(
+                j,
+                FAULT,
+                "foreign_event",
+                0,
+                math.nan,
+                f"{VEHICLE_EVENTS_TOPIC} from a publisher that is no vehicle node of this run "
+                f"({_describe(node, gid)}): ignored",
+            )
         return None
 
     def _take_vehicle_events(self, j: int) -> None:
@@ -246,8 +285,16 @@ class WorldIntake:
                 self._flood(verdict, "disturb", gid, gid, DISTURB_TOPIC, j, 0)
                 continue
             if len(self.queued_disturbances) >= MAX_QUEUED_DISTURBANCES:
-                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid,
-                              f"more than {MAX_QUEUED_DISTURBANCES} requests wait for the next step")
+                self._refused(
+                    j,
+                    INFO,
+                    "disturbance_rejected",
+                    0,
+                    math.nan,
+                    DISTURB_TOPIC,
+                    gid,
+                    f"more than {MAX_QUEUED_DISTURBANCES} requests wait for the next step",
+                )
                 continue
             self.queued_disturbances.append((bytes(data), gid))
 
@@ -263,8 +310,9 @@ class WorldIntake:
                 self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, str(err))
                 continue
             except Exception as err:  # noqa: BLE001 - defensive: a request is refused, never fatal
-                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid,
-                              f"refused ({type(err).__name__})")
+                self._refused(
+                    j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, f"refused ({type(err).__name__})"
+                )
                 continue
             add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
             d = self.dist
@@ -272,5 +320,11 @@ class WorldIntake:
             d.acceleration = np.where(np.isfinite(add.acceleration), add.acceleration, d.acceleration)
             d.any_velocity = d.any_velocity or add.any_velocity
             d.any_acceleration = d.any_acceleration or add.any_acceleration
-            self.event(j, INFO, "disturbance_accepted", ev["vehicle"], math.nan,
-                       f"{DISTURB_TOPIC}: {intake.cut(yaml.safe_dump(ev, default_flow_style=True), 200)}")
+            self.event(
+                j,
+                INFO,
+                "disturbance_accepted",
+                ev["vehicle"],
+                math.nan,
+                f"{DISTURB_TOPIC}: {intake.cut(yaml.safe_dump(ev, default_flow_style=True), 200)}",
+            )

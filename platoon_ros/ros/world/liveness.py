@@ -11,13 +11,12 @@ import signal
 import time
 from pathlib import Path
 
-
-from platoon_ros.ros.interface import (FAULT, INFO, REACTION, node_name)
-from platoon_ros.ros.world.outcome import (KILL_WAIT_S, Interrupted)
+from platoon_ros.ros.interface import FAULT, INFO, REACTION, node_name
+from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
 
 
 class Liveness:
-    """The world's liveness and identity: vehicle processes (pids, pidfds), kills, stalls, restarts and (a part of ``WorldNode``; it uses the node's state)."""
+    """Vehicle processes, kills, stalls, restarts and command identity. (Part of ``WorldNode``.)"""
 
     def read_pids(self) -> bool:
         """(Re)read ``pids_file``; True if it exists. A dead vehicle with a new pid is rejoining."""
@@ -60,8 +59,11 @@ class Liveness:
 
     def vehicle_gids(self, i: int) -> list[bytes]:
         """Gids of the publishers on vehicle i+1's cmd topic that belong to the node named ``vehicle_<i+1>``."""
-        return [bytes(e.endpoint_gid) for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
-                if e.node_name == node_name(i + 1)]
+        return [
+            bytes(e.endpoint_gid)
+            for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
+            if e.node_name == node_name(i + 1)
+        ]
 
     def bind_commands(self, i: int, old: bytes | None = None) -> bool:
         """Bind vehicle i+1's commands to the gid of its node's cmd publisher (one other than
@@ -75,8 +77,14 @@ class Liveness:
         vid = i + 1
         self.dead[i] = True
         self.event(j, FAULT, kind, vid, math.nan, detail)
-        self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
-                   f"vehicle {vid} does not answer: the world applies '{self.policy}' from step {j}")
+        self.event(
+            j,
+            REACTION,
+            "timeout_policy",
+            vid,
+            self.brake if self.policy == "brake" else math.nan,
+            f"vehicle {vid} does not answer: the world applies '{self.policy}' from step {j}",
+        )
 
     def kill(self, j: int, vid: int) -> None:
         """A ``kill_vehicle`` fault: SIGKILL the vehicle's process (pid from the launcher) and wait
@@ -85,13 +93,22 @@ class Liveness:
         pid = self.pids.get(vid)
         how = "no pid known (run without the launcher): its commands are ignored from now on"
         if pid is not None and i in self.pidfds:
-            how = (f"process {pid} killed" if self._sigkill(i, pid)
-                   else f"process {pid} sent SIGKILL but still there after {KILL_WAIT_S:g} s")
+            how = (
+                f"process {pid} killed"
+                if self._sigkill(i, pid)
+                else f"process {pid} sent SIGKILL but still there after {KILL_WAIT_S:g} s"
+            )
         self.dead[i] = True
         if self.supervised and pid is not None and self.time_mode == "lockstep":
             self.restart_due.add(i)
-        self.event(j, REACTION, "timeout_policy", vid, self.brake if self.policy == "brake" else math.nan,
-                   f"vehicle {vid} killed ({how}): the world applies '{self.policy}' from step {j}")
+        self.event(
+            j,
+            REACTION,
+            "timeout_policy",
+            vid,
+            self.brake if self.policy == "brake" else math.nan,
+            f"vehicle {vid} killed ({how}): the world applies '{self.policy}' from step {j}",
+        )
 
     def _sigkill(self, i: int, pid: int) -> bool:
         """SIGKILL vehicle i+1's process and wait (up to KILL_WAIT_S) until its pidfd says it is gone."""
@@ -108,8 +125,14 @@ class Liveness:
         graph again, then wait for it from step j on."""
         for i, pid in list(self.rejoining.items()):
             deadline = time.monotonic() + self.graph_timeout
-            self.event(j, REACTION, "restarted", i + 1, float(pid),
-                       f"vehicle {i + 1}'s process was restarted as pid {pid}: waiting for it to rejoin")
+            self.event(
+                j,
+                REACTION,
+                "restarted",
+                i + 1,
+                float(pid),
+                f"vehicle {i + 1}'s process was restarted as pid {pid}: waiting for it to rejoin",
+            )
             old = self.cmd_gid[i]
             old_events = {g for g, k in self.event_vehicle.items() if k == i}
             # both of its new node's publishers: an event the world cannot name would be foreign
@@ -122,8 +145,14 @@ class Liveness:
             else:
                 self.dead[i] = False
                 self.rejoin_step = j  # its first answer may take longer: graph_timeout, not step_timeout
-                self.event(j, REACTION, "rejoined", i + 1, float(pid),
-                           f"vehicle {i + 1} restarted (pid {pid}) and rejoins at step {j}")
+                self.event(
+                    j,
+                    REACTION,
+                    "rejoined",
+                    i + 1,
+                    float(pid),
+                    f"vehicle {i + 1} restarted (pid {pid}) and rejoins at step {j}",
+                )
             del self.rejoining[i]
 
     def await_restart(self) -> None:
@@ -147,8 +176,9 @@ class Liveness:
         wait for it) and falls under ``safety.timeout_policy`` from step j on. Supervised, a
         vehicle whose process is alive but silent (stalled) is killed, so the launcher restarts it."""
         for vid in missing:
-            self.mark_dead(j, vid - 1, "step_timeout",
-                           f"vehicle {vid} sent no command for step {j} within {self.step_timeout:g} s")
+            self.mark_dead(
+                j, vid - 1, "step_timeout", f"vehicle {vid} sent no command for step {j} within {self.step_timeout:g} s"
+            )
             if self.supervised and self.time_mode == "lockstep":
                 self._kill_stalled(j, vid)
 
@@ -158,10 +188,23 @@ class Liveness:
             return  # no pid known, or it is dying anyway: the pidfd path restarts it
         others = sorted(v for v, p in self.pids.items() if p == pid and v != vid)
         if others:  # killing it would kill healthy vehicles too
-            self.event(j, INFO, "stalled_kept", vid, float(pid), f"vehicle {vid}'s process {pid} is silent but "
-                       f"also runs vehicle(s) {others}: not killed, so not restarted")
+            self.event(
+                j,
+                INFO,
+                "stalled_kept",
+                vid,
+                float(pid),
+                f"vehicle {vid}'s process {pid} is silent but "
+                f"also runs vehicle(s) {others}: not killed, so not restarted",
+            )
             return
         self._sigkill(i, pid)
         self.restart_due.add(i)
-        self.event(j, REACTION, "stalled_killed", vid, float(pid), f"vehicle {vid}'s process {pid} is alive but "
-                   f"silent: killed, so that the supervising launcher restarts it")
+        self.event(
+            j,
+            REACTION,
+            "stalled_killed",
+            vid,
+            float(pid),
+            f"vehicle {vid}'s process {pid} is alive but silent: killed, so that the supervising launcher restarts it",
+        )

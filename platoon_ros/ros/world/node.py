@@ -39,14 +39,29 @@ from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.kernel import StepKernel
 from platoon_ros.model.vehicle import inputs_of
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.interface import (DISTURBANCE, FAULT, MORE_FRAME, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, position_topic)
+from platoon_ros.ros.interface import (
+    DISTURBANCE,
+    FAULT,
+    MORE_FRAME,
+    VEHICLE_EVENTS_TOPIC,
+    cmd_topic,
+    ego_topic,
+    position_topic,
+)
 from platoon_ros.ros.runtime import ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
-from platoon_ros.ros.world.outcome import (EXIT_FAILED, EXIT_FAULTS, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE,
-                                           Interrupted, RunFailed)
 from platoon_ros.ros.world.collect import Collection
 from platoon_ros.ros.world.graph import GraphWaits
 from platoon_ros.ros.world.intake import DISTURB_TOPIC, WorldIntake, intake_qos  # noqa: F401
 from platoon_ros.ros.world.liveness import Liveness
+from platoon_ros.ros.world.outcome import (
+    EXIT_FAILED,
+    EXIT_FAULTS,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    Interrupted,
+    RunFailed,
+)
 from platoon_ros.ros.world.recording import StepRecorder
 from platoon_ros.ros.world.reporting import Reporting
 
@@ -59,16 +74,32 @@ PARAMETERS = {
     "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
     "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
     "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
-    "observers": (0, "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
-                  "have this many readers that are not vehicles (a live view, a recorder, a live analysis)", True),
+    "observers": (
+        0,
+        "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
+        "have this many readers that are not vehicles (a live view, a recorder, a live analysis)",
+        True,
+    ),
     "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
     "summary_file": ("", "write the run summary as JSON here at the end", True),
-    "supervised": (False, "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
-                   "(up to graph_timeout) for a dead process's restart before the next step", True),
-    "pids_file": ("", "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
-                  "processes and a dead one is noticed at once; re-read when a vehicle is dead", True),
-    "stop_reason_file": ("", "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
-                         "process failed): the run then ends 'failed' with that reason, not 'interrupted'", True),
+    "supervised": (
+        False,
+        "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
+        "(up to graph_timeout) for a dead process's restart before the next step",
+        True,
+    ),
+    "pids_file": (
+        "",
+        "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
+        "processes and a dead one is noticed at once; re-read when a vehicle is dead",
+        True,
+    ),
+    "stop_reason_file": (
+        "",
+        "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
+        "process failed): the run then ends 'failed' with that reason, not 'interrupted'",
+        True,
+    ),
 }
 
 
@@ -122,15 +153,15 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         self.pub_scenario = node.create_publisher(String, bagio.SCENARIO_TOPIC, qos.LATCHED)
         self.pub_events = node.create_publisher(WorldEvent, bagio.EVENTS_TOPIC, qos.STEP)
         self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
-        self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST)
-                        for k in range(1, n + 1)]
+        self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST) for k in range(1, n + 1)]
         intake_profile = intake_qos()
-        self.sub_cmd = [node.create_subscription(AccelerationCommand, cmd_topic(i), noop, intake_profile, raw=True)
-                        for i in range(1, n + 1)]
+        self.sub_cmd = [
+            node.create_subscription(AccelerationCommand, cmd_topic(i), noop, intake_profile, raw=True)
+            for i in range(1, n + 1)
+        ]
         # operator requests, off the step's critical path: KEEP_LAST bounds what a flood can queue
         self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP, raw=True)
-        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile,
-                                                    raw=True)
+        self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile, raw=True)
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
         self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
@@ -178,8 +209,12 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         from platoon_ros.scenario import dump
 
         step, latched = asdict(qos.BAG_STEP), asdict(qos.BAG_LATCHED)
-        topics = [(bagio.SCENARIO_TOPIC, bagio.STRING, latched), (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
-                  (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step), (bagio.CLOCK_TOPIC, bagio.CLOCK, step)]
+        topics = [
+            (bagio.SCENARIO_TOPIC, bagio.STRING, latched),
+            (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
+            (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step),
+            (bagio.CLOCK_TOPIC, bagio.CLOCK, step),
+        ]
         topics += [(t, bagio.VEHICLE_STATE, asdict(qos.BAG_BROADCAST)) for t in self.pos_topics]
         topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
         self.bag = StepRecorder(directory, compression, topics)
@@ -290,6 +325,7 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
                 out.append((self.pos_topics[k], data))
         return out
 
+
 def declare_parameters(node) -> dict:
     from rcl_interfaces.msg import ParameterDescriptor
 
@@ -345,11 +381,17 @@ def main(argv: list[str] | None = None) -> int:
             world.open_bag(prm["bag_dir"], compression)
         world.wait_graph(float(prm["graph_timeout"]))
         if prm["progress"]:
-            print(f"[world] graph complete: {world.n} vehicles matched"
-                  + (f"; waiting for {world.observers} observer(s) on /world/states and /world/scenario"
-                     if world.observers else "")
-                  + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
-                  file=sys.stderr, flush=True)
+            print(
+                f"[world] graph complete: {world.n} vehicles matched"
+                + (
+                    f"; waiting for {world.observers} observer(s) on /world/states and /world/scenario"
+                    if world.observers
+                    else ""
+                )
+                + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
+                file=sys.stderr,
+                flush=True,
+            )
         world.wait_observers(float(prm["graph_timeout"]))
         if prm["start_hold"] > 0:
             world.hold(float(prm["start_hold"]))
@@ -357,8 +399,12 @@ def main(argv: list[str] | None = None) -> int:
         world.finish_events()
         world.flush_observers()
         if world._counts(FAULT):
-            status, reason, code = "faults", "finished with faults: " + ", ".join(
-                f"{kind} x{count}" for kind, count in world._counts(FAULT).items()), EXIT_FAULTS
+            status, reason, code = (
+                "faults",
+                "finished with faults: "
+                + ", ".join(f"{kind} x{count}" for kind, count in world._counts(FAULT).items()),
+                EXIT_FAULTS,
+            )
     except bagio.BagWriteFailed as err:  # a full disk: the complete chunks stay readable
         status, reason, code = "failed", world._bag_failure(str(err)) if world else str(err), EXIT_FAILED
     except InputError as err:  # a scenario, a parameter, a bag: one line, exit 2
@@ -373,8 +419,7 @@ def main(argv: list[str] | None = None) -> int:
         if why:  # the launcher stopped the run because a process of it failed
             status, reason, code = "failed", why, EXIT_FAILED
         else:
-            status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", \
-                EXIT_INTERRUPTED
+            status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", EXIT_INTERRUPTED
     except PlatoonError as err:  # any other failure the package names
         status, reason, code = "failed", str(err), EXIT_FAILED
     except Exception as err:  # noqa: BLE001 - a bug or an unforeseen failure: a finalized bag that says so
@@ -422,4 +467,3 @@ def _stop_reason(path: str) -> str:
 
 def main_exit() -> None:
     sys.exit(main())
-

@@ -12,11 +12,11 @@ import numpy as np
 from platoon_ros import bag as bagio
 from platoon_ros import cdr
 from platoon_ros.model.platoon import headways
-from platoon_ros.ros.interface import (COLLISION, FAULT, REACTION)
+from platoon_ros.ros.interface import COLLISION, FAULT, REACTION
 
 
 class Reporting:
-    """Events and the run's summary: ``/world/events`` (published and recorded), collisions, progress, (a part of ``WorldNode``; it uses the node's state)."""
+    """Events, collisions, progress and the summary. (Part of ``WorldNode``.)"""
 
     def event(self, j: int, category: int, kind: str, vid: int, value: float, detail: str) -> None:
         t_ns = max(j, 0) * self.dt_ns
@@ -30,8 +30,14 @@ class Reporting:
         h = headways(self.pos[j], self.p.ring_length)
         below = h < self.p.vehicle_length
         for k in np.flatnonzero(below & ~self.below):
-            self.event(j, COLLISION, "collision", int(k) + 1, float(h[k]),
-                       f"vehicle {k + 1} headway {h[k]:.3f} m < vehicle length")
+            self.event(
+                j,
+                COLLISION,
+                "collision",
+                int(k) + 1,
+                float(h[k]),
+                f"vehicle {k + 1} headway {h[k]:.3f} m < vehicle length",
+            )
         self.below = below
 
     def report_progress(self, now: float) -> None:
@@ -39,8 +45,12 @@ class Reporting:
         wall = max(now - self.t_start, 1e-9)
         sim = self.step_done * self.p.dt
         rate = done / wall
-        print(f"[world] t = {sim:7.1f} / {self.steps * self.p.dt:g} s  step {self.step_done}/{self.steps}  "
-              f"{rate:7.0f} steps/s  real-time factor {sim / wall:6.1f}x", file=sys.stderr, flush=True)
+        print(
+            f"[world] t = {sim:7.1f} / {self.steps * self.p.dt:g} s  step {self.step_done}/{self.steps}  "
+            f"{rate:7.0f} steps/s  real-time factor {sim / wall:6.1f}x",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def close(self, status: str, reason: str) -> dict:
         """Finalize the bag (``custom_data`` status and reason) and return the run summary. A bag
@@ -54,12 +64,20 @@ class Reporting:
                 status, reason = "failed", self._bag_failure(failed)
         collisions = sum(1 for e in self.events if e[1] == "collision")
         return {
-            "status": status, "reason": reason, "time_mode": self.time_mode,
-            "steps": self.steps, "steps_done": done, "states_published": self.states_published,
-            "wall_time_s": wall, "steps_per_s": done / wall if wall else None,
-            "collisions": collisions, "events": len(self.events),
-            "held_commands": self.held_commands, "late_commands": self.late_commands,
-            "faults": self._counts(FAULT), "reactions": self._counts(REACTION),
+            "status": status,
+            "reason": reason,
+            "time_mode": self.time_mode,
+            "steps": self.steps,
+            "steps_done": done,
+            "states_published": self.states_published,
+            "wall_time_s": wall,
+            "steps_per_s": done / wall if wall else None,
+            "collisions": collisions,
+            "events": len(self.events),
+            "held_commands": self.held_commands,
+            "late_commands": self.late_commands,
+            "faults": self._counts(FAULT),
+            "reactions": self._counts(REACTION),
             "dead_vehicles": [i + 1 for i in range(self.n) if self.dead[i]],
             "ignored_commands": self.ignored_commands,
             "world_cpu_s": getattr(self, "cpu_s", None),
@@ -82,7 +100,15 @@ class Reporting:
 
     def _close_bag(self, status: str, reason: str, done: int) -> str | None:
         """The reason the bag could not be written, or None."""
-        return self.bag.close({"backend": "ros", "time_mode": self.time_mode, "status": status,
-                               "reason": reason, "states_published": str(self.states_published),
-                               "steps_done": str(done), "held_commands": str(self.held_commands),
-                               "faults": json.dumps(self._counts(FAULT))})
+        return self.bag.close(
+            {
+                "backend": "ros",
+                "time_mode": self.time_mode,
+                "status": status,
+                "reason": reason,
+                "states_published": str(self.states_published),
+                "steps_done": str(done),
+                "held_commands": str(self.held_commands),
+                "faults": json.dumps(self._counts(FAULT)),
+            }
+        )
