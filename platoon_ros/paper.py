@@ -11,12 +11,11 @@ paper's numbers.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from platoon_ros import analysis
+from platoon_ros import analysis, jsonout
 from platoon_ros.errors import InputError, PlatoonError
 
 
@@ -644,9 +643,9 @@ def reproduce(
             f.write(
                 f"{r['a']},{r['period_s']},{r['paper_m']},{r['ours_m']:.6f},{r['ratio']:.6f},{r['ovm_ours_m']:.6f}\n"
             )
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    (out / "metrics.json").write_text(jsonout.dumps(metrics, indent=1))  # strict JSON: non-finite -> null
     (out / "claims.json").write_text(
-        json.dumps(
+        jsonout.dumps(
             {
                 "backend": backend,
                 "all_hold": result.all_hold,
