@@ -332,12 +332,11 @@ def _open_view(args) -> LiveView:
 
 def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
     """Run in process, write the bag, then stream the run to Foxglove at the recorded pace."""
-    from platoon_ros import bag, engine
+    from platoon_ros.runs import run_scenario
 
     view = _open_view(args)
     try:
-        result = engine.simulate(scenario)
-        bag.write_run(result, out, compression)
+        result = run_scenario(scenario, out, "inprocess", compression=compression).result
         print(f"run {scenario['name']}: bag {out}; streaming at {args.foxglove_rate:g}x", flush=True)
         stop = threading.Event()
         try:
@@ -368,7 +367,11 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
     options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}
     try:
-        return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
+        from platoon_ros.runs import run_scenario
+
+        return run_scenario(
+            scenario, out, "ros", compression=compression, progress=not args.no_progress, **options
+        ).exit_status
     finally:
         bridge.stop()
         print(f"foxglove: forwarded {view.published} states", flush=True)

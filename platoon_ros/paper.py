@@ -184,19 +184,16 @@ def load_scenarios(config_dir: Path) -> dict[str, dict]:
 
 def run_scenarios(scenarios: dict[str, dict], bag_dir: Path, backend: str, progress=print) -> dict[str, Path]:
     """Run every scenario on ``backend`` and record it to ``bag_dir/<name>``; the bag paths."""
-    from platoon_ros import bag, engine
 
     bags = {}
     for i, (name, s) in enumerate(scenarios.items(), 1):
         out = bag_dir / name
-        if backend == "ros":
-            from platoon_ros.ros import launcher
+        from platoon_ros.runs import run_scenario
 
-            code = launcher.run(s, out, progress=False)
-            if code:
-                raise ExperimentFailed(f"scenario {name}: the ROS runtime exited with status {code}")
-        else:
-            bag.write_run(engine.simulate(s), out)
+        ros = {"progress": False} if backend == "ros" else {}
+        code = run_scenario(s, out, backend, **ros).exit_status
+        if code:
+            raise ExperimentFailed(f"scenario {name}: the ROS runtime exited with status {code}")
         progress(f"  [{i:2d}/{len(scenarios)}] {name}: {out}")
         bags[name] = out
     return bags

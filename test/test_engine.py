@@ -114,3 +114,20 @@ def test_disturbance_sets_velocity_at_its_step():
     assert r.velocity[100, 0, 5] == 5.0
     assert np.all(r.acceleration[200:220, 0, 11] == -3.0)
     assert r.acceleration[220, 0, 11] != -3.0
+
+
+def test_run_scenario_is_the_one_way_to_run(tmp_path):
+    """runs.run_scenario in process: the engine's arrays, and the bag it writes holds the same bits."""
+    from platoon_ros import bag
+    from platoon_ros.errors import InputError
+    from platoon_ros.runs import run_scenario
+
+    s = load_scenario(PAPER / "sim1_1_povm_a0p8.yaml", ["simulation.duration=5"])
+    outcome = run_scenario(s, tmp_path / "b")
+    assert outcome.ok and outcome.backend == "inprocess" and outcome.bag == tmp_path / "b"
+    assert outcome.result.position.tobytes() == simulate(s).position.tobytes()
+    assert bag.read_run(tmp_path / "b").position.tobytes() == outcome.result.position[:, 0].tobytes()
+    with pytest.raises(InputError, match="backend ros: a bag directory"):
+        run_scenario(s, None, "ros")
+    with pytest.raises(InputError, match="backend .warp.: must be one of inprocess, ros"):
+        run_scenario(s, None, "warp")

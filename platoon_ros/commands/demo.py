@@ -59,6 +59,7 @@ def _demo(args, config: Path, root: Path) -> int:
     from platoon_ros import analysis, bag
     from platoon_ros.commands.run import prepare_out, run_inprocess
     from platoon_ros.plots import runs
+    from platoon_ros.runs import run_scenario
     from platoon_ros.scenario import load_scenario
 
     rows, results, series = [], [], []
@@ -66,9 +67,7 @@ def _demo(args, config: Path, root: Path) -> int:
         s = load_scenario(config, [f"model.type={model}", f"model.a={args.sensitivity}", f"name=ring_{model}"])
         out = prepare_out(str(root / model), force=False)  # the tree was emptied above
         if args.backend == "ros":
-            from platoon_ros.ros import launcher
-
-            code = launcher.run(s, out, progress=False)
+            code = run_scenario(s, out, "ros", progress=False).exit_status
             if code:
                 return code
         else:

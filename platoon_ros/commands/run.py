@@ -136,7 +136,11 @@ def main(args) -> int:
             from platoon_ros.ros.foxglove_bridge import BridgeThread
 
             return live.run_ros(scenario, out, compression, options, args, launcher, BridgeThread)
-        return launcher.run(scenario, out, compression=compression, progress=not args.no_progress, **options)
+        from platoon_ros.runs import run_scenario
+
+        return run_scenario(
+            scenario, out, "ros", compression=compression, progress=not args.no_progress, **options
+        ).exit_status
     out = prepare_out(args.out, args.force)
     if args.foxglove is not None:
         from platoon_ros import live
@@ -146,12 +150,15 @@ def main(args) -> int:
 
 
 def run_inprocess(scenario: dict, out: Path, compression: str | None) -> int:
-    from platoon_ros import bag, engine
+    from platoon_ros.runs import run_scenario
     from platoon_ros.scenario import steps_of
 
     t0 = time.perf_counter()
-    result = engine.simulate(scenario)
+    outcome = run_scenario(scenario, None, "inprocess")
     t1 = time.perf_counter()
+    result = outcome.result
+    from platoon_ros import bag
+
     bag.write_run(result, out, compression)
     t2 = time.perf_counter()
     steps = steps_of(scenario)
