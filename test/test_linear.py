@@ -494,6 +494,10 @@ def test_every_registered_law_gives_a_json_report(name):
     import json
 
     law = controllers.get(name)
+    if law.memory or any("command" in i.fields for i in law.inputs):  # (the CACCs) refused in one line
+        with pytest.raises(InputError, match=rf"^{name}: a law with memory or that reads a broadcast command"):
+            linear.analyse(law, {}, COSINE, 12, 264.0, DT)
+        return
     for r in (
         linear.analyse(law, {}, COSINE, 12, 264.0, DT),
         linear.analyse(law, {}, V_I, 10, None, DT, {"leader": 0.2}, leader_velocity=15.0),

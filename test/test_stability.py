@@ -341,7 +341,8 @@ def test_no_critical_delay_on_the_papers_ring_for_povm():
 def test_safe_delay_no_collision_below_collision_above(name, a, b):
     from platoon_ros.safe_delay import safe_delay
 
-    s = load_scenario(PAPER / f"{name}.yaml", [f"model.a={a}", f"model.b={b}"])
+    sens = [f"model.a={a}"] + ([f"model.b={b}"] if "tovm" in name else [])  # P-OVM has no b
+    s = load_scenario(PAPER / f"{name}.yaml", sens)
     r = safe_delay(s, a, b, "leader", max_steps=300)
     steps = int(r.steps[0])
     assert 0 < steps < 300
@@ -349,7 +350,7 @@ def test_safe_delay_no_collision_below_collision_above(name, a, b):
     for d, collides in ((steps, False), (steps + 1, True)):
         run = engine.simulate(
             load_scenario(
-                PAPER / f"{name}.yaml", [f"model.a={a}", f"model.b={b}", f"network.leader.delay={d * 0.1:.6f}"]
+                PAPER / f"{name}.yaml", [*sens, f"network.leader.delay={d * 0.1:.6f}"]
             )
         )
         assert bool(run.collisions) == collides
