@@ -348,11 +348,7 @@ def test_safe_delay_no_collision_below_collision_above(name, a, b):
     assert 0 < steps < 300
     assert r.min_headway_safe[0] >= 5.0 > r.min_headway_above[0]
     for d, collides in ((steps, False), (steps + 1, True)):
-        run = engine.simulate(
-            load_scenario(
-                PAPER / f"{name}.yaml", [*sens, f"network.leader.delay={d * 0.1:.6f}"]
-            )
-        )
+        run = engine.simulate(load_scenario(PAPER / f"{name}.yaml", [*sens, f"network.leader.delay={d * 0.1:.6f}"]))
         assert bool(run.collisions) == collides
 
 
