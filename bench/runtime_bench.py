@@ -12,7 +12,9 @@ Step cost comes from the difference of two run lengths, so start-up and shutdown
 ``(T(long) - T(short)) / (long - short)`` with T launch-to-exit. The world's own stepping wall
 time (``wall_time_s`` of its summary, step 0 to the end) is kept as a cross-check. Start-up is
 launch-to-exit minus the world's stepping time: launch to step 0 with every subscription matched,
-plus the world's teardown (an upper bound; without a bag the teardown is a few ms).
+plus the world's teardown (an upper bound; without a bag the teardown is a few ms). A pair whose
+difference is not positive (the noise of a loaded machine above the signal of short runs, as in
+``--quick``) gives the long run's mean step instead, and is counted in ``noisy_pairs``.
 """
 
 from __future__ import annotations
@@ -267,6 +269,11 @@ def step_cost(
                 out[rec]["startup_s"].append(r["startup_s"])
         for rec in records:
             a, b = pair[rec][short], pair[rec][long]
-            out[rec]["world_step_s"].append((b["world_wall_s"] - a["world_wall_s"]) / (long - short))
-            out[rec]["launch_step_s"].append((b["total_s"] - a["total_s"]) / (long - short))
+            world = (b["world_wall_s"] - a["world_wall_s"]) / (long - short)
+            launch = (b["total_s"] - a["total_s"]) / (long - short)
+            if not (world > 0 and launch > 0):  # noise above the signal (short runs, a loaded machine):
+                world, launch = b["world_wall_s"] / long, b["total_s"] / long  # the long run's mean, counted
+                out[rec]["noisy_pairs"] = out[rec].get("noisy_pairs", 0) + 1
+            out[rec]["world_step_s"].append(world)
+            out[rec]["launch_step_s"].append(launch)
     return out

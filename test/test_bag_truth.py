@@ -488,9 +488,10 @@ def test_a_full_disk_stops_platoon_record_with_one_line(small_disk, tmp_path):
         r"\(ENOSPC\)\n",
         err,
     ), err
-    m = re.search(r"bag closed: .* \((\d+) messages on 1 topics\)", out)
+    m = re.search(r"bag closed: .* \(at least (\d+) messages on 1 topics\)", out)
     assert m, out
     steps = [cdr.decode_platoon_state(data)[1] for _t, _type, _ts, data in bagio.iter_raw(small_disk / "rec")]
     assert not bagio.iter_raw.last_complete
-    assert len(steps) == int(m.group(1)) > 0  # the count it printed is what is readable
+    # the count it printed is readable; the OS may have taken one more chunk whole before the failed write
+    assert len(steps) >= int(m.group(1)) > 0
     assert steps == [j % 601 for j in range(steps[0], steps[0] + len(steps))]  # in order, none lost inside

@@ -161,7 +161,9 @@ def record(options: RecorderOptions, domain_id: int | None = None) -> int:
             if recorder.failed is None and recorder.writer.failed is not None:
                 recorder.failed = recorder.writer.failed
             counts = recorder.writer.durable if recorder.failed else recorder.writer.counts()
-            recorder._log(f"bag closed: {path} ({sum(counts.values())} messages on {len(counts)} topics)")
+            # after a failed write the OS may still have taken a later chunk whole: "at least"
+            least = "at least " if recorder.failed else ""
+            recorder._log(f"bag closed: {path} ({least}{sum(counts.values())} messages on {len(counts)} topics)")
     if recorder.failed:
         print(f"platoon record: failed: {recorder.failed}", file=sys.stderr)
         return 1
