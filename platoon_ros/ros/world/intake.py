@@ -232,11 +232,11 @@ class WorldIntake:
             )
         return None
 
-    def _take_vehicle_events(self, j: int) -> None:
-        """Reactions the vehicles report (rejections, degraded/recovered): checked, then
-        republished on ``/world/events`` and recorded (re-encoded, so only checked fields go out)."""
-        handle, msg_type = self.sub_vevents.handle, self.sub_vevents.msg_type
-        spend, steps, now = self.budgets["events"].spend, self.step_done + 1, time.monotonic()
+    def _within_budget(self, sub, budget: str, topic: str, j: int):
+        """(data, gid) of at most MAX_TAKE messages of ``sub`` whose sender is within its ``budget``
+        (a sender over it is reported as a flood). The cmd topics do the same inline: the hot path."""
+        handle, msg_type = sub.handle, sub.msg_type
+        spend, steps, now = self.budgets[budget].spend, self.step_done + 1, time.monotonic()
         for _ in range(MAX_TAKE):
             got = handle.take_message(msg_type, True)
             if got is None:
@@ -245,8 +245,14 @@ class WorldIntake:
             gid = bytes(info["publisher_gid"]["data"])
             verdict = spend(gid, steps, now)
             if verdict:
-                self._flood(verdict, "events", gid, gid, VEHICLE_EVENTS_TOPIC, j, 0)
+                self._flood(verdict, budget, gid, gid, topic, j, 0)
                 continue
+            yield data, gid
+
+    def _take_vehicle_events(self, j: int) -> None:
+        """Reactions the vehicles report (rejections, degraded/recovered): checked, then
+        republished on ``/world/events`` and recorded (re-encoded, so only checked fields go out)."""
+        for data, gid in self._within_budget(self.sub_vevents, "events", VEHICLE_EVENTS_TOPIC, j):
             i = self.event_vehicle.get(gid)
             if i is None:
                 i = self._event_sender(gid, j)
@@ -272,18 +278,7 @@ class WorldIntake:
 
     def _take_disturbances(self, j: int) -> None:
         """Queue ``/world/disturb`` requests (parsed and applied at the next step's start)."""
-        handle, msg_type = self.sub_disturb.handle, self.sub_disturb.msg_type
-        spend, steps, now = self.budgets["disturb"].spend, self.step_done + 1, time.monotonic()
-        for _ in range(MAX_TAKE):
-            got = handle.take_message(msg_type, True)
-            if got is None:
-                return
-            data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            verdict = spend(gid, steps, now)
-            if verdict:
-                self._flood(verdict, "disturb", gid, gid, DISTURB_TOPIC, j, 0)
-                continue
+        for data, gid in self._within_budget(self.sub_disturb, "disturb", DISTURB_TOPIC, j):
             if len(self.queued_disturbances) >= MAX_QUEUED_DISTURBANCES:
                 self._refused(
                     j,
