@@ -11,6 +11,7 @@ node, so a lockstep ROS run equals it step for step.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,7 @@ class RunResult:
     velocity: np.ndarray
     acceleration: np.ndarray
     collisions: list[tuple[int, int, int, float]] = field(default_factory=list)  # (run, step, vehicle, headway)
+    world: Any = None  # world.engine sumo: the SumoWorld (its cut-in events and traffic)
 
     def run(self, r: int = 0) -> RunResult:
         """One run of a sweep, keeping the (steps + 1, 1, count) shape."""
@@ -40,6 +42,7 @@ class RunResult:
             self.velocity[:, sl],
             self.acceleration[:, sl],
             [c for c in self.collisions if c[0] == r],
+            self.world,
         )
 
 
@@ -49,13 +52,28 @@ def simulate(s: dict, a=None, b=None) -> RunResult:
     a_arr = np.atleast_1d(np.asarray(p.a if a is None else a, dtype=float))
     b_arr = np.atleast_1d(np.asarray(p.b if b is None else b, dtype=float))
     a_arr, b_arr = np.broadcast_arrays(a_arr, b_arr)
-    kernel = StepKernel(s, runs=a_arr.size)
     params: dict = dict(p.params or {})
     params.update((k, v) for k, v in (("a", a_arr), ("b", b_arr)) if k in params)
-    run_batch(kernel, Fleet(p, params, a_arr.size))
+    source: Any = Fleet(p, params, a_arr.size)
+    sumo = None
+    if s.get("world", {}).get("engine") == "sumo":  # SUMO advances the state (platoon_ros.sumo)
+        from platoon_ros.errors import InputError
+        from platoon_ros.sumo.sensed import SensedFleet
+        from platoon_ros.sumo.world import SumoWorld
+
+        if a_arr.size != 1:
+            raise InputError("world.engine sumo: one run at a time (no sweeps of a, b)")
+        sumo = SumoWorld(s, gui=s["world"]["gui"])
+        source = SensedFleet(source, sumo)
+    kernel = StepKernel(s, runs=a_arr.size, world_engine=sumo)
+    try:
+        run_batch(kernel, source)
+    finally:
+        if sumo is not None:
+            sumo.close()
     time = np.arange(p.steps + 1) * p.dt
     return RunResult(
-        s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p)
+        s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p), sumo
     )
 
 

@@ -31,7 +31,7 @@ MAX_ACCELERATION = 100.0  # m/s^2, about 10 g: no vehicle brakes or accelerates 
 MAX_EVENTS = 10_000  # entries of disturbances, and of faults
 
 
-ROAD_TYPES = ("ring", "open")
+ROAD_TYPES = ("ring", "open", "sumo")
 OV_TYPES = ("cosine", "triangular", "tanh")
 LEADER_TYPES = ("ring_follow", "sinusoid")
 TIME_MODES = ("lockstep", "realtime")
@@ -42,7 +42,7 @@ _LINK = {"delay": 0.0, "jitter": 0.0, "loss": 0.0}
 DEFAULTS: dict[str, Any] = {
     "name": None,
     "description": "",
-    "road": {"type": "ring", "length": None},
+    "road": {"type": "ring", "length": None, "net": None, "route": None, "lane": None},  # net..lane: type sumo
     "vehicles": {"count": 12, "length": 5.0, "overrides": [], "mix": None},  # platoon_ros.mixed
     "model": None,  # {type: a registered controller, its parameters}; default povm
     "optimal_velocity": None,
@@ -52,6 +52,8 @@ DEFAULTS: dict[str, Any] = {
     "network": {"leader": dict(_LINK), "predecessor": dict(_LINK), "seed": None},
     # each vehicle's actuator (model.kernel.Dynamics): the command clipped to [-decel_max, accel_max],
     # then a first-order lag tau (s); the defaults are today's point masses, bit for bit
+    # what advances the state (platoon_ros.sumo: docs/guide/sumo.md)
+    "world": {"engine": "internal", "seed": None, "traffic_flow": 0.0, "cut_in_policy": "fallback", "gui": False},
     "dynamics": {"tau": 0.0, "accel_max": math.inf, "decel_max": math.inf},
     "disturbances": [],
     "faults": [],
@@ -91,17 +93,21 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
     if not isinstance(raw, dict):
         raise ScenarioError(f"scenario file {show_path(path)}: must be a mapping of keys, got {type(raw).__name__}")
     raw.setdefault("name", path.stem)
-    return resolve(raw, overrides)
+    return resolve(raw, overrides, path.parent)
 
 
-def resolve(raw: dict, overrides: list[str] | None = None) -> dict:
-    """Apply overrides to a raw scenario mapping, fill defaults and validate."""
+def resolve(raw: dict, overrides: list[str] | None = None, base: Path | None = None) -> dict:
+    """Apply overrides to a raw scenario mapping, fill defaults and validate (``road.net``
+    relative to ``base``, the scenario file's directory)."""
     raw = copy.deepcopy(raw)
     for item in overrides or []:
         apply_override(raw, item)
     merged = _merge(DEFAULTS, raw, "")
     _derive(merged)
     _validate(merged)
+    from platoon_ros import world_keys
+
+    world_keys.validate(merged, base)
     return merged
 
 

@@ -62,6 +62,17 @@ class Dynamics:
         return bool(np.all(self.tau == 0) and np.all(np.isinf(self.accel_max)) and np.all(np.isinf(self.decel_max)))
 
 
+class InternalWorld:
+    """The world engine that advances the state: today's integrator (``model.world.advance``).
+    Another engine (``platoon_ros.sumo.world.SumoWorld``) has the same ``advance``."""
+
+    def advance(self, kernel: StepKernel, j: int, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x_{j+1}, v_{j+1}) from the state at step j and the applied accelerations ``acc``."""
+        return world.advance(
+            kernel.p, kernel.disturbances, j, kernel.position[j], kernel.velocity[j], acc, kernel.leader_profile
+        )
+
+
 class StepKernel:
     """The state histories of ``runs`` runs of one scenario and the order of their steps.
 
@@ -70,7 +81,14 @@ class StepKernel:
     dynamics and no law reading commands, ``command`` is ``acceleration`` itself.
     """
 
-    def __init__(self, scenario: dict, runs: int = 1, dynamics: Dynamics | None = None, keep_commands: bool = False):
+    def __init__(
+        self,
+        scenario: dict,
+        runs: int = 1,
+        dynamics: Dynamics | None = None,
+        keep_commands: bool = False,
+        world_engine: Any = None,
+    ):
         p = self.p = Platoon.from_scenario(scenario)
         self.runs, self.n, self.steps = runs, p.count, p.steps
         self.plan = channel_plan(scenario)
@@ -86,6 +104,7 @@ class StepKernel:
         self.position[0], self.velocity[0] = initial_state(scenario)
         self._sender = np.arange(p.count)
         self.dynamics = dynamics or Dynamics.from_scenario(scenario)
+        self.world_engine = world_engine if world_engine is not None else InternalWorld()  # advances the state
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
         with np.errstate(divide="ignore", over="ignore"):
@@ -160,9 +179,7 @@ class StepKernel:
             self._actuate(j, u, acc)
         world.apply_overrides(self.disturbances, j, acc)
         if j < self.steps:
-            self.position[j + 1], self.velocity[j + 1] = world.advance(
-                self.p, self.disturbances, j, self.position[j], self.velocity[j], acc, self.leader_profile
-            )
+            self.position[j + 1], self.velocity[j + 1] = self.world_engine.advance(self, j, acc)
 
     def _actuate(self, j: int, u: np.ndarray, out: np.ndarray) -> None:
         d = self.dynamics
