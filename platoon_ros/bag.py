@@ -612,6 +612,13 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
         w.add_topic(EVENTS_TOPIC, WORLD_EVENT)
         if clock:
             w.add_topic(CLOCK_TOPIC, CLOCK)
+        sumo: dict[int, list] = {}  # world.engine sumo: traffic and cut-ins (platoon_ros.sumo.record)
+        if getattr(result, "world", None) is not None:
+            from platoon_ros.sumo import record
+
+            sumo = record.by_step(result.world, dt_ns)
+            if result.world.record_traffic and result.world.flow > 0:
+                w.add_topic(record.TRAFFIC_TOPIC, record.TRAFFIC_STATE)
         w.write(SCENARIO_TOPIC, 0, codec.encode_string(dump(s)))
         pos, vel, acc = result.position[:, run], result.velocity[:, run], result.acceleration[:, run]
         collisions: dict[int, list] = {}
@@ -637,6 +644,8 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
                 )
             for category, kind, k, value, detail in faults.get(j, ()):
                 w.write(EVENTS_TOPIC, t, codec.encode_event(t, j, category, kind, k, value, detail))
+            for topic, data in sumo.get(j, ()):
+                w.write(topic, t, data)
     finally:
         w.close({"backend": "inprocess", "status": "ok"})
     if w.failed is not None:  # a failure during close (a failure while writing raised already)

@@ -4,6 +4,7 @@ uint8 DISTURBANCE = 1
 uint8 FAULT = 2
 uint8 REACTION = 3
 uint8 INFO = 4
+uint8 TRAFFIC = 5      # SUMO's background traffic: cut_in, cut_out
 std_msgs/Header header
 uint64 step
 uint8 category

@@ -15,7 +15,7 @@ import functools
 from platoon_ros.codec.hand import clamp_stamp
 from platoon_ros.codec.reader import Malformed, Reader
 
-OUR_TYPES = ("AccelerationCommand", "PlatoonState", "VehicleState", "WorldEvent")
+OUR_TYPES = ("AccelerationCommand", "PlatoonState", "VehicleState", "WorldEvent", "TrafficState")
 WORLD_EVENT, STRING, CLOCK = "platoon_msgs/msg/WorldEvent", "std_msgs/msg/String", "rosgraph_msgs/msg/Clock"
 # An event's kind and detail are cut to these many characters when encoded (a report never grows
 # unbounded); decoded, they may hold up to 4 UTF-8 bytes per character.

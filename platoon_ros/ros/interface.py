@@ -12,6 +12,7 @@ topic                          type                             publisher       
 ``/world/scenario``            std_msgs/String                  world (latched)             vehicles, observers
 ``/world/states``              platoon_msgs/PlatoonState        world                       observers
 ``/world/events``              platoon_msgs/WorldEvent          world                       observers
+``/world/traffic``             platoon_msgs/TrafficState        world (world.engine sumo)   observers
 ``/world/disturb``             std_msgs/String (one YAML)       anyone (an operator)        world
 ``/vehicle_<i>/ego_state``     platoon_msgs/VehicleState        world                       vehicle i
 ``/vehicle_<k>/position``      platoon_msgs/VehicleState        world (the channel)         vehicles whose law reads k
@@ -28,6 +29,7 @@ CLOCK_TOPIC = "/clock"
 SCENARIO_TOPIC = "/world/scenario"
 STATES_TOPIC = "/world/states"
 EVENTS_TOPIC = "/world/events"
+TRAFFIC_TOPIC = "/world/traffic"  # world.engine sumo: the background vehicles, each step
 DISTURB_TOPIC = "/world/disturb"
 VEHICLE_EVENTS_TOPIC = "/vehicles/events"
 
@@ -35,6 +37,7 @@ PLATOON_STATE = "platoon_msgs/msg/PlatoonState"
 VEHICLE_STATE = "platoon_msgs/msg/VehicleState"
 ACCELERATION_COMMAND = "platoon_msgs/msg/AccelerationCommand"
 WORLD_EVENT = "platoon_msgs/msg/WorldEvent"
+TRAFFIC_STATE = "platoon_msgs/msg/TrafficState"
 STRING = "std_msgs/msg/String"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
@@ -53,9 +56,10 @@ class EventCategory(IntEnum):
     FAULT = 2
     REACTION = 3
     INFO = 4
+    TRAFFIC = 5  # SUMO's background traffic: cut_in, cut_out
 
 
-COLLISION, DISTURBANCE, FAULT, REACTION, INFO = (int(c) for c in EventCategory)
+COLLISION, DISTURBANCE, FAULT, REACTION, INFO, TRAFFIC = (int(c) for c in EventCategory)
 
 
 def node_name(i: int) -> str:

@@ -83,16 +83,21 @@ def _arc(k: int, points: int = 8) -> list[float]:
     return [start + (2 * math.pi / RING_EDGES) * m / points for m in range(points + 1)]
 
 
-def build_highway(path: Path, length: float = 5000.0, lanes: int = 3, speed: float = 33.33) -> None:
-    """A straight road of ``lanes`` lanes, one edge ``hw`` of ``length`` m (config/sumo_highway.net.xml)."""
+def build_highway(
+    path: Path, length: float = 6000.0, lanes: int = 3, speed: float = 33.33, entry: float = 400.0
+) -> None:
+    """A straight road of ``lanes`` lanes: edge ``entry`` (``entry`` m, where the platoon starts and
+    background traffic enters at random free places) then edge ``hw`` (config/sumo_highway.net.xml)."""
     path = Path(path)
     d = path.parent
     (d / "highway.nod.xml").write_text(
         '<nodes>\n  <node id="a" x="0" y="0" type="priority"/>\n'
-        f'  <node id="b" x="{length:g}" y="0" type="priority"/>\n</nodes>\n'
+        f'  <node id="b" x="{entry:g}" y="0" type="priority"/>\n'
+        f'  <node id="c" x="{length:g}" y="0" type="priority"/>\n</nodes>\n'
     )
     (d / "highway.edg.xml").write_text(
-        f'<edges>\n  <edge id="hw" from="a" to="b" numLanes="{lanes}" speed="{speed:g}"/>\n</edges>\n'
+        f'<edges>\n  <edge id="entry" from="a" to="b" numLanes="{lanes}" speed="{speed:g}"/>\n'
+        f'  <edge id="hw" from="b" to="c" numLanes="{lanes}" speed="{speed:g}"/>\n</edges>\n'
     )
     _netconvert(
         ["-n", str(d / "highway.nod.xml"), "-e", str(d / "highway.edg.xml"), "-o", str(path), "--no-warnings", "true"],

@@ -107,10 +107,10 @@ class SumoWorld:
         length = s["vehicles"]["length"]
         lines = [
             "<routes>",
-            f'  <vType id="platoon" length="{length!r}" minGap="0" maxSpeed="{BIG}" accel="{BIG}" decel="{BIG}" '
-            f'emergencyDecel="{BIG}" sigma="0" speedFactor="1" speedDev="0" color="0,0.6,1"/>',
-            '  <vType id="human" length="5" minGap="2.5" maxSpeed="40" accel="2.6" decel="4.5" sigma="0.5" '
-            'speedFactor="1.2" speedDev="0.1" lcKeepRight="10" lcAssertive="3" lcSpeedGain="0.5" color="1,0.6,0"/>',
+            f'  <vType id="platoon" length="{length!r}" minGap="0" maxSpeed="{BIG}" accel="{BIG}" decel="4.5" '
+            f'emergencyDecel="9" sigma="0" speedFactor="1" speedDev="0" color="0,0.6,1"/>',
+            '  <vType id="human" length="5" minGap="2.5" maxSpeed="12" accel="2.6" decel="4.5" sigma="0.5" '
+            'speedFactor="1.0" speedDev="0.1" lcKeepRight="10" lcAssertive="3" lcSpeedGain="1" color="1,0.6,0"/>',
         ]
         for i, (x, v) in enumerate(zip(self.x0, self.v0), start=1):
             edges, pos = self._route_from(float(x))
@@ -128,7 +128,7 @@ class SumoWorld:
             for k in others:
                 lines.append(
                     f'  <flow id="traffic_lane{k}" type="human" route="traffic" begin="0" end="{end!r}" '
-                    f'vehsPerHour="{self.flow / len(others)!r}" departLane="{k}" departSpeed="max" departPos="base"/>'
+                    f'vehsPerHour="{self.flow / len(others)!r}" departLane="{k}" departSpeed="max" departPos="random_free"/>'
                 )
         lines.append("</routes>")
         out = self.tmp / "platoon.rou.xml"
