@@ -128,7 +128,8 @@ class SumoWorld:
             for k in others:
                 lines.append(
                     f'  <flow id="traffic_lane{k}" type="human" route="traffic" begin="0" end="{end!r}" '
-                    f'vehsPerHour="{self.flow / len(others)!r}" departLane="{k}" departSpeed="max" departPos="random_free"/>'
+                    f'vehsPerHour="{self.flow / len(others)!r}" departLane="{k}" departSpeed="max" '
+                    'departPos="random_free"/>'
                 )
         lines.append("</routes>")
         out = self.tmp / "platoon.rou.xml"
