@@ -101,3 +101,6 @@ def _validate_road(road: dict, sumo: bool, base: Path | None) -> None:
         road["lane"] = 0
     if not _is_int(road["lane"]) or not 0 <= road["lane"] < 100:
         raise ScenarioError(f"road.lane = {show(road['lane'])}: must be a lane index >= 0 (0: the rightmost)")
+    from platoon_ros.sumo.net import load_road
+
+    load_road(road["net"], route, road["lane"])  # the file read safely, the route checked on the network

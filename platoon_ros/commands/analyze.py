@@ -67,6 +67,11 @@ def analyze_bag(path: str, transient: float, epsilon: float):
         "reason": reason,
         **analysis.analyze(s, transient, epsilon),
     }
+    if run.scenario.get("world", {}).get("engine") == "sumo":  # SUMO's cut-ins and the policy's effect
+        from platoon_ros.sumo.report import cut_ins
+
+        metrics["cut_in_policy"] = run.scenario["world"]["cut_in_policy"]
+        metrics["cut_ins"] = cut_ins(run.scenario, run.time, run.acceleration, run.events)
     return s, metrics
 
 
@@ -116,6 +121,10 @@ def main(args) -> int:
                 )
             if m["collision_count"] > 5:
                 print(f"  ... {m['collision_count'] - 5} more collision episode(s) in {Path(m['bag']).name}")
+            if "cut_ins" in m:
+                from platoon_ros.sumo.report import lines
+
+                print("\n".join(lines(m, Path(m["bag"]).name)))
     if plots:
         print(f"plots ({len(plots)} files): {Path(args.plot)}", flush=True)
     return 0

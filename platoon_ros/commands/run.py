@@ -42,6 +42,11 @@ def add_parser(sub) -> None:
         default="none",
         help="MCAP chunk compression (default: %(default)s)",
     )
+    p.add_argument(
+        "--sumo-gui",
+        action="store_true",
+        help="world.engine sumo: show the run in sumo-gui (through TraCI; needs a display)",
+    )
     add_launcher_arguments(p)
     from platoon_ros.live import add_arguments as add_live_arguments
 
@@ -113,6 +118,11 @@ def prepare_out(out: str, force: bool) -> Path:
 def main(args) -> int:
     from platoon_ros.scenario import load_scenario
 
+    if getattr(args, "sumo_gui", False):
+        from platoon_ros.sumo.binaries import check_display
+
+        check_display()  # one line where there is no display, before anything runs
+        args.overrides = [*args.overrides, "world.gui=true"]
     scenario = load_scenario(args.scenario, args.overrides)
     compression = None if args.compression == "none" else args.compression
     if args.backend == "ros":

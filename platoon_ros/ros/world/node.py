@@ -49,6 +49,7 @@ from platoon_ros.ros.interface import (
     position_topic,
 )
 from platoon_ros.ros.runtime import ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.world import sumo_world
 from platoon_ros.ros.world.collect import Collection
 from platoon_ros.ros.world.graph import GraphWaits
 from platoon_ros.ros.world.intake import DISTURB_TOPIC, WorldIntake, intake_qos  # noqa: F401
@@ -118,7 +119,8 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         self.step_timeout = step_timeout
         # The step kernel owns the order of a step and the state; this node is its driver on the
         # network: it publishes what the kernel's channel delivers and collects the commands.
-        kernel = self.kernel = StepKernel(scenario, runs=1)
+        self.sumo = sumo_world.start(node, scenario)  # world.engine sumo: SUMO advances the state
+        kernel = self.kernel = StepKernel(scenario, runs=1, world_engine=self.sumo.world if self.sumo else None)
         p = self.p = kernel.p
         n = self.n = p.count
         self.steps = p.steps
@@ -217,6 +219,7 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         ]
         topics += [(t, bagio.VEHICLE_STATE, asdict(qos.BAG_BROADCAST)) for t in self.pos_topics]
         topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
+        topics += sumo_world.bag_topics(self.sumo, step)
         self.bag = StepRecorder(directory, compression, topics)
         self.bag_dir = str(Path(directory))
         self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
@@ -298,6 +301,8 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
             self._collect_realtime(j)
         else:
             self._collect_lockstep(j)
+        if self.sumo is not None:
+            sumo_world.sensed_commands(self, self.sumo, j)  # a cut-in: the sensed predecessor
         self.last_cmd[:] = self.cmd[j]
         kernel.finish(j, np.array(self.dead) if any(self.dead) else None)  # policy, dynamics, overrides, advance
         states = cdr.platoon_state(t_ns, j, pos[j], vel[j], acc[j])
@@ -305,6 +310,8 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         self.states_published += 1
         if bag is not None:
             bag.add(bagio.STATES_TOPIC, t_ns, states)
+        if self.sumo is not None:
+            sumo_world.publish(self, self.sumo, j)
 
     def _publish_faulty(self, j: int) -> list[tuple[str, bytes]]:
         """Every copy the fault plan publishes at slot j (``FaultPlan.published``: outages, drops,
@@ -437,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
             tmp.replace(summary_file)
         elif summary["reason"]:
             print(f"world_node: {summary['status']}: {summary['reason']}", file=sys.stderr)
+        if world is not None:
+            sumo_world.close(world.sumo)
         if services is not None:
             services.stop()
         if node is not None:
