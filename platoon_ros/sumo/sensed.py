@@ -101,6 +101,6 @@ class SensedFleet:
                 seen,
                 degraded,
                 self.world.policy,
-                float(np.asarray(own_acc)[..., k]) if np.ndim(own_acc) else 0.0,
-                float(np.asarray(own_cmd)[..., k]) if np.ndim(own_cmd) else 0.0,
+                float(np.asarray(own_acc).reshape(-1)[k]) if np.ndim(own_acc) else 0.0,
+                float(np.asarray(own_cmd).reshape(-1)[k]) if np.ndim(own_cmd) else 0.0,
             )
