@@ -13,8 +13,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, PAPER, platoon_cli
+
 from platoon_ros import engine
 from platoon_ros.errors import InputError
 from platoon_ros.scenario import load_scenario
