@@ -8,8 +8,8 @@ engine from the scenario file plus the same overrides.
 from __future__ import annotations
 
 import numpy as np
-
 from conftest import CONFIG, PAPER, platoon_cli
+
 from platoon_ros import bag, engine
 from platoon_ros.scenario import load_scenario
 
