@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlatoonState.msg"
   "msg/AccelerationCommand.msg"
   "msg/WorldEvent.msg"
+  "msg/TrafficState.msg"
   DEPENDENCIES std_msgs
 )
 

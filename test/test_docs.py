@@ -188,9 +188,10 @@ def test_every_vehicle_parameter_is_documented():
 
 def test_every_topic_is_in_the_topic_table_with_its_type():
     from platoon_ros import bag
-    from platoon_ros.ros import vehicle_node, world_node
+    from platoon_ros.ros import interface, vehicle_node, world_node
 
     expected = {
+        interface.TRAFFIC_TOPIC: interface.TRAFFIC_STATE,  # world.engine sumo
         bag.STATES_TOPIC: bag.PLATOON_STATE,
         bag.SCENARIO_TOPIC: bag.STRING,
         bag.EVENTS_TOPIC: bag.WORLD_EVENT,

@@ -34,6 +34,9 @@ BAD_INPUT = {
     "platoon_ros.ros.launcher.LaunchError",
     "platoon_ros.ros.vehicle_node.UsageError",
     "platoon_ros.untrusted._Limit",
+    "platoon_ros.sumo.binaries.SumoMissing",
+    "platoon_ros.sumo.binaries.NoDisplay",
+    "platoon_ros.sumo.net.NetError",
 }
 FAILURES = {
     "platoon_ros.bag.BagWriteFailed",
@@ -42,6 +45,7 @@ FAILURES = {
     "platoon_ros.paper.ExperimentFailed",
     "platoon_ros.ros.domain.DomainUnavailable",
     "platoon_ros.ros.world.outcome.RunFailed",
+    "platoon_ros.sumo.world.SumoFailed",
     # control flow (a stop signal), caught in the world's main; a PlatoonError all the same
     "platoon_ros.ros.world.outcome.Interrupted",
 }

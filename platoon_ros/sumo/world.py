@@ -156,7 +156,7 @@ class SumoWorld:
                     raise InputError(f"road.route: {road.length:g} m long, the platoon starts at up to {x:g} m")
                 return edges, x - offset
             offset += length
-        raise AssertionError("unreachable")
+        return [], 0.0  # (an empty route: refused at load)
 
     def _start(self, routes: Path, seed: int, duration: float) -> None:
         args = [
