@@ -198,7 +198,7 @@ def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DE
         jerk_max, jerk_k = 0.0, 0
     rate = growth_rate(dev, s.time, transient)
     amplification = None
-    if s.road == "open" and len(cols) >= 2 and std[-1] > 0:
+    if s.road != "ring" and len(cols) >= 2 and std[-1] > 0:  # the open road, or a SUMO route
         # first follower is vehicle N-1 (last considered column), last follower is vehicle 1
         amplification = float(std[0] / std[-1])
 

@@ -63,6 +63,29 @@ def test_open_road_tovm_with_leader_delay_and_brake_on_the_sumo_highway_equals_t
     assert sumo.velocity[200, 0, 5] == pytest.approx(5.0, abs=TOL)  # the disturbance reached SUMO
 
 
+def test_the_traci_path_of_sumo_gui_gives_libsumos_bits():
+    """--sumo-gui drives SUMO through TraCI (a socket) instead of libsumo: here the headless ``sumo``
+    binary through TraCI, which must give the very states libsumo gives."""
+    from platoon_ros.model.fleet import Fleet
+    from platoon_ros.model.kernel import StepKernel, run_batch
+    from platoon_ros.model.platoon import Platoon
+    from platoon_ros.sumo.world import SumoWorld
+
+    s = load_scenario(CONFIG / "ring_povm.yaml", ["world.engine=sumo", "simulation.duration=10"])
+    p = Platoon.from_scenario(s)
+    world = SumoWorld(s, traci=True)
+    assert world.api.__name__ == "traci"
+    kernel = StepKernel(s, world_engine=world)
+    try:
+        run_batch(kernel, Fleet(p, dict(p.params), 1))
+    finally:
+        world.close()
+    assert not world.tmp.exists()  # its temporary net and routes are gone
+    libsumo = engine.simulate(s)
+    assert kernel.position.tobytes() == libsumo.position.tobytes()
+    assert kernel.velocity.tobytes() == libsumo.velocity.tobytes()
+
+
 def _ov_triangular(h, length=5.0, v_max=30.0, rho_c=5.0 / 37.0, rho_max=5.0 / 7.0):
     """The paper's triangular V_I, written out: occupancy rho = length / h; v_max up to rho_c,
     0 from rho_max, v_max rho_c (rho - rho_max) / (rho (rho_c - rho_max)) between."""

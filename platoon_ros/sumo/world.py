@@ -11,6 +11,8 @@ its platoon predecessor is a cut-in (:attr:`SumoWorld.sensed`, :attr:`SumoWorld.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import shutil
 import tempfile
@@ -65,14 +67,14 @@ def platoon_id(i: int) -> str:
 class SumoWorld:
     """One SUMO simulation (libsumo in process; traci and sumo-gui with ``gui``) for one run."""
 
-    def __init__(self, scenario: dict, gui: bool = False, record_traffic: bool = True):
+    def __init__(self, scenario: dict, gui: bool = False, record_traffic: bool = True, traci: bool = False):
         w = scenario.get("world", {})
         self.p = p = Platoon.from_scenario(scenario)
         if abs(p.dt * 1000 - round(p.dt * 1000)) > 1e-9:
             raise InputError(f"simulation.dt = {p.dt!r}: world.engine sumo needs a whole number of milliseconds")
         if gui:
             binaries.check_display()
-        self.api = binaries.api(gui)
+        self.api = binaries.api(gui or traci)  # TraCI for the GUI (libsumo has none), or when asked
         self.gui = gui
         self.n = p.count
         self.ids = [platoon_id(i) for i in range(1, p.count + 1)]
@@ -170,7 +172,8 @@ class SumoWorld:
         if self.gui:
             args += ["--start", "true"]
         try:
-            self.api.start(args)
+            with contextlib.redirect_stdout(io.StringIO()):  # traci's "Retrying in 1 seconds"
+                self.api.start(args)
         except Exception as err:  # noqa: BLE001 - libsumo raises its own TraCIException or a FatalTraCIError
             raise SumoFailed(f"SUMO did not start: {binaries.one_line(err)}") from None
         self.started = True
