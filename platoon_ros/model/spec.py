@@ -21,12 +21,26 @@ def steps_of(scenario: Mapping[str, Any]) -> int:
 
 @dataclass(frozen=True)
 class Road:
-    type: str  # "ring" | "open"
+    type: str  # "ring" | "open" | "sumo"
     length: float | None  # the ring's circumference (m); None on the open road
+    net: str | None = None  # type sumo: the .net.xml (absolute once resolved)
+    route: tuple[str, ...] | None = None  # type sumo: the platoon's edges
+    lane: int | None = None  # type sumo: the platoon's lane (0: rightmost)
 
     @property
     def ring(self) -> bool:
         return self.type == "ring"
+
+
+@dataclass(frozen=True)
+class World:
+    """What advances the state (``platoon_ros.sumo``, docs/guide/sumo.md)."""
+
+    engine: str = "internal"  # "internal" | "sumo"
+    seed: int | None = None  # SUMO's --seed (derived: initial.perturbation.seed)
+    traffic_flow: float = 0.0  # veh/h of background traffic
+    cut_in_policy: str = "fallback"  # "fallback" | "keep"
+    gui: bool = False
 
 
 @dataclass(frozen=True)
@@ -184,6 +198,7 @@ class Scenario:
     network: Network
     safety: Safety
     dynamics: Dynamics = Dynamics()
+    world: World = World()
     disturbances: tuple[Disturbance, ...] = ()
     faults: tuple[Fault, ...] = field(default=())
 
@@ -201,7 +216,13 @@ class Scenario:
         return {
             "name": self.name,
             "description": self.description,
-            "road": {"type": self.road.type, "length": self.road.length},
+            "road": {
+                "type": self.road.type,
+                "length": self.road.length,
+                "net": self.road.net,
+                "route": None if self.road.route is None else list(self.road.route),
+                "lane": self.road.lane,
+            },
             "vehicles": {
                 "count": self.vehicles.count,
                 "length": self.vehicles.length,
@@ -224,6 +245,13 @@ class Scenario:
                 "leader": link(self.network.leader),
                 "predecessor": link(self.network.predecessor),
                 "seed": self.network.seed,
+            },
+            "world": {
+                "engine": self.world.engine,
+                "seed": self.world.seed,
+                "traffic_flow": self.world.traffic_flow,
+                "cut_in_policy": self.world.cut_in_policy,
+                "gui": self.world.gui,
             },
             "dynamics": {
                 "tau": self.dynamics.tau,
@@ -249,7 +277,13 @@ class Scenario:
         return cls(
             name=s["name"],
             description=s["description"],
-            road=Road(s["road"]["type"], s["road"]["length"]),
+            road=Road(
+                s["road"]["type"],
+                s["road"]["length"],
+                s["road"].get("net"),
+                None if s["road"].get("route") is None else tuple(s["road"]["route"]),
+                s["road"].get("lane"),
+            ),
             vehicles=Vehicles(
                 s["vehicles"]["count"],
                 s["vehicles"]["length"],
@@ -272,6 +306,7 @@ class Scenario:
             network=Network(Link(**net["leader"]), Link(**net["predecessor"]), net["seed"]),
             safety=Safety(**s["safety"]),
             dynamics=Dynamics(**s.get("dynamics", {})),
+            world=World(**s.get("world", {})),
             disturbances=tuple(Disturbance(**d) for d in s["disturbances"]),
             faults=tuple(Fault(keys=tuple(f), **f) for f in s["faults"]),
         )

@@ -25,6 +25,7 @@ import numpy as np
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import world as internal
 from platoon_ros.model.platoon import Platoon, initial_state
+from platoon_ros.model.spec import Scenario
 from platoon_ros.sumo import binaries, net
 
 LOOKAHEAD = 250.0  # m: how far a platoon vehicle's sensor sees the vehicle ahead
@@ -68,7 +69,8 @@ class SumoWorld:
     """One SUMO simulation (libsumo in process; traci and sumo-gui with ``gui``) for one run."""
 
     def __init__(self, scenario: dict, gui: bool = False, record_traffic: bool = True, traci: bool = False):
-        w = scenario.get("world", {})
+        sc = Scenario.from_dict(scenario)
+        w = sc.world
         self.p = p = Platoon.from_scenario(scenario)
         if abs(p.dt * 1000 - round(p.dt * 1000)) > 1e-9:
             raise InputError(f"simulation.dt = {p.dt!r}: world.engine sumo needs a whole number of milliseconds")
@@ -79,8 +81,8 @@ class SumoWorld:
         self.n = p.count
         self.ids = [platoon_id(i) for i in range(1, p.count + 1)]
         self.members = {vid: k for k, vid in enumerate(self.ids)}
-        self.flow = float(w.get("traffic_flow", 0.0))
-        self.policy = w.get("cut_in_policy", "fallback")
+        self.flow = float(w.traffic_flow)
+        self.policy = w.cut_in_policy
         self.record_traffic = record_traffic
         self.x0, self.v0 = initial_state(scenario)
         self.tmp = Path(tempfile.mkdtemp(prefix="platoon_sumo-"))
@@ -89,24 +91,23 @@ class SumoWorld:
         self.events: list[tuple[int, str, int, float, str]] = []  # (step, kind, vehicle id, gap, detail)
         self.traffic: list[Traffic] = []
         try:
-            road = scenario["road"]
-            if road["type"] == "ring":
+            road = sc.road
+            lane = road.lane or 0
+            if road.ring:
                 self.road = net.build_ring(self.tmp, p.ring_length)
-                lane = 0
             else:
-                self.road = net.load_road(road["net"], list(road["route"]), int(road.get("lane") or 0))
-                lane = int(road.get("lane") or 0)
+                self.road = net.load_road(road.net, list(road.route or ()), lane)
             self.lane = lane
-            routes = self._write_routes(scenario, lane)
-            self._start(routes, int(w.get("seed") or 0), scenario["simulation"]["duration"])
+            routes = self._write_routes(sc, lane)
+            self._start(routes, int(w.seed or 0))
         except BaseException:
             self.close()
             raise
 
     # --- set-up ------------------------------------------------------------------------------
-    def _write_routes(self, s: dict, lane: int) -> Path:
+    def _write_routes(self, sc: Scenario, lane: int) -> Path:
         road = self.road
-        length = s["vehicles"]["length"]
+        length = sc.vehicles.length
         lines = [
             "<routes>",
             f'  <vType id="platoon" length="{length!r}" minGap="0" maxSpeed="{BIG}" accel="{BIG}" decel="4.5" '
@@ -126,7 +127,7 @@ class SumoWorld:
                 raise InputError("world.traffic_flow > 0: background traffic needs road.type sumo (not the ring)")
             lines.append(f'  <route id="traffic" edges="{" ".join(road.route)}"/>')
             others = [k for k in range(road.lanes[0]) if k != lane] or [lane]
-            end = s["simulation"]["duration"]
+            end = sc.simulation.duration
             for k in others:
                 lines.append(
                     f'  <flow id="traffic_lane{k}" type="human" route="traffic" begin="0" end="{end!r}" '
@@ -160,7 +161,7 @@ class SumoWorld:
             offset += length
         return [], 0.0  # (an empty route: refused at load)
 
-    def _start(self, routes: Path, seed: int, duration: float) -> None:
+    def _start(self, routes: Path, seed: int) -> None:
         args = [
             binaries.binary("sumo-gui" if self.gui else "sumo"),
             "-n", str(self.road.net), "-r", str(routes),
@@ -170,7 +171,7 @@ class SumoWorld:
             "--no-step-log", "true", "--no-warnings", "true",
         ]  # fmt: skip
         if self.gui:
-            args += ["--start", "true"]
+            args += ["--start", "true", "--quit-on-end", "true"]
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # traci's "Retrying in 1 seconds"
                 self.api.start(args)
