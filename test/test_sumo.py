@@ -215,7 +215,8 @@ def test_missing_sumo_binaries_are_one_line(tmp_path):
         timeout=60,
     )
     assert done.returncode == 2, done.stderr
-    assert done.stderr.count("\n") == 1 and "the SUMO program 'netconvert' is missing" in done.stderr
+    assert done.stderr.count("\n") == 1 and "the SUMO program 'sumo' is missing" in done.stderr
+    assert not (tmp_path / "o").exists()  # found before --out was touched
 
 
 def test_the_default_run_does_not_import_sumo():

@@ -124,6 +124,9 @@ def main(args) -> int:
         check_display()  # one line where there is no display, before anything runs
         args.overrides = [*args.overrides, "world.gui=true"]
     scenario = load_scenario(args.scenario, args.overrides)
+    from platoon_ros.sumo.binaries import preflight
+
+    preflight(scenario)  # world.engine sumo: its programs are there, before --out is touched
     compression = None if args.compression == "none" else args.compression
     if args.backend == "ros":
         from platoon_ros.ros import launcher

@@ -70,3 +70,17 @@ def api(gui: bool) -> ModuleType:
 def one_line(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     return (text[0] if text else type(err).__name__)[:300]
+
+
+def preflight(scenario: dict) -> None:
+    """Before a run touches its ``--out``: the SUMO programs and bindings it will need are there."""
+    w = scenario.get("world", {})
+    if w.get("engine") != "sumo":
+        return
+    gui = bool(w.get("gui"))
+    if gui:
+        check_display()
+    binary("sumo-gui" if gui else "sumo")
+    if scenario["road"]["type"] == "ring":
+        binary("netconvert")
+    api(gui)
