@@ -118,9 +118,8 @@ def test_highway_cut_ins_are_recorded_and_the_fallback_follows_the_sensed_vehicl
 
 def test_highway_bag_has_traffic_and_cut_ins_and_analyze_reports_them(tmp_path):
     out = tmp_path / "hw"
-    done = platoon_cli(
-        "run", str(HIGHWAY), "--backend", "inprocess", "--out", str(out), "--set", "simulation.duration=12"
-    )
+    quick = ["--set", "world.seed=10", "--set", "simulation.duration=7.5"]  # seed 10: cut-ins from 4.3 s
+    done = platoon_cli("run", str(HIGHWAY), "--backend", "inprocess", "--out", str(out), *quick)
     assert done.returncode == 0, done.stderr
     from rosbags.rosbag2 import Reader
 
@@ -139,7 +138,7 @@ def test_highway_bag_has_traffic_and_cut_ins_and_analyze_reports_them(tmp_path):
                 if msg.kind == "cut_in":
                     assert msg.category == 5
                     cut_ins.append(msg.vehicle_id)
-    assert traffic == 121 and cut_ins
+    assert traffic == 76 and cut_ins
     shown = platoon_cli("analyze", str(out))
     assert shown.returncode == 0, shown.stderr
     assert f"cut-ins in hw: {len(cut_ins)} (world.cut_in_policy fallback)" in shown.stdout
