@@ -227,3 +227,20 @@ def test_the_default_run_does_not_import_sumo():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_keep_policy_drives_through_the_human_and_the_cut_out_says_how_close():
+    """P-OVM unchanged (``keep``) does not see the human ahead: vehicle 1 overruns it (SUMO's
+    collisions are off), and the cut-out's value, the episode's closest gap, is below zero."""
+    from platoon_ros.sumo.report import cut_ins
+
+    s = load_scenario(HIGHWAY, ["simulation.duration=18", "world.cut_in_policy=keep"])
+    r = engine.simulate(s)
+    events = {(e[1], e[2]): e for e in r.world.events}
+    cut_in, cut_out = events[("cut_in", 1)], events[("cut_out", 1)]
+    assert cut_out[0] > cut_in[0] and cut_out[3] < 0 < cut_in[3]
+    assert cut_out[4].startswith(cut_in[4].split(" ", 1)[0])  # the same human
+    dicts = [{"step": e[0], "kind": e[1], "vehicle_id": e[2], "value": e[3], "detail": e[4]} for e in r.world.events]
+    report = {c["vehicle"]: c for c in cut_ins(s, r.time, r.acceleration[:, 0], dicts)}
+    assert report[1]["closest_gap_m"] == cut_out[3] and report[1]["law"] == "povm"
+    assert report[1]["duration_s"] == pytest.approx((cut_out[0] - cut_in[0]) * 0.1)

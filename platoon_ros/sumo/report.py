@@ -12,8 +12,9 @@ from platoon_ros.sumo.sensed import law_for
 
 def cut_ins(scenario: dict, time: np.ndarray, acceleration: np.ndarray, events: list[dict]) -> list[dict[str, Any]]:
     """One entry per cut-in: when, which vehicle, by whom, the head-to-head gap, how long the other
-    vehicle stayed ahead (to its cut-out or the run's end), the law the vehicle ran meanwhile
-    (``world.cut_in_policy``) and its hardest braking then. ``acceleration``: (steps + 1, N)."""
+    vehicle stayed ahead (to its cut-out or the run's end), the closest gap then (from the cut-out;
+    absent while it lasts at the end), the law the vehicle ran meanwhile (``world.cut_in_policy``)
+    and its hardest braking then. ``acceleration``: (steps + 1, N)."""
     p = Platoon.from_scenario(scenario)
     policy = scenario.get("world", {}).get("cut_in_policy", "fallback")
     acc = acceleration.reshape(acceleration.shape[0], -1)
@@ -23,7 +24,10 @@ def cut_ins(scenario: dict, time: np.ndarray, acceleration: np.ndarray, events: 
     for e in sorted(events, key=lambda e: e["step"]):
         vid, step = int(e["vehicle_id"]), int(e["step"])
         if e["kind"] in ("cut_in", "cut_out") and vid in open_:
-            _close(open_.pop(vid), step, time, acc)
+            done = open_.pop(vid)
+            _close(done, step, time, acc)
+            if e["kind"] == "cut_out":
+                done["closest_gap_m"] = float(e["value"])
         if e["kind"] == "cut_in" and 1 <= vid <= p.count and step <= last:
             entry = {
                 "vehicle": vid,
@@ -56,7 +60,9 @@ def lines(metrics: dict, name: str) -> list[str]:
     for c in cuts[:10]:
         out.append(
             f"  vehicle {c['vehicle']} at t = {c['time_s']:.1f} s by {c['by']} (gap {c['gap_m']:.1f} m), "
-            f"{c['duration_s']:.1f} s ahead; ran {c['law']}, hardest braking {c['min_acceleration']:.2f} m/s^2"
+            f"{c['duration_s']:.1f} s ahead"
+            + (f", closest {c['closest_gap_m']:.1f} m" if "closest_gap_m" in c else " (still at the end)")
+            + f"; ran {c['law']}, hardest braking {c['min_acceleration']:.2f} m/s^2"
         )
     if len(cuts) > 10:
         out.append(f"  ... {len(cuts) - 10} more")

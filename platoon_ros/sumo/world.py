@@ -88,6 +88,7 @@ class SumoWorld:
         self.tmp = Path(tempfile.mkdtemp(prefix="platoon_sumo-"))
         self.started = False
         self.sensed: dict[int, Sensed] = {}  # 0-based vehicle index -> the other vehicle it senses
+        self.closest: dict[int, float] = {}  # 0-based vehicle index -> the closest gap of its episode so far
         self.events: list[tuple[int, str, int, float, str]] = []  # (step, kind, vehicle id, gap, detail)
         self.traffic: list[Traffic] = []
         try:
@@ -229,19 +230,21 @@ class SumoWorld:
             ahead = veh.getLeader(self.ids[k], LOOKAHEAD)
             other = ahead[0] if ahead and ahead[0] and ahead[0] not in self.members else None
             before = self.sensed.get(k)
-            if other is None:
-                if before is not None:
-                    del self.sensed[k]
-                    self.events.append(
-                        (step, CUT_OUT, k + 1, math.nan, f"{before.other} left vehicle {k + 1}'s lane ahead")
-                    )
-                continue
-            gap = ahead[1] + veh.getMinGap(self.ids[k]) + veh.getLength(other)  # head to head
-            self.sensed[k] = Sensed(other, float(x[k] + gap), veh.getSpeed(other), veh.getAcceleration(other))
-            if before is None or before.other != other:
+            if before is not None and before.other != other:  # the episode ends: its closest gap
+                del self.sensed[k]
+                closest = self.closest.pop(k)
                 self.events.append(
-                    (step, CUT_IN, k + 1, float(gap), f"{other} cut in ahead of vehicle {k + 1} ({gap:.1f} m)")
-                )
+                    (step, CUT_OUT, k + 1, closest, f"{before.other} no longer ahead of vehicle {k + 1} "
+                     f"(closest {closest:.1f} m)")
+                )  # fmt: skip
+            if other is None:
+                continue
+            gap = float(ahead[1] + veh.getMinGap(self.ids[k]) + veh.getLength(other))  # head to head
+            self.sensed[k] = Sensed(other, float(x[k] + gap), veh.getSpeed(other), veh.getAcceleration(other))
+            if k not in self.closest:
+                self.closest[k] = gap
+                self.events.append((step, CUT_IN, k + 1, gap, f"{other} cut in ahead of vehicle {k + 1} ({gap:.1f} m)"))
+            self.closest[k] = min(self.closest[k], gap)
         if self.record_traffic:
             t = Traffic(step)
             for vid in veh.getIDList():
