@@ -244,3 +244,15 @@ def test_keep_policy_drives_through_the_human_and_the_cut_out_says_how_close():
     report = {c["vehicle"]: c for c in cut_ins(s, r.time, r.acceleration[:, 0], dicts)}
     assert report[1]["closest_gap_m"] == cut_out[3] and report[1]["law"] == "povm"
     assert report[1]["duration_s"] == pytest.approx((cut_out[0] - cut_in[0]) * 0.1)
+
+
+def test_held_traffic_is_bounded_and_the_bag_says_where_it_stops(monkeypatch):
+    from platoon_ros.sumo import world as sumo_world
+
+    monkeypatch.setattr(sumo_world, "MAX_HELD_TRAFFIC", 200)
+    r = engine.simulate(load_scenario(HIGHWAY, ["simulation.duration=5"]))
+    held = sum(len(t.ids) for t in r.world.traffic)
+    cut = [e for e in r.world.events if e[1] == "traffic_truncated"]
+    assert len(cut) == 1 and cut[0][0] == r.world.traffic[-1].step
+    assert 200 < held <= 200 + max(len(t.ids) for t in r.world.traffic)
+    assert len(r.world.traffic) < r.position.shape[0]

@@ -31,6 +31,8 @@ from platoon_ros.sumo import binaries, net
 LOOKAHEAD = 250.0  # m: how far a platoon vehicle's sensor sees the vehicle ahead
 BIG = 1000.0  # m/s, m/s^2: limits SUMO must never apply to a platoon vehicle
 CUT_IN, CUT_OUT = "cut_in", "cut_out"
+TRAFFIC_TRUNCATED = "traffic_truncated"
+MAX_HELD_TRAFFIC = 4_000_000  # background vehicle-steps held for the bag (about 0.5 GB)
 INVALID = -1073741824.0  # libsumo/traci INVALID_DOUBLE_VALUE: no such value
 
 
@@ -91,6 +93,7 @@ class SumoWorld:
         self.closest: dict[int, float] = {}  # 0-based vehicle index -> the closest gap of its episode so far
         self.events: list[tuple[int, str, int, float, str]] = []  # (step, kind, vehicle id, gap, detail)
         self.traffic: list[Traffic] = []
+        self.held = 0  # vehicle-steps in self.traffic (a consumer that sends them on may take them out)
         try:
             road = sc.road
             lane = road.lane or 0
@@ -258,6 +261,13 @@ class SumoWorld:
                 t.y.append(py)
                 t.speed.append(veh.getSpeed(vid))
             self.traffic.append(t)
+            self.held += len(t.ids)
+            if self.held > MAX_HELD_TRAFFIC:  # memory stays bounded: the bag says where it stopped
+                self.record_traffic = False
+                self.events.append(
+                    (step, TRAFFIC_TRUNCATED, 0, float(step), f"traffic recorded up to step {step} only "
+                     f"(over {MAX_HELD_TRAFFIC} vehicle-steps held)")
+                )  # fmt: skip
 
     def close(self) -> None:
         """Stop SUMO and remove the files this world wrote (its own temporary directory)."""

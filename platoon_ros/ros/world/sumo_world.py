@@ -23,7 +23,6 @@ class SumoLink:
 
         self.world = SumoWorld(scenario, gui=bool(scenario["world"]["gui"]))
         self.traffic = self.world.flow > 0
-        self.sent_traffic = 0
         self.sent_events = 0
         self.raw_traffic = None
         if self.traffic:
@@ -84,14 +83,18 @@ def publish(world: Any, link: SumoLink, j: int) -> None:
         step, kind, vid, value, detail = sumo.events[link.sent_events]
         world.event(step, TRAFFIC, kind, vid, value, detail)
         link.sent_events += 1
-    while link.sent_traffic < len(sumo.traffic) and sumo.traffic[link.sent_traffic].step <= j:
-        t = sumo.traffic[link.sent_traffic]
+    sent = 0
+    for t in sumo.traffic:
+        if t.step > j:
+            break
         data = encode_traffic(t.step * world.dt_ns, t)
         if link.raw_traffic is not None:
             link.raw_traffic(data)
         if world.bag is not None:
             world.bag.add(TRAFFIC_TOPIC, t.step * world.dt_ns, data)
-        link.sent_traffic += 1
+        sumo.held -= len(t.ids)
+        sent += 1
+    del sumo.traffic[:sent]  # sent and recorded: the world node holds no history of it
 
 
 def close(link: SumoLink | None) -> None:
