@@ -45,6 +45,8 @@ from platoon_ros.model.linear_equilibrium import (
     open_equilibrium,
     ring_equilibrium,
 )
+from platoon_ros.model.linear_mixed import PlatoonAnalysis, analyse_platoon, analyse_scenario
+from platoon_ros.model.linear_systems import deflate
 
 __all__ = [
     "FIELDS",
@@ -67,6 +69,9 @@ __all__ = [
     "linearise",
     "analyse",
     "verdict",
+    "PlatoonAnalysis",
+    "analyse_platoon",
+    "analyse_scenario",
 ]
 NEUTRAL = 1e-9  # |growth rate| (1/s) below which the verdict is "neutral" (README "Stability analysis")
 
@@ -157,20 +162,6 @@ def one_step_map(lm: LinearModel) -> tuple[np.ndarray, np.ndarray]:
             rows = first + blk * ns + np.arange(ns)
             P[rows, rows - ns] = 1.0
     return P, mode
-
-
-def deflate(A: np.ndarray, mode: np.ndarray, value: float) -> np.ndarray | None:
-    """A without the eigenpair (value, mode), by the similarity that puts ``mode`` in a basis
-    column; None when ``mode`` is not an eigenvector to rounding (a law that is not translation invariant)."""
-    scale = max(1.0, float(np.abs(A).max()))
-    if np.max(np.abs(A @ mode - value * mode)) > 1e-7 * scale:
-        return None
-    p = int(np.argmax(np.abs(mode)))
-    T = np.eye(A.shape[0])
-    T[:, p] = mode
-    B = np.linalg.solve(T, A @ T)
-    keep = np.arange(A.shape[0]) != p
-    return B[np.ix_(keep, keep)]
 
 
 def translation_mode_continuous(lm: LinearModel, size: int) -> np.ndarray:

@@ -78,48 +78,11 @@ class Assembly:
     def assemble(self, x: np.ndarray, delivered: Mapping[str, np.ndarray]) -> dict[tuple[str, str], np.ndarray]:
         """Each (source, field) the laws read, per vehicle, from every sender's delivered ``field``
         (batch, N), exactly as ``Fleet._neighbour`` and ``Fleet.commands`` build them."""
-        n, out = self.n, {}
-        for src, f in self.reads:
-            seen = delivered[f]
-            if src == "leader":
-                buf = np.repeat(seen[:, -1:], n, axis=1)
-                if self.ring:  # the ring leader's leader is vehicle 1, at x_1 + L
-                    buf[:, -1] = seen[:, 0] + self.L if f == "position" else seen[:, 0]
-                out[(src, f)] = buf
-                continue
-            shift = 1 if src == "predecessor" else 2
-            buf = np.empty_like(seen)
-            buf[:, :-shift] = seen[:, shift:]
-            for col, sender in ((n - 1, 0),) if shift == 1 else ((n - 2, 0), (n - 1, 1)):
-                if col < 0:
-                    continue
-                if self.ring:
-                    buf[:, col] = seen[:, sender] + self.L if f == "position" else seen[:, sender]
-                elif shift == 2 and col == n - 2 and f == "position":
-                    buf[:, col] = 2.0 * seen[:, -1] - x[:, -2]  # one vehicle ahead: x_N + (x_N - x_{N-1})
-                else:
-                    buf[:, col] = seen[:, -1]
-            out[(src, f)] = buf
-        return out
+        return assemble(self.n, self.L, self.reads, x, delivered)
 
     def sender_map(self, src: str, f: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """d(assembled field of vehicle i) = c_sender[i] d(delivered f of sender[i]) + c_own[i] d(own f)."""
-        n, i = self.n, np.arange(self.n)
-        c_sender, c_own = np.ones(n), np.zeros(n)
-        if src == "leader":
-            sender = np.full(n, n - 1)
-            if self.ring:
-                sender[-1] = 0
-            return sender, c_sender, c_own
-        shift = 1 if src == "predecessor" else 2
-        sender = i + shift
-        if self.ring:
-            sender %= n
-        else:
-            sender = np.minimum(sender, n - 1)
-            if shift == 2 and f == "position":
-                c_sender[n - 2], c_own[n - 2] = 2.0, -1.0
-        return sender, c_sender, c_own
+        return sender_map(self.n, self.ring, src, f)
 
     def accelerations(self, x: np.ndarray, v: np.ndarray, nb: Mapping[tuple[str, str], np.ndarray]) -> np.ndarray:
         """Every vehicle's command (batch, N) from assembled neighbour fields; the open-road leader's
@@ -150,6 +113,56 @@ class Assembly:
         vv = np.broadcast_to(v, x.shape).astype(float)
         delivered = {"position": x - vv * tau[None, :], "velocity": vv.copy(), "acceleration": np.zeros_like(x)}
         return self.accelerations(x, vv, self.assemble(x, delivered))
+
+
+def assemble(
+    n: int, L: float | None, reads: Any, x: np.ndarray, delivered: Mapping[str, np.ndarray]
+) -> dict[tuple[str, str], np.ndarray]:
+    """Each (source, field) of ``reads``, per vehicle (batch, N), from every sender's delivered field,
+    as the Fleet builds it (ring: wrap at x + L, L None: the open road's extrapolation)."""
+    ring, out = L is not None, {}
+    for src, f in reads:
+        seen = delivered[f]
+        if src == "leader":
+            buf = np.repeat(seen[:, -1:], n, axis=1)
+            if ring:  # the ring leader's leader is vehicle 1, at x_1 + L
+                buf[:, -1] = seen[:, 0] + L if f == "position" else seen[:, 0]
+            out[(src, f)] = buf
+            continue
+        shift = 1 if src == "predecessor" else 2
+        buf = np.empty_like(seen)
+        buf[:, :-shift] = seen[:, shift:]
+        for col, sender in ((n - 1, 0),) if shift == 1 else ((n - 2, 0), (n - 1, 1)):
+            if col < 0:
+                continue
+            if ring:
+                buf[:, col] = seen[:, sender] + L if f == "position" else seen[:, sender]
+            elif shift == 2 and col == n - 2 and f == "position":
+                buf[:, col] = 2.0 * seen[:, -1] - x[:, -2]  # one vehicle ahead: x_N + (x_N - x_{N-1})
+            else:
+                buf[:, col] = seen[:, -1]
+        out[(src, f)] = buf
+    return out
+
+
+def sender_map(n: int, ring: bool, src: str, f: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """d(assembled field of vehicle i) = c_sender[i] d(delivered f of sender[i]) + c_own[i] d(own f)."""
+    i = np.arange(n)
+    c_sender, c_own = np.ones(n), np.zeros(n)
+    if src == "leader":
+        sender = np.full(n, n - 1)
+        if ring:
+            sender[-1] = 0
+        return sender, c_sender, c_own
+    shift = 1 if src == "predecessor" else 2
+    sender = i + shift
+    if ring:
+        sender %= n
+    else:
+        sender = np.minimum(sender, n - 1)
+        if shift == 2 and f == "position":
+            c_sender[n - 2], c_own[n - 2] = 2.0, -1.0
+    return sender, c_sender, c_own
 
 
 def _number(x: Any) -> bool:
