@@ -51,16 +51,14 @@ def main(args) -> int:
     s = load_scenario(args.scenario, args.overrides)
     from platoon_ros.model.stability import MODELS
 
-    if s["vehicles"]["overrides"]:
-        from platoon_ros.cli import UsageError
-
-        raise UsageError(
-            "vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
-            "(every vehicle must run the scenario's model)"
-        )
-    if s["model"]["type"] not in MODELS:
+    lagged = (s.get("dynamics") or {}).get("tau", 0.0) > 0
+    if s["vehicles"]["overrides"] or lagged or s["model"]["type"] not in MODELS:
         return _any_law(s, args)
     report = analyse(s, critical_delays=args.critical_delay)
+    from platoon_ros.model import linear
+
+    # the same answers by the numerical linearisation every law gets (continuous time with exact delays)
+    report["numerical"] = linear.analyse_scenario(s).as_dict()
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
@@ -79,13 +77,12 @@ def main(args) -> int:
 
 
 def _any_law(s: dict, args) -> int:
-    """A law beyond the paper's: the numerical linearisation (``model.linear``) of its controller."""
+    """Any law, a mixed platoon or an actuator lag: the numerical linearisation (``model.linear``)."""
     from platoon_ros.cli import UsageError
     from platoon_ros.errors import InputError
-    from platoon_ros.model import controllers, linear
-    from platoon_ros.model.platoon import Platoon
-    from platoon_ros.stability_report import link_delays
+    from platoon_ros.model import linear
 
+    what = "a mixed platoon" if s["vehicles"]["overrides"] else s["model"]["type"]
     for flag, given in (
         ("--critical-delay", args.critical_delay),
         ("--safe-delay", args.safe_delay),
@@ -93,43 +90,55 @@ def _any_law(s: dict, args) -> int:
         ("--measure", args.measure),
     ):
         if given:
-            raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s['model']['type']}")
-    p = Platoon.from_scenario(s)
-    law = controllers.get(p.model)
-    leader_v = None if p.ring else float(s["leader"]["v0"])
+            raise UsageError(
+                f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm) without a lag or overrides, not {what}"
+            )
     try:
-        r = linear.analyse(
-            law,
-            dict(p.params or {}),
-            p.V,
-            p.count,
-            p.ring_length,
-            p.dt,
-            link_delays(s),
-            leader_velocity=leader_v,
-            vehicle_length=p.vehicle_length,
-        )
+        r = linear.analyse_scenario(s)
     except (InputError, linear.EquilibriumError) as err:
-        raise UsageError(f"stability of {law.name}: {err}") from None
+        raise UsageError(f"stability of {what}: {err}") from None
+    impaired = [
+        lk for lk in ("leader", "predecessor") if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0
+    ]
     report = {
         "scenario": s["name"],
-        "method": "numerical linearisation of the controller (model.linear)",
+        "model": s["model"]["type"],
+        "method": "numerical linearisation of every vehicle's controller (model.linear.analyse_scenario)",
+        "ignored_impairments": impaired,
         **r.as_dict(),
     }
     if args.json:
         print(dumps(report, indent=2))
         return 0
-    c, d = report["continuous"], report["discrete"]
-    print(
-        f"{s['name']}: {law.name} {report['params']}, N = {p.count}, "
-        f"{'ring' if p.ring else 'open road'}; equilibrium v = {report['equilibrium']['velocity']:.4g} m/s"
-    )
-    print(f"  continuous time: max Re(lambda) = {c['max_real']:+.4g} 1/s ({c['verdict']})")
-    if d is not None:
-        print(f"  one-step map (dt = {p.dt:g} s): spectral radius {d['spectral_radius']:.6f} ({d['verdict']})")
-    for kind, st in (report["string"] or {}).items():
-        print(f"  string stability ({kind}): {st}")
+    print(format_any(report))
     return 0
+
+
+def format_any(r: dict) -> str:
+    """The text form of ``_any_law``'s report."""
+    laws = sorted({v["law"] for v in r["vehicles"] if v["law"]})
+    d = r["delay"]
+    lines = [
+        f"stability {r['scenario']}: {', '.join(laws)}{' (mixed)' if r['mixed'] else ''}, N = {r['count']}, "
+        f"{'ring' if r['ring'] else 'open road'}, dt = {r['dt']:g} s; equilibrium v = {r['equilibrium']['velocity']:.4g} m/s",
+        f"  delays: leader {d['leader']:g} s ({d['leader_steps']} steps), predecessor {d['predecessor']:g} s "
+        f"({d['predecessor_steps']} steps); lags {sorted({v['lag_tau'] for v in r['vehicles']})} s",
+    ]
+    if r["ignored_impairments"]:
+        lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
+    c, q = r["continuous"], r["discrete"]
+    lines.append(f"  continuous time: max Re(lambda) = {c['max_real']:+.6f} 1/s -> {c['verdict']} ({c['method']})")
+    lines.append(
+        f"  one-step map: spectral radius {q['spectral_radius']:.8f} per step (growth {q['growth']:+.6f} 1/s) "
+        f"-> {q['verdict']} ({q['state_dimension']} states)"
+    )
+    for kind, st in (r["string"] or {}).items():
+        lines.append(
+            f"  string stability ({kind}): head-to-tail max {st['head_to_tail']['max']:.4f}, predecessor->follower "
+            f"max {st['predecessor']['max']:.4f} (vehicle {st['predecessor']['follower']}), leader->follower max "
+            f"{st['leader']['max']:.4f} -> {'string stable' if st['string_stable'] else 'string unstable'}"
+        )
+    return "\n".join(lines)
 
 
 def measure_bag(path: str, report: dict) -> dict:
