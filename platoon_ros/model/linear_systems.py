@@ -193,11 +193,14 @@ class Roots:
 def continuous_roots(sys: Continuous, deflate_mode: bool, count: int = 10) -> tuple[Roots, bool]:
     """The rightmost roots (zero mode deflated on the ring when it is one); (roots, deflated)."""
     delayed = any(t > 0 for t in sys.A)
-    if delayed:
-        R, mode = augmented(sys)
-    else:
-        R, keep = _reduce(sys.E, sys.A[0.0], sys.algebraic)
-        mode = sys.mode[keep]
+    try:
+        if delayed:
+            R, mode = augmented(sys)
+        else:
+            R, keep = _reduce(sys.E, sys.A[0.0], sys.algebraic)
+            mode = sys.mode[keep]
+    except np.linalg.LinAlgError:  # the commands form a loop of gain 1 (cacc_path on a ring): no reduction
+        return _generalised(sys, count), False
     deflated = False
     if deflate_mode:
         Q = deflate(R, mode, 0.0)
@@ -223,6 +226,18 @@ def continuous_roots(sys: Continuous, deflate_mode: bool, count: int = 10) -> tu
     roots = np.array(sorted(found, key=lambda z: -z.real))
     method = f"Pade [{PADE_ORDER}/{PADE_ORDER}] candidates refined by Newton on det Delta(s) = 0"
     return Roots(roots[:count], float(roots.real.max()), method, ok, ev[:count]), deflated
+
+
+def _generalised(sys: Continuous, count: int) -> Roots:
+    """The finite eigenvalues of the pencil (A0 + sum A_tau, E): delays at zero, nothing deflated."""
+    from scipy import linalg
+
+    A = sum(sys.A.values())
+    ev = linalg.eigvals(A, sys.E)
+    ev = ev[np.isfinite(ev) & (np.abs(ev) < 1e8)]
+    ev = ev[np.argsort(-ev.real)]
+    method = "generalised eigenvalues, delays at zero (the commands form an algebraic loop of gain 1)"
+    return Roots(ev[:count], float(ev.real.max()), method)
 
 
 def deflate(A: np.ndarray, mode: np.ndarray, value: float) -> np.ndarray | None:
