@@ -284,3 +284,61 @@ def test_every_registered_law_gives_a_json_report(name):
         assert out["discrete"]["verdict"] in ("stable", "unstable", "neutral")
         assert out["equilibrium"]["residual"] < 1e-9
         assert (out["string"] is None) == out["ring"]
+
+
+# --------------------------------------------------------------------------- against simulation
+
+RING_CASES = [  # (model, N, L, lag): a stable and an unstable point where the law has one
+    ({"type": "ovm", "a": 0.8}, 12, 264.0, 0.0),
+    ({"type": "ovm", "a": 2.4}, 12, 264.0, 0.0),
+    ({"type": "povm", "a": 0.8}, 12, 264.0, 0.0),
+    ({"type": "tovm", "a": 0.5, "b": 0.1}, 12, 264.0, 0.0),
+    ({"type": "tovm", "a": 0.6, "b": 0.6}, 12, 264.0, 0.0),
+    ({"type": "fovm", "a": 0.8, "b": 0.4}, 12, 264.0, 0.0),
+    ({"type": "idm", "T": 1.0}, 22, 230.0, 0.0),  # the Sugiyama / FLOW ring
+    ({"type": "idm"}, 12, 264.0, 0.0),
+    ({"type": "acc"}, 12, 264.0, 0.0),
+    ({"type": "acc"}, 12, 264.0, 1.5),
+    ({"type": "cacc_ploeg"}, 12, 264.0, 0.0),
+    ({"type": "cacc_ploeg"}, 12, 264.0, 1.5),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model, n, L, lag", RING_CASES)
+def test_ring_growth_sign_matches_the_engine(model, n, L, lag):
+    """The engine from a 1 cm / 1 cm/s perturbation: the measured growth rate of the headway deviations
+    (analysis.growth_rate) has the sign of the linear one and is within a factor 1.5 of the map's."""
+    from platoon_ros.analysis import growth_rate
+
+    s = resolve(
+        {
+            "name": "t",
+            "road": {"type": "ring", "length": L},
+            "vehicles": {"count": n},
+            "model": model,
+            "optimal_velocity": {"type": "cosine"},
+            "dynamics": {"tau": lag},
+            "initial": {"headway": L / n, "perturbation": {"position": [0, 0.01], "velocity": [0, 0.01], "seed": 3}},
+            "simulation": {"dt": DT, "duration": 150.0},
+        }
+    )
+    r = linear.analyse_scenario(s)
+    kernel = StepKernel(s)
+    rng = np.random.default_rng(3)  # the equilibrium, perturbed by up to 1 cm and 1 cm/s
+    kernel.position[0, 0] = r.equilibrium.position + rng.uniform(0, 0.01, n)
+    kernel.velocity[0, 0] = r.equilibrium.velocity + rng.uniform(0, 0.01, n)
+    run_batch(kernel, Fleet(kernel.p, dict(kernel.p.params), 1))
+    x = kernel.position[:, 0]
+    h = np.empty_like(x)
+    h[:, :-1] = np.diff(x, axis=1)
+    h[:, -1] = x[:, 0] + L - x[:, -1]
+    t = np.arange(x.shape[0]) * DT
+    # from 30 s on, while a growing deviation stays below ~1 m (linear), a decaying one above rounding
+    g = r.discrete_growth
+    end = min(150.0, 30.0 + math.log(100.0 if g > 0 else 1e6) / abs(g))
+    keep = t <= end
+    measured = growth_rate((h - r.equilibrium.headway)[keep], t[keep], transient=30.0)
+    assert r.verdict == r.discrete_verdict != "neutral"
+    assert np.sign(measured) == np.sign(r.discrete_growth)
+    assert 1 / 1.5 < measured / r.discrete_growth < 1.5

@@ -120,7 +120,8 @@ def format_any(r: dict) -> str:
     d = r["delay"]
     lines = [
         f"stability {r['scenario']}: {', '.join(laws)}{' (mixed)' if r['mixed'] else ''}, N = {r['count']}, "
-        f"{'ring' if r['ring'] else 'open road'}, dt = {r['dt']:g} s; equilibrium v = {r['equilibrium']['velocity']:.4g} m/s",
+        f"{'ring' if r['ring'] else 'open road'}, dt = {r['dt']:g} s; "
+        f"equilibrium v = {r['equilibrium']['velocity']:.4g} m/s",
         f"  delays: leader {d['leader']:g} s ({d['leader_steps']} steps), predecessor {d['predecessor']:g} s "
         f"({d['predecessor_steps']} steps); lags {sorted({v['lag_tau'] for v in r['vehicles']})} s",
     ]
