@@ -301,6 +301,10 @@ RING_CASES = [  # (model, N, L, lag): a stable and an unstable point where the l
     ({"type": "acc"}, 12, 264.0, 1.5),
     ({"type": "cacc_ploeg"}, 12, 264.0, 0.0),
     ({"type": "cacc_ploeg"}, 12, 264.0, 1.5),
+    # mixed: P-OVM vehicles in OVM traffic (the penetration-rate experiment), an ACC among IDM drivers
+    ({"type": "ovm", "a": 0.8, "mix": {"model": {"type": "povm", "a": 0.8}, "fraction": 0.3}}, 12, 264.0, 0.0),
+    ({"type": "ovm", "a": 0.8, "mix": {"model": {"type": "povm", "a": 0.8}, "fraction": 0.7}}, 12, 264.0, 0.0),
+    ({"type": "idm", "T": 1.0, "mix": {"model": {"type": "acc"}, "fraction": 0.1}}, 22, 230.0, 0.0),
 ]
 
 
@@ -315,8 +319,8 @@ def test_ring_growth_sign_matches_the_engine(model, n, L, lag):
         {
             "name": "t",
             "road": {"type": "ring", "length": L},
-            "vehicles": {"count": n},
-            "model": model,
+            "vehicles": {"count": n, "mix": model.get("mix")},
+            "model": {k: v for k, v in model.items() if k != "mix"},
             "optimal_velocity": {"type": "cosine"},
             "dynamics": {"tau": lag},
             "initial": {"headway": L / n, "perturbation": {"position": [0, 0.01], "velocity": [0, 0.01], "seed": 3}},
@@ -342,3 +346,80 @@ def test_ring_growth_sign_matches_the_engine(model, n, L, lag):
     assert r.verdict == r.discrete_verdict != "neutral"
     assert np.sign(measured) == np.sign(r.discrete_growth)
     assert 1 / 1.5 < measured / r.discrete_growth < 1.5
+
+
+OPEN_CASES = [  # (model, leader v0, lag, overrides)
+    ({"type": "ovm", "a": 1.2}, 15.0, 0.0, []),
+    ({"type": "ovm", "a": 2.4}, 15.0, 0.0, []),
+    ({"type": "povm", "a": 1.2}, 15.0, 0.0, []),
+    ({"type": "tovm", "a": 0.5, "b": 0.1}, 15.0, 0.0, []),
+    ({"type": "tovm", "a": 1.2, "b": 0.4}, 15.0, 0.0, []),
+    ({"type": "fovm", "a": 1.2, "b": 0.4}, 15.0, 0.0, []),
+    ({"type": "idm", "T": 1.0}, 5.0, 0.0, []),
+    ({"type": "idm", "T": 1.0}, 20.0, 0.0, []),
+    ({"type": "acc", "h": 1.02, "k_s": 0.1 / 1.02, "k_v": 1 / 1.02}, 15.0, 0.5, []),
+    ({"type": "acc", "h": 0.8, "k_s": 0.1 / 0.8, "k_v": 1 / 0.8}, 15.0, 0.5, []),
+    ({"type": "cacc_ploeg"}, 15.0, 0.0, []),
+    ({"type": "cacc_ploeg"}, 15.0, 0.5, []),
+    ({"type": "cacc_path"}, 15.0, 0.0, []),
+    ({"type": "follower_stopper"}, 10.0, 0.0, []),
+    ({"type": "ovm", "a": 1.2}, 15.0, 0.0, [{"ids": [2, 4], "model": {"type": "povm", "a": 1.2}}]),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model, v0, lag, overrides", OPEN_CASES)
+def test_string_verdict_matches_the_measured_amplification(model, v0, lag, overrides):
+    """Open road, the leader v0 + A sin(omega t) at the frequency where the discrete head-to-tail ratio
+    peaks (within 2 pi / 100 .. 2 rad/s): the engine's measured |h_1| / |h_{N-1}| equals the predicted
+    ratio there (2 %), and exceeds 1 exactly when the verdict is 'string unstable'."""
+    from platoon_ros.model import linear_systems as sy
+    from platoon_ros.model.linear_string import ratios
+
+    n, A = 8, 0.05
+    base = {
+        "name": "t",
+        "road": {"type": "open"},
+        "vehicles": {"count": n, "overrides": overrides},
+        "model": model,
+        "optimal_velocity": {"type": "triangular"},
+        "dynamics": {"tau": lag},
+        "initial": {"headway": 22.0},
+        "simulation": {"dt": DT, "duration": 10.0},
+        "leader": {"type": "sinusoid", "v0": v0, "amplitude": A, "period": 10.0},
+    }
+    r = linear.analyse_scenario(resolve(base))
+    grid = np.geomspace(2 * math.pi / 100, 2.0, 300)
+
+    def htt(w: np.ndarray) -> np.ndarray:
+        return ratios(sy.response_discrete(r.discrete, w, DT, int(r.delay_steps[-1])))["head_to_tail"]
+
+    omega = float(grid[np.argmax(htt(grid))])
+    predicted = float(htt(np.array([omega]))[0])
+    period = 2 * math.pi / omega
+    periods = max(2, int(60.0 / period) + 1)
+    s = resolve(
+        base
+        | {
+            "simulation": {"dt": DT, "duration": round((200.0 + periods * period) / DT) * DT},
+            "leader": {"type": "sinusoid", "v0": v0, "amplitude": A, "period": period},
+        }
+    )
+    kernel = StepKernel(s)
+    rng = np.random.default_rng(1)  # start at the equilibrium (0.1 mm off)
+    kernel.position[0, 0] = r.equilibrium.position + rng.uniform(0, 1e-4, n)
+    kernel.velocity[0, 0, :-1] = r.equilibrium.velocity
+    run_batch(kernel, Fleet(kernel.p, dict(kernel.p.params), 1))
+    t = np.arange(kernel.position.shape[0]) * DT
+    last = t >= t[-1] - periods * period
+    h = np.diff(kernel.position[last, 0], axis=1)
+    measured = float(np.std(h[:, 0]) / np.std(h[:, -1]))
+    if model["type"] == "follower_stopper":  # its equilibrium is on the kink s = dx_2: not linear there
+        assert r.as_dict()["kinks"] == list(range(1, n)) and abs(measured / predicted - 1) > 0.02
+        return
+    assert not r.as_dict()["kinks"]
+    assert measured == pytest.approx(predicted, rel=0.02)
+    if measured > 1.0 + 1e-3:  # a measured amplification: the verdict must be 'string unstable'
+        assert not r.string["discrete"].stable
+    if r.string["discrete"].stable:
+        assert measured <= 1.0 + 1e-3

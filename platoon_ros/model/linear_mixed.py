@@ -101,6 +101,9 @@ class PlatoonAnalysis:
                 "state_dimension": int(self.discrete.P.shape[0]),
             },
             "zero_mode_deflated": self.zero_mode_deflated,
+            # vehicles whose law is not differentiable at the equilibrium: the numbers are for the
+            # average of its one-sided slopes (follower_stopper sits on the kink s = dx_2)
+            "kinks": [i + 1 for i in self.jacobian.kinks],
             "string": None if self.string is None else {k: v.as_dict() for k, v in self.string.items()},
         }
 

@@ -346,6 +346,7 @@ class MixedJacobian:
     own: dict[str, np.ndarray]
     memory: np.ndarray
     delivered: dict[str, np.ndarray]
+    kinks: tuple[int, ...] = ()  # vehicles (0-based) whose law has a kink at the equilibrium
 
 
 def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: float = STEP) -> MixedJacobian:
@@ -375,7 +376,11 @@ def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: floa
     u, new = pl.evaluate(own, mem, nb)
     out = np.hstack([u, new]).reshape(len(variables), signs.size, n + M)
     d = (4.0 * (out[:, 2] - out[:, 3]) / step - (out[:, 0] - out[:, 1]) / (2.0 * step)) / 3.0
+    # one-sided slopes on (h/2, h) and (-h, -h/2): they differ where the law is not differentiable
+    right, left = (out[:, 0] - out[:, 2]) / (0.5 * step), (out[:, 3] - out[:, 1]) / (0.5 * step)
+    kinked = np.any(np.abs(right - left) > 0.05 * (np.abs(right) + np.abs(left)) + 1e-6, axis=0)
     owner = np.concatenate([np.arange(n), np.array([i for i, _ in pl.memory], dtype=int)])
+    kinks = tuple(sorted({int(owner[r]) for r in np.nonzero(kinked)[0] if owner[r] in pl.dynamic}))
     J_own = {f: d[j].copy() for j, f in enumerate(OWN)}
     J_mem = np.zeros((n + M, M))
     for q in range(pl.depth):
@@ -391,7 +396,7 @@ def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: floa
     if not pl.ring:
         for a in (*J_own.values(), J_mem, *J_del.values()):
             a[n - 1] = 0.0
-    return MixedJacobian(J_own, J_mem, J_del)
+    return MixedJacobian(J_own, J_mem, J_del, kinks)
 
 
 def delays_per_sender(n: int, delay: Mapping[str, float] | None) -> np.ndarray:
