@@ -262,3 +262,33 @@ def test_critical_delay_map():
     grid = dl.critical_delay_map("tovm", [0.3, 0.9], [0.2], 3, COSINE, 66.0, "leader", tau_max=4.0)
     assert grid.shape == (1, 2)
     assert 0.9 < grid[0, 0] < grid[0, 1] < 4.0  # more sensitivity tolerates more delay here
+
+
+def test_mixed_lagged_and_cacc_scenarios_report_the_numerical_analysis():
+    """Mixed (vehicles.mix), a lag (dynamics.tau) and a law with memory and broadcast commands go through
+    model.linear.analyse_scenario: the CLI prints what it computes, text and JSON."""
+    from platoon_ros.model import linear
+    from platoon_ros.scenario import load_scenario
+
+    cases = [
+        [str(PAPER / "sim1_1_ovm_a0p8.yaml"), "--set", "vehicles.mix={model: {type: povm, a: 0.8}, fraction: 0.5}"],
+        [str(PAPER / "open_ovm_a1p2_p10.yaml"), "--set", "dynamics.tau=0.4"],
+        [str(CONFIG / "ring_ovm.yaml"), "--set", "model={type: cacc_ploeg}", "--set", "network.predecessor.delay=0.2"],
+    ]
+    got = [_json(*args) for args in cases]
+    for args, r in zip(cases, got):
+        ref = linear.analyse_scenario(load_scenario(args[0], args[2::2])).as_dict()
+        assert r["continuous"] == ref["continuous"] and r["discrete"] == ref["discrete"]
+        assert r["string"] == ref["string"] and r["vehicles"] == ref["vehicles"]
+    assert got[0]["mixed"] is True and {v["lag_tau"] for v in got[1]["vehicles"][:-1]} == {0.4}
+    text = platoon_cli("stability", *cases[2])
+    assert text.returncode == 0 and "spectral radius" in text.stdout and "cacc_ploeg" in text.stdout
+    got = platoon_cli("stability", *cases[0], "--critical-delay")
+    assert got.returncode == 2 and "only for the paper's laws" in got.stderr and got.stderr.count("\n") == 1
+
+
+def test_paper_law_report_carries_the_numerical_analysis():
+    r = _json(str(PAPER / "sim1_1_povm_a0p8.yaml"), "--set", "network.leader.delay=1.5")
+    num = r["numerical"]
+    assert num["discrete"]["spectral_radius"] == pytest.approx(r["discrete"]["spectral_radius"], abs=1e-9)
+    assert num["continuous"]["max_real"] == pytest.approx(r["continuous"]["max_real_part"], abs=1e-8)

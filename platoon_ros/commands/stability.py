@@ -55,10 +55,14 @@ def main(args) -> int:
     if s["vehicles"]["overrides"] or lagged or s["model"]["type"] not in MODELS:
         return _any_law(s, args)
     report = analyse(s, critical_delays=args.critical_delay)
+    from platoon_ros.errors import InputError
     from platoon_ros.model import linear
 
     # the same answers by the numerical linearisation every law gets (continuous time with exact delays)
-    report["numerical"] = linear.analyse_scenario(s).as_dict()
+    try:
+        report["numerical"] = linear.analyse_scenario(s).as_dict()
+    except InputError as err:  # the analytic report above stands on its own
+        report["numerical"] = {"error": str(err)}
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
