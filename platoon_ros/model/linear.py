@@ -263,7 +263,8 @@ def linearise(
         raise InputError(f"lag_tau = {lag_tau!r}: must be a finite number of seconds >= 0")
     if controller.memory or any("command" in i.fields for i in controller.inputs):
         raise InputError(
-            f"{controller.name}: a law with memory or that reads a broadcast command is not linearised yet"
+            f"{controller.name}: a law with memory or that reads a broadcast command is not linearised "
+            "by linear.analyse (linear.analyse_platoon does it)"
         )
     pl = Assembly(controller, params, V, count, ring_length, dt, vehicle_length)
     tau = link_delays(count, delay)

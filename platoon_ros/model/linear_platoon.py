@@ -32,7 +32,6 @@ from platoon_ros.model.linear_equilibrium import (
     _gap_hint,
     _number,
     assemble,
-    link_delays,
     sender_map,
 )
 
@@ -397,10 +396,6 @@ def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: floa
         for a in (*J_own.values(), J_mem, *J_del.values()):
             a[n - 1] = 0.0
     return MixedJacobian(J_own, J_mem, J_del, kinks)
-
-
-def delays_per_sender(n: int, delay: Mapping[str, float] | None) -> np.ndarray:
-    return link_delays(n, delay)
 
 
 __all__ = [
