@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 
+from platoon_ros.errors import InputError
 from platoon_ros.model import controllers, linear
 from platoon_ros.model import delay as dl
 from platoon_ros.model import stability as st
@@ -423,3 +424,15 @@ def test_string_verdict_matches_the_measured_amplification(model, v0, lag, overr
         assert not r.string["discrete"].stable
     if r.string["discrete"].stable:
         assert measured <= 1.0 + 1e-3
+
+
+def test_response_and_gamma_curves_for_plots():
+    """The API the experiments' figures use: gamma() equals the peaks the analysis reports."""
+    r = linear.analyse_platoon([law("ovm", a=1.2)] * 10, V_I, None, DT, leader_velocity=15.0)
+    peak = r.string["discrete"].head_to_tail
+    g = r.gamma(np.array([peak.omega]), discrete=True)
+    assert g["head_to_tail"][0] == pytest.approx(peak.value, abs=1e-12)
+    assert g["predecessor"].shape == (1, 9) and r.discrete_eigenvalues.size == r.discrete.P.shape[0]
+    assert np.abs(r.discrete_eigenvalues).max() == pytest.approx(r.spectral_radius, abs=0)
+    with pytest.raises(InputError, match="open road"):
+        linear.analyse_platoon([law("ovm", a=1.2)] * 12, COSINE, 264.0, DT).gamma([0.5], True)

@@ -141,3 +141,20 @@ def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path
     )
     assert got.returncode == 0, got.stderr
     assert not np.array_equal(bag.read_run(tmp_path / "ovm").velocity, ra.velocity)
+
+
+@pytest.mark.parametrize("lam", [0.5, 0.9])
+def test_platoon_stability_analyses_the_plugin(plugin_env, lam):
+    """``platoon stability --json`` on the user's law: the ring's spectrum equals FVDM's Fourier-mode closed
+    form, lambda^2 + (kappa + lam - lam e) lambda - kappa V' (e - 1) = 0, e = exp(2 pi i j / N)."""
+    import math
+
+    got = platoon_cli("stability", str(SCENARIO), "--set", f"model.lambda={lam}", "--json", env=plugin_env)
+    assert got.returncode == 0, got.stderr
+    r = json.loads(got.stdout)
+    kappa, vp, n = 0.41, math.pi / 3, 12
+    modes = [np.exp(2j * math.pi * j / n) for j in range(1, n)]
+    worst = max(float(np.roots([1.0, kappa + lam - lam * e, -kappa * vp * (e - 1.0)]).real.max()) for e in modes)
+    assert r["vehicles"][0] == {"law": "fvdm", "params": {"kappa": 0.41, "lambda": lam}, "lag_tau": 0.0}
+    assert r["continuous"]["max_real"] == pytest.approx(worst, abs=1e-8)
+    assert r["continuous"]["verdict"] == ("stable" if worst < 0 else "unstable")

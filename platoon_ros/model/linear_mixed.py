@@ -61,6 +61,20 @@ class PlatoonAnalysis:
     discrete_verdict: str
     zero_mode_deflated: bool
     string: dict[str, StringStability] | None
+    discrete_eigenvalues: np.ndarray | None = None  # of the one-step map (zero mode out on the ring)
+
+    def response(self, omega: Any, discrete: bool) -> np.ndarray:
+        """Open road: complex positions (W, N) per unit leader velocity amplitude at ``omega`` (rad/s)."""
+        if self.platoon.ring:
+            raise InputError("frequency responses are for the open road (the leader is the input)")
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        if discrete:
+            return sy.response_discrete(self.discrete, w, self.platoon.dt, int(self.delay_steps[-1]))
+        return sy.response_continuous(self.continuous, w)
+
+    def gamma(self, omega: Any, discrete: bool) -> dict[str, np.ndarray]:
+        """|Gamma(i omega)| curves: 'predecessor' and 'leader' (W, N-1), 'head_to_tail' (W,)."""
+        return ratios(self.response(omega, discrete))
 
     def as_dict(self) -> dict[str, Any]:
         pl, eq = self.platoon, self.equilibrium
@@ -176,7 +190,8 @@ def analyse_platoon(
         Q = sy.deflate(P, disc.mode, 1.0)
         deflated = deflated and Q is not None
         P = P if Q is None else Q
-    rho = float(np.abs(np.linalg.eigvals(P)).max()) if P.size else 0.0
+    dev = np.linalg.eigvals(P)
+    rho = float(np.abs(dev).max()) if P.size else 0.0
     growth = math.log(rho) / pl.dt if rho > 0 else -math.inf
     strings = None
     if not pl.ring and string:
@@ -204,6 +219,7 @@ def analyse_platoon(
         verdict(growth),
         deflated,
         strings,
+        dev,
     )
 
 
