@@ -436,3 +436,45 @@ def test_response_and_gamma_curves_for_plots():
     assert np.abs(r.discrete_eigenvalues).max() == pytest.approx(r.spectral_radius, abs=0)
     with pytest.raises(InputError, match="open road"):
         linear.analyse_platoon([law("ovm", a=1.2)] * 12, COSINE, 264.0, DT).gamma([0.5], True)
+
+
+README_TABLE = [  # model, a, b, max Re (README / docs/results/stability.md)
+    ("povm", 0.4, 0.0, -0.2000),
+    ("povm", 2.4, 0.0, -0.1097),
+    ("tovm", 0.5, 0.1, 0.0920),
+    ("tovm", 0.1, 0.5, -0.1094),
+    ("tovm", 1.0, 0.2, 0.0138),
+    ("tovm", 0.8, 0.4, -0.0270),
+    ("fovm", 0.2, 0.4, 0.0511),
+]
+
+
+@pytest.mark.parametrize("model, a, b, readme", README_TABLE)
+def test_paper_table_by_the_mixed_analysis(model, a, b, readme):
+    """P-OVM / T-OVM / F-OVM on the paper's ring: the analytic model.stability numbers."""
+    k = {"a": a} if model == "povm" else {"a": a, "b": b}
+    r = linear.analyse_platoon([law(model, **k)] * 12, COSINE, 264.0, DT)
+    assert r.max_real == pytest.approx(st.ring_max_real_part(model, a, b, 12, VP), abs=1e-8)
+    assert r.spectral_radius == pytest.approx(st.ring_spectral_radius(model, a, b, 12, VP, DT), abs=1e-9)
+    assert round(r.max_real, 4) == readme
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"laws": [law("ovm")]}, "count = 1"),
+        ({"lags": [0.1] * 3}, "lags = [0.1, 0.1, 0.1]: must be 12 finite numbers"),
+        ({"lags": [-0.1] * 12}, "must be 12 finite numbers of seconds >= 0"),
+        ({"laws": [law("ovm", a=-1.0)] * 12}, "parameter a = -1.0"),
+        ({"laws": [law("idm", c=1.0)] * 12}, "unknown parameter 'c'"),
+        ({"delay": {"leeder": 0.5}}, "delay link 'leeder'"),
+        ({"ring_length": None}, "leader_velocity"),
+        ({"dt": -0.1}, "dt = -0.1"),
+        ({"laws": [law("cacc_path")] * 12}, "no speed on the uniform ring"),
+    ],
+)
+def test_bad_input_is_one_line(kwargs, message):
+    args = {"laws": [law("ovm", a=1.0)] * 12, "V": COSINE, "ring_length": 264.0, "dt": DT} | kwargs
+    with pytest.raises(InputError) as err:
+        linear.analyse_platoon(**args)
+    assert message in str(err.value) and "\n" not in str(err.value)
