@@ -478,3 +478,17 @@ def test_bad_input_is_one_line(kwargs, message):
     with pytest.raises(InputError) as err:
         linear.analyse_platoon(**args)
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_lagged_ring_closed_form_and_not_mixed():
+    """OVM ring with lag T: per mode T lambda^3 + lambda^2 + a lambda - a V'(e - 1) = 0; a T-OVM ring (its
+    leader on the closure a + b, 0) is not 'mixed'."""
+    T, a, n = 0.5, 2.4, 12
+    r = linear.analyse_platoon([law("ovm", a=a)] * n, COSINE, 264.0, DT, lags=[T] * n)
+    modes = [np.exp(2j * math.pi * j / n) for j in range(1, n)]
+    worst = max(float(np.roots([T, 1.0, a, -a * VP * (e - 1.0)]).real.max()) for e in modes)
+    assert r.max_real == pytest.approx(worst, abs=1e-8) and r.verdict == "unstable"
+    assert not r.as_dict()["mixed"]
+    assert not linear.analyse_platoon([law("tovm", a=0.8, b=0.4)] * n, COSINE, 264.0, DT).as_dict()["mixed"]
+    mixed = [law("ovm", a=a)] * (n - 1) + [law("povm", a=a)]
+    assert linear.analyse_platoon(mixed, COSINE, 264.0, DT).as_dict()["mixed"]

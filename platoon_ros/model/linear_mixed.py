@@ -83,9 +83,7 @@ class PlatoonAnalysis:
             laws[-1] = {"law": None, "params": {}, "lag_tau": 0.0}  # prescribed
         return {
             "vehicles": laws,
-            "mixed": not pl.homogeneous
-            if pl.ring
-            else len({(m.law.name, tuple(m.k.items())) for m in pl.members[:-1]}) > 1,
+            "mixed": pl.mixed,
             "count": pl.n,
             "ring": pl.ring,
             "dt": pl.dt,

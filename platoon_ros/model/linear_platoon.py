@@ -75,9 +75,11 @@ class MixedPlatoon:
             raise InputError(f"lags = {lags!r}: must be {n} finite numbers of seconds >= 0")
         self.n, self.L, self.ring, self.dt = n, ring_length, ring_length is not None, float(dt)
         self.V, self.vehicle_length = array_V(V), float(vehicle_length)
-        members = []
+        members, declared = [], set()
         for i, (law, params) in enumerate(laws):
             k = _checked_params(law, params)
+            if self.ring or i < n - 1:  # the open-road leader's entry is not a law it runs
+                declared.add((type(law), tuple(sorted(k.items()))))
             if self.ring and i == n - 1:
                 try:
                     law, ck = law.ring_closure(k)
@@ -86,6 +88,7 @@ class MixedPlatoon:
                 k = _checked_params(law, ck)
             members.append(Member(law, k, float(lags[i])))
         self.members = members
+        self.mixed = len(declared) > 1  # vehicles declared with different laws or parameters
         self.dynamic = np.arange(n if self.ring else n - 1)
         # memory columns: (vehicle, name), the dynamic vehicles' laws in order
         self.memory = [(int(i), name) for i in self.dynamic for name in members[i].law.memory]
