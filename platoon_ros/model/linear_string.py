@@ -68,11 +68,12 @@ def position_response(lm: LinearModel, omega: Any, discrete: bool) -> np.ndarray
 def ratios(Y: np.ndarray) -> dict[str, np.ndarray]:
     """|Gamma| against omega: 'predecessor' (W, N-1), 'leader' (W, N-1), 'head_to_tail' (W,)."""
     H = Y[:, 1:] - Y[:, :-1]
-    return {
-        "predecessor": np.abs(Y[:, :-1] / Y[:, 1:]),
-        "leader": np.abs(Y[:, :-1] / Y[:, -1:]),
-        "head_to_tail": np.abs(H[:, 0] / H[:, -1]),
-    }
+    with np.errstate(divide="ignore", invalid="ignore"):  # a follower that tracks exactly: |x / 0| = inf
+        return {
+            "predecessor": np.abs(Y[:, :-1] / Y[:, 1:]),
+            "leader": np.abs(Y[:, :-1] / Y[:, -1:]),
+            "head_to_tail": np.abs(H[:, 0] / H[:, -1]),
+        }
 
 
 @dataclass(frozen=True)
