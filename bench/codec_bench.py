@@ -48,7 +48,7 @@ def _cases():
     pos, vel, acc = np.linspace(0, 230, 12), np.full(12, 7.5), np.zeros(12)
     made = {
         "VehicleState": (
-            lambda: codec.encode_vehicle_state(12_300_000_000, 7, 101.5, 7.25, -0.125, 123),
+            lambda: codec.encode_vehicle_state(12_300_000_000, 7, 101.5, 7.25, -0.125, -0.25, 123),
             codec.decode_vehicle_state,
             lambda: ts.types[codec.VEHICLE_STATE](
                 header=header(12_300_000_000),
@@ -56,6 +56,7 @@ def _cases():
                 position=101.5,
                 velocity=7.25,
                 acceleration=-0.125,
+                command=-0.25,
                 step=123,
             ),
             codec.VEHICLE_STATE,

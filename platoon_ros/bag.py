@@ -732,3 +732,24 @@ def _one_line(value) -> str:
 def read_topic(path: str | Path, topic: str) -> list[tuple[int, bytes]]:
     """Every (log_time_ns, data) of one topic, in file order (partial if the file was cut short)."""
     return [(t, data) for _topic, _type, t, data in iter_raw(path, {topic})]
+
+
+BROADCAST_FIELDS = ("slot", "stamp_ns", "position", "velocity", "acceleration", "command")
+
+
+def read_broadcasts(path: str | Path, topic: str) -> dict[str, np.ndarray]:
+    """The last copy of each slot of one VehicleState topic (a ``/vehicle_<k>/position`` broadcast
+    as the channel delivered it): field of ``BROADCAST_FIELDS`` -> array over slots, in slot order."""
+    from platoon_ros import codec
+
+    last: dict[int, tuple] = {}
+    for _t, data in read_topic(path, topic):
+        stamp, _vid, x, v, a, u, slot, frame_id = codec.decode_vehicle_state(data)
+        if not frame_id:  # the slot's last copy (the others carry frame_id "more")
+            last[slot] = (slot, stamp, x, v, a, u)
+    rows = [last[s] for s in sorted(last)]
+    cols = list(zip(*rows)) if rows else [()] * len(BROADCAST_FIELDS)
+    return {
+        name: np.array(col, dtype=np.int64 if i < 2 else float)
+        for i, (name, col) in enumerate(zip(BROADCAST_FIELDS, cols))
+    }

@@ -1,8 +1,10 @@
 """ROS 2 message definitions (ros2msg text, with every dependency) for MCAP schemas.
 
 Definitions are read from the ``share/<pkg>/msg/*.msg`` files of the ROS prefixes
-(the venv, then ``AMENT_PREFIX_PATH``); ``platoon_msgs`` falls back to this repository's
-``msg_schemas/msg`` so that a bag can be written before the interface package is built.
+(the venv, then ``AMENT_PREFIX_PATH``); ``platoon_msgs`` is read first from this repository's
+``msg_schemas/msg`` when it is there: the hand codec writes that layout, so a bag's schema is
+the one its bytes follow even when an older build of the interface package is installed (and a
+bag can be written before the package is built).
 """
 
 from __future__ import annotations
@@ -51,12 +53,12 @@ def _prefixes() -> list[Path]:
 def msg_text(msgtype: str) -> str:
     """The raw .msg text of ``pkg/msg/Name``."""
     pkg, _, name = msgtype.split("/")
+    if pkg == "platoon_msgs" and (_REPO_MSGS / f"{name}.msg").is_file():
+        return (_REPO_MSGS / f"{name}.msg").read_text()
     for prefix in _prefixes():
         f = prefix / "share" / pkg / "msg" / f"{name}.msg"
         if f.is_file():
             return f.read_text()
-    if pkg == "platoon_msgs" and (_REPO_MSGS / f"{name}.msg").is_file():
-        return (_REPO_MSGS / f"{name}.msg").read_text()
     raise MessageDefinitionError(f"no definition found for {msgtype} (is the ROS environment installed?)")
 
 

@@ -173,7 +173,7 @@ def state(stamp_s, vid, x, v, step, frame=""):
         import adversary
 
         return adversary.vehicle_state(stamp_s, vid, x, v, step, frame)
-    return wire.vehicle_state(int(round(stamp_s * 1e9)), vid, x, v, 0.0, step)
+    return wire.vehicle_state(int(round(stamp_s * 1e9)), vid, x, v, 0.0, 0.0, step)
 
 
 def test_refused_copies_from_the_world_gid_change_nothing(controller):
@@ -284,15 +284,15 @@ def test_read_vehicle_state_is_total_on_any_bytes(data):
 )
 def test_read_vehicle_state_reads_our_encoding_and_any_frame_id(sec, vid, x, v, step, flen):
     stamp = sec * 1_000_000_000 + 123
-    data = wire.vehicle_state(stamp, vid, x, v, 0.5, step)
+    data = wire.vehicle_state(stamp, vid, x, v, 0.5, -0.5, step)
     got = wire.read_vehicle_state(data)
-    assert got[:2] == (stamp, vid) and got[5:] == (step, True)
+    assert got[:2] == (stamp, vid) and got[4:6] == (0.5, -0.5) and got[6:] == (step, True)
     assert struct.pack("<dd", *got[2:4]) == struct.pack("<dd", x, v)  # bits, NaN included
     if flen > 1:
         import adversary
 
         framed = adversary.vehicle_state(sec + 123e-9, vid, 1.0, 2.0, step, "m" * (flen - 1))
-        assert wire.read_vehicle_state(framed)[1:] == (vid, 1.0, 2.0, 0.0, step, False)
+        assert wire.read_vehicle_state(framed)[1:] == (vid, 1.0, 2.0, 0.0, 0.0, step, False)
 
 
 @settings(max_examples=200, deadline=None)

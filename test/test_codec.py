@@ -119,10 +119,10 @@ def _stamp(header, stamp_ns, frame=""):
     header.frame_id = frame
 
 
-def rclpy_state(stamp_ns, frame, vid, x, v, a, step):
+def rclpy_state(stamp_ns, frame, vid, x, v, a, u, step):
     from platoon_msgs.msg import VehicleState
 
-    m = VehicleState(vehicle_id=vid, position=x, velocity=v, acceleration=a, step=step)
+    m = VehicleState(vehicle_id=vid, position=x, velocity=v, acceleration=a, command=u, step=step)
     _stamp(m.header, stamp_ns, frame)
     return m
 
@@ -170,11 +170,11 @@ def rosbags_bytes(ts, msgtype, **fields) -> bytes:
 
 # ----- encoders: the same bytes as rclpy and rosbags ----------------------------------------------------
 @settings(max_examples=150, deadline=None)
-@given(stamp=stamps, frame=frames, vid=u32, x=doubles, v=doubles, a=doubles, step=u64)
-def test_vehicle_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, vid, x, v, a, step):
-    ours = codec.encode_vehicle_state(stamp, vid, x, v, a, step, frame)
-    pads = padding(*header_fields(frame), ("p", 4), ("p", 8), ("p", 8), ("p", 8), ("p", 8))
-    assert same_as_rclpy(ours, rclpy_bytes(rclpy_state(stamp, frame, vid, x, v, a, step)), pads)
+@given(stamp=stamps, frame=frames, vid=u32, x=doubles, v=doubles, a=doubles, u=doubles, step=u64)
+def test_vehicle_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, vid, x, v, a, u, step):
+    ours = codec.encode_vehicle_state(stamp, vid, x, v, a, u, step, frame)
+    pads = padding(*header_fields(frame), ("p", 4), ("p", 8), ("p", 8), ("p", 8), ("p", 8), ("p", 8))
+    assert same_as_rclpy(ours, rclpy_bytes(rclpy_state(stamp, frame, vid, x, v, a, u, step)), pads)
     assert ours == rosbags_bytes(
         store,
         codec.VEHICLE_STATE,
@@ -183,10 +183,11 @@ def test_vehicle_state_bytes_equal_rclpy_and_rosbags(store, stamp, frame, vid, x
         position=x,
         velocity=v,
         acceleration=a,
+        command=u,
         step=step,
     )
     got = codec.decode_vehicle_state(ours)
-    assert (got[0], got[1], got[5], got[6]) == (stamp, vid, step, frame) and same_floats(got[2:5], (x, v, a))
+    assert (got[0], got[1], got[6], got[7]) == (stamp, vid, step, frame) and same_floats(got[2:6], (x, v, a, u))
 
 
 @settings(max_examples=150, deadline=None)
@@ -307,8 +308,8 @@ def test_out_of_range_values_are_clamped_as_their_fields_allow():
 def test_decoders_read_what_rclpy_writes(stamp, frame, vid, x, step, mode, detail):
     from platoon_msgs.msg import AccelerationCommand, WorldEvent
 
-    got = codec.decode_vehicle_state(rclpy_bytes(rclpy_state(stamp, frame, vid, x, -x, 0.5, step)))
-    assert got[:2] == (stamp, vid) and same_floats(got[2:5], (x, -x, 0.5)) and got[5:] == (step, frame)
+    got = codec.decode_vehicle_state(rclpy_bytes(rclpy_state(stamp, frame, vid, x, -x, 0.5, -0.75, step)))
+    assert got[:2] == (stamp, vid) and same_floats(got[2:6], (x, -x, 0.5, -0.75)) and got[6:] == (step, frame)
     m = AccelerationCommand(vehicle_id=vid, step=step, acceleration=x, mode=mode)
     _stamp(m.header, stamp, frame)
     if len(mode.encode()) <= codec.MAX_MODE:
@@ -328,8 +329,10 @@ def test_rclpy_deserializes_our_bytes_to_the_message():
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    s = deserialize_message(codec.encode_vehicle_state(12_000_000_007, 4, 1.5, -2.0, 0.25, 120, "more"), VehicleState)
-    assert s == rclpy_state(12_000_000_007, "more", 4, 1.5, -2.0, 0.25, 120)
+    s = deserialize_message(
+        codec.encode_vehicle_state(12_000_000_007, 4, 1.5, -2.0, 0.25, -0.125, 120, "more"), VehicleState
+    )
+    assert s == rclpy_state(12_000_000_007, "more", 4, 1.5, -2.0, 0.25, -0.125, 120)
     c = deserialize_message(codec.encode_command(3 * NS, 2, 30, -0.5, "fövm".encode()), AccelerationCommand)
     assert c == rclpy_command(3 * NS, 2, 30, -0.5, "fövm")
     p = deserialize_message(codec.encode_platoon_state(5, 9, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0], "wörld"), PlatoonState)
@@ -348,7 +351,7 @@ def test_every_type_round_trips_through_an_mcap_read_by_mcap_ros2(tmp_path):
     from platoon_ros.bag import BagWriter
 
     written = [
-        ("/v", codec.VEHICLE_STATE, codec.encode_vehicle_state(NS + 5, 3, 1.25, -0.5, 2.0, 11, "more")),
+        ("/v", codec.VEHICLE_STATE, codec.encode_vehicle_state(NS + 5, 3, 1.25, -0.5, 2.0, 1.5, 11, "more")),
         ("/c", codec.ACCELERATION_COMMAND, codec.encode_command(2 * NS, 3, 12, -1.5, "pövm".encode())),
         (
             "/p",
@@ -388,7 +391,7 @@ def test_every_type_round_trips_through_an_mcap_read_by_mcap_ros2(tmp_path):
 
 # ----- totality ----------------------------------------------------------------------------------------
 DECODERS = {
-    "vehicle_state": (codec.decode_vehicle_state, codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 4, "more")),
+    "vehicle_state": (codec.decode_vehicle_state, codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 3.5, 4, "more")),
     "command": (codec.decode_command, codec.encode_command(NS, 2, 7, -1.25, b"povm")),
     "command_general": (codec.decode_command_general, codec.encode_command(NS, 2, 7, -1.25, b"povm")),
     "platoon_state": (
@@ -485,7 +488,7 @@ def test_lengths_are_checked_against_the_buffer_and_the_limits():
     with pytest.raises(codec.Malformed, match=r"^event: kind of 6 bytes \(at most 4\)$"):
         codec.decode_event(codec.encode_event(0, 0, 0, "kinds", 0, 0.0, ""), max_kind=4)
     with pytest.raises(codec.Malformed, match=r"^vehicle state: header.frame_id of 66 bytes \(at most 64\)$"):
-        codec.decode_vehicle_state(codec.encode_vehicle_state(0, 1, 0.0, 0.0, 0.0, 0, "f" * 65))
+        codec.decode_vehicle_state(codec.encode_vehicle_state(0, 1, 0.0, 0.0, 0.0, 0.0, 0, "f" * 65))
     with pytest.raises(codec.Malformed, match=r"^clock: nanosec = 1000000000$"):
         codec.decode_clock(b"\x00\x01\x00\x00" + struct.pack("<iI", 0, NS))
     with pytest.raises(codec.Malformed, match=r"^command: str, not bytes$"):
@@ -497,10 +500,10 @@ def test_old_entry_points_give_the_codec_bytes_and_values():
     from platoon_ros import bag, cdr
     from platoon_ros.ros import intake, wire
 
-    state = codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 4)
-    assert wire.vehicle_state(NS, 2, 1.0, 2.0, 3.0, 4) == state
-    assert wire.read_vehicle_state(state) == (NS, 2, 1.0, 2.0, 3.0, 4, True)
-    assert wire.read_vehicle_state(codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 4, "more"))[6] is False
+    state = codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 3.5, 4)
+    assert wire.vehicle_state(NS, 2, 1.0, 2.0, 3.0, 3.5, 4) == state
+    assert wire.read_vehicle_state(state) == (NS, 2, 1.0, 2.0, 3.0, 3.5, 4, True)
+    assert wire.read_vehicle_state(codec.encode_vehicle_state(NS, 2, 1.0, 2.0, 3.0, 3.5, 4, "more"))[7] is False
     assert wire.read_vehicle_state(state[:-1]) is None and wire.read_command(b"") is None
     cmd = wire.acceleration_command(NS, 2, 7, -1.25, b"povm")
     assert wire.decode_command(cmd) == wire.read_command(cmd) == (NS, 2, 7, -1.25, "povm")

@@ -197,11 +197,11 @@ u32 = st.integers(min_value=0, max_value=2**32 - 1)
 anyfloat = st.floats(allow_nan=False)
 
 
-def _reference_state(stamp_ns, vid, x, v, a, step) -> bytes:
+def _reference_state(stamp_ns, vid, x, v, a, u, step) -> bytes:
     import struct
 
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
-    return struct.pack("<4siiIB3xI4xdddQ", b"\x00\x01\x00\x00", sec, nsec, 1, 0, vid, x, v, a, step)
+    return struct.pack("<4siiIB3xI4xddddQ", b"\x00\x01\x00\x00", sec, nsec, 1, 0, vid, x, v, a, u, step)
 
 
 def _reference_command(stamp_ns, vid, step, acc, mode: bytes) -> bytes:
@@ -226,13 +226,13 @@ def _reference_command(stamp_ns, vid, step, acc, mode: bytes) -> bytes:
     mode=st.sampled_from([b"ovm", b"povm", b"tovm", b"fovm", b"brake", b""]),
 )
 def test_wire_encoders_bytes_unchanged(stamp, vid, x, v, a, step, mode):
-    state, command = _reference_state(stamp, vid, x, v, a, step), _reference_command(stamp, vid, step, a, mode)
-    assert codec.encode_vehicle_state(stamp, vid, x, v, a, step) == state
+    state, command = _reference_state(stamp, vid, x, v, a, -a, step), _reference_command(stamp, vid, step, a, mode)
+    assert codec.encode_vehicle_state(stamp, vid, x, v, a, -a, step) == state
     assert codec.encode_command(stamp, vid, step, a, mode) == command
     # the total decoders (network input) read the very same bytes back, bit for bit
     got = codec.decode_vehicle_state(state)
-    assert got[:2] == (stamp, vid) and got[5:] == (step, "")
-    assert struct.pack("<ddd", *got[2:5]) == struct.pack("<ddd", x, v, a)
+    assert got[:2] == (stamp, vid) and got[6:] == (step, "")
+    assert struct.pack("<dddd", *got[2:6]) == struct.pack("<dddd", x, v, a, -a)
     got = codec.decode_command(command)
     assert got[:3] == (stamp, vid, step) and got[4] == mode.decode()
     assert struct.pack("<d", got[3]) == struct.pack("<d", a)

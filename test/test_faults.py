@@ -576,7 +576,7 @@ def test_world_copies_through_receivers_give_the_plans_table():
     for k in range(1, 13):
         rx = F.Receiver(fp.limits[k])
         for j in range(fp.steps + 1):
-            for (stamp, x, v, a), c in zip(fp.published(k, j, pos, vel, acc), fp.copies(k, j)):
+            for (stamp, x, v, _a, _u), c in zip(fp.published(k, j, pos, vel, acc, acc), fp.copies(k, j)):
                 reason = rx.offer(j * fp.dt, stamp, x, v)
                 if reason:
                     rejections.append(F.Rejection(j, k, c.step, reason))

@@ -15,17 +15,18 @@ def test_vehicle_state_bytes_decode_as_rclpy_serializes_them():
     from platoon_msgs.msg import VehicleState
     from rclpy.serialization import serialize_message
 
-    data = wire.vehicle_state(3_000_000_100, 7, 1.5, -2.5, 0.25, 42)
+    data = wire.vehicle_state(3_000_000_100, 7, 1.5, -2.5, 0.25, -0.5, 42)
     msg = decode("platoon_msgs/msg/VehicleState", data)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (3, 100, "")
-    assert (msg.vehicle_id, msg.position, msg.velocity, msg.acceleration, msg.step) == (7, 1.5, -2.5, 0.25, 42)
-    ref = VehicleState(vehicle_id=7, position=1.5, velocity=-2.5, acceleration=0.25, step=42)
+    fields = (msg.vehicle_id, msg.position, msg.velocity, msg.acceleration, msg.command, msg.step)
+    assert fields == (7, 1.5, -2.5, 0.25, -0.5, 42)
+    ref = VehicleState(vehicle_id=7, position=1.5, velocity=-2.5, acceleration=0.25, command=-0.5, step=42)
     ref.header.stamp.sec, ref.header.stamp.nanosec = 3, 100
     theirs = serialize_message(ref)
     assert len(theirs) == len(data)
-    assert wire.decode_vehicle_state(theirs) == (3_000_000_100, 7, 1.5, -2.5, 0.25, 42)
+    assert wire.decode_vehicle_state(theirs) == (3_000_000_100, 7, 1.5, -2.5, 0.25, -0.5, 42)
     ref.header.frame_id = "base_link"  # the decoder follows any frame_id length
-    assert wire.decode_vehicle_state(serialize_message(ref)) == (3_000_000_100, 7, 1.5, -2.5, 0.25, 42)
+    assert wire.decode_vehicle_state(serialize_message(ref)) == (3_000_000_100, 7, 1.5, -2.5, 0.25, -0.5, 42)
 
 
 def test_acceleration_command_bytes_decode_as_rclpy_serializes_them():

@@ -7,6 +7,7 @@ uint32 vehicle_id
 float64 position      # m, unwrapped (keeps growing on the ring)
 float64 velocity      # m/s
 float64 acceleration  # m/s^2, the acceleration applied over the step that ended here
+float64 command       # m/s^2, the command the vehicle's controller gave for that step (differs under lag)
 # World step (slot) at which this copy was published. A receiver in lockstep uses it to
 # know that slot `step` of this link is over; it is the receiver's own clock, not the sender's.
 uint64 step

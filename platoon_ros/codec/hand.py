@@ -17,15 +17,15 @@ import numpy as np
 from platoon_ros.codec.reader import CDR_LE, NS, Malformed, Reader
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, no options
-MAX_STATE_BYTES = 256  # a VehicleState is 60 bytes with an empty frame_id, 124 with the longest
+MAX_STATE_BYTES = 256  # a VehicleState is 68 bytes with an empty frame_id, 132 with the longest
 MAX_COMMAND_BYTES = 256  # a command is 48 bytes plus its mode name
 MAX_MODE = 32
 MAX_VEHICLES = 100_000  # of a PlatoonState (the paper's rings have 12..100)
 _MAX_STAMP_NS, _MIN_STAMP_NS = 2**31 * NS - 1, -(2**31) * NS  # Time: int32 sec, nanosec < 1 s
 
-# stamp.sec, stamp.nanosec, frame_id (length 1, NUL, 3 pad), vehicle_id, 4 pad, x, v, a, step
-_STATE = struct.Struct("<4siiIB3xI4xdddQ")
-_STATE_EXACT = struct.Struct("<2s2xiiI1s3xI4xdddQ")  # the same, read back: one unpack
+# stamp.sec, stamp.nanosec, frame_id (length 1, NUL, 3 pad), vehicle_id, 4 pad, x, v, a, command, step
+_STATE = struct.Struct("<4siiIB3xI4xddddQ")
+_STATE_EXACT = struct.Struct("<2s2xiiI1s3xI4xddddQ")  # the same, read back: one unpack
 _pack_state = _STATE.pack
 # encapsulation, sec, nsec, frame_id length 1 and its NUL, vehicle_id, step, acceleration, mode length
 _COMMAND_EXACT = struct.Struct("<2s2xiIIB3xI4xQdI")
@@ -52,33 +52,40 @@ def _pad(buf: bytearray, align: int) -> None:
 
 # ----- VehicleState --------------------------------------------------------------------------------------
 def encode_vehicle_state(
-    stamp_ns: int, vehicle_id: int, position: float, velocity: float, acceleration: float, step: int, frame_id: str = ""
+    stamp_ns: int,
+    vehicle_id: int,
+    position: float,
+    velocity: float,
+    acceleration: float,
+    command: float,
+    step: int,
+    frame_id: str = "",
 ) -> bytes:
     """platoon_msgs/msg/VehicleState. The stamp must lie in Time's range (it is a run's time)."""
     if not frame_id:
         sec, nsec = divmod(stamp_ns, NS)
-        return _pack_state(ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, position, velocity, acceleration, step)
+        return _pack_state(ENCAPSULATION, sec, nsec, 1, 0, vehicle_id, position, velocity, acceleration, command, step)
     buf = bytearray(ENCAPSULATION)
     buf.extend(_header(stamp_ns, frame_id))
     _pad(buf, 4)
     buf.extend(_U32.pack(vehicle_id))
     _pad(buf, 8)
-    buf.extend(struct.pack("<dddQ", position, velocity, acceleration, step))
+    buf.extend(struct.pack("<ddddQ", position, velocity, acceleration, command, step))
     return bytes(buf)
 
 
-def decode_vehicle_state(data) -> tuple[int, int, float, float, float, int, str]:
-    """(stamp_ns, vehicle_id, position, velocity, acceleration, step, frame_id), or :class:`Malformed`.
-    Values are not judged (NaN, huge steps: the caller's)."""
-    if len(data) == 60 and type(data) is bytes:  # the common case, our own encoding: one unpack
-        enc, sec, nsec, flen, nul, vid, x, v, a, step = _STATE_EXACT.unpack(data)
+def decode_vehicle_state(data) -> tuple[int, int, float, float, float, float, int, str]:
+    """(stamp_ns, vehicle_id, position, velocity, acceleration, command, step, frame_id), or
+    :class:`Malformed`. Values are not judged (NaN, huge steps: the caller's)."""
+    if len(data) == 68 and type(data) is bytes:  # the common case, our own encoding: one unpack
+        enc, sec, nsec, flen, nul, vid, x, v, a, u, step = _STATE_EXACT.unpack(data)
         if enc == CDR_LE and flen == 1 and nul == b"\x00" and nsec < NS:
-            return sec * NS + nsec, vid, x, v, a, step, ""
+            return sec * NS + nsec, vid, x, v, a, u, step, ""
     c = Reader(data, MAX_STATE_BYTES, "vehicle state")
     stamp, frame_id = c.header()
-    vid, x, v, a, step = c.u32(), c.f64(), c.f64(), c.f64(), c.u64()
+    vid, x, v, a, u, step = c.u32(), c.f64(), c.f64(), c.f64(), c.f64(), c.u64()
     c.end()
-    return stamp, vid, x, v, a, step, frame_id
+    return stamp, vid, x, v, a, u, step, frame_id
 
 
 # ----- AccelerationCommand -------------------------------------------------------------------------------

@@ -216,6 +216,7 @@ class Held:
     position: float
     velocity: float = math.nan
     acceleration: float = 0.0
+    command: float = 0.0
 
 
 def stamp_rejection(now: float, stamp: float, held_stamp: float | None, limits: ReceiverLimits) -> str | None:
@@ -282,7 +283,7 @@ class Receiver:
     """What a vehicle keeps of one sender's broadcasts: the newest copy that passes
     :func:`validate_broadcast`, and the reason each rejected copy was refused.
 
-    ``offer(now, stamp, position, velocity)`` once per incoming copy; it returns the
+    ``offer(now, stamp, position, velocity, acceleration, command)`` once per incoming copy; it returns the
     rejection reason (log it) or None. ``held`` is the message the controller uses.
     """
 
@@ -292,11 +293,17 @@ class Receiver:
         self.rejected = 0
 
     def offer(
-        self, now: float, stamp: float, position: float, velocity: float, acceleration: float = 0.0
+        self,
+        now: float,
+        stamp: float,
+        position: float,
+        velocity: float,
+        acceleration: float = 0.0,
+        command: float = 0.0,
     ) -> str | None:
         reason = validate_broadcast(now, stamp, position, velocity, self.held, self.limits)
         if reason is None:
-            self.held = Held(stamp, position, velocity, acceleration)
+            self.held = Held(stamp, position, velocity, acceleration, command)
         else:
             self.rejected += 1
         return reason
@@ -630,20 +637,24 @@ class FaultPlan:
             )
         return out
 
-    def published(self, k: int, j: int, position, velocity, acceleration) -> list[tuple[float, float, float, float]]:
-        """(stamp s, position, velocity, acceleration) of each copy the world publishes for sender k
-        at slot j, in order, corruptions applied. Histories index as ``history[step][k - 1]``;
-        a pre-start copy carries the step-0 state extrapolated back (``ChannelPlan.delivered``)."""
+    def published(
+        self, k: int, j: int, position, velocity, acceleration, command
+    ) -> list[tuple[float, float, float, float, float]]:
+        """(stamp s, position, velocity, acceleration, command) of each copy the world publishes for
+        sender k at slot j, in order, corruptions applied. Histories index as ``history[step][k - 1]``;
+        a pre-start copy carries the step-0 state extrapolated back (``ChannelPlan.delivered``)
+        with acceleration and command 0."""
         out = []
         for c in self.copies(k, j):
             if c.step >= 0:
                 x, v = float(position[c.step][k - 1]), float(velocity[c.step][k - 1])
                 a = float(acceleration[c.step - 1][k - 1]) if c.step else 0.0
+                u = float(command[c.step - 1][k - 1]) if c.step else 0.0
             else:
                 x = float(position[0][k - 1] + velocity[0][k - 1] * c.step * self.dt)
-                v, a = float(velocity[0][k - 1]), 0.0
+                v, a, u = float(velocity[0][k - 1]), 0.0, 0.0
             stamp, x, v = corrupt(c.corruption, c.stamp, x, v)
-            out.append((stamp, x, v, a))
+            out.append((stamp, x, v, a, u))
         return out
 
     def timeline(self) -> list[tuple[int, int, str, int, float, str]]:

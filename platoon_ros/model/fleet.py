@@ -106,7 +106,7 @@ class Fleet:
     def _evaluate(self, role: str, law: Controller, k: dict[str, Any], obs: Observation) -> Any:
         if not law.memory:
             return law.acceleration(k, obs)
-        obs.memory = self.memory[role]
+        obs.memory = self.memory.get(role) or {m: 0.0 for m in law.memory}  # (an override group's first step)
         u, new = law.acceleration(k, obs)
         self.memory[role] = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
         return u

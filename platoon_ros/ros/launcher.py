@@ -202,22 +202,7 @@ class Run:
 
 
 def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
-    """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too;
-    and a law that reads a broadcast field the ROS broadcast does not carry is refused."""
-    from platoon_ros.model import controllers
-
-    law = controllers.get(scenario["model"]["type"])
-    ring = scenario["road"]["type"] == "ring"
-    k = {p.name: scenario["model"][p.name] for p in law.params}
-    related = [law, *(c[0] for c in (law.ring_closure(k) if ring else None, law.fallback(k)) if c is not None)]
-    for c in related:
-        for inp in c.inputs:
-            if "command" in inp.fields:
-                raise LaunchError(
-                    f"model.type = {law.name!r}: {c.name} reads its {inp.source}'s command, which "
-                    f"the ROS broadcast (platoon_msgs/VehicleState) does not carry yet: use "
-                    f"--backend inprocess"
-                )
+    """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too."""
     kills = [f["vehicle"] for f in scenario.get("faults", []) if f["kind"] == "kill_vehicle"]
     if kills and vehicles_per_process > 1:
         ids = next(g for g in vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process) if kills[0] in g)

@@ -157,7 +157,7 @@ def describe(data) -> str:
     got = wire.read_vehicle_state(data)
     if got is None:
         return f"{len(data)} bytes that are not a VehicleState ({show(bytes(data[:16]))})"
-    stamp_ns, vid, x, v, _a, step, _last = got
+    stamp_ns, vid, x, v, _a, _u, step, _last = got
     return f"vehicle_id {vid}, step {show(step)}, stamp {stamp_ns / 1e9:.6g} s, x {x:.6g}, v {v:.6g}"
 
 

@@ -143,7 +143,7 @@ class VehicleController(intake.GuardedInputs):
         got = wire.read_vehicle_state(data)
         if got is None:
             return self.refuse(0, "malformed", intake.describe(data))
-        _stamp, vid, x, v, a, step, _last = got
+        _stamp, vid, x, v, a, _u, step, _last = got
         reason = (
             "wrong_vehicle"
             if vid != self.vehicle_id
@@ -169,7 +169,7 @@ class VehicleController(intake.GuardedInputs):
         got = wire.read_vehicle_state(data)
         if got is None:
             return self.refuse(k, "malformed", intake.describe(data))
-        stamp_ns, vid, x, v, a, slot, last = got
+        stamp_ns, vid, x, v, a, u, slot, last = got
         if vid != k:
             return self.refuse(k, "wrong_vehicle", intake.describe(data))
         ego = self.ego
@@ -177,7 +177,7 @@ class VehicleController(intake.GuardedInputs):
             return self.refuse(k, "ahead", intake.describe(data))
         now = slot * self.p.dt
         stamp = stamp_ns / 1e9
-        reason = self.receivers[k].offer(now, stamp, x, v, a)
+        reason = self.receivers[k].offer(now, stamp, x, v, a, u)
         if reason is not None:
             self.rejected_report(
                 k,

@@ -16,9 +16,9 @@ _decode_command = codec.decode_command
 _Malformed = codec.Malformed
 
 
-def decode_vehicle_state(data) -> tuple[int, int, float, float, float, int]:
-    """(stamp_ns, vehicle_id, position, velocity, acceleration, step), or codec.Malformed."""
-    return _decode_state(data)[:6]
+def decode_vehicle_state(data) -> tuple[int, int, float, float, float, float, int]:
+    """(stamp_ns, vehicle_id, position, velocity, acceleration, command, step), or codec.Malformed."""
+    return _decode_state(data)[:7]
 
 
 def decode_command(data) -> tuple[int, int, int, float, str]:
@@ -26,14 +26,14 @@ def decode_command(data) -> tuple[int, int, int, float, str]:
     return _decode_command(data)
 
 
-def read_vehicle_state(data) -> tuple[int, int, float, float, float, int, bool] | None:
-    """(stamp_ns, vehicle_id, position, velocity, acceleration, step, last) or None when the bytes
-    are not a VehicleState; ``last``: the frame_id is empty (the slot's last copy)."""
+def read_vehicle_state(data) -> tuple[int, int, float, float, float, float, int, bool] | None:
+    """(stamp_ns, vehicle_id, position, velocity, acceleration, command, step, last) or None when the
+    bytes are not a VehicleState; ``last``: the frame_id is empty (the slot's last copy)."""
     try:
-        stamp, vid, x, v, a, step, frame_id = _decode_state(data)
+        stamp, vid, x, v, a, u, step, frame_id = _decode_state(data)
     except _Malformed:
         return None
-    return stamp, vid, x, v, a, step, not frame_id
+    return stamp, vid, x, v, a, u, step, not frame_id
 
 
 def read_command(data) -> tuple[int, int, int, float, str] | None:

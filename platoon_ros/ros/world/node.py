@@ -246,13 +246,14 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         if self.queued_disturbances:
             self._apply_runtime_disturbances(j)
         dist, kernel = self.dist, self.kernel
-        pos, vel, acc = self.pos, self.vel, self.acc
+        pos, vel, acc, cmd = self.pos, self.vel, self.acc, self.cmd
         kernel.begin(j)
         for vid, kind, value in dist.events_at(j):
             self.event(j, DISTURBANCE, kind, vid, value, f"{kind} {value:g} on vehicle {vid}")
         self._collisions(j)
         x, v = pos[j].tolist(), vel[j].tolist()
         applied = acc[j - 1].tolist() if j else [0.0] * self.n
+        commanded = cmd[j - 1].tolist() if j else [0.0] * self.n
         clock = cdr.clock(t_ns)
         self.raw_clock(clock)
         encode = wire.vehicle_state
@@ -274,19 +275,19 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
             s = self.source[k][j]
             if s >= 0:
                 if s == j:
-                    xs, vs, a_s = x[k], v[k], applied[k]
+                    xs, vs, a_s, u_s = x[k], v[k], applied[k], commanded[k]
                 else:
                     xs, vs = float(pos[s, k]), float(vel[s, k])
-                    a_s = float(acc[s - 1, k]) if s else 0.0
+                    a_s, u_s = (float(acc[s - 1, k]), float(cmd[s - 1, k])) if s else (0.0, 0.0)
             else:  # before the first real message: the step-0 state extrapolated back
                 xs = float(pos[0, k] + vel[0, k] * (s * dt))
-                vs, a_s = float(vel[0, k]), 0.0
-            data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, j)
+                vs, a_s, u_s = float(vel[0, k]), 0.0, 0.0
+            data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, u_s, j)
             publish(data)
             broadcasts.append((self.pos_topics[k], data))
         # the ego states last: a vehicle woken by its ego state mostly holds its inputs already
         for i, publish in enumerate(self.raw_ego):
-            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
+            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], commanded[i], j))
         bag = self.bag
         if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add
@@ -313,14 +314,14 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         out = []
         encode = wire.vehicle_state
         for k, publish in enumerate(self.raw_pos):
-            copies = self.fp.published(k + 1, j, self.pos, self.vel, self.acc)
+            copies = self.fp.published(k + 1, j, self.pos, self.vel, self.acc, self.cmd)
             last = len(copies) - 1
-            for c, (stamp, x, v, a) in enumerate(copies):
+            for c, (stamp, x, v, a, u) in enumerate(copies):
                 stamp_ns = int(round(stamp * 1e9))
                 if c < last:
-                    data = codec.encode_vehicle_state(stamp_ns, k + 1, x, v, a, j, frame_id=MORE_FRAME)
+                    data = codec.encode_vehicle_state(stamp_ns, k + 1, x, v, a, u, j, frame_id=MORE_FRAME)
                 else:
-                    data = encode(stamp_ns, k + 1, x, v, a, j)
+                    data = encode(stamp_ns, k + 1, x, v, a, u, j)
                 publish(data)
                 out.append((self.pos_topics[k], data))
         return out
