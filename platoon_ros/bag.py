@@ -620,9 +620,12 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
                 collisions.setdefault(step, []).append((k, h))
         faults: dict[int, list] = {}  # injected faults and the reactions to them, as the world records them
         if s.get("faults"):
+            from platoon_ros.model.degradation import Degradation
             from platoon_ros.model.faults import FaultPlan
 
-            for step, category, kind, k, value, detail in FaultPlan.from_scenario(s).timeline():
+            fp = FaultPlan.from_scenario(s)
+            events = fp.timeline() + Degradation(s, fp).events()  # (sorted: timeline first within a step)
+            for step, category, kind, k, value, detail in sorted(events, key=lambda e: (e[0], e[1])):
                 faults.setdefault(step, []).append((category, kind, k, value, detail))
         for j in range(pos.shape[0]):
             t = j * dt_ns

@@ -253,7 +253,7 @@ def test_assembly_gives_the_fleets_bits(model, ring_length):
     delivered = {"position": x - rng.uniform(0, 2, (runs, n)), "velocity": v + 0.1, "acceleration": np.zeros((runs, n))}
     out = np.empty((runs, n))
     fleet = Fleet(p, params(model, 0.8, 0.4), runs)
-    fleet.commands(x, v, delivered, False, np.full(runs, 10.0), out)
+    fleet.commands(x, v, delivered, None, np.full(runs, 10.0), out)
     pl = linear.Assembly(controllers.get(model), params(model, 0.8, 0.4), COSINE, n, ring_length, DT)
     mine = pl.accelerations(x, v, pl.assemble(x, delivered))
     cols = slice(None) if ring_length else slice(0, n - 1)  # the open-road leader is prescribed

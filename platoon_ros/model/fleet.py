@@ -116,7 +116,7 @@ class Fleet:
         x: np.ndarray,
         v: np.ndarray,
         delivered: dict[str, np.ndarray],
-        degraded: bool,
+        degraded: np.ndarray | None,
         leader_velocity_next: np.ndarray | None,
         out: np.ndarray,
         own_acceleration: Any = 0.0,
@@ -134,9 +134,9 @@ class Fleet:
         self._out = None
         if u is not out:
             out[...] = u
-        if degraded and self.fallback is not None:  # followers while the leader is stale
+        if degraded is not None and self.fallback is not None:  # followers with a stale trigger link
             law, k = self.fallback
-            out[:, :-1] = self._evaluate("fallback", law, k, obs)[:, :-1]
+            out[:, degraded] = self._evaluate("fallback", law, k, obs)[:, degraded]
         if p.ring:
             if self.closure is not None:
                 law, k = self.closure
@@ -151,14 +151,22 @@ class Fleet:
             np.divide(out[:, -1], p.dt, out=out[:, -1])
 
     def _evaluate_group(
-        self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: bool, out: np.ndarray
+        self,
+        g: _Group,
+        x: np.ndarray,
+        v: np.ndarray,
+        own_acc: Any,
+        own_cmd: Any,
+        degraded: np.ndarray | None,
+        out: np.ndarray,
     ) -> None:
         obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
         out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
-        if degraded and g.fallback is not None:
+        if degraded is not None and g.fallback is not None and degraded[g.cols].any():
             law, k = g.fallback
             u = self._evaluate(g.role + ":fallback", law, k, obs)
-            out[:, g.cols[g.followers]] = u[:, g.followers]
+            on = degraded[g.cols]
+            out[:, g.cols[on]] = u[:, on]
         if g.closure is not None:  # the ring leader, by another law
             law, k = g.closure
             last = self._sub_observation(g.cols[-1:], x, v, own_acc, own_cmd)

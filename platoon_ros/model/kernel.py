@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import world
+from platoon_ros.model.degradation import Degradation
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, initial_state
 
@@ -78,6 +79,7 @@ class StepKernel:
         self.channel = self.faults.channel  # what receivers hold once they rejected invalid copies
         self.ideal = self.plan.ideal and not self.faults.changes_channel
         self.disturbances = disturbance_plan(scenario)
+        self.degradation = Degradation(scenario, self.faults)
         self.leader_profile = world.leader_profile(p)
         shape = (p.steps + 1, runs, p.count)
         self.position = np.empty(shape)
@@ -172,9 +174,9 @@ class StepKernel:
         out[...] = np.where(d.tau > 0, lagged, clipped)
         out[..., ~self._actuated] = u[..., ~self._actuated]
 
-    def degraded(self, j: int) -> bool:
-        """Whether leader-law followers run their fallback at slot j (the leader's broadcast is stale)."""
-        return bool(self.faults.degraded[j])
+    def degraded(self, j: int) -> np.ndarray | None:
+        """(N,) bool: the followers that run their fallback at slot j (a trigger link is stale), or None."""
+        return self.degradation.at(j)
 
 
 def run_batch(kernel: StepKernel, source: Any) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import controllers, integrator
-from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
+from platoon_ros.model.controllers.base import Controller, Neighbour, Observation, sender_of
 from platoon_ros.model.platoon import Platoon
 
 
@@ -76,17 +76,12 @@ def senders_of(law: Controller, road: str, vehicle_id: int, count: int) -> tuple
     road vehicle N - 1 extrapolates from N). The ring leader reads vehicle 1 as its predecessor and
     leader, vehicle 2 as its second ahead; the open-road leader is prescribed and reads nobody.
     """
-    n, i, ring = count, vehicle_id, road == "ring"
-    if i == n and not ring:
+    ring = road == "ring"
+    if vehicle_id == count and not ring:
         return ()
     out: list[int] = []
     for inp in law.inputs:
-        if inp.source == "leader":
-            k = 1 if i == n else n
-        else:
-            k = i + (1 if inp.source == "predecessor" else 2)
-            if k > n:
-                k = k - n if ring else n
+        k = sender_of(inp.source, ring, vehicle_id, count)
         if k not in out:
             out.append(k)
     return tuple(out)

@@ -13,9 +13,11 @@ and reported once per sender as ``foreign_broadcast``; bytes that do not decode,
 vehicle id or a slot the run cannot be at yet are refused and change nothing
 (docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
 per sender (NaN/inf, future, out of order, stale, impossible speed or jump are rejected,
-logged and reported on ``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is
-stale runs OVM on its predecessor (``LeaderWatch``), subscribing to it then if it did not
-already; the command's ``mode`` names the law that produced it.
+logged and reported on ``/vehicles/events``). A follower whose controller declares a fallback
+runs it while a message of its ``fallback_when`` links is stale (``model.degradation.FallbackWatch``:
+P-OVM/T-OVM to OVM on the leader, the CACCs to ACC on the predecessor or leader), subscribing
+then to what the fallback reads if it did not already; the command's ``mode`` names the law
+that produced it.
 
 Run by hand, ROS-style::
 
@@ -43,7 +45,8 @@ from collections import Counter
 from platoon_ros import cdr
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import vehicle as vehicle_model
-from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
+from platoon_ros.model.degradation import FallbackWatch, triggers
+from platoon_ros.model.faults import LEADER_LAWS, REACTION, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros import vehicle_intake as intake
@@ -95,18 +98,23 @@ class VehicleController(intake.GuardedInputs):
         self.reported: Counter = Counter()  # kind -> events this vehicle sent
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
-        # leader-law follower's LeaderWatch, which switches it to OVM on its predecessor while
-        # the leader's messages are stale. The predecessor is subscribed to only then.
+        # FallbackWatch, which switches a follower to its controller's fallback while a trigger
+        # link's messages are stale. What only the fallback reads is subscribed to only then.
         from platoon_ros.model.faults import FaultPlan
 
         limits = FaultPlan.limits_of(scenario)
         self.receivers = {k: Receiver(limits[k]) for k in range(1, p.count + 1)}
         n = p.count
-        self.leader_watch = None
-        self.own_law = vehicle_model.law_of(p, vehicle_id)[0].name  # its own (vehicles.overrides)
-        if self.own_law in LEADER_LAWS and vehicle_id < n:
-            self.leader_watch = LeaderWatch(self.own_law, True, limits[n].max_age)
-        self.predecessor = vehicle_id + 1 if vehicle_id < n else None
+        own, own_k = vehicle_model.law_of(p, vehicle_id)  # its own (vehicles.overrides)
+        self.own_law = own.name
+        self.own_memory = bool(own.memory)
+        self.watch: FallbackWatch | None = None
+        self.fallback_inputs: tuple[int, ...] = ()
+        senders = triggers(own, p.ring, vehicle_id, n)
+        if senders:
+            fallback = own.fallback(own_k)[0]
+            self.watch = FallbackWatch(own, fallback.name, {k: limits[k] for k in senders})
+            self.fallback_inputs = vehicle_model.senders_of(fallback, road, vehicle_id, n)
         self.changed = False  # a subscription was added: the process loop rebuilds its wait set
         self.event_pub = node.create_publisher(WorldEvent, VEHICLE_EVENTS_TOPIC, qos.STEP)
         self.log = node.get_logger()
@@ -201,42 +209,19 @@ class VehicleController(intake.GuardedInputs):
             if complete.get(k, -1) < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
         law = self.own_law
-        watch = self.leader_watch
+        watch = self.watch
         if watch is not None:
-            leader = self.receivers[self.p.count].held
-            change = watch.update(step * self.p.dt, None if leader is None else leader.stamp)
-            if change is not None:
-                age = math.inf if leader is None else step * self.p.dt - leader.stamp
-                detail = (
-                    f"vehicle {self.vehicle_id}: leader message {age:.3g} s old, falls back from "
-                    f"{self.own_law} to {watch.law}"
-                    if change == "degraded"
-                    else f"vehicle {self.vehicle_id}: fresh leader message, back to {self.own_law}"
-                )
-                self.log.warning(detail)
-                self.report(step, REACTION, change, age, detail)
+            if self._watch(step, watch) is not None:
+                return  # a fallback input subscribed just now: slot `step` of it comes from the history
             law = watch.law
-            k = self.predecessor
-            if law != self.own_law:
-                if k not in self.input_subs:
-                    self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
-                    self.changed = True  # bound to the world's gid at its first copy (_late_bind)
-                    self.report(
-                        step,
-                        INFO,
-                        "subscribed",
-                        float(k),
-                        f"vehicle {self.vehicle_id} subscribes to "
-                        f"{position_topic(k)} for {watch.law} (its leader's messages are stale)",
-                    )
-                if complete.get(k, -1) < step:
-                    return
         seen = {}
         for k in self.input_subs:
             held = self.receivers[k].held
             if held is None:
                 return
             seen[k] = held
+        if law != self.own_law and self.own_memory:  # its own law's state runs on, as in the engine
+            vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, acceleration=own_acc, memory=self.memory)
         acc = vehicle_model.command(
             self.p,
             self.vehicle_id,
@@ -258,6 +243,40 @@ class VehicleController(intake.GuardedInputs):
         if self.done:
             self.tick(final=True)  # every refusal is reported before 'finished'
             self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
+
+    def _watch(self, step: int, watch: FallbackWatch) -> int | None:
+        """Update the degradation at ``step`` (reported on a change); the first fallback input whose
+        slot ``step`` has not arrived yet (subscribing to it if needed), or None."""
+        dt, vid = self.p.dt, self.vehicle_id
+        stamps = {k: None if self.receivers[k].held is None else self.receivers[k].held.stamp for k in watch.limits}
+        change = watch.update(step * dt, stamps)
+        if change is not None:
+            k, age = watch.stalest
+            leader_law = self.own_law in LEADER_LAWS
+            if change == "degraded":
+                what = "leader message" if leader_law else f"vehicle {k}'s message"
+                detail = f"vehicle {vid}: {what} {age:.3g} s old, falls back from {self.own_law} to {watch.law}"
+            else:
+                what = "fresh leader message" if leader_law else "fresh messages"
+                detail = f"vehicle {vid}: {what}, back to {self.own_law}"
+            self.log.warning(detail)
+            self.report(step, REACTION, change, age, detail)
+        if not watch.degraded:
+            return None
+        for k in self.fallback_inputs:
+            if k not in self.input_subs:
+                self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
+                self.changed = True  # bound to the world's gid at its first copy (_late_bind)
+                self.report(
+                    step,
+                    INFO,
+                    "subscribed",
+                    float(k),
+                    f"vehicle {vid} subscribes to {position_topic(k)} for {watch.law} (its inputs are stale)",
+                )
+            if self.complete.get(k, -1) < step:
+                return k
+        return None
 
     def _wait_world(self, stop: StopFlag) -> None:
         # Once, before the first command: a volatile sample written before the world's

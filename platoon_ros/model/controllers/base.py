@@ -22,6 +22,20 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
 
 SOURCES = ("predecessor", "leader", "second_ahead")
+
+
+def sender_of(source: str, ring: bool, vehicle_id: int, count: int) -> int:
+    """The vehicle whose broadcast is ``vehicle_id``'s ``source`` neighbour (as the module doc says):
+    i + 1, N or i + 2, wrapping on the ring (the ring leader's leader is vehicle 1); on the open
+    road vehicle N - 1's second ahead is N."""
+    if source == "leader":
+        return 1 if vehicle_id == count else count
+    k = vehicle_id + (1 if source == "predecessor" else 2)
+    if k > count:
+        k = k - count if ring else count
+    return k
+
+
 # What a broadcast describing step s carries: x_s, v_s, the acceleration applied from s - 1 to s
 # and the command the sender's controller gave at s - 1 (they differ under actuator lag).
 FIELDS = ("position", "velocity", "acceleration", "command")
@@ -141,7 +155,9 @@ class Controller:
     ``name``: what ``model.type`` names; ``summary``: its formula in one line; ``source``: where
     it comes from; ``params``: its parameters; ``inputs``: the broadcasts it reads; ``memory``:
     the names of the state it carries from step to step (a filter, say): then
-    :meth:`acceleration` returns ``(command, {name: new value})`` instead of the command alone.
+    :meth:`acceleration` returns ``(command, {name: new value})`` instead of the command alone;
+    ``fallback_when``: the links (of ``SOURCES``) whose stale broadcast switches a follower to
+    :meth:`fallback` (``model/degradation.py``).
     """
 
     name: ClassVar[str]
@@ -150,6 +166,7 @@ class Controller:
     params: ClassVar[tuple[Param, ...]] = ()
     inputs: ClassVar[tuple[Input, ...]] = ()
     memory: ClassVar[tuple[str, ...]] = ()
+    fallback_when: ClassVar[tuple[str, ...]] = ("leader",)
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
         """The commanded acceleration (m/s^2) of every vehicle of ``obs``; ``k`` maps each
@@ -171,7 +188,8 @@ class Controller:
         return self, dict(k)
 
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]] | None:
-        """The law a follower runs while its leader's broadcast is stale (None: it has no leader link)."""
+        """The law a follower runs while a broadcast of ``fallback_when`` is stale (None: none; it
+        then keeps using the held messages, however old)."""
         return None
 
     # --- derived facts --------------------------------------------------------------------
@@ -205,6 +223,7 @@ class Controller:
             ],
             "inputs": [{"source": i.source, "fields": list(i.fields)} for i in cls.inputs],
             "memory": list(cls.memory),
+            "fallback_when": list(cls.fallback_when),
         }
 
 

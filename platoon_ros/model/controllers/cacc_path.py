@@ -35,6 +35,7 @@ class CACCPath(Controller):
         Param("omega_n", 0.2, 0.0, low_open=True, unit="rad/s", doc="bandwidth"),
     )
     inputs = (Input("predecessor", ("position", "velocity", "command")), Input("leader", ("velocity", "command")))
+    fallback_when = ("predecessor", "leader")
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
         c1, xi, wn = k["c1"], k["xi"], k["omega_n"]
@@ -53,5 +54,6 @@ class CACCPath(Controller):
         )
 
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]]:
-        """While the leader's broadcast is stale: ACC with its defaults (a time headway instead of 5 m)."""
+        """While the predecessor's or the leader's broadcast is stale: ACC with its defaults (a time
+        headway instead of the constant spacing), on the predecessor's held position and velocity."""
         return ACC(), ACC.defaults()

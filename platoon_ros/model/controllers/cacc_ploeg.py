@@ -32,6 +32,7 @@ class CACCPloeg(Controller):
     )
     inputs = (Input("predecessor", ("position", "velocity", "command")),)
     memory = ("u",)
+    fallback_when = ("predecessor",)
 
     def acceleration(self, k: Params, obs: Observation) -> Any:
         u = obs.memory.get("u", 0.0)
@@ -47,5 +48,6 @@ class CACCPloeg(Controller):
         return new, {"u": new}
 
     def fallback(self, k: Params) -> tuple[Controller, dict[str, Any]]:
-        """Without the predecessor's command: ACC with the same headway and gains (h, s0 = 2 m, k_s = kp, k_v = kd)."""
+        """While the predecessor's broadcast is stale: ACC with the same headway and gains (h, s0 = 2 m,
+        k_s = kp, k_v = kd), on the held position and velocity, without the command fed forward."""
         return ACC(), {"h": k["h"], "s0": STANDSTILL, "k_s": k["kp"], "k_v": k["kd"]}
