@@ -161,3 +161,23 @@ def test_ros_degrades_as_the_engine_with_events_and_modes(live, law):  # noqa: F
             assert fallen == list(range(first, back)), i
         else:
             assert fallen == [], i
+
+
+def test_each_law_declares_its_trigger_links_and_the_senders_follow():
+    from platoon_ros.model.degradation import triggers
+
+    declared = {
+        n: c.describe()["fallback_when"] for n, c in controllers.registry().items() if c().fallback(c.defaults())
+    }
+    assert declared == {
+        "povm": ["leader"],
+        "tovm": ["leader"],
+        "cacc_ploeg": ["predecessor"],
+        "cacc_path": ["predecessor", "leader"],
+    }
+    get = controllers.get
+    assert triggers(get("cacc_path"), True, 2, 5) == (3, 5)
+    assert triggers(get("cacc_path"), True, 4, 5) == (5,)  # its predecessor is its leader
+    assert triggers(get("cacc_ploeg"), True, 5, 5) == ()  # the ring leader runs its closure
+    assert triggers(get("povm"), False, 1, 5) == (5,)
+    assert triggers(get("idm"), True, 1, 5) == ()  # no fallback: it keeps the held message

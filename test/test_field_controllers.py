@@ -454,7 +454,7 @@ def test_idm_ring_forms_a_stop_and_go_wave():
     "model", ["{type: idm, T: 1.0, delta: 3.5}", "{type: acc, h: 0.9}", "{type: follower_stopper, v_des: 6.0}"]
 )
 def test_predecessor_laws_are_bit_for_bit_equal_on_both_backends(model, tmp_path):
-    # (the CACCs read the predecessor's command, which the ROS broadcast does not carry yet)
+    # (the CACCs, with lag, delay and loss: test_ros_field_controllers.py)
     sets = [f"model={model}", "simulation.duration=20", "vehicles.count=8", "road.length=84", "initial.headway=10.5"]
     args = [a for s in sets for a in ("--set", s)]
     a, b = tmp_path / "inprocess", tmp_path / "ros"
