@@ -141,3 +141,49 @@ def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path
     )
     assert got.returncode == 0, got.stderr
     assert not np.array_equal(bag.read_run(tmp_path / "ovm").velocity, ra.velocity)
+
+
+def test_the_plugin_with_lag_delay_loss_and_a_mix_is_bit_identical_on_ros(plugin_env, tmp_path):
+    """The user's law under actuator lag, a delayed and lossy channel, mixed with IDM vehicles."""
+    sets = [
+        "simulation.duration=8",
+        "dynamics={tau: 0.4, accel_max: .inf, decel_max: .inf}",
+        "network.predecessor={delay: 0.2, jitter: 0.1, loss: 0.2}",
+        "network.seed=2",
+        "vehicles.mix={model: {type: idm, T: 1.0}, fraction: 0.3, seed: 1}",
+    ]
+    args = [a for s in sets for a in ("--set", s)]
+    a, b = tmp_path / "inprocess", tmp_path / "ros"
+    got = platoon_cli("run", str(SCENARIO), *args, "--backend", "inprocess", "--out", str(a), env=plugin_env)
+    assert got.returncode == 0, got.stderr
+    got = platoon_cli(
+        "run",
+        str(SCENARIO),
+        *args,
+        "--vehicles-per-process",
+        "4",
+        "--out",
+        str(b),
+        "--no-progress",
+        env=plugin_env,
+        timeout=300,
+    )
+    assert got.returncode == 0, got.stderr
+    ra, rb = bag.read_run(a), bag.read_run(b)
+    assert ra.complete and rb.complete and ra.position.shape == (81, 12)
+    assert {o["model"]["type"] for o in ra.scenario["vehicles"]["overrides"]} == {"idm"}
+    for name in ("position", "velocity", "acceleration"):
+        assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
+    plain = platoon_cli(
+        "run",
+        str(SCENARIO),
+        "--set",
+        "simulation.duration=8",
+        "--backend",
+        "inprocess",
+        "--out",
+        str(tmp_path / "p"),
+        env=plugin_env,
+    )
+    assert plain.returncode == 0, plain.stderr
+    assert not np.array_equal(bag.read_run(tmp_path / "p").acceleration, ra.acceleration)  # the impairments acted
