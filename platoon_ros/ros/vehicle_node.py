@@ -221,7 +221,8 @@ class VehicleController(intake.GuardedInputs):
                 return
             seen[k] = held
         if law != self.own_law and self.own_memory:  # its own law's state runs on, as in the engine
-            vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, acceleration=own_acc, memory=self.memory)
+            own = {"acceleration": own_acc, "last_command": self.last_command, "memory": self.memory}
+            vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, **own)
         acc = vehicle_model.command(
             self.p,
             self.vehicle_id,
