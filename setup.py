@@ -15,6 +15,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/paper", glob("config/paper/*.yaml")),
+        ("share/" + package_name + "/config/experiments", glob("config/experiments/*.yaml")),
         ("share/" + package_name + "/msg", glob("msg_schemas/msg/*.msg")),
     ],
     install_requires=["setuptools"],

@@ -71,7 +71,7 @@ def series(scenario: dict, time, position, velocity, acceleration) -> Series:
     return Series(
         name=str(scenario.get("name", "")),
         model=scenario["model"]["type"],
-        a=float(scenario["model"]["a"]),
+        a=float(scenario["model"].get("a", math.nan)),  # laws without a sensitivity (idm, acc, ...): NaN
         b=float(scenario["model"].get("b", 0.0)),
         road=scenario["road"]["type"],
         time=np.asarray(time, dtype=float),

@@ -19,6 +19,7 @@ COMMANDS = [
     "platoon_ros.commands.bag",
     "platoon_ros.commands.analyze",
     "platoon_ros.commands.paper",
+    "platoon_ros.commands.experiments",
     "platoon_ros.commands.record",
     "platoon_ros.commands.replay",
     "platoon_ros.commands.stability",

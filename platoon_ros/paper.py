@@ -165,14 +165,19 @@ class PaperResult:
 # --- running ---------------------------------------------------------------------------
 
 
-def paper_config_dir() -> Path:
-    """``config/paper`` of this checkout, or of the installed package's share directory."""
-    here = Path(__file__).resolve().parents[1] / "config" / "paper"
+def config_dir(sub: str) -> Path:
+    """``config/<sub>`` of this checkout, or of the installed package's share directory."""
+    here = Path(__file__).resolve().parents[1] / "config" / sub
     if here.is_dir():
         return here
     from ament_index_python.packages import get_package_share_directory
 
-    return Path(get_package_share_directory("platoon_ros")) / "config" / "paper"
+    return Path(get_package_share_directory("platoon_ros")) / "config" / sub
+
+
+def paper_config_dir() -> Path:
+    """``config/paper`` of this checkout, or of the installed package's share directory."""
+    return config_dir("paper")
 
 
 def load_scenarios(config_dir: Path) -> dict[str, dict]:

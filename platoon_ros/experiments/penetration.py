@@ -1,0 +1,173 @@
+"""Penetration rate: P-OVM vehicles mixed into OVM traffic on the paper's ring, fractions 0, 0.1 ... 1.
+
+Scenario: ``config/experiments/penetration_povm_in_ovm.yaml`` with ``vehicles.mix.fraction`` set per
+run (placement ``even``). The simulated growth rate (``analysis.growth_rate``) is set beside the
+linear verdict. ``model.linear`` covers homogeneous platoons only today; for a mix this module
+linearises the OVM/P-OVM ring itself (:func:`ov_mix_max_real`), and uses ``model.linear`` wherever it answers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from platoon_ros import analysis
+from platoon_ros.experiments.common import Check, Outcome, fmt, linear_analysis, load, run_and_read
+from platoon_ros.model.spec import Scenario
+
+NAME = "penetration"
+SCENARIO = "penetration_povm_in_ovm"
+FRACTIONS = tuple(round(0.1 * k, 1) for k in range(11))
+QUICK_FRACTIONS = (0.0, 0.5, 1.0)
+
+
+def run_name(fraction: float) -> str:
+    return f"penetration_f{round(100 * fraction):03d}"
+
+
+def scenarios(quick: bool) -> dict[str, dict]:
+    return {
+        run_name(f): load(SCENARIO, [f"vehicles.mix.fraction={f!r}"], rename=run_name(f))
+        for f in (QUICK_FRACTIONS if quick else FRACTIONS)
+    }
+
+
+def povm_ids(s: dict) -> list[int]:
+    """The vehicles that run P-OVM (the resolved mix, an explicit override)."""
+    return sorted(i for o in Scenario.from_dict(s).vehicles.overrides if o.model.type == "povm" for i in o.ids)
+
+
+def ov_mix_max_real(a: float, v_prime: float, n: int, povm: list[int]) -> float:
+    """Largest real part of the linearised OVM/P-OVM ring about the uniform flow, zero mode removed.
+
+    Deviations y_i, w_i; OVM: w_i' = a V' (y_{i+1} - y_i) - a w_i; P-OVM: a V' (y_N - y_i) / (N - i) - a w_i
+    (vehicle N, the ring leader, follows vehicle 1 by OVM: y_{N+1} = y_1)."""
+    K = np.zeros((n, n))
+    for i in range(1, n + 1):
+        r = i - 1
+        if i in povm and i < n:
+            K[r, n - 1] += a * v_prime / (n - i)
+            K[r, r] -= a * v_prime / (n - i)
+        else:
+            K[r, i % n] += a * v_prime
+            K[r, r] -= a * v_prime
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [K, -a * np.eye(n)]])
+    ev = np.linalg.eigvals(A)
+    ev = np.delete(ev, int(np.argmin(np.abs(ev))))  # the translation mode (eigenvalue 0)
+    return float(ev.real.max())
+
+
+def linear_verdict(s: dict) -> tuple[float, str]:
+    """(largest real part [1/s], which analysis gave it) for one penetration scenario."""
+    lin = linear_analysis(s)
+    if lin.available:
+        return lin.analysis.max_real, "model.linear"
+    from platoon_ros.model.optimal_velocity import make_optimal_velocity
+
+    sc = Scenario.from_dict(s)
+    V = make_optimal_velocity(s["optimal_velocity"], sc.vehicles.length)
+    vp = float(V.derivative(sc.road.length / sc.vehicles.count))
+    return ov_mix_max_real(float(sc.model.params["a"]), vp, sc.vehicles.count, povm_ids(s)), "OVM/P-OVM mix"
+
+
+def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
+    from platoon_ros.plots import research
+
+    sc = scenarios(quick)
+    series = run_and_read(sc, out / "bags" / NAME, backend, progress)
+    rows = []
+    for name, s in sc.items():
+        m = analysis.analyze(series[name])
+        lin, how = linear_verdict(s)
+        sim = analysis.stability(m["growth_rate_per_s"])
+        rows.append(
+            {
+                "fraction": _fraction(name),
+                "povm_vehicles": povm_ids(s),
+                "growth_rate_per_s": m["growth_rate_per_s"],
+                "simulation_verdict": {True: "stable", False: "unstable", None: "neutral"}[sim],
+                "linear_max_real_per_s": lin,
+                "linear_verdict": "stable" if lin < -1e-9 else "unstable" if lin > 1e-9 else "neutral",
+                "linear_from": how,
+                "headway_std_m": m["headway_std_m"],
+            }
+        )
+    x = [r["fraction"] for r in rows]
+    figures = {
+        "growth": research.series_against(
+            x,
+            [
+                (
+                    "growth rate [1/s]",
+                    {
+                        "simulation (fit of the deviation energy)": [r["growth_rate_per_s"] for r in rows],
+                        r"linear: max $\mathrm{Re}\,\lambda$": [r["linear_max_real_per_s"] for r in rows],
+                    },
+                ),
+            ],
+            out / "figures" / NAME / "growth_rate",
+            "fraction of P-OVM vehicles among 1..N-1",
+            "P-OVM in OVM traffic, paper ring (N = 12, a = 0.8): growth rate",
+        )
+    }
+    agree = [r for r in rows if r["simulation_verdict"] != "neutral"]
+    mismatched = [r["fraction"] for r in agree if r["simulation_verdict"] != r["linear_verdict"]]
+    first_stable = next((r["fraction"] for r in rows if r["linear_verdict"] == "stable"), None)
+    checks = [
+        Check(
+            "OVM alone (fraction 0) is unstable on the paper's ring at a = 0.8 (simulation)",
+            rows[0]["simulation_verdict"] == "unstable",
+        ),
+        Check(
+            "P-OVM on every follower (fraction 1) is stable (simulation)", rows[-1]["simulation_verdict"] == "stable"
+        ),
+        Check(
+            "the simulated growth rate has the linear verdict's sign at every fraction where it is not neutral",
+            not mismatched,
+        ),
+    ]
+    md = [
+        "The paper's ring (N = 12, L = 264 m, cosine V, a = 0.8, where OVM is unstable) with a fraction of "
+        "the vehicles 1..N-1 running P-OVM (`vehicles.mix`, placement `even`). The growth rate is half "
+        "the fitted slope of the log deviation energy over t >= 10 s (`analysis.growth_rate`; neutral within "
+        f"{analysis.NEUTRAL_RATE:g} 1/s); the initial perturbation is 0.01 m so the motion stays linear.",
+        "",
+        "| fraction | P-OVM vehicles | simulated growth [1/s] | simulation | linear max Re [1/s] | linear | linear from |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        md.append(
+            f"| {r['fraction']:.1f} | {', '.join(map(str, r['povm_vehicles'])) or '-'} | {fmt(r['growth_rate_per_s'], 4)} "
+            f"| {r['simulation_verdict']} | {r['linear_max_real_per_s']:.4f} | {r['linear_verdict']} | {r['linear_from']} |"
+        )
+    md += [
+        "",
+        f"The linear analysis first finds the ring stable at fraction {fmt(first_stable, 1)}. "
+        + (
+            "Simulation and linear analysis agree on every fraction."
+            if not mismatched
+            else f"They disagree at fraction(s) {', '.join(f'{f:.1f}' for f in mismatched)}."
+        ),
+        "",
+    ]
+    disagreements = []
+    if mismatched:
+        disagreements.append(
+            "The simulated growth rate and the linear verdict differ at fraction(s) "
+            + ", ".join(f"{f:.1f}" for f in mismatched)
+            + "."
+        )
+    neutral = [r["fraction"] for r in rows if r["simulation_verdict"] == "neutral"]
+    if neutral:
+        disagreements.append(
+            "At fraction(s) " + ", ".join(f"{f:.1f}" for f in neutral) + " the simulated growth rate is within the "
+            "neutral band, so the simulation gives no verdict there."
+        )
+    numbers = {"rows": rows}
+    return Outcome(NAME, "Penetration rate: P-OVM in OVM traffic", numbers, figures, md, checks, disagreements)
+
+
+def _fraction(name: str) -> float:
+    return int(name.rsplit("_f", 1)[1]) / 100.0

@@ -1,0 +1,132 @@
+"""The ring-road wave: 22 IDM drivers on a 230 m ring form a stop-and-go wave (Sugiyama et al.
+2008); one FollowerStopper vehicle (Stern et al. 2018) keeps it from forming.
+
+Scenarios: ``config/experiments/ring_wave_idm.yaml`` and ``ring_wave_follower_stopper.yaml``. The
+statistic is the field experiment's: the standard deviation of every vehicle's velocity pooled
+over an interval, here the last third of the run (after the wave has formed).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from platoon_ros.experiments.common import Check, Outcome, fmt, linear_analysis, run_and_read, velocity_mean
+from platoon_ros.experiments.common import load, velocity_std
+
+NAME = "ring_wave"
+HUMAN, AUTOMATED = "ring_wave_idm", "ring_wave_follower_stopper"
+QUICK_DURATION = 300.0  # s: the wave has formed by about 200 s
+WAVE_STD = 1.0  # m/s: a pooled velocity std above this is a stop-and-go wave
+STOPPED = 0.5  # m/s: a wave in which some vehicle drops below this is stop-and-go
+DISSIPATED_STD = 0.1  # m/s: below this the flow is smooth
+STERN_REDUCTION = 0.808  # Stern et al. 2018: velocity std down by up to 80.8 % with the AV in control
+
+
+def scenarios(quick: bool) -> dict[str, dict]:
+    extra = [f"simulation.duration={QUICK_DURATION}"] if quick else []
+    return {n: load(n, extra) for n in (HUMAN, AUTOMATED)}
+
+
+def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
+    from platoon_ros.plots import research, runs
+
+    sc = scenarios(quick)
+    series = run_and_read(sc, out / "bags" / NAME, backend, progress)
+    human, auto = series[HUMAN], series[AUTOMATED]
+    duration = float(human.time[-1])
+    start = duration * 2.0 / 3.0
+    std_h, std_a = velocity_std(human, start), velocity_std(auto, start)
+    reduction = 1.0 - std_a / std_h if std_h > 0 else None
+    win = human.time >= start - 1e-9
+    lin = linear_analysis(sc[HUMAN])
+    numbers = {
+        "window_s": [start, duration],
+        "velocity_std_mps": {"idm": std_h, "idm_with_follower_stopper": std_a},
+        "velocity_mean_mps": {
+            "idm": velocity_mean(human, start),
+            "idm_with_follower_stopper": velocity_mean(auto, start),
+        },
+        "min_velocity_mps": {
+            "idm": float(human.velocity[win].min()),
+            "idm_with_follower_stopper": float(auto.velocity[win].min()),
+        },
+        "reduction": reduction,
+        "source_reduction": STERN_REDUCTION,
+        "linear_idm_ring": None
+        if not lin.available
+        else {
+            "max_real_per_s": lin.analysis.max_real,
+            "verdict": lin.analysis.verdict,
+            "spectral_radius": lin.analysis.spectral_radius,
+            "discrete_growth_per_s": lin.analysis.discrete_growth,
+            "equilibrium_velocity_mps": lin.analysis.equilibrium.velocity,
+        },
+    }
+    fig_dir = out / "figures" / NAME
+    figures = {
+        "heatmap": research.headway_heatmaps(
+            [(human, "22 IDM drivers"), (auto, "21 IDM drivers + 1 FollowerStopper (vehicle 1)")],
+            fig_dir / "headway_heatmap",
+            "Ring-road wave: headway of every vehicle over time",
+        ),
+        "space_time_idm": runs.space_time(human, fig_dir / "space_time_idm", "22 IDM drivers on a 230 m ring"),
+        "space_time_fs": runs.space_time(auto, fig_dir / "space_time_follower_stopper", "with one FollowerStopper"),
+    }
+    wave = std_h > WAVE_STD and numbers["min_velocity_mps"]["idm"] < STOPPED
+    checks = [
+        Check(
+            f"22 IDM drivers on the 230 m ring form a stop-and-go wave (pooled velocity std > {WAVE_STD:g} m/s "
+            f"and some vehicle below {STOPPED:g} m/s, t >= {start:g} s)",
+            wave,
+        ),
+        Check(
+            f"one FollowerStopper vehicle keeps the flow smooth (pooled velocity std < {DISSIPATED_STD:g} m/s)",
+            std_a < DISSIPATED_STD,
+        ),
+    ]
+    if lin.available:
+        checks.append(
+            Check(
+                "the linearised IDM ring is unstable (it predicts the wave)",
+                lin.analysis.verdict == "unstable",
+            )
+        )
+    v_h, v_a = numbers["velocity_mean_mps"]["idm"], numbers["velocity_mean_mps"]["idm_with_follower_stopper"]
+    disagreements = [
+        "Stern et al. switched the automated vehicle on after the wave had formed; here it drives "
+        "from t = 0 (a scenario cannot switch a vehicle's controller mid-run), so the wave never forms "
+        "rather than being dissipated.",
+        f"The reduction of the velocity std is {fmt(100 * reduction if reduction is not None else None, 1)} % "
+        f"here against up to {100 * STERN_REDUCTION:.1f} % in the field: the model has no driver noise, "
+        "so the controlled flow is exactly steady.",
+        f"The mean speed falls from {v_h:.2f} to {v_a:.2f} m/s: FollowerStopper cruises at v_des = 3 m/s, "
+        "below the drivers' equilibrium speed, and so sets the speed of the whole ring.",
+    ]
+    md = [
+        "Sugiyama et al. (2008) drove 22 cars on a 230 m ring: a stop-and-go wave formed without any "
+        "bottleneck. Stern et al. (2018) showed that one automated car running FollowerStopper damps it; "
+        f"they report the velocity standard deviation of all vehicles falling by up to {100 * STERN_REDUCTION:.1f} %. "
+        "Here the drivers are IDM with T = 1 s (FLOW's ring benchmark); the automated car is vehicle 1.",
+        "",
+        f"| run | pooled velocity std, t >= {start:g} s [m/s] | mean speed [m/s] | slowest vehicle [m/s] |",
+        "|---|---|---|---|",
+        f"| 22 IDM | {std_h:.3f} | {v_h:.3f} | {numbers['min_velocity_mps']['idm']:.3f} |",
+        f"| 21 IDM + FollowerStopper | {std_a:.3f} | {v_a:.3f} | "
+        f"{numbers['min_velocity_mps']['idm_with_follower_stopper']:.3f} |",
+        "",
+        f"Reduction of the velocity std: **{fmt(100 * reduction if reduction is not None else None, 1)} %** "
+        f"(field experiment: up to {100 * STERN_REDUCTION:.1f} %).",
+        "",
+    ]
+    if lin.available:
+        a = lin.analysis
+        md += [
+            f"Linear analysis of the IDM ring (`model.linear`): equilibrium speed {a.equilibrium.velocity:.3f} m/s, "
+            f"largest real part {a.max_real:.4f} 1/s ({a.verdict}), one-step spectral radius "
+            f"{fmt(a.spectral_radius, 6)} (growth {fmt(a.discrete_growth, 4)} 1/s).",
+            "",
+        ]
+    else:
+        md += [f"Linear analysis of the IDM ring: not available ({lin.note}).", ""]
+    return Outcome(NAME, "Ring-road wave (Sugiyama 2008, Stern 2018)", numbers, figures, md, checks, disagreements)
