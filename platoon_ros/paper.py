@@ -222,7 +222,7 @@ def make_figures(
 ) -> tuple[dict[str, list[Path]], list[str]]:
     """Every figure of :data:`FIGURES` under ``fig_dir``; (paths by figure id, ids that could not be drawn)."""
     from platoon_ros.model.optimal_velocity import make_optimal_velocity
-    from platoon_ros.plots import runs
+    from platoon_ros.plots import research, runs
 
     paths: dict[str, list[Path]] = {}
     missing: list[str] = []
@@ -231,6 +231,10 @@ def make_figures(
         if spec.kind == "headway":
             panels = [(series[r], lbl) for r, lbl in zip(spec.runs, spec.labels)]
             paths[spec.id] = runs.headway_surfaces(panels, stem, f"Figure {spec.id}: {spec.caption}")
+            # the same headways as a heat map (not in the paper; easier to read than the surfaces)
+            paths[spec.id] += research.headway_heatmaps(
+                panels, fig_dir / f"fig_{spec.id}_heatmap", f"Figure {spec.id} as a heat map: {spec.caption}"
+            )
         elif spec.kind == "velocity":
             panels = [(series[r], lbl) for r, lbl in zip(spec.runs, spec.labels)]
             paths[spec.id] = runs.velocity_profiles(panels, VELOCITY_VEHICLE, stem, f"Figure {spec.id}: {spec.caption}")

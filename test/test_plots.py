@@ -43,12 +43,15 @@ def test_headway_surfaces_four_panels(tmp_path, ring):
     paths = runs.headway_surfaces(
         [(ring, "OVM a = 0.8"), (other, "P-OVM a = 0.8"), (ring, "c"), (other, "d")], tmp_path / "surf", "Figure X"
     )
-    _check(paths, "headway h_i [m]", "time t [s]", "vehicle i", "OVM a = 0.8", "P-OVM a = 0.8", "Figure X")
+    _check(paths, "headway $h_i$ [m]", "time t [s]", "vehicle i", "OVM a = 0.8", "P-OVM a = 0.8", "Figure X")
 
 
 def test_velocity_profile_of_a_chosen_vehicle(tmp_path, ring):
     _check(
-        runs.velocity_profiles([(ring, "run")], 6, tmp_path / "v6"), "velocity v_6 [m/s]", "time t [s]", "equilibrium"
+        runs.velocity_profiles([(ring, "run")], 6, tmp_path / "v6"),
+        "velocity $v_{6}$ [m/s]",
+        "time t [s]",
+        "equilibrium",
     )
     with pytest.raises(ValueError, match="vehicle 13"):
         runs.velocity_profiles([(ring, "run")], 13, tmp_path / "bad")
@@ -97,3 +100,141 @@ def test_demo_ends_with_the_analysis_summary_and_the_plot_paths(tmp_path):
 
         _check([Path(p), Path(p).with_suffix(".svg")])
     assert r.stdout.rstrip().splitlines()[-1].strip() == pngs[-1]  # the plot paths end the output
+
+
+# --- the research figures: rendered labels, no overlaps -----------------------------------------
+
+import re  # noqa: E402
+
+from matplotlib.text import Text  # noqa: E402
+
+from platoon_ros.plots import research  # noqa: E402
+
+
+def _texts(fig) -> list[Text]:
+    """Every text drawn: titles, axis and colour-bar labels, legends, and the tick labels of the ticks
+    inside each axis' view (matplotlib keeps invisible off-view ticks as Text too)."""
+    fig.canvas.draw()
+    ticks, shown = set(), []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            span = (hi - lo) * 1e-9
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                labels = (tick.label1, tick.label2)
+                ticks.update(id(t) for t in labels)
+                if ax.get_visible() and lo - span <= tick.get_loc() <= hi + span:
+                    shown += [t for t in labels if t.get_visible() and t.get_text().strip()]
+    others = [
+        t
+        for t in fig.findobj(Text)
+        if id(t) not in ticks and t.get_visible() and t.get_text().strip() and (t.axes is None or t.axes.get_visible())
+    ]
+    return others + shown
+
+
+def _outside_math(text: str) -> str:
+    return re.sub(r"\$[^$]*\$", "", text)
+
+
+def _capture(monkeypatch) -> list:
+    """Keep every figure the research module saves, drawn, with its text boxes (the real save still runs)."""
+    seen = []
+    real = research.save
+
+    def keep(fig, stem):
+        texts = _texts(fig)
+        seen.append([(t.get_text(), t.get_window_extent()) for t in texts])
+        return real(fig, stem)
+
+    monkeypatch.setattr(research, "save", keep)
+    return seen
+
+
+def _assert_readable(boxes) -> None:
+    for text, _ in boxes:
+        assert "_{" not in _outside_math(text), f"unrendered subscript in {text!r}"
+        assert not re.search(r"\b[a-zA-Z]_[a-zA-Z0-9]\b", _outside_math(text)), f"literal subscript in {text!r}"
+    for n, (t1, b1) in enumerate(boxes):
+        for t2, b2 in boxes[n + 1 :]:
+            overlap_w = min(b1.x1, b2.x1) - max(b1.x0, b2.x0)
+            overlap_h = min(b1.y1, b2.y1) - max(b1.y0, b2.y0)
+            assert overlap_w <= 1.0 or overlap_h <= 1.0, f"{t1!r} overlaps {t2!r}"
+
+
+def test_heatmaps_four_panels_render_without_overlaps(tmp_path, ring, monkeypatch):
+    seen = _capture(monkeypatch)
+    other = _series("sim1_1_povm_a0p8.yaml")
+    panels = [(ring, "OVM a = 0.8"), (other, "P-OVM a = 0.8"), (ring, "OVM again"), (other, "P-OVM again")]
+    paths = research.headway_heatmaps(panels, tmp_path / "heat", "four heat maps")
+    _check(paths, "headway $h_i$ [m]", "time $t$ [s]", "vehicle $i$", "OVM a = 0.8", "four heat maps")
+    paths = research.headway_heatmaps(panels, tmp_path / "heat2", "own scales", shared_scale=False)
+    _check(paths, "own scales")
+    for boxes in seen:
+        _assert_readable(boxes)
+    labels = [t for t, _ in seen[0]]
+    assert labels.count("headway $h_i$ [m]") == 1  # one shared colour bar
+    assert [t for t, _ in seen[1]].count("headway $h_i$ [m]") == 4
+
+
+def test_the_heat_map_colours_are_the_headways(tmp_path, ring, monkeypatch):
+    """The one panel's colour mesh holds exactly the run's headways (vehicle by time), bit for bit."""
+    from matplotlib.collections import QuadMesh
+
+    figs = []
+    real = research.save
+    monkeypatch.setattr(research, "save", lambda fig, stem: (figs.append(fig), real(fig, stem))[1])
+    research.headway_heatmaps([(ring, "x")], tmp_path / "one")
+    (mesh,) = [c for c in figs[0].axes[0].collections if isinstance(c, QuadMesh)]
+    stride = max(1, ring.time.size // research.HEATMAP_COLUMNS)
+    expected = ring.headway[::stride].T  # rows: vehicles 1..N, columns: time
+    got = np.asarray(mesh.get_array()).reshape(expected.shape)
+    assert np.array_equal(got, expected)
+    assert float(expected.max() - expected.min()) > 1.0  # the unstable OVM ring: the map has contrast
+
+
+def test_spectra_gamma_amplification_and_series_figures(tmp_path, monkeypatch):
+    seen = _capture(monkeypatch)
+    lam = np.array([-0.5 + 1j, -0.5 - 1j, 0.1 + 0.3j])
+    mu = np.exp(lam * 0.1)
+    _check(
+        research.eigenvalue_spectra({"a": (lam, mu), "b": (lam * 2, None)}, tmp_path / "eig", 0.1, "spectra"),
+        r"$\mathrm{Re}\,\lambda$ [1/s]",
+        "spectra",
+    )
+    w = np.geomspace(0.01, 10, 50)
+    _check(
+        research.gamma_curves({"ovm": (w, 1 / (1 + w)), "x": (w, 1 + 0 * w)}, tmp_path / "g"), r"$|\Gamma(i\omega)|$"
+    )
+    _check(
+        research.amplification_by_vehicle({"ovm": [3.0, 2.0, 1.0], "povm": [0.1, 0.5, 1.0]}, tmp_path / "amp"),
+        r"$\sigma(h_i)\, /\, \sigma(h_{N-1})$",
+    )
+    _check(
+        research.series_against([0, 0.5, 1], [("rate", {"sim": [0.1, None, -0.1]})], tmp_path / "s", "fraction"),
+        "fraction",
+    )
+    for boxes in seen:
+        _assert_readable(boxes)
+
+
+def test_overlap_check_catches_overlapping_labels():
+    """The check above fails on a figure whose panels' labels do collide (no constrained layout)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(3, 2))
+    for ax in axes.flat:
+        ax.set_xlabel("a long label for time")
+        ax.set_title("a long title of the panel")
+    boxes = [(t.get_text(), t.get_window_extent()) for t in _texts(fig)]
+    plt.close(fig)
+    with pytest.raises(AssertionError, match="overlaps"):
+        _assert_readable(boxes)
+    with pytest.raises(AssertionError, match="subscript"):
+        _assert_readable([("h_{N-1}", boxes[0][1])])
+
+
+def test_run_figures_labels_are_mathtext(tmp_path, ring):
+    paths = runs.headway_series(ring, tmp_path / "hs")
+    _check(paths, "headway $h_i$ [m]", "$h_{1}$")
+    assert "headway h_i" not in paths[1].read_text()

@@ -39,11 +39,12 @@ def povm_ids(s: dict) -> list[int]:
     return sorted(i for o in Scenario.from_dict(s).vehicles.overrides if o.model.type == "povm" for i in o.ids)
 
 
-def ov_mix_max_real(a: float, v_prime: float, n: int, povm: list[int]) -> float:
-    """Largest real part of the linearised OVM/P-OVM ring about the uniform flow, zero mode removed.
+def ov_mix_matrices(a: float, v_prime: float, n: int, povm: list[int], dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linearised OVM/P-OVM ring about the uniform flow: (continuous A, the engine's one-step map P).
 
     Deviations y_i, w_i; OVM: w_i' = a V' (y_{i+1} - y_i) - a w_i; P-OVM: a V' (y_N - y_i) / (N - i) - a w_i
-    (vehicle N, the ring leader, follows vehicle 1 by OVM: y_{N+1} = y_1)."""
+    (vehicle N, the ring leader, follows vehicle 1 by OVM: y_{N+1} = y_1). The engine's step: forward
+    Euler velocity, Heun position: w' = w + dt u, y' = y + dt w + dt^2 u / 2."""
     K = np.zeros((n, n))
     for i in range(1, n + 1):
         r = i - 1
@@ -53,10 +54,26 @@ def ov_mix_max_real(a: float, v_prime: float, n: int, povm: list[int]) -> float:
         else:
             K[r, i % n] += a * v_prime
             K[r, r] -= a * v_prime
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [K, -a * np.eye(n)]])
-    ev = np.linalg.eigvals(A)
-    ev = np.delete(ev, int(np.argmin(np.abs(ev))))  # the translation mode (eigenvalue 0)
-    return float(ev.real.max())
+    eye = np.eye(n)
+    A = np.block([[np.zeros((n, n)), eye], [K, -a * eye]])
+    P = np.block([[eye + 0.5 * dt * dt * K, (dt - 0.5 * dt * dt * a) * eye], [dt * K, (1.0 - a * dt) * eye]])
+    return A, P
+
+
+def without_translation(ev: np.ndarray, value: float) -> np.ndarray:
+    """The eigenvalues without the ring's translation mode (the one nearest ``value``: 0, or 1 for the map)."""
+    return np.delete(ev, int(np.argmin(np.abs(ev - value))))
+
+
+def ov_mix_spectra(s: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(continuous eigenvalues, one-step eigenvalues) of a penetration scenario, translation mode removed."""
+    from platoon_ros.model.optimal_velocity import make_optimal_velocity
+
+    sc = Scenario.from_dict(s)
+    V = make_optimal_velocity(s["optimal_velocity"], sc.vehicles.length)
+    vp = float(V.derivative(sc.road.length / sc.vehicles.count))
+    A, P = ov_mix_matrices(float(sc.model.params["a"]), vp, sc.vehicles.count, povm_ids(s), sc.simulation.dt)
+    return without_translation(np.linalg.eigvals(A), 0.0), without_translation(np.linalg.eigvals(P), 1.0)
 
 
 def linear_verdict(s: dict) -> tuple[float, str]:
@@ -64,12 +81,7 @@ def linear_verdict(s: dict) -> tuple[float, str]:
     lin = linear_analysis(s)
     if lin.available:
         return lin.analysis.max_real, "model.linear"
-    from platoon_ros.model.optimal_velocity import make_optimal_velocity
-
-    sc = Scenario.from_dict(s)
-    V = make_optimal_velocity(s["optimal_velocity"], sc.vehicles.length)
-    vp = float(V.derivative(sc.road.length / sc.vehicles.count))
-    return ov_mix_max_real(float(sc.model.params["a"]), vp, sc.vehicles.count, povm_ids(s)), "OVM/P-OVM mix"
+    return float(ov_mix_spectra(s)[0].real.max()), "OVM/P-OVM mix"
 
 
 def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
@@ -112,6 +124,10 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             "P-OVM in OVM traffic, paper ring (N = 12, a = 0.8): growth rate",
         )
     }
+    spectra = {f"fraction {_fraction(n):.1f}": ov_mix_spectra(sc[n]) for n in sc if _fraction(n) in (0.0, 0.5, 1.0)}
+    figures["spectra"] = research.eigenvalue_spectra(
+        spectra, out / "figures" / NAME / "eigenvalues", 0.1, "P-OVM in OVM traffic on the paper ring: eigenvalues"
+    )
     agree = [r for r in rows if r["simulation_verdict"] != "neutral"]
     mismatched = [r["fraction"] for r in agree if r["simulation_verdict"] != r["linear_verdict"]]
     first_stable = next((r["fraction"] for r in rows if r["linear_verdict"] == "stable"), None)
@@ -134,13 +150,15 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         "the fitted slope of the log deviation energy over t >= 10 s (`analysis.growth_rate`; neutral within "
         f"{analysis.NEUTRAL_RATE:g} 1/s); the initial perturbation is 0.01 m so the motion stays linear.",
         "",
-        "| fraction | P-OVM vehicles | simulated growth [1/s] | simulation | linear max Re [1/s] | linear | linear from |",
+        "| fraction | P-OVM vehicles | simulated growth [1/s] | simulation | linear max Re [1/s] | linear "
+        "| linear from |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
-            f"| {r['fraction']:.1f} | {', '.join(map(str, r['povm_vehicles'])) or '-'} | {fmt(r['growth_rate_per_s'], 4)} "
-            f"| {r['simulation_verdict']} | {r['linear_max_real_per_s']:.4f} | {r['linear_verdict']} | {r['linear_from']} |"
+            f"| {r['fraction']:.1f} | {', '.join(map(str, r['povm_vehicles'])) or '-'} "
+            f"| {fmt(r['growth_rate_per_s'], 4)} | {r['simulation_verdict']} | {r['linear_max_real_per_s']:.4f} "
+            f"| {r['linear_verdict']} | {r['linear_from']} |"
         )
     md += [
         "",

@@ -11,8 +11,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from platoon_ros.experiments.common import Check, Outcome, fmt, linear_analysis, run_and_read, velocity_mean
-from platoon_ros.experiments.common import load, velocity_std
+from platoon_ros.experiments.common import (
+    Check,
+    Outcome,
+    fmt,
+    linear_analysis,
+    load,
+    run_and_read,
+    velocity_mean,
+    velocity_std,
+)
 
 NAME = "ring_wave"
 HUMAN, AUTOMATED = "ring_wave_idm", "ring_wave_follower_stopper"
@@ -100,8 +108,10 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         f"The reduction of the velocity std is {fmt(100 * reduction if reduction is not None else None, 1)} % "
         f"here against up to {100 * STERN_REDUCTION:.1f} % in the field: the model has no driver noise, "
         "so the controlled flow is exactly steady.",
-        f"The mean speed falls from {v_h:.2f} to {v_a:.2f} m/s: FollowerStopper cruises at v_des = 3 m/s, "
-        "below the drivers' equilibrium speed, and so sets the speed of the whole ring.",
+        f"The mean speed is {v_a:.2f} m/s with FollowerStopper against {v_h:.2f} m/s in the wave and "
+        f"{numbers['linear_idm_ring']['equilibrium_velocity_mps'] if lin.available else float('nan'):.2f} m/s "
+        "in the drivers' uniform flow: FollowerStopper cruises at v_des = 3 m/s, below that equilibrium, and "
+        "so sets the speed of the whole ring (the field experiment chose v_des from the measured mean speed).",
     ]
     md = [
         "Sugiyama et al. (2008) drove 22 cars on a 230 m ring: a stop-and-go wave formed without any "

@@ -100,7 +100,9 @@ def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
     std_curves = {LABELS[law]: cells[law]["none"]["headway_std_by_vehicle_m"][:-1] for law in laws}
     figs = {
         "amplification": research.amplification_by_vehicle(
-            std_curves, fig_dir / "amplification_by_vehicle", "open road, p = 10 s: headway std relative to vehicle N-1"
+            std_curves,
+            fig_dir / "amplification_by_vehicle",
+            r"open road, p = 10 s: headway std relative to vehicle $N-1$",
         ),
         "heatmap": research.headway_heatmaps(
             [(series[run_name(law, "none")], LABELS[law]) for law in laws],
@@ -109,7 +111,7 @@ def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
             shared_scale=False,
         ),
     }
-    gammas, spectra = {}, {}
+    gammas = {}
     grid = np.geomspace(1e-2, 0.999 * math.pi / 0.1, 400)
     for law in laws:
         lin = linear_analysis(sc[run_name(law, "none")])
@@ -118,16 +120,12 @@ def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
         lm = lin.analysis.model
         pred = ls.ratios(ls.position_response(lm, grid, True))["predecessor"]
         gammas[LABELS[law]] = (grid, np.nanmax(pred, axis=1))
-        spectra[LABELS[law]] = (lin.analysis.eigenvalues, lin.analysis.discrete_eigenvalues)
     if gammas:
         figs["gamma"] = research.gamma_curves(
             gammas,
             fig_dir / "gamma_predecessor",
-            r"open road: predecessor to follower $\max_i |\Gamma_i(i\omega)|$ (discrete time)",
+            r"predecessor to follower $|\Gamma(i\omega)|$, largest over the followers (discrete time)",
             marker=2.0 * math.pi / PERIOD,
-        )
-        figs["spectra"] = research.eigenvalue_spectra(
-            spectra, fig_dir / "eigenvalues_open_road", 0.1, "open road behind a leader at 15 m/s: eigenvalues"
         )
     return figs
 
@@ -151,7 +149,7 @@ def _outcome(laws, imps, cells, figures) -> Outcome:
     for law in laws:
         row = [f"{fmt(cells[law][i]['headway_std_m'])} / {fmt(cells[law][i]['amplification'])}" for i in imps]
         hits = sum(cells[law][i]["collisions"] for i in imps)
-        md.append(f"| {LABELS[law]}{' (collisions: %d)' % hits if hits else ''} | " + " | ".join(row) + " |")
+        md.append(f"| {LABELS[law]}{f' (collisions: {hits})' if hits else ''} | " + " | ".join(row) + " |")
     md += [
         "",
         "Linear prediction (`model.linear`, no impairment): |h_1 / h_N-1| at the leader's frequency "

@@ -70,6 +70,7 @@ def amplification_by_vehicle(curves: Mapping[str, Sequence[float]], stem: str | 
         ax.plot(np.arange(1, std.size + 1), ratio, marker="o", ms=3, color=f"C{n % 10}", label=label)
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_yscale("symlog", linthresh=0.01)
+    ax.set_ylim(bottom=0.0)  # a ratio of deviations is never negative
     ax.set_xlabel(r"vehicle $i$ (the leader is $N$)")
     ax.set_ylabel(r"$\sigma(h_i)\, /\, \sigma(h_{N-1})$")
     ax.set_title(title or "amplification of the headway oscillation along the platoon")
@@ -115,6 +116,8 @@ def gamma_curves(
     for n, (label, (omega, g)) in enumerate(curves.items()):
         ax.loglog(omega, g, color=f"C{n % 10}", lw=1.3, label=label)
     ax.axhline(1.0, color="k", lw=0.8)
+    low, high = ax.get_ylim()
+    ax.set_ylim(max(low, 1e-3), high)  # below 1e-3 nothing is left to see
     if marker is not None:
         ax.axvline(marker, color="0.5", lw=0.8, ls=":")
     ax.set_xlabel(r"$\omega$ [rad/s]")

@@ -41,7 +41,7 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
         ax.plot_surface(T, K, H, cmap="viridis", linewidth=0, antialiased=False, rasterized=True)
         ax.set_xlabel("time t [s]")
         ax.set_ylabel("vehicle i")
-        ax.set_zlabel("headway h_i [m]", labelpad=1)
+        ax.set_zlabel(r"headway $h_i$ [m]", labelpad=1)
         ax.set_title(label)
         ax.view_init(elev=28, azim=-125)
         ax.set_box_aspect(None, zoom=0.8)  # room for the z label
@@ -62,7 +62,7 @@ def velocity_profiles(panels: list[tuple[Series, str]], vehicle: int, stem: str 
         ax.plot(s.time, s.velocity[:, vehicle - 1], color="C0", lw=1.2, label=f"vehicle {vehicle}")
         ax.axhline(s.equilibrium_velocity, color="0.4", lw=0.8, ls="--", label="equilibrium")
         ax.set_xlabel("time t [s]")
-        ax.set_ylabel(f"velocity v_{vehicle} [m/s]")
+        ax.set_ylabel(rf"velocity $v_{{{vehicle}}}$ [m/s]")
         ax.set_title(label)
     for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
@@ -116,10 +116,10 @@ def headway_series(s: Series, stem: str | Path, title: str = "") -> list[Path]:
     """Every considered vehicle's headway over time on one axis (a quick look at one run)."""
     fig, ax = figure(figsize=(7.0, 4.0))
     for k in s.considered:
-        ax.plot(s.time, s.headway[:, k], lw=0.9, label=f"h_{k + 1}")
+        ax.plot(s.time, s.headway[:, k], lw=0.9, label=rf"$h_{{{k + 1}}}$")
     ax.axhline(s.vehicle_length, color="C3", lw=0.8, ls=":", label="vehicle length")
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel("headway h_i [m]")
+    ax.set_ylabel(r"headway $h_i$ [m]")
     ax.set_title(title or f"headways: {s.name}")
     ax.legend(ncol=4, fontsize=7, loc="best")
     return save(fig, stem)

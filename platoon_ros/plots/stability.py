@@ -203,7 +203,7 @@ def frequency_response_figure(stem, cases, omega_max: float = 4.0, dt: float | N
         )
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("ω  (rad/s)")
-    ax.set_ylabel("head-to-tail |G(iω)| = |h₁ / h_{N-1}|")
+    ax.set_ylabel(r"head-to-tail $|G(i\omega)| = |h_1 / h_{N-1}|$")
     ax.set_title(
         "open road: spacing amplification, last over first follower" + (f" (discrete time, Δt = {dt:g})" if dt else "")
     )
