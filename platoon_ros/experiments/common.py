@@ -107,7 +107,8 @@ def head_to_tail_at(result: LinearResult, omega: float) -> float | None:
 
     lm = result.analysis.model
     discrete = lm.lag_tau == 0
-    return float(ls.ratios(ls.position_response(lm, [omega], discrete))["head_to_tail"][0])
+    with np.errstate(divide="ignore", invalid="ignore"):  # a law that filters the wave out entirely: 0 / 0
+        return float(ls.ratios(ls.position_response(lm, [omega], discrete))["head_to_tail"][0])
 
 
 @dataclass(frozen=True)

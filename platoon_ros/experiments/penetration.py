@@ -21,6 +21,7 @@ NAME = "penetration"
 SCENARIO = "penetration_povm_in_ovm"
 FRACTIONS = tuple(round(0.1 * k, 1) for k in range(11))
 QUICK_FRACTIONS = (0.0, 0.5, 1.0)
+SIGN = {"unstable": 1.0, "stable": -1.0, "neutral": 0.0}
 
 
 def run_name(fraction: float) -> str:
@@ -76,12 +77,19 @@ def ov_mix_spectra(s: dict) -> tuple[np.ndarray, np.ndarray]:
     return without_translation(np.linalg.eigvals(A), 0.0), without_translation(np.linalg.eigvals(P), 1.0)
 
 
-def linear_verdict(s: dict) -> tuple[float, str]:
-    """(largest real part [1/s], which analysis gave it) for one penetration scenario."""
+def linear_rates(s: dict) -> tuple[float, float, str]:
+    """(largest real part in continuous time, the engine's discrete growth log(rho) / dt, both 1/s;
+    which analysis gave them) for one penetration scenario."""
     lin = linear_analysis(s)
     if lin.available:
-        return lin.analysis.max_real, "model.linear"
-    return float(ov_mix_spectra(s)[0].real.max()), "OVM/P-OVM mix"
+        return lin.analysis.max_real, lin.analysis.discrete_growth, "model.linear"
+    cont, disc = ov_mix_spectra(s)
+    dt = float(s["simulation"]["dt"])
+    return float(cont.real.max()), float(np.log(np.abs(disc).max()) / dt), "OVM/P-OVM mix"
+
+
+def _verdict(rate: float) -> str:
+    return "stable" if rate < -1e-9 else "unstable" if rate > 1e-9 else "neutral"
 
 
 def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
@@ -92,7 +100,7 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     rows = []
     for name, s in sc.items():
         m = analysis.analyze(series[name])
-        lin, how = linear_verdict(s)
+        cont, disc, how = linear_rates(s)
         sim = analysis.stability(m["growth_rate_per_s"])
         rows.append(
             {
@@ -100,8 +108,10 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
                 "povm_vehicles": povm_ids(s),
                 "growth_rate_per_s": m["growth_rate_per_s"],
                 "simulation_verdict": {True: "stable", False: "unstable", None: "neutral"}[sim],
-                "linear_max_real_per_s": lin,
-                "linear_verdict": "stable" if lin < -1e-9 else "unstable" if lin > 1e-9 else "neutral",
+                "linear_max_real_per_s": cont,
+                "linear_continuous_verdict": _verdict(cont),
+                "linear_discrete_growth_per_s": disc,
+                "linear_verdict": _verdict(disc),  # the engine integrates the discrete map
                 "linear_from": how,
                 "headway_std_m": m["headway_std_m"],
             }
@@ -115,13 +125,23 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
                     "growth rate [1/s]",
                     {
                         "simulation (fit of the deviation energy)": [r["growth_rate_per_s"] for r in rows],
-                        r"linear: max $\mathrm{Re}\,\lambda$": [r["linear_max_real_per_s"] for r in rows],
+                        r"linear, continuous: max $\mathrm{Re}\,\lambda$": [r["linear_max_real_per_s"] for r in rows],
+                        r"linear, the engine's map: $\ln\rho\,/\,\Delta t$": [
+                            r["linear_discrete_growth_per_s"] for r in rows
+                        ],
+                    },
+                ),
+                (
+                    "verdict (+1 unstable, -1 stable)",
+                    {
+                        "simulation": [SIGN[r["simulation_verdict"]] for r in rows],
+                        "linear (the engine's map)": [SIGN[r["linear_verdict"]] for r in rows],
                     },
                 ),
             ],
             out / "figures" / NAME / "growth_rate",
             "fraction of P-OVM vehicles among 1..N-1",
-            "P-OVM in OVM traffic, paper ring (N = 12, a = 0.8): growth rate",
+            "P-OVM in OVM traffic, paper ring (N = 12, a = 0.8): growth rate and verdict",
         )
     }
     spectra = {f"fraction {_fraction(n):.1f}": ov_mix_spectra(sc[n]) for n in sc if _fraction(n) in (0.0, 0.5, 1.0)}
@@ -150,19 +170,23 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         "the fitted slope of the log deviation energy over t >= 10 s (`analysis.growth_rate`; neutral within "
         f"{analysis.NEUTRAL_RATE:g} 1/s); the initial perturbation is 0.01 m so the motion stays linear.",
         "",
-        "| fraction | P-OVM vehicles | simulated growth [1/s] | simulation | linear max Re [1/s] | linear "
-        "| linear from |",
-        "|---|---|---|---|---|---|---|",
+        "| fraction | P-OVM vehicles | simulated growth [1/s] | simulation | linear max Re [1/s] "
+        "| linear ln(rho)/dt [1/s] | linear (discrete) | linear from |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {r['fraction']:.1f} | {', '.join(map(str, r['povm_vehicles'])) or '-'} "
             f"| {fmt(r['growth_rate_per_s'], 4)} | {r['simulation_verdict']} | {r['linear_max_real_per_s']:.4f} "
-            f"| {r['linear_verdict']} | {r['linear_from']} |"
+            f"| {r['linear_discrete_growth_per_s']:.4f} | {r['linear_verdict']} | {r['linear_from']} |"
         )
+    split = [r["fraction"] for r in rows if r["linear_continuous_verdict"] != r["linear_verdict"]]
     md += [
         "",
-        f"The linear analysis first finds the ring stable at fraction {fmt(first_stable, 1)}. "
+        "The linear verdict is the engine's one-step map (forward Euler velocity, Heun position, dt = 0.1 s), "
+        "which is what the simulation integrates; the continuous-time real part is beside it. A mixed ring is "
+        "linearised by this module (`experiments.penetration.ov_mix_matrices`), a homogeneous one by `model.linear`. "
+        f"The discrete map is first stable at fraction {fmt(first_stable, 1)}. "
         + (
             "Simulation and linear analysis agree on every fraction."
             if not mismatched
@@ -176,6 +200,11 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             "The simulated growth rate and the linear verdict differ at fraction(s) "
             + ", ".join(f"{f:.1f}" for f in mismatched)
             + "."
+        )
+    if split:
+        disagreements.append(
+            "At fraction(s) " + ", ".join(f"{f:.1f}" for f in split) + " the continuous-time linearisation says "
+            "stable but the engine's discrete map (and the simulation) grow: the time step, not the law, decides there."
         )
     neutral = [r["fraction"] for r in rows if r["simulation_verdict"] == "neutral"]
     if neutral:

@@ -118,7 +118,8 @@ def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
         if not lin.available:
             continue
         lm = lin.analysis.model
-        pred = ls.ratios(ls.position_response(lm, grid, True))["predecessor"]
+        with np.errstate(divide="ignore", invalid="ignore"):  # FollowerStopper: a zero response
+            pred = ls.ratios(ls.position_response(lm, grid, True))["predecessor"]
         gammas[LABELS[law]] = (grid, np.nanmax(pred, axis=1))
     if gammas:
         figs["gamma"] = research.gamma_curves(
@@ -169,9 +170,11 @@ def _outcome(laws, imps, cells, figures) -> Outcome:
                 mismatch.append(LABELS[law])
         md.append(
             f"| {LABELS[law]} | {fmt(c['amplification'])} | {fmt(at)} | {fmt(peak)} | "
-            f"{'-' if peak is None else ('yes' if peak <= 1.0 + 1e-9 else 'no')} | {fmt(agree)} |"
-            + ("" if at is not None else f" ({c['linear_note']})")
+            f"{'-' if peak is None else ('yes' if peak <= 1.0 + 1e-9 else 'no')} | "
+            + (fmt(agree) if at is not None else f"- ({c['linear_note']})")
+            + " |"
         )
+    md.append("")
     povm = cells.get("povm", {}).get("none")
     disagreements = []
     if povm:
