@@ -156,3 +156,22 @@ def test_full_ring_wave_forms_and_follower_stopper_removes_it(tmp_path):
     assert n["min_velocity_mps"]["idm_with_follower_stopper"] == pytest.approx(3.0, abs=1e-6)  # at v_des
     # the wave grows from the linear instability the analysis predicts
     assert n["linear_idm_ring"]["verdict"] == "unstable" and n["linear_idm_ring"]["max_real_per_s"] > 0.01
+
+
+@pytest.mark.slow
+def test_ros_backend_gives_the_in_process_numbers_bit_for_bit(tmp_path):
+    """The quick penetration experiment (mixed OVM/P-OVM rings) on the ROS graph: the same bags' states
+    and the same results.json numbers as in process."""
+    ros, local = tmp_path / "ros", tmp_path / "local"
+    r = platoon_cli(
+        "experiments", "--only", "penetration", "--quick", "--backend", "ros", "--out", str(ros), timeout=900
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = platoon_cli("experiments", "--only", "penetration", "--quick", "--out", str(local))
+    assert r.returncode == 0, r.stderr
+    a, b = (json.loads((d / "results.json").read_text())["experiments"]["penetration"] for d in (ros, local))
+    assert a["numbers"] == b["numbers"]
+    assert json.loads((ros / "results.json").read_text())["backend"] == "ros"
+    for name in ("penetration_f000", "penetration_f050", "penetration_f100"):
+        x, y = (bag.read_run(d / "bags" / "penetration" / name) for d in (ros, local))
+        assert np.array_equal(x.position, y.position) and np.array_equal(x.velocity, y.velocity)
