@@ -82,18 +82,19 @@ def linear_analysis(scenario: dict) -> LinearResult:
     V = make_optimal_velocity(scenario["optimal_velocity"], sc.vehicles.length)
     delay = {"leader": sc.network.leader.delay, "predecessor": sc.network.predecessor.delay}
     try:
-        an = linear.analyse(
-            get(sc.model.type),
-            sc.model.params,
-            V,
-            sc.vehicles.count,
-            sc.road.length if ring else None,
-            sc.simulation.dt,
-            delay,
-            sc.dynamics.tau,
-            leader_velocity=None if ring else sc.leader.v0,
-            vehicle_length=sc.vehicles.length,
-        )
+        with np.errstate(divide="ignore", invalid="ignore"):  # a law that filters a wave out entirely: 0 / 0
+            an = linear.analyse(
+                get(sc.model.type),
+                sc.model.params,
+                V,
+                sc.vehicles.count,
+                sc.road.length if ring else None,
+                sc.simulation.dt,
+                delay,
+                sc.dynamics.tau,
+                leader_velocity=None if ring else sc.leader.v0,
+                vehicle_length=sc.vehicles.length,
+            )
     except InputError as err:
         return LinearResult(None, str(err))
     return LinearResult(an)
