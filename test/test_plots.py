@@ -111,22 +111,22 @@ from matplotlib.text import Text  # noqa: E402
 from platoon_ros.plots import research  # noqa: E402
 
 
-def _texts(fig) -> list[Text]:
+def _texts(fig) -> list[tuple[Text, object]]:
     """Every text drawn: titles, axis and colour-bar labels, legends, and the tick labels of the ticks
-    inside each axis' view (matplotlib keeps invisible off-view ticks as Text too)."""
+    inside each axis' view (matplotlib keeps invisible off-view ticks as Text too), each with its panel."""
     fig.canvas.draw()
     ticks, shown = set(), []
     for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
+        for axis in (ax.xaxis, ax.yaxis) + ((ax.zaxis,) if hasattr(ax, "zaxis") else ()):
             lo, hi = sorted(axis.get_view_interval())
             span = (hi - lo) * 1e-9
             for tick in axis.get_major_ticks() + axis.get_minor_ticks():
                 labels = (tick.label1, tick.label2)
                 ticks.update(id(t) for t in labels)
                 if ax.get_visible() and lo - span <= tick.get_loc() <= hi + span:
-                    shown += [t for t in labels if t.get_visible() and t.get_text().strip()]
+                    shown += [(t, ax) for t in labels if t.get_visible() and t.get_text().strip()]
     others = [
-        t
+        (t, t.axes)
         for t in fig.findobj(Text)
         if id(t) not in ticks and t.get_visible() and t.get_text().strip() and (t.axes is None or t.axes.get_visible())
     ]
@@ -143,23 +143,48 @@ def _capture(monkeypatch) -> list:
     real = research.save
 
     def keep(fig, stem):
-        texts = _texts(fig)
-        seen.append([(t.get_text(), t.get_window_extent()) for t in texts])
+        seen.append([(t.get_text(), t.get_window_extent(), id(owner)) for t, owner in _texts(fig)])
         return real(fig, stem)
 
     monkeypatch.setattr(research, "save", keep)
     return seen
 
 
-def _assert_readable(boxes) -> None:
-    for text, _ in boxes:
+def _assert_readable(boxes, across_panels_only: bool = False) -> None:
+    """No unrendered subscript; no two texts' boxes overlapping (by more than a pixel). A 3-D panel
+    places its own rotated labels, whose upright boxes cross its ticks: ``across_panels_only`` then
+    compares only texts of different panels (boxes are (text, extent, owner axes id))."""
+    for text, *_ in boxes:
         assert "_{" not in _outside_math(text), f"unrendered subscript in {text!r}"
         assert not re.search(r"\b[a-zA-Z]_[a-zA-Z0-9]\b", _outside_math(text)), f"literal subscript in {text!r}"
-    for n, (t1, b1) in enumerate(boxes):
-        for t2, b2 in boxes[n + 1 :]:
+    for n, (t1, b1, *o1) in enumerate(boxes):
+        for t2, b2, *o2 in boxes[n + 1 :]:
+            if across_panels_only and o1 == o2:
+                continue
             overlap_w = min(b1.x1, b2.x1) - max(b1.x0, b2.x0)
             overlap_h = min(b1.y1, b2.y1) - max(b1.y0, b2.y0)
             assert overlap_w <= 1.0 or overlap_h <= 1.0, f"{t1!r} overlaps {t2!r}"
+
+
+def test_paper_multi_panel_figures_have_no_overlapping_labels(tmp_path, ring, monkeypatch):
+    """The paper's four-panel velocity profiles, headway surfaces and the OV function (2 panels)."""
+    seen = []
+    real = runs.save
+
+    def keep(fig, stem):
+        seen.append([(t.get_text(), t.get_window_extent(), id(owner)) for t, owner in _texts(fig)])
+        return real(fig, stem)
+
+    monkeypatch.setattr(runs, "save", keep)
+    other = _series("sim1_1_povm_a0p8.yaml")
+    panels = [(ring, "a = 0.4"), (other, "a = 0.8"), (ring, "a = 1.6"), (other, "a = 2.4")]
+    runs.velocity_profiles(panels, 6, tmp_path / "v", "Figure 13: Velocity profile of the 6th vehicle, OVM")
+    V = make_optimal_velocity({"type": "cosine", "h_min": 7.0, "h_max": 37.0, "v_max": 20.0}, 5.0)
+    runs.ov_function(V, tmp_path / "ov", 5.0, 60.0, "Figure f1: Optimal velocity function")
+    runs.headway_surfaces(panels, tmp_path / "h", "Figure 11: Headway profile of OVM")
+    _assert_readable(seen[0])
+    _assert_readable(seen[1])
+    _assert_readable(seen[2], across_panels_only=True)
 
 
 def test_heatmaps_four_panels_render_without_overlaps(tmp_path, ring, monkeypatch):
@@ -172,9 +197,9 @@ def test_heatmaps_four_panels_render_without_overlaps(tmp_path, ring, monkeypatc
     _check(paths, "own scales")
     for boxes in seen:
         _assert_readable(boxes)
-    labels = [t for t, _ in seen[0]]
+    labels = [t for t, *_ in seen[0]]
     assert labels.count("headway $h_i$ [m]") == 1  # one shared colour bar
-    assert [t for t, _ in seen[1]].count("headway $h_i$ [m]") == 4
+    assert [t for t, *_ in seen[1]].count("headway $h_i$ [m]") == 4
 
 
 def test_the_heat_map_colours_are_the_headways(tmp_path, ring, monkeypatch):
@@ -226,7 +251,7 @@ def test_overlap_check_catches_overlapping_labels():
     for ax in axes.flat:
         ax.set_xlabel("a long label for time")
         ax.set_title("a long title of the panel")
-    boxes = [(t.get_text(), t.get_window_extent()) for t in _texts(fig)]
+    boxes = [(t.get_text(), t.get_window_extent(), id(owner)) for t, owner in _texts(fig)]
     plt.close(fig)
     with pytest.raises(AssertionError, match="overlaps"):
         _assert_readable(boxes)

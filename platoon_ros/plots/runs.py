@@ -29,7 +29,12 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
     """3-D headway h_i(t) over vehicle and time, one surface per panel (paper figs 11, 12, 21, add1, 31-34)."""
     rows, cols = _grid(len(panels))
     fig, axes = figure(
-        nrows=rows, ncols=cols, figsize=(5.2 * cols, 4.2 * rows), subplot_kw={"projection": "3d"}, squeeze=False
+        nrows=rows,
+        ncols=cols,
+        figsize=(5.2 * cols, 4.2 * rows),
+        subplot_kw={"projection": "3d"},
+        squeeze=False,
+        layout="constrained",  # no label of one panel over another's
     )
     for ax, (s, label) in zip(axes.flat, panels):
         k = s.considered
@@ -55,7 +60,7 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
 def velocity_profiles(panels: list[tuple[Series, str]], vehicle: int, stem: str | Path, title: str = "") -> list[Path]:
     """Vehicle ``vehicle``'s velocity v(t), one panel per run (paper figs 13, 14, 22, add2)."""
     rows, cols = _grid(len(panels))
-    fig, axes = figure(nrows=rows, ncols=cols, figsize=(5.0 * cols, 3.4 * rows), squeeze=False)
+    fig, axes = figure(nrows=rows, ncols=cols, figsize=(5.0 * cols, 3.4 * rows), squeeze=False, layout="constrained")
     for ax, (s, label) in zip(axes.flat, panels):
         if not 1 <= vehicle <= s.count:
             raise InputError(f"vehicle {vehicle}: the run has vehicles 1..{s.count}")
@@ -94,7 +99,7 @@ def space_time(s: Series, stem: str | Path, title: str = "") -> list[Path]:
 
 def ov_function(V, stem: str | Path, vehicle_length: float, h_max: float, title: str = "") -> list[Path]:
     """The optimal velocity function V(h) and its fundamental diagram q = k V(1/k) (paper f1, f2)."""
-    fig, (left, right) = figure(ncols=2, figsize=(10.0, 3.8))
+    fig, (left, right) = figure(ncols=2, figsize=(10.0, 3.8), layout="constrained")
     h = np.linspace(vehicle_length, h_max, 600)
     v = np.asarray(V(h), dtype=float)
     left.plot(h, v, color="C0")
@@ -108,7 +113,7 @@ def ov_function(V, stem: str | Path, vehicle_length: float, h_max: float, title:
     right.set_ylabel("flow q [veh/h]")
     right.set_title("fundamental diagram")
     if title:
-        fig.suptitle(title, y=1.04)
+        fig.suptitle(title)
     return save(fig, stem)
 
 
