@@ -149,11 +149,15 @@ def test_full_ring_wave_forms_and_follower_stopper_removes_it(tmp_path):
     r = platoon_cli("experiments", "--only", "ring_wave", "--out", str(out), timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     n = json.loads((out / "results.json").read_text())["experiments"]["ring_wave"]["numbers"]
-    assert n["window_s"] == [400.0, 600.0]
+    assert n["window_s"] == [300.0, 600.0] and n["kick_window_s"] == [200.0, 230.0]
     assert n["velocity_std_mps"]["idm"] > 2.0  # a stop-and-go wave: about 3 m/s
     assert n["min_velocity_mps"]["idm"] < 0.1  # some vehicle stops
-    assert n["velocity_std_mps"]["idm_with_follower_stopper"] < 1e-3
-    assert n["min_velocity_mps"]["idm_with_follower_stopper"] == pytest.approx(3.0, abs=1e-6)  # at v_des
+    # vehicle 12's braking to a stop at 200 s starts a wave in the automated ring too ...
+    assert n["kick_velocity_std_mps"]["idm_with_follower_stopper"] > 0.5
+    assert n["kick_min_velocity_mps"]["idm_with_follower_stopper"] < 0.1
+    # ... which FollowerStopper dissipates
+    assert n["velocity_std_mps"]["idm_with_follower_stopper"] < 0.01
+    assert n["min_velocity_mps"]["idm_with_follower_stopper"] == pytest.approx(3.0, abs=0.05)  # at v_des
     # the wave grows from the linear instability the analysis predicts
     assert n["linear_idm_ring"]["verdict"] == "unstable" and n["linear_idm_ring"]["max_real_per_s"] > 0.01
 

@@ -14,4 +14,7 @@ leader: {type: ring_follow}
 initial:
   headway: 10.454545454545455
   perturbation: {position: [0.0, 1.0], velocity: [0.0, 0.0], seed: 1}
+# At t = 200 s vehicle 12 brakes at 1.5 m/s^2 for 2 s, to a stop: the wave the automated car must dissipate.
+disturbances:
+  - {time: 200.0, vehicle: 12, acceleration: -1.5, duration: 2.0}
 simulation: {dt: 0.1, duration: 600.0}

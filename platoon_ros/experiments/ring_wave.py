@@ -1,9 +1,10 @@
 """The ring-road wave: 22 IDM drivers on a 230 m ring form a stop-and-go wave (Sugiyama et al.
-2008); one FollowerStopper vehicle (Stern et al. 2018) keeps it from forming.
+2008); one FollowerStopper vehicle (Stern et al. 2018) dissipates it.
 
-Scenarios: ``config/experiments/ring_wave_idm.yaml`` and ``ring_wave_follower_stopper.yaml``. The
-statistic is the field experiment's: the standard deviation of every vehicle's velocity pooled
-over an interval, here the last third of the run (after the wave has formed).
+Scenarios: ``config/experiments/ring_wave_idm.yaml`` and ``ring_wave_follower_stopper.yaml``; in both,
+vehicle 12 brakes to a stop at t = 200 s (a disturbance), so the automated ring has a stop-and-go wave
+to dissipate. The statistic is the field experiment's: the standard deviation of every vehicle's
+velocity pooled over an interval: just after the braking ([200, 230] s) and late (t >= 300 s).
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ from platoon_ros.experiments.common import (
 
 NAME = "ring_wave"
 HUMAN, AUTOMATED = "ring_wave_idm", "ring_wave_follower_stopper"
-QUICK_DURATION = 300.0  # s: the wave has formed by about 200 s
+QUICK_DURATION = 400.0  # s: the braking at 200 s and 200 s after it
+KICK = (200.0, 230.0)  # s: the 30 s after vehicle 12 brakes to a stop (the disturbance in both files)
+LATE = 300.0  # s: the late window starts here (the drivers' own wave has formed by about 250 s)
 WAVE_STD = 1.0  # m/s: a pooled velocity std above this is a stop-and-go wave
 STOPPED = 0.5  # m/s: a wave in which some vehicle drops below this is stop-and-go
 DISSIPATED_STD = 0.1  # m/s: below this the flow is smooth
@@ -43,14 +46,19 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     series = run_and_read(sc, out / "bags" / NAME, backend, progress)
     human, auto = series[HUMAN], series[AUTOMATED]
     duration = float(human.time[-1])
-    start = duration * 2.0 / 3.0
+    start = LATE
     std_h, std_a = velocity_std(human, start), velocity_std(auto, start)
+    kick_h, kick_a = velocity_std(human, *KICK), velocity_std(auto, *KICK)
+    in_kick = (auto.time >= KICK[0] - 1e-9) & (auto.time <= KICK[1] + 1e-9)
     reduction = 1.0 - std_a / std_h if std_h > 0 else None
     win = human.time >= start - 1e-9
     lin = linear_analysis(sc[HUMAN])
     numbers = {
         "window_s": [start, duration],
         "velocity_std_mps": {"idm": std_h, "idm_with_follower_stopper": std_a},
+        "kick_window_s": list(KICK),
+        "kick_velocity_std_mps": {"idm": kick_h, "idm_with_follower_stopper": kick_a},
+        "kick_min_velocity_mps": {"idm_with_follower_stopper": float(auto.velocity[in_kick].min())},
         "velocity_mean_mps": {
             "idm": velocity_mean(human, start),
             "idm_with_follower_stopper": velocity_mean(auto, start),
@@ -89,7 +97,13 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             wave,
         ),
         Check(
-            f"one FollowerStopper vehicle keeps the flow smooth (pooled velocity std < {DISSIPATED_STD:g} m/s)",
+            f"with FollowerStopper the braking at {KICK[0]:g} s still starts a stop-and-go wave (pooled velocity "
+            f"std > {WAVE_STD / 2:g} m/s and a vehicle below {STOPPED:g} m/s in [{KICK[0]:g}, {KICK[1]:g}] s)",
+            kick_a > WAVE_STD / 2 and numbers["kick_min_velocity_mps"]["idm_with_follower_stopper"] < STOPPED,
+        ),
+        Check(
+            f"one FollowerStopper vehicle dissipates it (pooled velocity std < {DISSIPATED_STD:g} m/s, "
+            f"t >= {start:g} s)",
             std_a < DISSIPATED_STD,
         ),
     ]
@@ -102,12 +116,12 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         )
     v_h, v_a = numbers["velocity_mean_mps"]["idm"], numbers["velocity_mean_mps"]["idm_with_follower_stopper"]
     disagreements = [
-        "Stern et al. switched the automated vehicle on after the wave had formed; here it drives "
-        "from t = 0 (a scenario cannot switch a vehicle's controller mid-run), so the wave never forms "
-        "rather than being dissipated.",
+        "Stern et al. engaged the automated vehicle after the drivers' own wave had formed; a scenario "
+        "cannot switch a vehicle's controller mid-run, so here it drives from t = 0 (no wave forms by itself) "
+        f"and the wave it dissipates is the one vehicle 12's braking to a stop starts at {KICK[0]:g} s.",
         f"The reduction of the velocity std is {fmt(100 * reduction if reduction is not None else None, 1)} % "
         f"here against up to {100 * STERN_REDUCTION:.1f} % in the field: the model has no driver noise, "
-        "so the controlled flow is exactly steady.",
+        "so once the braking wave has been absorbed the controlled flow is steady.",
         f"The mean speed is {v_a:.2f} m/s with FollowerStopper against {v_h:.2f} m/s in the wave and "
         f"{numbers['linear_idm_ring']['equilibrium_velocity_mps'] if lin.available else float('nan'):.2f} m/s "
         "in the drivers' uniform flow: FollowerStopper cruises at v_des = 3 m/s, below that equilibrium, and "
@@ -119,13 +133,16 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         f"they report the velocity standard deviation of all vehicles falling by up to {100 * STERN_REDUCTION:.1f} %. "
         "Here the drivers are IDM with T = 1 s (FLOW's ring benchmark); the automated car is vehicle 1.",
         "",
-        f"| run | pooled velocity std, t >= {start:g} s [m/s] | mean speed [m/s] | slowest vehicle [m/s] |",
-        "|---|---|---|---|",
-        f"| 22 IDM | {std_h:.3f} | {v_h:.3f} | {numbers['min_velocity_mps']['idm']:.3f} |",
-        f"| 21 IDM + FollowerStopper | {std_a:.3f} | {v_a:.3f} | "
+        f"In both runs vehicle 12 brakes at 1.5 m/s^2 for 2 s at t = {KICK[0]:g} s, to a stop.",
+        "",
+        f"| run | velocity std, [{KICK[0]:g}, {KICK[1]:g}] s [m/s] | velocity std, t >= {start:g} s [m/s] "
+        f"| mean speed, t >= {start:g} s [m/s] | slowest vehicle, t >= {start:g} s [m/s] |",
+        "|---|---|---|---|---|",
+        f"| 22 IDM | {kick_h:.3f} | {std_h:.3f} | {v_h:.3f} | {numbers['min_velocity_mps']['idm']:.3f} |",
+        f"| 21 IDM + FollowerStopper | {kick_a:.3f} | {std_a:.3f} | {v_a:.3f} | "
         f"{numbers['min_velocity_mps']['idm_with_follower_stopper']:.3f} |",
         "",
-        f"Reduction of the velocity std: **{fmt(100 * reduction if reduction is not None else None, 1)} %** "
+        f"Reduction of the late velocity std: **{fmt(100 * reduction if reduction is not None else None, 1)} %** "
         f"(field experiment: up to {100 * STERN_REDUCTION:.1f} %).",
         "",
     ]
