@@ -179,3 +179,12 @@ def test_ros_backend_gives_the_in_process_numbers_bit_for_bit(tmp_path):
     for name in ("penetration_f000", "penetration_f050", "penetration_f100"):
         x, y = (bag.read_run(d / "bags" / "penetration" / name) for d in (ros, local))
         assert np.array_equal(x.position, y.position) and np.array_equal(x.velocity, y.velocity)
+
+
+def test_the_command_lists_every_experiment():
+    from platoon_ros import experiments
+    from platoon_ros.commands.experiments import EXPERIMENT_NAMES
+
+    assert tuple(experiments.EXPERIMENTS) == EXPERIMENT_NAMES
+    with pytest.raises(ValueError, match="unknown experiment"):
+        experiments.reproduce("/nonexistent-never-written", only=["nope"])
