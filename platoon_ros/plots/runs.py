@@ -29,7 +29,12 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
     """3-D headway h_i(t) over vehicle and time, one surface per panel (paper figs 11, 12, 21, add1, 31-34)."""
     rows, cols = _grid(len(panels))
     fig, axes = figure(
-        nrows=rows, ncols=cols, figsize=(5.2 * cols, 4.2 * rows), subplot_kw={"projection": "3d"}, squeeze=False
+        nrows=rows,
+        ncols=cols,
+        figsize=(5.2 * cols, 4.2 * rows),
+        subplot_kw={"projection": "3d"},
+        squeeze=False,
+        layout="constrained",  # no label of one panel over another's
     )
     for ax, (s, label) in zip(axes.flat, panels):
         k = s.considered
@@ -41,7 +46,7 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
         ax.plot_surface(T, K, H, cmap="viridis", linewidth=0, antialiased=False, rasterized=True)
         ax.set_xlabel("time t [s]")
         ax.set_ylabel("vehicle i")
-        ax.set_zlabel("headway h_i [m]", labelpad=1)
+        ax.set_zlabel(r"headway $h_i$ [m]", labelpad=1)
         ax.set_title(label)
         ax.view_init(elev=28, azim=-125)
         ax.set_box_aspect(None, zoom=0.8)  # room for the z label
@@ -55,14 +60,14 @@ def headway_surfaces(panels: list[tuple[Series, str]], stem: str | Path, title: 
 def velocity_profiles(panels: list[tuple[Series, str]], vehicle: int, stem: str | Path, title: str = "") -> list[Path]:
     """Vehicle ``vehicle``'s velocity v(t), one panel per run (paper figs 13, 14, 22, add2)."""
     rows, cols = _grid(len(panels))
-    fig, axes = figure(nrows=rows, ncols=cols, figsize=(5.0 * cols, 3.4 * rows), squeeze=False)
+    fig, axes = figure(nrows=rows, ncols=cols, figsize=(5.0 * cols, 3.4 * rows), squeeze=False, layout="constrained")
     for ax, (s, label) in zip(axes.flat, panels):
         if not 1 <= vehicle <= s.count:
             raise InputError(f"vehicle {vehicle}: the run has vehicles 1..{s.count}")
         ax.plot(s.time, s.velocity[:, vehicle - 1], color="C0", lw=1.2, label=f"vehicle {vehicle}")
         ax.axhline(s.equilibrium_velocity, color="0.4", lw=0.8, ls="--", label="equilibrium")
         ax.set_xlabel("time t [s]")
-        ax.set_ylabel(f"velocity v_{vehicle} [m/s]")
+        ax.set_ylabel(rf"velocity $v_{{{vehicle}}}$ [m/s]")
         ax.set_title(label)
     for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
@@ -94,7 +99,7 @@ def space_time(s: Series, stem: str | Path, title: str = "") -> list[Path]:
 
 def ov_function(V, stem: str | Path, vehicle_length: float, h_max: float, title: str = "") -> list[Path]:
     """The optimal velocity function V(h) and its fundamental diagram q = k V(1/k) (paper f1, f2)."""
-    fig, (left, right) = figure(ncols=2, figsize=(10.0, 3.8))
+    fig, (left, right) = figure(ncols=2, figsize=(10.0, 3.8), layout="constrained")
     h = np.linspace(vehicle_length, h_max, 600)
     v = np.asarray(V(h), dtype=float)
     left.plot(h, v, color="C0")
@@ -108,7 +113,7 @@ def ov_function(V, stem: str | Path, vehicle_length: float, h_max: float, title:
     right.set_ylabel("flow q [veh/h]")
     right.set_title("fundamental diagram")
     if title:
-        fig.suptitle(title, y=1.04)
+        fig.suptitle(title)
     return save(fig, stem)
 
 
@@ -116,10 +121,10 @@ def headway_series(s: Series, stem: str | Path, title: str = "") -> list[Path]:
     """Every considered vehicle's headway over time on one axis (a quick look at one run)."""
     fig, ax = figure(figsize=(7.0, 4.0))
     for k in s.considered:
-        ax.plot(s.time, s.headway[:, k], lw=0.9, label=f"h_{k + 1}")
+        ax.plot(s.time, s.headway[:, k], lw=0.9, label=rf"$h_{{{k + 1}}}$")
     ax.axhline(s.vehicle_length, color="C3", lw=0.8, ls=":", label="vehicle length")
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel("headway h_i [m]")
+    ax.set_ylabel(r"headway $h_i$ [m]")
     ax.set_title(title or f"headways: {s.name}")
     ax.legend(ncol=4, fontsize=7, loc="best")
     return save(fig, stem)
