@@ -98,3 +98,55 @@ def _headways_into(position: np.ndarray, ring_length: float | None, out: np.ndar
         out[..., -1] = np.nan
     else:
         np.subtract(position[..., 0] + ring_length, position[..., -1], out=out[..., -1])
+
+
+# --- STAND-IN for the batched engine (issue 15) -------------------------------------------------
+# The engine engineer's vectorised ``simulate_batch`` replaces everything below at merge; this
+# stand-in has the same contract (one BatchResult, ``len()``, ``run(r)`` bit-equal to
+# ``simulate`` of scenario r alone) but vectorises only over ``model.a`` / ``model.b``, as
+# ``simulate`` does: scenarios that differ in anything else are simulated one group at a time.
+
+_VECTOR_KEYS = ("a", "b")  # model keys simulate() takes as arrays
+
+
+def batch_key(s: dict) -> str:
+    """Scenarios with equal keys go into one ``simulate`` call (everything but model.a, model.b)."""
+    import json
+
+    rest = {k: v for k, v in s.items() if k != "model"}
+    model = {k: v for k, v in s["model"].items() if k not in _VECTOR_KEYS}
+    return json.dumps([rest, model], sort_keys=True, default=repr)
+
+
+@dataclass
+class BatchResult:
+    """Runs of several scenarios: ``run(r)`` is scenario r's RunResult, shape (steps + 1, 1, count)."""
+
+    scenarios: list
+    _groups: list = field(default_factory=list)  # (RunResult of a group, its scenario indices)
+    _where: dict = field(default_factory=dict)  # scenario index -> (group, run within it)
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def run(self, r: int) -> RunResult:
+        g, k = self._where[r]
+        one = self._groups[g][0].run(k)
+        one.scenario = self.scenarios[r]
+        return one
+
+
+def simulate_batch(scenarios) -> BatchResult:
+    """Integrate resolved scenarios; each run equals ``simulate`` of that scenario alone, bit for bit."""
+    out = BatchResult(list(scenarios))
+    groups: dict[str, list[int]] = {}
+    for i, s in enumerate(out.scenarios):
+        groups.setdefault(batch_key(s), []).append(i)
+    for members in groups.values():
+        base = out.scenarios[members[0]]
+        a = [out.scenarios[i]["model"].get("a", 0.0) for i in members]
+        b = [out.scenarios[i]["model"].get("b", 0.0) for i in members]
+        out._groups.append((simulate(base, a=a, b=b), members))
+        for k, i in enumerate(members):
+            out._where[i] = (len(out._groups) - 1, k)
+    return out

@@ -1,0 +1,208 @@
+"""``sweep(...)``: a sweep file run on Dask, batches as tasks, stored as they complete, then one
+``results.parquet``. Without a scheduler a local ``dask.distributed`` cluster (one single-threaded
+worker process per core, or ``workers``) is started and closed again.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+from platoon_ros import scenario
+from platoon_ros.errors import InputError
+from platoon_ros.sweep import predicate, spec, store, work
+from platoon_ros.sweep.plan import Plan, make_plan
+from platoon_ros.untrusted import show
+
+MAX_BAGS = 1000  # bags --keep-bags writes at most (each is a whole run's MCAP file)
+_ADDRESS = re.compile(r"^(tcp|tls|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]{1,200}$")
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    table: Path  # DIR/results.parquet
+    runs: int
+    batches: int
+    computed: int  # batches computed by this call
+    resumed: int  # batches found stored and skipped
+    bags: list  # bag directories written
+    wall_time_s: float
+
+
+def sweep(
+    sweep_file: str | os.PathLike | spec.SweepSpec,
+    out: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    keep_bags: str | bool | None = None,
+    force: bool = False,
+    progress: TextIO | None = None,
+) -> SweepOutcome:
+    """Run a sweep into ``out``. ``keep_bags``: True (every run) or a predicate (``predicate.py``);
+    ``progress``: a stream for the progress bar (None: no bar)."""
+    t0 = time.perf_counter()
+    sp = sweep_file if isinstance(sweep_file, spec.SweepSpec) else spec.load(sweep_file)
+    if workers is not None and not 1 <= workers <= 512:
+        raise spec.SweepError(f"--workers {workers}: must be in 1..512")
+    if scheduler is not None and not _ADDRESS.match(scheduler):
+        raise spec.SweepError(f"--scheduler {show(scheduler)}: must be an address such as tcp://HOST:PORT")
+    if scheduler is not None and workers is not None:
+        raise spec.SweepError("--workers sizes the local cluster: give it or --scheduler, not both")
+    base = _resolve(sp, [])
+    plan = make_plan(sp, int(base["network"]["seed"]))
+    for run in sorted({0, plan.runs - 1}):  # the corners of the plan, checked before anything runs
+        _resolve(sp, plan.overrides(run), run)
+    keep = _keep(keep_bags, plan)
+    root, stored = store.prepare(out, plan, force)
+    pending = [i for i in range(len(plan.batches)) if i not in stored]
+    bar = _Bar(progress, plan.runs, sum(len(plan.batches[i]) for i in stored), sp.name)
+    if pending:
+        _execute(plan, pending, root, workers, scheduler, bar)
+    bar.close()
+    table = store.write_results(root, plan)
+    bags = _write_bags(root, plan, table, keep, progress) if keep is not None else []
+    from platoon_ros import outdir
+
+    outdir.write_manifest(root, store.COMMAND)
+    return SweepOutcome(table, plan.runs, len(plan.batches), len(pending), len(stored), bags, time.perf_counter() - t0)
+
+
+def _resolve(sp: spec.SweepSpec, items: list[str], run: int | None = None) -> dict:
+    from platoon_ros.sweep.plan import yaml_text
+
+    fixed = [f"{k}={yaml_text(v)}" for k, v in sp.fixed]
+    try:
+        return scenario.resolve(sp.scenario, items if run is not None else fixed)
+    except InputError as err:
+        what = f"run {run} ({' '.join(items)})" if run is not None else "base scenario"
+        raise spec.SweepError(f"{sp.source}: {what}: {err}") from None
+
+
+def _keep(keep_bags: str | bool | None, plan: Plan):
+    if keep_bags is None or keep_bags is False:
+        return None
+    if keep_bags is True or (isinstance(keep_bags, str) and not keep_bags.strip()):
+        return lambda row: True
+    return predicate.parse(str(keep_bags), set(work.COMPUTED) | set(plan.columns))
+
+
+def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, scheduler: str | None, bar) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    cluster = None
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(
+                n_workers=workers or os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                scheduler_port=0,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(scheduler, timeout="15s")
+            except (OSError, TimeoutError) as err:
+                raise spec.SweepError(f"--scheduler {show(scheduler)}: cannot connect ({err})") from None
+        with client:
+            base = client.scatter(plan.spec.scenario, broadcast=True)
+            tag = plan.fingerprint()[:12]
+            tasks = {}
+            for i in pending:
+                runs = plan.batches[i]
+                fut = client.submit(
+                    work.run_batch,
+                    base,
+                    runs,
+                    [plan.point_of(r)[1] for r in runs],
+                    [plan.overrides(r) for r in runs],
+                    key=f"platoon-sweep-{tag}-{i}",
+                    pure=False,
+                    retries=0,
+                )
+                tasks[fut] = i
+            for fut in as_completed(tasks):
+                i = tasks[fut]
+                store.write_batch(root, i, fut.result())
+                bar.add(len(plan.batches[i]))
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _write_bags(root: Path, plan: Plan, table_path: Path, keep, progress) -> list[Path]:
+    """Bags of the chosen runs, run again on the engine (bit for bit the rows' runs), as
+    ``platoon run --backend inprocess`` writes them."""
+    import pyarrow.parquet as pq
+
+    from platoon_ros import outdir, runs
+
+    rows = pq.read_table(table_path).to_pylist()
+    chosen = [row["run"] for row in rows if keep(row)]
+    if len(chosen) > MAX_BAGS and progress is not None:
+        print(f"sweep: {len(chosen)} runs match --keep-bags; the first {MAX_BAGS} get bags", file=progress)
+    out = []
+    for run in chosen[:MAX_BAGS]:
+        s = _resolve(plan.spec, plan.overrides(run), run)
+        path = outdir.prepare_bag_dir(root / "bags" / f"run-{run:06d}", force=True)
+        runs.run_scenario(s, path)
+        out.append(path)
+    return out
+
+
+class _Bar:
+    """Runs done, the rate and the ETA on one line of ``stream`` (redrawn in place on a terminal)."""
+
+    def __init__(self, stream: TextIO | None, total: int, done: int, name: str):
+        self.stream, self.total, self.done, self.name = stream, total, done, name
+        self.start_done, self.t0, self.last = done, time.perf_counter(), 0.0
+        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+        if stream is not None and done:
+            print(f"sweep {name}: resuming, {done} of {total} runs stored", file=stream, flush=True)
+
+    def add(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if now - self.last >= (0.2 if self.tty else 2.0):
+            self.last = now
+            self._draw(now)
+
+    def _draw(self, now: float) -> None:
+        if self.stream is None:
+            return
+        rate = (self.done - self.start_done) / max(now - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        line = (
+            f"sweep {self.name} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs "
+            f"{rate:.0f} runs/s ETA {_duration(eta)}"
+        )
+        self.stream.write(("\r" + line) if self.tty else line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stream is None:
+            return
+        self._draw(time.perf_counter())
+        if self.tty:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    if seconds == float("inf"):
+        return "?"
+    s = int(round(seconds))
+    return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"

@@ -1,0 +1,106 @@
+"""One batch on a worker: resolve its runs (the ``--set`` path), simulate them as one engine batch,
+compute each run's metrics (``analysis.analyze``, as ``platoon analyze --json``) and the linear
+verdict of ``platoon stability`` (``stability_report.analyse``, cached per parameter point).
+
+The result is plain columns (lists), so any Dask worker can return it to the client.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from typing import Any
+
+from platoon_ros import analysis, engine, scenario, stability_report
+from platoon_ros.errors import InputError
+
+# metrics of `platoon analyze --json` that go into the table, by the same names
+METRICS = (
+    "growth_rate_per_s",
+    "headway_std_m",
+    "headway_peak_to_peak_m",
+    "min_headway_m",
+    "collision_count",
+    "amplification",
+    "converge_time_s",
+    "max_abs_acceleration_mps2",
+    "max_abs_jerk_mps3",
+    "stable",
+)
+LINEAR = (
+    "linear_verdict",
+    "linear_max_real_part_per_s",
+    "linear_discrete_verdict",
+    "linear_discrete_growth_rate_per_s",
+    "linear_string_stable",
+)
+COMPUTED = ("run", "repeat", "seed", "scenario_hash") + METRICS + LINEAR
+
+_linear_cache: dict[str, dict] = {}  # per worker process: parameter point -> linear columns
+
+
+def scenario_hash(s: dict) -> str:
+    """16 hex digits of the SHA-256 of the resolved scenario as sorted JSON."""
+    text = json.dumps(s, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_batch(base: dict, runs: list[int], repeats: list[int], overrides: list[list[str]]) -> dict[str, list]:
+    """The table's computed columns for one batch (``runs`` in order)."""
+    resolved = [scenario.resolve(base, items) for items in overrides]
+    result = engine.simulate_batch(resolved)
+    cols: dict[str, list] = {c: [] for c in COMPUTED}
+    for r, (run, s) in enumerate(zip(runs, resolved)):
+        one = result.run(r)
+        m = metrics(s, one)
+        lin = linear(s)
+        row = {"run": run, "repeat": repeats[r], "seed": int(s["network"]["seed"]), "scenario_hash": scenario_hash(s)}
+        row.update((k, m[k]) for k in METRICS)
+        row.update(lin)
+        for c in COMPUTED:
+            cols[c].append(row[c])
+    return cols
+
+
+def metrics(s: dict, one: Any) -> dict:
+    """``analysis.analyze`` of one run of the engine, as ``platoon analyze --json`` of its bag."""
+    ser = analysis.series(s, one.time, one.position[:, 0], one.velocity[:, 0], one.acceleration[:, 0])
+    return analysis.analyze(ser)
+
+
+def linear(s: dict) -> dict:
+    """The linear verdict columns; None where ``platoon stability`` has none (no equilibrium, a law
+    it cannot linearise)."""
+    key = json.dumps(_parameters(s), sort_keys=True, default=repr)
+    hit = _linear_cache.get(key)
+    if hit is not None:
+        return hit
+    out: dict[str, Any] = dict.fromkeys(LINEAR)
+    try:
+        rep = stability_report.analyse(s)
+    except InputError:
+        rep = None
+    if rep is not None:
+        out["linear_verdict"] = rep["continuous"]["verdict"]
+        out["linear_max_real_part_per_s"] = _finite(rep["continuous"]["max_real_part"])
+        out["linear_discrete_verdict"] = rep["discrete"]["verdict"]
+        out["linear_discrete_growth_rate_per_s"] = _finite(rep["discrete"]["growth_rate"])
+        if "string" in rep:
+            out["linear_string_stable"] = rep["string"]["string_stable"]
+    if len(_linear_cache) > 100_000:
+        _linear_cache.clear()
+    _linear_cache[key] = out
+    return out
+
+
+def _parameters(s: dict) -> dict:
+    """What the linear analysis depends on: the scenario without its name, seeds and perturbation."""
+    p = {k: v for k, v in s.items() if k not in ("name", "description", "disturbances", "faults")}
+    p["initial"] = {k: v for k, v in s["initial"].items() if k != "perturbation"}
+    p["network"] = {k: v for k, v in s["network"].items() if k != "seed"}
+    return p
+
+
+def _finite(v: Any) -> float | None:
+    return float(v) if v is not None and math.isfinite(v) else None
