@@ -23,6 +23,7 @@ COMMANDS = [
     "platoon_ros.commands.replay",
     "platoon_ros.commands.stability",
     "platoon_ros.commands.controllers",
+    "platoon_ros.commands.sweep",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2

@@ -193,7 +193,7 @@ class _Bar:
         self.stream.flush()
 
     def close(self) -> None:
-        if self.stream is None:
+        if self.stream is None or self.done == self.start_done:
             return
         self._draw(time.perf_counter())
         if self.tty:

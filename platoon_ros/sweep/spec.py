@@ -18,7 +18,8 @@ from platoon_ros.untrusted import load_yaml_file, show, show_path
 MAX_RUNS = 10_000_000  # runs in one sweep (points x repeats)
 MAX_AXIS_VALUES = 1_000_000  # values of one grid axis
 MAX_BATCH = 100_000
-DEFAULT_BATCH = 256  # runs per task: large enough for the engine's numpy calls, small enough to resume
+MAX_DEFAULT_BATCH = 256  # runs per task: large enough for the engine's numpy calls, small enough to resume
+TASKS = 64  # a small sweep is still cut into about this many tasks, so every worker gets some
 KEYS = ("scenario", "set", "axes", "repeats", "samples", "seed", "batch_size", "name")
 RANDOM_KINDS = ("uniform", "lhs")
 
@@ -52,7 +53,7 @@ class SweepSpec:
     repeats: int = 1
     samples: int = 0  # points drawn for the random axes (0: there are none)
     seed: int = 0
-    batch_size: int = DEFAULT_BATCH
+    batch_size: int = MAX_DEFAULT_BATCH
     source: str = ""  # the sweep file's path, for messages
 
 
@@ -89,11 +90,12 @@ def parse(data: Any, base_dir: Path, where: str = "sweep", default_name: str = "
     elif samples is not None:
         raise SweepError(f"{where}: samples: given without a uniform or lhs axis")
     seed = _count(data.get("seed", 0), f"{where}: seed", 0, 2**32 - 1)
-    batch = _count(data.get("batch_size", DEFAULT_BATCH), f"{where}: batch_size", 1, MAX_BATCH)
     runs = repeats * (samples or 1)
     for a in axes:
         if not a.random:
             runs *= len(a.values)
+    default_batch = min(MAX_DEFAULT_BATCH, max(1, -(-runs // TASKS)))
+    batch = _count(data.get("batch_size", default_batch), f"{where}: batch_size", 1, MAX_BATCH)
     if runs > MAX_RUNS:
         raise SweepError(f"{where}: {runs} runs (points x repeats): at most {MAX_RUNS}")
     keys = [k for k, _ in fixed]

@@ -1,0 +1,220 @@
+"""The sweep file, its axes and plan, the --keep-bags predicate and the engine's batch contract,
+against hand-computed values; bad sweep files end in one line and exit status 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import CONFIG
+
+from platoon_ros import cli, engine, scenario
+from platoon_ros.sweep import plan as sweep_plan
+from platoon_ros.sweep import predicate, spec
+from platoon_ros.untrusted import load_yaml
+
+RING = str(CONFIG / "ring_povm.yaml")
+
+
+def parse(text: str) -> spec.SweepSpec:
+    return spec.parse(load_yaml(text), CONFIG)
+
+
+def test_linspace_axis_is_start_plus_k_steps():
+    sp = parse("scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0.2, 2.4, 12]}}")
+    (axis,) = sp.axes
+    assert axis.kind == "linspace" and len(axis.values) == 12
+    assert axis.values[0] == 0.2 and axis.values[-1] == 2.4  # the ends exactly
+    hand = [0.2 * (k + 1) for k in range(12)]
+    assert max(abs(v - h) for v, h in zip(axis.values, hand)) < 1e-12
+
+
+def test_grid_points_are_the_product_with_the_last_axis_fastest_and_repeats_innermost():
+    sp = parse(
+        "scenario: ring_povm.yaml\naxes: {model.a: [0.5, 1.0], network.leader.delay: [0.0, 0.2, 0.4]}\nrepeats: 2"
+    )
+    p = sweep_plan.make_plan(sp, base_seed=7)
+    assert p.points == [(0.5, 0.0), (0.5, 0.2), (0.5, 0.4), (1.0, 0.0), (1.0, 0.2), (1.0, 0.4)]
+    assert p.runs == 12
+    assert [p.point_of(r) for r in (0, 1, 2, 11)] == [
+        ((0.5, 0.0), 0),
+        ((0.5, 0.0), 1),
+        ((0.5, 0.2), 0),
+        ((1.0, 0.4), 1),
+    ]
+    # repeat r runs with the base scenario's channel seed + r
+    assert p.overrides(0) == ["model.a=0.5", "network.leader.delay=0.0", "network.seed=7"]
+    assert p.overrides(11) == ["model.a=1.0", "network.leader.delay=0.4", "network.seed=8"]
+    assert sorted(r for b in p.batches for r in b) == list(range(12))
+
+
+def test_one_repeat_keeps_the_scenarios_own_seed():
+    sp = parse("scenario: ring_povm.yaml\nset: {network.seed: 41}\naxes: {model.a: [0.5]}")
+    p = sweep_plan.make_plan(sp, base_seed=41)
+    assert p.overrides(0) == ["network.seed=41", "model.a=0.5"]
+
+
+def test_latin_hypercube_puts_one_sample_in_every_stratum_of_every_axis():
+    k = 10
+    sp = parse(
+        f"scenario: ring_povm.yaml\nsamples: {k}\nseed: 3\n"
+        "axes: {model.a: {lhs: [0.5, 1.5]}, network.leader.delay: {lhs: [0.0, 2.0]}}"
+    )
+    pts = sweep_plan.points(sp)
+    assert len(pts) == k
+    for j, (low, high) in enumerate([(0.5, 1.5), (0.0, 2.0)]):
+        strata = sorted(int((p[j] - low) / (high - low) * k) for p in pts)
+        assert strata == list(range(k))  # each of the k equal strata holds exactly one sample
+    assert sweep_plan.points(sp) == pts  # the seed fixes the draw
+    other = parse(
+        f"scenario: ring_povm.yaml\nsamples: {k}\nseed: 4\n"
+        "axes: {model.a: {lhs: [0.5, 1.5]}, network.leader.delay: {lhs: [0.0, 2.0]}}"
+    )
+    assert sweep_plan.points(other) != pts
+
+
+def test_uniform_draws_follow_the_documented_generator_and_combine_with_the_grid():
+    sp = parse(
+        "scenario: ring_povm.yaml\nsamples: 4\nseed: 11\n"
+        "axes: {network.leader.delay: [0.0, 0.5], model.a: {uniform: [0.5, 1.5]}}"
+    )
+    u = np.random.default_rng(11).random(4)  # the documented draw: low + (high - low) u
+    hand = [0.5 + 1.0 * x for x in u]
+    pts = sweep_plan.points(sp)
+    assert pts == [(d, a) for d in (0.0, 0.5) for a in hand]
+
+
+def test_set_values_read_back_bit_for_bit():
+    for v in (0.1 + 0.2, 1e-05, 2.4, 3, True, "tovm", -0.0, 1e300, [0.1, 2]):
+        assert load_yaml(sweep_plan.yaml_text(v)) == v
+
+
+def test_a_run_resolves_as_platoon_run_with_the_same_set_options():
+    sp = parse("scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0.2, 2.4, 12]}}")
+    p = sweep_plan.make_plan(sp, 1)
+    r = 5
+    mine = scenario.resolve(sp.scenario, p.overrides(r))
+    assert mine == scenario.load_scenario(RING, [f"model.a={p.points[r][0]!r}"])
+
+
+def test_stand_in_batch_runs_equal_each_run_alone_bit_for_bit():
+    ss = [scenario.load_scenario(RING, [f"model.a={a}", "simulation.duration=10"]) for a in (0.5, 1.3)]
+    ss.append(scenario.load_scenario(RING, ["network.leader.loss=0.2", "network.seed=3", "simulation.duration=10"]))
+    batch = engine.simulate_batch(ss)
+    assert len(batch) == 3
+    for r, s in enumerate(ss):
+        one, alone = batch.run(r), engine.simulate(s)
+        assert one.scenario == s
+        for name in ("position", "velocity", "acceleration"):
+            assert getattr(one, name).tobytes() == getattr(alone, name).tobytes()
+
+
+@pytest.mark.parametrize(
+    "text, row, expected",
+    [
+        ("collisions > 0", {"collision_count": 2}, True),
+        ("collisions > 0", {"collision_count": 0}, False),
+        ("model.a < 1 and not collision_count == 0", {"model.a": 0.5, "collision_count": 1}, True),
+        (
+            "(model.a >= 2 or min_headway_m <= 5.5) and stable == false",
+            {"model.a": 1.0, "min_headway_m": 5.5, "stable": False},
+            True,
+        ),
+        ("linear_verdict == 'unstable'", {"linear_verdict": "stable"}, False),
+        ("growth_rate_per_s > 0", {"growth_rate_per_s": None}, False),
+        ("growth_rate_per_s == null", {"growth_rate_per_s": None}, True),
+        ("amplification != null", {"amplification": 1.2}, True),
+    ],
+)
+def test_keep_bags_predicates(text, row, expected):
+    cols = {
+        "collision_count",
+        "model.a",
+        "min_headway_m",
+        "stable",
+        "linear_verdict",
+        "growth_rate_per_s",
+        "amplification",
+    }
+    assert predicate.parse(text, cols)(row) is expected
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("__import__('os').system('true')", "cannot read"),
+        ("collisions os.system", "expected one of"),
+        ("collisions >", "ends too early"),
+        ("nope > 1", "unknown column 'nope'"),
+        ("collisions > 0 and", "ends too early"),
+        ("(collisions > 0", "ends too early"),
+        ("(collisions > 0 x", "not closed"),
+        ("collisions > 0 extra", "unexpected 'extra'"),
+        ("collisions ; 1", "cannot read"),
+        ("(" * 40 + "collisions > 0" + ")" * 40, "nested deeper"),
+    ],
+)
+def test_bad_predicates_are_one_line_input_errors(text, needle):
+    with pytest.raises(predicate.PredicateError) as err:
+        predicate.parse(text, {"collision_count"})
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+BAD = [
+    ("[1, 2]", "must be a mapping of keys"),
+    ("scenario: ring_povm.yaml\nspeed: 3", "unknown key 'speed'"),
+    ("axes: {model.a: [1]}", "scenario: missing"),
+    ("scenario: nowhere.yaml", "nowhere.yaml"),
+    ("scenario: 3", "must be a path or a scenario mapping"),
+    ("scenario: ring_povm.yaml\naxes: [model.a]", "axes: must be a mapping"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: []}", "an empty list"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0, 1]}}", "must be [start, stop, count]"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0, 1, 0]}}", "linspace count: 0"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0, .inf, 3]}}", "must be a finite number"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: {grid: [0, 1]}}", "unknown axis kind"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: {uniform: [2, 1]}}\nsamples: 3", "low must be below high"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: {lhs: [0, 1]}}", "samples: missing"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: [1]}\nsamples: 3", "samples: given without"),
+    ("scenario: ring_povm.yaml\nrepeats: 0", "repeats: 0: must be a whole number"),
+    ("scenario: ring_povm.yaml\nrepeats: 2\naxes: {network.seed: [1, 2]}", "network.seed cannot also be"),
+    ("scenario: ring_povm.yaml\nset: {model.a: 1}\naxes: {model.a: [1]}", "also fixed by set"),
+    ("scenario: ring_povm.yaml\naxes: {'model..a': [1]}", "must be a dotted scenario key"),
+    (
+        "scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0, 1, 1000000]}, model.b: {linspace: [0, 1, 11]}}",
+        "runs (points x repeats): at most",
+    ),
+    ("scenario: ring_povm.yaml\naxes: {model.a: [1, 2\n", "sweep file"),
+    ("scenario: ring_povm.yaml\naxes: {model.zzz: [1]}", "unknown key"),
+    ("scenario: ring_povm.yaml\naxes: {model.a: [0.8, -1]}", "run 1 (model.a=-1"),
+    ("scenario: ring_povm.yaml\nset: {vehicles.count: 0}", "base scenario"),
+]
+
+
+@pytest.mark.parametrize("text, needle", BAD, ids=[str(i) for i in range(len(BAD))])
+def test_bad_sweep_files_get_one_line_and_exit_2(tmp_path, capsys, text, needle):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    (tmp_path / "ring_povm.yaml").write_text((CONFIG / "ring_povm.yaml").read_text())
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(f), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("platoon sweep: error: ") and needle in err, err
+    assert not out.exists()  # nothing written for a bad file
+
+
+@pytest.mark.parametrize(
+    "flags, needle",
+    [
+        (["--workers", "0"], "--workers 0: must be in 1..512"),
+        (["--scheduler", "8786; rm -rf /"], "must be an address such as tcp://HOST:PORT"),
+        (["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "not both"),
+        (["--keep-bags", "collisions >> 0"], "--keep-bags"),
+        (["--keep-bags=speed > 1"], "unknown column 'speed'"),
+    ],
+)
+def test_bad_sweep_options_get_one_line_and_exit_2(tmp_path, capsys, flags, needle):
+    f = tmp_path / "ok.yaml"
+    f.write_text(f"scenario: {RING}\naxes: {{model.a: [0.8]}}")
+    assert cli.main(["sweep", str(f), "--out", str(tmp_path / "out"), *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "out").exists()
