@@ -12,6 +12,8 @@ import json
 import math
 from typing import Any
 
+import numpy as np
+
 from platoon_ros import analysis, engine, scenario, stability_report
 from platoon_ros.errors import InputError
 
@@ -64,8 +66,12 @@ def run_batch(base: dict, runs: list[int], repeats: list[int], overrides: list[l
 
 
 def metrics(s: dict, one: Any) -> dict:
-    """``analysis.analyze`` of one run of the engine, as ``platoon analyze --json`` of its bag."""
-    ser = analysis.series(s, one.time, one.position[:, 0], one.velocity[:, 0], one.acceleration[:, 0])
+    """``analysis.analyze`` of one run of the engine, equal to ``platoon analyze --json`` of its bag:
+    on the bag's time base (whole nanoseconds, ``j * dt_ns / 1e9``, which differs from ``j * dt``
+    in the last bit and so moves a least-squares growth rate by as much)."""
+    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    time = (np.arange(one.position.shape[0], dtype=np.int64) * dt_ns) / 1e9
+    ser = analysis.series(s, time, one.position[:, 0], one.velocity[:, 0], one.acceleration[:, 0])
     return analysis.analyze(ser)
 
 
