@@ -33,6 +33,8 @@ BAD_INPUT = {
     "platoon_ros.codec.reader.Malformed",
     "platoon_ros.ros.launcher.LaunchError",
     "platoon_ros.ros.vehicle_node.UsageError",
+    "platoon_ros.sweep.predicate.PredicateError",
+    "platoon_ros.sweep.spec.SweepError",
     "platoon_ros.untrusted._Limit",
 }
 FAILURES = {

@@ -218,3 +218,18 @@ def test_bad_sweep_options_get_one_line_and_exit_2(tmp_path, capsys, flags, need
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_workers_resolution_equals_the_set_path_for_every_run():
+    from platoon_ros.sweep import work
+
+    sp = parse(
+        "scenario: ring_povm.yaml\nset: {simulation.duration: 20, model: {type: tovm, a: 0.6, b: 0.4}}\n"
+        "axes: {model.b: [0.1, 0.3], network.leader.delay: {linspace: [0.0, 0.3, 3]}}\nrepeats: 2"
+    )
+    p = sweep_plan.make_plan(sp, 1)
+    fixed = [f"{k}={sweep_plan.yaml_text(v)}" for k, v in sp.fixed]
+    runs = list(range(p.runs))
+    mine = work.resolve_runs(sp.scenario, fixed, [p.assignments(r) for r in runs])
+    assert mine == [scenario.resolve(sp.scenario, p.overrides(r)) for r in runs]
+    assert [s["network"]["seed"] for s in mine[:2]] == [1, 2] and mine[0]["model"]["type"] == "tovm"

@@ -16,7 +16,7 @@ from typing import TextIO
 from platoon_ros import scenario
 from platoon_ros.errors import InputError
 from platoon_ros.sweep import predicate, spec, store, work
-from platoon_ros.sweep.plan import Plan, make_plan
+from platoon_ros.sweep.plan import Plan, make_plan, yaml_text
 from platoon_ros.untrusted import show
 
 MAX_BAGS = 1000  # bags --keep-bags writes at most (each is a whole run's MCAP file)
@@ -74,8 +74,6 @@ def sweep(
 
 
 def _resolve(sp: spec.SweepSpec, items: list[str], run: int | None = None) -> dict:
-    from platoon_ros.sweep.plan import yaml_text
-
     fixed = [f"{k}={yaml_text(v)}" for k, v in sp.fixed]
     try:
         return scenario.resolve(sp.scenario, items if run is not None else fixed)
@@ -112,11 +110,12 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
             client = Client(cluster)
         else:
             try:
-                client = Client(scheduler, timeout="15s")
+                client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError) as err:
                 raise spec.SweepError(f"--scheduler {show(scheduler)}: cannot connect ({err})") from None
         with client:
             base = client.scatter(plan.spec.scenario, broadcast=True)
+            fixed = [f"{k}={yaml_text(v)}" for k, v in plan.spec.fixed]
             tag = plan.fingerprint()[:12]
             tasks = {}
             for i in pending:
@@ -124,9 +123,10 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
                 fut = client.submit(
                     work.run_batch,
                     base,
+                    fixed,
                     runs,
                     [plan.point_of(r)[1] for r in runs],
-                    [plan.overrides(r) for r in runs],
+                    [plan.assignments(r) for r in runs],
                     key=f"platoon-sweep-{tag}-{i}",
                     pure=False,
                     retries=0,

@@ -49,6 +49,15 @@ class Plan:
             items.append(f"network.seed={self.base_seed + repeat}")
         return items
 
+    def assignments(self, run: int) -> list[tuple[str, object]]:
+        """The run's axis values and channel seed as (dotted key, value), after the fixed items:
+        what ``overrides`` writes as text, without the text (``work.set_dotted`` applies them)."""
+        values, repeat = self.point_of(run)
+        out = list(zip(self.columns, values))
+        if self.spec.repeats > 1:
+            out.append(("network.seed", self.base_seed + repeat))
+        return out
+
     def fingerprint(self) -> str:
         """What the stored batches were computed from: a resumed sweep must have the same."""
         text = json.dumps(

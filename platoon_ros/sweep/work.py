@@ -7,6 +7,7 @@ The result is plain columns (lists), so any Dask worker can return it to the cli
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
@@ -16,6 +17,7 @@ import numpy as np
 
 from platoon_ros import analysis, engine, scenario, stability_report
 from platoon_ros.errors import InputError
+from platoon_ros.untrusted import show
 
 # metrics of `platoon analyze --json` that go into the table, by the same names
 METRICS = (
@@ -48,9 +50,11 @@ def scenario_hash(s: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def run_batch(base: dict, runs: list[int], repeats: list[int], overrides: list[list[str]]) -> dict[str, list]:
+def run_batch(
+    base: dict, fixed: list[str], runs: list[int], repeats: list[int], assignments: list[list[tuple[str, Any]]]
+) -> dict[str, list]:
     """The table's computed columns for one batch (``runs`` in order)."""
-    resolved = [scenario.resolve(base, items) for items in overrides]
+    resolved = resolve_runs(base, fixed, assignments)
     result = engine.simulate_batch(resolved)
     cols: dict[str, list] = {c: [] for c in COMPUTED}
     for r, (run, s) in enumerate(zip(runs, resolved)):
@@ -63,6 +67,34 @@ def run_batch(base: dict, runs: list[int], repeats: list[int], overrides: list[l
         for c in COMPUTED:
             cols[c].append(row[c])
     return cols
+
+
+def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str, Any]]]) -> list[dict]:
+    """Each run's resolved scenario: ``base`` with the ``fixed`` ``--set`` items, then its (dotted key,
+    value) assignments; equal to ``scenario.resolve(base, fixed + the assignments as --set items)``."""
+    raw = copy.deepcopy(base)
+    for item in fixed:
+        scenario.apply_override(raw, item)
+    out = []
+    for items in assignments:
+        for key, value in items:
+            set_dotted(raw, key, value)
+        out.append(scenario.resolve(raw))  # resolve copies raw: the next run's values replace these
+    return out
+
+
+def set_dotted(raw: dict, key: str, value: Any) -> None:
+    """``scenario.apply_override(raw, f"{key}={text}")`` for the value ``text`` reads as, without
+    parsing text again: the same walk (missing or null levels become mappings), the same error."""
+    node = raw
+    parts = key.split(".")
+    for p in parts[:-1]:
+        if p not in node or node[p] is None:
+            node[p] = {}
+        if not isinstance(node[p], dict):
+            raise scenario.ScenarioError(f"--set {show(key)}: {show(p)} is not a mapping")
+        node = node[p]
+    node[parts[-1]] = copy.deepcopy(value)
 
 
 def metrics(s: dict, one: Any) -> dict:

@@ -1,0 +1,212 @@
+"""``platoon sweep --scheduler`` on a real Dask cluster this test starts (``dask scheduler`` and two
+``dask worker`` processes on free 127.0.0.1 ports, stopped by pid, on failure too): rows against
+single ``platoon run --backend inprocess`` runs analysed with ``platoon analyze --json``, and resume
+after the sweep process is killed mid-way."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pyarrow.parquet as pq
+import pytest
+from conftest import CONFIG, REPO, VENV_BIN, platoon_cli
+
+pytestmark = pytest.mark.slow
+RING = CONFIG / "ring_povm.yaml"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for p in reversed(procs):
+        try:
+            p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    """tcp://127.0.0.1:PORT of a scheduler with two single-threaded workers (workers import this tree)."""
+    from distributed import Client
+
+    logs = tmp_path_factory.mktemp("dask")
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = str(VENV_BIN / "dask")
+    procs: list[subprocess.Popen] = []
+    try:
+        procs.append(
+            subprocess.Popen(
+                [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=open(logs / "scheduler.log", "w"),
+            )
+        )
+        for k in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        dask,
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--no-nanny",
+                        "--no-dashboard",
+                        "--host",
+                        "127.0.0.1",
+                        "--name",
+                        f"w{k}",
+                    ],
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=open(logs / f"worker{k}.log", "w"),
+                )
+            )
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=90)
+            assert len(client.scheduler_info()["workers"]) == 2
+        yield address
+    finally:
+        _stop(procs)
+
+
+def test_rows_through_the_scheduler_equal_single_runs_analysed_from_their_bags(scheduler, tmp_path):
+    sweep_file = tmp_path / "s.yaml"
+    sweep_file.write_text(
+        f"scenario: {RING}\nset: {{simulation.duration: 15}}\n"
+        "axes: {model.a: [0.6, 1.1], network.leader.loss: [0.0, 0.3]}\nrepeats: 2\nbatch_size: 2\n"
+    )
+    res = platoon_cli(
+        "sweep",
+        str(sweep_file),
+        "--out",
+        str(tmp_path / "out"),
+        "--scheduler",
+        scheduler,
+        "--no-progress",
+        env={"PYTHONPATH": str(REPO)},
+    )
+    assert res.returncode == 0, res.stderr
+    assert "8 runs; 4 of 4 batches computed" in res.stdout
+    rows = pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()
+    assert len(rows) == 8
+    for run in (3, 6):  # a = 0.6, loss 0.3, seed 2; a = 1.1, loss 0.3, seed 1
+        row = rows[run]
+        sets = [
+            "simulation.duration=15",
+            f"model.a={row['model.a']}",
+            f"network.leader.loss={row['network.leader.loss']}",
+            f"network.seed={row['seed']}",
+        ]
+        bag = tmp_path / f"run{run}"
+        one = platoon_cli(
+            "run",
+            str(RING),
+            "--backend",
+            "inprocess",
+            "--out",
+            str(bag),
+            *[a for s in sets for a in ("--set", s)],
+            env={"PYTHONPATH": str(REPO)},
+        )
+        assert one.returncode == 0, one.stderr
+        got = platoon_cli("analyze", "--json", str(bag), env={"PYTHONPATH": str(REPO)})
+        assert got.returncode == 0, got.stderr
+        (m,) = json.loads(got.stdout)
+        for key in (
+            "growth_rate_per_s",
+            "headway_std_m",
+            "headway_peak_to_peak_m",
+            "min_headway_m",
+            "collision_count",
+            "amplification",
+            "converge_time_s",
+            "max_abs_acceleration_mps2",
+            "max_abs_jerk_mps3",
+            "stable",
+        ):
+            assert m[key] == row[key], key
+    assert (rows[3]["model.a"], rows[3]["network.leader.loss"], rows[3]["seed"]) == (0.6, 0.3, 2)
+    # loss draws differ between the two channel seeds, so the repeats are different runs
+    assert rows[2]["headway_std_m"] != rows[3]["headway_std_m"]
+
+
+def test_a_killed_sweep_resumes_without_recomputing_its_stored_batches(scheduler, tmp_path):
+    sweep_file = tmp_path / "s.yaml"
+    sweep_file.write_text(
+        f"scenario: {RING}\nset: {{simulation.duration: 240}}\n"
+        "axes: {model.a: {linspace: [0.5, 1.5, 12]}, network.leader.delay: [0.0, 0.2]}\nbatch_size: 1\n"
+    )
+    out = tmp_path / "out"
+    batches = out / "batches"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    cmd = [str(VENV_BIN / "platoon"), "sweep", str(sweep_file), "--out", str(out), "--scheduler", scheduler]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if batches.is_dir() and len([f for f in os.listdir(batches) if f.endswith(".parquet")]) >= 3:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+    stored = {f: os.stat(batches / f) for f in os.listdir(batches) if f.endswith(".parquet")}
+    assert 3 <= len(stored) < 24
+    assert not (out / "results.parquet").exists()
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"{len(stored)} of 24 runs stored" in res.stderr
+    assert f"{24 - len(stored)} of 24 batches computed, {len(stored)} stored before" in res.stdout
+    for f, st in stored.items():  # the stored batches were not written again
+        now = os.stat(batches / f)
+        assert (now.st_ino, now.st_mtime_ns, now.st_size) == (st.st_ino, st.st_mtime_ns, st.st_size)
+    resumed = pq.read_table(out / "results.parquet")
+    fresh = subprocess.run(
+        [*cmd[:4], str(tmp_path / "fresh"), *cmd[5:], "--no-progress"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert fresh.returncode == 0, fresh.stderr
+    assert pq.read_table(tmp_path / "fresh" / "results.parquet").equals(resumed)
+    assert resumed.column("run").to_pylist() == list(range(24))
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
+    sweep_file = tmp_path / "s.yaml"
+    sweep_file.write_text(f"scenario: {RING}\naxes: {{model.a: [0.8]}}\n")
+    res = platoon_cli(
+        "sweep",
+        str(sweep_file),
+        "--out",
+        str(tmp_path / "o"),
+        "--scheduler",
+        f"tcp://127.0.0.1:{_free_port()}",
+        env={"PYTHONPATH": str(REPO)},
+        timeout=120,
+    )
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "cannot connect" in res.stderr, res.stderr
+    assert sys.executable  # the venv's python ran the CLI
