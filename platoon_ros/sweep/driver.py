@@ -127,6 +127,7 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
                     runs,
                     [plan.point_of(r)[1] for r in runs],
                     [plan.assignments(r) for r in runs],
+                    plan.spec.linear,
                     key=f"platoon-sweep-{tag}-{i}",
                     pure=False,
                     retries=0,

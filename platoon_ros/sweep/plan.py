@@ -70,6 +70,7 @@ class Plan:
                 self.spec.repeats,
                 self.base_seed,
                 self.batches,
+                self.spec.linear,
             ],
             sort_keys=True,
             default=repr,

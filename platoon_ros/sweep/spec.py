@@ -20,7 +20,7 @@ MAX_AXIS_VALUES = 1_000_000  # values of one grid axis
 MAX_BATCH = 100_000
 MAX_DEFAULT_BATCH = 256  # runs per task: large enough for the engine's numpy calls, small enough to resume
 TASKS = 64  # a small sweep is still cut into about this many tasks, so every worker gets some
-KEYS = ("scenario", "set", "axes", "repeats", "samples", "seed", "batch_size", "name")
+KEYS = ("scenario", "set", "axes", "repeats", "samples", "seed", "batch_size", "name", "linear")
 RANDOM_KINDS = ("uniform", "lhs")
 
 
@@ -55,6 +55,7 @@ class SweepSpec:
     seed: int = 0
     batch_size: int = MAX_DEFAULT_BATCH
     source: str = ""  # the sweep file's path, for messages
+    linear: bool = True  # the linear verdict columns (False: null, not computed)
 
 
 def load(path: str | Path) -> SweepSpec:
@@ -107,7 +108,10 @@ def parse(data: Any, base_dir: Path, where: str = "sweep", default_name: str = "
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name or len(name) > 100:
         raise SweepError(f"{where}: name: {show(name)}: must be a short string")
-    return SweepSpec(name, scenario, tuple(fixed), tuple(axes), repeats, samples or 0, seed, batch, where)
+    linear = data.get("linear", True)
+    if not isinstance(linear, bool):
+        raise SweepError(f"{where}: linear: {show(linear)}: must be true or false")
+    return SweepSpec(name, scenario, tuple(fixed), tuple(axes), repeats, samples or 0, seed, batch, where, linear)
 
 
 def _scenario(value: Any, base_dir: Path, where: str) -> dict:

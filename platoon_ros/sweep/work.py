@@ -51,7 +51,12 @@ def scenario_hash(s: dict) -> str:
 
 
 def run_batch(
-    base: dict, fixed: list[str], runs: list[int], repeats: list[int], assignments: list[list[tuple[str, Any]]]
+    base: dict,
+    fixed: list[str],
+    runs: list[int],
+    repeats: list[int],
+    assignments: list[list[tuple[str, Any]]],
+    with_linear: bool = True,
 ) -> dict[str, list]:
     """The table's computed columns for one batch (``runs`` in order)."""
     resolved = resolve_runs(base, fixed, assignments)
@@ -60,7 +65,7 @@ def run_batch(
     for r, (run, s) in enumerate(zip(runs, resolved)):
         one = result.run(r)
         m = metrics(s, one)
-        lin = linear(s)
+        lin = linear(s) if with_linear else dict.fromkeys(LINEAR)
         row = {"run": run, "repeat": repeats[r], "seed": int(s["network"]["seed"]), "scenario_hash": scenario_hash(s)}
         row.update((k, m[k]) for k in METRICS)
         row.update(lin)
