@@ -233,3 +233,19 @@ def test_the_workers_resolution_equals_the_set_path_for_every_run():
     mine = work.resolve_runs(sp.scenario, fixed, [p.assignments(r) for r in runs])
     assert mine == [scenario.resolve(sp.scenario, p.overrides(r)) for r in runs]
     assert [s["network"]["seed"] for s in mine[:2]] == [1, 2] and mine[0]["model"]["type"] == "tovm"
+
+
+def test_batch_metrics_equal_analyze_of_each_run_bit_for_bit():
+    from platoon_ros.sweep import work
+
+    ss = [scenario.load_scenario(RING, ["simulation.duration=30", f"model.a={a}"]) for a in (0.2, 0.45, 0.9, 1.7, 2.4)]
+    ss += [scenario.load_scenario(CONFIG / "ring_ovm.yaml", [f"model.a={a}"]) for a in (0.4, 0.9, 2.0)]  # collisions
+    ss += [scenario.load_scenario(CONFIG / "open_tovm_delay.yaml", [f"model.a={a}"]) for a in (0.3, 1.1)]
+    ss.append(scenario.load_scenario(RING, ["network.leader.loss=0.3", "network.seed=4", "simulation.duration=30"]))
+    batch = engine.simulate_batch(ss)
+    fast = work.batch_metrics(ss, batch)
+    assert sum(m["collision_count"] for m in fast) > 0 and any(m["amplification"] for m in fast)
+    for r, s in enumerate(ss):
+        ref = work.metrics(s, batch.run(r))
+        for key in work.METRICS:
+            assert fast[r][key] == ref[key] and type(fast[r][key]) is type(ref[key]), (r, key)

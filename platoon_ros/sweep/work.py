@@ -17,6 +17,7 @@ import numpy as np
 
 from platoon_ros import analysis, engine, scenario, stability_report
 from platoon_ros.errors import InputError
+from platoon_ros.sweep import fastmetrics
 from platoon_ros.untrusted import show
 
 # metrics of `platoon analyze --json` that go into the table, by the same names
@@ -61,17 +62,40 @@ def run_batch(
     """The table's computed columns for one batch (``runs`` in order)."""
     resolved = resolve_runs(base, fixed, assignments)
     result = engine.simulate_batch(resolved)
+    computed = batch_metrics(resolved, result)
     cols: dict[str, list] = {c: [] for c in COMPUTED}
     for r, (run, s) in enumerate(zip(runs, resolved)):
-        one = result.run(r)
-        m = metrics(s, one)
         lin = linear(s) if with_linear else dict.fromkeys(LINEAR)
         row = {"run": run, "repeat": repeats[r], "seed": int(s["network"]["seed"]), "scenario_hash": scenario_hash(s)}
-        row.update((k, m[k]) for k in METRICS)
+        row.update((k, computed[r][k]) for k in METRICS)
         row.update(lin)
         for c in COMPUTED:
             cols[c].append(row[c])
     return cols
+
+
+def batch_metrics(resolved: list[dict], result: Any) -> list[dict]:
+    """``metrics`` of every run of a batch, computed across runs (``fastmetrics``: the same bits)."""
+    groups: dict[tuple, list[int]] = {}
+    runs = [result.run(r) for r in range(len(resolved))]
+    for r, (s, one) in enumerate(zip(resolved, runs)):
+        key = (fastmetrics.metric_key(s), one.position.shape, s["simulation"]["dt"])
+        groups.setdefault(key, []).append(r)
+    out: list[dict] = [{} for _ in resolved]
+    for members in groups.values():
+        s = resolved[members[0]]
+        position = np.concatenate([runs[r].position for r in members], axis=1)
+        acceleration = np.concatenate([runs[r].acceleration for r in members], axis=1)
+        for r, m in zip(members, fastmetrics.analyze_many(s, bag_time(s, position.shape[0]), position, acceleration)):
+            out[r] = m
+    return out
+
+
+def bag_time(s: dict, states: int) -> np.ndarray:
+    """A bag's time base: whole nanoseconds, ``j * dt_ns / 1e9`` (differs from ``j * dt`` in the last
+    bit, which moves a least-squares growth rate by as much)."""
+    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    return (np.arange(states, dtype=np.int64) * dt_ns) / 1e9
 
 
 def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str, Any]]]) -> list[dict]:
@@ -103,12 +127,11 @@ def set_dotted(raw: dict, key: str, value: Any) -> None:
 
 
 def metrics(s: dict, one: Any) -> dict:
-    """``analysis.analyze`` of one run of the engine, equal to ``platoon analyze --json`` of its bag:
-    on the bag's time base (whole nanoseconds, ``j * dt_ns / 1e9``, which differs from ``j * dt``
-    in the last bit and so moves a least-squares growth rate by as much)."""
-    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
-    time = (np.arange(one.position.shape[0], dtype=np.int64) * dt_ns) / 1e9
-    ser = analysis.series(s, time, one.position[:, 0], one.velocity[:, 0], one.acceleration[:, 0])
+    """``analysis.analyze`` of one run of the engine on the bag's time base: ``platoon analyze --json``
+    of its bag. The reference ``batch_metrics`` is tested against."""
+    ser = analysis.series(
+        s, bag_time(s, one.position.shape[0]), one.position[:, 0], one.velocity[:, 0], one.acceleration[:, 0]
+    )
     return analysis.analyze(ser)
 
 
