@@ -20,7 +20,7 @@ SWEEP = f"""scenario: {RING}
 set: {{simulation.duration: 12}}
 axes:
   model.a: [0.5, 1.2]
-  network.leader.delay: [0.0, 0.3]
+  network.leader.loss: [0.0, 0.3]
 repeats: 2
 batch_size: 3
 """
@@ -37,7 +37,7 @@ def done(tmp_path_factory):
 def test_the_table_has_a_row_per_run_with_axes_seeds_hash_metrics_and_linear_verdict(done):
     d, outcome, table = done
     assert outcome.runs == 8 and outcome.batches == 3 and outcome.computed == 3 and outcome.resumed == 0
-    assert table.column_names[:6] == ["run", "model.a", "network.leader.delay", "repeat", "seed", "scenario_hash"]
+    assert table.column_names[:6] == ["run", "model.a", "network.leader.loss", "repeat", "seed", "scenario_hash"]
     for name in (
         "growth_rate_per_s",
         "headway_std_m",
@@ -52,7 +52,7 @@ def test_the_table_has_a_row_per_run_with_axes_seeds_hash_metrics_and_linear_ver
     rows = table.to_pylist()
     assert [r["run"] for r in rows] == list(range(8))
     # run order: grid (last axis fastest), repeats innermost; repeat r has the scenario's seed (1) + r
-    assert [(r["model.a"], r["network.leader.delay"], r["repeat"], r["seed"]) for r in rows[:4]] == [
+    assert [(r["model.a"], r["network.leader.loss"], r["repeat"], r["seed"]) for r in rows[:4]] == [
         (0.5, 0.0, 0, 1),
         (0.5, 0.0, 1, 2),
         (0.5, 0.3, 0, 1),
@@ -64,7 +64,7 @@ def test_the_table_has_a_row_per_run_with_axes_seeds_hash_metrics_and_linear_ver
             [
                 "simulation.duration=12",
                 f"model.a={r['model.a']}",
-                f"network.leader.delay={r['network.leader.delay']}",
+                f"network.leader.loss={r['network.leader.loss']}",
                 f"network.seed={r['seed']}",
             ],
         )

@@ -104,7 +104,7 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
                 processes=True,
                 host="127.0.0.1",
                 scheduler_port=0,
-                dashboard_address=None,
+                dashboard_address="127.0.0.1:0",  # loopback, a free port (None still binds :8787)
                 silence_logs=logging.CRITICAL,
             )
             client = Client(cluster)
