@@ -10,10 +10,12 @@ Every run is the paper's ring (config/ring_povm.yaml: P-OVM, N = 12, 60 s, dt 0.
   ``--runs`` runs, wall time to the written ``results.parquet``;
 - ``pair``: the same on ``--pair`` runs with 1 worker and with 2 (interleaved, ``--repeats`` each,
   medians): the scaling ratio;
-- ``engine``: ``engine.simulate_batch`` alone on batches of the sweep's size, in this process, per
-  run; the sweep's overhead is (1-worker sweep wall time - engine time of its runs) / engine time;
-- ``parts``: per-run costs of each piece on one batch in this process (resolution, metrics, the
-  linear verdict, the batch's Parquet write).
+- ``engine``: ``engine.simulate_batch`` alone on batches of the sweep's size, in this process, CPU
+  seconds per run; the sweep's overhead is (CPU seconds of the 1-worker sweep, its process and its
+  workers - the engine's CPU seconds for its runs) / the engine's (CPU, not wall: on a shared
+  machine the wall clock measures the neighbours);
+- ``parts``: per-run CPU costs of each piece on one batch in this process (resolution, metrics,
+  the linear verdict, the batch's Parquet write).
 Writes ``OUT/sweep_bench.json`` and prints a table.
 """
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -49,8 +52,10 @@ def sweep_file(directory: Path, runs: int, linear: bool) -> Path:
     return f
 
 
-def timed_sweep(f: Path, out: Path, workers: int) -> float:
+def timed_sweep(f: Path, out: Path, workers: int, cpu: list | None = None) -> float:
+    """Wall seconds of ``platoon sweep``; its CPU seconds (the process and its reaped workers) go to ``cpu``."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     res = subprocess.run(
         [str(PLATOON), "sweep", str(f), "--out", str(out), "--workers", str(workers), "--force", "--no-progress"],
@@ -59,6 +64,9 @@ def timed_sweep(f: Path, out: Path, workers: int) -> float:
         text=True,
     )
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if cpu is not None:
+        cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     if res.returncode != 0:
         raise SystemExit(f"sweep failed: {res.stderr.strip()}")
     return wall
@@ -83,27 +91,26 @@ def engine_and_parts(f: Path, repeats: int) -> dict:
     out: dict = {"batch_runs": n}
     samples: dict[str, list[float]] = {k: [] for k in ("engine", "resolve", "metrics", "linear", "parquet")}
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         resolved = work.resolve_runs(sp.scenario, fixed, assign)
-        samples["resolve"].append((time.perf_counter() - t) / n)
-        t = time.perf_counter()
+        samples["resolve"].append((time.process_time() - t) / n)
+        t = time.process_time()
         batch = engine.simulate_batch(resolved)
-        samples["engine"].append((time.perf_counter() - t) / n)
-        t = time.perf_counter()
-        for r, s in enumerate(resolved):
-            work.metrics(s, batch.run(r))
-        samples["metrics"].append((time.perf_counter() - t) / n)
+        samples["engine"].append((time.process_time() - t) / n)
+        t = time.process_time()
+        work.batch_metrics(resolved, batch)
+        samples["metrics"].append((time.process_time() - t) / n)
         work._linear_cache.clear()
-        t = time.perf_counter()
+        t = time.process_time()
         for s in resolved[:32]:
             work.linear(s)
-        samples["linear"].append((time.perf_counter() - t) / min(32, n))
+        samples["linear"].append((time.process_time() - t) / min(32, n))
         cols = work.run_batch(sp.scenario, fixed, runs[:1], [0], assign[:1], False)
         cols = {k: v * n for k, v in cols.items()}
-        t = time.perf_counter()
+        t = time.process_time()
         with tempfile.TemporaryDirectory() as d:
             pq.write_table(pa.Table.from_pydict(cols, schema=BATCH_SCHEMA), Path(d) / "b.parquet")
-        samples["parquet"].append((time.perf_counter() - t) / n)
+        samples["parquet"].append((time.process_time() - t) / n)
     out.update({k: statistics.median(v) for k, v in samples.items()})
     out["samples"] = samples
     return out
@@ -136,7 +143,9 @@ def main() -> None:
         "overhead_vs_engine": (w1 - engine_s) / engine_s,
     }
     big = sweep_file(args.out, args.runs, linear=False)
-    result["end_to_end_s"] = timed_sweep(big, args.out / "end_to_end", 2)
+    big_cpu: list[float] = []
+    result["end_to_end_s"] = timed_sweep(big, args.out / "end_to_end", 2, big_cpu)
+    result["end_to_end_cpu_s"] = big_cpu[0]
     lin = sweep_file(args.out, args.pair // 10, linear=True)
     result["with_linear"] = {"runs": args.pair // 10, "wall_2_workers_s": timed_sweep(lin, args.out / "lin", 2)}
     (args.out / "sweep_bench.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -154,7 +163,7 @@ def main() -> None:
         f"{args.pair} runs: 1 worker {w1:.1f} s, 2 workers {w2:.1f} s, speedup {w1 / w2:.2f}x; "
         f"engine {engine_s:.1f} s, overhead {100 * (w1 - engine_s) / engine_s:.0f} % of it"
     )
-    print(f"{args.runs} runs end to end, 2 workers: {result['end_to_end_s']:.1f} s")
+    print(f"{args.runs} runs end to end, 2 workers: {result['end_to_end_s']:.1f} s wall, {big_cpu[0]:.1f} s CPU")
     print(
         f"{args.pair // 10} runs with the linear verdict, 2 workers: {result['with_linear']['wall_2_workers_s']:.1f} s"
     )
