@@ -8,6 +8,8 @@ from __future__ import annotations
 import logging
 import os
 import re
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,6 +98,10 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
     for name in ("distributed", "tornado", "asyncio"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
     cluster = None
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM as Ctrl-C: the local cluster is closed (its worker processes stopped), the stored batches stay
+        previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         if scheduler is None:
             cluster = LocalCluster(
@@ -140,6 +146,12 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
     finally:
         if cluster is not None:
             cluster.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
 
 
 def _write_bags(root: Path, plan: Plan, table_path: Path, keep, progress) -> list[Path]:
