@@ -129,18 +129,22 @@ def main() -> None:
     parts = engine_and_parts(pair_file, args.repeats)
     result["parts_s_per_run"] = parts
     walls: dict[int, list[float]] = {1: [], 2: []}
+    cpus: dict[int, list[float]] = {1: [], 2: []}
     for _ in range(args.repeats):
         for w in (1, 2):
-            walls[w].append(timed_sweep(pair_file, args.out / f"pair_w{w}", w))
+            walls[w].append(timed_sweep(pair_file, args.out / f"pair_w{w}", w, cpus[w]))
     w1, w2 = statistics.median(walls[1]), statistics.median(walls[2])
-    engine_s = parts["engine"] * args.pair
+    c1 = statistics.median(cpus[1])
+    engine_s = parts["engine"] * args.pair  # the engine's CPU seconds for these runs
     result["pair"] = {
         "wall_1_worker_s": w1,
         "wall_2_workers_s": w2,
         "speedup": w1 / w2,
         "samples": walls,
-        "engine_s": engine_s,
-        "overhead_vs_engine": (w1 - engine_s) / engine_s,
+        "cpu_1_worker_s": c1,
+        "cpu_samples": cpus,
+        "engine_cpu_s": engine_s,
+        "overhead_cpu_vs_engine": (c1 - engine_s) / engine_s,
     }
     big = sweep_file(args.out, args.runs, linear=False)
     big_cpu: list[float] = []
@@ -160,8 +164,9 @@ def main() -> None:
         f"parquet {p['parquet'] * 1e6:.1f} us/run"
     )
     print(
-        f"{args.pair} runs: 1 worker {w1:.1f} s, 2 workers {w2:.1f} s, speedup {w1 / w2:.2f}x; "
-        f"engine {engine_s:.1f} s, overhead {100 * (w1 - engine_s) / engine_s:.0f} % of it"
+        f"{args.pair} runs: 1 worker {w1:.1f} s, 2 workers {w2:.1f} s wall, speedup {w1 / w2:.2f}x; the 1-worker "
+        f"sweep's CPU {c1:.1f} s against the engine's {engine_s:.1f} s: "
+        f"overhead {100 * (c1 - engine_s) / engine_s:.0f} %"
     )
     print(f"{args.runs} runs end to end, 2 workers: {result['end_to_end_s']:.1f} s wall, {big_cpu[0]:.1f} s CPU")
     print(
