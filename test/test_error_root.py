@@ -53,6 +53,8 @@ BUILTIN_RAISES = {
     # raised and caught in the same function, which turns it into an OutDirError
     ("outdir.py", "ValueError"),
     ("outdir.py", "TypeError"),
+    # SIGTERM during a sweep is handled as Ctrl-C (cli.main: "interrupted", exit 130; the cluster is closed)
+    ("sweep/driver.py", "KeyboardInterrupt"),
     # a test's injected crash (PLATOON_TEST_WORLD_RAISE_AT_FLUSH): it stands for a bug, on purpose not a PlatoonError
     ("ros/world/recording.py", "ZeroDivisionError"),
     # KNOWN VIOLATION: model/controllers/ is another engineer's; Input's own checks should raise ControllerError
