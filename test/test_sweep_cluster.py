@@ -210,3 +210,36 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
     )
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "cannot connect" in res.stderr, res.stderr
     assert sys.executable  # the venv's python ran the CLI
+
+
+def test_sigterm_stops_a_local_sweep_with_its_workers_and_keeps_the_stored_batches(tmp_path):
+    import psutil
+
+    sweep_file = tmp_path / "s.yaml"
+    sweep_file.write_text(
+        f"scenario: {RING}\nset: {{simulation.duration: 240}}\naxes: {{model.a: {{linspace: [0.5, 1.5, 24]}}}}\n"
+        "batch_size: 1\nlinear: false\n"
+    )
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    cmd = [str(VENV_BIN / "platoon"), "sweep", str(sweep_file), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / "batches").is_dir() and any(f.endswith(".parquet") for f in os.listdir(out / "batches")):
+                break
+            time.sleep(0.02)
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        assert len(workers) >= 2 and proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130 and err.strip().endswith("platoon sweep: interrupted"), err
+    gone, alive = psutil.wait_procs(workers, timeout=30)
+    assert alive == []
+    stored = [f for f in os.listdir(out / "batches") if f.endswith(".parquet")]
+    assert 1 <= len(stored) < 24 and not (out / "results.parquet").exists()
