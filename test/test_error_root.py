@@ -44,6 +44,7 @@ FAILURES = {
     "platoon_ros.paper.ExperimentFailed",
     "platoon_ros.ros.domain.DomainUnavailable",
     "platoon_ros.ros.world.outcome.RunFailed",
+    "platoon_ros.sweep.driver.SweepFailed",
     # control flow (a stop signal), caught in the world's main; a PlatoonError all the same
     "platoon_ros.ros.world.outcome.Interrupted",
 }

@@ -243,3 +243,55 @@ def test_sigterm_stops_a_local_sweep_with_its_workers_and_keeps_the_stored_batch
     assert alive == []
     stored = [f for f in os.listdir(out / "batches") if f.endswith(".parquet")]
     assert 1 <= len(stored) < 24 and not (out / "results.parquet").exists()
+
+
+def test_a_worker_without_the_sweep_code_fails_the_sweep_in_one_line_exit_1(tmp_path):
+    """A worker whose platoon_ros is another version: here a package of that name with no sweep in it."""
+    from distributed import Client
+
+    other = tmp_path / "other" / "platoon_ros"
+    other.mkdir(parents=True)
+    (other / "__init__.py").write_text('"""Another version of platoon_ros, without platoon_ros.sweep."""\n')
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = dict(os.environ, PYTHONPATH=str(other.parent))
+    dask = str(VENV_BIN / "dask")
+    procs: list[subprocess.Popen] = []
+    try:
+        procs.append(
+            subprocess.Popen(
+                [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                env=env,
+                cwd="/tmp",
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        procs.append(
+            subprocess.Popen(
+                [dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+                env=env,
+                cwd="/tmp",
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(1, timeout=90)
+        sweep_file = tmp_path / "s.yaml"
+        sweep_file.write_text(f"scenario: {RING}\naxes: {{model.a: [0.8]}}\nset: {{simulation.duration: 5}}\n")
+        res = platoon_cli(
+            "sweep",
+            str(sweep_file),
+            "--out",
+            str(tmp_path / "o"),
+            "--scheduler",
+            address,
+            "--no-progress",
+            env={"PYTHONPATH": str(REPO)},
+        )
+        assert res.returncode == 1, res.stderr
+        assert res.stderr.count("\n") == 1 and "batch 0 (runs 0..0) failed on the cluster" in res.stderr, res.stderr
+        assert not (tmp_path / "o" / "results.parquet").exists()
+    finally:
+        _stop(procs)

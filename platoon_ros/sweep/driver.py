@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TextIO
 
 from platoon_ros import scenario
-from platoon_ros.errors import InputError
+from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.sweep import predicate, spec, store, work
 from platoon_ros.sweep.plan import Plan, make_plan, yaml_text
 from platoon_ros.untrusted import show
@@ -141,13 +141,36 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
                 tasks[fut] = i
             for fut in as_completed(tasks):
                 i = tasks[fut]
-                store.write_batch(root, i, fut.result())
+                store.write_batch(root, i, _checked(fut, plan.batches[i], i))
                 bar.add(len(plan.batches[i]))
     finally:
         if cluster is not None:
             cluster.close()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _checked(fut, runs: list[int], index: int) -> dict:
+    """A batch's columns from the cluster: its own errors (bad input) as they are, anything else as
+    one line; the answer itself is input from the network and is checked before it is stored."""
+    try:
+        cols = fut.result()
+    except PlatoonError:
+        raise
+    except Exception as err:  # a worker's crash, a lost connection, a worker without this package
+        raise SweepFailed(
+            f"batch {index} (runs {runs[0]}..{runs[-1]}) failed on the cluster: {type(err).__name__}: {err}"
+        ) from None
+    ok = isinstance(cols, dict) and all(
+        isinstance(cols.get(c), list) and len(cols[c]) == len(runs) for c in work.COMPUTED
+    )
+    if not ok or cols["run"] != list(runs):
+        raise spec.SweepError(f"batch {index}: the cluster's answer is not the batch's columns (another version?)")
+    return cols
+
+
+class SweepFailed(PlatoonError):
+    """A batch failed on the cluster for a reason that is not the sweep file's: one line, exit status 1."""
 
 
 def _interrupt(signum, frame) -> None:

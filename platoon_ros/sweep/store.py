@@ -84,7 +84,10 @@ def _stored(path: Path, plan: Plan) -> set[int]:
 
 
 def write_batch(path: Path, index: int, columns: dict[str, list]) -> None:
-    table = pa.Table.from_pydict({c: columns[c] for c in COMPUTED}, schema=BATCH_SCHEMA)
+    try:
+        table = pa.Table.from_pydict({c: columns[c] for c in COMPUTED}, schema=BATCH_SCHEMA)
+    except (pa.ArrowException, TypeError, ValueError, OverflowError) as err:  # values of the wrong types
+        raise SweepError(f"batch {index}: the cluster's answer does not fit the table ({err})") from None
     f = batch_path(path, index)
     tmp = f.with_name(f.name + ".tmp")
     pq.write_table(table, tmp)
