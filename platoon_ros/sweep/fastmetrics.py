@@ -15,7 +15,6 @@ import numpy as np
 
 from platoon_ros import analysis
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
-from platoon_ros.model.platoon import headways
 
 
 def metric_key(s: dict) -> tuple:
@@ -51,7 +50,7 @@ def analyze_many(
     # (T, R, C), C-contiguous: a sum over time or over vehicles then adds in the order it does on
     # one run's (T, C) series (a strided layout, as a column slice leaves, sums in another order).
     # min, max, comparisons and counts do not depend on the order.
-    h = headways(np.asarray(position, dtype=float), length)
+    h = _headways(np.asarray(position, dtype=float), length)
     if not ring:
         h = np.ascontiguousarray(h[:, :, cols])
     runs = h.shape[1]
@@ -67,10 +66,10 @@ def analyze_many(
     hits = starts.sum(axis=(0, 2))
     outside = np.any(np.abs(dev) > epsilon, axis=2).T  # (R, T)
     a = np.asarray(acceleration, dtype=float)
-    acc_max = np.nanmax(np.abs(a), axis=(0, 2))
+    acc_max = _max_abs(a)
     if time.size > 1:
         dt = float(time[1] - time[0])
-        jerk_max = np.nanmax(np.abs(np.diff(a, axis=0) / dt), axis=(0, 2))
+        jerk_max = _max_abs(np.diff(a, axis=0) / dt)
     else:
         jerk_max = np.zeros(runs)
     energy = np.sum(dev[m] ** 2, axis=2).T  # (R, W)
@@ -99,6 +98,22 @@ def analyze_many(
             }
         )
     return out
+
+
+def _headways(position: np.ndarray, ring_length: float | None) -> np.ndarray:
+    """``platoon.headways(position, ring_length)``, the same values: one contiguous shifted
+    subtraction over the flat array (whose wrapped-around last column is then overwritten)."""
+    x = np.ascontiguousarray(position)
+    h = np.empty_like(x)
+    xf, hf = x.reshape(-1), h.reshape(-1)
+    np.subtract(xf[1:], xf[:-1], out=hf[:-1])
+    h[..., -1] = x[..., 0] + ring_length - x[..., -1] if ring_length is not None else np.nan
+    return h
+
+
+def _max_abs(values: np.ndarray) -> np.ndarray:
+    """max |v| over axes 0 and 2, NaN ignored (as ``nanargmax``): max(max v, -min v), exactly."""
+    return np.fmax(np.fmax.reduce(values, axis=(0, 2)), -np.fmin.reduce(values, axis=(0, 2)))
 
 
 def _converge(outside: np.ndarray, time: np.ndarray) -> float | None:
