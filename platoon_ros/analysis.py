@@ -198,7 +198,11 @@ def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DE
         jerk_max, jerk_k = 0.0, 0
     rate = growth_rate(dev, s.time, transient)
     amplification = None
-    if s.road == "open" and len(cols) >= 2 and std[-1] > 0:
+    # a run that ends before the transient has no windowed metrics: undefined (None, "-"), never 0
+    windowed = bool((np.asarray(s.time) >= transient - 1e-9).any())
+    if not windowed:
+        rate = math.nan
+    if windowed and s.road == "open" and len(cols) >= 2 and std[-1] > 0:
         # first follower is vehicle N-1 (last considered column), last follower is vehicle 1
         amplification = float(std[0] / std[-1])
 
@@ -221,10 +225,10 @@ def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DE
         "epsilon_m": float(epsilon),
         "equilibrium_headway_m": s.equilibrium_headway,
         "equilibrium_velocity_mps": s.equilibrium_velocity,
-        "headway_std_m": float(std.mean()),
-        "headway_std_by_vehicle_m": per_vehicle(std),
-        "headway_peak_to_peak_m": float(p2p.max()),
-        "headway_peak_to_peak_by_vehicle_m": per_vehicle(p2p),
+        "headway_std_m": float(std.mean()) if windowed else None,
+        "headway_std_by_vehicle_m": per_vehicle(std) if windowed else [None] * s.count,
+        "headway_peak_to_peak_m": float(p2p.max()) if windowed else None,
+        "headway_peak_to_peak_by_vehicle_m": per_vehicle(p2p) if windowed else [None] * s.count,
         "min_headway_m": h_min,
         "min_headway_vehicle": int(cols[k_min]) + 1,
         "min_headway_time_s": t_min,

@@ -24,6 +24,12 @@ def add_parser(sub) -> None:
         help="override a scenario key, e.g. --set model.a=1.6 (repeatable; value is YAML)",
     )
     p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulate S seconds: shorthand for --set simulation.duration=S (after every --set)",
+    )
+    p.add_argument(
         "--backend",
         choices=BACKENDS,
         default="ros",
@@ -113,7 +119,10 @@ def prepare_out(out: str, force: bool) -> Path:
 def main(args) -> int:
     from platoon_ros.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    overrides = list(args.overrides)
+    if args.duration is not None:  # the scenario's own check names the key and the limits
+        overrides.append(f"simulation.duration={args.duration!r}")
+    scenario = load_scenario(args.scenario, overrides)
     compression = None if args.compression == "none" else args.compression
     if args.backend == "ros":
         from platoon_ros.ros import launcher
