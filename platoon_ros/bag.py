@@ -20,18 +20,23 @@ from mcap.writer import CompressionType, Writer
 
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.msgdefs import message_definition
+from platoon_ros.ros import interface
 from platoon_ros.ros.interface import (  # noqa: F401
     ACCELERATION_COMMAND,
     CLOCK,
     CLOCK_TOPIC,
-    EVENTS_TOPIC,
     PLATOON_STATE,
-    SCENARIO_TOPIC,
-    STATES_TOPIC,
     STRING,
     VEHICLE_STATE,
     WORLD_EVENT,
+    namespace_of,
+    resolve,
 )
+
+# The names a run in the root namespace records (a run under --namespace NS: /NS/world/states ...).
+SCENARIO_TOPIC = resolve(interface.SCENARIO_TOPIC)
+STATES_TOPIC = resolve(interface.STATES_TOPIC)
+EVENTS_TOPIC = resolve(interface.EVENTS_TOPIC)
 
 
 class BagError(InputError):
@@ -324,6 +329,7 @@ class RecordedRun:
     acceleration: np.ndarray
     events: list[dict] = field(default_factory=list)
     complete: bool = True
+    namespace: str = "/"  # the platoon's namespace: its topics are under it
 
 
 def mcap_file(path: str | Path) -> Path:
@@ -510,59 +516,121 @@ def iter_raw(path: str | Path, topics: set[str] | None = None):
 iter_raw.last_complete = True
 
 
-def read_run(path: str | Path) -> RecordedRun:
-    """A run's scenario and ``/world/states`` as arrays.
+class _RunTopics:
+    """The topics :func:`read_run` reads, as a set ``_Scan.messages`` tests each topic against:
+    ``world/scenario``, ``world/states``, ``world/events`` under ``namespace``, or under any
+    namespace (None); ``seen`` collects the namespaces whose states it met."""
 
-    Partial (``complete`` False) if the bag was cut short or damaged: then the arrays hold the
-    consecutive steps read before the first missing one, never a run with a hole in it.
+    RELATIVE = {
+        interface.STATES_TOPIC: PLATOON_STATE,
+        interface.SCENARIO_TOPIC: STRING,
+        interface.EVENTS_TOPIC: WORLD_EVENT,
+    }
+
+    def __init__(self, namespace: str | None):
+        self.namespace = namespace
+        self.seen: list[str] = []
+
+    def split(self, topic: str) -> tuple[str, str] | None:
+        """(namespace, relative name) of a run topic, or None."""
+        for rel in self.RELATIVE:
+            if topic.endswith("/" + rel):
+                ns = topic[: -len(rel) - 1] or "/"
+                if self.namespace is None or ns == self.namespace:
+                    return ns, rel
+        return None
+
+    def __contains__(self, topic: str) -> bool:
+        got = self.split(topic)
+        if got is not None and got[1] == interface.STATES_TOPIC and got[0] not in self.seen:
+            self.seen.append(got[0])
+        return got is not None
+
+
+def read_run(path: str | Path, namespace: str | None = None) -> RecordedRun:
+    """A run's scenario and ``world/states`` as arrays.
+
+    ``namespace``: the platoon's (a run with ``--namespace NS`` records ``/NS/world/states``);
+    None finds it, and refuses a bag that holds more than one platoon (a recording of a domain
+    with several namespaced runs) without it. Partial (``complete`` False) if the bag was cut
+    short or damaged: then the arrays hold the consecutive steps read before the first missing
+    one, never a run with a hole in it.
     """
     from platoon_ros import codec
 
-    scenario_text = None
-    steps, stamps, xs, vs, accs = [], [], [], [], []
-    events: list[dict] = []
-    expected = {STATES_TOPIC: PLATOON_STATE, SCENARIO_TOPIC: STRING, EVENTS_TOPIC: WORLD_EVENT}
-    scan = _Scan(path)
-    for n, (topic, msgtype, _t, data) in enumerate(scan.messages(set(expected))):
-        if msgtype != expected[topic]:
-            raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {expected[topic]}")
+    if namespace is not None:
         try:
-            if topic == STATES_TOPIC:
+            namespace = namespace_of(namespace)
+        except ValueError as err:
+            raise BagError(f"--namespace: {err}") from None
+    scenario_text: dict[str, str] = {}
+    steps, stamps, xs, vs, accs = {}, {}, {}, {}, {}
+    events: dict[str, list[dict]] = {}
+    wanted = _RunTopics(namespace)
+    scan = _Scan(path)
+    for n, (topic, msgtype, _t, data) in enumerate(scan.messages(wanted)):
+        ns, rel = wanted.split(topic)
+        if msgtype != wanted.RELATIVE[rel]:
+            raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {wanted.RELATIVE[rel]}")
+        try:
+            if rel == interface.STATES_TOPIC:
                 stamp, step, x, v, a = codec.decode_platoon_state(data)
-                steps.append(step)
-                stamps.append(stamp)
-                xs.append(x)
-                vs.append(v)
-                accs.append(a)
-            elif topic == SCENARIO_TOPIC and scenario_text is None:
-                scenario_text = _decode_string(data)
-            elif topic == EVENTS_TOPIC:
-                events.append(_decode_event(data))
+                steps.setdefault(ns, []).append(step)
+                stamps.setdefault(ns, []).append(stamp)
+                xs.setdefault(ns, []).append(x)
+                vs.setdefault(ns, []).append(v)
+                accs.setdefault(ns, []).append(a)
+            elif rel == interface.SCENARIO_TOPIC and ns not in scenario_text:
+                scenario_text[ns] = _decode_string(data)
+            elif rel == interface.EVENTS_TOPIC:
+                events.setdefault(ns, []).append(_decode_event(data))
         except codec.Malformed as err:  # bytes that are not what the schema says
             raise BagError(f"bag {str(path)!r}: message {n} on {topic} is not valid CDR ({err})") from None
-    complete = scan.complete
+    platoons = sorted(set(wanted.seen) | set(scenario_text))
+    if len(platoons) > 1:
+        raise BagError(
+            f"bag {str(path)!r} holds the runs of namespaces {', '.join(platoons)}: choose one with --namespace"
+        )
+    ns = platoons[0] if platoons else (namespace or "/")
+    return _run_arrays(
+        path,
+        ns,
+        scan.complete,
+        scenario_text.get(ns),
+        steps.get(ns, []),
+        stamps.get(ns, []),
+        xs.get(ns, []),
+        vs.get(ns, []),
+        accs.get(ns, []),
+        events.get(ns, []),
+    )
+
+
+def _run_arrays(path, ns, complete, scenario_text, steps, stamps, xs, vs, accs, events) -> RecordedRun:
+    """One platoon's messages checked and stacked (:func:`read_run`)."""
+    scenario_topic, states_topic = resolve(interface.SCENARIO_TOPIC, ns), resolve(interface.STATES_TOPIC, ns)
     if scenario_text is None:
-        raise BagError(f"bag {str(path)!r}: no {SCENARIO_TOPIC} message (not a platoon_ros run?)")
+        raise BagError(f"bag {str(path)!r}: no {scenario_topic} message (not a platoon_ros run?)")
     if not xs:
-        raise BagError(f"bag {str(path)!r}: no {STATES_TOPIC} messages")
+        raise BagError(f"bag {str(path)!r}: no {states_topic} messages")
     from platoon_ros.errors import InputError
     from platoon_ros.untrusted import load_yaml
 
     try:  # a bag's contents are input too: bounded parsing
-        scenario = load_yaml(scenario_text, f"bag {str(path)!r}: {SCENARIO_TOPIC}")
+        scenario = load_yaml(scenario_text, f"bag {str(path)!r}: {scenario_topic}")
     except InputError as err:
         raise BagError(str(err)) from None
     if not isinstance(scenario, dict):
-        raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC} does not hold a scenario mapping")
+        raise BagError(f"bag {str(path)!r}: {scenario_topic} does not hold a scenario mapping")
     if len({len(x) for x in xs}) != 1:
-        raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} messages disagree on the number of vehicles")
+        raise BagError(f"bag {str(path)!r}: {states_topic} messages disagree on the number of vehicles")
     order = np.argsort(np.asarray(steps), kind="stable")
     gaps = np.flatnonzero(np.diff(np.asarray(steps)[order]) != 1)
     if gaps.size:
         if complete:  # a whole, undamaged file with a hole: not a run this tool can analyse
             at = np.asarray(steps)[order]
             raise BagError(
-                f"bag {str(path)!r}: {STATES_TOPIC} goes from step {at[gaps[0]]} to step "
+                f"bag {str(path)!r}: {states_topic} goes from step {at[gaps[0]]} to step "
                 f"{at[gaps[0] + 1]} (states missing, though the file is complete)"
             )
         order = order[: gaps[0] + 1]  # a damaged file: the consecutive prefix (it is partial anyway)
@@ -576,6 +644,7 @@ def read_run(path: str | Path) -> RecordedRun:
         acceleration=np.vstack(accs)[order],
         events=events,
         complete=complete,
+        namespace=ns,
     )
 
 

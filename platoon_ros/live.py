@@ -358,11 +358,12 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     from platoon_ros.ros import domain
 
     # learn a free domain for the bridge (DomainUnavailable: exit 1); the launcher locks it again for the run
-    lease = domain.acquire(options.get("domain_id"))
+    domain_id, asked = domain.requested(options.get("domain_id"))
+    lease = domain.acquire(domain_id, asked=asked)
     domain_id = lease.domain_id
     lease.close()
     view = _open_view(args)
-    bridge = bridge_thread(view, domain_id)
+    bridge = bridge_thread(view, domain_id, options.get("namespace"))
     bridge.start()
     # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
     options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}

@@ -29,6 +29,12 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--domain-id", type=int, metavar="ID", help="--live: ROS domain (default: $ROS_DOMAIN_ID)")
     p.add_argument(
+        "--namespace",
+        metavar="NAME",
+        help="the platoon's ROS namespace (a run with --namespace NAME): its /NAME/world/states; "
+        "default: a bag's only platoon, found in the bag; --live: the root namespace",
+    )
+    p.add_argument(
         "--json",
         action="store_true",
         help="print the metrics as strict JSON (a list, one object per bag; a non-finite number is null)",
@@ -52,12 +58,12 @@ def add_parser(sub) -> None:
     p.set_defaults(func=main)
 
 
-def analyze_bag(path: str, transient: float, epsilon: float):
+def analyze_bag(path: str, transient: float, epsilon: float, namespace: str | None = None):
     """(Series, metrics dict) of one bag; the metrics also name the bag and say if it was complete."""
     from platoon_ros import analysis
     from platoon_ros.bag import read_run, run_status
 
-    run = read_run(path)
+    run = read_run(path, namespace)
     s = analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration)
     status, reason = run_status(path)
     metrics = {
@@ -86,7 +92,7 @@ def main(args) -> int:
         raise UsageError("give at least one BAG, or --live")
     results, runs = [], []
     for path in args.bags:
-        s, m = analyze_bag(path, args.transient, args.epsilon)
+        s, m = analyze_bag(path, args.transient, args.epsilon, args.namespace)
         if args.vehicle is not None and not 1 <= args.vehicle <= s.count:
             raise UsageError(f"--vehicle {args.vehicle}: {path} has vehicles 1..{s.count}")
         runs.append(s)
@@ -144,6 +150,12 @@ def _live(args) -> int:
         raise UsageError(f"--timeout {args.timeout!r}: must be > 0")
     check_domain_id(args.domain_id)
     from platoon_ros.ros.analysis_node import analyze_live
+    from platoon_ros.ros.interface import namespace_of, resolve
+
+    try:
+        ns = namespace_of(args.namespace or "")
+    except ValueError as err:
+        raise UsageError(f"--namespace: {err}") from None
 
     try:
         m = analyze_live(
@@ -151,7 +163,12 @@ def _live(args) -> int:
             args.epsilon,
             args.timeout,
             args.domain_id,
-            ready=lambda: print("listening on /world/scenario and /world/states", file=sys.stderr, flush=True),
+            ready=lambda: print(
+                f"listening on {resolve('world/scenario', ns)} and {resolve('world/states', ns)}",
+                file=sys.stderr,
+                flush=True,
+            ),
+            namespace=ns,
         )
     except RuntimeError as err:
         print(f"platoon analyze: {err}", file=sys.stderr)

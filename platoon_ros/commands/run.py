@@ -70,7 +70,20 @@ def add_launcher_arguments(p) -> None:
         type=int,
         default=None,
         metavar="ID",
-        help="ROS_DOMAIN_ID to use, 0..101 (default: a free one, locked for the run)",
+        help="ROS_DOMAIN_ID to use, 0..101 (default: an exported ROS_DOMAIN_ID, else a free one; "
+        "either is locked for the run, and refused if another run holds it)",
+    )
+    g.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NAME",
+        help="run the whole platoon, world included, under the ROS namespace /NAME "
+        "(its topics: /NAME/world/states, /NAME/vehicle_<i>/cmd ...; /clock stays global)",
+    )
+    g.add_argument(
+        "--no-clock",
+        action="store_true",
+        help="the world does not publish /clock: for every platoon but one that share a domain",
     )
     g.add_argument(
         "--time-mode",
@@ -135,6 +148,8 @@ def main(args) -> int:
             start_hold=args.hold_start,
             supervise=args.supervise,
             observers=args.wait_observers,
+            namespace=args.namespace,
+            clock=not args.no_clock,
         )
         # LaunchError is an InputError: one line, exit status 2
         launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched

@@ -15,8 +15,8 @@ import time
 import numpy as np
 
 from platoon_ros import analysis, codec
-from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.errors import InputError
+from platoon_ros.ros.interface import SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.untrusted import load_yaml
 
 
@@ -82,15 +82,21 @@ def scenario_of(data: bytes) -> dict | None:
 
 
 def analyze_live(
-    transient: float, epsilon: float, timeout: float | None, domain_id: int | None = None, ready=None
+    transient: float,
+    epsilon: float,
+    timeout: float | None,
+    domain_id: int | None = None,
+    ready=None,
+    namespace: str | None = None,
 ) -> dict:
     """Subscribe, wait until the run is complete (or a signal, or ``timeout`` s), return the metrics.
 
     ``ready`` is called once the subscriptions exist (e.g. to print that the node is listening).
+    ``namespace``: the platoon's (``platoon run --namespace``); the node runs in it.
     """
     from platoon_ros.ros.runtime import stop_on_signals, tool_node
 
-    with tool_node("platoon_analysis", domain_id) as (node, executor):
+    with tool_node("platoon_analysis", domain_id, namespace) as (node, executor):
         live = LiveAnalysis(node)
         stop_on_signals(live)
         if ready is not None:

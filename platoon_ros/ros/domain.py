@@ -80,13 +80,36 @@ def _try_lock(domain_id: int) -> DomainLease | None:
     return DomainLease(domain_id, fd, path)
 
 
-def acquire(domain_id: int | None = None, ids: range = DOMAIN_IDS) -> DomainLease:
-    """Lock ``domain_id`` (forced), or the first free id from a random start in ``ids``."""
+def requested(domain_id: int | None = None, environ: dict[str, str] | None = None) -> tuple[int | None, str]:
+    """(the domain a run asks for, how it was asked): ``--domain-id`` wins, else an exported
+    ``ROS_DOMAIN_ID``, else (None, ""): a free one. A bad exported value is an InputError."""
+    if domain_id is not None:
+        return validate_domain_id(domain_id), f"--domain-id {domain_id}"
+    text = (os.environ if environ is None else environ).get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return None, ""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not MIN_DOMAIN_ID <= value <= MAX_DOMAIN_ID:
+        raise InputError(
+            f"ROS_DOMAIN_ID={text[:20]!r} (exported): must be an integer in {MIN_DOMAIN_ID}..{MAX_DOMAIN_ID} "
+            f"(unset it, or give --domain-id)"
+        )
+    return value, f"ROS_DOMAIN_ID={value} (exported; --domain-id chooses another)"
+
+
+def acquire(domain_id: int | None = None, ids: range = DOMAIN_IDS, asked: str = "") -> DomainLease:
+    """Lock ``domain_id`` (forced; ``asked`` says how, for the message), or the first free id
+    from a random start in ``ids``."""
     if domain_id is not None:
         validate_domain_id(domain_id)
         lease = _try_lock(domain_id)
         if lease is None:
-            raise DomainUnavailable(f"--domain-id {domain_id}: another platoon run on this machine holds it")
+            raise DomainUnavailable(
+                f"{asked or f'--domain-id {domain_id}'}: another platoon run on this machine holds it"
+            )
         return lease
     ordered = list(ids)
     start = random.randrange(len(ordered))

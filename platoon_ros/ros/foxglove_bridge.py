@@ -12,9 +12,9 @@ from __future__ import annotations
 import threading
 
 from platoon_ros import codec
-from platoon_ros.bag import EVENTS_TOPIC, SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.live import LiveView, state_message
 from platoon_ros.ros.analysis_node import scenario_of
+from platoon_ros.ros.interface import EVENTS_TOPIC, SCENARIO_TOPIC, STATES_TOPIC
 
 MAX_PENDING = 10_000  # states kept while the scenario has not arrived
 
@@ -72,7 +72,7 @@ class FoxgloveBridge:
 class BridgeThread(threading.Thread):
     """The bridge node spinning in a thread on ``domain_id`` until :meth:`stop`."""
 
-    def __init__(self, view: LiveView, domain_id: int):
+    def __init__(self, view: LiveView, domain_id: int, namespace: str | None = None):
         super().__init__(name="foxglove-bridge", daemon=True)
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
@@ -80,7 +80,8 @@ class BridgeThread(threading.Thread):
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("platoon_foxglove_bridge", context=self.context)
+        # in the platoon's namespace: the relative topic names resolve to its topics
+        self.node = rclpy.create_node("platoon_foxglove_bridge", context=self.context, namespace=namespace or "/")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.bridge = FoxgloveBridge(self.node, view)

@@ -9,27 +9,33 @@ Topics (vehicles numbered 1..N from the back; N is the platoon leader):
 topic                          type                             publisher                   subscribers
 =============================  ===============================  ==========================  ==================
 ``/clock``                     rosgraph_msgs/Clock              world                       every node
-``/world/scenario``            std_msgs/String                  world (latched)             vehicles, observers
-``/world/states``              platoon_msgs/PlatoonState        world                       observers
-``/world/events``              platoon_msgs/WorldEvent          world                       observers
-``/world/disturb``             std_msgs/String (one YAML)       anyone (an operator)        world
-``/vehicle_<i>/ego_state``     platoon_msgs/VehicleState        world                       vehicle i
-``/vehicle_<k>/position``      platoon_msgs/VehicleState        world (the channel)         vehicles whose law reads k
-``/vehicle_<i>/cmd``           platoon_msgs/AccelerationCommand vehicle i                   world
-``/vehicles/events``           platoon_msgs/WorldEvent          vehicles                    world
+``world/scenario``             std_msgs/String                  world (latched)             vehicles, observers
+``world/states``               platoon_msgs/PlatoonState        world                       observers
+``world/events``               platoon_msgs/WorldEvent          world                       observers
+``world/disturb``              std_msgs/String (one YAML)       anyone (an operator)        world
+``vehicle_<i>/ego_state``      platoon_msgs/VehicleState        world                       vehicle i
+``vehicle_<k>/position``       platoon_msgs/VehicleState        world (the channel)         vehicles whose law reads k
+``vehicle_<i>/cmd``            platoon_msgs/AccelerationCommand vehicle i                   world
+``vehicles/events``            platoon_msgs/WorldEvent          vehicles                    world
 =============================  ===============================  ==========================  ==================
+
+Every name but ``/clock`` (global by ROS convention) is relative: a node resolves it in its
+namespace, so ``--ros-args -r __ns:=/p1`` (``platoon run --namespace p1``) moves the whole
+platoon to ``/p1/world/states`` and so on. A bag records the resolved names (:func:`resolve`).
 """
 
 from __future__ import annotations
 
+import re
 from enum import IntEnum
 
 CLOCK_TOPIC = "/clock"
-SCENARIO_TOPIC = "/world/scenario"
-STATES_TOPIC = "/world/states"
-EVENTS_TOPIC = "/world/events"
-DISTURB_TOPIC = "/world/disturb"
-VEHICLE_EVENTS_TOPIC = "/vehicles/events"
+SCENARIO_TOPIC = "world/scenario"
+STATES_TOPIC = "world/states"
+EVENTS_TOPIC = "world/events"
+DISTURB_TOPIC = "world/disturb"
+VEHICLE_EVENTS_TOPIC = "vehicles/events"
+WORLD_NODE = "world"
 
 PLATOON_STATE = "platoon_msgs/msg/PlatoonState"
 VEHICLE_STATE = "platoon_msgs/msg/VehicleState"
@@ -59,16 +65,48 @@ COLLISION, DISTURBANCE, FAULT, REACTION, INFO = (int(c) for c in EventCategory)
 
 
 def node_name(i: int) -> str:
+    """The node name the launcher gives vehicle i (a node run by hand may be renamed: its
+    ``vehicle_id`` parameter decides which vehicle it is)."""
     return f"vehicle_{i}"
 
 
 def ego_topic(i: int) -> str:
-    return f"/vehicle_{i}/ego_state"
+    return f"vehicle_{i}/ego_state"
 
 
 def position_topic(k: int) -> str:
-    return f"/vehicle_{k}/position"
+    return f"vehicle_{k}/position"
 
 
 def cmd_topic(i: int) -> str:
-    return f"/vehicle_{i}/cmd"
+    return f"vehicle_{i}/cmd"
+
+
+# A namespace as ROS accepts one: /-separated tokens of [A-Za-z0-9_], none starting with a digit.
+_NAMESPACE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+MAX_NAMESPACE = 100
+
+
+def namespace_of(name: str) -> str:
+    """``name`` ("p1", "/p1", "/fleet/p1") as an absolute namespace ("/p1"); "" and "/" are the
+    root "/". ValueError with a one-line reason for anything ROS would refuse."""
+    text = "/" + name.strip("/") if name not in ("", "/") else "/"
+    if text != "/" and (len(text) > MAX_NAMESPACE or not _NAMESPACE.fullmatch(text)):
+        raise ValueError(
+            f"namespace {name[:MAX_NAMESPACE]!r}: must be /-separated names of letters, digits and "
+            f"'_', none starting with a digit (at most {MAX_NAMESPACE} characters)"
+        )
+    return text
+
+
+def resolve(topic: str, namespace: str = "/") -> str:
+    """A topic name as a node in ``namespace`` resolves it (what a bag records): a relative name
+    goes under the namespace, an absolute one (``/clock``) stays."""
+    if topic.startswith("/"):
+        return topic
+    return f"{namespace.rstrip('/')}/{topic}"
+
+
+def world_name(namespace: str = "/") -> str:
+    """The world node's fully qualified name in ``namespace`` ("/world", "/p1/world")."""
+    return resolve(WORLD_NODE, namespace)

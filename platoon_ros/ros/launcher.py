@@ -25,6 +25,7 @@ import yaml
 
 from platoon_ros.errors import InputError
 from platoon_ros.ros import domain as domains
+from platoon_ros.ros.interface import WORLD_NODE, namespace_of, resolve
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
 DEFAULT_STEP_TIMEOUT = 5.0
@@ -52,6 +53,8 @@ def validate(
     supervise: bool = False,
     observers: int = 0,
     count: int | None = None,
+    namespace: str | None = None,
+    clock: bool = True,
 ) -> None:
     """The launcher's options checked (``count``: the scenario's vehicles.count, for the limits)."""
     from platoon_ros.scenario import MAX_VEHICLES, TIME_MODES
@@ -69,11 +72,11 @@ def validate(
                 f"{processes} vehicle processes, over the limit of {MAX_PROCESSES} (raise "
                 f"--vehicles-per-process to at least {need})"
             )
-    if domain_id is not None:
-        try:
-            domains.validate_domain_id(domain_id)
-        except ValueError as err:
-            raise LaunchError(str(err)) from None
+    try:
+        domains.requested(domain_id)  # --domain-id, else an exported ROS_DOMAIN_ID
+    except ValueError as err:
+        raise LaunchError(str(err)) from None
+    validate_namespace(namespace)
     if time_mode is not None and time_mode not in TIME_MODES:
         raise LaunchError(f"--time-mode {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
     if not step_timeout > 0:
@@ -201,6 +204,14 @@ class Run:
             self._kill(p, signal.SIGKILL)
 
 
+def validate_namespace(namespace: str | None) -> str:
+    """``--namespace`` as an absolute ROS namespace ("/" for none); LaunchError if ROS would refuse it."""
+    try:
+        return namespace_of(namespace or "")
+    except ValueError as err:
+        raise LaunchError(f"--namespace: {err}") from None
+
+
 def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
     """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too;
     and a law that reads a broadcast field the ROS broadcast does not carry is refused."""
@@ -240,6 +251,8 @@ def run(
     start_hold: float = 0.0,
     supervise: bool = False,
     observers: int = 0,
+    namespace: str | None = None,
+    clock: bool = True,
 ) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
@@ -247,8 +260,11 @@ def run(
     3 the run finished but faults were seen (named in the summary), 130 interrupted (the
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
     signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
-    waits (like the graph, up to its timeout) until /world/states and /world/scenario each
-    have that many readers beside the run. Raises :class:`LaunchError` (an InputError) for a bad
+    waits (like the graph, up to its timeout) until world/states and world/scenario each
+    have that many readers beside the run. ``namespace``: the whole platoon, world included,
+    runs under it (``-r __ns:=/NS``). ``clock``: the world publishes /clock (global: of several
+    platoons on one domain, at most one should). ``domain_id`` None: an exported ROS_DOMAIN_ID,
+    else a free domain. Raises :class:`LaunchError` (an InputError) for a bad
     option and ``domain.DomainUnavailable`` (a PlatoonError) when no domain can be locked.
     """
     from platoon_ros.scenario import dump
@@ -264,7 +280,9 @@ def run(
         count=scenario["vehicles"]["count"],
     )
     validate_faults(scenario, vehicles_per_process)
-    lease = domains.acquire(domain_id)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
+    ns = validate_namespace(namespace)
+    domain_id, asked = domains.requested(domain_id)
+    lease = domains.acquire(domain_id, asked=asked)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()
@@ -278,7 +296,7 @@ def run(
         world_params.write_text(
             yaml.safe_dump(
                 {
-                    "world": {
+                    resolve(WORLD_NODE, ns): {
                         "ros__parameters": {
                             "scenario_file": str(scenario_file),
                             "bag_dir": str(Path(out).absolute()),
@@ -292,6 +310,7 @@ def run(
                             "supervised": bool(supervise),
                             "observers": int(observers),
                             "stop_reason_file": str(tmp / "stop_reason.txt"),
+                            "publish_clock": bool(clock),
                         }
                     }
                 }
@@ -304,8 +323,9 @@ def run(
         launch.env, launch.pids_file, launch.supervise = env, tmp / "pids.json", supervise
         launch.stop_reason_file = tmp / "stop_reason.txt"
         py = sys.executable
+        remap = ["-r", f"__ns:={ns}"] if ns != "/" else []
         launch.world = launch.start(
-            [py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(world_params)], env
+            [py, "-m", "platoon_ros.ros.world_node", "--ros-args", *remap, "--params-file", str(world_params)], env
         )
         groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
         for ids in groups:
@@ -317,6 +337,7 @@ def run(
                     "--vehicle-ids",
                     ",".join(map(str, ids)),
                     "--ros-args",
+                    *remap,
                     "--params-file",
                     str(vehicle_params),
                 ],
@@ -326,7 +347,8 @@ def run(
         if progress:
             print(
                 f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
-                f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}",
+                f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}"
+                + (f" under namespace {ns}" if ns != "/" else ""),
                 file=sys.stderr,
             )
         code = _wait(launch)

@@ -72,6 +72,22 @@ def init_rclpy(argv: list[str], prog: str) -> bool:
     return True
 
 
+def sim_time(node, time_mode: str) -> str | None:
+    """Sim time for the node: ``use_sim_time`` true unless the user gave it. A lockstep run has
+    no wall-clock time to follow: a ``use_sim_time`` other than true is refused (the reason)."""
+    from rclpy.parameter import Parameter
+
+    given = getattr(node, "_parameter_overrides", {}).get("use_sim_time")  # what -p/--params-file said
+    if given is None:
+        node.set_parameters([Parameter("use_sim_time", value=True)])
+        return None
+    if given.value is not True and time_mode == "lockstep":
+        return (
+            f"parameter use_sim_time = {given.value!r}: a lockstep run is in sim time only (give true or leave it out)"
+        )
+    return None
+
+
 def set_scheduling(prog: str) -> bool:
     """Put this process under ``SCHED_BATCH`` (``$PLATOON_SCHED``: ``batch``, the default, or
     ``normal``); False, after one line on stderr, for any other value.
@@ -102,7 +118,7 @@ def set_scheduling(prog: str) -> bool:
 
 
 @contextmanager
-def tool_node(name: str, domain_id: int | None) -> Iterator[tuple]:
+def tool_node(name: str, domain_id: int | None, namespace: str | None = None) -> Iterator[tuple]:
     """For the tools (record, replay, live analysis): an rclpy context of their own, a node
     named ``name`` and a single-threaded executor, as ``(node, executor)``; the context is
     shut down on the way out, whatever happened."""
@@ -113,7 +129,7 @@ def tool_node(name: str, domain_id: int | None) -> Iterator[tuple]:
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        node = rclpy.create_node(name, context=context)
+        node = rclpy.create_node(name, context=context, namespace=namespace or "/")
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         yield node, executor

@@ -25,11 +25,17 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from platoon_ros.model.faults import FAULT, REACTION
 from platoon_ros.ros import qos, wire
-from platoon_ros.ros.interface import UNKNOWN_NODE, ego_topic, position_topic  # noqa: F401 (vehicle_node re-exports)
+from platoon_ros.ros.interface import (  # noqa: F401 (vehicle_node re-exports)
+    SCENARIO_TOPIC,
+    UNKNOWN_NODE,
+    WORLD_NODE,
+    ego_topic,
+    position_topic,
+    world_name,
+)
 from platoon_ros.ros.runtime import POLL_NS, Waiter
 from platoon_ros.untrusted import show
 
-WORLD_NODE = "world"
 PREFIX = 12  # bytes of a Fast DDS gid naming its participant (the rest names the endpoint)
 # Copies taken from one subscription per wake-up: an attacker filling one topic cannot keep
 # the loop from the ego state and the other links for longer than this many takes.
@@ -135,7 +141,7 @@ def bind_world(node, topics: dict[int, str]) -> tuple[bytes | None, dict[int, by
     ``/world`` (not yet discovered, or two candidates: then the vehicle never starts and the
     world's graph timeout names it)."""
     found = {k: endpoints(node, t) for k, t in topics.items()}
-    world = "/" + WORLD_NODE
+    world = world_name(node.get_namespace())
     prefixes = None
     for eps in found.values():
         mine = {g[:PREFIX] for g, name in eps if name == world}
@@ -162,8 +168,8 @@ def describe(data) -> str:
 
 
 def _sender_of(topic: str) -> int:
-    """k of /vehicle_<k>/position; 0 for an ego state topic."""
-    m = re.fullmatch(r"/vehicle_(\d+)/position", topic)
+    """k of [/namespace]/vehicle_<k>/position; 0 for an ego state topic."""
+    m = re.fullmatch(r"(?:.*/)?vehicle_(\d+)/position", topic)
     return int(m.group(1)) if m else 0
 
 
@@ -172,7 +178,8 @@ class GuardedInputs:
     is refused, and how refusals are reported (it uses the controller's node, ids, receivers)."""
 
     def topic_of(self, k: int) -> str:
-        return position_topic(k) if k else ego_topic(self.vehicle_id)
+        """The resolved name (in the node's namespace) of input k (0: the ego state)."""
+        return self.node.resolve_topic_name(position_topic(k) if k else ego_topic(self.vehicle_id))
 
     def bind(self) -> bool:
         """Bind every input topic to the world's publisher; False while the graph cannot tell it."""
@@ -207,7 +214,7 @@ class GuardedInputs:
         from the world's participant that the graph names /world."""
         if k in self.world_gid or gid[:PREFIX] != self.world_prefix:
             return False
-        if (gid, "/" + WORLD_NODE) not in endpoints(self.node, self.topic_of(k)):
+        if (gid, world_name(self.node.get_namespace())) not in endpoints(self.node, self.topic_of(k)):
             return False
         self.world_gid[k] = gid
         return True
@@ -244,7 +251,7 @@ class GuardedInputs:
     def rejected_report(self, k: int, detail: str, slot: int | None = None) -> None:
         now = time.monotonic()
         s = self.book.get(self.world_gid.get(k, b"world"), self.topic_of(k), now)
-        s.name, s.foreign_reported = "/" + WORLD_NODE, True  # the world's: not foreign
+        s.name, s.foreign_reported = world_name(self.node.get_namespace()), True  # the world's: not foreign
         if self.book.admit(s, now):
             self.log.warning(detail)
             self.report(self.next_step if slot is None else slot, REACTION, "rejected", float(k), detail)
@@ -279,14 +286,15 @@ def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
 
 
 def scenario_from_world(node, stop, usage_error, timeout_s: float = 30.0) -> dict:
-    """The resolved scenario the world latches on /world/scenario: only from the node named
-    /world, parsed with the bounded YAML loader (anything else is bad input)."""
+    """The resolved scenario the world latches on world/scenario: only from the node named
+    world in this node's namespace, parsed with the bounded YAML loader (anything else is bad input)."""
     from std_msgs.msg import String
 
     from platoon_ros.errors import InputError
     from platoon_ros.untrusted import load_yaml
 
-    sub = node.create_subscription(String, "/world/scenario", lambda _m: None, qos.LATCHED)
+    sub = node.create_subscription(String, SCENARIO_TOPIC, lambda _m: None, qos.LATCHED)
+    topic, world = sub.topic_name, world_name(node.get_namespace())
     waiter = Waiter(node.context, [sub])
     deadline = time.monotonic() + timeout_s
     try:
@@ -295,15 +303,15 @@ def scenario_from_world(node, stop, usage_error, timeout_s: float = 30.0) -> dic
                 while (got := s.handle.take_message(s.msg_type, False)) is not None:
                     msg, info = got
                     gid = bytes(info["publisher_gid"]["data"])
-                    if _publisher_name(node, "/world/scenario", gid, deadline) != "/" + WORLD_NODE:
+                    if _publisher_name(node, topic, gid, deadline) != world:
                         continue  # not the world's
                     try:
-                        scenario = load_yaml(msg.data, "/world/scenario")
+                        scenario = load_yaml(msg.data, topic)
                     except InputError as err:
                         raise usage_error(str(err)) from None
                     if not isinstance(scenario, dict):
-                        raise usage_error("/world/scenario: not a scenario mapping")
+                        raise usage_error(f"{topic}: not a scenario mapping")
                     return scenario
-        raise usage_error(f"no scenario_file given and none on /world/scenario within {timeout_s:.0f} s")
+        raise usage_error(f"no scenario_file given and none on {topic} within {timeout_s:.0f} s")
     finally:
         node.destroy_subscription(sub)

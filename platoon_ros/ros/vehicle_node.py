@@ -56,7 +56,7 @@ from platoon_ros.ros.interface import (  # noqa: F401
     node_name,
     position_topic,
 )
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, sim_time
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -227,7 +227,7 @@ class VehicleController(intake.GuardedInputs):
                         "subscribed",
                         float(k),
                         f"vehicle {self.vehicle_id} subscribes to "
-                        f"{position_topic(k)} for {watch.law} (its leader's messages are stale)",
+                        f"{self.topic_of(k)} for {watch.law} (its leader's messages are stale)",
                     )
                 if complete.get(k, -1) < step:
                     return
@@ -273,21 +273,26 @@ def _noop(_msg) -> None:
     """Messages are taken by the wait loop, not by callbacks."""
 
 
-def declare_parameters(node, vehicle_id: int | None):
-    from rcl_interfaces.msg import ParameterDescriptor
+def declare_parameters(node, vehicle_id: int):
+    from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+
+    from platoon_ros.scenario import MAX_VEHICLES
 
     node.declare_parameter(
         "vehicle_id",
-        0 if vehicle_id is None else vehicle_id,
+        vehicle_id,
         ParameterDescriptor(
-            description="this vehicle's id, 1..N counted from the back; N is the platoon leader", read_only=True
+            description="this vehicle's id, 1..N counted from the back; N is the platoon leader. It decides "
+            "the vehicle, whatever the node is called",
+            read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=MAX_VEHICLES, step=1)],
         ),
     )
     node.declare_parameter(
         "scenario_file",
         "",
         ParameterDescriptor(
-            description="scenario YAML (the launcher passes the resolved one); empty: take it from /world/scenario",
+            description="scenario YAML (the launcher passes the resolved one); empty: take it from world/scenario",
             read_only=True,
         ),
     )
@@ -340,6 +345,20 @@ def _vehicle_id_from_params_file(path: str):
     return ids.pop() if len(ids) == 1 else None
 
 
+def _distinct_names(nodes, ids: list[int]) -> None:
+    """The world tells vehicles apart by their nodes: one process's nodes need distinct names
+    (a process-wide ``-r __node:=NAME`` gives them all one; ``-r vehicle_4:__node:=car4`` does not)."""
+    names: dict[str, int] = {}
+    for node, vid in zip(nodes, ids):
+        name = node.get_fully_qualified_name()
+        if name in names:
+            raise UsageError(
+                f"vehicles {names[name]} and {vid} would both be node {name}: rename each node on its own "
+                f"(-r vehicle_{vid}:__node:=NAME) or run one vehicle per process"
+            )
+        names[name] = vid
+
+
 class UsageError(InputError):
     """A bad flag or parameter of the vehicle process: one line, exit status 2."""
 
@@ -371,10 +390,8 @@ def main(argv: list[str] | None = None) -> int:
         controllers = []
         scenario = None
         for vid in ids:
-            node = Node(
-                f"vehicle_{vid}",
-                parameter_overrides=[Parameter("use_sim_time", value=True), Parameter("vehicle_id", value=vid)],
-            )
+            # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
+            node = Node(node_name(vid), parameter_overrides=[Parameter("vehicle_id", value=vid)])
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
             if scenario is None:
@@ -385,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
             n = scenario["vehicles"]["count"]
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
+            refused = sim_time(node, scenario["simulation"]["time_mode"])
+            if refused:
+                raise UsageError(refused)
+        _distinct_names(nodes, ids)
         p = Platoon.from_scenario(scenario)
         for node, vid in zip(nodes, ids):
             controllers.append(VehicleController(node, p, vid, scenario))

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import time
 
-from platoon_ros import bag as bagio
 from platoon_ros import cdr
-from platoon_ros.ros.interface import node_name
 from platoon_ros.ros.runtime import POLL_NS
 from platoon_ros.ros.world.outcome import OBSERVER_ACK_S, Interrupted, RunFailed
 
@@ -47,7 +45,13 @@ class GraphWaits:
     def missing_in_graph(self) -> str:
         ego = [i for i, p in enumerate(self.pub_ego, 1) if p.get_subscription_count() < 1]
         cmd = [i for i, s in enumerate(self.sub_cmd, 1) if s.get_publisher_count() < 1]
-        return f"no ego_state subscriber for vehicle(s) {ego or '-'}, no cmd publisher for vehicle(s) {cmd or '-'}"
+        unbound = [i + 1 for i in range(self.n) if self.cmd_gid[i] is None and i + 1 not in ego + cmd]
+        return f"no ego_state subscriber for vehicle(s) {ego or '-'}, no cmd publisher for vehicle(s) {cmd or '-'}" + (
+            f", no single node that both publishes vehicle_<i>/cmd and subscribes to vehicle_<i>/ego_state "
+            f"for vehicle(s) {unbound}"
+            if unbound
+            else ""
+        )
 
     def wait_observers(self, timeout_s: float) -> None:
         """Until ``observers`` readers of the run are matched on both topics an observer needs:
@@ -66,9 +70,11 @@ class GraphWaits:
             self._idle(20_000_000)
 
     def observers_matched(self) -> int:
-        vehicles = {node_name(i) for i in range(1, self.n + 1)}
+        vehicles = set(self.vehicle_index)  # bound at graph completion
         scenario = sum(
-            1 for e in self.node.get_subscriptions_info_by_topic(bagio.SCENARIO_TOPIC) if e.node_name not in vehicles
+            1
+            for e in self.node.get_subscriptions_info_by_topic(self.scenario_topic)
+            if f"{e.node_namespace.rstrip('/')}/{e.node_name}" not in vehicles
         )
         return min(self.pub_states.get_subscription_count(), scenario)
 

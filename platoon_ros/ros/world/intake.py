@@ -15,12 +15,11 @@ import time
 import numpy as np
 import yaml
 
-from platoon_ros import bag as bagio
 from platoon_ros import cdr
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.faults import FAULT, REACTION, timeout_acceleration
 from platoon_ros.ros import intake
-from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC, node_name  # noqa: F401
+from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC  # noqa: F401
 
 # Messages taken from one subscription per wake-up: a flooded topic cannot keep the wait loop
 # from the others, from its deadline or from the stop flag.
@@ -47,13 +46,21 @@ def _describe(node, gid: bytes) -> str:
     return f"{name}, gid {gid.hex()}"
 
 
+def _qualified_name(endpoint) -> str:
+    """An endpoint's node as ``/namespace/name`` (UNKNOWN_NODE while discovery has not named it)."""
+    if endpoint is None or endpoint.node_name == UNKNOWN_NODE:
+        return UNKNOWN_NODE
+    return f"{endpoint.node_namespace.rstrip('/')}/{endpoint.node_name}"
+
+
 class WorldIntake:
     def init_intake(self) -> None:
         """Events are taken only from publishers of the vehicle nodes (gid -> vehicle index);
         every input has a per-sender budget."""
-        n = self.n
         self.event_vehicle: dict[bytes, int] = {}
-        self.vehicle_index = {node_name(i + 1): i for i in range(n)}
+        # a vehicle's node (/namespace/name) -> its index, once bound (liveness.vehicle_gids)
+        self.vehicle_index: dict[str, int] = {}
+        self.vehicle_names: dict[int, str] = {}
         self.max_acc = intake.max_acceleration(self.s)
         self.budgets = {
             "cmd": intake.Budget(per_step=4, per_second=50, burst=200),
@@ -177,11 +184,11 @@ class WorldIntake:
         if gid in self.rogue_reported:
             return False
         node = self._publisher(self.cmd_topics[i], gid)
-        name = UNKNOWN_NODE if node is None else node.node_name
+        name = _qualified_name(node)
         # its own restarted node, or one whose node the graph does not know yet (a sample can
         # arrive before discovery names its node): not reported now; a foreign one is on its
         # next command
-        if (self.dead[i] or i in self.rejoining) and name in (node_name(i + 1), UNKNOWN_NODE):
+        if (self.dead[i] or i in self.rejoining) and name in (self.vehicle_names.get(i), UNKNOWN_NODE):
             return False
         if intake.reported_once(self.rogue_reported, gid):
             self.event(
@@ -200,8 +207,8 @@ class WorldIntake:
         one that is not in ``old`` (the gids of its node before a restart)."""
         gids = [
             bytes(e.endpoint_gid)
-            for e in self.node.get_publishers_info_by_topic(VEHICLE_EVENTS_TOPIC)
-            if e.node_name == node_name(i + 1)
+            for e in self.node.get_publishers_info_by_topic(self.vevents_topic)
+            if i in self.vehicle_names and _qualified_name(e) == self.vehicle_names[i]
         ]
         for g in gids:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
@@ -212,8 +219,8 @@ class WorldIntake:
         """Vehicle index whose node published ``gid`` on /vehicles/events, or None (a foreign
         sender, reported once; or a node discovery has not named yet while a vehicle is dead
         or rejoining: a restarted vehicle's, dropped quietly)."""
-        node = self._publisher(VEHICLE_EVENTS_TOPIC, gid)
-        i = None if node is None else self.vehicle_index.get(node.node_name)
+        node = self._publisher(self.vevents_topic, gid)
+        i = None if node is None else self.vehicle_index.get(_qualified_name(node))
         if i is not None:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[gid] = i
@@ -227,7 +234,7 @@ class WorldIntake:
                 "foreign_event",
                 0,
                 math.nan,
-                f"{VEHICLE_EVENTS_TOPIC} from a publisher that is no vehicle node of this run "
+                f"{self.vevents_topic} from a publisher that is no vehicle node of this run "
                 f"({_describe(node, gid)}): ignored",
             )
         return None
@@ -252,7 +259,7 @@ class WorldIntake:
     def _take_vehicle_events(self, j: int) -> None:
         """Reactions the vehicles report (rejections, degraded/recovered): checked, then
         republished on ``/world/events`` and recorded (re-encoded, so only checked fields go out)."""
-        for data, gid in self._within_budget(self.sub_vevents, "events", VEHICLE_EVENTS_TOPIC, j):
+        for data, gid in self._within_budget(self.sub_vevents, "events", self.vevents_topic, j):
             i = self.event_vehicle.get(gid)
             if i is None:
                 i = self._event_sender(gid, j)
@@ -264,7 +271,7 @@ class WorldIntake:
                     raise intake.Malformed(f"event {kind}: vehicle_id {vid}, step {step} from vehicle {i + 1}'s node")
             except intake.Malformed as err:
                 if intake.reported_once(self.reported, ("malformed_event", gid, str(err)[:40])):
-                    self._refused(j, FAULT, "malformed_event", i + 1, math.nan, VEHICLE_EVENTS_TOPIC, gid, str(err))
+                    self._refused(j, FAULT, "malformed_event", i + 1, math.nan, self.vevents_topic, gid, str(err))
                 continue
             if kind == "finished":
                 self.finished.add(vid)
@@ -272,13 +279,13 @@ class WorldIntake:
             out = cdr.world_event(step * self.dt_ns, step, category, kind, vid, value, detail)
             self.pub_events.handle.publish_raw(out)
             if self.bag is not None:
-                self.bag.add(bagio.EVENTS_TOPIC, step * self.dt_ns, out)
+                self.bag.add(self.events_topic, step * self.dt_ns, out)
             self.vehicle_events += 1
             self.events.append((step, kind, vid, category))
 
     def _take_disturbances(self, j: int) -> None:
         """Queue ``/world/disturb`` requests (parsed and applied at the next step's start)."""
-        for data, gid in self._within_budget(self.sub_disturb, "disturb", DISTURB_TOPIC, j):
+        for data, gid in self._within_budget(self.sub_disturb, "disturb", self.disturb_topic, j):
             if len(self.queued_disturbances) >= MAX_QUEUED_DISTURBANCES:
                 self._refused(
                     j,
@@ -286,7 +293,7 @@ class WorldIntake:
                     "disturbance_rejected",
                     0,
                     math.nan,
-                    DISTURB_TOPIC,
+                    self.disturb_topic,
                     gid,
                     f"more than {MAX_QUEUED_DISTURBANCES} requests wait for the next step",
                 )
@@ -302,11 +309,18 @@ class WorldIntake:
             try:
                 ev = intake.disturbance(intake.string(data, what="request"), self.s, j)
             except intake.InputError as err:
-                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, str(err))
+                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, self.disturb_topic, gid, str(err))
                 continue
             except Exception as err:  # noqa: BLE001 - defensive: a request is refused, never fatal
                 self._refused(
-                    j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, f"refused ({type(err).__name__})"
+                    j,
+                    INFO,
+                    "disturbance_rejected",
+                    0,
+                    math.nan,
+                    self.disturb_topic,
+                    gid,
+                    f"refused ({type(err).__name__})",
                 )
                 continue
             add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
@@ -321,5 +335,5 @@ class WorldIntake:
                 "disturbance_accepted",
                 ev["vehicle"],
                 math.nan,
-                f"{DISTURB_TOPIC}: {intake.cut(yaml.safe_dump(ev, default_flow_style=True), 200)}",
+                f"{self.disturb_topic}: {intake.cut(yaml.safe_dump(ev, default_flow_style=True), 200)}",
             )

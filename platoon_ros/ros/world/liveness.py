@@ -11,7 +11,7 @@ import signal
 import time
 from pathlib import Path
 
-from platoon_ros.ros.interface import FAULT, INFO, REACTION, node_name
+from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE
 from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
 
 
@@ -57,12 +57,29 @@ class Liveness:
             poller.register(fd, select.POLLIN)
         return sorted(fds[fd] for fd, _ev in poller.poll(0))
 
+    def vehicle_node(self, i: int) -> str | None:
+        """The fully qualified name of vehicle i+1's node: the one node that both publishes its
+        cmd topic and subscribes to its ego state (what a vehicle node whose ``vehicle_id`` is
+        i+1 does, whatever it is called); None while there is no such node, or more than one."""
+        pubs = {_qualified(e) for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])}
+        subs = {_qualified(e) for e in self.node.get_subscriptions_info_by_topic(self.ego_topics[i])}
+        both = (pubs & subs) - {None}
+        return both.pop() if len(both) == 1 else None
+
     def vehicle_gids(self, i: int) -> list[bytes]:
-        """Gids of the publishers on vehicle i+1's cmd topic that belong to the node named ``vehicle_<i+1>``."""
+        """Gids of the publishers on vehicle i+1's cmd topic that belong to its node (``vehicle_node``),
+        which is then the node its events are taken from (``vehicle_index``)."""
+        name = self.vehicle_node(i)
+        if name is None:
+            return []
+        for other in [k for k, v in self.vehicle_index.items() if v == i and k != name]:
+            del self.vehicle_index[other]
+        self.vehicle_index[name] = i
+        self.vehicle_names[i] = name
         return [
             bytes(e.endpoint_gid)
             for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
-            if e.node_name == node_name(i + 1)
+            if _qualified(e) == name
         ]
 
     def bind_commands(self, i: int, old: bytes | None = None) -> bool:
@@ -208,3 +225,10 @@ class Liveness:
             float(pid),
             f"vehicle {vid}'s process {pid} is alive but silent: killed, so that the supervising launcher restarts it",
         )
+
+
+def _qualified(endpoint) -> str | None:
+    """An endpoint's node as ``/namespace/name``; None while discovery has not named it."""
+    if endpoint.node_name == UNKNOWN_NODE:
+        return None
+    return f"{endpoint.node_namespace.rstrip('/')}/{endpoint.node_name}"

@@ -40,15 +40,19 @@ from platoon_ros.model.kernel import StepKernel
 from platoon_ros.model.vehicle import inputs_of
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.interface import (
+    CLOCK_TOPIC,
     DISTURBANCE,
+    EVENTS_TOPIC,
     FAULT,
     MORE_FRAME,
+    SCENARIO_TOPIC,
+    STATES_TOPIC,
     VEHICLE_EVENTS_TOPIC,
     cmd_topic,
     ego_topic,
     position_topic,
 )
-from platoon_ros.ros.runtime import ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.runtime import ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, sim_time
 from platoon_ros.ros.world.collect import Collection
 from platoon_ros.ros.world.graph import GraphWaits
 from platoon_ros.ros.world.intake import DISTURB_TOPIC, WorldIntake, intake_qos  # noqa: F401
@@ -62,51 +66,15 @@ from platoon_ros.ros.world.outcome import (
     Interrupted,
     RunFailed,
 )
+from platoon_ros.ros.world.parameters import PARAMETERS, declare_parameters, follow_parameters  # noqa: F401
 from platoon_ros.ros.world.recording import StepRecorder
 from platoon_ros.ros.world.reporting import Reporting
-
-PARAMETERS = {
-    # name: (default, description, read_only)
-    "scenario_file": ("", "scenario YAML to run (the launcher passes the resolved one)", True),
-    "bag_dir": ("", "record the run to this rosbag2 directory (must not exist or be empty); empty: no bag", True),
-    "compression": ("none", "MCAP chunk compression: none, zstd or lz4", True),
-    "time_mode": ("", "lockstep or realtime; empty: the scenario's simulation.time_mode", True),
-    "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
-    "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
-    "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
-    "observers": (
-        0,
-        "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
-        "have this many readers that are not vehicles (a live view, a recorder, a live analysis)",
-        True,
-    ),
-    "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
-    "summary_file": ("", "write the run summary as JSON here at the end", True),
-    "supervised": (
-        False,
-        "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
-        "(up to graph_timeout) for a dead process's restart before the next step",
-        True,
-    ),
-    "pids_file": (
-        "",
-        "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
-        "processes and a dead one is noticed at once; re-read when a vehicle is dead",
-        True,
-    ),
-    "stop_reason_file": (
-        "",
-        "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
-        "process failed): the run then ends 'failed' with that reason, not 'interrupted'",
-        True,
-    ),
-}
 
 
 class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
     """The world of one run: the step kernel's driver on the ROS graph."""
 
-    def __init__(self, node, scenario: dict, time_mode: str, step_timeout: float, stop: StopFlag):
+    def __init__(self, node, scenario: dict, time_mode: str, step_timeout: float, stop: StopFlag, clock: bool = True):
         from platoon_msgs.msg import AccelerationCommand, PlatoonState, VehicleState, WorldEvent
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
@@ -148,10 +116,16 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
                 self.listeners[k] += 1
 
         noop = lambda _m: None  # noqa: E731 - taken by the wait loop
-        self.pub_clock = node.create_publisher(Clock, "/clock", qos.STEP)
-        self.pub_states = node.create_publisher(PlatoonState, bagio.STATES_TOPIC, qos.STEP)
-        self.pub_scenario = node.create_publisher(String, bagio.SCENARIO_TOPIC, qos.LATCHED)
-        self.pub_events = node.create_publisher(WorldEvent, bagio.EVENTS_TOPIC, qos.STEP)
+        # relative names, resolved in the node's namespace; /clock is global (or not published)
+        self.clock = clock
+        self.pub_clock = node.create_publisher(Clock, CLOCK_TOPIC, qos.STEP) if clock else None
+        self.pub_states = node.create_publisher(PlatoonState, STATES_TOPIC, qos.STEP)
+        self.pub_scenario = node.create_publisher(String, SCENARIO_TOPIC, qos.LATCHED)
+        self.pub_events = node.create_publisher(WorldEvent, EVENTS_TOPIC, qos.STEP)
+        # the resolved names: what the graph queries and the bag use
+        self.states_topic, self.scenario_topic, self.events_topic = (
+            p.topic_name for p in (self.pub_states, self.pub_scenario, self.pub_events)
+        )
         self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
         self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST) for k in range(1, n + 1)]
         intake_profile = intake_qos()
@@ -162,17 +136,19 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         # operator requests, off the step's critical path: KEEP_LAST bounds what a flood can queue
         self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP, raw=True)
         self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile, raw=True)
+        self.disturb_topic, self.vevents_topic = self.sub_disturb.topic_name, self.sub_vevents.topic_name
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
         self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
-        self.raw_clock = self.pub_clock.handle.publish_raw
+        self.raw_clock = self.pub_clock.handle.publish_raw if clock else len  # len: a no-op on bytes
         self.raw_states = self.pub_states.handle.publish_raw
         self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
         self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
         self.bag: StepRecorder | None = None
         self.bag_dir = ""
-        self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
-        self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
+        self.pos_topics = [p.topic_name for p in self.pub_pos]
+        self.cmd_topics = [s.topic_name for s in self.sub_cmd]
+        self.ego_topics = [p.topic_name for p in self.pub_ego]
         self.queued_disturbances: list[tuple[bytes, bytes]] = []  # (CDR, sender gid)
         self.last_cmd = np.zeros(n)
         self.held_commands = 0
@@ -210,16 +186,17 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
 
         step, latched = asdict(qos.BAG_STEP), asdict(qos.BAG_LATCHED)
         topics = [
-            (bagio.SCENARIO_TOPIC, bagio.STRING, latched),
-            (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
-            (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step),
-            (bagio.CLOCK_TOPIC, bagio.CLOCK, step),
+            (self.scenario_topic, bagio.STRING, latched),
+            (self.states_topic, bagio.PLATOON_STATE, step),
+            (self.events_topic, bagio.WORLD_EVENT, step),
         ]
+        if self.clock:
+            topics.append((CLOCK_TOPIC, bagio.CLOCK, step))
         topics += [(t, bagio.VEHICLE_STATE, asdict(qos.BAG_BROADCAST)) for t in self.pos_topics]
         topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
         self.bag = StepRecorder(directory, compression, topics)
         self.bag_dir = str(Path(directory))
-        self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
+        self.bag.add(self.scenario_topic, 0, cdr.string(dump(self.s)))
         self.bag.flush()
         self.bag.sync()  # a bag that is readable at all holds the scenario
 
@@ -290,7 +267,8 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         bag = self.bag
         if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add
-            add(bagio.CLOCK_TOPIC, t_ns, clock)
+            if self.clock:
+                add(CLOCK_TOPIC, t_ns, clock)
             for topic, data in broadcasts:
                 add(topic, t_ns, data)
             bag.flush()
@@ -304,7 +282,7 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         self.raw_states(states)
         self.states_published += 1
         if bag is not None:
-            bag.add(bagio.STATES_TOPIC, t_ns, states)
+            bag.add(self.states_topic, t_ns, states)
 
     def _publish_faulty(self, j: int) -> list[tuple[str, bytes]]:
         """Every copy the fault plan publishes at slot j (``FaultPlan.published``: outages, drops,
@@ -326,21 +304,10 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         return out
 
 
-def declare_parameters(node) -> dict:
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    out = {}
-    for name, (default, description, read_only) in PARAMETERS.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=read_only))
-        out[name] = node.get_parameter(name).value
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
 
     from platoon_ros.errors import InputError, PlatoonError
     from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
@@ -356,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
     prm: dict = {}
     status, reason, code = "ok", "", EXIT_OK
     try:
-        node = Node("world", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        node = Node("world")
         prm = declare_parameters(node)
         summary_file = prm["summary_file"]
         if not prm["scenario_file"]:
@@ -365,10 +332,14 @@ def main(argv: list[str] | None = None) -> int:
         time_mode = prm["time_mode"] or scenario["simulation"]["time_mode"]
         if time_mode not in TIME_MODES:
             raise ScenarioError(f"parameter time_mode = {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
+        refused = sim_time(node, time_mode)
+        if refused:
+            raise ScenarioError(refused)
         if not prm["step_timeout"] > 0:
             raise ScenarioError(f"parameter step_timeout = {prm['step_timeout']!r}: must be > 0")
         compression = None if prm["compression"] in ("", "none") else prm["compression"]
-        world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
+        world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop, bool(prm["publish_clock"]))
+        follow_parameters(node, world)
         world.pids_file = prm["pids_file"]
         world.supervised = bool(prm["supervised"])
         world.graph_timeout = float(prm["graph_timeout"])

@@ -19,6 +19,8 @@ class StepRecorder:
         self.writer = bagio.BagWriter(directory, compression)
         for name, msgtype, qos_fields in topics:
             self.writer.add_topic(name, msgtype, bagio.Qos(**qos_fields))
+        # the run's states, under whatever namespace the world resolved them in
+        self.states_topic = next((t for t, m, _q in topics if m == bagio.PLATOON_STATE), bagio.STATES_TOPIC)
         self._queue: list[tuple[str, int, bytes]] = []
         # test hook (no real trigger for an unexpected world exception exists): raise at this flush
         hook = os.environ.get("PLATOON_TEST_WORLD_RAISE_AT_FLUSH", "")
@@ -46,7 +48,7 @@ class StepRecorder:
 
     def states_durable(self) -> int:
         """States in complete chunks: what the bag keeps whatever happens next."""
-        return self.writer.durable.get(bagio.STATES_TOPIC, 0)
+        return self.writer.durable.get(self.states_topic, 0)
 
     def close(self, custom_data: dict[str, str]) -> str | None:
         """Write what is queued and finalize; the one-line reason if the bag could not be written."""

@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 
-from platoon_ros import bag as bagio
 from platoon_ros import cdr
 from platoon_ros.model.platoon import headways
 from platoon_ros.ros.interface import COLLISION, FAULT, REACTION
@@ -23,7 +22,7 @@ class Reporting:
         data = cdr.world_event(t_ns, max(j, 0), category, kind, vid, value, detail)
         self.pub_events.publish(data)
         if self.bag is not None:
-            self.bag.add(bagio.EVENTS_TOPIC, t_ns, data)
+            self.bag.add(self.events_topic, t_ns, data)
         self.events.append((j, kind, vid, category))
 
     def _collisions(self, j: int) -> None:
