@@ -45,8 +45,9 @@ $(STAMP): $(MSG_STAMP) setup.py package.xml
 
 msgs: $(MSG_STAMP)
 
+# make run DOMAIN=42: both demo runs on ROS_DOMAIN_ID 42 (default: an exported one, else a free one)
 run: setup
-	$(VENV)/bin/platoon demo --out $(OUT)
+	$(VENV)/bin/platoon demo --out $(OUT)$(if $(DOMAIN), --domain-id $(DOMAIN))
 
 # -rs: every skip prints its reason (e.g. no tc netem in this kernel)
 # ruff (settings in pyproject.toml): lint and format, checked before the tests

@@ -359,7 +359,7 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
 
     # learn a free domain for the bridge (DomainUnavailable: exit 1); the launcher locks it again for the run
     domain_id, asked = domain.requested(options.get("domain_id"))
-    lease = domain.acquire(domain_id, asked=asked)
+    lease = domain.acquire(domain_id, asked=asked, namespace=options.get("namespace"))
     domain_id = lease.domain_id
     lease.close()
     view = _open_view(args)

@@ -169,6 +169,9 @@ def test_every_world_parameter_is_documented_with_default_and_read_only():
         default_cell, read_only_cell = rows[name][0], rows[name][1]
         assert default_cell.startswith(_render_param(default)), f"{name}: default {default!r} vs {default_cell!r}"
         assert read_only_cell == ("yes" if read_only else "no"), f"{name}: read-only {read_only} vs {read_only_cell!r}"
+        lo_hi = world_node.RANGES.get(name)
+        want = "-" if lo_hi is None else f"`{lo_hi[0]!r}..{lo_hi[1]!r}`"
+        assert rows[name][2] == want, f"{name}: range {rows[name][2]!r}, the descriptor carries {want}"
 
 
 def test_every_vehicle_parameter_is_documented():
@@ -181,6 +184,9 @@ def test_every_vehicle_parameter_is_documented():
     assert set(rows) == set(node.declared), f"documented {sorted(rows)} vs declared {sorted(node.declared)}"
     for name, (_value, descriptor) in node.declared.items():
         assert rows[name][1] == ("yes" if descriptor.read_only else "no"), name
+        r = descriptor.integer_range or descriptor.floating_point_range
+        want = f"`{r[0].from_value!r}..{r[0].to_value!r}`" if r else "-"
+        assert rows[name][2] == want, f"{name}: range {rows[name][2]!r}, the descriptor carries {want}"
 
 
 # --- topics ------------------------------------------------------------------------------------
@@ -188,12 +194,12 @@ def test_every_vehicle_parameter_is_documented():
 
 def test_every_topic_is_in_the_topic_table_with_its_type():
     from platoon_ros import bag
-    from platoon_ros.ros import vehicle_node, world_node
+    from platoon_ros.ros import interface, vehicle_node, world_node
 
     expected = {
-        bag.STATES_TOPIC: bag.PLATOON_STATE,
-        bag.SCENARIO_TOPIC: bag.STRING,
-        bag.EVENTS_TOPIC: bag.WORLD_EVENT,
+        interface.STATES_TOPIC: bag.PLATOON_STATE,
+        interface.SCENARIO_TOPIC: bag.STRING,
+        interface.EVENTS_TOPIC: bag.WORLD_EVENT,
         bag.CLOCK_TOPIC: bag.CLOCK,
         vehicle_node.ego_topic("<i>"): bag.VEHICLE_STATE,
         vehicle_node.position_topic("<k>"): bag.VEHICLE_STATE,
@@ -201,9 +207,12 @@ def test_every_topic_is_in_the_topic_table_with_its_type():
         vehicle_node.VEHICLE_EVENTS_TOPIC: bag.WORLD_EVENT,
         world_node.DISTURB_TOPIC: bag.STRING,
     }
-    assert "/clock" in expected and "/world/disturb" in expected and "/vehicles/events" in expected
+    # relative names (resolved in the node's namespace), but the global /clock
+    assert "/clock" in expected and "world/disturb" in expected and "vehicles/events" in expected
+    assert [t for t in expected if t.startswith("/")] == ["/clock"]
+    assert bag.STATES_TOPIC == "/world/states"  # what a root-namespace run records
     doc = _read("docs/reference/topics.md")
-    rows = {t: cells for t, cells in _rows(doc.split("\n## ", 1)[0]).items() if t.startswith("/")}
+    rows = {t: cells for t, cells in _rows(doc.split("\n## ", 1)[0]).items() if "/msg/" in cells[0]}
     assert set(rows) == set(expected), f"documented {sorted(rows)} vs used {sorted(expected)}"
     for topic, msgtype in expected.items():
         assert rows[topic][0] == f"`{msgtype}`", f"{topic}: type {rows[topic][0]!r}, the code uses {msgtype}"

@@ -25,6 +25,13 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--backend", choices=("inprocess", "ros"), default="ros", help="engine to run on (default: %(default)s)"
     )
+    p.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="ID",
+        help="--backend ros: ROS_DOMAIN_ID of both runs, 0..101 (default: an exported ROS_DOMAIN_ID, else a free one)",
+    )
     p.set_defaults(func=main)
 
 
@@ -48,6 +55,14 @@ def main(args) -> int:
         config = Path(get_package_share_directory("platoon_ros")) / "config" / "ring_povm.yaml"
     if not args.sensitivity > 0:
         raise UsageError(f"--sensitivity {args.sensitivity!r}: must be > 0")
+    if args.backend == "ros":
+        from platoon_ros.ros import launcher
+
+        launcher.validate(  # --domain-id or an exported ROS_DOMAIN_ID: checked before the tree is touched
+            vehicles_per_process=1, domain_id=args.domain_id, time_mode=None, step_timeout=5.0, start_hold=0.0
+        )
+    elif args.domain_id is not None:
+        raise UsageError("--domain-id: only with --backend ros")
     root = outdir.prepare_tree(args.out, True, "demo")
     try:
         return _demo(args, config, root)
@@ -67,7 +82,7 @@ def _demo(args, config: Path, root: Path) -> int:
         s = load_scenario(config, [f"model.type={model}", f"model.a={args.sensitivity}", f"name=ring_{model}"])
         out = prepare_out(str(root / model), force=False)  # the tree was emptied above
         if args.backend == "ros":
-            code = run_scenario(s, out, "ros", progress=False).exit_status
+            code = run_scenario(s, out, "ros", progress=False, domain_id=args.domain_id).exit_status
             if code:
                 return code
         else:

@@ -3,6 +3,9 @@
 A run holds an exclusive ``fcntl.flock`` on ``<lock dir>/<id>.lock`` for its whole
 lifetime; the kernel drops the lock when the process dies, however it dies, so a
 crashed run never leaks its id. Ids are tried from a random start over ``DOMAIN_IDS``.
+Runs under a ROS namespace (``platoon run --namespace NS``) may share a domain they are given:
+each holds ``<id>.lock`` shared and ``<id>@NS.lock`` exclusively, so two platoons under
+different namespaces run at once, while a run that wants the whole domain is refused.
 The lock directory is ``$PLATOON_DOMAIN_LOCK_DIR`` or ``/tmp/platoon_ros-domains``.
 """
 
@@ -14,6 +17,7 @@ import random
 from pathlib import Path
 
 from platoon_ros.errors import InputError, PlatoonError
+from platoon_ros.ros.interface import namespace_of
 
 # 0..101 are valid for Fast DDS on Linux with the default port mapping (ROS 2 docs);
 # the allocator itself picks from 1..101 and leaves 0 (everyone's default) alone.
@@ -41,18 +45,19 @@ def validate_domain_id(domain_id: int) -> int:
 
 
 class DomainLease:
-    """An exclusively held ROS domain id; release with ``close()`` or a ``with`` block."""
+    """A held ROS domain id (exclusively, or shared by namespaced runs); release with ``close()``
+    or a ``with`` block."""
 
-    def __init__(self, domain_id: int, fd: int, path: Path):
+    def __init__(self, domain_id: int, fd: int, path: Path, more: tuple[int, ...] = ()):
         self.domain_id = domain_id
-        self._fd = fd
+        self._fds = [fd, *more]
         self.path = path
 
     def close(self) -> None:
-        if self._fd >= 0:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = -1
+        for fd in self._fds:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+        self._fds = []
 
     def __enter__(self) -> DomainLease:
         return self
@@ -61,23 +66,47 @@ class DomainLease:
         self.close()
 
 
-def _try_lock(domain_id: int) -> DomainLease | None:
+def _lock_file(name: str) -> int:
     d = lock_dir()
     d.mkdir(parents=True, exist_ok=True)
     try:
         os.chmod(d, 0o1777)  # shared by every user's runs, like /tmp
     except OSError:
         pass
-    path = d / f"{domain_id}.lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    return os.open(d / name, os.O_RDWR | os.O_CREAT, 0o666)
+
+
+def _flock(fd: int, how: int) -> bool:
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(fd, how | fcntl.LOCK_NB)
     except OSError:
+        return False
+    return True
+
+
+def _try_lock(domain_id: int, namespace: str = "/", fresh: bool = True) -> DomainLease | None:
+    """The domain exclusively (``namespace`` "/": a run that owns the whole domain), or shared
+    with other namespaced runs plus ``namespace`` exclusively (two platoons in one domain, each
+    under its own namespace). ``fresh``: only a domain nobody holds (the allocator's pick)."""
+    path = lock_dir() / f"{domain_id}.lock"
+    fd = _lock_file(path.name)
+    shared = namespace != "/"
+    if not _flock(fd, fcntl.LOCK_EX if fresh or not shared else fcntl.LOCK_SH):
         os.close(fd)
         return None
-    os.ftruncate(fd, 0)
-    os.write(fd, f"{os.getpid()}\n".encode())
-    return DomainLease(domain_id, fd, path)
+    if not shared:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        return DomainLease(domain_id, fd, path)
+    if fresh:
+        fcntl.flock(fd, fcntl.LOCK_SH)  # taken while free; now others' namespaces may join
+    ns_fd = _lock_file(f"{domain_id}{namespace.replace('/', '@')}.lock")
+    if not _flock(ns_fd, fcntl.LOCK_EX):
+        os.close(ns_fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+        return None
+    return DomainLease(domain_id, fd, path, (ns_fd,))
 
 
 def requested(domain_id: int | None = None, environ: dict[str, str] | None = None) -> tuple[int | None, str]:
@@ -100,21 +129,26 @@ def requested(domain_id: int | None = None, environ: dict[str, str] | None = Non
     return value, f"ROS_DOMAIN_ID={value} (exported; --domain-id chooses another)"
 
 
-def acquire(domain_id: int | None = None, ids: range = DOMAIN_IDS, asked: str = "") -> DomainLease:
+def acquire(
+    domain_id: int | None = None, ids: range = DOMAIN_IDS, asked: str = "", namespace: str | None = None
+) -> DomainLease:
     """Lock ``domain_id`` (forced; ``asked`` says how, for the message), or the first free id
-    from a random start in ``ids``."""
+    from a random start in ``ids``. With a ``namespace`` other than "/", a forced domain is
+    shared with runs under other namespaces (each namespace held by one run at a time)."""
+    ns = namespace_of(namespace or "")  # InputError for one ROS would refuse
     if domain_id is not None:
         validate_domain_id(domain_id)
-        lease = _try_lock(domain_id)
+        lease = _try_lock(domain_id, ns, fresh=False)
         if lease is None:
-            raise DomainUnavailable(
-                f"{asked or f'--domain-id {domain_id}'}: another platoon run on this machine holds it"
-            )
+            who = "another platoon run on this machine holds it"
+            if ns != "/":
+                who += f" (whole, or under namespace {ns})"
+            raise DomainUnavailable(f"{asked or f'--domain-id {domain_id}'}: {who}")
         return lease
     ordered = list(ids)
     start = random.randrange(len(ordered))
     for domain in ordered[start:] + ordered[:start]:
-        lease = _try_lock(domain)
+        lease = _try_lock(domain, ns)
         if lease is not None:
             return lease
     raise DomainUnavailable(

@@ -29,6 +29,8 @@ from __future__ import annotations
 import re
 from enum import IntEnum
 
+from platoon_ros.errors import InputError
+
 CLOCK_TOPIC = "/clock"
 SCENARIO_TOPIC = "world/scenario"
 STATES_TOPIC = "world/states"
@@ -89,10 +91,10 @@ MAX_NAMESPACE = 100
 
 def namespace_of(name: str) -> str:
     """``name`` ("p1", "/p1", "/fleet/p1") as an absolute namespace ("/p1"); "" and "/" are the
-    root "/". ValueError with a one-line reason for anything ROS would refuse."""
+    root "/". InputError (a ValueError) with a one-line reason for anything ROS would refuse."""
     text = "/" + name.strip("/") if name not in ("", "/") else "/"
     if text != "/" and (len(text) > MAX_NAMESPACE or not _NAMESPACE.fullmatch(text)):
-        raise ValueError(
+        raise InputError(
             f"namespace {name[:MAX_NAMESPACE]!r}: must be /-separated names of letters, digits and "
             f"'_', none starting with a digit (at most {MAX_NAMESPACE} characters)"
         )

@@ -282,7 +282,9 @@ def run(
     validate_faults(scenario, vehicles_per_process)
     ns = validate_namespace(namespace)
     domain_id, asked = domains.requested(domain_id)
-    lease = domains.acquire(domain_id, asked=asked)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
+    lease = domains.acquire(
+        domain_id, asked=asked, namespace=ns
+    )  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()

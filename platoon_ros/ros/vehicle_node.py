@@ -345,6 +345,19 @@ def _vehicle_id_from_params_file(path: str):
     return ids.pop() if len(ids) == 1 else None
 
 
+def _one_name_for_all(ids: list[int], ros_args: list[str]) -> None:
+    """Several vehicles in one process and a process-wide ``-r __node:=NAME``: refused before any
+    node exists (every node would be NAME; the world tells vehicles apart by their nodes)."""
+    for n, arg in enumerate(ros_args[:-1]):
+        m = re.fullmatch(r"__(?:node|name):=(.*)", ros_args[n + 1]) if arg in ("-r", "--remap") else None
+        if m and len(ids) > 1:
+            raise UsageError(
+                f"--vehicle-ids {','.join(map(str, ids))} with -r {ros_args[n + 1]}: every node of the process "
+                f"would be named {m.group(1)}; rename each node on its own (-r vehicle_{ids[0]}:__node:=NAME) "
+                f"or run one vehicle per process"
+            )
+
+
 def _distinct_names(nodes, ids: list[int]) -> None:
     """The world tells vehicles apart by their nodes: one process's nodes need distinct names
     (a process-wide ``-r __node:=NAME`` gives them all one; ``-r vehicle_4:__node:=car4`` does not)."""
@@ -380,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopFlag().install()
     try:
         ids = _vehicle_ids(opts, ros_args)
+        _one_name_for_all(ids, ros_args)
     except UsageError as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE

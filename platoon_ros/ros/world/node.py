@@ -66,7 +66,7 @@ from platoon_ros.ros.world.outcome import (
     Interrupted,
     RunFailed,
 )
-from platoon_ros.ros.world.parameters import PARAMETERS, declare_parameters, follow_parameters  # noqa: F401
+from platoon_ros.ros.world.parameters import PARAMETERS, RANGES, declare_parameters, follow_parameters  # noqa: F401
 from platoon_ros.ros.world.recording import StepRecorder
 from platoon_ros.ros.world.reporting import Reporting
 
