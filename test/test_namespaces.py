@@ -13,6 +13,7 @@ import json
 import os
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -82,6 +83,7 @@ def topics(out: Path) -> set[str]:
     return {t.name for t in bag.bag_info(out).topics}
 
 
+@pytest.mark.slow  # about 40 s: two platoons of 4 and 5 vehicle processes at once, on 2 cores
 def test_two_namespaced_platoons_share_a_domain_and_each_equals_its_twin(tmp_path, procs):
     # the test holds the domain shared (as a namespaced run would) for as long as it uses it
     with domain.acquire(namespace="/holder") as lease:
@@ -295,3 +297,119 @@ def test_use_sim_time_other_than_true_is_refused_in_lockstep(tmp_path, prog):
     assert proc.stderr.strip() == (
         f"{prog}: error: parameter use_sim_time = False: a lockstep run is in sim time only (give true or leave it out)"
     )
+
+
+class ParamClient:
+    """A ``ros2 param``-like client: rclpy's parameter services of a remote node, in a context of its own."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("param_client", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def call(self, node: str, service: str, request, timeout: float = 30.0):
+        from rcl_interfaces import srv
+
+        srv_type = getattr(srv, type(request).__name__.removesuffix("_Request"))
+        client = self.node.create_client(srv_type, f"{node}/{service}")
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f"no {node}/{service}"
+            future = client.call_async(request)
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            assert future.done(), f"{node}/{service}: no answer"
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set(self, node: str, name: str, value):
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        return self.call(
+            node, "set_parameters", SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        ).results[0]
+
+    def get(self, node: str, name: str):
+        from rcl_interfaces.srv import GetParameters
+
+        return self.call(node, "get_parameters", GetParameters.Request(names=[name])).values[0]
+
+    def describe(self, node: str, name: str):
+        from rcl_interfaces.srv import DescribeParameters
+
+        return self.call(node, "describe_parameters", DescribeParameters.Request(names=[name])).descriptors[0]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def test_parameter_ranges_read_only_and_a_step_timeout_set_while_the_run_waits(tmp_path, procs):
+    """Through the nodes' own parameter services: an out-of-range or read-only set is refused and
+    changes nothing; a step_timeout set before step 0 is the one the world then applies."""
+    overrides = ["vehicles.count=2", "road.length=44", "simulation.duration=2"]
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(dump(load_scenario(RING, overrides)))
+    out = tmp_path / "bag"
+    with domain.acquire() as lease:
+        env = {"ROS_DOMAIN_ID": str(lease.domain_id)}
+        world = Proc(
+            tmp_path,
+            "world",
+            [VENV_BIN / "world_node", "--ros-args", "-p", f"scenario_file:={scenario}", "-p", f"bag_dir:={out}"]
+            + ["-p", "start_hold:=3.0"],
+            env,
+        )
+        procs.append(world)
+        client = ParamClient(lease.domain_id)
+        try:
+            d = client.describe("/world", "step_timeout")
+            assert not d.read_only and [(r.from_value, r.to_value) for r in d.floating_point_range] == [(0.001, 3600.0)]
+            assert [(r.from_value, r.to_value) for r in client.describe("/world", "observers").integer_range] == [
+                (0, 64)
+            ]
+            refused = client.set("/world", "step_timeout", -3.0)
+            assert not refused.successful and "out of range" in refused.reason, refused.reason
+            assert client.get("/world", "step_timeout").double_value == 5.0
+            for name, value in (("graph_timeout", 10.0), ("progress", False), ("publish_clock", False)):
+                got = client.set("/world", name, value)
+                assert not got.successful and "read-only" in got.reason, (name, got.reason)
+            assert client.set("/world", "step_timeout", 0.5).successful
+            assert client.get("/world", "step_timeout").double_value == 0.5
+            v1 = Proc(
+                tmp_path,
+                "v1",
+                [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=1", "-p", f"scenario_file:={scenario}"],
+                env,
+            )
+            v2 = Proc(
+                tmp_path,
+                "v2",
+                [VENV_BIN / "vehicle_node", "--ros-args", "-p", "vehicle_id:=2", "-p", f"scenario_file:={scenario}"],
+                env,
+            )
+            procs += [v1, v2]
+            vid = client.describe("/vehicle_1", "vehicle_id")
+            assert vid.read_only and [(r.from_value, r.to_value) for r in vid.integer_range] == [(1, 1000)]
+            assert not client.set("/vehicle_1", "vehicle_id", 2).successful
+        finally:
+            client.close()
+        # the graph is complete and the world holds 3 s: vehicle 1 stops answering before step 0
+        deadline = time.monotonic() + 60
+        while "graph complete" not in world.stderr():
+            assert world.proc.poll() is None and time.monotonic() < deadline, world.stderr()
+            time.sleep(0.05)
+        os.kill(v1.proc.pid, signal.SIGSTOP)
+        try:
+            assert world.wait(timeout=120) == 3, world.stderr()  # finished with faults
+        finally:
+            os.kill(v1.proc.pid, signal.SIGCONT)
+    (timeout,) = [e for e in bag.read_run(out).events if e["kind"] == "step_timeout"]
+    assert (timeout["vehicle_id"], timeout["step"]) == (1, 0)
+    assert timeout["detail"] == "vehicle 1 sent no command for step 0 within 0.5 s"
