@@ -110,7 +110,9 @@ def test_inprocess_run_streams_every_state_and_event(tmp_path):
     assert collisions and collisions == [(e["step"], e["vehicle_id"]) for e in run.events if e["kind"] == "collision"]
 
 
-def test_ros_run_is_bridged_to_foxglove(tmp_path):
+@pytest.mark.parametrize("namespace", [[], ["--namespace", "live1"]], ids=["root", "namespaced"])
+def test_ros_run_is_bridged_to_foxglove(tmp_path, namespace):
+    """Namespaced, the bridge listens under /live1 (the run's topics are /live1/world/states ...)."""
     out = tmp_path / "bag"
     p, url = _serve(
         [
@@ -125,6 +127,7 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path):
             "--foxglove",
             "0",
             "--no-progress",
+            *namespace,
         ]
     )
     try:
@@ -137,6 +140,7 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path):
     assert p.returncode == 0, stderr
     assert "forwarded 31 states" in stdout
     _check_states(got["/platoon/state"], out, 30)
+    assert bag.read_run(out).namespace == ("/live1" if namespace else "/")
 
 
 def test_layout_file_is_the_generated_one_and_plots_our_channels():
