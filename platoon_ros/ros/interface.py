@@ -109,6 +109,14 @@ def resolve(topic: str, namespace: str = "/") -> str:
     return f"{namespace.rstrip('/')}/{topic}"
 
 
+def node_of(endpoint) -> str:
+    """The node of a graph endpoint (rclpy's TopicEndpointInfo) as ``/namespace/name``, or
+    UNKNOWN_NODE while discovery has not named it."""
+    if endpoint is None or endpoint.node_name == UNKNOWN_NODE:
+        return UNKNOWN_NODE
+    return f"{endpoint.node_namespace.rstrip('/')}/{endpoint.node_name}"
+
+
 def world_name(namespace: str = "/") -> str:
     """The world node's fully qualified name in ``namespace`` ("/world", "/p1/world")."""
     return resolve(WORLD_NODE, namespace)

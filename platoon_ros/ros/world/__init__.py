@@ -1,6 +1,7 @@
 """The world node as a small package: the step kernel's driver on the ROS graph.
 
 - ``node``: wiring (publishers, subscriptions, parameters), the step as the kernel orders it, ``main``;
+- ``parameters``: the ROS parameters, their descriptors and ranges, and the one that applies while the run goes;
 - ``collect``: the commands of a step (lockstep, realtime);
 - ``intake``: everything the world takes from the network, bounded and checked;
 - ``liveness``: vehicle processes, kills, stalls, restarts, identity;

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 from platoon_ros import cdr
+from platoon_ros.ros.interface import node_of
 from platoon_ros.ros.runtime import POLL_NS
 from platoon_ros.ros.world.outcome import OBSERVER_ACK_S, Interrupted, RunFailed
 
@@ -72,9 +73,7 @@ class GraphWaits:
     def observers_matched(self) -> int:
         vehicles = set(self.vehicle_index)  # bound at graph completion
         scenario = sum(
-            1
-            for e in self.node.get_subscriptions_info_by_topic(self.scenario_topic)
-            if f"{e.node_namespace.rstrip('/')}/{e.node_name}" not in vehicles
+            1 for e in self.node.get_subscriptions_info_by_topic(self.scenario_topic) if node_of(e) not in vehicles
         )
         return min(self.pub_states.get_subscription_count(), scenario)
 

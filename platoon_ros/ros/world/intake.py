@@ -19,7 +19,7 @@ from platoon_ros import cdr
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.faults import FAULT, REACTION, timeout_acceleration
 from platoon_ros.ros import intake
-from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC  # noqa: F401
+from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC, node_of  # noqa: F401
 
 # Messages taken from one subscription per wake-up: a flooded topic cannot keep the wait loop
 # from the others, from its deadline or from the stop flag.
@@ -44,13 +44,6 @@ def _describe(node, gid: bytes) -> str:
     """A sender as the graph knows it: its node's name (if discovery named it) and its gid."""
     name = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
     return f"{name}, gid {gid.hex()}"
-
-
-def _qualified_name(endpoint) -> str:
-    """An endpoint's node as ``/namespace/name`` (UNKNOWN_NODE while discovery has not named it)."""
-    if endpoint is None or endpoint.node_name == UNKNOWN_NODE:
-        return UNKNOWN_NODE
-    return f"{endpoint.node_namespace.rstrip('/')}/{endpoint.node_name}"
 
 
 class WorldIntake:
@@ -184,7 +177,7 @@ class WorldIntake:
         if gid in self.rogue_reported:
             return False
         node = self._publisher(self.cmd_topics[i], gid)
-        name = _qualified_name(node)
+        name = node_of(node)
         # its own restarted node, or one whose node the graph does not know yet (a sample can
         # arrive before discovery names its node): not reported now; a foreign one is on its
         # next command
@@ -208,7 +201,7 @@ class WorldIntake:
         gids = [
             bytes(e.endpoint_gid)
             for e in self.node.get_publishers_info_by_topic(self.vevents_topic)
-            if i in self.vehicle_names and _qualified_name(e) == self.vehicle_names[i]
+            if i in self.vehicle_names and node_of(e) == self.vehicle_names[i]
         ]
         for g in gids:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
@@ -220,7 +213,7 @@ class WorldIntake:
         sender, reported once; or a node discovery has not named yet while a vehicle is dead
         or rejoining: a restarted vehicle's, dropped quietly)."""
         node = self._publisher(self.vevents_topic, gid)
-        i = None if node is None else self.vehicle_index.get(_qualified_name(node))
+        i = None if node is None else self.vehicle_index.get(node_of(node))
         if i is not None:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[gid] = i

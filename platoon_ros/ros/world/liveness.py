@@ -11,7 +11,7 @@ import signal
 import time
 from pathlib import Path
 
-from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE
+from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE, node_of
 from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
 
 
@@ -61,9 +61,9 @@ class Liveness:
         """The fully qualified name of vehicle i+1's node: the one node that both publishes its
         cmd topic and subscribes to its ego state (what a vehicle node whose ``vehicle_id`` is
         i+1 does, whatever it is called); None while there is no such node, or more than one."""
-        pubs = {_qualified(e) for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])}
-        subs = {_qualified(e) for e in self.node.get_subscriptions_info_by_topic(self.ego_topics[i])}
-        both = (pubs & subs) - {None}
+        pubs = {node_of(e) for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])}
+        subs = {node_of(e) for e in self.node.get_subscriptions_info_by_topic(self.ego_topics[i])}
+        both = (pubs & subs) - {UNKNOWN_NODE}
         return both.pop() if len(both) == 1 else None
 
     def vehicle_gids(self, i: int) -> list[bytes]:
@@ -79,7 +79,7 @@ class Liveness:
         return [
             bytes(e.endpoint_gid)
             for e in self.node.get_publishers_info_by_topic(self.cmd_topics[i])
-            if _qualified(e) == name
+            if node_of(e) == name
         ]
 
     def bind_commands(self, i: int, old: bytes | None = None) -> bool:
@@ -225,10 +225,3 @@ class Liveness:
             float(pid),
             f"vehicle {vid}'s process {pid} is alive but silent: killed, so that the supervising launcher restarts it",
         )
-
-
-def _qualified(endpoint) -> str | None:
-    """An endpoint's node as ``/namespace/name``; None while discovery has not named it."""
-    if endpoint.node_name == UNKNOWN_NODE:
-        return None
-    return f"{endpoint.node_namespace.rstrip('/')}/{endpoint.node_name}"
