@@ -145,6 +145,43 @@ def test_two_namespaced_platoons_share_a_domain_and_each_equals_its_twin(tmp_pat
         assert a.wait() == 0, a.stderr()
         assert b.wait() == 0, b.stderr()
         assert live.wait() == 0, live.stderr()
+        # p2's bag replayed into its namespace, analysed live there: the offline numbers of that bag
+        replayed = Proc(
+            tmp_path,
+            "live2",
+            [
+                VENV_BIN / "platoon",
+                "analyze",
+                "--live",
+                "--namespace",
+                "p2",
+                "--domain-id",
+                d,
+                "--json",
+                "--timeout",
+                "90",
+            ],
+        )
+        procs.append(replayed)
+        play = Proc(
+            tmp_path,
+            "play",
+            [
+                VENV_BIN / "platoon",
+                "replay",
+                tmp_path / "p2",
+                "--rate",
+                "30",
+                "--wait-subscribers",
+                "1",
+                "--domain-id",
+                d,
+            ]
+            + ["--topics", "/p2/world/scenario", "/p2/world/states"],
+        )
+        procs.append(play)
+        assert play.wait() == 0, play.stderr()
+        assert replayed.wait() == 0, replayed.stderr()
     for p in (a, b):
         assert f"ROS_DOMAIN_ID={d}" in p.stdout(), p.stdout()
     assert "under namespace /p1" in a.stderr() and "under namespace /p2" in b.stderr()
@@ -163,6 +200,10 @@ def test_two_namespaced_platoons_share_a_domain_and_each_equals_its_twin(tmp_pat
     assert online["complete"] and online["states"] == offline["states"] == 41
     for key in ("headway_std_m", "min_headway_m", "max_abs_acceleration_mps2", "vehicles"):
         assert online[key] == offline[key], key
+    (from_replay,) = json.loads(replayed.stdout())
+    offline2 = json.loads(platoon_cli("analyze", str(tmp_path / "p2"), "--json").stdout)[0]
+    own = ("bag", "status", "reason")  # the file's, not the run's
+    assert {k: v for k, v in from_replay.items() if k not in own} == {k: v for k, v in offline2.items() if k not in own}
     # one recording of both platoons (as 'platoon record -a' would make): analyze needs --namespace
     merged = tmp_path / "merged"
     w = BagWriter(merged)
@@ -179,7 +220,6 @@ def test_two_namespaced_platoons_share_a_domain_and_each_equals_its_twin(tmp_pat
     assert_twin(merged, P2, "p2")
     chosen = json.loads(platoon_cli("analyze", str(merged), "--namespace", "p2", "--json").stdout)[0]
     alone = json.loads(platoon_cli("analyze", str(tmp_path / "p2"), "--json").stdout)[0]
-    own = ("bag", "status", "reason")  # the file's, not the run's
     assert {k: v for k, v in chosen.items() if k not in own} == {k: v for k, v in alone.items() if k not in own}
 
 
