@@ -559,10 +559,9 @@ def read_run(path: str | Path, namespace: str | None = None) -> RecordedRun:
     from platoon_ros import codec
 
     if namespace is not None:
-        try:
-            namespace = namespace_of(namespace)
-        except ValueError as err:
-            raise BagError(f"--namespace: {err}") from None
+        if problem := interface.namespace_problem(namespace):
+            raise BagError(f"--namespace: {problem}")
+        namespace = namespace_of(namespace)
     scenario_text: dict[str, str] = {}
     steps, stamps, xs, vs, accs = {}, {}, {}, {}, {}
     events: dict[str, list[dict]] = {}

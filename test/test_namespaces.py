@@ -248,6 +248,10 @@ def test_a_bad_namespace_is_one_line_and_exit_2(tmp_path, name, reason):
     assert proc.stderr.startswith(f"platoon run: error: --namespace: namespace {name!r}: must be")
     assert reason in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
+    for argv in (["analyze", str(tmp_path)], ["analyze", "--live", "--timeout", "1"]):  # a bag, a live graph
+        got = platoon_cli(*argv, "--namespace", name)
+        assert got.returncode == 2, got.stderr
+        assert got.stderr.strip().startswith(f"platoon analyze: error: --namespace: namespace {name!r}: must be")
 
 
 def test_a_bad_exported_domain_is_one_line_and_exit_2(tmp_path):

@@ -150,12 +150,11 @@ def _live(args) -> int:
         raise UsageError(f"--timeout {args.timeout!r}: must be > 0")
     check_domain_id(args.domain_id)
     from platoon_ros.ros.analysis_node import analyze_live
-    from platoon_ros.ros.interface import namespace_of, resolve
+    from platoon_ros.ros.interface import namespace_of, namespace_problem, resolve
 
-    try:
-        ns = namespace_of(args.namespace or "")
-    except ValueError as err:
-        raise UsageError(f"--namespace: {err}") from None
+    if problem := namespace_problem(args.namespace or ""):
+        raise UsageError(f"--namespace: {problem}")
+    ns = namespace_of(args.namespace or "")
 
     try:
         m = analyze_live(

@@ -17,7 +17,7 @@ import random
 from pathlib import Path
 
 from platoon_ros.errors import InputError, PlatoonError
-from platoon_ros.ros.interface import namespace_of
+from platoon_ros.ros.interface import namespace_of, namespace_problem
 
 # 0..101 are valid for Fast DDS on Linux with the default port mapping (ROS 2 docs);
 # the allocator itself picks from 1..101 and leaves 0 (everyone's default) alone.
@@ -135,7 +135,9 @@ def acquire(
     """Lock ``domain_id`` (forced; ``asked`` says how, for the message), or the first free id
     from a random start in ``ids``. With a ``namespace`` other than "/", a forced domain is
     shared with runs under other namespaces (each namespace held by one run at a time)."""
-    ns = namespace_of(namespace or "")  # InputError for one ROS would refuse
+    if problem := namespace_problem(namespace or ""):
+        raise InputError(problem)
+    ns = namespace_of(namespace or "")
     if domain_id is not None:
         validate_domain_id(domain_id)
         lease = _try_lock(domain_id, ns, fresh=False)

@@ -29,8 +29,6 @@ from __future__ import annotations
 import re
 from enum import IntEnum
 
-from platoon_ros.errors import InputError
-
 CLOCK_TOPIC = "/clock"
 SCENARIO_TOPIC = "world/scenario"
 STATES_TOPIC = "world/states"
@@ -91,14 +89,20 @@ MAX_NAMESPACE = 100
 
 def namespace_of(name: str) -> str:
     """``name`` ("p1", "/p1", "/fleet/p1") as an absolute namespace ("/p1"); "" and "/" are the
-    root "/". InputError (a ValueError) with a one-line reason for anything ROS would refuse."""
-    text = "/" + name.strip("/") if name not in ("", "/") else "/"
+    root "/". Check it with :func:`namespace_problem` first."""
+    return "/" + name.strip("/") if name not in ("", "/") else "/"
+
+
+def namespace_problem(name: str) -> str | None:
+    """Why ROS would refuse ``name`` as a namespace (one line), or None. (A leaf: the callers
+    raise their own errors.)"""
+    text = namespace_of(name)
     if text != "/" and (len(text) > MAX_NAMESPACE or not _NAMESPACE.fullmatch(text)):
-        raise InputError(
+        return (
             f"namespace {name[:MAX_NAMESPACE]!r}: must be /-separated names of letters, digits and "
             f"'_', none starting with a digit (at most {MAX_NAMESPACE} characters)"
         )
-    return text
+    return None
 
 
 def resolve(topic: str, namespace: str = "/") -> str:

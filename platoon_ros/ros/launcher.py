@@ -25,7 +25,7 @@ import yaml
 
 from platoon_ros.errors import InputError
 from platoon_ros.ros import domain as domains
-from platoon_ros.ros.interface import WORLD_NODE, namespace_of, resolve
+from platoon_ros.ros.interface import WORLD_NODE, namespace_of, namespace_problem, resolve
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
 DEFAULT_STEP_TIMEOUT = 5.0
@@ -206,10 +206,9 @@ class Run:
 
 def validate_namespace(namespace: str | None) -> str:
     """``--namespace`` as an absolute ROS namespace ("/" for none); LaunchError if ROS would refuse it."""
-    try:
-        return namespace_of(namespace or "")
-    except ValueError as err:
-        raise LaunchError(f"--namespace: {err}") from None
+    if problem := namespace_problem(namespace or ""):
+        raise LaunchError(f"--namespace: {problem}")
+    return namespace_of(namespace or "")
 
 
 def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
