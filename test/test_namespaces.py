@@ -457,3 +457,19 @@ def test_parameter_ranges_read_only_and_a_step_timeout_set_while_the_run_waits(t
     (timeout,) = [e for e in bag.read_run(out).events if e["kind"] == "step_timeout"]
     assert (timeout["vehicle_id"], timeout["step"]) == (1, 0)
     assert timeout["detail"] == "vehicle 1 sent no command for step 0 within 0.5 s"
+
+
+@pytest.mark.parametrize(
+    "flag,value,message",
+    [
+        ("--step-timeout", "0.0001", "--step-timeout 0.0001: must be in 0.001..3600.0"),
+        ("--step-timeout", "3601", "--step-timeout 3601.0: must be in 0.001..3600.0"),
+        ("--hold-start", "4000", "--hold-start 4000.0: must be in 0.0..3600.0"),
+        ("--wait-observers", "65", "--wait-observers 65: must be in 0..64"),
+    ],
+)
+def test_launcher_options_outside_the_parameter_ranges_are_refused_before_out(tmp_path, flag, value, message):
+    out = tmp_path / "bag"
+    proc = platoon_cli("run", str(RING), flag, value, "--out", str(out))
+    assert proc.returncode == 2 and proc.stderr.strip() == f"platoon run: error: {message}", proc.stderr
+    assert not out.exists()

@@ -130,10 +130,16 @@ def prepare_out(out: str, force: bool) -> Path:
 
 
 def main(args) -> int:
+    import math
+
     from platoon_ros.scenario import load_scenario
 
     overrides = list(args.overrides)
-    if args.duration is not None:  # the scenario's own check names the key and the limits
+    if args.duration is not None:  # beyond this, the scenario's own checks (the step limit) name the key
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            from platoon_ros.cli import UsageError
+
+            raise UsageError(f"--duration {args.duration!r}: must be a number of seconds > 0 (simulation.duration)")
         overrides.append(f"simulation.duration={args.duration!r}")
     scenario = load_scenario(args.scenario, overrides)
     compression = None if args.compression == "none" else args.compression

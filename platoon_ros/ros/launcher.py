@@ -79,12 +79,22 @@ def validate(
     validate_namespace(namespace)
     if time_mode is not None and time_mode not in TIME_MODES:
         raise LaunchError(f"--time-mode {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
+    from platoon_ros.ros.world.parameters import RANGES  # the world's descriptors refuse the same
+
     if not step_timeout > 0:
         raise LaunchError(f"--step-timeout {step_timeout!r}: must be > 0 seconds")
     if not start_hold >= 0:
         raise LaunchError(f"--hold-start {start_hold!r}: must be >= 0 seconds")
     if isinstance(observers, bool) or not isinstance(observers, int) or observers < 0:
         raise LaunchError(f"--wait-observers {observers!r}: must be an integer >= 0")
+    for flag, name, value in (
+        ("--step-timeout", "step_timeout", step_timeout),
+        ("--hold-start", "start_hold", start_hold),
+        ("--wait-observers", "observers", observers),
+    ):
+        lo, hi = RANGES[name]
+        if not lo <= value <= hi:
+            raise LaunchError(f"{flag} {value!r}: must be in {lo!r}..{hi!r}")
 
 
 RUN_DIR_PREFIX = "platoon_ros-run-"
