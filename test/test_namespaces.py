@@ -473,3 +473,20 @@ def test_launcher_options_outside_the_parameter_ranges_are_refused_before_out(tm
     proc = platoon_cli("run", str(RING), flag, value, "--out", str(out))
     assert proc.returncode == 2 and proc.stderr.strip() == f"platoon run: error: {message}", proc.stderr
     assert not out.exists()
+
+
+def test_an_exported_domain_is_honoured_and_domain_id_wins(tmp_path):
+    """The exported ROS_DOMAIN_ID is the run's domain; --domain-id, when given, wins over it."""
+    small = ["vehicles.count=2", "road.length=44", "simulation.duration=1"]
+    with domain.acquire(namespace="/holder") as held, domain.acquire(namespace="/holder") as other:
+        env = {"ROS_DOMAIN_ID": str(held.domain_id)}
+        first = platoon_cli("run", str(RING), *sets(small), "--namespace", "e", "--out", str(tmp_path / "a"), env=env)
+        assert first.returncode == 0, first.stderr
+        assert f"ROS_DOMAIN_ID={held.domain_id})" in first.stdout, first.stdout
+        argv = ["run", str(RING), *sets(small), "--namespace", "e", "--domain-id", str(other.domain_id)]
+        second = platoon_cli(*argv, "--out", str(tmp_path / "b"), env=env)
+        assert second.returncode == 0, second.stderr
+        assert f"ROS_DOMAIN_ID={other.domain_id})" in second.stdout, second.stdout
+    assert held.domain_id != other.domain_id
+    for out in ("a", "b"):
+        assert_twin(tmp_path / out, small)
