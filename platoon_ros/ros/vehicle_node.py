@@ -59,7 +59,7 @@ from platoon_ros.ros.interface import (  # noqa: F401
     node_name,
     position_topic,
 )
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, sim_time
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -293,21 +293,26 @@ def _noop(_msg) -> None:
     """Messages are taken by the wait loop, not by callbacks."""
 
 
-def declare_parameters(node, vehicle_id: int | None):
-    from rcl_interfaces.msg import ParameterDescriptor
+def declare_parameters(node, vehicle_id: int):
+    from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+
+    from platoon_ros.scenario import MAX_VEHICLES
 
     node.declare_parameter(
         "vehicle_id",
-        0 if vehicle_id is None else vehicle_id,
+        vehicle_id,
         ParameterDescriptor(
-            description="this vehicle's id, 1..N counted from the back; N is the platoon leader", read_only=True
+            description="this vehicle's id, 1..N counted from the back; N is the platoon leader. It decides "
+            "the vehicle, whatever the node is called",
+            read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=MAX_VEHICLES, step=1)],
         ),
     )
     node.declare_parameter(
         "scenario_file",
         "",
         ParameterDescriptor(
-            description="scenario YAML (the launcher passes the resolved one); empty: take it from /world/scenario",
+            description="scenario YAML (the launcher passes the resolved one); empty: take it from world/scenario",
             read_only=True,
         ),
     )
@@ -360,6 +365,33 @@ def _vehicle_id_from_params_file(path: str):
     return ids.pop() if len(ids) == 1 else None
 
 
+def _one_name_for_all(ids: list[int], ros_args: list[str]) -> None:
+    """Several vehicles in one process and a process-wide ``-r __node:=NAME``: refused before any
+    node exists (every node would be NAME; the world tells vehicles apart by their nodes)."""
+    for n, arg in enumerate(ros_args[:-1]):
+        m = re.fullmatch(r"__(?:node|name):=(.*)", ros_args[n + 1]) if arg in ("-r", "--remap") else None
+        if m and len(ids) > 1:
+            raise UsageError(
+                f"--vehicle-ids {','.join(map(str, ids))} with -r {ros_args[n + 1]}: every node of the process "
+                f"would be named {m.group(1)}; rename each node on its own (-r vehicle_{ids[0]}:__node:=NAME) "
+                f"or run one vehicle per process"
+            )
+
+
+def _distinct_names(nodes, ids: list[int]) -> None:
+    """The world tells vehicles apart by their nodes: one process's nodes need distinct names
+    (a process-wide ``-r __node:=NAME`` gives them all one; ``-r vehicle_4:__node:=car4`` does not)."""
+    names: dict[str, int] = {}
+    for node, vid in zip(nodes, ids):
+        name = node.get_fully_qualified_name()
+        if name in names:
+            raise UsageError(
+                f"vehicles {names[name]} and {vid} would both be node {name}: rename each node on its own "
+                f"(-r vehicle_{vid}:__node:=NAME) or run one vehicle per process"
+            )
+        names[name] = vid
+
+
 class UsageError(InputError):
     """A bad flag or parameter of the vehicle process: one line, exit status 2."""
 
@@ -381,6 +413,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopFlag().install()
     try:
         ids = _vehicle_ids(opts, ros_args)
+        _one_name_for_all(ids, ros_args)
     except UsageError as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -391,10 +424,8 @@ def main(argv: list[str] | None = None) -> int:
         controllers = []
         scenario = None
         for vid in ids:
-            node = Node(
-                f"vehicle_{vid}",
-                parameter_overrides=[Parameter("use_sim_time", value=True), Parameter("vehicle_id", value=vid)],
-            )
+            # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
+            node = Node(node_name(vid), parameter_overrides=[Parameter("vehicle_id", value=vid)])
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
             if scenario is None:
@@ -405,6 +436,10 @@ def main(argv: list[str] | None = None) -> int:
             n = scenario["vehicles"]["count"]
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
+            refused = sim_time(node, scenario["simulation"]["time_mode"])
+            if refused:
+                raise UsageError(refused)
+        _distinct_names(nodes, ids)
         p = Platoon.from_scenario(scenario)
         for node, vid in zip(nodes, ids):
             controllers.append(VehicleController(node, p, vid, scenario))

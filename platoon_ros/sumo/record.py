@@ -5,8 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 from platoon_ros.codec import public
-from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC
+from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC, resolve
 from platoon_ros.sumo.world import Traffic
+
+RECORDED_TOPIC = resolve(TRAFFIC_TOPIC)  # an in-process run is in the root namespace
 
 MAX_TRAFFIC = 10_000  # background vehicles in one message
 
@@ -40,7 +42,7 @@ def by_step(world: Any, dt_ns: int) -> dict[int, list[tuple[str, bytes]]]:
 
     out: dict[int, list[tuple[str, bytes]]] = {}
     for t in world.traffic:
-        out.setdefault(t.step, []).append((TRAFFIC_TOPIC, encode_traffic(t.step * dt_ns, t)))
+        out.setdefault(t.step, []).append((RECORDED_TOPIC, encode_traffic(t.step * dt_ns, t)))
     for step, kind, vid, value, detail in world.events:
         data = public.encode_event(step * dt_ns, step, TRAFFIC, kind, vid, value, detail)
         out.setdefault(step, []).append((EVENTS_TOPIC, data))

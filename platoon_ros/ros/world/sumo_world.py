@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC
+from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC, resolve
 
 
 class SumoLink:
@@ -25,15 +25,13 @@ class SumoLink:
         self.traffic = self.world.flow > 0
         self.sent_events = 0
         self.raw_traffic = None
+        self.topic = resolve(TRAFFIC_TOPIC, node.get_namespace())  # what the bag records
         if self.traffic:
-            try:
-                from platoon_msgs.msg import TrafficState
-            except ImportError:  # an interface package built before TrafficState: recorded, not sent live
-                TrafficState = None  # noqa: N806
-            if TrafficState is not None:
-                from platoon_ros.ros import qos
+            from platoon_msgs.msg import TrafficState
 
-                self.raw_traffic = node.create_publisher(TrafficState, TRAFFIC_TOPIC, qos.STEP).handle.publish_raw
+            from platoon_ros.ros import qos
+
+            self.raw_traffic = node.create_publisher(TrafficState, TRAFFIC_TOPIC, qos.STEP).handle.publish_raw
 
 
 def start(node: Any, scenario: dict) -> SumoLink | None:
@@ -44,7 +42,7 @@ def start(node: Any, scenario: dict) -> SumoLink | None:
 
 
 def bag_topics(link: SumoLink | None, step_qos: dict) -> list[tuple[str, str, dict]]:
-    return [(TRAFFIC_TOPIC, TRAFFIC_STATE, step_qos)] if link is not None and link.traffic else []
+    return [(link.topic, TRAFFIC_STATE, step_qos)] if link is not None and link.traffic else []
 
 
 def sensed_commands(world: Any, link: SumoLink, j: int) -> None:
@@ -91,7 +89,7 @@ def publish(world: Any, link: SumoLink, j: int) -> None:
         if link.raw_traffic is not None:
             link.raw_traffic(data)
         if world.bag is not None:
-            world.bag.add(TRAFFIC_TOPIC, t.step * world.dt_ns, data)
+            world.bag.add(link.topic, t.step * world.dt_ns, data)
         sumo.held -= len(t.ids)
         sent += 1
     del sumo.traffic[:sent]  # sent and recorded: the world node holds no history of it
