@@ -158,3 +158,48 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
                 "discrete_searched_to": disc.searched_to,
             }
     return out
+
+
+def law_report(s: dict) -> dict:
+    """A law beyond the paper's: the numerical linearisation (``model.linear``) of its controller
+    (what ``platoon stability --json`` prints for it). InputError if it cannot be linearised."""
+    from platoon_ros.errors import InputError
+    from platoon_ros.model import controllers, linear
+
+    p = Platoon.from_scenario(s)
+    law = controllers.get(p.model)
+    leader_v = None if p.ring else float(s["leader"]["v0"])
+    try:
+        r = linear.analyse(
+            law,
+            dict(p.params or {}),
+            p.V,
+            p.count,
+            p.ring_length,
+            p.dt,
+            link_delays(s),
+            leader_velocity=leader_v,
+            vehicle_length=p.vehicle_length,
+        )
+    except (InputError, linear.EquilibriumError) as err:
+        raise InputError(f"stability of {law.name}: {err}") from None
+    return {"scenario": s["name"], "method": "numerical linearisation of the controller (model.linear)", **r.as_dict()}
+
+
+def report(s: dict, critical_delays: bool = False) -> dict:
+    """``platoon stability --json`` of a resolved scenario: :func:`analyse` for the paper's laws,
+    :func:`law_report` for any other. InputError for a mixed platoon, or critical delays asked of
+    another law."""
+    from platoon_ros.errors import InputError
+
+    if s["vehicles"]["overrides"]:
+        raise InputError(
+            "vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
+            "(every vehicle must run the scenario's model)"
+        )
+    if s["model"]["type"] in st.MODELS:
+        return analyse(s, critical_delays=critical_delays)
+    if critical_delays:
+        law = s["model"]["type"]
+        raise InputError(f"critical delays: only for the paper's laws (ovm, povm, tovm, fovm), not {law}")
+    return law_report(s)

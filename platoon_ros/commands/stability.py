@@ -81,10 +81,9 @@ def main(args) -> int:
 def _any_law(s: dict, args) -> int:
     """A law beyond the paper's: the numerical linearisation (``model.linear``) of its controller."""
     from platoon_ros.cli import UsageError
-    from platoon_ros.errors import InputError
-    from platoon_ros.model import controllers, linear
+    from platoon_ros.model import controllers
     from platoon_ros.model.platoon import Platoon
-    from platoon_ros.stability_report import link_delays
+    from platoon_ros.stability_report import law_report
 
     for flag, given in (
         ("--critical-delay", args.critical_delay),
@@ -94,28 +93,9 @@ def _any_law(s: dict, args) -> int:
     ):
         if given:
             raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s['model']['type']}")
+    report = law_report(s)
     p = Platoon.from_scenario(s)
     law = controllers.get(p.model)
-    leader_v = None if p.ring else float(s["leader"]["v0"])
-    try:
-        r = linear.analyse(
-            law,
-            dict(p.params or {}),
-            p.V,
-            p.count,
-            p.ring_length,
-            p.dt,
-            link_delays(s),
-            leader_velocity=leader_v,
-            vehicle_length=p.vehicle_length,
-        )
-    except (InputError, linear.EquilibriumError) as err:
-        raise UsageError(f"stability of {law.name}: {err}") from None
-    report = {
-        "scenario": s["name"],
-        "method": "numerical linearisation of the controller (model.linear)",
-        **r.as_dict(),
-    }
     if args.json:
         print(dumps(report, indent=2))
         return 0
