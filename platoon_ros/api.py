@@ -29,6 +29,16 @@ from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.untrusted import show
 
 # exit statuses of `platoon run` (runs.RunOutcome.exit_status) by name
+# the ROS launcher's options and their defaults (ros.launcher.run; progress is off by default here)
+ROS_OPTIONS = {
+    "vehicles_per_process": 1,
+    "domain_id": None,
+    "time_mode": None,
+    "step_timeout": None,
+    "start_hold": 0.0,
+    "supervise": False,
+    "observers": 0,
+}
 STATUS_OF_EXIT = {0: "ok", 1: "failed", 2: "bad_input", 3: "faults", 130: "interrupted"}
 
 
@@ -134,12 +144,16 @@ def run(
 
     s = load_scenario(scenario)
     if backend == "ros":
-        options.setdefault("progress", False)
         from platoon_ros.ros import launcher
 
-        launcher.validate(
-            **{k: v for k, v in options.items() if k not in ("progress",)}, count=s["vehicles"]["count"]
-        )
+        unknown = sorted(set(options) - set(ROS_OPTIONS) - {"progress"})
+        if unknown:
+            raise InputError(f"backend ros: unknown option(s) {', '.join(unknown)}; known: {', '.join(ROS_OPTIONS)}")
+        options.setdefault("progress", False)
+        checked = {**ROS_OPTIONS, "step_timeout": launcher.DEFAULT_STEP_TIMEOUT}
+        checked.update((k, v) for k, v in options.items() if k in ROS_OPTIONS)
+        launcher.validate(**checked, count=s["vehicles"]["count"])
+        launcher.validate_faults(s, checked["vehicles_per_process"])
     keep = out is not None
     tmp = None
     if backend == "ros" and not keep:
@@ -149,9 +163,7 @@ def run(
         outcome = run_scenario(s, out, backend, compression=compression, **options)
         if outcome.result is not None:
             r = outcome.result.run(0)
-            return _from_arrays(
-                s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0], outcome, keep
-            )
+            return _from_arrays(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0], outcome, keep)
         got = read_run(outcome.bag)
         status = got.status
         if outcome.exit_status != 0 and status == "ok":

@@ -1,0 +1,75 @@
+"""A small study with the Python API: does looking to the leader (P-OVM) damp the ring's
+stop-and-go waves that plain OVM grows, across driver sensitivities?
+
+For each model and sensitivity a, the ring scenario is run in process, its headway deviation's
+growth rate measured (``api.analyze``, what ``platoon analyze --json`` prints) and set beside the
+linear prediction, the largest real part of the linearised ring (``api.stability``, what
+``platoon stability --json`` prints). Numbers are printed with repr() so they can be compared
+exactly::
+
+    python examples/experiment.py                 # a = 0.6, 1.0, 1.4 for ovm and povm
+    python examples/experiment.py --a 0.8,1.6 --out runs/study   # keep each run's bag
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from platoon_ros import api
+from platoon_ros.errors import PlatoonError
+
+SCENARIO = Path(__file__).resolve().parents[1] / "config" / "ring_povm.yaml"
+COLUMNS = ("model", "a", "b", "growth_rate_per_s", "measured", "max_real_part", "predicted")
+
+
+def study(scenario: str | Path, models: list[str], sensitivities: list[float], out: Path | None) -> list[dict]:
+    rows = []
+    for model in models:
+        for a in sensitivities:
+            s = api.load_scenario(scenario, {"model.type": model, "model.a": a})
+            run = api.run(s, out=None if out is None else out / f"{model}_a{a:g}")
+            m = api.analyze(run)
+            c = api.stability(s)["continuous"]
+            rows.append(
+                {
+                    "model": model,
+                    "a": a,
+                    "b": s["model"].get("b", 0.0),
+                    "growth_rate_per_s": m["growth_rate_per_s"],
+                    "measured": {True: "stable", False: "unstable", None: "neutral"}[m["stable"]],
+                    "max_real_part": c["max_real_part"],
+                    "predicted": c["verdict"],
+                }
+            )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default=str(SCENARIO), help="a ring scenario (default: %(default)s)")
+    parser.add_argument("--a", default="0.6,1.0,1.4", help="comma-separated sensitivities (default: %(default)s)")
+    parser.add_argument("--models", default="ovm,povm", help="comma-separated models (default: %(default)s)")
+    parser.add_argument("--out", type=Path, help="keep each run's bag under this directory")
+    args = parser.parse_args(argv)
+    try:
+        sensitivities = [float(x) for x in args.a.split(",")]
+    except ValueError:
+        print(f"experiment: error: --a {args.a!r}: must be comma-separated numbers", file=sys.stderr)
+        return 2
+    try:
+        rows = study(args.scenario, args.models.split(","), sensitivities, args.out)
+    except PlatoonError as err:  # bad input: exit 2, anything else the project raises: 1
+        from platoon_ros.errors import InputError
+
+        print(f"experiment: error: {err}", file=sys.stderr)
+        return 2 if isinstance(err, InputError) else 1
+    print("\t".join(COLUMNS))
+    for r in rows:
+        print("\t".join(repr(r[c]) if isinstance(r[c], float) else str(r[c]) for c in COLUMNS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
