@@ -45,7 +45,7 @@ from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
-from platoon_ros.ros import qos, wire
+from platoon_ros.ros import qos, vehicle_adapter, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
     INFO,
@@ -66,7 +66,7 @@ LINGER_S = 10.0
 class VehicleController(intake.GuardedInputs):
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
-    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict):
+    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict, adapter=None):
         from platoon_msgs.msg import AccelerationCommand, VehicleState, WorldEvent
 
         road = scenario["road"]["type"]
@@ -84,7 +84,15 @@ class VehicleController(intake.GuardedInputs):
         self.done = False
         self.cmd_pub = None
         self._state_type = VehicleState
-        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True)
+        # ego_source odometry (vehicle_adapter): the ego state from nav_msgs/Odometry, the command as
+        # geometry_msgs; None: both from and to the world
+        self.adapter = None if adapter is None else vehicle_adapter.OdometryAdapter(node, adapter, vehicle_id, p.dt)
+        if self.adapter is None:
+            self.ego_sub = node.create_subscription(
+                VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True
+            )
+        else:
+            self.ego_sub = self.adapter.subscription
         # Who may publish the inputs: the world's gid per topic (0: the ego state, k: sender k),
         # bound before the command publisher is offered (bind_world); refused copies by reason.
         self.world_prefix: bytes | None = None
@@ -134,15 +142,27 @@ class VehicleController(intake.GuardedInputs):
     def create_command_publisher(self) -> None:
         """Only once every input is matched: the world's matched cmd subscription then tells
         it that this vehicle can hear step 0."""
+        if self.adapter is not None:
+            self.cmd_pub = self.adapter.create_publisher()
+            return
         self.cmd_pub = self.node.create_publisher(self._cmd_type, cmd_topic(self.vehicle_id), qos.STEP)
         self._publish_raw = self.cmd_pub.handle.publish_raw  # rclpy's publish() minus its type checks
+
+    def bind(self) -> bool:
+        return super().bind() if self.adapter is None else self.adapter.bind(self)
+
+    def topic_of(self, k: int) -> str:
+        return self.adapter.topic if k == 0 and self.adapter is not None else super().topic_of(k)
 
     def on_ego(self, data) -> None:
         """The world's ego state: used if it decodes, is this vehicle's, finite, not older than the
         held one and within the run; else refused (it changes nothing)."""
-        got = wire.read_vehicle_state(data)
-        if got is None:
-            return self.refuse(0, "malformed", intake.describe(data))
+        if self.adapter is None:
+            got, describe = wire.read_vehicle_state(data), intake.describe
+        else:  # an Odometry: its own acceleration is the last command
+            got, describe = self.adapter.read(data, self.last_command), self.adapter.describe
+        if got is None or isinstance(got, str):
+            return self.refuse(0, got or "malformed", describe(data))
         _stamp, vid, x, v, a, step, _last = got
         reason = (
             "wrong_vehicle"
@@ -156,7 +176,7 @@ class VehicleController(intake.GuardedInputs):
             else None
         )
         if reason is not None:
-            return self.refuse(0, reason, intake.describe(data))
+            return self.refuse(0, reason, describe(data))
         if self.ego is None:
             self.changed = True  # its inputs join the wait set now (run_controllers)
         self.ego = (step, x, v, a)
@@ -252,7 +272,10 @@ class VehicleController(intake.GuardedInputs):
         self.last_command = acc
         if not self._cmd_matched:
             self._wait_world(stop)
-        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
+        if self.adapter is None:
+            self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
+        else:
+            self.adapter.publish(step, acc, v)
         self.next_step = step + 1
         self.done = step >= self.last_step
         if self.done:
@@ -262,8 +285,10 @@ class VehicleController(intake.GuardedInputs):
     def _wait_world(self, stop: StopFlag) -> None:
         # Once, before the first command: a volatile sample written before the world's
         # subscription matched would never reach it.
+        # (a real vehicle's command topic has no world, and maybe no one, on /vehicles/events)
+        events = self.adapter is None
         while (
-            self.cmd_pub.get_subscription_count() == 0 or self.event_pub.get_subscription_count() == 0
+            self.cmd_pub.get_subscription_count() == 0 or (events and self.event_pub.get_subscription_count() == 0)
         ) and not stop.stopped:
             time.sleep(0.002)
         self._cmd_matched = True
@@ -291,6 +316,7 @@ def declare_parameters(node, vehicle_id: int | None):
             read_only=True,
         ),
     )
+    vehicle_adapter.declare(node)
     return int(node.get_parameter("vehicle_id").value), str(node.get_parameter("scenario_file").value)
 
 
@@ -369,6 +395,7 @@ def main(argv: list[str] | None = None) -> int:
     nodes = []
     try:
         controllers = []
+        adapters = []
         scenario = None
         for vid in ids:
             node = Node(
@@ -377,6 +404,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
+            adapters.append(vehicle_adapter.config_of(node, vid))
             if scenario is None:
                 if scenario_file:
                     scenario = load_scenario(scenario_file)
@@ -386,8 +414,8 @@ def main(argv: list[str] | None = None) -> int:
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
         p = Platoon.from_scenario(scenario)
-        for node, vid in zip(nodes, ids):
-            controllers.append(VehicleController(node, p, vid, scenario))
+        for node, vid, adapter in zip(nodes, ids, adapters):
+            controllers.append(VehicleController(node, p, vid, scenario, adapter))
         services = ServiceThread(nodes[0].context, nodes).start()
         try:
             return run_controllers(nodes, controllers, stop)
