@@ -53,6 +53,8 @@ BUILTIN_RAISES = {
     ("outdir.py", "TypeError"),
     # a test's injected crash (PLATOON_TEST_WORLD_RAISE_AT_FLUSH): it stands for a bug, on purpose not a PlatoonError
     ("ros/world/recording.py", "ZeroDivisionError"),
+    # the module __getattr__ protocol (PEP 562): an unknown attribute of the package must be an AttributeError
+    ("__init__.py", "AttributeError"),
     # KNOWN VIOLATION: model/controllers/ is another engineer's; Input's own checks should raise ControllerError
     ("model/controllers/base.py", "ValueError"),
     # KNOWN VIOLATION: ros/analysis_node.py is being rebuilt by another engineer; "no /world/... received" should
