@@ -124,6 +124,7 @@ def run(
     out: str | Path | None = None,
     *,
     compression: str | None = None,
+    force: bool = False,
     **options: Any,
 ) -> Run:
     """Run a scenario and return its arrays and status (``platoon run``).
@@ -131,8 +132,9 @@ def run(
     Arguments: ``scenario`` from :func:`load_scenario` (a path or mapping is loaded first);
     ``backend`` ``"inprocess"`` (the numpy engine) or ``"ros"`` (a world process and vehicle
     processes on a leased loopback DDS domain); ``out`` a bag directory to keep (must not exist or be
-    empty), None: the in-process run writes none, the ROS run records into a temporary directory
-    removed afterwards; ``compression`` ``None``, ``"zstd"`` or ``"lz4"``; ``options`` the ROS
+    empty, or with ``force`` a bag this tool wrote, as ``--force``), None: the in-process run writes
+    none, the ROS run records into a temporary directory removed afterwards; ``compression``
+    ``None``, ``"zstd"`` or ``"lz4"``; ``options`` the ROS
     launcher's (``domain_id``, ``vehicles_per_process``, ``time_mode``, ``step_timeout``,
     ``start_hold``, ``supervise``, ``observers``, ``progress``; none for ``inprocess``).
     Returns a :class:`Run`. A ROS run that fails or is interrupted still returns what the bag holds,
@@ -155,6 +157,10 @@ def run(
         launcher.validate(**checked, count=s["vehicles"]["count"])
         launcher.validate_faults(s, checked["vehicles_per_process"])
     keep = out is not None
+    if keep:
+        from platoon_ros.outdir import prepare_bag_dir
+
+        out = prepare_bag_dir(out, force, flag="out")
     tmp = None
     if backend == "ros" and not keep:
         tmp = Path(tempfile.mkdtemp(prefix="platoon_api_"))

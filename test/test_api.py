@@ -112,9 +112,24 @@ def test_run_without_out_keeps_no_bag_and_stability_matches_the_cli():
     ],
 )
 def test_bad_input_is_one_line_input_error(call, message):
+
     with pytest.raises(InputError) as info:
         call()
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_an_out_holding_a_file_the_tool_did_not_write_is_refused_and_kept(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine", encoding="utf-8")
+    for force in (False, True):
+        with pytest.raises(InputError) as info:
+            api.run(RING, out=tmp_path, force=force)
+        assert str(tmp_path) in str(info.value) and "\n" not in str(info.value)
+    assert (tmp_path / "notes.txt").read_text(encoding="utf-8") == "mine"
+    api.run(RING, out=tmp_path / "bag")
+    with pytest.raises(InputError):  # a bag there already: only with force
+        api.run(RING, out=tmp_path / "bag")
+    again = api.run(RING, out=tmp_path / "bag", force=True)  # a bag this tool wrote: replaced with --force
+    assert again.bag == tmp_path / "bag" and api.read_run(tmp_path / "bag").complete
 
 
 def test_import_platoon_ros_stays_light_and_reexports_the_api():
