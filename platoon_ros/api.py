@@ -142,8 +142,10 @@ def run(
     Raises ``InputError`` for a bad scenario, backend, option or ``out``; ``PlatoonError`` when no
     ROS domain is free or the bag cannot be written or read.
     """
-    from platoon_ros.runs import run_scenario
+    from platoon_ros.runs import BACKENDS, run_scenario
 
+    if backend not in BACKENDS:  # before out is touched
+        raise InputError(f"backend {show(backend)}: must be one of {', '.join(BACKENDS)}")
     s = load_scenario(scenario)
     if backend == "ros":
         from platoon_ros.ros import launcher
@@ -170,7 +172,16 @@ def run(
         if outcome.result is not None:
             r = outcome.result.run(0)
             return _from_arrays(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0], outcome, keep)
-        got = read_run(outcome.bag)
+        try:
+            got = read_run(outcome.bag)
+        except PlatoonError as err:
+            if outcome.exit_status == 0:
+                raise
+            name = STATUS_OF_EXIT.get(outcome.exit_status, "failed")
+            error = InputError if outcome.exit_status == 2 else PlatoonError
+            raise error(
+                f"backend ros: the run ended {name} (exit status {outcome.exit_status}), no run to read: {err}"
+            ) from None
         status = got.status
         if outcome.exit_status != 0 and status == "ok":
             status = STATUS_OF_EXIT.get(outcome.exit_status, "failed")
