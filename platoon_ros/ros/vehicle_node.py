@@ -24,6 +24,8 @@ Run by hand, ROS-style::
     vehicle_node --vehicle-ids 1,2,3 --ros-args -p scenario_file:=...   # three nodes, one process
 
 With ``scenario_file`` empty, the node takes the resolved scenario from ``/world/scenario``.
+With ``-p ego_source:=odometry`` its ego state comes from ``nav_msgs/Odometry`` and its command goes out
+as ``geometry_msgs`` AccelStamped or Twist (``vehicle_adapter``; docs/guide/running-nodes.md).
 """
 
 from __future__ import annotations
