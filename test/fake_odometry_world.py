@@ -7,7 +7,8 @@ Node ``/fake_odometry`` publishes the vehicle's ``nav_msgs/Odometry`` (frame ``o
 on ``/vehicle_<k>/position``, as the world does. Step by step (lockstep: step j + 1 only after the
 command of step j arrived) it sends step j's odometry and broadcasts and records the command.
 With ``--bad``, before step 2's odometry it sends four that must be refused: a NaN position, the
-frame ``map``, bytes that are no Odometry and step 0 again. It prints one JSON line: the states it
+frame ``map``, bytes that are no Odometry and step 0 again; before step 4's, node ``/intruder``
+sends a plausible one 50 m ahead from a second publisher. It prints one JSON line: the states it
 sent, the commands (step, value, stamp ns, frame_id) and the vehicle's events (kind, detail).
 """
 
@@ -93,6 +94,13 @@ def main() -> int:
             odom_pub.publish(odometry(x, v, j * dt_ns, frame="map"))
             odom_pub.publish(b"\x00\x01\x00\x00" + b"\xff" * 12)  # serialized bytes: no Odometry
             odom_pub.publish(odometry(*state(vid, 0, dt), 0))
+        if bad and j == 4:  # a second publisher of the odometry topic, once the vehicle hears it
+            intruder = Node("intruder")
+            forged = intruder.create_publisher(Odometry, odom_topic, 10)
+            if not spin_until(lambda: forged.get_subscription_count() > 0):
+                print(json.dumps({"error": "the vehicle never matched the intruder"}), flush=True)
+                return 1
+            forged.publish(odometry(x + 50.0, v, j * dt_ns))
         odom_pub.publish(odometry(x, v, j * dt_ns))
         sent[j] = {vid: [x, v]}
         for k, pub in pubs.items():

@@ -133,6 +133,8 @@ def test_twist_commands_integrate_the_speed_and_bad_odometry_is_refused(lease, t
         assert [d for d in rejected if f"on /car5/odom: {reason}" in d], (reason, rejected)
     assert len(rejected) == 4
     assert "frame_id 'map'" in next(d for d in rejected if "wrong_frame" in d)
+    foreign = [d for kind, d in got["events"] if kind == "foreign_broadcast"]
+    assert len(foreign) == 1 and "on /car5/odom from a publisher" in foreign[0] and "/intruder" in foreign[0], foreign
 
 
 @pytest.mark.parametrize(

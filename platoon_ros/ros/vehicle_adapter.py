@@ -58,8 +58,14 @@ def declare(node) -> None:
     """Declare the adapter's parameters (read-only) on a vehicle node."""
     from rcl_interfaces.msg import ParameterDescriptor
 
+    choices = {"ego_source": EGO_SOURCES, "command_type": COMMAND_TYPES}
     for name, (default, description) in PARAMETERS.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True))
+        constraints = f"one of {', '.join(choices[name])}" if name in choices else ""
+        node.declare_parameter(
+            name,
+            default,
+            ParameterDescriptor(description=description, read_only=True, additional_constraints=constraints),
+        )
 
 
 def config_of(node, vehicle_id: int) -> AdapterConfig | None:
@@ -103,6 +109,7 @@ class OdometryAdapter:
         self.topic = self.subscription.topic_name  # resolved in the node's namespace
         self.child_frame = ""
         self.publisher = None
+        self.warned = False
 
     def read(self, data, own_acceleration: float):
         """(stamp_ns, vehicle_id, x, v, a, step, True) of an Odometry, or the reason it is refused
@@ -152,6 +159,12 @@ class OdometryAdapter:
             return False
         odometry = intake.endpoints(self.node, self.topic)
         if len(odometry) != 1:
+            if len(odometry) > 1 and not self.warned:  # which one is the vehicle cannot be told
+                self.warned = True
+                names = ", ".join(sorted(name for _gid, name in odometry))
+                self.node.get_logger().warning(
+                    f"{len(odometry)} publishers on {self.topic} ({names}): waiting until exactly one is left"
+                )
             return False
         ctrl.world_prefix, ctrl.world_gid = prefix, {**gids, 0: odometry[0][0]}
         return True
