@@ -149,3 +149,12 @@ def test_ros_backend_run_equals_the_engine_bit_for_bit():
     assert ros.status == "ok" and ros.exit_status == 0 and ros.complete and ros.bag is None
     for name in ("time", "position", "velocity", "acceleration"):
         assert getattr(ros, name).tobytes() == getattr(ref, name).tobytes(), name
+
+
+def test_stability_of_a_law_beyond_the_paper_equals_the_cli():
+    cli = platoon_cli("stability", str(RING), "--set", "model={type: idm}", "--json")
+    assert cli.returncode == 0, cli.stderr
+    rep = api.stability(api.load_scenario(RING, {"model": {"type": "idm"}}))
+    assert rep == json.loads(cli.stdout) and rep["method"].startswith("numerical linearisation")
+    with pytest.raises(InputError, match="critical delays: only for the paper's laws"):
+        api.stability(api.load_scenario(RING, {"model": {"type": "idm"}}), critical_delays=True)
