@@ -45,24 +45,14 @@ def add_parser(sub) -> None:
 
 
 def main(args) -> int:
+    from platoon_ros import stability_report
     from platoon_ros.scenario import load_scenario
-    from platoon_ros.stability_report import analyse
 
     s = load_scenario(args.scenario, args.overrides)
-    from platoon_ros.model.stability import MODELS
-
-    lagged = (s.get("dynamics") or {}).get("tau", 0.0) > 0
-    if s["vehicles"]["overrides"] or lagged or s["model"]["type"] not in MODELS:
+    if stability_report.numerical_only(s):
         return _any_law(s, args)
-    report = analyse(s, critical_delays=args.critical_delay)
-    from platoon_ros.errors import InputError
-    from platoon_ros.model import linear
-
-    # the same answers by the numerical linearisation every law gets (continuous time with exact delays)
-    try:
-        report["numerical"] = linear.analyse_scenario(s).as_dict()
-    except InputError as err:  # the analytic report above stands on its own
-        report["numerical"] = {"error": str(err)}
+    # the paper's closed forms, plus the same answers by the numerical linearisation every law gets
+    report = stability_report.report(s, critical_delays=args.critical_delay)
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
@@ -83,8 +73,7 @@ def main(args) -> int:
 def _any_law(s: dict, args) -> int:
     """Any law, a mixed platoon or an actuator lag: the numerical linearisation (``model.linear``)."""
     from platoon_ros.cli import UsageError
-    from platoon_ros.errors import InputError
-    from platoon_ros.model import linear
+    from platoon_ros.stability_report import law_report
 
     what = "a mixed platoon" if s["vehicles"]["overrides"] else s["model"]["type"]
     for flag, given in (
@@ -97,20 +86,7 @@ def _any_law(s: dict, args) -> int:
             raise UsageError(
                 f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm) without a lag or overrides, not {what}"
             )
-    try:
-        r = linear.analyse_scenario(s)
-    except (InputError, linear.EquilibriumError) as err:
-        raise UsageError(f"stability of {what}: {err}") from None
-    impaired = [
-        lk for lk in ("leader", "predecessor") if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0
-    ]
-    report = {
-        "scenario": s["name"],
-        "model": s["model"]["type"],
-        "method": "numerical linearisation of every vehicle's controller (model.linear.analyse_scenario)",
-        "ignored_impairments": impaired,
-        **r.as_dict(),
-    }
+    report = law_report(s)
     if args.json:
         print(dumps(report, indent=2))
         return 0
