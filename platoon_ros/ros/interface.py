@@ -16,6 +16,7 @@ topic                          type                             publisher       
 ``world/disturb``              std_msgs/String (one YAML)       anyone (an operator)        world
 ``vehicle_<i>/ego_state``      platoon_msgs/VehicleState        world                       vehicle i
 ``vehicle_<k>/position``       platoon_msgs/VehicleState        world (the channel)         vehicles whose law reads k
+``vehicle_<i>/sensed``         platoon_msgs/VehicleState        world (sumo, traffic)       vehicle i
 ``vehicle_<i>/cmd``            platoon_msgs/AccelerationCommand vehicle i                   world
 ``vehicles/events``            platoon_msgs/WorldEvent          vehicles                    world
 =============================  ===============================  ==========================  ==================
@@ -80,6 +81,12 @@ def ego_topic(i: int) -> str:
 
 def position_topic(k: int) -> str:
     return f"vehicle_{k}/position"
+
+
+def sensed_topic(i: int) -> str:
+    """What vehicle i's own sensor sees ahead (world.engine sumo with traffic): header.frame_id the
+    SUMO id of a non-member ahead, or empty while its platoon predecessor is ahead."""
+    return f"vehicle_{i}/sensed"
 
 
 def cmd_topic(i: int) -> str:

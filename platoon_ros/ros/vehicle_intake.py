@@ -31,6 +31,7 @@ from platoon_ros.ros.interface import (  # noqa: F401 (vehicle_node re-exports)
     WORLD_NODE,
     ego_topic,
     position_topic,
+    sensed_topic,
     world_name,
 )
 from platoon_ros.ros.runtime import POLL_NS, Waiter
@@ -178,12 +179,19 @@ class GuardedInputs:
     is refused, and how refusals are reported (it uses the controller's node, ids, receivers)."""
 
     def topic_of(self, k: int) -> str:
-        """The resolved name (in the node's namespace) of input k (0: the ego state)."""
-        return self.node.resolve_topic_name(position_topic(k) if k else ego_topic(self.vehicle_id))
+        """The resolved name (in the node's namespace) of input k (0: the ego state, -1: sensed)."""
+        return self.node.resolve_topic_name(self._relative(k))
+
+    def _relative(self, k: int) -> str:
+        if k > 0:
+            return position_topic(k)
+        return ego_topic(self.vehicle_id) if k == 0 else sensed_topic(self.vehicle_id)
 
     def bind(self) -> bool:
         """Bind every input topic to the world's publisher; False while the graph cannot tell it."""
         topics = {0: ego_topic(self.vehicle_id), **{k: position_topic(k) for k in self.input_subs}}
+        if getattr(self, "sensor", None) is not None:  # world.engine sumo with traffic
+            topics[-1] = self._relative(-1)
         self.world_prefix, self.world_gid = bind_world(self.node, topics)
         return self.world_prefix is not None
 
@@ -203,10 +211,12 @@ class GuardedInputs:
                     self.foreign(k, gid, data)
                     continue
                 world = gid
-            if k:
+            if k > 0:
                 self.on_input(k, data)
-            else:
+            elif k == 0:
                 self.on_ego(data)
+            else:
+                self.on_sensed(data)
         return True
 
     def _late_bind(self, k: int, gid: bytes) -> bool:

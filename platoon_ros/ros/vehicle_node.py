@@ -48,7 +48,7 @@ from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.degradation import FallbackWatch, triggers
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
-from platoon_ros.ros import qos, wire
+from platoon_ros.ros import qos, vehicle_sensed, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
     INFO,
@@ -97,6 +97,8 @@ class VehicleController(intake.GuardedInputs):
         self.next_tick = 0.0
         self.reported: Counter = Counter()  # kind -> events this vehicle sent
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
+        # world.engine sumo with traffic: what its own sensor sees ahead (a human who cut in)
+        self.sensor = vehicle_sensed.sensor_of(node, p, vehicle_id, scenario, VehicleState, intake.INPUT_EGO)
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
         # FallbackWatch, which switches a follower to its controller's fallback while a trigger
         # link's messages are stale. What only the fallback reads is subscribed to only then.
@@ -134,7 +136,8 @@ class VehicleController(intake.GuardedInputs):
         )
 
     def subscriptions(self) -> list:
-        return [self.ego_sub, *self.input_subs.values()]
+        extra = [] if self.sensor is None else [self.sensor.sub]
+        return [self.ego_sub, *self.input_subs.values(), *extra]
 
     def inputs_matched(self) -> bool:
         return all(s.get_publisher_count() > 0 for s in self.subscriptions())
@@ -168,6 +171,12 @@ class VehicleController(intake.GuardedInputs):
         if self.ego is None:
             self.changed = True  # its inputs join the wait set now (run_controllers)
         self.ego = (step, x, v, a)
+
+    def on_sensed(self, data) -> None:
+        """The world's ``vehicle_<i>/sensed``: held, or refused (it changes nothing)."""
+        reason = self.sensor.offer(data, self.next_step)
+        if reason is not None:
+            self.refuse(vehicle_sensed.SENSED, reason, intake.describe(data))
 
     def on_input(self, k: int, data) -> None:
         """One copy of sender k's broadcast from the world, in the order it published them.
@@ -208,6 +217,8 @@ class VehicleController(intake.GuardedInputs):
         for k in self.inputs:
             if complete.get(k, -1) < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
+        if self.sensor is not None and not self.sensor.ready(step):
+            return  # what its sensor sees at `step` has not arrived yet
         law = self.own_law
         watch = self.watch
         if watch is not None:
@@ -223,7 +234,26 @@ class VehicleController(intake.GuardedInputs):
         if law != self.own_law and self.own_memory:  # its own law's state runs on, as in the engine
             own = {"acceleration": own_acc, "last_command": self.last_command, "memory": self.memory}
             vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, **own)
-        acc = vehicle_model.command(
+        on_sensed = None
+        if self.sensor is not None:  # a non-member ahead: the law (or its fallback) on what it senses
+            degraded = watch is not None and watch.degraded
+            on_sensed = self.sensor.command(self.p, step, x, v, seen, degraded, own_acc, self.last_command)
+        if on_sensed is not None:
+            acc, law = on_sensed
+        else:
+            acc = self._command(step, x, v, seen, law, own_acc)
+        self.last_command = acc
+        if not self._cmd_matched:
+            self._wait_world(stop)
+        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
+        self.next_step = step + 1
+        self.done = step >= self.last_step
+        if self.done:
+            self.tick(final=True)  # every refusal is reported before 'finished'
+            self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
+
+    def _command(self, step: int, x: float, v: float, seen: dict, law: str, own_acc: float) -> float:
+        return vehicle_model.command(
             self.p,
             self.vehicle_id,
             step,
@@ -235,15 +265,6 @@ class VehicleController(intake.GuardedInputs):
             last_command=self.last_command,
             memory=self.memory,
         )
-        self.last_command = acc
-        if not self._cmd_matched:
-            self._wait_world(stop)
-        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
-        self.next_step = step + 1
-        self.done = step >= self.last_step
-        if self.done:
-            self.tick(final=True)  # every refusal is reported before 'finished'
-            self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
 
     def _watch(self, step: int, watch: FallbackWatch) -> int | None:
         """Update the degradation at ``step`` (reported on a change); the first fallback input whose
@@ -470,6 +491,7 @@ def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag)
         # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
         # only once it holds an ego state, so a restarted one knows the step the run is at
         route = {c.ego_sub: (c, 0) for c in controllers}
+        route.update((c.sensor.sub, (c, vehicle_sensed.SENSED)) for c in controllers if c.sensor is not None)
         for c in controllers:
             if c.ego is not None:
                 for k, s in c.input_subs.items():

@@ -16,6 +16,7 @@ itself), ``keep`` (the law unchanged: a look-to-the-leader law does not see the 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import SimpleNamespace
 from typing import Any
 
@@ -39,6 +40,14 @@ def law_for(p: Platoon, vehicle_id: int, degraded: bool, policy: str) -> tuple[A
     return law, k
 
 
+def degraded_of(degraded: Any, k: int) -> bool:
+    """Whether 0-based vehicle k runs its fallback: ``degraded`` is the kernel's (N,) or (runs, N)
+    bool array, or None (nobody)."""
+    if degraded is None:
+        return False
+    return bool(np.asarray(degraded).reshape(-1)[k])
+
+
 def sensed_command(
     p: Platoon,
     vehicle_id: int,
@@ -53,6 +62,32 @@ def sensed_command(
 ) -> float:
     """Vehicle ``vehicle_id``'s command on its sensed predecessor; ``delivered``: field -> (N,)
     array of every member's broadcast as vehicle ``vehicle_id`` holds it at this step."""
+    held = {
+        sender: SimpleNamespace(**{f: float(delivered[f][sender - 1]) for f in delivered if f in FIELDS})
+        for sender in range(1, p.count + 1)
+    }
+    return _evaluate(p, vehicle_id, position, velocity, held, sensed, degraded, policy, acceleration, last_command)[0]
+
+
+def command_on(
+    p: Platoon,
+    vehicle_id: int,
+    position: float,
+    velocity: float,
+    held: Mapping[int, Any],
+    sensed: Sensed,
+    degraded: bool,
+    policy: str,
+    acceleration: float = 0.0,
+    last_command: float = 0.0,
+) -> tuple[float, str]:
+    """:func:`sensed_command` from the broadcasts a vehicle node holds (sender -> an object with
+    the broadcast's fields): what vehicle ``vehicle_id``'s own node runs (the same bits).
+    Returns (the command, the name of the law that gave it)."""
+    return _evaluate(p, vehicle_id, position, velocity, held, sensed, degraded, policy, acceleration, last_command)
+
+
+def _evaluate(p, vehicle_id, position, velocity, held, sensed, degraded, policy, acceleration, last_command):
     law, k = law_for(p, vehicle_id, degraded, policy)
     obs = Observation(
         position=position,
@@ -65,10 +100,6 @@ def sensed_command(
         acceleration=acceleration,
         command=last_command,
     )
-    held = {
-        sender: SimpleNamespace(**{f: float(delivered[f][sender - 1]) for f in delivered if f in FIELDS})
-        for sender in range(1, p.count + 1)
-    }
     own = {"position": sensed.position, "velocity": sensed.velocity, "acceleration": sensed.acceleration}
     own["command"] = sensed.acceleration
     for inp in law.inputs:
@@ -76,7 +107,7 @@ def sensed_command(
             obs.predecessor = Neighbour(**{f: own[f] for f in inp.fields})
         else:
             setattr(obs, inp.source, vehicle._neighbour(p, vehicle_id, inp.source, inp.fields, position, held))
-    return float(law.acceleration(k, obs))
+    return float(law.acceleration(k, obs)), law.name
 
 
 class SensedFleet:
@@ -99,7 +130,7 @@ class SensedFleet:
                 float(v[0, k]),
                 row,
                 seen,
-                degraded,
+                degraded_of(degraded, k),
                 self.world.policy,
                 float(np.asarray(own_acc).reshape(-1)[k]) if np.ndim(own_acc) else 0.0,
                 float(np.asarray(own_cmd).reshape(-1)[k]) if np.ndim(own_cmd) else 0.0,

@@ -102,6 +102,8 @@ class SumoWorld:
             else:
                 self.road = net.load_road(road.net, list(road.route or ()), lane)
             self.lane = lane
+            # who has a sensor ahead: every follower (the open-road leader is prescribed)
+            self.sensing = list(range(self.n - (0 if self.road.loop else 1)))
             routes = self._write_routes(sc, lane)
             self._start(routes, int(w.seed or 0))
         except BaseException:
@@ -228,8 +230,7 @@ class SumoWorld:
         if self.flow <= 0:
             return  # nobody but the platoon on the road
         veh = self.api.vehicle
-        last = self.n - (0 if self.road.loop else 1)  # the open-road leader is prescribed
-        for k in range(last):
+        for k in self.sensing:
             ahead = veh.getLeader(self.ids[k], LOOKAHEAD)
             other = ahead[0] if ahead and ahead[0] and ahead[0] not in self.members else None
             before = self.sensed.get(k)

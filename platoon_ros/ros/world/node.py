@@ -280,8 +280,6 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
             self._collect_realtime(j)
         else:
             self._collect_lockstep(j)
-        if self.sumo is not None:
-            sumo_world.sensed_commands(self, self.sumo, j)  # a cut-in: the sensed predecessor
         self.last_cmd[:] = self.cmd[j]
         kernel.finish(j, np.array(self.dead) if any(self.dead) else None)  # policy, dynamics, overrides, advance
         states = cdr.platoon_state(t_ns, j, pos[j], vel[j], acc[j])

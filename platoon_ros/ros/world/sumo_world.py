@@ -1,18 +1,20 @@
 """The world node with ``world.engine: sumo``: SUMO advances the kernel's state (``platoon_ros.sumo``).
 
-Three hooks, each a few lines in ``node.py``: :func:`start` builds the SUMO world the kernel is
-given as its world engine; :func:`sensed_commands` (before ``kernel.finish``) replaces the command
-of every vehicle that senses a non-member ahead, evaluating its controller on that sensed
-predecessor (``sumo.sensed``: the same function the in-process engine uses, so both backends agree);
-:func:`publish` (after ``/world/states`` of step j) sends and records ``/world/traffic`` and the
-cut-in events of the steps up to j.
+Two hooks, each a line in ``node.py``: :func:`start` builds the SUMO world the kernel is given as
+its world engine (and, with traffic, publishes slot 0 of every follower's ``vehicle_<i>/sensed``);
+:func:`publish` (after ``/world/states`` of step j) sends and records ``/world/traffic``, the cut-in
+events of the steps up to j and slot j + 1 of ``vehicle_<i>/sensed`` (SUMO's step j has just told
+who is ahead at j + 1). The vehicle nodes compute every command themselves, a sensed predecessor's
+too (``ros/vehicle_sensed.py``, the in-process engine's function): the world only applies them.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC, resolve
+from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC, VEHICLE_STATE, resolve, sensed_topic
+
+MAX_FRAME = 100  # characters of the other vehicle's SUMO id carried in header.frame_id
 
 
 class SumoLink:
@@ -25,6 +27,7 @@ class SumoLink:
         self.traffic = self.world.flow > 0
         self.sent_events = 0
         self.raw_traffic = None
+        self.unrecorded: list[tuple[str, int, bytes]] = []  # slot 0, sent before the bag opens
         self.topic = resolve(TRAFFIC_TOPIC, node.get_namespace())  # what the bag records
         if self.traffic:
             from platoon_msgs.msg import TrafficState
@@ -32,6 +35,43 @@ class SumoLink:
             from platoon_ros.ros import qos
 
             self.raw_traffic = node.create_publisher(TrafficState, TRAFFIC_TOPIC, qos.STEP).handle.publish_raw
+        # what each follower's own sensor sees ahead: the ego state's QoS (depth 1, transient-local:
+        # one slot in flight in lockstep; a restarted vehicle gets the slot it must answer)
+        self.followers = self.world.sensing  # 0-based vehicle indices that sense (not the open-road leader)
+        self.raw_sensed, self.sensed_topics = [], []
+        if self.traffic:
+            from platoon_msgs.msg import VehicleState
+
+            from platoon_ros.ros import qos
+
+            for k in self.followers:
+                pub = node.create_publisher(VehicleState, sensed_topic(k + 1), qos.EGO)
+                self.raw_sensed.append(pub.handle.publish_raw)
+                self.sensed_topics.append(pub.topic_name)
+        self.sensed_sent = -1
+        self._send_sensed(None, 0, int(round(self.world.p.dt * 1e9)))
+
+    def _send_sensed(self, bag: Any, slot: int, dt_ns: int) -> None:
+        """Slot ``slot`` of every follower's sensed topic (SUMO's vehicle ahead at that step)."""
+        from platoon_ros import codec
+
+        if not self.raw_sensed or slot > self.world.p.steps:
+            return
+        t_ns = slot * dt_ns
+        for k, send, topic in zip(self.followers, self.raw_sensed, self.sensed_topics):
+            seen = self.world.sensed.get(k)
+            if seen is None:  # its platoon predecessor is ahead: nothing of its own to report
+                data = codec.encode_vehicle_state(t_ns, k + 1, 0.0, 0.0, 0.0, 0.0, slot)
+            else:
+                a = seen.acceleration
+                frame = seen.other[:MAX_FRAME] or "?"
+                data = codec.encode_vehicle_state(t_ns, k + 1, seen.position, seen.velocity, a, a, slot, frame_id=frame)
+            send(data)
+            if bag is not None:
+                bag.add(topic, t_ns, data)
+            else:
+                self.unrecorded.append((topic, t_ns, data))
+        self.sensed_sent = slot
 
 
 def start(node: Any, scenario: dict) -> SumoLink | None:
@@ -42,34 +82,14 @@ def start(node: Any, scenario: dict) -> SumoLink | None:
 
 
 def bag_topics(link: SumoLink | None, step_qos: dict) -> list[tuple[str, str, dict]]:
-    return [(link.topic, TRAFFIC_STATE, step_qos)] if link is not None and link.traffic else []
+    if link is None or not link.traffic:
+        return []
+    from dataclasses import asdict
 
+    from platoon_ros.ros import qos
 
-def sensed_commands(world: Any, link: SumoLink, j: int) -> None:
-    """In place: ``world.cmd[j]`` of the vehicles that sense a non-member ahead at step j."""
-    sumo = link.world
-    if not sumo.sensed:
-        return
-    from platoon_ros.sumo.sensed import FIELDS, sensed_command
-
-    kernel = world.kernel
-    row = {f: a[0] for f, a in kernel.delivered(j, FIELDS).items()}
-    degraded = kernel.degraded(j)
-    for k, seen in sumo.sensed.items():
-        if world.dead[k]:
-            continue  # the timeout policy answers for it
-        world.cmd[j, k] = sensed_command(
-            world.p,
-            k + 1,
-            float(world.pos[j, k]),
-            float(world.vel[j, k]),
-            row,
-            seen,
-            degraded,
-            sumo.policy,
-            float(world.acc[j - 1, k]) if j else 0.0,
-            float(world.cmd[j - 1, k]) if j else 0.0,
-        )
+    sensed = asdict(qos.BAG_LATCHED)  # the EGO profile: reliable, transient-local, depth 1
+    return [(link.topic, TRAFFIC_STATE, step_qos)] + [(t, VEHICLE_STATE, sensed) for t in link.sensed_topics]
 
 
 def publish(world: Any, link: SumoLink, j: int) -> None:
@@ -93,6 +113,11 @@ def publish(world: Any, link: SumoLink, j: int) -> None:
         sumo.held -= len(t.ids)
         sent += 1
     del sumo.traffic[:sent]  # sent and recorded: the world node holds no history of it
+    if world.bag is not None:
+        for topic, t_ns, data in link.unrecorded:
+            world.bag.add(topic, t_ns, data)
+    link.unrecorded.clear()
+    link._send_sensed(world.bag, j + 1, world.dt_ns)  # who is ahead at j + 1, before its ego states
 
 
 def close(link: SumoLink | None) -> None:
