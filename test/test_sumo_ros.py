@@ -33,7 +33,7 @@ def _messages(out):
     got: dict[str, list] = {}
     with Reader(out) as reader:
         for conn, _, raw in reader.messages():
-            if conn.topic in ("/world/traffic", "/world/events", "/world/states"):
+            if conn.topic.startswith("/world/") or conn.topic.endswith(("/sensed", "/cmd")):
                 got.setdefault(conn.topic, []).append(store.deserialize_cdr(raw, conn.msgtype))
     return got
 
@@ -78,3 +78,53 @@ def test_ros_highway_records_traffic_and_cut_ins(tmp_path):
     run = bag.read_run(out)
     assert run.position.tobytes() == ref.position[:, 0].tobytes()
     assert [(c.step, c.vehicle_id) for c in cuts] == [(e[0], e[2]) for e in ref.world.events if e[1] == "cut_in"]
+
+
+def test_ros_vehicle_nodes_drive_behind_a_sensed_human(tmp_path):
+    """Each follower's own node gets vehicle_<i>/sensed from the world and computes its command on
+    the human ahead (P-OVM's fallback OVM on the sensed gap); the world applies it unchanged."""
+    from platoon_ros.model.platoon import Platoon
+
+    overrides = ["world.seed=10", "simulation.duration=6"]  # a cut-in at 4.3 s
+    path = CONFIG / "sumo_highway.yaml"
+    out = _ros_run(tmp_path, path, overrides, "sensed")
+    got = _messages(out)
+    steps = 61
+    s = load_scenario(path, overrides)
+    p = Platoon.from_scenario(s)
+    run = bag.read_run(out)
+    ref = engine.simulate(s)
+    assert run.position.tobytes() == ref.position[:, 0].tobytes()  # bit for bit with the engine
+    assert run.velocity.tobytes() == ref.velocity[:, 0].tobytes()
+    cuts = [m for m in got["/world/events"] if m.kind == "cut_in"]
+    assert cuts
+    followers = range(1, p.count)  # the open-road leader is prescribed: no sensor
+    assert "/vehicle_%d/sensed" % p.count not in got
+    for i in followers:
+        slots = got[f"/vehicle_{i}/sensed"]
+        assert [m.step for m in slots] == list(range(steps)) and {m.vehicle_id for m in slots} == {i}
+    seen_human = 0
+    for cut in cuts:
+        i = cut.vehicle_id
+        sensed = {m.step: m for m in got[f"/vehicle_{i}/sensed"]}
+        cmds = {m.step: m for m in got[f"/vehicle_{i}/cmd"]}
+        other = cut.detail.split(" ", 1)[0]
+        j = cut.step
+        while j < steps - 1 and sensed[j].header.frame_id == other:
+            m = sensed[j]
+            gap = m.position - run.position[j, i - 1]
+            if j == cut.step:
+                assert abs(gap - cut.value) <= 1e-9  # the event's head-to-head gap
+            # the paper's OVM on the sensed gap, by hand: a (V(dx) - v)
+            expected = p.a * (p.V.scalar(gap) - run.velocity[j, i - 1])
+            assert cmds[j].mode == "ovm"
+            assert abs(cmds[j].acceleration - expected) <= 1e-12
+            # the world applied the vehicle's own command
+            assert run.acceleration[j, i - 1] == cmds[j].acceleration
+            seen_human += 1
+            j += 1
+    assert seen_human > 0
+    # while the platoon predecessor is ahead, the sensed slot is empty and the law is its own
+    i = cuts[0].vehicle_id
+    before = got[f"/vehicle_{i}/sensed"][0]
+    assert before.header.frame_id == "" and got[f"/vehicle_{i}/cmd"][0].mode == "povm"
