@@ -7,7 +7,7 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all test-ci lint clean msgs bench tools
+.PHONY: setup run test test-slow test-all test-ci lint clean msgs bench tools gui-tools
 
 setup: $(STAMP)
 
@@ -19,6 +19,14 @@ tools:
 	  echo "installing build tools:$$missing"; \
 	  (apt-get update -qq && apt-get install -y -qq cmake g++ make) || { echo "need:$$missing (apt-get failed)"; exit 1; }; \
 	fi
+
+# What --sumo-gui needs to open for real in the tests: a virtual X display (Xvfb) and the system
+# X11/GL libraries sumo-gui links (the wheel ships FOX, GLU, gl2ps; ldd names the rest).
+GUI_PACKAGES := xvfb libx11-6 libxext6 libxrender1 libgl1 libglx-mesa0 libgl1-mesa-dri
+gui-tools:
+	@command -v Xvfb >/dev/null 2>&1 && ldconfig -p | grep -q 'libGL.so.1 ' || { \
+	  echo "installing for sumo-gui: $(GUI_PACKAGES)"; \
+	  (apt-get update -qq && apt-get install -y -qq $(GUI_PACKAGES)) || { echo "need: $(GUI_PACKAGES) (apt-get failed)"; exit 1; }; }
 
 $(VENV)/.deps: requirements.txt constraints.txt | tools
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] >= (3, 10), "Python >= 3.10 needed"' 
@@ -55,13 +63,13 @@ lint: setup
 	$(VENV)/bin/ruff check -q .
 	$(VENV)/bin/ruff format --check -q .
 
-test: setup lint
+test: setup lint gui-tools
 	$(PY) -m pytest -q -rs -m "not slow" test
 
-test-slow: setup
+test-slow: setup gui-tools
 	$(PY) -m pytest -q -rs -m slow --durations=10 test
 
-test-all: setup
+test-all: setup gui-tools
 	$(PY) -m pytest -q -rs test
 
 # what CI runs (.ci/run): the fast set, then the slow set (docs/design/testing.md has the budget)
