@@ -4,7 +4,7 @@
 name: sumo_highway
 description: 'P-OVM platoon on a SUMO three-lane highway among background traffic (cut-ins)'
 world: {engine: sumo, traffic_flow: 4800, cut_in_policy: fallback}
-road: {type: sumo, net: sumo_highway.net.xml, route: [entry, hw], lane: 0}
+road: {type: sumo, net: sumo_highway.net.xml, route: [entry, hw], lanes: [0]}
 vehicles: {count: 8, length: 5.0}
 model: {type: povm, a: 1.0}
 optimal_velocity: {type: triangular}

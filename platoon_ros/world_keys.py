@@ -16,6 +16,7 @@ from platoon_ros.untrusted import show, show_path
 ENGINES = ("internal", "sumo")
 CUT_IN_POLICIES = ("fallback", "keep")
 MAX_FLOW = 20_000.0  # veh/h over all lanes
+MAX_LANE = 100  # lane indices below this (SUMO edges have far fewer)
 MAX_ROUTE_EDGES = 10_000
 
 
@@ -70,7 +71,7 @@ def validate(s: dict, base: Path | None) -> None:
 
 def _validate_road(road: dict, sumo: bool, base: Path | None) -> None:
     if road["type"] != "sumo":
-        for key in ("net", "route", "lane"):
+        for key in ("net", "route", "lane", "lanes"):
             if road[key] is not None:
                 raise ScenarioError(f"road.{key}: only for road.type sumo")
         if road["type"] == "open" and sumo:
@@ -97,10 +98,33 @@ def _validate_road(road: dict, sumo: bool, base: Path | None) -> None:
         raise ScenarioError(
             f"road.route = {show(route)}: must be a list of 1..{MAX_ROUTE_EDGES} edge ids (non-empty strings)"
         )
-    if road["lane"] is None:
-        road["lane"] = 0
-    if not _is_int(road["lane"]) or not 0 <= road["lane"] < 100:
-        raise ScenarioError(f"road.lane = {show(road['lane'])}: must be a lane index >= 0 (0: the rightmost)")
+    road["lanes"], road["lane"] = _lanes(road["lanes"], road["lane"]), None  # lane: an alias, gone once resolved
     from platoon_ros.sumo.net import load_road
 
-    load_road(road["net"], route, road["lane"])  # the file read safely, the route checked on the network
+    load_road(road["net"], route, road["lanes"])  # the file read safely, the route checked on the network
+
+
+def _lanes(lanes: Any, lane: Any) -> list[int]:
+    """road.lanes (the lanes reserved for the platoon: it drives in the first, background traffic
+    enters on the others) from road.lanes or its alias road.lane (one index), checked."""
+    if lane is not None:
+        if lanes is not None:
+            raise ScenarioError("road.lane and road.lanes: give one (road.lane: k is road.lanes: [k])")
+        if not _is_int(lane) or not 0 <= lane < MAX_LANE:
+            raise ScenarioError(f"road.lane = {show(lane)}: must be a lane index >= 0 (0: the rightmost)")
+        return [lane]
+    if lanes is None:
+        return [0]
+    if _is_int(lanes):
+        lanes = [lanes]
+    if (
+        not isinstance(lanes, list)
+        or not 1 <= len(lanes) <= MAX_LANE
+        or not all(_is_int(k) and 0 <= k < MAX_LANE for k in lanes)
+        or len(set(lanes)) != len(lanes)
+    ):
+        raise ScenarioError(
+            f"road.lanes = {show(lanes)}: must be a list of distinct lane indices >= 0 (0: the rightmost), "
+            "the platoon's lane first"
+        )
+    return list(lanes)

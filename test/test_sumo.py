@@ -150,7 +150,13 @@ BAD = [
     ("road.route=[hw, entry]", "road.route[1] = 'entry': not reachable from 'hw'"),
     ("road.route=[nowhere]", "road.route[0] = 'nowhere': no such edge"),
     ("road.route=[]", "road.route = []: must be a list of 1..10000 edge ids"),
-    ("road.lane=3", "road.lane = 3: edge 'entry' has 3 lane(s)"),
+    ("road.lanes=[3]", "road.lanes = [3]: edge 'entry' has 3 lane(s)"),
+    ("road.lanes=[0, 3]", "road.lanes = [0, 3]: edge 'entry' has 3 lane(s)"),
+    ("road.lanes=[]", "road.lanes = []: must be a list of distinct lane indices"),
+    ("road.lanes=[1, 1]", "road.lanes = [1, 1]: must be a list of distinct lane indices"),
+    ("road.lanes=[-1]", "road.lanes = [-1]: must be a list of distinct lane indices"),
+    ("road.lanes=right", "road.lanes = 'right': must be a list of distinct lane indices"),
+    ("road.lane=0", "road.lane and road.lanes: give one"),
     ("road.net=missing.net.xml", "missing.net.xml': no such file"),
     ("simulation.dt=0.0005", "world.engine sumo steps whole milliseconds"),
     ("world.traffic_flow=-1", "world.traffic_flow = -1: must be a number of vehicles per hour"),
@@ -256,3 +262,32 @@ def test_held_traffic_is_bounded_and_the_bag_says_where_it_stops(monkeypatch):
     assert len(cut) == 1 and cut[0][0] == r.world.traffic[-1].step
     assert 200 < held <= 200 + max(len(t.ids) for t in r.world.traffic)
     assert len(r.world.traffic) < r.position.shape[0]
+
+
+def test_road_lanes_reserve_lanes_for_the_platoon_and_lane_is_its_alias():
+    """road.lanes: the platoon drives in the first; background traffic enters on the others only."""
+    from platoon_ros.sumo.world import SumoWorld
+
+    s = load_scenario(HIGHWAY, ["road.lanes=[1, 2]", "simulation.duration=3"])
+    assert s["road"]["lanes"] == [1, 2] and s["road"]["lane"] is None
+    world = SumoWorld(s)
+    try:
+        assert {world.api.vehicle.getLaneIndex(f"platoon_{i}") for i in range(1, 9)} == {1}
+    finally:
+        world.close()
+    r = engine.simulate(s)
+    humans = {i for t in r.world.traffic for i in t.ids}
+    assert humans and all(i.startswith("traffic_lane0.") for i in humans)  # lanes 1, 2 are the platoon's
+    # road.lane k is road.lanes [k], and a resolved scenario resolves to itself
+    alias = load_scenario(HIGHWAY, ["road.lanes=null", "road.lane=2"])
+    assert alias["road"]["lanes"] == [2] and alias["road"]["lane"] is None
+    from platoon_ros.scenario import resolve
+
+    assert resolve(alias)["road"] == alias["road"]
+    for override, message in [("road.lane=3", "road.lanes = [3]: edge 'entry' has 3 lane(s)"),
+                              ("road.lane=x", "road.lane = 'x': must be a lane index")]:  # fmt: skip
+        with pytest.raises(InputError) as err:
+            load_scenario(HIGHWAY, ["road.lanes=null", override])
+        assert message in str(err.value) and "\n" not in str(err.value)
+    with pytest.raises(InputError, match="road.lanes: only for road.type sumo"):
+        load_scenario(CONFIG / "ring_povm.yaml", ["road.lanes=[0]"])

@@ -25,7 +25,8 @@ class Road:
     length: float | None  # the ring's circumference (m); None on the open road
     net: str | None = None  # type sumo: the .net.xml (absolute once resolved)
     route: tuple[str, ...] | None = None  # type sumo: the platoon's edges
-    lane: int | None = None  # type sumo: the platoon's lane (0: rightmost)
+    lane: int | None = None  # type sumo: road.lanes' alias, None once resolved
+    lanes: tuple[int, ...] | None = None  # type sumo: the platoon's lanes (it drives in the first; 0: rightmost)
 
     @property
     def ring(self) -> bool:
@@ -221,6 +222,7 @@ class Scenario:
                 "length": self.road.length,
                 "net": self.road.net,
                 "route": None if self.road.route is None else list(self.road.route),
+                "lanes": None if self.road.lanes is None else list(self.road.lanes),
                 "lane": self.road.lane,
             },
             "vehicles": {
@@ -283,6 +285,7 @@ class Scenario:
                 s["road"].get("net"),
                 None if s["road"].get("route") is None else tuple(s["road"]["route"]),
                 s["road"].get("lane"),
+                None if s["road"].get("lanes") is None else tuple(s["road"]["lanes"]),
             ),
             vehicles=Vehicles(
                 s["vehicles"]["count"],

@@ -107,9 +107,9 @@ def build_highway(
         (d / name).unlink()
 
 
-def load_road(net: str | Path, route: list[str], lane: int) -> Road:
+def load_road(net: str | Path, route: list[str], lanes: list[int]) -> Road:
     """A given network and the platoon's route along it, checked: the file is a bounded regular
-    file, every edge exists, each leads to the next, and every edge has lane ``lane``."""
+    file, every edge exists, each leads to the next, and every edge has each of ``lanes``."""
     from platoon_ros.untrusted import read_text
 
     read_text(net, "road.net", max_bytes=MAX_NET_BYTES)  # exists, regular, bounded, UTF-8
@@ -126,8 +126,8 @@ def load_road(net: str | Path, route: list[str], lane: int) -> Road:
         if not graph.hasEdge(eid):
             raise NetError(f"road.route[{n}] = {show(eid)}: no such edge in {show_path(net)}")
         e = graph.getEdge(eid)
-        if lane >= e.getLaneNumber():
-            raise NetError(f"road.lane = {lane}: edge {show(eid)} has {e.getLaneNumber()} lane(s)")
+        if max(lanes) >= e.getLaneNumber():
+            raise NetError(f"road.lanes = {list(lanes)}: edge {show(eid)} has {e.getLaneNumber()} lane(s)")
         if edges and e not in edges[-1].getOutgoing():
             raise NetError(f"road.route[{n}] = {show(eid)}: not reachable from {show(route[n - 1])}")
         edges.append(e)

@@ -45,5 +45,5 @@ def by_step(world: Any, dt_ns: int) -> dict[int, list[tuple[str, bytes]]]:
         out.setdefault(t.step, []).append((RECORDED_TOPIC, encode_traffic(t.step * dt_ns, t)))
     for step, kind, vid, value, detail in world.events:
         data = public.encode_event(step * dt_ns, step, TRAFFIC, kind, vid, value, detail)
-        out.setdefault(step, []).append((EVENTS_TOPIC, data))
+        out.setdefault(step, []).append((resolve(EVENTS_TOPIC), data))
     return out

@@ -96,11 +96,11 @@ class SumoWorld:
         self.held = 0  # vehicle-steps in self.traffic (a consumer that sends them on may take them out)
         try:
             road = sc.road
-            lane = road.lane or 0
+            lane = (road.lanes or (0,))[0]  # the platoon drives in the first of its lanes
             if road.ring:
                 self.road = net.build_ring(self.tmp, p.ring_length)
             else:
-                self.road = net.load_road(road.net, list(road.route or ()), lane)
+                self.road = net.load_road(road.net, list(road.route or ()), list(road.lanes or (lane,)))
             self.lane = lane
             # who has a sensor ahead: every follower (the open-road leader is prescribed)
             self.sensing = list(range(self.n - (0 if self.road.loop else 1)))
@@ -132,7 +132,8 @@ class SumoWorld:
             if road.loop:
                 raise InputError("world.traffic_flow > 0: background traffic needs road.type sumo (not the ring)")
             lines.append(f'  <route id="traffic" edges="{" ".join(road.route)}"/>')
-            others = [k for k in range(road.lanes[0]) if k != lane] or [lane]
+            reserved = set(sc.road.lanes or (lane,))
+            others = [k for k in range(road.lanes[0]) if k not in reserved] or [lane]
             end = sc.simulation.duration
             for k in others:
                 lines.append(
