@@ -204,6 +204,7 @@ def test_every_topic_is_in_the_topic_table_with_its_type():
         bag.CLOCK_TOPIC: bag.CLOCK,
         vehicle_node.ego_topic("<i>"): bag.VEHICLE_STATE,
         vehicle_node.position_topic("<k>"): bag.VEHICLE_STATE,
+        interface.sensed_topic("<i>"): bag.VEHICLE_STATE,  # world.engine sumo with traffic
         vehicle_node.cmd_topic("<i>"): bag.ACCELERATION_COMMAND,
         vehicle_node.VEHICLE_EVENTS_TOPIC: bag.WORLD_EVENT,
         world_node.DISTURB_TOPIC: bag.STRING,

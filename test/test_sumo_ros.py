@@ -99,7 +99,7 @@ def test_ros_vehicle_nodes_drive_behind_a_sensed_human(tmp_path):
     cuts = [m for m in got["/world/events"] if m.kind == "cut_in"]
     assert cuts
     followers = range(1, p.count)  # the open-road leader is prescribed: no sensor
-    assert "/vehicle_%d/sensed" % p.count not in got
+    assert f"/vehicle_{p.count}/sensed" not in got
     for i in followers:
         slots = got[f"/vehicle_{i}/sensed"]
         assert [m.step for m in slots] == list(range(steps)) and {m.vehicle_id for m in slots} == {i}
