@@ -8,7 +8,9 @@ engine from the scenario file plus the same overrides.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import CONFIG, PAPER, platoon_cli
+from test_ros_runtime import live  # noqa: F401  (the fixture)
 
 from platoon_ros import bag, engine
 from platoon_ros.scenario import load_scenario
@@ -80,6 +82,7 @@ def test_ros_highway_records_traffic_and_cut_ins(tmp_path):
     assert [(c.step, c.vehicle_id) for c in cuts] == [(e[0], e[2]) for e in ref.world.events if e[1] == "cut_in"]
 
 
+@pytest.mark.slow  # about 45 s: a second ROS highway run
 def test_ros_vehicle_nodes_drive_behind_a_sensed_human(tmp_path):
     """Each follower's own node gets vehicle_<i>/sensed from the world and computes its command on
     the human ahead (P-OVM's fallback OVM on the sensed gap); the world applies it unchanged."""
@@ -128,3 +131,44 @@ def test_ros_vehicle_nodes_drive_behind_a_sensed_human(tmp_path):
     i = cuts[0].vehicle_id
     before = got[f"/vehicle_{i}/sensed"][0]
     assert before.header.frame_id == "" and got[f"/vehicle_{i}/cmd"][0].mode == "povm"
+
+
+@pytest.mark.slow  # about 50 s: a ROS highway run under attack
+def test_forged_sensed_copies_are_refused_and_the_run_equals_the_engine(live):  # noqa: F811
+    """Only the world may publish a vehicle's sensed topic: poison on /vehicle_1/sensed from
+    another node is refused before decoding, reported once, and changes nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from test_adversarial import ADVERSARY, assert_foreign_refused
+
+    overrides = ["world.seed=10", "simulation.duration=5"]
+    sets = [a for o in overrides for a in ("--set", o)]
+    path = CONFIG / "sumo_highway.yaml"
+    topic = "/vehicle_1/sensed"
+    run = live("sensed_poison", str(path), *sets, "--wait-observers", "1", "--step-timeout", "10")
+    domain = run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1)  # the run holds this domain's lease
+    env = {**os.environ, "ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    adv = subprocess.Popen(
+        [sys.executable, str(ADVERSARY), "poison", topic, "1", "--steps", "50"],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        ready = adv.stdout.readline().split()
+        assert ready and ready[0] == "ready", run.stderr()
+        code, stdout = run.finish(timeout=180)
+        out, _ = adv.communicate(timeout=60)
+    finally:
+        if adv.poll() is None:
+            adv.kill()
+            adv.wait(timeout=10)
+    assert int(out.split()[-1]) > 0
+    assert code == 3, stdout  # faults were reported
+    rec = bag.read_run(run.out)
+    ref = engine.simulate(load_scenario(path, overrides))
+    assert rec.position.tobytes() == ref.position[:, 0].tobytes()
+    assert rec.velocity.tobytes() == ref.velocity[:, 0].tobytes()
+    assert_foreign_refused(rec, stdout, ready[1], topic, [1])
