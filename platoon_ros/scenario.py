@@ -42,14 +42,8 @@ _LINK = {"delay": 0.0, "jitter": 0.0, "loss": 0.0}
 DEFAULTS: dict[str, Any] = {
     "name": None,
     "description": "",
-    "road": {
-        "type": "ring",
-        "length": None,
-        "net": None,
-        "route": None,
-        "lanes": None,
-        "lane": None,
-    },  # net..lane: type sumo
+    # net..lane: type sumo (lane: an alias of lanes)
+    "road": {"type": "ring", "length": None, "net": None, "route": None, "lanes": None, "lane": None},
     "vehicles": {"count": 12, "length": 5.0, "overrides": [], "mix": None},  # platoon_ros.mixed
     "model": None,  # {type: a registered controller, its parameters}; default povm
     "optimal_velocity": None,
