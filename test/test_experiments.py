@@ -14,8 +14,6 @@ from conftest import platoon_cli
 
 from platoon_ros import bag
 from platoon_ros.experiments import penetration
-from platoon_ros.model import linear
-from platoon_ros.model.controllers import get
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
 from platoon_ros.scenario import load_scenario
 
@@ -32,15 +30,16 @@ def test_quick_run_writes_report_figures_and_bags(quick):
     out, res = quick
     assert res["all_hold"] is True and res["quick"] is True
     report = (out / "report.md").read_text()
-    for name in ("ring_wave", "penetration", "table1x"):
+    for name in ("ring_wave", "penetration", "table1x", "stability"):
         exp = res["experiments"][name]
         assert exp["checks"] and all(c["holds"] for c in exp["checks"])
         for paths in exp["figures"].values():
             for p in paths:
                 assert (out / p).stat().st_size > 1000
             assert any(p.endswith(".png") and p in report for p in paths)
-    assert report.count("**Where this disagrees with its source:**") == 3
+    assert report.count("**Where this disagrees with its source:**") == 4
     assert len(list((out / "bags" / "table1x").iterdir())) == 9  # 3 laws x 3 impairments in quick mode
+    assert len(list((out / "bags" / "stability").iterdir())) == 6  # 3 laws x (ring, open road)
 
 
 def _idm_accel(s, v, v_lead, p):
@@ -87,30 +86,71 @@ def _exp(name: str):
     return config_dir() / f"{name}.yaml"
 
 
-def test_penetration_linear_verdicts_match_the_closed_form_and_model_linear(quick):
+def ov_mix_matrices(a: float, v_prime: float, n: int, povm: list[int], dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linearised OVM/P-OVM ring about the uniform flow, built by hand: (continuous A, the engine's map P).
+
+    Deviations y_i, w_i; OVM: w_i' = a V' (y_{i+1} - y_i) - a w_i; P-OVM: a V' (y_N - y_i) / (N - i) - a w_i
+    (vehicle N, the ring leader, follows vehicle 1 by OVM: y_{N+1} = y_1). The engine's step: forward
+    Euler velocity, Heun position: w' = w + dt u, y' = y + dt w + dt^2 u / 2."""
+    K = np.zeros((n, n))
+    for i in range(1, n + 1):
+        r = i - 1
+        if i in povm and i < n:
+            K[r, n - 1] += a * v_prime / (n - i)
+            K[r, r] -= a * v_prime / (n - i)
+        else:
+            K[r, i % n] += a * v_prime
+            K[r, r] -= a * v_prime
+    eye = np.eye(n)
+    A = np.block([[np.zeros((n, n)), eye], [K, -a * eye]])
+    P = np.block([[eye + 0.5 * dt * dt * K, (dt - 0.5 * dt * dt * a) * eye], [dt * K, (1.0 - a * dt) * eye]])
+    return A, P
+
+
+def without_translation(ev: np.ndarray, value: float) -> np.ndarray:
+    """The eigenvalues without the ring's translation mode (the one nearest ``value``: 0, or 1 for the map)."""
+    return np.delete(ev, int(np.argmin(np.abs(ev - value))))
+
+
+def _oracle(a: float, vp: float, n: int, povm: list[int], dt: float) -> tuple[float, float]:
+    """(max real part, spectral radius) of the hand-built OVM/P-OVM ring."""
+    A, P = ov_mix_matrices(a, vp, n, povm, dt)
+    return float(without_translation(np.linalg.eigvals(A), 0.0).real.max()), float(
+        np.abs(without_translation(np.linalg.eigvals(P), 1.0)).max()
+    )
+
+
+def test_analyse_scenario_on_every_penetration_fraction_matches_the_hand_built_ring():
+    """model.linear.analyse_scenario on the mixed ring, fraction by fraction, against the closed form."""
+    s0 = load_scenario(_exp("penetration_povm_in_ovm"))
+    vp = float(make_optimal_velocity(s0["optimal_velocity"], 5.0).derivative(22.0))
+    assert vp == pytest.approx(math.pi / 3, abs=1e-9)  # the paper's V'(22)
+    seen = set()
+    for f in penetration.FRACTIONS:
+        s = load_scenario(_exp("penetration_povm_in_ovm"), [f"vehicles.mix.fraction={f!r}"])
+        ids = penetration.povm_ids(s)
+        seen.add(tuple(ids))
+        an = penetration.linear(s)
+        cont, rho = _oracle(0.8, vp, 12, ids, 0.1)
+        assert an.max_real == pytest.approx(cont, abs=1e-6), f
+        assert an.spectral_radius == pytest.approx(rho, abs=1e-9), f
+        assert an.discrete_growth == pytest.approx(math.log(rho) / 0.1, abs=1e-8), f
+    assert len(seen) == len(penetration.FRACTIONS)  # every fraction is a different mix
+
+
+def test_penetration_linear_verdicts_match_the_closed_form(quick):
     _, res = quick
     rows = {r["fraction"]: r for r in res["experiments"]["penetration"]["numbers"]["rows"]}
     assert sorted(rows) == [0.0, 0.5, 1.0]
-    s = load_scenario(_exp("penetration_povm_in_ovm"))
-    V = make_optimal_velocity(s["optimal_velocity"], 5.0)
-    vp = float(V.derivative(22.0))
-    assert vp == pytest.approx(math.pi / 3, abs=1e-9)  # the paper's V'(22)
+    vp = math.pi / 3
     bando = _ovm_ring_max_real(0.8, vp, 12)
     assert bando > 0 and 0.8 < 2 * vp  # Bando: unstable as a < 2 V'(h)
     assert rows[0.0]["linear_max_real_per_s"] == pytest.approx(bando, abs=1e-6)
     assert rows[0.0]["growth_rate_per_s"] > 0 and rows[1.0]["growth_rate_per_s"] < 0
-    # the module's own OVM/P-OVM linearisation against model.linear on the homogeneous rings
-    for model, ids in (("ovm", []), ("povm", list(range(1, 12)))):
-        an = linear.analyse(get(model), {"a": 0.8}, V, 12, 264.0, 0.1, vehicle_length=5.0)
-        A, P = penetration.ov_mix_matrices(0.8, vp, 12, ids, 0.1)
-        cont = penetration.without_translation(np.linalg.eigvals(A), 0.0)
-        disc = penetration.without_translation(np.linalg.eigvals(P), 1.0)
-        assert cont.real.max() == pytest.approx(an.max_real, abs=1e-6)
-        assert np.abs(disc).max() == pytest.approx(an.spectral_radius, abs=1e-9)
-    assert rows[1.0]["linear_max_real_per_s"] == pytest.approx(
-        linear.analyse(get("povm"), {"a": 0.8}, V, 12, 264.0, 0.1, vehicle_length=5.0).max_real, abs=1e-6
-    )
-    for r in rows.values():
+    for f, r in rows.items():
+        cont, rho = _oracle(0.8, vp, 12, r["povm_vehicles"], 0.1)
+        assert r["linear_max_real_per_s"] == pytest.approx(cont, abs=1e-6)
+        assert r["linear_spectral_radius"] == pytest.approx(rho, abs=1e-9)
         assert r["simulation_verdict"] == r["linear_verdict"]
 
 
@@ -130,6 +170,69 @@ def test_table1x_ovm_against_the_closed_form_transfer_function(quick):
     assert cell["amplification"] == pytest.approx(abs(G) ** 8, rel=0.1)
     povm = res["experiments"]["table1x"]["numbers"]["cells"]["povm"]["none"]
     assert povm["headway_std_m"] < cell["headway_std_m"] and povm["amplification"] < 1
+
+
+def _discrete_operators(z: complex, dt: float, tau: float) -> tuple[complex, complex]:
+    """The engine's step in z: velocity D1 X and applied acceleration D2 X of a position X (Euler velocity,
+    Heun position), and the command U = D2 X / L(z) behind a first-order lag L = c z / (z - (1 - c))."""
+    d1 = 2 * (z - 1) / (dt * (z + 1))
+    d2 = 2 * (z - 1) ** 2 / (dt * dt * (z + 1))
+    if tau == 0:
+        return d1, d2
+    c = 1 - math.exp(-dt / tau)
+    return d1, d2 / (c * z / (z - (1 - c)))
+
+
+def test_table1x_lagged_ovm_gets_the_discrete_lag_closed_form(quick):
+    """OVM with tau = 0.5 s: G(z) = a V' / (D2 / L(z) + a D1 + a V'), head to tail G^8."""
+    _, res = quick
+    cell = res["experiments"]["table1x"]["numbers"]["cells"]["ovm"]["lag_0p5"]
+    a, vp, dt = (
+        1.2,
+        float(make_optimal_velocity(load_scenario(_exp("open_ovm"))["optimal_velocity"], 5.0).derivative(22.0)),
+        0.1,
+    )
+    d1, u = _discrete_operators(cmath.exp(1j * 2 * math.pi / 10 * dt), dt, 0.5)
+    g = a * vp / (u + a * d1 + a * vp)
+    assert cell["linear_head_to_tail_at_omega"] == pytest.approx(abs(g) ** 8, rel=1e-9)
+    assert cell["linear_discrete_verdict"] == "stable"
+    # the lag makes OVM amplify more, in the run as in the closed form
+    none = res["experiments"]["table1x"]["numbers"]["cells"]["ovm"]["none"]
+    assert cell["amplification"] > none["amplification"] and abs(g) ** 8 > none["linear_head_to_tail_at_omega"]
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.5])
+def test_acc_prediction_of_the_experiments_is_the_closed_form(tau):
+    """ACC, u = k_s (s - s0 - h v) + k_v (v_{i+1} - v_i), with and without lag, at the forcing frequency:
+    G = (k_s + k_v D1) / (D2 / L + (k_s h + k_v) D1 + k_s), head to tail G^8 (no run needed)."""
+    from platoon_ros.experiments.common import head_to_tail_at, linear_analysis
+
+    s = load_scenario(_exp("open_acc"), [f"dynamics.tau={tau}"])
+    p = s["model"]
+    ks, kv, h, dt = p["k_s"], p["k_v"], p["h"], 0.1
+    d1, u = _discrete_operators(cmath.exp(1j * 2 * math.pi / 10 * dt), dt, tau)
+    g = (ks + kv * d1) / (u + (ks * h + kv) * d1 + ks)
+    assert head_to_tail_at(linear_analysis(s), 2 * math.pi / 10) == pytest.approx(abs(g) ** 8, rel=1e-9)
+
+
+def test_stability_experiment_rings_against_the_hand_built_ring(quick):
+    """The 'stability' rows (N = 10, L = 220 m, a = 1.2, triangular V): the OVM and P-OVM rings' linear
+    numbers against the hand-built ring, and the simulated growth rate with the linear sign."""
+    _, res = quick
+    rows = {r["law"]: r for r in res["experiments"]["stability"]["numbers"]["rows"]}
+    assert sorted(rows) == ["idm", "ovm", "povm"]
+    vp = float(make_optimal_velocity(load_scenario(_exp("open_ovm"))["optimal_velocity"], 5.0).derivative(22.0))
+    assert _ovm_ring_max_real(1.2, vp, 10) == pytest.approx(rows["ovm"]["ring_linear_max_real_per_s"], abs=1e-6)
+    for law, ids in (("ovm", []), ("povm", list(range(1, 10)))):
+        cont, rho = _oracle(1.2, vp, 10, ids, 0.1)
+        assert rows[law]["ring_linear_max_real_per_s"] == pytest.approx(cont, abs=1e-6)
+        assert rows[law]["ring_linear_discrete_growth_per_s"] == pytest.approx(math.log(rho) / 0.1, abs=1e-8)
+    assert rows["ovm"]["ring_simulation_verdict"] == "unstable" and rows["povm"]["ring_simulation_verdict"] == "stable"
+    for r in rows.values():
+        assert r["sign_agrees"] is True, r["law"]
+        # the fitted rate is the linear one to within the fit's error over 110 s
+        assert r["ring_growth_rate_per_s"] == pytest.approx(r["ring_linear_discrete_growth_per_s"], abs=0.07)
+        assert r["string_agrees"] is True
 
 
 def test_only_and_bad_names(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from platoon_ros.commands.reproduction import add_output_args, output_tree, require_backend
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -12,44 +14,20 @@ def add_parser(sub) -> None:
         "(DIR/table1.csv) and DIR/report.md, which sets each figure beside the paper's "
         "claim. Exit status 1 if a claim does not hold.",
     )
-    p.add_argument(
-        "--out",
-        required=True,
-        metavar="DIR",
-        help="output directory (must be empty or absent); every file written is listed in DIR/.platoon-manifest.json",
-    )
-    p.add_argument(
-        "--backend",
-        choices=("inprocess", "ros"),
-        default="inprocess",
-        help="engine to run the experiments on (default: %(default)s)",
-    )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace an earlier paper run in DIR: remove exactly the files its manifest lists "
-        "(anything else in DIR: refused, nothing removed)",
-    )
+    add_output_args(p, "paper")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
+    from platoon_ros import paper
     from platoon_ros.cli import EXIT_FAILED, UsageError
 
-    if args.backend == "ros":
+    require_backend(args.backend)
+    with output_tree(args.out, args.force, "paper") as out:
         try:
-            from platoon_ros.ros import launcher  # noqa: F401
-        except ImportError:
-            raise UsageError("--backend ros: the ROS 2 runtime (platoon_ros.ros.launcher) is not available") from None
-    from platoon_ros import outdir, paper
-
-    out = outdir.prepare_tree(args.out, args.force, "paper")
-    try:
-        result = paper.reproduce(out, args.backend)
-    except FileNotFoundError as err:
-        raise UsageError(str(err)) from None
-    finally:  # interrupted too: what was written so far stays replaceable by --force
-        outdir.write_manifest(out, "paper")
+            result = paper.reproduce(out, args.backend)
+        except FileNotFoundError as err:
+            raise UsageError(str(err)) from None
     print()
     for c in result.claims:
         mark = "HOLDS" if c.holds else "FAILS"

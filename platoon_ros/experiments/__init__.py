@@ -1,6 +1,7 @@
 """Experiments beyond the paper, each shipped as scenario files (``config/experiments``) and reproduced
 by ``platoon experiments``: the ring-road wave, the penetration rate, Table 1 extended to every
-controller. :func:`reproduce` runs them and writes ``report.md``, ``results.json`` and the figures."""
+controller, and ``platoon stability`` against the runs on every law.
+:func:`reproduce` runs them and writes ``report.md``, ``results.json`` and the figures."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ from pathlib import Path
 from typing import Any
 
 from platoon_ros.errors import InputError
-from platoon_ros.experiments import penetration, report, ring_wave, table1x
+from platoon_ros.experiments import agreement, penetration, report, ring_wave, table1x
 from platoon_ros.experiments.common import Outcome
 
 EXPERIMENTS: dict[str, Callable[..., Outcome]] = {
     ring_wave.NAME: ring_wave.run,
     penetration.NAME: penetration.run,
     table1x.NAME: table1x.run,
+    agreement.NAME: agreement.run,
 }
 
 

@@ -15,7 +15,6 @@ import numpy as np
 
 from platoon_ros import analysis, paper
 from platoon_ros.errors import InputError
-from platoon_ros.model.spec import Scenario
 
 
 def config_dir() -> Path:
@@ -57,7 +56,7 @@ def velocity_mean(s: analysis.Series, start: float) -> float:
 class LinearResult:
     """The linear analysis of a scenario, or why there is none (``analysis`` None, ``note`` says why)."""
 
-    analysis: Any  # model.linear.Analysis
+    analysis: Any  # model.linear.PlatoonAnalysis
     note: str = ""
 
     @property
@@ -65,51 +64,31 @@ class LinearResult:
         return self.analysis is not None
 
 
-def linear_analysis(scenario: dict) -> LinearResult:
-    """The one call into the linear analysis (switch to ``model.linear.analyse_scenario`` here).
-
-    Today's ``model.linear.analyse`` covers homogeneous platoons of memoryless laws (delay and,
-    in continuous time only, a lag); a mixed platoon or a law with memory gets a note instead.
-    """
+def linear_analysis(scenario: dict, string: bool = True) -> LinearResult:
+    """The one call into the linear analysis: ``model.linear.analyse_scenario`` (any law, mixed or
+    not, with the links' delays and the actuator lag; jitter and loss are not linearised)."""
     from platoon_ros.model import linear
-    from platoon_ros.model.controllers import get
-    from platoon_ros.model.optimal_velocity import make_optimal_velocity
 
-    sc = Scenario.from_dict(scenario)
-    if sc.vehicles.overrides:
-        return LinearResult(None, "mixed platoon: model.linear covers homogeneous platoons only")
-    ring = sc.road.type == "ring"
-    V = make_optimal_velocity(scenario["optimal_velocity"], sc.vehicles.length)
-    delay = {"leader": sc.network.leader.delay, "predecessor": sc.network.predecessor.delay}
     try:
         with np.errstate(divide="ignore", invalid="ignore"):  # a law that filters a wave out entirely: 0 / 0
-            an = linear.analyse(
-                get(sc.model.type),
-                sc.model.params,
-                V,
-                sc.vehicles.count,
-                sc.road.length if ring else None,
-                sc.simulation.dt,
-                delay,
-                sc.dynamics.tau,
-                leader_velocity=None if ring else sc.leader.v0,
-                vehicle_length=sc.vehicles.length,
-            )
-    except InputError as err:
+            return LinearResult(linear.analyse_scenario(scenario, string=string))
+    except InputError as err:  # bad arguments, or no equilibrium (EquilibriumError)
         return LinearResult(None, str(err))
-    return LinearResult(an)
 
 
 def head_to_tail_at(result: LinearResult, omega: float) -> float | None:
-    """|h_1 / h_{N-1}| of the linearised open road at ``omega`` (discrete time when defined)."""
+    """|h_1 / h_{N-1}| of the linearised open road at ``omega`` in the engine's discrete time."""
     if not result.available:
         return None
-    from platoon_ros.model import linear_string as ls
-
-    lm = result.analysis.model
-    discrete = lm.lag_tau == 0
     with np.errstate(divide="ignore", invalid="ignore"):  # a law that filters the wave out entirely: 0 / 0
-        return float(ls.ratios(ls.position_response(lm, [omega], discrete))["head_to_tail"][0])
+        return float(result.analysis.gamma([omega], True)["head_to_tail"][0])
+
+
+def string_peak(result: LinearResult) -> float | None:
+    """The peak over frequency of |h_1 / h_{N-1}| in discrete time (None on a ring or without analysis)."""
+    if not result.available or not result.analysis.string:
+        return None
+    return float(result.analysis.string["discrete"].head_to_tail.value)
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,7 @@
 
 Scenario: ``config/experiments/penetration_povm_in_ovm.yaml`` with ``vehicles.mix.fraction`` set per
 run (placement ``even``). The simulated growth rate (``analysis.growth_rate``) is set beside the
-linear verdict. ``model.linear`` covers homogeneous platoons only today; for a mix this module
-linearises the OVM/P-OVM ring itself (:func:`ov_mix_max_real`), and uses ``model.linear`` wherever it answers.
+linear verdict of ``model.linear.analyse_scenario`` on the mixed ring.
 """
 
 from __future__ import annotations
@@ -11,9 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from platoon_ros import analysis
+from platoon_ros.errors import InputError
 from platoon_ros.experiments.common import Check, Outcome, fmt, linear_analysis, load, run_and_read
 from platoon_ros.model.spec import Scenario
 
@@ -40,56 +38,13 @@ def povm_ids(s: dict) -> list[int]:
     return sorted(i for o in Scenario.from_dict(s).vehicles.overrides if o.model.type == "povm" for i in o.ids)
 
 
-def ov_mix_matrices(a: float, v_prime: float, n: int, povm: list[int], dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The linearised OVM/P-OVM ring about the uniform flow: (continuous A, the engine's one-step map P).
-
-    Deviations y_i, w_i; OVM: w_i' = a V' (y_{i+1} - y_i) - a w_i; P-OVM: a V' (y_N - y_i) / (N - i) - a w_i
-    (vehicle N, the ring leader, follows vehicle 1 by OVM: y_{N+1} = y_1). The engine's step: forward
-    Euler velocity, Heun position: w' = w + dt u, y' = y + dt w + dt^2 u / 2."""
-    K = np.zeros((n, n))
-    for i in range(1, n + 1):
-        r = i - 1
-        if i in povm and i < n:
-            K[r, n - 1] += a * v_prime / (n - i)
-            K[r, r] -= a * v_prime / (n - i)
-        else:
-            K[r, i % n] += a * v_prime
-            K[r, r] -= a * v_prime
-    eye = np.eye(n)
-    A = np.block([[np.zeros((n, n)), eye], [K, -a * eye]])
-    P = np.block([[eye + 0.5 * dt * dt * K, (dt - 0.5 * dt * dt * a) * eye], [dt * K, (1.0 - a * dt) * eye]])
-    return A, P
-
-
-def without_translation(ev: np.ndarray, value: float) -> np.ndarray:
-    """The eigenvalues without the ring's translation mode (the one nearest ``value``: 0, or 1 for the map)."""
-    return np.delete(ev, int(np.argmin(np.abs(ev - value))))
-
-
-def ov_mix_spectra(s: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(continuous eigenvalues, one-step eigenvalues) of a penetration scenario, translation mode removed."""
-    from platoon_ros.model.optimal_velocity import make_optimal_velocity
-
-    sc = Scenario.from_dict(s)
-    V = make_optimal_velocity(s["optimal_velocity"], sc.vehicles.length)
-    vp = float(V.derivative(sc.road.length / sc.vehicles.count))
-    A, P = ov_mix_matrices(float(sc.model.params["a"]), vp, sc.vehicles.count, povm_ids(s), sc.simulation.dt)
-    return without_translation(np.linalg.eigvals(A), 0.0), without_translation(np.linalg.eigvals(P), 1.0)
-
-
-def linear_rates(s: dict) -> tuple[float, float, str]:
-    """(largest real part in continuous time, the engine's discrete growth log(rho) / dt, both 1/s;
-    which analysis gave them) for one penetration scenario."""
-    lin = linear_analysis(s)
-    if lin.available:
-        return lin.analysis.max_real, lin.analysis.discrete_growth, "model.linear"
-    cont, disc = ov_mix_spectra(s)
-    dt = float(s["simulation"]["dt"])
-    return float(cont.real.max()), float(np.log(np.abs(disc).max()) / dt), "OVM/P-OVM mix"
-
-
-def _verdict(rate: float) -> str:
-    return "stable" if rate < -1e-9 else "unstable" if rate > 1e-9 else "neutral"
+def linear(s: dict) -> Any:
+    """``model.linear.analyse_scenario`` on one (mixed) penetration ring: a ``PlatoonAnalysis``
+    (continuous roots and the engine's one-step map, translation mode deflated)."""
+    lin = linear_analysis(s, string=False)
+    if not lin.available:
+        raise InputError(f"{s.get('name')}: no linear analysis ({lin.note})")
+    return lin.analysis
 
 
 def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
@@ -98,9 +53,11 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     sc = scenarios(quick)
     series = run_and_read(sc, out / "bags" / NAME, backend, progress)
     rows = []
+    spectra = {}
     for name, s in sc.items():
         m = analysis.analyze(series[name])
-        cont, disc, how = linear_rates(s)
+        an = linear(s)
+        spectra[name] = (an.roots.roots, an.discrete_eigenvalues)
         sim = analysis.stability(m["growth_rate_per_s"])
         rows.append(
             {
@@ -108,11 +65,11 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
                 "povm_vehicles": povm_ids(s),
                 "growth_rate_per_s": m["growth_rate_per_s"],
                 "simulation_verdict": {True: "stable", False: "unstable", None: "neutral"}[sim],
-                "linear_max_real_per_s": cont,
-                "linear_continuous_verdict": _verdict(cont),
-                "linear_discrete_growth_per_s": disc,
-                "linear_verdict": _verdict(disc),  # the engine integrates the discrete map
-                "linear_from": how,
+                "linear_max_real_per_s": an.max_real,
+                "linear_continuous_verdict": an.verdict,
+                "linear_spectral_radius": an.spectral_radius,
+                "linear_discrete_growth_per_s": an.discrete_growth,
+                "linear_verdict": an.discrete_verdict,  # the engine integrates the discrete map
                 "headway_std_m": m["headway_std_m"],
             }
         )
@@ -144,9 +101,9 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             "P-OVM in OVM traffic, paper ring (N = 12, a = 0.8): growth rate and verdict",
         )
     }
-    spectra = {f"fraction {_fraction(n):.1f}": ov_mix_spectra(sc[n]) for n in sc if _fraction(n) in (0.0, 0.5, 1.0)}
+    shown = {f"fraction {_fraction(n):.1f}": spectra[n] for n in sc if _fraction(n) in (0.0, 0.5, 1.0)}
     figures["spectra"] = research.eigenvalue_spectra(
-        spectra, out / "figures" / NAME / "eigenvalues", 0.1, "P-OVM in OVM traffic on the paper ring: eigenvalues"
+        shown, out / "figures" / NAME / "eigenvalues", 0.1, "P-OVM in OVM traffic on the paper ring: eigenvalues"
     )
     agree = [r for r in rows if r["simulation_verdict"] != "neutral"]
     mismatched = [r["fraction"] for r in agree if r["simulation_verdict"] != r["linear_verdict"]]
@@ -171,21 +128,21 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         f"{analysis.NEUTRAL_RATE:g} 1/s); the initial perturbation is 0.01 m so the motion stays linear.",
         "",
         "| fraction | P-OVM vehicles | simulated growth [1/s] | simulation | linear max Re [1/s] "
-        "| linear ln(rho)/dt [1/s] | linear (discrete) | linear from |",
-        "|---|---|---|---|---|---|---|---|",
+        "| linear ln(rho)/dt [1/s] | linear (discrete) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {r['fraction']:.1f} | {', '.join(map(str, r['povm_vehicles'])) or '-'} "
             f"| {fmt(r['growth_rate_per_s'], 4)} | {r['simulation_verdict']} | {r['linear_max_real_per_s']:.4f} "
-            f"| {r['linear_discrete_growth_per_s']:.4f} | {r['linear_verdict']} | {r['linear_from']} |"
+            f"| {r['linear_discrete_growth_per_s']:.4f} | {r['linear_verdict']} |"
         )
     split = [r["fraction"] for r in rows if r["linear_continuous_verdict"] != r["linear_verdict"]]
     md += [
         "",
         "The linear verdict is the engine's one-step map (forward Euler velocity, Heun position, dt = 0.1 s), "
-        "which is what the simulation integrates; the continuous-time real part is beside it. A mixed ring is "
-        "linearised by this module (`experiments.penetration.ov_mix_matrices`), a homogeneous one by `model.linear`. "
+        "which is what the simulation integrates; the continuous-time real part is beside it. Both come from "
+        "`model.linear.analyse_scenario` on each (mixed) ring, the same analysis `platoon stability` runs. "
         f"The discrete map is first stable at fraction {fmt(first_stable, 1)}. "
         + (
             "Simulation and linear analysis agree on every fraction."

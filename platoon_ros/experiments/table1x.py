@@ -15,7 +15,16 @@ from typing import Any
 import numpy as np
 
 from platoon_ros import analysis, paper
-from platoon_ros.experiments.common import Check, Outcome, fmt, head_to_tail_at, linear_analysis, load, run_and_read
+from platoon_ros.experiments.common import (
+    Check,
+    Outcome,
+    fmt,
+    head_to_tail_at,
+    linear_analysis,
+    load,
+    run_and_read,
+    string_peak,
+)
 
 NAME = "table1x"
 LAWS = ("ovm", "povm", "tovm", "idm", "acc", "cacc_ploeg", "cacc_path", "follower_stopper")
@@ -23,6 +32,7 @@ LABELS = {
     "ovm": "OVM",
     "povm": "P-OVM",
     "tovm": "T-OVM",
+    "fovm": "F-OVM",
     "idm": "IDM",
     "acc": "ACC",
     "cacc_ploeg": "CACC (Ploeg)",
@@ -46,6 +56,7 @@ IMPAIRMENT_LABELS = {
 QUICK_LAWS = ("ovm", "povm", "idm")
 QUICK_IMPAIRMENTS = ("none", "delay_0p5", "lag_0p5")
 PERIOD = 10.0
+FAR = 0.25  # measured and linear amplification further apart than this (relative) are reported
 PAPER_POVM = paper.PAPER_TABLE1[(1.2, 10)]  # Table 1, P-OVM, a = 1.2, p = 10 s
 
 
@@ -79,10 +90,7 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             name = run_name(law, i)
             m = analysis.analyze(series[name])
             lin = linear_analysis(sc[name])
-            string = lin.analysis.string if lin.available else None
-            peak = None
-            if string:
-                peak = (string.get("discrete") or string["continuous"]).head_to_tail.value
+            an = lin.analysis
             cells[law][i] = {
                 "headway_std_m": m["headway_std_m"],
                 "amplification": m["amplification"],
@@ -90,7 +98,9 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
                 "collisions": m["collision_count"],
                 "min_headway_m": m["min_headway_m"],
                 "linear_head_to_tail_at_omega": head_to_tail_at(lin, omega),
-                "linear_head_to_tail_peak": peak,
+                "linear_head_to_tail_peak": string_peak(lin),
+                "linear_discrete_growth_per_s": None if an is None else an.discrete_growth,
+                "linear_discrete_verdict": None if an is None else an.discrete_verdict,
                 "linear_note": lin.note,
             }
     figures = _figures(out, laws, imps, sc, series, cells)
@@ -98,7 +108,6 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
 
 
 def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
-    from platoon_ros.model import linear_string as ls
     from platoon_ros.plots import research
 
     fig_dir = out / "figures" / NAME
@@ -116,22 +125,28 @@ def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
             shared_scale=False,
         ),
     }
-    gammas = {}
+    gammas, spectra = {}, {}
     grid = np.geomspace(1e-2, 0.999 * math.pi / 0.1, 400)
     for law in laws:
-        lin = linear_analysis(sc[run_name(law, "none")])
+        lin = linear_analysis(sc[run_name(law, "none")], string=False)
         if not lin.available:
             continue
-        lm = lin.analysis.model
         with np.errstate(divide="ignore", invalid="ignore"):  # FollowerStopper: a zero response
-            pred = ls.ratios(ls.position_response(lm, grid, True))["predecessor"]
+            pred = lin.analysis.gamma(grid, True)["predecessor"]
         gammas[LABELS[law]] = (grid, np.nanmax(pred, axis=1))
+        spectra[LABELS[law]] = (lin.analysis.roots.roots, lin.analysis.discrete_eigenvalues)
     if gammas:
         figs["gamma"] = research.gamma_curves(
             gammas,
             fig_dir / "gamma_predecessor",
             r"predecessor to follower $|\Gamma(i\omega)|$, largest over the followers (discrete time)",
             marker=2.0 * math.pi / PERIOD,
+        )
+        figs["spectra"] = research.eigenvalue_spectra(
+            spectra,
+            fig_dir / "eigenvalues",
+            0.1,
+            "open road, no impairment: rightmost roots and the one-step map's eigenvalues",
         )
     return figs
 
@@ -158,7 +173,8 @@ def _outcome(laws, imps, cells, figures) -> Outcome:
         md.append(f"| {LABELS[law]}{f' (collisions: {hits})' if hits else ''} | " + " | ".join(row) + " |")
     md += [
         "",
-        "Linear prediction (`model.linear`, no impairment): |h_1 / h_N-1| at the leader's frequency "
+        "Linear prediction (`model.linear.analyse_scenario`, the engine's discrete time, no impairment): "
+        "|h_1 / h_N-1| at the leader's frequency "
         "(comparable with the measured amplification) and the peak over frequency (the string-stability verdict):",
         "",
         "| law | measured amplification | linear at omega = 2 pi / 10 | linear peak | string stable (linear) | agree |",
@@ -182,13 +198,13 @@ def _outcome(laws, imps, cells, figures) -> Outcome:
     md.append("")
     md += [
         "Under each impairment, measured amplification / linear |h_1 / h_N-1| at the leader's frequency "
-        "(`model.linear`: the delay in whole steps; the lag in continuous time only, as the linearisation has no "
-        "discrete lag yet; loss is not linearised, so its column repeats the unimpaired prediction):",
+        "(`model.linear.analyse_scenario` in the engine's discrete time: the delay in whole steps, the lag "
+        "as the engine applies it; loss is not linearised, so its column repeats the unimpaired prediction):",
         "",
         head,
         "|---" * (len(imps) + 1) + "|",
     ]
-    sides = []
+    sides, far = [], []
     for law in laws:
         row = []
         for i in imps:
@@ -197,15 +213,21 @@ def _outcome(laws, imps, cells, figures) -> Outcome:
             row.append(f"{fmt(amp)} / {fmt(at)}")
             if i != "none" and at is not None and amp is not None and (amp < 1.0) != (at < 1.0):
                 sides.append(f"{LABELS[law]} with {_plain(i)} (measured {amp:.3f}, linear {at:.3f})")
+            elif at is not None and amp is not None and at > 0 and abs(amp / at - 1.0) > FAR:
+                far.append(f"{LABELS[law]} with {_plain(i)} ({amp:.3f} against {at:.3f})")
         md.append(f"| {LABELS[law]} | " + " | ".join(row) + " |")
     md.append("")
     povm = cells.get("povm", {}).get("none")
     disagreements = []
     if sides:
         disagreements.append(
-            "Measured amplification and linear prediction fall on different sides of 1 for: "
-            + "; ".join(sides)
-            + ". Both are close to 1 there; the lag is linearised in continuous time only."
+            "Measured amplification and linear prediction fall on different sides of 1 for: " + "; ".join(sides) + "."
+        )
+    if far:
+        disagreements.append(
+            f"Measured amplification and linear prediction differ by more than {100 * FAR:.0f} % for: "
+            + "; ".join(far)
+            + " (loss is not linearised; elsewhere the 5 m/s forcing takes the motion out of the linear range)."
         )
     if povm:
         disagreements.append(
