@@ -81,9 +81,16 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     laws = [law for law in LAWS if ring_name(law) in sc]
     omega = 2.0 * math.pi / PERIOD
     rows = []
+    gammas, spectra = {}, {}
+    grid = np.geomspace(1e-2, 0.999 * math.pi / 0.1, 400)
     for law in laws:
         ring_lin = linear_analysis(sc[ring_name(law)], string=False)
         open_lin = linear_analysis(sc[open_name(law)])
+        if ring_lin.available:
+            spectra[LABELS[law]] = (ring_lin.analysis.roots.roots, ring_lin.analysis.discrete_eigenvalues)
+        if open_lin.available:
+            with np.errstate(divide="ignore", invalid="ignore"):  # FollowerStopper: a zero response
+                gammas[LABELS[law]] = (grid, np.nanmax(open_lin.analysis.gamma(grid, True)["predecessor"], axis=1))
         rate = ring_growth(series[ring_name(law)])
         sim = {True: "stable", False: "unstable", None: "neutral"}[analysis.stability(rate)]
         amp = analysis.analyze(series[open_name(law)])["amplification"]
@@ -115,10 +122,29 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
                 "linear_note": ring_lin.note or open_lin.note,
             }
         )
-    return _outcome(rows)
+    return _outcome(rows, _figures(out, gammas, spectra))
 
 
-def _outcome(rows: list[dict]) -> Outcome:
+def _figures(out: Path, gammas: dict, spectra: dict) -> dict[str, list[Path]]:
+    from platoon_ros.plots import research
+
+    fig_dir = out / "figures" / NAME
+    figs = {}
+    if gammas:
+        figs["gamma"] = research.gamma_curves(
+            gammas,
+            fig_dir / "gamma_predecessor",
+            r"every law, open road: predecessor to follower $|\Gamma(i\omega)|$ (discrete time)",
+            marker=2.0 * math.pi / PERIOD,
+        )
+    if spectra:
+        figs["spectra"] = research.eigenvalue_spectra(
+            spectra, fig_dir / "ring_eigenvalues", 0.1, "every law on the 220 m ring (N = 10): eigenvalues"
+        )
+    return figs
+
+
+def _outcome(rows: list[dict], figures: dict[str, list[Path]]) -> Outcome:
     md = [
         "What `platoon stability` (`model.linear.analyse_scenario`) predicts, set against the runs. Ring: "
         "each law's `config/experiments/open_<law>.yaml` on a 220 m ring (N = 10, h = 22 m, vehicle 1 moved "
@@ -186,8 +212,16 @@ def _outcome(rows: list[dict]) -> Outcome:
                 f"engine's one-step map says {r['ring_linear_verdict']}; the simulation integrates the map."
             )
     if neutral:
+        linear_there = [str(r["ring_linear_verdict"]) for r in rows if r["ring_simulation_verdict"] == "neutral"]
         disagreements.append(
-            "The simulated ring gives no verdict (growth within the neutral band) for: " + ", ".join(neutral) + "."
+            "The simulated ring gives no verdict (growth within the neutral band) for: "
+            + ", ".join(neutral)
+            + f", so the sign is not tested there (linear: {', '.join(linear_there)})."
+        )
+    if "FollowerStopper" in neutral:
+        disagreements.append(
+            "FollowerStopper at h = 22 m is beyond dx_3, where it commands v_des whatever its gap: every spacing "
+            "is an equilibrium, so a moved vehicle stays moved, in the run and in the linear map alike."
         )
     for r in kinked:
         disagreements.append(
@@ -204,4 +238,4 @@ def _outcome(rows: list[dict]) -> Outcome:
         Check("no law the linear analysis calls string stable amplifies the leader's oscillation", not string_bad),
     ]
     numbers = {"ring_overrides": RING, "floor_m": FLOOR, "tolerance": TOLERANCE, "rows": rows}
-    return Outcome(NAME, "platoon stability against simulation, every law", numbers, {}, md, checks, disagreements)
+    return Outcome(NAME, "platoon stability against simulation, every law", numbers, figures, md, checks, disagreements)

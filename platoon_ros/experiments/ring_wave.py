@@ -52,7 +52,8 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     in_kick = (auto.time >= KICK[0] - 1e-9) & (auto.time <= KICK[1] + 1e-9)
     reduction = 1.0 - std_a / std_h if std_h > 0 else None
     win = human.time >= start - 1e-9
-    lin = linear_analysis(sc[HUMAN])
+    lin = linear_analysis(sc[HUMAN], string=False)
+    lin_fs = linear_analysis(sc[AUTOMATED], string=False)
     numbers = {
         "window_s": [start, duration],
         "velocity_std_mps": {"idm": std_h, "idm_with_follower_stopper": std_a},
@@ -77,6 +78,14 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             "spectral_radius": lin.analysis.spectral_radius,
             "discrete_growth_per_s": lin.analysis.discrete_growth,
             "equilibrium_velocity_mps": lin.analysis.equilibrium.velocity,
+        },
+        "linear_follower_stopper_ring": {"note": lin_fs.note}
+        if not lin_fs.available
+        else {
+            "max_real_per_s": lin_fs.analysis.max_real,
+            "discrete_growth_per_s": lin_fs.analysis.discrete_growth,
+            "verdict": lin_fs.analysis.discrete_verdict,
+            "kinks": [i + 1 for i in lin_fs.analysis.jacobian.kinks],
         },
     }
     fig_dir = out / "figures" / NAME
@@ -127,6 +136,19 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         "in the drivers' uniform flow: FollowerStopper cruises at v_des = 3 m/s, below that equilibrium, and "
         "so sets the speed of the whole ring (the field experiment chose v_des from the measured mean speed).",
     ]
+    if not lin_fs.available:
+        disagreements.append(
+            f"The linear analysis has no equilibrium for the ring with FollowerStopper ({lin_fs.note}), yet the "
+            f"simulation settles at {v_a:.3f} m/s: beyond dx_3 FollowerStopper commands v_des whatever its gap, so "
+            "its equilibrium gap is not determined by its law (any gap above dx_3 will do) and the solver, which "
+            "looks for each law's gap at a common speed, finds none; there is no linear prediction for that ring."
+        )
+    elif lin_fs.analysis.jacobian.kinks:
+        disagreements.append(
+            "In the ring with FollowerStopper, vehicle(s) "
+            f"{', '.join(str(i + 1) for i in lin_fs.analysis.jacobian.kinks)} sit on a kink of their law: the "
+            "linear numbers are for the average of the one-sided slopes."
+        )
     md = [
         "Sugiyama et al. (2008) drove 22 cars on a 230 m ring: a stop-and-go wave formed without any "
         "bottleneck. Stern et al. (2018) showed that one automated car running FollowerStopper damps it; "

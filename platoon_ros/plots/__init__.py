@@ -36,13 +36,16 @@ def figure(**kwargs):
         return plt.subplots(**kwargs)
 
 
-def save(fig, stem: str | Path) -> list[Path]:
-    """Write ``stem.png`` and ``stem.svg`` (parents created), close the figure, return both paths."""
+def save(fig, stem: str | Path, dpi: float | None = None) -> list[Path]:
+    """Write ``stem.png`` (at ``dpi``, default ``STYLE``'s) and ``stem.svg`` (parents created), close
+    the figure, return both paths."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
     with plt.rc_context(STYLE):
         for p in paths:
-            fig.savefig(p, bbox_inches="tight", metadata={"Date": None} if p.suffix == ".svg" else None)
+            svg = p.suffix == ".svg"
+            extra = {} if svg or dpi is None else {"dpi": dpi}
+            fig.savefig(p, bbox_inches="tight", metadata={"Date": None} if svg else None, **extra)
     plt.close(fig)
     return paths

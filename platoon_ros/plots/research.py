@@ -17,6 +17,7 @@ import numpy as np
 from platoon_ros.analysis import Series
 from platoon_ros.plots import figure, save
 
+DPI = 100  # the research figures go into reports and the docs: kept small
 HEATMAP_COLUMNS = 600  # time samples drawn per heat map
 
 
@@ -55,7 +56,7 @@ def headway_heatmaps(
         fig.colorbar(mesh, ax=axes[:, -1].tolist(), label=r"headway $h_i$ [m]")
     if title:
         fig.suptitle(title)
-    return save(fig, stem)
+    return save(fig, stem, DPI)
 
 
 def amplification_by_vehicle(curves: Mapping[str, Sequence[float]], stem: str | Path, title: str = "") -> list[Path]:
@@ -75,7 +76,7 @@ def amplification_by_vehicle(curves: Mapping[str, Sequence[float]], stem: str | 
     ax.set_ylabel(r"$\sigma(h_i)\, /\, \sigma(h_{N-1})$")
     ax.set_title(title or "amplification of the headway oscillation along the platoon")
     ax.legend(fontsize=7, ncol=2)
-    return save(fig, stem)
+    return save(fig, stem, DPI)
 
 
 def eigenvalue_spectra(
@@ -103,7 +104,7 @@ def eigenvalue_spectra(
     left.legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title)
-    return save(fig, stem)
+    return save(fig, stem, DPI)
 
 
 def gamma_curves(
@@ -124,7 +125,7 @@ def gamma_curves(
     ax.set_ylabel(r"$|\Gamma(i\omega)|$")
     ax.set_title(title or r"predecessor to follower, $|\Gamma(i\omega)|$")
     ax.legend(fontsize=7, ncol=2)
-    return save(fig, stem)
+    return save(fig, stem, DPI)
 
 
 def series_against(
@@ -147,4 +148,4 @@ def series_against(
     axes[-1].set_xlabel(xlabel)
     if title:
         fig.suptitle(title)
-    return save(fig, stem)
+    return save(fig, stem, DPI)
