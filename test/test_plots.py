@@ -142,9 +142,9 @@ def _capture(monkeypatch) -> list:
     seen = []
     real = research.save
 
-    def keep(fig, stem):
+    def keep(fig, stem, dpi=None):
         seen.append([(t.get_text(), t.get_window_extent(), id(owner)) for t, owner in _texts(fig)])
-        return real(fig, stem)
+        return real(fig, stem, dpi)
 
     monkeypatch.setattr(research, "save", keep)
     return seen
@@ -171,9 +171,9 @@ def test_paper_multi_panel_figures_have_no_overlapping_labels(tmp_path, ring, mo
     seen = []
     real = runs.save
 
-    def keep(fig, stem):
+    def keep(fig, stem, dpi=None):
         seen.append([(t.get_text(), t.get_window_extent(), id(owner)) for t, owner in _texts(fig)])
-        return real(fig, stem)
+        return real(fig, stem, dpi)
 
     monkeypatch.setattr(runs, "save", keep)
     other = _series("sim1_1_povm_a0p8.yaml")
@@ -208,7 +208,7 @@ def test_the_heat_map_colours_are_the_headways(tmp_path, ring, monkeypatch):
 
     figs = []
     real = research.save
-    monkeypatch.setattr(research, "save", lambda fig, stem: (figs.append(fig), real(fig, stem))[1])
+    monkeypatch.setattr(research, "save", lambda fig, stem, dpi=None: (figs.append(fig), real(fig, stem, dpi))[1])
     research.headway_heatmaps([(ring, "x")], tmp_path / "one")
     (mesh,) = [c for c in figs[0].axes[0].collections if isinstance(c, QuadMesh)]
     stride = max(1, ring.time.size // research.HEATMAP_COLUMNS)
@@ -263,3 +263,14 @@ def test_run_figures_labels_are_mathtext(tmp_path, ring):
     paths = runs.headway_series(ring, tmp_path / "hs")
     _check(paths, "headway $h_i$ [m]", "$h_{1}$")
     assert "headway h_i" not in paths[1].read_text()
+
+
+def test_research_figures_are_written_at_100_dpi(tmp_path):
+    """The research figures go into reports and the docs: their PNGs carry 100 dpi (small files)."""
+    from PIL import Image
+
+    w = np.geomspace(0.01, 10.0, 50)
+    paths = research.gamma_curves({"law": (w, 1.0 / (1.0 + w))}, tmp_path / "g", "one curve")
+    png = next(p for p in paths if p.suffix == ".png")
+    with Image.open(png) as im:
+        assert im.info["dpi"] == pytest.approx((100.0, 100.0), abs=0.1)
