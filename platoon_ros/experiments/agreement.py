@@ -25,6 +25,7 @@ from platoon_ros.experiments.common import (
     head_to_tail_at,
     linear_analysis,
     load,
+    predecessor_gamma,
     run_and_read,
     string_peak,
 )
@@ -82,15 +83,13 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     omega = 2.0 * math.pi / PERIOD
     rows = []
     gammas, spectra = {}, {}
-    grid = np.geomspace(1e-2, 0.999 * math.pi / 0.1, 400)
     for law in laws:
         ring_lin = linear_analysis(sc[ring_name(law)], string=False)
         open_lin = linear_analysis(sc[open_name(law)])
         if ring_lin.available:
             spectra[LABELS[law]] = (ring_lin.analysis.roots.roots, ring_lin.analysis.discrete_eigenvalues)
         if open_lin.available:
-            with np.errstate(divide="ignore", invalid="ignore"):  # FollowerStopper: a zero response
-                gammas[LABELS[law]] = (grid, np.nanmax(open_lin.analysis.gamma(grid, True)["predecessor"], axis=1))
+            gammas[LABELS[law]] = predecessor_gamma(open_lin)
         rate = ring_growth(series[ring_name(law)])
         sim = {True: "stable", False: "unstable", None: "neutral"}[analysis.stability(rate)]
         amp = analysis.analyze(series[open_name(law)])["amplification"]

@@ -91,6 +91,14 @@ def string_peak(result: LinearResult) -> float | None:
     return float(result.analysis.string["discrete"].head_to_tail.value)
 
 
+def predecessor_gamma(result: LinearResult) -> tuple[np.ndarray, np.ndarray]:
+    """(omega, largest |Gamma(i omega)| predecessor to follower over the followers) in discrete time,
+    omega up to 0.999 of the Nyquist frequency pi / dt."""
+    grid = np.geomspace(1e-2, 0.999 * np.pi / result.analysis.platoon.dt, 400)
+    with np.errstate(divide="ignore", invalid="ignore"):  # FollowerStopper: a zero response
+        return grid, np.nanmax(result.analysis.gamma(grid, True)["predecessor"], axis=1)
+
+
 @dataclass(frozen=True)
 class Check:
     """One statement an experiment tests, and whether this run supports it."""

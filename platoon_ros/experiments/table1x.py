@@ -12,8 +12,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from platoon_ros import analysis, paper
 from platoon_ros.experiments.common import (
     Check,
@@ -22,6 +20,7 @@ from platoon_ros.experiments.common import (
     head_to_tail_at,
     linear_analysis,
     load,
+    predecessor_gamma,
     run_and_read,
     string_peak,
 )
@@ -126,14 +125,11 @@ def _figures(out: Path, laws, imps, sc, series, cells) -> dict[str, list[Path]]:
         ),
     }
     gammas, spectra = {}, {}
-    grid = np.geomspace(1e-2, 0.999 * math.pi / 0.1, 400)
     for law in laws:
         lin = linear_analysis(sc[run_name(law, "none")], string=False)
         if not lin.available:
             continue
-        with np.errstate(divide="ignore", invalid="ignore"):  # FollowerStopper: a zero response
-            pred = lin.analysis.gamma(grid, True)["predecessor"]
-        gammas[LABELS[law]] = (grid, np.nanmax(pred, axis=1))
+        gammas[LABELS[law]] = predecessor_gamma(lin)
         spectra[LABELS[law]] = (lin.analysis.roots.roots, lin.analysis.discrete_eigenvalues)
     if gammas:
         figs["gamma"] = research.gamma_curves(
