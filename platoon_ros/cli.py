@@ -25,6 +25,7 @@ COMMANDS = [
     "platoon_ros.commands.stability",
     "platoon_ros.commands.controllers",
     "platoon_ros.commands.sweep",
+    "platoon_ros.commands.host",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2

@@ -54,6 +54,7 @@ def add_parser(sub) -> None:
         help="world.engine sumo: show the run in sumo-gui (through TraCI; needs a display)",
     )
     add_launcher_arguments(p)
+    add_host_arguments(p)
     from platoon_ros.live import add_arguments as add_live_arguments
 
     add_live_arguments(p)  # --foxglove [PORT]: the live view
@@ -126,6 +127,39 @@ def add_launcher_arguments(p) -> None:
     g.add_argument("--no-progress", action="store_true", help="do not print progress while the run goes")
 
 
+def add_host_arguments(p) -> None:
+    """Multi-host placement (docs/guide/multi-host.md)."""
+    g = p.add_argument_group("multi-host (ROS backend)")
+    h = g.add_mutually_exclusive_group()
+    h.add_argument(
+        "--hosts",
+        metavar="A,B,...",
+        help="start the vehicle processes on these 'platoon host' agents (round robin); the world runs here",
+    )
+    h.add_argument(
+        "--hosts-file", metavar="FILE", help="YAML mapping host name -> the vehicle ids it runs, e.g. 'car1: [1, 2]'"
+    )
+    g.add_argument(
+        "--launch-prefix",
+        default="",
+        metavar="CMD",
+        help="wrap each process started here in CMD (split like a shell), e.g. 'ip netns exec NS'; "
+        "an agent's own --launch-prefix wraps its processes",
+    )
+
+
+def host_options(args, count: int) -> dict:
+    """--hosts / --hosts-file / --launch-prefix as launcher.run's ``hosts`` and ``launch_prefix``."""
+    from platoon_ros.ros import hosts
+
+    placed = None
+    if getattr(args, "hosts", None) is not None:
+        placed = hosts.parse_hosts(args.hosts)
+    elif getattr(args, "hosts_file", None) is not None:
+        placed = hosts.read_hosts_file(args.hosts_file, count)
+    return {"hosts": placed, "launch_prefix": getattr(args, "launch_prefix", "")}
+
+
 def prepare_out(out: str, force: bool) -> Path:
     """``--out`` checked and writable: absent or empty, or (with ``force``) a bag this tool wrote,
     whose files alone are removed (:func:`platoon_ros.outdir.prepare_bag_dir`)."""
@@ -170,6 +204,7 @@ def main(args) -> int:
             namespace=args.namespace,
             clock=not args.no_clock,
         )
+        options.update(host_options(args, scenario["vehicles"]["count"]))
         # LaunchError is an InputError: one line, exit status 2
         launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched
         launcher.validate_faults(scenario, args.vehicles_per_process)

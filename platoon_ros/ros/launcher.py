@@ -55,9 +55,13 @@ def validate(
     count: int | None = None,
     namespace: str | None = None,
     clock: bool = True,
+    hosts: list[str] | dict[str, list[int]] | None = None,
+    launch_prefix: str = "",
 ) -> None:
     """The launcher's options checked (``count``: the scenario's vehicles.count, for the limits)."""
     from platoon_ros.scenario import MAX_VEHICLES, TIME_MODES
+
+    validate_remote(hosts, launch_prefix, supervise)
 
     if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) or vehicles_per_process < 1:
         raise LaunchError(f"--vehicles-per-process {vehicles_per_process!r}: must be an integer >= 1")
@@ -131,6 +135,9 @@ class Run:
         self.stop_reason_file: Path | None = None  # why the launcher stops the world (read by it)
         self.supervise = False
         self.restarts: list[tuple[list[int], int, int, int]] = []  # (vehicle ids, old pid, signal, new pid)
+        self.prefix: list[str] = []  # --launch-prefix
+        self.remote = None  # hosts.RemoteVehicles with --hosts
+        self.failure_text: str | None = None  # a remote vehicle process's failure
 
     def start_vehicles(self, argv: list[str], ids: list[int]) -> subprocess.Popen:
         proc = self.start(argv, self.env)
@@ -140,6 +147,8 @@ class Run:
 
     def failure(self) -> str:
         """The one-line reason of ``failed``."""
+        if self.failure_text is not None:
+            return self.failure_text
         pid, status = self.failed
         return f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} during the run"
 
@@ -176,7 +185,7 @@ class Run:
 
     def start(self, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
         proc = subprocess.Popen(
-            argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent
+            [*self.prefix, *argv], env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent
         )
         self.children[proc.pid] = proc
         return proc
@@ -214,6 +223,22 @@ class Run:
             self._kill(p, signal.SIGKILL)
 
 
+def _remote_count(launch: Run) -> int:
+    return len(launch.remote.procs) if launch.remote is not None else 0
+
+
+def validate_remote(hosts, launch_prefix: str, supervise: bool) -> list[str]:
+    """``--hosts`` with the options it allows; ``--launch-prefix`` split like a shell."""
+    import shlex
+
+    if hosts and supervise:
+        raise LaunchError("--supervise restarts local vehicle processes only: not with --hosts")
+    try:
+        return shlex.split(launch_prefix or "")
+    except ValueError as err:
+        raise LaunchError(f"--launch-prefix {launch_prefix!r}: {err}") from None
+
+
 def validate_namespace(namespace: str | None) -> str:
     """``--namespace`` as an absolute ROS namespace ("/" for none); LaunchError if ROS would refuse it."""
     if problem := namespace_problem(namespace or ""):
@@ -247,6 +272,8 @@ def run(
     observers: int = 0,
     namespace: str | None = None,
     clock: bool = True,
+    hosts: list[str] | dict[str, list[int]] | None = None,
+    launch_prefix: str = "",
 ) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
@@ -258,7 +285,10 @@ def run(
     have that many readers beside the run. ``namespace``: the whole platoon, world included,
     runs under it (``-r __ns:=/NS``). ``clock``: the world publishes /clock (global: of several
     platoons on one domain, at most one should). ``domain_id`` None: an exported ROS_DOMAIN_ID,
-    else a free domain. Raises :class:`LaunchError` (an InputError) for a bad
+    else a free domain. ``hosts``: the vehicle processes on those ``platoon host`` agents (a list:
+    round robin; a mapping host -> vehicle ids), the world here (``ros/hosts.py``).
+    ``launch_prefix``: a command that wraps each local process (split like a shell).
+    Raises :class:`LaunchError` (an InputError) for a bad
     option and ``domain.DomainUnavailable`` (a PlatoonError) when no domain can be locked.
     """
     from platoon_ros.scenario import dump
@@ -274,6 +304,7 @@ def run(
         count=scenario["vehicles"]["count"],
     )
     validate_faults(scenario, vehicles_per_process)
+    prefix = validate_remote(hosts, launch_prefix, supervise)
     ns = validate_namespace(namespace)
     domain_id, asked = domains.requested(domain_id)
     lease = domains.acquire(
@@ -282,6 +313,7 @@ def run(
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()
+    launch.prefix = prefix
     previous = {sig: signal.signal(sig, launch.forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
     try:
@@ -324,6 +356,11 @@ def run(
             [py, "-m", "platoon_ros.ros.world_node", "--ros-args", *remap, "--params-file", str(world_params)], env
         )
         groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
+        if hosts:
+            from platoon_ros.ros.hosts import start_remote
+
+            start_remote(launch, hosts, groups, ns, scenario_file.read_text(), progress)
+            groups = []
         for ids in groups:
             launch.start_vehicles(
                 [
@@ -342,7 +379,8 @@ def run(
         launch.write_pids()
         if progress:
             print(
-                f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
+                f"[launcher] {scenario['name']}: world + {len(launch.groups) + _remote_count(launch)} "
+                f"vehicle process(es) for "
                 f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}"
                 + (f" under namespace {ns}" if ns != "/" else ""),
                 file=sys.stderr,
@@ -358,6 +396,10 @@ def run(
             code = 130
         return 1 if code < 0 else code  # the world killed by a signal: the run failed
     finally:
+        if launch.remote is not None:
+            from platoon_ros.ros.hosts import stop_remote
+
+            stop_remote(launch)
         launch.stop_all()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -378,6 +420,9 @@ def _wait(launch: Run) -> int:
             return launch.world.wait(timeout=0.2)
         except subprocess.TimeoutExpired:
             pass
+        if launch.remote is not None and launch.failed is None and (bad := launch.remote.poll()):
+            launch.failure_text = launch.remote.failure(*bad)
+            launch.stop_for_failure(bad[0][1], bad[1])
         if launch.failed is None:
             for pid, proc in list(launch.children.items()):
                 if proc is launch.world or proc.poll() is None:
@@ -429,7 +474,7 @@ def _report(
     head = (
         f"run {name}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
         f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
-        f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
+        f"{len(launch.children) - 1 + _remote_count(launch)} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
     )
     print(head)
     print("  " + _steps_line(summary, wall))
