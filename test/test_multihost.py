@@ -20,7 +20,7 @@ from pathlib import Path
 import netns
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, VENV_BIN
 
 PY = sys.executable
 
@@ -70,16 +70,9 @@ class Procs:
         self.procs: list[subprocess.Popen] = []
 
     def start(self, lab: netns.Lab, ns: str, argv: list[str], env: dict, **kw) -> subprocess.Popen:
-        p = subprocess.Popen(
-            [*lab.prefix(ns), *argv],
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-            **kw,
-        )
+        opts = dict(stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        opts.update(kw)
+        p = subprocess.Popen([*lab.prefix(ns), *argv], env=env, stdin=subprocess.DEVNULL, **opts)
         self.procs.append(p)
         return p
 
@@ -162,83 +155,89 @@ def test_talker_and_listener_on_two_hosts(lease, lab, procs, tmp_path):  # lease
     os.killpg(talker.pid, signal.SIGTERM)
 
 
-# --- the platoon run: world on one host, vehicles on others ---------------------------------
+# --- the platoon run from one command: `platoon host` on each host, `platoon run --hosts` ----------
+
+PLATOON = str(VENV_BIN / "platoon")
+NS = "mh"  # the run's namespace: the test's lease shares the domain with it (below)
 
 
-def start_run(
-    lb: netns.Lab, procs: Procs, scenario: dict, out: Path, tmp: Path, domain_id: int, groups: list[list[int]]
-):
-    """The launcher's job, by hand: world_node in the first host, one vehicle_node process per
-    group in the next hosts (round robin), each under ``ip netns exec``."""
-    from platoon_ros.scenario import dump
+@pytest.fixture
+def shared_lease():
+    """A fresh ROS domain, held for the whole test, shared with a run under a namespace: the
+    agents need the domain before ``platoon run --domain-id`` locks it for /NS."""
+    from platoon_ros.ros import domain
 
-    scenario_file = tmp / "scenario.yaml"
-    scenario_file.write_text(dump(scenario))
-    world_params = tmp / "world.yaml"
-    world_params.write_text(
-        yaml.safe_dump(
-            {
-                "world": {
-                    "ros__parameters": {
-                        "scenario_file": str(scenario_file),
-                        "bag_dir": str(out),
-                        "compression": "none",
-                        "time_mode": "lockstep",
-                        "step_timeout": 30.0,
-                        "start_hold": 0.0,
-                        "progress": False,
-                        "summary_file": str(tmp / "summary.json"),
-                    }
-                }
-            }
-        )
-    )
-    vehicle_params = tmp / "vehicles.yaml"
-    vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(scenario_file)}}}))
-    env = dds_env(domain_id)
-    world = procs.start(
-        lb, lb.hosts[0], [PY, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(world_params)], env
-    )
-    vehicles = []
-    for n, ids in enumerate(groups):
-        host = lb.hosts[1 + n % (len(lb.hosts) - 1)]
-        vehicles.append(
-            procs.start(
-                lb,
-                host,
-                [
-                    PY,
-                    "-m",
-                    "platoon_ros.ros.vehicle_node",
-                    "--vehicle-ids",
-                    ",".join(map(str, ids)),
-                    "--ros-args",
-                    "--params-file",
-                    str(vehicle_params),
-                ],
-                env,
+    with domain.acquire(namespace="/multihost_test") as held:
+        yield held
+
+
+class Agents:
+    """``platoon host --name hostK`` in each of the lab's hosts 1..n-2; their pids from their logs."""
+
+    def __init__(self, lb: netns.Lab, procs: Procs, env: dict, tmp: Path):
+        self.names, self.procs, self.logs = [], {}, {}
+        for k, ns in enumerate(lb.hosts[1:-1], 1):
+            name = f"host{k}"
+            log = tmp / f"{name}.log"
+            self.logs[name] = log
+            self.procs[name] = procs.start(
+                lb, ns, [PLATOON, "host", "--name", name], env, stdout=log.open("w"), stderr=subprocess.STDOUT
             )
-        )
-    return world, vehicles
+            self.names.append(name)
+
+    def started(self, name: str) -> dict[int, list[int]]:
+        """{pid: vehicle ids} of the vehicle processes agent ``name`` reported starting."""
+        found = {}
+        for line in self.logs[name].read_text().splitlines():
+            if " started as pid " in line:
+                ids = line.split("vehicle(s) ", 1)[1].split("]", 1)[0] + "]"
+                found[int(line.rsplit(" ", 1)[1])] = yaml.safe_load(ids)
+        return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}").exists() and "State:\tZ" not in Path(f"/proc/{pid}/status").read_text()
+
+
+def start_run(lb: netns.Lab, procs: Procs, tmp: Path, domain_id: int, overrides: list[str], extra: list[str] = ()):
+    """Agents on hosts 1..n-2; ``platoon run --hosts`` on the last host, its world put on host 0
+    by ``--launch-prefix 'ip netns exec HOST0'``. Returns (the run, its stderr file, the agents)."""
+    env = dds_env(domain_id)
+    env.pop("PLATOON_PARENT_PID")  # the agents and the run are started as a user would
+    agents = Agents(lb, procs, env, tmp)
+    err = tmp / "run.err"
+    argv = [PLATOON, "run", str(CONFIG / "ring_povm.yaml"), "--out", str(tmp / "bag"), "--domain-id", str(domain_id)]
+    argv += ["--namespace", NS, "--vehicles-per-process", "4", "--hosts", ",".join(agents.names)]
+    argv += ["--launch-prefix", " ".join(lb.prefix(lb.hosts[0])), "--time-mode", "lockstep", *extra]
+    for o in overrides:
+        argv += ["--set", o]
+    run = procs.start(lb, lb.hosts[-1], argv, env, stdout=subprocess.PIPE, stderr=err.open("w"))
+    return run, err, agents
 
 
 def run_across_hosts(lb: netns.Lab, procs: Procs, overrides: list[str], tmp_path: Path, domain_id: int):
-    """World on host 1, three vehicle processes on the others; the run and its engine twin,
-    the twin built from the scenario file and the overrides."""
+    """One command: world on host 0, three vehicle processes on the agents of hosts 1 and 2
+    (round robin); the run and its engine twin, the twin built from the scenario file and the overrides."""
     from platoon_ros import bag, engine
     from platoon_ros.scenario import load_scenario
 
     s = load_scenario(CONFIG / "ring_povm.yaml", overrides)
-    out = tmp_path / "bag"
-    world, vehicles = start_run(lb, procs, s, out, tmp_path, domain_id, [[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]])
+    run, err, agents = start_run(lb, procs, tmp_path, domain_id, overrides, ["--step-timeout", "30"])
     try:
-        w_out, w_err = world.communicate(timeout=120)
+        out, _ = run.communicate(timeout=180)
     except subprocess.TimeoutExpired:
-        pytest.fail("the world did not finish within 120 s")
-    assert world.returncode == 0, w_err[-2000:]
-    for v in vehicles:  # the vehicle processes end with the run
-        v.wait(timeout=30)
-    return bag.read_run(out), engine.simulate(s)
+        pytest.fail("the run did not finish within 180 s")
+    assert run.returncode == 0, err.read_text()[-3000:]
+    placed = {name: sorted(map(sorted, agents.started(name).values())) for name in agents.names}
+    assert placed == {"host1": [[1, 2, 3, 4], [9, 10, 11, 12]], "host2": [[5, 6, 7, 8]]}, placed
+    for name in agents.names:  # nothing left behind: every vehicle process the agents started is gone
+        assert not [pid for pid in agents.started(name) if alive(pid)], name
+        assert agents.procs[name].poll() is None  # and the agents serve on
+    return bag.read_run(tmp_path / "bag"), engine.simulate(s)
 
 
 def assert_bits_equal(run, ref) -> None:
@@ -255,16 +254,17 @@ def assert_bits_equal(run, ref) -> None:
     ],
     ids=["ideal", "leader_delay"],
 )
-def test_world_and_vehicles_on_separate_hosts_equal_the_engine(lease, lab, procs, tmp_path, overrides):
+def test_world_and_vehicles_on_separate_hosts_equal_the_engine(shared_lease, lab, procs, tmp_path, overrides):
     lb = lab(hosts=4)
-    run, ref = run_across_hosts(lb, procs, overrides, tmp_path, lease.domain_id)
+    run, ref = run_across_hosts(lb, procs, overrides, tmp_path, shared_lease.domain_id)
     assert len(run.step) == 31
     assert_bits_equal(run, ref)
-    # the broadcasts went over the network: every host sent on its veth
+    # the broadcasts went over the network: every host sent on its veth; host 0 runs nothing but
+    # the world, there by --launch-prefix alone
     assert all(lb.tx_bytes(h) > 0 for h in lb.hosts)
 
 
-def test_netem_delay_and_loss_on_every_veth_leave_a_lockstep_run_equal_to_its_twin(lease, lab, procs, tmp_path):
+def test_netem_delay_and_loss_on_every_veth_leave_a_lockstep_run_equal_to_its_twin(shared_lease, lab, procs, tmp_path):
     """Real network delay and packet loss (tc netem on each host's eth0) only slow a lockstep
     run down: reliable DDS resends what is lost and the world waits for every command, so the
     states stay bit for bit the engine's. Skipped, with the kernel's answer, where netem is missing."""
@@ -273,7 +273,7 @@ def test_netem_delay_and_loss_on_every_veth_leave_a_lockstep_run_equal_to_its_tw
         refusal = lb.netem(host, 20.0, 2.0)
         if refusal is not None:
             pytest.skip(f"tc netem not available in this kernel: 'tc qdisc add ... netem' says {refusal!r}")
-    run, ref = run_across_hosts(lb, procs, ["simulation.duration=2"], tmp_path, lease.domain_id)
+    run, ref = run_across_hosts(lb, procs, ["simulation.duration=2"], tmp_path, shared_lease.domain_id)
     assert_bits_equal(run, ref)
     for host in lb.hosts:  # the qdisc was in the path: netem itself sent packets
         shown = subprocess.run(
@@ -302,3 +302,35 @@ def test_the_lab_never_touches_the_root_namespace_and_cleans_up_on_failure(can_n
             assert not (root_links() - before) & {"eth0", "v1", "v2", "br0"}
             raise RuntimeError("boom")
     assert not {ns for ns in netns.namespaces() if ns.startswith(tag)}
+
+
+def test_a_host_killed_mid_run_falls_under_the_fault_policy_and_leaves_nothing_behind(
+    shared_lease, lab, procs, tmp_path
+):
+    """SIGKILL to host2's agent mid-run: its vehicle processes die with it (parent-death signal),
+    the launcher reports the host vanished, the world's step timeout applies the fault policy
+    (hold) to vehicles 5..8 from then on, and the run ends with exit status 3 (faults)."""
+    lb = lab(hosts=4)
+    run, err, agents = start_run(
+        lb,
+        procs,
+        tmp_path,
+        shared_lease.domain_id,
+        ["simulation.duration=60"],
+        ["--step-timeout", "2"],
+    )
+    deadline = time.monotonic() + 120
+    while "[world] graph complete" not in err.read_text():  # the run is about to start its steps
+        assert run.poll() is None and time.monotonic() < deadline, err.read_text()[-3000:]
+        time.sleep(0.1)
+    doomed = agents.started("host2")
+    assert sorted(map(sorted, doomed.values())) == [[5, 6, 7, 8]]
+    os.kill(agents.procs["host2"].pid, signal.SIGKILL)  # `ip netns exec` became the agent itself
+    out, _ = run.communicate(timeout=120)
+    text = err.read_text()
+    assert run.returncode == 3, (out, text[-3000:])
+    assert "[launcher] host host2 vanished" in text and "vehicle(s) [5, 6, 7, 8] fall under the fault policy" in text
+    assert "dead vehicle(s) [5, 6, 7, 8]" in out, out
+    for name in agents.names:  # nothing left behind, on either host, checked by pid
+        assert not [pid for pid in agents.started(name) if alive(pid)], name
+    assert agents.procs["host1"].poll() is None

@@ -23,6 +23,7 @@ POLL_S = 0.5
 READY_TIMEOUT_S = 30.0  # discovery of every agent's service
 CALL_TIMEOUT_S = 10.0
 VANISHED_S = 5.0  # no answer to status for this long: the host vanished
+STOP_TIMEOUT_S = 20.0  # an agent answers 'stop' once it reaped the run's processes (10 s grace at most)
 MAX_HOSTS = 64
 DDS_KEYS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "FASTDDS_BUILTIN_TRANSPORTS")
 
@@ -177,14 +178,7 @@ class RemoteVehicles:
                     self.heard[host] = now
                     self._note_exits(host, answer["processes"])
             if now - self.heard[host] > VANISHED_S:
-                self.vanished[host] = f"no answer for {VANISHED_S:g} s"
-                ids = sorted(i for (h, _), v in self.procs.items() if h == host for i in v)
-                print(
-                    f"[launcher] host {host} vanished ({self.vanished[host]}): vehicle(s) {ids} fall under "
-                    f"the fault policy",
-                    file=sys.stderr,
-                    flush=True,
-                )
+                self._vanish(host, f"no answer for {VANISHED_S:g} s")
             elif host not in self.pending and now >= self.next_poll:
                 self.pending[host] = self._future(host, {"op": "status", "run": self.run_id})
         if now >= self.next_poll:
@@ -194,6 +188,15 @@ class RemoteVehicles:
                 self.reported.add(key)
                 return key, code
         return None
+
+    def _vanish(self, host: str, why: str) -> None:
+        self.vanished[host] = why
+        ids = sorted(i for (h, _), v in self.procs.items() if h == host for i in v)
+        print(
+            f"[launcher] host {host} vanished ({why}): vehicle(s) {ids} fall under the fault policy",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def _note_exits(self, host: str, processes: dict) -> None:
         for pid_text, code in processes.items():
@@ -212,7 +215,14 @@ class RemoteVehicles:
         """Tell every reachable agent to stop this run (it reaps its children); the hosts that did not confirm."""
         unconfirmed = []
         for host in self.hosts():
-            answer = None if host in self.vanished else self.call(host, {"op": "stop", "run": self.run_id}, 20.0)
+            if host in self.vanished:
+                unconfirmed.append(host)
+                continue
+            # a live agent answers each poll within ms; a silent one gets a short wait
+            quiet = time.monotonic() - self.heard[host] > 2 * POLL_S + 1.0
+            answer = self.call(host, {"op": "stop", "run": self.run_id}, 3.0 if quiet else STOP_TIMEOUT_S)
+            if answer is None:
+                self._vanish(host, "no answer to 'stop'")
             if answer is None or not answer.get("ok"):
                 unconfirmed.append(host)
             else:
@@ -258,7 +268,8 @@ def stop_remote(launch) -> None:
         for host in unconfirmed:
             print(
                 f"[launcher] host {host} did not confirm that its vehicle processes stopped "
-                f"({remote.vanished.get(host, 'no answer')}); its agent stops them when the run's lease runs out",
+                f"({remote.vanished.get(host, 'no answer')}); an agent still there stops them when the run's lease "
+                f"runs out, and they die with a killed agent",
                 file=sys.stderr,
                 flush=True,
             )
