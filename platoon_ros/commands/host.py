@@ -24,10 +24,20 @@ def add_parser(sub) -> None:
         metavar="CMD",
         help="wrap each vehicle process in CMD (split like a shell, never run by one), e.g. 'ip netns exec NS'",
     )
+    p.add_argument(
+        "--lease",
+        type=float,
+        default=15.0,
+        metavar="S",
+        help="stop a run's processes when its requester was not heard for S s, 1..600 (default: %(default)s)",
+    )
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
+    from platoon_ros.cli import UsageError
     from platoon_ros.ros import host_agent
 
-    return host_agent.serve(args.name, args.launch_prefix)
+    if not 1.0 <= args.lease <= 600.0:
+        raise UsageError(f"--lease {args.lease!r}: must be in 1..600 seconds")
+    return host_agent.serve(args.name, args.launch_prefix, args.lease)

@@ -1,0 +1,229 @@
+"""`platoon host`: the request checks (the request comes from the network), and the agent itself
+as a real process on a real ROS service: refusals are one line and counted, nothing crashes, and
+the children die when the requester vanishes or the agent is stopped (checked by pid)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from conftest import CONFIG, VENV_BIN, platoon_cli
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from platoon_ros.ros import host_protocol as proto
+from platoon_ros.ros.host_agent import Agent
+
+SCENARIO = "name: x\nvehicles: {count: 4}\n"
+BOMB = "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"a{k}: &a{k} [{', '.join([f'*a{k - 1}'] * 10)}]\n" for k in range(1, 6)
+)
+
+
+def spawn(**changes) -> str:
+    req = {"op": "spawn", "run": "r1", "vehicle_ids": [1, 2], "namespace": "/", "scenario": SCENARIO}
+    req.update(changes)
+    return json.dumps({k: v for k, v in req.items() if v is not ...})
+
+
+@pytest.mark.parametrize(
+    "text, says",
+    [
+        (None, "not a string"),
+        ("x" * (proto.MAX_REQUEST_CHARS + 1), "over the limit"),
+        ("{op: spawn", "not JSON"),
+        ("[" * 100_000, "not JSON"),  # nesting past the parser's recursion limit
+        ("[1, 2]", "not a JSON object"),
+        (json.dumps({"op": "exec", "run": "r1"}), "op 'exec'"),
+        (spawn(argv=["/bin/sh", "-c", "id"]), "unknown key(s) ['argv']"),
+        (spawn(program="python"), "unknown key(s) ['program']"),
+        (spawn(scenario=...), "missing key(s) ['scenario']"),
+        (spawn(run="../../etc"), "run '../../etc'"),
+        (spawn(run=""), "run ''"),
+        (spawn(vehicle_ids=[0]), "vehicle_ids [0]"),
+        (spawn(vehicle_ids=[True]), "vehicle_ids [True]"),
+        (spawn(vehicle_ids=["1"]), "vehicle_ids ['1']"),
+        (spawn(vehicle_ids=[1, 1]), "distinct"),
+        (spawn(vehicle_ids=[]), "non-empty"),
+        (spawn(vehicle_ids=[10**400]), "vehicle_ids"),
+        (spawn(namespace="bad ns; rm -rf /"), "namespace"),
+        (spawn(namespace=7), "namespace 7"),
+        (spawn(scenario="- a\n- b\n"), "not a YAML mapping"),
+        (spawn(scenario=""), "scenario: must be"),
+        (spawn(scenario=BOMB), "scenario"),  # a million nodes through aliases
+        (spawn(scenario="x" * proto.MAX_SCENARIO_CHARS + "x"), "scenario: must be"),
+    ],
+)
+def test_a_malformed_or_forbidden_request_is_refused_with_one_line(text, says):
+    with pytest.raises(proto.Refused) as err:
+        proto.parse(text)
+    assert says in str(err.value) and "\n" not in str(err.value) and len(str(err.value)) < 400
+
+
+def test_a_good_request_is_parsed_exactly():
+    req = proto.parse(spawn(namespace="p1", vehicle_ids=[3, 1]))
+    assert req == proto.Request("spawn", "r1", (3, 1), "/p1", SCENARIO)
+    assert proto.parse('{"op": "stop", "run": "a.b-c_1"}') == proto.Request("stop", "a.b-c_1")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(st.text(max_size=300), st.binary(max_size=50).map(lambda b: b.decode("latin-1")), st.none()))
+def test_any_text_is_answered_and_counted_never_raised(tmp_path_factory, text):
+    agent = Agent("fuzz", [], {})
+    try:
+        answer = agent.handle(text)
+        assert answer["ok"] is False and "\n" not in answer["error"]
+        assert agent.refused == 1 and agent.runs == {}
+    finally:
+        agent.close()
+
+
+def test_host_names_and_hosts_files_are_checked(tmp_path):
+    from platoon_ros.ros import hosts
+
+    assert hosts.parse_hosts("a, b2") == ["a", "b2"]
+    for bad in ("a,a", "", "a,1x", "a;b"):
+        with pytest.raises(hosts.HostsError):
+            hosts.parse_hosts(bad)
+    f = tmp_path / "hosts.yaml"
+    f.write_text("car1: [1, 2, 3]\ncar2: [4]\n")
+    assert hosts.read_hosts_file(str(f), 4) == {"car1": [1, 2, 3], "car2": [4]}
+    assert hosts.place([[1, 2], [3, 4]], {"car1": [1, 2, 3], "car2": [4]}) == [
+        ("car1", [1, 2]),
+        ("car1", [3]),
+        ("car2", [4]),
+    ]
+    assert hosts.place([[1], [2], [3]], ["a", "b"]) == [("a", [1]), ("b", [2]), ("a", [3])]
+    for text in ("car1: [1, 2]\n", "car1: [1, 2, 3, 4, 4]\n", "car1: [1, 2, 3, 5]\n", "- car1\n", "car 1: [1,2,3,4]\n"):
+        f.write_text(text)
+        with pytest.raises(hosts.HostsError):
+            hosts.read_hosts_file(str(f), 4)
+
+
+def test_run_refuses_bad_host_options_with_one_line_and_status_2(tmp_path):
+    scenario = str(CONFIG / "ring_povm.yaml")
+    for extra, says in (
+        (["--hosts", "a,a"], "--hosts"),
+        (["--hosts", "a", "--supervise"], "--supervise"),
+        (["--launch-prefix", "ip 'netns"], "--launch-prefix"),
+        (["--hosts-file", str(tmp_path / "none.yaml")], "--hosts-file"),
+    ):
+        r = platoon_cli("run", scenario, "--out", str(tmp_path / "bag"), *extra)
+        assert r.returncode == 2, (extra, r.stderr)
+        assert says in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not (tmp_path / "bag").exists()
+    r = platoon_cli("host", "--name", "9x")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+# --- the agent as a process, on a real ROS service on loopback -----------------------------
+
+
+@pytest.fixture
+def lease():
+    from platoon_ros.ros import domain
+
+    with domain.acquire() as held:
+        yield held
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return "State:\tZ" not in Path(f"/proc/{pid}/status").read_text()
+
+
+def await_true(condition, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.05)
+
+
+@pytest.fixture
+def agent_proc(lease, tmp_path):
+    from platoon_ros.ros import domain
+
+    env = domain.ros_environment(lease.domain_id)
+    log = tmp_path / "agent.log"
+    p = subprocess.Popen(
+        [str(VENV_BIN / "platoon"), "host", "--name", "t1", "--lease", "2"],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=log.open("w"),
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        yield p, log, env
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+
+
+def raw_call(remote, names: list[str]) -> dict:
+    req = remote.srv_type.Request()
+    req.names = names
+    future = remote._client("t1").call_async(req)
+    remote.executor.spin_until_future_complete(future, timeout_sec=20)
+    assert future.done(), "the agent did not answer"
+    return remote._answer(future)
+
+
+def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent_proc):
+    from platoon_ros.ros.hosts import RemoteVehicles
+    from platoon_ros.scenario import dump, load_scenario
+
+    p, log, env = agent_proc
+    remote = RemoteVehicles(env, "run1")
+    try:
+        remote.wait_ready(["t1"])
+        bad = [
+            ["{not json"],
+            [json.dumps({"op": "spawn", "run": "run1", "argv": ["/bin/sh"]})],
+            ["a", "b"],  # not exactly one string
+            [spawn(run="run1", vehicle_ids=[-1])],
+            [json.dumps({"op": "status", "run": "nope"})],
+        ]
+        for n, names in enumerate(bad, 1):
+            answer = raw_call(remote, names)
+            assert answer["ok"] is False and "\n" not in answer["error"], answer
+        refusals = [line for line in log.read_text().splitlines() if "refused a request" in line]
+        assert len(refusals) == len(bad) and f"({len(bad)} so far)" in refusals[-1], refusals
+        assert p.poll() is None
+        # a good spawn still works: a real vehicle process, of a real scenario
+        text = dump(load_scenario(CONFIG / "ring_povm.yaml", ["vehicles.count=2", "road.length=44"]))
+        first = remote.spawn("t1", [1, 2], "/", text)
+        assert alive(first)
+        assert raw_call(remote, [json.dumps({"op": "status", "run": "run1"})]) == {
+            "ok": True,
+            "processes": {str(first): None},
+        }
+        # the requester vanishes (no status for the 2 s lease): the agent stops the child
+        await_true(lambda: "not heard for 2 s" in log.read_text(), 20, "the agent did not end the lease")
+        # the vehicle node exits 0 on the SIGTERM it is sent
+        assert f"run run1 stopped (its requester was not heard for 2 s): exit statuses {{{first}: 0}}" in (
+            log.read_text()
+        )
+        assert not alive(first)
+        # the agent stopped by SIGTERM: its child goes with it, and it exits 0
+        remote2 = RemoteVehicles(env, "run2")
+        try:
+            remote2.wait_ready(["t1"])
+            second = remote2.spawn("t1", [1, 2], "/", text)
+            assert alive(second)
+        finally:
+            remote2.close()
+    finally:
+        remote.close()
+    os.kill(p.pid, signal.SIGTERM)
+    assert p.wait(timeout=30) == 0
+    assert not alive(second)
