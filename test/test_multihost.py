@@ -304,6 +304,7 @@ def test_the_lab_never_touches_the_root_namespace_and_cleans_up_on_failure(can_n
     assert not {ns for ns in netns.namespaces() if ns.startswith(tag)}
 
 
+@pytest.mark.slow  # about 35 s: a 600-step run that ends with four vehicles held
 def test_a_host_killed_mid_run_falls_under_the_fault_policy_and_leaves_nothing_behind(
     shared_lease, lab, procs, tmp_path
 ):
