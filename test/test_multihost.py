@@ -262,6 +262,9 @@ def test_world_and_vehicles_on_separate_hosts_equal_the_engine(shared_lease, lab
     # the broadcasts went over the network: every host sent on its veth; host 0 runs nothing but
     # the world, there by --launch-prefix alone
     assert all(lb.tx_bytes(h) > 0 for h in lb.hosts)
+    # about 1 MB from the world's host; without the prefix (the world beside the launcher) it sends
+    # only the kernel's own few hundred bytes
+    assert lb.tx_bytes(lb.hosts[0]) > 100_000
 
 
 def test_netem_delay_and_loss_on_every_veth_leave_a_lockstep_run_equal_to_its_twin(shared_lease, lab, procs, tmp_path):
