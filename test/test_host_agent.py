@@ -227,3 +227,51 @@ def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent
     os.kill(p.pid, signal.SIGTERM)
     assert p.wait(timeout=30) == 0
     assert not alive(second)
+
+
+def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(tmp_path):
+    """The agent's own --launch-prefix wraps what it starts: here `sh -c 'exit 3'`, so each vehicle
+    process "fails" at once with status 3. The run (on loopback) ends at once: exit 1, one line that
+    names the vehicles, the pid and the host; the bag is finalized by the world."""
+    from platoon_ros.ros import domain
+
+    with domain.acquire(namespace="/host_agent_test") as held:  # shared with the run's namespace
+        env = domain.ros_environment(held.domain_id)
+        log = tmp_path / "agent.log"
+        agent = subprocess.Popen(
+            [str(VENV_BIN / "platoon"), "host", "--name", "t2", "--launch-prefix", "sh -c 'exit 3'"],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=log.open("w"),
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        try:
+            r = platoon_cli(
+                "run",
+                str(CONFIG / "ring_povm.yaml"),
+                "--duration",
+                "1",
+                "--out",
+                str(tmp_path / "bag"),
+                "--hosts",
+                "t2",
+                "--vehicles-per-process",
+                "6",
+                "--domain-id",
+                str(held.domain_id),
+                "--namespace",
+                "p",
+                timeout=120,
+                env=env,
+            )
+            assert r.returncode == 1, r.stderr
+            fail = [line for line in r.stderr.splitlines() if "exited with status 3 during the run" in line]
+            assert fail and "on host t2)" in fail[0] and "vehicle(s) [1, 2, 3, 4, 5, 6]" in fail[0] + r.stderr, r.stderr
+            assert (tmp_path / "bag" / "metadata.yaml").exists()
+            await_true(lambda: "exit statuses" in log.read_text(), 30, "the agent did not report the stop")
+            assert "exit statuses {" in log.read_text() and ": 3" in log.read_text()
+            assert agent.poll() is None
+        finally:
+            os.killpg(agent.pid, signal.SIGTERM)
+            agent.wait(timeout=30)

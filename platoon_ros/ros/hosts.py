@@ -209,7 +209,8 @@ class RemoteVehicles:
 
     def failure(self, key: tuple[str, int], code: int) -> str:
         host, pid = key
-        return f"the process of vehicle(s) {self.procs[key]} (pid {pid} on host {host}) exited with status {code}"
+        ids = self.procs[key]
+        return f"the process of vehicle(s) {ids} (pid {pid} on host {host}) exited with status {code} during the run"
 
     def stop(self) -> list[str]:
         """Tell every reachable agent to stop this run (it reaps its children); the hosts that did not confirm."""
