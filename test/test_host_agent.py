@@ -275,3 +275,45 @@ def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(t
         finally:
             os.killpg(agent.pid, signal.SIGTERM)
             agent.wait(timeout=30)
+
+
+def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the_bag(tmp_path):
+    """SIGINT to `platoon run --hosts` mid-run: exit 130, the bag finalized, the agent told to stop
+    the run, and every vehicle process it started gone (by pid); the agent serves on."""
+    from platoon_ros import bag
+    from platoon_ros.ros import domain
+
+    with domain.acquire(namespace="/host_agent_test") as held:
+        env = domain.ros_environment(held.domain_id)
+        log = tmp_path / "agent.log"
+        agent = subprocess.Popen(
+            [str(VENV_BIN / "platoon"), "host", "--name", "t3"],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=log.open("w"),
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        err = tmp_path / "run.err"
+        argv = [str(VENV_BIN / "platoon"), "run", str(CONFIG / "ring_povm.yaml"), "--duration", "600"]
+        argv += ["--out", str(tmp_path / "bag"), "--hosts", "t3", "--vehicles-per-process", "6"]
+        argv += ["--domain-id", str(held.domain_id), "--namespace", "q"]
+        run = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err.open("w"))
+        try:
+            await_true(lambda: "graph complete" in err.read_text() or run.poll() is not None, 120, "no graph")
+            assert run.poll() is None, err.read_text()
+            pids = [int(line.rsplit(" ", 1)[1]) for line in log.read_text().splitlines() if "started as pid" in line]
+            assert len(pids) == 2 and all(alive(p) for p in pids)
+            run.send_signal(signal.SIGINT)
+            assert run.wait(timeout=60) == 130, err.read_text()
+            assert not [p for p in pids if alive(p)]
+            assert "stopped (asked)" in log.read_text()
+            recorded = bag.read_run(tmp_path / "bag")
+            assert recorded.complete and len(recorded.step) >= 1
+            assert agent.poll() is None
+        finally:
+            if run.poll() is None:
+                run.kill()
+                run.wait()
+            os.killpg(agent.pid, signal.SIGTERM)
+            agent.wait(timeout=30)

@@ -96,7 +96,12 @@ class RemoteVehicles:
                 os.environ[key] = env[key]
         self.run_id = run_id
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]))
+        from rclpy.signals import SignalHandlerOptions
+
+        # no rclpy signal handlers: SIGINT/SIGTERM stay the launcher's, which passes them on
+        rclpy.init(
+            context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]), signal_handler_options=SignalHandlerOptions.NO
+        )
         self.node = rclpy.create_node(f"platoon_run_{os.getpid()}", context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
