@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -229,6 +230,7 @@ def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent
     assert not alive(second)
 
 
+@pytest.mark.slow  # a ROS run with an agent: about 20 s
 def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(tmp_path):
     """The agent's own --launch-prefix wraps what it starts: here `sh -c 'exit 3'`, so each vehicle
     process "fails" at once with status 3. The run (on loopback) ends at once: exit 1, one line that
@@ -277,6 +279,7 @@ def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(t
             agent.wait(timeout=30)
 
 
+@pytest.mark.slow  # a ROS run with an agent: about 20 s
 def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the_bag(tmp_path):
     """SIGINT to `platoon run --hosts` mid-run: exit 130, the bag finalized, the agent told to stop
     the run, and every vehicle process it started gone (by pid); the agent serves on."""
@@ -300,7 +303,8 @@ def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the
         argv += ["--domain-id", str(held.domain_id), "--namespace", "q"]
         run = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err.open("w"))
         try:
-            await_true(lambda: "graph complete" in err.read_text() or run.poll() is not None, 120, "no graph")
+            stepping = re.compile(r"\[world\] t = .* step [1-9]")  # a progress line past step 0
+            await_true(lambda: stepping.search(err.read_text()) or run.poll() is not None, 120, "no step")
             assert run.poll() is None, err.read_text()
             pids = [int(line.rsplit(" ", 1)[1]) for line in log.read_text().splitlines() if "started as pid" in line]
             assert len(pids) == 2 and all(alive(p) for p in pids)
