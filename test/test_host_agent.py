@@ -46,6 +46,8 @@ def spawn(**changes) -> str:
         (spawn(scenario=...), "missing key(s) ['scenario']"),
         (spawn(run="../../etc"), "run '../../etc'"),
         (spawn(run=""), "run ''"),
+        (spawn(run=".."), "run '..'"),
+        (spawn(run="."), "run '.'"),
         (spawn(vehicle_ids=[0]), "vehicle_ids [0]"),
         (spawn(vehicle_ids=[True]), "vehicle_ids [True]"),
         (spawn(vehicle_ids=["1"]), "vehicle_ids ['1']"),

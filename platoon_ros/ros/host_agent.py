@@ -64,6 +64,9 @@ class Agent:
             self.refused += 1
             self.log(f"refused a request ({self.refused} so far): {err}")
             return {"ok": False, "error": str(err)}
+        except OSError as err:  # this machine's fault (a full disk, no processes left), not the request's
+            self.log(f"could not serve a request: {err}")
+            return {"ok": False, "error": f"host {self.name}: {err}"}
 
     def _do(self, req: proto.Request) -> dict:
         run = self.runs.get(req.run)

@@ -22,7 +22,7 @@ from platoon_ros.errors import InputError, show
 # The agent's service: /platoon_host/<name>, a name of letters, digits and '_' (a ROS name token).
 SERVICE_PREFIX = "/platoon_host/"
 NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
-RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+RUN_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # also a directory name: never "." or ".."
 MAX_REQUEST_CHARS = 1 << 20  # a scenario is at most untrusted.MAX_FILE_BYTES; this bounds the envelope
 MAX_SCENARIO_CHARS = (1 << 20) - 4096
 MAX_VEHICLE_ID = 1000  # scenario.MAX_VEHICLES
@@ -82,7 +82,7 @@ def parse(text: object) -> Request:
         raise Refused(f"op {op}: " + (f"unknown key(s) {show(extra)}" if extra else f"missing key(s) {missing}"))
     run = obj["run"]
     if not isinstance(run, str) or not RUN_ID.fullmatch(run):
-        raise Refused(f"run {show(run)}: must be 1..64 letters, digits, '_', '.' or '-'")
+        raise Refused(f"run {show(run)}: must be a letter or digit, then up to 63 letters, digits, '_', '.' or '-'")
     if op != "spawn":
         return Request(op, run)
     ids = obj["vehicle_ids"]

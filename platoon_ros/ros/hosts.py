@@ -253,7 +253,7 @@ def start_remote(
     import socket
     import uuid
 
-    run_id = f"{socket.gethostname()[:20]}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    run_id = f"run-{socket.gethostname()[:20]}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     run_id = "".join(c if c.isalnum() or c in "_.-" else "_" for c in run_id)
     launch.remote = remote = RemoteVehicles(launch.env, run_id)
     placed = place(groups, hosts)
