@@ -16,6 +16,7 @@ import reprlib
 from typing import Any
 
 SHOW_CHARS = 80
+SHOW_IDS = 8  # ids listed in a message about many vehicles before it summarises
 
 _repr = reprlib.Repr()
 _repr.maxlevel, _repr.maxlist, _repr.maxdict, _repr.maxtuple, _repr.maxset = 3, 6, 6, 6, 6
@@ -42,3 +43,13 @@ def show(value: Any, limit: int = SHOW_CHARS) -> str:
             else f"<{type(value).__name__}>"
         )
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def show_ids(ids: Any, first: int = SHOW_IDS) -> str:
+    """Vehicle ids for a message: ``[1, 2, 3]`` when there are at most ``first``, else the first
+    ``first`` and the count, ``[1, 2, 3, 4, 5, 6, 7, 8, ...] (1000 in all)``, so a message about
+    a thousand vehicles stays one short line."""
+    ids = list(ids)
+    if len(ids) <= first:
+        return "[" + ", ".join(str(i) for i in ids) + "]"
+    return "[" + ", ".join(str(i) for i in ids[:first]) + f", ...] ({len(ids)} in all)"

@@ -225,9 +225,14 @@ def test_tovm_graph_with_vehicles_grouped(live):
         "/vehicle_11/ego_state",
         "/vehicle_12/position",
     }
-    code, _ = run.finish()
+    code, stdout = run.finish()
     assert code == 0, run.stderr()
     assert_equals_engine(run.out, load_scenario(RING, ["model.type=tovm", "model.b=0.4", "simulation.duration=2"]))
+    # lockstep: every vehicle's answer to every step is taken, each with its latency
+    custom = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert custom["held_commands"] == "0" and custom["command_latency_count"] == str(12 * 21)
+    assert 0 < float(custom["command_latency_p50_ms"]) <= float(custom["command_latency_max_ms"])
+    assert "command latency p50 " in stdout
 
 
 def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
@@ -357,6 +362,18 @@ def test_realtime_mode_applies_commands_or_holds_the_last(live, tmp_path):
     rec = bag.read_run(run.out)
     assert len(rec.step) == 21
     held = [(e["step"], e["vehicle_id"]) for e in rec.events if e["kind"] == "command_held"]
+    # the held count and the command latency, in the bag's custom_data and the summary line
+    custom = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert int(custom["held_commands"]) == len(held)
+    late = int(custom["late_commands"])
+    # every command taken during the run has a latency: the 12 x 21 answers less the held ones,
+    # plus those that came late (a held command that came in a later step)
+    assert int(custom["command_latency_count"]) == 12 * 21 - len(held) + late
+    p50, p99, top = (float(custom[f"command_latency_{k}_ms"]) for k in ("p50", "p99", "max"))
+    assert 0 < p50 <= p99 <= top
+    if not late:  # an answer in time comes before its step's wall-clock end, dt after the step began
+        assert top < 100.0
+    assert f"command latency p50 {p50:.3f} / p99 {p99:.3f} / max {top:.3f} ms" in stdout
     if not held:
         # --time-mode changes the launch, not the stored scenario
         assert_equals_engine(run.out, load_scenario(RING, ["simulation.duration=2"]))
@@ -446,6 +463,27 @@ def test_nodes_run_by_hand_one_terminal_each(tmp_path):
                     p.kill()
                     p.wait()
     assert_equals_engine(out, s)
+
+
+def test_a_graph_that_does_not_complete_names_a_count_and_the_first_ids(tmp_path):
+    """The world alone, 20 vehicles and no vehicle node: the one-line failure summarises the
+    missing vehicles (the first 8 ids and the count), once per kind of missing endpoint."""
+    from platoon_ros.ros import domain
+    from platoon_ros.scenario import dump
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(dump(load_scenario(RING, ["vehicles.count=20", "road.length=440"])))
+    argv = [VENV_BIN / "world_node", "--ros-args", "-p", f"scenario_file:={scenario}", "-p", "graph_timeout:=1.0"]
+    with domain.acquire() as lease:
+        env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        proc = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    many = "[1, 2, 3, 4, 5, 6, 7, 8, ...] (20 in all)"
+    assert lines == [
+        "world_node: failed: the graph did not complete within 1 s: "
+        f"no ego_state subscriber for vehicle(s) {many}, no cmd publisher for vehicle(s) {many}"
+    ], proc.stderr
 
 
 @pytest.mark.parametrize(

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from platoon_ros.errors import InputError
+from platoon_ros.errors import InputError, show_ids
 from platoon_ros.ros import domain as domains
 from platoon_ros.ros.interface import WORLD_NODE, namespace_of, namespace_problem, resolve
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
@@ -141,7 +141,8 @@ class Run:
     def failure(self) -> str:
         """The one-line reason of ``failed``."""
         pid, status = self.failed
-        return f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} during the run"
+        ids = show_ids(self.groups[pid])
+        return f"the process of vehicle(s) {ids} (pid {pid}) exited with status {status} during the run"
 
     def stop_for_failure(self, pid: int, status: int) -> None:
         """A vehicle process failed: tell the world why (it records that as the run's status), then stop it."""
@@ -169,7 +170,8 @@ class Run:
         self.restarts.append((ids, pid, -old.returncode, proc.pid))
         self.write_pids()
         print(
-            f"[launcher] vehicle(s) {ids}: process {pid} died by signal {-old.returncode}; restarted as pid {proc.pid}",
+            f"[launcher] vehicle(s) {show_ids(ids)}: process {pid} died by signal {-old.returncode}; "
+            f"restarted as pid {proc.pid}",
             file=sys.stderr,
             flush=True,
         )
@@ -227,7 +229,7 @@ def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
     if kills and vehicles_per_process > 1:
         ids = next(g for g in vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process) if kills[0] in g)
         raise LaunchError(
-            f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {ids} (one process): "
+            f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {show_ids(ids)} (one process): "
             f"use --vehicles-per-process 1"
         )
 
@@ -439,11 +441,11 @@ def _report(
             + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
             + "; reactions: "
             + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
-            + (f"; dead vehicle(s) {summary['dead_vehicles']}" if summary.get("dead_vehicles") else "")
+            + (f"; dead vehicle(s) {show_ids(summary['dead_vehicles'])}" if summary.get("dead_vehicles") else "")
             + (f"; {summary['ignored_commands']} command(s) ignored" if summary.get("ignored_commands") else "")
         )
     for ids, old, sig, new in launch.restarts:
-        print(f"  restarted: vehicle(s) {ids}, pid {old} (signal {sig}) -> pid {new}")
+        print(f"  restarted: vehicle(s) {show_ids(ids)}, pid {old} (signal {sig}) -> pid {new}")
     if summary.get("bag"):
         print(f"  bag: {summary['bag']} (status {status})")
     if status not in ("ok", "faults"):
@@ -467,9 +469,17 @@ def _steps_line(summary: dict, wall: float) -> str:
         f"{summary['states_published']} states published; "
         f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
         + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
+        + _latency_text(summary.get("command_latency"))
         + (
             f"; {summary['states_in_bag']} states in the bag"
             if summary.get("bag") and summary.get("states_in_bag", done) != done
             else ""
         )
     )
+
+
+def _latency_text(latency: dict | None) -> str:
+    """``; command latency p50 0.412 / p99 1.031 / max 2.807 ms`` from the summary, or ""."""
+    if not isinstance(latency, dict) or latency.get("max_ms") is None:
+        return ""
+    return "; command latency p50 {p50_ms:.3f} / p99 {p99_ms:.3f} / max {max_ms:.3f} ms".format(**latency)

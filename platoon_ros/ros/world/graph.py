@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 from platoon_ros import cdr
+from platoon_ros.errors import show_ids
 from platoon_ros.ros.interface import node_of
 from platoon_ros.ros.runtime import POLL_NS
 from platoon_ros.ros.world.outcome import OBSERVER_ACK_S, Interrupted, RunFailed
@@ -47,9 +48,12 @@ class GraphWaits:
         ego = [i for i, p in enumerate(self.pub_ego, 1) if p.get_subscription_count() < 1]
         cmd = [i for i, s in enumerate(self.sub_cmd, 1) if s.get_publisher_count() < 1]
         unbound = [i + 1 for i in range(self.n) if self.cmd_gid[i] is None and i + 1 not in ego + cmd]
-        return f"no ego_state subscriber for vehicle(s) {ego or '-'}, no cmd publisher for vehicle(s) {cmd or '-'}" + (
+        return (
+            f"no ego_state subscriber for vehicle(s) {show_ids(ego) if ego else '-'}, "
+            f"no cmd publisher for vehicle(s) {show_ids(cmd) if cmd else '-'}"
+        ) + (
             f", no single node that both publishes vehicle_<i>/cmd and subscribes to vehicle_<i>/ego_state "
-            f"for vehicle(s) {unbound}"
+            f"for vehicle(s) {show_ids(unbound)}"
             if unbound
             else ""
         )

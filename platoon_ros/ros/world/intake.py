@@ -105,8 +105,11 @@ class WorldIntake:
                 self.cmd[j, i] = a
                 have[i] = True
                 self._got += 1
+                self.latency.add(now - self.ego_sent[i])
             elif j >= 0 and step < j:
                 self.late_commands += 1
+                if step >= 0:
+                    self.latency.add(now - self.step_sent[step])
 
     def _refuse_acceleration(self, j: int, i: int, step: int, a: float, gid: bytes, have) -> None:
         """A command of vehicle i+1's own node whose acceleration is not finite or beyond

@@ -11,6 +11,7 @@ import signal
 import time
 from pathlib import Path
 
+from platoon_ros.errors import show_ids
 from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE, node_of
 from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
 
@@ -212,7 +213,7 @@ class Liveness:
                 vid,
                 float(pid),
                 f"vehicle {vid}'s process {pid} is silent but "
-                f"also runs vehicle(s) {others}: not killed, so not restarted",
+                f"also runs vehicle(s) {show_ids(others)}: not killed, so not restarted",
             )
             return
         self._sigkill(i, pid)

@@ -57,6 +57,7 @@ from platoon_ros.ros.world import sumo_world
 from platoon_ros.ros.world.collect import Collection
 from platoon_ros.ros.world.graph import GraphWaits
 from platoon_ros.ros.world.intake import DISTURB_TOPIC, WorldIntake, intake_qos  # noqa: F401
+from platoon_ros.ros.world.latency import CommandLatency
 from platoon_ros.ros.world.liveness import Liveness
 from platoon_ros.ros.world.outcome import (
     EXIT_FAILED,
@@ -155,6 +156,9 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         self.last_cmd = np.zeros(n)
         self.held_commands = 0
         self.late_commands = 0
+        self.latency = CommandLatency((self.steps + 1) * n)
+        self.ego_sent = [0.0] * n  # monotonic time of each vehicle's ego state of the current step
+        self.step_sent = np.zeros(self.steps + 1)  # ... of a step's first ego state (for late commands)
         self.states_published = 0
         self.events: list[tuple[int, str, int, int]] = []  # (step, kind, vehicle, category)
         self.step_done = -1
@@ -266,8 +270,12 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
             publish(data)
             broadcasts.append((self.pos_topics[k], data))
         # the ego states last: a vehicle woken by its ego state mostly holds its inputs already
+        sent, mono = self.ego_sent, time.monotonic
+        self.step_sent[j] = mono()
         for i, publish in enumerate(self.raw_ego):
-            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], commanded[i], j))
+            data = encode(t_ns, i + 1, x[i], v[i], applied[i], commanded[i], j)
+            sent[i] = mono()
+            publish(data)
         bag = self.bag
         if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add

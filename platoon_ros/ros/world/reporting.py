@@ -75,6 +75,7 @@ class Reporting:
             "events": len(self.events),
             "held_commands": self.held_commands,
             "late_commands": self.late_commands,
+            "command_latency": self.latency.summary(),
             "faults": self._counts(FAULT),
             "reactions": self._counts(REACTION),
             "dead_vehicles": [i + 1 for i in range(self.n) if self.dead[i]],
@@ -108,6 +109,8 @@ class Reporting:
                 "states_published": str(self.states_published),
                 "steps_done": str(done),
                 "held_commands": str(self.held_commands),
+                "late_commands": str(self.late_commands),
+                **self.latency.custom_data(),
                 "faults": json.dumps(self._counts(FAULT)),
             }
         )
