@@ -44,6 +44,15 @@ class BagError(InputError):
     ``str(err)`` is a one-line explanation."""
 
 
+# libyaml's dumper where PyYAML has it: the same YAML (long strings fold at other places) in about
+# a seventh of the time; the metadata of a 1000-vehicle run (3005 topics) took 5 s with the pure one
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+def _dump_yaml(value: object) -> str:
+    return yaml.dump(value, Dumper=_DUMPER, sort_keys=False)
+
+
 @dataclass(frozen=True)
 class Qos:
     """The offered QoS recorded for a topic (rosbag2 metadata v9 fields)."""
@@ -138,6 +147,7 @@ class BagWriter:
         self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
+        self._qos_text: dict[Qos, str] = {}
         self._topics: dict[str, dict] = {}
         self._counts: dict[str, int] = {}
         self.durable: dict[str, int] = {}  # per topic: messages in chunks handed to the OS
@@ -175,7 +185,9 @@ class BagWriter:
                     name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode()
                 )
             )
-        qos_text = yaml.safe_dump([qos.as_dict()], sort_keys=False)
+        qos_text = self._qos_text.get(qos)
+        if qos_text is None:  # one YAML text per profile: a run has 3N + 5 topics and 3 profiles
+            qos_text = self._qos_text[qos] = _dump_yaml([qos.as_dict()])
         self._channels[topic] = self._guard(
             lambda: self._writer.register_channel(
                 topic=topic,
@@ -306,7 +318,7 @@ class BagWriter:
             "custom_data": custom_data,
             "ros_distro": "kilted",
         }
-        text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
+        text = _dump_yaml({"rosbag2_bagfile_information": info})
         tmp = self.directory / "metadata.yaml.tmp"
         try:
             tmp.write_text(text)
