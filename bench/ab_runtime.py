@@ -22,6 +22,7 @@ import json
 import os
 import re
 import resource
+import shlex
 import statistics
 import subprocess
 import sys
@@ -32,6 +33,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 PLATOON = Path(sys.executable).with_name("platoon")
+PRIVATE_VARS = ("PYTHONPATH", "LD_LIBRARY_PATH", "AMENT_PREFIX_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE")
 STEPS_LINE = re.compile(r"(\d+)/(\d+) steps in ([\d.]+) s")
 
 
@@ -50,26 +52,22 @@ def export(commit: str, into: Path) -> Path:
 
 
 def side_env(tree: Path, build: Path | None) -> dict[str, str]:
-    """The environment of one side: its tree first on PYTHONPATH; with ``build``, a private
-    ``platoon_msgs`` (its site-packages, libraries and ament prefix); without, none of this
-    checkout's private build leaks in."""
-    env = dict(os.environ)
-    private = str(REPO / "build" / "prefix")
-
-    def clean(name: str) -> list[str]:
-        return [p for p in env.get(name, "").split(":") if p and not p.startswith(private)]
-
-    py, ld, ament = [str(tree)], clean("LD_LIBRARY_PATH"), clean("AMENT_PREFIX_PATH")
+    """The environment of one side: its tree first on PYTHONPATH. Without ``build``, the venv's
+    own ``platoon_msgs`` (its bootstrap sets the library paths, so none of a private build leaks
+    in); with it, the environment its ``env.sh`` (next to the prefix) sets, and the tree before
+    its site-packages."""
+    base = {k: v for k, v in os.environ.items() if k not in PRIVATE_VARS}
     if build is not None:
-        py.append(str(build / "lib" / "python3.11" / "site-packages"))
-        ld.insert(0, str(build / "lib"))
-        ament.insert(0, str(build))
-    env["PYTHONPATH"] = ":".join(py)
-    env["LD_LIBRARY_PATH"] = ":".join(ld)
-    env["AMENT_PREFIX_PATH"] = ":".join(ament)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_DOMAIN_ID", None)  # each run takes a free domain from the allocator and locks it
-    return env
+        script = build.parent / "env.sh"
+        dump = subprocess.run(
+            ["bash", "-c", f". {shlex.quote(str(script))} && env -0"], env=base, capture_output=True, check=True
+        )
+        base = dict(item.split("=", 1) for item in dump.stdout.decode().split("\0") if "=" in item)
+    site = [p for p in base.get("PYTHONPATH", "").split(":") if build is not None and p.startswith(str(build))]
+    base["PYTHONPATH"] = ":".join([str(tree), *site])
+    base["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    base.pop("ROS_DOMAIN_ID", None)  # each run takes a free domain from the allocator and locks it
+    return base
 
 
 def one_run(tree: Path, env: dict, count: int, per_process: int, steps: int, out: Path) -> dict:
@@ -97,7 +95,8 @@ def one_run(tree: Path, env: dict, count: int, per_process: int, steps: int, out
     ]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
-    proc = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=1800)
+    # cwd: the node processes start with ``python -m``, which puts the working directory first on sys.path
+    proc = subprocess.run(argv, env=env, cwd=tree, capture_output=True, text=True, timeout=1800)
     wall = time.monotonic() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     m = STEPS_LINE.search(proc.stdout)

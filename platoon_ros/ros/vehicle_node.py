@@ -486,10 +486,14 @@ def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag)
         if pending:
             waiter.wait(5_000_000)
     running = len(controllers)
+    next_tick = 0.0
     while running and not stop.stopped:
         ready = waiter.wait(POLL_NS)
-        for c in controllers:
-            c.tick()
+        now = time.monotonic()
+        if now >= next_tick:  # one clock read per wake-up, not one tick per hosted vehicle
+            next_tick = now + intake.TICK_S
+            for c in controllers:
+                c.tick()
         for sub in ready:
             c, k = route[sub]
             c.take(sub, k)
