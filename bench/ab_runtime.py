@@ -118,6 +118,7 @@ def main() -> None:
         default=REPO / "build" / "prefix" if (REPO / "build" / "prefix").is_dir() else None,
         help="a private platoon_msgs prefix for B (default: build/prefix if present)",
     )
+    ap.add_argument("--a-build", type=Path, default=None, help="a private platoon_msgs prefix for A (default: none)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=1000, help="steps per run (dt 0.1)")
     ap.add_argument("--config", action="append", default=None, metavar="NxK")
@@ -128,7 +129,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="platoon_ab-") as tmp_name:
         tmp = Path(tmp_name)
         trees = {"A": export(args.a, tmp), "B": export(args.b, tmp)}
-        envs = {"A": side_env(trees["A"], None), "B": side_env(trees["B"], args.b_build)}
+        envs = {"A": side_env(trees["A"], args.a_build), "B": side_env(trees["B"], args.b_build)}
         print(f"A = {args.a} ({trees['A'].name}), B = {args.b} ({trees['B'].name}); load {os.getloadavg()}")
         for count, per in configs:
             key = f"N={count}, {per} per process"
