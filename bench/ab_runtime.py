@@ -121,6 +121,13 @@ def main() -> None:
     ap.add_argument("--a-build", type=Path, default=None, help="a private platoon_msgs prefix for A (default: none)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=1000, help="steps per run (dt 0.1)")
+    ap.add_argument(
+        "--short",
+        type=int,
+        default=0,
+        help="also run this many steps after each long run: CPU per step = CPU difference / step difference "
+        "(start-up cancels); 0: no short runs",
+    )
     ap.add_argument("--config", action="append", default=None, metavar="NxK")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
@@ -137,11 +144,26 @@ def main() -> None:
             for r in range(args.repeats):
                 for side in ("A", "B") if r % 2 == 0 else ("B", "A"):  # alternate who goes first
                     out = tmp / f"bag-{side}-{count}-{per}-{r}"
-                    runs[side].append(one_run(trees[side], envs[side], count, per, args.steps, out))
+                    got = one_run(trees[side], envs[side], count, per, args.steps, out)
                     subprocess.run(["rm", "-rf", str(out)], check=False)  # a bag this script wrote
+                    if args.short:
+                        short = one_run(trees[side], envs[side], count, per, args.short, out)
+                        subprocess.run(["rm", "-rf", str(out)], check=False)
+                        got["cpu_ms_per_step"] = (got["cpu_s"] - short["cpu_s"]) / (args.steps - args.short) * 1e3
+                        got["startup_cpu_s"] = short["cpu_s"] - got["cpu_ms_per_step"] / 1e3 * (args.short + 1)
+                    runs[side].append(got)
             row = {side: {k: statistics.median(x[k] for x in runs[side]) for k in runs[side][0]} for side in runs}
             row["ratio_ms_per_step"] = row["B"]["ms_per_step"] / row["A"]["ms_per_step"]
             row["ratio_cpu"] = row["B"]["cpu_s"] / row["A"]["cpu_s"]
+            if args.short:
+                row["ratio_cpu_per_step"] = row["B"]["cpu_ms_per_step"] / row["A"]["cpu_ms_per_step"]
+                print(
+                    f"{key}: CPU per step A {row['A']['cpu_ms_per_step']:.3f} ms,"
+                    f" B {row['B']['cpu_ms_per_step']:.3f} ms,"
+                    f" B/A {row['ratio_cpu_per_step']:.3f}; start-up CPU A {row['A']['startup_cpu_s']:.2f} s,"
+                    f" B {row['B']['startup_cpu_s']:.2f} s",
+                    flush=True,
+                )
             row["samples"] = runs
             results[key] = row
             print(
