@@ -286,7 +286,8 @@ def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, c
     assert code == 1, err
     assert "RuntimeError: vehicle crashed on purpose" in err  # the vehicle's own traceback
     m = re.search(
-        r"^run ring_povm: failed: (the process of vehicle\(s\) \[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12\] "
+        # 12 vehicles in the process: the first 8 ids and the count (errors.show_ids)
+        r"^run ring_povm: failed: (the process of vehicle\(s\) \[1, 2, 3, 4, 5, 6, 7, 8, \.\.\.\] \(12 in all\) "
         r"\(pid \d+\) exited with status 1 during the run)$",
         err,
         re.MULTILINE,
