@@ -326,8 +326,17 @@ class RecordedRun:
     complete: bool = True
 
 
+MAX_BAG_FILES = 100_000  # a split bag's metadata.yaml may list at most this many files
+
+
 def mcap_file(path: str | Path) -> Path:
-    """The MCAP file of a bag directory (or the file itself): a regular file, never a FIFO or
+    """The (first) MCAP file of a bag directory (or the file itself): see :func:`mcap_files`."""
+    return mcap_files(path)[0]
+
+
+def mcap_files(path: str | Path) -> list[Path]:
+    """The MCAP files of a bag directory, in order (several for a split bag, as metadata.yaml's
+    ``relative_file_paths`` lists them), or ``[path]`` for a file: regular files, never a FIFO or
     device (opening one would block or read forever); metadata.yaml is read within
     ``platoon_ros.untrusted``'s bounds."""
     from platoon_ros.errors import InputError
@@ -336,7 +345,7 @@ def mcap_file(path: str | Path) -> Path:
     path = Path(path)
     kind = _file_kind(path)
     if kind == "file":
-        return path
+        return [path]
     if kind is None:
         raise BagError(f"bag {show_path(path)}: no such file or directory")
     if kind != "dir":
@@ -353,23 +362,22 @@ def mcap_file(path: str | Path) -> Path:
         if not isinstance(info, dict) or info.get("storage_identifier") != "mcap":
             storage = info.get("storage_identifier") if isinstance(info, dict) else None
             raise BagError(f"bag {show_path(path)}: storage {show(storage)} is not mcap")
-        if (
-            not isinstance(files, list)
-            or not files
-            or not isinstance(files[0], str)
-            or _file_kind(path / files[0]) != "file"
-        ):
-            raise BagError(
-                f"bag {show_path(path)}: metadata.yaml names {show(files)}, which is not a regular "
-                f"file in the directory"
-            )
-        return path / files[0]
+        if not isinstance(files, list) or not files or len(files) > MAX_BAG_FILES:
+            raise BagError(f"bag {show_path(path)}: metadata.yaml names {show(files)}, not a list of files")
+        for name in files:
+            # a file of the directory itself: a name, never a path that leaves it
+            if not isinstance(name, str) or Path(name).name != name or _file_kind(path / name) != "file":
+                raise BagError(
+                    f"bag {show_path(path)}: metadata.yaml names {show(name)}, which is not a regular "
+                    f"file in the directory"
+                )
+        return [path / name for name in files]
     found = sorted(path.glob("*.mcap"))
     if not found:
         raise BagError(f"bag {show_path(path)}: no metadata.yaml and no .mcap file")
     if _file_kind(found[0]) != "file":
         raise BagError(f"bag {show_path(path)}: {show(found[0].name)} is not a regular file (a FIFO, socket or device)")
-    return found[0]
+    return found[:1]
 
 
 def _file_kind(path: Path) -> str | None:
@@ -419,8 +427,9 @@ class _Scan:
 
     def __init__(self, path: str | Path):
         self.path = path
-        self.file = mcap_file(path)
-        self.size = self.file.stat().st_size
+        self.files = mcap_files(path)
+        self.file = self.files[0]
+        self.size = sum(f.stat().st_size for f in self.files)
         self.schemas: dict[int, str] = {}
         self.channels: dict[int, tuple[str, str]] = {}  # id -> (topic, type), in order of appearance
         self.counts: dict[int, int] = {}
@@ -430,58 +439,76 @@ class _Scan:
         self.problem = "not read yet"
 
     def messages(self, topics: set[str] | None = None, data: bool = True):
-        """Yield (topic, msgtype, log_time_ns, data) of ``topics`` (None: all) in file order."""
+        """Yield (topic, msgtype, log_time_ns, data) of ``topics`` (None: all) in file order,
+        file after file; a split bag is complete when every file is, and reading stops at the
+        first file that is not (the messages after a hole are not the run's)."""
+        ids: dict[str, int] = {}  # topic -> channel id of the whole bag (a split bag's files number their own)
+        self.problem = ""
+        for n, file in enumerate(self.files):
+            yield from self._file_messages(file, n == 0, ids, topics, data)
+            if not self.complete:
+                if len(self.files) > 1:
+                    self.problem = f"{file.name}: {self.problem}"
+                return
+
+    def _file_messages(self, file: Path, first: bool, ids: dict[str, int], topics, data: bool):
         from mcap.exceptions import McapError
         from mcap.records import Channel, Footer, Message, Schema, Statistics
 
         stats = None
         footer = False
-        self.problem = ""
-        with open(self.file, "rb") as stream:
+        schemas: dict[int, str] = {}
+        local: dict[int, int] = {}  # this file's channel id -> the bag's
+        counts: dict[int, int] = {}  # this file's, by the bag's id
+        size = file.stat().st_size
+        with open(file, "rb") as stream:
             try:
                 # no record is larger than the file, so a damaged length cannot ask for gigabytes
                 for record in StreamReader(
-                    _BoundedFile(stream), skip_magic=False, validate_crcs=True, record_size_limit=self.size
+                    _BoundedFile(stream), skip_magic=False, validate_crcs=True, record_size_limit=size
                 ).records:
                     if isinstance(record, Message):
-                        cid = record.channel_id
+                        cid = local[record.channel_id]
                         topic, msgtype = self.channels[cid]
                         self.counts[cid] += 1
+                        counts[cid] = counts.get(cid, 0) + 1
                         t = record.log_time
                         self.start = t if self.start is None or t < self.start else self.start
                         self.end = t if self.end is None or t > self.end else self.end
                         if data and (topics is None or topic in topics):
                             yield topic, msgtype, t, record.data
                     elif isinstance(record, Schema):
-                        self.schemas[record.id] = record.name
+                        schemas[record.id] = record.name
+                        self.schemas.setdefault(record.id, record.name)
                     elif isinstance(record, Channel):
-                        if record.id not in self.channels:
-                            self.channels[record.id] = (record.topic, self.schemas.get(record.schema_id, ""))
-                            self.counts[record.id] = 0
+                        if record.id not in local:
+                            if record.topic not in ids:
+                                cid = record.id if first else max(self.channels, default=-1) + 1
+                                ids[record.topic] = cid
+                                self.channels[cid] = (record.topic, schemas.get(record.schema_id, ""))
+                                self.counts[cid] = 0
+                            local[record.id] = ids[record.topic]
                     elif isinstance(record, Statistics):
                         stats = record
                     elif isinstance(record, Footer):
                         footer = True
             except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as err:
-                if not self.channels and not self.schemas:
+                if first and not self.channels and not self.schemas:
                     raise BagError(
                         f"bag {str(self.path)!r}: not a readable MCAP file, or cut short before its "
                         f"first complete chunk ({type(err).__name__})"
                     ) from None
                 footer = False
-                self.problem = f"unreadable from byte {stream.tell()} of {self.size} ({type(err).__name__})"
-        if (
-            footer
-            and stats is not None
-            and (
-                stats.message_count != sum(self.counts.values())
-                or any(stats.channel_message_counts.get(c, 0) != n for c, n in self.counts.items())
-            )
-        ):
-            footer = False
-            self.problem = (
-                f"the summary counts {stats.message_count} messages, the chunks hold {sum(self.counts.values())}"
-            )
+                self.problem = f"unreadable from byte {stream.tell()} of {size} ({type(err).__name__})"
+        if footer and stats is not None:
+            by_local = {c: counts.get(g, 0) for c, g in local.items()}
+            if stats.message_count != sum(counts.values()) or any(
+                stats.channel_message_counts.get(c, 0) != n for c, n in by_local.items()
+            ):
+                footer = False
+                self.problem = (
+                    f"the summary counts {stats.message_count} messages, the chunks hold {sum(counts.values())}"
+                )
         self.complete = footer
         if not footer and not self.problem:
             self.problem = "no footer"

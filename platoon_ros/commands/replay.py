@@ -1,4 +1,5 @@
-"""``platoon replay BAG [--rate R] [--topics ...] [--loop] [--clock]``: republish a bag (like ros2 bag play)."""
+"""``platoon replay BAG [--rate R] [--topics ...] [--loop] [--clock [HZ]] [--remap OLD:=NEW]
+[--start-offset S]``: republish a bag (like ros2 bag play), pausable."""
 
 from __future__ import annotations
 
@@ -12,13 +13,35 @@ def add_parser(sub) -> None:
         help="republish a bag's messages with their recorded timing (like ros2 bag play)",
         description="Publish every recorded message of BAG, as its serialized bytes, on the ROS 2 "
         "domain (ROS_DOMAIN_ID or --domain-id), with the recorded timing scaled by "
-        "--rate.",
+        "--rate. Space (when stdin is a terminal) or the services ~/pause, ~/resume and "
+        "~/toggle_paused (std_srvs/srv/Trigger) pause and resume it.",
     )
     p.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="speed factor (default: %(default)s)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics (default: all)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until interrupted")
-    p.add_argument("--clock", action="store_true", help="publish /clock with the recorded time")
+    p.add_argument(
+        "--clock",
+        nargs="?",
+        type=float,
+        const=40.0,
+        metavar="HZ",
+        help="publish /clock with the bag's time at HZ (default 40); a bag that has /clock has it replayed instead",
+    )
+    p.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="OLD:=NEW",
+        help="publish the recorded topic OLD as NEW (repeatable)",
+    )
+    p.add_argument(
+        "--start-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="start S seconds of bag time after the first message (default: %(default)s)",
+    )
     p.add_argument(
         "--wait-subscribers",
         type=int,
@@ -39,6 +62,16 @@ def main(args) -> int:
         raise UsageError(f"--rate {args.rate!r}: must be a number > 0")
     if args.wait_subscribers < 0:
         raise UsageError(f"--wait-subscribers {args.wait_subscribers}: must be >= 0")
+    if args.clock is not None and not (math.isfinite(args.clock) and args.clock > 0):
+        raise UsageError(f"--clock {args.clock!r}: must be a rate in Hz > 0")
+    if not (math.isfinite(args.start_offset) and args.start_offset >= 0):
+        raise UsageError(f"--start-offset {args.start_offset!r}: must be a number >= 0")
+    remap = {}
+    for rule in args.remap:
+        old, sep, new = rule.partition(":=")
+        if not sep or not old.startswith("/") or not new.startswith("/") or old in remap:
+            raise UsageError(f"--remap {rule!r}: must be /OLD:=/NEW, each OLD once")
+        remap[old] = new
     check_domain_id(args.domain_id)
     info = bag_info(args.bag)  # a clear error for a missing or unreadable bag, before ROS starts
     if info.message_count == 0:
@@ -51,7 +84,9 @@ def main(args) -> int:
             rate=args.rate,
             topics=args.topics,
             loop=args.loop,
-            clock=args.clock,
+            clock_hz=args.clock,
+            remap=remap,
+            start_offset=args.start_offset,
             wait_subscribers=args.wait_subscribers,
         ),
         args.domain_id,

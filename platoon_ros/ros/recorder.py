@@ -7,6 +7,16 @@ with raw subscriptions (the callback gets the serialized CDR bytes) and hands th
 publishers': transient-local when every publisher offers it (so latched topics such as
 ``/world/scenario`` arrive), best-effort when any publisher is best-effort.
 
+Selection (as ``ros2 bag record``): every topic (``all``), or the named ``topics`` plus those a
+``regex`` matches (``re.search``); ``exclude`` (a regex) removes topics from either. ``/rosout``
+and ``/parameter_events`` are recorded only when named. ``max_bytes`` / ``max_duration`` split
+the bag into several MCAP files (:mod:`platoon_ros.bag_split`).
+
+Stamps: when ``/clock`` has a publisher by the time the first message is written, every message
+is stamped with the latest ``/clock`` received (0 before the first, as a ``use_sim_time`` node
+sees it), so a run's recording is in sim time from 0 like the run's own bag; otherwise (or with
+``wall_time``) with the receive time.
+
 Durability: chunks are small, end after one second of log (wall) time, and the open chunk
 is closed and flushed every ``flush_period`` seconds (mcap's public ``Writer.flush``), so a
 recorder killed hard (SIGKILL) leaves every message up to the last flush in complete,
@@ -17,12 +27,15 @@ status 1; the bag keeps its complete chunks.
 
 from __future__ import annotations
 
+import re
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from platoon_ros.bag import BagWriteFailed, BagWriter, Qos
+from platoon_ros import codec
+from platoon_ros.bag import CLOCK_TOPIC, BagWriteFailed, Qos
+from platoon_ros.bag_split import SplitBagWriter
 from platoon_ros.msgdefs import MessageDefinitionError, message_definition
 
 # ros2 bag record -a leaves these out too: they are the graph's own chatter.
@@ -33,7 +46,12 @@ SUBSCRIPTION_DEPTH = 1000
 @dataclass
 class RecorderOptions:
     out: Path
-    topics: list[str] | None = None  # None: every topic on the domain
+    topics: list[str] | None = None  # None and no regex: every topic on the domain
+    regex: str | None = None  # also the topics this matches (re.search)
+    exclude: str | None = None  # never the topics this matches
+    max_bytes: int | None = None  # split: a new MCAP file after this many bytes
+    max_duration: float | None = None  # split: a new MCAP file after this many seconds of log time
+    wall_time: bool = False  # stamp the receive time even when /clock is present
     compression: str | None = None
     duration: float | None = None  # seconds of wall time, None: until a signal
     discovery_period: float = 0.25
@@ -77,12 +95,24 @@ class Recorder:
     def __init__(self, node, options: RecorderOptions):
         self.node = node
         self.options = options
-        self.writer = BagWriter(options.out, options.compression, chunk_size=options.chunk_size)
+        self.writer = SplitBagWriter(
+            options.out,
+            options.compression,
+            chunk_size=options.chunk_size,
+            max_bytes=options.max_bytes,
+            max_duration_ns=None if options.max_duration is None else int(round(options.max_duration * 1e9)),
+        )
         self.subscriptions: dict[str, object] = {}
         self.skipped: set[str] = set()
         self.stopping = False
         self.failed: str | None = None
-        self._wanted = set(options.topics) if options.topics else None
+        self._wanted = set(options.topics or ())
+        self._regex = re.compile(options.regex) if options.regex else None
+        self._exclude = re.compile(options.exclude) if options.exclude else None
+        self._all = not options.topics and self._regex is None
+        self.clock_sub = None
+        self.sim_now = 0  # the latest /clock received, ns
+        self.sim_time: bool | None = None  # decided at the first message written
         self.discover()
         node.create_timer(options.discovery_period, self.discover)
         node.create_timer(options.flush_period, lambda: self._guarded(self.writer.flush))
@@ -95,10 +125,10 @@ class Recorder:
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.subscriptions or topic in self.skipped:
                 continue
-            if self._wanted is None:
-                if topic in SKIPPED_BY_DEFAULT:
-                    continue
-            elif topic not in self._wanted:
+            if topic == CLOCK_TOPIC and self.clock_sub is None and not self.options.wall_time:
+                if self.node.get_publishers_info_by_topic(topic):
+                    self._subscribe_clock()
+            if not self.wanted(topic):
                 continue
             if not self.node.get_publishers_info_by_topic(topic):
                 continue  # only subscribers so far: wait for a publisher to learn its QoS
@@ -117,6 +147,33 @@ class Recorder:
             )
             self._log(f"subscribed to {topic} ({msgtype})")
 
+    def wanted(self, topic: str) -> bool:
+        if self._exclude is not None and self._exclude.search(topic):
+            return False
+        if topic in self._wanted or (self._regex is not None and self._regex.search(topic)):
+            return True
+        return self._all and topic not in SKIPPED_BY_DEFAULT
+
+    def _subscribe_clock(self) -> None:
+        """Follow /clock for the stamps (its own subscription, recorded or not)."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        def on_clock(data: bytes) -> None:
+            try:
+                self.sim_now = codec.decode_clock(data)
+            except codec.Malformed:
+                return  # not a clock: keep the last one
+
+        profile = QoSProfile(depth=SUBSCRIPTION_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.clock_sub = self.node.create_subscription(Clock, CLOCK_TOPIC, on_clock, profile, raw=True)
+
+    def stamp(self) -> int:
+        if self.sim_time is None:
+            self.sim_time = self.clock_sub is not None
+            self._log(f"stamping {'sim time (/clock)' if self.sim_time else 'receive (wall) time'}")
+        return self.sim_now if self.sim_time else time.time_ns()
+
     def _guarded(self, write) -> None:
         """A write; a failed one stops the recording (the reason is kept for the exit line)."""
         if self.stopping:
@@ -128,7 +185,13 @@ class Recorder:
 
     def _callback(self, topic: str):
         def on_message(data: bytes) -> None:
-            self._guarded(lambda: self.writer.write(topic, time.time_ns(), data))
+            if topic == CLOCK_TOPIC and self.clock_sub is not None:
+                try:  # the clock message itself carries its own time, whichever callback ran first
+                    self.sim_now = codec.decode_clock(data)
+                except codec.Malformed:
+                    pass
+            stamp = self.stamp()
+            self._guarded(lambda: self.writer.write(topic, stamp, data))
 
         return on_message
 
@@ -144,6 +207,12 @@ class Recorder:
         return self.writer.close({"recorder": "platoon record"})
 
 
+def _selection(options: RecorderOptions) -> str:
+    chosen = list(options.topics or ()) + ([f"regex {options.regex}"] if options.regex else [])
+    text = ", ".join(chosen) if chosen else "all"
+    return text + (f", excluding regex {options.exclude}" if options.exclude else "")
+
+
 def record(options: RecorderOptions, domain_id: int | None = None) -> int:
     """Record until a signal (or ``duration``); the bag is finalized either way. Returns an exit status."""
     from platoon_ros.ros.runtime import stop_on_signals, tool_node
@@ -152,9 +221,7 @@ def record(options: RecorderOptions, domain_id: int | None = None) -> int:
         recorder = Recorder(node, options)
         try:
             stop_on_signals(recorder)
-            recorder._log(
-                f"recording to {options.out} (topics: {', '.join(options.topics) if options.topics else 'all'})"
-            )
+            recorder._log(f"recording to {options.out} (topics: {_selection(options)})")
             recorder.spin(executor)
         finally:
             path = recorder.close()

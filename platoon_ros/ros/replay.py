@@ -1,10 +1,14 @@
 """Replay a bag into a live ROS 2 graph, like ``ros2 bag play``: raw bytes, recorded timing.
 
 Each recorded message is published as its serialized bytes (``Publisher.publish(bytes)``),
-never deserialized, at ``(log_time - first log_time) / rate`` after the start. Topics that
-were recorded transient-local are republished transient-local, so a late subscriber still
-gets ``/world/scenario``. ``clock`` publishes ``/clock`` (rosgraph_msgs/Clock) with each
-message's log time before the message, for nodes on ``use_sim_time``.
+never deserialized, when the playback clock (:class:`platoon_ros.ros.replay_control.PlayClock`:
+bag time from the first message, or from ``start_offset`` seconds after it, at ``rate``, frozen
+while paused) reaches its log time. Topics that were recorded transient-local are republished
+transient-local, so a late subscriber still gets ``/world/scenario``; with ``start_offset``, the
+last message of each such topic before the offset is published at the start. ``remap`` renames
+topics (exact names). ``clock_hz`` publishes ``/clock`` (rosgraph_msgs/Clock) with the playback
+clock's bag time at that rate, for nodes on ``use_sim_time``; a bag that has ``/clock`` (every
+run bag) has its recorded ``/clock`` replayed instead.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from platoon_ros import codec
-from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_file
+from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_files
 from platoon_ros.errors import InputError
+from platoon_ros.ros.replay_control import Keyboard, PauseServices, PlayClock
 from platoon_ros.untrusted import load_yaml
 
 PUBLISHER_DEPTH = 1000
@@ -28,7 +33,9 @@ class ReplayOptions:
     rate: float = 1.0
     topics: list[str] | None = None
     loop: bool = False
-    clock: bool = False
+    clock_hz: float | None = None  # publish /clock at this rate (None: not)
+    remap: dict[str, str] = field(default_factory=dict)  # recorded topic -> published topic
+    start_offset: float = 0.0  # seconds of bag time skipped at the start
     wait_subscribers: int = 0  # before the first message, wait until every publisher has this many
     wait_timeout: float = 30.0
     log: object = field(default=sys.stdout)
@@ -43,13 +50,21 @@ class RecordedTopic:
 
 
 def recorded_topics(bag: Path) -> dict[str, RecordedTopic]:
-    """The bag's topics with their type and the QoS they were recorded with (from the MCAP channels)."""
+    """The bag's topics with their type and the QoS they were recorded with (from the MCAP channels
+    of every file of a split bag)."""
+    schemas: dict[int, str] = {}
+    out: dict[str, RecordedTopic] = {}
+    for file in mcap_files(bag):
+        _channels_of(file, schemas, out)
+    return out
+
+
+def _channels_of(file: Path, schemas: dict[int, str], out: dict[str, RecordedTopic]) -> None:
     from mcap.records import Channel, Schema
     from mcap.stream_reader import StreamReader
 
-    schemas: dict[int, str] = {}
-    out: dict[str, RecordedTopic] = {}
-    with open(mcap_file(bag), "rb") as stream:
+    schemas.clear()  # a split bag's files number their schemas each on their own
+    with open(file, "rb") as stream:
         try:
             for record in StreamReader(stream, skip_magic=False).records:
                 if isinstance(record, Schema):
@@ -72,7 +87,6 @@ def recorded_topics(bag: Path) -> dict[str, RecordedTopic]:
                     )
         except Exception:  # a file cut short: the channels seen so far
             pass
-    return out
 
 
 def _message_class(msgtype: str):
@@ -103,11 +117,13 @@ class Player:
         topics = recorded_topics(options.bag)
         if not topics:
             raise BagError(f"bag {str(options.bag)!r}: no topics")
+        unknown = [t for t in [*(options.topics or ()), *options.remap] if t not in topics]
+        if unknown:
+            raise BagError(f"{', '.join(unknown)} not in the bag (it has {', '.join(topics)})")
+        self.recorded_clock = options.clock_hz is not None and CLOCK_TOPIC in topics
         if options.topics:
-            unknown = [t for t in options.topics if t not in topics]
-            if unknown:
-                raise BagError(f"--topics: {', '.join(unknown)} not in the bag (it has {', '.join(topics)})")
-            topics = {t: topics[t] for t in options.topics}
+            chosen = set(options.topics) | ({CLOCK_TOPIC} if self.recorded_clock else set())
+            topics = {t: topics[t] for t in topics if t in chosen}
         self.topics = topics
         self.publishers = {}
         for t in topics.values():
@@ -115,12 +131,15 @@ class Player:
                 cls = _message_class(t.msgtype)
             except (ImportError, AttributeError, ValueError):
                 raise BagError(f"topic {t.name}: message type {t.msgtype!r} is not installed here") from None
-            self.publishers[t.name] = node.create_publisher(cls, t.name, _profile(t))
+            self.publishers[t.name] = node.create_publisher(cls, options.remap.get(t.name, t.name), _profile(t))
         self.clock_publisher = None
-        if options.clock and CLOCK_TOPIC not in self.publishers:
+        if options.clock_hz is not None and not self.recorded_clock:
             from rosgraph_msgs.msg import Clock
 
             self.clock_publisher = node.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self.clock = PlayClock(options.rate)
+        self.services = PauseServices(node, self.clock, options.log)
+        self.keyboard = Keyboard(self.clock, options.log)
         self.published = 0
         self.truncated_noted = False
 
@@ -135,24 +154,44 @@ class Player:
             executor.spin_once(timeout_sec=0.05)
         return False
 
+    def _wait_until(self, executor, bag_ns: int) -> None:
+        """Spin (services, keys, /clock ticks) until the playback clock reaches ``bag_ns``."""
+        period = None if self.clock_publisher is None else 1.0 / self.options.clock_hz
+        while not self.stopping:
+            self.keyboard.poll()
+            now = time.monotonic()
+            if period is not None and now >= self._next_tick:
+                self.clock_publisher.publish(codec.encode_clock(self.clock.now()))
+                self._next_tick = max(self._next_tick + period, now)
+            wait = self.clock.wall_until(bag_ns)
+            if wait <= 0:
+                return
+            if period is not None:
+                wait = min(wait, self._next_tick - now)
+            executor.spin_once(timeout_sec=max(0.0, min(wait, 0.05)))
+
     def play_once(self, executor) -> None:
-        start_wall = None
-        first = None
+        offset_ns = int(round(self.options.start_offset * 1e9))
+        begin = None
+        held: dict[str, bytes] = {}  # latched topics' last message before the offset
+        self._next_tick = time.monotonic()
         for topic, _msgtype, t, data in iter_raw(self.options.bag, set(self.topics)):
             if self.stopping:
                 return
-            if first is None:
-                first, start_wall = t, time.monotonic()
-            due = start_wall + (t - first) / 1e9 / self.options.rate
-            while not self.stopping:
-                wait = due - time.monotonic()
-                if wait <= 0:
-                    break
-                executor.spin_once(timeout_sec=min(wait, 0.05))
+            if begin is None:
+                begin = t + offset_ns
+                self.clock.start(begin)
+            if t < begin:
+                if self.topics[topic].latched:
+                    held[topic] = bytes(data)
+                continue
+            for name, latched in held.items():
+                self.publishers[name].publish(latched)
+                self.published += 1
+            held.clear()
+            self._wait_until(executor, t)
             if self.stopping:
                 return
-            if self.clock_publisher is not None:
-                self.clock_publisher.publish(codec.encode_clock(t))
             self.publishers[topic].publish(bytes(data))
             self.published += 1
         if not iter_raw.last_complete and not self.truncated_noted:
@@ -172,10 +211,11 @@ class Player:
                 publisher.wait_for_all_acked(Duration(seconds=timeout))
 
     def play(self, executor) -> None:
-        while not self.stopping:
-            self.play_once(executor)
-            if not self.options.loop:
-                break
+        with self.keyboard:
+            while not self.stopping:
+                self.play_once(executor)
+                if not self.options.loop:
+                    break
 
 
 def replay(options: ReplayOptions, domain_id: int | None = None, ack_timeout: float = 5.0) -> int:
@@ -185,6 +225,8 @@ def replay(options: ReplayOptions, domain_id: int | None = None, ack_timeout: fl
     with tool_node("platoon_replay", domain_id) as (node, executor):
         player = Player(node, options)
         stop_on_signals(player)
+        if player.recorded_clock:
+            print(f"note: --clock: the bag has {CLOCK_TOPIC}; replaying the recorded one", file=options.log, flush=True)
         print(
             f"replaying {options.bag} at rate {options.rate:g} ({len(player.publishers)} topics"
             f"{', looping' if options.loop else ''})",
