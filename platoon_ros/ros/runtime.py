@@ -111,7 +111,8 @@ def tool_node(name: str, domain_id: int | None) -> Iterator[tuple]:
     from rclpy.signals import SignalHandlerOptions
 
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    # args=[]: the tool's own flags (replay's OLD:=NEW) are not rcl remap rules
+    rclpy.init(args=[], context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node(name, context=context)
         executor = SingleThreadedExecutor(context=context)
