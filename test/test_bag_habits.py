@@ -182,7 +182,7 @@ def test_replay_pauses_by_service_and_by_the_space_key(tmp_path, ros_env, procs)
     assert held == []  # nothing while paused
     assert "paused" in out and "playing" in out
 
-    # the space key, on a terminal: pause, then resume with ~/toggle_paused... via a second space
+    # the space key, on a terminal: pause while playing, resume with a second space
     import pty
 
     master, slave = pty.openpty()
@@ -194,6 +194,8 @@ def test_replay_pauses_by_service_and_by_the_space_key(tmp_path, ros_env, procs)
             stdin=slave,
         )
         _wait_for(play, "press space to pause or resume")
+        seen = [json.loads(probe.stdout.readline()) for _ in range(5)]  # playing: steps 0..4 arrived
+        assert [x["step"] for x in seen] == list(range(5))
         os.write(master, b" ")
         _wait_for(play, "paused")
         paused_at = time.monotonic()
@@ -202,7 +204,7 @@ def test_replay_pauses_by_service_and_by_the_space_key(tmp_path, ros_env, procs)
         _wait_for(play, "playing")
         resumed_at = time.monotonic()
         assert play.wait(timeout=60) == 0
-        states = [x for x in _lines(probe) if x.get("topic") == "/world/states"]
+        states = seen + [x for x in _lines(probe) if x.get("topic") == "/world/states"]
         assert [x["step"] for x in states] == list(range(41))
         assert not [x for x in states if paused_at + 0.2 < x["t"] < resumed_at]
         span = states[-1]["t"] - states[0]["t"]

@@ -161,7 +161,8 @@ class Player:
             self.keyboard.poll()
             now = time.monotonic()
             if period is not None and now >= self._next_tick:
-                self.clock_publisher.publish(codec.encode_clock(self.clock.now()))
+                # never past the message about to go: a node on /clock never sees it late
+                self.clock_publisher.publish(codec.encode_clock(min(self.clock.now(), bag_ns)))
                 self._next_tick = max(self._next_tick + period, now)
             wait = self.clock.wall_until(bag_ns)
             if wait <= 0:
