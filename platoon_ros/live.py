@@ -1,16 +1,22 @@
 """Live view: a run served over the Foxglove WebSocket protocol (``foxglove-sdk``), on loopback by default.
 
-:class:`LiveView` owns a Foxglove server and three JSON channels:
+:class:`LiveView` owns a Foxglove server (reached through
+:class:`platoon_ros.foxglove_proxy.SubprotocolProxy`, so clients offering ``foxglove.websocket.v1``
+or ``foxglove.sdk.v1`` connect) and these channels, every message stamped in sim time:
 
-- ``/platoon/state``: one message per step, ``{step, time, position[], velocity[], acceleration[],
-  headway[], min_headway}`` with arrays over vehicles 1..N (the open-road leader's headway is null);
-- ``/platoon/events``: ``{step, time, kind, vehicle_id, value, detail}`` (collisions, disturbances, faults);
-- ``/platoon/scenario``: the resolved scenario, once at the start.
+- the run's ROS topics as they are on the graph, encoding ``cdr`` with their ``ros2msg`` schemas
+  (the bag's definitions, :mod:`platoon_ros.msgdefs`), so Foxglove's own panels decode them:
+  ``/world/states`` (platoon_msgs/msg/PlatoonState), ``/world/events`` (platoon_msgs/msg/WorldEvent),
+  ``/world/scenario`` (std_msgs/msg/String, the scenario YAML);
+- JSON where it adds something: ``/platoon/state``, one message per step, ``{step, time, position[],
+  velocity[], acceleration[], headway[], min_headway}`` with arrays over vehicles 1..N (headways are
+  not in PlatoonState; the open-road leader's is null), and ``/platoon/scenario``, the resolved
+  scenario as a tree.
 
 ``stream_result`` plays an in-process run at its recorded pace (times ``rate``); the ROS
 backend's bridge node (``platoon_ros.ros.foxglove_bridge``) calls the same ``publish_*``
-methods with what it receives on ``/world/states`` and ``/world/events``. The layout in
-``config/foxglove_layout.json`` plots these channels.
+methods with what it receives (``publish_ros`` with the bytes as they arrived). The layout
+(:func:`layout_json` for the run's N; ``config/foxglove_layout.json`` is N = 12) plots these channels.
 """
 
 from __future__ import annotations
@@ -23,10 +29,14 @@ import time
 
 import numpy as np
 
+from platoon_ros.bag import EVENTS_TOPIC as ROS_EVENTS_TOPIC
+from platoon_ros.bag import PLATOON_STATE, STATES_TOPIC, STRING, WORLD_EVENT
+from platoon_ros.bag import SCENARIO_TOPIC as ROS_SCENARIO_TOPIC
 from platoon_ros.model.platoon import headways
 
 STATE_TOPIC = "/platoon/state"
-EVENTS_TOPIC = "/platoon/events"
+EVENTS_TOPIC = ROS_EVENTS_TOPIC  # the events as the graph has them (ros2msg): a JSON copy adds nothing
+ROS_CHANNELS = {STATES_TOPIC: PLATOON_STATE, ROS_EVENTS_TOPIC: WORLD_EVENT, ROS_SCENARIO_TOPIC: STRING}
 SCENARIO_TOPIC = "/platoon/scenario"
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
@@ -42,17 +52,6 @@ STATE_SCHEMA = {
         "acceleration": _NUMBERS,
         "headway": {**_NUMBERS, "description": "h_i = x_{i+1} - x_i [m], vehicle i at index i - 1"},
         "min_headway": {"type": "number"},
-    },
-}
-EVENT_SCHEMA = {
-    "type": "object",
-    "properties": {
-        "step": {"type": "integer"},
-        "time": {"type": "number"},
-        "kind": {"type": "string"},
-        "vehicle_id": {"type": "integer"},
-        "value": {"type": "number"},
-        "detail": {"type": "string"},
     },
 }
 
@@ -164,16 +163,33 @@ class LiveView:
     def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, name: str = "platoon_ros"):
         import foxglove
 
+        from platoon_ros.foxglove_proxy import SubprotocolProxy
+        from platoon_ros.msgdefs import message_definition
+
         self.context = foxglove.Context()
         self.listener = _first_subscriber_listener()
+        # the SDK's server on a private loopback port; clients reach it through the proxy
         self.server = foxglove.start_server(
-            name=name, host=host, port=port, context=self.context, server_listener=self.listener
+            name=name, host="127.0.0.1", port=0, context=self.context, server_listener=self.listener
         )
+        try:
+            self.proxy = SubprotocolProxy(host, port, self.server.port)
+        except Exception:
+            self.server.stop()
+            raise
         self.host = host
-        self.port = self.server.port
+        self.port = self.proxy.port
         self.state = foxglove.Channel(STATE_TOPIC, schema=STATE_SCHEMA, context=self.context)
-        self.events = foxglove.Channel(EVENTS_TOPIC, schema=EVENT_SCHEMA, context=self.context)
         self.scenario = foxglove.Channel(SCENARIO_TOPIC, message_encoding="json", context=self.context)
+        self.ros = {
+            topic: foxglove.Channel(
+                topic,
+                message_encoding="cdr",
+                schema=foxglove.Schema(name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode()),
+                context=self.context,
+            )
+            for topic, msgtype in ROS_CHANNELS.items()
+        }
         self.published = 0
 
     @property
@@ -185,20 +201,22 @@ class LiveView:
         return self.listener.subscribed.wait(timeout)
 
     def publish_scenario(self, scenario: dict) -> None:
-        self.scenario.log(scenario)
+        self.scenario.log(scenario, log_time=0)  # sim time 0, as in the bag
+
+    def publish_ros(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        """A message of one of ``ROS_CHANNELS``, as its CDR bytes."""
+        self.ros[topic].log(bytes(data), log_time=log_time_ns)
 
     def publish_state(self, message: dict, log_time_ns: int | None = None) -> None:
         self.state.log(message, log_time=log_time_ns)
         self.published += 1
-
-    def publish_event(self, event: dict, log_time_ns: int | None = None) -> None:
-        self.events.log(event, log_time=log_time_ns)
 
     def close(self, linger: float = 2.0) -> None:
         """Stop serving. A subscribed client gets up to ``linger`` s to receive the tail of the
         stream (stopping at once drops what is still queued) or to leave on its own."""
         if self.listener.subscribed.is_set():
             self.listener.unsubscribed.wait(linger)
+        self.proxy.close()
         self.server.stop()
 
 
@@ -212,7 +230,12 @@ def stream_result(
     for r, step, k, h in result.collisions:
         if r == run:
             collisions.setdefault(step, []).append((k, h))
+    from platoon_ros import codec
+    from platoon_ros.scenario import dump
+
     view.publish_scenario(s)
+    view.publish_ros(ROS_SCENARIO_TOPIC, codec.encode_string(dump(s)), 0)
+    dt_ns = int(round(dt * 1e9))
     start = time.monotonic()
     for j in range(result.position.shape[0]):
         if stop is not None and stop.is_set():
@@ -220,23 +243,13 @@ def stream_result(
         delay = start + j * dt / rate - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        t_ns = int(round(j * dt * 1e9))
-        view.publish_state(
-            state_message(s, j, j * dt, result.position[j, run], result.velocity[j, run], result.acceleration[j, run]),
-            t_ns,
-        )
+        t_ns = j * dt_ns  # the bag's stamps (bag.write_run)
+        x, v, acc = result.position[j, run], result.velocity[j, run], result.acceleration[j, run]
+        view.publish_state(state_message(s, j, j * dt, x, v, acc), t_ns)
+        view.publish_ros(STATES_TOPIC, codec.encode_platoon_state(t_ns, j, x, v, acc), t_ns)
         for k, h in collisions.get(j, ()):
-            view.publish_event(
-                {
-                    "step": j,
-                    "time": j * dt,
-                    "kind": "collision",
-                    "vehicle_id": int(k),
-                    "value": float(h),
-                    "detail": f"vehicle {k} headway {h:.3f} m < vehicle length",
-                },
-                t_ns,
-            )
+            detail = f"vehicle {k} headway {h:.3f} m < vehicle length"
+            view.publish_ros(ROS_EVENTS_TOPIC, codec.encode_event(t_ns, j, 0, "collision", k, h, detail), t_ns)
     print(f"foxglove: streamed {view.published} states", file=log, flush=True)
     return view.published
 
@@ -303,6 +316,12 @@ def add_arguments(parser) -> None:
         help="inprocess: stream at R times the recorded pace (default: %(default)s)",
     )
     g.add_argument(
+        "--foxglove-layout",
+        metavar="FILE",
+        help="write a Foxglove layout for the run's N vehicles to FILE (import it in Foxglove; "
+        "config/foxglove_layout.json is for 12)",
+    )
+    g.add_argument(
         "--foxglove-wait",
         type=_non_negative,
         default=30.0,
@@ -311,16 +330,28 @@ def add_arguments(parser) -> None:
     )
 
 
-def _open_view(args) -> LiveView:
+def _open_view(args, scenario: dict) -> LiveView:
+    from pathlib import Path
+
     from platoon_ros.cli import UsageError
+    from platoon_ros.model.spec import Scenario
+
+    layout = "config/foxglove_layout.json"
+    if getattr(args, "foxglove_layout", None):
+        count = Scenario.from_dict(scenario).vehicles.count
+        try:
+            Path(args.foxglove_layout).write_text(layout_json(count))
+        except OSError as err:
+            raise UsageError(f"--foxglove-layout {args.foxglove_layout}: cannot write: {err.strerror}") from None
+        layout = f"{args.foxglove_layout} ({count} vehicles)"
 
     try:
         view = LiveView(args.foxglove, args.foxglove_host)
     except Exception as err:  # port in use, bad address: the SDK's own message
         raise UsageError(f"--foxglove {args.foxglove}: cannot serve on {args.foxglove_host}: {err}") from None
     print(
-        f"foxglove: serving {view.url} (channels {STATE_TOPIC}, {EVENTS_TOPIC}, {SCENARIO_TOPIC}); "
-        f"layout: config/foxglove_layout.json",
+        f"foxglove: serving {view.url} (channels {STATE_TOPIC}, {SCENARIO_TOPIC}, "
+        f"{', '.join(ROS_CHANNELS)}); layout: {layout}",
         flush=True,
     )
     if args.foxglove_wait > 0:
@@ -334,7 +365,7 @@ def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
     """Run in process, write the bag, then stream the run to Foxglove at the recorded pace."""
     from platoon_ros.runs import run_scenario
 
-    view = _open_view(args)
+    view = _open_view(args, scenario)
     try:
         result = run_scenario(scenario, out, "inprocess", compression=compression).result
         print(f"run {scenario['name']}: bag {out}; streaming at {args.foxglove_rate:g}x", flush=True)
@@ -361,7 +392,7 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     lease = domain.acquire(options.get("domain_id"))
     domain_id = lease.domain_id
     lease.close()
-    view = _open_view(args)
+    view = _open_view(args, scenario)
     bridge = bridge_thread(view, domain_id)
     bridge.start()
     # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step

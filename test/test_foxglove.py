@@ -16,22 +16,39 @@ from platoon_ros import bag
 from platoon_ros.model.platoon import headways
 
 PLATOON = str(VENV_BIN / "platoon")
-SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk 0.30's server speaks
+SUBPROTOCOLS = ("foxglove.websocket.v1", "foxglove.sdk.v1")  # the protocol's old name and the SDK's
 MESSAGE_DATA = 0x01
 
 
-async def _collect(url: str, topics: list[str], last_step: int, timeout: float = 60.0) -> dict[str, list[dict]]:
-    """Subscribe to ``topics``; return the decoded JSON messages of each until the state of ``last_step``."""
+def _decoder(channel: dict):
+    """A decoder for an advertised channel, built only from what was advertised: mcap-ros2-support's
+    for cdr + ros2msg (what Foxglove's panels do), json.loads for json."""
+    if channel["encoding"] == "json":
+        return json.loads
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    assert (channel["encoding"], channel["schemaEncoding"]) == ("cdr", "ros2msg")
+    schema = Schema(id=1, name=channel["schemaName"], encoding="ros2msg", data=channel["schema"].encode())
+    return DecoderFactory().decoder_for("cdr", schema)
+
+
+async def _collect(
+    url: str, topics: list[str], last_step: int, timeout: float = 60.0, subprotocol: str = SUBPROTOCOLS[0]
+) -> dict[str, list]:
+    """Subscribe to ``topics``; return (log_time, decoded message) of each until the state of ``last_step``."""
     import websockets
 
-    got: dict[str, list[dict]] = {t: [] for t in topics}
-    async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:
-        channels = {}
+    got: dict[str, list] = {t: [] for t in topics}
+    got["channels"] = channels = {}
+    async with websockets.connect(url, subprotocols=[subprotocol]) as ws:
+        assert ws.subprotocol == subprotocol
         while not all(t in channels for t in topics):
             msg = json.loads(await asyncio.wait_for(ws.recv(), timeout))
             if msg["op"] == "advertise":
                 channels.update({c["topic"]: c for c in msg["channels"]})
         assert channels["/platoon/state"]["encoding"] == "json"
+        decoders = {t: _decoder(channels[t]) for t in topics}
         subs = {i: t for i, t in enumerate(topics, 1)}
         await ws.send(
             json.dumps(
@@ -45,11 +62,13 @@ async def _collect(url: str, topics: list[str], last_step: int, timeout: float =
             frame = await asyncio.wait_for(ws.recv(), timeout)
             if not isinstance(frame, bytes):
                 continue
-            op, sub_id, _log_time = struct.unpack_from("<BIQ", frame, 0)
+            op, sub_id, log_time = struct.unpack_from("<BIQ", frame, 0)
             assert op == MESSAGE_DATA
-            message = json.loads(frame[13:])
-            got[subs[sub_id]].append(message)
-            if subs[sub_id] == "/platoon/state" and message["step"] >= last_step:
+            topic = subs[sub_id]
+            message = decoders[topic](frame[13:])
+            got[topic].append((log_time, message))
+            steps = {"/platoon/state": lambda m: m["step"], "/world/states": lambda m: m.step}
+            if all(got[t] and step(got[t][-1][1]) >= last_step for t, step in steps.items() if t in topics):
                 return got
 
 
@@ -68,8 +87,11 @@ def _serve(args: list[str]) -> tuple[subprocess.Popen, str]:
     return p, m.group(0)
 
 
-def _check_states(states: list[dict], out, steps: int):
+def _check_states(stamped: list, out, steps: int):
     run = bag.read_run(out)
+    states = [m for _t, m in stamped]
+    # stamped in sim time: the bag's own stamps (the frame's log time)
+    assert [t for t, _m in stamped] == [round(x * 1e9) for x in run.time]
     assert [m["step"] for m in states] == list(range(steps + 1))  # every step, in order
     h = headways(run.position, run.scenario["road"]["length"])
     # JSON numbers round-trip doubles exactly, so the live view carries the bag's bits
@@ -79,7 +101,47 @@ def _check_states(states: list[dict], out, steps: int):
     np.testing.assert_allclose([m["time"] for m in states], run.time, rtol=0, atol=1e-12)
 
 
-def test_inprocess_run_streams_every_state_and_event(tmp_path):
+ROS_TOPICS = {
+    "/world/states": "platoon_msgs/msg/PlatoonState",
+    "/world/events": "platoon_msgs/msg/WorldEvent",
+    "/world/scenario": "std_msgs/msg/String",
+}
+
+
+def _check_ros_channels(got: dict, out) -> None:
+    """The ros2msg channels: advertised with the bag's schemas, decoded from what was advertised,
+    equal to the bag (read by rosbags), stamped with the bag's sim times."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([out]) as reader:
+        recorded = {t: [] for t in ROS_TOPICS}
+        for c, t, raw in reader.messages():
+            if c.topic in recorded:
+                recorded[c.topic].append((t, reader.deserialize(raw, c.msgtype)))
+        schemas = {c.topic: c.msgdef.data for c in reader.connections}
+    for topic, msgtype in ROS_TOPICS.items():
+        if topic not in got:
+            continue
+        channel = got["channels"][topic]
+        assert (channel["schemaName"], channel["schemaEncoding"], channel["encoding"]) == (msgtype, "ros2msg", "cdr")
+        assert channel["schema"] == schemas[topic]  # the bag's own definition, dependencies included
+        live, want = got[topic], recorded[topic]
+        assert [t for t, _m in live] == [t for t, _m in want], topic
+        if topic == "/world/states":
+            assert [m.step for _t, m in live] == [m.step for _t, m in want]
+            np.testing.assert_array_equal([m.position for _t, m in live], [m.position for _t, m in want])
+            np.testing.assert_array_equal([m.velocity for _t, m in live], [m.velocity for _t, m in want])
+        elif topic == "/world/events":
+            fields = ("step", "category", "kind", "vehicle_id", "value", "detail")
+            assert [[getattr(m, f) for f in fields] for _t, m in live] == [
+                [getattr(m, f) for f in fields] for _t, m in want
+            ]
+        else:
+            assert [m.data for _t, m in live] == [m.data for _t, m in want]
+
+
+@pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
+def test_inprocess_run_streams_every_state_and_event(tmp_path, subprotocol):
     out = tmp_path / "bag"
     p, url = _serve(
         [
@@ -96,7 +158,8 @@ def test_inprocess_run_streams_every_state_and_event(tmp_path):
         ]
     )
     try:
-        got = asyncio.run(_collect(url, ["/platoon/state", "/platoon/events"], 600))
+        topics = ["/platoon/state", *ROS_TOPICS]
+        got = asyncio.run(_collect(url, topics, 600, subprotocol=subprotocol))
         stdout, stderr = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
@@ -105,12 +168,33 @@ def test_inprocess_run_streams_every_state_and_event(tmp_path):
     assert p.returncode == 0, stderr
     assert "streamed 601 states" in stdout
     _check_states(got["/platoon/state"], out, 600)
-    run = bag.read_run(out)
-    collisions = [(e["step"], e["vehicle_id"]) for e in got["/platoon/events"]]
-    assert collisions and collisions == [(e["step"], e["vehicle_id"]) for e in run.events if e["kind"] == "collision"]
+    assert [(e.step, e.kind) for _t, e in got["/world/events"]] and all(
+        e.kind == "collision" for _t, e in got["/world/events"]
+    )
+    _check_ros_channels(got, out)
 
 
-def test_ros_run_is_bridged_to_foxglove(tmp_path):
+def test_a_client_offering_neither_subprotocol_is_refused():
+    import websockets
+
+    from platoon_ros.live import LiveView
+
+    view = LiveView(0)
+    try:
+
+        async def connect(offer):
+            async with websockets.connect(view.url, subprotocols=offer):
+                pass
+
+        for offer in (["foxglove.websocket.v2"], None):
+            with pytest.raises(websockets.exceptions.InvalidStatus, match="HTTP 400"):
+                asyncio.run(connect(offer))
+    finally:
+        view.close(0)
+
+
+@pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
+def test_ros_run_is_bridged_to_foxglove(tmp_path, subprotocol):
     out = tmp_path / "bag"
     p, url = _serve(
         [
@@ -128,7 +212,9 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path):
         ]
     )
     try:
-        got = asyncio.run(_collect(url, ["/platoon/state"], 30))
+        got = asyncio.run(
+            _collect(url, ["/platoon/state", "/world/states", "/world/scenario"], 30, subprotocol=subprotocol)
+        )
         stdout, stderr = p.communicate(timeout=120)
     finally:
         if p.poll() is None:
@@ -137,6 +223,36 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path):
     assert p.returncode == 0, stderr
     assert "forwarded 31 states" in stdout
     _check_states(got["/platoon/state"], out, 30)
+    _check_ros_channels(got, out)
+
+
+def test_layout_for_the_runs_vehicle_count(tmp_path):
+    """--foxglove-layout FILE: plots for each of the run's N vehicles, none beyond."""
+    layout = tmp_path / "layout.json"
+    r = platoon_cli(
+        "run",
+        str(CONFIG / "ring_povm.yaml"),
+        "--backend",
+        "inprocess",
+        "--out",
+        str(tmp_path / "o"),
+        "--set",
+        "vehicles.count=5",
+        "--set",
+        "road.length=110",
+        "--foxglove",
+        "0",
+        "--foxglove-wait",
+        "0",
+        "--foxglove-rate",
+        "1000",
+        "--foxglove-layout",
+        str(layout),
+    )
+    assert r.returncode == 0, r.stderr
+    assert f"layout: {layout} (5 vehicles)" in r.stdout
+    values = re.findall(r'"value": "/platoon/state\.velocity\[(\d+)\]"', layout.read_text())
+    assert sorted(int(v) for v in values) == [0, 1, 2, 3, 4]
 
 
 def test_layout_file_is_the_generated_one_and_plots_our_channels():

@@ -1,10 +1,11 @@
 """The Foxglove bridge node: ``/world/states`` and ``/world/events`` of a live ROS run, forwarded to a LiveView.
 
 It subscribes raw (the bytes are decoded with the codec's total decoders, no rclpy message
-objects; bytes that do not decode are dropped and counted in ``malformed``) and republishes
-each state as JSON on ``/platoon/state`` and each event on ``/platoon/events`` (see
-:mod:`platoon_ros.live`). ``BridgeThread`` runs it beside the launcher in the
-``platoon run --backend ros --foxglove`` process, on the run's domain.
+objects; bytes that do not decode are dropped and counted in ``malformed``), forwards the bytes
+that decode as they are on the view's ros2msg channels of the same names, and each state as JSON
+on ``/platoon/state`` too, every message stamped with its sim time (see :mod:`platoon_ros.live`).
+``BridgeThread`` runs it beside the launcher in the ``platoon run --backend ros --foxglove``
+process, on the run's domain.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class FoxgloveBridge:
                 self.malformed += 1
                 return
             self.view.publish_scenario(self.scenario)
+            self.view.publish_ros(SCENARIO_TOPIC, data, 0)
             for d in self.pending:
                 self._on_state(d)
             self.pending.clear()
@@ -56,17 +58,15 @@ class FoxgloveBridge:
             self.malformed += 1
             return
         self.view.publish_state(state_message(self.scenario, step, stamp / 1e9, x, v, a), stamp)
+        self.view.publish_ros(STATES_TOPIC, data, stamp)
 
     def _on_event(self, data: bytes) -> None:
         try:
-            _stamp, step, _category, kind, vid, value, detail = codec.decode_event(data)
+            stamp = codec.decode_event(data)[0]
         except codec.Malformed:
             self.malformed += 1
             return
-        dt = self.scenario["simulation"]["dt"] if self.scenario else 0.0
-        self.view.publish_event(
-            {"step": step, "time": step * dt, "kind": kind, "vehicle_id": vid, "value": value, "detail": detail}
-        )
+        self.view.publish_ros(EVENTS_TOPIC, data, stamp)
 
 
 class BridgeThread(threading.Thread):
