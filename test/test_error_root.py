@@ -40,6 +40,7 @@ BAD_INPUT = {
 }
 FAILURES = {
     "platoon_ros.bag.BagWriteFailed",
+    "platoon_ros.foxglove_proxy.ProxyError",
     "platoon_ros.model.stability.EquilibriumError",
     "platoon_ros.msgdefs.MessageDefinitionError",
     "platoon_ros.paper.ExperimentFailed",

@@ -146,7 +146,8 @@ def test_only_ros_imports_rclpy_and_the_generated_messages():
     ros = {
         m
         for m, ns in names.items()
-        if {n.split(".")[0] for n in ns} & {"rclpy", "platoon_msgs", "std_msgs", "rosgraph_msgs", "rcl_interfaces"}
+        if {n.split(".")[0] for n in ns}
+        & {"rclpy", "platoon_msgs", "std_msgs", "rosgraph_msgs", "rcl_interfaces", "std_srvs"}
     }
     assert ros and all(m.startswith("platoon_ros.ros.") for m in ros), sorted(ros)
 
