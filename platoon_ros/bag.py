@@ -377,6 +377,10 @@ def mcap_files(path: str | Path) -> list[Path]:
         raise BagError(f"bag {show_path(path)}: no metadata.yaml and no .mcap file")
     if _file_kind(found[0]) != "file":
         raise BagError(f"bag {show_path(path)}: {show(found[0].name)} is not a regular file (a FIFO, socket or device)")
+    # a split recording killed hard (no metadata.yaml yet): NAME_0.mcap, NAME_1.mcap, ... in order
+    split = [path / f"{path.name}_{k}.mcap" for k in range(len(found))]
+    if sorted(split) == found and all(_file_kind(f) == "file" for f in split):
+        return split
     return found[:1]
 
 
@@ -701,6 +705,7 @@ class BagInfo:
     complete: bool
     source: str
     problem: str = ""  # why it is not complete
+    files: list[Path] = field(default_factory=list)  # every MCAP file, in order (several: a split bag)
 
     @property
     def message_count(self) -> int:
@@ -730,6 +735,7 @@ def bag_info(path: str | Path) -> BagInfo:
         scan.complete,
         "summary" if scan.complete else "stream",
         "" if scan.complete else scan.problem,
+        scan.files,
     )
 
 

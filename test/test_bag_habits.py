@@ -235,6 +235,27 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, ros_env, args, needle):  # 
     assert needle in r.stderr and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
 
 
+def test_a_split_recording_killed_hard_is_read_file_after_file(tmp_path):
+    """No metadata.yaml (the recorder never closed) and a last file cut short: the whole files and the
+    complete chunks of the last one are read, in order, and the bag says it is not complete."""
+    from platoon_ros.bag_split import SplitBagWriter
+    from platoon_ros.codec import encode_string
+
+    w = SplitBagWriter(tmp_path / "k", chunk_size=256, max_duration_ns=10 * DT_NS)
+    w.add_topic(bag.SCENARIO_TOPIC, bag.STRING)
+    for k in range(30):
+        w.write(bag.SCENARIO_TOPIC, k * DT_NS, encode_string(f"message {k:03d} " + "x" * 200))
+    w.close()
+    (tmp_path / "k" / "metadata.yaml").unlink()
+    last = tmp_path / "k" / "k_2.mcap"
+    data = last.read_bytes()
+    last.write_bytes(data[: len(data) // 2])
+    info = bag.bag_info(tmp_path / "k")
+    assert [f.name for f in info.files] == ["k_0.mcap", "k_1.mcap", "k_2.mcap"] and not info.complete
+    stamps = [t for t, _d in bag.read_topic(tmp_path / "k", bag.SCENARIO_TOPIC)]
+    assert 20 < len(stamps) < 30 and stamps == [k * DT_NS for k in range(len(stamps))]
+
+
 def test_a_split_bag_with_a_missing_file_is_refused(tmp_path):
     """metadata.yaml names every file; a name that is not a file of the directory is bad input."""
     from platoon_ros.bag_split import SplitBagWriter

@@ -17,7 +17,7 @@ def info_main(args) -> int:
 
     info = bag_info(args.bag)
     status, reason = run_status(args.bag)
-    print(f"Files:             {info.path}")
+    print(f"Files:             {', '.join(str(f) for f in info.files) if info.files else info.path}")
     print(f"Bag size:          {info.size / 1024:.1f} KiB")
     print("Storage id:        mcap")
     print(f"Duration:          {info.duration_ns / 1e9:.3f}s")
