@@ -1,13 +1,14 @@
 """An independent subscriber for the record/replay tests: plain rclpy, message classes, no platoon_ros.
 
 Usage: python bag_probe.py TOPIC[:latched] ... --until TOPIC=COUNT [--timeout S]
-    [--pause-after TOPIC=K --pause-for S --node NAME]
+    [--pause-after TOPIC=K --pause-for S --node NAME --pause-calls A,B --resume-calls C]
 
 Prints ``ready`` once subscribed, then one JSON line per message: topic, receive time
 (monotonic), and the fields that identify it (a PlatoonState's step and stamp, a Clock's stamp,
 a String's length). With ``--pause-after``, after the K-th message on TOPIC it calls
-``/NAME/pause`` (std_srvs/Trigger), prints the answer, waits S seconds (collecting what still
-arrives), calls ``/NAME/resume`` and prints that answer too. Ends when TOPIC has COUNT messages
+the ``--pause-calls`` services of ``/NAME/`` (std_srvs/Trigger; default ``pause``), printing each
+answer, waits S seconds (collecting what still arrives), then calls the ``--resume-calls``
+(default ``resume``) and prints those answers too. Ends when TOPIC has COUNT messages
 or after the timeout. Its environment (ROS_DOMAIN_ID, discovery range) is set by the test.
 """
 
@@ -46,6 +47,8 @@ def main() -> int:
     ap.add_argument("--pause-after")
     ap.add_argument("--pause-for", type=float, default=1.5)
     ap.add_argument("--node", default="platoon_replay")
+    ap.add_argument("--pause-calls", default="pause")
+    ap.add_argument("--resume-calls", default="resume")
     opts = ap.parse_args()
     until_topic, until_count = opts.until.rsplit("=", 1)
     rclpy.init()
@@ -72,7 +75,7 @@ def main() -> int:
         node.create_subscription(type_of(topic), topic, callback(topic), qos)
     clients = {}
     if opts.pause_after:
-        for name in ("pause", "resume"):
+        for name in {*opts.pause_calls.split(","), *opts.resume_calls.split(",")}:
             clients[name] = node.create_client(Trigger, f"/{opts.node}/{name}")
         pause_topic, pause_k = opts.pause_after.rsplit("=", 1)
     emit(event="ready")
@@ -83,7 +86,7 @@ def main() -> int:
         future = clients[name].call_async(Trigger.Request())
         rclpy.spin_until_future_complete(node, future, timeout_sec=20)
         answer = future.result()
-        emit(event=name, t=time.monotonic(), success=answer.success, message=answer.message)
+        emit(event="call", service=name, t=time.monotonic(), success=answer.success, message=answer.message)
 
     try:
         deadline = time.monotonic() + opts.timeout
@@ -91,11 +94,13 @@ def main() -> int:
             rclpy.spin_once(node, timeout_sec=0.05)
             if clients and not paused and counts.get(pause_topic, 0) >= int(pause_k):
                 paused = True
-                call("pause")
+                for name in opts.pause_calls.split(","):
+                    call(name)
                 hold = time.monotonic() + opts.pause_for
                 while time.monotonic() < hold:
                     rclpy.spin_once(node, timeout_sec=0.05)
-                call("resume")
+                for name in opts.resume_calls.split(","):
+                    call(name)
     finally:
         emit(event="done", counts=counts)
         node.destroy_node()

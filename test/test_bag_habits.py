@@ -167,15 +167,33 @@ def _wait_for(p, needle: str, timeout: float = 30.0) -> None:
 
 def test_replay_pauses_by_service_and_by_the_space_key(tmp_path, ros_env, procs):  # noqa: F811
     source = _source(tmp_path, 4.0, clock=False)
-    # the service: an outside client pauses after step 10 and resumes 1.5 s later
-    probe = _probe(procs, ros_env, "/world/states", "--until", "/world/states=41", "--pause-after", "/world/states=10")
+    # the services: an outside client pauses after step 10 (twice: the second is a no-op) and
+    # resumes 1.5 s later with ~/toggle_paused, then calls ~/resume (a no-op)
+    probe = _probe(
+        procs,
+        ros_env,
+        "/world/states",
+        "--until",
+        "/world/states=41",
+        "--pause-after",
+        "/world/states=10",
+        "--pause-calls",
+        "pause,pause",
+        "--resume-calls",
+        "toggle_paused,resume",
+    )
     play = procs([PLATOON, "replay", str(source), "--topics", "/world/states", "--wait-subscribers", "1"], ros_env)
     out, err = play.communicate(timeout=120)
     assert play.returncode == 0, err
     lines = _lines(probe)
-    events = {x["event"]: x for x in lines if "event" in x}
-    assert events["pause"]["success"] and events["pause"]["message"] == "paused"
-    assert events["resume"]["message"] == "playing"
+    calls = [x for x in lines if x.get("event") == "call"]
+    assert [(c["service"], c["success"], c["message"]) for c in calls] == [
+        ("pause", True, "paused"),
+        ("pause", True, "already paused"),
+        ("toggle_paused", True, "playing"),
+        ("resume", True, "already playing"),
+    ]
+    events = {"pause": calls[1], "resume": calls[2]}
     states = [x for x in lines if x.get("topic") == "/world/states"]
     assert [x["step"] for x in states] == list(range(41))  # every message, in order
     held = [x for x in states if events["pause"]["t"] + 0.2 < x["t"] < events["resume"]["t"]]
