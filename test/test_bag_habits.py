@@ -88,10 +88,8 @@ def test_record_selection_splitting_and_sim_time(tmp_path, ros_env, procs):  # n
             # each file spans less than the 3 s split, in sim time
             assert summary.statistics.message_end_time - summary.statistics.message_start_time < 3 * 10**9
     assert sum(per_file) == 102 and min(per_file) > 0
-    # sim time: each state stamped with the latest /clock received (its own step's, or the one before)
-    stamps = _log_times(tmp_path / "a", "/world/states")
-    assert len(stamps) == 101 and stamps == sorted(stamps)
-    assert all(t in (k * DT_NS, (k - 1) * DT_NS) for k, t in enumerate(stamps))
+    # sim time: each state stamped with the /clock sent just before it, its own step's
+    assert _log_times(tmp_path / "a", "/world/states") == [k * DT_NS for k in range(101)]
     assert _log_times(tmp_path / "a", "/world/scenario") == [0]  # before any /clock: time 0
     analyzed = platoon_cli("analyze", str(tmp_path / "a"), "--json")
     original = platoon_cli("analyze", str(source), "--json")

@@ -459,3 +459,9 @@ def test_record_a_live_ros_runtime_run(tmp_path, procs):
     np.testing.assert_array_equal(recorded.velocity, own.velocity)
     topics = {t.name for t in bag.bag_info(tmp_path / "rec").topics}
     assert {"/world/states", "/world/scenario"} <= topics and len(topics) > 3  # the vehicles' topics too
+    # stamped in sim time, exactly as the run's bag: each /clock with its own time, each state with
+    # the /clock sent last before it (by DDS source time), which is its own step's
+    rec_clock = [t for t, _d in bag.read_topic(tmp_path / "rec", "/clock")]
+    assert rec_clock == [t for t, _d in bag.read_topic(tmp_path / "run", "/clock")][-len(rec_clock) :]
+    states = [t for t, _d in bag.read_topic(tmp_path / "rec", "/world/states")]
+    assert states == [t for t, _d in bag.read_topic(tmp_path / "run", "/world/states")]

@@ -13,9 +13,9 @@ and ``/parameter_events`` are recorded only when named. ``max_bytes`` / ``max_du
 the bag into several MCAP files (:mod:`platoon_ros.bag_split`).
 
 Stamps: when ``/clock`` has a publisher by the time the first message is written, every message
-is stamped with the latest ``/clock`` received (0 before the first, as a ``use_sim_time`` node
-sees it), so a run's recording is in sim time from 0 like the run's own bag; otherwise (or with
-``wall_time``) with the receive time.
+is stamped with the ``/clock`` sent last before it (:class:`SimStamps`; 0 before the first, as a
+``use_sim_time`` node sees it), so a run's recording is in sim time from 0 like the run's own
+bag; otherwise (or with ``wall_time``) with the receive time.
 
 Durability: chunks are small, end after one second of log (wall) time, and the open chunk
 is closed and flushed every ``flush_period`` seconds (mcap's public ``Writer.flush``), so a
@@ -27,6 +27,7 @@ status 1; the bag keeps its complete chunks.
 
 from __future__ import annotations
 
+import bisect
 import re
 import sys
 import time
@@ -89,6 +90,37 @@ def _qos_for(node, topic: str):
     return profile, offered
 
 
+class SimStamps:
+    """Sim time by send time: the /clock values received, by their DDS source timestamps (wall).
+
+    A message is stamped with the last /clock *sent* before it, not the last one taken: DDS keeps
+    no order across topics, and a recorder that is behind takes them in any order. Exact for
+    publishers that share the recorder's machine clock; the latest ``keep`` clocks are kept.
+    """
+
+    def __init__(self, keep: int = 4096):
+        self.keep = keep
+        self.sources: list[int] = []
+        self.values: list[int] = []
+        self.trimmed = False
+
+    def add(self, source_ns: int, value_ns: int) -> None:
+        i = bisect.bisect_right(self.sources, source_ns)  # nearly always the end
+        self.sources.insert(i, source_ns)
+        self.values.insert(i, value_ns)
+        if len(self.sources) > 2 * self.keep:
+            del self.sources[: self.keep], self.values[: self.keep]
+            self.trimmed = True
+
+    def at(self, source_ns: int, latest: int) -> int:
+        """The clock sent last before ``source_ns``; 0 for a message sent before the first /clock
+        (``latest`` if no /clock has come yet, the oldest kept one if older ones were dropped)."""
+        i = bisect.bisect_right(self.sources, source_ns) - 1
+        if i < 0:
+            return self.values[0] if self.trimmed else 0 if self.values else latest
+        return self.values[i]
+
+
 class Recorder:
     """Subscribe to the domain's topics and write what arrives. Single-threaded: call :meth:`spin`."""
 
@@ -112,6 +144,7 @@ class Recorder:
         self._all = not options.topics and self._regex is None
         self.clock_sub = None
         self.sim_now = 0  # the latest /clock received, ns
+        self.clocks = SimStamps()
         self.sim_time: bool | None = None  # decided at the first message written
         self.discover()
         node.create_timer(options.discovery_period, self.discover)
@@ -156,23 +189,34 @@ class Recorder:
 
     def _subscribe_clock(self) -> None:
         """Follow /clock for the stamps (its own subscription, recorded or not)."""
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
-        def on_clock(data: bytes) -> None:
+        def on_clock(data: bytes, info) -> None:
             try:
                 self.sim_now = codec.decode_clock(data)
             except codec.Malformed:
                 return  # not a clock: keep the last one
+            self.clocks.add(info["source_timestamp"], self.sim_now)
 
-        profile = QoSProfile(depth=SUBSCRIPTION_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._on_clock = on_clock
+        profile, _offered = _qos_for(self.node, CLOCK_TOPIC)  # reliable when the publishers are
         self.clock_sub = self.node.create_subscription(Clock, CLOCK_TOPIC, on_clock, profile, raw=True)
 
-    def stamp(self) -> int:
+    def stamp(self, source_ns: int) -> int:
+        """The log time of a message the DDS writer stamped ``source_ns`` (wall time when sent)."""
         if self.sim_time is None:
             self.sim_time = self.clock_sub is not None
             self._log(f"stamping {'sim time (/clock)' if self.sim_time else 'receive (wall) time'}")
-        return self.sim_now if self.sim_time else time.time_ns()
+        if not self.sim_time:
+            return time.time_ns()
+        if not self.clocks.sources or source_ns > self.clocks.sources[-1]:
+            self._drain_clock()  # the /clock sent just before it may be waiting, not yet taken
+        return self.clocks.at(source_ns, self.sim_now)
+
+    def _drain_clock(self) -> None:
+        handle, msg_type = self.clock_sub.handle, self.clock_sub.msg_type
+        while (got := handle.take_message(msg_type, True)) is not None:
+            self._on_clock(*got)
 
     def _guarded(self, write) -> None:
         """A write; a failed one stops the recording (the reason is kept for the exit line)."""
@@ -184,13 +228,13 @@ class Recorder:
             self.failed, self.stopping = str(err), True
 
     def _callback(self, topic: str):
-        def on_message(data: bytes) -> None:
-            if topic == CLOCK_TOPIC and self.clock_sub is not None:
-                try:  # the clock message itself carries its own time, whichever callback ran first
-                    self.sim_now = codec.decode_clock(data)
+        def on_message(data: bytes, info) -> None:
+            stamp = self.stamp(info["source_timestamp"])
+            if topic == CLOCK_TOPIC and self.sim_time:
+                try:  # the clock message carries its own time
+                    stamp = codec.decode_clock(data)
                 except codec.Malformed:
                     pass
-            stamp = self.stamp()
             self._guarded(lambda: self.writer.write(topic, stamp, data))
 
         return on_message
