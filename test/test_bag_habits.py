@@ -49,6 +49,7 @@ def _log_times(path: Path, topic: str) -> list[int]:
         return [t for _c, t, _raw in reader.messages(connections=conns)]
 
 
+@pytest.mark.slow
 def test_record_selection_splitting_and_sim_time(tmp_path, ros_env, procs):  # noqa: F811
     """Positional topics + --regex + --exclude, split by duration, stamped in sim time; -a with
     --exclude, split by size, --wall-time. Read back by rosbags, mcap and platoon analyze."""
