@@ -362,7 +362,9 @@ def test_replay_clock_and_loop(tmp_path, ros_env, procs):
     from platoon_ros.codec import decode
 
     clocks = [decode(bag.CLOCK, d).clock for d in _raw(tmp_path / "rec", "/clock")]
-    assert {c.sec * 10**9 + c.nanosec for c in clocks} <= {j * 100_000_000 for j in range(11)}
+    # --clock without HZ: 40 Hz ticks of the bag's time (0 to 1 s; at rate 5, 0.125 s of bag time apart)
+    stamps = [c.sec * 10**9 + c.nanosec for c in clocks]
+    assert all(0 <= t <= 10**9 for t in stamps) and len(set(stamps)) > 2
 
 
 @pytest.mark.parametrize(
@@ -457,3 +459,9 @@ def test_record_a_live_ros_runtime_run(tmp_path, procs):
     np.testing.assert_array_equal(recorded.velocity, own.velocity)
     topics = {t.name for t in bag.bag_info(tmp_path / "rec").topics}
     assert {"/world/states", "/world/scenario"} <= topics and len(topics) > 3  # the vehicles' topics too
+    # stamped in sim time, exactly as the run's bag: each /clock with its own time, each state with
+    # the /clock sent last before it (by DDS source time), which is its own step's
+    rec_clock = [t for t, _d in bag.read_topic(tmp_path / "rec", "/clock")]
+    assert rec_clock == [t for t, _d in bag.read_topic(tmp_path / "run", "/clock")][-len(rec_clock) :]
+    states = [t for t, _d in bag.read_topic(tmp_path / "rec", "/world/states")]
+    assert states == [t for t, _d in bag.read_topic(tmp_path / "run", "/world/states")]

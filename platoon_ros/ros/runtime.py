@@ -127,7 +127,8 @@ def tool_node(name: str, domain_id: int | None, namespace: str | None = None) ->
     from rclpy.signals import SignalHandlerOptions
 
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    # args=[]: the tool's own flags (replay's OLD:=NEW) are not rcl remap rules
+    rclpy.init(args=[], context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node(name, context=context, namespace=namespace or "/")
         executor = SingleThreadedExecutor(context=context)
