@@ -1,29 +1,37 @@
 """The in-process reference engine: a whole scenario integrated with numpy, no ROS graph.
 
 It is the oracle the distributed runtime is tested against, and the engine for sweeps:
-``simulate(s, a=..., b=...)`` runs many sensitivities at once, vectorised across runs
-and vehicles. It models the same channel (``model.channel``), the same disturbances and
-the same faults (``model.faults``: channel faults after the receivers' validation, OVM
-fallback while the leader is stale, the timeout policy for dead vehicles) as the world
-node, so a lockstep ROS run equals it step for step.
+``simulate(s, a=..., b=...)`` runs many sensitivities of one scenario at once, and
+``simulate_batch(scenarios)`` any runs that share their array shapes (:func:`batch_key`),
+vectorised across runs and vehicles. It models the same channel (``model.channel``), the same
+disturbances and the same faults (``model.faults``: channel faults after the receivers'
+validation, OVM fallback while the leader is stale, the timeout policy for dead vehicles) as the
+world node, so a lockstep ROS run equals it step for step; and each run of a batch equals the
+same run done alone, bit for bit.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from platoon_ros.model.batch import Batch, batch_key, group, typed
 from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
+
+__all__ = ["BatchResult", "RunResult", "batch_key", "find_collisions", "group", "simulate", "simulate_batch"]
 
 
 @dataclass
 class RunResult:
     """Histories have shape (steps + 1, runs, count); ``acceleration[j]`` is applied from j to j + 1."""
 
-    scenario: dict
+    scenario: Any  # the scenario as given: a resolved mapping or a spec.Scenario
     time: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
@@ -43,20 +51,74 @@ class RunResult:
         )
 
 
-def simulate(s: dict, a=None, b=None) -> RunResult:
+def simulate(s: Scenario | Mapping[str, Any], a: Any = None, b: Any = None) -> RunResult:
     """Integrate a resolved scenario. ``a`` and ``b`` (arrays of equal length R) sweep the sensitivities."""
-    p = Platoon.from_scenario(s)
-    a_arr = np.atleast_1d(np.asarray(p.a if a is None else a, dtype=float))
-    b_arr = np.atleast_1d(np.asarray(p.b if b is None else b, dtype=float))
+    sc = typed(s)
+    own = sc.model.params
+    a_arr = np.atleast_1d(np.asarray(own.get("a", 0.0) if a is None else a, dtype=float))
+    b_arr = np.atleast_1d(np.asarray(own.get("b", 0.0) if b is None else b, dtype=float))
     a_arr, b_arr = np.broadcast_arrays(a_arr, b_arr)
-    kernel = StepKernel(s, runs=a_arr.size)
-    params: dict = dict(p.params or {})
-    params.update((k, v) for k, v in (("a", a_arr), ("b", b_arr)) if k in params)
-    run_batch(kernel, Fleet(p, params, a_arr.size))
+    sweep = {k: v for k, v in (("a", a_arr), ("b", b_arr)) if k in own}
+    batch = Batch([sc], np.zeros(a_arr.size, dtype=int), sweep)
+    kernel = _run(batch)
+    p = kernel.p
     time = np.arange(p.steps + 1) * p.dt
     return RunResult(
         s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p)
     )
+
+
+@dataclass
+class BatchResult:
+    """The runs of one batch: ``run(r)`` is ``simulate(scenarios[r])``, bit for bit, as views of
+    the batch's (steps + 1, runs, count) histories (no copies)."""
+
+    scenarios: list[Any]  # as given
+    platoons: list[Platoon]
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def run(self, r: int) -> RunResult:
+        """Run ``r`` alone, with its collisions (run index 0, as ``simulate`` gives them)."""
+        if not -len(self) <= r < len(self):
+            raise IndexError(f"run {r} of a batch of {len(self)}")
+        r %= len(self)
+        sl = slice(r, r + 1)
+        position = self.position[:, sl]
+        return RunResult(
+            self.scenarios[r],
+            self.time,
+            position,
+            self.velocity[:, sl],
+            self.acceleration[:, sl],
+            find_collisions(position, self.platoons[r]),
+        )
+
+
+def simulate_batch(scenarios: Sequence[Scenario | Mapping[str, Any]]) -> BatchResult:
+    """Integrate resolved scenarios that share their array shapes (one :func:`batch_key`) as one
+    batch: every controller parameter, V's parameters, the initial perturbation, the leader's
+    profile, delays, jitter, loss, seeds, faults, disturbances, dynamics and the ring's length may
+    differ per run. Runs of different shapes go to separate calls (:func:`group`)."""
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise ValueError("simulate_batch: no scenarios")
+    batch = Batch(scenarios)
+    kernel = _run(batch)
+    time = np.arange(batch.steps + 1) * batch.dt
+    return BatchResult(scenarios, batch.platoons, time, kernel.position, kernel.velocity, kernel.acceleration)
+
+
+def _run(batch: Batch) -> StepKernel:
+    kernel = StepKernel(batch)
+    p, params = batch.fleet_platoon()
+    run_batch(kernel, Fleet(p, params, batch.runs))
+    return kernel
 
 
 def find_collisions(

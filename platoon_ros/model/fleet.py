@@ -26,13 +26,26 @@ from platoon_ros.model.controllers.base import Controller, Neighbour, Observatio
 from platoon_ros.model.platoon import Platoon
 
 
+def _power(base: Any, exponent: Any) -> Any:
+    """``np.power``, with a per-run exponent giving each run the bits of its exponent as a scalar:
+    numpy computes a scalar exponent of 2, 0.5 or -1 as square, sqrt or reciprocal."""
+    out = np.power(base, exponent)
+    if np.size(exponent) <= 1:
+        return out
+    for special, same in ((2.0, np.square), (0.5, np.sqrt), (-1.0, np.reciprocal)):
+        at = np.broadcast_to(np.asarray(exponent) == special, np.shape(out))
+        if at.any():
+            out[at] = same(np.broadcast_to(base, np.shape(out))[at])
+    return out
+
+
 class _NumpyOps:
     maximum = staticmethod(np.maximum)
     minimum = staticmethod(np.minimum)
     sqrt = staticmethod(np.sqrt)
     exp = staticmethod(np.exp)
     where = staticmethod(np.where)
-    power = staticmethod(np.power)
+    power = staticmethod(_power)
 
 
 NUMPY_OPS = _NumpyOps()
@@ -67,8 +80,10 @@ class Fleet:
         to_leader[-1] = 1.0  # the leader's column is overwritten; avoid 0 / 0
         self.to_leader = to_leader
         self.V = array_V(p.V)
+        # the ring's length as a (runs, 1) column where it differs between runs
+        self._ring_column = np.reshape(p.ring_length, (-1, 1)) if np.ndim(p.ring_length) else p.ring_length
         shape = (runs, self.n)
-        self.groups = [_Group(law, k, cols, p.ring, self.n) for law, k, cols in _override_groups(p)]
+        self.groups = [_Group(law, k, cols, p.ring, self.n) for law, k, cols in _override_groups(p, runs)]
         needs = {src: set() for src in ("predecessor", "leader", "second_ahead")}
         laws = [self.law, *(c[0] for c in (self.closure, self.fallback) if c is not None)]
         for g in self.groups:
@@ -98,17 +113,31 @@ class Fleet:
         self._obs = _ArrayObservation(self, None)
         self._last_obs = _ArrayObservation(self, -1)
 
+    def release(self) -> None:
+        """Drop the references to the kernel's histories once a run is done (the observations
+        refer back to the Fleet, so only the garbage collector would free them otherwise)."""
+        self._delivered, self._x, self._out = {}, np.empty(0), None
+        for o in (self._obs, self._last_obs):
+            o.position = o.velocity = None
+            o.acceleration = o.command = 0.0
+
     @property
     def fields(self) -> frozenset[str]:
         """Every broadcast field some vehicle's law reads."""
         return frozenset(f for fs in self.needs.values() for f in fs) | {"position"}
 
-    def _evaluate(self, role: str, law: Controller, k: dict[str, Any], obs: Observation) -> Any:
+    def _evaluate(self, role: str, law: Controller, k: dict[str, Any], obs: Observation, rows: Any = True) -> Any:
+        """The law's commands; its memory moves on in the runs ``rows`` (a (runs,) mask, or all)."""
         if not law.memory:
             return law.acceleration(k, obs)
         obs.memory = self.memory[role]
         u, new = law.acceleration(k, obs)
-        self.memory[role] = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
+        new = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
+        if rows is not True:  # the runs whose fallback did not act keep their memory
+            old = self.memory[role]
+            for m in law.memory:
+                new[m][~rows] = np.broadcast_to(old[m], np.shape(u))[~rows]
+        self.memory[role] = new
         return u
 
     def commands(
@@ -116,14 +145,15 @@ class Fleet:
         x: np.ndarray,
         v: np.ndarray,
         delivered: dict[str, np.ndarray],
-        degraded: bool,
-        leader_velocity_next: np.ndarray | None,
+        degraded: bool | np.ndarray,
+        leader_velocity_next: Any,
         out: np.ndarray,
         own_acceleration: Any = 0.0,
         own_command: Any = 0.0,
     ) -> None:
         """Write every vehicle's command into ``out`` (runs, N). ``x``, ``v``: the true state;
-        ``delivered``: field -> (runs, N) array of what each sender's broadcast says;
+        ``delivered``: field -> (runs, N) array of what each sender's broadcast says; ``degraded``:
+        whether the leader's broadcast is stale (a bool, or a (runs,) mask);
         ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
         p, obs = self.p, self._obs
         self._step += 1
@@ -134,9 +164,13 @@ class Fleet:
         self._out = None
         if u is not out:
             out[...] = u
-        if degraded and self.fallback is not None:  # followers while the leader is stale
+        if degraded is not False and self.fallback is not None:  # followers while the leader is stale
             law, k = self.fallback
-            out[:, :-1] = self._evaluate("fallback", law, k, obs)[:, :-1]
+            u = self._evaluate("fallback", law, k, obs, degraded)
+            if degraded is True:
+                out[:, :-1] = u[:, :-1]
+            else:  # only the runs whose leader is stale (a (runs,) mask)
+                out[degraded, :-1] = u[degraded, :-1]
         if p.ring:
             if self.closure is not None:
                 law, k = self.closure
@@ -151,14 +185,18 @@ class Fleet:
             np.divide(out[:, -1], p.dt, out=out[:, -1])
 
     def _evaluate_group(
-        self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: bool, out: np.ndarray
+        self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: Any, out: np.ndarray
     ) -> None:
         obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
         out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
-        if degraded and g.fallback is not None:
+        if degraded is not False and g.fallback is not None:
             law, k = g.fallback
-            u = self._evaluate(g.role + ":fallback", law, k, obs)
-            out[:, g.cols[g.followers]] = u[:, g.followers]
+            u = self._evaluate(g.role + ":fallback", law, k, obs, degraded)
+            cols = g.cols[g.followers]
+            if degraded is True:
+                out[:, cols] = u[:, g.followers]
+            else:
+                out[np.ix_(degraded, cols)] = u[degraded][:, g.followers]
         if g.closure is not None:  # the ring leader, by another law
             law, k = g.closure
             last = self._sub_observation(g.cols[-1:], x, v, own_acc, own_cmd)
@@ -246,7 +284,7 @@ class Fleet:
     def leader_field(self, source: str, f: str) -> np.ndarray:
         """(runs, 1): field ``f`` of the ring leader's ``source`` neighbour (vehicle 1 or 2, at x + L)."""
         seen = self._delivered[f][:, (1 if source == "second_ahead" else 0) :][:, :1]
-        return seen + self.p.ring_length if f == "position" else seen
+        return seen + self._ring_column if f == "position" else seen
 
     def _fresh(self) -> np.ndarray:
         """A fresh (runs, N) array for a law's intermediate value: the first one of the law's
@@ -343,17 +381,30 @@ class _Group:
             closure, ck = law.ring_closure(k)
             if type(closure) is type(law):
                 k = {name: _with_last_column(k[name], ck[name], len(cols)) for name in k}
-            else:
-                self.closure = (closure, ck)
+            else:  # over the leader's column alone
+                self.closure = (closure, {name: _last(v) if np.ndim(v) == 2 else v for name, v in ck.items()})
         self.k = k
         self.fallback = law.fallback(k)
 
 
-def _override_groups(p: Platoon) -> list[tuple[Controller, dict[str, Any], np.ndarray]]:
-    by_law: dict[tuple[str, tuple[tuple[str, float], ...]], list[int]] = {}
+def _override_groups(p: Platoon, runs: int) -> list[tuple[Controller, dict[str, Any], np.ndarray]]:
+    """The vehicles of ``vehicles.overrides`` by controller; a parameter that differs between
+    their columns (or runs: a (runs,) array) becomes a (runs or 1, columns) array."""
+    by_law: dict[str, list[tuple[int, Any]]] = {}
     for vid, (name, params) in sorted((p.overrides or {}).items()):
-        by_law.setdefault((name, tuple(sorted(params.items()))), []).append(vid - 1)
-    return [(controllers.get(name), dict(params), np.array(cols)) for (name, params), cols in by_law.items()]
+        by_law.setdefault(name, []).append((vid - 1, params))
+    out = []
+    for name, members in by_law.items():
+        k: dict[str, Any] = {}
+        for key in members[0][1]:
+            values = [params[key] for _, params in members]
+            if all(np.ndim(v) == 0 and v == values[0] for v in values):
+                k[key] = values[0]
+            else:
+                rows = runs if any(np.ndim(v) for v in values) else 1
+                k[key] = np.stack([np.broadcast_to(np.asarray(v, dtype=float), (rows,)) for v in values], axis=1)
+        out.append((controllers.get(name), k, np.array([c for c, _ in members])))
+    return out
 
 
 def _column(value: Any) -> Any:
@@ -365,8 +416,8 @@ def _with_last_column(value: Any, last: Any, n: int) -> Any:
     """A parameter whose last column (the ring leader's) takes the closure's value."""
     if last is value:
         return value
-    out = np.array(np.broadcast_to(value, np.broadcast_shapes(np.shape(value), (1, n))), dtype=float)
-    out[..., -1] = np.asarray(last, dtype=float).reshape(-1) if np.ndim(last) else last
+    out = np.array(np.broadcast_to(value, np.broadcast_shapes(np.shape(value), np.shape(last), (1, n))), dtype=float)
+    out[..., -1] = np.broadcast_to(np.asarray(last, dtype=float), out.shape)[..., -1]
     return out
 
 

@@ -1,6 +1,6 @@
 """The step kernel: the one place that owns the order of a step.
 
-Step j of a run, for a batch of runs that share their shapes:
+Step j of a batch of runs that share their shapes (``model.batch``):
 
 1. :meth:`StepKernel.begin`: the ``set_velocity`` disturbances of step j overwrite v_j;
 2. :meth:`StepKernel.delivered`: what the channel (after the fault plan and the receivers'
@@ -13,27 +13,30 @@ Step j of a run, for a batch of runs that share their shapes:
    disturbances replace those, and the integrator advances to step j + 1.
 
 The in-process engine and the world node are two drivers of this kernel; neither writes the
-order of a step itself.
+order of a step itself. Each fact the runs share keeps a single run's form; a fact that differs
+between runs carries a run axis (``model.batch``), so each run has the bits it has alone.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from platoon_ros.model import batch as batching
 from platoon_ros.model import world
-from platoon_ros.model.faults import FaultPlan, timeout_acceleration
-from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, initial_state
+from platoon_ros.model.faults import timeout_acceleration
+from platoon_ros.model.spec import Scenario
 
 
 @dataclass(frozen=True)
 class Dynamics:
     """Each vehicle's actuator: the command u_j is clipped to [-decel_max, accel_max], then
     lagged: alpha_j = alpha_{j-1} + (u_j - alpha_{j-1}) (1 - exp(-dt / tau)), alpha_{-1} = 0;
-    alpha_j = u_j when tau = 0. Arrays of shape (N,)."""
+    alpha_j = u_j when tau = 0. Arrays of shape (N,), or (runs, N) in a batch whose runs differ."""
 
     tau: np.ndarray
     accel_max: np.ndarray
@@ -44,17 +47,9 @@ class Dynamics:
         return cls(np.zeros(count), np.full(count, math.inf), np.full(count, math.inf))
 
     @classmethod
-    def from_scenario(cls, s: dict) -> Dynamics:
-        """Every vehicle's actuator from a resolved scenario's ``dynamics`` (ideal if it has none)."""
-        n, d = s["vehicles"]["count"], s.get("dynamics")
-        if d is None:
-            return cls.ideal(n)
-        out = cls(np.full(n, float(d["tau"])), np.full(n, float(d["accel_max"])), np.full(n, float(d["decel_max"])))
-        for o in s["vehicles"].get("overrides", ()):  # vehicles with dynamics of their own
-            idx = np.asarray(o["ids"]) - 1
-            out.tau[idx], out.accel_max[idx] = o["dynamics"]["tau"], o["dynamics"]["accel_max"]
-            out.decel_max[idx] = o["dynamics"]["decel_max"]
-        return out
+    def from_scenario(cls, s: Scenario | Mapping[str, Any]) -> Dynamics:
+        """Every vehicle's actuator from a resolved scenario's ``dynamics`` and overrides."""
+        return cls(*batching.dynamics_arrays(batching.typed(s)))
 
     @property
     def trivial(self) -> bool:
@@ -63,29 +58,63 @@ class Dynamics:
 
 
 class StepKernel:
-    """The state histories of ``runs`` runs of one scenario and the order of their steps.
+    """The state histories of a batch of runs and the order of their steps.
 
-    ``position``, ``velocity``, ``acceleration`` (applied) and ``command`` have shape
-    (steps + 1, runs, N); ``acceleration[j]`` is applied from step j to j + 1. With ideal
-    dynamics and no law reading commands, ``command`` is ``acceleration`` itself.
+    ``scenario``: one resolved scenario (a :class:`Scenario` or its mapping) run ``runs`` times, or
+    a :class:`~platoon_ros.model.batch.Batch`. ``position``, ``velocity``, ``acceleration``
+    (applied) and ``command`` have shape (steps + 1, runs, N); ``acceleration[j]`` is applied from
+    step j to j + 1. With ideal dynamics and no law reading commands, ``command`` is
+    ``acceleration`` itself. ``p``, ``plan``, ``faults``, ``disturbances``: the first run's.
     """
 
-    def __init__(self, scenario: dict, runs: int = 1, dynamics: Dynamics | None = None, keep_commands: bool = False):
-        p = self.p = Platoon.from_scenario(scenario)
-        self.runs, self.n, self.steps = runs, p.count, p.steps
-        self.plan = channel_plan(scenario)
-        self.faults = FaultPlan.from_scenario(scenario, self.plan)
+    def __init__(
+        self,
+        scenario: Scenario | Mapping[str, Any] | batching.Batch,
+        runs: int = 1,
+        dynamics: Dynamics | None = None,
+        keep_commands: bool = False,
+    ):
+        b = scenario if isinstance(scenario, batching.Batch) else batching.Batch([scenario], np.zeros(runs, int))
+        self.batch = b
+        p = self.p = b.platoons[0]
+        self.runs, self.n, self.steps, self.dt = b.runs, b.n, b.steps, b.dt
+        plans = [batching.channel_plan(s) for s in b.scenarios]
+        fault_plans = [batching.fault_plan(s, plan) for s, plan in zip(b.scenarios, plans)]
+        self.plan, self.faults = plans[0], fault_plans[0]
         self.channel = self.faults.channel  # what receivers hold once they rejected invalid copies
-        self.ideal = self.plan.ideal and not self.faults.changes_channel
-        self.disturbances = disturbance_plan(scenario)
-        self.leader_profile = world.leader_profile(p)
-        shape = (p.steps + 1, runs, p.count)
+        self.ideal = all(pl.ideal and not f.changes_channel for pl, f in zip(plans, fault_plans))
+        self._setup_channel(fault_plans)
+        dists = [batching.disturbance_plan(s) for s in b.scenarios]
+        self.disturbances = dists[0]  # the world node adds to it while it runs
+        self._dist_v = self._dist_a = None  # (steps + 1, runs, N) where the runs' timelines differ
+        if b.distinct(lambda s: s.disturbances):
+            if any(d.any_velocity for d in dists):
+                self._dist_v = b.stack([d.velocity for d in dists], axis=1)
+            if any(d.any_acceleration for d in dists):
+                self._dist_a = b.stack([d.acceleration for d in dists], axis=1)
+            self._dist_leader_free = ~np.isfinite(b.stack([d.acceleration[:, -1] for d in dists], axis=1))
+        self.shared_disturbances = not b.distinct(lambda s: s.disturbances)
+        profiles = [world.leader_profile(q) for q in b.platoons]
+        self.leader_profile = profiles[0]
+        if self.leader_profile is not None and b.distinct(lambda s: s.leader):
+            self.leader_profile = b.stack(profiles, axis=1)  # (steps + 2, runs)
+        shape = (self.steps + 1, self.runs, self.n)
         self.position = np.empty(shape)
         self.velocity = np.empty(shape)
         self.acceleration = np.empty(shape)
-        self.position[0], self.velocity[0] = initial_state(scenario)
-        self._sender = np.arange(p.count)
-        self.dynamics = dynamics or Dynamics.from_scenario(scenario)
+        starts = [batching.initial_state(s, q.V) for s, q in zip(b.scenarios, b.platoons)]
+        if len(starts) == 1:
+            self.position[0], self.velocity[0] = starts[0]
+        else:
+            self.position[0] = b.stack([x for x, _ in starts])
+            self.velocity[0] = b.stack([v for _, v in starts])
+        if dynamics is None:
+            parts = [batching.dynamics_arrays(s) for s in b.scenarios]
+            if b.distinct(lambda s: (s.dynamics, tuple((o.ids, o.dynamics) for o in s.vehicles.overrides))):
+                dynamics = Dynamics(*(b.stack([q[i] for q in parts]) for i in range(3)))
+            else:
+                dynamics = Dynamics(*parts[0])
+        self.dynamics = dynamics
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
         with np.errstate(divide="ignore", over="ignore"):
@@ -94,11 +123,46 @@ class StepKernel:
         self._actuated = np.ones(p.count, dtype=bool)
         if not p.ring:
             self._actuated[-1] = False
+        self._half_step = np.empty((self.runs, self.n))
+
+    def _setup_channel(self, fault_plans: list) -> None:
+        """The delivered steps: one (N, steps + 1) plan shared by every run, or, where the runs'
+        channels or faults differ, ``_source``: (steps + 1, runs, N), with flat indices into the
+        histories; ``_degraded``, ``_killed_from`` likewise shared or per run."""
+        b, n, runs = self.batch, self.n, self.runs
+        self._source = None
+        if not self.ideal and b.distinct(lambda s: (s.network, s.faults)):
+            self._source = b.stack([f.channel.source.T for f in fault_plans], axis=1)
+            self._flat = np.arange(runs * n).reshape(runs, n)
+        self._sender = np.arange(n)
+        if b.distinct(lambda s: (s.network, s.faults, s.safety)):
+            self._degraded = b.stack([f.degraded for f in fault_plans], axis=1)  # (steps + 1, runs)
+            self._any_degraded = self._degraded.any(axis=1)
+            self._all_degraded = self._degraded.all(axis=1)
+        else:
+            self._degraded = None
+        self.kills = any(f.kills for f in fault_plans)
+        self._killed_from = (
+            b.stack([f.killed_from for f in fault_plans]) if b.distinct(lambda s: s.faults) else self.faults.killed_from
+        )
+        # the timeout policy per run: (policy, which runs, brake deceleration per run)
+        if b.distinct(lambda s: s.safety):
+            policies = np.asarray(b.per_run([f.timeout_policy for f in fault_plans]))
+            brake = np.asarray(b.per_run([float(f.brake_deceleration) for f in fault_plans]))[:, None]
+            self._timeouts = [(pol, (policies == pol)[:, None], brake) for pol in sorted(set(policies.tolist()))]
+        else:
+            self._timeouts = None
 
     # --- the step, in order ---------------------------------------------------------------
     def begin(self, j: int) -> None:
         """Step j starts: its ``set_velocity`` disturbances overwrite v_j."""
-        world.override_velocity(self.disturbances, j, self.velocity[j])
+        if self.shared_disturbances:
+            world.override_velocity(self.disturbances, j, self.velocity[j])
+        elif self._dist_v is not None:
+            override = self._dist_v[j]
+            mask = np.isfinite(override)
+            if mask.any():
+                np.copyto(self.velocity[j], override, where=mask)
 
     def delivered(self, j: int, fields: set[str] | frozenset[str] = frozenset({"position"})) -> dict[str, np.ndarray]:
         """Each sender's broadcast as receivers hold it at slot j: field -> (runs, N) array.
@@ -118,6 +182,8 @@ class StepKernel:
             if "command" in fields:
                 out["command"] = self.command[j - 1] if j else np.zeros((self.runs, self.n))
             return out
+        if self._source is not None:
+            return self._delivered_per_run(j, fields)
         s = self.channel.source[:, j]
         idx = self._sender
         if "position" in fields:
@@ -133,13 +199,41 @@ class StepKernel:
             out["command"] = np.where(s >= 1, real, 0.0)
         return out
 
-    def leader_velocity_next(self, j: int) -> np.ndarray | None:
-        """The open-road leader's prescribed velocity at step j + 1 (None on the ring)."""
+    def _delivered_per_run(self, j: int, fields: set[str] | frozenset[str]) -> dict[str, np.ndarray]:
+        """``delivered`` where each run has its own channel: (runs, N) steps, gathered flat."""
+        s = self._source[j]
+        block = self.runs * self.n
+        at = np.maximum(s, 0) * block + self._flat
+        before = np.maximum(s - 1, 0) * block + self._flat
+        out: dict[str, np.ndarray] = {}
+        if "position" in fields:
+            real = self.position.reshape(-1).take(at)
+            out["position"] = np.where(s >= 0, real, self.position[0] + self.velocity[0] * (s * self.dt))
+        if "velocity" in fields:
+            out["velocity"] = np.where(s >= 0, self.velocity.reshape(-1).take(at), self.velocity[0])
+        if "acceleration" in fields:
+            out["acceleration"] = np.where(s >= 1, self.acceleration.reshape(-1).take(before), 0.0)
+        if "command" in fields:
+            out["command"] = np.where(s >= 1, self.command.reshape(-1).take(before), 0.0)
+        return out
+
+    def leader_velocity_next(self, j: int) -> Any:
+        """The open-road leader's prescribed velocity at step j + 1 (a float, or (runs,) where the
+        runs' leaders differ; None on the ring)."""
         return None if self.leader_profile is None else self.leader_profile[j + 1]
 
     def dead(self, j: int) -> np.ndarray:
-        """(N,) which vehicles the fault plan has killed by step j."""
-        return self.faults.killed_from <= j
+        """Which vehicles the fault plan has killed by step j: (N,), or (runs, N) where runs differ."""
+        return self._killed_from <= j
+
+    def degraded(self, j: int) -> bool | np.ndarray:
+        """Whether leader-law followers run their fallback at slot j (the leader's broadcast is
+        stale): a bool, or a (runs,) mask where the runs' channels differ and only some are."""
+        if self._degraded is None:
+            return bool(self.faults.degraded[j])
+        if not self._any_degraded[j]:
+            return False
+        return True if self._all_degraded[j] else self._degraded[j]
 
     def finish(self, j: int, dead: np.ndarray | None = None) -> None:
         """Step j ends: dead vehicles get the timeout policy, commands go through the vehicle
@@ -147,22 +241,62 @@ class StepKernel:
         advances to step j + 1 (not after the last step)."""
         u = self.command[j]
         if dead is not None and dead.any():
-            previous = self.acceleration[j - 1][..., dead] if j else None
-            u[..., dead] = timeout_acceleration(
-                self.faults.timeout_policy,
-                previous,
-                self.velocity[j][..., dead],
-                self.faults.brake_deceleration,
-                self.p.dt,
-            )
+            self._timeout(j, u, dead)
         acc = self.acceleration[j]
         if self.command is not self.acceleration:
             self._actuate(j, u, acc)
-        world.apply_overrides(self.disturbances, j, acc)
+        if self.shared_disturbances:
+            world.apply_overrides(self.disturbances, j, acc)
+        elif self._dist_a is not None:
+            override = self._dist_a[j]
+            mask = np.isfinite(override)
+            if mask.any():
+                np.copyto(acc, override, where=mask)
         if j < self.steps:
-            self.position[j + 1], self.velocity[j + 1] = world.advance(
-                self.p, self.disturbances, j, self.position[j], self.velocity[j], acc, self.leader_profile
-            )
+            self._advance(j, acc)
+
+    def _timeout(self, j: int, u: np.ndarray, dead: np.ndarray) -> None:
+        f, v = self.faults, self.velocity[j]
+        if dead.ndim == 1 and self._timeouts is None:
+            previous = self.acceleration[j - 1][..., dead] if j else None
+            u[..., dead] = timeout_acceleration(f.timeout_policy, previous, v[..., dead], f.brake_deceleration, self.dt)
+            return
+        dead = np.broadcast_to(dead, u.shape)
+        timeouts = self._timeouts or [(f.timeout_policy, True, f.brake_deceleration)]
+        for policy, rows, brake in timeouts:
+            m = dead & rows
+            if m.any():
+                previous = self.acceleration[j - 1][m] if j else None
+                brake_m = np.broadcast_to(brake, u.shape)[m] if np.ndim(brake) else brake
+                u[m] = timeout_acceleration(policy, previous, v[m], brake_m, self.dt)
+
+    def _advance(self, j: int, acc: np.ndarray) -> None:
+        """``world.advance`` written into the histories: the same operations in the same order
+        (v' = v + a dt; x' = x + 0.5 (v + v') dt; the open-road leader exactly on its profile)."""
+        dt, x, v = self.dt, self.position[j], self.velocity[j]
+        x_next, v_next, half = self.position[j + 1], self.velocity[j + 1], self._half_step
+        np.multiply(acc, dt, out=v_next)
+        np.add(v, v_next, out=v_next)
+        np.add(v, v_next, out=half)
+        np.multiply(0.5, half, out=half)
+        np.multiply(half, dt, out=half)
+        np.add(x, half, out=x_next)
+        profile = self.leader_profile
+        if profile is None:
+            return
+        target = profile[j + 1]
+        if self.shared_disturbances:
+            rows: Any = slice(None) if not np.isfinite(self.disturbances.acceleration[j, -1]) else None
+        else:
+            free = self._dist_leader_free[j]
+            rows = slice(None) if free.all() else (free if free.any() else None)
+        if rows is None:
+            return
+        if isinstance(rows, np.ndarray) and np.ndim(target):
+            target = target[rows]
+        # the prescribed velocity exactly, not v + ((v' - v) / dt) dt with its round-off
+        v_next[rows, -1] = target
+        x_next[rows, -1] = x[rows, -1] + 0.5 * (v[rows, -1] + target) * dt
 
     def _actuate(self, j: int, u: np.ndarray, out: np.ndarray) -> None:
         d = self.dynamics
@@ -172,16 +306,12 @@ class StepKernel:
         out[...] = np.where(d.tau > 0, lagged, clipped)
         out[..., ~self._actuated] = u[..., ~self._actuated]
 
-    def degraded(self, j: int) -> bool:
-        """Whether leader-law followers run their fallback at slot j (the leader's broadcast is stale)."""
-        return bool(self.faults.degraded[j])
-
 
 def run_batch(kernel: StepKernel, source: Any) -> None:
     """Drive ``kernel`` through every step with a vectorised acceleration ``source``
-    (``source.commands(x, v, delivered, degraded, leader_velocity_next, out)``)."""
+    (``source.commands(x, v, delivered, degraded, leader_velocity_next, out, own_acc, own_cmd)``)."""
     fields = source.fields
-    kills = bool(kernel.faults.kills)
+    kills = bool(kernel.kills)
     for j in range(kernel.steps + 1):
         kernel.begin(j)
         x, v = kernel.position[j], kernel.velocity[j]
@@ -198,3 +328,6 @@ def run_batch(kernel: StepKernel, source: Any) -> None:
             own_cmd,
         )
         kernel.finish(j, kernel.dead(j) if kills else None)
+    release = getattr(source, "release", None)
+    if release is not None:
+        release()

@@ -1,0 +1,235 @@
+"""A batch: runs that share their array shapes, the facts the step kernel needs of each, stacked.
+
+Runs share a batch when :func:`batch_key` says so: the same vehicle count, steps, dt, road type,
+vehicle length, V's form, and controller per vehicle. Everything else may differ per run: every
+controller parameter, V's parameters, the initial perturbation, the leader's profile, the
+channel (delay, jitter, loss, seed), the fault plan, the disturbances, the dynamics, the ring's
+length. A fact that every run of the batch shares stays in the form a single run has (a float, an
+(N,) array, one channel plan), which is what keeps a batch of identical runs as cheap as before;
+a fact that differs gets a leading run axis. Each value is computed per run exactly as a run alone
+computes it (the same operations on the same inputs), so every run of a batch has the bits of
+that run done alone.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from platoon_ros.model.channel import ChannelPlan, LinkImpairment
+from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.faults import LEADER_LAWS, FaultPlan
+from platoon_ros.model.optimal_velocity import CosineOV, OptimalVelocity, TanhOV, TriangularOV
+from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
+
+
+def typed(s: Scenario | Mapping[str, Any]) -> Scenario:
+    """A resolved scenario as a :class:`Scenario` (a mapping is converted once)."""
+    return s if isinstance(s, Scenario) else Scenario.from_dict(s)
+
+
+def batch_key(s: Scenario | Mapping[str, Any]) -> Hashable:
+    """What runs must share to go into one batch: the facts that set the array shapes and the code
+    path (N, steps, dt, road type, vehicle length, V's form, controller per vehicle)."""
+    sc = typed(s)
+    return (
+        sc.vehicles.count,
+        sc.steps,
+        sc.simulation.dt,
+        sc.road.type,
+        sc.vehicles.length,
+        sc.optimal_velocity.type,
+        sc.leader.type,
+        tuple(name for name, _ in _laws(sc).values()),
+    )
+
+
+def group(scenarios: Sequence[Scenario | Mapping[str, Any]]) -> list[list[int]]:
+    """The indices of ``scenarios`` by batch, in order of first appearance."""
+    out: dict[Hashable, list[int]] = {}
+    for i, s in enumerate(scenarios):
+        out.setdefault(batch_key(s), []).append(i)
+    return list(out.values())
+
+
+# --- one run's facts, from the typed scenario ----------------------------------------------------
+
+
+def _laws(sc: Scenario) -> dict[int, tuple[str, Mapping[str, float]]]:
+    """vehicle id -> (controller, its parameters): the scenario's model or the vehicle's override."""
+    out = {vid: (sc.model.type, sc.model.params) for vid in range(1, sc.vehicles.count + 1)}
+    for o in sc.vehicles.overrides:
+        for vid in o.ids:
+            out[vid] = (o.model.type, o.model.params)
+    return out
+
+
+def optimal_velocity(sc: Scenario) -> OptimalVelocity:
+    k, kind = sc.optimal_velocity.params, sc.optimal_velocity.type
+    if kind == "cosine":
+        return CosineOV(k["h_min"], k["h_max"], k["v_max"])
+    if kind == "triangular":
+        return TriangularOV(k["v_max"], k["rho_c"], k["rho_max"], sc.vehicles.length)
+    return TanhOV(k["v_max"], k["h_c"], k.get("width", 1.0))
+
+
+def platoon(sc: Scenario) -> Platoon:
+    """The :class:`Platoon` of one run (as ``Platoon.from_scenario`` of its mapping)."""
+    params = dict(sc.model.params)
+    overridden = {vid for o in sc.vehicles.overrides for vid in o.ids}
+    ld = sc.leader
+    leader = {"type": ld.type} if ld.type != "sinusoid" else {"type": ld.type, "v0": ld.v0}
+    if ld.type == "sinusoid":
+        leader.update(amplitude=ld.amplitude, period=ld.period)
+    return Platoon(
+        model=sc.model.type,
+        a=params.get("a", 0.0),
+        b=params.get("b", 0.0),
+        params=params,
+        overrides={vid: (n, dict(k)) for vid, (n, k) in _laws(sc).items() if vid in overridden} or None,
+        count=sc.vehicles.count,
+        vehicle_length=sc.vehicles.length,
+        ring_length=sc.road.length if sc.road.ring else None,
+        V=optimal_velocity(sc),
+        dt=sc.simulation.dt,
+        steps=sc.steps,
+        leader=leader,
+    )
+
+
+def initial_state(sc: Scenario, V: OptimalVelocity) -> tuple[np.ndarray, np.ndarray]:
+    """``platoon.initial_state``: x_i(0) = h i + r_i, v_i(0) = V(h) + r'_i (r, then r', from the seed)."""
+    n, h, pert = sc.vehicles.count, sc.initial.headway, sc.initial.perturbation
+    rng = np.random.default_rng(pert.seed)
+    r = rng.uniform(pert.position[0], pert.position[1], n)
+    rv = rng.uniform(pert.velocity[0], pert.velocity[1], n)
+    x = h * np.arange(1, n + 1) + r
+    v = float(V(h)) + rv
+    if not sc.road.ring:
+        v[-1] = sc.leader.v0
+    return x, v
+
+
+def channel_plan(sc: Scenario) -> ChannelPlan:
+    net, n = sc.network, sc.vehicles.count
+    link = lambda k: LinkImpairment(k.delay, k.jitter, k.loss)  # noqa: E731
+    return ChannelPlan(n, sc.steps, sc.simulation.dt, link(net.leader), link(net.predecessor), net.seed)
+
+
+def fault_plan(sc: Scenario, base: ChannelPlan) -> FaultPlan:
+    law = sc.model.type
+    if law not in LEADER_LAWS:  # the law whose followers degrade: the first leader law a vehicle runs
+        law = next((name for name, _k in _laws(sc).values() if name in LEADER_LAWS), law)
+    sf = sc.safety
+    safety = {
+        "stale_after": sf.stale_after,
+        "max_speed": sf.max_speed,
+        "future_tolerance": sf.future_tolerance,
+        "timeout_policy": sf.timeout_policy,
+        "brake_deceleration": sf.brake_deceleration,
+    }
+    return FaultPlan([f.to_dict() for f in sc.faults], safety, law, base, sc.network.seed)
+
+
+def disturbance_plan(sc: Scenario) -> DisturbancePlan:
+    return DisturbancePlan([d.to_dict() for d in sc.disturbances], sc.vehicles.count, sc.steps, sc.simulation.dt)
+
+
+def dynamics_arrays(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tau, accel_max, decel_max), each (N,): the scenario's dynamics, then each override's."""
+    n, d = sc.vehicles.count, sc.dynamics
+    tau, up, down = np.full(n, float(d.tau)), np.full(n, float(d.accel_max)), np.full(n, float(d.decel_max))
+    for o in sc.vehicles.overrides:
+        idx = np.asarray(o.ids) - 1
+        tau[idx], up[idx], down[idx] = o.dynamics.tau, o.dynamics.accel_max, o.dynamics.decel_max
+    return tau, up, down
+
+
+# --- the batch ------------------------------------------------------------------------------------
+
+
+class Batch:
+    """``runs`` runs: run r is ``scenarios[index[r]]``, with ``params`` (name -> (runs,) array)
+    replacing its controller's parameters (the sensitivities of ``engine.simulate(s, a, b)``).
+
+    ``shared(f)`` gives ``f`` of the first scenario when every scenario gives the same key,
+    else None; ``stack(f)`` stacks ``f`` of each run along a new run axis (one computation per
+    distinct scenario)."""
+
+    def __init__(
+        self,
+        scenarios: Sequence[Scenario | Mapping[str, Any]],
+        index: np.ndarray | None = None,
+        params: Mapping[str, np.ndarray] | None = None,
+    ):
+        self.scenarios = [typed(s) for s in scenarios]
+        if not self.scenarios:
+            raise ValueError("a batch needs at least one scenario")
+        keys = {batch_key(s) for s in self.scenarios}
+        if len(keys) > 1:
+            raise ValueError("the scenarios of a batch must share their shapes (engine.batch_key)")
+        self.index = np.arange(len(self.scenarios)) if index is None else np.asarray(index)
+        self.runs = int(self.index.size)
+        self.first = self.scenarios[0]
+        self.n, self.steps, self.dt = self.first.vehicles.count, self.first.steps, self.first.simulation.dt
+        self.ring = self.first.road.ring
+        self.platoons = [platoon(s) for s in self.scenarios]
+        self.extra = dict(params or {})
+
+    def distinct(self, key: Callable[[Scenario], Hashable]) -> bool:
+        """Whether the scenarios differ in ``key``."""
+        first = key(self.first)
+        return any(key(s) != first for s in self.scenarios[1:])
+
+    def per_run(self, values: Sequence[Any]) -> list[Any]:
+        """``values`` (one per scenario) for each run."""
+        return [values[i] for i in self.index.tolist()]
+
+    def stack(self, values: Sequence[Any], axis: int = 0) -> np.ndarray:
+        """One value per scenario, stacked per run along ``axis``."""
+        arrs = [np.asarray(v) for v in values]
+        return np.stack([arrs[i] for i in self.index.tolist()], axis=axis)
+
+    # --- the batched Platoon for the Fleet ---------------------------------------------------------
+    def fleet_platoon(self) -> tuple[Platoon, dict[str, Any]]:
+        """The Platoon the Fleet evaluates (V, ring length and overrides' parameters per run where
+        they differ) and the main controller's parameters (name -> float or (runs,) array)."""
+        p0 = self.platoons[0]
+        params: dict[str, Any] = {}
+        for name in p0.params or {}:
+            params[name] = self._param([p.params[name] for p in self.platoons], name in ("a", "b"))
+        params.update(self.extra)
+        changes: dict[str, Any] = {"params": params}
+        if self.distinct(lambda s: tuple(sorted(s.optimal_velocity.params.items()))):
+            changes["V"] = _stacked_V([p.V for p in self.platoons], self.index)
+        if self.ring and self.distinct(lambda s: s.road.length):
+            changes["ring_length"] = self.stack([p.ring_length for p in self.platoons])
+        if p0.overrides:
+            changes["overrides"] = {
+                vid: (name, {k: self._param([p.overrides[vid][1][k] for p in self.platoons]) for k in k0})
+                for vid, (name, k0) in p0.overrides.items()
+            }
+        return replace(p0, **changes), params
+
+    def _param(self, values: list[float], always_array: bool = False) -> Any:
+        """One parameter over the runs: a float when all runs share it (as a run alone has it;
+        a and b are arrays there too), else a (runs,) array."""
+        if not always_array and all(v == values[0] for v in values[1:]):
+            return values[0]
+        return np.asarray(self.per_run([float(v) for v in values]), dtype=float)
+
+
+def _stacked_V(Vs: list[OptimalVelocity], index: np.ndarray) -> OptimalVelocity:
+    """One V whose parameters are (runs, 1) columns: V of each run, evaluated over its row."""
+    cls = type(Vs[0])
+    names = [f for f in cls.__dataclass_fields__]
+    cols = {
+        f: np.asarray([getattr(Vs[i], f) for i in index.tolist()], dtype=float).reshape(-1, 1)
+        for f in names
+        if not all(getattr(v, f) == getattr(Vs[0], f) for v in Vs)
+    }
+    return replace(Vs[0], **cols)
