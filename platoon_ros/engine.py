@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model.batch import Batch, batch_key, group, typed
+from platoon_ros.model.errors import ScenarioError
 from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
@@ -107,7 +108,7 @@ def simulate_batch(scenarios: Sequence[Scenario | Mapping[str, Any]]) -> BatchRe
     differ per run. Runs of different shapes go to separate calls (:func:`group`)."""
     scenarios = list(scenarios)
     if not scenarios:
-        raise ValueError("simulate_batch: no scenarios")
+        raise ScenarioError("simulate_batch: no scenarios")
     batch = Batch(scenarios)
     kernel = _run(batch)
     time = np.arange(batch.steps + 1) * batch.dt

@@ -21,6 +21,7 @@ import numpy as np
 
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.errors import ScenarioError
 from platoon_ros.model.faults import LEADER_LAWS, FaultPlan
 from platoon_ros.model.optimal_velocity import CosineOV, OptimalVelocity, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon
@@ -168,10 +169,13 @@ class Batch:
     ):
         self.scenarios = [typed(s) for s in scenarios]
         if not self.scenarios:
-            raise ValueError("a batch needs at least one scenario")
+            raise ScenarioError("a batch needs at least one scenario")
         keys = {batch_key(s) for s in self.scenarios}
         if len(keys) > 1:
-            raise ValueError("the scenarios of a batch must share their shapes (engine.batch_key)")
+            raise ScenarioError(
+                "the scenarios of a batch must share N, steps, dt, road and vehicle type, V and controllers"
+                " (engine.batch_key; engine.group splits them)"
+            )
         self.index = np.arange(len(self.scenarios)) if index is None else np.asarray(index)
         self.runs = int(self.index.size)
         self.first = self.scenarios[0]

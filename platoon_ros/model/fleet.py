@@ -130,13 +130,13 @@ class Fleet:
         """The law's commands; its memory moves on in the runs ``rows`` (a (runs,) mask, or all)."""
         if not law.memory:
             return law.acceleration(k, obs)
-        obs.memory = self.memory[role]
+        obs.memory = self.memory.get(role, {})  # {} at step 0: every name reads 0.0
         u, new = law.acceleration(k, obs)
         new = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
         if rows is not True:  # the runs whose fallback did not act keep their memory
-            old = self.memory[role]
+            old = self.memory.get(role, {})
             for m in law.memory:
-                new[m][~rows] = np.broadcast_to(old[m], np.shape(u))[~rows]
+                new[m][~rows] = np.broadcast_to(old.get(m, 0.0), np.shape(u))[~rows]
         self.memory[role] = new
         return u
 
