@@ -82,6 +82,7 @@ class Fleet:
         self.V = array_V(p.V)
         # the ring's length as a (runs, 1) column where it differs between runs
         self._ring_column = np.reshape(p.ring_length, (-1, 1)) if np.ndim(p.ring_length) else p.ring_length
+        self._ring, self._ring_length = p.ring, p.ring_length
         shape = (runs, self.n)
         self.groups = [_Group(law, k, cols, p.ring, self.n) for law, k, cols in _override_groups(p, runs)]
         needs = {src: set() for src in ("predecessor", "leader", "second_ahead")}
@@ -155,12 +156,13 @@ class Fleet:
         ``delivered``: field -> (runs, N) array of what each sender's broadcast says; ``degraded``:
         whether the leader's broadcast is stale (a bool, or a (runs,) mask);
         ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
-        p, obs = self.p, self._obs
+        obs = self._obs
         self._step += 1
         self._delivered, self._x = delivered, x
         obs.position, obs.velocity, obs.acceleration, obs.command = x, v, own_acceleration, own_command
         self._out = out
-        u = self._evaluate("law", self.law, self.k, obs)
+        law = self.law
+        u = self._evaluate("law", law, self.k, obs) if law.memory else law.acceleration(self.k, obs)
         self._out = None
         if u is not out:
             out[...] = u
@@ -171,7 +173,7 @@ class Fleet:
                 out[:, :-1] = u[:, :-1]
             else:  # only the runs whose leader is stale (a (runs,) mask)
                 out[degraded, :-1] = u[degraded, :-1]
-        if p.ring:
+        if self._ring:
             if self.closure is not None:
                 law, k = self.closure
                 last = self._last_obs
@@ -180,9 +182,10 @@ class Fleet:
                 out[:, -1:] = self._evaluate("closure", law, k, last)
         for g in self.groups:  # vehicles.overrides: each group over its own columns
             self._evaluate_group(g, x, v, own_acceleration, own_command, degraded, out)
-        if not p.ring:
-            np.subtract(leader_velocity_next, v[:, -1], out=out[:, -1])
-            np.divide(out[:, -1], p.dt, out=out[:, -1])
+        if not self._ring:  # the open-road leader tracks its prescribed velocity
+            last = out[:, -1]
+            np.subtract(leader_velocity_next, v[:, -1], out=last)
+            np.divide(last, self.p.dt, out=last)
 
     def _evaluate_group(
         self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: Any, out: np.ndarray
@@ -302,8 +305,8 @@ class Fleet:
         n, col = self.n, self._col
         for c in range(n - shift, n):
             sender = c + shift - n
-            if self.p.ring:
-                np.add(seen[:, sender], self.p.ring_length, out=col)
+            if self._ring:
+                np.add(seen[:, sender], self._ring_length, out=col)
                 np.subtract(col, x[:, c], out=out[:, c])
             elif c == n - 2:
                 np.multiply(2.0, seen[:, -1], out=col)
@@ -362,9 +365,10 @@ class _ArrayObservation(Observation):
         fleet = self._fleet
         seen, x = fleet._delivered["position"], self.position
         out = np.subtract(seen[:, -1:], x, out=fleet._fresh())
-        if fleet.p.ring:  # the ring leader's leader is vehicle 1, at x_1 + L
-            np.add(seen[:, 0], fleet.p.ring_length, out=fleet._col)
-            np.subtract(fleet._col, x[:, -1], out=out[:, -1])
+        if fleet._ring:  # the ring leader's leader is vehicle 1, at x_1 + L
+            col = fleet._col
+            np.add(seen[:, 0], fleet._ring_length, out=col)
+            np.subtract(col, x[:, -1], out=out[:, -1])
         return out
 
 

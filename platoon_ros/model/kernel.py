@@ -133,8 +133,13 @@ class StepKernel:
         self._source = None
         if not self.ideal and b.distinct(lambda s: (s.network, s.faults)):
             self._source = b.stack([f.channel.source.T for f in fault_plans], axis=1)
-            self._flat = np.arange(runs * n).reshape(runs, n)
         self._sender = np.arange(n)
+        self._flat = np.arange(runs * n).reshape(runs, n)
+        if not self.ideal and self._source is None:  # (steps + 1, N): the step's offset in the flat history
+            source = self.channel.source.T
+            self._start_of = np.maximum(source, 0) * (runs * n)
+            self._before_of = np.maximum(source - 1, 0) * (runs * n)
+            self._virtual = (source < 0).any(axis=1).tolist()
         if b.distinct(lambda s: (s.network, s.faults, s.safety)):
             self._degraded = b.stack([f.degraded for f in fault_plans], axis=1)  # (steps + 1, runs)
             self._any_degraded = self._degraded.any(axis=1)
@@ -184,19 +189,25 @@ class StepKernel:
             return out
         if self._source is not None:
             return self._delivered_per_run(j, fields)
+        # one plan for every run: flat indices into the histories (``ChannelPlan.delivered_positions``'
+        # values; the extrapolation only at slots that deliver a pre-start state)
         s = self.channel.source[:, j]
-        idx = self._sender
+        at = self._flat + self._start_of[j]
+        virtual = self._virtual[j]
         if "position" in fields:
-            out["position"] = self.channel.delivered_positions(j, self.position, self.velocity)
+            real = self.position.reshape(-1).take(at)
+            out["position"] = (
+                np.where(s >= 0, real, self.position[0] + self.velocity[0] * (s * self.dt)) if virtual else real
+            )
         if "velocity" in fields:
-            real = self.velocity[np.maximum(s, 0), :, idx].T
-            out["velocity"] = np.where(s >= 0, real, self.velocity[0][:, idx])
-        if "acceleration" in fields:
-            real = self.acceleration[np.maximum(s - 1, 0), :, idx].T
-            out["acceleration"] = np.where(s >= 1, real, 0.0)
-        if "command" in fields:
-            real = self.command[np.maximum(s - 1, 0), :, idx].T
-            out["command"] = np.where(s >= 1, real, 0.0)
+            real = self.velocity.reshape(-1).take(at)
+            out["velocity"] = np.where(s >= 0, real, self.velocity[0]) if virtual else real
+        if "acceleration" in fields or "command" in fields:
+            before = self._flat + self._before_of[j]
+            for name in ("acceleration", "command"):
+                if name in fields:
+                    real = getattr(self, name).reshape(-1).take(before)
+                    out[name] = np.where(s >= 1, real, 0.0)
         return out
 
     def _delivered_per_run(self, j: int, fields: set[str] | frozenset[str]) -> dict[str, np.ndarray]:
@@ -216,6 +227,16 @@ class StepKernel:
         if "command" in fields:
             out["command"] = np.where(s >= 1, self.command.reshape(-1).take(before), 0.0)
         return out
+
+    @property
+    def overrides_velocity(self) -> bool:
+        """Whether some run has a ``set_velocity`` disturbance (now: the world node adds them)."""
+        return self.disturbances.any_velocity if self.shared_disturbances else self._dist_v is not None
+
+    @property
+    def ever_degraded(self) -> bool:
+        """Whether leader-law followers fall back at any slot of any run."""
+        return bool(self.faults.degraded.any() if self._degraded is None else self._any_degraded.any())
 
     def leader_velocity_next(self, j: int) -> Any:
         """The open-road leader's prescribed velocity at step j + 1 (a float, or (runs,) where the
@@ -246,7 +267,8 @@ class StepKernel:
         if self.command is not self.acceleration:
             self._actuate(j, u, acc)
         if self.shared_disturbances:
-            world.apply_overrides(self.disturbances, j, acc)
+            if self.disturbances.any_acceleration:
+                world.apply_overrides(self.disturbances, j, acc)
         elif self._dist_a is not None:
             override = self._dist_a[j]
             mask = np.isfinite(override)
@@ -309,25 +331,31 @@ class StepKernel:
 
 def run_batch(kernel: StepKernel, source: Any) -> None:
     """Drive ``kernel`` through every step with a vectorised acceleration ``source``
-    (``source.commands(x, v, delivered, degraded, leader_velocity_next, out, own_acc, own_cmd)``)."""
+    (``source.commands(x, v, delivered, degraded, leader_velocity_next, out, own_acc, own_cmd)``).
+
+    The same calls as a step-by-step driver makes, with what cannot change during a run of the
+    engine (nobody adds disturbances) looked up once: a step costs microseconds here."""
     fields = source.fields
-    kills = bool(kernel.kills)
+    position, velocity, acceleration, command = kernel.position, kernel.velocity, kernel.acceleration, kernel.command
+    begin = kernel.begin if kernel.overrides_velocity else None
+    degraded = kernel.degraded if kernel.ever_degraded else None
+    dead = kernel.dead if kernel.kills else None
+    profile = kernel.leader_profile
+    delivered, commands, finish = kernel.delivered, source.commands, kernel.finish
     for j in range(kernel.steps + 1):
-        kernel.begin(j)
-        x, v = kernel.position[j], kernel.velocity[j]
-        own_acc = kernel.acceleration[j - 1] if j else 0.0
-        own_cmd = kernel.command[j - 1] if j else 0.0
-        source.commands(
-            x,
-            v,
-            kernel.delivered(j, fields),
-            kernel.degraded(j),
-            kernel.leader_velocity_next(j),
-            kernel.command[j],
-            own_acc,
-            own_cmd,
+        if begin is not None:
+            begin(j)
+        commands(
+            position[j],
+            velocity[j],
+            delivered(j, fields),
+            False if degraded is None else degraded(j),
+            None if profile is None else profile[j + 1],
+            command[j],
+            acceleration[j - 1] if j else 0.0,
+            command[j - 1] if j else 0.0,
         )
-        kernel.finish(j, kernel.dead(j) if kills else None)
+        finish(j, None if dead is None else dead(j))
     release = getattr(source, "release", None)
     if release is not None:
         release()
