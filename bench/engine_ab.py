@@ -4,8 +4,10 @@ Each commit is exported (``git archive``) into a temporary directory; NEW may be
 working tree, the default). Every measurement is a fresh process of the same Python with that
 tree first on ``PYTHONPATH``, alternating base, new, base, new, ...; a process times ``repeats``
 calls of ``engine.simulate`` after one untimed warm-up, in CPU seconds of the process
-(``time.process_time``: less sensitive to other load than wall time). The report gives the medians
-and the ratio new / base per case, and the load average before and after.
+(``time.process_time``: less sensitive to other load than wall time) and in user time alone (the
+system time is mostly the kernel zeroing the fresh pages of the histories, which swings with the
+machine's memory pressure). The report gives the medians and the ratios new / base per case, and the
+load average before and after.
 
 Cases: the sweep (1000 runs x 600 steps, N = 12, a swept) of each paper law, and single runs
 (P-OVM, 6000 steps; T-OVM with a delayed, lossy channel, 6000 steps).
@@ -41,7 +43,7 @@ CASES = {  # name -> (paper file, runs, steps, extra --set overrides)
 
 # Runs inside the measured tree's process: only APIs that both commits have.
 CHILD = r"""
-import json, sys, time
+import json, resource, sys, time
 import numpy as np
 from platoon_ros.engine import simulate
 from platoon_ros.scenario import load_scenario
@@ -50,13 +52,14 @@ sets = json.loads(sys.argv[4])
 s = load_scenario(sys.argv[6], [f"simulation.duration={steps * 0.1:.1f}", *sets])
 a = np.linspace(0.4, 2.4, runs) if runs > 1 else None
 simulate(s, a=a)
-cpu = []
+cpu, user = [], []
 for _ in range(repeats):
-    c = time.process_time()
+    c, u = time.process_time(), resource.getrusage(resource.RUSAGE_SELF).ru_utime
     r = simulate(s, a=a)
     cpu.append(time.process_time() - c)
+    user.append(resource.getrusage(resource.RUSAGE_SELF).ru_utime - u)
     del r
-print(json.dumps(cpu))
+print(json.dumps([cpu, user]))
 """
 
 
@@ -74,7 +77,8 @@ def export(commit: str, into: Path) -> Path:
     return dest
 
 
-def measure(tree: Path, case: str, repeats: int) -> list[float]:
+def measure(tree: Path, case: str, repeats: int) -> list[list[float]]:
+    """[process times, user times] of ``repeats`` calls, seconds."""
     paper, runs, steps, sets = CASES[case]
     env = {**os.environ, "PYTHONPATH": str(tree)}
     args = [case, str(runs), str(steps), json.dumps(sets), str(repeats), str(tree / "config" / "paper" / paper)]
@@ -98,15 +102,25 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="engine_ab_") as tmp:
         trees = {k: export(c, Path(tmp)) for k, c in (("base", args.base), ("new", args.new))}
         for case in args.cases.split(","):
-            got: dict[str, list[float]] = {"base": [], "new": []}
+            got: dict[str, list[float]] = {"base": [], "new": [], "base_user": [], "new_user": []}
             for _ in range(args.rounds):
                 for side in ("base", "new"):
-                    got[side] += measure(trees[side], case, args.repeats)
+                    cpu, user = measure(trees[side], case, args.repeats)
+                    got[side] += cpu
+                    got[side + "_user"] += user
             med = {k: statistics.median(v) for k, v in got.items()}
-            report["cases"][case] = {"base_s": med["base"], "new_s": med["new"], "ratio": med["new"] / med["base"]}
+            ratio, user_ratio = med["new"] / med["base"], med["new_user"] / med["base_user"]
+            report["cases"][case] = {
+                "base_s": med["base"],
+                "new_s": med["new"],
+                "ratio": ratio,
+                "base_user_s": med["base_user"],
+                "new_user_s": med["new_user"],
+                "user_ratio": user_ratio,
+            }
             print(
                 f"{case:20s} base {med['base'] * 1e3:8.1f} ms  new {med['new'] * 1e3:8.1f} ms  "
-                f"new/base {med['new'] / med['base']:.3f}",
+                f"new/base {ratio:.3f}  (user time only: {user_ratio:.3f})",
                 flush=True,
             )
     report["load_after"] = os.getloadavg()

@@ -184,6 +184,21 @@ class Batch:
         self.platoons = [platoon(s) for s in self.scenarios]
         self.extra = dict(params or {})
 
+    def facts(self, key: Callable[[Scenario], Hashable], build: Callable[[Scenario], Any]) -> Facts:
+        """``build`` of each scenario, computed once per distinct ``key``."""
+        cache: dict[Hashable, int] = {}
+        values: list[Any] = []
+        which, firsts = [], []
+        for s in self.scenarios:
+            k = key(s)
+            i = cache.get(k)
+            if i is None:
+                i = cache[k] = len(values)
+                values.append(build(s))
+                firsts.append(s)
+            which.append(i)
+        return Facts(values, None if len(values) == 1 else np.asarray(which)[self.index], firsts)
+
     def distinct(self, key: Callable[[Scenario], Hashable]) -> bool:
         """Whether the scenarios differ in ``key``."""
         first = key(self.first)
@@ -192,11 +207,6 @@ class Batch:
     def per_run(self, values: Sequence[Any]) -> list[Any]:
         """``values`` (one per scenario) for each run."""
         return [values[i] for i in self.index.tolist()]
-
-    def stack(self, values: Sequence[Any], axis: int = 0) -> np.ndarray:
-        """One value per scenario, stacked per run along ``axis``."""
-        arrs = [np.asarray(v) for v in values]
-        return np.stack([arrs[i] for i in self.index.tolist()], axis=axis)
 
     # --- the batched Platoon for the Fleet ---------------------------------------------------------
     def fleet_platoon(self) -> tuple[Platoon, dict[str, Any]]:
@@ -211,7 +221,7 @@ class Batch:
         if self.distinct(lambda s: tuple(sorted(s.optimal_velocity.params.items()))):
             changes["V"] = _stacked_V([p.V for p in self.platoons], self.index)
         if self.ring and self.distinct(lambda s: s.road.length):
-            changes["ring_length"] = self.stack([p.ring_length for p in self.platoons])
+            changes["ring_length"] = np.asarray(self.per_run([p.ring_length for p in self.platoons]), dtype=float)
         if p0.overrides:
             changes["overrides"] = {
                 vid: (name, {k: self._param([p.overrides[vid][1][k] for p in self.platoons]) for k in k0})
@@ -225,6 +235,43 @@ class Batch:
         if not always_array and all(v == values[0] for v in values[1:]):
             return values[0]
         return np.asarray(self.per_run([float(v) for v in values]), dtype=float)
+
+
+class Facts:
+    """One fact of a batch: its distinct ``values`` and, where there are several, ``which`` of
+    them each run has ((runs,) indices; None when every run shares ``values[0]``)."""
+
+    def __init__(self, values: list[Any], which: np.ndarray | None, scenarios: list[Scenario] | None = None):
+        self.values, self.which = values, which
+        self.scenarios = scenarios or []  # the scenario each value was built from
+
+    @property
+    def shared(self) -> bool:
+        return self.which is None
+
+    @property
+    def first(self) -> Any:
+        return self.values[0]
+
+    def stack(self, get: Callable[[Any], Any] = lambda v: v, axis: int = 0) -> np.ndarray:
+        """``get`` of each run's value, stacked along a run axis at ``axis``."""
+        arr = np.stack([np.asarray(get(v)) for v in self.values], axis=axis)
+        if self.which is None or (self.which.size == len(self.values) and np.all(np.diff(self.which) == 1)):
+            return arr  # one value per run, in order: no second copy
+        return arr.take(self.which, axis=axis)
+
+
+# keys of the facts that the kernel computes once per distinct value
+def channel_key(s: Scenario) -> Hashable:
+    return (s.network, s.faults, s.safety)
+
+
+def start_key(s: Scenario) -> Hashable:
+    return (s.initial, tuple(sorted(s.optimal_velocity.params.items())), s.road, s.leader.v0)
+
+
+def dynamics_key(s: Scenario) -> Hashable:
+    return (s.dynamics, tuple((o.ids, o.dynamics) for o in s.vehicles.overrides))
 
 
 def _stacked_V(Vs: list[OptimalVelocity], index: np.ndarray) -> OptimalVelocity:

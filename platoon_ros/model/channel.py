@@ -68,10 +68,21 @@ class ChannelPlan:
         for k in range(1, count + 1):
             link = self.links[k]
             d = link.delay_steps(dt)
-            jitter_u = np.random.default_rng([seed, _JITTER_SALT, k]).random(steps + 1)
-            loss_u = np.random.default_rng([seed, _LOSS_SALT, k]).random(steps + 1)
-            arrival = slots + np.rint((link.delay + jitter_u * link.jitter) / dt).astype(np.int64)
-            lost = loss_u < link.loss
+            if link.jitter == 0.0 and link.loss == 0.0:
+                # every message arrives d slots later (u * 0 jitter adds 0.0; u < 0 loses none): the
+                # newest held is s - d, before which the virtual pre-start messages are s - d too
+                self.arrival[k - 1] = slots + int(np.rint(link.delay / dt))
+                self.source[k - 1] = slots - d
+                continue
+            if link.jitter == 0.0:
+                arrival = slots + int(np.rint(link.delay / dt))
+            else:
+                jitter_u = np.random.default_rng([seed, _JITTER_SALT, k]).random(steps + 1)
+                arrival = slots + np.rint((link.delay + jitter_u * link.jitter) / dt).astype(np.int64)
+            if link.loss == 0.0:
+                lost = np.zeros(steps + 1, dtype=bool)
+            else:
+                lost = np.random.default_rng([seed, _LOSS_SALT, k]).random(steps + 1) < link.loss
             newest = np.full(steps + 1, np.iinfo(np.int64).min, dtype=np.int64)
             ok = ~lost & (arrival <= steps)
             np.maximum.at(newest, arrival[ok], slots[ok])

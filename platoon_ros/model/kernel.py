@@ -78,42 +78,36 @@ class StepKernel:
         self.batch = b
         p = self.p = b.platoons[0]
         self.runs, self.n, self.steps, self.dt = b.runs, b.n, b.steps, b.dt
-        plans = [batching.channel_plan(s) for s in b.scenarios]
-        fault_plans = [batching.fault_plan(s, plan) for s, plan in zip(b.scenarios, plans)]
-        self.plan, self.faults = plans[0], fault_plans[0]
+        plans = b.facts(batching.channel_key, batching.channel_plan)
+        channels = batching.Facts(
+            [batching.fault_plan(s, pl) for s, pl in zip(plans.scenarios, plans.values)], plans.which
+        )
+        self.plan, self.faults = plans.first, channels.first
         self.channel = self.faults.channel  # what receivers hold once they rejected invalid copies
-        self.ideal = all(pl.ideal and not f.changes_channel for pl, f in zip(plans, fault_plans))
-        self._setup_channel(fault_plans)
-        dists = [batching.disturbance_plan(s) for s in b.scenarios]
-        self.disturbances = dists[0]  # the world node adds to it while it runs
+        self.ideal = all(pl.ideal and not f.changes_channel for pl, f in zip(plans.values, channels.values))
+        self._setup_channel(channels)
+        dists = b.facts(lambda s: s.disturbances, batching.disturbance_plan)
+        self.disturbances = dists.first  # the world node adds to it while it runs
+        self.shared_disturbances = dists.shared
         self._dist_v = self._dist_a = None  # (steps + 1, runs, N) where the runs' timelines differ
-        if b.distinct(lambda s: s.disturbances):
-            if any(d.any_velocity for d in dists):
-                self._dist_v = b.stack([d.velocity for d in dists], axis=1)
-            if any(d.any_acceleration for d in dists):
-                self._dist_a = b.stack([d.acceleration for d in dists], axis=1)
-            self._dist_leader_free = ~np.isfinite(b.stack([d.acceleration[:, -1] for d in dists], axis=1))
-        self.shared_disturbances = not b.distinct(lambda s: s.disturbances)
-        profiles = [world.leader_profile(q) for q in b.platoons]
-        self.leader_profile = profiles[0]
-        if self.leader_profile is not None and b.distinct(lambda s: s.leader):
-            self.leader_profile = b.stack(profiles, axis=1)  # (steps + 2, runs)
+        if not dists.shared:
+            if any(d.any_velocity for d in dists.values):
+                self._dist_v = dists.stack(lambda d: d.velocity, axis=1)
+            if any(d.any_acceleration for d in dists.values):
+                self._dist_a = dists.stack(lambda d: d.acceleration, axis=1)
+            self._dist_leader_free = ~np.isfinite(dists.stack(lambda d: d.acceleration[:, -1], axis=1))
+        profiles = b.facts(lambda s: s.leader, lambda s: world.leader_profile(batching.platoon(s)))
+        self.leader_profile = profiles.first if profiles.shared else profiles.stack(axis=1)  # (steps + 2, runs)
         shape = (self.steps + 1, self.runs, self.n)
         self.position = np.empty(shape)
         self.velocity = np.empty(shape)
         self.acceleration = np.empty(shape)
-        starts = [batching.initial_state(s, q.V) for s, q in zip(b.scenarios, b.platoons)]
-        if len(starts) == 1:
-            self.position[0], self.velocity[0] = starts[0]
-        else:
-            self.position[0] = b.stack([x for x, _ in starts])
-            self.velocity[0] = b.stack([v for _, v in starts])
+        starts = b.facts(batching.start_key, lambda s: batching.initial_state(s, batching.optimal_velocity(s)))
+        self.position[0] = starts.first[0] if starts.shared else starts.stack(lambda xv: xv[0])
+        self.velocity[0] = starts.first[1] if starts.shared else starts.stack(lambda xv: xv[1])
         if dynamics is None:
-            parts = [batching.dynamics_arrays(s) for s in b.scenarios]
-            if b.distinct(lambda s: (s.dynamics, tuple((o.ids, o.dynamics) for o in s.vehicles.overrides))):
-                dynamics = Dynamics(*(b.stack([q[i] for q in parts]) for i in range(3)))
-            else:
-                dynamics = Dynamics(*parts[0])
+            parts = b.facts(batching.dynamics_key, batching.dynamics_arrays)
+            dynamics = Dynamics(*(parts.first if parts.shared else [parts.stack(lambda q: q[i]) for i in range(3)]))
         self.dynamics = dynamics
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
@@ -125,14 +119,14 @@ class StepKernel:
             self._actuated[-1] = False
         self._half_step = np.empty((self.runs, self.n))
 
-    def _setup_channel(self, fault_plans: list) -> None:
+    def _setup_channel(self, channels: batching.Facts) -> None:
         """The delivered steps: one (N, steps + 1) plan shared by every run, or, where the runs'
         channels or faults differ, ``_source``: (steps + 1, runs, N), with flat indices into the
-        histories; ``_degraded``, ``_killed_from`` likewise shared or per run."""
-        b, n, runs = self.batch, self.n, self.runs
+        histories; ``_degraded``, ``_killed_from`` and the timeout policy likewise shared or per run."""
+        n, runs = self.n, self.runs
         self._source = None
-        if not self.ideal and b.distinct(lambda s: (s.network, s.faults)):
-            self._source = b.stack([f.channel.source.T for f in fault_plans], axis=1)
+        if not self.ideal and not channels.shared:
+            self._source = channels.stack(lambda f: f.channel.source.T, axis=1)
         self._sender = np.arange(n)
         self._flat = np.arange(runs * n).reshape(runs, n)
         if not self.ideal and self._source is None:  # (steps + 1, N): the step's offset in the flat history
@@ -140,23 +134,19 @@ class StepKernel:
             self._start_of = np.maximum(source, 0) * (runs * n)
             self._before_of = np.maximum(source - 1, 0) * (runs * n)
             self._virtual = (source < 0).any(axis=1).tolist()
-        if b.distinct(lambda s: (s.network, s.faults, s.safety)):
-            self._degraded = b.stack([f.degraded for f in fault_plans], axis=1)  # (steps + 1, runs)
-            self._any_degraded = self._degraded.any(axis=1)
-            self._all_degraded = self._degraded.all(axis=1)
-        else:
-            self._degraded = None
-        self.kills = any(f.kills for f in fault_plans)
-        self._killed_from = (
-            b.stack([f.killed_from for f in fault_plans]) if b.distinct(lambda s: s.faults) else self.faults.killed_from
-        )
+        self.kills = any(f.kills for f in channels.values)
+        self._degraded = self._timeouts = None
+        self._killed_from = self.faults.killed_from
+        if channels.shared:
+            return
+        self._degraded = channels.stack(lambda f: f.degraded, axis=1)  # (steps + 1, runs)
+        self._any_degraded = self._degraded.any(axis=1)
+        self._all_degraded = self._degraded.all(axis=1)
+        self._killed_from = channels.stack(lambda f: f.killed_from)
         # the timeout policy per run: (policy, which runs, brake deceleration per run)
-        if b.distinct(lambda s: s.safety):
-            policies = np.asarray(b.per_run([f.timeout_policy for f in fault_plans]))
-            brake = np.asarray(b.per_run([float(f.brake_deceleration) for f in fault_plans]))[:, None]
-            self._timeouts = [(pol, (policies == pol)[:, None], brake) for pol in sorted(set(policies.tolist()))]
-        else:
-            self._timeouts = None
+        policies = channels.stack(lambda f: f.timeout_policy)
+        brake = channels.stack(lambda f: float(f.brake_deceleration))[:, None]
+        self._timeouts = [(pol, (policies == pol)[:, None], brake) for pol in sorted(set(policies.tolist()))]
 
     # --- the step, in order ---------------------------------------------------------------
     def begin(self, j: int) -> None:
