@@ -107,7 +107,9 @@ class StepKernel:
         self.velocity[0] = starts.first[1] if starts.shared else starts.stack(lambda xv: xv[1])
         if dynamics is None:
             parts = b.facts(batching.dynamics_key, batching.dynamics_arrays)
-            dynamics = Dynamics(*(parts.first if parts.shared else [parts.stack(lambda q: q[i]) for i in range(3)]))
+            dynamics = Dynamics(
+                *(parts.first if parts.shared else [parts.stack(lambda q, i=i: q[i]) for i in range(3)])
+            )
         self.dynamics = dynamics
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
