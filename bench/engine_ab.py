@@ -1,7 +1,7 @@
 """The in-process engine of two commits side by side: ``python bench/engine_ab.py BASE [NEW]``.
 
-Each commit is exported (``git archive``) into a temporary directory; NEW may be ``WT`` (the
-working tree, the default). Every measurement is a fresh process of the same Python with that
+Each commit is exported (``git archive``) into a temporary directory; NEW may be ``WT`` (a copy of
+the working tree's package and config, the default). Every measurement is a fresh process of the same Python with that
 tree first on ``PYTHONPATH``, alternating base, new, base, new, ...; a process times ``repeats``
 calls of ``engine.simulate`` after one untimed warm-up, in CPU seconds of the process
 (``time.process_time``: less sensitive to other load than wall time) and in user time alone (the
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -65,8 +66,11 @@ print(json.dumps([cpu, user]))
 
 def export(commit: str, into: Path) -> Path:
     """The tree of ``commit`` (or the working tree for ``WT``) as a directory."""
-    if commit == "WT":
-        return ROOT
+    if commit == "WT":  # a snapshot, so that editing the tree while the bench runs changes nothing
+        dest = into / "WT"
+        for part in ("platoon_ros", "config"):
+            shutil.copytree(ROOT / part, dest / part, ignore=shutil.ignore_patterns("__pycache__"))
+        return dest
     dest = into / commit
     dest.mkdir()
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True, capture_output=True).stdout

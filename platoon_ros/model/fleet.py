@@ -23,38 +23,11 @@ import numpy as np
 
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
+from platoon_ros.model.fleet_groups import Group, column, last_column, override_groups, with_last_column
+from platoon_ros.model.numpy_ops import NUMPY_OPS, array_V
 from platoon_ros.model.platoon import Platoon
 
-
-def _power(base: Any, exponent: Any) -> Any:
-    """``np.power``, with a per-run exponent giving each run the bits of its exponent as a scalar:
-    numpy computes a scalar exponent of 2, 0.5 or -1 as square, sqrt or reciprocal."""
-    out = np.power(base, exponent)
-    if np.size(exponent) <= 1:
-        return out
-    for special, same in ((2.0, np.square), (0.5, np.sqrt), (-1.0, np.reciprocal)):
-        at = np.broadcast_to(np.asarray(exponent) == special, np.shape(out))
-        if at.any():
-            out[at] = same(np.broadcast_to(base, np.shape(out))[at])
-    return out
-
-
-class _NumpyOps:
-    maximum = staticmethod(np.maximum)
-    minimum = staticmethod(np.minimum)
-    sqrt = staticmethod(np.sqrt)
-    exp = staticmethod(np.exp)
-    where = staticmethod(np.where)
-    power = staticmethod(_power)
-
-
-NUMPY_OPS = _NumpyOps()
-
-
-def array_V(V: Any):
-    """V for the kernel's arrays: in place on its (fresh) argument where V offers it."""
-    inplace = getattr(V, "inplace", None)
-    return inplace if inplace is not None else V
+__all__ = ["NUMPY_OPS", "Fleet", "array_V"]
 
 
 class Fleet:
@@ -63,7 +36,7 @@ class Fleet:
     def __init__(self, p: Platoon, params: dict[str, Any], runs: int):
         self.p, self.n, self.runs = p, p.count, runs
         self.law = controllers.get(p.model)
-        k = {name: _column(value) for name, value in params.items()}
+        k = {name: column(value) for name, value in params.items()}
         self.k = k
         # The ring leader: when its closure is the law itself (with its own parameters), it is one
         # more column of the law's evaluation, its parameters set per column; another law is
@@ -72,7 +45,7 @@ class Fleet:
         if p.ring:
             closure, ck = self.law.ring_closure(k)
             if type(closure) is type(self.law):
-                self.k = k = {name: _with_last_column(k[name], ck[name], p.count) for name in k}
+                self.k = k = {name: with_last_column(k[name], ck[name], p.count) for name in k}
             else:
                 self.closure = (closure, ck)
         self.fallback = self.law.fallback(k)
@@ -84,7 +57,7 @@ class Fleet:
         self._ring_column = np.reshape(p.ring_length, (-1, 1)) if np.ndim(p.ring_length) else p.ring_length
         self._ring, self._ring_length = p.ring, p.ring_length
         shape = (runs, self.n)
-        self.groups = [_Group(law, k, cols, p.ring, self.n) for law, k, cols in _override_groups(p, runs)]
+        self.groups = [Group(law, k, cols, p.ring, self.n) for law, k, cols in override_groups(p, runs)]
         needs = {src: set() for src in ("predecessor", "leader", "second_ahead")}
         laws = [self.law, *(c[0] for c in (self.closure, self.fallback) if c is not None)]
         for g in self.groups:
@@ -178,7 +151,7 @@ class Fleet:
                 law, k = self.closure
                 last = self._last_obs
                 last.position, last.velocity = x[:, -1:], v[:, -1:]  # its neighbours: views of the buffers
-                last.acceleration, last.command = _last(own_acceleration), _last(own_command)
+                last.acceleration, last.command = last_column(own_acceleration), last_column(own_command)
                 out[:, -1:] = self._evaluate("closure", law, k, last)
         for g in self.groups:  # vehicles.overrides: each group over its own columns
             self._evaluate_group(g, x, v, own_acceleration, own_command, degraded, out)
@@ -188,7 +161,7 @@ class Fleet:
             np.divide(last, self.p.dt, out=last)
 
     def _evaluate_group(
-        self, g: _Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: Any, out: np.ndarray
+        self, g: Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: Any, out: np.ndarray
     ) -> None:
         obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
         out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
@@ -370,60 +343,3 @@ class _ArrayObservation(Observation):
             np.add(seen[:, 0], fleet._ring_length, out=col)
             np.subtract(col, x[:, -1], out=out[:, -1])
         return out
-
-
-class _Group:
-    """Vehicles of ``vehicles.overrides`` that run one controller with one set of parameters."""
-
-    def __init__(self, law: Controller, k: dict[str, Any], cols: np.ndarray, ring: bool, n: int):
-        self.law, self.cols = law, cols
-        self.role = f"group:{law.name}:{cols[0]}"
-        self.closure: tuple[Controller, dict[str, Any]] | None = None
-        has_leader = ring and cols[-1] == n - 1
-        self.followers = cols != n - 1
-        if has_leader:
-            closure, ck = law.ring_closure(k)
-            if type(closure) is type(law):
-                k = {name: _with_last_column(k[name], ck[name], len(cols)) for name in k}
-            else:  # over the leader's column alone
-                self.closure = (closure, {name: _last(v) if np.ndim(v) == 2 else v for name, v in ck.items()})
-        self.k = k
-        self.fallback = law.fallback(k)
-
-
-def _override_groups(p: Platoon, runs: int) -> list[tuple[Controller, dict[str, Any], np.ndarray]]:
-    """The vehicles of ``vehicles.overrides`` by controller; a parameter that differs between
-    their columns (or runs: a (runs,) array) becomes a (runs or 1, columns) array."""
-    by_law: dict[str, list[tuple[int, Any]]] = {}
-    for vid, (name, params) in sorted((p.overrides or {}).items()):
-        by_law.setdefault(name, []).append((vid - 1, params))
-    out = []
-    for name, members in by_law.items():
-        k: dict[str, Any] = {}
-        for key in members[0][1]:
-            values = [params[key] for _, params in members]
-            if all(np.ndim(v) == 0 and v == values[0] for v in values):
-                k[key] = values[0]
-            else:
-                rows = runs if any(np.ndim(v) for v in values) else 1
-                k[key] = np.stack([np.broadcast_to(np.asarray(v, dtype=float), (rows,)) for v in values], axis=1)
-        out.append((controllers.get(name), k, np.array([c for c, _ in members])))
-    return out
-
-
-def _column(value: Any) -> Any:
-    arr = np.asarray(value, dtype=float)
-    return float(arr) if arr.ndim == 0 else arr.reshape(-1, 1)
-
-
-def _with_last_column(value: Any, last: Any, n: int) -> Any:
-    """A parameter whose last column (the ring leader's) takes the closure's value."""
-    if last is value:
-        return value
-    out = np.array(np.broadcast_to(value, np.broadcast_shapes(np.shape(value), np.shape(last), (1, n))), dtype=float)
-    out[..., -1] = np.broadcast_to(np.asarray(last, dtype=float), out.shape)[..., -1]
-    return out
-
-
-def _last(a: Any) -> Any:
-    return a[:, -1:] if isinstance(a, np.ndarray) else a
