@@ -6,11 +6,12 @@ tree first on ``PYTHONPATH``, alternating base, new, base, new, ...; a process t
 calls of ``engine.simulate`` after one untimed warm-up, in CPU seconds of the process
 (``time.process_time``: less sensitive to other load than wall time) and in user time alone (the
 system time is mostly the kernel zeroing the fresh pages of the histories, which swings with the
-machine's memory pressure). The report gives the medians and the ratios new / base per case, and the
-load average before and after.
+machine's memory pressure). The report gives the medians and the ratios new / base per case (also of
+the best call of each side, the least disturbed on a shared machine), and the load average before and
+after.
 
-Cases: the sweep (1000 runs x 600 steps, N = 12, a swept) of each paper law, and single runs
-(P-OVM, 6000 steps; T-OVM with a delayed, lossy channel, 6000 steps).
+Cases: the sweep (1000 runs x 600 steps, N = 12, a swept) of each paper law, and single runs of
+6000 steps (P-OVM, F-OVM, P-OVM on the open road, T-OVM with a delayed, jittered, lossy channel).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ CASES = {  # name -> (paper file, runs, steps, extra --set overrides)
     "sweep_tovm": ("sim1_2_tovm_a0p5_b0p1.yaml", 1000, 600, []),
     "sweep_fovm": ("sim1_3_fovm_a0p2_b0p4.yaml", 1000, 600, []),
     "single_povm": ("sim1_1_povm_a0p8.yaml", 1, 6000, []),
+    "single_fovm": ("sim1_3_fovm_a0p2_b0p4.yaml", 1, 6000, []),
+    "single_open_povm": ("open_povm_a1p2_p10.yaml", 1, 6000, []),
     "single_tovm_lossy": (
         "sim1_2_tovm_a0p5_b0p1.yaml",
         1,
@@ -113,7 +116,9 @@ def main() -> None:
                     got[side] += cpu
                     got[side + "_user"] += user
             med = {k: statistics.median(v) for k, v in got.items()}
+            best = {k: min(v) for k, v in got.items()}  # the least disturbed call of each side
             ratio, user_ratio = med["new"] / med["base"], med["new_user"] / med["base_user"]
+            best_ratio = best["new_user"] / best["base_user"]
             report["cases"][case] = {
                 "base_s": med["base"],
                 "new_s": med["new"],
@@ -121,10 +126,11 @@ def main() -> None:
                 "base_user_s": med["base_user"],
                 "new_user_s": med["new_user"],
                 "user_ratio": user_ratio,
+                "best_user_ratio": best_ratio,
             }
             print(
                 f"{case:20s} base {med['base'] * 1e3:8.1f} ms  new {med['new'] * 1e3:8.1f} ms  "
-                f"new/base {ratio:.3f}  (user time only: {user_ratio:.3f})",
+                f"new/base {ratio:.3f}  user time: median {user_ratio:.3f}, best {best_ratio:.3f}",
                 flush=True,
             )
     report["load_after"] = os.getloadavg()

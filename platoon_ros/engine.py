@@ -86,13 +86,12 @@ class BatchResult:
 
     def run(self, r: int) -> RunResult:
         """Run ``r`` alone, with its collisions (run index 0, as ``simulate`` gives them)."""
-        if not -len(self) <= r < len(self):
-            raise IndexError(f"run {r} of a batch of {len(self)}")
+        scenario = self.scenarios[r]  # an IndexError past the end, as a list gives
         r %= len(self)
         sl = slice(r, r + 1)
         position = self.position[:, sl]
         return RunResult(
-            self.scenarios[r],
+            scenario,
             self.time,
             position,
             self.velocity[:, sl],
