@@ -153,3 +153,18 @@ def test_runs_are_views_of_the_batch_histories():
     assert one.position.shape == (201, 1, 12)
     with pytest.raises(IndexError):
         got.run(2)
+
+
+def test_cosine_V_in_place_is_V_on_small_and_large_blocks():
+    """The in-place V clips by np.clip on a large block and by maximum + minimum on a small one (a
+    batch's row count decides which): both give V's own bits, NaN, inf and -0.0 included."""
+    from platoon_ros.model.optimal_velocity import _CLIP_FROM, CosineOV
+
+    V = CosineOV(7.0, 37.0, 20.0)
+    h = np.random.default_rng(5).uniform(-10.0, 50.0, (1000, 12))
+    h[::7, 3], h[::5, 2], h[1], h[2] = 7.0, np.nan, -0.0, np.inf
+    assert h.size >= _CLIP_FROM > h[0:1].size
+    want = V(h.copy()).view(np.uint64)
+    assert np.array_equal(V.inplace(h.copy()).view(np.uint64), want)
+    rows = np.concatenate([V.inplace(row.copy()[None]) for row in h])
+    assert np.array_equal(rows.view(np.uint64), want)

@@ -35,6 +35,7 @@ def _pick_cos():
 
 
 _COS = _pick_cos()
+_CLIP_FROM = 4096  # values: where np.clip's one pass beats maximum + minimum (measured, numpy 2.3)
 _PI = float(np.pi)
 _INF = math.inf
 
@@ -65,8 +66,13 @@ class CosineOV:
         """``__call__`` written into ``h`` itself (a float64 array): the same operations, no temporaries."""
         np.subtract(h, self.h_min, out=h)
         np.divide(h, self.h_max - self.h_min, out=h)
-        np.maximum(h, 0.0, out=h)  # np.clip(h, 0, 1), without its per-call overhead
-        np.minimum(h, 1.0, out=h)
+        # np.clip(h, 0, 1): one pass over a large block, two cheaper calls on a small one; the two
+        # differ only on -0.0 (clip keeps it), and cos(pi -0.0) = cos(0.0): V is the same either way
+        if h.size >= _CLIP_FROM:
+            np.clip(h, 0.0, 1.0, out=h)
+        else:
+            np.maximum(h, 0.0, out=h)
+            np.minimum(h, 1.0, out=h)
         np.multiply(np.pi, h, out=h)
         np.cos(h, out=h)
         np.subtract(1.0, h, out=h)
