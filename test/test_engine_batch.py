@@ -168,3 +168,16 @@ def test_cosine_V_in_place_is_V_on_small_and_large_blocks():
     assert np.array_equal(V.inplace(h.copy()).view(np.uint64), want)
     rows = np.concatenate([V.inplace(row.copy()[None]) for row in h])
     assert np.array_equal(rows.view(np.uint64), want)
+
+
+def test_a_large_batch_equals_its_runs_alone():
+    """400 runs x 12 vehicles: V clips by np.clip over the batch, by maximum + minimum alone."""
+    base = ring()
+    scenarios = [{**base, "model": {**base["model"], "a": 0.3 + 0.005 * i}} for i in range(400)]
+    got = engine.simulate_batch(scenarios)
+    assert got.position.shape[1] * got.position.shape[2] >= 4096
+    for r in (0, 201, 399):
+        alone = engine.simulate(scenarios[r])
+        for name in ("position", "velocity", "acceleration"):
+            assert np.array_equal(getattr(got.run(r), name).view(np.uint64), getattr(alone, name).view(np.uint64))
+    assert not np.array_equal(got.run(0).position, got.run(1).position)
