@@ -83,6 +83,8 @@ class Fleet:
         self._delivered: dict[str, np.ndarray] = {}
         self._x: np.ndarray = np.empty(0)
         self._out: np.ndarray | None = None
+        self._pool: list[np.ndarray] = []  # the step's intermediates after the first (see _fresh)
+        self._pooled = 0
         self._leader = _LazyNeighbour(self, "leader", None)
         self._obs = _ArrayObservation(self, None)
         self._last_obs = _ArrayObservation(self, -1)
@@ -131,6 +133,7 @@ class Fleet:
         ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
         obs = self._obs
         self._step += 1
+        self._pooled = 0
         self._delivered, self._x = delivered, x
         obs.position, obs.velocity, obs.acceleration, obs.command = x, v, own_acceleration, own_command
         self._out = out
@@ -266,7 +269,15 @@ class Fleet:
         """A fresh (runs, N) array for a law's intermediate value: the first one of the law's
         evaluation is the output row itself, so a law written in place needs no final copy."""
         out, self._out = self._out, None
-        return np.empty_like(self._x) if out is None else out
+        if out is not None:
+            return out
+        # the others from a pool that each step reuses: nothing keeps an intermediate past its step
+        # (commands are copied into the history, memory is copied by _evaluate)
+        i, pool = self._pooled, self._pool
+        self._pooled = i + 1
+        if i == len(pool):
+            pool.append(np.empty_like(self._x))
+        return pool[i]
 
     def gap(self, shift: int) -> np.ndarray:
         """x_{i+shift} (delivered) - x_i for every vehicle, fresh: one shifted subtraction over the
