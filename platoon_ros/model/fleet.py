@@ -85,6 +85,7 @@ class Fleet:
         self._out: np.ndarray | None = None
         self._pool: list[np.ndarray] = []  # the step's intermediates after the first (see _fresh)
         self._pooled = 0
+        self._flat_step, self._xf, self._sf = -1, np.empty(0), np.empty(0)
         self._leader = _LazyNeighbour(self, "leader", None)
         self._obs = _ArrayObservation(self, None)
         self._last_obs = _ArrayObservation(self, -1)
@@ -93,6 +94,7 @@ class Fleet:
         """Drop the references to the kernel's histories once a run is done (the observations
         refer back to the Fleet, so only the garbage collector would free them otherwise)."""
         self._delivered, self._x, self._out = {}, np.empty(0), None
+        self._flat_step, self._xf, self._sf = -1, np.empty(0), np.empty(0)
         for o in (self._obs, self._last_obs):
             o.position = o.velocity = None
             o.acceleration = o.command = 0.0
@@ -284,8 +286,11 @@ class Fleet:
         contiguous block (each row's last columns then get the ring's wrap or the open road's rule)."""
         x, seen = self._x, self._delivered["position"]
         out = self._fresh()
-        xf, sf, of = x.reshape(-1), np.ascontiguousarray(seen).reshape(-1), out.reshape(-1)
-        np.subtract(sf[shift:], xf[:-shift], out=of[:-shift])
+        if self._flat_step != self._step:  # the step's flat views, shared by its gaps
+            self._flat_step, self._xf = self._step, x.reshape(-1)
+            self._sf = np.ascontiguousarray(seen).reshape(-1)
+        xf, sf = self._xf, self._sf
+        np.subtract(sf[shift:], xf[:-shift], out=out.reshape(-1)[:-shift])
         n, col = self.n, self._col
         for c in range(n - shift, n):
             sender = c + shift - n
