@@ -25,7 +25,7 @@ from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
 
-__all__ = ["BatchResult", "RunResult", "batch_key", "find_collisions", "group", "simulate", "simulate_batch"]
+__all__ = ["BatchResult", "Batches", "RunResult", "batch_key", "find_collisions", "group", "simulate", "simulate_batch"]
 
 
 @dataclass
@@ -38,6 +38,7 @@ class RunResult:
     velocity: np.ndarray
     acceleration: np.ndarray
     collisions: list[tuple[int, int, int, float]] = field(default_factory=list)  # (run, step, vehicle, headway)
+    world: Any = None  # world.engine sumo: the SumoWorld (its cut-in events and traffic)
 
     def run(self, r: int = 0) -> RunResult:
         """One run of a sweep, keeping the (steps + 1, 1, count) shape."""
@@ -49,6 +50,7 @@ class RunResult:
             self.velocity[:, sl],
             self.acceleration[:, sl],
             [c for c in self.collisions if c[0] == r],
+            self.world,
         )
 
 
@@ -61,11 +63,23 @@ def simulate(s: Scenario | Mapping[str, Any], a: Any = None, b: Any = None) -> R
     a_arr, b_arr = np.broadcast_arrays(a_arr, b_arr)
     sweep = {k: v for k, v in (("a", a_arr), ("b", b_arr)) if k in own}
     batch = Batch([sc], np.zeros(a_arr.size, dtype=int), sweep)
-    kernel = _run(batch)
+    sumo = None
+    if sc.world.engine == "sumo":  # SUMO advances the state (platoon_ros.sumo)
+        from platoon_ros.errors import InputError
+        from platoon_ros.sumo.world import SumoWorld
+
+        if a_arr.size != 1:
+            raise InputError("world.engine sumo: one run at a time (no sweeps of a, b)")
+        sumo = SumoWorld(dict(s) if isinstance(s, Mapping) else sc.to_dict(), gui=sc.world.gui)
+    try:
+        kernel = _run(batch, sumo)
+    finally:
+        if sumo is not None:
+            sumo.close()
     p = kernel.p
     time = np.arange(p.steps + 1) * p.dt
     return RunResult(
-        s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p)
+        s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p), sumo
     )
 
 
@@ -100,24 +114,68 @@ class BatchResult:
         )
 
 
-def simulate_batch(scenarios: Sequence[Scenario | Mapping[str, Any]]) -> BatchResult:
-    """Integrate resolved scenarios that share their array shapes (one :func:`batch_key`) as one
-    batch: every controller parameter, V's parameters, the initial perturbation, the leader's
-    profile, delays, jitter, loss, seeds, faults, disturbances, dynamics and the ring's length may
-    differ per run. Runs of different shapes go to separate calls (:func:`group`)."""
+def simulate_batch(scenarios: Sequence[Scenario | Mapping[str, Any]]) -> BatchResult | Batches:
+    """Integrate resolved scenarios; ``run(r)`` is ``simulate(scenarios[r])``, bit for bit. Runs
+    sharing their array shapes (one :func:`batch_key`) go into one batch: every controller
+    parameter, V's parameters, the initial perturbation, the leader's profile, delays, jitter,
+    loss, seeds, faults, disturbances, dynamics and the ring's length may differ per run. Runs of
+    other shapes form other batches (:func:`group`); a SUMO-world run is simulated alone."""
     scenarios = list(scenarios)
     if not scenarios:
         raise ScenarioError("simulate_batch: no scenarios")
-    batch = Batch(scenarios)
+    typed_runs = [typed(s) for s in scenarios]
+    members = group(typed_runs)
+    if len(members) == 1 and typed_runs[0].world.engine != "sumo":
+        return _one_batch(scenarios, typed_runs)
+    parts: list[Any] = []
+    where: dict[int, tuple[int, int]] = {}
+    for m in members:
+        if typed_runs[m[0]].world.engine == "sumo":
+            for i in m:
+                where[i] = (len(parts), 0)
+                parts.append(simulate(scenarios[i]))
+            continue
+        for k, i in enumerate(m):
+            where[i] = (len(parts), k)
+        parts.append(_one_batch([scenarios[i] for i in m], [typed_runs[i] for i in m]))
+    return Batches(scenarios, parts, where)
+
+
+def _one_batch(scenarios: list[Any], typed_runs: list[Scenario]) -> BatchResult:
+    batch = Batch(typed_runs)
     kernel = _run(batch)
     time = np.arange(batch.steps + 1) * batch.dt
     return BatchResult(scenarios, batch.platoons, time, kernel.position, kernel.velocity, kernel.acceleration)
 
 
-def _run(batch: Batch) -> StepKernel:
-    kernel = StepKernel(batch)
+@dataclass
+class Batches:
+    """Runs of several batches (several :func:`batch_key`): ``run(r)`` is scenario r's RunResult."""
+
+    scenarios: list[Any]
+    parts: list[Any]  # BatchResult of a batch, or RunResult of a run simulated alone
+    where: dict[int, tuple[int, int]]  # scenario index -> (part, run within it)
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def run(self, r: int) -> RunResult:
+        scenario = self.scenarios[r]  # an IndexError past the end, as a list gives
+        part, k = self.where[r % len(self)]
+        one = self.parts[part].run(k)
+        one.scenario = scenario
+        return one
+
+
+def _run(batch: Batch, sumo: Any = None) -> StepKernel:
+    kernel = StepKernel(batch, world_engine=sumo)
     p, params = batch.fleet_platoon()
-    run_batch(kernel, Fleet(p, params, batch.runs))
+    source: Any = Fleet(p, params, batch.runs)
+    if sumo is not None:
+        from platoon_ros.sumo.sensed import SensedFleet
+
+        source = SensedFleet(source, sumo)
+    run_batch(kernel, source)
     return kernel
 
 

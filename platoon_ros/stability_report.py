@@ -158,3 +158,54 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
                 "discrete_searched_to": disc.searched_to,
             }
     return out
+
+
+def law_report(s: dict) -> dict:
+    """Any law, a mixed platoon or an actuator lag: the numerical linearisation of every vehicle's
+    controller (``model.linear.analyse_scenario``), what ``platoon stability --json`` prints for it.
+    InputError if it cannot be linearised."""
+    from platoon_ros.errors import InputError
+    from platoon_ros.model import linear
+
+    what = "a mixed platoon" if s["vehicles"]["overrides"] else s["model"]["type"]
+    try:
+        r = linear.analyse_scenario(s)
+    except (InputError, linear.EquilibriumError) as err:
+        raise InputError(f"stability of {what}: {err}") from None
+    impaired = [
+        lk for lk in ("leader", "predecessor") if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0
+    ]
+    return {
+        "scenario": s["name"],
+        "model": s["model"]["type"],
+        "method": "numerical linearisation of every vehicle's controller (model.linear.analyse_scenario)",
+        "ignored_impairments": impaired,
+        **r.as_dict(),
+    }
+
+
+def numerical_only(s: dict) -> bool:
+    """A scenario only the numerical linearisation covers: overrides, a lag, or a law beyond the paper's."""
+    lagged = (s.get("dynamics") or {}).get("tau", 0.0) > 0
+    return bool(s["vehicles"]["overrides"]) or lagged or s["model"]["type"] not in st.MODELS
+
+
+def report(s: dict, critical_delays: bool = False) -> dict:
+    """``platoon stability --json`` of a resolved scenario: :func:`analyse` for the paper's laws,
+    :func:`law_report` for any other law, a mixed platoon or a lag (as ``platoon stability`` does).
+    InputError for critical delays asked of those."""
+    from platoon_ros.errors import InputError
+    from platoon_ros.model import linear
+
+    if numerical_only(s):
+        if critical_delays:
+            raise InputError(
+                "critical delays: only for the paper's laws (ovm, povm, tovm, fovm) without a lag or overrides"
+            )
+        return law_report(s)
+    out = analyse(s, critical_delays=critical_delays)
+    try:  # the same answers by the numerical linearisation every law gets
+        out["numerical"] = linear.analyse_scenario(s).as_dict()
+    except InputError as err:  # the analytic report above stands on its own
+        out["numerical"] = {"error": str(err)}
+    return out

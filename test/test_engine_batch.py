@@ -7,6 +7,7 @@ import pytest
 from conftest import CONFIG, PAPER
 
 from platoon_ros import engine
+from platoon_ros.model.batch import Batch
 from platoon_ros.model.errors import ScenarioError
 from platoon_ros.model.spec import Scenario
 from platoon_ros.scenario import load_scenario
@@ -82,6 +83,30 @@ def test_the_leader_goes_stale_in_some_runs_only():
     assert_batch_is_solo(scenarios)
 
 
+def test_runs_with_different_fault_plans_degrade_different_vehicles():
+    """Per-vehicle fallback (CACC to ACC on a stale predecessor) as a (runs, N) mask: each run's
+    followers switch where its own outage is, and the batch equals each run alone."""
+    base = CONFIG / "ring_ovm.yaml"
+    ploeg = ["vehicles.count=5", "road.length=100", "initial.headway=20", "model={type: cacc_ploeg, h: 0.6, kp: 0.3}"]
+    over = "vehicles.overrides=[{ids: [2, 3], model: {type: cacc_ploeg, kp: %s}}]"
+    outage = "faults=[{kind: outage, time: %s, duration: 2.0, vehicle: %d}]"
+    for scenarios in (
+        [
+            ring(*ploeg, base=base),
+            ring(*ploeg, outage % (1.0, 3), base=base),
+            ring(*ploeg, outage % (4.0, 2), base=base),
+        ],
+        [ring(over % "0.2", base=base), ring(over % "0.4", outage % (2.0, 3), base=base)],
+        [ring(over % "0.2", outage % (1.0, 1), base=base), ring(over % "0.2", outage % (2.0, 4), base=base)],
+    ):
+        kernel = engine.StepKernel(Batch(scenarios))
+        masks = [engine.StepKernel(x).degradation.mask for x in scenarios]
+        assert any(m is not None for m in masks) and kernel._degraded is not None
+        for r, m in enumerate(masks):  # the batch's mask per run is each run's own
+            assert np.array_equal(kernel._degraded[:, r], np.zeros_like(masks[1]) if m is None else m)
+        assert_batch_is_solo(scenarios)
+
+
 def test_open_road_leaders_with_their_own_profiles():
     base = CONFIG / "open_tovm_delay.yaml"
     scenarios = [
@@ -141,7 +166,15 @@ def test_batch_key_separates_shapes():
     assert len({engine.batch_key(x) for x in [s, *other]}) == 4
     assert engine.group([s, other[0], same[1], other[1], same[2]]) == [[0, 2, 4], [1], [3]]
     with pytest.raises(ScenarioError, match="share"):
-        engine.simulate_batch([s, other[0]])
+        Batch([s, other[0]])
+    mixed = [s, other[0], same[1]]  # two shapes: two batches, each run as alone
+    got = engine.simulate_batch(mixed)
+    assert len(got) == 3
+    for r, x in enumerate(mixed):
+        alone = engine.simulate(x)
+        assert got.run(r).scenario is x
+        assert np.array_equal(got.run(r).position, alone.position)
+        assert np.array_equal(got.run(r).acceleration, alone.acceleration)
     with pytest.raises(ScenarioError, match="no scenarios"):
         engine.simulate_batch([])
 

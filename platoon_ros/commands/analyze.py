@@ -29,6 +29,12 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--domain-id", type=int, metavar="ID", help="--live: ROS domain (default: $ROS_DOMAIN_ID)")
     p.add_argument(
+        "--namespace",
+        metavar="NAME",
+        help="the platoon's ROS namespace (a run with --namespace NAME): its /NAME/world/states; "
+        "default: a bag's only platoon, found in the bag; --live: the root namespace",
+    )
+    p.add_argument(
         "--json",
         action="store_true",
         help="print the metrics as strict JSON (a list, one object per bag; a non-finite number is null)",
@@ -52,12 +58,12 @@ def add_parser(sub) -> None:
     p.set_defaults(func=main)
 
 
-def analyze_bag(path: str, transient: float, epsilon: float):
+def analyze_bag(path: str, transient: float, epsilon: float, namespace: str | None = None):
     """(Series, metrics dict) of one bag; the metrics also name the bag and say if it was complete."""
     from platoon_ros import analysis
     from platoon_ros.bag import read_run, run_status
 
-    run = read_run(path)
+    run = read_run(path, namespace)
     s = analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration)
     status, reason = run_status(path)
     metrics = {
@@ -67,6 +73,11 @@ def analyze_bag(path: str, transient: float, epsilon: float):
         "reason": reason,
         **analysis.analyze(s, transient, epsilon),
     }
+    if run.scenario.get("world", {}).get("engine") == "sumo":  # SUMO's cut-ins and the policy's effect
+        from platoon_ros.sumo.report import cut_ins
+
+        metrics["cut_in_policy"] = run.scenario["world"]["cut_in_policy"]
+        metrics["cut_ins"] = cut_ins(run.scenario, run.time, run.acceleration, run.events)
     return s, metrics
 
 
@@ -86,7 +97,7 @@ def main(args) -> int:
         raise UsageError("give at least one BAG, or --live")
     results, runs = [], []
     for path in args.bags:
-        s, m = analyze_bag(path, args.transient, args.epsilon)
+        s, m = analyze_bag(path, args.transient, args.epsilon, args.namespace)
         if args.vehicle is not None and not 1 <= args.vehicle <= s.count:
             raise UsageError(f"--vehicle {args.vehicle}: {path} has vehicles 1..{s.count}")
         runs.append(s)
@@ -116,6 +127,10 @@ def main(args) -> int:
                 )
             if m["collision_count"] > 5:
                 print(f"  ... {m['collision_count'] - 5} more collision episode(s) in {Path(m['bag']).name}")
+            if "cut_ins" in m:
+                from platoon_ros.sumo.report import lines
+
+                print("\n".join(lines(m, Path(m["bag"]).name)))
     if plots:
         print(f"plots ({len(plots)} files): {Path(args.plot)}", flush=True)
     return 0
@@ -144,6 +159,11 @@ def _live(args) -> int:
         raise UsageError(f"--timeout {args.timeout!r}: must be > 0")
     check_domain_id(args.domain_id)
     from platoon_ros.ros.analysis_node import analyze_live
+    from platoon_ros.ros.interface import namespace_of, namespace_problem, resolve
+
+    if problem := namespace_problem(args.namespace or ""):
+        raise UsageError(f"--namespace: {problem}")
+    ns = namespace_of(args.namespace or "")
 
     try:
         m = analyze_live(
@@ -151,7 +171,12 @@ def _live(args) -> int:
             args.epsilon,
             args.timeout,
             args.domain_id,
-            ready=lambda: print("listening on /world/scenario and /world/states", file=sys.stderr, flush=True),
+            ready=lambda: print(
+                f"listening on {resolve('world/scenario', ns)} and {resolve('world/states', ns)}",
+                file=sys.stderr,
+                flush=True,
+            ),
+            namespace=ns,
         )
     except RuntimeError as err:
         print(f"platoon analyze: {err}", file=sys.stderr)

@@ -45,6 +45,7 @@ def batch_key(s: Scenario | Mapping[str, Any]) -> Hashable:
         sc.vehicles.length,
         sc.optimal_velocity.type,
         sc.leader.type,
+        sc.world.engine,
         tuple(name for name, _ in _laws(sc).values()),
     )
 

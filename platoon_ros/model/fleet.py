@@ -108,7 +108,7 @@ class Fleet:
         """The law's commands; its memory moves on in the runs ``rows`` (a (runs,) mask, or all)."""
         if not law.memory:
             return law.acceleration(k, obs)
-        obs.memory = self.memory.get(role, {})  # {} at step 0: every name reads 0.0
+        obs.memory = self.memory.get(role) or {m: 0.0 for m in law.memory}  # (an override group's first step)
         u, new = law.acceleration(k, obs)
         new = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
         if rows is not True:  # the runs whose fallback did not act keep their memory
@@ -123,7 +123,7 @@ class Fleet:
         x: np.ndarray,
         v: np.ndarray,
         delivered: dict[str, np.ndarray],
-        degraded: bool | np.ndarray,
+        degraded: np.ndarray | None,
         leader_velocity_next: Any,
         out: np.ndarray,
         own_acceleration: Any = 0.0,
@@ -131,7 +131,7 @@ class Fleet:
     ) -> None:
         """Write every vehicle's command into ``out`` (runs, N). ``x``, ``v``: the true state;
         ``delivered``: field -> (runs, N) array of what each sender's broadcast says; ``degraded``:
-        whether the leader's broadcast is stale (a bool, or a (runs,) mask);
+        the followers running their fallback ((N,) bool for every run, (runs, N) per run, or None);
         ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
         obs = self._obs
         self._step += 1
@@ -144,13 +144,13 @@ class Fleet:
         self._out = None
         if u is not out:
             out[...] = u
-        if degraded is not False and self.fallback is not None:  # followers while the leader is stale
+        if degraded is not None and self.fallback is not None:  # followers with a stale trigger link
             law, k = self.fallback
-            u = self._evaluate("fallback", law, k, obs, degraded)
-            if degraded is True:
-                out[:, :-1] = u[:, :-1]
-            else:  # only the runs whose leader is stale (a (runs,) mask)
-                out[degraded, :-1] = u[degraded, :-1]
+            if degraded.ndim == 1:
+                out[:, degraded] = self._evaluate("fallback", law, k, obs)[:, degraded]
+            else:  # (runs, N): the runs' fault plans differ; a run's fallback acts where one of its vehicles degrades
+                u = self._evaluate("fallback", law, k, obs, degraded.any(axis=1))
+                out[degraded] = np.broadcast_to(u, out.shape)[degraded]
         if self._ring:
             if self.closure is not None:
                 law, k = self.closure
@@ -170,14 +170,16 @@ class Fleet:
     ) -> None:
         obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
         out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
-        if degraded is not False and g.fallback is not None:
-            law, k = g.fallback
-            u = self._evaluate(g.role + ":fallback", law, k, obs, degraded)
-            cols = g.cols[g.followers]
-            if degraded is True:
-                out[:, cols] = u[:, g.followers]
-            else:
-                out[np.ix_(degraded, cols)] = u[degraded][:, g.followers]
+        if degraded is not None and g.fallback is not None:
+            on = degraded[..., g.cols]
+            if degraded.ndim == 1 and on.any():
+                u = self._evaluate(g.role + ":fallback", g.fallback[0], g.fallback[1], obs)
+                out[:, g.cols[on]] = u[:, on]
+            elif degraded.ndim == 2:
+                rows = on.any(axis=1)
+                if rows.any():
+                    u = self._evaluate(g.role + ":fallback", g.fallback[0], g.fallback[1], obs, rows)
+                    out[:, g.cols] = np.where(on, u, out[:, g.cols])
         if g.closure is not None:  # the ring leader, by another law
             law, k = g.closure
             last = self._sub_observation(g.cols[-1:], x, v, own_acc, own_cmd)

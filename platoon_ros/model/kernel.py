@@ -28,6 +28,7 @@ import numpy as np
 
 from platoon_ros.model import batch as batching
 from platoon_ros.model import world
+from platoon_ros.model.degradation import Degradation
 from platoon_ros.model.faults import timeout_acceleration
 from platoon_ros.model.spec import Scenario
 
@@ -57,6 +58,17 @@ class Dynamics:
         return bool(np.all(self.tau == 0) and np.all(np.isinf(self.accel_max)) and np.all(np.isinf(self.decel_max)))
 
 
+class InternalWorld:
+    """The world engine that advances the state: today's integrator (``model.world.advance``).
+    Another engine (``platoon_ros.sumo.world.SumoWorld``) has the same ``advance``."""
+
+    def advance(self, kernel: StepKernel, j: int, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x_{j+1}, v_{j+1}) from the state at step j and the applied accelerations ``acc``."""
+        return world.advance(
+            kernel.p, kernel.disturbances, j, kernel.position[j], kernel.velocity[j], acc, kernel.leader_profile
+        )
+
+
 class StepKernel:
     """The state histories of a batch of runs and the order of their steps.
 
@@ -73,6 +85,7 @@ class StepKernel:
         runs: int = 1,
         dynamics: Dynamics | None = None,
         keep_commands: bool = False,
+        world_engine: Any = None,
     ):
         b = scenario if isinstance(scenario, batching.Batch) else batching.Batch([scenario], np.zeros(runs, int))
         self.batch = b
@@ -86,6 +99,7 @@ class StepKernel:
         self.channel = self.faults.channel  # what receivers hold once they rejected invalid copies
         self.ideal = all(pl.ideal and not f.changes_channel for pl, f in zip(plans.values, channels.values))
         self._setup_channel(channels)
+        self._setup_degradation(channels)
         dists = b.facts(lambda s: s.disturbances, batching.disturbance_plan)
         self.disturbances = dists.first  # the world node adds to it while it runs
         self.shared_disturbances = dists.shared
@@ -111,6 +125,7 @@ class StepKernel:
                 *(parts.first if parts.shared else [parts.stack(lambda q, i=i: q[i]) for i in range(3)])
             )
         self.dynamics = dynamics
+        self.world_engine = world_engine  # None: the internal integrator (InternalWorld, written in place)
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
         with np.errstate(divide="ignore", over="ignore"):
@@ -124,7 +139,7 @@ class StepKernel:
     def _setup_channel(self, channels: batching.Facts) -> None:
         """The delivered steps: one (N, steps + 1) plan shared by every run, or, where the runs'
         channels or faults differ, ``_source``: (steps + 1, runs, N), with flat indices into the
-        histories; ``_degraded``, ``_killed_from`` and the timeout policy likewise shared or per run."""
+        histories; ``_killed_from`` and the timeout policy likewise shared or per run."""
         n, runs = self.n, self.runs
         self._source = None
         if not self.ideal and not channels.shared:
@@ -137,18 +152,30 @@ class StepKernel:
             self._before_of = np.maximum(source - 1, 0) * (runs * n)
             self._virtual = (source < 0).any(axis=1).tolist()
         self.kills = any(f.kills for f in channels.values)
-        self._degraded = self._timeouts = None
+        self._timeouts = None
         self._killed_from = self.faults.killed_from
         if channels.shared:
             return
-        self._degraded = channels.stack(lambda f: f.degraded, axis=1)  # (steps + 1, runs)
-        self._any_degraded = self._degraded.any(axis=1)
-        self._all_degraded = self._degraded.all(axis=1)
         self._killed_from = channels.stack(lambda f: f.killed_from)
         # the timeout policy per run: (policy, which runs, brake deceleration per run)
         policies = channels.stack(lambda f: f.timeout_policy)
         brake = channels.stack(lambda f: float(f.brake_deceleration))[:, None]
         self._timeouts = [(pol, (policies == pol)[:, None], brake) for pol in sorted(set(policies.tolist()))]
+
+    def _setup_degradation(self, channels: batching.Facts) -> None:
+        """``degradation``: the first run's (events, the world node); where the runs' fault plans
+        differ and some follower degrades, ``_degraded``: (steps + 1, runs, N), else one (steps + 1, N)
+        rule for all. The laws per vehicle are the batch's (one batch key), so one rule per plan."""
+        s0 = self.batch.first.to_dict()
+        rules = [Degradation(s0, f) for f in channels.values]
+        self.degradation = rules[0]
+        self._degraded = None
+        if channels.shared or all(d.mask is None for d in rules):
+            return
+        empty = np.zeros((self.steps + 1, self.n), dtype=bool)
+        masks = batching.Facts([empty if d.mask is None else d.mask for d in rules], channels.which)
+        self._degraded = masks.stack(axis=1)
+        self._any_degraded = self._degraded.any(axis=(1, 2))
 
     # --- the step, in order ---------------------------------------------------------------
     def begin(self, j: int) -> None:
@@ -225,11 +252,6 @@ class StepKernel:
         """Whether some run has a ``set_velocity`` disturbance (now: the world node adds them)."""
         return self.disturbances.any_velocity if self.shared_disturbances else self._dist_v is not None
 
-    @property
-    def ever_degraded(self) -> bool:
-        """Whether leader-law followers fall back at any slot of any run."""
-        return bool(self.faults.degraded.any() if self._degraded is None else self._any_degraded.any())
-
     def leader_velocity_next(self, j: int) -> Any:
         """The open-road leader's prescribed velocity at step j + 1 (a float, or (runs,) where the
         runs' leaders differ; None on the ring)."""
@@ -239,14 +261,12 @@ class StepKernel:
         """Which vehicles the fault plan has killed by step j: (N,), or (runs, N) where runs differ."""
         return self._killed_from <= j
 
-    def degraded(self, j: int) -> bool | np.ndarray:
-        """Whether leader-law followers run their fallback at slot j (the leader's broadcast is
-        stale): a bool, or a (runs,) mask where the runs' channels differ and only some are."""
+    def degraded(self, j: int) -> np.ndarray | None:
+        """The followers that run their fallback at slot j (a trigger link is stale): (N,) bool
+        shared by every run, (runs, N) where the runs' fault plans differ, or None when none does."""
         if self._degraded is None:
-            return bool(self.faults.degraded[j])
-        if not self._any_degraded[j]:
-            return False
-        return True if self._all_degraded[j] else self._degraded[j]
+            return self.degradation.at(j)
+        return self._degraded[j] if self._any_degraded[j] else None
 
     def finish(self, j: int, dead: np.ndarray | None = None) -> None:
         """Step j ends: dead vehicles get the timeout policy, commands go through the vehicle
@@ -267,7 +287,10 @@ class StepKernel:
             if mask.any():
                 np.copyto(acc, override, where=mask)
         if j < self.steps:
-            self._advance(j, acc)
+            if self.world_engine is None:
+                self._advance(j, acc)
+            else:
+                self.position[j + 1], self.velocity[j + 1] = self.world_engine.advance(self, j, acc)
 
     def _timeout(self, j: int, u: np.ndarray, dead: np.ndarray) -> None:
         f, v = self.faults, self.velocity[j]
@@ -330,7 +353,7 @@ def run_batch(kernel: StepKernel, source: Any) -> None:
     fields = source.fields
     position, velocity, acceleration, command = kernel.position, kernel.velocity, kernel.acceleration, kernel.command
     begin = kernel.begin if kernel.overrides_velocity else None
-    degraded = kernel.degraded if kernel.ever_degraded else None
+    degraded = kernel.degraded
     dead = kernel.dead if kernel.kills else None
     profile = kernel.leader_profile
     delivered, commands, finish = kernel.delivered, source.commands, kernel.finish
@@ -341,7 +364,7 @@ def run_batch(kernel: StepKernel, source: Any) -> None:
             position[j],
             velocity[j],
             delivered(j, fields),
-            False if degraded is None else degraded(j),
+            degraded(j),
             None if profile is None else profile[j + 1],
             command[j],
             acceleration[j - 1] if j else 0.0,
