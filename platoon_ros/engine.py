@@ -1,30 +1,38 @@
 """The in-process reference engine: a whole scenario integrated with numpy, no ROS graph.
 
 It is the oracle the distributed runtime is tested against, and the engine for sweeps:
-``simulate(s, a=..., b=...)`` runs many sensitivities at once, vectorised across runs
-and vehicles. It models the same channel (``model.channel``), the same disturbances and
-the same faults (``model.faults``: channel faults after the receivers' validation, OVM
-fallback while the leader is stale, the timeout policy for dead vehicles) as the world
-node, so a lockstep ROS run equals it step for step.
+``simulate(s, a=..., b=...)`` runs many sensitivities of one scenario at once, and
+``simulate_batch(scenarios)`` any runs that share their array shapes (:func:`batch_key`),
+vectorised across runs and vehicles. It models the same channel (``model.channel``), the same
+disturbances and the same faults (``model.faults``: channel faults after the receivers'
+validation, OVM fallback while the leader is stale, the timeout policy for dead vehicles) as the
+world node, so a lockstep ROS run equals it step for step; and each run of a batch equals the
+same run done alone, bit for bit.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from platoon_ros.model.batch import Batch, batch_key, group, typed
+from platoon_ros.model.errors import ScenarioError
 from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
+
+__all__ = ["BatchResult", "Batches", "RunResult", "batch_key", "find_collisions", "group", "simulate", "simulate_batch"]
 
 
 @dataclass
 class RunResult:
     """Histories have shape (steps + 1, runs, count); ``acceleration[j]`` is applied from j to j + 1."""
 
-    scenario: dict
+    scenario: Any  # the scenario as given: a resolved mapping or a spec.Scenario
     time: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
@@ -46,35 +54,129 @@ class RunResult:
         )
 
 
-def simulate(s: dict, a=None, b=None) -> RunResult:
+def simulate(s: Scenario | Mapping[str, Any], a: Any = None, b: Any = None) -> RunResult:
     """Integrate a resolved scenario. ``a`` and ``b`` (arrays of equal length R) sweep the sensitivities."""
-    p = Platoon.from_scenario(s)
-    a_arr = np.atleast_1d(np.asarray(p.a if a is None else a, dtype=float))
-    b_arr = np.atleast_1d(np.asarray(p.b if b is None else b, dtype=float))
+    sc = typed(s)
+    own = sc.model.params
+    a_arr = np.atleast_1d(np.asarray(own.get("a", 0.0) if a is None else a, dtype=float))
+    b_arr = np.atleast_1d(np.asarray(own.get("b", 0.0) if b is None else b, dtype=float))
     a_arr, b_arr = np.broadcast_arrays(a_arr, b_arr)
-    params: dict = dict(p.params or {})
-    params.update((k, v) for k, v in (("a", a_arr), ("b", b_arr)) if k in params)
-    source: Any = Fleet(p, params, a_arr.size)
+    sweep = {k: v for k, v in (("a", a_arr), ("b", b_arr)) if k in own}
+    batch = Batch([sc], np.zeros(a_arr.size, dtype=int), sweep)
     sumo = None
-    if s.get("world", {}).get("engine") == "sumo":  # SUMO advances the state (platoon_ros.sumo)
+    if sc.world.engine == "sumo":  # SUMO advances the state (platoon_ros.sumo)
         from platoon_ros.errors import InputError
-        from platoon_ros.sumo.sensed import SensedFleet
         from platoon_ros.sumo.world import SumoWorld
 
         if a_arr.size != 1:
             raise InputError("world.engine sumo: one run at a time (no sweeps of a, b)")
-        sumo = SumoWorld(s, gui=s["world"]["gui"])
-        source = SensedFleet(source, sumo)
-    kernel = StepKernel(s, runs=a_arr.size, world_engine=sumo)
+        sumo = SumoWorld(dict(s) if isinstance(s, Mapping) else sc.to_dict(), gui=sc.world.gui)
     try:
-        run_batch(kernel, source)
+        kernel = _run(batch, sumo)
     finally:
         if sumo is not None:
             sumo.close()
+    p = kernel.p
     time = np.arange(p.steps + 1) * p.dt
     return RunResult(
         s, time, kernel.position, kernel.velocity, kernel.acceleration, find_collisions(kernel.position, p), sumo
     )
+
+
+@dataclass
+class BatchResult:
+    """The runs of one batch: ``run(r)`` is ``simulate(scenarios[r])``, bit for bit, as views of
+    the batch's (steps + 1, runs, count) histories (no copies)."""
+
+    scenarios: list[Any]  # as given
+    platoons: list[Platoon]
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def run(self, r: int) -> RunResult:
+        """Run ``r`` alone, with its collisions (run index 0, as ``simulate`` gives them)."""
+        scenario = self.scenarios[r]  # an IndexError past the end, as a list gives
+        r %= len(self)
+        sl = slice(r, r + 1)
+        position = self.position[:, sl]
+        return RunResult(
+            scenario,
+            self.time,
+            position,
+            self.velocity[:, sl],
+            self.acceleration[:, sl],
+            find_collisions(position, self.platoons[r]),
+        )
+
+
+def simulate_batch(scenarios: Sequence[Scenario | Mapping[str, Any]]) -> BatchResult | Batches:
+    """Integrate resolved scenarios; ``run(r)`` is ``simulate(scenarios[r])``, bit for bit. Runs
+    sharing their array shapes (one :func:`batch_key`) go into one batch: every controller
+    parameter, V's parameters, the initial perturbation, the leader's profile, delays, jitter,
+    loss, seeds, faults, disturbances, dynamics and the ring's length may differ per run. Runs of
+    other shapes form other batches (:func:`group`); a SUMO-world run is simulated alone."""
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise ScenarioError("simulate_batch: no scenarios")
+    typed_runs = [typed(s) for s in scenarios]
+    members = group(typed_runs)
+    if len(members) == 1 and typed_runs[0].world.engine != "sumo":
+        return _one_batch(scenarios, typed_runs)
+    parts: list[Any] = []
+    where: dict[int, tuple[int, int]] = {}
+    for m in members:
+        if typed_runs[m[0]].world.engine == "sumo":
+            for i in m:
+                where[i] = (len(parts), 0)
+                parts.append(simulate(scenarios[i]))
+            continue
+        for k, i in enumerate(m):
+            where[i] = (len(parts), k)
+        parts.append(_one_batch([scenarios[i] for i in m], [typed_runs[i] for i in m]))
+    return Batches(scenarios, parts, where)
+
+
+def _one_batch(scenarios: list[Any], typed_runs: list[Scenario]) -> BatchResult:
+    batch = Batch(typed_runs)
+    kernel = _run(batch)
+    time = np.arange(batch.steps + 1) * batch.dt
+    return BatchResult(scenarios, batch.platoons, time, kernel.position, kernel.velocity, kernel.acceleration)
+
+
+@dataclass
+class Batches:
+    """Runs of several batches (several :func:`batch_key`): ``run(r)`` is scenario r's RunResult."""
+
+    scenarios: list[Any]
+    parts: list[Any]  # BatchResult of a batch, or RunResult of a run simulated alone
+    where: dict[int, tuple[int, int]]  # scenario index -> (part, run within it)
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def run(self, r: int) -> RunResult:
+        scenario = self.scenarios[r]  # an IndexError past the end, as a list gives
+        part, k = self.where[r % len(self)]
+        one = self.parts[part].run(k)
+        one.scenario = scenario
+        return one
+
+
+def _run(batch: Batch, sumo: Any = None) -> StepKernel:
+    kernel = StepKernel(batch, world_engine=sumo)
+    p, params = batch.fleet_platoon()
+    source: Any = Fleet(p, params, batch.runs)
+    if sumo is not None:
+        from platoon_ros.sumo.sensed import SensedFleet
+
+        source = SensedFleet(source, sumo)
+    run_batch(kernel, source)
+    return kernel
 
 
 def find_collisions(
@@ -116,55 +218,3 @@ def _headways_into(position: np.ndarray, ring_length: float | None, out: np.ndar
         out[..., -1] = np.nan
     else:
         np.subtract(position[..., 0] + ring_length, position[..., -1], out=out[..., -1])
-
-
-# --- STAND-IN for the batched engine (issue 15) -------------------------------------------------
-# The engine engineer's vectorised ``simulate_batch`` replaces everything below at merge; this
-# stand-in has the same contract (one BatchResult, ``len()``, ``run(r)`` bit-equal to
-# ``simulate`` of scenario r alone) but vectorises only over ``model.a`` / ``model.b``, as
-# ``simulate`` does: scenarios that differ in anything else are simulated one group at a time.
-
-_VECTOR_KEYS = ("a", "b")  # model keys simulate() takes as arrays
-
-
-def batch_key(s: dict) -> str:
-    """Scenarios with equal keys go into one ``simulate`` call (everything but model.a, model.b)."""
-    import json
-
-    rest = {k: v for k, v in s.items() if k != "model"}
-    model = {k: v for k, v in s["model"].items() if k not in _VECTOR_KEYS}
-    return json.dumps([rest, model], sort_keys=True, default=repr)
-
-
-@dataclass
-class BatchResult:
-    """Runs of several scenarios: ``run(r)`` is scenario r's RunResult, shape (steps + 1, 1, count)."""
-
-    scenarios: list
-    _groups: list = field(default_factory=list)  # (RunResult of a group, its scenario indices)
-    _where: dict = field(default_factory=dict)  # scenario index -> (group, run within it)
-
-    def __len__(self) -> int:
-        return len(self.scenarios)
-
-    def run(self, r: int) -> RunResult:
-        g, k = self._where[r]
-        one = self._groups[g][0].run(k)
-        one.scenario = self.scenarios[r]
-        return one
-
-
-def simulate_batch(scenarios) -> BatchResult:
-    """Integrate resolved scenarios; each run equals ``simulate`` of that scenario alone, bit for bit."""
-    out = BatchResult(list(scenarios))
-    groups: dict[str, list[int]] = {}
-    for i, s in enumerate(out.scenarios):
-        groups.setdefault(batch_key(s), []).append(i)
-    for members in groups.values():
-        base = out.scenarios[members[0]]
-        a = [out.scenarios[i]["model"].get("a", 0.0) for i in members]
-        b = [out.scenarios[i]["model"].get("b", 0.0) for i in members]
-        out._groups.append((simulate(base, a=a, b=b), members))
-        for k, i in enumerate(members):
-            out._where[i] = (len(out._groups) - 1, k)
-    return out

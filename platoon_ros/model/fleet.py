@@ -23,25 +23,11 @@ import numpy as np
 
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
+from platoon_ros.model.fleet_groups import Group, column, last_column, override_groups, with_last_column
+from platoon_ros.model.numpy_ops import NUMPY_OPS, array_V
 from platoon_ros.model.platoon import Platoon
 
-
-class _NumpyOps:
-    maximum = staticmethod(np.maximum)
-    minimum = staticmethod(np.minimum)
-    sqrt = staticmethod(np.sqrt)
-    exp = staticmethod(np.exp)
-    where = staticmethod(np.where)
-    power = staticmethod(np.power)
-
-
-NUMPY_OPS = _NumpyOps()
-
-
-def array_V(V: Any):
-    """V for the kernel's arrays: in place on its (fresh) argument where V offers it."""
-    inplace = getattr(V, "inplace", None)
-    return inplace if inplace is not None else V
+__all__ = ["NUMPY_OPS", "Fleet", "array_V"]
 
 
 class Fleet:
@@ -50,7 +36,7 @@ class Fleet:
     def __init__(self, p: Platoon, params: dict[str, Any], runs: int):
         self.p, self.n, self.runs = p, p.count, runs
         self.law = controllers.get(p.model)
-        k = {name: _column(value) for name, value in params.items()}
+        k = {name: column(value) for name, value in params.items()}
         self.k = k
         # The ring leader: when its closure is the law itself (with its own parameters), it is one
         # more column of the law's evaluation, its parameters set per column; another law is
@@ -59,7 +45,7 @@ class Fleet:
         if p.ring:
             closure, ck = self.law.ring_closure(k)
             if type(closure) is type(self.law):
-                self.k = k = {name: _with_last_column(k[name], ck[name], p.count) for name in k}
+                self.k = k = {name: with_last_column(k[name], ck[name], p.count) for name in k}
             else:
                 self.closure = (closure, ck)
         self.fallback = self.law.fallback(k)
@@ -67,8 +53,11 @@ class Fleet:
         to_leader[-1] = 1.0  # the leader's column is overwritten; avoid 0 / 0
         self.to_leader = to_leader
         self.V = array_V(p.V)
+        # the ring's length as a (runs, 1) column where it differs between runs
+        self._ring_column = np.reshape(p.ring_length, (-1, 1)) if np.ndim(p.ring_length) else p.ring_length
+        self._ring, self._ring_length = p.ring, p.ring_length
         shape = (runs, self.n)
-        self.groups = [_Group(law, k, cols, p.ring, self.n) for law, k, cols in _override_groups(p)]
+        self.groups = [Group(law, k, cols, p.ring, self.n) for law, k, cols in override_groups(p, runs)]
         needs = {src: set() for src in ("predecessor", "leader", "second_ahead")}
         laws = [self.law, *(c[0] for c in (self.closure, self.fallback) if c is not None)]
         for g in self.groups:
@@ -94,21 +83,39 @@ class Fleet:
         self._delivered: dict[str, np.ndarray] = {}
         self._x: np.ndarray = np.empty(0)
         self._out: np.ndarray | None = None
+        self._pool: list[np.ndarray] = []  # the step's intermediates after the first (see _fresh)
+        self._pooled = 0
+        self._flat_step, self._xf, self._sf = -1, np.empty(0), np.empty(0)
         self._leader = _LazyNeighbour(self, "leader", None)
         self._obs = _ArrayObservation(self, None)
         self._last_obs = _ArrayObservation(self, -1)
+
+    def release(self) -> None:
+        """Drop the references to the kernel's histories once a run is done (the observations
+        refer back to the Fleet, so only the garbage collector would free them otherwise)."""
+        self._delivered, self._x, self._out = {}, np.empty(0), None
+        self._flat_step, self._xf, self._sf = -1, np.empty(0), np.empty(0)
+        for o in (self._obs, self._last_obs):
+            o.position = o.velocity = None
+            o.acceleration = o.command = 0.0
 
     @property
     def fields(self) -> frozenset[str]:
         """Every broadcast field some vehicle's law reads."""
         return frozenset(f for fs in self.needs.values() for f in fs) | {"position"}
 
-    def _evaluate(self, role: str, law: Controller, k: dict[str, Any], obs: Observation) -> Any:
+    def _evaluate(self, role: str, law: Controller, k: dict[str, Any], obs: Observation, rows: Any = True) -> Any:
+        """The law's commands; its memory moves on in the runs ``rows`` (a (runs,) mask, or all)."""
         if not law.memory:
             return law.acceleration(k, obs)
         obs.memory = self.memory.get(role) or {m: 0.0 for m in law.memory}  # (an override group's first step)
         u, new = law.acceleration(k, obs)
-        self.memory[role] = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
+        new = {m: np.array(np.broadcast_to(new[m], np.shape(u)), dtype=float) for m in law.memory}
+        if rows is not True:  # the runs whose fallback did not act keep their memory
+            old = self.memory.get(role, {})
+            for m in law.memory:
+                new[m][~rows] = np.broadcast_to(old.get(m, 0.0), np.shape(u))[~rows]
+        self.memory[role] = new
         return u
 
     def commands(
@@ -117,56 +124,62 @@ class Fleet:
         v: np.ndarray,
         delivered: dict[str, np.ndarray],
         degraded: np.ndarray | None,
-        leader_velocity_next: np.ndarray | None,
+        leader_velocity_next: Any,
         out: np.ndarray,
         own_acceleration: Any = 0.0,
         own_command: Any = 0.0,
     ) -> None:
         """Write every vehicle's command into ``out`` (runs, N). ``x``, ``v``: the true state;
-        ``delivered``: field -> (runs, N) array of what each sender's broadcast says;
+        ``delivered``: field -> (runs, N) array of what each sender's broadcast says; ``degraded``:
+        the followers running their fallback ((N,) bool for every run, (runs, N) per run, or None);
         ``own_acceleration``, ``own_command``: each vehicle's own of the step before."""
-        p, obs = self.p, self._obs
+        obs = self._obs
         self._step += 1
+        self._pooled = 0
         self._delivered, self._x = delivered, x
         obs.position, obs.velocity, obs.acceleration, obs.command = x, v, own_acceleration, own_command
         self._out = out
-        u = self._evaluate("law", self.law, self.k, obs)
+        law = self.law
+        u = self._evaluate("law", law, self.k, obs) if law.memory else law.acceleration(self.k, obs)
         self._out = None
         if u is not out:
             out[...] = u
         if degraded is not None and self.fallback is not None:  # followers with a stale trigger link
             law, k = self.fallback
-            out[:, degraded] = self._evaluate("fallback", law, k, obs)[:, degraded]
-        if p.ring:
+            if degraded.ndim == 1:
+                out[:, degraded] = self._evaluate("fallback", law, k, obs)[:, degraded]
+            else:  # (runs, N): the runs' fault plans differ; a run's fallback acts where one of its vehicles degrades
+                u = self._evaluate("fallback", law, k, obs, degraded.any(axis=1))
+                out[degraded] = np.broadcast_to(u, out.shape)[degraded]
+        if self._ring:
             if self.closure is not None:
                 law, k = self.closure
                 last = self._last_obs
                 last.position, last.velocity = x[:, -1:], v[:, -1:]  # its neighbours: views of the buffers
-                last.acceleration, last.command = _last(own_acceleration), _last(own_command)
+                last.acceleration, last.command = last_column(own_acceleration), last_column(own_command)
                 out[:, -1:] = self._evaluate("closure", law, k, last)
         for g in self.groups:  # vehicles.overrides: each group over its own columns
             self._evaluate_group(g, x, v, own_acceleration, own_command, degraded, out)
-        if not p.ring:
-            np.subtract(leader_velocity_next, v[:, -1], out=out[:, -1])
-            np.divide(out[:, -1], p.dt, out=out[:, -1])
+        if not self._ring:  # the open-road leader tracks its prescribed velocity
+            last = out[:, -1]
+            np.subtract(leader_velocity_next, v[:, -1], out=last)
+            np.divide(last, self.p.dt, out=last)
 
     def _evaluate_group(
-        self,
-        g: _Group,
-        x: np.ndarray,
-        v: np.ndarray,
-        own_acc: Any,
-        own_cmd: Any,
-        degraded: np.ndarray | None,
-        out: np.ndarray,
+        self, g: Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: Any, out: np.ndarray
     ) -> None:
         obs = self._sub_observation(g.cols, x, v, own_acc, own_cmd)
         out[:, g.cols] = self._evaluate(g.role, g.law, g.k, obs)
-        if degraded is not None and g.fallback is not None and degraded[g.cols].any():
-            law, k = g.fallback
-            u = self._evaluate(g.role + ":fallback", law, k, obs)
-            on = degraded[g.cols]
-            out[:, g.cols[on]] = u[:, on]
+        if degraded is not None and g.fallback is not None:
+            on = degraded[..., g.cols]
+            if degraded.ndim == 1 and on.any():
+                u = self._evaluate(g.role + ":fallback", g.fallback[0], g.fallback[1], obs)
+                out[:, g.cols[on]] = u[:, on]
+            elif degraded.ndim == 2:
+                rows = on.any(axis=1)
+                if rows.any():
+                    u = self._evaluate(g.role + ":fallback", g.fallback[0], g.fallback[1], obs, rows)
+                    out[:, g.cols] = np.where(on, u, out[:, g.cols])
         if g.closure is not None:  # the ring leader, by another law
             law, k = g.closure
             last = self._sub_observation(g.cols[-1:], x, v, own_acc, own_cmd)
@@ -254,26 +267,37 @@ class Fleet:
     def leader_field(self, source: str, f: str) -> np.ndarray:
         """(runs, 1): field ``f`` of the ring leader's ``source`` neighbour (vehicle 1 or 2, at x + L)."""
         seen = self._delivered[f][:, (1 if source == "second_ahead" else 0) :][:, :1]
-        return seen + self.p.ring_length if f == "position" else seen
+        return seen + self._ring_column if f == "position" else seen
 
     def _fresh(self) -> np.ndarray:
         """A fresh (runs, N) array for a law's intermediate value: the first one of the law's
         evaluation is the output row itself, so a law written in place needs no final copy."""
         out, self._out = self._out, None
-        return np.empty_like(self._x) if out is None else out
+        if out is not None:
+            return out
+        # the others from a pool that each step reuses: nothing keeps an intermediate past its step
+        # (commands are copied into the history, memory is copied by _evaluate)
+        i, pool = self._pooled, self._pool
+        self._pooled = i + 1
+        if i == len(pool):
+            pool.append(np.empty_like(self._x))
+        return pool[i]
 
     def gap(self, shift: int) -> np.ndarray:
         """x_{i+shift} (delivered) - x_i for every vehicle, fresh: one shifted subtraction over the
         contiguous block (each row's last columns then get the ring's wrap or the open road's rule)."""
         x, seen = self._x, self._delivered["position"]
         out = self._fresh()
-        xf, sf, of = x.reshape(-1), np.ascontiguousarray(seen).reshape(-1), out.reshape(-1)
-        np.subtract(sf[shift:], xf[:-shift], out=of[:-shift])
+        if self._flat_step != self._step:  # the step's flat views, shared by its gaps
+            self._flat_step, self._xf = self._step, x.reshape(-1)
+            self._sf = np.ascontiguousarray(seen).reshape(-1)
+        xf, sf = self._xf, self._sf
+        np.subtract(sf[shift:], xf[:-shift], out=out.reshape(-1)[:-shift])
         n, col = self.n, self._col
         for c in range(n - shift, n):
             sender = c + shift - n
-            if self.p.ring:
-                np.add(seen[:, sender], self.p.ring_length, out=col)
+            if self._ring:
+                np.add(seen[:, sender], self._ring_length, out=col)
                 np.subtract(col, x[:, c], out=out[:, c])
             elif c == n - 2:
                 np.multiply(2.0, seen[:, -1], out=col)
@@ -332,51 +356,8 @@ class _ArrayObservation(Observation):
         fleet = self._fleet
         seen, x = fleet._delivered["position"], self.position
         out = np.subtract(seen[:, -1:], x, out=fleet._fresh())
-        if fleet.p.ring:  # the ring leader's leader is vehicle 1, at x_1 + L
-            np.add(seen[:, 0], fleet.p.ring_length, out=fleet._col)
-            np.subtract(fleet._col, x[:, -1], out=out[:, -1])
+        if fleet._ring:  # the ring leader's leader is vehicle 1, at x_1 + L
+            col = fleet._col
+            np.add(seen[:, 0], fleet._ring_length, out=col)
+            np.subtract(col, x[:, -1], out=out[:, -1])
         return out
-
-
-class _Group:
-    """Vehicles of ``vehicles.overrides`` that run one controller with one set of parameters."""
-
-    def __init__(self, law: Controller, k: dict[str, Any], cols: np.ndarray, ring: bool, n: int):
-        self.law, self.cols = law, cols
-        self.role = f"group:{law.name}:{cols[0]}"
-        self.closure: tuple[Controller, dict[str, Any]] | None = None
-        has_leader = ring and cols[-1] == n - 1
-        self.followers = cols != n - 1
-        if has_leader:
-            closure, ck = law.ring_closure(k)
-            if type(closure) is type(law):
-                k = {name: _with_last_column(k[name], ck[name], len(cols)) for name in k}
-            else:
-                self.closure = (closure, ck)
-        self.k = k
-        self.fallback = law.fallback(k)
-
-
-def _override_groups(p: Platoon) -> list[tuple[Controller, dict[str, Any], np.ndarray]]:
-    by_law: dict[tuple[str, tuple[tuple[str, float], ...]], list[int]] = {}
-    for vid, (name, params) in sorted((p.overrides or {}).items()):
-        by_law.setdefault((name, tuple(sorted(params.items()))), []).append(vid - 1)
-    return [(controllers.get(name), dict(params), np.array(cols)) for (name, params), cols in by_law.items()]
-
-
-def _column(value: Any) -> Any:
-    arr = np.asarray(value, dtype=float)
-    return float(arr) if arr.ndim == 0 else arr.reshape(-1, 1)
-
-
-def _with_last_column(value: Any, last: Any, n: int) -> Any:
-    """A parameter whose last column (the ring leader's) takes the closure's value."""
-    if last is value:
-        return value
-    out = np.array(np.broadcast_to(value, np.broadcast_shapes(np.shape(value), (1, n))), dtype=float)
-    out[..., -1] = np.asarray(last, dtype=float).reshape(-1) if np.ndim(last) else last
-    return out
-
-
-def _last(a: Any) -> Any:
-    return a[:, -1:] if isinstance(a, np.ndarray) else a
