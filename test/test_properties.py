@@ -464,6 +464,16 @@ OUT_OF_RANGE = {
     ("replay", "--rate"): (["replay", "{bag}"], ["0", "-1", "nan"], False),
     ("replay", "--wait-subscribers"): (["replay", "{bag}"], ["-1"], False),
     ("replay", "--domain-id"): (["replay", "{bag}"], ["-1", "500"], False),
+    ("record", "--max-bag-duration"): (["record", "--out", "{out}", "--duration", "1"], ["0", "-1", "nan"], False),
+    ("record", "--max-bag-size"): (["record", "--out", "{out}", "--duration", "1"], ["0", "-1"], False),
+    ("replay", "--clock"): (["replay", "{bag}"], ["0", "-1", "nan"], False),
+    ("replay", "--start-offset"): (["replay", "{bag}"], ["-1", "nan"], False),
+    ("host", "--lease"): (["host"], ["0", "-1", "601"], False),
+    ("sweep", "--workers"): (
+        ["sweep", str(CONFIG / "sweeps" / "safe_delay_povm.yaml"), "--out", "{out}"],
+        ["0", "-1", "513"],
+        True,
+    ),
 }
 
 
