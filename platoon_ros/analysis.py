@@ -17,6 +17,7 @@ import numpy as np
 
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
 from platoon_ros.model.platoon import headways
+from platoon_ros.model.spec import Scenario
 
 DEFAULT_TRANSIENT = 10.0  # s: windowed metrics ignore t < this
 DEFAULT_EPSILON = 0.1  # m: convergence band around the equilibrium headway
@@ -57,29 +58,30 @@ class Series:
         return float(self.time[1] - self.time[0]) if self.time.size > 1 else 0.0
 
 
-def series(scenario: dict, time, position, velocity, acceleration) -> Series:
+def series(scenario: Scenario, time, position, velocity, acceleration) -> Series:
     """A Series of one run from its resolved scenario and (states, N) arrays."""
-    ring = scenario["road"]["type"] == "ring"
-    length = scenario["road"]["length"] if ring else None
+    ring = scenario.road.ring
+    length = scenario.road.length if ring else None
     position = np.asarray(position, dtype=float)
     n = position.shape[1]
-    h_eq = float(scenario["initial"]["headway"])
+    h_eq = float(scenario.initial.headway)
     if ring:
-        v_eq = float(make_optimal_velocity(scenario["optimal_velocity"], scenario["vehicles"]["length"])(h_eq))
+        v_eq = float(make_optimal_velocity(scenario.optimal_velocity, scenario.vehicles.length)(h_eq))
     else:
-        v_eq = float(scenario["leader"]["v0"])
+        v_eq = float(scenario.leader.v0 or 0.0)
+    params = scenario.model.params
     return Series(
-        name=str(scenario.get("name", "")),
-        model=scenario["model"]["type"],
-        a=float(scenario["model"]["a"]),
-        b=float(scenario["model"].get("b", 0.0)),
-        road=scenario["road"]["type"],
+        name=scenario.name,
+        model=scenario.model.type,
+        a=float(params.get("a", 0.0)),
+        b=float(params.get("b", 0.0)),
+        road=scenario.road.type,
         time=np.asarray(time, dtype=float),
         position=position,
         velocity=np.asarray(velocity, dtype=float),
         acceleration=np.asarray(acceleration, dtype=float),
         headway=headways(position, length),
-        vehicle_length=float(scenario["vehicles"]["length"]),
+        vehicle_length=float(scenario.vehicles.length),
         equilibrium_headway=h_eq,
         equilibrium_velocity=v_eq,
         considered=np.arange(n if ring else n - 1),

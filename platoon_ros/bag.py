@@ -19,6 +19,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from platoon_ros.errors import InputError, PlatoonError
+from platoon_ros.model.spec import Scenario
 from platoon_ros.msgdefs import message_definition
 from platoon_ros.ros.interface import (  # noqa: F401
     ACCELERATION_COMMAND,
@@ -32,6 +33,7 @@ from platoon_ros.ros.interface import (  # noqa: F401
     VEHICLE_STATE,
     WORLD_EVENT,
 )
+from platoon_ros.scenario import ScenarioError, dump, resolve
 
 
 class BagError(InputError):
@@ -316,7 +318,7 @@ class RecordedRun:
     """A run read back from a bag. Arrays have shape (states, count)."""
 
     path: Path
-    scenario: dict
+    scenario: Scenario
     step: np.ndarray
     time: np.ndarray
     position: np.ndarray
@@ -554,6 +556,10 @@ def read_run(path: str | Path) -> RecordedRun:
         raise BagError(str(err)) from None
     if not isinstance(scenario, dict):
         raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC} does not hold a scenario mapping")
+    try:  # validated again: the typed scenario of a bag is as trustworthy as a file's
+        typed = resolve(scenario)
+    except ScenarioError as err:
+        raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC}: {err}") from None
     if len({len(x) for x in xs}) != 1:
         raise BagError(f"bag {str(path)!r}: {STATES_TOPIC} messages disagree on the number of vehicles")
     order = np.argsort(np.asarray(steps), kind="stable")
@@ -568,7 +574,7 @@ def read_run(path: str | Path) -> RecordedRun:
         order = order[: gaps[0] + 1]  # a damaged file: the consecutive prefix (it is partial anyway)
     return RecordedRun(
         path=Path(path),
-        scenario=scenario,
+        scenario=typed,
         step=np.asarray(steps)[order],
         time=np.asarray(stamps, dtype=np.int64)[order] / 1e9,
         position=np.vstack(xs)[order],
@@ -601,10 +607,9 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
     collisions on ``/world/events`` at the step they happen.
     """
     from platoon_ros import codec
-    from platoon_ros.scenario import dump
 
     s = result.scenario
-    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    dt_ns = int(round(s.simulation.dt * 1e9))
     w = BagWriter(directory, compression)
     try:
         w.add_topic(SCENARIO_TOPIC, STRING, TRANSIENT_LOCAL)
@@ -619,7 +624,7 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
             if r == run:
                 collisions.setdefault(step, []).append((k, h))
         faults: dict[int, list] = {}  # injected faults and the reactions to them, as the world records them
-        if s.get("faults"):
+        if s.faults:
             from platoon_ros.model.faults import FaultPlan
 
             for step, category, kind, k, value, detail in FaultPlan.from_scenario(s).timeline():

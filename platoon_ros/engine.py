@@ -17,13 +17,14 @@ import numpy as np
 from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
 
 
 @dataclass
 class RunResult:
     """Histories have shape (steps + 1, runs, count); ``acceleration[j]`` is applied from j to j + 1."""
 
-    scenario: dict
+    scenario: Scenario
     time: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
@@ -43,7 +44,7 @@ class RunResult:
         )
 
 
-def simulate(s: dict, a=None, b=None) -> RunResult:
+def simulate(s: Scenario, a=None, b=None) -> RunResult:
     """Integrate a resolved scenario. ``a`` and ``b`` (arrays of equal length R) sweep the sensitivities."""
     p = Platoon.from_scenario(s)
     a_arr = np.atleast_1d(np.asarray(p.a if a is None else a, dtype=float))

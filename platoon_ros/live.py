@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from platoon_ros.model.platoon import headways
+from platoon_ros.model.spec import Scenario
 
 STATE_TOPIC = "/platoon/state"
 EVENTS_TOPIC = "/platoon/events"
@@ -61,10 +62,9 @@ def _clean(values) -> list:
     return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, dtype=float).tolist()]
 
 
-def state_message(scenario: dict, step: int, time_s: float, position, velocity, acceleration) -> dict:
+def state_message(scenario: Scenario, step: int, time_s: float, position, velocity, acceleration) -> dict:
     """The JSON of one step on ``/platoon/state``."""
-    ring = scenario["road"]["type"] == "ring"
-    h = headways(np.asarray(position, dtype=float), scenario["road"]["length"] if ring else None)
+    h = headways(np.asarray(position, dtype=float), scenario.road.length if scenario.road.ring else None)
     finite = h[np.isfinite(h)]
     return {
         "step": int(step),
@@ -184,8 +184,8 @@ class LiveView:
         """Block until a client subscribes to ``/platoon/state`` (True) or ``timeout`` s pass (False)."""
         return self.listener.subscribed.wait(timeout)
 
-    def publish_scenario(self, scenario: dict) -> None:
-        self.scenario.log(scenario)
+    def publish_scenario(self, scenario: Scenario) -> None:
+        self.scenario.log(scenario.to_dict())
 
     def publish_state(self, message: dict, log_time_ns: int | None = None) -> None:
         self.state.log(message, log_time=log_time_ns)
@@ -207,7 +207,7 @@ def stream_result(
 ) -> int:
     """Publish an in-process run (``engine.RunResult``) step by step at ``rate`` times its recorded pace."""
     s = result.scenario
-    dt = s["simulation"]["dt"]
+    dt = s.simulation.dt
     collisions: dict[int, list] = {}
     for r, step, k, h in result.collisions:
         if r == run:
@@ -330,14 +330,14 @@ def _open_view(args) -> LiveView:
     return view
 
 
-def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
+def run_inprocess(scenario: Scenario, out, compression: str | None, args) -> int:
     """Run in process, write the bag, then stream the run to Foxglove at the recorded pace."""
     from platoon_ros.runs import run_scenario
 
     view = _open_view(args)
     try:
         result = run_scenario(scenario, out, "inprocess", compression=compression).result
-        print(f"run {scenario['name']}: bag {out}; streaming at {args.foxglove_rate:g}x", flush=True)
+        print(f"run {scenario.name}: bag {out}; streaming at {args.foxglove_rate:g}x", flush=True)
         stop = threading.Event()
         try:
             stream_result(view, result, args.foxglove_rate, stop=stop)
@@ -349,7 +349,7 @@ def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
     return 0
 
 
-def run_ros(scenario: dict, out, compression: str | None, options: dict, args, launcher, bridge_thread) -> int:
+def run_ros(scenario: Scenario, out, compression: str | None, options: dict, args, launcher, bridge_thread) -> int:
     """Run on the ROS graph with the Foxglove bridge node beside it, on the run's domain.
 
     ``launcher`` and ``bridge_thread`` (``ros.foxglove_bridge.BridgeThread``) come from the caller:
@@ -357,22 +357,24 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     """
     from platoon_ros.ros import domain
 
-    # learn a free domain for the bridge (DomainUnavailable: exit 1); the launcher locks it again for the run
+    # one lease for the bridge and the run (DomainUnavailable: exit 1), held until both are done, so no
+    # other run can take the domain between the bridge starting and the launcher starting the nodes
     lease = domain.acquire(options.get("domain_id"))
-    domain_id = lease.domain_id
-    lease.close()
-    view = _open_view(args)
-    bridge = bridge_thread(view, domain_id)
-    bridge.start()
-    # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
-    options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}
     try:
-        from platoon_ros.runs import run_scenario
+        view = _open_view(args)
+        bridge = bridge_thread(view, lease.domain_id)
+        bridge.start()
+        # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
+        options = {**options, "domain_id": lease.domain_id, "observers": options.get("observers", 0) + 1}
+        try:
+            from platoon_ros.runs import run_scenario
 
-        return run_scenario(
-            scenario, out, "ros", compression=compression, progress=not args.no_progress, **options
-        ).exit_status
+            return run_scenario(
+                scenario, out, "ros", compression=compression, progress=not args.no_progress, lease=lease, **options
+            ).exit_status
+        finally:
+            bridge.stop()
+            print(f"foxglove: forwarded {view.published} states", flush=True)
+            view.close()
     finally:
-        bridge.stop()
-        print(f"foxglove: forwarded {view.published} states", flush=True)
-        view.close()
+        lease.close()

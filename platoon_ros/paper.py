@@ -17,6 +17,7 @@ from pathlib import Path
 
 from platoon_ros import analysis, jsonout
 from platoon_ros.errors import InputError, PlatoonError
+from platoon_ros.model.spec import Scenario
 
 
 class ExperimentFailed(PlatoonError):
@@ -175,14 +176,14 @@ def paper_config_dir() -> Path:
     return Path(get_package_share_directory("platoon_ros")) / "config" / "paper"
 
 
-def load_scenarios(config_dir: Path) -> dict[str, dict]:
+def load_scenarios(config_dir: Path) -> dict[str, Scenario]:
     from platoon_ros.scenario import load_scenario
 
     files = sorted(Path(config_dir).glob("*.yaml"))
-    return {s["name"]: s for s in (load_scenario(f) for f in files)}
+    return {s.name: s for s in (load_scenario(f) for f in files)}
 
 
-def run_scenarios(scenarios: dict[str, dict], bag_dir: Path, backend: str, progress=print) -> dict[str, Path]:
+def run_scenarios(scenarios: dict[str, Scenario], bag_dir: Path, backend: str, progress=print) -> dict[str, Path]:
     """Run every scenario on ``backend`` and record it to ``bag_dir/<name>``; the bag paths."""
 
     bags = {}
@@ -213,7 +214,7 @@ def load_series(bags: dict[str, Path]) -> dict[str, analysis.Series]:
 
 
 def make_figures(
-    series: dict[str, analysis.Series], scenarios: dict[str, dict], fig_dir: Path
+    series: dict[str, analysis.Series], scenarios: dict[str, Scenario], fig_dir: Path
 ) -> tuple[dict[str, list[Path]], list[str]]:
     """Every figure of :data:`FIGURES` under ``fig_dir``; (paths by figure id, ids that could not be drawn)."""
     from platoon_ros.model.optimal_velocity import make_optimal_velocity
@@ -231,8 +232,8 @@ def make_figures(
             paths[spec.id] = runs.velocity_profiles(panels, VELOCITY_VEHICLE, stem, f"Figure {spec.id}: {spec.caption}")
         elif spec.kind == "ov":
             s = scenarios[spec.runs[0]]
-            length = s["vehicles"]["length"]
-            V = make_optimal_velocity(s["optimal_velocity"], length)
+            length = s.vehicles.length
+            V = make_optimal_velocity(s.optimal_velocity, length)
             paths[spec.id] = runs.ov_function(V, stem, length, 60.0, f"Figure {spec.id}: {spec.caption}")
         elif spec.kind == "space_time":
             paths[spec.id] = runs.space_time(series[spec.runs[0]], stem, spec.caption)
@@ -258,11 +259,11 @@ def _ring_eigen_max(model: str, a: float, b: float, n: int, v_prime: float) -> f
     return float(ring_max_real_part(model, a, b, n, v_prime))
 
 
-def _v_prime(s: dict) -> float:
+def _v_prime(s: Scenario) -> float:
     from platoon_ros.model.optimal_velocity import make_optimal_velocity
 
-    V = make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"])
-    return float(V.derivative(s["initial"]["headway"]))
+    V = make_optimal_velocity(s.optimal_velocity, s.vehicles.length)
+    return float(V.derivative(s.initial.headway))
 
 
 def _f(x, digits: int = 4) -> str:
@@ -277,7 +278,7 @@ def _stability_rows(names, metrics, scenarios) -> tuple[list[str], dict[str, flo
     eig = {}
     for n in names:
         m, s = metrics[n], scenarios[n]
-        eig[n] = _ring_eigen_max(m["model"], m["a"], m["b"], s["vehicles"]["count"], _v_prime(s))
+        eig[n] = _ring_eigen_max(m["model"], m["a"], m["b"], s.vehicles.count, _v_prime(s))
         rows.append(
             f"| {n} | {m['a']:g} | {m['b']:g} | {_f(m['growth_rate_per_s'])} | {_f(eig[n])} | "
             f"{_f(m['headway_std_m'])} |"
@@ -285,7 +286,7 @@ def _stability_rows(names, metrics, scenarios) -> tuple[list[str], dict[str, flo
     return rows, eig
 
 
-def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> list[Claim]:
+def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, Scenario]) -> list[Claim]:
     """The paper's claims, each decided by documented metrics (growth rate < 0 means stable)."""
     claims = []
     rate = {n: m["growth_rate_per_s"] for n, m in metrics.items()}
@@ -338,7 +339,7 @@ def evaluate_claims(metrics: dict[str, dict], scenarios: dict[str, dict]) -> lis
         vp = _v_prime(s)
         crit = (a + b) ** 2 / a
         crit_stable = crit > 2 * vp
-        eig = _ring_eigen_max("tovm", a, b, s["vehicles"]["count"], vp)
+        eig = _ring_eigen_max("tovm", a, b, s.vehicles.count, vp)
         sim_stable = decays(n)
         if n.startswith("sim1_2") and crit_stable != sim_stable:
             agree_sim12 = False

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Scenario
 
 BACKENDS = ("inprocess", "ros")
 
@@ -35,7 +36,7 @@ class RunOutcome:
 
 
 def run_scenario(
-    scenario: dict,
+    scenario: Scenario,
     out: str | Path | None = None,
     backend: str = "inprocess",
     *,

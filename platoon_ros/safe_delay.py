@@ -10,14 +10,14 @@ every d' > d); ``scan_collisions`` checks that on a grid.
 
 from __future__ import annotations
 
-import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from platoon_ros import engine
 from platoon_ros.model.platoon import headways
+from platoon_ros.model.spec import Scenario
 
 LINK_KEYS = {"leader": "leader", "predecessor": "predecessor"}
 
@@ -62,32 +62,32 @@ class SafeDelay:
         }
 
 
-def with_delay(s: dict, link: str, delay: float, model: str | None = None) -> dict:
+def with_delay(s: Scenario, link: str, delay: float, model: str | None = None) -> Scenario:
     """A copy of the resolved scenario with ``network.<link>.delay`` (and optionally model.type) set."""
-    out = copy.deepcopy(s)
-    out["network"][LINK_KEYS[link]]["delay"] = float(delay)
-    if model is not None:
-        out["model"]["type"] = model
-    return out
+    key = LINK_KEYS[link]
+    network = replace(s.network, **{key: replace(getattr(s.network, key), delay=float(delay))})
+    return replace(s, network=network, model=s.model if model is None else replace(s.model, type=model))
 
 
-def min_headways(s: dict, a, b, link: str, steps: int, model: str | None = None) -> np.ndarray:
+def min_headways(s: Scenario, a, b, link: str, steps: int, model: str | None = None) -> np.ndarray:
     """Smallest headway over the whole run for each (a, b), with the link delayed by ``steps``."""
-    r = engine.simulate(with_delay(s, link, steps * s["simulation"]["dt"], model), a=a, b=b)
-    ring = s["road"].get("length") if s["road"]["type"] == "ring" else None
+    r = engine.simulate(with_delay(s, link, steps * s.simulation.dt, model), a=a, b=b)
+    ring = s.road.length if s.road.ring else None
     return np.nanmin(headways(r.position, ring), axis=(0, 2))
 
 
-def safe_delay(s: dict, a, b=None, link: str = "leader", max_steps: int = 300, model: str | None = None) -> SafeDelay:
+def safe_delay(
+    s: Scenario, a, b=None, link: str = "leader", max_steps: int = 300, model: str | None = None
+) -> SafeDelay:
     """Bisection on the delay in steps for every (a, b): no collision at ``steps``, one at ``steps + 1``.
 
     ``model`` replaces the scenario's model.type (the initial condition and road stay the scenario's).
     """
     a = np.atleast_1d(np.asarray(a, dtype=float))
-    b = np.atleast_1d(np.asarray(s["model"].get("b", 0.0) if b is None else b, dtype=float))
+    b = np.atleast_1d(np.asarray(s.model.params.get("b", 0.0) if b is None else b, dtype=float))
     a, b = (x.copy() for x in np.broadcast_arrays(a, b))
-    length = s["vehicles"]["length"]
-    dt = s["simulation"]["dt"]
+    length = s.vehicles.length
+    dt = s.simulation.dt
     h0 = min_headways(s, a, b, link, 0, model)
     hmax = min_headways(s, a, b, link, max_steps, model)
     # lo: largest delay known safe (-1: collides without delay); hi: smallest known to collide
@@ -110,8 +110,8 @@ def safe_delay(s: dict, a, b=None, link: str = "leader", max_steps: int = 300, m
     return SafeDelay(a, b, link, dt, lo, max_steps, h_lo, h_hi)
 
 
-def scan_collisions(s: dict, a, b, link: str, steps) -> np.ndarray:
+def scan_collisions(s: Scenario, a, b, link: str, steps) -> np.ndarray:
     """Boolean (len(steps), len(a)): a collision at each delay of a grid (for checking monotonicity)."""
     a = np.atleast_1d(np.asarray(a, dtype=float))
     b = np.broadcast_to(np.asarray(b, dtype=float), a.shape)
-    return np.array([min_headways(s, a, b, link, int(d)) < s["vehicles"]["length"] for d in steps])
+    return np.array([min_headways(s, a, b, link, int(d)) < s.vehicles.length for d in steps])

@@ -1,15 +1,16 @@
 """Scenario files: load, apply ``--set`` overrides, fill defaults, validate once.
 
-A scenario is a YAML mapping (see README "Scenario files"). ``load_scenario`` returns the
-*resolved* scenario, a plain dict with every default filled in, which every run keeps
-(in its bag, on ``/world/scenario``). Any problem raises :class:`ScenarioError`, whose
-message is one line naming the key and the value.
+A scenario is a YAML mapping (docs/guide/scenarios.md). ``load_scenario`` and ``resolve`` return
+the typed :class:`~platoon_ros.model.spec.Scenario` (frozen dataclasses, every default filled in);
+its ``to_dict()`` is the resolved mapping every run keeps (in its bag, on ``/world/scenario``).
+Any problem raises :class:`ScenarioError`, whose message is one line naming the key and the value.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from platoon_ros import mixed
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
 from platoon_ros.model.errors import ScenarioError
-from platoon_ros.model.spec import steps_of  # also re-exported: scenario.steps_of
+from platoon_ros.model.spec import Disturbance, Scenario, steps_of  # also re-exported: scenario.Scenario, steps_of
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
 # Input limits (docs/reference/input-limits.md). The file size, nesting and alias bounds are
@@ -77,7 +78,7 @@ _LEADER_KEYS = {
 _DISTURBANCE_KEYS = {"time", "vehicle", "set_velocity", "acceleration", "duration"}
 
 
-def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Read a scenario file, apply ``dotted.key=value`` overrides and resolve it."""
     path = Path(path)
     try:
@@ -94,15 +95,15 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
     return resolve(raw, overrides)
 
 
-def resolve(raw: dict, overrides: list[str] | None = None) -> dict:
-    """Apply overrides to a raw scenario mapping, fill defaults and validate."""
-    raw = copy.deepcopy(raw)
+def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None) -> Scenario:
+    """Apply overrides to a raw scenario mapping, fill defaults, validate: the typed scenario."""
+    mapping = copy.deepcopy(dict(raw))
     for item in overrides or []:
-        apply_override(raw, item)
-    merged = _merge(DEFAULTS, raw, "")
+        apply_override(mapping, item)
+    merged = _merge(DEFAULTS, mapping, "")
     _derive(merged)
     _validate(merged)
-    return merged
+    return Scenario.from_dict(merged)
 
 
 def apply_override(raw: dict, item: str) -> None:
@@ -128,9 +129,9 @@ def apply_override(raw: dict, item: str) -> None:
     node[parts[-1]] = value
 
 
-def dump(scenario: dict) -> str:
+def dump(scenario: Scenario) -> str:
     """The resolved scenario as YAML text (what ``/world/scenario`` carries)."""
-    return yaml.safe_dump(scenario, sort_keys=False)
+    return yaml.safe_dump(scenario.to_dict(), sort_keys=False)
 
 
 # --- internals --------------------------------------------------------------------------
@@ -376,12 +377,19 @@ def _validate(s: dict) -> None:
         if isinstance(s[k], list) and len(s[k]) > MAX_EVENTS:
             raise ScenarioError(f"{k}: {len(s[k])} entries, over the limit of {MAX_EVENTS}")
     for n, ev in enumerate(s["disturbances"]):
-        _validate_disturbance(s, n, ev)
+        _validate_disturbance(ev, f"disturbances[{n}]", sim["duration"], count, s["safety"]["max_speed"])
     s["faults"] = faults.validate_faults(s["faults"], count, sim["duration"], sim["dt"])
 
 
-def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
-    key = f"disturbances[{n}]"
+def disturbance(ev: Any, scenario: Scenario, key: str = "disturbance") -> Disturbance:
+    """One disturbance mapping (a ``/world/disturb`` request, say) checked against a resolved
+    scenario as its own ``disturbances`` entries are; :class:`ScenarioError` names ``key``."""
+    s = scenario
+    _validate_disturbance(ev, key, s.simulation.duration, s.vehicles.count, s.safety.max_speed)
+    return Disturbance(**ev)
+
+
+def _validate_disturbance(ev: Any, key: str, duration: float, count: int, vmax: float) -> None:
     if not isinstance(ev, dict):
         raise ScenarioError(f"{key} = {show(ev)}: must be a mapping")
     for k in ev:
@@ -391,15 +399,14 @@ def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
         if k not in ev:
             raise ScenarioError(f"{key}.{k}: missing")
     t = ev["time"]
-    if not _is_number(t) or not math.isfinite(t) or t < 0 or t > s["simulation"]["duration"]:
+    if not _is_number(t) or not math.isfinite(t) or t < 0 or t > duration:
         raise ScenarioError(f"{key}.time = {show(t)}: must be a number in [0, simulation.duration]")
     v = ev["vehicle"]
-    if not _is_int(v) or not 1 <= v <= s["vehicles"]["count"]:
-        raise ScenarioError(f"{key}.vehicle = {show(v)}: must be a vehicle id in 1..{s['vehicles']['count']}")
+    if not _is_int(v) or not 1 <= v <= count:
+        raise ScenarioError(f"{key}.vehicle = {show(v)}: must be a vehicle id in 1..{count}")
     has_set, has_acc = "set_velocity" in ev, "acceleration" in ev
     if has_set == has_acc:
         raise ScenarioError(f"{key}: give exactly one of set_velocity or acceleration (with duration)")
-    vmax = s["safety"]["max_speed"]
     if has_set and (not _is_number(ev["set_velocity"]) or not abs(ev["set_velocity"]) <= vmax):
         raise ScenarioError(
             f"{key}.set_velocity = {show(ev['set_velocity'])}: must be a number in "

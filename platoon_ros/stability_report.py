@@ -15,6 +15,7 @@ from platoon_ros.model import delay as dl
 from platoon_ros.model import stability as st
 from platoon_ros.model import string_stability as ss
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
 
 NEUTRAL_TOL = 1e-9
 
@@ -35,16 +36,16 @@ def _complex_list(values, k: int = 6) -> list[list[float]]:
 def scenario_terms(p: Platoon) -> tuple[st.Terms, dict]:
     """The platoon's terms and the keyword arguments that fix its equilibrium."""
     terms = st.platoon_terms(p.model, p.a, p.b, p.count, p.ring, p.ring_length or 0.0)
-    kwargs = {"ring_length": p.ring_length} if p.ring else {"leader_velocity": p.leader["v0"]}
+    kwargs = {"ring_length": p.ring_length} if p.ring else {"leader_velocity": p.leader.v0}
     return terms, kwargs
 
 
-def link_delays(s: dict) -> dict[str, float]:
-    net = s["network"]
-    return {lk: float(net[lk]["delay"]) for lk in st.LINKS if net[lk]["delay"] > 0}
+def link_delays(s: Scenario) -> dict[str, float]:
+    links = {lk: getattr(s.network, lk) for lk in st.LINKS}
+    return {lk: float(link.delay) for lk, link in links.items() if link.delay > 0}
 
 
-def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> dict:
+def analyse(s: Scenario, critical_delays: bool = False, omega_max: float = 4.0) -> dict:
     """Everything ``platoon stability`` reports for a resolved scenario (JSON-ready)."""
     p = Platoon.from_scenario(s)
     terms, eq_kwargs = scenario_terms(p)
@@ -54,9 +55,9 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
     except st.EquilibriumError as err:
         from platoon_ros.scenario import ScenarioError
 
-        raise ScenarioError(f"{s['name']}: {err}") from None
+        raise ScenarioError(f"{s.name}: {err}") from None
     eq = lin.equilibrium
-    impaired = [lk for lk in st.LINKS if s["network"][lk]["jitter"] > 0 or s["network"][lk]["loss"] > 0]
+    impaired = [lk for lk in st.LINKS if getattr(s.network, lk).jitter > 0 or getattr(s.network, lk).loss > 0]
     roots = dl.rightmost_roots(lin)
     # the engine's channel delays by whole steps: discrete time linearises about that delay's equilibrium
     steps = {lk: int(round(tau / p.dt)) for lk, tau in delays.items()}
@@ -68,7 +69,7 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
     rho = st.spectral_radius(lin_d, p.dt)
     disc_growth = math.log(rho) / p.dt if rho > 0 else -math.inf
     out: dict = {
-        "scenario": s["name"],
+        "scenario": s.name,
         "model": p.model,
         "road": "ring" if p.ring else "open",
         "N": p.count,
@@ -125,7 +126,7 @@ def analyse(s: dict, critical_delays: bool = False, omega_max: float = 4.0) -> d
         )
         out["criterion"] = c
     else:
-        A, period = p.leader["amplitude"], p.leader["period"]
+        A, period = p.leader.amplitude, p.leader.period
         omega = 2.0 * math.pi / period
         pred_d = ss.predicted_amplitudes(lin_d, A, period, p.dt)
         pred_c = ss.predicted_amplitudes(lin, A, period)

@@ -26,6 +26,7 @@ from test_ros_runtime import live  # noqa: F401  (the fixture)
 
 from platoon_ros import bag, engine
 from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
+from platoon_ros.model.spec import Disturbance
 from platoon_ros.ros import wire
 from platoon_ros.scenario import load_scenario
 
@@ -434,12 +435,10 @@ def test_intake_accepts_a_bounded_disturbance_and_the_acceleration_limit_is_max_
     from platoon_ros.ros import intake
 
     s = disturbance_scenario()
-    assert intake.disturbance("{time: 2.0, vehicle: 2, set_velocity: -60}", s, 20) == {
-        "time": 2.0,
-        "vehicle": 2,
-        "set_velocity": -60,
-    }
-    assert intake.disturbance("{time: 3, vehicle: 4, acceleration: -30, duration: 2}", s, 20)["duration"] == 2
+    assert intake.disturbance("{time: 2.0, vehicle: 2, set_velocity: -60}", s, 20) == Disturbance(
+        time=2.0, vehicle=2, set_velocity=-60
+    )
+    assert intake.disturbance("{time: 3, vehicle: 4, acceleration: -30, duration: 2}", s, 20).duration == 2
     assert intake.max_acceleration(s) == 60.0 / 0.1
 
 

@@ -39,7 +39,7 @@ def good(tmp_path_factory):
     w = bagio.BagWriter(out, chunk_size=4096)
     w.add_topic(bagio.SCENARIO_TOPIC, bagio.STRING, bagio.TRANSIENT_LOCAL)
     w.add_topic(bagio.STATES_TOPIC, bagio.PLATOON_STATE)
-    w.write(bagio.SCENARIO_TOPIC, 0, cdr.string(yaml.safe_dump(s, sort_keys=False)))
+    w.write(bagio.SCENARIO_TOPIC, 0, cdr.string(yaml.safe_dump(s.to_dict(), sort_keys=False)))
     r = engine.simulate(s)
     for j in range(r.position.shape[0]):
         t = j * 100_000_000
@@ -130,7 +130,7 @@ def make_case(kind: str, root, good) -> str:
         w = bagio.BagWriter(d / "g")
         w.add_topic(bagio.SCENARIO_TOPIC, bagio.STRING, bagio.TRANSIENT_LOCAL)
         w.add_topic(bagio.STATES_TOPIC, bagio.PLATOON_STATE)
-        w.write(bagio.SCENARIO_TOPIC, 0, cdr.string(yaml.safe_dump(load_scenario(CONFIG / "ring_povm.yaml"))))
+        w.write(bagio.SCENARIO_TOPIC, 0, cdr.string(yaml.safe_dump(load_scenario(CONFIG / "ring_povm.yaml").to_dict())))
         for j in range(5):
             w.write(bagio.STATES_TOPIC, j, os.urandom(40))
         w.close()

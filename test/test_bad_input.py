@@ -237,7 +237,7 @@ def test_bad_values_name_the_key_in_one_short_line(override, needles, tmp_path):
 
 def test_yaml_1_1_numbers_are_numbers():
     s = load_scenario(RING, ["simulation.duration=1e1", "model.a=8.0e-1", "simulation.dt=.1"])
-    assert s["simulation"]["duration"] == 10.0 and s["model"]["a"] == 0.8 and sc.steps_of(s) == 100
+    assert s.simulation.duration == 10.0 and s.model["a"] == 0.8 and s.steps == 100
 
 
 def test_disturbance_bounds_are_inclusive():
@@ -248,11 +248,11 @@ def test_disturbance_bounds_are_inclusive():
             "{time: 2, vehicle: 3, acceleration: 100, duration: 1}]"
         ],
     )
-    assert [d.get("set_velocity", d.get("acceleration")) for d in ok["disturbances"]] == [-60, 100]
+    assert [d.set_velocity if d.acceleration is None else d.acceleration for d in ok.disturbances] == [-60, 100]
     with pytest.raises(ScenarioError, match=r"disturbances\[0\].set_velocity = 60.5"):
         load_scenario(RING, ["disturbances=[{time: 1, vehicle: 2, set_velocity: 60.5}]"])
     raised = load_scenario(RING, ["safety.max_speed=80", "disturbances=[{time: 1, vehicle: 2, set_velocity: 70}]"])
-    assert raised["disturbances"][0]["set_velocity"] == 70
+    assert raised.disturbances[0].set_velocity == 70
     with pytest.raises(ScenarioError, match=r"disturbances\[0\].acceleration = -100.5"):
         load_scenario(RING, ["disturbances=[{time: 1, vehicle: 2, acceleration: -100.5, duration: 1}]"])
 
@@ -260,18 +260,16 @@ def test_disturbance_bounds_are_inclusive():
 def test_the_size_limits():
     # 1000 vehicles at the paper's 22 m headway; 1000 * (24999 + 1) state values is the limit itself
     big = load_scenario(RING, ["vehicles.count=1000", "road.length=22000", "simulation.duration=2499.9"])
-    assert big["vehicles"]["count"] == 1000 and sc.steps_of(big) == 24999
+    assert big.vehicles.count == 1000 and big.steps == 24999
     with pytest.raises(ScenarioError, match=r"1000 \* 25001: over the limit of 25,000,000 state values"):
         load_scenario(RING, ["vehicles.count=1000", "road.length=22000", "simulation.duration=2500"])
     with pytest.raises(ScenarioError, match="vehicles.count = 1001: over the limit of 1000"):
         load_scenario(RING, ["vehicles.count=1001", "road.length=22022"])
     # 10^7 steps exactly is allowed (2 vehicles), one more is not
     assert (
-        sc.steps_of(
-            load_scenario(
-                RING, ["vehicles.count=2", "road.length=44", "simulation.dt=0.5", "simulation.duration=5000000"]
-            )
-        )
+        load_scenario(
+            RING, ["vehicles.count=2", "road.length=44", "simulation.dt=0.5", "simulation.duration=5000000"]
+        ).steps
         == 10_000_000
     )
     with pytest.raises(ScenarioError, match=r"= 10,000,001 steps: over the limit of 10\^7 steps"):
@@ -286,7 +284,7 @@ def test_the_event_limits():
     raw = yaml.safe_load(Path(RING).read_text())
     dist = {"time": 1.0, "vehicle": 2, "set_velocity": 5.0}
     ok = sc.resolve({**raw, "disturbances": [dist] * 10000})
-    assert len(ok["disturbances"]) == 10000
+    assert len(ok.disturbances) == 10000
     with pytest.raises(ScenarioError, match="disturbances: 10001 entries, over the limit of 10000"):
         sc.resolve({**raw, "disturbances": [dist] * 10001})
     with pytest.raises(ScenarioError, match="faults: 10001 entries, over the limit of 10000"):

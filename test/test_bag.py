@@ -40,7 +40,7 @@ def test_rosbags_anyreader_reads_states_and_scenario(engine_bag):
     assert np.array_equal(states[123].position, result.position[123, 0])
     assert np.array_equal(states[600].velocity, result.velocity[600, 0])
     assert list(states[0].vehicle_id) == list(range(1, 13))
-    assert yaml.safe_load(scen) == s
+    assert yaml.safe_load(scen) == s.to_dict()
     # the run collides (OVM at a = 0.8 on this seed), and events carry it
     events = [c for c in topics.values() if c.topic == "/world/events"]
     assert events and events[0].msgtype == "platoon_msgs/msg/WorldEvent"

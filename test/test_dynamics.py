@@ -9,6 +9,7 @@ import pytest
 from conftest import CONFIG, platoon_cli
 
 from platoon_ros import engine
+from platoon_ros.model.spec import Dynamics
 from platoon_ros.scenario import load_scenario
 
 RING = CONFIG / "ring_povm.yaml"
@@ -36,7 +37,7 @@ def test_the_applied_acceleration_is_the_lagged_clipped_command():
 
 def test_default_dynamics_are_point_masses():
     s = load_scenario(RING, BASE)
-    assert s["dynamics"] == {"tau": 0.0, "accel_max": math.inf, "decel_max": math.inf}
+    assert s.dynamics == Dynamics(tau=0.0, accel_max=math.inf, decel_max=math.inf)
     ideal = engine.simulate(load_scenario(RING, [*BASE, "dynamics={tau: 0, accel_max: .inf, decel_max: .inf}"]))
     assert engine.simulate(s).position.tobytes() == ideal.position.tobytes()
 

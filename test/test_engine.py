@@ -12,7 +12,7 @@ from platoon_ros.scenario import load_scenario
 
 def deviation(s, window=50):
     r = simulate(s)
-    h = headways(r.position[:, 0], s["road"]["length"])
+    h = headways(r.position[:, 0], s.road.length)
     return h[:window].std(), h[-window:].std(), r
 
 

@@ -115,7 +115,7 @@ def test_open_road_collisions_ignore_the_leaders_missing_headway():
     s = load_scenario(PAPER / "open_ovm_a1p2_p5.yaml", ["model.a=0.3"])
     r = simulate(s)
     assert r.collisions == reference_collisions(r.position, Platoon.from_scenario(s))
-    assert all(k < s["vehicles"]["count"] for _, _, k, _ in r.collisions)
+    assert all(k < s.vehicles.count for _, _, k, _ in r.collisions)
 
 
 def test_in_place_cosine_V_is_the_cosine_V():

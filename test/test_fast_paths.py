@@ -25,6 +25,7 @@ from platoon_ros.model import optimal_velocity as ov
 from platoon_ros.model import vehicle
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Leader
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
 headway = st.one_of(
@@ -103,7 +104,7 @@ def _platoon(model: str, V, a: float, b: float, n: int, ring: bool) -> Platoon:
         V=V,
         dt=0.1,
         steps=100,
-        leader={"v0": 15.0, "amplitude": 2.0, "period": 30.0},
+        leader=Leader("sinusoid", v0=15.0, amplitude=2.0, period=30.0),
     )
 
 

@@ -107,17 +107,17 @@ def test_defaults_are_filled_in():
             {"kind": "clock_skew", "time": 1.0, "vehicle": 3, "offset": -0.5},
         ]
     )
-    outage, drop, jump, past, skew = s["faults"]
-    assert outage["vehicle"] == 12  # the leader by default
-    assert drop == {"kind": "drop", "time": 1.0, "vehicle": 3, "duration": 0.1, "probability": 1.0}
-    assert jump["magnitude"] == 1000.0 and jump["field"] == "position"
-    assert past["magnitude"] == 10.0
-    assert skew["duration"] is None  # until the end of the run
-    assert s["safety"] == F.SAFETY_DEFAULTS
+    outage, drop, jump, past, skew = s.faults
+    assert outage.vehicle == 12  # the leader by default
+    assert drop.to_dict() == {"kind": "drop", "time": 1.0, "vehicle": 3, "duration": 0.1, "probability": 1.0}
+    assert jump.magnitude == 1000.0 and jump.field == "position"
+    assert past.magnitude == 10.0
+    assert skew.duration is None  # until the end of the run
+    assert s.to_dict()["safety"] == F.SAFETY_DEFAULTS
     # the resolved scenario resolves to itself (it is what the bag stores)
     from platoon_ros.scenario import resolve
 
-    assert resolve(s) == s
+    assert resolve(s.to_dict()) == s
 
 
 # --- receiver validation -------------------------------------------------------------------
@@ -222,7 +222,7 @@ def test_no_faults_leave_the_channel_as_it_is():
     for k in range(1, 13):
         d = base.links[k].delay_steps(base.dt)
         assert np.array_equal(newest_delivered(base.arrival[k - 1], base.lost[k - 1], d), base.source[k - 1])
-        assert base.source[k - 1].tolist() == oracle_source(base.steps, base.dt, base.links[k], s["network"]["seed"], k)
+        assert base.source[k - 1].tolist() == oracle_source(base.steps, base.dt, base.links[k], s.network.seed, k)
 
 
 def test_outage_holds_the_last_message_and_degrades_then_recovers():
@@ -400,7 +400,7 @@ def test_base_channel_plan_object_is_not_modified():
     s = scenario([{"kind": "outage", "time": 10.0, "duration": 3.0}])
     base = channel_plan(s)
     before = base.source.copy(), base.lost.copy()
-    FaultPlan(s["faults"], s["safety"], "povm", base, 1)
+    FaultPlan(s.faults, s.safety, "povm", base, 1)
     assert np.array_equal(base.source, before[0]) and np.array_equal(base.lost, before[1])
     assert isinstance(base, ChannelPlan) and LinkImpairment().ideal
 
@@ -433,6 +433,7 @@ def independent_loop(s, fp, x0, v0):
     "Conventions" (ring closure, open-road leader, Euler velocity and Heun position), "The channel
     model" (delivered = the source step's state, pre-start states extrapolated), degradation of
     leader-listening followers to OVM, and the kill timeout policies (hold, brake)."""
+    s = s.to_dict()  # the mapping a bag stores: read here without the product's typed tree
     n, dt = s["vehicles"]["count"], s["simulation"]["dt"]
     steps = round(s["simulation"]["duration"] / dt)
     a, b, law = s["model"]["a"], s["model"].get("b", 0.0), s["model"]["type"]
@@ -621,7 +622,7 @@ def test_inprocess_bag_records_faults_and_reactions(tmp_path):
     run = bag.read_run(tmp_path / "run")
     faults = [(e["step"], e["category"], e["kind"]) for e in run.events if e["category"] in (F.FAULT, F.REACTION)]
     assert faults == [(100, F.FAULT, "outage"), (110, F.REACTION, "degraded"), (130, F.REACTION, "recovered")]
-    assert run.scenario["faults"] == s["faults"]
+    assert run.scenario.faults == s.faults
 
 
 # --- properties of any valid timeline ------------------------------------------------------
@@ -706,7 +707,7 @@ def test_any_valid_timeline_gives_a_causal_plan_and_a_finite_run(faults, model, 
         assert np.all(src <= j - d)  # nothing is held before the channel could deliver it
         assert np.all(np.diff(fp.held_stamps(k)) >= -1e-9)  # receivers never go back in time
         assert np.all(j * fp.dt - fp.held_stamps(k) >= -fp.limits[k].future_tolerance - 1e-9)
-        if not any(f["vehicle"] == k and f["kind"] != "kill_vehicle" for f in s["faults"]):
+        if not any(f.vehicle == k and f.kind != "kill_vehicle" for f in s.faults):
             assert np.array_equal(src, base.source[k - 1])  # untouched senders keep the channel's table
     assert {r.reason for r in fp.rejections} <= {"not_finite", "future", "out_of_order", "stale", "jump"}
     if model == "ovm":

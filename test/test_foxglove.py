@@ -71,7 +71,7 @@ def _serve(args: list[str]) -> tuple[subprocess.Popen, str]:
 def _check_states(states: list[dict], out, steps: int):
     run = bag.read_run(out)
     assert [m["step"] for m in states] == list(range(steps + 1))  # every step, in order
-    h = headways(run.position, run.scenario["road"]["length"])
+    h = headways(run.position, run.scenario.road.length)
     # JSON numbers round-trip doubles exactly, so the live view carries the bag's bits
     np.testing.assert_array_equal(np.array([m["headway"] for m in states], dtype=float), h)
     np.testing.assert_array_equal(np.array([m["velocity"] for m in states]), run.velocity)

@@ -148,4 +148,4 @@ def test_two_concurrent_runs_get_different_domains_and_never_cross(launches):
         assert launch.proc.wait(timeout=120) == 0, launch.err_path.read_text()
         run = bag.read_run(launch.out)
         assert run.complete and run.position.shape == (101, n)
-        assert run.scenario["name"] == launch.out.name
+        assert run.scenario.name == launch.out.name

@@ -22,16 +22,16 @@ def V(h: float) -> float:
 
 def test_a_mix_becomes_explicit_overrides_and_resolves_again_to_itself():
     s = load_scenario(RING, ["vehicles.mix={model: {type: povm, a: 1.2}, fraction: 0.3, seed: 5}"])
-    (o,) = s["vehicles"]["overrides"]
-    assert s["vehicles"]["mix"] is None and o["model"] == {"type": "povm", "a": 1.2}
-    assert len(o["ids"]) == round(0.3 * 11) == 3 and set(o["ids"]) <= set(range(1, 12))
+    (o,) = s.vehicles.overrides
+    assert s.to_dict()["vehicles"]["mix"] is None and (o.model.type, dict(o.model.params)) == ("povm", {"a": 1.2})
+    assert len(o.ids) == round(0.3 * 11) == 3 and set(o.ids) <= set(range(1, 12))
     want = sorted(int(i) for i in np.random.default_rng(5).choice(list(range(1, 12)), size=3, replace=False))
-    assert o["ids"] == want
-    assert resolve(s) == s
+    assert list(o.ids) == want
+    assert resolve(s.to_dict()) == s
     even = load_scenario(RING, ["vehicles.mix={model: {type: povm}, fraction: 0.5, placement: even}"])
-    assert even["vehicles"]["overrides"][0]["ids"] == [1, 3, 5, 7, 9, 11]  # 6 of 11, spread from the back
+    assert list(even.vehicles.overrides[0].ids) == [1, 3, 5, 7, 9, 11]  # 6 of 11, spread from the back
     none = load_scenario(RING, ["vehicles.mix={model: {type: povm}, fraction: 0}"])
-    assert none["vehicles"]["overrides"] == []
+    assert none.vehicles.overrides == ()
 
 
 def test_each_vehicle_runs_its_own_law_by_hand():

@@ -8,6 +8,7 @@ import pytest
 from platoon_ros.model import controllers, integrator, vehicle
 from platoon_ros.model.optimal_velocity import CosineOV, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Leader
 
 V = CosineOV(h_min=7.0, h_max=37.0, v_max=20.0)
 VI = TriangularOV(v_max=30.0, rho_c=5 / 37, rho_max=5 / 7, length=5.0)
@@ -55,7 +56,7 @@ def _platoon(model: str, a: float, b: float = 0.0, n: int = 12, ring: bool = Tru
         V=V,
         dt=0.1,
         steps=10,
-        leader={"v0": 15.0, "amplitude": 5.0, "period": 10.0},
+        leader=Leader("sinusoid", v0=15.0, amplitude=5.0, period=10.0),
         params=params,
     )
 

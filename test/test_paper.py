@@ -147,7 +147,7 @@ def test_paper_on_the_ros_backend(tmp_path):
     assert len(files) == 32
     for f in files:
         s = load_scenario(f)
-        rec, ref = bag.read_run(tmp_path / "ros" / "bags" / s["name"]), engine.simulate(s)
+        rec, ref = bag.read_run(tmp_path / "ros" / "bags" / s.name), engine.simulate(s)
         assert rec.complete and len(rec.step) == ref.position.shape[0], f.name
         for name in ("position", "velocity", "acceleration"):
             assert getattr(rec, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), (f.name, name)

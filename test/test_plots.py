@@ -62,7 +62,7 @@ def test_space_time_ring_and_open_road(tmp_path, ring):
 
 def test_ov_function_and_fundamental_diagram(tmp_path):
     s = load_scenario(PAPER / "open_ovm_a1p2_p10.yaml")
-    V = make_optimal_velocity(s["optimal_velocity"], 5.0)
+    V = make_optimal_velocity(s.optimal_velocity, 5.0)
     _check(
         runs.ov_function(V, tmp_path / "f2", 5.0, 60.0),
         "optimal velocity V(h) [m/s]",

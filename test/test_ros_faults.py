@@ -162,7 +162,7 @@ def test_kill_vehicle_in_realtime_mode_kills_its_process_and_brakes_it(live):  #
     s = load_scenario(RING, overrides)
     from platoon_ros.model.faults import timeout_acceleration
 
-    brake, dt = s["safety"]["brake_deceleration"], s["simulation"]["dt"]
+    brake, dt = s.safety.brake_deceleration, s.simulation.dt
     for j in range(15, 31):  # the world's brake, from the state it integrated
         assert rec.acceleration[j, 4] == timeout_acceleration("brake", None, rec.velocity[j, 4], brake, dt)
     assert max(commands(run.out, 5)) < 15  # nothing from vehicle 5 from the kill step on

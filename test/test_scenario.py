@@ -3,6 +3,7 @@
 import pytest
 from conftest import CONFIG, PAPER, platoon_cli
 
+from platoon_ros.model.spec import Leader, OptimalVelocity
 from platoon_ros.scenario import ScenarioError, load_scenario
 
 BAD_OVERRIDES = [
@@ -46,12 +47,12 @@ def test_missing_file_and_bad_yaml(tmp_path):
 
 def test_defaults_are_filled_and_kept():
     s = load_scenario(CONFIG / "ring_povm.yaml")
-    assert s["initial"]["headway"] == 22.0
-    assert s["network"]["seed"] == 1
-    assert s["simulation"]["time_mode"] == "lockstep"
+    assert s.initial.headway == 22.0
+    assert s.network.seed == 1
+    assert s.simulation.time_mode == "lockstep"
     o = load_scenario(PAPER / "open_ovm_a1p2_p5.yaml")
-    assert o["optimal_velocity"] == {"type": "triangular", "v_max": 30.0, "rho_c": 5 / 37, "rho_max": 5 / 7}
-    assert o["leader"] == {"type": "sinusoid", "v0": 15.0, "amplitude": 5.0, "period": 5.0}
+    assert o.optimal_velocity == OptimalVelocity("triangular", {"v_max": 30.0, "rho_c": 5 / 37, "rho_max": 5 / 7})
+    assert o.leader == Leader("sinusoid", v0=15.0, amplitude=5.0, period=5.0)
 
 
 def test_every_paper_scenario_loads():
@@ -59,7 +60,7 @@ def test_every_paper_scenario_loads():
     assert len(files) == 32  # 8 + 4 + 4 + 16 experiments
     for f in files:
         s = load_scenario(f)
-        assert s["name"] == f.stem
+        assert s.name == f.stem
 
 
 @pytest.mark.parametrize(

@@ -387,8 +387,8 @@ def test_open_road_amplitudes_match_frequency_response(name, tmp_path):
 
     s = load_scenario(PAPER / f"{name}.yaml")
     p = Platoon.from_scenario(s)
-    lin = st.linearise_about(st.platoon_terms(p.model, p.a, p.b, p.count, False), p.V, leader_velocity=p.leader["v0"])
-    A, period = p.leader["amplitude"], p.leader["period"]
+    lin = st.linearise_about(st.platoon_terms(p.model, p.a, p.b, p.count, False), p.V, leader_velocity=p.leader.v0)
+    A, period = p.leader.amplitude, p.leader.period
     lo, hi, within = ss.linear_range(lin, p.V, A, period, p.dt)
     assert within and lo > 7.0 and hi < 37.0  # the 5 m/s sinusoids stay on V_I's linear branch
     predicted = ss.predicted_amplitudes(lin, A, period, p.dt)

@@ -73,7 +73,7 @@ def _demo(args, config: Path, root: Path) -> int:
         else:
             run_inprocess(s, out, None)
         run = bag.read_run(out)
-        first, last = perturbation_trend(run.position, s["road"]["length"], s["simulation"]["dt"])
+        first, last = perturbation_trend(run.position, s.road.length, s.simulation.dt)
         rows.append((model, first, last, out))
         series.append(analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration))
         results.append({"bag": str(out), **analysis.analyze(series[-1])})

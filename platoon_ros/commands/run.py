@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # only for the annotations: the command imports its modules in main
+    from platoon_ros.model.spec import Scenario
 
 BACKENDS = ("inprocess", "ros")
 
@@ -128,7 +132,7 @@ def main(args) -> int:
             observers=args.wait_observers,
         )
         # LaunchError is an InputError: one line, exit status 2
-        launcher.validate(**options, count=scenario["vehicles"]["count"])  # before --out is touched
+        launcher.validate(**options, count=scenario.vehicles.count)  # before --out is touched
         launcher.validate_faults(scenario, args.vehicles_per_process)
         out = prepare_out(args.out, args.force)
         if args.foxglove is not None:
@@ -149,9 +153,8 @@ def main(args) -> int:
     return run_inprocess(scenario, out, compression)
 
 
-def run_inprocess(scenario: dict, out: Path, compression: str | None) -> int:
+def run_inprocess(scenario: Scenario, out: Path, compression: str | None) -> int:
     from platoon_ros.runs import run_scenario
-    from platoon_ros.scenario import steps_of
 
     t0 = time.perf_counter()
     outcome = run_scenario(scenario, None, "inprocess")
@@ -161,11 +164,11 @@ def run_inprocess(scenario: dict, out: Path, compression: str | None) -> int:
 
     bag.write_run(result, out, compression)
     t2 = time.perf_counter()
-    steps = steps_of(scenario)
-    n = scenario["vehicles"]["count"]
+    steps = scenario.steps
+    n = scenario.vehicles.count
     print(
-        f"run {scenario['name']}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
-        f"N={n}, {steps} steps of {scenario['simulation']['dt']} s (backend inprocess)"
+        f"run {scenario.name}: {scenario.model.type} on the {scenario.road.type} road, "
+        f"N={n}, {steps} steps of {scenario.simulation.dt} s (backend inprocess)"
     )
     print(
         f"  simulated in {t1 - t0:.3f} s, bag written in {t2 - t1:.3f} s; {len(result.collisions)} collision event(s)"

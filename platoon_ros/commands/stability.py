@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from platoon_ros.jsonout import dumps
+
+if TYPE_CHECKING:  # only for the annotations: the command imports its modules in main
+    from platoon_ros.model.spec import Scenario
 
 
 def add_parser(sub) -> None:
@@ -51,20 +56,20 @@ def main(args) -> int:
     s = load_scenario(args.scenario, args.overrides)
     from platoon_ros.model.stability import MODELS
 
-    if s["vehicles"]["overrides"]:
+    if s.vehicles.overrides:
         from platoon_ros.cli import UsageError
 
         raise UsageError(
             "vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
             "(every vehicle must run the scenario's model)"
         )
-    if s["model"]["type"] not in MODELS:
+    if s.model.type not in MODELS:
         return _any_law(s, args)
     report = analyse(s, critical_delays=args.critical_delay)
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
-        report["safe_delay"] = safe_delay(s, s["model"]["a"], s["model"].get("b", 0.0), "leader").as_dict()
+        report["safe_delay"] = safe_delay(s, s.model["a"], s.model.params.get("b", 0.0), "leader").as_dict()
     if args.measure:
         report["measured"] = measure_bag(args.measure, report)
     if args.plots:
@@ -78,7 +83,7 @@ def main(args) -> int:
     return 0
 
 
-def _any_law(s: dict, args) -> int:
+def _any_law(s: Scenario, args) -> int:
     """A law beyond the paper's: the numerical linearisation (``model.linear``) of its controller."""
     from platoon_ros.cli import UsageError
     from platoon_ros.errors import InputError
@@ -93,10 +98,10 @@ def _any_law(s: dict, args) -> int:
         ("--measure", args.measure),
     ):
         if given:
-            raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s['model']['type']}")
+            raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s.model.type}")
     p = Platoon.from_scenario(s)
     law = controllers.get(p.model)
-    leader_v = None if p.ring else float(s["leader"]["v0"])
+    leader_v = None if p.ring or s.leader.v0 is None else float(s.leader.v0)
     try:
         r = linear.analyse(
             law,
@@ -112,7 +117,7 @@ def _any_law(s: dict, args) -> int:
     except (InputError, linear.EquilibriumError) as err:
         raise UsageError(f"stability of {law.name}: {err}") from None
     report = {
-        "scenario": s["name"],
+        "scenario": s.name,
         "method": "numerical linearisation of the controller (model.linear)",
         **r.as_dict(),
     }
@@ -121,7 +126,7 @@ def _any_law(s: dict, args) -> int:
         return 0
     c, d = report["continuous"], report["discrete"]
     print(
-        f"{s['name']}: {law.name} {report['params']}, N = {p.count}, "
+        f"{s.name}: {law.name} {report['params']}, N = {p.count}, "
         f"{'ring' if p.ring else 'open road'}; equilibrium v = {report['equilibrium']['velocity']:.4g} m/s"
     )
     print(f"  continuous time: max Re(lambda) = {c['max_real']:+.4g} 1/s ({c['verdict']})")

@@ -8,22 +8,26 @@ vehicle's applied acceleration for steps round(t / dt) .. round((t + duration) /
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+
+from platoon_ros.model.spec import Disturbance
 
 
 class DisturbancePlan:
-    def __init__(self, disturbances: list[dict], count: int, steps: int, dt: float):
+    def __init__(self, disturbances: Iterable[Disturbance], count: int, steps: int, dt: float):
         self.velocity = np.full((steps + 1, count), np.nan)
         self.acceleration = np.full((steps + 1, count), np.nan)
         for ev in disturbances:
-            k = ev["vehicle"] - 1
-            start = int(round(ev["time"] / dt))
-            if "set_velocity" in ev:
+            k = ev.vehicle - 1
+            start = int(round(ev.time / dt))
+            if ev.set_velocity is not None:
                 if start <= steps:
-                    self.velocity[start, k] = ev["set_velocity"]
-            else:
-                end = min(int(round((ev["time"] + ev["duration"]) / dt)), steps + 1)
-                self.acceleration[start:end, k] = ev["acceleration"]
+                    self.velocity[start, k] = ev.set_velocity
+            elif ev.acceleration is not None and ev.duration is not None:
+                end = min(int(round((ev.time + ev.duration) / dt)), steps + 1)
+                self.acceleration[start:end, k] = ev.acceleration
         self.any_velocity = bool(np.isfinite(self.velocity).any())
         self.any_acceleration = bool(np.isfinite(self.acceleration).any())
 

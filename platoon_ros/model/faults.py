@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,6 +38,7 @@ import numpy as np
 from platoon_ros.errors import InputError, show
 from platoon_ros.model.channel import ChannelPlan
 from platoon_ros.model.errors import ScenarioError
+from platoon_ros.model.spec import Fault, Safety, Scenario
 
 FAULT_KINDS = ("kill_vehicle", "outage", "drop", "duplicate", "reorder", "corrupt", "clock_skew")
 CORRUPTIONS = ("nan", "inf", "jump", "future_stamp", "past_stamp")
@@ -405,23 +407,23 @@ class FaultPlan:
       ``rejections``: every copy receivers reject, in slot order.
     """
 
-    def __init__(self, faults: list[dict], safety: dict, model: str, base: ChannelPlan, seed: int):
+    def __init__(self, faults: Sequence[Fault], safety: Safety, model: str, base: ChannelPlan, seed: int):
         self.faults = faults
         self.safety = safety
         self.model = model
         n, steps, dt = base.count, base.steps, base.dt
         self.count, self.steps, self.dt = n, steps, dt
-        self.timeout_policy = safety["timeout_policy"]
-        self.brake_deceleration = safety["brake_deceleration"]
+        self.timeout_policy = safety.timeout_policy
+        self.brake_deceleration = safety.brake_deceleration
         self.limits = {
             k: ReceiverLimits(
-                link.delay + link.jitter + safety["stale_after"], safety["max_speed"], safety["future_tolerance"], dt
+                link.delay + link.jitter + safety.stale_after, safety.max_speed, safety.future_tolerance, dt
             )
             for k, link in base.links.items()
         }
         # Without channel faults nothing below writes to these, so the base arrays are shared
         # (no copies: a fault-free run of 10^7 steps costs nothing here).
-        self.changes_channel = any(f["kind"] != "kill_vehicle" for f in faults)
+        self.changes_channel = any(f.kind != "kill_vehicle" for f in faults)
         lost = base.lost.copy() if self.changes_channel else base.lost
         arrival = base.arrival.copy() if self.changes_channel else base.arrival
         shape = (n, steps + 1)
@@ -433,29 +435,29 @@ class FaultPlan:
         self.killed_from = np.full(n, steps + 1, dtype=np.int64)
         touched: set[int] = set()
         for idx, f in enumerate(faults):
-            k = f["vehicle"]
+            k = f.vehicle
             start, end = self._interval(f)
-            if f["kind"] == "kill_vehicle":
+            if f.kind == "kill_vehicle":
                 self.kills.append((start, k))
                 self.killed_from[k - 1] = min(self.killed_from[k - 1], start)
                 continue
             touched.add(k)
-            if f["kind"] == "outage":
+            if f.kind == "outage":
                 lost[k - 1, start:end] = True
-            elif f["kind"] == "drop":
+            elif f.kind == "drop":
                 u = np.random.default_rng([seed, _DROP_SALT, idx]).random(end - start)
-                lost[k - 1, start:end] |= u < f["probability"]
-            elif f["kind"] == "reorder":
+                lost[k - 1, start:end] |= u < f.probability
+            elif f.kind == "reorder":
                 for s in range(start, min(end, steps), 2):
                     arrival[k - 1, s] = max(arrival[k - 1, s], arrival[k - 1, s + 1])
                     self.late.setdefault((k, int(arrival[k - 1, s])), []).append(s)
-            elif f["kind"] == "duplicate":
+            elif f.kind == "duplicate":
                 self.duplicated[k - 1, start:end] = True
-            elif f["kind"] == "corrupt":
+            elif f.kind == "corrupt":
                 for s in range(start, end):
-                    self.corruptions[(k, s)] = Corruption(f["value"], f["field"], f["magnitude"], idx)
-            elif f["kind"] == "clock_skew":
-                self.skew[k - 1, start:end] += f["offset"]
+                    self.corruptions[(k, s)] = Corruption(f.value, f.field, f.magnitude, idx)
+            elif f.kind == "clock_skew":
+                self.skew[k - 1, start:end] += f.offset
         self.kills.sort()
         self.rejections: list[Rejection] = []
         if self.changes_channel:
@@ -484,41 +486,38 @@ class FaultPlan:
         return np.maximum(self.channel.source[k - 1], 0) * self.dt
 
     @staticmethod
-    def limits_of(s: dict) -> dict[int, ReceiverLimits]:
+    def limits_of(s: Scenario) -> dict[int, ReceiverLimits]:
         """Each sender's :class:`ReceiverLimits` of a resolved scenario (as the plan's ``limits``),
         without building the plan: what a vehicle node's receivers use."""
-        n, dt, safety, net = s["vehicles"]["count"], s["simulation"]["dt"], s["safety"], s["network"]
+        n, dt, safety, net = s.vehicles.count, s.simulation.dt, s.safety, s.network
         out = {}
         for k in range(1, n + 1):
-            link = net["leader"] if k == n else net["predecessor"]
+            link = net.leader if k == n else net.predecessor
             out[k] = ReceiverLimits(
-                link["delay"] + link["jitter"] + safety["stale_after"],
-                safety["max_speed"],
-                safety["future_tolerance"],
-                dt,
+                link.delay + link.jitter + safety.stale_after, safety.max_speed, safety.future_tolerance, dt
             )
         return out
 
     @classmethod
-    def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> FaultPlan:
+    def from_scenario(cls, s: Scenario, base: ChannelPlan | None = None) -> FaultPlan:
         """The plan of a resolved scenario (``base``: its channel plan, built if not given)."""
         from platoon_ros.model.platoon import channel_plan, laws_of
 
         # the law whose followers degrade: the scenario's, or the first leader law a vehicle runs
-        law = s["model"]["type"]
+        law = s.model.type
         if law not in LEADER_LAWS:
             law = next((name for name, _k in laws_of(s).values() if name in LEADER_LAWS), law)
-        return cls(s["faults"], s["safety"], law, base or channel_plan(s), s["network"]["seed"])
+        return cls(s.faults, s.safety, law, base or channel_plan(s), s.network.seed)
 
     @property
     def active(self) -> bool:
         """Whether anything differs from a fault-free run (faults, or a degraded slot)."""
         return bool(self.faults) or bool(self.degraded.any())
 
-    def _interval(self, f: dict) -> tuple[int, int]:
-        start = int(round(f["time"] / self.dt))
-        d = f.get("duration")
-        end = self.steps + 1 if d is None else int(round((f["time"] + d) / self.dt))
+    def _interval(self, f: Fault) -> tuple[int, int]:
+        start = int(round(f.time / self.dt))
+        d = f.duration
+        end = self.steps + 1 if d is None else int(round((f.time + d) / self.dt))
         return start, min(max(end, start + 1), self.steps + 1)
 
     def _skew_of(self, steps_described: np.ndarray) -> np.ndarray:
@@ -615,18 +614,11 @@ class FaultPlan:
             start, end = self._interval(f)
             if start != j:
                 continue
-            value = {"drop": f.get("probability"), "clock_skew": f.get("offset"), "corrupt": f.get("magnitude")}.get(
-                f["kind"]
-            )
-            what = f["kind"] + (f" {f['value']}" if f["kind"] == "corrupt" else "")
-            span = "" if f["kind"] == "kill_vehicle" else f" for steps {start}..{end - 1}"
+            value = {"drop": f.probability, "clock_skew": f.offset, "corrupt": f.magnitude}.get(f.kind)
+            what = f.kind + (f" {f.value}" if f.kind == "corrupt" else "")
+            span = "" if f.kind == "kill_vehicle" else f" for steps {start}..{end - 1}"
             out.append(
-                (
-                    f["kind"],
-                    f["vehicle"],
-                    math.nan if value is None else float(value),
-                    f"{what} on vehicle {f['vehicle']}{span}",
-                )
+                (f.kind, f.vehicle, math.nan if value is None else float(value), f"{what} on vehicle {f.vehicle}{span}")
             )
         return out
 

@@ -27,6 +27,7 @@ import numpy as np
 from platoon_ros.model import world
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, initial_state
+from platoon_ros.model.spec import Scenario
 
 
 @dataclass(frozen=True)
@@ -44,16 +45,17 @@ class Dynamics:
         return cls(np.zeros(count), np.full(count, math.inf), np.full(count, math.inf))
 
     @classmethod
-    def from_scenario(cls, s: dict) -> Dynamics:
-        """Every vehicle's actuator from a resolved scenario's ``dynamics`` (ideal if it has none)."""
-        n, d = s["vehicles"]["count"], s.get("dynamics")
-        if d is None:
-            return cls.ideal(n)
-        out = cls(np.full(n, float(d["tau"])), np.full(n, float(d["accel_max"])), np.full(n, float(d["decel_max"])))
-        for o in s["vehicles"].get("overrides", ()):  # vehicles with dynamics of their own
-            idx = np.asarray(o["ids"]) - 1
-            out.tau[idx], out.accel_max[idx] = o["dynamics"]["tau"], o["dynamics"]["accel_max"]
-            out.decel_max[idx] = o["dynamics"]["decel_max"]
+    def from_scenario(cls, s: Scenario) -> Dynamics:
+        """Every vehicle's actuator from a resolved scenario's ``dynamics`` and its overrides'."""
+        n, d = s.vehicles.count, s.dynamics
+        out = cls(np.full(n, float(d.tau)), np.full(n, float(d.accel_max)), np.full(n, float(d.decel_max)))
+        for o in s.vehicles.overrides:  # vehicles with dynamics of their own
+            idx = np.asarray(o.ids) - 1
+            out.tau[idx], out.accel_max[idx], out.decel_max[idx] = (
+                o.dynamics.tau,
+                o.dynamics.accel_max,
+                o.dynamics.decel_max,
+            )
         return out
 
     @property
@@ -70,7 +72,9 @@ class StepKernel:
     dynamics and no law reading commands, ``command`` is ``acceleration`` itself.
     """
 
-    def __init__(self, scenario: dict, runs: int = 1, dynamics: Dynamics | None = None, keep_commands: bool = False):
+    def __init__(
+        self, scenario: Scenario, runs: int = 1, dynamics: Dynamics | None = None, keep_commands: bool = False
+    ):
         p = self.p = Platoon.from_scenario(scenario)
         self.runs, self.n, self.steps = runs, p.count, p.steps
         self.plan = channel_plan(scenario)

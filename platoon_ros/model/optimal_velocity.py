@@ -22,6 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from platoon_ros.errors import InputError
+from platoon_ros.model import spec as spec_
 
 
 def _pick_cos():
@@ -148,13 +149,13 @@ class TanhOV:
 OptimalVelocity = CosineOV | TriangularOV | TanhOV
 
 
-def make_optimal_velocity(spec: dict, vehicle_length: float) -> OptimalVelocity:
-    """Build V from a validated scenario's ``optimal_velocity`` mapping."""
-    kind = spec["type"]
+def make_optimal_velocity(spec: spec_.OptimalVelocity, vehicle_length: float) -> OptimalVelocity:
+    """Build V from a validated scenario's ``optimal_velocity``."""
+    kind, k = spec.type, spec.params
     if kind == "cosine":
-        return CosineOV(spec["h_min"], spec["h_max"], spec["v_max"])
+        return CosineOV(k["h_min"], k["h_max"], k["v_max"])
     if kind == "triangular":
-        return TriangularOV(spec["v_max"], spec["rho_c"], spec["rho_max"], vehicle_length)
+        return TriangularOV(k["v_max"], k["rho_c"], k["rho_max"], vehicle_length)
     if kind == "tanh":
-        return TanhOV(spec["v_max"], spec["h_c"], spec.get("width", 1.0))
+        return TanhOV(k["v_max"], k["h_c"], k.get("width", 1.0))
     raise InputError(f"unknown optimal velocity type {kind!r}")

@@ -10,7 +10,7 @@ import numpy as np
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.optimal_velocity import OptimalVelocity, make_optimal_velocity
-from platoon_ros.model.spec import steps_of
+from platoon_ros.model.spec import Leader, Link, Scenario
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,7 @@ class Platoon:
     V: OptimalVelocity
     dt: float
     steps: int
-    leader: dict
+    leader: Leader
     params: Mapping[str, float] | None = None  # every parameter of the controller (a, b: the paper laws')
     # vehicles that run another controller (vehicles.overrides): id -> (controller, its parameters)
     overrides: Mapping[int, tuple[str, Mapping[str, float]]] | None = None
@@ -36,75 +36,71 @@ class Platoon:
         return self.ring_length is not None
 
     @classmethod
-    def from_scenario(cls, s: dict) -> Platoon:
-        ring = s["road"]["type"] == "ring"
-        params = {k: v for k, v in s["model"].items() if k != "type"}
+    def from_scenario(cls, s: Scenario) -> Platoon:
+        params = dict(s.model.params)
         return cls(
-            model=s["model"]["type"],
+            model=s.model.type,
             a=params.get("a", 0.0),
             b=params.get("b", 0.0),
             params=params,
             overrides={vid: law for vid, law in laws_of(s).items() if vid in _overridden(s)} or None,
-            count=s["vehicles"]["count"],
-            vehicle_length=s["vehicles"]["length"],
-            ring_length=s["road"]["length"] if ring else None,
-            V=make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"]),
-            dt=s["simulation"]["dt"],
-            steps=steps_of(s),
-            leader=dict(s["leader"]),
+            count=s.vehicles.count,
+            vehicle_length=s.vehicles.length,
+            ring_length=s.road.length if s.road.ring else None,
+            V=make_optimal_velocity(s.optimal_velocity, s.vehicles.length),
+            dt=s.simulation.dt,
+            steps=s.steps,
+            leader=s.leader,
         )
 
 
-def _overridden(s: dict) -> set[int]:
-    return {vid for o in s["vehicles"].get("overrides", ()) for vid in o["ids"]}
+def _overridden(s: Scenario) -> set[int]:
+    return {vid for o in s.vehicles.overrides for vid in o.ids}
 
 
-def laws_of(s: dict) -> dict[int, tuple[str, dict[str, float]]]:
+def laws_of(s: Scenario) -> dict[int, tuple[str, dict[str, float]]]:
     """vehicle id -> (controller, its parameters), for every vehicle of a resolved scenario
     (the scenario's ``model``, or the vehicle's ``vehicles.overrides`` entry)."""
-    main = s["model"]
-    out = {
-        vid: (main["type"], {k: v for k, v in main.items() if k != "type"})
-        for vid in range(1, s["vehicles"]["count"] + 1)
-    }
-    for o in s["vehicles"].get("overrides", ()):
-        model = o["model"]
-        for vid in o["ids"]:
-            out[vid] = (model["type"], {k: v for k, v in model.items() if k != "type"})
+    out = {vid: (s.model.type, dict(s.model.params)) for vid in range(1, s.vehicles.count + 1)}
+    for o in s.vehicles.overrides:
+        for vid in o.ids:
+            out[vid] = (o.model.type, dict(o.model.params))
     return out
 
 
-def initial_state(s: dict) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """x_i(0) = h i + r_i, v_i(0) = V(h) + r'_i, r and r' uniform on the perturbation ranges.
 
     r is drawn first (all N), then r', from numpy's default_rng(seed). On the open road the
     leader's v(0) is the sinusoid's v0 + A sin(0) = v0.
     """
     p = Platoon.from_scenario(s)
-    h = s["initial"]["headway"]
-    pert = s["initial"]["perturbation"]
-    rng = np.random.default_rng(pert["seed"])
-    r = rng.uniform(pert["position"][0], pert["position"][1], p.count)
-    rv = rng.uniform(pert["velocity"][0], pert["velocity"][1], p.count)
+    h = s.initial.headway
+    pert = s.initial.perturbation
+    rng = np.random.default_rng(pert.seed)
+    r = rng.uniform(pert.position[0], pert.position[1], p.count)
+    rv = rng.uniform(pert.velocity[0], pert.velocity[1], p.count)
     ids = np.arange(1, p.count + 1)
     x = h * ids + r
     v = float(p.V(h)) + rv
     if not p.ring:
-        v[-1] = p.leader["v0"]
+        v[-1] = p.leader.v0
     return x, v
 
 
-def channel_plan(s: dict) -> ChannelPlan:
+def channel_plan(s: Scenario) -> ChannelPlan:
     p = Platoon.from_scenario(s)
-    net = s["network"]
-    return ChannelPlan(
-        p.count, p.steps, p.dt, LinkImpairment(**net["leader"]), LinkImpairment(**net["predecessor"]), net["seed"]
-    )
+    net = s.network
+    return ChannelPlan(p.count, p.steps, p.dt, _impairment(net.leader), _impairment(net.predecessor), net.seed)
 
 
-def disturbance_plan(s: dict) -> DisturbancePlan:
+def _impairment(link: Link) -> LinkImpairment:
+    return LinkImpairment(delay=link.delay, jitter=link.jitter, loss=link.loss)
+
+
+def disturbance_plan(s: Scenario) -> DisturbancePlan:
     p = Platoon.from_scenario(s)
-    return DisturbancePlan(s["disturbances"], p.count, p.steps, p.dt)
+    return DisturbancePlan(s.disturbances, p.count, p.steps, p.dt)
 
 
 def headways(position: np.ndarray, ring_length: float | None) -> np.ndarray:

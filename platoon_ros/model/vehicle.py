@@ -119,9 +119,7 @@ def command(
     n = p.count
     if vehicle_id == n and not p.ring:
         # The open-road leader tracks the prescribed sinusoid exactly.
-        v_next = integrator.sinusoid_leader_velocity(
-            step + 1, p.dt, p.leader["v0"], p.leader["amplitude"], p.leader["period"]
-        )
+        v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, p.leader.v0, p.leader.amplitude, p.leader.period)
         return float((v_next - velocity) / p.dt)
     law, k = law_of(p, vehicle_id, model)
     to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1

@@ -20,7 +20,7 @@ def leader_profile(p: Platoon) -> np.ndarray | None:
     if p.ring:
         return None
     ld = p.leader
-    return integrator.sinusoid_leader_velocity(np.arange(p.steps + 2), p.dt, ld["v0"], ld["amplitude"], ld["period"])
+    return integrator.sinusoid_leader_velocity(np.arange(p.steps + 2), p.dt, ld.v0, ld.amplitude, ld.period)
 
 
 def override_velocity(dist: DisturbancePlan, j: int, velocity: np.ndarray) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from platoon_ros.model import stability as st
+from platoon_ros.model.spec import Scenario
 from platoon_ros.plots import figure, save
 
 FRACTIONS = (0.0, 0.2, 0.4, 0.6, 0.8)
@@ -211,7 +212,7 @@ def frequency_response_figure(stem, cases, omega_max: float = 4.0, dt: float | N
     return save(fig, stem)
 
 
-def scenario_figures(s: dict, directory) -> list[Path]:
+def scenario_figures(s: Scenario, directory) -> list[Path]:
     """The figures that fit a scenario: ring -> neutral lines, heat maps, critical delays;
     open road -> frequency responses of ovm/povm/tovm with and without the scenario's delays."""
     from platoon_ros.model.platoon import Platoon
@@ -262,7 +263,7 @@ def scenario_figures(s: dict, directory) -> list[Path]:
         for model, b in (("ovm", 0.0), ("povm", 0.0), ("tovm", p.b if p.b > 0 else 0.4)):
             terms = st.platoon_terms(model, p.a, b, p.count, False)
             for dly in ({}, delays):
-                lin = st.linearise_about(terms, p.V, dly, leader_velocity=p.leader["v0"])
+                lin = st.linearise_about(terms, p.V, dly, leader_velocity=p.leader.v0)
                 tag = ", ".join(f"{k} {v:g} s" for k, v in dly.items()) or "no delay"
                 cases[f"{model} a={p.a:g}" + (f" b={b:g}" if model == "tovm" else "") + f" ({tag})"] = lin
         paths += frequency_response_figure(out_dir / "frequency_response", cases, dt=p.dt)

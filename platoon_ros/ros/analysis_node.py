@@ -17,6 +17,8 @@ import numpy as np
 from platoon_ros import analysis, codec
 from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Scenario
+from platoon_ros.scenario import resolve
 from platoon_ros.untrusted import load_yaml
 
 
@@ -27,7 +29,7 @@ class LiveAnalysis:
 
         from platoon_ros.ros import qos
 
-        self.scenario: dict | None = None
+        self.scenario: Scenario | None = None
         self.states: dict[int, tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.stopping = False
         self.malformed = 0  # messages that were not what their topic says
@@ -51,9 +53,7 @@ class LiveAnalysis:
     def expected(self) -> int | None:
         if self.scenario is None:
             return None
-        from platoon_ros.scenario import steps_of
-
-        return steps_of(self.scenario) + 1
+        return self.scenario.steps + 1
 
     @property
     def complete(self) -> bool:
@@ -72,13 +72,13 @@ class LiveAnalysis:
         return {"bag": None, "complete": self.complete, **analysis.analyze(s, transient, epsilon)}
 
 
-def scenario_of(data: bytes) -> dict | None:
-    """The scenario mapping a ``/world/scenario`` message holds, or None if it holds none."""
+def scenario_of(data: bytes) -> Scenario | None:
+    """The scenario a ``/world/scenario`` message holds (validated), or None if it holds none."""
     try:
         got = load_yaml(codec.decode_string(data, what=SCENARIO_TOPIC), SCENARIO_TOPIC)
-    except InputError:
+        return resolve(got) if isinstance(got, dict) else None
+    except InputError:  # not YAML, or not a valid scenario (ScenarioError is an InputError)
         return None
-    return got if isinstance(got, dict) else None
 
 
 def analyze_live(

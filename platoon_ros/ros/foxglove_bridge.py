@@ -14,6 +14,7 @@ import threading
 from platoon_ros import codec
 from platoon_ros.bag import EVENTS_TOPIC, SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.live import LiveView, state_message
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros.analysis_node import scenario_of
 
 MAX_PENDING = 10_000  # states kept while the scenario has not arrived
@@ -27,7 +28,7 @@ class FoxgloveBridge:
         from platoon_ros.ros import qos
 
         self.view = view
-        self.scenario: dict | None = None
+        self.scenario: Scenario | None = None
         self.pending: list[bytes] = []  # states that arrived before the scenario
         self.malformed = 0
         node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, qos.LATCHED, raw=True)
@@ -63,7 +64,7 @@ class FoxgloveBridge:
         except codec.Malformed:
             self.malformed += 1
             return
-        dt = self.scenario["simulation"]["dt"] if self.scenario else 0.0
+        dt = self.scenario.simulation.dt if self.scenario else 0.0
         self.view.publish_event(
             {"step": step, "time": step * dt, "kind": kind, "vehicle_id": vid, "value": value, "detail": detail}
         )

@@ -16,6 +16,7 @@ from typing import Any
 
 from platoon_ros import codec
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Disturbance, Scenario
 from platoon_ros.untrusted import load_yaml, show
 
 MAX_COMMAND_BYTES = codec.MAX_COMMAND_BYTES  # a command is 48 bytes plus its mode name
@@ -66,40 +67,40 @@ def string(data: bytes, max_len: int = MAX_DISTURB_BYTES, what: str = "message")
     return codec.decode_string(data, max_len, what)
 
 
-def disturbance(text: str, scenario: dict, j: int) -> dict:
-    """One ``/world/disturb`` request: a disturbance as the scenario's (``_validate_disturbance``),
+def disturbance(text: str, scenario: Scenario, j: int) -> Disturbance:
+    """One ``/world/disturb`` request: a disturbance as the scenario's (``scenario.disturbance``),
     not in the past of step j, and physically bounded: ``|set_velocity| <= safety.max_speed``,
     ``|acceleration| * duration <= safety.max_speed``, ``duration <= simulation.duration``.
     Raises :class:`InputError` with one line (not cut: the caller cuts it)."""
-    from platoon_ros.scenario import ScenarioError, _validate_disturbance
+    from platoon_ros.scenario import ScenarioError, disturbance
 
-    ev = load_yaml(text, "disturbance", max_bytes=MAX_DISTURB_BYTES, max_depth=DISTURB_DEPTH, max_nodes=DISTURB_NODES)
+    raw = load_yaml(text, "disturbance", max_bytes=MAX_DISTURB_BYTES, max_depth=DISTURB_DEPTH, max_nodes=DISTURB_NODES)
     try:
-        _validate_disturbance(scenario, 0, ev)
+        ev = disturbance(raw, scenario)
     except ScenarioError as err:
-        raise InputError(str(err).replace("disturbances[0]", "disturbance")) from None
+        raise InputError(str(err)) from None
     except (OverflowError, TypeError) as err:  # an integer too large for a float, say
         raise InputError(f"disturbance: {cut(str(err), 60)}") from None
-    dt, max_speed = scenario["simulation"]["dt"], scenario["safety"]["max_speed"]
+    dt, max_speed = scenario.simulation.dt, scenario.safety.max_speed
     # (set_velocity within safety.max_speed: the scenario's own rule, checked above)
-    if "acceleration" in ev:
-        if not ev["duration"] <= scenario["simulation"]["duration"]:
-            raise InputError(f"duration = {show(ev['duration'])}: must be <= simulation.duration")
-        if not abs(ev["acceleration"]) * ev["duration"] <= max_speed:
+    if ev.acceleration is not None and ev.duration is not None:
+        if not ev.duration <= scenario.simulation.duration:
+            raise InputError(f"duration = {show(ev.duration)}: must be <= simulation.duration")
+        if not abs(ev.acceleration) * ev.duration <= max_speed:
             raise InputError(
-                f"acceleration = {show(ev['acceleration'])} for {show(ev['duration'])} s: "
+                f"acceleration = {show(ev.acceleration)} for {show(ev.duration)} s: "
                 f"|a| * duration must be <= safety.max_speed = {max_speed:g} m/s"
             )
-    start = round(ev["time"] / dt)
+    start = round(ev.time / dt)
     if start < j:
-        raise InputError(f"time = {show(ev['time'])}: already past (the world is at t = {j * dt:g} s)")
+        raise InputError(f"time = {show(ev.time)}: already past (the world is at t = {j * dt:g} s)")
     return ev
 
 
-def max_acceleration(scenario: dict) -> float:
+def max_acceleration(scenario: Scenario) -> float:
     """The largest |acceleration| a command may ask for: one that changes the speed by
     ``safety.max_speed`` within one step. Beyond it (or NaN, inf) a command is refused."""
-    return scenario["safety"]["max_speed"] / scenario["simulation"]["dt"]
+    return scenario.safety.max_speed / scenario.simulation.dt
 
 
 class Budget:

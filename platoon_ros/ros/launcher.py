@@ -24,6 +24,7 @@ from pathlib import Path
 import yaml
 
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import domain as domains
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
@@ -201,14 +202,14 @@ class Run:
             self._kill(p, signal.SIGKILL)
 
 
-def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
+def validate_faults(scenario: Scenario, vehicles_per_process: int) -> None:
     """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too;
     and a law that reads a broadcast field the ROS broadcast does not carry is refused."""
     from platoon_ros.model import controllers
 
-    law = controllers.get(scenario["model"]["type"])
-    ring = scenario["road"]["type"] == "ring"
-    k = {p.name: scenario["model"][p.name] for p in law.params}
+    law = controllers.get(scenario.model.type)
+    ring = scenario.road.ring
+    k = {p.name: scenario.model.params[p.name] for p in law.params}
     related = [law, *(c[0] for c in (law.ring_closure(k) if ring else None, law.fallback(k)) if c is not None)]
     for c in related:
         for inp in c.inputs:
@@ -218,9 +219,9 @@ def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
                     f"the ROS broadcast (platoon_msgs/VehicleState) does not carry yet: use "
                     f"--backend inprocess"
                 )
-    kills = [f["vehicle"] for f in scenario.get("faults", []) if f["kind"] == "kill_vehicle"]
+    kills = [f.vehicle for f in scenario.faults if f.kind == "kill_vehicle"]
     if kills and vehicles_per_process > 1:
-        ids = next(g for g in vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process) if kills[0] in g)
+        ids = next(g for g in vehicle_groups(scenario.vehicles.count, vehicles_per_process) if kills[0] in g)
         raise LaunchError(
             f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {ids} (one process): "
             f"use --vehicles-per-process 1"
@@ -228,7 +229,7 @@ def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
 
 
 def run(
-    scenario: dict,
+    scenario: Scenario,
     out: Path,
     *,
     compression: str | None = None,
@@ -240,6 +241,7 @@ def run(
     start_hold: float = 0.0,
     supervise: bool = False,
     observers: int = 0,
+    lease: domains.DomainLease | None = None,
 ) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
@@ -248,8 +250,10 @@ def run(
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
     signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
     waits (like the graph, up to its timeout) until /world/states and /world/scenario each
-    have that many readers beside the run. Raises :class:`LaunchError` (an InputError) for a bad
-    option and ``domain.DomainUnavailable`` (a PlatoonError) when no domain can be locked.
+    have that many readers beside the run. ``lease``: a domain the caller already holds (and
+    releases itself), used instead of locking one here (``domain_id`` is then ignored).
+    Raises :class:`LaunchError` (an InputError) for a bad option and ``domain.DomainUnavailable``
+    (a PlatoonError) when no domain can be locked.
     """
     from platoon_ros.scenario import dump
 
@@ -261,10 +265,12 @@ def run(
         start_hold=start_hold,
         supervise=supervise,
         observers=observers,
-        count=scenario["vehicles"]["count"],
+        count=scenario.vehicles.count,
     )
     validate_faults(scenario, vehicles_per_process)
-    lease = domains.acquire(domain_id)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
+    own_lease = lease is None
+    if lease is None:
+        lease = domains.acquire(domain_id)  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()
@@ -307,7 +313,7 @@ def run(
         launch.world = launch.start(
             [py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(world_params)], env
         )
-        groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
+        groups = vehicle_groups(scenario.vehicles.count, vehicles_per_process)
         for ids in groups:
             launch.start_vehicles(
                 [
@@ -325,8 +331,8 @@ def run(
         launch.write_pids()
         if progress:
             print(
-                f"[launcher] {scenario['name']}: world + {len(groups)} vehicle process(es) for "
-                f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}",
+                f"[launcher] {scenario.name}: world + {len(groups)} vehicle process(es) for "
+                f"N = {scenario.vehicles.count} on ROS_DOMAIN_ID={lease.domain_id}",
                 file=sys.stderr,
             )
         code = _wait(launch)
@@ -334,7 +340,7 @@ def run(
         _report(scenario, out, summary, code, launch, time.monotonic() - t0, lease.domain_id)
         if launch.failed is not None:
             if summary is None or summary.get("status") != "failed":  # else the world's line said it
-                print(f"run {scenario['name']}: failed: {launch.failure()}", file=sys.stderr)
+                print(f"run {scenario.name}: failed: {launch.failure()}", file=sys.stderr)
             return 1
         if code == 0 and launch.signal is not None:
             code = 130
@@ -343,7 +349,8 @@ def run(
         launch.stop_all()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        lease.close()
+        if own_lease:
+            lease.close()
         shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -386,9 +393,9 @@ def _read_summary(path: Path) -> dict | None:
 
 
 def _report(
-    scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float, domain_id: int
+    scenario: Scenario, out: Path, summary: dict | None, code: int, launch: Run, wall: float, domain_id: int
 ) -> None:
-    name = scenario["name"]
+    name = scenario.name
     if summary is None:
         how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
         print(
@@ -409,8 +416,8 @@ def _report(
     if status == "faults":
         print(f"run {name}: {summary['reason']} (exit status 3)", file=sys.stderr)
     head = (
-        f"run {name}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
-        f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
+        f"run {name}: {scenario.model.type} on the {scenario.road.type} road, "
+        f"N={scenario.vehicles.count}, backend ros ({summary.get('time_mode')}, "
         f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
     )
     print(head)

@@ -45,6 +45,7 @@ from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
@@ -66,10 +67,10 @@ LINGER_S = 10.0
 class VehicleController(intake.GuardedInputs):
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
-    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict):
+    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: Scenario):
         from platoon_msgs.msg import AccelerationCommand, VehicleState, WorldEvent
 
-        road = scenario["road"]["type"]
+        road = scenario.road.type
         self.node = node
         self.p = p
         self.vehicle_id = vehicle_id
@@ -382,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
                     scenario = load_scenario(scenario_file)
                 else:
                     scenario = resolve(intake.scenario_from_world(node, stop, UsageError))
-            n = scenario["vehicles"]["count"]
+            n = scenario.vehicles.count
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
         p = Platoon.from_scenario(scenario)
