@@ -12,7 +12,8 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
     guard()
 
 from platoon_ros.ros.world.intake import DISTURB_TOPIC  # noqa: E402,F401
-from platoon_ros.ros.world.node import PARAMETERS, WorldNode, declare_parameters, main, main_exit  # noqa: E402,F401
+from platoon_ros.ros.world.main import PARAMETERS, declare_parameters, main, main_exit  # noqa: E402,F401
+from platoon_ros.ros.world.node import WorldNode  # noqa: E402,F401
 
 if __name__ == "__main__":
     main_exit()

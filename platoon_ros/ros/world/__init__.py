@@ -1,8 +1,10 @@
 """The world node as a small package: the step kernel's driver on the ROS graph.
 
-- ``node``: wiring (publishers, subscriptions, parameters), the step as the kernel orders it, ``main``;
+- ``node``: wiring (publishers, subscriptions), the step as the kernel orders it;
+- ``main``: the parameters and ``main`` (build, run, summarise however the run ends);
 - ``collect``: the commands of a step (lockstep, realtime);
 - ``intake``: everything the world takes from the network, bounded and checked;
+- ``disturb``: ``/world/disturb`` requests, queued and applied at the next step;
 - ``liveness``: vehicle processes, kills, stalls, restarts, identity;
 - ``graph``: waits before step 0 and after the last step;
 - ``reporting``: events, collisions, progress, the summary;

@@ -1,7 +1,8 @@
 """The world's intake: every message it takes from the network (docs/design/world-intake.md).
 
 ``WorldIntake`` is the part of ``world_node.WorldNode`` that takes ``/vehicle_<i>/cmd``,
-``/vehicles/events`` and ``/world/disturb``: bounded per wake-up, rate-limited per sender,
+``/vehicles/events`` and ``/world/disturb`` (whose requests ``disturb.RuntimeDisturbances``
+queues and applies): bounded per wake-up, rate-limited per sender,
 decoded totally (``intake``), and every refusal reported as an event naming the sender.
 It uses the node's state (``self.n``, ``self.cmd``, ``self.dead``, the subscriptions,
 ``self.event`` ...), set up by ``WorldNode.__init__``.
@@ -12,12 +13,8 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
-import yaml
-
 from platoon_ros import bag as bagio
 from platoon_ros import cdr
-from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.faults import FAULT, REACTION, timeout_acceleration
 from platoon_ros.ros import intake
 from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC, node_name  # noqa: F401
@@ -25,7 +22,6 @@ from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE
 # Messages taken from one subscription per wake-up: a flooded topic cannot keep the wait loop
 # from the others, from its deadline or from the stop flag.
 MAX_TAKE = 64
-MAX_QUEUED_DISTURBANCES = 64
 
 
 def intake_qos():
@@ -275,51 +271,3 @@ class WorldIntake:
                 self.bag.add(bagio.EVENTS_TOPIC, step * self.dt_ns, out)
             self.vehicle_events += 1
             self.events.append((step, kind, vid, category))
-
-    def _take_disturbances(self, j: int) -> None:
-        """Queue ``/world/disturb`` requests (parsed and applied at the next step's start)."""
-        for data, gid in self._within_budget(self.sub_disturb, "disturb", DISTURB_TOPIC, j):
-            if len(self.queued_disturbances) >= MAX_QUEUED_DISTURBANCES:
-                self._refused(
-                    j,
-                    INFO,
-                    "disturbance_rejected",
-                    0,
-                    math.nan,
-                    DISTURB_TOPIC,
-                    gid,
-                    f"more than {MAX_QUEUED_DISTURBANCES} requests wait for the next step",
-                )
-                continue
-            self.queued_disturbances.append((bytes(data), gid))
-
-    def _apply_runtime_disturbances(self, j: int) -> None:
-        """``/world/disturb`` messages: one YAML disturbance each (``intake.disturbance``:
-        bounded, validated like the scenario's, physically bounded); a refusal is reported
-        with its reason cut short, and never stops the run."""
-        queued, self.queued_disturbances = self.queued_disturbances, []
-        for data, gid in queued:
-            try:
-                ev = intake.disturbance(intake.string(data, what="request"), self.s, j)
-            except intake.InputError as err:
-                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, str(err))
-                continue
-            except Exception as err:  # noqa: BLE001 - defensive: a request is refused, never fatal
-                self._refused(
-                    j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, f"refused ({type(err).__name__})"
-                )
-                continue
-            add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
-            d = self.dist
-            d.velocity = np.where(np.isfinite(add.velocity), add.velocity, d.velocity)
-            d.acceleration = np.where(np.isfinite(add.acceleration), add.acceleration, d.acceleration)
-            d.any_velocity = d.any_velocity or add.any_velocity
-            d.any_acceleration = d.any_acceleration or add.any_acceleration
-            self.event(
-                j,
-                INFO,
-                "disturbance_accepted",
-                ev["vehicle"],
-                math.nan,
-                f"{DISTURB_TOPIC}: {intake.cut(yaml.safe_dump(ev, default_flow_style=True), 200)}",
-            )

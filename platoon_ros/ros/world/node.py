@@ -27,16 +27,16 @@ step, right after the step's messages are published, while the vehicles compute.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from platoon_ros import bag as bagio
-from platoon_ros import cdr, codec, jsonout
+from platoon_ros import cdr, codec
 from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.kernel import StepKernel
+from platoon_ros.model.spec import Scenario
 from platoon_ros.model.vehicle import inputs_of
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.interface import (
@@ -48,65 +48,23 @@ from platoon_ros.ros.interface import (
     ego_topic,
     position_topic,
 )
-from platoon_ros.ros.runtime import ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.runtime import StopFlag, Waiter
 from platoon_ros.ros.world.collect import Collection
+from platoon_ros.ros.world.disturb import RuntimeDisturbances
 from platoon_ros.ros.world.graph import GraphWaits
 from platoon_ros.ros.world.intake import DISTURB_TOPIC, WorldIntake, intake_qos  # noqa: F401
 from platoon_ros.ros.world.liveness import Liveness
 from platoon_ros.ros.world.outcome import (
-    EXIT_FAILED,
-    EXIT_FAULTS,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_USAGE,
     Interrupted,
-    RunFailed,
 )
 from platoon_ros.ros.world.recording import StepRecorder
 from platoon_ros.ros.world.reporting import Reporting
 
-PARAMETERS = {
-    # name: (default, description, read_only)
-    "scenario_file": ("", "scenario YAML to run (the launcher passes the resolved one)", True),
-    "bag_dir": ("", "record the run to this rosbag2 directory (must not exist or be empty); empty: no bag", True),
-    "compression": ("none", "MCAP chunk compression: none, zstd or lz4", True),
-    "time_mode": ("", "lockstep or realtime; empty: the scenario's simulation.time_mode", True),
-    "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
-    "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
-    "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
-    "observers": (
-        0,
-        "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
-        "have this many readers that are not vehicles (a live view, a recorder, a live analysis)",
-        True,
-    ),
-    "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
-    "summary_file": ("", "write the run summary as JSON here at the end", True),
-    "supervised": (
-        False,
-        "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
-        "(up to graph_timeout) for a dead process's restart before the next step",
-        True,
-    ),
-    "pids_file": (
-        "",
-        "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
-        "processes and a dead one is noticed at once; re-read when a vehicle is dead",
-        True,
-    ),
-    "stop_reason_file": (
-        "",
-        "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
-        "process failed): the run then ends 'failed' with that reason, not 'interrupted'",
-        True,
-    ),
-}
 
-
-class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
+class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collection, Reporting):
     """The world of one run: the step kernel's driver on the ROS graph."""
 
-    def __init__(self, node, scenario: dict, time_mode: str, step_timeout: float, stop: StopFlag):
+    def __init__(self, node, scenario: Scenario, time_mode: str, step_timeout: float, stop: StopFlag):
         from platoon_msgs.msg import AccelerationCommand, PlatoonState, VehicleState, WorldEvent
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
@@ -133,14 +91,13 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
         self.kills: dict[int, list[int]] = {}
         for k_step, vid in self.fp.kills:
             self.kills.setdefault(k_step, []).append(vid)
-        safety = scenario["safety"]
-        self.policy, self.brake = safety["timeout_policy"], safety["brake_deceleration"]
+        self.policy, self.brake = scenario.safety.timeout_policy, scenario.safety.brake_deceleration
         self.dist = kernel.disturbances  # /world/disturb adds to it
         # (steps + 1, N) views of the kernel's one run
         self.pos, self.vel = kernel.position[:, 0, :], kernel.velocity[:, 0, :]
         self.acc, self.cmd = kernel.acceleration[:, 0, :], kernel.command[:, 0, :]
         self.source = self.plan.source.tolist()  # python ints: cheap to index on the hot path
-        self.road = scenario["road"]["type"]
+        self.road = scenario.road.type
         # which vehicles listen to sender k's broadcast
         self.listeners = {k: 0 for k in range(1, n + 1)}
         for i in range(1, n + 1):
@@ -324,146 +281,3 @@ class WorldNode(WorldIntake, Liveness, GraphWaits, Collection, Reporting):
                 publish(data)
                 out.append((self.pos_topics[k], data))
         return out
-
-
-def declare_parameters(node) -> dict:
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    out = {}
-    for name, (default, description, read_only) in PARAMETERS.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=read_only))
-        out[name] = node.get_parameter(name).value
-    return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    from rclpy.exceptions import ParameterException
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-
-    from platoon_ros.errors import InputError, PlatoonError
-    from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
-
-    argv = sys.argv if argv is None else argv
-    stop = StopFlag().install()
-    if not set_scheduling("world_node") or not init_rclpy(argv, "world_node"):
-        return EXIT_USAGE
-    node = None
-    world = None
-    services = None
-    summary_file = ""
-    prm: dict = {}
-    status, reason, code = "ok", "", EXIT_OK
-    try:
-        node = Node("world", parameter_overrides=[Parameter("use_sim_time", value=True)])
-        prm = declare_parameters(node)
-        summary_file = prm["summary_file"]
-        if not prm["scenario_file"]:
-            raise ScenarioError("parameter scenario_file: required (-p scenario_file:=FILE.yaml)")
-        scenario = load_scenario(prm["scenario_file"])
-        time_mode = prm["time_mode"] or scenario["simulation"]["time_mode"]
-        if time_mode not in TIME_MODES:
-            raise ScenarioError(f"parameter time_mode = {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
-        if not prm["step_timeout"] > 0:
-            raise ScenarioError(f"parameter step_timeout = {prm['step_timeout']!r}: must be > 0")
-        compression = None if prm["compression"] in ("", "none") else prm["compression"]
-        world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
-        world.pids_file = prm["pids_file"]
-        world.supervised = bool(prm["supervised"])
-        world.graph_timeout = float(prm["graph_timeout"])
-        if prm["observers"] < 0:
-            raise ScenarioError(f"parameter observers = {prm['observers']}: must be >= 0")
-        world.observers = int(prm["observers"])
-        services = ServiceThread(node.context, [node]).start()
-        world.publish_scenario()
-        if prm["bag_dir"]:
-            world.open_bag(prm["bag_dir"], compression)
-        world.wait_graph(float(prm["graph_timeout"]))
-        if prm["progress"]:
-            print(
-                f"[world] graph complete: {world.n} vehicles matched"
-                + (
-                    f"; waiting for {world.observers} observer(s) on /world/states and /world/scenario"
-                    if world.observers
-                    else ""
-                )
-                + (f"; holding {prm['start_hold']:g} s before step 0" if prm["start_hold"] > 0 else ""),
-                file=sys.stderr,
-                flush=True,
-            )
-        world.wait_observers(float(prm["graph_timeout"]))
-        if prm["start_hold"] > 0:
-            world.hold(float(prm["start_hold"]))
-        world.run(bool(prm["progress"]))
-        world.finish_events()
-        world.flush_observers()
-        if world._counts(FAULT):
-            status, reason, code = (
-                "faults",
-                "finished with faults: "
-                + ", ".join(f"{kind} x{count}" for kind, count in world._counts(FAULT).items()),
-                EXIT_FAULTS,
-            )
-    except bagio.BagWriteFailed as err:  # a full disk: the complete chunks stay readable
-        status, reason, code = "failed", world._bag_failure(str(err)) if world else str(err), EXIT_FAILED
-    except InputError as err:  # a scenario, a parameter, a bag: one line, exit 2
-        status, reason, code = "error", str(err), EXIT_USAGE
-    except ParameterException as err:
-        status, reason, code = "error", f"bad parameter: {str(err).splitlines()[0]}", EXIT_USAGE
-    except RunFailed as err:
-        status, reason, code = "failed", str(err), EXIT_FAILED
-    except Interrupted:
-        done = world.step_done if world is not None else -1
-        why = _stop_reason(prm.get("stop_reason_file", "") if prm else "")
-        if why:  # the launcher stopped the run because a process of it failed
-            status, reason, code = "failed", why, EXIT_FAILED
-        else:
-            status, reason, code = "interrupted", f"stopped by signal {stop.signal} after step {done}", EXIT_INTERRUPTED
-    except PlatoonError as err:  # any other failure the package names
-        status, reason, code = "failed", str(err), EXIT_FAILED
-    except Exception as err:  # noqa: BLE001 - a bug or an unforeseen failure: a finalized bag that says so
-        status, reason, code = "crashed", _one_line(err), EXIT_FAILED
-    finally:
-        try:
-            summary = world.close(status, reason) if world is not None else {"status": status, "reason": reason}
-        except Exception as err:  # noqa: BLE001 - the summary must still be written
-            summary = {"status": "crashed", "reason": f"finalizing the run: {_one_line(err)}"}
-        if summary["status"] != status and code in (EXIT_OK, EXIT_FAULTS, EXIT_INTERRUPTED):
-            code = EXIT_FAILED  # the bag could not be finalized
-        if summary_file:
-            tmp = Path(summary_file + ".tmp")
-            tmp.write_text(jsonout.dumps(summary))
-            tmp.replace(summary_file)
-        elif summary["reason"]:
-            print(f"world_node: {summary['status']}: {summary['reason']}", file=sys.stderr)
-        if services is not None:
-            services.stop()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
-
-def _one_line(err: BaseException) -> str:
-    """``Type: message``, first line, at most 300 characters."""
-    text = str(err).strip().splitlines()
-    line = f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
-    return line if len(line) <= 300 else line[:297] + "..."
-
-
-def _stop_reason(path: str) -> str:
-    """The launcher's one-line reason for stopping the run (written before its SIGINT), or ""."""
-    if not path:
-        return ""
-    try:
-        with open(path, "rb") as f:
-            text = f.read(1000).decode("utf-8", "replace")
-    except OSError:
-        return ""
-    lines = text.strip().splitlines()
-    return lines[0] if lines else ""
-
-
-def main_exit() -> None:
-    sys.exit(main())
