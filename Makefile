@@ -7,7 +7,7 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all test-ci lint clean msgs bench tools
+.PHONY: setup run test test-slow test-all test-ci lint typecheck clean msgs bench tools
 
 setup: $(STAMP)
 
@@ -53,6 +53,10 @@ run: setup
 lint: setup
 	$(VENV)/bin/ruff check -q .
 	$(VENV)/bin/ruff format --check -q .
+
+# mypy (settings in pyproject.toml): strict for model/ and the scenario, checked for the rest
+typecheck: setup
+	$(VENV)/bin/mypy
 
 test: setup lint
 	$(PY) -m pytest -q -rs -m "not slow" test

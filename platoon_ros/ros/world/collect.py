@@ -8,9 +8,10 @@ import time
 from platoon_ros.ros.interface import INFO, REACTION
 from platoon_ros.ros.runtime import POLL_NS
 from platoon_ros.ros.world.outcome import Interrupted
+from platoon_ros.ros.world.state import WorldState
 
 
-class Collection:
+class Collection(WorldState):
     """The commands of a step, in lockstep or by the realtime deadline. (Part of ``WorldNode``.)"""
 
     def _collect_lockstep(self, j: int) -> None:

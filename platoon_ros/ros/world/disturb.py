@@ -16,11 +16,12 @@ import yaml
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.ros import intake
 from platoon_ros.ros.interface import DISTURB_TOPIC, INFO
+from platoon_ros.ros.world.state import WorldState
 
 MAX_QUEUED_DISTURBANCES = 64
 
 
-class RuntimeDisturbances:
+class RuntimeDisturbances(WorldState):
     def _take_disturbances(self, j: int) -> None:
         """Queue ``/world/disturb`` requests (parsed and applied at the next step's start)."""
         for data, gid in self._within_budget(self.sub_disturb, "disturb", DISTURB_TOPIC, j):

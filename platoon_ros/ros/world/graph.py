@@ -10,9 +10,10 @@ from platoon_ros import cdr
 from platoon_ros.ros.interface import node_name
 from platoon_ros.ros.runtime import POLL_NS
 from platoon_ros.ros.world.outcome import OBSERVER_ACK_S, Interrupted, RunFailed
+from platoon_ros.ros.world.state import WorldState
 
 
-class GraphWaits:
+class GraphWaits(WorldState):
     """Waits before step 0 and after the last step. (Part of ``WorldNode``.)"""
 
     def publish_scenario(self) -> None:

@@ -18,6 +18,7 @@ from platoon_ros import cdr
 from platoon_ros.model.faults import FAULT, REACTION, timeout_acceleration
 from platoon_ros.ros import intake
 from platoon_ros.ros.interface import DISTURB_TOPIC, INFO, UNKNOWN_NODE, VEHICLE_EVENTS_TOPIC, node_name  # noqa: F401
+from platoon_ros.ros.world.state import WorldState
 
 # Messages taken from one subscription per wake-up: a flooded topic cannot keep the wait loop
 # from the others, from its deadline or from the stop flag.
@@ -43,7 +44,7 @@ def _describe(node, gid: bytes) -> str:
     return f"{name}, gid {gid.hex()}"
 
 
-class WorldIntake:
+class WorldIntake(WorldState):
     def init_intake(self) -> None:
         """Events are taken only from publishers of the vehicle nodes (gid -> vehicle index);
         every input has a per-sender budget."""

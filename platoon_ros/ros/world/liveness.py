@@ -13,9 +13,10 @@ from pathlib import Path
 
 from platoon_ros.ros.interface import FAULT, INFO, REACTION, node_name
 from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
+from platoon_ros.ros.world.state import WorldState
 
 
-class Liveness:
+class Liveness(WorldState):
     """Vehicle processes, kills, stalls, restarts and command identity. (Part of ``WorldNode``.)"""
 
     def read_pids(self) -> bool:

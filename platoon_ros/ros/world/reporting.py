@@ -13,9 +13,10 @@ from platoon_ros import bag as bagio
 from platoon_ros import cdr
 from platoon_ros.model.platoon import headways
 from platoon_ros.ros.interface import COLLISION, FAULT, REACTION
+from platoon_ros.ros.world.state import WorldState
 
 
-class Reporting:
+class Reporting(WorldState):
     """Events, collisions, progress and the summary. (Part of ``WorldNode``.)"""
 
     def event(self, j: int, category: int, kind: str, vid: int, value: float, detail: str) -> None:
