@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from platoon_ros import analysis, jsonout
 from platoon_ros.errors import InputError, PlatoonError
@@ -191,7 +192,7 @@ def run_scenarios(scenarios: dict[str, Scenario], bag_dir: Path, backend: str, p
         out = bag_dir / name
         from platoon_ros.runs import run_scenario
 
-        ros = {"progress": False} if backend == "ros" else {}
+        ros: dict[str, Any] = {"progress": False} if backend == "ros" else {}
         code = run_scenario(s, out, backend, **ros).exit_status
         if code:
             raise ExperimentFailed(f"scenario {name}: the ROS runtime exited with status {code}")

@@ -19,8 +19,10 @@ import yaml
 from platoon_ros import mixed
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
-from platoon_ros.model.errors import ScenarioError
-from platoon_ros.model.spec import Disturbance, Scenario, steps_of  # also re-exported: scenario.Scenario, steps_of
+from platoon_ros.model.errors import ScenarioError as ScenarioError  # re-exported
+from platoon_ros.model.spec import Disturbance
+from platoon_ros.model.spec import Scenario as Scenario  # re-exported
+from platoon_ros.model.spec import steps_of as steps_of  # re-exported
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
 # Input limits (docs/reference/input-limits.md). The file size, nesting and alias bounds are

@@ -21,7 +21,9 @@ from typing import Any
 
 import yaml
 
-from platoon_ros.errors import SHOW_CHARS, InputError, show  # noqa: F401  (show: re-exported)
+from platoon_ros.errors import SHOW_CHARS as SHOW_CHARS  # re-exported
+from platoon_ros.errors import InputError
+from platoon_ros.errors import show as show  # re-exported
 
 MAX_FILE_BYTES = 1 << 20  # a scenario, a sweep file, a bag's metadata.yaml
 MAX_DEPTH = 50

@@ -73,6 +73,7 @@ def _demo(args, config: Path, root: Path) -> int:
         else:
             run_inprocess(s, out, None)
         run = bag.read_run(out)
+        assert s.road.length is not None  # the demo's road is config/ring_povm.yaml's ring
         first, last = perturbation_trend(run.position, s.road.length, s.simulation.dt)
         rows.append((model, first, last, out))
         series.append(analysis.series(run.scenario, run.time, run.position, run.velocity, run.acceleration))
@@ -87,15 +88,18 @@ def _demo(args, config: Path, root: Path) -> int:
     print(analysis.comparison_table(results, [m.upper() for m, *_ in rows]))
     plot_dir = root / "plots"
     paths = runs.headway_surfaces(
-        [(s, f"{s.model.upper()}, a = {s.a:g}") for s in series],
+        [(one, f"{one.model.upper()}, a = {one.a:g}") for one in series],
         plot_dir / "headway_surfaces",
         "Headway profile: OVM vs P-OVM",
     )
     paths += runs.velocity_profiles(
-        [(s, f"{s.model.upper()}, a = {s.a:g}") for s in series], 6, plot_dir / "velocity_v6", "Velocity of vehicle 6"
+        [(one, f"{one.model.upper()}, a = {one.a:g}") for one in series],
+        6,
+        plot_dir / "velocity_v6",
+        "Velocity of vehicle 6",
     )
-    for s in series:
-        paths += runs.space_time(s, plot_dir / f"space_time_{s.model}", f"Space-time diagram: {s.model.upper()}")
+    for one in series:
+        paths += runs.space_time(one, plot_dir / f"space_time_{one.model}", f"Space-time diagram: {one.model.upper()}")
     print()
     print(f"Plots ({len(paths)} files) in {plot_dir}:")
     for p in paths:

@@ -14,8 +14,9 @@ import signal
 import sys
 import threading
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
@@ -26,7 +27,7 @@ SCHED_ENV = "PLATOON_SCHED"
 SCHED_POLICIES = ("batch", "normal")
 _PR_SET_PDEATHSIG = 1
 # consume an iterator in C (runs map() without a Python loop)
-_drain = deque(maxlen=0).extend
+_drain: Callable[[Iterable[Any]], None] = deque(maxlen=0).extend
 
 
 class StopFlag:
@@ -206,8 +207,8 @@ class ServiceThread:
 
 def take_all(sub) -> list:
     """Every message waiting on a subscription: raw bytes (``raw=True``) or messages."""
-    out = []
     handle, msg_type, raw = sub.handle, sub.msg_type, sub.raw
+    out: list[Any] = []
     while True:
         got = handle.take_message(msg_type, raw)
         if got is None:

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import re
 import time
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -170,6 +173,21 @@ def _sender_of(topic: str) -> int:
 class GuardedInputs:
     """The intake half of ``vehicle_node.VehicleController``: who may publish its inputs, what
     is refused, and how refusals are reported (it uses the controller's node, ids, receivers)."""
+
+    # set up by VehicleController (annotations only, for the type checker)
+    node: Any  # rclpy.node.Node (no type information)
+    vehicle_id: int
+    input_subs: dict[int, Any]
+    book: SenderBook
+    refused: Counter[str]
+    next_step: int
+    next_tick: float
+    world_prefix: bytes | None
+    world_gid: dict[int, bytes]
+    on_input: Callable[[int, Any], None]
+    on_ego: Callable[[Any], None]
+    report: Callable[[int, int, str, float, str], None]
+    log: Any  # the node's rclpy logger
 
     def topic_of(self, k: int) -> str:
         return position_topic(k) if k else ego_topic(self.vehicle_id)

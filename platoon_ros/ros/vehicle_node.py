@@ -370,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     nodes = []
     try:
         controllers = []
-        scenario = None
+        scenario: Scenario | None = None
         for vid in ids:
             node = Node(
                 f"vehicle_{vid}",
@@ -386,6 +386,7 @@ def main(argv: list[str] | None = None) -> int:
             n = scenario.vehicles.count
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
+        assert scenario is not None  # ids is never empty (_vehicle_ids)
         p = Platoon.from_scenario(scenario)
         for node, vid in zip(nodes, ids):
             controllers.append(VehicleController(node, p, vid, scenario))
