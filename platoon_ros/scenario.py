@@ -108,7 +108,7 @@ def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None) -> Scena
     return Scenario.from_dict(merged)
 
 
-def apply_override(raw: dict, item: str) -> None:
+def apply_override(raw: dict[str, Any], item: str) -> None:
     """Apply one ``dotted.key=value`` (value parsed as YAML) in place."""
     if "=" not in item:
         raise ScenarioError(f"--set {show(item)}: expected dotted.key=value")
@@ -164,7 +164,7 @@ def _key(key: Any) -> str:
     return key if isinstance(key, str) and key.isidentifier() and len(key) <= 40 else show(key)
 
 
-def _derive(s: dict) -> None:
+def _derive(s: dict[str, Any]) -> None:
     road = s["road"]
     ring = road.get("type") == "ring"
     s["model"] = _typed(
@@ -205,7 +205,7 @@ def _controller_keys() -> dict[str, dict[str, Any]]:
     return {name: {"type": name, **cls.defaults()} for name, cls in registry.items()}
 
 
-def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
+def _typed(given: Any, table: dict[str, Any], key: str, what: str = "type") -> dict[str, Any]:
     if not isinstance(given, dict):
         raise ScenarioError(f"{key} = {show(given)}: must be a mapping with a 'type'")
     kind = given.get("type")
@@ -219,7 +219,7 @@ def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
     return out
 
 
-def _check_dynamics(d: dict, key: str) -> None:
+def _check_dynamics(d: dict[str, Any], key: str) -> None:
     """In place: a ``dynamics`` mapping's values checked and made floats."""
     tau = d["tau"]
     if not _is_number(tau) or not math.isfinite(tau) or tau < 0:
@@ -232,7 +232,7 @@ def _check_dynamics(d: dict, key: str) -> None:
         d[name] = float(v)
 
 
-def _check_model(model: dict, key: str) -> None:
+def _check_model(model: dict[str, Any], key: str) -> None:
     """Each parameter of the controller against its declared range, then the controller's own check."""
     law = controllers.registry()[model["type"]]
     for prm in law.params:
@@ -253,7 +253,9 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def _num(s: dict, dotted: str, *, positive=False, nonneg=False, below_one=False) -> float:
+def _num(
+    s: dict[str, Any], dotted: str, *, positive: bool = False, nonneg: bool = False, below_one: bool = False
+) -> float:
     node: Any = s
     for p in dotted.split("."):
         node = node[p]
@@ -268,7 +270,7 @@ def _num(s: dict, dotted: str, *, positive=False, nonneg=False, below_one=False)
     return float(node)
 
 
-def _set_float(s: dict, dotted: str, **kw) -> None:
+def _set_float(s: dict[str, Any], dotted: str, **kw: bool) -> None:
     parts = dotted.split(".")
     node = s
     for p in parts[:-1]:
@@ -276,7 +278,7 @@ def _set_float(s: dict, dotted: str, **kw) -> None:
     node[parts[-1]] = _num(s, dotted, **kw)
 
 
-def _validate(s: dict) -> None:
+def _validate(s: dict[str, Any]) -> None:
     if not isinstance(s["name"], str) or not s["name"]:
         raise ScenarioError(f"name = {show(s['name'])}: must be a non-empty string")
     if not isinstance(s["description"], str):
@@ -421,5 +423,5 @@ def _validate_disturbance(ev: Any, key: str, duration: float, count: int, vmax: 
                 f"[-{MAX_ACCELERATION:g}, {MAX_ACCELERATION:g}] m/s^2"
             )
         d = ev.get("duration")
-        if not _is_number(d) or not 0 < d < math.inf:
+        if not isinstance(d, (int, float)) or isinstance(d, bool) or not 0 < d < math.inf:
             raise ScenarioError(f"{key}.duration = {show(d)}: must be a finite number > 0")

@@ -57,6 +57,7 @@ def analyse(s: Scenario, critical_delays: bool = False, omega_max: float = 4.0) 
 
         raise ScenarioError(f"{s.name}: {err}") from None
     eq = lin.equilibrium
+    assert eq is not None  # linearise_about always sets it
     impaired = [lk for lk in st.LINKS if getattr(s.network, lk).jitter > 0 or getattr(s.network, lk).loss > 0]
     roots = dl.rightmost_roots(lin)
     # the engine's channel delays by whole steps: discrete time linearises about that delay's equilibrium
@@ -113,7 +114,7 @@ def analyse(s: Scenario, critical_delays: bool = False, omega_max: float = 4.0) 
             "zero_mode_excluded": p.ring,
         },
     }
-    if p.ring:
+    if p.ring_length is not None:
         vp_uniform = float(p.V.derivative(p.ring_length / p.count))
         crit = st.ring_criterion(p.model, p.a, p.b, vp_uniform)
         c = crit.as_dict()
@@ -127,6 +128,7 @@ def analyse(s: Scenario, critical_delays: bool = False, omega_max: float = 4.0) 
         out["criterion"] = c
     else:
         A, period = p.leader.amplitude, p.leader.period
+        assert A is not None and period is not None  # validated: the open road's leader is a sinusoid
         omega = 2.0 * math.pi / period
         pred_d = ss.predicted_amplitudes(lin_d, A, period, p.dt)
         pred_c = ss.predicted_amplitudes(lin, A, period)

@@ -118,6 +118,9 @@ class Link:
     jitter: float = 0.0
     loss: float = 0.0
 
+    def to_dict(self) -> dict[str, float]:
+        return {"delay": self.delay, "jitter": self.jitter, "loss": self.loss}
+
 
 @dataclass(frozen=True)
 class Network:
@@ -193,7 +196,6 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved mapping, in the order of the scenario file's sections."""
-        link = lambda k: {"delay": k.delay, "jitter": k.jitter, "loss": k.loss}  # noqa: E731
         leader: dict[str, Any] = {"type": self.leader.type}
         if self.leader.type == "sinusoid":
             leader.update(v0=self.leader.v0, amplitude=self.leader.amplitude, period=self.leader.period)
@@ -221,8 +223,8 @@ class Scenario:
                 "time_mode": self.simulation.time_mode,
             },
             "network": {
-                "leader": link(self.network.leader),
-                "predecessor": link(self.network.predecessor),
+                "leader": self.network.leader.to_dict(),
+                "predecessor": self.network.predecessor.to_dict(),
                 "seed": self.network.seed,
             },
             "dynamics": {

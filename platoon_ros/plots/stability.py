@@ -221,7 +221,7 @@ def scenario_figures(s: Scenario, directory) -> list[Path]:
     p = Platoon.from_scenario(s)
     out_dir = Path(directory)
     paths: list[Path] = []
-    if p.ring:
+    if p.ring_length is not None:
         h = p.ring_length / p.count
         vp = float(p.V.derivative(h))
         paths += neutral_lines_figure(out_dir / "neutral_lines", V_prime=vp, N=p.count)

@@ -21,6 +21,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 from platoon_ros.bag import BagWriteFailed, BagWriter, Qos
 from platoon_ros.msgdefs import MessageDefinitionError, message_definition
@@ -40,7 +41,7 @@ class RecorderOptions:
     flush_period: float = 0.5
     chunk_size: int = 64 * 1024
     node_name: str = "platoon_recorder"
-    log: object = field(default=sys.stdout)
+    log: TextIO = field(default=sys.stdout)
 
 
 def _message_class(msgtype: str):

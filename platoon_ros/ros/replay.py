@@ -13,6 +13,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 from platoon_ros import codec
 from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_file
@@ -31,7 +32,7 @@ class ReplayOptions:
     clock: bool = False
     wait_subscribers: int = 0  # before the first message, wait until every publisher has this many
     wait_timeout: float = 30.0
-    log: object = field(default=sys.stdout)
+    log: TextIO = field(default=sys.stdout)
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ import re
 import sys
 import time
 from collections import Counter
+from typing import Any
 
 from platoon_ros import cdr
 from platoon_ros.errors import InputError, PlatoonError
@@ -83,7 +84,7 @@ class VehicleController(intake.GuardedInputs):
         self.complete: dict[int, int] = {}  # sender -> newest complete slot
         self.next_step = 0
         self.done = False
-        self.cmd_pub = None
+        self.cmd_pub: Any = None  # an rclpy publisher, from create_command_publisher
         self._state_type = VehicleState
         self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True)
         # Who may publish the inputs: the world's gid per topic (0: the ego state, k: sender k),

@@ -13,6 +13,7 @@ from platoon_ros import bag as bagio
 from platoon_ros import cdr
 from platoon_ros.model.platoon import headways
 from platoon_ros.ros.interface import COLLISION, FAULT, REACTION
+from platoon_ros.ros.world.recording import StepRecorder
 from platoon_ros.ros.world.state import WorldState
 
 
@@ -60,7 +61,7 @@ class Reporting(WorldState):
         wall = None if start is None else getattr(self, "t_end", time.monotonic()) - start
         done = self.step_done + 1
         if self.bag is not None:
-            failed = self._close_bag(status, reason, done)
+            failed = self._close_bag(self.bag, status, reason, done)
             if failed is not None and status != "failed":
                 status, reason = "failed", self._bag_failure(failed)
         collisions = sum(1 for e in self.events if e[1] == "collision")
@@ -99,9 +100,9 @@ class Reporting(WorldState):
                 out[e[1]] = out.get(e[1], 0) + 1
         return out
 
-    def _close_bag(self, status: str, reason: str, done: int) -> str | None:
+    def _close_bag(self, bag: StepRecorder, status: str, reason: str, done: int) -> str | None:
         """The reason the bag could not be written, or None."""
-        return self.bag.close(
+        return bag.close(
             {
                 "backend": "ros",
                 "time_mode": self.time_mode,
