@@ -25,6 +25,7 @@ from platoon_ros.model.fleet import Fleet
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.optimal_velocity import CosineOV, TriangularOV
 from platoon_ros.model.platoon import Platoon as ScenarioPlatoon
+from platoon_ros.model.spec import Leader
 from platoon_ros.scenario import resolve
 
 COSINE = CosineOV(7.0, 37.0, 20.0)  # the paper's ring V: V(22) = 10, V'(22) = pi / 3
@@ -246,7 +247,7 @@ def test_povm_leader_delay_equilibrium_closed_form():
 @pytest.mark.parametrize("ring_length", [264.0, None])
 def test_assembly_gives_the_fleets_bits(model, ring_length):
     n, runs = 12, 3
-    p = ScenarioPlatoon(model, 0.8, 0.4, n, 5.0, ring_length, COSINE, DT, 10, {"v0": 10.0})
+    p = ScenarioPlatoon(model, 0.8, 0.4, n, 5.0, ring_length, COSINE, DT, 10, Leader("sinusoid", v0=10.0))
     rng = np.random.default_rng(5)
     x = 22.0 * np.arange(1, n + 1) + rng.uniform(-3, 3, (runs, n))
     v = 10.0 + rng.uniform(-2, 2, (runs, n))

@@ -119,7 +119,9 @@ def command(
     n = p.count
     if vehicle_id == n and not p.ring:
         # The open-road leader tracks the prescribed sinusoid exactly.
-        v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, p.leader.v0, p.leader.amplitude, p.leader.period)
+        ld = p.leader
+        assert ld.v0 is not None and ld.amplitude is not None and ld.period is not None  # validated: a sinusoid
+        v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, ld.v0, ld.amplitude, ld.period)
         return float((v_next - velocity) / p.dt)
     law, k = law_of(p, vehicle_id, model)
     to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
@@ -150,6 +152,7 @@ def _neighbour(
 ) -> Neighbour:
     """The ``source`` neighbour of vehicle i as the engine's Fleet builds it, from the held broadcasts."""
     n = p.count
+    shift: float | str | None  # a ring's length to add, "extrapolate" (open road), or nothing
     if source == "leader":
         k, shift = (1, p.ring_length) if i == n else (n, None)  # (the ring leader's is vehicle 1)
     else:
@@ -164,7 +167,7 @@ def _neighbour(
         if f == "position":
             if shift == "extrapolate":  # open road: vehicle N-1 sees x_N + (x_N - x_{N-1})
                 value = 2.0 * value - position
-            elif shift is not None:
+            elif isinstance(shift, float):
                 value = value + shift
         got[f] = value
     return Neighbour(**got)

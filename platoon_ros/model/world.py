@@ -8,6 +8,8 @@ open-road leader's velocity set exactly to the sinusoid.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from platoon_ros.model import integrator
@@ -20,7 +22,11 @@ def leader_profile(p: Platoon) -> np.ndarray | None:
     if p.ring:
         return None
     ld = p.leader
-    return integrator.sinusoid_leader_velocity(np.arange(p.steps + 2), p.dt, ld.v0, ld.amplitude, ld.period)
+    assert ld.v0 is not None and ld.amplitude is not None and ld.period is not None  # validated: a sinusoid
+    profile: np.ndarray = integrator.sinusoid_leader_velocity(
+        np.arange(p.steps + 2), p.dt, ld.v0, ld.amplitude, ld.period
+    )
+    return profile
 
 
 def override_velocity(dist: DisturbancePlan, j: int, velocity: np.ndarray) -> None:
@@ -41,7 +47,9 @@ def apply_overrides(dist: DisturbancePlan, j: int, acceleration: np.ndarray) -> 
             acceleration[..., mask] = override[mask]
 
 
-def advance(p: Platoon, dist: DisturbancePlan, j: int, position, velocity, acceleration, profile):
+def advance(
+    p: Platoon, dist: DisturbancePlan, j: int, position: Any, velocity: Any, acceleration: Any, profile: Any
+) -> tuple[Any, Any]:
     """(x_{j+1}, v_{j+1}) from the applied accelerations at step j."""
     x_next, v_next = integrator.step(position, velocity, acceleration, p.dt)
     if profile is not None and not np.isfinite(dist.acceleration[j, -1]):
