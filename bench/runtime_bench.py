@@ -110,7 +110,7 @@ def run_graph(
             launch.world = launch.start(
                 [py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(tmp / "world.yaml")], env
             )
-            groups = vehicle_groups(s["vehicles"]["count"], per_process)
+            groups = vehicle_groups(s.vehicles.count, per_process)
             procs = [
                 launch.start(
                     [

@@ -16,16 +16,19 @@ last bit for about one value in ten.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from platoon_ros.errors import InputError
 from platoon_ros.model import spec as spec_
 
 
-def _pick_cos():
+def _pick_cos() -> Callable[[float], float]:
     """``math.cos`` if it gives ``np.cos``'s bits on a dense sample of [0, pi] (the only range
     ``CosineOV`` uses), else a float wrapper of ``np.cos``, so the scalar path never differs."""
     x = np.linspace(0.0, np.pi, 4097)
@@ -35,7 +38,7 @@ def _pick_cos():
     return lambda t: float(np.cos(t))
 
 
-_COS = _pick_cos()
+_COS: Callable[[float], float] = _pick_cos()
 _PI = float(np.pi)
 _INF = math.inf
 
@@ -48,7 +51,7 @@ class CosineOV:
     h_max: float
     v_max: float
 
-    def __call__(self, headway):
+    def __call__(self, headway: ArrayLike) -> Any:
         h = np.asarray(headway, dtype=float)
         s = np.clip((h - self.h_min) / (self.h_max - self.h_min), 0.0, 1.0)
         return 0.5 * self.v_max * (1.0 - np.cos(np.pi * s))
@@ -74,7 +77,7 @@ class CosineOV:
         np.multiply(0.5 * self.v_max, h, out=h)
         return h
 
-    def derivative(self, headway):
+    def derivative(self, headway: ArrayLike) -> Any:
         h = np.asarray(headway, dtype=float)
         inside = (h > self.h_min) & (h < self.h_max)
         width = self.h_max - self.h_min
@@ -95,7 +98,7 @@ class TriangularOV:
     rho_max: float
     length: float
 
-    def __call__(self, headway):
+    def __call__(self, headway: ArrayLike) -> Any:
         h = np.asarray(headway, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             rho = np.where(h > 0, self.length / np.where(h > 0, h, 1.0), np.inf)
@@ -111,7 +114,7 @@ class TriangularOV:
             return 0.0
         return self.v_max * self.rho_c * (rho - self.rho_max) / (rho * (self.rho_c - self.rho_max))
 
-    def derivative(self, headway):
+    def derivative(self, headway: ArrayLike) -> Any:
         # In the congested branch V = c (1 - rho_max h / l) with c = v_max rho_c / (rho_c - rho_max).
         h = np.asarray(headway, dtype=float)
         c = self.v_max * self.rho_c / (self.rho_c - self.rho_max)
@@ -129,7 +132,7 @@ class TanhOV:
     h_c: float
     width: float = 1.0
 
-    def __call__(self, headway):
+    def __call__(self, headway: ArrayLike) -> Any:
         h = np.asarray(headway, dtype=float)
         return 0.5 * self.v_max * (np.tanh((h - self.h_c) / self.width) + np.tanh(self.h_c / self.width))
 
@@ -141,7 +144,7 @@ class TanhOV:
         """``__call__`` on one float; tanh itself stays numpy's (see the module docstring)."""
         return 0.5 * self.v_max * (float(np.tanh((h - self.h_c) / self.width)) + self._tanh_offset)
 
-    def derivative(self, headway):
+    def derivative(self, headway: ArrayLike) -> Any:
         h = np.asarray(headway, dtype=float)
         return 0.5 * self.v_max / self.width / np.cosh((h - self.h_c) / self.width) ** 2
 
