@@ -31,7 +31,7 @@ import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -83,7 +83,7 @@ _EPS = 1e-9  # s; stamps are multiples of dt, compared after float arithmetic
 # --- validation (once, at the edge: called by scenario.resolve) ----------------------------
 
 
-def _is_number(v: Any) -> bool:
+def _is_number(v: Any) -> TypeGuard[float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -91,7 +91,7 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list[dict]:
+def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list[dict[str, Any]]:
     """The ``faults:`` list checked and with every default filled in.
 
     Raises :class:`ScenarioError` with one line naming the key, e.g.
@@ -102,7 +102,7 @@ def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list
     return [_validate_fault(n, f, count, duration, dt) for n, f in enumerate(faults)]
 
 
-def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> dict:
+def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> dict[str, Any]:
     key = f"faults[{n}]"
     if not isinstance(f, dict):
         raise ScenarioError(f"{key} = {show(f)}: must be a mapping with a kind and a time")
@@ -170,7 +170,7 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
     return out
 
 
-def validate_safety(safety: dict, network: dict, dt: float) -> dict:
+def validate_safety(safety: dict[str, Any], network: dict[str, Any], dt: float) -> dict[str, Any]:
     """The ``safety:`` mapping checked (unknown keys are refused by the scenario merge)."""
     out = dict(safety)
     for k in ("stale_after", "max_speed", "brake_deceleration"):
@@ -335,7 +335,7 @@ class LeaderWatch:
 # --- world side: a vehicle that does not answer its step -----------------------------------
 
 
-def timeout_acceleration(policy: str, previous_acceleration, velocity, deceleration: float, dt: float):
+def timeout_acceleration(policy: str, previous_acceleration: Any, velocity: Any, deceleration: float, dt: float) -> Any:
     """The acceleration the world applies to a vehicle whose command did not come in time.
 
     'hold': the acceleration applied at the previous step (0 before the first step).
@@ -377,11 +377,13 @@ def corrupt(c: Corruption | None, stamp: float, position: float, velocity: float
     bad = {"nan": math.nan, "inf": math.inf}
     if c.value in bad:
         return (stamp, bad[c.value], velocity) if c.field == "position" else (stamp, position, bad[c.value])
+    m = c.magnitude
+    assert m is not None  # a jump and the stamp corruptions carry one (validated)
     if c.value == "jump":
-        return stamp, position + c.magnitude, velocity
+        return stamp, position + m, velocity
     if c.value == "future_stamp":
-        return stamp + c.magnitude, position, velocity
-    return stamp - c.magnitude, position, velocity
+        return stamp + m, position, velocity
+    return stamp - m, position, velocity
 
 
 @dataclass(frozen=True)
@@ -446,6 +448,7 @@ class FaultPlan:
                 lost[k - 1, start:end] = True
             elif f.kind == "drop":
                 u = np.random.default_rng([seed, _DROP_SALT, idx]).random(end - start)
+                assert f.probability is not None  # validated: a drop has one (default 1)
                 lost[k - 1, start:end] |= u < f.probability
             elif f.kind == "reorder":
                 for s in range(start, min(end, steps), 2):
@@ -454,9 +457,11 @@ class FaultPlan:
             elif f.kind == "duplicate":
                 self.duplicated[k - 1, start:end] = True
             elif f.kind == "corrupt":
+                assert f.value is not None and f.field is not None  # validated
                 for s in range(start, end):
                     self.corruptions[(k, s)] = Corruption(f.value, f.field, f.magnitude, idx)
             elif f.kind == "clock_skew":
+                assert f.offset is not None  # validated: a clock skew has one
                 self.skew[k - 1, start:end] += f.offset
         self.kills.sort()
         self.rejections: list[Rejection] = []
@@ -482,8 +487,10 @@ class FaultPlan:
     def held_stamps(self, k: int) -> np.ndarray:
         """Stamp (s) of the message receivers hold from sender k after each slot."""
         if self.held_stamp is not None:
-            return self.held_stamp[k - 1]
-        return np.maximum(self.channel.source[k - 1], 0) * self.dt
+            held: np.ndarray = self.held_stamp[k - 1]
+            return held
+        stamps: np.ndarray = np.maximum(self.channel.source[k - 1], 0) * self.dt
+        return stamps
 
     @staticmethod
     def limits_of(s: Scenario) -> dict[int, ReceiverLimits]:
@@ -556,6 +563,7 @@ class FaultPlan:
                     stamp = corrupt(c.corruption, c.stamp, 0.0, 0.0)[0]
                     reason = stamp_rejection(now, stamp, held_stamp, limits)
                     if reason is None:
+                        assert c.corruption is not None  # its value is a stamp corruption's
                         raise ScenarioError(
                             f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small, a "
                             f"receiver would accept the stamp at t = {now:.6g} s (use more than "
@@ -576,19 +584,21 @@ class FaultPlan:
             self.channel.source[k - 1, j] = held_step
             self.held_stamp[k - 1, j] = held_stamp
 
-    def _check_jump_detectable(self, c: Copy, held_stamp: float | None, limits: ReceiverLimits, now: float):
+    def _check_jump_detectable(self, c: Copy, held_stamp: float | None, limits: ReceiverLimits, now: float) -> None:
         # A jump of m metres is surely rejected when m exceeds the apparent motion of a true
         # message (at most max_speed * elapsed) plus the jump check's own reach.
+        corruption = c.corruption
+        assert corruption is not None and corruption.magnitude is not None  # a jump's copy
         if held_stamp is None:
             raise ScenarioError(
-                f"faults[{c.corruption.fault}].time: a position jump needs an earlier message "
+                f"faults[{corruption.fault}].time: a position jump needs an earlier message "
                 f"to be detected (move it after the first step)"
             )
         elapsed = abs(c.stamp - held_stamp)
         needed = limits.max_speed * (2 * elapsed + limits.period)
-        if c.corruption.magnitude <= needed:
+        if corruption.magnitude <= needed:
             raise ScenarioError(
-                f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small "
+                f"faults[{corruption.fault}].magnitude = {corruption.magnitude!r}: too small "
                 f"to be surely detected at t = {now:.6g} s (needs > {needed:.6g} m)"
             )
 
@@ -622,7 +632,9 @@ class FaultPlan:
             )
         return out
 
-    def published(self, k: int, j: int, position, velocity, acceleration) -> list[tuple[float, float, float, float]]:
+    def published(
+        self, k: int, j: int, position: Any, velocity: Any, acceleration: Any
+    ) -> list[tuple[float, float, float, float]]:
         """(stamp s, position, velocity, acceleration) of each copy the world publishes for sender k
         at slot j, in order, corruptions applied. Histories index as ``history[step][k - 1]``;
         a pre-start copy carries the step-0 state extrapolated back (``ChannelPlan.delivered``)."""
@@ -703,4 +715,5 @@ def newest_delivered(arrival: np.ndarray, lost: np.ndarray, delay_steps: int) ->
     ok = ~lost & (arrival <= steps)
     np.maximum.at(newest, arrival[ok], slots[ok])
     newest = np.maximum.accumulate(newest)
-    return np.maximum(newest, np.minimum(-1, slots - delay_steps))
+    source: np.ndarray = np.maximum(newest, np.minimum(-1, slots - delay_steps))
+    return source
