@@ -50,11 +50,12 @@ run: setup
 
 # -rs: every skip prints its reason (e.g. no tc netem in this kernel)
 # ruff (settings in pyproject.toml): lint and format, checked before the tests
+# mypy (settings in pyproject.toml): strict for model/ and the scenario, checked for the rest
 lint: setup
 	$(VENV)/bin/ruff check -q .
 	$(VENV)/bin/ruff format --check -q .
+	$(VENV)/bin/mypy
 
-# mypy (settings in pyproject.toml): strict for model/ and the scenario, checked for the rest
 typecheck: setup
 	$(VENV)/bin/mypy
 

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -132,7 +134,8 @@ class BagWriter:
         self.compression = "" if kind == CompressionType.NONE else compression
         self.chunk_ns = chunk_ns
         self._out = _CountingFile(self._file)
-        self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)
+        # mcap annotates IO; it calls only write() and tell(), which _CountingFile has
+        self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)  # type: ignore[arg-type]
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._topics: dict[str, dict] = {}
@@ -442,8 +445,11 @@ class _Scan:
         with open(self.file, "rb") as stream:
             try:
                 # no record is larger than the file, so a damaged length cannot ask for gigabytes
-                for record in StreamReader(
-                    _BoundedFile(stream), skip_magic=False, validate_crcs=True, record_size_limit=self.size
+                for record in StreamReader(  # mcap annotates IO; it calls only read(), which _BoundedFile has
+                    _BoundedFile(stream),  # type: ignore[arg-type]
+                    skip_magic=False,
+                    validate_crcs=True,
+                    record_size_limit=self.size,
                 ).records:
                     if isinstance(record, Message):
                         cid = record.channel_id
@@ -497,19 +503,23 @@ def is_complete(path: str | Path) -> bool:
     return scan.complete
 
 
-def iter_raw(path: str | Path, topics: set[str] | None = None):
-    """Yield (topic, msgtype, log_time_ns, data) in file order, streaming.
+class _IterRaw:
+    """``iter_raw(path, topics=None)``: yield (topic, msgtype, log_time_ns, data) in file order, streaming.
 
     A file cut short (a writer killed hard, a truncated copy) or damaged yields every message
     of its complete chunks and then stops; ``iter_raw.last_complete`` tells which happened.
     """
-    scan = _Scan(path)
-    iter_raw.last_complete = False
-    yield from scan.messages(topics)
-    iter_raw.last_complete = scan.complete
+
+    last_complete: bool = True
+
+    def __call__(self, path: str | Path, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
+        scan = _Scan(path)
+        self.last_complete = False
+        yield from scan.messages(topics)
+        self.last_complete = scan.complete
 
 
-iter_raw.last_complete = True
+iter_raw = _IterRaw()
 
 
 def read_run(path: str | Path) -> RecordedRun:

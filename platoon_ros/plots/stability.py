@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -132,15 +133,16 @@ def critical_delay_figure(
     a_values = np.asarray(a_values, dtype=float)
     fig, ax = figure()
     for idx, case in enumerate(cases):
-        cont, disc = [], []
+        cont_list: list[float] = []
+        disc_list: list[float] = []
         for a in a_values:
             terms = st.platoon_terms(case["model"], a, case["b"], case["N"], True, case["ring_length"])
             kw = {"ring_length": case["ring_length"]}
-            cont.append(dl.critical_delay(terms, V, case["link"], kw, tau_max=tau_max).value)
-            disc.append(
+            cont_list.append(dl.critical_delay(terms, V, case["link"], kw, tau_max=tau_max).value)
+            disc_list.append(
                 dl.discrete_critical_delay(terms, V, case["link"], kw, dt, int(round(tau_max / dt)), stride).value
             )
-        cont, disc = np.array(cont), np.array(disc)
+        cont, disc = np.array(cont_list), np.array(disc_list)
         color = f"C{idx}"
         ok, okd = np.isfinite(cont), np.isfinite(disc)
         ax.plot(a_values[ok], cont[ok], "-o", color=color, ms=3, label=f"{case['label']}: τ* (continuous)")
@@ -227,7 +229,7 @@ def scenario_figures(s: Scenario, directory) -> list[Path]:
         paths += neutral_lines_figure(out_dir / "neutral_lines", V_prime=vp, N=p.count)
         paths += heatmap_ab_figure(out_dir / "heatmap_ab", "tovm", p.count, vp)
         paths += heatmap_ha_figure(out_dir / "heatmap_ha", p.V, p.model, p.b, p.count)
-        cases = [
+        cases: list[dict[str, Any]] = [
             dict(
                 label=f"{p.model} N={p.count} {lk} link",
                 model=p.model,
@@ -259,12 +261,12 @@ def scenario_figures(s: Scenario, directory) -> list[Path]:
         paths += safe_delay_figure(out_dir / "safe_delay", results)
     else:
         delays = link_delays(s) or {"leader": 0.5}
-        cases = {}
+        responses = {}
         for model, b in (("ovm", 0.0), ("povm", 0.0), ("tovm", p.b if p.b > 0 else 0.4)):
             terms = st.platoon_terms(model, p.a, b, p.count, False)
             for dly in ({}, delays):
                 lin = st.linearise_about(terms, p.V, dly, leader_velocity=p.leader.v0)
                 tag = ", ".join(f"{k} {v:g} s" for k, v in dly.items()) or "no delay"
-                cases[f"{model} a={p.a:g}" + (f" b={b:g}" if model == "tovm" else "") + f" ({tag})"] = lin
-        paths += frequency_response_figure(out_dir / "frequency_response", cases, dt=p.dt)
+                responses[f"{model} a={p.a:g}" + (f" b={b:g}" if model == "tovm" else "") + f" ({tag})"] = lin
+        paths += frequency_response_figure(out_dir / "frequency_response", responses, dt=p.dt)
     return paths

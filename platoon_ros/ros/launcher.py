@@ -128,6 +128,7 @@ class Run:
 
     def failure(self) -> str:
         """The one-line reason of ``failed``."""
+        assert self.failed is not None  # asked only once a process failed
         pid, status = self.failed
         return f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} during the run"
 
@@ -362,9 +363,11 @@ def _wait(launch: Run) -> int:
     the failure is kept in ``launch.failed``. A vehicle process killed by a signal is a
     fault the world's step timeout (and its policy) answers, so it is left to the world.
     """
+    world = launch.world
+    assert world is not None  # started before the wait
     while True:
         try:
-            return launch.world.wait(timeout=0.2)
+            return world.wait(timeout=0.2)
         except subprocess.TimeoutExpired:
             pass
         if launch.failed is None:
