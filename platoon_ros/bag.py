@@ -35,7 +35,7 @@ from platoon_ros.ros.interface import (  # noqa: F401
     VEHICLE_STATE,
     WORLD_EVENT,
 )
-from platoon_ros.scenario import ScenarioError, dump, resolve
+from platoon_ros.scenario import ScenarioError, dump, recorded
 
 
 class BagError(InputError):
@@ -567,7 +567,7 @@ def read_run(path: str | Path) -> RecordedRun:
     if not isinstance(scenario, dict):
         raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC} does not hold a scenario mapping")
     try:  # validated again: the typed scenario of a bag is as trustworthy as a file's
-        typed = resolve(scenario)
+        typed = recorded(scenario)
     except ScenarioError as err:
         raise BagError(f"bag {str(path)!r}: {SCENARIO_TOPIC}: {err}") from None
     if len({len(x) for x in xs}) != 1:

@@ -108,6 +108,21 @@ def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None) -> Scena
     return Scenario.from_dict(merged)
 
 
+def recorded(mapping: Mapping[str, Any]) -> Scenario:
+    """The typed scenario of a resolved mapping read back (a bag's ``/world/scenario``): validated
+    again, except that a controller not registered here (a plugin's, not installed) is taken as
+    recorded. :class:`ScenarioError` (one line) if it is not a resolved scenario."""
+    try:
+        return resolve(mapping)
+    except ScenarioError as err:
+        if "model.type = " not in str(err):
+            raise
+        try:  # every section must still be there, with the fields the typed tree has
+            return Scenario.from_dict(mapping)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise err from None
+
+
 def apply_override(raw: dict[str, Any], item: str) -> None:
     """Apply one ``dotted.key=value`` (value parsed as YAML) in place."""
     if "=" not in item:

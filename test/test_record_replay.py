@@ -18,7 +18,7 @@ import pytest
 from conftest import PAPER, VENV_BIN, platoon_cli
 
 from platoon_ros import bag, engine
-from platoon_ros.scenario import load_scenario, steps_of
+from platoon_ros.scenario import load_scenario
 
 PLATOON = str(VENV_BIN / "platoon")
 
@@ -111,7 +111,7 @@ def test_replay_into_the_recorder_round_trip(tmp_path, ros_env, procs):
         assert len(got) == len(sent), topic
         for g, o in zip(got, sent):
             assert g[: len(o)] == o and len(g) - len(o) < 4 and not any(g[len(o) :]), topic
-    assert len(_raw(recorded, bag.STATES_TOPIC)) == steps_of(s) + 1
+    assert len(_raw(recorded, bag.STATES_TOPIC)) == s.steps + 1
 
     # independent reader 1: rosbags
     from rosbags.highlevel import AnyReader
@@ -119,7 +119,7 @@ def test_replay_into_the_recorder_round_trip(tmp_path, ros_env, procs):
     with AnyReader([recorded]) as reader:
         conns = [c for c in reader.connections if c.topic == bag.STATES_TOPIC]
         steps = [reader.deserialize(raw, c.msgtype).step for c, _t, raw in reader.messages(connections=conns)]
-    assert steps == list(range(steps_of(s) + 1))
+    assert steps == list(range(s.steps + 1))
     # independent reader 2: mcap with mcap-ros2-support's decoder
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -131,7 +131,7 @@ def test_replay_into_the_recorder_round_trip(tmp_path, ros_env, procs):
             for _s, _c, _m, m in reader.iter_decoded_messages(topics=[bag.STATES_TOPIC])
         ]
         summary = reader.get_summary()
-    assert len(decoded) == steps_of(s) + 1 and decoded[0] == list(range(1, 13))
+    assert len(decoded) == s.steps + 1 and decoded[0] == list(range(1, 13))
     latched = [c for c in summary.channels.values() if c.topic == bag.SCENARIO_TOPIC][0]
     assert "transient_local" in latched.metadata["offered_qos_profiles"]
     info = platoon_cli("bag", "info", str(recorded))

@@ -130,3 +130,17 @@ def test_fields_hold_what_the_file_says(tmp_path):
     (o,) = s.vehicles.overrides
     assert o.ids == (2,) and (o.model.type, dict(o.model.params)) == ("ovm", {"a": 0.7})
     assert (o.dynamics.tau, o.dynamics.accel_max) == (0.2, float("inf"))
+
+
+def test_a_recorded_scenario_is_validated_again_and_a_plugin_controller_is_taken_as_recorded():
+    d = sc.load_scenario(CONFIG / "ring_povm.yaml").to_dict()
+    d["model"] = {"type": "not_installed_here", "gain": 0.5}  # a plugin's controller, recorded elsewhere
+    s = sc.recorded(d)
+    assert (s.model.type, dict(s.model.params)) == ("not_installed_here", {"gain": 0.5})
+    bad_dt = sc.load_scenario(CONFIG / "ring_povm.yaml").to_dict()
+    bad_dt["simulation"]["dt"] = "fast"
+    with pytest.raises(sc.ScenarioError, match="simulation.dt"):
+        sc.recorded(bad_dt)
+    del d["road"]  # an unknown controller does not excuse a missing section
+    with pytest.raises(sc.ScenarioError, match="model.type = 'not_installed_here'"):
+        sc.recorded(d)

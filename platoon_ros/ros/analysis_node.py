@@ -18,7 +18,7 @@ from platoon_ros import analysis, codec
 from platoon_ros.bag import SCENARIO_TOPIC, STATES_TOPIC
 from platoon_ros.errors import InputError
 from platoon_ros.model.spec import Scenario
-from platoon_ros.scenario import resolve
+from platoon_ros.scenario import recorded
 from platoon_ros.untrusted import load_yaml
 
 
@@ -76,7 +76,7 @@ def scenario_of(data: bytes) -> Scenario | None:
     """The scenario a ``/world/scenario`` message holds (validated), or None if it holds none."""
     try:
         got = load_yaml(codec.decode_string(data, what=SCENARIO_TOPIC), SCENARIO_TOPIC)
-        return resolve(got) if isinstance(got, dict) else None
+        return recorded(got) if isinstance(got, dict) else None
     except InputError:  # not YAML, or not a valid scenario (ScenarioError is an InputError)
         return None
 
