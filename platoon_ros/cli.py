@@ -19,10 +19,12 @@ COMMANDS = [
     "platoon_ros.commands.bag",
     "platoon_ros.commands.analyze",
     "platoon_ros.commands.paper",
+    "platoon_ros.commands.experiments",
     "platoon_ros.commands.record",
     "platoon_ros.commands.replay",
     "platoon_ros.commands.stability",
     "platoon_ros.commands.controllers",
+    "platoon_ros.commands.sweep",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2

@@ -359,10 +359,11 @@ def run_ros(scenario: Scenario, out, compression: str | None, options: dict, arg
 
     # one lease for the bridge and the run (DomainUnavailable: exit 1), held until both are done, so no
     # other run can take the domain between the bridge starting and the launcher starting the nodes
-    lease = domain.acquire(options.get("domain_id"))
+    domain_id, asked = domain.requested(options.get("domain_id"))
+    lease = domain.acquire(domain_id, asked=asked, namespace=options.get("namespace"))
     try:
         view = _open_view(args)
-        bridge = bridge_thread(view, lease.domain_id)
+        bridge = bridge_thread(view, lease.domain_id, options.get("namespace"))
         bridge.start()
         # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
         options = {**options, "domain_id": lease.domain_id, "observers": options.get("observers", 0) + 1}

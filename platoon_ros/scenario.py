@@ -9,8 +9,9 @@ Any problem raises :class:`ScenarioError`, whose message is one line naming the 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ from platoon_ros import mixed
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
 from platoon_ros.model.errors import ScenarioError as ScenarioError  # re-exported
-from platoon_ros.model.spec import Disturbance
+from platoon_ros.model.spec import Disturbance, Model
 from platoon_ros.model.spec import Scenario as Scenario  # re-exported
 from platoon_ros.model.spec import steps_of as steps_of  # re-exported
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
@@ -34,7 +35,7 @@ MAX_ACCELERATION = 100.0  # m/s^2, about 10 g: no vehicle brakes or accelerates 
 MAX_EVENTS = 10_000  # entries of disturbances, and of faults
 
 
-ROAD_TYPES = ("ring", "open")
+ROAD_TYPES = ("ring", "open", "sumo")
 OV_TYPES = ("cosine", "triangular", "tanh")
 LEADER_TYPES = ("ring_follow", "sinusoid")
 TIME_MODES = ("lockstep", "realtime")
@@ -45,7 +46,7 @@ _LINK = {"delay": 0.0, "jitter": 0.0, "loss": 0.0}
 DEFAULTS: dict[str, Any] = {
     "name": None,
     "description": "",
-    "road": {"type": "ring", "length": None},
+    "road": {"type": "ring", "length": None, "net": None, "route": None, "lane": None},  # net..lane: type sumo
     "vehicles": {"count": 12, "length": 5.0, "overrides": [], "mix": None},  # platoon_ros.mixed
     "model": None,  # {type: a registered controller, its parameters}; default povm
     "optimal_velocity": None,
@@ -55,6 +56,8 @@ DEFAULTS: dict[str, Any] = {
     "network": {"leader": dict(_LINK), "predecessor": dict(_LINK), "seed": None},
     # each vehicle's actuator (model.kernel.Dynamics): the command clipped to [-decel_max, accel_max],
     # then a first-order lag tau (s); the defaults are today's point masses, bit for bit
+    # what advances the state (platoon_ros.sumo: docs/guide/sumo.md)
+    "world": {"engine": "internal", "seed": None, "traffic_flow": 0.0, "cut_in_policy": "fallback", "gui": False},
     "dynamics": {"tau": 0.0, "accel_max": math.inf, "decel_max": math.inf},
     "disturbances": [],
     "faults": [],
@@ -94,18 +97,55 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     if not isinstance(raw, dict):
         raise ScenarioError(f"scenario file {show_path(path)}: must be a mapping of keys, got {type(raw).__name__}")
     raw.setdefault("name", path.stem)
-    return resolve(raw, overrides)
+    return resolve(raw, overrides, path.parent)
 
 
-def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None) -> Scenario:
-    """Apply overrides to a raw scenario mapping, fill defaults, validate: the typed scenario."""
+def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None, base: Path | None = None) -> Scenario:
+    """Apply overrides to a raw scenario mapping, fill defaults, validate (``road.net`` relative to
+    ``base``, the scenario file's directory): the typed scenario."""
     mapping = copy.deepcopy(dict(raw))
     for item in overrides or []:
         apply_override(mapping, item)
     merged = _merge(DEFAULTS, mapping, "")
     _derive(merged)
     _validate(merged)
+    from platoon_ros import world_keys
+
+    world_keys.validate(merged, base)
     return Scenario.from_dict(merged)
+
+
+def with_values(s: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario | None:
+    """``s`` (resolved) with the (dotted key, value) ``items`` set and checked as :func:`resolve`
+    checks them, with the same one-line errors, without resolving the whole scenario again (the
+    sweep's hot path). Only for keys nothing else derives from or is checked against: a parameter
+    of ``s``'s controller (no ``vehicles.overrides``) and ``network.seed``; None for any other key
+    (then resolve in full)."""
+    law = controllers.registry()[s.model.type]
+    names = {prm.name for prm in law.params}
+    model: dict[str, Any] | None = None
+    seed: Any = s.network.seed
+    for key, value in items:
+        section, _, name = key.partition(".")
+        if value is None:  # null: a default or a derived value
+            return None
+        if section == "model" and name in names and not s.vehicles.overrides:
+            model = model if model is not None else {"type": s.model.type, **s.model.params}
+            model[name] = value
+        elif key == "network.seed":
+            seed = value
+        else:
+            return None
+    if model is not None:  # resolve's order: the model before the network
+        _check_model(model, "model")
+    if not _is_int(seed) or seed < 0:
+        raise ScenarioError(f"network.seed = {show(seed)}: must be a whole number >= 0")
+    out = s
+    if model is not None:
+        out = dataclasses.replace(out, model=Model(s.model.type, {k: v for k, v in model.items() if k != "type"}))
+    if seed != s.network.seed:
+        out = dataclasses.replace(out, network=dataclasses.replace(s.network, seed=seed))
+    return out
 
 
 def recorded(mapping: Mapping[str, Any]) -> Scenario:

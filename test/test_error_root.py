@@ -33,7 +33,12 @@ BAD_INPUT = {
     "platoon_ros.codec.reader.Malformed",
     "platoon_ros.ros.launcher.LaunchError",
     "platoon_ros.ros.vehicle_node.UsageError",
+    "platoon_ros.sweep.predicate.PredicateError",
+    "platoon_ros.sweep.spec.SweepError",
     "platoon_ros.untrusted._Limit",
+    "platoon_ros.sumo.binaries.SumoMissing",
+    "platoon_ros.sumo.binaries.NoDisplay",
+    "platoon_ros.sumo.net.NetError",
 }
 FAILURES = {
     "platoon_ros.bag.BagWriteFailed",
@@ -42,6 +47,8 @@ FAILURES = {
     "platoon_ros.paper.ExperimentFailed",
     "platoon_ros.ros.domain.DomainUnavailable",
     "platoon_ros.ros.world.outcome.RunFailed",
+    "platoon_ros.sumo.world.SumoFailed",
+    "platoon_ros.sweep.driver.SweepFailed",
     # control flow (a stop signal), caught in the world's main; a PlatoonError all the same
     "platoon_ros.ros.world.outcome.Interrupted",
 }
@@ -51,8 +58,12 @@ BUILTIN_RAISES = {
     # raised and caught in the same function, which turns it into an OutDirError
     ("outdir.py", "ValueError"),
     ("outdir.py", "TypeError"),
+    # SIGTERM during a sweep is handled as Ctrl-C (cli.main: "interrupted", exit 130; the cluster is closed)
+    ("sweep/driver.py", "KeyboardInterrupt"),
     # a test's injected crash (PLATOON_TEST_WORLD_RAISE_AT_FLUSH): it stands for a bug, on purpose not a PlatoonError
     ("ros/world/recording.py", "ZeroDivisionError"),
+    # the module __getattr__ protocol (PEP 562): an unknown attribute of the package must be an AttributeError
+    ("__init__.py", "AttributeError"),
     # KNOWN VIOLATION: model/controllers/ is another engineer's; Input's own checks should raise ControllerError
     ("model/controllers/base.py", "ValueError"),
     # KNOWN VIOLATION: ros/analysis_node.py is being rebuilt by another engineer; "no /world/... received" should

@@ -141,3 +141,66 @@ def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path
     )
     assert got.returncode == 0, got.stderr
     assert not np.array_equal(bag.read_run(tmp_path / "ovm").velocity, ra.velocity)
+
+
+@pytest.mark.parametrize("lam", [0.5, 0.9])
+def test_platoon_stability_analyses_the_plugin(plugin_env, lam):
+    """``platoon stability --json`` on the user's law: the ring's spectrum equals FVDM's Fourier-mode closed
+    form, lambda^2 + (kappa + lam - lam e) lambda - kappa V' (e - 1) = 0, e = exp(2 pi i j / N)."""
+    import math
+
+    got = platoon_cli("stability", str(SCENARIO), "--set", f"model.lambda={lam}", "--json", env=plugin_env)
+    assert got.returncode == 0, got.stderr
+    r = json.loads(got.stdout)
+    kappa, vp, n = 0.41, math.pi / 3, 12
+    modes = [np.exp(2j * math.pi * j / n) for j in range(1, n)]
+    worst = max(float(np.roots([1.0, kappa + lam - lam * e, -kappa * vp * (e - 1.0)]).real.max()) for e in modes)
+    assert r["vehicles"][0] == {"law": "fvdm", "params": {"kappa": 0.41, "lambda": lam}, "lag_tau": 0.0}
+    assert r["continuous"]["max_real"] == pytest.approx(worst, abs=1e-8)
+    assert r["continuous"]["verdict"] == ("stable" if worst < 0 else "unstable")
+
+
+def test_the_plugin_with_lag_delay_loss_and_a_mix_is_bit_identical_on_ros(plugin_env, tmp_path):
+    """The user's law under actuator lag, a delayed and lossy channel, mixed with IDM vehicles."""
+    sets = [
+        "simulation.duration=8",
+        "dynamics={tau: 0.4, accel_max: .inf, decel_max: .inf}",
+        "network.predecessor={delay: 0.2, jitter: 0.1, loss: 0.2}",
+        "network.seed=2",
+        "vehicles.mix={model: {type: idm, T: 1.0}, fraction: 0.3, seed: 1}",
+    ]
+    args = [a for s in sets for a in ("--set", s)]
+    a, b = tmp_path / "inprocess", tmp_path / "ros"
+    got = platoon_cli("run", str(SCENARIO), *args, "--backend", "inprocess", "--out", str(a), env=plugin_env)
+    assert got.returncode == 0, got.stderr
+    got = platoon_cli(
+        "run",
+        str(SCENARIO),
+        *args,
+        "--vehicles-per-process",
+        "4",
+        "--out",
+        str(b),
+        "--no-progress",
+        env=plugin_env,
+        timeout=300,
+    )
+    assert got.returncode == 0, got.stderr
+    ra, rb = bag.read_run(a), bag.read_run(b)
+    assert ra.complete and rb.complete and ra.position.shape == (81, 12)
+    assert {o["model"]["type"] for o in ra.scenario["vehicles"]["overrides"]} == {"idm"}
+    for name in ("position", "velocity", "acceleration"):
+        assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
+    plain = platoon_cli(
+        "run",
+        str(SCENARIO),
+        "--set",
+        "simulation.duration=8",
+        "--backend",
+        "inprocess",
+        "--out",
+        str(tmp_path / "p"),
+        env=plugin_env,
+    )
+    assert plain.returncode == 0, plain.stderr
+    assert not np.array_equal(bag.read_run(tmp_path / "p").acceleration, ra.acceleration)  # the impairments acted

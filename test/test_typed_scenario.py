@@ -17,9 +17,13 @@ from conftest import CONFIG, PAPER
 from platoon_ros import scenario as sc
 from platoon_ros.model.spec import Scenario
 
-PACKAGE = Path(__file__).resolve().parent.parent / "platoon_ros"
-# the modules that work on the raw or resolved mapping itself
-MAPPING_MODULES = {"scenario.py", "model/spec.py", "mixed.py"}
+REPO = Path(__file__).resolve().parent.parent
+PACKAGE = REPO / "platoon_ros"
+# the scripts beside the package that read typed scenarios too (the sweep bench, the API example)
+SCRIPTS = ("bench/sweep_bench.py", "bench/runtime_bench.py", "examples/experiment.py")
+# the modules that work on the raw or resolved mapping itself (world_keys: resolve's check of
+# the world section, on the raw mapping)
+MAPPING_MODULES = {"scenario.py", "model/spec.py", "mixed.py", "world_keys.py"}
 # names a scenario goes by in this code base
 SCENARIO_NAMES = {"scenario", "s", "sc", "scen", "resolved", "sim"}
 # top-level sections no other mapping of the code base has ("road" has: a stability report's)
@@ -32,7 +36,10 @@ SECTION_KEYS = {
     "dynamics",
     "disturbances",
     "safety",
+    "world",
 }
+# names of mappings that share a section's key but are no scenario (a stability report's "vehicles")
+NOT_SCENARIOS = {"report"}
 
 
 def _target(node: ast.expr) -> str | None:
@@ -61,7 +68,10 @@ def string_key_reads(source: str, filename: str = "<source>") -> list[tuple[int,
             key, target = node.args[0].value, node.func.value
         if not isinstance(key, str):
             continue
-        if key in SECTION_KEYS or _target(target) in SCENARIO_NAMES:
+        name = _target(target)
+        if name in NOT_SCENARIOS:
+            continue
+        if key in SECTION_KEYS or name in SCENARIO_NAMES:
             out.append((node.lineno, ast.unparse(node)))
     return out
 
@@ -74,17 +84,33 @@ def test_the_check_finds_string_key_reads():
         'ring = self.s["road"]["type"] == "ring"',
         'f = run.scenario.get("faults")',
         'out["network"]["leader"]["delay"] = 0.5',
+        'if s.get("world", {}).get("engine") == "sumo": pass',
+        'seed = base["network"]["seed"]',
+        'v = scenario["optimal_velocity"]',
     ):
         assert string_key_reads(code), code
     # field reads, and other mappings' keys, are not
-    for code in ("dt = s.simulation.dt", 'a = s.model["a"]', 'x = needs["leader"]', 'y = r["model"]'):
+    for code in (
+        "dt = s.simulation.dt",
+        'a = s.model["a"]',
+        'x = needs["leader"]',
+        'y = r["model"]',
+        'rows = report["vehicles"]',
+        "e = s.world.engine",
+    ):
         assert not string_key_reads(code), code
 
 
 def test_no_module_reads_the_scenario_by_string_keys():
     found = []
-    for f in sorted(PACKAGE.rglob("*.py")):
-        rel = f.relative_to(PACKAGE).as_posix()
+    files = sorted(PACKAGE.rglob("*.py"))
+    # the modules merged since the check was written are among them: SUMO, the linear analysis of
+    # mixed platoons, degradation, experiments, sweeps, the API, the vehicle adapter
+    for rel in ("sumo/world.py", "model/linear_mixed.py", "model/degradation.py", "sweep/work.py", "api.py"):
+        assert PACKAGE / rel in files, rel
+    files += [REPO / f for f in SCRIPTS]
+    for f in files:
+        rel = f.relative_to(PACKAGE).as_posix() if f.is_relative_to(PACKAGE) else f.relative_to(REPO).as_posix()
         if rel in MAPPING_MODULES:
             continue
         found += [f"{rel}:{line}: {text}" for line, text in string_key_reads(f.read_text(), str(f))]

@@ -28,6 +28,12 @@ def add_parser(sub) -> None:
         help="override a scenario key, e.g. --set model.a=1.6 (repeatable; value is YAML)",
     )
     p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulate S seconds: shorthand for --set simulation.duration=S (after every --set)",
+    )
+    p.add_argument(
         "--backend",
         choices=BACKENDS,
         default="ros",
@@ -45,6 +51,11 @@ def add_parser(sub) -> None:
         choices=("none", "zstd", "lz4"),
         default="none",
         help="MCAP chunk compression (default: %(default)s)",
+    )
+    p.add_argument(
+        "--sumo-gui",
+        action="store_true",
+        help="world.engine sumo: show the run in sumo-gui (through TraCI; needs a display)",
     )
     add_launcher_arguments(p)
     from platoon_ros.live import add_arguments as add_live_arguments
@@ -68,7 +79,20 @@ def add_launcher_arguments(p) -> None:
         type=int,
         default=None,
         metavar="ID",
-        help="ROS_DOMAIN_ID to use, 0..101 (default: a free one, locked for the run)",
+        help="ROS_DOMAIN_ID to use, 0..101 (default: an exported ROS_DOMAIN_ID, else a free one; "
+        "either is locked for the run, and refused if another run holds it)",
+    )
+    g.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NAME",
+        help="run the whole platoon, world included, under the ROS namespace /NAME "
+        "(its topics: /NAME/world/states, /NAME/vehicle_<i>/cmd ...; /clock stays global)",
+    )
+    g.add_argument(
+        "--no-clock",
+        action="store_true",
+        help="the world does not publish /clock: for every platoon but one that share a domain",
     )
     g.add_argument(
         "--time-mode",
@@ -115,9 +139,26 @@ def prepare_out(out: str, force: bool) -> Path:
 
 
 def main(args) -> int:
+    import math
+
     from platoon_ros.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    overrides = list(args.overrides)
+    if args.duration is not None:  # beyond this, the scenario's own checks (the step limit) name the key
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            from platoon_ros.cli import UsageError
+
+            raise UsageError(f"--duration {args.duration!r}: must be a number of seconds > 0 (simulation.duration)")
+        overrides.append(f"simulation.duration={args.duration!r}")
+    if getattr(args, "sumo_gui", False):
+        from platoon_ros.sumo.binaries import check_display
+
+        check_display()  # one line where there is no display, before anything runs
+        overrides.append("world.gui=true")
+    scenario = load_scenario(args.scenario, overrides)
+    from platoon_ros.sumo.binaries import preflight
+
+    preflight(scenario)  # world.engine sumo: its programs are there, before --out is touched
     compression = None if args.compression == "none" else args.compression
     if args.backend == "ros":
         from platoon_ros.ros import launcher
@@ -130,6 +171,8 @@ def main(args) -> int:
             start_hold=args.hold_start,
             supervise=args.supervise,
             observers=args.wait_observers,
+            namespace=args.namespace,
+            clock=not args.no_clock,
         )
         # LaunchError is an InputError: one line, exit status 2
         launcher.validate(**options, count=scenario.vehicles.count)  # before --out is touched

@@ -50,22 +50,14 @@ def add_parser(sub) -> None:
 
 
 def main(args) -> int:
+    from platoon_ros import stability_report
     from platoon_ros.scenario import load_scenario
-    from platoon_ros.stability_report import analyse
 
     s = load_scenario(args.scenario, args.overrides)
-    from platoon_ros.model.stability import MODELS
-
-    if s.vehicles.overrides:
-        from platoon_ros.cli import UsageError
-
-        raise UsageError(
-            "vehicles.overrides: the linear analysis of a mixed platoon is not there yet "
-            "(every vehicle must run the scenario's model)"
-        )
-    if s.model.type not in MODELS:
+    if stability_report.numerical_only(s):
         return _any_law(s, args)
-    report = analyse(s, critical_delays=args.critical_delay)
+    # the paper's closed forms, plus the same answers by the numerical linearisation every law gets
+    report = stability_report.report(s, critical_delays=args.critical_delay)
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
@@ -84,13 +76,11 @@ def main(args) -> int:
 
 
 def _any_law(s: Scenario, args) -> int:
-    """A law beyond the paper's: the numerical linearisation (``model.linear``) of its controller."""
+    """Any law, a mixed platoon or an actuator lag: the numerical linearisation (``model.linear``)."""
     from platoon_ros.cli import UsageError
-    from platoon_ros.errors import InputError
-    from platoon_ros.model import controllers, linear
-    from platoon_ros.model.platoon import Platoon
-    from platoon_ros.stability_report import link_delays
+    from platoon_ros.stability_report import law_report
 
+    what = "a mixed platoon" if s.vehicles.overrides else s.model.type
     for flag, given in (
         ("--critical-delay", args.critical_delay),
         ("--safe-delay", args.safe_delay),
@@ -98,43 +88,44 @@ def _any_law(s: Scenario, args) -> int:
         ("--measure", args.measure),
     ):
         if given:
-            raise UsageError(f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm), not {s.model.type}")
-    p = Platoon.from_scenario(s)
-    law = controllers.get(p.model)
-    leader_v = None if p.ring or s.leader.v0 is None else float(s.leader.v0)
-    try:
-        r = linear.analyse(
-            law,
-            dict(p.params or {}),
-            p.V,
-            p.count,
-            p.ring_length,
-            p.dt,
-            link_delays(s),
-            leader_velocity=leader_v,
-            vehicle_length=p.vehicle_length,
-        )
-    except (InputError, linear.EquilibriumError) as err:
-        raise UsageError(f"stability of {law.name}: {err}") from None
-    report = {
-        "scenario": s.name,
-        "method": "numerical linearisation of the controller (model.linear)",
-        **r.as_dict(),
-    }
+            raise UsageError(
+                f"{flag}: only for the paper's laws (ovm, povm, tovm, fovm) without a lag or overrides, not {what}"
+            )
+    report = law_report(s)
     if args.json:
         print(dumps(report, indent=2))
         return 0
-    c, d = report["continuous"], report["discrete"]
-    print(
-        f"{s.name}: {law.name} {report['params']}, N = {p.count}, "
-        f"{'ring' if p.ring else 'open road'}; equilibrium v = {report['equilibrium']['velocity']:.4g} m/s"
-    )
-    print(f"  continuous time: max Re(lambda) = {c['max_real']:+.4g} 1/s ({c['verdict']})")
-    if d is not None:
-        print(f"  one-step map (dt = {p.dt:g} s): spectral radius {d['spectral_radius']:.6f} ({d['verdict']})")
-    for kind, st in (report["string"] or {}).items():
-        print(f"  string stability ({kind}): {st}")
+    print(format_any(report))
     return 0
+
+
+def format_any(report: dict) -> str:
+    """The text form of ``_any_law``'s report."""
+    r, per_vehicle = report, report["vehicles"]  # the report's rows, one a vehicle
+    laws = sorted({v["law"] for v in per_vehicle if v["law"]})
+    d = r["delay"]
+    lines = [
+        f"stability {r['scenario']}: {', '.join(laws)}{' (mixed)' if r['mixed'] else ''}, N = {r['count']}, "
+        f"{'ring' if r['ring'] else 'open road'}, dt = {r['dt']:g} s; "
+        f"equilibrium v = {r['equilibrium']['velocity']:.4g} m/s",
+        f"  delays: leader {d['leader']:g} s ({d['leader_steps']} steps), predecessor {d['predecessor']:g} s "
+        f"({d['predecessor_steps']} steps); lags {sorted({v['lag_tau'] for v in per_vehicle})} s",
+    ]
+    if r["ignored_impairments"]:
+        lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
+    c, q = r["continuous"], r["discrete"]
+    lines.append(f"  continuous time: max Re(lambda) = {c['max_real']:+.6f} 1/s -> {c['verdict']} ({c['method']})")
+    lines.append(
+        f"  one-step map: spectral radius {q['spectral_radius']:.8f} per step (growth {q['growth']:+.6f} 1/s) "
+        f"-> {q['verdict']} ({q['state_dimension']} states)"
+    )
+    for kind, st in (r["string"] or {}).items():
+        lines.append(
+            f"  string stability ({kind}): head-to-tail max {st['head_to_tail']['max']:.4f}, predecessor->follower "
+            f"max {st['predecessor']['max']:.4f} (vehicle {st['predecessor']['follower']}), leader->follower max "
+            f"{st['leader']['max']:.4f} -> {'string stable' if st['string_stable'] else 'string unstable'}"
+        )
+    return "\n".join(lines)
 
 
 def measure_bag(path: str, report: dict) -> dict:

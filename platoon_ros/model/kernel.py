@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import world
+from platoon_ros.model.degradation import Degradation
 from platoon_ros.model.faults import FaultPlan, timeout_acceleration
 from platoon_ros.model.platoon import Platoon, channel_plan, disturbance_plan, initial_state
 from platoon_ros.model.spec import Scenario
@@ -64,6 +65,17 @@ class Dynamics:
         return bool(np.all(self.tau == 0) and np.all(np.isinf(self.accel_max)) and np.all(np.isinf(self.decel_max)))
 
 
+class InternalWorld:
+    """The world engine that advances the state: today's integrator (``model.world.advance``).
+    Another engine (``platoon_ros.sumo.world.SumoWorld``) has the same ``advance``."""
+
+    def advance(self, kernel: StepKernel, j: int, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x_{j+1}, v_{j+1}) from the state at step j and the applied accelerations ``acc``."""
+        return world.advance(
+            kernel.p, kernel.disturbances, j, kernel.position[j], kernel.velocity[j], acc, kernel.leader_profile
+        )
+
+
 class StepKernel:
     """The state histories of ``runs`` runs of one scenario and the order of their steps.
 
@@ -73,7 +85,12 @@ class StepKernel:
     """
 
     def __init__(
-        self, scenario: Scenario, runs: int = 1, dynamics: Dynamics | None = None, keep_commands: bool = False
+        self,
+        scenario: Scenario,
+        runs: int = 1,
+        dynamics: Dynamics | None = None,
+        keep_commands: bool = False,
+        world_engine: Any = None,
     ):
         p = self.p = Platoon.from_scenario(scenario)
         self.runs, self.n, self.steps = runs, p.count, p.steps
@@ -82,6 +99,7 @@ class StepKernel:
         self.channel = self.faults.channel  # what receivers hold once they rejected invalid copies
         self.ideal = self.plan.ideal and not self.faults.changes_channel
         self.disturbances = disturbance_plan(scenario)
+        self.degradation = Degradation(scenario, self.faults)
         self.leader_profile = world.leader_profile(p)
         shape = (p.steps + 1, runs, p.count)
         self.position = np.empty(shape)
@@ -90,6 +108,7 @@ class StepKernel:
         self.position[0], self.velocity[0] = initial_state(scenario)
         self._sender = np.arange(p.count)
         self.dynamics = dynamics or Dynamics.from_scenario(scenario)
+        self.world_engine = world_engine if world_engine is not None else InternalWorld()  # advances the state
         self.command = self.acceleration if self.dynamics.trivial and not keep_commands else np.empty(shape)
         tau = self.dynamics.tau
         with np.errstate(divide="ignore", over="ignore"):
@@ -164,9 +183,7 @@ class StepKernel:
             self._actuate(j, u, acc)
         world.apply_overrides(self.disturbances, j, acc)
         if j < self.steps:
-            self.position[j + 1], self.velocity[j + 1] = world.advance(
-                self.p, self.disturbances, j, self.position[j], self.velocity[j], acc, self.leader_profile
-            )
+            self.position[j + 1], self.velocity[j + 1] = self.world_engine.advance(self, j, acc)
 
     def _actuate(self, j: int, u: np.ndarray, out: np.ndarray) -> None:
         d = self.dynamics
@@ -176,9 +193,9 @@ class StepKernel:
         out[...] = np.where(d.tau > 0, lagged, clipped)
         out[..., ~self._actuated] = u[..., ~self._actuated]
 
-    def degraded(self, j: int) -> bool:
-        """Whether leader-law followers run their fallback at slot j (the leader's broadcast is stale)."""
-        return bool(self.faults.degraded[j])
+    def degraded(self, j: int) -> np.ndarray | None:
+        """(N,) bool: the followers that run their fallback at slot j (a trigger link is stale), or None."""
+        return self.degradation.at(j)
 
 
 def run_batch(kernel: StepKernel, source: Any) -> None:

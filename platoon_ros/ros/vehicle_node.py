@@ -13,9 +13,11 @@ and reported once per sender as ``foreign_broadcast``; bytes that do not decode,
 vehicle id or a slot the run cannot be at yet are refused and change nothing
 (docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
 per sender (NaN/inf, future, out of order, stale, impossible speed or jump are rejected,
-logged and reported on ``/vehicles/events``). A P-OVM/T-OVM follower whose leader message is
-stale runs OVM on its predecessor (``LeaderWatch``), subscribing to it then if it did not
-already; the command's ``mode`` names the law that produced it.
+logged and reported on ``/vehicles/events``). A follower whose controller declares a fallback
+runs it while a message of its ``fallback_when`` links is stale (``model.degradation.FallbackWatch``:
+P-OVM/T-OVM to OVM on the leader, the CACCs to ACC on the predecessor or leader), subscribing
+then to what the fallback reads if it did not already; the command's ``mode`` names the law
+that produced it.
 
 Run by hand, ROS-style::
 
@@ -24,6 +26,8 @@ Run by hand, ROS-style::
     vehicle_node --vehicle-ids 1,2,3 --ros-args -p scenario_file:=...   # three nodes, one process
 
 With ``scenario_file`` empty, the node takes the resolved scenario from ``/world/scenario``.
+With ``-p ego_source:=odometry`` its ego state comes from ``nav_msgs/Odometry`` and its command goes out
+as ``geometry_msgs`` AccelStamped or Twist (``vehicle_adapter``; docs/guide/running-nodes.md).
 """
 
 from __future__ import annotations
@@ -44,10 +48,11 @@ from typing import Any
 from platoon_ros import cdr
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model import vehicle as vehicle_model
-from platoon_ros.model.faults import LEADER_LAWS, REACTION, LeaderWatch, Receiver, slot_limit
+from platoon_ros.model.degradation import FallbackWatch, triggers
+from platoon_ros.model.faults import LEADER_LAWS, REACTION, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
-from platoon_ros.ros import qos, wire
+from platoon_ros.ros import qos, vehicle_adapter, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
     INFO,
@@ -58,7 +63,7 @@ from platoon_ros.ros.interface import (  # noqa: F401
     node_name,
     position_topic,
 )
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling
+from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, sim_time
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
@@ -68,7 +73,7 @@ LINGER_S = 10.0
 class VehicleController(intake.GuardedInputs):
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
-    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: Scenario):
+    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: Scenario, adapter=None):
         from platoon_msgs.msg import AccelerationCommand, VehicleState, WorldEvent
 
         road = scenario.road.type
@@ -86,7 +91,15 @@ class VehicleController(intake.GuardedInputs):
         self.done = False
         self.cmd_pub: Any = None  # an rclpy publisher, from create_command_publisher
         self._state_type = VehicleState
-        self.ego_sub = node.create_subscription(VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True)
+        # ego_source odometry (vehicle_adapter): the ego state from nav_msgs/Odometry, the command as
+        # geometry_msgs; None: both from and to the world
+        self.adapter = None if adapter is None else vehicle_adapter.OdometryAdapter(node, adapter, vehicle_id, p.dt)
+        if self.adapter is None:
+            self.ego_sub = node.create_subscription(
+                VehicleState, ego_topic(vehicle_id), _noop, intake.INPUT_EGO, raw=True
+            )
+        else:
+            self.ego_sub = self.adapter.subscription
         # Who may publish the inputs: the world's gid per topic (0: the ego state, k: sender k),
         # bound before the command publisher is offered (bind_world); refused copies by reason.
         self.world_prefix: bytes | None = None
@@ -97,18 +110,23 @@ class VehicleController(intake.GuardedInputs):
         self.reported: Counter = Counter()  # kind -> events this vehicle sent
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
-        # leader-law follower's LeaderWatch, which switches it to OVM on its predecessor while
-        # the leader's messages are stale. The predecessor is subscribed to only then.
+        # FallbackWatch, which switches a follower to its controller's fallback while a trigger
+        # link's messages are stale. What only the fallback reads is subscribed to only then.
         from platoon_ros.model.faults import FaultPlan
 
         limits = FaultPlan.limits_of(scenario)
         self.receivers = {k: Receiver(limits[k]) for k in range(1, p.count + 1)}
         n = p.count
-        self.leader_watch = None
-        self.own_law = vehicle_model.law_of(p, vehicle_id)[0].name  # its own (vehicles.overrides)
-        if self.own_law in LEADER_LAWS and vehicle_id < n:
-            self.leader_watch = LeaderWatch(self.own_law, True, limits[n].max_age)
-        self.predecessor = vehicle_id + 1 if vehicle_id < n else None
+        own, own_k = vehicle_model.law_of(p, vehicle_id)  # its own (vehicles.overrides)
+        self.own_law = own.name
+        self.own_memory = bool(own.memory)
+        self.watch: FallbackWatch | None = None
+        self.fallback_inputs: tuple[int, ...] = ()
+        senders = triggers(own, p.ring, vehicle_id, n)
+        if senders:
+            fallback = own.fallback(own_k)[0]
+            self.watch = FallbackWatch(own, fallback.name, {k: limits[k] for k in senders})
+            self.fallback_inputs = vehicle_model.senders_of(fallback, road, vehicle_id, n)
         self.changed = False  # a subscription was added: the process loop rebuilds its wait set
         self.event_pub = node.create_publisher(WorldEvent, VEHICLE_EVENTS_TOPIC, qos.STEP)
         self.log = node.get_logger()
@@ -136,16 +154,28 @@ class VehicleController(intake.GuardedInputs):
     def create_command_publisher(self) -> None:
         """Only once every input is matched: the world's matched cmd subscription then tells
         it that this vehicle can hear step 0."""
+        if self.adapter is not None:
+            self.cmd_pub = self.adapter.create_publisher()
+            return
         self.cmd_pub = self.node.create_publisher(self._cmd_type, cmd_topic(self.vehicle_id), qos.STEP)
         self._publish_raw = self.cmd_pub.handle.publish_raw  # rclpy's publish() minus its type checks
+
+    def bind(self) -> bool:
+        return super().bind() if self.adapter is None else self.adapter.bind(self)
+
+    def topic_of(self, k: int) -> str:
+        return self.adapter.topic if k == 0 and self.adapter is not None else super().topic_of(k)
 
     def on_ego(self, data) -> None:
         """The world's ego state: used if it decodes, is this vehicle's, finite, not older than the
         held one and within the run; else refused (it changes nothing)."""
-        got = wire.read_vehicle_state(data)
-        if got is None:
-            return self.refuse(0, "malformed", intake.describe(data))
-        _stamp, vid, x, v, a, step, _last = got
+        if self.adapter is None:
+            got, describe = wire.read_vehicle_state(data), intake.describe
+        else:  # an Odometry: its own acceleration is the last command
+            got, describe = self.adapter.read(data, self.last_command), self.adapter.describe
+        if got is None or isinstance(got, str):
+            return self.refuse(0, got or "malformed", describe(data))
+        _stamp, vid, x, v, a, _u, step, _last = got
         reason = (
             "wrong_vehicle"
             if vid != self.vehicle_id
@@ -158,7 +188,7 @@ class VehicleController(intake.GuardedInputs):
             else None
         )
         if reason is not None:
-            return self.refuse(0, reason, intake.describe(data))
+            return self.refuse(0, reason, describe(data))
         if self.ego is None:
             self.changed = True  # its inputs join the wait set now (run_controllers)
         self.ego = (step, x, v, a)
@@ -171,7 +201,7 @@ class VehicleController(intake.GuardedInputs):
         got = wire.read_vehicle_state(data)
         if got is None:
             return self.refuse(k, "malformed", intake.describe(data))
-        stamp_ns, vid, x, v, a, slot, last = got
+        stamp_ns, vid, x, v, a, u, slot, last = got
         if vid != k:
             return self.refuse(k, "wrong_vehicle", intake.describe(data))
         ego = self.ego
@@ -179,7 +209,7 @@ class VehicleController(intake.GuardedInputs):
             return self.refuse(k, "ahead", intake.describe(data))
         now = slot * self.p.dt
         stamp = stamp_ns / 1e9
-        reason = self.receivers[k].offer(now, stamp, x, v, a)
+        reason = self.receivers[k].offer(now, stamp, x, v, a, u)
         if reason is not None:
             self.rejected_report(
                 k,
@@ -203,42 +233,20 @@ class VehicleController(intake.GuardedInputs):
             if complete.get(k, -1) < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
         law = self.own_law
-        watch = self.leader_watch
+        watch = self.watch
         if watch is not None:
-            leader = self.receivers[self.p.count].held
-            change = watch.update(step * self.p.dt, None if leader is None else leader.stamp)
-            if change is not None:
-                age = math.inf if leader is None else step * self.p.dt - leader.stamp
-                detail = (
-                    f"vehicle {self.vehicle_id}: leader message {age:.3g} s old, falls back from "
-                    f"{self.own_law} to {watch.law}"
-                    if change == "degraded"
-                    else f"vehicle {self.vehicle_id}: fresh leader message, back to {self.own_law}"
-                )
-                self.log.warning(detail)
-                self.report(step, REACTION, change, age, detail)
+            if self._watch(step, watch) is not None:
+                return  # a fallback input subscribed just now: slot `step` of it comes from the history
             law = watch.law
-            k = self.predecessor
-            if law != self.own_law:
-                if k not in self.input_subs:
-                    self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
-                    self.changed = True  # bound to the world's gid at its first copy (_late_bind)
-                    self.report(
-                        step,
-                        INFO,
-                        "subscribed",
-                        float(k),
-                        f"vehicle {self.vehicle_id} subscribes to "
-                        f"{position_topic(k)} for {watch.law} (its leader's messages are stale)",
-                    )
-                if complete.get(k, -1) < step:
-                    return
         seen = {}
         for k in self.input_subs:
             held = self.receivers[k].held
             if held is None:
                 return
             seen[k] = held
+        if law != self.own_law and self.own_memory:  # its own law's state runs on, as in the engine
+            own = {"acceleration": own_acc, "last_command": self.last_command, "memory": self.memory}
+            vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, **own)
         acc = vehicle_model.command(
             self.p,
             self.vehicle_id,
@@ -254,18 +262,57 @@ class VehicleController(intake.GuardedInputs):
         self.last_command = acc
         if not self._cmd_matched:
             self._wait_world(stop)
-        self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
+        if self.adapter is None:
+            self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, law.encode()))
+        else:
+            self.adapter.publish(step, acc, v)
         self.next_step = step + 1
         self.done = step >= self.last_step
         if self.done:
             self.tick(final=True)  # every refusal is reported before 'finished'
             self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
 
+    def _watch(self, step: int, watch: FallbackWatch) -> int | None:
+        """Update the degradation at ``step`` (reported on a change); the first fallback input whose
+        slot ``step`` has not arrived yet (subscribing to it if needed), or None."""
+        dt, vid = self.p.dt, self.vehicle_id
+        stamps = {k: None if self.receivers[k].held is None else self.receivers[k].held.stamp for k in watch.limits}
+        change = watch.update(step * dt, stamps)
+        if change is not None:
+            k, age = watch.stalest
+            leader_law = self.own_law in LEADER_LAWS
+            if change == "degraded":
+                what = "leader message" if leader_law else f"vehicle {k}'s message"
+                detail = f"vehicle {vid}: {what} {age:.3g} s old, falls back from {self.own_law} to {watch.law}"
+            else:
+                what = "fresh leader message" if leader_law else "fresh messages"
+                detail = f"vehicle {vid}: {what}, back to {self.own_law}"
+            self.log.warning(detail)
+            self.report(step, REACTION, change, age, detail)
+        if not watch.degraded:
+            return None
+        for k in self.fallback_inputs:
+            if k not in self.input_subs:
+                self.input_subs[k] = self._subscribe(k)  # lazily: it gets slot `step` from the history
+                self.changed = True  # bound to the world's gid at its first copy (_late_bind)
+                self.report(
+                    step,
+                    INFO,
+                    "subscribed",
+                    float(k),
+                    f"vehicle {vid} subscribes to {position_topic(k)} for {watch.law} (its inputs are stale)",
+                )
+            if self.complete.get(k, -1) < step:
+                return k
+        return None
+
     def _wait_world(self, stop: StopFlag) -> None:
         # Once, before the first command: a volatile sample written before the world's
         # subscription matched would never reach it.
+        # (a real vehicle's command topic has no world, and maybe no one, on /vehicles/events)
+        events = self.adapter is None
         while (
-            self.cmd_pub.get_subscription_count() == 0 or self.event_pub.get_subscription_count() == 0
+            self.cmd_pub.get_subscription_count() == 0 or (events and self.event_pub.get_subscription_count() == 0)
         ) and not stop.stopped:
             time.sleep(0.002)
         self._cmd_matched = True
@@ -275,24 +322,30 @@ def _noop(_msg) -> None:
     """Messages are taken by the wait loop, not by callbacks."""
 
 
-def declare_parameters(node, vehicle_id: int | None):
-    from rcl_interfaces.msg import ParameterDescriptor
+def declare_parameters(node, vehicle_id: int):
+    from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+
+    from platoon_ros.scenario import MAX_VEHICLES
 
     node.declare_parameter(
         "vehicle_id",
-        0 if vehicle_id is None else vehicle_id,
+        vehicle_id,
         ParameterDescriptor(
-            description="this vehicle's id, 1..N counted from the back; N is the platoon leader", read_only=True
+            description="this vehicle's id, 1..N counted from the back; N is the platoon leader. It decides "
+            "the vehicle, whatever the node is called",
+            read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=MAX_VEHICLES, step=1)],
         ),
     )
     node.declare_parameter(
         "scenario_file",
         "",
         ParameterDescriptor(
-            description="scenario YAML (the launcher passes the resolved one); empty: take it from /world/scenario",
+            description="scenario YAML (the launcher passes the resolved one); empty: take it from world/scenario",
             read_only=True,
         ),
     )
+    vehicle_adapter.declare(node)
     return int(node.get_parameter("vehicle_id").value), str(node.get_parameter("scenario_file").value)
 
 
@@ -342,6 +395,33 @@ def _vehicle_id_from_params_file(path: str):
     return ids.pop() if len(ids) == 1 else None
 
 
+def _one_name_for_all(ids: list[int], ros_args: list[str]) -> None:
+    """Several vehicles in one process and a process-wide ``-r __node:=NAME``: refused before any
+    node exists (every node would be NAME; the world tells vehicles apart by their nodes)."""
+    for n, arg in enumerate(ros_args[:-1]):
+        m = re.fullmatch(r"__(?:node|name):=(.*)", ros_args[n + 1]) if arg in ("-r", "--remap") else None
+        if m and len(ids) > 1:
+            raise UsageError(
+                f"--vehicle-ids {','.join(map(str, ids))} with -r {ros_args[n + 1]}: every node of the process "
+                f"would be named {m.group(1)}; rename each node on its own (-r vehicle_{ids[0]}:__node:=NAME) "
+                f"or run one vehicle per process"
+            )
+
+
+def _distinct_names(nodes, ids: list[int]) -> None:
+    """The world tells vehicles apart by their nodes: one process's nodes need distinct names
+    (a process-wide ``-r __node:=NAME`` gives them all one; ``-r vehicle_4:__node:=car4`` does not)."""
+    names: dict[str, int] = {}
+    for node, vid in zip(nodes, ids):
+        name = node.get_fully_qualified_name()
+        if name in names:
+            raise UsageError(
+                f"vehicles {names[name]} and {vid} would both be node {name}: rename each node on its own "
+                f"(-r vehicle_{vid}:__node:=NAME) or run one vehicle per process"
+            )
+        names[name] = vid
+
+
 class UsageError(InputError):
     """A bad flag or parameter of the vehicle process: one line, exit status 2."""
 
@@ -363,6 +443,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopFlag().install()
     try:
         ids = _vehicle_ids(opts, ros_args)
+        _one_name_for_all(ids, ros_args)
     except UsageError as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -371,14 +452,14 @@ def main(argv: list[str] | None = None) -> int:
     nodes = []
     try:
         controllers = []
+        adapters = []
         scenario: Scenario | None = None
         for vid in ids:
-            node = Node(
-                f"vehicle_{vid}",
-                parameter_overrides=[Parameter("use_sim_time", value=True), Parameter("vehicle_id", value=vid)],
-            )
+            # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
+            node = Node(node_name(vid), parameter_overrides=[Parameter("vehicle_id", value=vid)])
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
+            adapters.append(vehicle_adapter.config_of(node, vid))
             if scenario is None:
                 if scenario_file:
                     scenario = load_scenario(scenario_file)
@@ -387,10 +468,14 @@ def main(argv: list[str] | None = None) -> int:
             n = scenario.vehicles.count
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
+            refused = sim_time(node, scenario.simulation.time_mode)
+            if refused:
+                raise UsageError(refused)
         assert scenario is not None  # ids is never empty (_vehicle_ids)
+        _distinct_names(nodes, ids)
         p = Platoon.from_scenario(scenario)
-        for node, vid in zip(nodes, ids):
-            controllers.append(VehicleController(node, p, vid, scenario))
+        for node, vid, adapter in zip(nodes, ids, adapters):
+            controllers.append(VehicleController(node, p, vid, scenario, adapter))
         services = ServiceThread(nodes[0].context, nodes).start()
         try:
             return run_controllers(nodes, controllers, stop)

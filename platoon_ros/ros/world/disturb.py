@@ -15,7 +15,7 @@ import yaml
 
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.ros import intake
-from platoon_ros.ros.interface import DISTURB_TOPIC, INFO
+from platoon_ros.ros.interface import INFO
 from platoon_ros.ros.world.state import WorldState
 
 MAX_QUEUED_DISTURBANCES = 64
@@ -24,7 +24,7 @@ MAX_QUEUED_DISTURBANCES = 64
 class RuntimeDisturbances(WorldState):
     def _take_disturbances(self, j: int) -> None:
         """Queue ``/world/disturb`` requests (parsed and applied at the next step's start)."""
-        for data, gid in self._within_budget(self.sub_disturb, "disturb", DISTURB_TOPIC, j):
+        for data, gid in self._within_budget(self.sub_disturb, "disturb", self.disturb_topic, j):
             if len(self.queued_disturbances) >= MAX_QUEUED_DISTURBANCES:
                 self._refused(
                     j,
@@ -32,7 +32,7 @@ class RuntimeDisturbances(WorldState):
                     "disturbance_rejected",
                     0,
                     math.nan,
-                    DISTURB_TOPIC,
+                    self.disturb_topic,
                     gid,
                     f"more than {MAX_QUEUED_DISTURBANCES} requests wait for the next step",
                 )
@@ -48,11 +48,18 @@ class RuntimeDisturbances(WorldState):
             try:
                 ev = intake.disturbance(intake.string(data, what="request"), self.s, j)
             except intake.InputError as err:
-                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, str(err))
+                self._refused(j, INFO, "disturbance_rejected", 0, math.nan, self.disturb_topic, gid, str(err))
                 continue
             except Exception as err:  # noqa: BLE001 - defensive: a request is refused, never fatal
                 self._refused(
-                    j, INFO, "disturbance_rejected", 0, math.nan, DISTURB_TOPIC, gid, f"refused ({type(err).__name__})"
+                    j,
+                    INFO,
+                    "disturbance_rejected",
+                    0,
+                    math.nan,
+                    self.disturb_topic,
+                    gid,
+                    f"refused ({type(err).__name__})",
                 )
                 continue
             add = DisturbancePlan([ev], self.n, self.steps, self.p.dt)
@@ -67,5 +74,5 @@ class RuntimeDisturbances(WorldState):
                 "disturbance_accepted",
                 ev.vehicle,
                 math.nan,
-                f"{DISTURB_TOPIC}: {intake.cut(yaml.safe_dump(ev.to_dict(), default_flow_style=True), 200)}",
+                f"{self.disturb_topic}: {intake.cut(yaml.safe_dump(ev.to_dict(), default_flow_style=True), 200)}",
             )

@@ -1,4 +1,4 @@
-"""``world_node``'s program: its parameters and ``main``, which builds a :class:`WorldNode` for the
+"""``world_node``'s program: ``main`` (parameters: ``parameters``), which builds a :class:`WorldNode` for the
 scenario, runs it and writes the run summary (``summary_file``) however the run ends.
 
 Exit statuses are ``outcome``'s: 0 ok, 1 failed, 2 bad input, 3 finished with faults, 130 interrupted.
@@ -12,7 +12,8 @@ from pathlib import Path
 from platoon_ros import bag as bagio
 from platoon_ros import jsonout
 from platoon_ros.ros.interface import FAULT
-from platoon_ros.ros.runtime import ServiceThread, StopFlag, init_rclpy, set_scheduling
+from platoon_ros.ros.runtime import ServiceThread, StopFlag, init_rclpy, set_scheduling, sim_time
+from platoon_ros.ros.world import sumo_world
 from platoon_ros.ros.world.node import WorldNode
 from platoon_ros.ros.world.outcome import (
     EXIT_FAILED,
@@ -23,60 +24,13 @@ from platoon_ros.ros.world.outcome import (
     Interrupted,
     RunFailed,
 )
-
-PARAMETERS = {
-    # name: (default, description, read_only)
-    "scenario_file": ("", "scenario YAML to run (the launcher passes the resolved one)", True),
-    "bag_dir": ("", "record the run to this rosbag2 directory (must not exist or be empty); empty: no bag", True),
-    "compression": ("none", "MCAP chunk compression: none, zstd or lz4", True),
-    "time_mode": ("", "lockstep or realtime; empty: the scenario's simulation.time_mode", True),
-    "step_timeout": (5.0, "lockstep: seconds to wait for every command of one step before failing", False),
-    "graph_timeout": (60.0, "seconds to wait for every vehicle's subscriptions to match before step 0", True),
-    "start_hold": (0.0, "seconds to hold between a complete graph and step 0 (for introspection)", True),
-    "observers": (
-        0,
-        "step 0 also waits (up to graph_timeout) until /world/states and /world/scenario each "
-        "have this many readers that are not vehicles (a live view, a recorder, a live analysis)",
-        True,
-    ),
-    "progress": (True, "print progress (simulated time, steps/s, real-time factor) on stderr", False),
-    "summary_file": ("", "write the run summary as JSON here at the end", True),
-    "supervised": (
-        False,
-        "the launcher restarts dead vehicle processes (--supervise): in lockstep, wait "
-        "(up to graph_timeout) for a dead process's restart before the next step",
-        True,
-    ),
-    "pids_file": (
-        "",
-        "JSON {vehicle id: pid} (the launcher writes it): kill_vehicle faults kill these "
-        "processes and a dead one is noticed at once; re-read when a vehicle is dead",
-        True,
-    ),
-    "stop_reason_file": (
-        "",
-        "the launcher writes here, before its SIGINT, why it stops the run (a vehicle "
-        "process failed): the run then ends 'failed' with that reason, not 'interrupted'",
-        True,
-    ),
-}
-
-
-def declare_parameters(node) -> dict:
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    out = {}
-    for name, (default, description, read_only) in PARAMETERS.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=read_only))
-        out[name] = node.get_parameter(name).value
-    return out
+from platoon_ros.ros.world.parameters import PARAMETERS, RANGES, declare_parameters, follow_parameters  # noqa: F401
 
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
 
     from platoon_ros.errors import InputError, PlatoonError
     from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
@@ -92,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     prm: dict = {}
     status, reason, code = "ok", "", EXIT_OK
     try:
-        node = Node("world", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        node = Node("world")
         prm = declare_parameters(node)
         summary_file = prm["summary_file"]
         if not prm["scenario_file"]:
@@ -101,10 +55,14 @@ def main(argv: list[str] | None = None) -> int:
         time_mode = prm["time_mode"] or scenario.simulation.time_mode
         if time_mode not in TIME_MODES:
             raise ScenarioError(f"parameter time_mode = {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
+        refused = sim_time(node, time_mode)
+        if refused:
+            raise ScenarioError(refused)
         if not prm["step_timeout"] > 0:
             raise ScenarioError(f"parameter step_timeout = {prm['step_timeout']!r}: must be > 0")
         compression = None if prm["compression"] in ("", "none") else prm["compression"]
-        world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop)
+        world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop, bool(prm["publish_clock"]))
+        follow_parameters(node, world)
         world.pids_file = prm["pids_file"]
         world.supervised = bool(prm["supervised"])
         world.graph_timeout = float(prm["graph_timeout"])
@@ -173,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             tmp.replace(summary_file)
         elif summary["reason"]:
             print(f"world_node: {summary['status']}: {summary['reason']}", file=sys.stderr)
+        if world is not None:
+            sumo_world.close(world.sumo)
         if services is not None:
             services.stop()
         if node is not None:

@@ -40,15 +40,20 @@ from platoon_ros.model.spec import Scenario
 from platoon_ros.model.vehicle import inputs_of
 from platoon_ros.ros import qos, wire
 from platoon_ros.ros.interface import (
+    CLOCK_TOPIC,
     DISTURBANCE,
+    EVENTS_TOPIC,
     FAULT,
     MORE_FRAME,
+    SCENARIO_TOPIC,
+    STATES_TOPIC,
     VEHICLE_EVENTS_TOPIC,
     cmd_topic,
     ego_topic,
     position_topic,
 )
 from platoon_ros.ros.runtime import StopFlag, Waiter
+from platoon_ros.ros.world import sumo_world
 from platoon_ros.ros.world.collect import Collection
 from platoon_ros.ros.world.disturb import RuntimeDisturbances
 from platoon_ros.ros.world.graph import GraphWaits
@@ -64,7 +69,9 @@ from platoon_ros.ros.world.reporting import Reporting
 class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collection, Reporting):
     """The world of one run: the step kernel's driver on the ROS graph."""
 
-    def __init__(self, node, scenario: Scenario, time_mode: str, step_timeout: float, stop: StopFlag):
+    def __init__(
+        self, node, scenario: Scenario, time_mode: str, step_timeout: float, stop: StopFlag, clock: bool = True
+    ):
         from platoon_msgs.msg import AccelerationCommand, PlatoonState, VehicleState, WorldEvent
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
@@ -76,7 +83,8 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         self.step_timeout = step_timeout
         # The step kernel owns the order of a step and the state; this node is its driver on the
         # network: it publishes what the kernel's channel delivers and collects the commands.
-        kernel = self.kernel = StepKernel(scenario, runs=1)
+        self.sumo = sumo_world.start(node, scenario)  # world.engine sumo: SUMO advances the state
+        kernel = self.kernel = StepKernel(scenario, runs=1, world_engine=self.sumo.world if self.sumo else None)
         p = self.p = kernel.p
         n = self.n = p.count
         self.steps = p.steps
@@ -105,10 +113,16 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
                 self.listeners[k] += 1
 
         noop = lambda _m: None  # noqa: E731 - taken by the wait loop
-        self.pub_clock = node.create_publisher(Clock, "/clock", qos.STEP)
-        self.pub_states = node.create_publisher(PlatoonState, bagio.STATES_TOPIC, qos.STEP)
-        self.pub_scenario = node.create_publisher(String, bagio.SCENARIO_TOPIC, qos.LATCHED)
-        self.pub_events = node.create_publisher(WorldEvent, bagio.EVENTS_TOPIC, qos.STEP)
+        # relative names, resolved in the node's namespace; /clock is global (or not published)
+        self.clock = clock
+        self.pub_clock = node.create_publisher(Clock, CLOCK_TOPIC, qos.STEP) if clock else None
+        self.pub_states = node.create_publisher(PlatoonState, STATES_TOPIC, qos.STEP)
+        self.pub_scenario = node.create_publisher(String, SCENARIO_TOPIC, qos.LATCHED)
+        self.pub_events = node.create_publisher(WorldEvent, EVENTS_TOPIC, qos.STEP)
+        # the resolved names: what the graph queries and the bag use
+        self.states_topic, self.scenario_topic, self.events_topic = (
+            p.topic_name for p in (self.pub_states, self.pub_scenario, self.pub_events)
+        )
         self.pub_ego = [node.create_publisher(VehicleState, ego_topic(i), qos.EGO) for i in range(1, n + 1)]
         self.pub_pos = [node.create_publisher(VehicleState, position_topic(k), qos.BROADCAST) for k in range(1, n + 1)]
         intake_profile = intake_qos()
@@ -119,17 +133,19 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         # operator requests, off the step's critical path: KEEP_LAST bounds what a flood can queue
         self.sub_disturb = node.create_subscription(String, DISTURB_TOPIC, noop, qos.STEP, raw=True)
         self.sub_vevents = node.create_subscription(WorldEvent, VEHICLE_EVENTS_TOPIC, noop, intake_profile, raw=True)
+        self.disturb_topic, self.vevents_topic = self.sub_disturb.topic_name, self.sub_vevents.topic_name
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
         self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
-        self.raw_clock = self.pub_clock.handle.publish_raw
+        self.raw_clock = self.pub_clock.handle.publish_raw if clock else len  # len: a no-op on bytes
         self.raw_states = self.pub_states.handle.publish_raw
         self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
         self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
         self.bag: StepRecorder | None = None
         self.bag_dir = ""
-        self.pos_topics = [position_topic(k) for k in range(1, n + 1)]
-        self.cmd_topics = [cmd_topic(i) for i in range(1, n + 1)]
+        self.pos_topics = [p.topic_name for p in self.pub_pos]
+        self.cmd_topics = [s.topic_name for s in self.sub_cmd]
+        self.ego_topics = [p.topic_name for p in self.pub_ego]
         self.queued_disturbances: list[tuple[bytes, bytes]] = []  # (CDR, sender gid)
         self.last_cmd = np.zeros(n)
         self.held_commands = 0
@@ -167,16 +183,18 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
 
         step, latched = asdict(qos.BAG_STEP), asdict(qos.BAG_LATCHED)
         topics = [
-            (bagio.SCENARIO_TOPIC, bagio.STRING, latched),
-            (bagio.STATES_TOPIC, bagio.PLATOON_STATE, step),
-            (bagio.EVENTS_TOPIC, bagio.WORLD_EVENT, step),
-            (bagio.CLOCK_TOPIC, bagio.CLOCK, step),
+            (self.scenario_topic, bagio.STRING, latched),
+            (self.states_topic, bagio.PLATOON_STATE, step),
+            (self.events_topic, bagio.WORLD_EVENT, step),
         ]
+        if self.clock:
+            topics.append((CLOCK_TOPIC, bagio.CLOCK, step))
         topics += [(t, bagio.VEHICLE_STATE, asdict(qos.BAG_BROADCAST)) for t in self.pos_topics]
         topics += [(t, bagio.ACCELERATION_COMMAND, step) for t in self.cmd_topics]
+        topics += sumo_world.bag_topics(self.sumo, step)
         self.bag = StepRecorder(directory, compression, topics)
         self.bag_dir = str(Path(directory))
-        self.bag.add(bagio.SCENARIO_TOPIC, 0, cdr.string(dump(self.s)))
+        self.bag.add(self.scenario_topic, 0, cdr.string(dump(self.s)))
         self.bag.flush()
         self.bag.sync()  # a bag that is readable at all holds the scenario
 
@@ -203,13 +221,14 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         if self.queued_disturbances:
             self._apply_runtime_disturbances(j)
         dist, kernel = self.dist, self.kernel
-        pos, vel, acc = self.pos, self.vel, self.acc
+        pos, vel, acc, cmd = self.pos, self.vel, self.acc, self.cmd
         kernel.begin(j)
         for vid, kind, value in dist.events_at(j):
             self.event(j, DISTURBANCE, kind, vid, value, f"{kind} {value:g} on vehicle {vid}")
         self._collisions(j)
         x, v = pos[j].tolist(), vel[j].tolist()
         applied = acc[j - 1].tolist() if j else [0.0] * self.n
+        commanded = cmd[j - 1].tolist() if j else [0.0] * self.n
         clock = cdr.clock(t_ns)
         self.raw_clock(clock)
         encode = wire.vehicle_state
@@ -231,23 +250,24 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
             s = self.source[k][j]
             if s >= 0:
                 if s == j:
-                    xs, vs, a_s = x[k], v[k], applied[k]
+                    xs, vs, a_s, u_s = x[k], v[k], applied[k], commanded[k]
                 else:
                     xs, vs = float(pos[s, k]), float(vel[s, k])
-                    a_s = float(acc[s - 1, k]) if s else 0.0
+                    a_s, u_s = (float(acc[s - 1, k]), float(cmd[s - 1, k])) if s else (0.0, 0.0)
             else:  # before the first real message: the step-0 state extrapolated back
                 xs = float(pos[0, k] + vel[0, k] * (s * dt))
-                vs, a_s = float(vel[0, k]), 0.0
-            data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, j)
+                vs, a_s, u_s = float(vel[0, k]), 0.0, 0.0
+            data = encode(stamp_step(s) * self.dt_ns, k + 1, xs, vs, a_s, u_s, j)
             publish(data)
             broadcasts.append((self.pos_topics[k], data))
         # the ego states last: a vehicle woken by its ego state mostly holds its inputs already
         for i, publish in enumerate(self.raw_ego):
-            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], j))
+            publish(encode(t_ns, i + 1, x[i], v[i], applied[i], commanded[i], j))
         bag = self.bag
         if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add
-            add(bagio.CLOCK_TOPIC, t_ns, clock)
+            if self.clock:
+                add(CLOCK_TOPIC, t_ns, clock)
             for topic, data in broadcasts:
                 add(topic, t_ns, data)
             bag.flush()
@@ -255,13 +275,17 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
             self._collect_realtime(j)
         else:
             self._collect_lockstep(j)
+        if self.sumo is not None:
+            sumo_world.sensed_commands(self, self.sumo, j)  # a cut-in: the sensed predecessor
         self.last_cmd[:] = self.cmd[j]
         kernel.finish(j, np.array(self.dead) if any(self.dead) else None)  # policy, dynamics, overrides, advance
         states = cdr.platoon_state(t_ns, j, pos[j], vel[j], acc[j])
         self.raw_states(states)
         self.states_published += 1
         if bag is not None:
-            bag.add(bagio.STATES_TOPIC, t_ns, states)
+            bag.add(self.states_topic, t_ns, states)
+        if self.sumo is not None:
+            sumo_world.publish(self, self.sumo, j)
 
     def _publish_faulty(self, j: int) -> list[tuple[str, bytes]]:
         """Every copy the fault plan publishes at slot j (``FaultPlan.published``: outages, drops,
@@ -270,14 +294,14 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         out = []
         encode = wire.vehicle_state
         for k, publish in enumerate(self.raw_pos):
-            copies = self.fp.published(k + 1, j, self.pos, self.vel, self.acc)
+            copies = self.fp.published(k + 1, j, self.pos, self.vel, self.acc, self.cmd)
             last = len(copies) - 1
-            for c, (stamp, x, v, a) in enumerate(copies):
+            for c, (stamp, x, v, a, u) in enumerate(copies):
                 stamp_ns = int(round(stamp * 1e9))
                 if c < last:
-                    data = codec.encode_vehicle_state(stamp_ns, k + 1, x, v, a, j, frame_id=MORE_FRAME)
+                    data = codec.encode_vehicle_state(stamp_ns, k + 1, x, v, a, u, j, frame_id=MORE_FRAME)
                 else:
-                    data = encode(stamp_ns, k + 1, x, v, a, j)
+                    data = encode(stamp_ns, k + 1, x, v, a, u, j)
                 publish(data)
                 out.append((self.pos_topics[k], data))
         return out

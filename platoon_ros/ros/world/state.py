@@ -54,6 +54,16 @@ class WorldState:
     cmd_route: dict[Any, int]
     waiter: Waiter
     cmd_topics: list[str]
+    pos_topics: list[str]
+    ego_topics: list[str]
+    # resolved names (the node's namespace)
+    states_topic: str
+    scenario_topic: str
+    events_topic: str
+    disturb_topic: str
+    vevents_topic: str
+    clock: bool
+    sumo: Any  # sumo_world.Sumo | None (world.engine sumo)
     observers: int
     graph_timeout: float
     # the bag
@@ -83,6 +93,8 @@ class WorldState:
     cmd_gid: list[bytes | None]
     event_vehicle: dict[bytes, int]
     rogue_reported: set[bytes]
+    vehicle_index: dict[str, int]
+    vehicle_names: dict[int, str]
     # what one part calls on another (defined in the part named)
     event: Callable[..., None]  # reporting
     _refused: Callable[..., None]  # intake
