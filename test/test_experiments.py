@@ -53,7 +53,7 @@ def test_ring_wave_bag_equals_a_hand_built_scalar_idm_run(quick):
     from the bag's first state matches the recorded run over its first 60 s."""
     out, _ = quick
     run = bag.read_run(out / "bags" / "ring_wave" / "ring_wave_idm")
-    p = {k: v for k, v in run.scenario["model"].items() if k != "type"}
+    p = dict(run.scenario.model.params)
     L, n, length, dt = 230.0, 22, 5.0, 0.1
     x = [float(v) for v in run.position[0]]
     v = [float(u) for u in run.velocity[0]]
@@ -92,7 +92,7 @@ def test_penetration_linear_verdicts_match_the_closed_form_and_model_linear(quic
     rows = {r["fraction"]: r for r in res["experiments"]["penetration"]["numbers"]["rows"]}
     assert sorted(rows) == [0.0, 0.5, 1.0]
     s = load_scenario(_exp("penetration_povm_in_ovm"))
-    V = make_optimal_velocity(s["optimal_velocity"], 5.0)
+    V = make_optimal_velocity(s.optimal_velocity, 5.0)
     vp = float(V.derivative(22.0))
     assert vp == pytest.approx(math.pi / 3, abs=1e-9)  # the paper's V'(22)
     bando = _ovm_ring_max_real(0.8, vp, 12)
@@ -120,7 +120,7 @@ def test_table1x_ovm_against_the_closed_form_transfer_function(quick):
     _, res = quick
     cell = res["experiments"]["table1x"]["numbers"]["cells"]["ovm"]["none"]
     s = load_scenario(_exp("open_ovm"))
-    V = make_optimal_velocity(s["optimal_velocity"], 5.0)
+    V = make_optimal_velocity(s.optimal_velocity, 5.0)
     a, vp, dt = 1.2, float(V.derivative(22.0)), 0.1
     z = cmath.exp(1j * 2 * math.pi / 10 * dt)
     G = a * vp / (2 * (z - 1) ** 2 / (dt * dt * (z + 1)) + 2 * a * (z - 1) / (dt * (z + 1)) + a * vp)

@@ -188,7 +188,7 @@ def test_the_plugin_with_lag_delay_loss_and_a_mix_is_bit_identical_on_ros(plugin
     assert got.returncode == 0, got.stderr
     ra, rb = bag.read_run(a), bag.read_run(b)
     assert ra.complete and rb.complete and ra.position.shape == (81, 12)
-    assert {o["model"]["type"] for o in ra.scenario["vehicles"]["overrides"]} == {"idm"}
+    assert {o.model.type for o in ra.scenario.vehicles.overrides} == {"idm"}
     for name in ("position", "velocity", "acceleration"):
         assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
     plain = platoon_cli(

@@ -75,7 +75,7 @@ def _run(live, name, overrides, per_process=N):  # noqa: F811
     assert np.abs(ref.acceleration).max() > 0.05, "the law acted"
     # (beyond safety.max_speed the vehicles' receivers reject broadcasts, which the engine's ideal
     # channel does not model: a case must stay below it to be a fair comparison)
-    assert np.abs(ref.velocity).max() < s["safety"]["max_speed"]
+    assert np.abs(ref.velocity).max() < s.safety.max_speed
     return s, ref, recorded, run.out
 
 
@@ -101,10 +101,11 @@ def _commands(out, i: int) -> np.ndarray:
     return np.array([got[j] for j in range(len(got))])
 
 
-def check_cacc_against_its_formula(out, s: dict, rec) -> None:
+def check_cacc_against_its_formula(out, scenario, rec) -> None:
     """Every command in the bag is the law applied to what the bag says vehicle i held at that slot:
     its own state (/world/states), the delivered broadcasts (/vehicle_<k>/position, their command
     field included), and its own command of the step before (its memory)."""
+    s = scenario.to_dict()  # the mapping a bag stores: read here without the product's typed tree
     n, ring = s["vehicles"]["count"], s["road"]["length"]
     dt, length = s["simulation"]["dt"], s["vehicles"]["length"]
     law = {i: s["model"] for i in range(1, n + 1)}
@@ -165,7 +166,7 @@ def test_a_mix_of_caccs_acc_and_idm_is_bit_identical_on_ros(live):  # noqa: F811
     ]
     overrides = [*BASE, f"model={LAWS['acc']}", *mix, *DELAY]
     s, _ref, rec, out = _run(live, "mix", overrides, per_process=3)
-    laws = {o["model"]["type"] for o in s["vehicles"]["overrides"] if "model" in o}
+    laws = {o.model.type for o in s.vehicles.overrides}
     assert {"cacc_ploeg", "cacc_path", "idm"} <= laws
     check_cacc_against_its_formula(out, s, rec)
 

@@ -16,8 +16,8 @@ def test_duration_is_the_simulation_duration(tmp_path):
     proc = platoon_cli("run", str(RING), "--backend", "inprocess", "--duration", "2.5", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     run = bag.read_run(out)
-    assert run.scenario["simulation"]["duration"] == 2.5
-    dt = run.scenario["simulation"]["dt"]
+    assert run.scenario.simulation.duration == 2.5
+    dt = run.scenario.simulation.dt
     assert list(run.step) == list(range(round(2.5 / dt) + 1))  # steps 0..25 at dt 0.1
 
 
@@ -36,7 +36,7 @@ def test_duration_wins_over_a_set_and_a_bad_one_names_the_key(tmp_path):
         str(out),
     )
     assert proc.returncode == 0, proc.stderr
-    assert bag.read_run(out).scenario["simulation"]["duration"] == 1.0
+    assert bag.read_run(out).scenario.simulation.duration == 1.0
     bad = platoon_cli("run", str(RING), "--backend", "inprocess", "--duration", "-1", "--out", str(tmp_path / "bad"))
     assert bad.returncode == 2
     assert len(bad.stderr.strip().splitlines()) == 1 and "simulation.duration" in bad.stderr, bad.stderr

@@ -41,7 +41,7 @@ def test_paper_ring_ovm_in_sumo_equals_the_internal_world():
     # SUMO's own arithmetic (a = (v' - v) / dt, then (v + a dt / 2) dt): not the same bits, so not a copy
     assert dx > 0
     # the ring is closed in SUMO: the vehicles went round it, more than one lap
-    assert (sumo.position[-1] - sumo.position[0]).min() > internal.scenario["road"]["length"]
+    assert (sumo.position[-1] - sumo.position[0]).min() > internal.scenario.road.length
 
 
 def test_paper_ring_povm_in_sumo_equals_the_internal_world():
@@ -108,7 +108,7 @@ def test_highway_cut_ins_are_recorded_and_the_fallback_follows_the_sensed_vehicl
     assert "cut in ahead of vehicle" in detail and 0 < gap < 100
     # P-OVM's fallback (OVM, same a) on the sensed gap, by hand: a [V(gap) - v]
     v = r.velocity[step, 0, vid - 1]
-    expected = s["model"]["a"] * (_ov_triangular(gap) - v)
+    expected = s.model["a"] * (_ov_triangular(gap) - v)
     assert r.acceleration[step, 0, vid - 1] == pytest.approx(expected, rel=1e-9, abs=1e-9)
     # the policy matters: with keep, P-OVM looks at its leader only and commands something else
     keep = engine.simulate(load_scenario(HIGHWAY, ["simulation.duration=12", "world.cut_in_policy=keep"]))

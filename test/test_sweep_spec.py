@@ -232,7 +232,7 @@ def test_the_workers_resolution_equals_the_set_path_for_every_run():
     runs = list(range(p.runs))
     mine = work.resolve_runs(sp.scenario, fixed, [p.assignments(r) for r in runs])
     assert mine == [scenario.resolve(sp.scenario, p.overrides(r)) for r in runs]
-    assert [s["network"]["seed"] for s in mine[:2]] == [1, 2] and mine[0]["model"]["type"] == "tovm"
+    assert [s.network.seed for s in mine[:2]] == [1, 2] and mine[0].model.type == "tovm"
 
 
 def test_batch_metrics_equal_analyze_of_each_run_bit_for_bit():
