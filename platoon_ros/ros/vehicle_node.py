@@ -52,7 +52,7 @@ from platoon_ros.model.degradation import FallbackWatch, triggers
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
-from platoon_ros.ros import qos, vehicle_adapter, wire
+from platoon_ros.ros import qos, vehicle_adapter, vehicle_sensed, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
     INFO,
@@ -109,6 +109,8 @@ class VehicleController(intake.GuardedInputs):
         self.next_tick = 0.0
         self.reported: Counter = Counter()  # kind -> events this vehicle sent
         self.input_subs = {k: self._subscribe(k) for k in self.inputs}
+        # world.engine sumo with traffic: what its own sensor sees ahead (a human who cut in)
+        self.sensor = vehicle_sensed.sensor_of(node, p, vehicle_id, scenario, VehicleState, intake.INPUT_EGO)
         # The safety layer (README "Faults and failure behaviour"): a Receiver per sender, and a
         # FallbackWatch, which switches a follower to its controller's fallback while a trigger
         # link's messages are stale. What only the fallback reads is subscribed to only then.
@@ -146,7 +148,8 @@ class VehicleController(intake.GuardedInputs):
         )
 
     def subscriptions(self) -> list:
-        return [self.ego_sub, *self.input_subs.values()]
+        extra = [] if self.sensor is None else [self.sensor.sub]
+        return [self.ego_sub, *self.input_subs.values(), *extra]
 
     def inputs_matched(self) -> bool:
         return all(s.get_publisher_count() > 0 for s in self.subscriptions())
@@ -193,6 +196,12 @@ class VehicleController(intake.GuardedInputs):
             self.changed = True  # its inputs join the wait set now (run_controllers)
         self.ego = (step, x, v, a)
 
+    def on_sensed(self, data) -> None:
+        """The world's ``vehicle_<i>/sensed``: held, or refused (it changes nothing)."""
+        reason = self.sensor.offer(data, self.next_step)
+        if reason is not None:
+            self.refuse(vehicle_sensed.SENSED, reason, intake.describe(data))
+
     def on_input(self, k: int, data) -> None:
         """One copy of sender k's broadcast from the world, in the order it published them.
         Refused (changing nothing) if it does not decode, names another vehicle or is for a slot
@@ -232,6 +241,8 @@ class VehicleController(intake.GuardedInputs):
         for k in self.inputs:
             if complete.get(k, -1) < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
+        if self.sensor is not None and not self.sensor.ready(step):
+            return  # what its sensor sees at `step` has not arrived yet
         law = self.own_law
         watch = self.watch
         if watch is not None:
@@ -247,18 +258,14 @@ class VehicleController(intake.GuardedInputs):
         if law != self.own_law and self.own_memory:  # its own law's state runs on, as in the engine
             own = {"acceleration": own_acc, "last_command": self.last_command, "memory": self.memory}
             vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, **own)
-        acc = vehicle_model.command(
-            self.p,
-            self.vehicle_id,
-            step,
-            x,
-            v,
-            seen,
-            model=law,
-            acceleration=own_acc,
-            last_command=self.last_command,
-            memory=self.memory,
-        )
+        on_sensed = None
+        if self.sensor is not None:  # a non-member ahead: the law (or its fallback) on what it senses
+            degraded = watch is not None and watch.degraded
+            on_sensed = self.sensor.command(self.p, step, x, v, seen, degraded, own_acc, self.last_command)
+        if on_sensed is not None:
+            acc, law = on_sensed
+        else:
+            acc = self._command(step, x, v, seen, law, own_acc)
         self.last_command = acc
         if not self._cmd_matched:
             self._wait_world(stop)
@@ -271,6 +278,20 @@ class VehicleController(intake.GuardedInputs):
         if self.done:
             self.tick(final=True)  # every refusal is reported before 'finished'
             self.report(step, INFO, "finished", math.nan, f"vehicle {self.vehicle_id} sent its last command")
+
+    def _command(self, step: int, x: float, v: float, seen: dict, law: str, own_acc: float) -> float:
+        return vehicle_model.command(
+            self.p,
+            self.vehicle_id,
+            step,
+            x,
+            v,
+            seen,
+            model=law,
+            acceleration=own_acc,
+            last_command=self.last_command,
+            memory=self.memory,
+        )
 
     def _watch(self, step: int, watch: FallbackWatch) -> int | None:
         """Update the degradation at ``step`` (reported on a change); the first fallback input whose
@@ -503,6 +524,7 @@ def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag)
         # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
         # only once it holds an ego state, so a restarted one knows the step the run is at
         route = {c.ego_sub: (c, 0) for c in controllers}
+        route.update((c.sensor.sub, (c, vehicle_sensed.SENSED)) for c in controllers if c.sensor is not None)
         for c in controllers:
             if c.ego is not None:
                 for k, s in c.input_subs.items():
