@@ -269,7 +269,7 @@ def test_road_lanes_reserve_lanes_for_the_platoon_and_lane_is_its_alias():
     from platoon_ros.sumo.world import SumoWorld
 
     s = load_scenario(HIGHWAY, ["road.lanes=[1, 2]", "simulation.duration=3"])
-    assert s["road"]["lanes"] == [1, 2] and s["road"]["lane"] is None
+    assert s.road.lanes == (1, 2) and s.road.lane is None
     world = SumoWorld(s)
     try:
         assert {world.api.vehicle.getLaneIndex(f"platoon_{i}") for i in range(1, 9)} == {1}
@@ -280,10 +280,10 @@ def test_road_lanes_reserve_lanes_for_the_platoon_and_lane_is_its_alias():
     assert humans and all(i.startswith("traffic_lane0.") for i in humans)  # lanes 1, 2 are the platoon's
     # road.lane k is road.lanes [k], and a resolved scenario resolves to itself
     alias = load_scenario(HIGHWAY, ["road.lanes=null", "road.lane=2"])
-    assert alias["road"]["lanes"] == [2] and alias["road"]["lane"] is None
+    assert alias.road.lanes == (2,) and alias.road.lane is None
     from platoon_ros.scenario import resolve
 
-    assert resolve(alias)["road"] == alias["road"]
+    assert resolve(alias.to_dict()) == alias
     for override, message in [("road.lane=3", "road.lanes = [3]: edge 'entry' has 3 lane(s)"),
                               ("road.lane=x", "road.lane = 'x': must be a lane index")]:  # fmt: skip
         with pytest.raises(InputError) as err:

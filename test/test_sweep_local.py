@@ -68,7 +68,7 @@ def test_the_table_has_a_row_per_run_with_axes_seeds_hash_metrics_and_linear_ver
                 f"network.seed={r['seed']}",
             ],
         )
-        text = json.dumps(s, sort_keys=True)
+        text = json.dumps(s.to_dict(), sort_keys=True)  # the resolved mapping a bag stores
         assert r["scenario_hash"] == hashlib.sha256(text.encode()).hexdigest()[:16]
         rep = stability_report.analyse(s)
         assert r["linear_verdict"] == rep["continuous"]["verdict"]
