@@ -3,6 +3,8 @@ against hand-computed values; bad sweep files end in one line and exit status 2.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from conftest import CONFIG
@@ -249,3 +251,49 @@ def test_batch_metrics_equal_analyze_of_each_run_bit_for_bit():
         ref = work.metrics(s, batch.run(r))
         for key in work.METRICS:
             assert fast[r][key] == ref[key] and type(fast[r][key]) is type(ref[key]), (r, key)
+
+
+def test_with_values_equals_a_full_resolution_and_refuses_as_it_does():
+    """The sweep's fast path (``scenario.with_values`` on the first run's typed scenario) gives what
+    ``scenario.resolve`` of the raw mapping with the same values gives, field for field, and the
+    same one-line error for a bad value; keys it cannot check alone fall back (None)."""
+    raw = {"road": {"type": "ring"}, "model": {"type": "tovm", "a": 0.6, "b": 0.4}, "simulation": {"duration": 5}}
+    first = scenario.resolve(raw)
+    for a, b, seed in ((0.2, 0.1, 7), (2.4, 0.9, 0), (1, 0.5, 123)):
+        got = scenario.with_values(first, [("model.a", a), ("model.b", b), ("network.seed", seed)])
+        want = scenario.resolve({**raw, "model": {"type": "tovm", "a": a, "b": b}, "network": {"seed": seed}})
+        assert got == want and got.to_dict() == want.to_dict()
+        assert type(got.model.params["a"]) is float  # an int axis value is a float, as resolve makes it
+    for items in ([("model.a", -1.0)], [("model.a", "x")], [("network.seed", -2)], [("network.seed", 1.5)]):
+        with pytest.raises(scenario.ScenarioError) as fast:
+            scenario.with_values(first, items)
+        bad = copy.deepcopy(raw)
+        for key, value in items:
+            work_set(bad, key, value)
+        with pytest.raises(scenario.ScenarioError) as full:
+            scenario.resolve(bad)
+        assert str(fast.value) == str(full.value) and "\n" not in str(fast.value)
+    # keys other fields derive from or are checked against: resolved in full
+    assert scenario.with_values(first, [("network.leader.delay", 0.2)]) is None
+    assert scenario.with_values(first, [("model.type", "ovm")]) is None
+    assert scenario.with_values(first, [("network.seed", None)]) is None
+    mixed = scenario.resolve({**raw, "vehicles": {"overrides": [{"ids": [2], "model": {"type": "ovm"}}]}})
+    assert scenario.with_values(mixed, [("model.a", 1.0)]) is None
+
+
+def work_set(raw, key, value):
+    from platoon_ros.sweep import work
+
+    work.set_dotted(raw, key, value)
+
+
+def test_the_workers_fast_resolution_equals_the_set_path_on_a_sensitivity_axis_with_repeats():
+    from platoon_ros.sweep import work
+
+    sp = parse("scenario: ring_povm.yaml\nset: {simulation.duration: 5}\naxes: {model.a: [0.5, 1, 1.5]}\nrepeats: 2")
+    p = sweep_plan.make_plan(sp, 1)
+    fixed = [f"{k}={sweep_plan.yaml_text(v)}" for k, v in sp.fixed]
+    mine = work.resolve_runs(sp.scenario, fixed, [p.assignments(r) for r in range(p.runs)])
+    want = [scenario.resolve(sp.scenario, p.overrides(r)) for r in range(p.runs)]
+    assert mine == want and [work.scenario_hash(s) for s in mine] == [work.scenario_hash(s) for s in want]
+    assert len({work.scenario_hash(s) for s in mine}) == p.runs == 6
