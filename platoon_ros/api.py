@@ -162,12 +162,12 @@ def run(
         if unknown:
             raise InputError(f"backend ros: unknown option(s) {', '.join(unknown)}; known: {', '.join(ROS_OPTIONS)}")
         options.setdefault("progress", False)
-        checked = {**ROS_OPTIONS, "step_timeout": launcher.DEFAULT_STEP_TIMEOUT}
+        checked: dict[str, Any] = {**ROS_OPTIONS, "step_timeout": launcher.DEFAULT_STEP_TIMEOUT}
         checked.update((k, v) for k, v in options.items() if k in ROS_OPTIONS)
         launcher.validate(**checked, count=s.vehicles.count)
         launcher.validate_faults(s, checked["vehicles_per_process"])
     keep = out is not None
-    if keep:
+    if out is not None:
         from platoon_ros.outdir import prepare_bag_dir
 
         out = prepare_bag_dir(out, force, flag="out")
@@ -180,6 +180,7 @@ def run(
         if outcome.result is not None:
             r = outcome.result.run(0)
             return _from_arrays(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0], outcome, keep)
+        assert outcome.bag is not None  # a ROS run always records (run_scenario refuses out None)
         try:
             got = read_run(outcome.bag)
         except PlatoonError as err:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import struct
-from collections.abc import Iterator
+from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -440,7 +440,7 @@ class _Scan:
         self.complete = False
         self.problem = "not read yet"
 
-    def messages(self, topics: set[str] | None = None, data: bool = True):
+    def messages(self, topics: Container[str] | None = None, data: bool = True) -> Iterator[tuple[str, str, int, Any]]:
         """Yield (topic, msgtype, log_time_ns, data) of ``topics`` (None: all) in file order."""
         from mcap.exceptions import McapError
         from mcap.records import Channel, Footer, Message, Schema, Statistics
@@ -552,8 +552,8 @@ class _RunTopics:
                     return ns, rel
         return None
 
-    def __contains__(self, topic: str) -> bool:
-        got = self.split(topic)
+    def __contains__(self, topic: object) -> bool:
+        got = self.split(topic) if isinstance(topic, str) else None
         if got is not None and got[1] == interface.STATES_TOPIC and got[0] not in self.seen:
             self.seen.append(got[0])
         return got is not None
@@ -575,12 +575,18 @@ def read_run(path: str | Path, namespace: str | None = None) -> RecordedRun:
             raise BagError(f"--namespace: {problem}")
         namespace = namespace_of(namespace)
     scenario_text: dict[str, str] = {}
-    steps, stamps, xs, vs, accs = {}, {}, {}, {}, {}
+    steps: dict[str, list[int]] = {}
+    stamps: dict[str, list[int]] = {}
+    xs: dict[str, list[Any]] = {}
+    vs: dict[str, list[Any]] = {}
+    accs: dict[str, list[Any]] = {}
     events: dict[str, list[dict]] = {}
     wanted = _RunTopics(namespace)
     scan = _Scan(path)
     for n, (topic, msgtype, _t, data) in enumerate(scan.messages(wanted)):
-        ns, rel = wanted.split(topic)
+        where = wanted.split(topic)
+        assert where is not None  # messages() yields only the topics ``wanted`` contains
+        ns, rel = where
         if msgtype != wanted.RELATIVE[rel]:
             raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {wanted.RELATIVE[rel]}")
         try:

@@ -59,7 +59,7 @@ class Degradation:
             for vid, ks in self.senders.items():
                 for k in ks:
                     self.mask[:, vid - 1] |= stale[k]
-            self.any = self.mask.any(axis=1)
+            self.any = np.asarray(self.mask.any(axis=1))
 
     def at(self, j: int) -> np.ndarray | None:
         """(N,) the vehicles degraded at slot j, or None when none is."""
@@ -77,7 +77,9 @@ class Degradation:
             if not ks or law.name in LEADER_LAWS:
                 continue
             col = self.mask[:, vid - 1]
-            fallback = law.fallback(law.defaults())[0].name
+            runs = law.fallback(law.defaults())
+            assert runs is not None  # a follower with trigger senders has a fallback (triggers())
+            fallback = runs[0].name
             for j in np.flatnonzero(np.diff(np.concatenate(([False], col)))):
                 j = int(j)
                 k = max(ks, key=lambda s: self.age[s][j])

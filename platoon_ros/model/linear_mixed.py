@@ -221,7 +221,7 @@ def analyse_platoon(
     )
 
 
-def scenario_laws(s: Scenario) -> tuple[list[tuple[Controller, dict]], list[float]]:
+def scenario_laws(s: Scenario) -> tuple[list[tuple[Controller, dict[str, Any]]], list[float]]:
     """Each vehicle's (controller, parameters) and actuator lag from a resolved scenario, as the
     engine reads ``model``, ``vehicles.overrides`` and ``dynamics``."""
     n = s.vehicles.count

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from math import factorial
+from typing import Any
 
 import numpy as np
 from scipy import signal
@@ -111,7 +112,8 @@ def _pade(t: float, p: int = PADE_ORDER) -> tuple[np.ndarray, ...]:
     c = c * t ** np.arange(p + 1)
     num = (c * (-1.0) ** np.arange(p + 1))[::-1]
     den = c[::-1]
-    return signal.tf2ss(num, den)
+    out: tuple[np.ndarray, ...] = signal.tf2ss(num, den)
+    return out
 
 
 def _reduce(E: np.ndarray, A: np.ndarray, alg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +128,7 @@ def _reduce(E: np.ndarray, A: np.ndarray, alg: np.ndarray) -> tuple[np.ndarray, 
 def augmented(sys: Continuous) -> tuple[np.ndarray, np.ndarray]:
     """The delay-free system (Pade filters for the delays), u eliminated; returns (A, translation mode)."""
     E, A0 = sys.E, sys.A[0.0].copy()
-    blocks = []
+    blocks: list[tuple[Any, Any, Any, Any, Any, float]] = []
     for t, At in sys.A.items():
         if t == 0.0:
             continue
@@ -140,13 +142,13 @@ def augmented(sys: Continuous) -> tuple[np.ndarray, np.ndarray]:
     Eg[:size, :size], Ag[:size, :size] = E, A0
     mode = np.concatenate([sys.mode, np.zeros(extra)])
     at = size
-    for coupling, col, Ap, Bp, Cp, Dp in blocks:
+    for coupling, col, Ap, Bp, Cp, d0 in blocks:
         p = Ap.shape[0]
         s = slice(at, at + p)
         Eg[s, s] = np.eye(p)
         Ag[s, s] = Ap
         Ag[s, col] = Bp
-        Ag[:size, col] += coupling * Dp
+        Ag[:size, col] += coupling * d0
         Ag[:size, s] += np.outer(coupling, Cp)
         mode[s] = -np.linalg.solve(Ap, Bp * sys.mode[col])
         at += p
@@ -210,7 +212,8 @@ def continuous_roots(sys: Continuous, deflate_mode: bool, count: int = 10) -> tu
     ev = ev[np.argsort(-ev.real)]
     if not delayed:
         return Roots(ev, float(ev.real.max()), "eigenvalues (no delay)"), deflated
-    found, ok = [], 0
+    found: list[complex] = []
+    ok = 0
     for cand in ev[: 2 * count]:
         if cand.imag < -1e-9:
             continue

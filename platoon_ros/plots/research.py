@@ -64,8 +64,8 @@ def amplification_by_vehicle(curves: Mapping[str, Sequence[float]], stem: str | 
 
     ``curves`` maps a label to the per-follower std, vehicles 1..N-1 in order (vehicle N-1 last)."""
     fig, ax = figure(figsize=(6.4, 4.2), layout="constrained")
-    for n, (label, std) in enumerate(curves.items()):
-        std = np.asarray(std, dtype=float)
+    for n, (label, values) in enumerate(curves.items()):
+        std = np.asarray(values, dtype=float)
         first = std[-1]
         ratio = std / first if first > 0 else np.full_like(std, np.nan)
         ax.plot(np.arange(1, std.size + 1), ratio, marker="o", ms=3, color=f"C{n % 10}", label=label)

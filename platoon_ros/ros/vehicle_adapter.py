@@ -16,6 +16,7 @@ refused, counted and reported like a bad ego state (``vehicle_node.VehicleContro
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -108,7 +109,7 @@ class OdometryAdapter:
         self.subscription = node.create_subscription(Odometry, cfg.odometry_topic, _noop, ODOMETRY_QOS, raw=True)
         self.topic = self.subscription.topic_name  # resolved in the node's namespace
         self.child_frame = ""
-        self.publisher = None
+        self.publisher: Any = None  # created by the first command (its type follows the config)
         self.warned = False
 
     def read(self, data, own_acceleration: float):

@@ -193,6 +193,7 @@ class GuardedInputs:
     world_gid: dict[int, bytes]
     on_input: Callable[[int, Any], None]
     on_ego: Callable[[Any], None]
+    on_sensed: Callable[[Any], None]
     report: Callable[[int, int, str, float, str], None]
     log: Any  # the node's rclpy logger
 

@@ -10,6 +10,7 @@ import math
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from platoon_ros.errors import InputError
 from platoon_ros.sumo.binaries import binary
@@ -121,7 +122,7 @@ def load_road(net: str | Path, route: list[str], lanes: list[int]) -> Road:
         raise NetError(
             f"road.net {show_path(net)}: not a SUMO network ({type(err).__name__}: {show(str(err))})"
         ) from None
-    edges = []
+    edges: list[Any] = []
     for n, eid in enumerate(route):
         if not graph.hasEdge(eid):
             raise NetError(f"road.route[{n}] = {show(eid)}: no such edge in {show_path(net)}")

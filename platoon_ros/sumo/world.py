@@ -98,8 +98,10 @@ class SumoWorld:
             road = sc.road
             lane = (road.lanes or (0,))[0]  # the platoon drives in the first of its lanes
             if road.ring:
+                assert p.ring_length is not None  # a ring has its length once resolved
                 self.road = net.build_ring(self.tmp, p.ring_length)
             else:
+                assert road.net is not None  # road.type sumo: world_keys requires road.net
                 self.road = net.load_road(road.net, list(road.route or ()), list(road.lanes or (lane,)))
             self.lane = lane
             # who has a sensor ahead: every follower (the open-road leader is prescribed)

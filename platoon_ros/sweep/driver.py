@@ -49,7 +49,7 @@ def sweep(
     """Run a sweep into ``out``. ``keep_bags``: True (every run) or a predicate (``predicate.py``);
     ``progress``: a stream for the progress bar (None: no bar)."""
     t0 = time.perf_counter()
-    sp = sweep_file if isinstance(sweep_file, spec.SweepSpec) else spec.load(sweep_file)
+    sp = sweep_file if isinstance(sweep_file, spec.SweepSpec) else spec.load(Path(sweep_file))
     if workers is not None and not 1 <= workers <= 512:
         raise spec.SweepError(f"--workers {workers}: must be in 1..512")
     if scheduler is not None and not _ADDRESS.match(scheduler):

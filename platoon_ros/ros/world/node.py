@@ -137,7 +137,9 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         self.cmd_route = {s: i for i, s in enumerate(self.sub_cmd)}
         self.waiter = Waiter(node.context, [*self.sub_cmd, self.sub_disturb, self.sub_vevents])
         # rclpy's publish() minus its type checks, on the hot path
-        self.raw_clock = self.pub_clock.handle.publish_raw if clock else len  # len: a no-op on bytes
+        self.raw_clock = (
+            self.pub_clock.handle.publish_raw if self.pub_clock is not None else len
+        )  # len: a no-op on bytes
         self.raw_states = self.pub_states.handle.publish_raw
         self.raw_ego = [p.handle.publish_raw for p in self.pub_ego]
         self.raw_pos = [p.handle.publish_raw for p in self.pub_pos]
