@@ -32,6 +32,8 @@ BAD_INPUT = {
     "platoon_ros.outdir.OutDirError",
     "platoon_ros.codec.reader.Malformed",
     "platoon_ros.ros.launcher.LaunchError",
+    "platoon_ros.ros.host_protocol.Refused",
+    "platoon_ros.ros.hosts.HostsError",
     "platoon_ros.ros.vehicle_node.UsageError",
     "platoon_ros.sweep.predicate.PredicateError",
     "platoon_ros.sweep.spec.SweepError",
@@ -42,10 +44,12 @@ BAD_INPUT = {
 }
 FAILURES = {
     "platoon_ros.bag.BagWriteFailed",
+    "platoon_ros.foxglove_proxy.ProxyError",
     "platoon_ros.model.stability.EquilibriumError",
     "platoon_ros.msgdefs.MessageDefinitionError",
     "platoon_ros.paper.ExperimentFailed",
     "platoon_ros.ros.domain.DomainUnavailable",
+    "platoon_ros.ros.hosts.HostUnavailable",
     "platoon_ros.ros.world.outcome.RunFailed",
     "platoon_ros.sumo.world.SumoFailed",
     "platoon_ros.sweep.driver.SweepFailed",

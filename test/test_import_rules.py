@@ -155,6 +155,7 @@ def test_only_ros_imports_rclpy_and_the_generated_messages():
             "rcl_interfaces",
             "geometry_msgs",
             "nav_msgs",
+            "std_srvs",
         }
     }
     assert ros and all(m.startswith("platoon_ros.ros.") for m in ros), sorted(ros)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from platoon_ros.errors import InputError
+from platoon_ros.errors import InputError, show_ids
 from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import domain as domains
 from platoon_ros.ros.interface import WORLD_NODE, namespace_of, namespace_problem, resolve
@@ -56,9 +56,13 @@ def validate(
     count: int | None = None,
     namespace: str | None = None,
     clock: bool = True,
+    hosts: list[str] | dict[str, list[int]] | None = None,
+    launch_prefix: str = "",
 ) -> None:
     """The launcher's options checked (``count``: the scenario's vehicles.count, for the limits)."""
     from platoon_ros.scenario import MAX_VEHICLES, TIME_MODES
+
+    validate_remote(hosts, launch_prefix, supervise)
 
     if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) or vehicles_per_process < 1:
         raise LaunchError(f"--vehicles-per-process {vehicles_per_process!r}: must be an integer >= 1")
@@ -132,6 +136,9 @@ class Run:
         self.stop_reason_file: Path | None = None  # why the launcher stops the world (read by it)
         self.supervise = False
         self.restarts: list[tuple[list[int], int, int, int]] = []  # (vehicle ids, old pid, signal, new pid)
+        self.prefix: list[str] = []  # --launch-prefix
+        self.remote = None  # hosts.RemoteVehicles with --hosts
+        self.failure_text: str | None = None  # a remote vehicle process's failure
 
     def start_vehicles(self, argv: list[str], ids: list[int]) -> subprocess.Popen:
         proc = self.start(argv, self.env)
@@ -141,9 +148,12 @@ class Run:
 
     def failure(self) -> str:
         """The one-line reason of ``failed``."""
+        if self.failure_text is not None:
+            return self.failure_text
         assert self.failed is not None  # asked only once a process failed
         pid, status = self.failed
-        return f"the process of vehicle(s) {self.groups[pid]} (pid {pid}) exited with status {status} during the run"
+        ids = show_ids(self.groups[pid])
+        return f"the process of vehicle(s) {ids} (pid {pid}) exited with status {status} during the run"
 
     def stop_for_failure(self, pid: int, status: int) -> None:
         """A vehicle process failed: tell the world why (it records that as the run's status), then stop it."""
@@ -171,14 +181,15 @@ class Run:
         self.restarts.append((ids, pid, -old.returncode, proc.pid))
         self.write_pids()
         print(
-            f"[launcher] vehicle(s) {ids}: process {pid} died by signal {-old.returncode}; restarted as pid {proc.pid}",
+            f"[launcher] vehicle(s) {show_ids(ids)}: process {pid} died by signal {-old.returncode}; "
+            f"restarted as pid {proc.pid}",
             file=sys.stderr,
             flush=True,
         )
 
     def start(self, argv: list[str], env: dict[str, str]) -> subprocess.Popen:
         proc = subprocess.Popen(
-            argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent
+            [*self.prefix, *argv], env=env, stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=die_with_parent
         )
         self.children[proc.pid] = proc
         return proc
@@ -216,6 +227,22 @@ class Run:
             self._kill(p, signal.SIGKILL)
 
 
+def _remote_count(launch: Run) -> int:
+    return len(launch.remote.procs) if launch.remote is not None else 0
+
+
+def validate_remote(hosts, launch_prefix: str, supervise: bool) -> list[str]:
+    """``--hosts`` with the options it allows; ``--launch-prefix`` split like a shell."""
+    import shlex
+
+    if hosts and supervise:
+        raise LaunchError("--supervise restarts local vehicle processes only: not with --hosts")
+    try:
+        return shlex.split(launch_prefix or "")
+    except ValueError as err:
+        raise LaunchError(f"--launch-prefix {launch_prefix!r}: {err}") from None
+
+
 def validate_namespace(namespace: str | None) -> str:
     """``--namespace`` as an absolute ROS namespace ("/" for none); LaunchError if ROS would refuse it."""
     if problem := namespace_problem(namespace or ""):
@@ -229,7 +256,7 @@ def validate_faults(scenario: Scenario, vehicles_per_process: int) -> None:
     if kills and vehicles_per_process > 1:
         ids = next(g for g in vehicle_groups(scenario.vehicles.count, vehicles_per_process) if kills[0] in g)
         raise LaunchError(
-            f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {ids} (one process): "
+            f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {show_ids(ids)} (one process): "
             f"use --vehicles-per-process 1"
         )
 
@@ -250,6 +277,8 @@ def run(
     lease: domains.DomainLease | None = None,
     namespace: str | None = None,
     clock: bool = True,
+    hosts: list[str] | dict[str, list[int]] | None = None,
+    launch_prefix: str = "",
 ) -> int:
     """Run a resolved scenario on the ROS graph, recorded to the bag directory ``out``.
 
@@ -263,7 +292,10 @@ def run(
     ``namespace``: the whole platoon, world included,
     runs under it (``-r __ns:=/NS``). ``clock``: the world publishes /clock (global: of several
     platoons on one domain, at most one should). ``domain_id`` None: an exported ROS_DOMAIN_ID,
-    else a free domain. Raises :class:`LaunchError` (an InputError) for a bad
+    else a free domain. ``hosts``: the vehicle processes on those ``platoon host`` agents (a list:
+    round robin; a mapping host -> vehicle ids), the world here (``ros/hosts.py``).
+    ``launch_prefix``: a command that wraps each local process (split like a shell).
+    Raises :class:`LaunchError` (an InputError) for a bad
     option and ``domain.DomainUnavailable`` (a PlatoonError) when no domain can be locked.
     """
     from platoon_ros.scenario import dump
@@ -279,6 +311,7 @@ def run(
         count=scenario.vehicles.count,
     )
     validate_faults(scenario, vehicles_per_process)
+    prefix = validate_remote(hosts, launch_prefix, supervise)
     ns = validate_namespace(namespace)
     own_lease = lease is None
     if lease is None:
@@ -288,6 +321,7 @@ def run(
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()
+    launch.prefix = prefix
     previous = {sig: signal.signal(sig, launch.forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
     try:
@@ -330,6 +364,11 @@ def run(
             [py, "-m", "platoon_ros.ros.world_node", "--ros-args", *remap, "--params-file", str(world_params)], env
         )
         groups = vehicle_groups(scenario.vehicles.count, vehicles_per_process)
+        if hosts:
+            from platoon_ros.ros.hosts import start_remote
+
+            start_remote(launch, hosts, groups, ns, scenario_file.read_text(), progress)
+            groups = []
         for ids in groups:
             launch.start_vehicles(
                 [
@@ -348,7 +387,8 @@ def run(
         launch.write_pids()
         if progress:
             print(
-                f"[launcher] {scenario.name}: world + {len(groups)} vehicle process(es) for "
+                f"[launcher] {scenario.name}: world + {len(launch.groups) + _remote_count(launch)} "
+                f"vehicle process(es) for "
                 f"N = {scenario.vehicles.count} on ROS_DOMAIN_ID={lease.domain_id}"
                 + (f" under namespace {ns}" if ns != "/" else ""),
                 file=sys.stderr,
@@ -364,6 +404,10 @@ def run(
             code = 130
         return 1 if code < 0 else code  # the world killed by a signal: the run failed
     finally:
+        if launch.remote is not None:
+            from platoon_ros.ros.hosts import stop_remote
+
+            stop_remote(launch)
         launch.stop_all()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -387,6 +431,9 @@ def _wait(launch: Run) -> int:
             return world.wait(timeout=0.2)
         except subprocess.TimeoutExpired:
             pass
+        if launch.remote is not None and launch.failed is None and (bad := launch.remote.poll()):
+            launch.failure_text = launch.remote.failure(*bad)
+            launch.stop_for_failure(bad[0][1], bad[1])
         if launch.failed is None:
             for pid, proc in list(launch.children.items()):
                 if proc is launch.world or proc.poll() is None:
@@ -438,7 +485,7 @@ def _report(
     head = (
         f"run {name}: {scenario.model.type} on the {scenario.road.type} road, "
         f"N={scenario.vehicles.count}, backend ros ({summary.get('time_mode')}, "
-        f"{len(launch.children) - 1} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
+        f"{len(launch.children) - 1 + _remote_count(launch)} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
     )
     print(head)
     print("  " + _steps_line(summary, wall))
@@ -448,11 +495,11 @@ def _report(
             + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
             + "; reactions: "
             + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
-            + (f"; dead vehicle(s) {summary['dead_vehicles']}" if summary.get("dead_vehicles") else "")
+            + (f"; dead vehicle(s) {show_ids(summary['dead_vehicles'])}" if summary.get("dead_vehicles") else "")
             + (f"; {summary['ignored_commands']} command(s) ignored" if summary.get("ignored_commands") else "")
         )
     for ids, old, sig, new in launch.restarts:
-        print(f"  restarted: vehicle(s) {ids}, pid {old} (signal {sig}) -> pid {new}")
+        print(f"  restarted: vehicle(s) {show_ids(ids)}, pid {old} (signal {sig}) -> pid {new}")
     if summary.get("bag"):
         print(f"  bag: {summary['bag']} (status {status})")
     if status not in ("ok", "faults"):
@@ -476,9 +523,17 @@ def _steps_line(summary: dict, wall: float) -> str:
         f"{summary['states_published']} states published; "
         f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
         + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
+        + _latency_text(summary.get("command_latency"))
         + (
             f"; {summary['states_in_bag']} states in the bag"
             if summary.get("bag") and summary.get("states_in_bag", done) != done
             else ""
         )
     )
+
+
+def _latency_text(latency: dict | None) -> str:
+    """``; command latency p50 0.412 / p99 1.031 / max 2.807 ms`` from the summary, or ""."""
+    if not isinstance(latency, dict) or latency.get("max_ms") is None:
+        return ""
+    return "; command latency p50 {p50_ms:.3f} / p99 {p99_ms:.3f} / max {max_ms:.3f} ms".format(**latency)

@@ -77,6 +77,7 @@ class Reporting(WorldState):
             "events": len(self.events),
             "held_commands": self.held_commands,
             "late_commands": self.late_commands,
+            "command_latency": self.latency.summary(),
             "faults": self._counts(FAULT),
             "reactions": self._counts(REACTION),
             "dead_vehicles": [i + 1 for i in range(self.n) if self.dead[i]],
@@ -110,6 +111,8 @@ class Reporting(WorldState):
                 "states_published": str(self.states_published),
                 "steps_done": str(done),
                 "held_commands": str(self.held_commands),
+                "late_commands": str(self.late_commands),
+                **self.latency.custom_data(),
                 "faults": json.dumps(self._counts(FAULT)),
             }
         )

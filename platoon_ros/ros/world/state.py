@@ -64,6 +64,10 @@ class WorldState:
     vevents_topic: str
     clock: bool
     sumo: Any  # sumo_world.Sumo | None (world.engine sumo)
+    # command latency (latency.CommandLatency): when each ego state of the step went out
+    latency: Any
+    ego_sent: list[float]
+    step_sent: np.ndarray
     observers: int
     graph_timeout: float
     # the bag
