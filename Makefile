@@ -7,7 +7,7 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all test-ci lint clean msgs bench tools gui-tools
+.PHONY: setup run test test-slow test-all test-ci lint typecheck clean msgs bench tools gui-tools
 
 setup: $(STAMP)
 
@@ -59,9 +59,14 @@ run: setup
 
 # -rs: every skip prints its reason (e.g. no tc netem in this kernel)
 # ruff (settings in pyproject.toml): lint and format, checked before the tests
+# mypy (settings in pyproject.toml): strict for model/ and the scenario, checked for the rest
 lint: setup
 	$(VENV)/bin/ruff check -q .
 	$(VENV)/bin/ruff format --check -q .
+	$(VENV)/bin/mypy
+
+typecheck: setup
+	$(VENV)/bin/mypy
 
 test: setup lint gui-tools
 	$(PY) -m pytest -q -rs -m "not slow" test

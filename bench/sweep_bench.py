@@ -83,7 +83,7 @@ def engine_and_parts(f: Path, repeats: int) -> dict:
     from platoon_ros.sweep.store import BATCH_SCHEMA
 
     sp = spec.load(f)
-    plan = make_plan(sp, int(scenario.resolve(sp.scenario)["network"]["seed"]))
+    plan = make_plan(sp, int(scenario.resolve(sp.scenario).network.seed))
     runs = plan.batches[len(plan.batches) // 2]
     fixed = [f"{k}={yaml_text(v)}" for k, v in sp.fixed]
     assign = [plan.assignments(r) for r in runs]

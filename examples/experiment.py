@@ -36,7 +36,7 @@ def study(scenario: str | Path, models: list[str], sensitivities: list[float], o
                 {
                     "model": model,
                     "a": a,
-                    "b": s["model"].get("b", 0.0),
+                    "b": s.model.params.get("b", 0.0),
                     "growth_rate_per_s": m["growth_rate_per_s"],
                     "measured": {True: "stable", False: "unstable", None: "neutral"}[m["stable"]],
                     "max_real_part": c["max_real_part"],

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.errors import InputError, PlatoonError
+from platoon_ros.model.spec import Scenario
 from platoon_ros.untrusted import show
 
 # exit statuses of `platoon run` (runs.RunOutcome.exit_status) by name
@@ -55,7 +56,7 @@ class Run:
     ``/world/events`` as dicts (empty for an in-process run without a bag).
     """
 
-    scenario: dict
+    scenario: Scenario
     time: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
@@ -80,19 +81,26 @@ class Run:
         return self.status == "ok" and self.complete
 
 
-def load_scenario(path_or_mapping: str | Path | Mapping, overrides: Mapping | list[str] | None = None) -> dict:
+def load_scenario(
+    path_or_mapping: str | Path | Mapping[str, Any] | Scenario, overrides: Mapping[str, Any] | list[str] | None = None
+) -> Scenario:
     """The resolved scenario (every key filled in and validated), as ``platoon run`` uses it.
 
-    Arguments: a scenario YAML file, or a mapping of scenario keys (a resolved scenario is
-    accepted again unchanged); ``overrides`` either ``["model.a=1.2", ...]`` (``--set`` syntax, the
-    value parsed as YAML) or ``{"model.a": 1.2, ...}``.
-    Returns a plain dict (docs/reference/scenario-schema.md).
+    Arguments: a scenario YAML file, a mapping of scenario keys (a resolved one, ``to_dict()``, is
+    accepted again unchanged) or a typed scenario; ``overrides`` either ``["model.a=1.2", ...]``
+    (``--set`` syntax, the value parsed as YAML) or ``{"model.a": 1.2, ...}``.
+    Returns the typed scenario (``model.spec.Scenario``: ``s.model.params["a"]``, ``s.simulation.dt``;
+    ``s.to_dict()`` is the mapping of docs/reference/scenario-schema.md).
     Raises ``ScenarioError`` (an ``InputError``) for a file that cannot be read, an unknown key or a
     bad value.
     """
     from platoon_ros import scenario as sc
 
     items = _override_items(overrides)
+    if isinstance(path_or_mapping, Scenario):
+        if not items:
+            return path_or_mapping
+        path_or_mapping = path_or_mapping.to_dict()
     if isinstance(path_or_mapping, Mapping):
         return sc.resolve(dict(path_or_mapping), items)
     if not isinstance(path_or_mapping, (str, Path)):
@@ -119,7 +127,7 @@ def _override_items(overrides) -> list[str]:
 
 
 def run(
-    scenario: str | Path | Mapping,
+    scenario: str | Path | Mapping[str, Any] | Scenario,
     backend: str = "inprocess",
     out: str | Path | None = None,
     *,
@@ -154,12 +162,12 @@ def run(
         if unknown:
             raise InputError(f"backend ros: unknown option(s) {', '.join(unknown)}; known: {', '.join(ROS_OPTIONS)}")
         options.setdefault("progress", False)
-        checked = {**ROS_OPTIONS, "step_timeout": launcher.DEFAULT_STEP_TIMEOUT}
+        checked: dict[str, Any] = {**ROS_OPTIONS, "step_timeout": launcher.DEFAULT_STEP_TIMEOUT}
         checked.update((k, v) for k, v in options.items() if k in ROS_OPTIONS)
-        launcher.validate(**checked, count=s["vehicles"]["count"])
+        launcher.validate(**checked, count=s.vehicles.count)
         launcher.validate_faults(s, checked["vehicles_per_process"])
     keep = out is not None
-    if keep:
+    if out is not None:
         from platoon_ros.outdir import prepare_bag_dir
 
         out = prepare_bag_dir(out, force, flag="out")
@@ -172,6 +180,7 @@ def run(
         if outcome.result is not None:
             r = outcome.result.run(0)
             return _from_arrays(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0], outcome, keep)
+        assert outcome.bag is not None  # a ROS run always records (run_scenario refuses out None)
         try:
             got = read_run(outcome.bag)
         except PlatoonError as err:
@@ -204,20 +213,19 @@ def _replace(got: Run, status: str, outcome, backend: str, keep: bool) -> Run:
     )
 
 
-def _from_arrays(s: dict, time, position, velocity, acceleration, outcome, keep: bool) -> Run:
+def _from_arrays(s: Scenario, time, position, velocity, acceleration, outcome, keep: bool) -> Run:
     from platoon_ros.model.platoon import headways
 
-    ring = s["road"]["type"] == "ring"
     position = np.asarray(position, dtype=float)
     # the time a bag holds (integer stamps / 1e9), so a run and its bag read back are equal bits
-    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    dt_ns = int(round(s.simulation.dt * 1e9))
     return Run(
         scenario=s,
         time=(np.arange(len(time), dtype=np.int64) * dt_ns) / 1e9,
         position=position,
         velocity=np.asarray(velocity, dtype=float),
         acceleration=np.asarray(acceleration, dtype=float),
-        headway=headways(position, s["road"]["length"] if ring else None),
+        headway=headways(position, s.road.length if s.road.ring else None),
         exit_status=outcome.exit_status,
         backend=outcome.backend,
         bag=outcome.bag if keep else None,
@@ -239,14 +247,13 @@ def read_run(bag: str | Path) -> Run:
     rec = bags.read_run(bag)
     status, reason = bags.run_status(bag)
     s = rec.scenario
-    ring = s["road"]["type"] == "ring"
     return Run(
         scenario=s,
         time=rec.time,
         position=rec.position,
         velocity=rec.velocity,
         acceleration=rec.acceleration,
-        headway=headways(rec.position, s["road"]["length"] if ring else None),
+        headway=headways(rec.position, s.road.length if s.road.ring else None),
         status=status or "ok",
         reason=reason,
         complete=bool(rec.complete),
@@ -298,7 +305,7 @@ def _finite(value):
     return value
 
 
-def stability(scenario: str | Path | Mapping, critical_delays: bool = False) -> dict:
+def stability(scenario: str | Path | Mapping[str, Any] | Scenario, critical_delays: bool = False) -> dict:
     """The linear stability report of a scenario, what ``platoon stability --json`` prints.
 
     Arguments: ``scenario`` (as :func:`run`); ``critical_delays`` also computes tau* on the leader

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -19,6 +21,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from platoon_ros.errors import InputError, PlatoonError
+from platoon_ros.model.spec import Scenario
 from platoon_ros.msgdefs import message_definition
 from platoon_ros.ros import interface
 from platoon_ros.ros.interface import (  # noqa: F401
@@ -32,6 +35,7 @@ from platoon_ros.ros.interface import (  # noqa: F401
     namespace_of,
     resolve,
 )
+from platoon_ros.scenario import ScenarioError, dump, recorded
 
 # The names a run in the root namespace records (a run under --namespace NS: /NS/world/states ...).
 SCENARIO_TOPIC = resolve(interface.SCENARIO_TOPIC)
@@ -144,7 +148,8 @@ class BagWriter:
         self.compression = "" if kind == CompressionType.NONE else compression
         self.chunk_ns = chunk_ns
         self._out = _CountingFile(self._file)
-        self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)
+        # mcap annotates IO; it calls only write() and tell(), which _CountingFile has
+        self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)  # type: ignore[arg-type]
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._qos_text: dict[Qos, str] = {}
@@ -333,7 +338,7 @@ class RecordedRun:
     """A run read back from a bag. Arrays have shape (states, count)."""
 
     path: Path
-    scenario: dict
+    scenario: Scenario
     step: np.ndarray
     time: np.ndarray
     position: np.ndarray
@@ -460,7 +465,7 @@ class _Scan:
         self.complete = False
         self.problem = "not read yet"
 
-    def messages(self, topics: set[str] | None = None, data: bool = True):
+    def messages(self, topics: Container[str] | None = None, data: bool = True) -> Iterator[tuple[str, str, int, Any]]:
         """Yield (topic, msgtype, log_time_ns, data) of ``topics`` (None: all) in file order,
         file after file; a split bag is complete when every file is, and reading stops at the
         first file that is not (the messages after a hole are not the run's)."""
@@ -473,7 +478,9 @@ class _Scan:
                     self.problem = f"{file.name}: {self.problem}"
                 return
 
-    def _file_messages(self, file: Path, first: bool, ids: dict[str, int], topics, data: bool):
+    def _file_messages(
+        self, file: Path, first: bool, ids: dict[str, int], topics: Container[str] | None, data: bool
+    ) -> Iterator[tuple[str, str, int, Any]]:
         from mcap.exceptions import McapError
         from mcap.records import Channel, Footer, Message, Schema, Statistics
 
@@ -486,8 +493,11 @@ class _Scan:
         with open(file, "rb") as stream:
             try:
                 # no record is larger than the file, so a damaged length cannot ask for gigabytes
-                for record in StreamReader(
-                    _BoundedFile(stream), skip_magic=False, validate_crcs=True, record_size_limit=size
+                for record in StreamReader(  # mcap annotates IO; it calls only read(), which _BoundedFile has
+                    _BoundedFile(stream),  # type: ignore[arg-type]
+                    skip_magic=False,
+                    validate_crcs=True,
+                    record_size_limit=size,
                 ).records:
                     if isinstance(record, Message):
                         cid = local[record.channel_id]
@@ -544,19 +554,23 @@ def is_complete(path: str | Path) -> bool:
     return scan.complete
 
 
-def iter_raw(path: str | Path, topics: set[str] | None = None):
-    """Yield (topic, msgtype, log_time_ns, data) in file order, streaming.
+class _IterRaw:
+    """``iter_raw(path, topics=None)``: yield (topic, msgtype, log_time_ns, data) in file order, streaming.
 
     A file cut short (a writer killed hard, a truncated copy) or damaged yields every message
     of its complete chunks and then stops; ``iter_raw.last_complete`` tells which happened.
     """
-    scan = _Scan(path)
-    iter_raw.last_complete = False
-    yield from scan.messages(topics)
-    iter_raw.last_complete = scan.complete
+
+    last_complete: bool = True
+
+    def __call__(self, path: str | Path, topics: set[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
+        scan = _Scan(path)
+        self.last_complete = False
+        yield from scan.messages(topics)
+        self.last_complete = scan.complete
 
 
-iter_raw.last_complete = True
+iter_raw = _IterRaw()
 
 
 class _RunTopics:
@@ -583,8 +597,8 @@ class _RunTopics:
                     return ns, rel
         return None
 
-    def __contains__(self, topic: str) -> bool:
-        got = self.split(topic)
+    def __contains__(self, topic: object) -> bool:
+        got = self.split(topic) if isinstance(topic, str) else None
         if got is not None and got[1] == interface.STATES_TOPIC and got[0] not in self.seen:
             self.seen.append(got[0])
         return got is not None
@@ -606,12 +620,18 @@ def read_run(path: str | Path, namespace: str | None = None) -> RecordedRun:
             raise BagError(f"--namespace: {problem}")
         namespace = namespace_of(namespace)
     scenario_text: dict[str, str] = {}
-    steps, stamps, xs, vs, accs = {}, {}, {}, {}, {}
+    steps: dict[str, list[int]] = {}
+    stamps: dict[str, list[int]] = {}
+    xs: dict[str, list[Any]] = {}
+    vs: dict[str, list[Any]] = {}
+    accs: dict[str, list[Any]] = {}
     events: dict[str, list[dict]] = {}
     wanted = _RunTopics(namespace)
     scan = _Scan(path)
     for n, (topic, msgtype, _t, data) in enumerate(scan.messages(wanted)):
-        ns, rel = wanted.split(topic)
+        where = wanted.split(topic)
+        assert where is not None  # messages() yields only the topics ``wanted`` contains
+        ns, rel = where
         if msgtype != wanted.RELATIVE[rel]:
             raise BagError(f"bag {str(path)!r}: {topic} has type {msgtype!r}, not {wanted.RELATIVE[rel]}")
         try:
@@ -664,6 +684,10 @@ def _run_arrays(path, ns, complete, scenario_text, steps, stamps, xs, vs, accs, 
         raise BagError(str(err)) from None
     if not isinstance(scenario, dict):
         raise BagError(f"bag {str(path)!r}: {scenario_topic} does not hold a scenario mapping")
+    try:  # validated again: the typed scenario of a bag is as trustworthy as a file's
+        typed = recorded(scenario)
+    except ScenarioError as err:
+        raise BagError(f"bag {str(path)!r}: {scenario_topic}: {err}") from None
     if len({len(x) for x in xs}) != 1:
         raise BagError(f"bag {str(path)!r}: {states_topic} messages disagree on the number of vehicles")
     order = np.argsort(np.asarray(steps), kind="stable")
@@ -678,7 +702,7 @@ def _run_arrays(path, ns, complete, scenario_text, steps, stamps, xs, vs, accs, 
         order = order[: gaps[0] + 1]  # a damaged file: the consecutive prefix (it is partial anyway)
     return RecordedRun(
         path=Path(path),
-        scenario=scenario,
+        scenario=typed,
         step=np.asarray(steps)[order],
         time=np.asarray(stamps, dtype=np.int64)[order] / 1e9,
         position=np.vstack(xs)[order],
@@ -712,10 +736,9 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
     collisions on ``/world/events`` at the step they happen.
     """
     from platoon_ros import codec
-    from platoon_ros.scenario import dump
 
     s = result.scenario
-    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    dt_ns = int(round(s.simulation.dt * 1e9))
     w = BagWriter(directory, compression)
     try:
         w.add_topic(SCENARIO_TOPIC, STRING, TRANSIENT_LOCAL)
@@ -737,7 +760,7 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
             if r == run:
                 collisions.setdefault(step, []).append((k, h))
         faults: dict[int, list] = {}  # injected faults and the reactions to them, as the world records them
-        if s.get("faults"):
+        if s.faults:
             from platoon_ros.model.degradation import Degradation
             from platoon_ros.model.faults import FaultPlan
 

@@ -70,7 +70,7 @@ def simulate(s: Scenario | Mapping[str, Any], a: Any = None, b: Any = None) -> R
 
         if a_arr.size != 1:
             raise InputError("world.engine sumo: one run at a time (no sweeps of a, b)")
-        sumo = SumoWorld(dict(s) if isinstance(s, Mapping) else sc.to_dict(), gui=sc.world.gui)
+        sumo = SumoWorld(sc, gui=sc.world.gui)
     try:
         kernel = _run(batch, sumo)
     finally:

@@ -33,6 +33,7 @@ from platoon_ros.bag import EVENTS_TOPIC as ROS_EVENTS_TOPIC
 from platoon_ros.bag import PLATOON_STATE, STATES_TOPIC, STRING, WORLD_EVENT
 from platoon_ros.bag import SCENARIO_TOPIC as ROS_SCENARIO_TOPIC
 from platoon_ros.model.platoon import headways
+from platoon_ros.model.spec import Scenario
 
 STATE_TOPIC = "/platoon/state"
 EVENTS_TOPIC = ROS_EVENTS_TOPIC  # the events as the graph has them (ros2msg): a JSON copy adds nothing
@@ -60,10 +61,9 @@ def _clean(values) -> list:
     return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, dtype=float).tolist()]
 
 
-def state_message(scenario: dict, step: int, time_s: float, position, velocity, acceleration) -> dict:
+def state_message(scenario: Scenario, step: int, time_s: float, position, velocity, acceleration) -> dict:
     """The JSON of one step on ``/platoon/state``."""
-    ring = scenario["road"]["type"] == "ring"
-    h = headways(np.asarray(position, dtype=float), scenario["road"]["length"] if ring else None)
+    h = headways(np.asarray(position, dtype=float), scenario.road.length if scenario.road.ring else None)
     finite = h[np.isfinite(h)]
     return {
         "step": int(step),
@@ -200,8 +200,8 @@ class LiveView:
         """Block until a client subscribes to ``/platoon/state`` (True) or ``timeout`` s pass (False)."""
         return self.listener.subscribed.wait(timeout)
 
-    def publish_scenario(self, scenario: dict) -> None:
-        self.scenario.log(scenario, log_time=0)  # sim time 0, as in the bag
+    def publish_scenario(self, scenario: Scenario) -> None:
+        self.scenario.log(scenario.to_dict(), log_time=0)  # sim time 0, as in the bag
 
     def publish_ros(self, topic: str, data: bytes, log_time_ns: int) -> None:
         """A message of one of ``ROS_CHANNELS``, as its CDR bytes."""
@@ -225,7 +225,7 @@ def stream_result(
 ) -> int:
     """Publish an in-process run (``engine.RunResult``) step by step at ``rate`` times its recorded pace."""
     s = result.scenario
-    dt = s["simulation"]["dt"]
+    dt = s.simulation.dt
     collisions: dict[int, list] = {}
     for r, step, k, h in result.collisions:
         if r == run:
@@ -330,15 +330,14 @@ def add_arguments(parser) -> None:
     )
 
 
-def _open_view(args, scenario: dict) -> LiveView:
+def _open_view(args, scenario: Scenario) -> LiveView:
     from pathlib import Path
 
     from platoon_ros.cli import UsageError
-    from platoon_ros.model.spec import Scenario
 
     layout = "config/foxglove_layout.json"
     if getattr(args, "foxglove_layout", None):
-        count = Scenario.from_dict(scenario).vehicles.count
+        count = scenario.vehicles.count
         try:
             Path(args.foxglove_layout).write_text(layout_json(count))
         except OSError as err:
@@ -361,14 +360,14 @@ def _open_view(args, scenario: dict) -> LiveView:
     return view
 
 
-def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
+def run_inprocess(scenario: Scenario, out, compression: str | None, args) -> int:
     """Run in process, write the bag, then stream the run to Foxglove at the recorded pace."""
     from platoon_ros.runs import run_scenario
 
     view = _open_view(args, scenario)
     try:
         result = run_scenario(scenario, out, "inprocess", compression=compression).result
-        print(f"run {scenario['name']}: bag {out}; streaming at {args.foxglove_rate:g}x", flush=True)
+        print(f"run {scenario.name}: bag {out}; streaming at {args.foxglove_rate:g}x", flush=True)
         stop = threading.Event()
         try:
             stream_result(view, result, args.foxglove_rate, stop=stop)
@@ -380,7 +379,7 @@ def run_inprocess(scenario: dict, out, compression: str | None, args) -> int:
     return 0
 
 
-def run_ros(scenario: dict, out, compression: str | None, options: dict, args, launcher, bridge_thread) -> int:
+def run_ros(scenario: Scenario, out, compression: str | None, options: dict, args, launcher, bridge_thread) -> int:
     """Run on the ROS graph with the Foxglove bridge node beside it, on the run's domain.
 
     ``launcher`` and ``bridge_thread`` (``ros.foxglove_bridge.BridgeThread``) come from the caller:
@@ -388,23 +387,25 @@ def run_ros(scenario: dict, out, compression: str | None, options: dict, args, l
     """
     from platoon_ros.ros import domain
 
-    # learn a free domain for the bridge (DomainUnavailable: exit 1); the launcher locks it again for the run
+    # one lease for the bridge and the run (DomainUnavailable: exit 1), held until both are done, so no
+    # other run can take the domain between the bridge starting and the launcher starting the nodes
     domain_id, asked = domain.requested(options.get("domain_id"))
     lease = domain.acquire(domain_id, asked=asked, namespace=options.get("namespace"))
-    domain_id = lease.domain_id
-    lease.close()
-    view = _open_view(args, scenario)
-    bridge = bridge_thread(view, domain_id, options.get("namespace"))
-    bridge.start()
-    # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
-    options = {**options, "domain_id": domain_id, "observers": options.get("observers", 0) + 1}
     try:
-        from platoon_ros.runs import run_scenario
+        view = _open_view(args, scenario)
+        bridge = bridge_thread(view, lease.domain_id, options.get("namespace"))
+        bridge.start()
+        # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step
+        options = {**options, "domain_id": lease.domain_id, "observers": options.get("observers", 0) + 1}
+        try:
+            from platoon_ros.runs import run_scenario
 
-        return run_scenario(
-            scenario, out, "ros", compression=compression, progress=not args.no_progress, **options
-        ).exit_status
+            return run_scenario(
+                scenario, out, "ros", compression=compression, progress=not args.no_progress, lease=lease, **options
+            ).exit_status
+        finally:
+            bridge.stop()
+            print(f"foxglove: forwarded {view.published} states", flush=True)
+            view.close()
     finally:
-        bridge.stop()
-        print(f"foxglove: forwarded {view.published} states", flush=True)
-        view.close()
+        lease.close()

@@ -1,15 +1,17 @@
 """Scenario files: load, apply ``--set`` overrides, fill defaults, validate once.
 
-A scenario is a YAML mapping (see README "Scenario files"). ``load_scenario`` returns the
-*resolved* scenario, a plain dict with every default filled in, which every run keeps
-(in its bag, on ``/world/scenario``). Any problem raises :class:`ScenarioError`, whose
-message is one line naming the key and the value.
+A scenario is a YAML mapping (docs/guide/scenarios.md). ``load_scenario`` and ``resolve`` return
+the typed :class:`~platoon_ros.model.spec.Scenario` (frozen dataclasses, every default filled in);
+its ``to_dict()`` is the resolved mapping every run keeps (in its bag, on ``/world/scenario``).
+Any problem raises :class:`ScenarioError`, whose message is one line naming the key and the value.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,8 +20,10 @@ import yaml
 from platoon_ros import mixed
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
-from platoon_ros.model.errors import ScenarioError
-from platoon_ros.model.spec import steps_of  # also re-exported: scenario.steps_of
+from platoon_ros.model.errors import ScenarioError as ScenarioError  # re-exported
+from platoon_ros.model.spec import Disturbance, Model
+from platoon_ros.model.spec import Scenario as Scenario  # re-exported
+from platoon_ros.model.spec import steps_of as steps_of  # re-exported
 from platoon_ros.untrusted import load_yaml, load_yaml_file, show, show_path
 
 # Input limits (docs/reference/input-limits.md). The file size, nesting and alias bounds are
@@ -80,7 +84,7 @@ _LEADER_KEYS = {
 _DISTURBANCE_KEYS = {"time", "vehicle", "set_velocity", "acceleration", "duration"}
 
 
-def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
+def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Read a scenario file, apply ``dotted.key=value`` overrides and resolve it."""
     path = Path(path)
     try:
@@ -97,22 +101,70 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> dict:
     return resolve(raw, overrides, path.parent)
 
 
-def resolve(raw: dict, overrides: list[str] | None = None, base: Path | None = None) -> dict:
-    """Apply overrides to a raw scenario mapping, fill defaults and validate (``road.net``
-    relative to ``base``, the scenario file's directory)."""
-    raw = copy.deepcopy(raw)
+def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None, base: Path | None = None) -> Scenario:
+    """Apply overrides to a raw scenario mapping, fill defaults, validate (``road.net`` relative to
+    ``base``, the scenario file's directory): the typed scenario."""
+    mapping = copy.deepcopy(dict(raw))
     for item in overrides or []:
-        apply_override(raw, item)
-    merged = _merge(DEFAULTS, raw, "")
+        apply_override(mapping, item)
+    merged = _merge(DEFAULTS, mapping, "")
     _derive(merged)
     _validate(merged)
     from platoon_ros import world_keys
 
     world_keys.validate(merged, base)
-    return merged
+    return Scenario.from_dict(merged)
 
 
-def apply_override(raw: dict, item: str) -> None:
+def with_values(s: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario | None:
+    """``s`` (resolved) with the (dotted key, value) ``items`` set and checked as :func:`resolve`
+    checks them, with the same one-line errors, without resolving the whole scenario again (the
+    sweep's hot path). Only for keys nothing else derives from or is checked against: a parameter
+    of ``s``'s controller (no ``vehicles.overrides``) and ``network.seed``; None for any other key
+    (then resolve in full)."""
+    law = controllers.registry()[s.model.type]
+    names = {prm.name for prm in law.params}
+    model: dict[str, Any] | None = None
+    seed: Any = s.network.seed
+    for key, value in items:
+        section, _, name = key.partition(".")
+        if value is None:  # null: a default or a derived value
+            return None
+        if section == "model" and name in names and not s.vehicles.overrides:
+            model = model if model is not None else {"type": s.model.type, **s.model.params}
+            model[name] = value
+        elif key == "network.seed":
+            seed = value
+        else:
+            return None
+    if model is not None:  # resolve's order: the model before the network
+        _check_model(model, "model")
+    if not _is_int(seed) or seed < 0:
+        raise ScenarioError(f"network.seed = {show(seed)}: must be a whole number >= 0")
+    out = s
+    if model is not None:
+        out = dataclasses.replace(out, model=Model(s.model.type, {k: v for k, v in model.items() if k != "type"}))
+    if seed != s.network.seed:
+        out = dataclasses.replace(out, network=dataclasses.replace(s.network, seed=seed))
+    return out
+
+
+def recorded(mapping: Mapping[str, Any]) -> Scenario:
+    """The typed scenario of a resolved mapping read back (a bag's ``/world/scenario``): validated
+    again, except that a controller not registered here (a plugin's, not installed) is taken as
+    recorded. :class:`ScenarioError` (one line) if it is not a resolved scenario."""
+    try:
+        return resolve(mapping)
+    except ScenarioError as err:
+        if "model.type = " not in str(err):
+            raise
+        try:  # every section must still be there, with the fields the typed tree has
+            return Scenario.from_dict(mapping)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise err from None
+
+
+def apply_override(raw: dict[str, Any], item: str) -> None:
     """Apply one ``dotted.key=value`` (value parsed as YAML) in place."""
     if "=" not in item:
         raise ScenarioError(f"--set {show(item)}: expected dotted.key=value")
@@ -135,9 +187,9 @@ def apply_override(raw: dict, item: str) -> None:
     node[parts[-1]] = value
 
 
-def dump(scenario: dict) -> str:
+def dump(scenario: Scenario) -> str:
     """The resolved scenario as YAML text (what ``/world/scenario`` carries)."""
-    return yaml.safe_dump(scenario, sort_keys=False)
+    return yaml.safe_dump(scenario.to_dict(), sort_keys=False)
 
 
 # --- internals --------------------------------------------------------------------------
@@ -168,7 +220,7 @@ def _key(key: Any) -> str:
     return key if isinstance(key, str) and key.isidentifier() and len(key) <= 40 else show(key)
 
 
-def _derive(s: dict) -> None:
+def _derive(s: dict[str, Any]) -> None:
     road = s["road"]
     ring = road.get("type") == "ring"
     s["model"] = _typed(
@@ -209,7 +261,7 @@ def _controller_keys() -> dict[str, dict[str, Any]]:
     return {name: {"type": name, **cls.defaults()} for name, cls in registry.items()}
 
 
-def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
+def _typed(given: Any, table: dict[str, Any], key: str, what: str = "type") -> dict[str, Any]:
     if not isinstance(given, dict):
         raise ScenarioError(f"{key} = {show(given)}: must be a mapping with a 'type'")
     kind = given.get("type")
@@ -223,7 +275,7 @@ def _typed(given: Any, table: dict, key: str, what: str = "type") -> dict:
     return out
 
 
-def _check_dynamics(d: dict, key: str) -> None:
+def _check_dynamics(d: dict[str, Any], key: str) -> None:
     """In place: a ``dynamics`` mapping's values checked and made floats."""
     tau = d["tau"]
     if not _is_number(tau) or not math.isfinite(tau) or tau < 0:
@@ -236,7 +288,7 @@ def _check_dynamics(d: dict, key: str) -> None:
         d[name] = float(v)
 
 
-def _check_model(model: dict, key: str) -> None:
+def _check_model(model: dict[str, Any], key: str) -> None:
     """Each parameter of the controller against its declared range, then the controller's own check."""
     law = controllers.registry()[model["type"]]
     for prm in law.params:
@@ -257,7 +309,9 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def _num(s: dict, dotted: str, *, positive=False, nonneg=False, below_one=False) -> float:
+def _num(
+    s: dict[str, Any], dotted: str, *, positive: bool = False, nonneg: bool = False, below_one: bool = False
+) -> float:
     node: Any = s
     for p in dotted.split("."):
         node = node[p]
@@ -272,7 +326,7 @@ def _num(s: dict, dotted: str, *, positive=False, nonneg=False, below_one=False)
     return float(node)
 
 
-def _set_float(s: dict, dotted: str, **kw) -> None:
+def _set_float(s: dict[str, Any], dotted: str, **kw: bool) -> None:
     parts = dotted.split(".")
     node = s
     for p in parts[:-1]:
@@ -280,7 +334,7 @@ def _set_float(s: dict, dotted: str, **kw) -> None:
     node[parts[-1]] = _num(s, dotted, **kw)
 
 
-def _validate(s: dict) -> None:
+def _validate(s: dict[str, Any]) -> None:
     if not isinstance(s["name"], str) or not s["name"]:
         raise ScenarioError(f"name = {show(s['name'])}: must be a non-empty string")
     if not isinstance(s["description"], str):
@@ -383,12 +437,19 @@ def _validate(s: dict) -> None:
         if isinstance(s[k], list) and len(s[k]) > MAX_EVENTS:
             raise ScenarioError(f"{k}: {len(s[k])} entries, over the limit of {MAX_EVENTS}")
     for n, ev in enumerate(s["disturbances"]):
-        _validate_disturbance(s, n, ev)
+        _validate_disturbance(ev, f"disturbances[{n}]", sim["duration"], count, s["safety"]["max_speed"])
     s["faults"] = faults.validate_faults(s["faults"], count, sim["duration"], sim["dt"])
 
 
-def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
-    key = f"disturbances[{n}]"
+def disturbance(ev: Any, scenario: Scenario, key: str = "disturbance") -> Disturbance:
+    """One disturbance mapping (a ``/world/disturb`` request, say) checked against a resolved
+    scenario as its own ``disturbances`` entries are; :class:`ScenarioError` names ``key``."""
+    s = scenario
+    _validate_disturbance(ev, key, s.simulation.duration, s.vehicles.count, s.safety.max_speed)
+    return Disturbance(**ev)
+
+
+def _validate_disturbance(ev: Any, key: str, duration: float, count: int, vmax: float) -> None:
     if not isinstance(ev, dict):
         raise ScenarioError(f"{key} = {show(ev)}: must be a mapping")
     for k in ev:
@@ -398,15 +459,14 @@ def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
         if k not in ev:
             raise ScenarioError(f"{key}.{k}: missing")
     t = ev["time"]
-    if not _is_number(t) or not math.isfinite(t) or t < 0 or t > s["simulation"]["duration"]:
+    if not _is_number(t) or not math.isfinite(t) or t < 0 or t > duration:
         raise ScenarioError(f"{key}.time = {show(t)}: must be a number in [0, simulation.duration]")
     v = ev["vehicle"]
-    if not _is_int(v) or not 1 <= v <= s["vehicles"]["count"]:
-        raise ScenarioError(f"{key}.vehicle = {show(v)}: must be a vehicle id in 1..{s['vehicles']['count']}")
+    if not _is_int(v) or not 1 <= v <= count:
+        raise ScenarioError(f"{key}.vehicle = {show(v)}: must be a vehicle id in 1..{count}")
     has_set, has_acc = "set_velocity" in ev, "acceleration" in ev
     if has_set == has_acc:
         raise ScenarioError(f"{key}: give exactly one of set_velocity or acceleration (with duration)")
-    vmax = s["safety"]["max_speed"]
     if has_set and (not _is_number(ev["set_velocity"]) or not abs(ev["set_velocity"]) <= vmax):
         raise ScenarioError(
             f"{key}.set_velocity = {show(ev['set_velocity'])}: must be a number in "
@@ -419,5 +479,5 @@ def _validate_disturbance(s: dict, n: int, ev: Any) -> None:
                 f"[-{MAX_ACCELERATION:g}, {MAX_ACCELERATION:g}] m/s^2"
             )
         d = ev.get("duration")
-        if not _is_number(d) or not 0 < d < math.inf:
+        if not isinstance(d, (int, float)) or isinstance(d, bool) or not 0 < d < math.inf:
             raise ScenarioError(f"{key}.duration = {show(d)}: must be a finite number > 0")

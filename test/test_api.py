@@ -104,10 +104,9 @@ def test_run_without_out_keeps_no_bag_and_stability_matches_the_cli():
         (lambda: api.read_run("/nonexistent/bag"), "/nonexistent/bag"),
         (lambda: api.analyze("/nonexistent/bag", transient=-1.0), "transient"),
         (
-            lambda: api.stability(
-                api.load_scenario(RING, {"vehicles.overrides": [{"ids": [3], "model": {"type": "ovm"}}]})
-            ),
-            "mixed",
+            # a lag: only the numerical linearisation covers it, which has no critical delays
+            lambda: api.stability(api.load_scenario(RING, {"dynamics.tau": 0.5}), critical_delays=True),
+            "critical delays",
         ),
     ],
 )

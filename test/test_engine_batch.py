@@ -149,8 +149,9 @@ def test_a_law_with_memory_and_a_fallback_with_it():
 
 
 def test_typed_scenarios_and_mappings_are_the_same_runs():
-    s = ring("network.leader.delay=0.2")
-    typed = Scenario.from_dict(s)
+    typed = ring("network.leader.delay=0.2")  # load_scenario gives the typed tree
+    s = typed.to_dict()  # its resolved mapping, as a bag stores it
+    assert Scenario.from_dict(s) == typed
     a, b = engine.simulate(s), engine.simulate(typed)
     assert np.array_equal(a.position, b.position) and np.array_equal(a.acceleration, b.acceleration)
     got = engine.simulate_batch([typed, s])
@@ -205,7 +206,7 @@ def test_cosine_V_in_place_is_V_on_small_and_large_blocks():
 
 def test_a_large_batch_equals_its_runs_alone():
     """400 runs x 12 vehicles: V clips by np.clip over the batch, by maximum + minimum alone."""
-    base = ring()
+    base = ring().to_dict()
     scenarios = [{**base, "model": {**base["model"], "a": 0.3 + 0.005 * i}} for i in range(400)]
     got = engine.simulate_batch(scenarios)
     assert got.position.shape[1] * got.position.shape[2] >= 4096

@@ -52,7 +52,7 @@ def test_ring_wave_bag_equals_a_hand_built_scalar_idm_run(quick):
     from the bag's first state matches the recorded run over its first 60 s."""
     out, _ = quick
     run = bag.read_run(out / "bags" / "ring_wave" / "ring_wave_idm")
-    p = {k: v for k, v in run.scenario["model"].items() if k != "type"}
+    p = dict(run.scenario.model.params)
     L, n, length, dt = 230.0, 22, 5.0, 0.1
     x = [float(v) for v in run.position[0]]
     v = [float(u) for u in run.velocity[0]]
@@ -123,7 +123,7 @@ def _oracle(a: float, vp: float, n: int, povm: list[int], dt: float) -> tuple[fl
 def test_analyse_scenario_on_every_penetration_fraction_matches_the_hand_built_ring():
     """model.linear.analyse_scenario on the mixed ring, fraction by fraction, against the closed form."""
     s0 = load_scenario(_exp("penetration_povm_in_ovm"))
-    vp = float(make_optimal_velocity(s0["optimal_velocity"], 5.0).derivative(22.0))
+    vp = float(make_optimal_velocity(s0.optimal_velocity, 5.0).derivative(22.0))
     assert vp == pytest.approx(math.pi / 3, abs=1e-9)  # the paper's V'(22)
     seen = set()
     for f in penetration.FRACTIONS:
@@ -160,7 +160,7 @@ def test_table1x_ovm_against_the_closed_form_transfer_function(quick):
     _, res = quick
     cell = res["experiments"]["table1x"]["numbers"]["cells"]["ovm"]["none"]
     s = load_scenario(_exp("open_ovm"))
-    V = make_optimal_velocity(s["optimal_velocity"], 5.0)
+    V = make_optimal_velocity(s.optimal_velocity, 5.0)
     a, vp, dt = 1.2, float(V.derivative(22.0)), 0.1
     z = cmath.exp(1j * 2 * math.pi / 10 * dt)
     G = a * vp / (2 * (z - 1) ** 2 / (dt * dt * (z + 1)) + 2 * a * (z - 1) / (dt * (z + 1)) + a * vp)
@@ -189,7 +189,7 @@ def test_table1x_lagged_ovm_gets_the_discrete_lag_closed_form(quick):
     cell = res["experiments"]["table1x"]["numbers"]["cells"]["ovm"]["lag_0p5"]
     a, vp, dt = (
         1.2,
-        float(make_optimal_velocity(load_scenario(_exp("open_ovm"))["optimal_velocity"], 5.0).derivative(22.0)),
+        float(make_optimal_velocity(load_scenario(_exp("open_ovm")).optimal_velocity, 5.0).derivative(22.0)),
         0.1,
     )
     d1, u = _discrete_operators(cmath.exp(1j * 2 * math.pi / 10 * dt), dt, 0.5)
@@ -208,7 +208,7 @@ def test_acc_prediction_of_the_experiments_is_the_closed_form(tau):
     from platoon_ros.experiments.common import head_to_tail_at, linear_analysis
 
     s = load_scenario(_exp("open_acc"), [f"dynamics.tau={tau}"])
-    p = s["model"]
+    p = s.model
     ks, kv, h, dt = p["k_s"], p["k_v"], p["h"], 0.1
     d1, u = _discrete_operators(cmath.exp(1j * 2 * math.pi / 10 * dt), dt, tau)
     g = (ks + kv * d1) / (u + (ks * h + kv) * d1 + ks)
@@ -221,7 +221,7 @@ def test_stability_experiment_rings_against_the_hand_built_ring(quick):
     _, res = quick
     rows = {r["law"]: r for r in res["experiments"]["stability"]["numbers"]["rows"]}
     assert sorted(rows) == ["idm", "ovm", "povm"]
-    vp = float(make_optimal_velocity(load_scenario(_exp("open_ovm"))["optimal_velocity"], 5.0).derivative(22.0))
+    vp = float(make_optimal_velocity(load_scenario(_exp("open_ovm")).optimal_velocity, 5.0).derivative(22.0))
     assert _ovm_ring_max_real(1.2, vp, 10) == pytest.approx(rows["ovm"]["ring_linear_max_real_per_s"], abs=1e-6)
     for law, ids in (("ovm", []), ("povm", list(range(1, 10)))):
         cont, rho = _oracle(1.2, vp, 10, ids, 0.1)

@@ -93,7 +93,7 @@ def _check_states(stamped: list, out, steps: int):
     # stamped in sim time: the bag's own stamps (the frame's log time)
     assert [t for t, _m in stamped] == [round(x * 1e9) for x in run.time]
     assert [m["step"] for m in states] == list(range(steps + 1))  # every step, in order
-    h = headways(run.position, run.scenario["road"]["length"])
+    h = headways(run.position, run.scenario.road.length)
     # JSON numbers round-trip doubles exactly, so the live view carries the bag's bits
     np.testing.assert_array_equal(np.array([m["headway"] for m in states], dtype=float), h)
     np.testing.assert_array_equal(np.array([m["velocity"] for m in states]), run.velocity)

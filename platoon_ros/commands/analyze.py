@@ -73,10 +73,10 @@ def analyze_bag(path: str, transient: float, epsilon: float, namespace: str | No
         "reason": reason,
         **analysis.analyze(s, transient, epsilon),
     }
-    if run.scenario.get("world", {}).get("engine") == "sumo":  # SUMO's cut-ins and the policy's effect
+    if run.scenario.world.engine == "sumo":  # SUMO's cut-ins and the policy's effect
         from platoon_ros.sumo.report import cut_ins
 
-        metrics["cut_in_policy"] = run.scenario["world"]["cut_in_policy"]
+        metrics["cut_in_policy"] = run.scenario.world.cut_in_policy
         metrics["cut_ins"] = cut_ins(run.scenario, run.time, run.acceleration, run.events)
     return s, metrics
 

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from platoon_ros.jsonout import dumps
+
+if TYPE_CHECKING:  # only for the annotations: the command imports its modules in main
+    from platoon_ros.model.spec import Scenario
 
 
 def add_parser(sub) -> None:
@@ -56,7 +61,7 @@ def main(args) -> int:
     if args.safe_delay:
         from platoon_ros.safe_delay import safe_delay
 
-        report["safe_delay"] = safe_delay(s, s["model"]["a"], s["model"].get("b", 0.0), "leader").as_dict()
+        report["safe_delay"] = safe_delay(s, s.model["a"], s.model.params.get("b", 0.0), "leader").as_dict()
     if args.measure:
         report["measured"] = measure_bag(args.measure, report)
     if args.plots:
@@ -70,12 +75,12 @@ def main(args) -> int:
     return 0
 
 
-def _any_law(s: dict, args) -> int:
+def _any_law(s: Scenario, args) -> int:
     """Any law, a mixed platoon or an actuator lag: the numerical linearisation (``model.linear``)."""
     from platoon_ros.cli import UsageError
     from platoon_ros.stability_report import law_report
 
-    what = "a mixed platoon" if s["vehicles"]["overrides"] else s["model"]["type"]
+    what = "a mixed platoon" if s.vehicles.overrides else s.model.type
     for flag, given in (
         ("--critical-delay", args.critical_delay),
         ("--safe-delay", args.safe_delay),
@@ -94,16 +99,17 @@ def _any_law(s: dict, args) -> int:
     return 0
 
 
-def format_any(r: dict) -> str:
+def format_any(report: dict) -> str:
     """The text form of ``_any_law``'s report."""
-    laws = sorted({v["law"] for v in r["vehicles"] if v["law"]})
+    r, per_vehicle = report, report["vehicles"]  # the report's rows, one a vehicle
+    laws = sorted({v["law"] for v in per_vehicle if v["law"]})
     d = r["delay"]
     lines = [
         f"stability {r['scenario']}: {', '.join(laws)}{' (mixed)' if r['mixed'] else ''}, N = {r['count']}, "
         f"{'ring' if r['ring'] else 'open road'}, dt = {r['dt']:g} s; "
         f"equilibrium v = {r['equilibrium']['velocity']:.4g} m/s",
         f"  delays: leader {d['leader']:g} s ({d['leader_steps']} steps), predecessor {d['predecessor']:g} s "
-        f"({d['predecessor_steps']} steps); lags {sorted({v['lag_tau'] for v in r['vehicles']})} s",
+        f"({d['predecessor_steps']} steps); lags {sorted({v['lag_tau'] for v in per_vehicle})} s",
     ]
     if r["ignored_impairments"]:
         lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")

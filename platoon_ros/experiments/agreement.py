@@ -30,6 +30,7 @@ from platoon_ros.experiments.common import (
     string_peak,
 )
 from platoon_ros.experiments.table1x import LABELS, PERIOD, QUICK_LAWS
+from platoon_ros.model.spec import Scenario
 
 NAME = "stability"
 LAWS = ("ovm", "povm", "tovm", "fovm", "idm", "acc", "cacc_ploeg", "cacc_path", "follower_stopper")  # all nine
@@ -51,7 +52,7 @@ def open_name(law: str) -> str:
     return f"open_{law}"
 
 
-def scenarios(quick: bool) -> dict[str, dict]:
+def scenarios(quick: bool) -> dict[str, Scenario]:
     laws = [law for law in LAWS if not quick or law in QUICK_LAWS]
     out = {}
     for law in laws:

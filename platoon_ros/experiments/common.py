@@ -15,6 +15,7 @@ import numpy as np
 
 from platoon_ros import analysis, paper
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Scenario
 
 
 def config_dir() -> Path:
@@ -22,7 +23,7 @@ def config_dir() -> Path:
     return paper.config_dir("experiments")
 
 
-def load(name: str, overrides: list[str] | None = None, rename: str | None = None) -> dict:
+def load(name: str, overrides: list[str] | None = None, rename: str | None = None) -> Scenario:
     """``config/experiments/<name>.yaml`` resolved with ``--set``-style ``overrides``, optionally renamed."""
     from platoon_ros.scenario import load_scenario
 
@@ -33,7 +34,7 @@ def load(name: str, overrides: list[str] | None = None, rename: str | None = Non
 
 
 def run_and_read(
-    scenarios: dict[str, dict], bag_dir: Path, backend: str, progress: Any = print
+    scenarios: dict[str, Scenario], bag_dir: Path, backend: str, progress: Any = print
 ) -> dict[str, analysis.Series]:
     """Run and record every scenario to ``bag_dir/<name>``, read the bags back as Series."""
     bags = paper.run_scenarios(scenarios, bag_dir, backend, progress)
@@ -64,7 +65,7 @@ class LinearResult:
         return self.analysis is not None
 
 
-def linear_analysis(scenario: dict, string: bool = True) -> LinearResult:
+def linear_analysis(scenario: Scenario, string: bool = True) -> LinearResult:
     """The one call into the linear analysis: ``model.linear.analyse_scenario`` (any law, mixed or
     not, with the links' delays and the actuator lag; jitter and loss are not linearised)."""
     from platoon_ros.model import linear

@@ -26,24 +26,24 @@ def run_name(fraction: float) -> str:
     return f"penetration_f{round(100 * fraction):03d}"
 
 
-def scenarios(quick: bool) -> dict[str, dict]:
+def scenarios(quick: bool) -> dict[str, Scenario]:
     return {
         run_name(f): load(SCENARIO, [f"vehicles.mix.fraction={f!r}"], rename=run_name(f))
         for f in (QUICK_FRACTIONS if quick else FRACTIONS)
     }
 
 
-def povm_ids(s: dict) -> list[int]:
+def povm_ids(s: Scenario) -> list[int]:
     """The vehicles that run P-OVM (the resolved mix, an explicit override)."""
-    return sorted(i for o in Scenario.from_dict(s).vehicles.overrides if o.model.type == "povm" for i in o.ids)
+    return sorted(i for o in s.vehicles.overrides if o.model.type == "povm" for i in o.ids)
 
 
-def linear(s: dict) -> Any:
+def linear(s: Scenario) -> Any:
     """``model.linear.analyse_scenario`` on one (mixed) penetration ring: a ``PlatoonAnalysis``
     (continuous roots and the engine's one-step map, translation mode deflated)."""
     lin = linear_analysis(s, string=False)
     if not lin.available:
-        raise InputError(f"{s.get('name')}: no linear analysis ({lin.note})")
+        raise InputError(f"{s.name}: no linear analysis ({lin.note})")
     return lin.analysis
 
 

@@ -22,6 +22,7 @@ from platoon_ros.experiments.common import (
     velocity_mean,
     velocity_std,
 )
+from platoon_ros.model.spec import Scenario
 
 NAME = "ring_wave"
 HUMAN, AUTOMATED = "ring_wave_idm", "ring_wave_follower_stopper"
@@ -34,7 +35,7 @@ DISSIPATED_STD = 0.1  # m/s: below this the flow is smooth
 STERN_REDUCTION = 0.808  # Stern et al. 2018: velocity std down by up to 80.8 % with the AV in control
 
 
-def scenarios(quick: bool) -> dict[str, dict]:
+def scenarios(quick: bool) -> dict[str, Scenario]:
     extra = [f"simulation.duration={QUICK_DURATION}"] if quick else []
     return {n: load(n, extra) for n in (HUMAN, AUTOMATED)}
 

@@ -24,6 +24,7 @@ from platoon_ros.experiments.common import (
     run_and_read,
     string_peak,
 )
+from platoon_ros.model.spec import Scenario
 
 NAME = "table1x"
 LAWS = ("ovm", "povm", "tovm", "idm", "acc", "cacc_ploeg", "cacc_path", "follower_stopper")
@@ -68,7 +69,7 @@ def run_name(law: str, impairment: str) -> str:
     return f"t1x_{law}_{impairment}"
 
 
-def scenarios(quick: bool) -> dict[str, dict]:
+def scenarios(quick: bool) -> dict[str, Scenario]:
     laws = QUICK_LAWS if quick else LAWS
     imps = QUICK_IMPAIRMENTS if quick else tuple(IMPAIRMENTS)
     return {

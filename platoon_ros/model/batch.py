@@ -22,7 +22,7 @@ import numpy as np
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
 from platoon_ros.model.disturbances import DisturbancePlan
 from platoon_ros.model.errors import ScenarioError
-from platoon_ros.model.faults import LEADER_LAWS, FaultPlan
+from platoon_ros.model.faults import FaultPlan
 from platoon_ros.model.optimal_velocity import CosineOV, OptimalVelocity, TanhOV, TriangularOV
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
@@ -81,26 +81,8 @@ def optimal_velocity(sc: Scenario) -> OptimalVelocity:
 
 def platoon(sc: Scenario) -> Platoon:
     """The :class:`Platoon` of one run (as ``Platoon.from_scenario`` of its mapping)."""
-    params = dict(sc.model.params)
-    overridden = {vid for o in sc.vehicles.overrides for vid in o.ids}
-    ld = sc.leader
-    leader = {"type": ld.type} if ld.type != "sinusoid" else {"type": ld.type, "v0": ld.v0}
-    if ld.type == "sinusoid":
-        leader.update(amplitude=ld.amplitude, period=ld.period)
-    return Platoon(
-        model=sc.model.type,
-        a=params.get("a", 0.0),
-        b=params.get("b", 0.0),
-        params=params,
-        overrides={vid: (n, dict(k)) for vid, (n, k) in _laws(sc).items() if vid in overridden} or None,
-        count=sc.vehicles.count,
-        vehicle_length=sc.vehicles.length,
-        ring_length=sc.road.length if sc.road.ring else None,
-        V=optimal_velocity(sc),
-        dt=sc.simulation.dt,
-        steps=sc.steps,
-        leader=leader,
-    )
+    # the scenario's platoon, with this module's V (its parameters may carry a run axis)
+    return replace(Platoon.from_scenario(sc), V=optimal_velocity(sc))
 
 
 def initial_state(sc: Scenario, V: OptimalVelocity) -> tuple[np.ndarray, np.ndarray]:
@@ -123,22 +105,11 @@ def channel_plan(sc: Scenario) -> ChannelPlan:
 
 
 def fault_plan(sc: Scenario, base: ChannelPlan) -> FaultPlan:
-    law = sc.model.type
-    if law not in LEADER_LAWS:  # the law whose followers degrade: the first leader law a vehicle runs
-        law = next((name for name, _k in _laws(sc).values() if name in LEADER_LAWS), law)
-    sf = sc.safety
-    safety = {
-        "stale_after": sf.stale_after,
-        "max_speed": sf.max_speed,
-        "future_tolerance": sf.future_tolerance,
-        "timeout_policy": sf.timeout_policy,
-        "brake_deceleration": sf.brake_deceleration,
-    }
-    return FaultPlan([f.to_dict() for f in sc.faults], safety, law, base, sc.network.seed)
+    return FaultPlan.from_scenario(sc, base)
 
 
 def disturbance_plan(sc: Scenario) -> DisturbancePlan:
-    return DisturbancePlan([d.to_dict() for d in sc.disturbances], sc.vehicles.count, sc.steps, sc.simulation.dt)
+    return DisturbancePlan(sc.disturbances, sc.vehicles.count, sc.steps, sc.simulation.dt)
 
 
 def dynamics_arrays(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -22,6 +22,7 @@ import numpy as np
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.base import Controller, sender_of
 from platoon_ros.model.faults import _EPS, LEADER_LAWS, REACTION, FaultPlan, ReceiverLimits
+from platoon_ros.model.spec import Scenario
 
 
 def triggers(law: Controller, ring: bool, vehicle_id: int, count: int) -> tuple[int, ...]:
@@ -41,11 +42,11 @@ class Degradation:
     """``mask``: (steps + 1, N) bool, the followers that run their fallback at each slot;
     ``laws``: vehicle id -> its controller; ``senders``: vehicle id -> its trigger senders."""
 
-    def __init__(self, scenario: dict, plan: FaultPlan):
+    def __init__(self, scenario: Scenario, plan: FaultPlan):
         from platoon_ros.model.platoon import laws_of
 
         n, steps, dt = plan.count, plan.steps, plan.dt
-        ring = scenario["road"]["type"] == "ring"
+        ring = scenario.road.ring
         self.plan = plan
         self.laws = {vid: controllers.get(name) for vid, (name, _k) in laws_of(scenario).items()}
         self.senders = {vid: triggers(law, ring, vid, n) for vid, law in self.laws.items()}
@@ -58,7 +59,7 @@ class Degradation:
             for vid, ks in self.senders.items():
                 for k in ks:
                     self.mask[:, vid - 1] |= stale[k]
-            self.any = self.mask.any(axis=1)
+            self.any = np.asarray(self.mask.any(axis=1))
 
     def at(self, j: int) -> np.ndarray | None:
         """(N,) the vehicles degraded at slot j, or None when none is."""
@@ -76,7 +77,9 @@ class Degradation:
             if not ks or law.name in LEADER_LAWS:
                 continue
             col = self.mask[:, vid - 1]
-            fallback = law.fallback(law.defaults())[0].name
+            runs = law.fallback(law.defaults())
+            assert runs is not None  # a follower with trigger senders has a fallback (triggers())
+            fallback = runs[0].name
             for j in np.flatnonzero(np.diff(np.concatenate(([False], col)))):
                 j = int(j)
                 k = max(ks, key=lambda s: self.age[s][j])

@@ -29,14 +29,16 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
 from platoon_ros.errors import InputError, show
 from platoon_ros.model.channel import ChannelPlan
 from platoon_ros.model.errors import ScenarioError
+from platoon_ros.model.spec import Fault, Safety, Scenario
 
 FAULT_KINDS = ("kill_vehicle", "outage", "drop", "duplicate", "reorder", "corrupt", "clock_skew")
 CORRUPTIONS = ("nan", "inf", "jump", "future_stamp", "past_stamp")
@@ -81,7 +83,7 @@ _EPS = 1e-9  # s; stamps are multiples of dt, compared after float arithmetic
 # --- validation (once, at the edge: called by scenario.resolve) ----------------------------
 
 
-def _is_number(v: Any) -> bool:
+def _is_number(v: Any) -> TypeGuard[float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -89,7 +91,7 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list[dict]:
+def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list[dict[str, Any]]:
     """The ``faults:`` list checked and with every default filled in.
 
     Raises :class:`ScenarioError` with one line naming the key, e.g.
@@ -100,7 +102,7 @@ def validate_faults(faults: Any, count: int, duration: float, dt: float) -> list
     return [_validate_fault(n, f, count, duration, dt) for n, f in enumerate(faults)]
 
 
-def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> dict:
+def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> dict[str, Any]:
     key = f"faults[{n}]"
     if not isinstance(f, dict):
         raise ScenarioError(f"{key} = {show(f)}: must be a mapping with a kind and a time")
@@ -168,7 +170,7 @@ def _validate_fault(n: int, f: Any, count: int, duration: float, dt: float) -> d
     return out
 
 
-def validate_safety(safety: dict, network: dict, dt: float) -> dict:
+def validate_safety(safety: dict[str, Any], network: dict[str, Any], dt: float) -> dict[str, Any]:
     """The ``safety:`` mapping checked (unknown keys are refused by the scenario merge)."""
     out = dict(safety)
     for k in ("stale_after", "max_speed", "brake_deceleration"):
@@ -340,7 +342,7 @@ class LeaderWatch:
 # --- world side: a vehicle that does not answer its step -----------------------------------
 
 
-def timeout_acceleration(policy: str, previous_acceleration, velocity, deceleration: float, dt: float):
+def timeout_acceleration(policy: str, previous_acceleration: Any, velocity: Any, deceleration: float, dt: float) -> Any:
     """The acceleration the world applies to a vehicle whose command did not come in time.
 
     'hold': the acceleration applied at the previous step (0 before the first step).
@@ -382,11 +384,13 @@ def corrupt(c: Corruption | None, stamp: float, position: float, velocity: float
     bad = {"nan": math.nan, "inf": math.inf}
     if c.value in bad:
         return (stamp, bad[c.value], velocity) if c.field == "position" else (stamp, position, bad[c.value])
+    m = c.magnitude
+    assert m is not None  # a jump and the stamp corruptions carry one (validated)
     if c.value == "jump":
-        return stamp, position + c.magnitude, velocity
+        return stamp, position + m, velocity
     if c.value == "future_stamp":
-        return stamp + c.magnitude, position, velocity
-    return stamp - c.magnitude, position, velocity
+        return stamp + m, position, velocity
+    return stamp - m, position, velocity
 
 
 @dataclass(frozen=True)
@@ -412,23 +416,23 @@ class FaultPlan:
       ``rejections``: every copy receivers reject, in slot order.
     """
 
-    def __init__(self, faults: list[dict], safety: dict, model: str, base: ChannelPlan, seed: int):
+    def __init__(self, faults: Sequence[Fault], safety: Safety, model: str, base: ChannelPlan, seed: int):
         self.faults = faults
         self.safety = safety
         self.model = model
         n, steps, dt = base.count, base.steps, base.dt
         self.count, self.steps, self.dt = n, steps, dt
-        self.timeout_policy = safety["timeout_policy"]
-        self.brake_deceleration = safety["brake_deceleration"]
+        self.timeout_policy = safety.timeout_policy
+        self.brake_deceleration = safety.brake_deceleration
         self.limits = {
             k: ReceiverLimits(
-                link.delay + link.jitter + safety["stale_after"], safety["max_speed"], safety["future_tolerance"], dt
+                link.delay + link.jitter + safety.stale_after, safety.max_speed, safety.future_tolerance, dt
             )
             for k, link in base.links.items()
         }
         # Without channel faults nothing below writes to these, so the base arrays are shared
         # (no copies: a fault-free run of 10^7 steps costs nothing here).
-        self.changes_channel = any(f["kind"] != "kill_vehicle" for f in faults)
+        self.changes_channel = any(f.kind != "kill_vehicle" for f in faults)
         lost = base.lost.copy() if self.changes_channel else base.lost
         arrival = base.arrival.copy() if self.changes_channel else base.arrival
         shape = (n, steps + 1)
@@ -440,29 +444,32 @@ class FaultPlan:
         self.killed_from = np.full(n, steps + 1, dtype=np.int64)
         touched: set[int] = set()
         for idx, f in enumerate(faults):
-            k = f["vehicle"]
+            k = f.vehicle
             start, end = self._interval(f)
-            if f["kind"] == "kill_vehicle":
+            if f.kind == "kill_vehicle":
                 self.kills.append((start, k))
                 self.killed_from[k - 1] = min(self.killed_from[k - 1], start)
                 continue
             touched.add(k)
-            if f["kind"] == "outage":
+            if f.kind == "outage":
                 lost[k - 1, start:end] = True
-            elif f["kind"] == "drop":
+            elif f.kind == "drop":
                 u = np.random.default_rng([seed, _DROP_SALT, idx]).random(end - start)
-                lost[k - 1, start:end] |= u < f["probability"]
-            elif f["kind"] == "reorder":
+                assert f.probability is not None  # validated: a drop has one (default 1)
+                lost[k - 1, start:end] |= u < f.probability
+            elif f.kind == "reorder":
                 for s in range(start, min(end, steps), 2):
                     arrival[k - 1, s] = max(arrival[k - 1, s], arrival[k - 1, s + 1])
                     self.late.setdefault((k, int(arrival[k - 1, s])), []).append(s)
-            elif f["kind"] == "duplicate":
+            elif f.kind == "duplicate":
                 self.duplicated[k - 1, start:end] = True
-            elif f["kind"] == "corrupt":
+            elif f.kind == "corrupt":
+                assert f.value is not None and f.field is not None  # validated
                 for s in range(start, end):
-                    self.corruptions[(k, s)] = Corruption(f["value"], f["field"], f["magnitude"], idx)
-            elif f["kind"] == "clock_skew":
-                self.skew[k - 1, start:end] += f["offset"]
+                    self.corruptions[(k, s)] = Corruption(f.value, f.field, f.magnitude, idx)
+            elif f.kind == "clock_skew":
+                assert f.offset is not None  # validated: a clock skew has one
+                self.skew[k - 1, start:end] += f.offset
         self.kills.sort()
         self.rejections: list[Rejection] = []
         if self.changes_channel:
@@ -487,45 +494,44 @@ class FaultPlan:
     def held_stamps(self, k: int) -> np.ndarray:
         """Stamp (s) of the message receivers hold from sender k after each slot."""
         if self.held_stamp is not None:
-            return self.held_stamp[k - 1]
-        return np.maximum(self.channel.source[k - 1], 0) * self.dt
+            held: np.ndarray = self.held_stamp[k - 1]
+            return held
+        stamps: np.ndarray = np.maximum(self.channel.source[k - 1], 0) * self.dt
+        return stamps
 
     @staticmethod
-    def limits_of(s: dict) -> dict[int, ReceiverLimits]:
+    def limits_of(s: Scenario) -> dict[int, ReceiverLimits]:
         """Each sender's :class:`ReceiverLimits` of a resolved scenario (as the plan's ``limits``),
         without building the plan: what a vehicle node's receivers use."""
-        n, dt, safety, net = s["vehicles"]["count"], s["simulation"]["dt"], s["safety"], s["network"]
+        n, dt, safety, net = s.vehicles.count, s.simulation.dt, s.safety, s.network
         out = {}
         for k in range(1, n + 1):
-            link = net["leader"] if k == n else net["predecessor"]
+            link = net.leader if k == n else net.predecessor
             out[k] = ReceiverLimits(
-                link["delay"] + link["jitter"] + safety["stale_after"],
-                safety["max_speed"],
-                safety["future_tolerance"],
-                dt,
+                link.delay + link.jitter + safety.stale_after, safety.max_speed, safety.future_tolerance, dt
             )
         return out
 
     @classmethod
-    def from_scenario(cls, s: dict, base: ChannelPlan | None = None) -> FaultPlan:
+    def from_scenario(cls, s: Scenario, base: ChannelPlan | None = None) -> FaultPlan:
         """The plan of a resolved scenario (``base``: its channel plan, built if not given)."""
         from platoon_ros.model.platoon import channel_plan, laws_of
 
         # the law whose followers degrade: the scenario's, or the first leader law a vehicle runs
-        law = s["model"]["type"]
+        law = s.model.type
         if law not in LEADER_LAWS:
             law = next((name for name, _k in laws_of(s).values() if name in LEADER_LAWS), law)
-        return cls(s["faults"], s["safety"], law, base or channel_plan(s), s["network"]["seed"])
+        return cls(s.faults, s.safety, law, base or channel_plan(s), s.network.seed)
 
     @property
     def active(self) -> bool:
         """Whether anything differs from a fault-free run (faults, or a degraded slot)."""
         return bool(self.faults) or bool(self.degraded.any())
 
-    def _interval(self, f: dict) -> tuple[int, int]:
-        start = int(round(f["time"] / self.dt))
-        d = f.get("duration")
-        end = self.steps + 1 if d is None else int(round((f["time"] + d) / self.dt))
+    def _interval(self, f: Fault) -> tuple[int, int]:
+        start = int(round(f.time / self.dt))
+        d = f.duration
+        end = self.steps + 1 if d is None else int(round((f.time + d) / self.dt))
         return start, min(max(end, start + 1), self.steps + 1)
 
     def _skew_of(self, steps_described: np.ndarray) -> np.ndarray:
@@ -564,6 +570,7 @@ class FaultPlan:
                     stamp = corrupt(c.corruption, c.stamp, 0.0, 0.0)[0]
                     reason = stamp_rejection(now, stamp, held_stamp, limits)
                     if reason is None:
+                        assert c.corruption is not None  # its value is a stamp corruption's
                         raise ScenarioError(
                             f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small, a "
                             f"receiver would accept the stamp at t = {now:.6g} s (use more than "
@@ -584,19 +591,21 @@ class FaultPlan:
             self.channel.source[k - 1, j] = held_step
             self.held_stamp[k - 1, j] = held_stamp
 
-    def _check_jump_detectable(self, c: Copy, held_stamp: float | None, limits: ReceiverLimits, now: float):
+    def _check_jump_detectable(self, c: Copy, held_stamp: float | None, limits: ReceiverLimits, now: float) -> None:
         # A jump of m metres is surely rejected when m exceeds the apparent motion of a true
         # message (at most max_speed * elapsed) plus the jump check's own reach.
+        corruption = c.corruption
+        assert corruption is not None and corruption.magnitude is not None  # a jump's copy
         if held_stamp is None:
             raise ScenarioError(
-                f"faults[{c.corruption.fault}].time: a position jump needs an earlier message "
+                f"faults[{corruption.fault}].time: a position jump needs an earlier message "
                 f"to be detected (move it after the first step)"
             )
         elapsed = abs(c.stamp - held_stamp)
         needed = limits.max_speed * (2 * elapsed + limits.period)
-        if c.corruption.magnitude <= needed:
+        if corruption.magnitude <= needed:
             raise ScenarioError(
-                f"faults[{c.corruption.fault}].magnitude = {c.corruption.magnitude!r}: too small "
+                f"faults[{corruption.fault}].magnitude = {corruption.magnitude!r}: too small "
                 f"to be surely detected at t = {now:.6g} s (needs > {needed:.6g} m)"
             )
 
@@ -622,23 +631,16 @@ class FaultPlan:
             start, end = self._interval(f)
             if start != j:
                 continue
-            value = {"drop": f.get("probability"), "clock_skew": f.get("offset"), "corrupt": f.get("magnitude")}.get(
-                f["kind"]
-            )
-            what = f["kind"] + (f" {f['value']}" if f["kind"] == "corrupt" else "")
-            span = "" if f["kind"] == "kill_vehicle" else f" for steps {start}..{end - 1}"
+            value = {"drop": f.probability, "clock_skew": f.offset, "corrupt": f.magnitude}.get(f.kind)
+            what = f.kind + (f" {f.value}" if f.kind == "corrupt" else "")
+            span = "" if f.kind == "kill_vehicle" else f" for steps {start}..{end - 1}"
             out.append(
-                (
-                    f["kind"],
-                    f["vehicle"],
-                    math.nan if value is None else float(value),
-                    f"{what} on vehicle {f['vehicle']}{span}",
-                )
+                (f.kind, f.vehicle, math.nan if value is None else float(value), f"{what} on vehicle {f.vehicle}{span}")
             )
         return out
 
     def published(
-        self, k: int, j: int, position, velocity, acceleration, command
+        self, k: int, j: int, position: Any, velocity: Any, acceleration: Any, command: Any
     ) -> list[tuple[float, float, float, float, float]]:
         """(stamp s, position, velocity, acceleration, command) of each copy the world publishes for
         sender k at slot j, in order, corruptions applied. Histories index as ``history[step][k - 1]``;
@@ -722,4 +724,5 @@ def newest_delivered(arrival: np.ndarray, lost: np.ndarray, delay_steps: int) ->
     ok = ~lost & (arrival <= steps)
     np.maximum.at(newest, arrival[ok], slots[ok])
     newest = np.maximum.accumulate(newest)
-    return np.maximum(newest, np.minimum(-1, slots - delay_steps))
+    source: np.ndarray = np.maximum(newest, np.minimum(-1, slots - delay_steps))
+    return source

@@ -166,7 +166,7 @@ class StepKernel:
         """``degradation``: the first run's (events, the world node); where the runs' fault plans
         differ and some follower degrades, ``_degraded``: (steps + 1, runs, N), else one (steps + 1, N)
         rule for all. The laws per vehicle are the batch's (one batch key), so one rule per plan."""
-        s0 = self.batch.first.to_dict()
+        s0 = self.batch.first
         rules = [Degradation(s0, f) for f in channels.values]
         self.degradation = rules[0]
         self._degraded = None

@@ -221,10 +221,9 @@ def analyse_platoon(
     )
 
 
-def scenario_laws(scenario: Mapping[str, Any]) -> tuple[list[tuple[Controller, dict]], list[float]]:
+def scenario_laws(s: Scenario) -> tuple[list[tuple[Controller, dict[str, Any]]], list[float]]:
     """Each vehicle's (controller, parameters) and actuator lag from a resolved scenario, as the
     engine reads ``model``, ``vehicles.overrides`` and ``dynamics``."""
-    s = Scenario.from_dict(scenario)
     n = s.vehicles.count
     laws = [(controllers.get(s.model.type), dict(s.model.params))] * n
     lags = [float(s.dynamics.tau)] * n
@@ -237,13 +236,12 @@ def scenario_laws(scenario: Mapping[str, Any]) -> tuple[list[tuple[Controller, d
     return laws, lags
 
 
-def analyse_scenario(scenario: Mapping[str, Any], *, omega: Any = None, string: bool = True) -> PlatoonAnalysis:
-    """``analyse_platoon`` for a resolved scenario (a dict as ``scenario.load_scenario`` returns it or
-    a bag stores it): its laws, lags, V, road, dt, vehicle length and link delays; jitter, loss and
-    the actuator's clip are not part of the linear analysis."""
-    s = Scenario.from_dict(scenario)
-    laws, lags = scenario_laws(scenario)
-    V = make_optimal_velocity({"type": s.optimal_velocity.type, **s.optimal_velocity.params}, s.vehicles.length)
+def analyse_scenario(s: Scenario, *, omega: Any = None, string: bool = True) -> PlatoonAnalysis:
+    """``analyse_platoon`` for a resolved scenario (``scenario.load_scenario``'s, or a bag's): its
+    laws, lags, V, road, dt, vehicle length and link delays; jitter, loss and the actuator's clip
+    are not part of the linear analysis."""
+    laws, lags = scenario_laws(s)
+    V = make_optimal_velocity(s.optimal_velocity, s.vehicles.length)
     delay = {"leader": float(s.network.leader.delay), "predecessor": float(s.network.predecessor.delay)}
     return analyse_platoon(
         laws,

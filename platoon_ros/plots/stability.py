@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from platoon_ros.model import stability as st
+from platoon_ros.model.spec import Scenario
 from platoon_ros.plots import figure, save
 
 FRACTIONS = (0.0, 0.2, 0.4, 0.6, 0.8)
@@ -131,15 +133,16 @@ def critical_delay_figure(
     a_values = np.asarray(a_values, dtype=float)
     fig, ax = figure()
     for idx, case in enumerate(cases):
-        cont, disc = [], []
+        cont_list: list[float] = []
+        disc_list: list[float] = []
         for a in a_values:
             terms = st.platoon_terms(case["model"], a, case["b"], case["N"], True, case["ring_length"])
             kw = {"ring_length": case["ring_length"]}
-            cont.append(dl.critical_delay(terms, V, case["link"], kw, tau_max=tau_max).value)
-            disc.append(
+            cont_list.append(dl.critical_delay(terms, V, case["link"], kw, tau_max=tau_max).value)
+            disc_list.append(
                 dl.discrete_critical_delay(terms, V, case["link"], kw, dt, int(round(tau_max / dt)), stride).value
             )
-        cont, disc = np.array(cont), np.array(disc)
+        cont, disc = np.array(cont_list), np.array(disc_list)
         color = f"C{idx}"
         ok, okd = np.isfinite(cont), np.isfinite(disc)
         ax.plot(a_values[ok], cont[ok], "-o", color=color, ms=3, label=f"{case['label']}: τ* (continuous)")
@@ -211,7 +214,7 @@ def frequency_response_figure(stem, cases, omega_max: float = 4.0, dt: float | N
     return save(fig, stem)
 
 
-def scenario_figures(s: dict, directory) -> list[Path]:
+def scenario_figures(s: Scenario, directory) -> list[Path]:
     """The figures that fit a scenario: ring -> neutral lines, heat maps, critical delays;
     open road -> frequency responses of ovm/povm/tovm with and without the scenario's delays."""
     from platoon_ros.model.platoon import Platoon
@@ -220,13 +223,13 @@ def scenario_figures(s: dict, directory) -> list[Path]:
     p = Platoon.from_scenario(s)
     out_dir = Path(directory)
     paths: list[Path] = []
-    if p.ring:
+    if p.ring_length is not None:
         h = p.ring_length / p.count
         vp = float(p.V.derivative(h))
         paths += neutral_lines_figure(out_dir / "neutral_lines", V_prime=vp, N=p.count)
         paths += heatmap_ab_figure(out_dir / "heatmap_ab", "tovm", p.count, vp)
         paths += heatmap_ha_figure(out_dir / "heatmap_ha", p.V, p.model, p.b, p.count)
-        cases = [
+        cases: list[dict[str, Any]] = [
             dict(
                 label=f"{p.model} N={p.count} {lk} link",
                 model=p.model,
@@ -258,12 +261,12 @@ def scenario_figures(s: dict, directory) -> list[Path]:
         paths += safe_delay_figure(out_dir / "safe_delay", results)
     else:
         delays = link_delays(s) or {"leader": 0.5}
-        cases = {}
+        responses = {}
         for model, b in (("ovm", 0.0), ("povm", 0.0), ("tovm", p.b if p.b > 0 else 0.4)):
             terms = st.platoon_terms(model, p.a, b, p.count, False)
             for dly in ({}, delays):
-                lin = st.linearise_about(terms, p.V, dly, leader_velocity=p.leader["v0"])
+                lin = st.linearise_about(terms, p.V, dly, leader_velocity=p.leader.v0)
                 tag = ", ".join(f"{k} {v:g} s" for k, v in dly.items()) or "no delay"
-                cases[f"{model} a={p.a:g}" + (f" b={b:g}" if model == "tovm" else "") + f" ({tag})"] = lin
-        paths += frequency_response_figure(out_dir / "frequency_response", cases, dt=p.dt)
+                responses[f"{model} a={p.a:g}" + (f" b={b:g}" if model == "tovm" else "") + f" ({tag})"] = lin
+        paths += frequency_response_figure(out_dir / "frequency_response", responses, dt=p.dt)
     return paths

@@ -15,6 +15,7 @@ import threading
 from platoon_ros import bag as bagio
 from platoon_ros import codec
 from platoon_ros.live import LiveView, state_message
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros.analysis_node import scenario_of
 from platoon_ros.ros.interface import EVENTS_TOPIC, SCENARIO_TOPIC, STATES_TOPIC
 
@@ -29,7 +30,7 @@ class FoxgloveBridge:
         from platoon_ros.ros import qos
 
         self.view = view
-        self.scenario: dict | None = None
+        self.scenario: Scenario | None = None
         self.pending: list[bytes] = []  # states that arrived before the scenario
         self.malformed = 0
         node.create_subscription(String, SCENARIO_TOPIC, self._on_scenario, qos.LATCHED, raw=True)

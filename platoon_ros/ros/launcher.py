@@ -24,6 +24,7 @@ from pathlib import Path
 import yaml
 
 from platoon_ros.errors import InputError, show_ids
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import domain as domains
 from platoon_ros.ros.interface import WORLD_NODE, namespace_of, namespace_problem, resolve
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
@@ -149,6 +150,7 @@ class Run:
         """The one-line reason of ``failed``."""
         if self.failure_text is not None:
             return self.failure_text
+        assert self.failed is not None  # asked only once a process failed
         pid, status = self.failed
         ids = show_ids(self.groups[pid])
         return f"the process of vehicle(s) {ids} (pid {pid}) exited with status {status} during the run"
@@ -248,11 +250,11 @@ def validate_namespace(namespace: str | None) -> str:
     return namespace_of(namespace or "")
 
 
-def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
+def validate_faults(scenario: Scenario, vehicles_per_process: int) -> None:
     """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too."""
-    kills = [f["vehicle"] for f in scenario.get("faults", []) if f["kind"] == "kill_vehicle"]
+    kills = [f.vehicle for f in scenario.faults if f.kind == "kill_vehicle"]
     if kills and vehicles_per_process > 1:
-        ids = next(g for g in vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process) if kills[0] in g)
+        ids = next(g for g in vehicle_groups(scenario.vehicles.count, vehicles_per_process) if kills[0] in g)
         raise LaunchError(
             f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {show_ids(ids)} (one process): "
             f"use --vehicles-per-process 1"
@@ -260,7 +262,7 @@ def validate_faults(scenario: dict, vehicles_per_process: int) -> None:
 
 
 def run(
-    scenario: dict,
+    scenario: Scenario,
     out: Path,
     *,
     compression: str | None = None,
@@ -272,6 +274,7 @@ def run(
     start_hold: float = 0.0,
     supervise: bool = False,
     observers: int = 0,
+    lease: domains.DomainLease | None = None,
     namespace: str | None = None,
     clock: bool = True,
     hosts: list[str] | dict[str, list[int]] | None = None,
@@ -284,7 +287,9 @@ def run(
     bag is finalized either way). ``supervise``: restart a vehicle process that dies by a
     signal (at most ``MAX_RESTARTS`` times each); it rejoins the run. ``observers``: step 0
     waits (like the graph, up to its timeout) until world/states and world/scenario each
-    have that many readers beside the run. ``namespace``: the whole platoon, world included,
+    have that many readers beside the run. ``lease``: a domain the caller already holds (and
+    releases itself), used instead of locking one here (``domain_id`` is then ignored).
+    ``namespace``: the whole platoon, world included,
     runs under it (``-r __ns:=/NS``). ``clock``: the world publishes /clock (global: of several
     platoons on one domain, at most one should). ``domain_id`` None: an exported ROS_DOMAIN_ID,
     else a free domain. ``hosts``: the vehicle processes on those ``platoon host`` agents (a list:
@@ -303,15 +308,16 @@ def run(
         start_hold=start_hold,
         supervise=supervise,
         observers=observers,
-        count=scenario["vehicles"]["count"],
+        count=scenario.vehicles.count,
     )
     validate_faults(scenario, vehicles_per_process)
     prefix = validate_remote(hosts, launch_prefix, supervise)
     ns = validate_namespace(namespace)
-    domain_id, asked = domains.requested(domain_id)
-    lease = domains.acquire(
-        domain_id, asked=asked, namespace=ns
-    )  # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
+    own_lease = lease is None
+    if lease is None:
+        domain_id, asked = domains.requested(domain_id)
+        # DomainUnavailable: a PlatoonError, exit 1 (not bad input)
+        lease = domains.acquire(domain_id, asked=asked, namespace=ns)
     _remove_stale_run_dirs()
     tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
     launch = Run()
@@ -357,7 +363,7 @@ def run(
         launch.world = launch.start(
             [py, "-m", "platoon_ros.ros.world_node", "--ros-args", *remap, "--params-file", str(world_params)], env
         )
-        groups = vehicle_groups(scenario["vehicles"]["count"], vehicles_per_process)
+        groups = vehicle_groups(scenario.vehicles.count, vehicles_per_process)
         if hosts:
             from platoon_ros.ros.hosts import start_remote
 
@@ -381,9 +387,9 @@ def run(
         launch.write_pids()
         if progress:
             print(
-                f"[launcher] {scenario['name']}: world + {len(launch.groups) + _remote_count(launch)} "
+                f"[launcher] {scenario.name}: world + {len(launch.groups) + _remote_count(launch)} "
                 f"vehicle process(es) for "
-                f"N = {scenario['vehicles']['count']} on ROS_DOMAIN_ID={lease.domain_id}"
+                f"N = {scenario.vehicles.count} on ROS_DOMAIN_ID={lease.domain_id}"
                 + (f" under namespace {ns}" if ns != "/" else ""),
                 file=sys.stderr,
             )
@@ -392,7 +398,7 @@ def run(
         _report(scenario, out, summary, code, launch, time.monotonic() - t0, lease.domain_id)
         if launch.failed is not None:
             if summary is None or summary.get("status") != "failed":  # else the world's line said it
-                print(f"run {scenario['name']}: failed: {launch.failure()}", file=sys.stderr)
+                print(f"run {scenario.name}: failed: {launch.failure()}", file=sys.stderr)
             return 1
         if code == 0 and launch.signal is not None:
             code = 130
@@ -405,7 +411,8 @@ def run(
         launch.stop_all()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        lease.close()
+        if own_lease:
+            lease.close()
         shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -417,9 +424,11 @@ def _wait(launch: Run) -> int:
     the failure is kept in ``launch.failed``. A vehicle process killed by a signal is a
     fault the world's step timeout (and its policy) answers, so it is left to the world.
     """
+    world = launch.world
+    assert world is not None  # started before the wait
     while True:
         try:
-            return launch.world.wait(timeout=0.2)
+            return world.wait(timeout=0.2)
         except subprocess.TimeoutExpired:
             pass
         if launch.remote is not None and launch.failed is None and (bad := launch.remote.poll()):
@@ -451,9 +460,9 @@ def _read_summary(path: Path) -> dict | None:
 
 
 def _report(
-    scenario: dict, out: Path, summary: dict | None, code: int, launch: Run, wall: float, domain_id: int
+    scenario: Scenario, out: Path, summary: dict | None, code: int, launch: Run, wall: float, domain_id: int
 ) -> None:
-    name = scenario["name"]
+    name = scenario.name
     if summary is None:
         how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
         print(
@@ -474,8 +483,8 @@ def _report(
     if status == "faults":
         print(f"run {name}: {summary['reason']} (exit status 3)", file=sys.stderr)
     head = (
-        f"run {name}: {scenario['model']['type']} on the {scenario['road']['type']} road, "
-        f"N={scenario['vehicles']['count']}, backend ros ({summary.get('time_mode')}, "
+        f"run {name}: {scenario.model.type} on the {scenario.road.type} road, "
+        f"N={scenario.vehicles.count}, backend ros ({summary.get('time_mode')}, "
         f"{len(launch.children) - 1 + _remote_count(launch)} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
     )
     print(head)

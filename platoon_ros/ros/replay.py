@@ -17,6 +17,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 from platoon_ros import codec
 from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_files
@@ -38,7 +39,7 @@ class ReplayOptions:
     start_offset: float = 0.0  # seconds of bag time skipped at the start
     wait_subscribers: int = 0  # before the first message, wait until every publisher has this many
     wait_timeout: float = 30.0
-    log: object = field(default=sys.stdout)
+    log: TextIO = field(default=sys.stdout)
 
 
 @dataclass(frozen=True)

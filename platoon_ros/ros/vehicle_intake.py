@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import re
 import time
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -177,6 +180,22 @@ def _sender_of(topic: str) -> int:
 class GuardedInputs:
     """The intake half of ``vehicle_node.VehicleController``: who may publish its inputs, what
     is refused, and how refusals are reported (it uses the controller's node, ids, receivers)."""
+
+    # set up by VehicleController (annotations only, for the type checker)
+    node: Any  # rclpy.node.Node (no type information)
+    vehicle_id: int
+    input_subs: dict[int, Any]
+    book: SenderBook
+    refused: Counter[str]
+    next_step: int
+    next_tick: float
+    world_prefix: bytes | None
+    world_gid: dict[int, bytes]
+    on_input: Callable[[int, Any], None]
+    on_ego: Callable[[Any], None]
+    on_sensed: Callable[[Any], None]
+    report: Callable[[int, int, str, float, str], None]
+    log: Any  # the node's rclpy logger
 
     def topic_of(self, k: int) -> str:
         """The resolved name (in the node's namespace) of input k (0: the ego state, -1: sensed)."""

@@ -43,6 +43,7 @@ import re
 import sys
 import time
 from collections import Counter
+from typing import Any
 
 from platoon_ros import cdr
 from platoon_ros.errors import InputError, PlatoonError
@@ -50,6 +51,7 @@ from platoon_ros.model import vehicle as vehicle_model
 from platoon_ros.model.degradation import FallbackWatch, triggers
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import qos, vehicle_adapter, vehicle_sensed, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
@@ -71,10 +73,10 @@ LINGER_S = 10.0
 class VehicleController(intake.GuardedInputs):
     """One vehicle node's state between steps: what it holds of each link, what it answered."""
 
-    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: dict, adapter=None):
+    def __init__(self, node, p: Platoon, vehicle_id: int, scenario: Scenario, adapter=None):
         from platoon_msgs.msg import AccelerationCommand, VehicleState, WorldEvent
 
-        road = scenario["road"]["type"]
+        road = scenario.road.type
         self.node = node
         self.p = p
         self.vehicle_id = vehicle_id
@@ -87,7 +89,7 @@ class VehicleController(intake.GuardedInputs):
         self.complete: dict[int, int] = {}  # sender -> newest complete slot
         self.next_step = 0
         self.done = False
-        self.cmd_pub = None
+        self.cmd_pub: Any = None  # an rclpy publisher, from create_command_publisher
         self._state_type = VehicleState
         # ego_source odometry (vehicle_adapter): the ego state from nav_msgs/Odometry, the command as
         # geometry_msgs; None: both from and to the world
@@ -472,7 +474,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         controllers = []
         adapters = []
-        scenario = None
+        scenario: Scenario | None = None
         for vid in ids:
             # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
             node = Node(node_name(vid), parameter_overrides=[Parameter("vehicle_id", value=vid)])
@@ -484,12 +486,13 @@ def main(argv: list[str] | None = None) -> int:
                     scenario = load_scenario(scenario_file)
                 else:
                     scenario = resolve(intake.scenario_from_world(node, stop, UsageError))
-            n = scenario["vehicles"]["count"]
+            n = scenario.vehicles.count
             if vid > n:
                 raise UsageError(f"vehicle_id {vid}: the scenario has vehicles 1..{n}")
-            refused = sim_time(node, scenario["simulation"]["time_mode"])
+            refused = sim_time(node, scenario.simulation.time_mode)
             if refused:
                 raise UsageError(refused)
+        assert scenario is not None  # ids is never empty (_vehicle_ids)
         _distinct_names(nodes, ids)
         p = Platoon.from_scenario(scenario)
         for node, vid, adapter in zip(nodes, ids, adapters):

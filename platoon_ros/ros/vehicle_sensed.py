@@ -18,6 +18,7 @@ import math
 from typing import Any
 
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import wire
 from platoon_ros.ros.interface import sensed_topic
 
@@ -25,11 +26,10 @@ SENSED = -1  # the intake's key of this topic (0: the ego state, k > 0: sender k
 KEEP = 4  # slots held at most (in lockstep one is in flight; the rest bound a realtime backlog)
 
 
-def senses(scenario: dict, p: Platoon, vehicle_id: int) -> bool:
+def senses(scenario: Scenario, p: Platoon, vehicle_id: int) -> bool:
     """Whether vehicle ``vehicle_id`` gets a sensed topic: SUMO with traffic, and not the open-road leader."""
-    from platoon_ros.model.spec import Scenario
 
-    w = Scenario.from_dict(scenario).world
+    w = scenario.world
     return w.engine == "sumo" and float(w.traffic_flow) > 0 and not (vehicle_id == p.count and not p.ring)
 
 
@@ -78,13 +78,12 @@ class SensedInput:
         return command_on(p, self.vehicle_id, x, v, seen, sensed, degraded, self.policy, acc, last)
 
 
-def sensor_of(node: Any, p: Platoon, vehicle_id: int, scenario: dict, state_type: Any, profile: Any):
+def sensor_of(node: Any, p: Platoon, vehicle_id: int, scenario: Scenario, state_type: Any, profile: Any):
     """Vehicle ``vehicle_id``'s sensed input, or None when it has none."""
     if not senses(scenario, p, vehicle_id):
         return None
-    from platoon_ros.model.spec import Scenario
 
-    policy = Scenario.from_dict(scenario).world.cut_in_policy
+    policy = scenario.world.cut_in_policy
     sub = node.create_subscription(state_type, sensed_topic(vehicle_id), _noop, profile, raw=True)
     return SensedInput(sub, vehicle_id, p.steps, policy)
 

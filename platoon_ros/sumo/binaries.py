@@ -10,6 +10,7 @@ from pathlib import Path
 from types import ModuleType
 
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Scenario
 
 
 class SumoMissing(InputError):
@@ -72,15 +73,15 @@ def one_line(err: BaseException) -> str:
     return (text[0] if text else type(err).__name__)[:300]
 
 
-def preflight(scenario: dict) -> None:
+def preflight(scenario: Scenario) -> None:
     """Before a run touches its ``--out``: the SUMO programs and bindings it will need are there."""
-    w = scenario.get("world", {})
-    if w.get("engine") != "sumo":
+    w = scenario.world
+    if w.engine != "sumo":
         return
-    gui = bool(w.get("gui"))
+    gui = w.gui
     if gui:
         check_display()
     binary("sumo-gui" if gui else "sumo")
-    if scenario["road"]["type"] == "ring":
+    if scenario.road.ring:
         binary("netconvert")
     api(gui)

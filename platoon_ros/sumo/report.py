@@ -7,16 +7,17 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.spec import Scenario
 from platoon_ros.sumo.sensed import law_for
 
 
-def cut_ins(scenario: dict, time: np.ndarray, acceleration: np.ndarray, events: list[dict]) -> list[dict[str, Any]]:
+def cut_ins(scenario: Scenario, time: np.ndarray, acceleration: np.ndarray, events: list[dict]) -> list[dict[str, Any]]:
     """One entry per cut-in: when, which vehicle, by whom, the head-to-head gap, how long the other
     vehicle stayed ahead (to its cut-out or the run's end), the closest gap then (from the cut-out;
     absent while it lasts at the end), the law the vehicle ran meanwhile (``world.cut_in_policy``)
     and its hardest braking then. ``acceleration``: (steps + 1, N)."""
     p = Platoon.from_scenario(scenario)
-    policy = scenario.get("world", {}).get("cut_in_policy", "fallback")
+    policy = scenario.world.cut_in_policy
     acc = acceleration.reshape(acceleration.shape[0], -1)
     last = acc.shape[0] - 1
     out: list[dict[str, Any]] = []

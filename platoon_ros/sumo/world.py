@@ -70,8 +70,8 @@ def platoon_id(i: int) -> str:
 class SumoWorld:
     """One SUMO simulation (libsumo in process; traci and sumo-gui with ``gui``) for one run."""
 
-    def __init__(self, scenario: dict, gui: bool = False, record_traffic: bool = True, traci: bool = False):
-        sc = Scenario.from_dict(scenario)
+    def __init__(self, scenario: Scenario, gui: bool = False, record_traffic: bool = True, traci: bool = False):
+        sc = scenario
         w = sc.world
         self.p = p = Platoon.from_scenario(scenario)
         if abs(p.dt * 1000 - round(p.dt * 1000)) > 1e-9:
@@ -98,8 +98,10 @@ class SumoWorld:
             road = sc.road
             lane = (road.lanes or (0,))[0]  # the platoon drives in the first of its lanes
             if road.ring:
+                assert p.ring_length is not None  # a ring has its length once resolved
                 self.road = net.build_ring(self.tmp, p.ring_length)
             else:
+                assert road.net is not None  # road.type sumo: world_keys requires road.net
                 self.road = net.load_road(road.net, list(road.route or ()), list(road.lanes or (lane,)))
             self.lane = lane
             # who has a sensor ahead: every follower (the open-road leader is prescribed)

@@ -49,7 +49,7 @@ def sweep(
     """Run a sweep into ``out``. ``keep_bags``: True (every run) or a predicate (``predicate.py``);
     ``progress``: a stream for the progress bar (None: no bar)."""
     t0 = time.perf_counter()
-    sp = sweep_file if isinstance(sweep_file, spec.SweepSpec) else spec.load(sweep_file)
+    sp = sweep_file if isinstance(sweep_file, spec.SweepSpec) else spec.load(Path(sweep_file))
     if workers is not None and not 1 <= workers <= 512:
         raise spec.SweepError(f"--workers {workers}: must be in 1..512")
     if scheduler is not None and not _ADDRESS.match(scheduler):
@@ -57,7 +57,7 @@ def sweep(
     if scheduler is not None and workers is not None:
         raise spec.SweepError("--workers sizes the local cluster: give it or --scheduler, not both")
     base = _resolve(sp, [])
-    plan = make_plan(sp, int(base["network"]["seed"]))
+    plan = make_plan(sp, int(base.network.seed))
     for run in sorted({0, plan.runs - 1}):  # the corners of the plan, checked before anything runs
         _resolve(sp, plan.overrides(run), run)
     keep = _keep(keep_bags, plan)
@@ -75,7 +75,7 @@ def sweep(
     return SweepOutcome(table, plan.runs, len(plan.batches), len(pending), len(stored), bags, time.perf_counter() - t0)
 
 
-def _resolve(sp: spec.SweepSpec, items: list[str], run: int | None = None) -> dict:
+def _resolve(sp: spec.SweepSpec, items: list[str], run: int | None = None) -> scenario.Scenario:
     fixed = [f"{k}={yaml_text(v)}" for k, v in sp.fixed]
     try:
         return scenario.resolve(sp.scenario, items if run is not None else fixed)

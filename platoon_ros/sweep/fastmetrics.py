@@ -15,22 +15,24 @@ import numpy as np
 
 from platoon_ros import analysis
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
+from platoon_ros.model.spec import Scenario
 
 
-def metric_key(s: dict) -> tuple:
+def metric_key(s: Scenario) -> tuple:
     """Runs with equal keys share everything the metrics read from the scenario besides the arrays."""
     return (
-        s["road"]["type"],
-        s["road"].get("length"),
-        float(s["initial"]["headway"]),
-        float(s["vehicles"]["length"]),
-        repr(sorted(s["optimal_velocity"].items())),
-        repr(s["leader"].get("v0")),
+        s.road.type,
+        s.road.length,
+        float(s.initial.headway),
+        float(s.vehicles.length),
+        s.optimal_velocity.type,
+        repr(sorted(s.optimal_velocity.params.items())),
+        repr(s.leader.v0),
     )
 
 
 def analyze_many(
-    s: dict,
+    s: Scenario,
     time: np.ndarray,
     position: np.ndarray,
     acceleration: np.ndarray,
@@ -39,13 +41,13 @@ def analyze_many(
 ) -> list[dict]:
     """Per run (axis 1 of the (T, R, N) arrays): the metrics ``analysis.analyze`` gives that run,
     for every key the sweep table holds. ``s`` is any of the runs' scenarios (equal ``metric_key``)."""
-    ring = s["road"]["type"] == "ring"
-    length = s["road"]["length"] if ring else None
+    ring = s.road.ring
+    length = s.road.length if ring else None
     n = position.shape[2]
-    h_eq = float(s["initial"]["headway"])
-    vehicle_length = float(s["vehicles"]["length"])
+    h_eq = float(s.initial.headway)
+    vehicle_length = float(s.vehicles.length)
     if ring:
-        make_optimal_velocity(s["optimal_velocity"], s["vehicles"]["length"])  # the same checks as series()
+        make_optimal_velocity(s.optimal_velocity, s.vehicles.length)  # the same checks as series()
     cols = np.arange(n if ring else n - 1)
     # (T, R, C), C-contiguous: a sum over time or over vehicles then adds in the order it does on
     # one run's (T, C) series (a strided layout, as a column slice leaves, sums in another order).

@@ -8,6 +8,7 @@ The result is plain columns (lists), so any Dask worker can return it to the cli
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import math
@@ -17,6 +18,7 @@ import numpy as np
 
 from platoon_ros import analysis, engine, scenario, stability_report
 from platoon_ros.errors import InputError
+from platoon_ros.model.spec import Model, Perturbation, Scenario
 from platoon_ros.sweep import fastmetrics
 from platoon_ros.untrusted import show
 
@@ -42,12 +44,13 @@ LINEAR = (
 )
 COMPUTED = ("run", "repeat", "seed", "scenario_hash") + METRICS + LINEAR
 
-_linear_cache: dict[str, dict] = {}  # per worker process: parameter point -> linear columns
+_linear_cache: dict[str, dict] = {}
+_NO_PERTURBATION = Perturbation((0.0, 0.0), (0.0, 0.0), 0)  # per worker process: parameter point -> linear columns
 
 
-def scenario_hash(s: dict) -> str:
-    """16 hex digits of the SHA-256 of the resolved scenario as sorted JSON."""
-    text = json.dumps(s, sort_keys=True, default=repr)
+def scenario_hash(s: Scenario) -> str:
+    """16 hex digits of the SHA-256 of the resolved scenario (its mapping, ``to_dict()``) as sorted JSON."""
+    text = json.dumps(s.to_dict(), sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -66,7 +69,7 @@ def run_batch(
     cols: dict[str, list] = {c: [] for c in COMPUTED}
     for r, (run, s) in enumerate(zip(runs, resolved)):
         lin = linear(s) if with_linear else dict.fromkeys(LINEAR)
-        row = {"run": run, "repeat": repeats[r], "seed": int(s["network"]["seed"]), "scenario_hash": scenario_hash(s)}
+        row = {"run": run, "repeat": repeats[r], "seed": int(s.network.seed), "scenario_hash": scenario_hash(s)}
         row.update((k, computed[r][k]) for k in METRICS)
         row.update(lin)
         for c in COMPUTED:
@@ -74,12 +77,12 @@ def run_batch(
     return cols
 
 
-def batch_metrics(resolved: list[dict], result: Any) -> list[dict]:
+def batch_metrics(resolved: list[Scenario], result: Any) -> list[dict]:
     """``metrics`` of every run of a batch, computed across runs (``fastmetrics``: the same bits)."""
     groups: dict[tuple, list[int]] = {}
     runs = [result.run(r) for r in range(len(resolved))]
     for r, (s, one) in enumerate(zip(resolved, runs)):
-        key = (fastmetrics.metric_key(s), one.position.shape, s["simulation"]["dt"])
+        key = (fastmetrics.metric_key(s), one.position.shape, s.simulation.dt)
         groups.setdefault(key, []).append(r)
     out: list[dict] = [{} for _ in resolved]
     for members in groups.values():
@@ -91,24 +94,37 @@ def batch_metrics(resolved: list[dict], result: Any) -> list[dict]:
     return out
 
 
-def bag_time(s: dict, states: int) -> np.ndarray:
+def bag_time(s: Scenario, states: int) -> np.ndarray:
     """A bag's time base: whole nanoseconds, ``j * dt_ns / 1e9`` (differs from ``j * dt`` in the last
     bit, which moves a least-squares growth rate by as much)."""
-    dt_ns = int(round(s["simulation"]["dt"] * 1e9))
+    dt_ns = int(round(s.simulation.dt * 1e9))
     return (np.arange(states, dtype=np.int64) * dt_ns) / 1e9
 
 
-def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str, Any]]]) -> list[dict]:
+def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str, Any]]]) -> list[Scenario]:
     """Each run's resolved scenario: ``base`` with the ``fixed`` ``--set`` items, then its (dotted key,
-    value) assignments; equal to ``scenario.resolve(base, fixed + the assignments as --set items)``."""
+    value) assignments; equal to ``scenario.resolve(base, fixed + the assignments as --set items)``.
+
+    The first run is resolved in full; a later run that sets the same keys, all of them keys
+    ``scenario.with_values`` checks on their own (a controller parameter, ``network.seed``), is
+    the first run's typed scenario with its values replaced: the same checks and errors, at a
+    fraction of a full resolution."""
     raw = copy.deepcopy(base)
     for item in fixed:
         scenario.apply_override(raw, item)
-    out = []
+    out: list[Scenario] = []
+    first: Scenario | None = None
+    first_keys: list[str] = []
     for items in assignments:
         for key, value in items:
-            set_dotted(raw, key, value)
-        out.append(scenario.resolve(raw))  # resolve copies raw: the next run's values replace these
+            set_dotted(raw, key, value)  # raw stays what every run before set, as in a full resolution
+        keys = [k for k, _v in items]
+        s = scenario.with_values(first, items) if first is not None and keys == first_keys else None
+        if s is None:
+            s = scenario.resolve(raw)  # resolve copies raw: the next run's values replace these
+            if first is None:
+                first, first_keys = s, keys
+        out.append(s)
     return out
 
 
@@ -126,7 +142,7 @@ def set_dotted(raw: dict, key: str, value: Any) -> None:
     node[parts[-1]] = copy.deepcopy(value)
 
 
-def metrics(s: dict, one: Any) -> dict:
+def metrics(s: Scenario, one: Any) -> dict:
     """``analysis.analyze`` of one run of the engine on the bag's time base: ``platoon analyze --json``
     of its bag. The reference ``batch_metrics`` is tested against."""
     ser = analysis.series(
@@ -135,10 +151,10 @@ def metrics(s: dict, one: Any) -> dict:
     return analysis.analyze(ser)
 
 
-def linear(s: dict) -> dict:
+def linear(s: Scenario) -> dict:
     """The linear verdict columns; None where ``platoon stability`` has none (no equilibrium, a law
     it cannot linearise)."""
-    key = json.dumps(_parameters(s), sort_keys=True, default=repr)
+    key = repr(_parameters(s))
     hit = _linear_cache.get(key)
     if hit is not None:
         return hit
@@ -160,12 +176,20 @@ def linear(s: dict) -> dict:
     return out
 
 
-def _parameters(s: dict) -> dict:
-    """What the linear analysis depends on: the scenario without its name, seeds and perturbation."""
-    p = {k: v for k, v in s.items() if k not in ("name", "description", "disturbances", "faults")}
-    p["initial"] = {k: v for k, v in s["initial"].items() if k != "perturbation"}
-    p["network"] = {k: v for k, v in s["network"].items() if k != "seed"}
-    return p
+def _parameters(s: Scenario) -> tuple[Scenario, list[tuple[str, float]]]:
+    """What the linear analysis depends on: the scenario without its name, seeds and perturbation
+    (the model's parameters sorted: equal points, equal keys)."""
+    p = dataclasses.replace(
+        s,
+        name="",
+        description="",
+        disturbances=(),
+        faults=(),
+        model=Model(s.model.type, {}),
+        initial=dataclasses.replace(s.initial, perturbation=_NO_PERTURBATION),
+        network=dataclasses.replace(s.network, seed=0),
+    )
+    return p, sorted(s.model.params.items())
 
 
 def _finite(v: Any) -> float | None:

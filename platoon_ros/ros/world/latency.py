@@ -32,9 +32,9 @@ class CommandLatency:
 
     def custom_data(self) -> dict[str, str]:
         """The bag's ``custom_data`` keys (strings; milliseconds with microsecond digits, "" without a command)."""
-        s = self.summary()
-        out = {"command_latency_count": str(s["count"])}
+        stats = self.summary()
+        out = {"command_latency_count": str(stats["count"])}
         for key in ("p50", "p99", "max"):
-            value = s[f"{key}_ms"]
+            value = stats[f"{key}_ms"]
             out[f"command_latency_{key}_ms"] = "" if value is None else f"{value:.3f}"
         return out

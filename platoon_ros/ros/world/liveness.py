@@ -14,9 +14,10 @@ from pathlib import Path
 from platoon_ros.errors import show_ids
 from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE, node_of
 from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
+from platoon_ros.ros.world.state import WorldState
 
 
-class Liveness:
+class Liveness(WorldState):
     """Vehicle processes, kills, stalls, restarts and command identity. (Part of ``WorldNode``.)"""
 
     def read_pids(self) -> bool:

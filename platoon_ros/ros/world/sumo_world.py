@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from platoon_ros.model.spec import Scenario
 from platoon_ros.ros.interface import TRAFFIC, TRAFFIC_STATE, TRAFFIC_TOPIC, VEHICLE_STATE, resolve, sensed_topic
 
 MAX_FRAME = 100  # characters of the other vehicle's SUMO id carried in header.frame_id
@@ -20,10 +21,10 @@ MAX_FRAME = 100  # characters of the other vehicle's SUMO id carried in header.f
 class SumoLink:
     """The node's side of one SUMO world: what is published so far, and the traffic publisher."""
 
-    def __init__(self, node: Any, scenario: dict):
+    def __init__(self, node: Any, scenario: Scenario):
         from platoon_ros.sumo.world import SumoWorld
 
-        self.world = SumoWorld(scenario, gui=bool(scenario["world"]["gui"]))
+        self.world = SumoWorld(scenario, gui=scenario.world.gui)
         self.traffic = self.world.flow > 0
         self.sent_events = 0
         self.raw_traffic = None
@@ -74,9 +75,9 @@ class SumoLink:
         self.sensed_sent = slot
 
 
-def start(node: Any, scenario: dict) -> SumoLink | None:
+def start(node: Any, scenario: Scenario) -> SumoLink | None:
     """The SUMO world of a scenario with ``world.engine: sumo`` (else None)."""
-    if scenario.get("world", {}).get("engine") != "sumo":
+    if scenario.world.engine != "sumo":
         return None
     return SumoLink(node, scenario)
 
