@@ -27,3 +27,11 @@ def platoon_cli(*args: str, timeout: float = 120, env: dict | None = None) -> su
 @pytest.fixture
 def paper_dir() -> Path:
     return PAPER
+
+
+def pytest_runtest_logreport(report):
+    """CI's one rerun (`.ci/run`): each failed test's node id, appended to $PLATOON_FAILED_FILE."""
+    path = os.environ.get("PLATOON_FAILED_FILE")
+    if path and report.failed:
+        with open(path, "a", encoding="utf-8") as f:
+            f.write(report.nodeid + "\n")

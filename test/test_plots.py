@@ -10,6 +10,7 @@ import pytest
 from conftest import PAPER, platoon_cli
 
 from platoon_ros import analysis, bag, engine
+from platoon_ros.model import spec
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
 from platoon_ros.plots import runs
 from platoon_ros.scenario import load_scenario
@@ -179,7 +180,7 @@ def test_paper_multi_panel_figures_have_no_overlapping_labels(tmp_path, ring, mo
     other = _series("sim1_1_povm_a0p8.yaml")
     panels = [(ring, "a = 0.4"), (other, "a = 0.8"), (ring, "a = 1.6"), (other, "a = 2.4")]
     runs.velocity_profiles(panels, 6, tmp_path / "v", "Figure 13: Velocity profile of the 6th vehicle, OVM")
-    V = make_optimal_velocity({"type": "cosine", "h_min": 7.0, "h_max": 37.0, "v_max": 20.0}, 5.0)
+    V = make_optimal_velocity(spec.OptimalVelocity("cosine", {"h_min": 7.0, "h_max": 37.0, "v_max": 20.0}), 5.0)
     runs.ov_function(V, tmp_path / "ov", 5.0, 60.0, "Figure f1: Optimal velocity function")
     runs.headway_surfaces(panels, tmp_path / "h", "Figure 11: Headway profile of OVM")
     _assert_readable(seen[0])
