@@ -252,6 +252,10 @@ def test_a_worker_without_the_sweep_code_fails_the_sweep_in_one_line_exit_1(tmp_
     other = tmp_path / "other" / "platoon_ros"
     other.mkdir(parents=True)
     (other / "__init__.py").write_text('"""Another version of platoon_ros, without platoon_ros.sweep."""\n')
+    # an editable install's finder would still find this checkout's platoon_ros.sweep under the fake
+    # package (it maps submodules by name): the other version's sweep is one that cannot be imported
+    (other / "sweep").mkdir()
+    (other / "sweep" / "__init__.py").write_text('raise ImportError("this platoon_ros has no sweep")\n')
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = dict(os.environ, PYTHONPATH=str(other.parent))
