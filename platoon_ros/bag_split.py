@@ -16,7 +16,7 @@ from pathlib import Path
 import yaml
 from mcap.writer import Writer
 
-from platoon_ros.bag import BagWriter, _CountingFile
+from platoon_ros.bag.writer import BagWriter, _CountingFile
 from platoon_ros.msgdefs import message_definition
 
 

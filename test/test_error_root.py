@@ -24,7 +24,7 @@ NOT_PLATOON_ERRORS: set[str] = set()
 
 # What the brief says each is: bad input (exit 2) or a failure that is not the input's fault (exit 1).
 BAD_INPUT = {
-    "platoon_ros.bag.BagError",
+    "platoon_ros.bag.errors.BagError",
     "platoon_ros.cli.UsageError",
     "platoon_ros.model.controllers.ControllerError",
     "platoon_ros.model.errors.ScenarioError",
@@ -43,7 +43,7 @@ BAD_INPUT = {
     "platoon_ros.sumo.net.NetError",
 }
 FAILURES = {
-    "platoon_ros.bag.BagWriteFailed",
+    "platoon_ros.bag.errors.BagWriteFailed",
     "platoon_ros.foxglove_proxy.ProxyError",
     "platoon_ros.model.stability.EquilibriumError",
     "platoon_ros.msgdefs.MessageDefinitionError",
