@@ -31,7 +31,7 @@ BAD_INPUT = {
     "platoon_ros.model.linear_equilibrium.EquilibriumError",
     "platoon_ros.outdir.OutDirError",
     "platoon_ros.codec.reader.Malformed",
-    "platoon_ros.ros.launcher.LaunchError",
+    "platoon_ros.ros.launch_options.LaunchError",
     "platoon_ros.ros.host_protocol.Refused",
     "platoon_ros.ros.hosts.HostsError",
     "platoon_ros.ros.vehicle_node.UsageError",

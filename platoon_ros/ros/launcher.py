@@ -6,7 +6,8 @@ parameter files to a private temporary directory, starts the world and one proce
 ``vehicles_per_process`` vehicles, each in its own session (so a terminal's Ctrl-C reaches
 only the launcher, which passes it on) and with a parent-death signal (so none outlives a
 launcher killed hard). It waits for the world to finish, forwards SIGINT/SIGTERM, and on
-every exit path stops each child it started by its pid (SIGTERM, then SIGKILL).
+every exit path stops each child it started by its pid (SIGTERM, then SIGKILL). Its options are
+checked in ``launch_options``; the end-of-run report is ``launch_report``.
 """
 
 from __future__ import annotations
@@ -23,10 +24,20 @@ from pathlib import Path
 
 import yaml
 
-from platoon_ros.errors import InputError, show_ids
+from platoon_ros.errors import show_ids
 from platoon_ros.model.spec import Scenario
 from platoon_ros.ros import domain as domains
-from platoon_ros.ros.interface import WORLD_NODE, namespace_of, namespace_problem, resolve
+from platoon_ros.ros.interface import WORLD_NODE, resolve
+from platoon_ros.ros.launch_options import (  # noqa: F401 (the launcher's names, as callers use them)
+    MAX_PROCESSES,
+    LaunchError,
+    validate,
+    validate_faults,
+    validate_namespace,
+    validate_remote,
+    vehicle_groups,
+)
+from platoon_ros.ros.launch_report import _read_summary, _report, _steps_line, remote_count  # noqa: F401
 from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
 
 DEFAULT_STEP_TIMEOUT = 5.0
@@ -34,73 +45,6 @@ DEFAULT_STEP_TIMEOUT = 5.0
 MAX_RESTARTS = 3
 # How long children get to finish (a world finalizing its bag) before SIGKILL.
 STOP_GRACE_S = 10.0
-
-
-class LaunchError(InputError):
-    """A bad launcher argument; ``str(err)`` is one line (exit status 2)."""
-
-
-# A run starts at most this many vehicle processes (docs/reference/input-limits.md).
-MAX_PROCESSES = 128
-
-
-def validate(
-    *,
-    vehicles_per_process: int,
-    domain_id: int | None,
-    time_mode: str | None,
-    step_timeout: float,
-    start_hold: float,
-    supervise: bool = False,
-    observers: int = 0,
-    count: int | None = None,
-    namespace: str | None = None,
-    clock: bool = True,
-    hosts: list[str] | dict[str, list[int]] | None = None,
-    launch_prefix: str = "",
-) -> None:
-    """The launcher's options checked (``count``: the scenario's vehicles.count, for the limits)."""
-    from platoon_ros.scenario import MAX_VEHICLES, TIME_MODES
-
-    validate_remote(hosts, launch_prefix, supervise)
-
-    if isinstance(vehicles_per_process, bool) or not isinstance(vehicles_per_process, int) or vehicles_per_process < 1:
-        raise LaunchError(f"--vehicles-per-process {vehicles_per_process!r}: must be an integer >= 1")
-    if count is not None:
-        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_VEHICLES:
-            raise LaunchError(f"vehicles.count = {count!r}: must be a whole number in 1..{MAX_VEHICLES}")
-        processes = -(-count // vehicles_per_process)
-        if processes > MAX_PROCESSES:
-            need = -(-count // MAX_PROCESSES)
-            raise LaunchError(
-                f"--vehicles-per-process {vehicles_per_process}: {count} vehicles would need "
-                f"{processes} vehicle processes, over the limit of {MAX_PROCESSES} (raise "
-                f"--vehicles-per-process to at least {need})"
-            )
-    try:
-        domains.requested(domain_id)  # --domain-id, else an exported ROS_DOMAIN_ID
-    except ValueError as err:
-        raise LaunchError(str(err)) from None
-    validate_namespace(namespace)
-    if time_mode is not None and time_mode not in TIME_MODES:
-        raise LaunchError(f"--time-mode {time_mode!r}: must be one of {', '.join(TIME_MODES)}")
-    from platoon_ros.ros.world.parameters import RANGES  # the world's descriptors refuse the same
-
-    if not step_timeout > 0:
-        raise LaunchError(f"--step-timeout {step_timeout!r}: must be > 0 seconds")
-    if not start_hold >= 0:
-        raise LaunchError(f"--hold-start {start_hold!r}: must be >= 0 seconds")
-    if isinstance(observers, bool) or not isinstance(observers, int) or observers < 0:
-        raise LaunchError(f"--wait-observers {observers!r}: must be an integer >= 0")
-    for flag, name, value in (
-        ("--step-timeout", "step_timeout", step_timeout),
-        ("--hold-start", "start_hold", start_hold),
-        ("--wait-observers", "observers", observers),
-    ):
-        lo, hi = RANGES[name]
-        if not lo <= value <= hi:
-            raise LaunchError(f"{flag} {value!r}: must be in {lo!r}..{hi!r}")
-
 
 RUN_DIR_PREFIX = "platoon_ros-run-"
 
@@ -114,11 +58,6 @@ def _remove_stale_run_dirs() -> None:
             continue
         if pid != os.getpid() and not Path(f"/proc/{pid}").exists():
             shutil.rmtree(d, ignore_errors=True)
-
-
-def vehicle_groups(count: int, per_process: int) -> list[list[int]]:
-    ids = list(range(1, count + 1))
-    return [ids[n : n + per_process] for n in range(0, count, per_process)]
 
 
 class Run:
@@ -225,40 +164,6 @@ class Run:
                 p.wait()
         for p in self.children.values():  # anything left in the groups (none expected)
             self._kill(p, signal.SIGKILL)
-
-
-def _remote_count(launch: Run) -> int:
-    return len(launch.remote.procs) if launch.remote is not None else 0
-
-
-def validate_remote(hosts, launch_prefix: str, supervise: bool) -> list[str]:
-    """``--hosts`` with the options it allows; ``--launch-prefix`` split like a shell."""
-    import shlex
-
-    if hosts and supervise:
-        raise LaunchError("--supervise restarts local vehicle processes only: not with --hosts")
-    try:
-        return shlex.split(launch_prefix or "")
-    except ValueError as err:
-        raise LaunchError(f"--launch-prefix {launch_prefix!r}: {err}") from None
-
-
-def validate_namespace(namespace: str | None) -> str:
-    """``--namespace`` as an absolute ROS namespace ("/" for none); LaunchError if ROS would refuse it."""
-    if problem := namespace_problem(namespace or ""):
-        raise LaunchError(f"--namespace: {problem}")
-    return namespace_of(namespace or "")
-
-
-def validate_faults(scenario: Scenario, vehicles_per_process: int) -> None:
-    """A kill_vehicle fault kills one process: refused if that process hosts other vehicles too."""
-    kills = [f.vehicle for f in scenario.faults if f.kind == "kill_vehicle"]
-    if kills and vehicles_per_process > 1:
-        ids = next(g for g in vehicle_groups(scenario.vehicles.count, vehicles_per_process) if kills[0] in g)
-        raise LaunchError(
-            f"faults: kill_vehicle of vehicle {kills[0]} would kill vehicles {show_ids(ids)} (one process): "
-            f"use --vehicles-per-process 1"
-        )
 
 
 def run(
@@ -387,7 +292,7 @@ def run(
         launch.write_pids()
         if progress:
             print(
-                f"[launcher] {scenario.name}: world + {len(launch.groups) + _remote_count(launch)} "
+                f"[launcher] {scenario.name}: world + {len(launch.groups) + remote_count(launch)} "
                 f"vehicle process(es) for "
                 f"N = {scenario.vehicles.count} on ROS_DOMAIN_ID={lease.domain_id}"
                 + (f" under namespace {ns}" if ns != "/" else ""),
@@ -448,92 +353,3 @@ def _wait(launch: Run) -> int:
                     and sum(launch.groups[pid] == r[0] for r in launch.restarts) < MAX_RESTARTS
                 ):
                     launch.restart(pid)
-
-
-def _read_summary(path: Path) -> dict | None:
-    """The world's summary.json, or None if it left none (killed) or an unreadable one."""
-    try:
-        summary = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return summary if isinstance(summary, dict) and "status" in summary else None
-
-
-def _report(
-    scenario: Scenario, out: Path, summary: dict | None, code: int, launch: Run, wall: float, domain_id: int
-) -> None:
-    name = scenario.name
-    if summary is None:
-        how = f"was killed by signal {-code}" if code < 0 else f"ended with status {code}"
-        print(
-            f"run {name}: failed: the world process {how} before its summary; the bag {out} has no footer "
-            f"(TRUNCATED: its complete chunks stay readable)",
-            file=sys.stderr,
-        )
-        return
-    status = summary["status"]
-    if status == "error":
-        print(f"platoon run: error: {summary['reason']}", file=sys.stderr)
-        return
-    dead = [
-        (pid, p.returncode)
-        for pid, p in launch.children.items()
-        if p is not launch.world and p.poll() is not None and p.returncode not in (0, None)
-    ]
-    if status == "faults":
-        print(f"run {name}: {summary['reason']} (exit status 3)", file=sys.stderr)
-    head = (
-        f"run {name}: {scenario.model.type} on the {scenario.road.type} road, "
-        f"N={scenario.vehicles.count}, backend ros ({summary.get('time_mode')}, "
-        f"{len(launch.children) - 1 + _remote_count(launch)} vehicle process(es), ROS_DOMAIN_ID={domain_id})"
-    )
-    print(head)
-    print("  " + _steps_line(summary, wall))
-    if summary.get("faults"):
-        print(
-            "  faults: "
-            + ", ".join(f"{k} x{c}" for k, c in summary["faults"].items())
-            + "; reactions: "
-            + (", ".join(f"{k} x{c}" for k, c in summary.get("reactions", {}).items()) or "none")
-            + (f"; dead vehicle(s) {show_ids(summary['dead_vehicles'])}" if summary.get("dead_vehicles") else "")
-            + (f"; {summary['ignored_commands']} command(s) ignored" if summary.get("ignored_commands") else "")
-        )
-    for ids, old, sig, new in launch.restarts:
-        print(f"  restarted: vehicle(s) {show_ids(ids)}, pid {old} (signal {sig}) -> pid {new}")
-    if summary.get("bag"):
-        print(f"  bag: {summary['bag']} (status {status})")
-    if status not in ("ok", "faults"):
-        print(f"run {name}: {status}: {summary['reason']}", file=sys.stderr)
-    if dead:
-        print(
-            "  vehicle process(es) that died or failed: " + ", ".join(f"pid {p} status {c}" for p, c in dead),
-            file=sys.stderr,
-        )
-
-
-def _steps_line(summary: dict, wall: float) -> str:
-    """Steps, times and counts; a run that never reached step 0 says so instead of printing times."""
-    done, total = summary.get("steps_done", 0), summary.get("steps", -1) + 1
-    run_s, rate = summary.get("wall_time_s"), summary.get("steps_per_s")
-    if not done:
-        return f"no step run (0/{total} steps; {wall:.2f} s with start-up)"
-    timed = f" in {run_s:.2f} s ({rate or 0:.0f} steps/s; " if run_s is not None and run_s > 0 else " ("
-    return (
-        f"{done}/{total} steps{timed}{wall:.2f} s with start-up); "
-        f"{summary['states_published']} states published; "
-        f"{summary['collisions']} collision event(s), {summary['events']} event(s)"
-        + (f"; {summary['held_commands']} command(s) held" if summary.get("held_commands") else "")
-        + _latency_text(summary.get("command_latency"))
-        + (
-            f"; {summary['states_in_bag']} states in the bag"
-            if summary.get("bag") and summary.get("states_in_bag", done) != done
-            else ""
-        )
-    )
-
-
-def _latency_text(latency: dict | None) -> str:
-    """``; command latency p50 0.412 / p99 1.031 / max 2.807 ms`` from the summary, or ""."""
-    if not isinstance(latency, dict) or latency.get("max_ms") is None:
-        return ""
-    return "; command latency p50 {p50_ms:.3f} / p99 {p99_ms:.3f} / max {max_ms:.3f} ms".format(**latency)
