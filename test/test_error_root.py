@@ -47,7 +47,7 @@ FAILURES = {
     "platoon_ros.foxglove_proxy.ProxyError",
     "platoon_ros.model.stability.EquilibriumError",
     "platoon_ros.msgdefs.MessageDefinitionError",
-    "platoon_ros.paper.ExperimentFailed",
+    "platoon_ros.paper.running.ExperimentFailed",
     "platoon_ros.ros.domain.DomainUnavailable",
     "platoon_ros.ros.hosts.HostUnavailable",
     "platoon_ros.ros.world.outcome.RunFailed",
