@@ -1,6 +1,6 @@
 """The typed scenario: validation returns ``spec.Scenario``, and nothing reads it by string keys.
 
-``scenario.py`` (the validator, on the raw mapping), ``model/spec.py`` (``to_dict`` / ``from_dict``)
+``scenario/merge.py`` and ``scenario/checks.py`` (the validator, on the raw mapping), ``model/spec.py`` (``to_dict`` / ``from_dict``)
 and ``mixed.py`` (the validator of ``vehicles.overrides`` / ``mix``, called by ``scenario.resolve``
 on the raw mapping) are the only modules that index a scenario mapping. Everything else reads
 fields (``s.simulation.dt``), so a renamed or missing field is a type error, not a KeyError at run time.
@@ -23,7 +23,13 @@ PACKAGE = REPO / "platoon_ros"
 SCRIPTS = ("bench/sweep_bench.py", "bench/runtime_bench.py", "examples/experiment.py")
 # the modules that work on the raw or resolved mapping itself (world_keys: resolve's check of
 # the world section, on the raw mapping)
-MAPPING_MODULES = {"scenario.py", "model/spec.py", "mixed.py", "world_keys.py"}
+MAPPING_MODULES = {
+    "scenario/merge.py",  # the scenario package's merge and checks: the validator, on the raw mapping
+    "scenario/checks.py",
+    "model/spec.py",
+    "mixed.py",
+    "world_keys.py",
+}
 # names a scenario goes by in this code base
 SCENARIO_NAMES = {"scenario", "s", "sc", "scen", "resolved", "sim"}
 # top-level sections no other mapping of the code base has ("road" has: a stability report's)
