@@ -19,6 +19,7 @@ both deliver from the same plan, which is what makes them equal.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -96,7 +97,9 @@ class ChannelPlan:
     def ideal(self) -> bool:
         return all(link.ideal for link in self.links.values())
 
-    def delivered(self, k: int, j: int, position_history, velocity_history, acceleration_history):
+    def delivered(
+        self, k: int, j: int, position_history: Any, velocity_history: Any, acceleration_history: Any
+    ) -> tuple[int, Any, Any, Any]:
         """(described step, position, velocity, acceleration) of sender k at slot j.
 
         Histories are indexable by step and by vehicle (``history[step][k-1]``).

@@ -17,17 +17,20 @@ The vehicle node evaluates the same controllers on one vehicle's floats
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from platoon_ros.model import controllers
-from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
+from platoon_ros.model.controllers.base import Controller, Neighbour, Observation, Ops
 from platoon_ros.model.fleet_groups import Group, column, last_column, override_groups, with_last_column
 from platoon_ros.model.numpy_ops import NUMPY_OPS, array_V
 from platoon_ros.model.platoon import Platoon
 
 __all__ = ["NUMPY_OPS", "Fleet", "array_V"]
+
+# numpy's overloaded ``where`` is no match for the protocol's one signature; the object is the same
+_OPS = cast(Ops, NUMPY_OPS)
 
 
 class Fleet:
@@ -54,11 +57,12 @@ class Fleet:
         self.to_leader = to_leader
         self.V = array_V(p.V)
         # the ring's length as a (runs, 1) column where it differs between runs
-        self._ring_column = np.reshape(p.ring_length, (-1, 1)) if np.ndim(p.ring_length) else p.ring_length
-        self._ring, self._ring_length = p.ring, p.ring_length
+        ring_length: Any = p.ring_length  # a float, or (runs,) where it differs between runs; None: open road
+        self._ring_column = np.reshape(ring_length, (-1, 1)) if np.ndim(ring_length) else ring_length
+        self._ring, self._ring_length = p.ring, ring_length
         shape = (runs, self.n)
         self.groups = [Group(law, k, cols, p.ring, self.n) for law, k, cols in override_groups(p, runs)]
-        needs = {src: set() for src in ("predecessor", "leader", "second_ahead")}
+        needs: dict[str, set[str]] = {src: set() for src in ("predecessor", "leader", "second_ahead")}
         laws = [self.law, *(c[0] for c in (self.closure, self.fallback) if c is not None)]
         for g in self.groups:
             laws += [g.law, *(c[0] for c in (g.closure, g.fallback) if c is not None)]
@@ -161,9 +165,9 @@ class Fleet:
         for g in self.groups:  # vehicles.overrides: each group over its own columns
             self._evaluate_group(g, x, v, own_acceleration, own_command, degraded, out)
         if not self._ring:  # the open-road leader tracks its prescribed velocity
-            last = out[:, -1]
-            np.subtract(leader_velocity_next, v[:, -1], out=last)
-            np.divide(last, self.p.dt, out=last)
+            leader_out = out[:, -1]
+            np.subtract(leader_velocity_next, v[:, -1], out=leader_out)
+            np.divide(leader_out, self.p.dt, out=leader_out)
 
     def _evaluate_group(
         self, g: Group, x: np.ndarray, v: np.ndarray, own_acc: Any, own_cmd: Any, degraded: Any, out: np.ndarray
@@ -194,21 +198,22 @@ class Fleet:
         def cut(a: Any) -> Any:
             return a[:, cols] if isinstance(a, np.ndarray) and a.ndim == 2 else a
 
-        hood = {}
-        for src in ("predecessor", "leader", "second_ahead"):
-            got = {f: np.broadcast_to(self.field(src, f), shape)[:, cols] for f in self.needs[src]}
-            hood[src] = Neighbour(**got)
+        def neighbour(src: str) -> Neighbour:
+            return Neighbour(**{f: np.broadcast_to(self.field(src, f), shape)[:, cols] for f in self.needs[src]})
+
         return Observation(
             position=x[:, cols],
             velocity=v[:, cols],
             vehicles_to_leader=self.to_leader[cols],
             V=self.V,
-            ops=NUMPY_OPS,
+            ops=_OPS,
             dt=self.p.dt,
             vehicle_length=self.p.vehicle_length,
             acceleration=cut(own_acc),
             command=cut(own_cmd),
-            **hood,
+            predecessor=neighbour("predecessor"),
+            leader=neighbour("leader"),
+            second_ahead=neighbour("second_ahead"),
         )
 
     def field(self, source: str, f: str) -> np.ndarray:
@@ -230,7 +235,7 @@ class Fleet:
     def _fill(self, source: str, shift: int, f: str, buf: np.ndarray) -> None:
         """The neighbour ``shift`` vehicles ahead of every vehicle, from the senders' broadcasts:
         wrapped around the ring at x + L, extrapolated on the open road (vehicle N-1's second ahead)."""
-        n, ring, length, x = self.n, self.p.ring, self.p.ring_length, self._x
+        n, ring, length, x = self.n, self.p.ring, self._ring_length, self._x
         seen = self._delivered[f]
         buf[:, :-shift] = seen[:, shift:]
         for col in range(n - shift, n):
@@ -259,7 +264,7 @@ class Fleet:
         self._filled[("leader", f)] = self._step
         buf[...] = seen[:, -1:]
         if f == "position":
-            np.add(seen[:, 0], self.p.ring_length, out=buf[:, -1])
+            np.add(seen[:, 0], self._ring_length, out=buf[:, -1])
         else:
             buf[:, -1] = seen[:, 0]
         return buf
@@ -334,14 +339,14 @@ class _ArrayObservation(Observation):
             position=None,
             velocity=None,
             V=fleet.V,
-            ops=NUMPY_OPS,
+            ops=_OPS,
             dt=p.dt,
             vehicle_length=p.vehicle_length,
             vehicles_to_leader=fleet.to_leader[-1:] if last else fleet.to_leader,
             predecessor=_LazyNeighbour(fleet, "predecessor", column),  # type: ignore[arg-type]
             leader=fleet._leader if not last else _LazyNeighbour(fleet, "leader", -1),  # type: ignore[arg-type]
-            second_ahead=_LazyNeighbour(fleet, "second_ahead", column),
-        )  # type: ignore[arg-type]
+            second_ahead=_LazyNeighbour(fleet, "second_ahead", column),  # type: ignore[arg-type]
+        )
         self._fleet, self._last = fleet, last
 
     def headway(self) -> Any:
