@@ -10,7 +10,6 @@ bag writer (:func:`platoon_ros.bag.write_run`) never splits.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import yaml
@@ -69,11 +68,7 @@ class SplitBagWriter(BagWriter):
 
     def _roll(self) -> None:
         """Finish the open file (summary, fsync) and start the next with every schema and channel."""
-        self._writer.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        self.durable = dict(self._counts)
+        self._finish()  # BagWriter's: summary, fsync, close; every message so far is durable
         self._files.append(self._file_entry())
         self.file_name = f"{self.directory.name}_{len(self._files)}.mcap"
         self._file = open(self.directory / self.file_name, "wb")

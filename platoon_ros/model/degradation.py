@@ -21,7 +21,7 @@ import numpy as np
 
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.base import Controller, sender_of
-from platoon_ros.model.faults import _EPS, LEADER_LAWS, REACTION, FaultPlan, ReceiverLimits
+from platoon_ros.model.faults import _EPS, LEADER_LAWS, REACTION, FaultPlan, ReceiverLimits, state_change
 from platoon_ros.model.spec import Scenario
 
 
@@ -109,10 +109,8 @@ class FallbackWatch:
         ages = {k: math.inf if s is None else now - s for k, s in stamps.items()}
         stale = any(age > self.limits[k].max_age + _EPS for k, age in ages.items())
         self.stalest = max(ages.items(), key=lambda kv: kv[1])
-        if stale == self.degraded:
-            return None
-        self.degraded = stale
-        return "degraded" if stale else "recovered"
+        change, self.degraded = state_change(self.degraded, stale), stale
+        return change
 
     @property
     def law(self) -> str:

@@ -48,7 +48,7 @@ from platoon_ros.model.faults.kinds import (
     SAFETY_DEFAULTS,
     TIMEOUT_POLICIES,
 )
-from platoon_ros.model.faults.leader_watch import LeaderWatch, fallback_law
+from platoon_ros.model.faults.leader_watch import LeaderWatch, fallback_law, state_change
 from platoon_ros.model.faults.plan import FaultPlan, newest_delivered
 from platoon_ros.model.faults.receivers import (
     Held,
@@ -91,6 +91,7 @@ __all__ = [
     "slot_limit",
     "slot_rejection",
     "stamp_rejection",
+    "state_change",
     "timeout_acceleration",
     "validate_broadcast",
     "validate_faults",

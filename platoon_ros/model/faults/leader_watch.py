@@ -5,6 +5,13 @@ from __future__ import annotations
 from platoon_ros.model.faults.kinds import _EPS, FALLBACK_LAW, LEADER_LAWS
 
 
+def state_change(degraded: bool, stale: bool) -> str | None:
+    """A watch's event when its state goes from ``degraded`` to ``stale``: 'degraded', 'recovered' or None."""
+    if stale == degraded:
+        return None
+    return "degraded" if stale else "recovered"
+
+
 def fallback_law(model: str, has_predecessor: bool) -> str:
     """The law a follower runs while its leader's messages are stale: OVM where it has a predecessor."""
     return FALLBACK_LAW if model in LEADER_LAWS and has_predecessor else model
@@ -28,10 +35,8 @@ class LeaderWatch:
         if self.model not in LEADER_LAWS or not self.has_predecessor:
             return None
         stale = leader_stamp is None or now - leader_stamp > self.limit + _EPS
-        if stale == self.degraded:
-            return None
-        self.degraded = stale
-        return "degraded" if stale else "recovered"
+        change, self.degraded = state_change(self.degraded, stale), stale
+        return change
 
     @property
     def law(self) -> str:
