@@ -760,6 +760,11 @@ def write_run(result, directory: str | Path, compression: str | None = None, run
             if r == run:
                 collisions.setdefault(step, []).append((k, h))
         faults: dict[int, list] = {}  # injected faults and the reactions to them, as the world records them
+        from platoon_ros.model import schedule
+        from platoon_ros.model.platoon import Platoon
+
+        for step, category, kind, k, value, detail in schedule.events(Platoon.from_scenario(s)):
+            faults.setdefault(step, []).append((category, kind, k, value, detail))  # controller_switched
         if s.faults:
             from platoon_ros.model.degradation import Degradation
             from platoon_ros.model.faults import FaultPlan

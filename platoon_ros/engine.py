@@ -20,7 +20,7 @@ import numpy as np
 
 from platoon_ros.model.batch import Batch, batch_key, group, typed
 from platoon_ros.model.errors import ScenarioError
-from platoon_ros.model.fleet import Fleet
+from platoon_ros.model.fleet_schedule import source_of
 from platoon_ros.model.kernel import StepKernel, run_batch
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
@@ -170,7 +170,7 @@ class Batches:
 def _run(batch: Batch, sumo: Any = None) -> StepKernel:
     kernel = StepKernel(batch, world_engine=sumo)
     p, params = batch.fleet_platoon()
-    source: Any = Fleet(p, params, batch.runs)
+    source: Any = source_of(p, params, batch.runs)  # a Fleet, or one per segment of a controller schedule
     if sumo is not None:
         from platoon_ros.sumo.sensed import SensedFleet
 

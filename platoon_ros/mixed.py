@@ -3,6 +3,8 @@
 - ``vehicles.overrides: [{ids: [3, 7], model: {...}, dynamics: {...}}]`` gives chosen vehicles their
   own controller (any registered one, with its own parameters) and their own dynamics (keys given
   replace the scenario's ``dynamics``);
+- an override with ``from_time: t`` switches its vehicles to its ``model`` from the first step at or
+  after t (``model.schedule``); several of one vehicle with increasing ``from_time`` form a schedule;
 - ``vehicles.mix: {model: {...}, fraction: 0.3, placement: random | even, seed: 1}`` gives a
   penetration rate: round(fraction (N - 1)) vehicles among 1..N-1 not already overridden run
   ``model``. The resolved scenario (what a bag stores) lists the chosen ids as one more explicit
@@ -20,7 +22,7 @@ import numpy as np
 
 from platoon_ros.untrusted import show
 
-OVERRIDE_KEYS = ("ids", "model", "dynamics")
+OVERRIDE_KEYS = ("ids", "model", "dynamics", "from_time")
 MIX_KEYS = ("model", "fraction", "placement", "seed")
 PLACEMENTS = ("random", "even")
 
@@ -58,15 +60,49 @@ def resolve(s: dict, typed_model: Any, check_model: Any, check_dynamics: Any, er
                     f"{key}.ids: {show(vid)} is not a vehicle id in 1..{last}"
                     + ("" if last == n else " (the open-road leader is prescribed)")
                 )
-            if vid in taken:
-                raise error(f"{key}.ids: vehicle {vid} is overridden twice")
             taken.add(vid)
-        out.append(_entry(s, o, key, typed_model, check_model, check_dynamics, error) | {"ids": sorted(ids)})
+        if "from_time" in o:
+            ft = o["from_time"]
+            if isinstance(ft, bool) or not isinstance(ft, (int, float)) or not math.isfinite(ft) or ft < 0:
+                raise error(f"{key}.from_time = {show(ft)}: must be a finite number of seconds >= 0")
+            if ft > 0 and o.get("dynamics") is not None:
+                raise error(
+                    f"{key}.dynamics: not with from_time = {ft:g} (a vehicle's dynamics cannot change mid-run;"
+                    " give its dynamics in an override without from_time)"
+                )
+        entry = _entry(s, o, key, typed_model, check_model, check_dynamics, error) | {"ids": sorted(ids)}
+        out.append(entry | ({"from_time": float(o["from_time"])} if "from_time" in o else {}))
     mix = vehicles["mix"]
     if mix is not None:
         out.append(_mixed(s, mix, taken, typed_model, check_model, check_dynamics, error))
     vehicles["overrides"] = [o for o in out if o["ids"]]
     vehicles["mix"] = None
+
+
+def check_times(s: dict, error: type[Exception]) -> None:
+    """In place, once ``simulation`` is valid: each override's ``from_time`` within the run, and no
+    vehicle overridden twice from one step (model.spec.from_step: the first step at or after it).
+    An entry whose step is 0 is the configuration from the start (its ``from_time`` dropped); a
+    later one keeps ``from_time`` and drops ``dynamics`` (the vehicle's own stay)."""
+    from platoon_ros.model.spec import from_step
+
+    dt, duration = s["simulation"]["dt"], s["simulation"]["duration"]
+    seen: set[tuple[int, int]] = set()
+    for idx, o in enumerate(s["vehicles"]["overrides"]):
+        key = f"vehicles.overrides[{idx}]"
+        ft = o.get("from_time", 0.0)
+        if ft > duration:
+            raise error(f"{key}.from_time = {ft:g}: beyond simulation.duration = {duration:g} s")
+        step = from_step(ft, dt)
+        for vid in o["ids"]:
+            if (vid, step) in seen:
+                at = f" from step {step} (from_time {ft:g} s)" if step else ""
+                raise error(f"{key}.ids: vehicle {vid} is overridden twice{at}")
+            seen.add((vid, step))
+        if step == 0:
+            o.pop("from_time", None)
+        else:
+            o.pop("dynamics", None)
 
 
 def _entry(

@@ -419,6 +419,7 @@ def _validate(s: dict[str, Any]) -> None:
             f"vehicles.count * (simulation.duration / simulation.dt + 1) = {count} * "
             f"{steps_of(s) + 1}: over the limit of {MAX_STATE_VALUES:,} state values"
         )
+    mixed.check_times(s, ScenarioError)  # vehicles.overrides' from_time, against dt and duration
     if sim["time_mode"] not in TIME_MODES:
         raise ScenarioError(f"simulation.time_mode = {show(sim['time_mode'])}: must be one of {', '.join(TIME_MODES)}")
     net = s["network"]

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from platoon_ros.model import delay as dl
+from platoon_ros.model import schedule
 from platoon_ros.model import stability as st
 from platoon_ros.model import string_stability as ss
 from platoon_ros.model.platoon import Platoon
@@ -170,25 +171,29 @@ def law_report(s: Scenario) -> dict:
     from platoon_ros.errors import InputError
     from platoon_ros.model import linear
 
-    what = "a mixed platoon" if s.vehicles.overrides else s.model.type
+    what = "a mixed platoon" if s.vehicles.overrides or s.vehicles.switches else s.model.type
     try:
         r = linear.analyse_scenario(s)
     except (InputError, linear.EquilibriumError) as err:
         raise InputError(f"stability of {what}: {err}") from None
     links = {"leader": s.network.leader, "predecessor": s.network.predecessor}
     impaired = [name for name, lk in links.items() if lk.jitter > 0 or lk.loss > 0]
-    return {
+    out = {
         "scenario": s.name,
         "model": s.model.type,
         "method": "numerical linearisation of every vehicle's controller (model.linear.analyse_scenario)",
         "ignored_impairments": impaired,
         **r.as_dict(),
     }
+    note = schedule.last_switch_note(s)  # vehicles.overrides with from_time: what is analysed
+    if note is not None:
+        out["note"] = note
+    return out
 
 
 def numerical_only(s: Scenario) -> bool:
     """A scenario only the numerical linearisation covers: overrides, a lag, or a law beyond the paper's."""
-    return bool(s.vehicles.overrides) or s.dynamics.tau > 0 or s.model.type not in st.MODELS
+    return bool(s.vehicles.overrides or s.vehicles.switches) or s.dynamics.tau > 0 or s.model.type not in st.MODELS
 
 
 def report(s: Scenario, critical_delays: bool = False) -> dict:

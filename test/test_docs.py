@@ -242,7 +242,7 @@ def _emitted_event_kinds() -> set[tuple[str, str]]:
     """(category, kind) of every event the sources emit with a literal kind."""
     found = set()
     rels = sorted(str(p.relative_to(REPO)) for p in (REPO / "platoon_ros" / "ros").rglob("*.py"))
-    for rel in [*rels, "platoon_ros/model/faults.py"]:
+    for rel in [*rels, "platoon_ros/model/faults.py", "platoon_ros/model/schedule.py"]:
         src = _read(rel)
         found |= set(re.findall(r"\b(" + "|".join(CATEGORY_NAMES) + r"),\s*\"([a-z_]+)\"", src))
         found |= {("FAULT", k) for k in re.findall(r"self\.mark_dead\([^\"]*\"([a-z_]+)\"", src)}

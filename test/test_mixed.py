@@ -81,7 +81,7 @@ def test_a_vehicle_with_its_own_lag():
         ),
         (
             "vehicles.overrides=[{ids: [2], colour: red}]",
-            "vehicles.overrides[0].colour: unknown key (known: ids, model, dynamics)",
+            "vehicles.overrides[0].colour: unknown key (known: ids, model, dynamics, from_time)",
         ),
         (
             "vehicles.mix={model: {type: povm}, fraction: 1.5}",

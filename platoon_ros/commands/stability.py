@@ -80,7 +80,7 @@ def _any_law(s: Scenario, args) -> int:
     from platoon_ros.cli import UsageError
     from platoon_ros.stability_report import law_report
 
-    what = "a mixed platoon" if s.vehicles.overrides else s.model.type
+    what = "a mixed platoon" if s.vehicles.overrides or s.vehicles.switches else s.model.type
     for flag, given in (
         ("--critical-delay", args.critical_delay),
         ("--safe-delay", args.safe_delay),
@@ -111,6 +111,8 @@ def format_any(report: dict) -> str:
         f"  delays: leader {d['leader']:g} s ({d['leader_steps']} steps), predecessor {d['predecessor']:g} s "
         f"({d['predecessor_steps']} steps); lags {sorted({v['lag_tau'] for v in per_vehicle})} s",
     ]
+    if r.get("note"):
+        lines.append(f"  note: analyses {r['note']}")
     if r["ignored_impairments"]:
         lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
     c, q = r["continuous"], r["discrete"]
@@ -163,6 +165,8 @@ def format_report(r: dict) -> str:
     lines.append(
         f"  delays: leader {_fmt_delay(r['delay']['leader'])}, predecessor {_fmt_delay(r['delay']['predecessor'])}"
     )
+    if r.get("note"):
+        lines.append(f"  note: analyses {r['note']}")
     if r["ignored_impairments"]:
         lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
     e = r["equilibrium"]

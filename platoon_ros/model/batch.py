@@ -47,6 +47,8 @@ def batch_key(s: Scenario | Mapping[str, Any]) -> Hashable:
         sc.leader.type,
         sc.world.engine,
         tuple(name for name, _ in _laws(sc).values()),
+        # a controller schedule (model.schedule) sets the Fleet of each segment, parameters and all
+        tuple((w.from_step, w.ids, w.model.type, tuple(sorted(w.model.params.items()))) for w in sc.vehicles.switches),
     )
 
 

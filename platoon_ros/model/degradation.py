@@ -43,22 +43,33 @@ class Degradation:
     ``laws``: vehicle id -> its controller; ``senders``: vehicle id -> its trigger senders."""
 
     def __init__(self, scenario: Scenario, plan: FaultPlan):
-        from platoon_ros.model.platoon import laws_of
+        from platoon_ros.model import schedule
+        from platoon_ros.model.platoon import Platoon
 
         n, steps, dt = plan.count, plan.steps, plan.dt
         ring = scenario.road.ring
         self.plan = plan
-        self.laws = {vid: controllers.get(name) for vid, (name, _k) in laws_of(scenario).items()}
-        self.senders = {vid: triggers(law, ring, vid, n) for vid, law in self.laws.items()}
+        p = Platoon.from_scenario(scenario)
+        # (first step, end, switching vehicles, vehicle id -> its law, vehicle id -> its trigger senders)
+        # per segment of the controller schedule: degradation applies to the law active then
+        starts = [k for k, _ in schedule.segments(p)]
+        self.segments: list[tuple[int, int, set[int], dict[int, Controller], dict[int, tuple[int, ...]]]] = []
+        for k, end in zip(starts, [*starts[1:], steps + 1]):
+            laws = {vid: controllers.get(schedule.law_name(p, vid, k)) for vid in range(1, n + 1)}
+            senders = {vid: triggers(law, ring, vid, n) for vid, law in laws.items()}
+            self.segments.append((k, end, set(schedule.switching_at(p, k)), laws, senders))
+        self.laws, self.senders = self.segments[0][3], self.segments[0][4]  # at step 0
         now = np.arange(steps + 1) * dt
-        self.age = {k: now - plan.held_stamps(k) for k in sorted({k for ks in self.senders.values() for k in ks})}
+        every = {k for seg in self.segments for ks in seg[4].values() for k in ks}
+        self.age = {k: now - plan.held_stamps(k) for k in sorted(every)}
         stale = {k: age > plan.limits[k].max_age + _EPS for k, age in self.age.items()}
         self.mask: np.ndarray | None = None  # (nothing allocated when no follower ever degrades)
         if any(s.any() for s in stale.values()):
             self.mask = np.zeros((steps + 1, n), dtype=bool)
-            for vid, ks in self.senders.items():
-                for k in ks:
-                    self.mask[:, vid - 1] |= stale[k]
+            for first, end, _, _, senders in self.segments:
+                for vid, ks in senders.items():
+                    for k in ks:
+                        self.mask[first:end, vid - 1] |= stale[k][first:end]
             self.any = np.asarray(self.mask.any(axis=1))
 
     def at(self, j: int) -> np.ndarray | None:
@@ -72,26 +83,33 @@ class Degradation:
         out: list[tuple[int, int, str, int, float, str]] = []
         if self.mask is None:
             return out
-        for vid, ks in self.senders.items():
-            law = self.laws[vid]
-            if not ks or law.name in LEADER_LAWS:
-                continue
-            col = self.mask[:, vid - 1]
-            runs = law.fallback(law.defaults())
-            assert runs is not None  # a follower with trigger senders has a fallback (triggers())
-            fallback = runs[0].name
-            for j in np.flatnonzero(np.diff(np.concatenate(([False], col)))):
-                j = int(j)
-                k = max(ks, key=lambda s: self.age[s][j])
-                age = float(self.age[k][j])
-                if col[j]:
-                    what = f"vehicle {vid}: vehicle {k}'s message {age:.3g} s old"
-                    detail = f"{what}, falls back from {law.name} to {fallback}"
-                    out.append((j, REACTION, "degraded", vid, age, detail))
-                else:
-                    out.append(
-                        (j, REACTION, "recovered", vid, age, f"vehicle {vid}: fresh messages, back to {law.name}")
-                    )
+        for first, end, switching, laws, senders in self.segments:
+            for vid, ks in senders.items():
+                law = laws[vid]
+                if not ks or law.name in LEADER_LAWS:
+                    continue
+                col = self.mask[first:end, vid - 1]
+                # a vehicle that switches law here watches afresh, as a vehicle node's new FallbackWatch
+                before = bool(self.mask[first - 1, vid - 1]) if first and vid not in switching else False
+                out += self._changes(vid, law, ks, first, col, before)
+        return out
+
+    def _changes(
+        self, vid: int, law: Controller, ks: tuple[int, ...], first: int, col: np.ndarray, before: bool
+    ) -> list[tuple[int, int, str, int, float, str]]:
+        out: list[tuple[int, int, str, int, float, str]] = []
+        runs = law.fallback(law.defaults())
+        assert runs is not None  # a follower with trigger senders has a fallback (triggers())
+        fallback = runs[0].name
+        for i in np.flatnonzero(np.diff(np.concatenate(([before], col)))):
+            j = first + int(i)
+            k = max(ks, key=lambda s: self.age[s][j])
+            age = float(self.age[k][j])
+            if col[i]:
+                what = f"vehicle {vid}: vehicle {k}'s message {age:.3g} s old"
+                out.append((j, REACTION, "degraded", vid, age, f"{what}, falls back from {law.name} to {fallback}"))
+            else:
+                out.append((j, REACTION, "recovered", vid, age, f"vehicle {vid}: fresh messages, back to {law.name}"))
         return out
 
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.errors import InputError
-from platoon_ros.model import controllers
+from platoon_ros.model import controllers, schedule
 from platoon_ros.model import linear_systems as sy
 from platoon_ros.model.controllers.base import Controller
 from platoon_ros.model.linear_equilibrium import link_delays
@@ -239,7 +239,8 @@ def scenario_laws(s: Scenario) -> tuple[list[tuple[Controller, dict[str, Any]]],
 def analyse_scenario(s: Scenario, *, omega: Any = None, string: bool = True) -> PlatoonAnalysis:
     """``analyse_platoon`` for a resolved scenario (``scenario.load_scenario``'s, or a bag's): its
     laws, lags, V, road, dt, vehicle length and link delays; jitter, loss and the actuator's clip
-    are not part of the linear analysis."""
+    are not part of the linear analysis. With controller switches: the configuration after the last."""
+    s = schedule.after_last_switch(s)
     laws, lags = scenario_laws(s)
     V = make_optimal_velocity(s.optimal_velocity, s.vehicles.length)
     delay = {"leader": float(s.network.leader.delay), "predecessor": float(s.network.predecessor.delay)}

@@ -30,6 +30,9 @@ class Platoon:
     params: Mapping[str, float] | None = None  # every parameter of the controller (a, b: the paper laws')
     # vehicles that run another controller (vehicles.overrides): id -> (controller, its parameters)
     overrides: Mapping[int, tuple[str, Mapping[str, float]]] | None = None
+    # vehicles.overrides with a from_time (model.schedule): (step, vehicle id, controller, its parameters)
+    # in order of step; ``overrides`` is the configuration at step 0
+    switches: tuple[tuple[int, int, str, Mapping[str, float]], ...] | None = None
 
     @property
     def ring(self) -> bool:
@@ -44,6 +47,10 @@ class Platoon:
             b=params.get("b", 0.0),
             params=params,
             overrides={vid: law for vid, law in laws_of(s).items() if vid in _overridden(s)} or None,
+            switches=tuple(
+                (w.from_step, vid, w.model.type, dict(w.model.params)) for w in s.vehicles.switches for vid in w.ids
+            )
+            or None,
             count=s.vehicles.count,
             vehicle_length=s.vehicles.length,
             ring_length=s.road.length if s.road.ring else None,
@@ -59,8 +66,9 @@ def _overridden(s: Scenario) -> set[int]:
 
 
 def laws_of(s: Scenario) -> dict[int, tuple[str, dict[str, float]]]:
-    """vehicle id -> (controller, its parameters), for every vehicle of a resolved scenario
-    (the scenario's ``model``, or the vehicle's ``vehicles.overrides`` entry)."""
+    """vehicle id -> (controller, its parameters), for every vehicle of a resolved scenario at step 0
+    (the scenario's ``model``, or the vehicle's ``vehicles.overrides`` entry; later switches:
+    ``model.schedule``)."""
     out = {vid: (s.model.type, dict(s.model.params)) for vid in range(1, s.vehicles.count + 1)}
     for o in s.vehicles.overrides:
         for vid in o.ids:

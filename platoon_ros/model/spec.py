@@ -8,6 +8,7 @@ gives the resolved mapping (every default filled in) that a bag stores on ``/wor
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -82,10 +83,36 @@ class Override:
 
 
 @dataclass(frozen=True)
+class Switch:
+    """Vehicles that switch to another controller at a time (``vehicles.overrides`` with a
+    ``from_time`` whose step is > 0): from step ``from_step`` (the first step at or after
+    ``from_time``) they run ``model``; their dynamics do not change (model.schedule)."""
+
+    ids: tuple[int, ...]
+    model: Model
+    from_time: float
+    from_step: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "ids": list(self.ids),
+            "model": {"type": self.model.type, **self.model.params},
+            "from_time": self.from_time,
+        }
+
+
+def from_step(from_time: float, dt: float) -> int:
+    """The step a ``from_time`` takes effect at: the first step at or after it (1e-9 steps of slack
+    for round-off, so 300.0 s at dt 0.1 is step 3000)."""
+    return max(0, math.ceil(from_time / dt - 1e-9))
+
+
+@dataclass(frozen=True)
 class Vehicles:
     count: int
     length: float
-    overrides: tuple[Override, ...] = ()
+    overrides: tuple[Override, ...] = ()  # the configuration from step 0
+    switches: tuple[Switch, ...] = ()  # later switches, in order of from_step (model.schedule)
 
 
 @dataclass(frozen=True)
@@ -230,7 +257,7 @@ class Scenario:
             "vehicles": {
                 "count": self.vehicles.count,
                 "length": self.vehicles.length,
-                "overrides": [o.to_dict() for o in self.vehicles.overrides],
+                "overrides": [o.to_dict() for o in (*self.vehicles.overrides, *self.vehicles.switches)],
                 "mix": None,
             },
             "model": {"type": self.model.type, **self.model.params},
@@ -278,6 +305,9 @@ class Scenario:
         """The typed form of a resolved (already validated) scenario mapping."""
         m, ov, ld, ini, net = s["model"], s["optimal_velocity"], s["leader"], s["initial"], s["network"]
         pert = ini["perturbation"]
+        given = s["vehicles"].get("overrides", ())
+        dt = s["simulation"]["dt"]
+        switched = [o for o in given if from_step(o.get("from_time", 0.0), dt) > 0]
         return cls(
             name=s["name"],
             description=s["description"],
@@ -295,10 +325,20 @@ class Scenario:
                 tuple(
                     Override(
                         tuple(o["ids"]),
-                        Model(o["model"]["type"], {k: v for k, v in o["model"].items() if k != "type"}),
+                        _model(o["model"]),
                         Dynamics(**o["dynamics"]),
                     )
-                    for o in s["vehicles"].get("overrides", ())
+                    for o in given
+                    if from_step(o.get("from_time", 0.0), dt) == 0
+                ),
+                tuple(
+                    sorted(
+                        (
+                            Switch(tuple(o["ids"]), _model(o["model"]), o["from_time"], from_step(o["from_time"], dt))
+                            for o in switched
+                        ),
+                        key=lambda w: w.from_step,
+                    )
                 ),
             ),
             model=Model(m["type"], {k: v for k, v in m.items() if k != "type"}),
@@ -315,3 +355,7 @@ class Scenario:
             disturbances=tuple(Disturbance(**d) for d in s["disturbances"]),
             faults=tuple(Fault(keys=tuple(f), **f) for f in s["faults"]),
         )
+
+
+def _model(m: Mapping[str, Any]) -> Model:
+    return Model(m["type"], {k: v for k, v in m.items() if k != "type"})

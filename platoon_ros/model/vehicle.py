@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from platoon_ros.model import controllers, integrator
+from platoon_ros.model import controllers, integrator, schedule
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation, sender_of
 from platoon_ros.model.platoon import Platoon
 
@@ -48,9 +48,14 @@ def params_of(p: Platoon, law: Controller) -> dict[str, float]:
     return {prm.name: given.get(prm.name, prm.default) for prm in law.params}
 
 
-def law_of(p: Platoon, vehicle_id: int, model: str | None = None) -> tuple[Controller, dict[str, float]]:
+def law_of(
+    p: Platoon, vehicle_id: int, model: str | None = None, step: int | None = None
+) -> tuple[Controller, dict[str, float]]:
     """The controller (and parameters) vehicle ``vehicle_id`` runs: the scenario's, its fallback when
-    ``model`` names another law (a degraded follower), or the ring closure for the ring leader."""
+    ``model`` names another law (a degraded follower), or the ring closure for the ring leader;
+    at ``step`` as ``model.schedule`` says (None: the configuration at step 0)."""
+    if p.switches:
+        p = schedule.platoon_at(p, 0 if step is None else step)
     own = (p.overrides or {}).get(vehicle_id)
     if own is not None:  # vehicles.overrides: a controller of its own
         law = controllers.get(own[0])
@@ -88,8 +93,14 @@ def senders_of(law: Controller, road: str, vehicle_id: int, count: int) -> tuple
 
 
 def inputs_of(p: Platoon, road: str, vehicle_id: int) -> tuple[int, ...]:
-    """:func:`senders_of` for the law ``vehicle_id`` runs in the scenario ``p``."""
-    return senders_of(law_of(p, vehicle_id)[0], road, vehicle_id, p.count)
+    """:func:`senders_of` for the law ``vehicle_id`` runs in the scenario ``p``: of every law its
+    schedule gives it (``model.schedule``), so it holds each from the start."""
+    out: list[int] = []
+    for k, _ in schedule.segments(p):
+        for sender in senders_of(law_of(p, vehicle_id, step=k)[0], road, vehicle_id, p.count):
+            if sender not in out:
+                out.append(sender)
+    return tuple(out)
 
 
 def command(
@@ -118,7 +129,7 @@ def command(
         assert ld.v0 is not None and ld.amplitude is not None and ld.period is not None  # validated: a sinusoid
         v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, ld.v0, ld.amplitude, ld.period)
         return float((v_next - velocity) / p.dt)
-    law, k = law_of(p, vehicle_id, model)
+    law, k = law_of(p, vehicle_id, model, step)
     to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
     obs = Observation(
         position=position,

@@ -52,7 +52,7 @@ from platoon_ros.model.degradation import FallbackWatch, triggers
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
-from platoon_ros.ros import qos, vehicle_adapter, vehicle_sensed, wire
+from platoon_ros.ros import qos, vehicle_adapter, vehicle_sensed, vehicle_switch, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import (  # noqa: F401
     INFO,
@@ -129,6 +129,8 @@ class VehicleController(intake.GuardedInputs):
             fallback = own.fallback(own_k)[0]
             self.watch = FallbackWatch(own, fallback.name, {k: limits[k] for k in senders})
             self.fallback_inputs = vehicle_model.senders_of(fallback, road, vehicle_id, n)
+        # vehicles.overrides with from_time: the law changes at its switch steps (ros/vehicle_switch.py)
+        self.switch = vehicle_switch.LawSwitch(self, p, vehicle_id, limits) if p.switches else None
         self.changed = False  # a subscription was added: the process loop rebuilds its wait set
         self.event_pub = node.create_publisher(WorldEvent, VEHICLE_EVENTS_TOPIC, qos.STEP)
         self.log = node.get_logger()
@@ -243,6 +245,8 @@ class VehicleController(intake.GuardedInputs):
                 return  # slot `step` of link k has not arrived yet (late, not lost)
         if self.sensor is not None and not self.sensor.ready(step):
             return  # what its sensor sees at `step` has not arrived yet
+        if self.switch is not None:
+            self.switch.at(step)
         law = self.own_law
         watch = self.watch
         if watch is not None:

@@ -34,6 +34,7 @@ import numpy as np
 
 from platoon_ros import bag as bagio
 from platoon_ros import cdr, codec
+from platoon_ros.model import schedule
 from platoon_ros.model.channel import stamp_step
 from platoon_ros.model.kernel import StepKernel
 from platoon_ros.model.spec import Scenario
@@ -97,6 +98,9 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         for f_step, category, kind, vid, value, detail in self.fp.timeline():
             if category == FAULT:  # reactions are the vehicles' and the world's own, reported as they happen
                 self.fault_events.setdefault(f_step, []).append((kind, vid, value, detail))
+        self.switch_events: dict[int, list] = {}  # controller_switched (model.schedule), at their step
+        for s_step, category, kind, vid, value, detail in schedule.events(p):
+            self.switch_events.setdefault(s_step, []).append((category, kind, vid, value, detail))
         self.kills: dict[int, list[int]] = {}
         for k_step, vid in self.fp.kills:
             self.kills.setdefault(k_step, []).append(vid)
@@ -245,6 +249,8 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
             self.read_pids()  # a restarted vehicle process has a new pid
         for kind, vid, value, detail in self.fault_events.get(j, ()):
             self.event(j, FAULT, kind, vid, value, detail)
+        for category, kind, vid, value, detail in self.switch_events.get(j, ()):
+            self.event(j, category, kind, vid, value, detail)
         for vid in self.kills.get(j, ()):
             self.kill(j, vid)
         if self.rejoining:
