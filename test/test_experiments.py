@@ -252,15 +252,20 @@ def test_full_ring_wave_forms_and_follower_stopper_removes_it(tmp_path):
     r = platoon_cli("experiments", "--only", "ring_wave", "--out", str(out), timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     n = json.loads((out / "results.json").read_text())["experiments"]["ring_wave"]["numbers"]
-    assert n["window_s"] == [300.0, 600.0] and n["kick_window_s"] == [200.0, 230.0]
-    assert n["velocity_std_mps"]["idm"] > 2.0  # a stop-and-go wave: about 3 m/s
-    assert n["min_velocity_mps"]["idm"] < 0.1  # some vehicle stops
-    # vehicle 12's braking to a stop at 200 s starts a wave in the automated ring too ...
-    assert n["kick_velocity_std_mps"]["idm_with_follower_stopper"] > 0.5
-    assert n["kick_min_velocity_mps"]["idm_with_follower_stopper"] < 0.1
-    # ... which FollowerStopper dissipates
-    assert n["velocity_std_mps"]["idm_with_follower_stopper"] < 0.01
-    assert n["min_velocity_mps"]["idm_with_follower_stopper"] == pytest.approx(3.0, abs=0.05)  # at v_des
+    assert n["before_window_s"] == [300.0, 400.0] and n["after_window_s"] == [550.0, 700.0]
+    std, slowest = n["velocity_std_mps"], n["min_velocity_mps"]
+    # the drivers' own wave, no disturbance: about 3 m/s, some vehicle stops, in both runs before 400 s
+    assert std["before"]["idm"] > 2.0 and slowest["before"]["idm"] < 0.1
+    assert n["same_before"] and std["before"]["fs"] == std["before"]["idm"]
+    # v_des: the control's mean speed before engagement, rounded to 0.01 m/s
+    idm = bag.read_run(out / "bags" / "ring_wave" / "ring_wave_idm")
+    before = (idm.time >= 300.0 - 1e-9) & (idm.time < 400.0 - 1e-9)
+    assert n["v_des_mps"] == round(float(np.mean(idm.velocity[before])), 2) == 2.31
+    fs = bag.read_run(out / "bags" / "ring_wave" / "ring_wave_follower_stopper")
+    assert [e["step"] for e in fs.events if e["kind"] == "controller_switched"] == [4000]
+    # FollowerStopper dissipates the wave; the control keeps it
+    assert std["after"]["fs"] < 0.01 and std["after"]["idm"] > 2.0
+    assert slowest["after"]["fs"] == pytest.approx(n["v_des_mps"], abs=0.05)  # the ring drives at v_des
     # the wave grows from the linear instability the analysis predicts
     assert n["linear_idm_ring"]["verdict"] == "unstable" and n["linear_idm_ring"]["max_real_per_s"] > 0.01
 

@@ -1,10 +1,12 @@
-"""The ring-road wave: 22 IDM drivers on a 230 m ring form a stop-and-go wave (Sugiyama et al.
-2008); one FollowerStopper vehicle (Stern et al. 2018) dissipates it.
+"""The ring-road wave as Stern et al. (2018) ran it: 22 IDM drivers on a 230 m ring form a stop-and-go
+wave by themselves (Sugiyama et al. 2008); once it has formed, vehicle 1 engages FollowerStopper.
 
-Scenarios: ``config/experiments/ring_wave_idm.yaml`` and ``ring_wave_follower_stopper.yaml``; in both,
-vehicle 12 brakes to a stop at t = 200 s (a disturbance), so the automated ring has a stop-and-go wave
-to dissipate. The statistic is the field experiment's: the standard deviation of every vehicle's
-velocity pooled over an interval: just after the braking ([200, 230] s) and late (t >= 300 s).
+Scenarios: ``config/experiments/ring_wave_idm.yaml`` (the control: 22 drivers throughout) and
+``ring_wave_follower_stopper.yaml`` (vehicle 1 switches from IDM to FollowerStopper at
+``ENGAGE`` s: ``vehicles.overrides`` with ``from_time``). v_des is chosen as the field experiment
+chose it, from the measured mean speed of the wave: the control run's mean speed over ``BEFORE``,
+rounded to 0.01 m/s. The statistic is the field experiment's: the standard deviation of every
+vehicle's velocity pooled over an interval, before (``BEFORE``) and after (``AFTER``) engagement.
 """
 
 from __future__ import annotations
@@ -12,8 +14,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from platoon_ros.analysis import Series
 from platoon_ros.experiments.common import (
     Check,
+    LinearResult,
     Outcome,
     fmt,
     linear_analysis,
@@ -26,9 +32,10 @@ from platoon_ros.model.spec import Scenario
 
 NAME = "ring_wave"
 HUMAN, AUTOMATED = "ring_wave_idm", "ring_wave_follower_stopper"
-QUICK_DURATION = 400.0  # s: the braking at 200 s and 200 s after it
-KICK = (200.0, 230.0)  # s: the 30 s after vehicle 12 brakes to a stop (the disturbance in both files)
-LATE = 300.0  # s: the late window starts here (the drivers' own wave has formed by about 250 s)
+ENGAGE = 400.0  # s: vehicle 1's from_time in ring_wave_follower_stopper.yaml (the wave has formed by ~250 s)
+BEFORE = (300.0, ENGAGE)  # s: the formed wave, vehicle 1 still a driver; v_des is its mean speed
+SETTLE = 150.0  # s: the after window starts this long after engagement
+QUICK_DURATION = 600.0  # s: the after window [550, 600] s
 WAVE_STD = 1.0  # m/s: a pooled velocity std above this is a stop-and-go wave
 STOPPED = 0.5  # m/s: a wave in which some vehicle drops below this is stop-and-go
 DISSIPATED_STD = 0.1  # m/s: below this the flow is smooth
@@ -36,40 +43,136 @@ STERN_REDUCTION = 0.808  # Stern et al. 2018: velocity std down by up to 80.8 % 
 
 
 def scenarios(quick: bool) -> dict[str, Scenario]:
+    """Both scenarios as shipped (v_des as in the file, before it is measured)."""
     extra = [f"simulation.duration={QUICK_DURATION}"] if quick else []
     return {n: load(n, extra) for n in (HUMAN, AUTOMATED)}
+
+
+def with_v_des(s: Scenario, v_des: float) -> Scenario:
+    """``s`` with every FollowerStopper override's v_des set, resolved (and checked) again."""
+    from platoon_ros.scenario import resolve
+
+    d = s.to_dict()
+    for o in d["vehicles"]["overrides"]:
+        if o["model"]["type"] == "follower_stopper":
+            o["model"]["v_des"] = v_des
+    return resolve(d)
+
+
+def _window(s: Series, start: float, end: float) -> np.ndarray:
+    t = s.time
+    return (t >= start - 1e-9) & (t < end - 1e-9)
 
 
 def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
     from platoon_ros.plots import research, runs
 
     sc = scenarios(quick)
-    series = run_and_read(sc, out / "bags" / NAME, backend, progress)
-    human, auto = series[HUMAN], series[AUTOMATED]
+    bags = out / "bags" / NAME
+    human = run_and_read({HUMAN: sc[HUMAN]}, bags, backend, progress)[HUMAN]
+    measured = float(np.mean(human.velocity[_window(human, *BEFORE)]))  # the wave's mean speed
+    v_des = round(measured, 2)
+    automated = with_v_des(sc[AUTOMATED], v_des)
+    auto = run_and_read({AUTOMATED: automated}, bags, backend, progress)[AUTOMATED]
     duration = float(human.time[-1])
-    start = LATE
-    std_h, std_a = velocity_std(human, start), velocity_std(auto, start)
-    kick_h, kick_a = velocity_std(human, *KICK), velocity_std(auto, *KICK)
-    in_kick = (auto.time >= KICK[0] - 1e-9) & (auto.time <= KICK[1] + 1e-9)
-    reduction = 1.0 - std_a / std_h if std_h > 0 else None
-    win = human.time >= start - 1e-9
+    after = (ENGAGE + SETTLE, duration)
+    std_before = {"idm": velocity_std(human, *BEFORE), "fs": velocity_std(auto, *BEFORE)}
+    std_after = {"idm": velocity_std(human, *after), "fs": velocity_std(auto, *after)}
+    reduction = 1.0 - std_after["fs"] / std_before["fs"] if std_before["fs"] > 0 else None
+    in_before, in_after = _window(human, *BEFORE), human.time >= after[0] - 1e-9
+    engaged = auto.time < ENGAGE - 1e-9
+    same_before = bool(np.array_equal(human.velocity[engaged], auto.velocity[engaged]))
     lin = linear_analysis(sc[HUMAN], string=False)
-    lin_fs = linear_analysis(sc[AUTOMATED], string=False)
-    numbers = {
-        "window_s": [start, duration],
-        "velocity_std_mps": {"idm": std_h, "idm_with_follower_stopper": std_a},
-        "kick_window_s": list(KICK),
-        "kick_velocity_std_mps": {"idm": kick_h, "idm_with_follower_stopper": kick_a},
-        "kick_min_velocity_mps": {"idm_with_follower_stopper": float(auto.velocity[in_kick].min())},
+    lin_fs = linear_analysis(automated, string=False)  # after its last switch (model.schedule)
+    numbers = _numbers(human, auto, std_before, std_after, in_before, in_after, after, reduction, lin, lin_fs)
+    numbers.update(engage_s=ENGAGE, v_des_mps=v_des, measured_wave_speed_mps=measured, same_before=same_before)
+    fig_dir = out / "figures" / NAME
+    figures = {
+        "heatmap": research.headway_heatmaps(
+            [(human, "22 IDM drivers"), (auto, f"vehicle 1 engages FollowerStopper at {ENGAGE:g} s")],
+            fig_dir / "headway_heatmap",
+            "Ring-road wave: headway of every vehicle over time",
+        ),
+        "space_time_idm": runs.space_time(human, fig_dir / "space_time_idm", "22 IDM drivers on a 230 m ring"),
+        "space_time_fs": runs.space_time(auto, fig_dir / "space_time_follower_stopper", "FollowerStopper from 400 s"),
+    }
+    slowest = numbers["min_velocity_mps"]
+    checks = [
+        Check(
+            f"22 IDM drivers on the 230 m ring form a stop-and-go wave by themselves (pooled velocity std > "
+            f"{WAVE_STD:g} m/s and some vehicle below {STOPPED:g} m/s in [{BEFORE[0]:g}, {BEFORE[1]:g}) s)",
+            std_before["idm"] > WAVE_STD and slowest["before"]["idm"] < STOPPED,
+        ),
+        Check(
+            f"up to {ENGAGE:g} s the automated ring is the drivers' ring, bit for bit (vehicle 1 still an IDM driver)",
+            same_before,
+        ),
+        Check(
+            f"once engaged, FollowerStopper dissipates the wave (pooled velocity std < {DISSIPATED_STD:g} m/s "
+            f"in [{after[0]:g}, {after[1]:g}] s)",
+            std_after["fs"] < DISSIPATED_STD,
+        ),
+        Check(
+            f"without it the wave stays (control: std > {WAVE_STD:g} m/s in [{after[0]:g}, {after[1]:g}] s)",
+            std_after["idm"] > WAVE_STD,
+        ),
+    ]
+    if lin.available:
+        checks.append(
+            Check("the linearised IDM ring is unstable (it predicts the wave)", lin.analysis.verdict == "unstable")
+        )
+    disagreements = [
+        f"The reduction of the velocity std is {fmt(100 * reduction if reduction is not None else None, 1)} % "
+        f"here against up to {100 * STERN_REDUCTION:.1f} % in the field: the model has no driver noise, "
+        "so once the wave has been absorbed the controlled flow is steady.",
+    ]
+    if not lin_fs.available:
+        disagreements.append(
+            f"The linear analysis has no equilibrium for the ring after the switch ({lin_fs.note}), yet the "
+            f"simulation settles at {numbers['velocity_mean_mps']['after']['fs']:.3f} m/s: beyond dx_3 "
+            "FollowerStopper commands v_des whatever its gap, so its equilibrium gap is not determined by its "
+            "law (any gap above dx_3 will do) and the solver, which looks for each law's gap at a common "
+            "speed, finds none; there is no linear prediction for that ring."
+        )
+    elif lin_fs.analysis.jacobian.kinks:
+        disagreements.append(
+            "In the ring after the switch, vehicle(s) "
+            f"{', '.join(str(i + 1) for i in lin_fs.analysis.jacobian.kinks)} sit on a kink of their law: the "
+            "linear numbers are for the average of the one-sided slopes."
+        )
+    md = _markdown(numbers, std_before, std_after, after, reduction, lin)
+    return Outcome(NAME, "Ring-road wave (Sugiyama 2008, Stern 2018)", numbers, figures, md, checks, disagreements)
+
+
+def _numbers(
+    human: Series,
+    auto: Series,
+    std_before: dict[str, float],
+    std_after: dict[str, float],
+    in_before: np.ndarray,
+    in_after: np.ndarray,
+    after: tuple[float, float],
+    reduction: float | None,
+    lin: LinearResult,
+    lin_fs: LinearResult,
+) -> dict[str, Any]:
+    def both(f: Any) -> dict[str, float]:
+        return {"idm": f(human), "fs": f(auto)}
+
+    return {
+        "before_window_s": list(BEFORE),
+        "after_window_s": list(after),
+        "velocity_std_mps": {"before": std_before, "after": std_after},
         "velocity_mean_mps": {
-            "idm": velocity_mean(human, start),
-            "idm_with_follower_stopper": velocity_mean(auto, start),
+            "before": both(lambda s: float(np.mean(s.velocity[in_before]))),
+            "after": both(lambda s: velocity_mean(s, after[0])),
         },
         "min_velocity_mps": {
-            "idm": float(human.velocity[win].min()),
-            "idm_with_follower_stopper": float(auto.velocity[win].min()),
+            "before": both(lambda s: float(s.velocity[in_before].min())),
+            "after": both(lambda s: float(s.velocity[in_after].min())),
         },
         "reduction": reduction,
+        "reduction_against_control": 1.0 - std_after["fs"] / std_after["idm"] if std_after["idm"] > 0 else None,
         "source_reduction": STERN_REDUCTION,
         "linear_idm_ring": None
         if not lin.available
@@ -89,94 +192,56 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
             "kinks": [i + 1 for i in lin_fs.analysis.jacobian.kinks],
         },
     }
-    fig_dir = out / "figures" / NAME
-    figures = {
-        "heatmap": research.headway_heatmaps(
-            [(human, "22 IDM drivers"), (auto, "21 IDM drivers + 1 FollowerStopper (vehicle 1)")],
-            fig_dir / "headway_heatmap",
-            "Ring-road wave: headway of every vehicle over time",
-        ),
-        "space_time_idm": runs.space_time(human, fig_dir / "space_time_idm", "22 IDM drivers on a 230 m ring"),
-        "space_time_fs": runs.space_time(auto, fig_dir / "space_time_follower_stopper", "with one FollowerStopper"),
-    }
-    wave = std_h > WAVE_STD and numbers["min_velocity_mps"]["idm"] < STOPPED
-    checks = [
-        Check(
-            f"22 IDM drivers on the 230 m ring form a stop-and-go wave (pooled velocity std > {WAVE_STD:g} m/s "
-            f"and some vehicle below {STOPPED:g} m/s, t >= {start:g} s)",
-            wave,
-        ),
-        Check(
-            f"with FollowerStopper the braking at {KICK[0]:g} s still starts a stop-and-go wave (pooled velocity "
-            f"std > {WAVE_STD / 2:g} m/s and a vehicle below {STOPPED:g} m/s in [{KICK[0]:g}, {KICK[1]:g}] s)",
-            kick_a > WAVE_STD / 2 and numbers["kick_min_velocity_mps"]["idm_with_follower_stopper"] < STOPPED,
-        ),
-        Check(
-            f"one FollowerStopper vehicle dissipates it (pooled velocity std < {DISSIPATED_STD:g} m/s, "
-            f"t >= {start:g} s)",
-            std_a < DISSIPATED_STD,
-        ),
-    ]
-    if lin.available:
-        checks.append(
-            Check(
-                "the linearised IDM ring is unstable (it predicts the wave)",
-                lin.analysis.verdict == "unstable",
-            )
-        )
-    v_h, v_a = numbers["velocity_mean_mps"]["idm"], numbers["velocity_mean_mps"]["idm_with_follower_stopper"]
-    disagreements = [
-        "Stern et al. engaged the automated vehicle after the drivers' own wave had formed; a scenario "
-        "cannot switch a vehicle's controller mid-run, so here it drives from t = 0 (no wave forms by itself) "
-        f"and the wave it dissipates is the one vehicle 12's braking to a stop starts at {KICK[0]:g} s.",
-        f"The reduction of the velocity std is {fmt(100 * reduction if reduction is not None else None, 1)} % "
-        f"here against up to {100 * STERN_REDUCTION:.1f} % in the field: the model has no driver noise, "
-        "so once the braking wave has been absorbed the controlled flow is steady.",
-        f"The mean speed is {v_a:.2f} m/s with FollowerStopper against {v_h:.2f} m/s in the wave and "
-        f"{numbers['linear_idm_ring']['equilibrium_velocity_mps'] if lin.available else float('nan'):.2f} m/s "
-        "in the drivers' uniform flow: FollowerStopper cruises at v_des = 3 m/s, below that equilibrium, and "
-        "so sets the speed of the whole ring (the field experiment chose v_des from the measured mean speed).",
-    ]
-    if not lin_fs.available:
-        disagreements.append(
-            f"The linear analysis has no equilibrium for the ring with FollowerStopper ({lin_fs.note}), yet the "
-            f"simulation settles at {v_a:.3f} m/s: beyond dx_3 FollowerStopper commands v_des whatever its gap, so "
-            "its equilibrium gap is not determined by its law (any gap above dx_3 will do) and the solver, which "
-            "looks for each law's gap at a common speed, finds none; there is no linear prediction for that ring."
-        )
-    elif lin_fs.analysis.jacobian.kinks:
-        disagreements.append(
-            "In the ring with FollowerStopper, vehicle(s) "
-            f"{', '.join(str(i + 1) for i in lin_fs.analysis.jacobian.kinks)} sit on a kink of their law: the "
-            "linear numbers are for the average of the one-sided slopes."
-        )
+
+
+def _markdown(
+    n: dict[str, Any],
+    std_before: dict[str, float],
+    std_after: dict[str, float],
+    after: tuple[float, float],
+    reduction: float | None,
+    lin: LinearResult,
+) -> list[str]:
+    mean, slow = n["velocity_mean_mps"], n["min_velocity_mps"]
+    control = n["reduction_against_control"]
+    pct, pct_control = (fmt(None if r is None else 100 * r, 1) for r in (reduction, control))
+    b, a = f"[{BEFORE[0]:g}, {BEFORE[1]:g}) s", f"[{after[0]:g}, {after[1]:g}] s"
     md = [
         "Sugiyama et al. (2008) drove 22 cars on a 230 m ring: a stop-and-go wave formed without any "
-        "bottleneck. Stern et al. (2018) showed that one automated car running FollowerStopper damps it; "
-        f"they report the velocity standard deviation of all vehicles falling by up to {100 * STERN_REDUCTION:.1f} %. "
+        "bottleneck. Stern et al. (2018) engaged one automated car running FollowerStopper once the wave had "
+        "formed; they report the velocity standard deviation of all vehicles falling by up to "
+        f"{100 * STERN_REDUCTION:.1f} %. "
         "Here the drivers are IDM with T = 1 s (FLOW's ring benchmark); the automated car is vehicle 1.",
         "",
-        f"In both runs vehicle 12 brakes at 1.5 m/s^2 for 2 s at t = {KICK[0]:g} s, to a stop.",
+        "The uniform flow is linearly unstable: the 0..1 m initial perturbation grows into the drivers' own "
+        f"stop-and-go wave (no braking, no disturbance). At t = {ENGAGE:g} s vehicle 1 switches from IDM to "
+        f"FollowerStopper (`vehicles.overrides` with `from_time: {ENGAGE:g}`). Its v_des is the wave's mean speed "
+        f"measured in the control run over {b}, {n['measured_wave_speed_mps']:.4f} m/s, rounded: "
+        f"**v_des = {n['v_des_mps']:.2f} m/s**, as the field experiment chose it from the measured mean speed.",
         "",
-        f"| run | velocity std, [{KICK[0]:g}, {KICK[1]:g}] s [m/s] | velocity std, t >= {start:g} s [m/s] "
-        f"| mean speed, t >= {start:g} s [m/s] | slowest vehicle, t >= {start:g} s [m/s] |",
+        f"| run | velocity std, {b} [m/s] | velocity std, {a} [m/s] | mean speed before / after [m/s] "
+        "| slowest vehicle before / after [m/s] |",
         "|---|---|---|---|---|",
-        f"| 22 IDM | {kick_h:.3f} | {std_h:.3f} | {v_h:.3f} | {numbers['min_velocity_mps']['idm']:.3f} |",
-        f"| 21 IDM + FollowerStopper | {kick_a:.3f} | {std_a:.3f} | {v_a:.3f} | "
-        f"{numbers['min_velocity_mps']['idm_with_follower_stopper']:.3f} |",
+        f"| 22 IDM (control) | {std_before['idm']:.3f} | {std_after['idm']:.3f} | {mean['before']['idm']:.3f} / "
+        f"{mean['after']['idm']:.3f} | {slow['before']['idm']:.3f} / {slow['after']['idm']:.3f} |",
+        f"| FollowerStopper from {ENGAGE:g} s | {std_before['fs']:.3f} | {std_after['fs']:.3f} | "
+        f"{mean['before']['fs']:.3f} / {mean['after']['fs']:.3f} | {slow['before']['fs']:.3f} / "
+        f"{slow['after']['fs']:.3f} |",
         "",
-        f"Reduction of the late velocity std: **{fmt(100 * reduction if reduction is not None else None, 1)} %** "
-        f"(field experiment: up to {100 * STERN_REDUCTION:.1f} %).",
+        f"Reduction of the velocity std after engagement: **{pct} %** "
+        f"against the same run before it (field experiment: up to {100 * STERN_REDUCTION:.1f} %); against the "
+        f"control over the same window: {pct_control} %. "
+        "After engagement the whole ring drives at v_des.",
         "",
     ]
     if lin.available:
-        a = lin.analysis
+        q = lin.analysis
         md += [
-            f"Linear analysis of the IDM ring (`model.linear`): equilibrium speed {a.equilibrium.velocity:.3f} m/s, "
-            f"largest real part {a.max_real:.4f} 1/s ({a.verdict}), one-step spectral radius "
-            f"{fmt(a.spectral_radius, 6)} (growth {fmt(a.discrete_growth, 4)} 1/s).",
+            f"Linear analysis of the IDM ring (`model.linear`): equilibrium speed {q.equilibrium.velocity:.3f} m/s, "
+            f"largest real part {q.max_real:.4f} 1/s ({q.verdict}), one-step spectral radius "
+            f"{fmt(q.spectral_radius, 6)} (growth {fmt(q.discrete_growth, 4)} 1/s).",
             "",
         ]
     else:
         md += [f"Linear analysis of the IDM ring: not available ({lin.note}).", ""]
-    return Outcome(NAME, "Ring-road wave (Sugiyama 2008, Stern 2018)", numbers, figures, md, checks, disagreements)
+    return md

@@ -20,6 +20,7 @@ between runs carries a run axis (``model.batch``), so each run has the bits it h
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -122,7 +123,7 @@ class StepKernel:
         if dynamics is None:
             parts = b.facts(batching.dynamics_key, batching.dynamics_arrays)
             dynamics = Dynamics(
-                *(parts.first if parts.shared else [parts.stack(lambda q, i=i: q[i]) for i in range(3)])
+                *(parts.first if parts.shared else [parts.stack(operator.itemgetter(i)) for i in range(3)])
             )
         self.dynamics = dynamics
         self.world_engine = world_engine  # None: the internal integrator (InternalWorld, written in place)
@@ -175,7 +176,7 @@ class StepKernel:
         empty = np.zeros((self.steps + 1, self.n), dtype=bool)
         masks = batching.Facts([empty if d.mask is None else d.mask for d in rules], channels.which)
         self._degraded = masks.stack(axis=1)
-        self._any_degraded = self._degraded.any(axis=(1, 2))
+        self._any_degraded: np.ndarray = np.asarray(self._degraded.any(axis=(1, 2)))
 
     # --- the step, in order ---------------------------------------------------------------
     def begin(self, j: int) -> None:
@@ -231,7 +232,9 @@ class StepKernel:
 
     def _delivered_per_run(self, j: int, fields: set[str] | frozenset[str]) -> dict[str, np.ndarray]:
         """``delivered`` where each run has its own channel: (runs, N) steps, gathered flat."""
-        s = self._source[j]
+        source = self._source
+        assert source is not None  # (only called where the runs' channels differ)
+        s = source[j]
         block = self.runs * self.n
         at = np.maximum(s, 0) * block + self._flat
         before = np.maximum(s - 1, 0) * block + self._flat
@@ -259,7 +262,8 @@ class StepKernel:
 
     def dead(self, j: int) -> np.ndarray:
         """Which vehicles the fault plan has killed by step j: (N,), or (runs, N) where runs differ."""
-        return self._killed_from <= j
+        killed: np.ndarray = self._killed_from <= j
+        return killed
 
     def degraded(self, j: int) -> np.ndarray | None:
         """The followers that run their fallback at slot j (a trigger link is stale): (N,) bool
@@ -304,7 +308,7 @@ class StepKernel:
             m = dead & rows
             if m.any():
                 previous = self.acceleration[j - 1][m] if j else None
-                brake_m = np.broadcast_to(brake, u.shape)[m] if np.ndim(brake) else brake
+                brake_m: Any = np.broadcast_to(brake, u.shape)[m] if np.ndim(brake) else brake
                 u[m] = timeout_acceleration(policy, previous, v[m], brake_m, self.dt)
 
     def _advance(self, j: int, acc: np.ndarray) -> None:

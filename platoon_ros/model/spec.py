@@ -257,7 +257,8 @@ class Scenario:
             "vehicles": {
                 "count": self.vehicles.count,
                 "length": self.vehicles.length,
-                "overrides": [o.to_dict() for o in (*self.vehicles.overrides, *self.vehicles.switches)],
+                "overrides": [o.to_dict() for o in self.vehicles.overrides]
+                + [w.to_dict() for w in self.vehicles.switches],
                 "mix": None,
             },
             "model": {"type": self.model.type, **self.model.params},
