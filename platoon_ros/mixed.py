@@ -101,6 +101,8 @@ def check_times(s: dict, error: type[Exception]) -> None:
             seen.add((vid, step))
         if step == 0:
             o.pop("from_time", None)
+        elif s["world"]["engine"] == "sumo":  # its sensed-predecessor path knows no schedule
+            raise error(f"{key}.from_time = {ft:g}: a controller switch is not supported with world.engine sumo")
         else:
             o.pop("dynamics", None)
 

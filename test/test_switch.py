@@ -198,13 +198,30 @@ def test_the_engine_bag_records_the_switch(tmp_path):
         ),
     ],
 )
-def test_bad_switches_are_one_line_exit_2(value, message, tmp_path):
+def test_bad_switches_are_one_line(value, message):
     with pytest.raises(ScenarioError) as err:
         load_scenario(RING, [*BASE, f"vehicles.overrides={value}"])
     assert str(err.value) == message
+
+
+def test_a_bad_switch_exits_2_in_one_line(tmp_path):
+    value = "[{ids: [1], model: {type: acc}, from_time: 12.5}]"
     got = platoon_cli("run", str(RING), *[f"--set={o}" for o in BASE], "--set", f"vehicles.overrides={value}",
                       "--backend", "inprocess", "--out", str(tmp_path / "x"))  # fmt: skip
-    assert got.returncode == 2 and got.stderr.strip() == f"platoon run: error: {message}"
+    want = "platoon run: error: vehicles.overrides[0].from_time = 12.5: beyond simulation.duration = 12 s"
+    assert got.returncode == 2 and got.stderr.strip() == want
+    assert not (tmp_path / "x").exists()
+
+
+def test_switches_batch_apart_and_each_run_keeps_its_bits():
+    """Runs with and without a switch, and with another switch time: each as it runs alone."""
+    runs = [scenarios(case)[0] for case in CASES] + [scenarios("ovm_to_povm")[1]]
+    runs.append(load_scenario(RING, [*BASE, *PERTURBED, "model={type: ovm, a: 1.0}",
+                "vehicles.overrides=[{ids: [2, 3], model: {type: povm, a: 1.0}, from_time: 7.0}]"]))  # fmt: skip
+    got = engine.simulate_batch(runs)
+    for r, s in enumerate(runs):
+        assert np.array_equal(bits(got.run(r).acceleration), bits(engine.simulate(s).acceleration)), r
+    assert len({engine.batch_key(s) for s in runs}) == len(runs)
 
 
 def test_stability_analyses_the_configuration_after_the_last_switch():
@@ -215,3 +232,25 @@ def test_stability_analyses_the_configuration_after_the_last_switch():
     want = stability_report.law_report(after)
     assert got["note"] == "the configuration after the last controller switch (step 50, t = 5 s)"
     assert got["discrete"] == want["discrete"] and got["continuous"] == want["continuous"]
+    assert "note" not in want
+
+
+def test_stability_cli_says_what_it_analyses():
+    sets = [
+        *BASE,
+        "model={type: ovm, a: 1.0}",
+        "vehicles.overrides=[{ids: [2], model: {type: povm, a: 1.0}, from_time: 5}]",
+    ]
+    got = platoon_cli("stability", str(RING), *[f"--set={o}" for o in sets])
+    assert got.returncode == 0, got.stderr
+    notes = [line.strip() for line in got.stdout.splitlines() if line.strip().startswith("note: analyses")]
+    assert notes == ["note: analyses the configuration after the last controller switch (step 50, t = 5 s)"]
+
+
+def test_sumo_world_refuses_a_switch():
+    with pytest.raises(
+        ScenarioError, match=r"vehicles.overrides\[0\].from_time = 3: a controller switch is not supported"
+    ):
+        load_scenario(
+            RING, [*BASE, "world.engine=sumo", "vehicles.overrides=[{ids: [1], model: {type: acc}, from_time: 3}]"]
+        )

@@ -11,6 +11,7 @@ vehicle's velocity pooled over an interval, before (``BEFORE``) and after (``AFT
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,7 @@ from platoon_ros.experiments.common import (
     velocity_mean,
     velocity_std,
 )
-from platoon_ros.model.spec import Scenario
+from platoon_ros.model.spec import Model, Scenario, Switch
 
 NAME = "ring_wave"
 HUMAN, AUTOMATED = "ring_wave_idm", "ring_wave_follower_stopper"
@@ -49,14 +50,16 @@ def scenarios(quick: bool) -> dict[str, Scenario]:
 
 
 def with_v_des(s: Scenario, v_des: float) -> Scenario:
-    """``s`` with every FollowerStopper override's v_des set, resolved (and checked) again."""
+    """``s`` with every FollowerStopper switch's v_des set, resolved (and checked) again."""
     from platoon_ros.scenario import resolve
 
-    d = s.to_dict()
-    for o in d["vehicles"]["overrides"]:
-        if o["model"]["type"] == "follower_stopper":
-            o["model"]["v_des"] = v_des
-    return resolve(d)
+    def set_v(w: Switch) -> Switch:
+        if w.model.type != "follower_stopper":
+            return w
+        return replace(w, model=Model(w.model.type, {**w.model.params, "v_des": v_des}))
+
+    switches = tuple(set_v(w) for w in s.vehicles.switches)
+    return resolve(replace(s, vehicles=replace(s.vehicles, switches=switches)).to_dict())
 
 
 def _window(s: Series, start: float, end: float) -> np.ndarray:
