@@ -30,6 +30,8 @@ CASES = {
     "ovm_to_povm": ("{type: ovm, a: 1.0}", "{type: povm, a: 1.0}", [2, 3], 5.0),
     "idm_to_follower_stopper": ("{type: idm, T: 1.0}", "{type: follower_stopper, v_des: 5.0}", [1], 4.05),
     "acc_to_cacc_ploeg": ("{type: acc, h: 0.9}", "{type: cacc_ploeg, h: 0.6, kp: 0.3}", [2, 4], 6.0),
+    # the ring leader: T-OVM's closure (OVM with a + b) to IDM's (itself, following vehicle 1)
+    "ring_leader_tovm_to_idm": ("{type: tovm, a: 0.6, b: 0.6}", "{type: idm, T: 1.0}", [1, N], 3.0),
 }
 
 
@@ -130,6 +132,33 @@ def test_a_law_with_memory_keeps_it_where_it_does_not_switch():
     assert np.array_equal(bits(got.acceleration[:, 0]), bits(a))
     _, _, kept = one_vehicle_at_a_time(s, {})  # had its Ploeg state of step 39 come back, it would differ
     assert not np.array_equal(kept[80:], a[80:])
+
+
+def test_an_override_group_keeps_its_memory_when_another_vehicle_joins_it():
+    """ACC traffic with vehicle 2 on Ploeg's CACC from the start; vehicle 4 joins it (a new group of
+    the Fleet's columns) at 5 s: vehicle 2's filter state runs on, vehicle 4's starts at 0."""
+    ploeg = "{type: cacc_ploeg, h: 0.6, kp: 0.3}"
+    sw = f"vehicles.overrides=[{{ids: [2], model: {ploeg}}}, {{ids: [4], model: {ploeg}, from_time: 5.0}}]"
+    s = load_scenario(RING, [*BASE, *PERTURBED, "model={type: acc, h: 0.9}", sw])
+    got = engine.simulate(s)
+    x, v, a = one_vehicle_at_a_time(s, {50: [4]})
+    assert np.array_equal(bits(got.position[:, 0]), bits(x))
+    assert np.array_equal(bits(got.acceleration[:, 0]), bits(a))
+    _, _, reset = one_vehicle_at_a_time(s, {50: [2, 4]})  # had vehicle 2's state been reset, it would differ
+    assert not np.array_equal(reset[50:], a[50:])
+
+
+def test_a_switch_to_the_same_law_with_other_parameters_starts_its_memory_afresh():
+    sw = (
+        "vehicles.overrides=[{ids: [2], model: {type: cacc_ploeg, h: 0.6, kp: 0.3}},"
+        " {ids: [2], model: {type: cacc_ploeg, h: 0.6, kp: 0.5}, from_time: 5.0}]"
+    )
+    s = load_scenario(RING, [*BASE, *PERTURBED, "model={type: acc, h: 0.9}", sw])
+    got = engine.simulate(s)
+    x, v, a = one_vehicle_at_a_time(s, {50: [2]})
+    assert np.array_equal(bits(got.acceleration[:, 0]), bits(a))
+    _, _, kept = one_vehicle_at_a_time(s, {})
+    assert not np.array_equal(kept[50:], a[50:])
 
 
 def test_the_schedule_and_its_events():
