@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_ros_field_controllers import BASE, DELAY, LAG, RING, _run
+from test_ros_field_controllers import BASE, DELAY, LAG, RING, N, _run
 from test_ros_guard import assert_bits_equal
 from test_ros_runtime import live  # noqa: F401  (the fixture: runs stopped by pid, on failure too)
 
@@ -61,3 +61,25 @@ def test_degradation_applies_to_the_law_active_after_the_switch(live, tmp_path):
 
     assert reactions(rec.events) == reactions(mine)
     assert [e for e in reactions(mine) if e[2] == 2][:2] == [(40, "controller_switched", 2), (40, "degraded", 2)]
+
+
+def test_a_switch_to_a_leader_law_degrades_per_vehicle_on_both_backends(live, tmp_path):  # noqa: F811
+    """OVM traffic; vehicles 2 and 3 switch to P-OVM at step 40 and the leader's broadcast is out from
+    4.5 s to 6.5 s: each falls back to OVM and back, reported per vehicle by both backends."""
+    switch = "vehicles.overrides=[{ids: [2, 3], model: {type: povm, a: 1.0}, from_time: 3.95}]"
+    outage = f"faults=[{{kind: outage, time: 4.5, vehicle: {N}, duration: 2.0}}]"
+    overrides = [*BASE, "model={type: ovm, a: 1.0}", switch, outage]
+    ref = engine.simulate(load_scenario(RING, overrides))
+    run = live("switch_leader_law", str(RING), "--no-progress", *[f"--set={o}" for o in overrides])
+    code, _ = run.finish(timeout=180)
+    assert code == 3, run.stderr()
+    rec = bag.read_run(run.out)
+    assert_bits_equal(rec, ref)
+    mine = bag.read_run(bag.write_run(ref, tmp_path / "engine")).events
+
+    def reactions(events):
+        return sorted((e["step"], e["kind"], e["vehicle_id"]) for e in events if e["kind"] in ("degraded", "recovered"))
+
+    got = reactions(mine)
+    assert got == reactions(rec.events)
+    assert {(kind, vid) for _, kind, vid in got} == {(k, v) for k in ("degraded", "recovered") for v in (2, 3)}

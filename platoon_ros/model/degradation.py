@@ -77,8 +77,9 @@ class Degradation:
         return None if self.mask is None or not self.any[j] else self.mask[j]
 
     def events(self) -> list[tuple[int, int, str, int, float, str]]:
-        """'degraded' / 'recovered' of each vehicle whose law is not a leader law (those are
-        reported once for all followers, as vehicle 0, by ``FaultPlan.timeline``), as
+        """'degraded' / 'recovered' of each vehicle whose law is not a leader law of the fault plan
+        (those are reported once for all followers, as vehicle 0, by ``FaultPlan.timeline``; a
+        leader law a vehicle switches to later is reported per vehicle here), as
         (step, REACTION, kind, vehicle, age of the stalest trigger message, detail)."""
         out: list[tuple[int, int, str, int, float, str]] = []
         if self.mask is None:
@@ -86,8 +87,8 @@ class Degradation:
         for first, end, switching, laws, senders in self.segments:
             for vid, ks in senders.items():
                 law = laws[vid]
-                if not ks or law.name in LEADER_LAWS:
-                    continue
+                if not ks or (law.name in LEADER_LAWS and self.plan.model in LEADER_LAWS):
+                    continue  # (a leader law from step 0: the fault plan reports it, as vehicle 0)
                 col = self.mask[first:end, vid - 1]
                 # a vehicle that switches law here watches afresh, as a vehicle node's new FallbackWatch
                 before = bool(self.mask[first - 1, vid - 1]) if first and vid not in switching else False
