@@ -94,6 +94,10 @@ def check_times(s: dict, error: type[Exception]) -> None:
         if ft > duration:
             raise error(f"{key}.from_time = {ft:g}: beyond simulation.duration = {duration:g} s")
         step = from_step(ft, dt)
+        if step > round(duration / dt):  # (a duration that is not a whole number of steps)
+            raise error(
+                f"{key}.from_time = {ft:g}: its step {step} is after the run's last step {round(duration / dt)}"
+            )
         for vid in o["ids"]:
             if (vid, step) in seen:
                 at = f" from step {step} (from_time {ft:g} s)" if step else ""

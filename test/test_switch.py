@@ -233,6 +233,16 @@ def test_bad_switches_are_one_line(value, message):
     assert str(err.value) == message
 
 
+def test_a_switch_after_the_last_step_is_refused():
+    """12.04 s at dt 0.1: 120 steps (round), but the switch would take effect at step 121 (ceil)."""
+    sw = "vehicles.overrides=[{ids: [1], model: {type: acc}, from_time: 12.04}]"
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(RING, [*BASE, "simulation.duration=12.04", sw])
+    assert str(err.value) == "vehicles.overrides[0].from_time = 12.04: its step 121 is after the run's last step 120"
+    ok = load_scenario(RING, [*BASE, sw.replace("12.04", "12.0")])  # at the last step itself: allowed
+    assert ok.vehicles.switches[0].from_step == ok.steps == 120
+
+
 def test_a_bad_switch_exits_2_in_one_line(tmp_path):
     value = "[{ids: [1], model: {type: acc}, from_time: 12.5}]"
     got = platoon_cli("run", str(RING), *[f"--set={o}" for o in BASE], "--set", f"vehicles.overrides={value}",
