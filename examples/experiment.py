@@ -9,6 +9,11 @@ exactly::
 
     python examples/experiment.py                 # a = 0.6, 1.0, 1.4 for ovm and povm
     python examples/experiment.py --a 0.8,1.6 --out runs/study   # keep each run's bag
+    python examples/experiment.py --sweep runs/study_sweep       # the same study as one api.sweep
+
+With ``--sweep DIR`` the runs are one sweep (``api.sweep``: axes model.type x model.a on a local
+Dask cluster of ``--workers`` processes, the table in DIR/results.parquet) instead of a loop of
+``api.run``; the rows printed are the same.
 """
 
 from __future__ import annotations
@@ -46,12 +51,41 @@ def study(scenario: str | Path, models: list[str], sensitivities: list[float], o
     return rows
 
 
+def sweep_study(
+    scenario: str | Path, models: list[str], sensitivities: list[float], out: Path, workers: int
+) -> list[dict]:
+    """The same rows from one sweep: every run's metrics and linear verdict are columns of its table."""
+    done = api.sweep(
+        {"scenario": str(scenario), "axes": {"model.type": models, "model.a": sensitivities}},
+        out,
+        workers=workers,
+        force=True,
+    )
+    rows = []
+    for r in done.rows():  # run order: model.type outer, model.a inner (the last axis varies fastest)
+        s = api.load_scenario(scenario, {"model.type": r["model.type"], "model.a": r["model.a"]})
+        rows.append(
+            {
+                "model": r["model.type"],
+                "a": r["model.a"],
+                "b": s.model.params.get("b", 0.0),
+                "growth_rate_per_s": r["growth_rate_per_s"],
+                "measured": {True: "stable", False: "unstable", None: "neutral"}[r["stable"]],
+                "max_real_part": r["linear_max_real_part_per_s"],
+                "predicted": r["linear_verdict"],
+            }
+        )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(SCENARIO), help="a ring scenario (default: %(default)s)")
     parser.add_argument("--a", default="0.6,1.0,1.4", help="comma-separated sensitivities (default: %(default)s)")
     parser.add_argument("--models", default="ovm,povm", help="comma-separated models (default: %(default)s)")
     parser.add_argument("--out", type=Path, help="keep each run's bag under this directory")
+    parser.add_argument("--sweep", type=Path, metavar="DIR", help="run the study as one api.sweep into DIR")
+    parser.add_argument("--workers", type=int, default=1, help="--sweep: local Dask workers (default: %(default)s)")
     args = parser.parse_args(argv)
     try:
         sensitivities = [float(x) for x in args.a.split(",")]
@@ -59,7 +93,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"experiment: error: --a {args.a!r}: must be comma-separated numbers", file=sys.stderr)
         return 2
     try:
-        rows = study(args.scenario, args.models.split(","), sensitivities, args.out)
+        models = args.models.split(",")
+        if args.sweep is not None:
+            rows = sweep_study(args.scenario, models, sensitivities, args.sweep, args.workers)
+        else:
+            rows = study(args.scenario, models, sensitivities, args.out)
     except PlatoonError as err:  # bad input: exit 2, anything else the project raises: 1
         from platoon_ros.errors import InputError
 

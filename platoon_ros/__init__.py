@@ -8,7 +8,15 @@ __version__ = "0.1.0"
 
 # The Python API (platoon_ros.api), importable from here too; loaded on first use so that
 # `import platoon_ros` stays light (no numpy, no rclpy).
-API = ("Run", "load_scenario", "run", "read_run", "analyze", "stability")
+API = (
+    "Run",
+    "Sweep",
+    "load_scenario",
+    "run",
+    "read_run",
+    "analyze",
+    "stability",
+)  # not sweep: platoon_ros.sweep is the subpackage
 
 
 def __getattr__(name: str):

@@ -1,6 +1,6 @@
 """The Python API for experiment scripts: load, run, read, analyse, judge stability.
 
-Every function here is what a ``platoon`` command does, minus the printing::
+Every function here is what a ``platoon`` command does, minus the printing (``sweep``: ``platoon sweep``)::
 
     from platoon_ros import api
 
@@ -324,3 +324,53 @@ def stability(scenario: str | Path | Mapping[str, Any] | Scenario, critical_dela
         raise
     except PlatoonError as err:
         raise InputError(str(err)) from None
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A finished sweep: ``table`` is ``out/results.parquet``; ``columns`` that table read back
+    (column name -> list, a value per run in run order; the axes come right after ``run``)."""
+
+    table: Path
+    columns: dict[str, list]
+    runs: int
+    computed: int  # batches computed by this call (the rest were found stored: a resumed sweep)
+    bags: list[Path]
+    wall_time_s: float
+
+    def rows(self) -> list[dict]:
+        """The table as one dict per run, in run order."""
+        names = list(self.columns)
+        return [dict(zip(names, values)) for values in zip(*self.columns.values())]
+
+
+def sweep(
+    sweep_file: str | Path | Mapping[str, Any],
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    keep_bags: str | bool | None = None,
+    force: bool = False,
+) -> Sweep:
+    """Run a parameter sweep or Monte Carlo study, what ``platoon sweep`` does (docs/guide/sweeps.md).
+
+    Arguments: a sweep file, or its content as a mapping (``{"scenario": "config/ring_povm.yaml",
+    "axes": {"model.a": [0.6, 1.4]}}``; a relative scenario path is taken from the working
+    directory); ``out`` the output directory (as ``--out``: created, or a finished sweep resumed);
+    ``workers`` the size of the local Dask cluster (default one worker per core) or ``scheduler`` an
+    existing one's address (``tcp://HOST:PORT``), not both; ``keep_bags`` True or a predicate
+    (``"collisions > 0"``) writes those runs' bags; ``force`` replaces what a sweep wrote in ``out``.
+    Returns a :class:`Sweep`: the path of ``results.parquet`` and its rows (a row equals
+    ``analyze(run(...))`` of that run's scenario, ``test/test_api.py``).
+    Raises ``SweepError`` (an ``InputError``) for a bad sweep, option or ``out``.
+    """
+    from platoon_ros.sweep import driver, results, spec
+
+    if isinstance(sweep_file, Mapping):
+        sweep_file = spec.parse(dict(sweep_file), Path.cwd())
+    elif not isinstance(sweep_file, (str, Path)):
+        raise InputError(f"sweep {show(sweep_file)}: give a sweep file path or a mapping of sweep keys")
+    done = driver.sweep(sweep_file, out, workers=workers, scheduler=scheduler, keep_bags=keep_bags, force=force)
+    columns, _meta = results.read(out)
+    return Sweep(done.table, columns, done.runs, done.computed, [Path(b) for b in done.bags], done.wall_time_s)

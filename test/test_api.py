@@ -60,6 +60,57 @@ def test_example_study_prints_what_the_cli_computes(tmp_path):
     assert [r["measured"] for r in rows] == ["unstable", "unstable", "stable", "stable"]
 
 
+@pytest.mark.slow  # a local Dask cluster in a subprocess, then eight runs here
+def test_example_as_one_sweep_prints_the_rows_of_single_api_runs(tmp_path):
+    """`examples/experiment.py --sweep DIR`: the study as one api.sweep (a real local Dask cluster,
+    one worker). Every row printed equals api.analyze(api.run(...)) and api.stability(...) of that
+    run's scenario, run here one at a time; the table is the sweep's own results.parquet."""
+    import pyarrow.parquet as pq
+
+    got = subprocess.run(
+        [sys.executable, str(REPO / "examples" / "experiment.py"), "--a", "0.6,1.4", "--sweep", str(tmp_path / "sw")],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=tmp_path,
+    )
+    assert got.returncode == 0, got.stderr
+    rows = _table(got.stdout)
+    assert [(r["model"], float(r["a"])) for r in rows] == [("ovm", 0.6), ("ovm", 1.4), ("povm", 0.6), ("povm", 1.4)]
+    assert pq.read_table(tmp_path / "sw" / "results.parquet").num_rows == 4
+    for r in rows:
+        s = api.load_scenario(RING, {"model.type": r["model"], "model.a": float(r["a"])})
+        one = api.analyze(api.run(s))
+        assert float(r["growth_rate_per_s"]) == one["growth_rate_per_s"], r  # printed by repr: the same bits
+        assert r["measured"] == {True: "stable", False: "unstable", None: "neutral"}[one["stable"]]
+        cont = api.stability(s)["continuous"]
+        assert float(r["max_real_part"]) == cont["max_real_part"] and r["predicted"] == cont["verdict"]
+    assert [r["measured"] for r in rows] == ["unstable", "unstable", "stable", "stable"]
+
+
+def test_api_sweep_of_a_mapping_and_its_bad_input(tmp_path):
+    done = api.sweep(
+        {"scenario": str(RING), "set": {"simulation.duration": 5}, "axes": {"model.a": [0.8]}},
+        tmp_path / "o",
+        workers=1,
+    )
+    assert done.table == tmp_path / "o" / "results.parquet" and done.runs == 1 and done.computed == 1
+    (row,) = done.rows()
+    one = api.analyze(api.run(api.load_scenario(RING, {"simulation.duration": 5, "model.a": 0.8})))
+    assert row["model.a"] == 0.8 and row["min_headway_m"] == one["min_headway_m"]
+    for bad, says in (
+        (42, "give a sweep file path or a mapping"),
+        ({"axes": {"model.a": [1]}}, "scenario: missing"),
+        ({"scenario": str(RING), "nope": 1}, "unknown key 'nope'"),
+    ):
+        with pytest.raises(InputError) as info:
+            api.sweep(bad, tmp_path / "bad")
+        assert says in str(info.value) and "\n" not in str(info.value)
+    with pytest.raises(InputError, match="--workers"):
+        api.sweep({"scenario": str(RING)}, tmp_path / "bad", workers=0)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_run_returns_the_bag_bit_for_bit_and_analyze_equals_the_cli(tmp_path):
     s = api.load_scenario(RING, ["model.a=1.2", "simulation.duration=20.0"])
     run = api.run(s, out=tmp_path / "bag")
