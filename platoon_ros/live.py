@@ -2,16 +2,11 @@
 
 :class:`LiveView` owns a Foxglove server (reached through
 :class:`platoon_ros.foxglove_proxy.SubprotocolProxy`, so clients offering ``foxglove.websocket.v1``
-or ``foxglove.sdk.v1`` connect) and these channels, every message stamped in sim time:
-
-- the run's ROS topics as they are on the graph, encoding ``cdr`` with their ``ros2msg`` schemas
-  (the bag's definitions, :mod:`platoon_ros.msgdefs`), so Foxglove's own panels decode them:
-  ``/world/states`` (platoon_msgs/msg/PlatoonState), ``/world/events`` (platoon_msgs/msg/WorldEvent),
-  ``/world/scenario`` (std_msgs/msg/String, the scenario YAML);
-- JSON where it adds something: ``/platoon/state``, one message per step, ``{step, time, position[],
-  velocity[], acceleration[], headway[], min_headway}`` with arrays over vehicles 1..N (headways are
-  not in PlatoonState; the open-road leader's is null), and ``/platoon/scenario``, the resolved
-  scenario as a tree.
+or ``foxglove.sdk.v1`` connect) and the channels of :mod:`platoon_ros.live_channels`, every
+message stamped in sim time: the run's ROS topics with their ros2msg schemas (``/world/*``; on
+the ROS backend also ``/clock`` and each vehicle's ``/vehicle_<k>/position`` and ``/vehicle_<k>/cmd``,
+bridged only while a client subscribes to them), and the JSON ``/platoon/state`` and
+``/platoon/scenario``.
 
 ``stream_result`` plays an in-process run at its recorded pace (times ``rate``); the ROS
 backend's bridge node (``platoon_ros.ros.foxglove_bridge``) calls the same ``publish_*``
@@ -21,153 +16,85 @@ methods with what it receives (``publish_ros`` with the bytes as they arrived). 
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import threading
 import time
 
-import numpy as np
-
 from platoon_ros.bag import EVENTS_TOPIC as ROS_EVENTS_TOPIC
-from platoon_ros.bag import PLATOON_STATE, STATES_TOPIC, STRING, WORLD_EVENT
 from platoon_ros.bag import SCENARIO_TOPIC as ROS_SCENARIO_TOPIC
-from platoon_ros.model.platoon import headways
+from platoon_ros.bag import STATES_TOPIC
+from platoon_ros.live_channels import (
+    EVENTS_TOPIC,
+    ROS_CHANNELS,
+    SCENARIO_TOPIC,
+    STATE_SCHEMA,
+    STATE_TOPIC,
+    layout_json,
+    state_message,
+    vehicle_channels,
+)
 from platoon_ros.model.spec import Scenario
 
-STATE_TOPIC = "/platoon/state"
-EVENTS_TOPIC = ROS_EVENTS_TOPIC  # the events as the graph has them (ros2msg): a JSON copy adds nothing
-ROS_CHANNELS = {STATES_TOPIC: PLATOON_STATE, ROS_EVENTS_TOPIC: WORLD_EVENT, ROS_SCENARIO_TOPIC: STRING}
-SCENARIO_TOPIC = "/platoon/scenario"
+__all__ = ["EVENTS_TOPIC", "ROS_CHANNELS", "SCENARIO_TOPIC", "STATE_TOPIC", "LiveView", "layout_json", "state_message"]
+
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
 
-_NUMBERS = {"type": "array", "items": {"type": ["number", "null"]}}
-STATE_SCHEMA = {
-    "type": "object",
-    "properties": {
-        "step": {"type": "integer"},
-        "time": {"type": "number", "description": "simulated time [s]"},
-        "position": _NUMBERS,
-        "velocity": _NUMBERS,
-        "acceleration": _NUMBERS,
-        "headway": {**_NUMBERS, "description": "h_i = x_{i+1} - x_i [m], vehicle i at index i - 1"},
-        "min_headway": {"type": "number"},
-    },
-}
 
-
-def _clean(values) -> list:
-    return [None if not math.isfinite(v) else float(v) for v in np.asarray(values, dtype=float).tolist()]
-
-
-def state_message(scenario: Scenario, step: int, time_s: float, position, velocity, acceleration) -> dict:
-    """The JSON of one step on ``/platoon/state``."""
-    h = headways(np.asarray(position, dtype=float), scenario.road.length if scenario.road.ring else None)
-    finite = h[np.isfinite(h)]
-    return {
-        "step": int(step),
-        "time": float(time_s),
-        "position": _clean(position),
-        "velocity": _clean(velocity),
-        "acceleration": _clean(acceleration),
-        "headway": _clean(h),
-        "min_headway": float(finite.min()) if finite.size else None,
-    }
-
-
-def _first_subscriber_listener():
-    """A foxglove ServerListener whose ``subscribed`` event is set when a client subscribes to the states."""
+def _subscription_listener():
+    """A foxglove ServerListener that counts the clients subscribed to each channel: ``subscribed``
+    is set at the first subscription to the states; ``version`` changes with any (un)subscription."""
     from foxglove.websocket import ServerListener
 
-    class FirstSubscriber(ServerListener):
+    class Subscriptions(ServerListener):
         def __init__(self):
             self.subscribed = threading.Event()
             self.unsubscribed = threading.Event()
+            self.lock = threading.Lock()
+            self.counts: dict[str, int] = {}
+            self.version = 0
 
         def on_subscribe(self, client, channel) -> None:
+            with self.lock:
+                self.counts[channel.topic] = self.counts.get(channel.topic, 0) + 1
+                self.version += 1
             if channel.topic == STATE_TOPIC:
                 self.subscribed.set()
 
         def on_unsubscribe(self, client, channel) -> None:
+            with self.lock:
+                self.counts[channel.topic] = max(0, self.counts.get(channel.topic, 0) - 1)
+                self.version += 1
             if channel.topic == STATE_TOPIC:
                 self.unsubscribed.set()
 
-    return FirstSubscriber()
+        def demanded(self) -> set[str]:
+            with self.lock:
+                return {topic for topic, n in self.counts.items() if n > 0}
 
-
-def layout_json(count: int = 12) -> str:
-    """The Foxglove layout of ``config/foxglove_layout.json``: headway and velocity plots, events, raw state.
-
-    Built with the SDK's own layout types, so the file stays valid for the SDK's version.
-    """
-    import foxglove.layouts as fl
-
-    def series(field: str, unit: str) -> list:
-        return [
-            fl.PlotSeries(value=f"{STATE_TOPIC}.{field}[{i}]", label=f"{unit} {i + 1}", timestamp_method="receiveTime")
-            for i in range(count)
-        ]
-
-    def plot(title: str, field: str, unit: str) -> fl.PlotPanel:
-        return fl.PlotPanel(
-            title=title, config=fl.PlotConfig(paths=series(field, unit), show_legend=True, x_axis_val="timestamp")
-        )
-
-    minimum = fl.PlotPanel(
-        title="minimum headway [m]",
-        config=fl.PlotConfig(
-            paths=[
-                fl.PlotSeries(value=f"{STATE_TOPIC}.min_headway", label="min headway", timestamp_method="receiveTime")
-            ]
-        ),
-    )
-    layout = fl.Layout(
-        content=fl.SplitContainer(
-            direction="column",
-            items=[
-                fl.SplitItem(
-                    proportion=2,
-                    content=fl.SplitContainer(
-                        direction="row",
-                        items=[
-                            fl.SplitItem(content=plot("headway h_i [m]", "headway", "h")),
-                            fl.SplitItem(content=plot("velocity v_i [m/s]", "velocity", "v")),
-                        ],
-                    ),
-                ),
-                fl.SplitItem(
-                    proportion=1,
-                    content=fl.SplitContainer(
-                        direction="row",
-                        items=[
-                            fl.SplitItem(content=minimum),
-                            fl.SplitItem(content=plot("acceleration a_i [m/s^2]", "acceleration", "a")),
-                            fl.SplitItem(
-                                content=fl.RawMessagesPanel(
-                                    title="events", config=fl.RawMessagesConfig(topic_path=EVENTS_TOPIC)
-                                )
-                            ),
-                        ],
-                    ),
-                ),
-            ],
-        )
-    )
-    return json.dumps(json.loads(layout.to_json()), indent=1) + "\n"
+    return Subscriptions()
 
 
 class LiveView:
-    """A Foxglove WebSocket server with the platoon channels. ``port=0`` picks a free port."""
+    """A Foxglove WebSocket server with the platoon channels. ``port=0`` picks a free port.
+    ``vehicles`` N > 0 adds the N vehicles' channels, ``clock`` the ``/clock`` channel (:attr:`on_demand`)."""
 
-    def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, name: str = "platoon_ros"):
+    def __init__(
+        self,
+        port: int = DEFAULT_PORT,
+        host: str = DEFAULT_HOST,
+        name: str = "platoon_ros",
+        vehicles: int = 0,
+        clock: bool = False,
+    ):
         import foxglove
 
         from platoon_ros.foxglove_proxy import SubprotocolProxy
         from platoon_ros.msgdefs import message_definition
 
         self.context = foxglove.Context()
-        self.listener = _first_subscriber_listener()
+        self.listener = _subscription_listener()
         # the SDK's server on a private loopback port; clients reach it through the proxy
         self.server = foxglove.start_server(
             name=name, host="127.0.0.1", port=0, context=self.context, server_listener=self.listener
@@ -181,6 +108,7 @@ class LiveView:
         self.port = self.proxy.port
         self.state = foxglove.Channel(STATE_TOPIC, schema=STATE_SCHEMA, context=self.context)
         self.scenario = foxglove.Channel(SCENARIO_TOPIC, message_encoding="json", context=self.context)
+        self.ros_types = {**ROS_CHANNELS, **vehicle_channels(vehicles, clock)}  # topic -> message type
         self.ros = {
             topic: foxglove.Channel(
                 topic,
@@ -188,8 +116,9 @@ class LiveView:
                 schema=foxglove.Schema(name=msgtype, encoding="ros2msg", data=message_definition(msgtype).encode()),
                 context=self.context,
             )
-            for topic, msgtype in ROS_CHANNELS.items()
+            for topic, msgtype in self.ros_types.items()
         }
+        self.on_demand = frozenset(self.ros) - frozenset(ROS_CHANNELS)  # bridged while a client wants them
         self.published = 0
 
     @property
@@ -200,11 +129,15 @@ class LiveView:
         """Block until a client subscribes to ``/platoon/state`` (True) or ``timeout`` s pass (False)."""
         return self.listener.subscribed.wait(timeout)
 
+    def demanded(self) -> tuple[int, set[str]]:
+        """(a number that changes with every (un)subscription, the on-demand channels a client wants now)."""
+        return self.listener.version, self.listener.demanded() & self.on_demand
+
     def publish_scenario(self, scenario: Scenario) -> None:
         self.scenario.log(scenario.to_dict(), log_time=0)  # sim time 0, as in the bag
 
     def publish_ros(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        """A message of one of ``ROS_CHANNELS``, as its CDR bytes."""
+        """A message of one of the ros2msg channels (``self.ros``), as its CDR bytes."""
         self.ros[topic].log(bytes(data), log_time=log_time_ns)
 
     def publish_state(self, message: dict, log_time_ns: int | None = None) -> None:
@@ -330,7 +263,7 @@ def add_arguments(parser) -> None:
     )
 
 
-def _open_view(args, scenario: Scenario) -> LiveView:
+def _open_view(args, scenario: Scenario, vehicles: int = 0, clock: bool = False) -> LiveView:
     from pathlib import Path
 
     from platoon_ros.cli import UsageError
@@ -345,12 +278,18 @@ def _open_view(args, scenario: Scenario) -> LiveView:
         layout = f"{args.foxglove_layout} ({count} vehicles)"
 
     try:
-        view = LiveView(args.foxglove, args.foxglove_host)
+        view = LiveView(args.foxglove, args.foxglove_host, vehicles=vehicles, clock=clock)
     except Exception as err:  # port in use, bad address: the SDK's own message
         raise UsageError(f"--foxglove {args.foxglove}: cannot serve on {args.foxglove_host}: {err}") from None
     print(
         f"foxglove: serving {view.url} (channels {STATE_TOPIC}, {SCENARIO_TOPIC}, "
-        f"{', '.join(ROS_CHANNELS)}); layout: {layout}",
+        f"{', '.join(ROS_CHANNELS)}"
+        + (
+            f"; on demand {'/clock, ' if clock else ''}/vehicle_<k>/position and /vehicle_<k>/cmd, k = 1..{vehicles}"
+            if vehicles
+            else ""
+        )
+        + f"); layout: {layout}",
         flush=True,
     )
     if args.foxglove_wait > 0:
@@ -392,7 +331,8 @@ def run_ros(scenario: Scenario, out, compression: str | None, options: dict, arg
     domain_id, asked = domain.requested(options.get("domain_id"))
     lease = domain.acquire(domain_id, asked=asked, namespace=options.get("namespace"))
     try:
-        view = _open_view(args, scenario)
+        clock = options.get("clock", True)
+        view = _open_view(args, scenario, scenario.vehicles.count, clock)
         bridge = bridge_thread(view, lease.domain_id, options.get("namespace"))
         bridge.start()
         # step 0 waits until the bridge is matched on /world/states and /world/scenario: it gets every step

@@ -21,16 +21,34 @@ MESSAGE_DATA = 0x01
 
 
 def _decoder(channel: dict):
-    """A decoder for an advertised channel, built only from what was advertised: mcap-ros2-support's
-    for cdr + ros2msg (what Foxglove's panels do), json.loads for json."""
+    """A decoder for an advertised channel, built only from what was advertised: json.loads for
+    json; for cdr + ros2msg mcap-ros2-support's (what Foxglove's panels do) for the world's topics,
+    rosbags' CDR deserializer, its types parsed from the schema text, for /clock and the vehicles'."""
     if channel["encoding"] == "json":
         return json.loads
+    assert (channel["encoding"], channel["schemaEncoding"]) == ("cdr", "ros2msg")
+    if channel["topic"] == "/clock" or channel["topic"].startswith("/vehicle_"):
+        from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+        store = get_typestore(Stores.EMPTY)
+        store.register(get_types_from_msg(channel["schema"], channel["schemaName"]))
+        return lambda data: store.deserialize_cdr(bytes(data), channel["schemaName"])
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
-    assert (channel["encoding"], channel["schemaEncoding"]) == ("cdr", "ros2msg")
     schema = Schema(id=1, name=channel["schemaName"], encoding="ros2msg", data=channel["schema"].encode())
     return DecoderFactory().decoder_for("cdr", schema)
+
+
+def _step_of(topic: str):
+    """The step a decoded message belongs to (dt = 0.1 s in the scenarios used here)."""
+    if topic == "/platoon/state":
+        return lambda m: m["step"]
+    if topic == "/clock":
+        return lambda m: round((m.clock.sec * 10**9 + m.clock.nanosec) / 10**8)
+    if topic == "/world/states" or topic.startswith("/vehicle_"):
+        return lambda m: m.step
+    return None
 
 
 async def _collect(
@@ -67,8 +85,8 @@ async def _collect(
             topic = subs[sub_id]
             message = decoders[topic](frame[13:])
             got[topic].append((log_time, message))
-            steps = {"/platoon/state": lambda m: m["step"], "/world/states": lambda m: m.step}
-            if all(got[t] and step(got[t][-1][1]) >= last_step for t, step in steps.items() if t in topics):
+            steps = {t: _step_of(t) for t in topics if _step_of(t) is not None}
+            if all(got[t] and step(got[t][-1][1]) >= last_step for t, step in steps.items()):
                 return got
 
 
@@ -216,12 +234,21 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path, namespace, subprotocol):
             "--foxglove",
             "0",
             "--no-progress",
+            # time for the bridge's on-demand readers to discover the vehicles' writers before step 0
+            "--hold-start",
+            "2",
             *namespace,
         ]
     )
+    vehicles = [f"/vehicle_{k}/{leaf}" for k in range(1, 13) for leaf in ("position", "cmd")]
     try:
         got = asyncio.run(
-            _collect(url, ["/platoon/state", "/world/states", "/world/scenario"], 30, subprotocol=subprotocol)
+            _collect(
+                url,
+                ["/platoon/state", "/world/states", "/world/scenario", "/clock", *vehicles],
+                30,
+                subprotocol=subprotocol,
+            )
         )
         stdout, stderr = p.communicate(timeout=120)
     finally:
@@ -233,6 +260,50 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path, namespace, subprotocol):
     _check_states(got["/platoon/state"], out, 30)
     assert bag.read_run(out).namespace == ("/live1" if namespace else "/")
     _check_ros_channels(got, out, "/live1" if namespace else "")
+    _check_vehicle_channels(got, out, "/live1" if namespace else "")
+
+
+VEHICLE_TOPICS = {"position": "platoon_msgs/msg/VehicleState", "cmd": "platoon_msgs/msg/AccelerationCommand"}
+
+
+def _fields(m) -> tuple:
+    """Every field of a VehicleState, AccelerationCommand or Clock, as plain values."""
+    if hasattr(m, "clock"):
+        return (m.clock.sec, m.clock.nanosec)
+    stamp = (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id)
+    if hasattr(m, "mode"):
+        return (*stamp, m.vehicle_id, m.step, m.acceleration, m.mode)
+    return (*stamp, m.vehicle_id, m.position, m.velocity, m.acceleration, m.command, m.step)
+
+
+def _check_vehicle_channels(got: dict, out, namespace: str) -> None:
+    """/clock and each vehicle's broadcast and command: advertised with the bag's schemas (ros2msg),
+    decoded by rosbags from the advertised text, each message equal, field for field and stamp for
+    stamp (sim time), to the bag's (read by rosbags' own reader); none lost from the first received
+    through the run's last step (the bridge subscribes when the client does: a reader that discovers a
+    vehicle's writer late misses its first commands, which is why the run holds 2 s before step 0)."""
+    from rosbags.highlevel import AnyReader
+
+    names = {"/clock": "/clock"}
+    names.update(
+        {f"{namespace}/vehicle_{k}/{leaf}": f"/vehicle_{k}/{leaf}" for k in range(1, 13) for leaf in VEHICLE_TOPICS}
+    )
+    with AnyReader([out]) as reader:
+        recorded = {t: [] for t in names.values()}
+        for c, t, raw in reader.messages(connections=[c for c in reader.connections if c.topic in names]):
+            recorded[names[c.topic]].append((t, _fields(reader.deserialize(raw, c.msgtype))))
+        schemas = {names[c.topic]: c.msgdef.data for c in reader.connections if c.topic in names}
+    assert set(recorded) == set(schemas)  # the run's bag has every one of these topics
+    for topic, want in recorded.items():
+        channel = got["channels"][topic]
+        msgtype = "rosgraph_msgs/msg/Clock" if topic == "/clock" else VEHICLE_TOPICS[topic.rsplit("/", 1)[1]]
+        assert (channel["schemaName"], channel["schemaEncoding"], channel["encoding"]) == (msgtype, "ros2msg", "cdr")
+        assert channel["schema"] == schemas[topic]
+        live = [(t, _fields(m)) for t, m in got[topic]]
+        assert live and live[0] in want, topic
+        first = want.index(live[0])
+        assert live == want[first : first + len(live)], topic
+        assert live[-1] == want[-1], topic  # through the run's last step
 
 
 def test_layout_for_the_runs_vehicle_count(tmp_path):
@@ -303,3 +374,53 @@ def test_bad_foxglove_options(tmp_path, args, needle):
     )
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_vehicle_channels_are_bridged_only_while_a_client_subscribes():
+    """The on-demand channels cost nothing unwatched: the bridge node has no reader on a vehicle's
+    topic until a client subscribes to its channel, and none once the client unsubscribes (seen in
+    the ROS graph, under the namespace)."""
+    import time
+
+    import websockets
+
+    from platoon_ros.live import LiveView
+    from platoon_ros.ros import domain
+    from platoon_ros.ros.foxglove_bridge import BridgeThread
+
+    def readers(node, topic: str) -> int:
+        return len(node.get_subscriptions_info_by_topic(topic))
+
+    def await_true(condition, what: str) -> None:
+        deadline = time.monotonic() + 20
+        while not condition():
+            assert time.monotonic() < deadline, what
+            time.sleep(0.02)
+
+    view = LiveView(0, vehicles=3, clock=True)
+    assert set(view.on_demand) == {"/clock"} | {f"/vehicle_{k}/{t}" for k in (1, 2, 3) for t in ("position", "cmd")}
+    with domain.acquire() as lease:
+        bridge = BridgeThread(view, lease.domain_id, "/od")
+        bridge.start()
+        node = bridge.node
+        try:
+            assert readers(node, "/od/world/states") == 1 and readers(node, "/od/vehicle_2/cmd") == 0
+
+            async def client():
+                async with websockets.connect(view.url, subprotocols=["foxglove.websocket.v1"]) as ws:
+                    channels = {}
+                    while "/vehicle_2/cmd" not in channels:
+                        msg = json.loads(await asyncio.wait_for(ws.recv(), 20))
+                        if msg["op"] == "advertise":
+                            channels.update({c["topic"]: c["id"] for c in msg["channels"]})
+                    sub = {"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channels["/vehicle_2/cmd"]}]}
+                    await ws.send(json.dumps(sub))
+                    await asyncio.to_thread(await_true, lambda: readers(node, "/od/vehicle_2/cmd") == 1, "no reader")
+                    assert readers(node, "/od/vehicle_1/cmd") == 0 and readers(node, "/clock") == 0
+                    await ws.send(json.dumps({"op": "unsubscribe", "subscriptionIds": [7]}))
+                    await asyncio.to_thread(await_true, lambda: readers(node, "/od/vehicle_2/cmd") == 0, "reader kept")
+
+            asyncio.run(client())
+        finally:
+            bridge.stop()
+            view.close(0)
