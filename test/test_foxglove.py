@@ -28,7 +28,7 @@ def _decoder(channel: dict):
         return json.loads
     assert (channel["encoding"], channel["schemaEncoding"]) == ("cdr", "ros2msg")
     if channel["topic"] == "/clock" or channel["topic"].startswith("/vehicle_"):
-        from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
         store = get_typestore(Stores.EMPTY)
         store.register(get_types_from_msg(channel["schema"], channel["schemaName"]))
