@@ -60,6 +60,11 @@ def spawn(**changes) -> str:
         (spawn(scenario=""), "scenario: must be"),
         (spawn(scenario=BOMB), "scenario"),  # a million nodes through aliases
         (spawn(scenario="x" * proto.MAX_SCENARIO_CHARS + "x"), "scenario: must be"),
+        (json.dumps({"op": "kill", "run": "r1", "pid": 0}), "pid 0"),
+        (json.dumps({"op": "kill", "run": "r1", "pid": True}), "pid True"),
+        (json.dumps({"op": "kill", "run": "r1", "pid": "1"}), "pid '1'"),
+        (json.dumps({"op": "kill", "run": "r1", "pid": (1 << 22) + 1}), "pid"),
+        (json.dumps({"op": "kill", "run": "r1"}), "missing key(s) ['pid']"),
     ],
 )
 def test_a_malformed_or_forbidden_request_is_refused_with_one_line(text, says):
@@ -71,6 +76,7 @@ def test_a_malformed_or_forbidden_request_is_refused_with_one_line(text, says):
 def test_a_good_request_is_parsed_exactly():
     req = proto.parse(spawn(namespace="p1", vehicle_ids=[3, 1]))
     assert req == proto.Request("spawn", "r1", (3, 1), "/p1", SCENARIO)
+    assert proto.parse('{"op": "kill", "run": "r1", "pid": 4194304}') == proto.Request("kill", "r1", pid=4194304)
     assert proto.parse('{"op": "stop", "run": "a.b-c_1"}') == proto.Request("stop", "a.b-c_1")
 
 
@@ -210,6 +216,11 @@ def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent
             "ok": True,
             "processes": {str(first): None},
         }
+        # kill takes only a pid the run's own: not the agent itself, not this test
+        for pid in (p.pid, os.getpid()):
+            answer = raw_call(remote, [json.dumps({"op": "kill", "run": "run1", "pid": pid})])
+            assert answer["ok"] is False and f"pid {pid} is not one of its processes" in answer["error"], answer
+        assert alive(first) and p.poll() is None
         # the requester vanishes (no status for the 2 s lease): the agent stops the child
         await_true(lambda: "not heard for 2 s" in log.read_text(), 20, "the agent did not end the lease")
         # the vehicle node exits 0 on the SIGTERM it is sent
@@ -321,5 +332,76 @@ def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the
             if run.poll() is None:
                 run.kill()
                 run.wait()
+            os.killpg(agent.pid, signal.SIGTERM)
+            agent.wait(timeout=30)
+
+
+@pytest.mark.slow  # a ROS run of six remote vehicle processes: about 25 s
+def test_a_kill_vehicle_fault_of_a_remote_vehicle_is_carried_out_by_its_agent(tmp_path):
+    """kill_vehicle of vehicle 5, which runs on agent t5: the world asks t5 to SIGKILL that process
+    (by the pid t5 reported starting it), t5 reaps it (exit -9) before the step is published, and the
+    brake policy answers for it from the fault's step on, bit for bit as the engine has it; exit 3."""
+    from platoon_ros import bag, codec, engine
+    from platoon_ros.ros import domain
+    from platoon_ros.scenario import load_scenario
+
+    overrides = [
+        "vehicles.count=6",
+        "road.length=132",
+        "simulation.duration=4",
+        "safety.timeout_policy=brake",
+        "faults=[{kind: kill_vehicle, time: 1.5, vehicle: 5}]",
+    ]
+    with domain.acquire(namespace="/host_agent_test") as held:
+        env = domain.ros_environment(held.domain_id)
+        log = tmp_path / "agent.log"
+        agent = subprocess.Popen(
+            [str(VENV_BIN / "platoon"), "host", "--name", "t5"],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=log.open("w"),
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        try:
+            sets = [a for o in overrides for a in ("--set", o)]
+            r = platoon_cli(
+                "run",
+                str(CONFIG / "ring_povm.yaml"),
+                *sets,
+                "--out",
+                str(tmp_path / "bag"),
+                "--hosts",
+                "t5",
+                "--time-mode",
+                "lockstep",
+                "--domain-id",
+                str(held.domain_id),
+                "--namespace",
+                "k",
+                timeout=180,
+                env=env,
+            )
+            assert r.returncode == 3, r.stderr
+            assert "faults: kill_vehicle x1; reactions: timeout_policy x1; dead vehicle(s) [5]" in r.stdout
+            started = {}
+            for line in log.read_text().splitlines():
+                if " started as pid " in line:
+                    started[line.split("vehicle(s) [", 1)[1].split("]", 1)[0]] = int(line.rsplit(" ", 1)[1])
+            assert sorted(started) == ["1", "2", "3", "4", "5", "6"]
+            doomed = started["5"]
+            assert f"(pid {doomed}) killed on request: -9" in log.read_text()
+            assert not alive(doomed) and not [p for p in started.values() if alive(p)]
+            rec = bag.read_run(tmp_path / "bag")
+            (policy,) = [e for e in rec.events if e["kind"] == "timeout_policy"]
+            assert policy["step"] == 15 and policy["vehicle_id"] == 5
+            assert f"process {doomed} on host t5 killed by its agent (exit status -9)" in policy["detail"]
+            ref = engine.simulate(load_scenario(CONFIG / "ring_povm.yaml", overrides))
+            for name in ("position", "velocity", "acceleration"):
+                assert getattr(rec, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), name
+            steps = [codec.decode_command(d)[2] for _t, d in bag.read_topic(tmp_path / "bag", "/k/vehicle_5/cmd")]
+            assert max(steps) == 14  # it never answered the kill step
+            assert agent.poll() is None
+        finally:
             os.killpg(agent.pid, signal.SIGTERM)
             agent.wait(timeout=30)

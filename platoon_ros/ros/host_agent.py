@@ -5,7 +5,9 @@ of the requester's choosing) it starts ``python -m platoon_ros.ros.vehicle_node`
 ``spawn``, reports their exit statuses on ``status`` and stops them on ``stop``. Each child gets its
 own session and a parent-death signal, as the launcher's do, so none outlives the agent; the
 agent stops every child of a run whose requester has not been heard for ``lease_s`` seconds (the
-launcher polls ``status`` twice a second), and every child when it is itself stopped.
+launcher polls ``status`` twice a second), and every child when it is itself stopped. ``kill``
+SIGKILLs one child of a run (a ``kill_vehicle`` fault, asked by the run's world) and answers once
+it is reaped.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ LEASE_S = 15.0
 MAX_PROCESSES = 128  # vehicle processes at once, over all runs (a run has at most launcher.MAX_PROCESSES)
 MAX_RUNS = 16
 STOP_GRACE_S = 10.0
+KILL_WAIT_S = 5.0  # a SIGKILLed child is reaped within ms; an answer comes at the latest after this
 
 
 @dataclass
@@ -77,6 +80,8 @@ class Agent:
         run.heard = time.monotonic()
         if req.op == "status":
             return {"ok": True, "processes": {str(pid): p.poll() for pid, p in run.procs.items()}}
+        if req.op == "kill":
+            return {"ok": True, "status": self.kill(run, req.pid)}
         return {"ok": True, "processes": {str(pid): rc for pid, rc in self.stop_run(run, "asked").items()}}
 
     def _spawn(self, req: proto.Request, run: RunOnHost | None) -> int:
@@ -116,6 +121,20 @@ class Agent:
         run.heard = time.monotonic()
         self.log(f"run {req.run}: vehicle(s) {list(req.vehicle_ids)} started as pid {proc.pid}")
         return proc.pid
+
+    def kill(self, run: RunOnHost, pid: int) -> int | None:
+        """SIGKILL one process of ``run`` (its group) and reap it: its exit status, or None if it is
+        still there after ``KILL_WAIT_S``. Only the run's own children: any other pid is refused."""
+        proc = run.procs.get(pid)
+        if proc is None:
+            raise proto.Refused(f"run {run.run!r}: pid {pid} is not one of its processes on host {self.name}")
+        _kill(proc, signal.SIGKILL)
+        try:
+            proc.wait(timeout=KILL_WAIT_S)
+        except subprocess.TimeoutExpired:
+            return None
+        self.log(f"run {run.run}: vehicle(s) {list(run.ids[pid])} (pid {pid}) killed on request: {proc.returncode}")
+        return proc.returncode
 
     def reap(self) -> None:
         """Log each child that exited since the last look (the requester reads it with ``status``)."""

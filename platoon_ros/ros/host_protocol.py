@@ -30,7 +30,12 @@ OPS = {
     "spawn": {"op", "run", "vehicle_ids", "namespace", "scenario"},
     "status": {"op", "run"},
     "stop": {"op", "run"},
+    "kill": {"op", "run", "pid"},  # a kill_vehicle fault: the world asks for one of the run's processes
 }
+MAX_PID = 1 << 22  # the kernel's pid_max limit
+# Beside the launcher's pids file: {"run": RUN_ID, "vehicles": {VEHICLE_ID: [HOST, PID]}}, written by
+# ``hosts.start_remote`` before the pids file, read by the world (its kill_vehicle faults of remote vehicles).
+REMOTE_FILE = "remote.json"
 
 
 class Refused(InputError):
@@ -44,6 +49,7 @@ class Request:
     vehicle_ids: tuple[int, ...] = ()
     namespace: str = "/"
     scenario: str = ""
+    pid: int = 0
 
 
 def service_name(host: str) -> str:
@@ -83,6 +89,11 @@ def parse(text: object) -> Request:
     run = obj["run"]
     if not isinstance(run, str) or not RUN_ID.fullmatch(run):
         raise Refused(f"run {show(run)}: must be a letter or digit, then up to 63 letters, digits, '_', '.' or '-'")
+    if op == "kill":
+        pid = obj["pid"]
+        if type(pid) is not int or not 1 <= pid <= MAX_PID:
+            raise Refused(f"pid {show(pid)}: must be an integer in 1..{MAX_PID}")
+        return Request(op, run, pid=pid)
     if op != "spawn":
         return Request(op, run)
     ids = obj["vehicle_ids"]

@@ -21,11 +21,15 @@ class Liveness(WorldState):
     """Vehicle processes, kills, stalls, restarts and command identity. (Part of ``WorldNode``.)"""
 
     def read_pids(self) -> bool:
-        """(Re)read ``pids_file``; True if it exists. A dead vehicle with a new pid is rejoining."""
+        """(Re)read ``pids_file``; True if it exists. A dead vehicle with a new pid is rejoining.
+        The first time, the vehicles on other hosts too (``remote``), and a client of their agents
+        if a kill_vehicle fault is planned for one of them."""
         try:
             mtime = os.stat(self.pids_file).st_mtime
         except OSError:
             return False
+        if not self.pids_mtime:
+            self._read_remote()
         if mtime == self.pids_mtime:
             return True
         self.pids_mtime = mtime
@@ -48,6 +52,16 @@ class Liveness(WorldState):
             if self.dead[i]:
                 self.rejoining[i] = pid
         return True
+
+    def _read_remote(self) -> None:
+        from platoon_ros.ros.world.remote import HostClient, read_remote
+
+        run, self.remote = read_remote(self.pids_file)
+        killed = {vid for vids in self.kills.values() for vid in vids if vid in self.remote}
+        if killed and self.host_client is None:
+            self.host_client = HostClient(self.node.context, run)
+            for vid in killed:
+                self.host_client.client(self.remote[vid][0])
 
     def exited(self) -> list[int]:
         """Indices of live vehicles whose process has exited (a pidfd turns readable)."""
@@ -111,7 +125,9 @@ class Liveness(WorldState):
         i = vid - 1
         pid = self.pids.get(vid)
         how = "no pid known (run without the launcher): its commands are ignored from now on"
-        if pid is not None and i in self.pidfds:
+        if vid in self.remote and self.host_client is not None:  # on another host: its agent kills it
+            how = self.host_client.kill(*self.remote[vid], KILL_WAIT_S)[1]
+        elif pid is not None and i in self.pidfds:
             how = (
                 f"process {pid} killed"
                 if self._sigkill(i, pid)

@@ -93,6 +93,9 @@ class WorldState:
     pids: dict[int, int]
     pidfds: dict[int, int]
     pids_file: str
+    remote: dict[int, tuple[str, int]]  # vehicle id -> (host, pid) of a vehicle placed with --hosts
+    host_client: Any  # world.remote.HostClient, while a kill_vehicle fault of a remote vehicle is planned
+    kills: dict[int, list[int]]
     pids_mtime: float
     cmd_gid: list[bytes | None]
     event_vehicle: dict[bytes, int]
