@@ -368,9 +368,11 @@ def sweep(
     from platoon_ros.sweep import driver, results, spec
 
     if isinstance(sweep_file, Mapping):
-        sweep_file = spec.parse(dict(sweep_file), Path.cwd())
-    elif not isinstance(sweep_file, (str, Path)):
+        what: str | Path | spec.SweepSpec = spec.parse(dict(sweep_file), Path.cwd())
+    elif isinstance(sweep_file, (str, Path)):
+        what = sweep_file
+    else:
         raise InputError(f"sweep {show(sweep_file)}: give a sweep file path or a mapping of sweep keys")
-    done = driver.sweep(sweep_file, out, workers=workers, scheduler=scheduler, keep_bags=keep_bags, force=force)
+    done = driver.sweep(what, out, workers=workers, scheduler=scheduler, keep_bags=keep_bags, force=force)
     columns, _meta = results.read(out)
     return Sweep(done.table, columns, done.runs, done.computed, [Path(b) for b in done.bags], done.wall_time_s)

@@ -44,7 +44,8 @@ class SplitBagWriter(BagWriter):
     def _full(self, timestamp_ns: int) -> bool:
         if self._file_count == 0:
             return False
-        if self.max_duration_ns is not None and timestamp_ns - self._file_first >= self.max_duration_ns:
+        first = timestamp_ns if self._file_first is None else self._file_first
+        if self.max_duration_ns is not None and timestamp_ns - first >= self.max_duration_ns:
             return True
         return self.max_bytes is not None and self._out.written >= self.max_bytes
 
@@ -78,7 +79,8 @@ class SplitBagWriter(BagWriter):
         self.file_name = f"{self.directory.name}_{len(self._files)}.mcap"
         self._file = open(self.directory / self.file_name, "wb")
         self._out = _CountingFile(self._file)
-        self._writer = Writer(self._out, chunk_size=self._chunk_size, compression=self._kind())
+        # the counting wrapper is file-like enough for mcap (bag.BagWriter does the same)
+        self._writer = Writer(self._out, chunk_size=self._chunk_size, compression=self._kind())  # type: ignore[arg-type]
         self._writer.start(profile="ros2", library="platoon_ros")
         self._schemas = {}
         for topic, meta in self._topics.items():
@@ -101,7 +103,8 @@ class SplitBagWriter(BagWriter):
     def _kind(self):
         from mcap.writer import CompressionType
 
-        return {"": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}[self.compression]
+        kinds = {"": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+        return kinds[self.compression or ""]
 
     def _write_metadata(self, counts: dict[str, int], custom_data: dict[str, str]) -> None:
         super()._write_metadata(counts, custom_data)

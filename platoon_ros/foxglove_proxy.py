@@ -55,13 +55,14 @@ class SubprotocolProxy:
 
     async def _serve(self, host: str, port: int) -> None:
         from websockets.asyncio.server import serve
+        from websockets.typing import Subprotocol
 
         self._stop = asyncio.Event()
         async with serve(
             self._relay,
             host,
             port,
-            subprotocols=list(SUBPROTOCOLS),
+            subprotocols=[Subprotocol(s) for s in SUBPROTOCOLS],
             max_size=MAX_CLIENT_FRAME,
             compression=None,
         ) as server:
@@ -72,6 +73,7 @@ class SubprotocolProxy:
     async def _relay(self, client) -> None:
         from websockets.asyncio.client import connect
         from websockets.exceptions import ConnectionClosed
+        from websockets.typing import Subprotocol
 
         if client.subprotocol not in SUBPROTOCOLS:  # websockets lets a client that offers none through
             await client.close(1002, f"offer one of the subprotocols {', '.join(SUBPROTOCOLS)}")
@@ -79,7 +81,7 @@ class SubprotocolProxy:
         try:
             # our own server's frames (a scenario, a platoon's state) may be large: no limit upstream
             async with connect(
-                self.upstream, subprotocols=[UPSTREAM_SUBPROTOCOL], max_size=None, compression=None
+                self.upstream, subprotocols=[Subprotocol(UPSTREAM_SUBPROTOCOL)], max_size=None, compression=None
             ) as server:
 
                 async def pipe(src, dst) -> None:

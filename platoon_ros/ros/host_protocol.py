@@ -105,8 +105,10 @@ def parse(text: object) -> Request:
     ):
         raise Refused(f"vehicle_ids {show(ids)}: must be a non-empty list of distinct integers in 1..{MAX_VEHICLE_ID}")
     ns = obj["namespace"]
-    if not isinstance(ns, str) or len(ns) > 256 or (problem := namespace_problem(ns)):
-        raise Refused(f"namespace {show(ns)}: " + (problem if isinstance(ns, str) and len(ns) <= 256 else "bad"))
+    if not isinstance(ns, str) or len(ns) > 256:
+        raise Refused(f"namespace {show(ns)}: bad")
+    if problem := namespace_problem(ns):
+        raise Refused(f"namespace {show(ns)}: {problem}")
     scenario = obj["scenario"]
     if not isinstance(scenario, str) or not 0 < len(scenario) <= MAX_SCENARIO_CHARS:
         raise Refused(f"scenario: must be the resolved scenario's YAML text, 1..{MAX_SCENARIO_CHARS} characters")

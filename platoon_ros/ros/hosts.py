@@ -15,6 +15,7 @@ import json
 import os
 import sys
 import time
+from typing import Any
 
 from platoon_ros.errors import InputError, PlatoonError, show
 from platoon_ros.ros import host_protocol as proto
@@ -106,13 +107,13 @@ class RemoteVehicles:
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.srv_type = GetParameters
-        self.clients: dict[str, object] = {}
+        self.clients: dict[str, Any] = {}  # rclpy clients (no type information)
         self.procs: dict[tuple[str, int], list[int]] = {}  # (host, pid) -> vehicle ids
         self.exited: dict[tuple[str, int], int] = {}
         self.reported: set[tuple[str, int]] = set()
         self.vanished: dict[str, str] = {}  # host -> why
         self.heard: dict[str, float] = {}
-        self.pending: dict[str, object] = {}
+        self.pending: dict[str, Any] = {}  # host -> rclpy Future of its status poll
         self.next_poll = 0.0
 
     def _client(self, host: str):

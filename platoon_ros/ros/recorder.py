@@ -33,7 +33,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from platoon_ros import codec
 from platoon_ros.bag import CLOCK_TOPIC, BagWriteFailed, Qos
@@ -143,7 +143,7 @@ class Recorder:
         self._regex = re.compile(options.regex) if options.regex else None
         self._exclude = re.compile(options.exclude) if options.exclude else None
         self._all = not options.topics and self._regex is None
-        self.clock_sub = None
+        self.clock_sub: Any = None  # rclpy subscription of /clock, once the bag has one
         self.sim_now = 0  # the latest /clock received, ns
         self.clocks = SimStamps()
         self.sim_time: bool | None = None  # decided at the first message written
@@ -215,6 +215,8 @@ class Recorder:
         return self.clocks.at(source_ns, self.sim_now)
 
     def _drain_clock(self) -> None:
+        if self.clock_sub is None:
+            return
         handle, msg_type = self.clock_sub.handle, self.clock_sub.msg_type
         while (got := handle.take_message(msg_type, True)) is not None:
             self._on_clock(*got)

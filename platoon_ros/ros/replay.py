@@ -17,7 +17,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from platoon_ros import codec
 from platoon_ros.bag import CLOCK_TOPIC, BagError, iter_raw, mcap_files
@@ -133,7 +133,8 @@ class Player:
             except (ImportError, AttributeError, ValueError):
                 raise BagError(f"topic {t.name}: message type {t.msgtype!r} is not installed here") from None
             self.publishers[t.name] = node.create_publisher(cls, options.remap.get(t.name, t.name), _profile(t))
-        self.clock_publisher = None
+        self.clock_publisher: Any = None  # an rclpy publisher of /clock, with --clock
+        self._next_tick = 0.0  # monotonic time of the next /clock tick
         if options.clock_hz is not None and not self.recorded_clock:
             from rosgraph_msgs.msg import Clock
 
@@ -157,13 +158,14 @@ class Player:
 
     def _wait_until(self, executor, bag_ns: int) -> None:
         """Spin (services, keys, /clock ticks) until the playback clock reaches ``bag_ns``."""
-        period = None if self.clock_publisher is None else 1.0 / self.options.clock_hz
+        clock_publisher, hz = self.clock_publisher, self.options.clock_hz
+        period = None if clock_publisher is None or hz is None else 1.0 / hz
         while not self.stopping:
             self.keyboard.poll()
             now = time.monotonic()
-            if period is not None and now >= self._next_tick:
+            if period is not None and clock_publisher is not None and now >= self._next_tick:
                 # never past the message about to go: a node on /clock never sees it late
-                self.clock_publisher.publish(codec.encode_clock(min(self.clock.now(), bag_ns)))
+                clock_publisher.publish(codec.encode_clock(min(self.clock.now(), bag_ns)))
                 self._next_tick = max(self._next_tick + period, now)
             wait = self.clock.wall_until(bag_ns)
             if wait <= 0:

@@ -12,6 +12,7 @@ import os
 import select
 import sys
 import time
+from typing import Any
 
 
 class PlayClock:
@@ -31,7 +32,7 @@ class PlayClock:
             self._paused_at = self._wall0
 
     def now(self) -> int:
-        wall = self._paused_at if self.paused else time.monotonic()
+        wall = self._paused_at if self.paused and self._paused_at is not None else time.monotonic()
         return self._bag0 + int((wall - self._wall0) * self.rate * 1e9)
 
     def wall_until(self, bag_ns: int) -> float:
@@ -47,7 +48,8 @@ class PlayClock:
         if paused:
             self._paused_at = time.monotonic()
         else:
-            self._wall0 += time.monotonic() - self._paused_at
+            if self._paused_at is not None:
+                self._wall0 += time.monotonic() - self._paused_at
             self._paused_at = None
         self.paused = paused
         return True
@@ -91,7 +93,7 @@ class Keyboard:
         self.clock = clock
         self.log = log
         self.stream = sys.stdin if stream is None else stream
-        self._saved = None
+        self._saved: list[Any] | None = None  # termios attributes
         self.fd: int | None = None
 
     def __enter__(self) -> Keyboard:
@@ -111,7 +113,7 @@ class Keyboard:
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._saved is not None:
+        if self._saved is not None and self.fd is not None:
             import termios
 
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
