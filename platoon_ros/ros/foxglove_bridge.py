@@ -56,9 +56,9 @@ class FoxgloveBridge:
 
     def follow_demand(self) -> None:
         """Subscribe to the on-demand channels a client wants, and drop those no client wants."""
-        version, wanted = self.view.demanded()
-        if version == self.demand_version:
+        if self.view.listener.version == self.demand_version:  # the common case: one attribute read
             return
+        version, wanted = self.view.demanded()
         self.demand_version = version
         for channel in [c for c in self.on_demand if c not in wanted]:
             self.node.destroy_subscription(self.on_demand.pop(channel))
