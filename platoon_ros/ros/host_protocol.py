@@ -33,7 +33,7 @@ OPS = {
     "kill": {"op", "run", "pid"},  # a kill_vehicle fault: the world asks for one of the run's processes
 }
 MAX_PID = 1 << 22  # the kernel's pid_max limit
-# Beside the launcher's pids file: {"run": RUN_ID, "vehicles": {VEHICLE_ID: [HOST, PID]}}, written by
+# Beside the launcher's pids file: {"run": RUN_ID, "placed": {VEHICLE_ID: [HOST, PID]}}, written by
 # ``hosts.start_remote`` before the pids file, read by the world (its kill_vehicle faults of remote vehicles).
 REMOTE_FILE = "remote.json"
 

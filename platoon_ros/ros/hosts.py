@@ -266,9 +266,9 @@ def start_remote(
         if progress:
             print(f"[launcher] vehicle(s) {ids} on host {host} (pid {pid} there)", file=sys.stderr, flush=True)
     if launch.pids_file is not None:  # for the world's kill_vehicle faults, before the pids file it waits for
-        vehicles = {vid: [host, pid] for (host, pid), ids in remote.procs.items() for vid in ids}
+        where = {vid: [host, pid] for (host, pid), ids in remote.procs.items() for vid in ids}
         target = launch.pids_file.with_name(proto.REMOTE_FILE)
-        target.with_suffix(".tmp").write_text(json.dumps({"run": run_id, "vehicles": vehicles}))
+        target.with_suffix(".tmp").write_text(json.dumps({"run": run_id, "placed": where}))
         target.with_suffix(".tmp").replace(target)
 
 

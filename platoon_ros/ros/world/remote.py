@@ -23,8 +23,8 @@ def read_remote(pids_file: str) -> tuple[str, dict[int, tuple[str, int]]]:
     """(run id, {vehicle id: (host, pid)}) from the file beside ``pids_file``; ("", {}) without one."""
     try:
         doc = json.loads(Path(pids_file).with_name(proto.REMOTE_FILE).read_text())
-        run, vehicles = doc["run"], doc["vehicles"]
-        out = {int(vid): (str(host), int(pid)) for vid, (host, pid) in vehicles.items()}
+        run, placed = doc["run"], doc["placed"]
+        out = {int(vid): (str(host), int(pid)) for vid, (host, pid) in placed.items()}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return "", {}
     return (run, out) if isinstance(run, str) and proto.RUN_ID.fullmatch(run) else ("", {})
