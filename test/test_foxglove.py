@@ -236,7 +236,7 @@ def test_ros_run_is_bridged_to_foxglove(tmp_path, namespace, subprotocol):
             "--no-progress",
             # time for the bridge's on-demand readers to discover the vehicles' writers before step 0
             "--hold-start",
-            "2",
+            "3",
             *namespace,
         ]
     )
@@ -281,7 +281,7 @@ def _check_vehicle_channels(got: dict, out, namespace: str) -> None:
     decoded by rosbags from the advertised text, each message equal, field for field and stamp for
     stamp (sim time), to the bag's (read by rosbags' own reader); none lost from the first received
     through the run's last step (the bridge subscribes when the client does: a reader that discovers a
-    vehicle's writer late misses its first commands, which is why the run holds 2 s before step 0)."""
+    vehicle's writer late misses its first commands, which is why the run holds 3 s before step 0)."""
     from rosbags.highlevel import AnyReader
 
     names = {"/clock": "/clock"}
