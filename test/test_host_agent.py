@@ -405,3 +405,63 @@ def test_a_kill_vehicle_fault_of_a_remote_vehicle_is_carried_out_by_its_agent(tm
         finally:
             os.killpg(agent.pid, signal.SIGTERM)
             agent.wait(timeout=30)
+
+
+@pytest.mark.slow  # a ROS run with two agents, one killed: about 40 s
+def test_an_agent_killed_mid_run_takes_its_children_and_the_run_ends_under_the_fault_policy(tmp_path):
+    """On loopback (test_multihost.py does it across network namespaces): SIGKILL to agent t9 mid-run.
+    Its vehicle process dies with it (parent-death signal, checked by pid while the run goes on), the
+    launcher reports the host vanished, the world's step timeout applies the hold policy to vehicles
+    4..6, the run ends with exit status 3, and t8's process is gone afterwards while t8 serves on."""
+    from platoon_ros.ros import domain
+
+    hosts_file = tmp_path / "hosts.yaml"
+    hosts_file.write_text("t8: [1, 2, 3]\nt9: [4, 5, 6]\n")
+    with domain.acquire(namespace="/host_agent_test") as held:
+        env = domain.ros_environment(held.domain_id)
+        agents, logs = {}, {}
+        for name in ("t8", "t9"):
+            logs[name] = tmp_path / f"{name}.log"
+            agents[name] = subprocess.Popen(
+                [str(VENV_BIN / "platoon"), "host", "--name", name],
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=logs[name].open("w"),
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        err = tmp_path / "run.err"
+        argv = [str(VENV_BIN / "platoon"), "run", str(CONFIG / "ring_povm.yaml"), "--out", str(tmp_path / "bag")]
+        argv += ["--set", "vehicles.count=6", "--set", "road.length=132", "--duration", "200"]  # ~15 s of steps
+        argv += ["--hosts-file", str(hosts_file), "--vehicles-per-process", "3", "--step-timeout", "2"]
+        argv += ["--time-mode", "lockstep", "--domain-id", str(held.domain_id), "--namespace", "v"]
+        run = subprocess.Popen(
+            argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err.open("w"), text=True
+        )
+
+        def started(name: str) -> list[int]:
+            lines = logs[name].read_text().splitlines()
+            return [int(line.rsplit(" ", 1)[1]) for line in lines if "started as pid" in line]
+
+        try:
+            stepping = re.compile(r"\[world\] t = .* step [1-9]")
+            await_true(lambda: stepping.search(err.read_text()) or run.poll() is not None, 120, "no step")
+            assert run.poll() is None, err.read_text()
+            (doomed,), (kept,) = started("t9"), started("t8")
+            os.kill(agents["t9"].pid, signal.SIGKILL)
+            await_true(lambda: not alive(doomed), 10, "the killed agent's child outlived it")
+            assert run.poll() is None  # its death is the parent-death signal's, not the run's end
+            out, _ = run.communicate(timeout=120)
+            text = err.read_text()
+            assert run.returncode == 3, (out, text[-3000:])
+            assert "[launcher] host t9 vanished" in text and "vehicle(s) [4, 5, 6] fall under the fault policy" in text
+            assert "dead vehicle(s) [4, 5, 6]" in out, out
+            assert not alive(kept) and agents["t8"].poll() is None
+        finally:
+            if run.poll() is None:
+                run.kill()
+                run.wait()
+            for p in agents.values():
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGTERM)
+                p.wait(timeout=30)
