@@ -281,7 +281,11 @@ def test_every_registered_law_gives_a_json_report(name):
         linear.analyse_platoon([law(name)] * 8, V_I, None, DT, {"leader": 0.2}, [0.3] * 8, leader_velocity=lv),
     ):
         out = json.loads(json.dumps(r.as_dict(), allow_nan=False))
-        assert out["vehicles"][0]["law"] == name and out["continuous"]["verdict"] in ("stable", "unstable", "neutral")
+        # the PATH CACC's commands form a loop of gain 1 on a ring: continuous time does not define them
+        loop = name == "cacc_path" and out["ring"]
+        assert out["vehicles"][0]["law"] == name
+        assert out["continuous"]["verdict"] in (("not defined",) if loop else ("stable", "unstable", "neutral"))
+        assert (out["continuous"]["max_real"] is None) == loop
         assert out["discrete"]["verdict"] in ("stable", "unstable", "neutral")
         assert out["equilibrium"]["residual"] < 1e-9
         assert (out["string"] is None) == out["ring"]

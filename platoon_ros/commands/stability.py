@@ -114,11 +114,32 @@ def format_any(report: dict) -> str:
     if r["ignored_impairments"]:
         lines.append(f"  note: jitter/loss on {', '.join(r['ignored_impairments'])} not part of the linear analysis")
     c, q = r["continuous"], r["discrete"]
-    lines.append(f"  continuous time: max Re(lambda) = {c['max_real']:+.6f} 1/s -> {c['verdict']} ({c['method']})")
+    if c["max_real"] is None:
+        lines.append(f"  continuous time: {c['method']}")
+    else:
+        lines.append(f"  continuous time: max Re(lambda) = {c['max_real']:+.6f} 1/s -> {c['verdict']} ({c['method']})")
+    fam = r.get("family")
+    if fam and fam["dimension"]:
+        lines.append(
+            f"  a family of equilibria of dimension {fam['dimension']} besides the translation (eigenvalue 1 each: "
+            "a perturbation along it lands on another equilibrium); the verdicts below are on the rest"
+        )
     lines.append(
         f"  one-step map: spectral radius {q['spectral_radius']:.8f} per step (growth {q['growth']:+.6f} 1/s) "
         f"-> {q['verdict']} ({q['state_dimension']} states)"
     )
+    hw = r.get("headways")
+    if r["ring"] and hw and hw["spectral_radius"] != q["spectral_radius"]:
+        lines.append(
+            f"  headways (the part of the map they observe): spectral radius {hw['spectral_radius']:.8f} "
+            f"(growth {hw['growth']:+.6f} 1/s) -> {hw['verdict']}"
+        )
+    if r.get("sides"):
+        vs = ", ".join(f"{k}: {v['discrete_verdict']}" for k, v in r["sides"].items())
+        lines.append(
+            f"  vehicles {', '.join(map(str, r['kinks']))} sit on a kink of their law; one-sided linearisations "
+            f"({vs}): a verdict only where both sides agree"
+        )
     for kind, st in (r["string"] or {}).items():
         lines.append(
             f"  string stability ({kind}): head-to-tail max {st['head_to_tail']['max']:.4f}, predecessor->follower "

@@ -1,12 +1,15 @@
-"""``platoon stability`` against simulation on every law: for each of the nine registered laws,
+"""``platoon stability`` against simulation on every law:
 
-- the sign of the growth rate: ``model.linear.analyse_scenario``'s one-step map (the engine's
-  discrete time) on a ring against the growth rate fitted to a simulated ring run, and
-- the string-stability verdict (the peak over frequency of |h_1 / h_{N-1}|) and |h_1 / h_{N-1}| at
-  the forcing frequency against the amplification measured on the paper's sinusoidal open road.
+- the ring: the growth rate of the headways fitted to a simulated ring against the part of
+  ``model.linear.analyse_scenario``'s one-step map the headways observe, with the family of
+  equilibria (eigenvalue 1, a perturbation lands on another equilibrium) and the rest reported
+  apart; FollowerStopper twice: among IDM drivers (its gap free beyond dx_3, no kink: the sign is
+  tested) and alone at h = 22 m (every spacing an equilibrium: the family);
+- the open road, in the linear range: the leader oscillates by :data:`AMPLITUDE` m/s at the
+  frequency of the linear peak of |h_1 / h_{N-1}| (no longer than :data:`LONGEST` s) and at the
+  paper's period; the measured amplification must land on the side of 1 the linear analysis puts it.
 
-Scenarios: ``config/experiments/open_<law>.yaml`` as they are (the open road) and turned into a ring
-of the same N and headway (L = 220 m, N = 10, h = 22 m) by :data:`RING` overrides.
+Scenarios: ``config/experiments/open_<law>.yaml`` with ``experiments.laws`` overrides.
 """
 
 from __future__ import annotations
@@ -18,111 +21,174 @@ from typing import Any
 import numpy as np
 
 from platoon_ros import analysis
-from platoon_ros.experiments.common import (
-    Check,
-    Outcome,
-    fmt,
-    head_to_tail_at,
-    linear_analysis,
-    load,
-    predecessor_gamma,
-    run_and_read,
-    string_peak,
-)
-from platoon_ros.experiments.table1x import LABELS, PERIOD, QUICK_LAWS
+from platoon_ros.experiments import laws as lw
+from platoon_ros.experiments.agreement_report import outcome
+from platoon_ros.experiments.common import LinearResult, Outcome, linear_analysis, predecessor_gamma, run_and_read
 from platoon_ros.model.spec import Scenario
 
 NAME = "stability"
-LAWS = ("ovm", "povm", "tovm", "fovm", "idm", "acc", "cacc_ploeg", "cacc_path", "follower_stopper")  # all nine
-RING = [
-    "road={type: ring, length: 220.0}",
-    "leader={type: ring_follow}",
+QUICK_LAWS = ("ovm", "povm", "idm")
+PERTURB = [
     "initial.perturbation.position=[0.0, 0.1]",
+    "initial.perturbation.velocity=[0.0, 0.1]",
     "simulation.duration=120.0",
 ]
+FS_AMONG_IDM = "vehicles.overrides=[{ids: [1], model: {type: follower_stopper, v_des: 12.0}}]"
+# ring key -> (label, law file, extra overrides)
+RINGS = {law: (lw.LABELS[law], law, [*lw.RING, *PERTURB]) for law in lw.LAWS if law != "follower_stopper"} | {
+    "follower_stopper": ("FollowerStopper among 9 IDM (v_des = 12 m/s)", "idm", [*lw.RING, *PERTURB, FS_AMONG_IDM]),
+    "follower_stopper_free": ("FollowerStopper, h = 22 m (beyond dx_3)", "follower_stopper", [*lw.RING, *PERTURB]),
+}
 FLOOR = 1e-8  # m: the ring's rms headway deviation below this is round-off, not motion: the fit stops there
 TOLERANCE = 1e-3  # an amplification within this of 1 is on neither side
+AMPLITUDE, CYCLES, PAPER_PERIOD = lw.AMPLITUDE, lw.CYCLES, lw.PAPER_PERIOD
 
 
-def ring_name(law: str) -> str:
-    return f"ring_{law}"
+def ring_name(key: str) -> str:
+    return f"ring_{key}"
 
 
-def open_name(law: str) -> str:
-    return f"open_{law}"
+def open_name(law: str, which: str) -> str:
+    return f"open_{law}_{which}"
 
 
-def scenarios(quick: bool) -> dict[str, Scenario]:
-    laws = [law for law in LAWS if not quick or law in QUICK_LAWS]
-    out = {}
+def scenarios(quick: bool) -> tuple[dict[str, Scenario], dict[str, dict[str, dict[str, float]]]]:
+    """Every run, and each law's forcings (which need the open road's linear analysis first)."""
+    laws = [law for law in lw.LAWS if not quick or law in QUICK_LAWS]
+    out: dict[str, Scenario] = {}
+    forcings = {}
+    for key, (_, base, extra) in RINGS.items():
+        if not quick or key in QUICK_LAWS:
+            out[ring_name(key)] = lw.scenario(key, ring_name(key), extra=extra, base=base)
     for law in laws:
-        out[ring_name(law)] = load(f"open_{law}", RING, rename=ring_name(law))
-        out[open_name(law)] = load(f"open_{law}", rename=open_name(law))
-    return out
+        forcings[law] = lw.forcing(linear_analysis(lw.scenario(law, f"open_{law}")))
+        for which, f in forcings[law].items():
+            name = open_name(law, which)
+            out[name] = lw.scenario(law, name, extra=lw.leader(AMPLITUDE, f["period"], f["duration"]))
+    return out, forcings
 
 
-def ring_growth(s: analysis.Series) -> float:
-    """Half the slope of ln E(t) over t >= the transient, up to where the rms deviation reaches
-    :data:`FLOOR` (a strongly damped ring reaches round-off within the run)."""
-    dev = s.headway[:, s.considered] - s.equilibrium_headway
+def ring_growth(s: analysis.Series, reference: np.ndarray) -> tuple[float, float | None]:
+    """(growth rate, settled at): half the slope of ln E(t) of the headways' deviation from
+    ``reference`` over t >= the transient, up to where its rms reaches :data:`FLOOR`; a deviation
+    below FLOOR before the transient settled (rate -inf, the time it did)."""
+    dev = s.headway[:, s.considered] - reference[s.considered]
     rms = np.sqrt(np.mean(dev**2, axis=1))
-    below = np.flatnonzero((rms < FLOOR) & (s.time >= analysis.DEFAULT_TRANSIENT))
-    end = below[0] if below.size else s.time.size
-    return analysis.growth_rate(dev[:end], s.time[:end], analysis.DEFAULT_TRANSIENT)
+    below = np.flatnonzero(rms < FLOOR)
+    later = below[s.time[below] >= analysis.DEFAULT_TRANSIENT]
+    if below.size and s.time[below[0]] < analysis.DEFAULT_TRANSIENT and np.all(rms[below[0] :] < FLOOR):
+        return -math.inf, float(s.time[below[0]])
+    end = later[0] if later.size else s.time.size
+    return analysis.growth_rate(dev[:end], s.time[:end], analysis.DEFAULT_TRANSIENT), None
 
 
-def _side(x: float | None) -> str | None:
+def the_run(s: analysis.Series, reference: np.ndarray) -> dict[str, float]:
+    """What the run does beyond its headways' growth: how far its final headways are from the
+    analysed equilibrium, how much they still change over the last 10 s, and the mean acceleration
+    there (a ring whose common speed keeps drifting)."""
+    late = s.time >= s.time[-1] - 10.0 - 1e-9
+    h = s.headway[:, s.considered]
+    return {
+        "final_shift_m": float(np.max(np.abs(h[-1] - reference[s.considered]))),
+        "late_change_m": float(np.max(np.abs(h[-1] - h[late][0]))),
+        "late_mean_acceleration": float(np.mean(s.acceleration[late])),
+        "late_acceleration_spread": float(np.ptp(np.mean(s.acceleration[late], axis=1))),
+    }
+
+
+def fitted_gain(s: analysis.Series, omega: float, start: float) -> float | None:
+    """|h_1| / |h_{N-1}| of sinusoids a cos + b sin + c fitted at ``omega`` over t >= start."""
+    m = s.time >= start - 1e-9
+    t = s.time[m]
+    basis = np.column_stack([np.cos(omega * t), np.sin(omega * t), np.ones_like(t)])
+    amp = []
+    for col in (s.considered[0], s.considered[-1]):
+        coef = np.linalg.lstsq(basis, s.headway[m, col], rcond=None)[0]
+        amp.append(math.hypot(coef[0], coef[1]))
+    return None if amp[1] == 0 else amp[0] / amp[1]
+
+
+def side(x: float | None) -> str | None:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return None
     return "above 1" if x > 1.0 + TOLERANCE else "below 1" if x < 1.0 - TOLERANCE else "at 1"
 
 
+def _ring_row(key: str, sc: Scenario, s: analysis.Series) -> tuple[dict[str, Any], LinearResult]:
+    lin = linear_analysis(sc, string=False)
+    a = lin.analysis
+    reference = s.equilibrium_headway * np.ones(s.count) if a is None else np.asarray(a.equilibrium.headway)
+    rate, settled = ring_growth(s, reference)
+    sim = {True: "stable", False: "unstable", None: "neutral"}[analysis.stability(rate) if settled is None else True]
+    lin_v = None if a is None else a.headway_verdict
+    tested = a is not None and "neutral" not in (sim, lin_v) and lin_v in ("stable", "unstable")
+    both_neutral = a is not None and sim == lin_v == "neutral"
+    row = {
+        "ring": key,
+        "label": RINGS[key][0],
+        "simulated_growth_per_s": rate,
+        "settled_at_s": settled,
+        "simulation": sim,
+        "linear_headway_growth_per_s": None if a is None else a.headway_growth,
+        "linear_headway_verdict": lin_v,
+        "family_dimension": None if a is None else a.family_dimension,
+        "linear_rest_growth_per_s": None if a is None else a.discrete_growth,
+        "linear_rest_verdict": None if a is None else a.discrete_verdict,
+        "linear_continuous_verdict": None if a is None else a.verdict,
+        "linear_continuous_method": None if a is None else a.roots.method,
+        "equilibrium_velocity": None if a is None else a.equilibrium.velocity,
+        "kinks": [] if a is None else [i + 1 for i in a.jacobian.kinks],
+        "sides": None if a is None else a.sides,
+        "agrees": (sim == lin_v) if tested or both_neutral else None,
+        "run": the_run(s, reference),
+        "linear_note": lin.note,
+    }
+    return row, lin
+
+
+def _open_row(law: str, lin: LinearResult, f: dict, series: dict[str, analysis.Series]) -> dict[str, Any]:
+    a = lin.analysis
+    peak = a.string["discrete"].head_to_tail
+    row: dict[str, Any] = {"law": law, "linear_peak": peak.value, "linear_peak_omega": peak.omega}
+    row["linear_string_stable"] = peak.stable
+    for which, g in f.items():
+        omega = 2.0 * math.pi / g["period"]
+        s = series[open_name(law, which)]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = float(a.gamma([omega], True)["head_to_tail"][0])
+        amp = analysis.analyze(s, transient=g["settle"])["amplification"]
+        fit = fitted_gain(s, omega, g["settle"])
+        # string stable (peak <= 1) forbids amplification at every frequency; string unstable must
+        # amplify at its peak's frequency
+        string_ok = None if amp is None else (amp <= 1.0 + TOLERANCE if peak.stable else side(amp) == side(at))
+        row[which] = {
+            **g,
+            "omega": omega,
+            "linear": at,
+            "measured_amplification": amp,
+            "fitted_gain": fit,
+            "side_agrees": None if side(amp) is None else side(amp) == side(at),
+            "string_agrees": string_ok,
+        }
+    return row
+
+
 def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
-    sc = scenarios(quick)
+    sc, forcings = scenarios(quick)
     series = run_and_read(sc, out / "bags" / NAME, backend, progress)
-    laws = [law for law in LAWS if ring_name(law) in sc]
-    omega = 2.0 * math.pi / PERIOD
-    rows = []
-    gammas, spectra = {}, {}
-    for law in laws:
-        ring_lin = linear_analysis(sc[ring_name(law)], string=False)
-        open_lin = linear_analysis(sc[open_name(law)])
-        if ring_lin.available:
-            spectra[LABELS[law]] = (ring_lin.analysis.roots.roots, ring_lin.analysis.discrete_eigenvalues)
-        if open_lin.available:
-            gammas[LABELS[law]] = predecessor_gamma(open_lin)
-        rate = ring_growth(series[ring_name(law)])
-        sim = {True: "stable", False: "unstable", None: "neutral"}[analysis.stability(rate)]
-        amp = analysis.analyze(series[open_name(law)])["amplification"]
-        peak, at = string_peak(open_lin), head_to_tail_at(open_lin, omega)
-        ra = ring_lin.analysis
-        rows.append(
-            {
-                "law": law,
-                "ring_growth_rate_per_s": rate,
-                "ring_simulation_verdict": sim,
-                "ring_linear_discrete_growth_per_s": None if ra is None else ra.discrete_growth,
-                "ring_linear_verdict": None if ra is None else ra.discrete_verdict,
-                "ring_linear_max_real_per_s": None if ra is None else ra.max_real,
-                "ring_linear_kinks": [] if ra is None else [i + 1 for i in ra.jacobian.kinks],
-                "ring_linear_continuous_verdict": None if ra is None else ra.verdict,
-                "ring_linear_roots_method": None if ra is None else ra.roots.method,
-                # eigenvalues 1 left after the translation mode is removed: a family of equilibria
-                "ring_linear_unit_modes": 0 if ra is None else int(np.sum(np.abs(ra.discrete_eigenvalues - 1) < 1e-6)),
-                "sign_agrees": None
-                if ra is None or "neutral" in (sim, ra.discrete_verdict)
-                else sim == ra.discrete_verdict,
-                "measured_amplification": amp,
-                "linear_head_to_tail_at_omega": at,
-                "linear_head_to_tail_peak": peak,
-                "linear_string_stable": None if peak is None else peak <= 1.0 + 1e-9,
-                # string stable (peak <= 1) forbids amplification at any frequency, so at the forcing one
-                "string_agrees": None if peak is None or amp is None else (peak > 1.0 + 1e-9 or amp <= 1.0 + TOLERANCE),
-                "side_agrees": None if _side(at) is None or _side(amp) is None else _side(at) == _side(amp),
-                "linear_note": ring_lin.note or open_lin.note,
-            }
-        )
-    return _outcome(rows, _figures(out, gammas, spectra))
+    rings, opens, gammas, spectra = [], [], {}, {}
+    for key, (label, _, _) in RINGS.items():
+        if ring_name(key) not in sc:
+            continue
+        row, lin = _ring_row(key, sc[ring_name(key)], series[ring_name(key)])
+        rings.append(row)
+        if lin.available:
+            spectra[label] = (lin.analysis.roots.roots, lin.analysis.discrete_eigenvalues)
+    for law, f in forcings.items():
+        lin = linear_analysis(lw.scenario(law, f"open_{law}"))
+        opens.append(_open_row(law, lin, f, series))
+        gammas[lw.LABELS[law]] = predecessor_gamma(lin)
+    return outcome(NAME, rings, opens, _figures(out, gammas, spectra), PERTURB, FS_AMONG_IDM)
 
 
 def _figures(out: Path, gammas: dict, spectra: dict) -> dict[str, list[Path]]:
@@ -135,107 +201,10 @@ def _figures(out: Path, gammas: dict, spectra: dict) -> dict[str, list[Path]]:
             gammas,
             fig_dir / "gamma_predecessor",
             r"every law, open road: predecessor to follower $|\Gamma(i\omega)|$ (discrete time)",
-            marker=2.0 * math.pi / PERIOD,
+            marker=2.0 * math.pi / PAPER_PERIOD,
         )
     if spectra:
         figs["spectra"] = research.eigenvalue_spectra(
-            spectra, fig_dir / "ring_eigenvalues", 0.1, "every law on the 220 m ring (N = 10): eigenvalues"
+            spectra, fig_dir / "ring_eigenvalues", 0.1, "every ring (N = 10, 220 m): eigenvalues, family out"
         )
     return figs
-
-
-def _outcome(rows: list[dict], figures: dict[str, list[Path]]) -> Outcome:
-    md = [
-        "What `platoon stability` (`model.linear.analyse_scenario`) predicts, set against the runs. Ring: "
-        "each law's `config/experiments/open_<law>.yaml` on a 220 m ring (N = 10, h = 22 m, vehicle 1 moved "
-        "0.1 m), 120 s; the simulated growth rate is half the slope of the log deviation energy over t >= 10 s, "
-        f"stopped where the rms headway deviation reaches {FLOOR:g} m (round-off), neutral within "
-        f"{analysis.NEUTRAL_RATE:g} 1/s; the linear verdict is the engine's one-step map. Open road: the "
-        "unimpaired Table 1 extended run (leader 15 + 5 sin(2 pi t / 10) m/s); the string verdict is the "
-        "discrete-time peak over frequency of |h_1 / h_N-1|, and a string-stable law must not amplify at the "
-        f"forcing frequency (measured amplification <= 1 + {TOLERANCE:g}).",
-        "",
-        "| law | ring: simulated growth [1/s] | simulation | linear ln(rho)/dt [1/s] | linear | agree "
-        "| open: measured amplification | linear at omega = 2 pi / 10 | linear peak | string stable (linear) "
-        "| agree |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        md.append(
-            f"| {LABELS[r['law']]} | {fmt(r['ring_growth_rate_per_s'], 4)} | {r['ring_simulation_verdict']} "
-            f"| {fmt(r['ring_linear_discrete_growth_per_s'], 4)} | {r['ring_linear_verdict'] or '-'} "
-            f"| {fmt(r['sign_agrees'])} | {fmt(r['measured_amplification'])} "
-            f"| {fmt(r['linear_head_to_tail_at_omega'])} | {fmt(r['linear_head_to_tail_peak'])} "
-            f"| {fmt(r['linear_string_stable'])} | {fmt(r['string_agrees'])} |"
-        )
-    md.append("")
-    sign_bad = [LABELS[r["law"]] for r in rows if r["sign_agrees"] is False]
-    string_bad = [LABELS[r["law"]] for r in rows if r["string_agrees"] is False]
-    side_bad = [r for r in rows if r["side_agrees"] is False]
-    missing = [f"{LABELS[r['law']]} ({r['linear_note']})" for r in rows if r["ring_linear_verdict"] is None]
-    neutral = [LABELS[r["law"]] for r in rows if r["ring_simulation_verdict"] == "neutral"]
-    kinked = [r for r in rows if r["ring_linear_kinks"]]
-    disagreements = []
-    if sign_bad:
-        disagreements.append(
-            "The simulated ring's growth rate has the opposite sign of the linear one for: " + ", ".join(sign_bad) + "."
-        )
-    if string_bad:
-        disagreements.append(
-            "The linear analysis calls these laws string stable, yet the open road amplifies the leader's "
-            "oscillation: " + ", ".join(string_bad) + "."
-        )
-    for r in side_bad:
-        disagreements.append(
-            f"{LABELS[r['law']]}: measured amplification {r['measured_amplification']:.3f} and linear "
-            f"|h_1 / h_N-1| {r['linear_head_to_tail_at_omega']:.3f} at the forcing frequency fall on different "
-            "sides of 1 (the 5 m/s forcing is not small: the motion leaves the linear range)."
-        )
-    for r in rows:
-        if r["ring_linear_verdict"] == "neutral" and r["ring_simulation_verdict"] != "neutral":
-            why = (
-                f" The one-step map keeps {r['ring_linear_unit_modes']} eigenvalue(s) 1 besides the ring's "
-                "translation: a family of equilibria (a constant-spacing law has one at every speed), along which "
-                "a perturbation neither grows nor decays, while the headways (what the simulated rate measures) settle."
-                if r["ring_linear_unit_modes"]
-                else ""
-            )
-            disagreements.append(
-                f"{LABELS[r['law']]}: the linear ring is neutral (ln(rho)/dt = "
-                f"{r['ring_linear_discrete_growth_per_s']:.2g} 1/s) but the simulated ring is "
-                f"{r['ring_simulation_verdict']} ({r['ring_growth_rate_per_s']:.4f} 1/s).{why}"
-            )
-        if r["ring_linear_continuous_verdict"] not in (None, r["ring_linear_verdict"]):
-            disagreements.append(
-                f"{LABELS[r['law']]}: on the ring the continuous-time roots say {r['ring_linear_continuous_verdict']} "
-                f"(max Re {r['ring_linear_max_real_per_s']:.4g} 1/s; {r['ring_linear_roots_method']}) where the "
-                f"engine's one-step map says {r['ring_linear_verdict']}; the simulation integrates the map."
-            )
-    if neutral:
-        linear_there = [str(r["ring_linear_verdict"]) for r in rows if r["ring_simulation_verdict"] == "neutral"]
-        disagreements.append(
-            "The simulated ring gives no verdict (growth within the neutral band) for: "
-            + ", ".join(neutral)
-            + f", so the sign is not tested there (linear: {', '.join(linear_there)})."
-        )
-    if "FollowerStopper" in neutral:
-        disagreements.append(
-            "FollowerStopper at h = 22 m is beyond dx_3, where it commands v_des whatever its gap: every spacing "
-            "is an equilibrium, so a moved vehicle stays moved, in the run and in the linear map alike."
-        )
-    for r in kinked:
-        disagreements.append(
-            f"{LABELS[r['law']]} is not differentiable at its ring equilibrium (vehicles "
-            f"{', '.join(map(str, r['ring_linear_kinks']))} sit on a kink of the law): the linear numbers are for the "
-            "average of its one-sided slopes, so they predict the motion only as far as the two slopes agree."
-        )
-    if missing:
-        disagreements.append("No linear analysis for: " + "; ".join(missing) + ".")
-    checks = [
-        Check(
-            "the ring's simulated growth rate has the linear sign for every law where neither is neutral", not sign_bad
-        ),
-        Check("no law the linear analysis calls string stable amplifies the leader's oscillation", not string_bad),
-    ]
-    numbers = {"ring_overrides": RING, "floor_m": FLOOR, "tolerance": TOLERANCE, "rows": rows}
-    return Outcome(NAME, "platoon stability against simulation, every law", numbers, figures, md, checks, disagreements)

@@ -36,8 +36,20 @@ def load(name: str, overrides: list[str] | None = None, rename: str | None = Non
 def run_and_read(
     scenarios: dict[str, Scenario], bag_dir: Path, backend: str, progress: Any = print
 ) -> dict[str, analysis.Series]:
-    """Run and record every scenario to ``bag_dir/<name>``, read the bags back as Series."""
-    bags = paper.run_scenarios(scenarios, bag_dir, backend, progress)
+    """Run and record every scenario to ``bag_dir/<name>``, read the bags back as Series. In process,
+    the runs of one shape are integrated as one batch (``engine.simulate_batch``: each run's bits are
+    ``engine.simulate``'s), then each is written to its bag."""
+    if backend != "inprocess":
+        return paper.load_series(paper.run_scenarios(scenarios, bag_dir, backend, progress))
+    from platoon_ros import bag, engine
+
+    names = list(scenarios)
+    result = engine.simulate_batch([scenarios[n] for n in names])
+    bags = {}
+    for i, name in enumerate(names):
+        bags[name] = bag_dir / name
+        bag.write_run(result.run(i), bags[name])
+        progress(f"  [{i + 1:2d}/{len(names)}] {name}: {bags[name]}")
     return paper.load_series(bags)
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
+from platoon_ros.model import linear_modes as lmod
 from platoon_ros.model import linear_systems as sy
 from platoon_ros.model.controllers.base import Controller
 from platoon_ros.model.linear_equilibrium import link_delays
@@ -29,17 +30,25 @@ from platoon_ros.model.linear_platoon import (
     MixedPlatoon,
     jacobian,
     open_equilibrium,
-    ring_equilibrium,
 )
-from platoon_ros.model.linear_string import Peak, StringStability, default_omega, ratios
+from platoon_ros.model.linear_ring import ring_equilibrium
+from platoon_ros.model.linear_string import StringStability, default_omega, peaks, ratios
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
 from platoon_ros.model.spec import Scenario
 
 NEUTRAL = 1e-9
+UNDEFINED = "not defined"  # the continuous verdict of an algebraic loop (linear_systems.LOOP says why)
+KINK = "undetermined"  # on a kink whose two one-sided linearisations disagree
 
 
 def verdict(growth: float) -> str:
+    if math.isnan(growth):
+        return UNDEFINED
     return "stable" if growth < -NEUTRAL else "unstable" if growth > NEUTRAL else "neutral"
+
+
+def _growth(rho: float, dt: float) -> float:
+    return math.log(rho) / dt if rho > 0 else -math.inf
 
 
 @dataclass(frozen=True)
@@ -61,7 +70,25 @@ class PlatoonAnalysis:
     discrete_verdict: str
     zero_mode_deflated: bool
     string: dict[str, StringStability] | None
-    discrete_eigenvalues: np.ndarray | None = None  # of the one-step map (zero mode out on the ring)
+    discrete_eigenvalues: np.ndarray | None = None  # of the one-step map (translation and family out on the ring)
+    modes: lmod.RingModes | None = None  # the ring: family of equilibria, the rest, what the headways see
+    sides: dict[str, dict[str, Any]] | None = None  # on a kink: the right and left linearisations' verdicts
+
+    @property
+    def family_dimension(self) -> int:
+        return 0 if self.modes is None else self.modes.family.dimension
+
+    @property
+    def headway_growth(self) -> float:
+        """ln(rho) / dt of the part of the one-step map the headways observe (the whole map off the ring)."""
+        return self.discrete_growth if self.modes is None else _growth(self.modes.headway_radius, self.platoon.dt)
+
+    @property
+    def headway_verdict(self) -> str:
+        v = verdict(self.headway_growth)
+        if self.sides and len({s["headway_verdict"] for s in self.sides.values()}) > 1:
+            return KINK
+        return v
 
     def response(self, omega: Any, discrete: bool) -> np.ndarray:
         """Open road: complex positions (W, N) per unit leader velocity amplitude at ``omega`` (rad/s)."""
@@ -75,6 +102,9 @@ class PlatoonAnalysis:
     def gamma(self, omega: Any, discrete: bool) -> dict[str, np.ndarray]:
         """|Gamma(i omega)| curves: 'predecessor' and 'leader' (W, N-1), 'head_to_tail' (W,)."""
         return ratios(self.response(omega, discrete))
+
+    def discrete_growth_radius_headway(self) -> float:
+        return self.spectral_radius if self.modes is None else self.modes.headway_radius
 
     def as_dict(self) -> dict[str, Any]:
         pl, eq = self.platoon, self.equilibrium
@@ -100,7 +130,7 @@ class PlatoonAnalysis:
                 "predecessor_steps": int(self.delay_steps[0]),
             },
             "continuous": {
-                "max_real": self.max_real,
+                "max_real": None if math.isnan(self.max_real) else self.max_real,
                 "verdict": self.verdict,
                 "rightmost": [[float(z.real), float(z.imag)] for z in self.roots.roots[:6]],
                 "method": self.roots.method,
@@ -113,41 +143,25 @@ class PlatoonAnalysis:
                 "state_dimension": int(self.discrete.P.shape[0]),
             },
             "zero_mode_deflated": self.zero_mode_deflated,
+            "family": None
+            if self.modes is None
+            else {
+                "dimension": self.family_dimension,
+                "rejected": self.modes.family.rejected,
+                "note": "equilibria next to this one (besides the translation), eigenvalue 1 each, "
+                "not part of the verdict: a perturbation along them lands on another equilibrium",
+            },
+            "headways": {
+                "spectral_radius": self.discrete_growth_radius_headway(),
+                "growth": self.headway_growth,
+                "verdict": self.headway_verdict,
+            },
             # vehicles whose law is not differentiable at the equilibrium: the numbers are for the
-            # average of its one-sided slopes (follower_stopper sits on the kink s = dx_2)
+            # average of its one-sided slopes; ``sides`` has each side's verdicts
             "kinks": [i + 1 for i in self.jacobian.kinks],
+            "sides": self.sides,
             "string": None if self.string is None else {k: v.as_dict() for k, v in self.string.items()},
         }
-
-
-def _peak(response: Any, omega: np.ndarray, key: str, values: np.ndarray) -> Peak:
-    """The grid maximum, refined by zooming (3 times, 64 points) between its grid neighbours."""
-    col = values if values.ndim == 2 else values[:, None]
-    j, c = (int(i) for i in np.unravel_index(int(np.nanargmax(col)), col.shape))
-    best, where = float(col[j, c]), float(omega[j])
-    lo, hi = float(omega[max(j - 1, 0)]), float(omega[min(j + 1, omega.size - 1)])
-    for _ in range(3):
-        if not hi > lo:
-            break
-        grid = np.linspace(lo, hi, 64)
-        r = ratios(response(grid))[key]
-        r = r if r.ndim == 2 else r[:, None]
-        k = int(np.nanargmax(r[:, c]))
-        if r[k, c] > best:
-            best, where = float(r[k, c]), float(grid[k])
-        lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)])
-    return Peak(best, where, 0 if values.ndim == 1 else int(c) + 1)
-
-
-def string_stability(response: Any, omega: np.ndarray, time: str) -> StringStability:
-    r = ratios(response(omega))
-    return StringStability(
-        time,
-        _peak(response, omega, "head_to_tail", r["head_to_tail"]),
-        _peak(response, omega, "predecessor", r["predecessor"]),
-        _peak(response, omega, "leader", r["leader"]),
-        np.nanmax(r["leader"], axis=0),
-    )
 
 
 def analyse_platoon(
@@ -180,27 +194,34 @@ def analyse_platoon(
         eq = open_equilibrium(pl, leader_velocity, tau)
     J = jacobian(pl, eq, tau)
     steps = np.rint(tau / pl.dt).astype(int)
-    cont = sy.continuous(pl, J, tau)
-    roots, deflated = sy.continuous_roots(cont, pl.ring)
-    disc = sy.one_step(pl, J, steps)
-    P = disc.P
-    if pl.ring:
-        Q = sy.deflate(P, disc.mode, 1.0)
-        deflated = deflated and Q is not None
-        P = P if Q is None else Q
-    dev = np.linalg.eigvals(P)
-    rho = float(np.abs(dev).max()) if P.size else 0.0
-    growth = math.log(rho) / pl.dt if rho > 0 else -math.inf
+    family = lmod.equilibrium_family(pl, eq, tau) if pl.ring else None
+    cont, roots, deflated, disc, dev, rho, modes = _systems(pl, J, tau, steps, family)
+    sides = None
+    if J.kinks:  # not differentiable there: each one-sided linearisation, the verdict only if they agree
+        sides = {}
+        for name, sign in (("right", 1), ("left", -1)):
+            out = _systems(pl, jacobian(pl, eq, tau, side=sign), tau, steps, family)
+            hr = out[5] if out[6] is None else out[6].headway_radius
+            sides[name] = {
+                "continuous_max_real": out[1].max_real,
+                "continuous_verdict": verdict(out[1].max_real),
+                "spectral_radius": out[5],
+                "discrete_verdict": verdict(_growth(out[5], pl.dt)),
+                "headway_verdict": verdict(_growth(hr, pl.dt)),
+            }
+    growth = _growth(rho, pl.dt)
     strings = None
     if not pl.ring and string:
         wc = default_omega(pl.dt, False) if omega is None else np.asarray(omega, dtype=float)
         wd = default_omega(pl.dt, True) if omega is None else np.asarray(omega, dtype=float)
         strings = {
-            "continuous": string_stability(lambda w: sy.response_continuous(cont, w), wc, "continuous"),
-            "discrete": string_stability(
-                lambda w: sy.response_discrete(disc, w, pl.dt, int(steps[-1])), wd, "discrete"
-            ),
+            "continuous": peaks(lambda w: sy.response_continuous(cont, w), wc, "continuous"),
+            "discrete": peaks(lambda w: sy.response_discrete(disc, w, pl.dt, int(steps[-1])), wd, "discrete"),
         }
+
+    def agreed(key: str, value: str) -> str:
+        return KINK if sides and len({s[key] for s in sides.values()}) > 1 else value
+
     return PlatoonAnalysis(
         pl,
         eq,
@@ -211,14 +232,33 @@ def analyse_platoon(
         disc,
         roots,
         roots.max_real,
-        verdict(roots.max_real),
+        agreed("continuous_verdict", verdict(roots.max_real)),
         rho,
         growth,
-        verdict(growth),
+        agreed("discrete_verdict", verdict(growth)),
         deflated,
         strings,
         dev,
+        modes,
+        sides,
     )
+
+
+def _systems(
+    pl: MixedPlatoon, J: MixedJacobian, tau: np.ndarray, steps: np.ndarray, family: lmod.Family | None
+) -> tuple[sy.Continuous, sy.Roots, bool, sy.Discrete, np.ndarray, float, lmod.RingModes | None]:
+    """Both time bases of one Jacobian: (continuous system, its roots, deflated, the one-step map,
+    its eigenvalues and spectral radius without the translation and the family, the ring's modes)."""
+    cont = sy.continuous(pl, J, tau)
+    fam_c = None if family is None else sy.continuous_directions(pl, family.directions)
+    roots, deflated = sy.continuous_roots(cont, pl.ring, family=fam_c)
+    disc = sy.one_step(pl, J, steps)
+    if family is None:
+        dev, rho = lmod.spectral_radius(disc.P)
+        return cont, roots, deflated, disc, dev, rho, None
+    states = lmod.discrete_directions(family, pl.dynamic.size, len(pl.memory), disc.P.shape[0], disc.lines, pl.dt)
+    modes = lmod.ring_modes(disc.P, disc.mode, states, family, pl.n)
+    return cont, roots, deflated and modes.deflated, disc, modes.eigenvalues, modes.spectral_radius, modes
 
 
 def scenario_laws(s: Scenario) -> tuple[list[tuple[Controller, dict[str, Any]]], list[float]]:
@@ -257,4 +297,4 @@ def analyse_scenario(s: Scenario, *, omega: Any = None, string: bool = True) -> 
     )
 
 
-__all__ = ["PlatoonAnalysis", "analyse_platoon", "analyse_scenario", "scenario_laws", "string_stability", "verdict"]
+__all__ = ["PlatoonAnalysis", "analyse_platoon", "analyse_scenario", "scenario_laws", "verdict"]

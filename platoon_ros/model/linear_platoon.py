@@ -14,7 +14,6 @@ its memory m_{j-1}; its outputs: u_j and m_j. The Jacobian differentiates both.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -196,106 +195,6 @@ def _newton(f: Any, z: np.ndarray, tol: float = 1e-11, iters: int = 50, h: float
     return z, bool(np.max(np.abs(f(z[None, :])[0])) < 1e-9)
 
 
-def _uniform_gap(pl: MixedPlatoon, law: Controller, k: dict, v: float, centre: float) -> float:
-    """The spacing h at which ``law`` commands 0 with every vehicle h apart at speed v (a guess)."""
-    one = MixedPlatoon([(law, k)] * pl.n, pl.V, None, pl.dt, vehicle_length=pl.vehicle_length)
-    col = 0  # the last follower sees uniform spacing ahead on every source
-
-    def f(h: np.ndarray) -> np.ndarray:
-        x = h[:, None] * np.arange(1, pl.n + 1)[None, :]
-        return one.residual(x, np.array([[v]]), np.zeros((h.size, len(one.memory))), np.zeros(pl.n))[:, col]
-
-    return _bracket_root(f, centre, 1e-3, f"gap of {law.name} at {v:g} m/s")
-
-
-def ring_equilibrium(pl: MixedPlatoon, tau: np.ndarray) -> MixedEquilibrium:
-    """Everyone at v*, headways h_i with sum L; a guess from each law's uniform gap at v, then Newton
-    on (x_1..x_{N-1}, v, memory) with x_N = L fixed, continued in the delay from 0."""
-    n, L = pl.n, float(pl.L)
-    lead = pl.members[0]
-    guess = float(np.asarray(pl.V(np.array([L / n])), dtype=float)[0])
-    v0 = _ring_speed(pl, lead.law, lead.k, L / n, guess if math.isfinite(guess) else 0.0)
-    if pl.homogeneous:
-        x = L / n * np.arange(1, n + 1, dtype=float)
-        v = v0
-    else:
-
-        def gaps_at(v: float) -> np.ndarray:
-            cache: dict[tuple, float] = {}
-            out = np.empty(n)
-            for i, m in enumerate(pl.members):
-                key = (type(m.law), tuple(sorted(m.k.items())))
-                if key not in cache:
-                    cache[key] = _uniform_gap(pl, m.law, m.k, v, L / n)
-                out[i] = cache[key]
-            return out
-
-        def total(v: float) -> float:
-            try:
-                return float(gaps_at(v).sum() - L)
-            except EquilibriumError:
-                return math.nan
-
-        v = _scalar_root(total, v0)
-        gaps = gaps_at(v)
-        gaps *= L / gaps.sum()
-        x = np.cumsum(gaps)
-        x += L - x[-1]
-    M = len(pl.memory)
-
-    def solve(x: np.ndarray, v: float, mem: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, bool]:
-        def f(Z: np.ndarray) -> np.ndarray:
-            X = np.concatenate([Z[:, : n - 1], np.full((Z.shape[0], 1), x[-1])], axis=1)
-            return pl.residual(X, Z[:, n - 1 : n], Z[:, n:], t)
-
-        return _newton(f, np.concatenate([x[:-1], [v], mem]))
-
-    frac, step = 0.0, 1.0
-    z, ok = solve(x, v, np.zeros(M), 0.0 * tau)
-    while ok and frac < 1.0 and np.any(tau > 0):
-        target = min(1.0, frac + step)
-        zt, good = solve(np.append(z[: n - 1], x[-1]), z[n - 1], z[n:], target * tau)
-        if good:
-            z, frac, step = zt, target, min(2 * step, 1.0)
-        else:
-            step *= 0.5
-            ok = step > 1e-4
-    if not ok:
-        raise EquilibriumError(
-            f"Newton found no relative equilibrium on the ring (delays {tau[-1]:g} s leader, {tau[0]:g} s predecessor)"
-        )
-    x = np.append(z[: n - 1], x[-1])
-    return _equilibrium(pl, x, float(z[n - 1]), z[n:], tau)
-
-
-def _ring_speed(pl: MixedPlatoon, law: Controller, k: dict, h: float, centre: float) -> float:
-    one = MixedPlatoon([(law, k)] * pl.n, pl.V, None, pl.dt, vehicle_length=pl.vehicle_length)
-    x = h * np.arange(1, pl.n + 1, dtype=float)
-
-    def f(v: np.ndarray) -> np.ndarray:
-        X = np.repeat(x[None, :], v.size, axis=0)
-        return one.residual(X, v[:, None], np.zeros((v.size, len(one.memory))), np.zeros(pl.n))[:, 0]
-
-    return _bracket_root(f, centre, 1e-3, f"speed on the uniform ring (h = {h:g} m)")
-
-
-def _scalar_root(f: Any, centre: float) -> float:
-    """A root of a scalar f near ``centre``: expanding steps until the sign changes, then Brent."""
-    from scipy import optimize
-
-    f0 = f(centre)
-    if f0 == 0.0:
-        return centre
-    for k in range(-12, 12):
-        for side in (1.0, -1.0):
-            other = centre + side * 2.0**k
-            fo = f(other)
-            if math.isfinite(f0) and math.isfinite(fo) and f0 * fo < 0:
-                lo, hi = sorted((centre, other))
-                return float(optimize.brentq(f, lo, hi, xtol=1e-13, maxiter=200))
-    raise EquilibriumError("no common speed at which every vehicle's law commands 0 with the ring's headways")
-
-
 def open_equilibrium(pl: MixedPlatoon, leader_velocity: float, tau: np.ndarray) -> MixedEquilibrium:
     """The leader at 0 cruising at v0; followers front to back, each at the gap where its own law
     commands 0 (memory 0), then Newton on (x_1..x_{N-1}, memory) with every law at once."""
@@ -351,8 +250,12 @@ class MixedJacobian:
     kinks: tuple[int, ...] = ()  # vehicles (0-based) whose law has a kink at the equilibrium
 
 
-def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: float = STEP) -> MixedJacobian:
-    """Central differences at h and h/2, Richardson-extrapolated; the open-road leader's rows are 0."""
+def jacobian(
+    pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: float = STEP, side: int = 0
+) -> MixedJacobian:
+    """Central differences at h and h/2, Richardson-extrapolated; the open-road leader's rows are 0.
+    ``side`` +1 / -1: one-sided differences instead, for a law on a kink: the side where the gaps and
+    the closing speeds grow (+1: each neighbour's field up, the vehicle's own down) or shrink (-1)."""
     n, M = pl.n, len(pl.memory)
     x, v = eq.position[None, :], eq.velocity
     vv = np.full((1, n), v)
@@ -361,7 +264,7 @@ def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: floa
     base_nb = assemble(n, pl.L, pl.reads, x, delivered)
     base_own = {"position": x, "velocity": vv, "acceleration": zero, "command": zero}
     variables = [("own", f) for f in OWN] + [("memory", q) for q in range(pl.depth)] + list(pl.reads)
-    signs = np.array([1.0, -1.0, 0.5, -0.5]) * step
+    signs = np.array([1.0, -1.0, 0.5, -0.5, 0.0]) * step
     B = len(variables) * signs.size
     own = {f: np.repeat(a, B, axis=0) for f, a in base_own.items()}
     mem = np.repeat(eq.memory[None, :], B, axis=0)
@@ -380,6 +283,13 @@ def jacobian(pl: MixedPlatoon, eq: MixedEquilibrium, tau: np.ndarray, step: floa
     d = (4.0 * (out[:, 2] - out[:, 3]) / step - (out[:, 0] - out[:, 1]) / (2.0 * step)) / 3.0
     # one-sided slopes on (h/2, h) and (-h, -h/2): they differ where the law is not differentiable
     right, left = (out[:, 0] - out[:, 2]) / (0.5 * step), (out[:, 3] - out[:, 1]) / (0.5 * step)
+    if side:  # one-sided differences at h and h/2 from the point itself, Richardson-extrapolated
+        up = (4.0 * (out[:, 2] - out[:, 4]) - (out[:, 0] - out[:, 4])) / step
+        down = -(4.0 * (out[:, 3] - out[:, 4]) - (out[:, 1] - out[:, 4])) / step
+        # the side is that of the gaps and closing speeds: a vehicle's own fields enter them with the
+        # opposite sign of its neighbours' (the right side: the predecessor draws away)
+        own_side = np.array([-side if kind == "own" else side for kind, _ in variables])
+        d = np.where((own_side > 0)[:, None], up, down)
     kinked = np.any(np.abs(right - left) > 0.05 * (np.abs(right) + np.abs(left)) + 1e-6, axis=0)
     owner = np.concatenate([np.arange(n), np.array([i for i, _ in pl.memory], dtype=int)])
     kinks = tuple(sorted({int(owner[r]) for r in np.nonzero(kinked)[0] if owner[r] in pl.dynamic}))
@@ -406,7 +316,6 @@ __all__ = [
     "MixedPlatoon",
     "MixedEquilibrium",
     "MixedJacobian",
-    "ring_equilibrium",
     "open_equilibrium",
     "jacobian",
 ]

@@ -18,6 +18,7 @@ to follower |Y_i / Y_N|, and head to tail |H_1 / H_{N-1}| with headways H_i = Y_
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,7 +123,7 @@ def default_omega(dt: float, discrete: bool, count: int = 600) -> np.ndarray:
     return np.geomspace(1e-3, top, count)
 
 
-def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: np.ndarray) -> Peak:
+def _peak(response: Callable[[np.ndarray], np.ndarray], omega: np.ndarray, key: str, values: np.ndarray) -> Peak:
     """The grid maximum, refined by zooming (3 times, 64 points) between its grid neighbours."""
     col = values if values.ndim == 2 else values[:, None]
     j, c = (int(i) for i in np.unravel_index(int(np.nanargmax(col)), col.shape))
@@ -132,7 +133,7 @@ def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: 
         if not hi > lo:
             break
         grid = np.linspace(lo, hi, 64)
-        r = ratios(position_response(lm, grid, discrete))[key]
+        r = ratios(response(grid))[key]
         r = r if r.ndim == 2 else r[:, None]
         k = int(np.nanargmax(r[:, c]))
         if r[k, c] > best:
@@ -141,16 +142,21 @@ def _peak(lm: LinearModel, omega: np.ndarray, discrete: bool, key: str, values: 
     return Peak(best, where, 0 if values.ndim == 1 else int(c) + 1)
 
 
-def string_stability(lm: LinearModel, discrete: bool, omega: Any = None) -> StringStability:
-    omega = default_omega(lm.assembly.dt, discrete) if omega is None else np.asarray(omega, dtype=float)
-    r = ratios(position_response(lm, omega, discrete))
+def peaks(response: Callable[[np.ndarray], np.ndarray], omega: np.ndarray, time: str) -> StringStability:
+    """The peaks of every ratio of ``response`` (positions (W, N) at omega) over the grid ``omega``."""
+    r = ratios(response(omega))
     return StringStability(
-        "discrete" if discrete else "continuous",
-        _peak(lm, omega, discrete, "head_to_tail", r["head_to_tail"]),
-        _peak(lm, omega, discrete, "predecessor", r["predecessor"]),
-        _peak(lm, omega, discrete, "leader", r["leader"]),
+        time,
+        _peak(response, omega, "head_to_tail", r["head_to_tail"]),
+        _peak(response, omega, "predecessor", r["predecessor"]),
+        _peak(response, omega, "leader", r["leader"]),
         np.nanmax(r["leader"], axis=0),
     )
 
 
-__all__ = ["position_response", "ratios", "string_stability", "StringStability", "Peak"]
+def string_stability(lm: LinearModel, discrete: bool, omega: Any = None) -> StringStability:
+    omega = default_omega(lm.assembly.dt, discrete) if omega is None else np.asarray(omega, dtype=float)
+    return peaks(lambda w: position_response(lm, w, discrete), omega, "discrete" if discrete else "continuous")
+
+
+__all__ = ["position_response", "ratios", "peaks", "string_stability", "StringStability", "Peak"]

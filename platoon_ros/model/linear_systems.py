@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from platoon_ros.model.linear_modes import quotient
 from platoon_ros.model.linear_platoon import FIELDS, OWN, MixedJacobian, MixedPlatoon
 
 PADE_ORDER = 6
@@ -192,20 +193,53 @@ class Roots:
     candidates: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
-def continuous_roots(sys: Continuous, deflate_mode: bool, count: int = 10) -> tuple[Roots, bool]:
-    """The rightmost roots (zero mode deflated on the ring when it is one); (roots, deflated)."""
+LOOP = (
+    "not defined: with every delay at zero the commands form an algebraic loop of gain 1 (u = G u + ..., "
+    "I - G singular), so continuous time does not determine them; the engine reads each broadcast "
+    "command one step late, and its one-step map is the reference"
+)
+
+
+def algebraic_loop(sys: Continuous) -> bool:
+    """True when the commands' algebraic equations are singular with every delay at zero."""
+    alg = sys.algebraic
+    if not alg.any():
+        return False
+    Aaa = sum(sys.A.values())[np.ix_(alg, alg)]
+    return bool(np.linalg.cond(Aaa) > 1e10)
+
+
+def continuous_directions(pl: MixedPlatoon, family: np.ndarray) -> np.ndarray:
+    """Family directions (x_0..x_{m-1}, v, memory) as states of :func:`continuous` (u and alpha 0)."""
+    size, idx, _ = _layout(pl)
+    m, M = pl.dynamic.size, len(pl.memory)
+    out = np.zeros((size, family.shape[1]))
+    out[idx["y"]] = family[:m]
+    out[idx["w"]] = family[m]
+    out[idx["m"]] = family[m + 1 : m + 1 + M]
+    return out
+
+
+def continuous_roots(
+    sys: Continuous, deflate_mode: bool, count: int = 10, family: np.ndarray | None = None
+) -> tuple[Roots, bool]:
+    """The rightmost roots (zero mode deflated on the ring when it is one, and without delays the
+    ``family`` of equilibria, states of ``sys``, when it spans an invariant subspace with it);
+    (roots, deflated). No roots (max_real NaN) when the commands form an algebraic loop."""
+    if algebraic_loop(sys):
+        return Roots(np.zeros(0, dtype=complex), float("nan"), LOOP), False
     delayed = any(t > 0 for t in sys.A)
-    try:
-        if delayed:
-            R, mode = augmented(sys)
-        else:
-            R, keep = _reduce(sys.E, sys.A[0.0], sys.algebraic)
-            mode = sys.mode[keep]
-    except np.linalg.LinAlgError:  # the commands form a loop of gain 1 (cacc_path on a ring): no reduction
-        return _generalised(sys, count), False
+    if delayed:
+        R, mode = augmented(sys)
+    else:
+        R, keep = _reduce(sys.E, sys.A[0.0], sys.algebraic)
+        mode = sys.mode[keep]
     deflated = False
     if deflate_mode:
-        Q = deflate(R, mode, 0.0)
+        Q = None
+        if family is not None and family.shape[1] and not delayed:
+            Q = quotient(R, np.column_stack([mode, family[keep]]))
+        Q = deflate(R, mode, 0.0) if Q is None else Q
         deflated = Q is not None
         R = R if Q is None else Q
     ev = np.linalg.eigvals(R)
@@ -229,18 +263,6 @@ def continuous_roots(sys: Continuous, deflate_mode: bool, count: int = 10) -> tu
     roots = np.array(sorted(found, key=lambda z: -z.real))
     method = f"Pade [{PADE_ORDER}/{PADE_ORDER}] candidates refined by Newton on det Delta(s) = 0"
     return Roots(roots[:count], float(roots.real.max()), method, ok, ev[:count]), deflated
-
-
-def _generalised(sys: Continuous, count: int) -> Roots:
-    """The finite eigenvalues of the pencil (A0 + sum A_tau, E): delays at zero, nothing deflated."""
-    from scipy import linalg
-
-    A = sum(sys.A.values())
-    ev = linalg.eigvals(A, sys.E)
-    ev = ev[np.isfinite(ev) & (np.abs(ev) < 1e8)]
-    ev = ev[np.argsort(-ev.real)]
-    method = "generalised eigenvalues, delays at zero (the commands form an algebraic loop of gain 1)"
-    return Roots(ev[:count], float(ev.real.max()), method)
 
 
 def deflate(A: np.ndarray, mode: np.ndarray, value: float) -> np.ndarray | None:
@@ -268,6 +290,7 @@ class Discrete:
     Q: np.ndarray
     x: np.ndarray  # the columns of x_0..x_{m-1}
     mode: np.ndarray
+    lines: dict[tuple[str, int], tuple[int, int]] = field(default_factory=dict)  # (field, sender) -> (row, depth)
 
 
 def one_step(pl: MixedPlatoon, J: MixedJacobian, d: np.ndarray) -> Discrete:
@@ -329,7 +352,8 @@ def one_step(pl: MixedPlatoon, J: MixedJacobian, d: np.ndarray) -> Discrete:
         if f == "position":
             mode[first : first + int(d[k])] = 1.0
     del i
-    return Discrete(P, Q, core["position"], mode)
+    depths = {key: (first, int(d[key[1]])) for key, first in lines.items()}
+    return Discrete(P, Q, core["position"], mode, depths)
 
 
 # --------------------------------------------------------------------------- frequency responses
