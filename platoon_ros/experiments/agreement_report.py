@@ -68,7 +68,8 @@ def outcome(
         "",
         "**Open road, in the linear range**: the leader at 15 + 0.1 sin(2 pi t / p) m/s, p the period of the "
         "linear peak of |h_1 / h_N-1| (at most 60 s) and the paper's 10 s; each run settles for 25 over the "
-        "slowest decay rate of its one-step map (20..300 s: identical followers decay as t^8 exp(-r t)), then runs 3 whole periods. Measured amplification "
+        "slowest decay rate of its one-step map (20..300 s: identical followers decay as t^8 exp(-r t)), then "
+        "runs 3 whole periods. Measured amplification "
         "as `platoon analyze` defines it (std of h_1 over std of h_N-1) over that window; the fitted gain "
         "(amplitudes of sinusoids fitted at the forcing frequency) beside it. A string-stable law (linear peak "
         "<= 1) must not amplify at either period; a string-unstable one must amplify at its peak's period.",
