@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import optimize
@@ -46,10 +47,10 @@ def _lagrange_row(nodes: np.ndarray, point: float) -> np.ndarray:
         return row
     w = np.array([1.0 / np.prod(nodes[j] - np.delete(nodes, j)) for j in range(nodes.size)])
     t = w / (point - nodes)
-    return t / t.sum()
+    return np.asarray(t / t.sum())
 
 
-def _dynamic_blocks(lin: st.Linearisation):
+def _dynamic_blocks(lin: st.Linearisation) -> tuple[int, np.ndarray, dict[str, np.ndarray], np.ndarray]:
     m = lin.n_state
     K0 = lin.K0[:m, :m]
     Ks = {lk: M[:m, :m] for lk, M in lin.K.items()}
@@ -113,7 +114,7 @@ def characteristic(lin: st.Linearisation, lam: complex) -> tuple[np.ndarray, np.
     return Delta.astype(complex), dDelta.astype(complex)
 
 
-def newton_root(lin: st.Linearisation, lam0: complex, tol: float = 1e-12, max_iter: int = 30):
+def newton_root(lin: st.Linearisation, lam0: complex, tol: float = 1e-12, max_iter: int = 30) -> tuple[complex, bool]:
     """Newton on det Delta = 0 from lam0; returns (root, converged)."""
     lam = complex(lam0)
     for _ in range(max_iter):
@@ -150,7 +151,7 @@ def rightmost_roots(lin: st.Linearisation, M: int = 16, count: int = 8) -> Roots
     ev = np.linalg.eigvals(G)
     # candidates: the rightmost ones; skip spurious roots far out (they converge slowly)
     ev = ev[np.argsort(-ev.real)][: 3 * count]
-    refined = []
+    refined: list[complex] = []
     n_ok = 0
     for lam0 in ev:
         lam, ok = newton_root(lin, lam0)
@@ -161,10 +162,10 @@ def rightmost_roots(lin: st.Linearisation, M: int = 16, count: int = 8) -> Roots
             refined.append(lam)
         else:
             refined.append(lam0)
-    refined = np.array(refined)
+    found = np.array(refined)
     # merge duplicates that Newton sent to the same root
     uniq: list[complex] = []
-    for lam in refined[np.argsort(-refined.real)]:
+    for lam in found[np.argsort(-found.real)]:
         if all(abs(lam - u) > 1e-8 * max(1.0, abs(u)) for u in uniq):
             uniq.append(lam)
     roots = np.array(uniq[:count])
@@ -192,21 +193,33 @@ class CriticalDelay:
         return math.isfinite(self.value)
 
 
-def _links(link) -> tuple[str, ...]:
+def _links(link: str | tuple[str, ...]) -> tuple[str, ...]:
     return (link,) if isinstance(link, str) else tuple(link)
 
 
-def _lin_at(terms, V, link, tau, eq_kwargs):
+def _lin_at(
+    terms: st.Terms, V: Any, link: str | tuple[str, ...], tau: float, eq_kwargs: dict[str, Any]
+) -> st.Linearisation:
     """Linearisation about the relative equilibrium with delay tau on ``link`` (a name or a tuple)."""
     return st.linearise_about(terms, V, {lk: tau for lk in _links(link)}, **eq_kwargs)
 
 
-def growth_rate(terms, V, link, tau: float, eq_kwargs: dict, M: int = 16) -> float:
+def growth_rate(
+    terms: st.Terms, V: Any, link: str | tuple[str, ...], tau: float, eq_kwargs: dict[str, Any], M: int = 16
+) -> float:
     """Largest real part (zero mode excluded) with delay tau on ``link``, about its delayed equilibrium."""
     return rightmost_roots(_lin_at(terms, V, link, tau, eq_kwargs), M, count=4).max_real_part
 
 
-def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: int = 26, M: int = 16) -> CriticalDelay:
+def critical_delay(
+    terms: st.Terms,
+    V: Any,
+    link: str | tuple[str, ...],
+    eq_kwargs: dict[str, Any],
+    tau_max: float = 5.0,
+    scan: int = 26,
+    M: int = 16,
+) -> CriticalDelay:
     """tau* for a delay on ``link``: the first sign change of the growth rate on a scan, then Brent.
 
     If the undelayed platoon is already unstable, tau* = 0.
@@ -229,7 +242,13 @@ def critical_delay(terms, V, link, eq_kwargs: dict, tau_max: float = 5.0, scan: 
 
 
 def discrete_critical_delay(
-    terms, V, link, eq_kwargs: dict, dt: float, max_steps: int = 50, stride: int = 1
+    terms: st.Terms,
+    V: Any,
+    link: str | tuple[str, ...],
+    eq_kwargs: dict[str, Any],
+    dt: float,
+    max_steps: int = 50,
+    stride: int = 1,
 ) -> CriticalDelay:
     """The smallest delay in whole steps d at which rho of the augmented one-step map reaches 1.
 
@@ -257,7 +276,14 @@ def discrete_critical_delay(
 
 
 def critical_delay_map(
-    model: str, a_values, b_values, N: int, V, ring_length: float, link, tau_max: float = 5.0
+    model: str,
+    a_values: Any,
+    b_values: Any,
+    N: int,
+    V: Any,
+    ring_length: float,
+    link: str | tuple[str, ...],
+    tau_max: float = 5.0,
 ) -> np.ndarray:
     """tau*(a, b) on the ring over a grid, shape (len(b_values), len(a_values)); inf where none up to tau_max."""
     out = np.empty((len(b_values), len(a_values)))

@@ -98,7 +98,9 @@ class Assembly:
                 ops=NUMPY_OPS,
                 dt=self.dt,
                 vehicle_length=self.vehicle_length,
-                **hood,
+                predecessor=hood["predecessor"],
+                leader=hood["leader"],
+                second_ahead=hood["second_ahead"],
             )
 
         out = np.array(np.broadcast_to(self.law.acceleration(self.k, obs()), x.shape), dtype=float)

@@ -91,12 +91,12 @@ class MixedPlatoon:
         self.dynamic = np.arange(n if self.ring else n - 1)
         # memory columns: (vehicle, name), the dynamic vehicles' laws in order
         self.memory = [(int(i), name) for i in self.dynamic for name in members[i].law.memory]
-        self.depth = max((len(members[i].law.memory) for i in self.dynamic), default=0)
+        self.depth = int(max((len(members[i].law.memory) for i in self.dynamic), default=0))
         self.reads = tuple(
             (s, f) for s in SOURCES for f in FIELDS if any(f in members[i].law.reads(s) for i in self.dynamic)
         )
-        groups: dict[tuple, list[int]] = {}
-        for i in self.dynamic:
+        groups: dict[tuple[Any, ...], list[int]] = {}
+        for i in map(int, self.dynamic):
             m = members[i]
             groups.setdefault((type(m.law), m.law.name, tuple(sorted(m.k.items()))), []).append(int(i))
         self.groups = [(members[c[0]].law, members[c[0]].k, np.array(c)) for c in groups.values()]
@@ -127,7 +127,7 @@ class MixedPlatoon:
         u = np.zeros((B, n))
         new_mem = np.zeros((B, len(self.memory)))
         for law, k, cols in self.groups:
-            memory = {}
+            memory: dict[str, np.ndarray] = {}
             for c, (i, name) in enumerate(self.memory):
                 if name in law.memory:
                     memory.setdefault(name, np.zeros((B, n)))[:, i] = mem[:, c]
@@ -142,7 +142,7 @@ class MixedPlatoon:
                 acceleration=own["acceleration"].copy(),
                 command=own["command"].copy(),
                 memory={name: memory.get(name, np.zeros((B, n))) for name in law.memory},
-                **{s: Neighbour(**{f: nb[(s2, f)].copy() for (s2, f) in self.reads if s2 == s}) for s in SOURCES},
+                **self._hood(nb),
             )
             out = law.acceleration(k, obs)
             if law.memory:
@@ -152,6 +152,10 @@ class MixedPlatoon:
                         new_mem[:, c] = np.broadcast_to(new[name], (B, n))[:, i]
             u[:, cols] = np.broadcast_to(out, (B, n))[:, cols]
         return u, new_mem
+
+    def _hood(self, nb: Mapping[tuple[str, str], np.ndarray]) -> dict[str, Any]:
+        """The Observation's neighbours from the assembled fields."""
+        return {s: Neighbour(**{f: nb[(s2, f)].copy() for (s2, f) in self.reads if s2 == s}) for s in SOURCES}
 
     def residual(self, x: np.ndarray, v: np.ndarray, mem: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """At a relative equilibrium (everyone at v (B, 1), sender k's broadcast tau_k old, no
@@ -263,7 +267,8 @@ def jacobian(
     delivered = {"position": x - v * tau[None, :], "velocity": vv.copy(), "acceleration": zero, "command": zero}
     base_nb = assemble(n, pl.L, pl.reads, x, delivered)
     base_own = {"position": x, "velocity": vv, "acceleration": zero, "command": zero}
-    variables = [("own", f) for f in OWN] + [("memory", q) for q in range(pl.depth)] + list(pl.reads)
+    variables: list[tuple[str, Any]] = [("own", f) for f in OWN] + [("memory", q) for q in range(pl.depth)]
+    variables += list(pl.reads)
     signs = np.array([1.0, -1.0, 0.5, -0.5, 0.0]) * step
     B = len(variables) * signs.size
     own = {f: np.repeat(a, B, axis=0) for f, a in base_own.items()}

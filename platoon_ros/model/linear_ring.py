@@ -73,6 +73,11 @@ def free_interval(
     return lo, hi
 
 
+def _at_gap(f: Any, gap: float) -> Any:
+    """v (B,) -> f(gap, v): the command against the speed at one spacing."""
+    return lambda w: f(np.full(w.size, gap), w)
+
+
 def _free_ring(pl: MixedPlatoon, L: float, guess: float) -> tuple[np.ndarray, float]:
     """A ring closed by a law whose gap is free at its free speed: at that speed every other law's
     gap is its own, and the free vehicles share what is left of L (each within its interval)."""
@@ -83,7 +88,7 @@ def _free_ring(pl: MixedPlatoon, L: float, guess: float) -> tuple[np.ndarray, fl
         f = _spaced(pl, law, k)
         for probe in (L / n, 0.5 * L):
             try:
-                v = _bracket_root(lambda w, f=f, probe=probe: f(np.full(w.size, probe), w), guess, 1e-3, "free speed")
+                v = _bracket_root(_at_gap(f, probe), guess, 1e-3, "free speed")
             except EquilibriumError:
                 continue
             span = free_interval(pl, law, k, v, probe)
@@ -107,7 +112,7 @@ def _free_ring(pl: MixedPlatoon, L: float, guess: float) -> tuple[np.ndarray, fl
 def ring_equilibrium(pl: MixedPlatoon, tau: np.ndarray) -> MixedEquilibrium:
     """Everyone at v*, headways h_i with sum L; a guess from each law's uniform gap at v, then Newton
     on (x_1..x_{N-1}, v, memory) with x_N = L fixed, continued in the delay from 0."""
-    n, L = pl.n, float(pl.L)
+    n, L = pl.n, float(pl.L or 0.0)
     lead = pl.members[0]
     guess = float(np.asarray(pl.V(np.array([L / n])), dtype=float)[0])
     v0 = _ring_speed(pl, lead.law, lead.k, L / n, guess if math.isfinite(guess) else 0.0)
@@ -117,7 +122,7 @@ def ring_equilibrium(pl: MixedPlatoon, tau: np.ndarray) -> MixedEquilibrium:
     else:
 
         def gaps_at(v: float) -> np.ndarray:
-            cache: dict[tuple, float] = {}
+            cache: dict[tuple[Any, ...], float] = {}
             out = np.empty(n)
             for i, m in enumerate(pl.members):
                 key = (type(m.law), tuple(sorted(m.k.items())))
@@ -167,7 +172,7 @@ def ring_equilibrium(pl: MixedPlatoon, tau: np.ndarray) -> MixedEquilibrium:
     return _equilibrium(pl, x, float(z[n - 1]), z[n:], tau)
 
 
-def _ring_speed(pl: MixedPlatoon, law: Controller, k: dict, h: float, centre: float) -> float:
+def _ring_speed(pl: MixedPlatoon, law: Controller, k: dict[str, float], h: float, centre: float) -> float:
     one = MixedPlatoon([(law, k)] * pl.n, pl.V, None, pl.dt, vehicle_length=pl.vehicle_length)
     x = h * np.arange(1, pl.n + 1, dtype=float)
 

@@ -205,7 +205,8 @@ def algebraic_loop(sys: Continuous) -> bool:
     alg = sys.algebraic
     if not alg.any():
         return False
-    Aaa = sum(sys.A.values())[np.ix_(alg, alg)]
+    total = np.sum(list(sys.A.values()), axis=0)
+    Aaa = total[np.ix_(alg, alg)]
     return bool(np.linalg.cond(Aaa) > 1e10)
 
 

@@ -13,13 +13,17 @@ vehicle including the prescribed leader, delays as z^-d with d = round(tau / dt)
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from platoon_ros.errors import InputError
 from platoon_ros.model import stability as st
 
 
-def _split(lin: st.Linearisation):
+def _split(
+    lin: st.Linearisation,
+) -> tuple[int, np.ndarray, np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:
     """Follower-block and leader-column parts of K0 and of each delayed K."""
     m = lin.n_state
     n = lin.terms.count
@@ -31,7 +35,7 @@ def _split(lin: st.Linearisation):
     return m, K0, B0, Ks
 
 
-def position_response(lin: st.Linearisation, omega, dt: float | None = None) -> np.ndarray:
+def position_response(lin: st.Linearisation, omega: Any, dt: float | None = None) -> np.ndarray:
     """Complex amplitudes of the followers' positions per unit leader *velocity* amplitude.
 
     Shape (len(omega), N - 1). ``dt=None``: continuous time; otherwise the engine's discrete time.
@@ -40,7 +44,7 @@ def position_response(lin: st.Linearisation, omega, dt: float | None = None) -> 
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     c = np.diag(lin.damping[:m])
     out = np.empty((omega.size, m), dtype=complex)
-    steps = st.delay_steps(lin, dt) if dt is not None else None
+    steps = st.delay_steps(lin, dt) if dt is not None else {}
     for idx, w in enumerate(omega):
         if dt is None:
             s = 1j * w
@@ -64,7 +68,7 @@ def position_response(lin: st.Linearisation, omega, dt: float | None = None) -> 
     return out
 
 
-def headway_response(lin: st.Linearisation, omega, dt: float | None = None) -> np.ndarray:
+def headway_response(lin: st.Linearisation, omega: Any, dt: float | None = None) -> np.ndarray:
     """H_i: complex headway amplitude of follower i per unit leader velocity amplitude, (len(omega), N-1)."""
     Y = position_response(lin, omega, dt)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -74,10 +78,10 @@ def headway_response(lin: st.Linearisation, omega, dt: float | None = None) -> n
         z = np.exp(1j * omega * dt)
         leader = 0.5 * dt * (z + 1.0) / (z - 1.0)
     ahead = np.concatenate([Y[:, 1:], leader[:, None]], axis=1)
-    return ahead - Y
+    return np.asarray(ahead - Y)
 
 
-def gap_response(lin: st.Linearisation, omega, dt: float | None = None) -> np.ndarray:
+def gap_response(lin: st.Linearisation, omega: Any, dt: float | None = None) -> np.ndarray:
     """Complex amplitude of every term's perceived gap per unit leader velocity amplitude, (len(omega), terms)."""
     Y = position_response(lin, omega, dt)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -98,24 +102,28 @@ def gap_response(lin: st.Linearisation, omega, dt: float | None = None) -> np.nd
     return out
 
 
-def head_to_tail(lin: st.Linearisation, omega, dt: float | None = None) -> np.ndarray:
+def head_to_tail(lin: st.Linearisation, omega: Any, dt: float | None = None) -> np.ndarray:
     """|h_1 / h_{N-1}| against omega: the last follower's spacing amplitude over the first follower's."""
     H = headway_response(lin, omega, dt)
-    return np.abs(H[:, 0] / H[:, -1])
+    return np.asarray(np.abs(H[:, 0] / H[:, -1]))
 
 
-def predicted_amplitudes(lin: st.Linearisation, amplitude: float, period: float, dt: float | None = None):
+def predicted_amplitudes(lin: st.Linearisation, amplitude: float, period: float, dt: float | None = None) -> np.ndarray:
     """Steady-state headway amplitude (m) of each follower 1..N-1 for the leader's A sin(2 pi t / p)."""
-    return amplitude * np.abs(headway_response(lin, 2.0 * np.pi / period, dt)[0])
+    return np.asarray(amplitude * np.abs(headway_response(lin, 2.0 * np.pi / period, dt)[0]))
 
 
-def linear_range(lin: st.Linearisation, V, amplitude: float, period: float, dt: float | None = None):
+def linear_range(
+    lin: st.Linearisation, V: Any, amplitude: float, period: float, dt: float | None = None
+) -> tuple[float, float, bool]:
     """Predicted extreme perceived gaps (min, max over terms) and whether V' stays what the linearisation used.
 
     Returns (lowest gap, highest gap, within) where ``within`` is true when, at every term,
     V' at g* +- |g~| (sampled on the interval) equals V'(g*) to 1e-9 (exactly linear V) —
     the triangular V_I is linear between l/rho_max and l/rho_c.
     """
+    if lin.equilibrium is None:
+        raise InputError("linear_range: the linearisation has no equilibrium (linearise_about gives one)")
     g = lin.equilibrium.gap
     amp = amplitude * np.abs(gap_response(lin, 2.0 * np.pi / period, dt)[0])
     lo, hi = g - amp, g + amp
@@ -127,7 +135,7 @@ def linear_range(lin: st.Linearisation, V, amplitude: float, period: float, dt: 
     return float(lo.min()), float(hi.max()), within
 
 
-def measured_amplitudes(time, headway, period: float, window: float | None = None) -> np.ndarray:
+def measured_amplitudes(time: Any, headway: Any, period: float, window: float | None = None) -> np.ndarray:
     """Amplitude of each column of ``headway`` at the leader's frequency, by least squares.
 
     Fits c + p cos(omega t) + q sin(omega t) over the last ``window`` seconds (default: the
@@ -142,4 +150,4 @@ def measured_amplitudes(time, headway, period: float, window: float | None = Non
     t = time[keep]
     X = np.column_stack([np.ones(t.size), np.cos(w * t), np.sin(w * t)])
     coef = np.linalg.lstsq(X, headway[keep], rcond=None)[0]
-    return np.hypot(coef[1], coef[2])
+    return np.asarray(np.hypot(coef[1], coef[2]))

@@ -17,7 +17,7 @@ Vehicle i's neighbours, as a controller names them (vehicles numbered 1..N from 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol
 
@@ -101,7 +101,12 @@ class Ops(Protocol):
     def minimum(self, a: Any, b: Any) -> Any: ...
     def sqrt(self, a: Any) -> Any: ...
     def exp(self, a: Any) -> Any: ...
-    def where(self, c: Any, a: Any, b: Any) -> Any: ...
+
+    # where(c, a, b): numpy's where is overloaded (its one-argument form returns indices), so the
+    # protocol asks for a callable attribute rather than a method signature no overload matches alone
+    @property
+    def where(self) -> Callable[..., Any]: ...
+
     def power(self, a: Any, b: Any) -> Any: ...
 
 
