@@ -38,8 +38,10 @@ def test_quick_run_writes_report_figures_and_bags(quick):
                 assert (out / p).stat().st_size > 1000
             assert any(p.endswith(".png") and p in report for p in paths)
     assert report.count("**Where this disagrees with its source:**") == 4
-    assert len(list((out / "bags" / "table1x").iterdir())) == 9  # 3 laws x 3 impairments in quick mode
-    assert len(list((out / "bags" / "stability").iterdir())) == 6  # 3 laws x (ring, open road)
+    # 3 laws x 3 impairments in quick mode, and the cells run again in the linear range
+    reruns = res["experiments"]["table1x"]["numbers"]["linear_range_reruns"]
+    assert len(list((out / "bags" / "table1x").iterdir())) == 9 + len(reruns)
+    assert len(list((out / "bags" / "stability").iterdir())) == 9  # 3 laws x (ring, open road at 2 periods)
 
 
 def _idm_accel(s, v, v_lead, p):
@@ -216,23 +218,43 @@ def test_acc_prediction_of_the_experiments_is_the_closed_form(tau):
 
 
 def test_stability_experiment_rings_against_the_hand_built_ring(quick):
-    """The 'stability' rows (N = 10, L = 220 m, a = 1.2, triangular V): the OVM and P-OVM rings' linear
+    """The 'stability' rings (N = 10, L = 220 m, a = 1.2, triangular V): the OVM and P-OVM rings' linear
     numbers against the hand-built ring, and the simulated growth rate with the linear sign."""
     _, res = quick
-    rows = {r["law"]: r for r in res["experiments"]["stability"]["numbers"]["rows"]}
+    rows = {r["ring"]: r for r in res["experiments"]["stability"]["numbers"]["rings"]}
     assert sorted(rows) == ["idm", "ovm", "povm"]
     vp = float(make_optimal_velocity(load_scenario(_exp("open_ovm")).optimal_velocity, 5.0).derivative(22.0))
-    assert _ovm_ring_max_real(1.2, vp, 10) == pytest.approx(rows["ovm"]["ring_linear_max_real_per_s"], abs=1e-6)
+    assert _ovm_ring_max_real(1.2, vp, 10) == pytest.approx(rows["ovm"]["linear_continuous_max_real_per_s"], abs=1e-6)
     for law, ids in (("ovm", []), ("povm", list(range(1, 10)))):
         cont, rho = _oracle(1.2, vp, 10, ids, 0.1)
-        assert rows[law]["ring_linear_max_real_per_s"] == pytest.approx(cont, abs=1e-6)
-        assert rows[law]["ring_linear_discrete_growth_per_s"] == pytest.approx(math.log(rho) / 0.1, abs=1e-8)
-    assert rows["ovm"]["ring_simulation_verdict"] == "unstable" and rows["povm"]["ring_simulation_verdict"] == "stable"
+        assert rows[law]["linear_continuous_max_real_per_s"] == pytest.approx(cont, abs=1e-6)
+        assert rows[law]["linear_headway_growth_per_s"] == pytest.approx(math.log(rho) / 0.1, abs=1e-8)
+        assert rows[law]["family_dimension"] == 0
+    assert rows["ovm"]["simulation"] == "unstable" and rows["povm"]["simulation"] == "stable"
     for r in rows.values():
-        assert r["sign_agrees"] is True, r["law"]
+        assert r["agrees"] is True, r["ring"]
         # the fitted rate is the linear one to within the fit's error over 110 s
-        assert r["ring_growth_rate_per_s"] == pytest.approx(r["ring_linear_discrete_growth_per_s"], abs=0.07)
-        assert r["string_agrees"] is True
+        assert r["simulated_growth_per_s"] == pytest.approx(r["linear_headway_growth_per_s"], abs=0.07)
+
+
+def test_stability_experiment_open_road_in_the_linear_range_against_the_closed_form(quick):
+    """OVM forced at its linear peak and at p = 10 s with a 0.1 m/s leader oscillation: the linear
+    |h_1 / h_N-1| is the closed form |G(z)|^8 (see the Table 1 test), and the measured amplification of
+    the run (std ratio over whole periods) and its fitted gain are that value to 1 %; above 1 at both."""
+    _, res = quick
+    ovm = {r["law"]: r for r in res["experiments"]["stability"]["numbers"]["open_road"]}["ovm"]
+    vp = float(make_optimal_velocity(load_scenario(_exp("open_ovm")).optimal_velocity, 5.0).derivative(22.0))
+    a, dt = 1.2, 0.1
+    assert not ovm["linear_string_stable"] and ovm["linear_peak"] > 1
+    for which in ("peak", "paper"):
+        f = ovm[which]
+        z = cmath.exp(1j * f["omega"] * dt)
+        G = a * vp / (2 * (z - 1) ** 2 / (dt * dt * (z + 1)) + 2 * a * (z - 1) / (dt * (z + 1)) + a * vp)
+        assert f["linear"] == pytest.approx(abs(G) ** 8, rel=1e-9)
+        assert f["measured_amplification"] == pytest.approx(abs(G) ** 8, rel=0.01)
+        assert f["fitted_gain"] == pytest.approx(abs(G) ** 8, rel=0.01)
+        assert f["side_agrees"] and f["string_agrees"]
+    assert ovm["peak"]["period"] == pytest.approx(2 * math.pi / ovm["linear_peak_omega"], abs=0.05)
 
 
 def test_only_and_bad_names(tmp_path):

@@ -129,17 +129,23 @@ def format_any(report: dict) -> str:
         f"-> {q['verdict']} ({q['state_dimension']} states)"
     )
     hw = r.get("headways")
-    if r["ring"] and hw and hw["spectral_radius"] != q["spectral_radius"]:
+    if r["ring"] and hw and (hw["verdict"] != q["verdict"] or abs(hw["spectral_radius"] - q["spectral_radius"]) > 1e-4):
         lines.append(
             f"  headways (the part of the map they observe): spectral radius {hw['spectral_radius']:.8f} "
             f"(growth {hw['growth']:+.6f} 1/s) -> {hw['verdict']}"
         )
     if r.get("sides"):
-        vs = ", ".join(f"{k}: {v['discrete_verdict']}" for k, v in r["sides"].items())
+        vs = ", ".join(
+            f"{k}: {v['discrete_verdict']}"
+            + (f", head-to-tail max {v['string_head_to_tail']:.4g}" if "string_head_to_tail" in v else "")
+            for k, v in r["sides"].items()
+        )
         lines.append(
             f"  vehicles {', '.join(map(str, r['kinks']))} sit on a kink of their law; one-sided linearisations "
             f"({vs}): a verdict only where both sides agree"
         )
+    if r.get("string_verdict") == "undetermined":
+        lines.append("  string stability undetermined: the two sides of the kink disagree (see sides)")
     for kind, st in (r["string"] or {}).items():
         lines.append(
             f"  string stability ({kind}): head-to-tail max {st['head_to_tail']['max']:.4f}, predecessor->follower "

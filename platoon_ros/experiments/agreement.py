@@ -89,6 +89,7 @@ def the_run(s: analysis.Series, reference: np.ndarray) -> dict[str, float]:
     late = s.time >= s.time[-1] - 10.0 - 1e-9
     h = s.headway[:, s.considered]
     return {
+        "final_speed_change": float(np.mean(s.velocity[-1]) - s.velocity[0].mean()),
         "final_shift_m": float(np.max(np.abs(h[-1] - reference[s.considered]))),
         "late_change_m": float(np.max(np.abs(h[-1] - h[late][0]))),
         "late_mean_acceleration": float(np.mean(s.acceleration[late])),
@@ -135,6 +136,7 @@ def _ring_row(key: str, sc: Scenario, s: analysis.Series) -> tuple[dict[str, Any
         "linear_rest_growth_per_s": None if a is None else a.discrete_growth,
         "linear_rest_verdict": None if a is None else a.discrete_verdict,
         "linear_continuous_verdict": None if a is None else a.verdict,
+        "linear_continuous_max_real_per_s": None if a is None or math.isnan(a.max_real) else a.max_real,
         "linear_continuous_method": None if a is None else a.roots.method,
         "equilibrium_velocity": None if a is None else a.equilibrium.velocity,
         "kinks": [] if a is None else [i + 1 for i in a.jacobian.kinks],

@@ -17,10 +17,12 @@ def _run_text(r: dict[str, Any]) -> str:
     parts = []
     if (r["family_dimension"] or 0) > 0:
         parts.append(
-            f"ends on another equilibrium of the family (headways {run['final_shift_m']:.3g} m from the analysed "
-            f"one, still changing by {run['late_change_m']:.1g} m over the last 10 s)"
+            f"ends on another member of the family (headways {run['final_shift_m']:.3g} m, mean speed "
+            f"{run['final_speed_change']:+.3g} m/s from the analysed equilibrium; headways still changing by "
+            f"{run['late_change_m']:.1g} m over the last 10 s)"
         )
-    if abs(run["late_mean_acceleration"]) > 1e-6:
+    a, spread = run["late_mean_acceleration"], run["late_acceleration_spread"]
+    if abs(a) > 1e-4 and spread < 0.01 * abs(a):  # constant, not a decaying transient
         parts.append(
             f"common acceleration {run['late_mean_acceleration']:.4f} m/s^2 over the last 10 s (spread "
             f"{run['late_acceleration_spread']:.1g}): the common speed keeps drifting"
@@ -109,10 +111,15 @@ def outcome(
         )
     for r in rings:
         if r["linear_rest_verdict"] != r["linear_headway_verdict"] and r["linear_rest_verdict"] is not None:
+            why = (
+                "the headways see the family (a moved vehicle stays moved) and the rest (the velocities) decays"
+                if r["linear_headway_verdict"] == "neutral" and r["family_dimension"]
+                else "a mode the headways do not see keeps eigenvalue 1, which the simulated growth rate of the "
+                "headways cannot show"
+            )
             disagreements.append(
-                f"{r['label']}: the headways are {r['linear_headway_verdict']} but the rest of the map is "
-                f"{r['linear_rest_verdict']}: {_run_text(r)}. The simulated growth rate (of the headways) cannot "
-                "see that part; the run shows it."
+                f"{r['label']}: the headways are {r['linear_headway_verdict']} and the rest of the map (without the "
+                f"family) is {r['linear_rest_verdict']}: {why}. The run: {_run_text(r)}."
             )
         if r["linear_continuous_verdict"] == "not defined":
             disagreements.append(f"{r['label']}: continuous time is {r['linear_continuous_method']}.")

@@ -92,14 +92,32 @@ def _flagged(c: dict[str, Any]) -> bool:
     return (amp < 1.0) != (at < 1.0) or (at > 0 and abs(amp / at - 1.0) > FAR)
 
 
-def _linear_range(sc: dict[str, Scenario], flagged: list[tuple[float, str, str]]) -> dict[str, Scenario]:
-    """The flagged cells again with the leader oscillating by laws.AMPLITUDE m/s."""
+def small_amplitude(linear: float | None) -> float:
+    """The re-run's leader amplitude: laws.AMPLITUDE, divided by the linear amplification where it
+    exceeds 1, so that the first follower's oscillation stays as small as the last one's."""
+    return lw.AMPLITUDE / max(1.0, linear or 0.0)
+
+
+def _linear_range(
+    sc: dict[str, Scenario], flagged: list[tuple[float, str, str]], cells: dict[float, dict[str, dict[str, dict]]]
+) -> dict[str, Scenario]:
+    """The flagged cells again in the linear range (``<run>_small``); with loss also with the leader at
+    constant speed (``<run>_quiet``: what the losses alone do)."""
     out = {}
     for p, law, i in flagged:
         settle = lw.forcing(linear_analysis(sc[run_name(law, i, p)]))["paper"]["settle"]
-        name = run_name(law, i, p) + "_small"
-        out[name] = lw.scenario(law, name, i, lw.leader(lw.AMPLITUDE, p, settle + lw.CYCLES * p))
+        amp = small_amplitude(cells[p][law][i]["linear_head_to_tail_at_omega"])
+        name = run_name(law, i, p)
+        out[name + "_small"] = lw.scenario(law, name + "_small", i, lw.leader(amp, p, settle + lw.CYCLES * p))
+        if i == "loss_10":
+            out[name + "_quiet"] = lw.scenario(law, name + "_quiet", i, lw.leader(0.0, p, settle + lw.CYCLES * p))
     return out
+
+
+def _std_ends(s: analysis.Series, start: float) -> tuple[float, float]:
+    """Headway std over t >= start of vehicle N-1 (the first follower) and of vehicle 1."""
+    m = analysis.analyze(s, transient=start)["headway_std_by_vehicle_m"]
+    return float(m[s.considered[-1]]), float(m[s.considered[0]])
 
 
 def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
@@ -115,16 +133,19 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         }
     povm_a2 = {p: _cell(sc[n], series[n], p) for p in periods if (n := run_name("povm_a2p4", "none", p)) in sc}
     flagged = [(p, law, i) for p in periods for law in laws for i in imps if _flagged(by_period[p][law][i])]
-    small = _linear_range(sc, flagged) if flagged else {}
+    small = _linear_range(sc, flagged, by_period) if flagged else {}
     small_series = run_and_read(small, out / "bags" / NAME, backend, progress) if small else {}
     rerun = []
     for p, law, i in flagged:
         name = run_name(law, i, p)
         settle = lw.forcing(linear_analysis(sc[name]))["paper"]["settle"]
         m = analysis.analyze(small_series[name + "_small"], transient=settle)
-        rerun.append(
-            {"period": p, "law": law, "impairment": i, "small_amplification": m["amplification"]} | by_period[p][law][i]
-        )
+        row = {"period": p, "law": law, "impairment": i, "small_amplification": m["amplification"]}
+        row["small_leader_amplitude"] = small_amplitude(by_period[p][law][i]["linear_head_to_tail_at_omega"])
+        if name + "_quiet" in small_series:  # what the losses alone do, and the same with the forcing
+            row["quiet_std_m"] = _std_ends(small_series[name + "_quiet"], settle)
+            row["small_std_m"] = _std_ends(small_series[name + "_small"], settle)
+        rerun.append(row | by_period[p][law][i])
     figures = _figures(out, laws, sc, series, by_period[PERIOD] if PERIOD in by_period else by_period[periods[0]])
     return outcome(NAME, laws, imps, by_period, povm_a2, rerun, figures)
 

@@ -69,16 +69,18 @@ def outcome(
         md += [
             "",
             "Cells whose measured amplification at 5 m/s falls on the other side of 1 from the linear prediction, "
-            f"or differs from it by more than {100 * FAR:.0f} %, run again in the linear range (leader amplitude "
-            f"{lw.AMPLITUDE:g} m/s; measured over whole periods after the run settles):",
+            f"or differs from it by more than {100 * FAR:.0f} %, run again in the linear range: leader amplitude "
+            f"{lw.AMPLITUDE:g} m/s divided by the linear amplification where it exceeds 1 (so the first follower's "
+            "oscillation stays as small as the last one's), measured over whole periods after the run settles:",
             "",
-            "| law | impairment | p [s] | measured, 5 m/s | measured, 0.1 m/s | linear |",
-            "|---|---|---|---|---|---|",
+            "| law | impairment | p [s] | measured, 5 m/s | leader amplitude [m/s] | measured there | linear |",
+            "|---|---|---|---|---|---|---|",
         ]
         for r in rerun:
             md.append(
                 f"| {lw.LABELS[r['law']]} | {lw.plain(r['impairment'])} | {r['period']:g} | {fmt(r['amplification'])} "
-                f"| {fmt(r['small_amplification'])} | {fmt(r['linear_head_to_tail_at_omega'])} |"
+                f"| {r['small_leader_amplitude']:.3g} | {fmt(r['small_amplification'])} "
+                f"| {fmt(r['linear_head_to_tail_at_omega'])} |"
             )
     md.append("")
     disagreements, settled, stays = [], [], []
@@ -87,14 +89,18 @@ def outcome(
         what = f"{lw.LABELS[r['law']]} with {lw.plain(r['impairment'])} at p = {r['period']:g} s"
         close = small is not None and (small < 1.0) == (lin < 1.0) and abs(small / lin - 1.0) <= CLOSE
         if close:
-            settled.append(f"{what} ({big:.3f} at 5 m/s, {small:.3f} at {lw.AMPLITUDE:g} m/s, linear {lin:.3f})")
-        else:
-            why = (
-                "loss is not linearised (the prediction is the lossless one)"
-                if r["impairment"] == "loss_10"
-                else "the difference stays in the linear range"
+            settled.append(f"{what} ({big:.3f} at 5 m/s, {small:.3f} in the linear range, linear {lin:.3f})")
+        elif "quiet_std_m" in r:
+            (q_first, q_last), (f_first, f_last) = r["quiet_std_m"], r["small_std_m"]
+            stays.append(
+                f"{what} ({big:.3f} at 5 m/s, {fmt(small)} in the linear range, lossless linear {lin:.3f}: with the "
+                f"leader at constant speed the losses alone move the headways of vehicles N-1 and 1 by a std of "
+                f"{q_first:.3g} and {q_last:.3g} m, against {f_first:.3g} and {f_last:.3g} m with the forcing: a lost "
+                "message leaves the receiver holding a position v dt = 1.5 m old, a disturbance of its own that no "
+                "small forcing makes small)"
             )
-            stays.append(f"{what} ({big:.3f} at 5 m/s, {fmt(small)} at {lw.AMPLITUDE:g} m/s, linear {lin:.3f}: {why})")
+        else:
+            stays.append(f"{what} ({big:.3f} at 5 m/s, {fmt(small)} in the linear range, linear {lin:.3f})")
     if settled:
         disagreements.append(
             "At the paper's 5 m/s forcing the measured amplification leaves the linear prediction (other side of 1 "

@@ -161,7 +161,19 @@ class PlatoonAnalysis:
             "kinks": [i + 1 for i in self.jacobian.kinks],
             "sides": self.sides,
             "string": None if self.string is None else {k: v.as_dict() for k, v in self.string.items()},
+            # on a kink whose sides disagree on string stability there is no string verdict
+            "string_verdict": self.string_verdict,
         }
+
+    @property
+    def string_verdict(self) -> str | None:
+        """'string stable' / 'string unstable' (discrete time), 'undetermined' on a kink whose sides
+        disagree; None on the ring."""
+        if self.string is None:
+            return None
+        if self.sides and len({s.get("string_stable") for s in self.sides.values()}) > 1:
+            return KINK
+        return "string stable" if self.string["discrete"].stable else "string unstable"
 
 
 def analyse_platoon(
@@ -209,6 +221,12 @@ def analyse_platoon(
                 "discrete_verdict": verdict(_growth(out[5], pl.dt)),
                 "headway_verdict": verdict(_growth(hr, pl.dt)),
             }
+            if not pl.ring and string:  # the string verdict of this side (discrete time)
+                d = out[3]
+                wd = default_omega(pl.dt, True) if omega is None else np.asarray(omega, dtype=float)
+                pk = peaks(lambda w, d=d: sy.response_discrete(d, w, pl.dt, int(steps[-1])), wd, "discrete")
+                sides[name]["string_head_to_tail"] = pk.head_to_tail.value
+                sides[name]["string_stable"] = pk.stable
     growth = _growth(rho, pl.dt)
     strings = None
     if not pl.ring and string:
