@@ -45,7 +45,7 @@ BAD_INPUT = {
 FAILURES = {
     "platoon_ros.bag.BagWriteFailed",
     "platoon_ros.foxglove_proxy.ProxyError",
-    "platoon_ros.model.stability.EquilibriumError",
+    "platoon_ros.model.stability_terms.EquilibriumError",  # re-exported by model.stability
     "platoon_ros.msgdefs.MessageDefinitionError",
     "platoon_ros.paper.ExperimentFailed",
     "platoon_ros.ros.domain.DomainUnavailable",

@@ -112,12 +112,14 @@ def outcome(
         disagreements.append(
             "Measured and linear amplification differ even in the linear range: " + "; ".join(stays) + "."
         )
-    for a, p, ours, ref in table1:
-        if abs(ours / ref - 1.0) > 0.05:
-            disagreements.append(
-                f"P-OVM (a = {a:g}, p = {p:g} s) gives a headway std of {ours:.4f} m against Table 1's {ref:.4f} m: "
-                "the paper does not define its 'average oscillation' (see the paper reproduction)."
-            )
+    off = [(a, p, ours / ref) for a, p, ours, ref in table1 if abs(ours / ref - 1.0) > 0.05]
+    if off:
+        ratios = [r for _, _, r in off]
+        disagreements.append(
+            f"P-OVM's headway std is {min(ratios):.2f} to {max(ratios):.2f} times Table 1's at "
+            + ", ".join(f"(a = {a:g}, p = {p:g} s)" for a, p, _ in off)
+            + ": the paper does not define its 'average oscillation' (see the paper reproduction)."
+        )
     linear_range_ok = all(
         r["small_amplification"] is not None
         and (r["small_amplification"] < 1.0) == (r["linear_head_to_tail_at_omega"] < 1.0)
