@@ -11,6 +11,7 @@ and ``model.linear_systems`` (the systems); docs/design/linear-stability.md.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -224,7 +225,9 @@ def analyse_platoon(
             if not pl.ring and string:  # the string verdict of this side (discrete time)
                 d = out[3]
                 wd = default_omega(pl.dt, True) if omega is None else np.asarray(omega, dtype=float)
-                pk = peaks(lambda w, d=d: sy.response_discrete(d, w, pl.dt, int(steps[-1])), wd, "discrete")
+                pk = peaks(
+                    functools.partial(sy.response_discrete, d, dt=pl.dt, leader_steps=int(steps[-1])), wd, "discrete"
+                )
                 sides[name]["string_head_to_tail"] = pk.head_to_tail.value
                 sides[name]["string_stable"] = pk.stable
     growth = _growth(rho, pl.dt)
