@@ -82,14 +82,14 @@ def ring_growth(s: analysis.Series, reference: np.ndarray) -> tuple[float, float
     return analysis.growth_rate(dev[:end], s.time[:end], analysis.DEFAULT_TRANSIENT), None
 
 
-def the_run(s: analysis.Series, reference: np.ndarray) -> dict[str, float]:
-    """What the run does beyond its headways' growth: how far its final headways are from the
-    analysed equilibrium, how much they still change over the last 10 s, and the mean acceleration
-    there (a ring whose common speed keeps drifting)."""
+def the_run(s: analysis.Series, reference: np.ndarray, speed: float | None) -> dict[str, float]:
+    """What the run does beyond its headways' growth: how far its final headways and mean speed are
+    from the analysed equilibrium (``reference`` headways, ``speed``), how much the headways still
+    change over the last 10 s, and the mean acceleration there (a common speed that keeps drifting)."""
     late = s.time >= s.time[-1] - 10.0 - 1e-9
     h = s.headway[:, s.considered]
     return {
-        "final_speed_change": float(np.mean(s.velocity[-1]) - s.velocity[0].mean()),
+        "final_speed_change": float(np.mean(s.velocity[-1]) - (s.equilibrium_velocity if speed is None else speed)),
         "final_shift_m": float(np.max(np.abs(h[-1] - reference[s.considered]))),
         "late_change_m": float(np.max(np.abs(h[-1] - h[late][0]))),
         "late_mean_acceleration": float(np.mean(s.acceleration[late])),
@@ -142,7 +142,7 @@ def _ring_row(key: str, sc: Scenario, s: analysis.Series) -> tuple[dict[str, Any
         "kinks": [] if a is None else [i + 1 for i in a.jacobian.kinks],
         "sides": None if a is None else a.sides,
         "agrees": (sim == lin_v) if tested or both_neutral else None,
-        "run": the_run(s, reference),
+        "run": the_run(s, reference, None if a is None else a.equilibrium.velocity),
         "linear_note": lin.note,
     }
     return row, lin
