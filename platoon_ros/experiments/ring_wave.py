@@ -124,6 +124,14 @@ def run(out: Path, backend: str, quick: bool, progress: Any = print) -> Outcome:
         checks.append(
             Check("the linearised IDM ring is unstable (it predicts the wave)", lin.analysis.verdict == "unstable")
         )
+    if lin_fs.available:
+        checks.append(
+            Check(
+                "the linearised ring after the switch is stable, as the run settles "
+                f"(one-step map: {lin_fs.analysis.discrete_verdict})",
+                lin_fs.analysis.discrete_verdict == "stable" and std_after["fs"] < DISSIPATED_STD,
+            )
+        )
     disagreements = [
         f"The reduction of the velocity std is {fmt(100 * reduction if reduction is not None else None, 1)} % "
         f"here against up to {100 * STERN_REDUCTION:.1f} % in the field: the model has no driver noise, "
@@ -247,4 +255,12 @@ def _markdown(
         ]
     else:
         md += [f"Linear analysis of the IDM ring: not available ({lin.note}).", ""]
+    fs = n["linear_follower_stopper_ring"]
+    if "verdict" in fs:
+        md += [
+            f"Linear analysis of the ring after the switch: one-step map {fs['verdict']} "
+            f"(growth {fmt(fs['discrete_growth_per_s'], 4)} 1/s); FollowerStopper's gap is free beyond dx_3, "
+            "so its equilibrium is found at the speed where the drivers' gaps leave it an admissible one.",
+            "",
+        ]
     return md
