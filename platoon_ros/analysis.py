@@ -5,16 +5,21 @@ A run's states are arrays of shape (states, N) for vehicles 1..N (vehicle N lead
 (headways and the equilibrium the deviations are measured from); :func:`analyze`
 computes every metric into a dict whose keys are stable and documented in the README
 ("Analysis metrics"). Each metric is also a function of plain arrays, so it can be
-checked on hand-built series with known answers.
+checked on hand-built series with known answers. :func:`run_metrics` computes them for many
+runs at once ((T, R, C) arrays: ``platoon sweep``); ``analyze`` is it with one run, so a run's
+values are the same bits in a batch and alone.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from platoon_ros.analysis_table import SUMMARY_COLUMNS, comparison_table  # noqa: F401 (re-exported)
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
 from platoon_ros.model.platoon import headways
 from platoon_ros.model.spec import Scenario
@@ -90,6 +95,8 @@ def series(scenario: Scenario, time, position, velocity, acceleration) -> Series
 
 
 # --- metrics of plain arrays -------------------------------------------------------------
+# Each works on one run's (T, C) arrays; the ``_runs`` helpers below take R runs as (T, R, C) and
+# are what ``analyze`` uses with R = 1 (one definition: a run in a batch has the bits of the run alone).
 
 
 def window(time: np.ndarray, transient: float) -> np.ndarray:
@@ -100,20 +107,20 @@ def window(time: np.ndarray, transient: float) -> np.ndarray:
 
 def oscillation_std(values: np.ndarray, time: np.ndarray, transient: float = 0.0) -> np.ndarray:
     """Population standard deviation of each column over t >= transient."""
-    return np.asarray(values, dtype=float)[window(time, transient)].std(axis=0)
+    return _time_std(np.ascontiguousarray(values, dtype=float)[_select(window(time, transient))])
 
 
 def peak_to_peak(values: np.ndarray, time: np.ndarray, transient: float = 0.0) -> np.ndarray:
     """max - min of each column over t >= transient."""
-    w = np.asarray(values, dtype=float)[window(time, transient)]
+    w = np.asarray(values, dtype=float)[_select(window(time, transient))]
     return w.max(axis=0) - w.min(axis=0)
 
 
 def minimum(values: np.ndarray, time: np.ndarray) -> tuple[float, int, float]:
     """(smallest value, its 0-based column, its time) over the whole series."""
-    v = np.asarray(values, dtype=float)
-    j, k = np.unravel_index(int(np.nanargmin(v)), v.shape)
-    return float(v[j, k]), int(k), float(time[j])
+    v = np.asarray(values, dtype=float)[:, None, :]
+    low, step, col = _first_at(v, _per_run(np.fmin, v))
+    return float(low[0]), int(col[0]), float(time[step[0]])
 
 
 def collisions(headway: np.ndarray, time: np.ndarray, vehicle_length: float) -> list[dict]:
@@ -122,14 +129,8 @@ def collisions(headway: np.ndarray, time: np.ndarray, vehicle_length: float) -> 
     Entries are ``{"vehicle", "step", "time_s", "headway_m"}`` with vehicle 1-based, sorted
     by step then vehicle. NaN headways (the open-road leader) never collide.
     """
-    below = np.asarray(headway) < vehicle_length
-    starts = below.copy()
-    starts[1:] &= ~below[:-1]
-    out = [
-        {"vehicle": int(k) + 1, "step": int(j), "time_s": float(time[j]), "headway_m": float(headway[j, k])}
-        for j, k in zip(*np.nonzero(starts))
-    ]
-    return sorted(out, key=lambda c: (c["step"], c["vehicle"]))
+    h = np.asarray(headway, dtype=float)[:, None, :]
+    return _collision_lists(h, _collision_starts(h, vehicle_length), time)[0]
 
 
 def time_to_converge(deviation: np.ndarray, time: np.ndarray, epsilon: float, hold: float = 0.0) -> float | None:
@@ -139,19 +140,14 @@ def time_to_converge(deviation: np.ndarray, time: np.ndarray, epsilon: float, ho
     seconds at the end (a wave passing through the band at the last sample is not convergence).
     """
     outside = np.any(np.abs(np.asarray(deviation)) > epsilon, axis=1)
-    if not outside.any():
-        return float(time[0])
-    last = int(np.nonzero(outside)[0][-1])
-    if last + 1 >= len(time) or time[-1] - time[last + 1] < hold - 1e-9:
-        return None
-    return float(time[last + 1])
+    return _converge_times(outside[:, None], time, hold)[0]
 
 
 def max_abs(values: np.ndarray) -> tuple[float, int]:
     """(max |value|, its 0-based column)."""
-    v = np.abs(np.asarray(values, dtype=float))
-    j, k = np.unravel_index(int(np.nanargmax(v)), v.shape)
-    return float(v[j, k]), int(k)
+    v = np.asarray(values, dtype=float)[:, None, :]
+    top, _step, col = _first_at(np.abs(v), _max_abs_runs(v))
+    return float(top[0]), int(col[0])
 
 
 def jerk(acceleration: np.ndarray, dt: float) -> np.ndarray:
@@ -166,12 +162,9 @@ def growth_rate(deviation: np.ndarray, time: np.ndarray, transient: float = 0.0)
     behaves like exp(sigma t) gives sigma: > 0 grows, < 0 decays. NaN when E vanishes
     somewhere in the window or fewer than two samples are left.
     """
-    m = window(time, transient)
-    energy = np.sum(np.asarray(deviation, dtype=float)[m] ** 2, axis=1)
-    t = np.asarray(time, dtype=float)[m]
-    if t.size < 2 or not np.all(energy > 0):
-        return math.nan
-    return float(np.polyfit(t, np.log(energy), 1)[0] / 2.0)
+    sel = _select(window(time, transient))
+    dev = np.ascontiguousarray(deviation, dtype=float)[:, None, :]
+    return float(_growth_rates(dev[sel], np.asarray(time)[sel])[0])
 
 
 def stability(rate: float | None) -> bool | None:
@@ -181,38 +174,196 @@ def stability(rate: float | None) -> bool | None:
     return rate < 0
 
 
+# --- the same over R runs at once: (T, R, C) arrays --------------------------------------
+
+
+def _select(mask: np.ndarray) -> slice | np.ndarray:
+    """``mask`` as a slice where it is a run of True (a view: the same values as the mask's copy)."""
+    idx = np.flatnonzero(mask)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return mask
+
+
+def _time_std(w: np.ndarray) -> np.ndarray:
+    """``w.std(axis=0)``. numpy sums a lone column (one run, one vehicle) pairwise and R x C > 1
+    columns row by row; a lone column is doubled so that it always sums row by row."""
+    if w.ndim == 2:
+        return _time_std(w[:, None, :])[0]
+    if w.shape[1] * w.shape[2] == 1:
+        return np.concatenate([w, w], axis=2).std(axis=0)[:, :1]
+    return w.std(axis=0)
+
+
+def _first_at(v: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(target, step, column) of the first (step, column) of each run where v == target, in the
+    order ``nanargmin``/``nanargmax`` of one run's (T, C) array scan it; ValueError if a run has none
+    (all NaN), as they raise."""
+    if np.isnan(target).any():
+        raise ValueError("All-NaN slice encountered")
+    at = (v == target[None, :, None]).transpose(1, 0, 2).reshape(v.shape[1], -1).argmax(axis=1)
+    step, col = np.divmod(at, v.shape[2])
+    return target, step, col
+
+
+def _max_abs_runs(v: np.ndarray) -> np.ndarray:
+    """max |v| over axes 0 and 2 per run, NaN ignored: max(max v, -min v), exactly (+ 0.0: never -0)."""
+    return np.fmax(_per_run(np.fmax, v), -_per_run(np.fmin, v)) + 0.0
+
+
+def _per_run(f: np.ufunc, v: np.ndarray) -> np.ndarray:
+    """``f.reduce`` over axes 0 and 2 of (T, R, C), over time first (contiguous rows: numpy's fast
+    path; a reduction over both at once is several times slower). For order-free reductions only."""
+    return f.reduce(f.reduce(v, axis=0), axis=1)
+
+
+def _collision_starts(h: np.ndarray, vehicle_length: float) -> np.ndarray:
+    below = h < vehicle_length
+    starts = below.copy()
+    starts[1:] &= ~below[:-1]
+    return starts
+
+
+def _collision_lists(h: np.ndarray, starts: np.ndarray, time: np.ndarray) -> list[list[dict]]:
+    step, run, col = np.nonzero(starts)  # by step, then run, then column
+    out: list[list[dict]] = [[] for _ in range(h.shape[1])]
+    for j, r, k in zip(step.tolist(), run.tolist(), col.tolist()):
+        out[r].append({"vehicle": k + 1, "step": j, "time_s": float(time[j]), "headway_m": float(h[j, r, k])})
+    return out
+
+
+def _converge_times(outside: np.ndarray, time: np.ndarray, hold: float) -> list[float | None]:
+    """``time_to_converge`` of each run from its (T, R) ``outside`` mask."""
+    steps = outside.shape[0]
+    ever = outside.any(axis=0)
+    after = steps - np.argmax(outside[::-1], axis=0)  # one past each run's last step outside
+    out: list[float | None] = []
+    for r in range(outside.shape[1]):
+        if not ever[r]:
+            out.append(float(time[0]))
+        elif after[r] >= steps or time[-1] - time[after[r]] < hold - 1e-9:
+            out.append(None)
+        else:
+            out.append(float(time[after[r]]))
+    return out
+
+
+def _growth_rates(dev: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``growth_rate`` of each run from its windowed (W, R, C) deviations and the window's times:
+    half the least-squares slope of ln E, written out (centred sums over each run's contiguous row,
+    so the bits do not depend on R); NaN where E vanishes or fewer than two samples are left."""
+    energy = np.sum(dev**2, axis=2)  # (W, R): each row over its contiguous columns
+    runs = energy.shape[1]
+    if t.size < 2:
+        return np.full(runs, math.nan)
+    ok = np.all(energy > 0, axis=0)
+    tc = np.asarray(t, dtype=float) - np.mean(t)
+    with np.errstate(divide="ignore", invalid="ignore"):  # ln 0 of the rows set to NaN below
+        y = np.log(np.ascontiguousarray(energy.T))  # (R, W)
+        yc = y - y.mean(axis=1, keepdims=True)
+        rate = np.sum(yc * tc, axis=1) / np.sum(tc * tc) / 2.0
+    rate[~ok] = math.nan
+    return rate
+
+
+def run_metrics(
+    time: np.ndarray,
+    headway: np.ndarray,
+    acceleration: np.ndarray,
+    equilibrium_headway: float | np.ndarray,
+    vehicle_length: float,
+    ring: bool,
+    transient: float = DEFAULT_TRANSIENT,
+    epsilon: float = DEFAULT_EPSILON,
+    locate: bool = True,
+) -> dict[str, Any]:
+    """The array metrics of R runs on one time base, computed across runs: ``headway`` (T, R, C)
+    of the analysed columns, ``acceleration`` (T, R, N), ``equilibrium_headway`` a float or one per
+    run. Per-run arrays and lists; ``analyze`` is this with R = 1, and every run's values are the
+    bits it has alone. ``locate``: also where the minimum and maxima are and each collision."""
+    time = np.asarray(time, dtype=float)
+    h = np.ascontiguousarray(headway, dtype=float)  # C order: the sums' order depends on the layout
+    a = np.asarray(acceleration, dtype=float)
+    runs, cols = h.shape[1], h.shape[2]
+    h_eq = np.asarray(equilibrium_headway, dtype=float)
+    dev = h - (h_eq[None, :, None] if h_eq.ndim else h_eq)
+    sel = _select(window(time, transient))
+    windowed = bool((time >= transient - 1e-9).any())
+    w = h[sel]
+    std = _time_std(w)  # (R, C)
+    p2p = w.max(axis=0) - w.min(axis=0)
+    starts = _collision_starts(h, vehicle_length)
+    rate = _growth_rates(dev[sel], time[sel]) if windowed else np.full(runs, math.nan)
+    out: dict[str, Any] = {
+        "windowed": windowed,
+        "std": std,
+        "peak_to_peak": p2p,
+        "headway_std": std.mean(axis=1),
+        "peak_to_peak_max": p2p.max(axis=1),
+        "min_headway": _per_run(np.fmin, h),
+        "collision_count": starts.sum(axis=0, dtype=np.int64).sum(axis=1),
+        "converge_time": _converge_times(np.any(np.abs(dev) > epsilon, axis=2), time, CONVERGE_HOLD),
+        "max_abs_acceleration": _max_abs_runs(a),
+        "growth_rate": rate,
+    }
+    steps = time.size
+    jerks = np.diff(a, axis=0) / (float(time[1] - time[0]) if steps > 1 else 1.0)
+    out["max_abs_jerk"] = _max_abs_runs(jerks) if steps > 1 else np.zeros(runs)
+    amp: list[float | None] = [None] * runs
+    if windowed and not ring and cols >= 2:
+        amp = [float(std[r, 0] / std[r, -1]) if std[r, -1] > 0 else None for r in range(runs)]
+    out["amplification"] = amp
+    if locate:
+        _, out["min_step"], out["min_column"] = _first_at(h, out["min_headway"])
+        out["collisions"] = _collision_lists(h, starts, time)
+        _, _, out["max_abs_acceleration_column"] = _first_at(np.abs(a), out["max_abs_acceleration"])
+        if steps > 1:
+            _, _, out["max_abs_jerk_column"] = _first_at(np.abs(jerks), out["max_abs_jerk"])
+        else:
+            out["max_abs_jerk_column"] = np.zeros(runs, dtype=int)
+    return out
+
+
+def table_columns(m: Mapping[str, Any]) -> dict[str, list]:
+    """The scalar metrics of ``run_metrics`` as ``analyze``'s JSON values, one list per key (None
+    where analyze gives null): the sweep table's columns, and ``analyze``'s own values."""
+    windowed = m["windowed"]
+    rate = [None if math.isnan(r) else r for r in m["growth_rate"].tolist()]
+    return {
+        "headway_std_m": m["headway_std"].tolist() if windowed else [None] * len(rate),
+        "headway_peak_to_peak_m": m["peak_to_peak_max"].tolist() if windowed else [None] * len(rate),
+        "min_headway_m": m["min_headway"].tolist(),
+        "collision_count": m["collision_count"].tolist(),
+        "converge_time_s": list(m["converge_time"]),
+        "max_abs_acceleration_mps2": m["max_abs_acceleration"].tolist(),
+        "max_abs_jerk_mps3": m["max_abs_jerk"].tolist(),
+        "growth_rate_per_s": rate,
+        "stable": [stability(r) for r in rate],
+        "amplification": list(m["amplification"]),
+    }
+
+
 # --- everything at once ------------------------------------------------------------------
 
 
 def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DEFAULT_EPSILON) -> dict:
-    """Every metric of a run as a dict of plain JSON values (keys: README "Analysis metrics")."""
+    """Every metric of a run as a dict of plain JSON values (keys: README "Analysis metrics"):
+    ``run_metrics`` of a batch of one."""
     cols = s.considered
     h = s.headway[:, cols]
-    dev = h - s.equilibrium_headway
-    std = oscillation_std(h, s.time, transient)
-    p2p = peak_to_peak(h, s.time, transient)
-    h_min, k_min, t_min = minimum(h, s.time)
-    hits = collisions(h, s.time, s.vehicle_length)
-    acc_max, acc_k = max_abs(s.acceleration)
-    if s.time.size > 1:
-        jerk_max, jerk_k = max_abs(jerk(s.acceleration, s.dt))
-    else:
-        jerk_max, jerk_k = 0.0, 0
-    rate = growth_rate(dev, s.time, transient)
-    amplification = None
+    m = run_metrics(
+        s.time, h[:, None, :], s.acceleration[:, None, :], s.equilibrium_headway, s.vehicle_length,
+        s.road == "ring", transient, epsilon,
+    )  # fmt: skip
+    row = {k: v[0] for k, v in table_columns(m).items()}
     # a run that ends before the transient has no windowed metrics: undefined (None, "-"), never 0
-    windowed = bool((np.asarray(s.time) >= transient - 1e-9).any())
-    if not windowed:
-        rate = math.nan
-    # the open road, or a SUMO route
-    if windowed and s.road != "ring" and len(cols) >= 2 and std[-1] > 0:
-        # first follower is vehicle N-1 (last considered column), last follower is vehicle 1
-        amplification = float(std[0] / std[-1])
+    windowed = m["windowed"]
 
     def per_vehicle(values: np.ndarray) -> list:
         out: list = [None] * s.count
-        for k, v in zip(cols, values):
-            out[int(k)] = float(v)
+        if windowed:
+            for k, v in zip(cols, values):
+                out[int(k)] = float(v)
         return out
 
     return {
@@ -228,62 +379,21 @@ def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DE
         "epsilon_m": float(epsilon),
         "equilibrium_headway_m": s.equilibrium_headway,
         "equilibrium_velocity_mps": s.equilibrium_velocity,
-        "headway_std_m": float(std.mean()) if windowed else None,
-        "headway_std_by_vehicle_m": per_vehicle(std) if windowed else [None] * s.count,
-        "headway_peak_to_peak_m": float(p2p.max()) if windowed else None,
-        "headway_peak_to_peak_by_vehicle_m": per_vehicle(p2p) if windowed else [None] * s.count,
-        "min_headway_m": h_min,
-        "min_headway_vehicle": int(cols[k_min]) + 1,
-        "min_headway_time_s": t_min,
-        "collision_count": len(hits),
-        "collisions": [{**c, "vehicle": int(cols[c["vehicle"] - 1]) + 1} for c in hits],
-        "converge_time_s": time_to_converge(dev, s.time, epsilon, CONVERGE_HOLD),
-        "max_abs_acceleration_mps2": acc_max,
-        "max_abs_acceleration_vehicle": acc_k + 1,
-        "max_abs_jerk_mps3": jerk_max,
-        "max_abs_jerk_vehicle": jerk_k + 1,
-        "growth_rate_per_s": None if math.isnan(rate) else rate,
-        "stable": stability(rate),
-        "amplification": amplification,
+        "headway_std_m": row["headway_std_m"],
+        "headway_std_by_vehicle_m": per_vehicle(m["std"][0]),
+        "headway_peak_to_peak_m": row["headway_peak_to_peak_m"],
+        "headway_peak_to_peak_by_vehicle_m": per_vehicle(m["peak_to_peak"][0]),
+        "min_headway_m": row["min_headway_m"],
+        "min_headway_vehicle": int(cols[m["min_column"][0]]) + 1,
+        "min_headway_time_s": float(s.time[m["min_step"][0]]),
+        "collision_count": row["collision_count"],
+        "collisions": [{**c, "vehicle": int(cols[c["vehicle"] - 1]) + 1} for c in m["collisions"][0]],
+        "converge_time_s": row["converge_time_s"],
+        "max_abs_acceleration_mps2": row["max_abs_acceleration_mps2"],
+        "max_abs_acceleration_vehicle": int(m["max_abs_acceleration_column"][0]) + 1,
+        "max_abs_jerk_mps3": row["max_abs_jerk_mps3"],
+        "max_abs_jerk_vehicle": int(m["max_abs_jerk_column"][0]) + 1,
+        "growth_rate_per_s": row["growth_rate_per_s"],
+        "stable": row["stable"],
+        "amplification": row["amplification"],
     }
-
-
-SUMMARY_COLUMNS = [
-    ("headway_std_m", "headway std [m]"),
-    ("headway_peak_to_peak_m", "peak-to-peak [m]"),
-    ("min_headway_m", "min headway [m]"),
-    ("collision_count", "collisions"),
-    ("converge_time_s", "converge [s]"),
-    ("max_abs_acceleration_mps2", "max |acc| [m/s^2]"),
-    ("max_abs_jerk_mps3", "max |jerk| [m/s^3]"),
-    ("growth_rate_per_s", "growth rate [1/s]"),
-    ("amplification", "amplification"),
-]
-
-
-def comparison_table(results: list[dict], labels: list[str] | None = None) -> str:
-    """Metrics of several runs side by side, one column per run, as fixed-width text."""
-    labels = labels or [r["name"] for r in results]
-    head = ["metric"] + list(labels)
-    rows = [
-        ["model"]
-        + [f"{r['model']} a={r['a']:g}" + (f" b={r['b']:g}" if r["model"] in ("tovm", "fovm") else "") for r in results]
-    ]
-    for key, title in SUMMARY_COLUMNS:
-        rows.append([title] + [_fmt(r.get(key)) for r in results])
-    widths = [max(len(str(row[i])) for row in [head] + rows) for i in range(len(head))]
-    lines = [
-        "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(row, widths)))
-        for row in [head] + rows
-    ]
-    return "\n".join(lines)
-
-
-def _fmt(value) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    return f"{value:.4g}"

@@ -267,3 +267,60 @@ def test_analyze_a_bag_cut_short_reads_what_is_there(tmp_path):
     assert m["complete"] is False and 10 < m["states"] < 601
     text = platoon_cli("analyze", str(cut))
     assert "cut short" in text.stdout
+
+
+def test_run_metrics_of_a_batch_are_analyze_of_each_run_bit_for_bit():
+    """``run_metrics`` over R runs at once (what ``platoon sweep`` computes) against ``analyze`` of
+    each run alone, every metric and locator, on runs that differ in every value a batch may hold
+    (sensitivity, channel, seed, start, ring length, V, a disturbance) and collide in some."""
+    base = PAPER / "sim1_1_ovm_a0p8.yaml"
+    sets = [
+        [],
+        ["model.a=2.0"],
+        ["network.leader.delay=0.5", "network.seed=3"],
+        ["network.leader.loss=0.4", "network.predecessor.jitter=0.1"],
+        ["initial.perturbation.seed=8", "road.length=240.0", "initial.headway=20.0"],
+        ["optimal_velocity.v_max=25.0", "disturbances=[{time: 15.0, vehicle: 4, set_velocity: 0.5}]"],
+    ]
+    ss = [load_scenario(base, ["simulation.duration=40", *items]) for items in sets]
+    batch = engine.simulate_batch(ss)
+    x = batch.position
+    h = np.empty_like(x)
+    lengths = np.array([s.road.length for s in ss])
+    h[..., :-1] = x[..., 1:] - x[..., :-1]
+    h[..., -1] = x[..., 0] + lengths - x[..., -1]
+    h_eq = np.array([s.initial.headway for s in ss])
+    m = analysis.run_metrics(batch.time, h, batch.acceleration, h_eq, 5.0, True)
+    cols = analysis.table_columns(m)
+    assert sum(c > 0 for c in cols["collision_count"]) >= 2
+    same = lambda u, v: type(u) is type(v) and repr(u) == repr(v)  # noqa: E731
+    for r, s in enumerate(ss):
+        one = analysis.analyze(analysis.series(s, batch.time, x[:, r], batch.velocity[:, r], batch.acceleration[:, r]))
+        for key, values in cols.items():
+            assert same(values[r], one[key]), (r, key)
+        assert m["std"][r].tolist() == one["headway_std_by_vehicle_m"]
+        assert m["peak_to_peak"][r].tolist() == one["headway_peak_to_peak_by_vehicle_m"]
+        assert int(m["min_column"][r]) + 1 == one["min_headway_vehicle"]
+        assert float(batch.time[m["min_step"][r]]) == one["min_headway_time_s"]
+        assert m["collisions"][r] == one["collisions"]
+        assert int(m["max_abs_acceleration_column"][r]) + 1 == one["max_abs_acceleration_vehicle"]
+        assert int(m["max_abs_jerk_column"][r]) + 1 == one["max_abs_jerk_vehicle"]
+        # independent references: plain numpy over the run's own arrays
+        hr = h[:, r]
+        assert one["min_headway_m"] == hr.min() and one["collision_count"] == len(batch.run(r).collisions)
+        assert one["max_abs_acceleration_mps2"] == np.abs(batch.acceleration[:, r]).max()
+
+
+def test_growth_rate_is_the_least_squares_slope_numpy_polyfit_finds():
+    """The written-out least squares (one definition for a run and a batch) against numpy's polyfit
+    of ln E on t, on an engine run and on a noisy exponential."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 40, 0.1)
+    noisy = np.exp(0.05 * t + 0.2 * rng.standard_normal(t.size))[:, None] * np.array([1.0, 0.3])
+    s = _ring_scenario()
+    r = engine.simulate(s)
+    dev = analysis.series(s, r.time, r.position[:, 0], r.velocity[:, 0], r.acceleration[:, 0]).headway - 22.0
+    for d, time in ((noisy, t), (dev, r.time)):
+        m = analysis.window(time, 10.0)
+        want = np.polyfit(time[m], np.log(np.sum(d[m] ** 2, axis=1)), 1)[0] / 2
+        assert analysis.growth_rate(d, time, 10.0) == pytest.approx(want, rel=1e-11, abs=1e-15)

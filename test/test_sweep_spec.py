@@ -237,20 +237,78 @@ def test_the_workers_resolution_equals_the_set_path_for_every_run():
     assert [s.network.seed for s in mine[:2]] == [1, 2] and mine[0].model.type == "tovm"
 
 
+# runs of one batch that differ in every kind of value the engine vectorises, and runs of other
+# batches (other laws, the open road, N = 2 where one headway column is analysed)
+VARIED = [
+    ["simulation.duration=30", "model.a=0.2"],
+    ["simulation.duration=30", "model.a=1.7", "network.seed=5"],
+    ["simulation.duration=30", "network.leader.delay=0.4", "network.predecessor.jitter=0.1"],
+    ["simulation.duration=30", "network.leader.loss=0.3", "network.seed=4"],
+    ["simulation.duration=30", "initial.perturbation.seed=9", "initial.headway=20.0", "road.length=240.0"],
+    ["simulation.duration=30", "optimal_velocity.v_max=24.0", "model.a=0.5"],
+    ["simulation.duration=30", "disturbances=[{time: 12.0, vehicle: 3, set_velocity: 2.0}]"],
+    ["simulation.duration=30", "dynamics.tau=0.3", "model.a=0.9"],
+]
+
+
+def varied_runs():
+    ss = [scenario.load_scenario(RING, items) for items in VARIED]
+    ss += [scenario.load_scenario(CONFIG / "ring_ovm.yaml", [f"model.a={a}"]) for a in (0.4, 0.9, 2.0)]  # collisions
+    ss += [scenario.load_scenario(CONFIG / "open_tovm_delay.yaml", [f"model.a={a}"]) for a in (0.3, 1.1)]
+    ss += [
+        scenario.load_scenario(CONFIG / "open_tovm_delay.yaml", ["vehicles.count=2", "disturbances=[]", f"model.b={b}"])
+        for b in (0.2, 0.7)
+    ]
+    return ss
+
+
+def same_bits(x, y) -> bool:
+    """Equal values of the same type; floats bit for bit (repr tells -0.0 and every last bit apart)."""
+    return type(x) is type(y) and repr(x) == repr(y)
+
+
 def test_batch_metrics_equal_analyze_of_each_run_bit_for_bit():
     from platoon_ros.sweep import work
 
-    ss = [scenario.load_scenario(RING, ["simulation.duration=30", f"model.a={a}"]) for a in (0.2, 0.45, 0.9, 1.7, 2.4)]
-    ss += [scenario.load_scenario(CONFIG / "ring_ovm.yaml", [f"model.a={a}"]) for a in (0.4, 0.9, 2.0)]  # collisions
-    ss += [scenario.load_scenario(CONFIG / "open_tovm_delay.yaml", [f"model.a={a}"]) for a in (0.3, 1.1)]
-    ss.append(scenario.load_scenario(RING, ["network.leader.loss=0.3", "network.seed=4", "simulation.duration=30"]))
+    ss = varied_runs()
     batch = engine.simulate_batch(ss)
+    assert len({engine.batch_key(s) for s in ss}) == 4  # several engine batches in one sweep batch
     fast = work.batch_metrics(ss, batch)
-    assert sum(m["collision_count"] for m in fast) > 0 and any(m["amplification"] for m in fast)
+    assert sum(fast["collision_count"]) > 0 and any(fast["amplification"])
     for r, s in enumerate(ss):
         ref = work.metrics(s, batch.run(r))
         for key in work.METRICS:
-            assert fast[r][key] == ref[key] and type(fast[r][key]) is type(ref[key]), (r, key)
+            assert same_bits(fast[key][r], ref[key]), (r, key, fast[key][r], ref[key])
+
+
+def test_the_fast_scenario_hash_equals_the_hash_of_the_resolved_mapping():
+    """The worker writes a derived run's hash from its batch's JSON text with the values replaced:
+    it must equal SHA-256 of the run's own mapping, on sensitivity axes with repeats and on an axis
+    that is resolved in full."""
+    import hashlib
+    import json
+
+    from platoon_ros.sweep import work
+
+    for text in (
+        "scenario: ring_povm.yaml\nset: {simulation.duration: 5, model: {type: tovm, a: 0.6, b: 0.4}}\n"
+        "axes: {model.a: [0.5, 1, 1.5], model.b: {linspace: [0.1, 0.3, 2]}}\nrepeats: 3",
+        "scenario: ring_povm.yaml\nset: {simulation.duration: 5}\naxes: {network.leader.delay: [0, 0.2]}\nrepeats: 2",
+    ):
+        sp = parse(text)
+        p = sweep_plan.make_plan(sp, 1)
+        fixed = [f"{k}={sweep_plan.yaml_text(v)}" for k, v in sp.fixed]
+        runs = list(range(p.runs))
+        cols = work.run_batch(
+            sp.scenario, fixed, runs, [p.point_of(r)[1] for r in runs], [p.assignments(r) for r in runs], False
+        )
+        want = [
+            hashlib.sha256(
+                json.dumps(scenario.resolve(sp.scenario, p.overrides(r)).to_dict(), sort_keys=True).encode()
+            ).hexdigest()[:16]
+            for r in runs
+        ]
+        assert cols["scenario_hash"] == want and len(set(want)) == p.runs
 
 
 def test_with_values_equals_a_full_resolution_and_refuses_as_it_does():

@@ -1,5 +1,5 @@
 """One batch on a worker: resolve its runs (the ``--set`` path), simulate them as one engine batch,
-compute each run's metrics (``analysis.analyze``, as ``platoon analyze --json``) and the linear
+compute every run's metrics at once (``analysis.run_metrics``, as ``platoon analyze --json``) and the linear
 verdict of ``platoon stability`` (``stability_report.analyse``, cached per parameter point).
 
 The result is plain columns (lists), so any Dask worker can return it to the client.
@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,6 @@ import numpy as np
 from platoon_ros import analysis, engine, scenario, stability_report
 from platoon_ros.errors import InputError
 from platoon_ros.model.spec import Model, Perturbation, Scenario
-from platoon_ros.sweep import fastmetrics
 from platoon_ros.untrusted import show
 
 # metrics of `platoon analyze --json` that go into the table, by the same names
@@ -50,7 +50,10 @@ _NO_PERTURBATION = Perturbation((0.0, 0.0), (0.0, 0.0), 0)  # per worker process
 
 def scenario_hash(s: Scenario) -> str:
     """16 hex digits of the SHA-256 of the resolved scenario (its mapping, ``to_dict()``) as sorted JSON."""
-    text = json.dumps(s.to_dict(), sort_keys=True, default=repr)
+    return _digest(json.dumps(s.to_dict(), sort_keys=True, default=repr))
+
+
+def _digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -63,35 +66,76 @@ def run_batch(
     with_linear: bool = True,
 ) -> dict[str, list]:
     """The table's computed columns for one batch (``runs`` in order)."""
-    resolved = resolve_runs(base, fixed, assignments)
+    resolved, shared = _resolve_runs(base, fixed, assignments)
     result = engine.simulate_batch(resolved)
-    computed = batch_metrics(resolved, result)
-    cols: dict[str, list] = {c: [] for c in COMPUTED}
-    for r, (run, s) in enumerate(zip(runs, resolved)):
-        lin = linear(s) if with_linear else dict.fromkeys(LINEAR)
-        row = {"run": run, "repeat": repeats[r], "seed": int(s.network.seed), "scenario_hash": scenario_hash(s)}
-        row.update((k, computed[r][k]) for k in METRICS)
-        row.update(lin)
-        for c in COMPUTED:
-            cols[c].append(row[c])
-    return cols
+    cols: dict[str, list] = {"run": list(runs), "repeat": list(repeats)}
+    cols["seed"] = [int(s.network.seed) for s in resolved]
+    cols["scenario_hash"] = _hashes(resolved, shared)
+    cols.update(batch_metrics(resolved, result))
+    lin = [linear(s) if with_linear else dict.fromkeys(LINEAR) for s in resolved]
+    cols.update((c, [row[c] for row in lin]) for c in LINEAR)
+    return {c: cols[c] for c in COMPUTED}
 
 
-def batch_metrics(resolved: list[Scenario], result: Any) -> list[dict]:
-    """``metrics`` of every run of a batch, computed across runs (``fastmetrics``: the same bits)."""
-    groups: dict[tuple, list[int]] = {}
-    runs = [result.run(r) for r in range(len(resolved))]
-    for r, (s, one) in enumerate(zip(resolved, runs)):
-        key = (fastmetrics.metric_key(s), one.position.shape, s.simulation.dt)
-        groups.setdefault(key, []).append(r)
-    out: list[dict] = [{} for _ in resolved]
-    for members in groups.values():
+CHUNK_VALUES = 1 << 17  # values of a (T, runs, N) block the metrics take at once: it stays in cache
+
+
+def batch_metrics(resolved: list[Scenario], result: Any) -> dict[str, list]:
+    """The table's metric columns (``METRICS``) of every run of a batch: ``analysis.run_metrics``
+    across the runs of each engine batch, so each value is ``platoon analyze --json``'s of the run.
+    In blocks of runs that fit in cache (a run's values do not depend on the others in its block)."""
+    out: dict[str, list] = {k: [None] * len(resolved) for k in METRICS}
+    for members, position, acceleration in _parts(result):
         s = resolved[members[0]]
-        position = np.concatenate([runs[r].position for r in members], axis=1)
-        acceleration = np.concatenate([runs[r].acceleration for r in members], axis=1)
-        for r, m in zip(members, fastmetrics.analyze_many(s, bag_time(s, position.shape[0]), position, acceleration)):
-            out[r] = m
+        ring = s.road.ring
+        time = bag_time(s, position.shape[0])
+        step = max(2, CHUNK_VALUES // max(1, position.shape[0] * position.shape[2]))
+        for lo in range(0, len(members), step):
+            block = members[lo : lo + step]
+            length = np.asarray([resolved[i].road.length for i in block], dtype=float) if ring else None
+            h = _headways(position[:, lo : lo + step], length)
+            if not ring:
+                h = h[:, :, :-1]  # the open-road leader has no headway
+            m = analysis.run_metrics(
+                time,
+                h,
+                acceleration[:, lo : lo + step],
+                np.asarray([float(resolved[i].initial.headway) for i in block]),
+                float(s.vehicles.length),
+                ring,
+                locate=False,
+            )
+            for key, values in analysis.table_columns(m).items():
+                column = out[key]
+                for i, v in zip(block, values):
+                    column[i] = v
     return out
+
+
+def _parts(result: Any) -> list[tuple[list[int], np.ndarray, np.ndarray]]:
+    """(scenario indices, (T, R, N) positions, accelerations) of each engine batch of ``result``."""
+    if isinstance(result, engine.BatchResult):
+        return [(list(range(len(result))), result.position, result.acceleration)]
+    members: dict[int, list[tuple[int, int]]] = {}
+    for i, (part, k) in result.where.items():
+        members.setdefault(part, []).append((k, i))
+    out = []
+    for part, pairs in sorted(members.items()):
+        pairs.sort()
+        p = result.parts[part]
+        out.append(([i for _k, i in pairs], p.position, p.acceleration))
+    return out
+
+
+def _headways(position: np.ndarray, ring_length: np.ndarray | None) -> np.ndarray:
+    """``platoon.headways`` of (T, R, N) positions with each run's ring length, the same values: one
+    contiguous shifted subtraction (whose wrapped-around last column is then overwritten)."""
+    x = np.ascontiguousarray(position, dtype=float)
+    h = np.empty_like(x)
+    xf, hf = x.reshape(-1), h.reshape(-1)
+    np.subtract(xf[1:], xf[:-1], out=hf[:-1])
+    h[..., -1] = x[..., 0] + ring_length - x[..., -1] if ring_length is not None else np.nan
+    return h
 
 
 def bag_time(s: Scenario, states: int) -> np.ndarray:
@@ -103,7 +147,15 @@ def bag_time(s: Scenario, states: int) -> np.ndarray:
 
 def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str, Any]]]) -> list[Scenario]:
     """Each run's resolved scenario: ``base`` with the ``fixed`` ``--set`` items, then its (dotted key,
-    value) assignments; equal to ``scenario.resolve(base, fixed + the assignments as --set items)``.
+    value) assignments; equal to ``scenario.resolve(base, fixed + the assignments as --set items)``."""
+    return _resolve_runs(base, fixed, assignments)[0]
+
+
+def _resolve_runs(
+    base: dict, fixed: list[str], assignments: list[list[tuple[str, Any]]]
+) -> tuple[list[Scenario], list[Scenario | None]]:
+    """``resolve_runs``, and for each run the scenario it was derived from by ``with_values`` (None:
+    resolved in full).
 
     The first run is resolved in full; a later run that sets the same keys, all of them keys
     ``scenario.with_values`` checks on their own (a controller parameter, ``network.seed``), is
@@ -113,6 +165,7 @@ def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str,
     for item in fixed:
         scenario.apply_override(raw, item)
     out: list[Scenario] = []
+    derived: list[Scenario | None] = []
     first: Scenario | None = None
     first_keys: list[str] = []
     for items in assignments:
@@ -120,12 +173,56 @@ def resolve_runs(base: dict, fixed: list[str], assignments: list[list[tuple[str,
             set_dotted(raw, key, value)  # raw stays what every run before set, as in a full resolution
         keys = [k for k, _v in items]
         s = scenario.with_values(first, items) if first is not None and keys == first_keys else None
+        derived.append(first if s is not None else None)
         if s is None:
             s = scenario.resolve(raw)  # resolve copies raw: the next run's values replace these
             if first is None:
                 first, first_keys = s, keys
         out.append(s)
+    return out, derived
+
+
+_SLOT = "@@platoon-sweep-slot-{}@@"
+_SLOTS = re.compile(r'"@@platoon-sweep-slot-(\d+)@@"')
+
+
+def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[str]:
+    """``scenario_hash`` of each run. A run derived from another by ``with_values`` differs from it
+    only in the controller's parameters and ``network.seed``: its JSON text is the other's with those
+    values written in (one text per batch, split at the values), so only the SHA-256 is per run."""
+    templates: dict[int, tuple[list[str], list[Any]] | None] = {}
+    out = []
+    for s, origin in zip(resolved, derived):
+        t = None
+        if origin is not None and s.model.params.keys() == origin.model.params.keys():
+            if id(origin) not in templates:
+                templates[id(origin)] = _template(origin)
+            t = templates[id(origin)]
+        if t is None:
+            out.append(scenario_hash(s))
+            continue
+        texts, getters = t
+        values = [json.dumps(get(s)) for get in getters]
+        out.append(_digest("".join(x for pair in zip(texts, values) for x in pair) + texts[-1]))
     return out
+
+
+def _template(origin: Scenario) -> tuple[list[str], list[Any]] | None:
+    """``origin``'s sorted JSON split at its controller parameters and seed (the texts between
+    them), and how to read each of those values from a derived run; None if a slot is not unique."""
+    d = origin.to_dict()
+    names = sorted(origin.model.params)
+    for i, name in enumerate(names):
+        d["model"][name] = _SLOT.format(i)
+    d["network"]["seed"] = _SLOT.format(len(names))
+    parts = _SLOTS.split(json.dumps(d, sort_keys=True, default=repr))
+    texts, order = parts[0::2], [int(i) for i in parts[1::2]]
+    if sorted(order) != list(range(len(names) + 1)):
+        return None
+    getters: list[Any] = [
+        (lambda s, n=names[i]: s.model.params[n]) if i < len(names) else (lambda s: s.network.seed) for i in order
+    ]
+    return texts, getters
 
 
 def set_dotted(raw: dict, key: str, value: Any) -> None:
