@@ -355,3 +355,20 @@ def test_the_workers_fast_resolution_equals_the_set_path_on_a_sensitivity_axis_w
     want = [scenario.resolve(sp.scenario, p.overrides(r)) for r in range(p.runs)]
     assert mine == want and [work.scenario_hash(s) for s in mine] == [work.scenario_hash(s) for s in want]
     assert len({work.scenario_hash(s) for s in mine}) == p.runs == 6
+
+
+def test_a_batch_is_one_engine_batch_and_only_shape_axes_split_batches():
+    """Runs of a batch share ``engine.batch_key`` (one numpy batch on the worker); axes the engine
+    vectorises (sensitivity, delay, loss, seeds) do not cut batches, shape axes (steps, the law) do."""
+    sp = parse(
+        "scenario: ring_povm.yaml\nset: {}\nbatch_size: 1000\nrepeats: 2\n"
+        "axes: {simulation.duration: [4, 5], model.type: [povm, ovm], network.leader.delay: [0, 0.3], "
+        "model.a: [0.5, 1.5], network.leader.loss: [0, 0.2]}"
+    )
+    p = sweep_plan.make_plan(sp, 1)
+    assert len(p.batches) == 4 and sorted(r for b in p.batches for r in b) == list(range(p.runs)) == list(range(64))
+    for runs in p.batches:
+        keys = {engine.batch_key(scenario.resolve(sp.scenario, p.overrides(r))) for r in runs}
+        assert len(keys) == 1
+    assert not sweep_plan.shapes("network.leader.delay") and not sweep_plan.shapes("optimal_velocity.v_max")
+    assert sweep_plan.shapes("vehicles.mix.fraction") and sweep_plan.shapes("simulation.dt")

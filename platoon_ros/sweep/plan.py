@@ -2,8 +2,10 @@
 overrides each run applies (the ``--set`` path: ``scenario.resolve(base, ["key=value", ...])``).
 
 Run ``i`` is the i-th of: grid points (the axes' product, the last grid axis fastest), then for
-each grid point every random sample, then every repeat. Batches group runs that differ only in
-what the engine vectorises (model.a, model.b), and never mix values of a shape axis.
+each grid point every random sample, then every repeat. A batch is one engine batch
+(``engine.batch_key``): runs may differ in anything the engine vectorises (controller parameters,
+V's parameters, the start, the channel, seeds, faults, disturbances, dynamics, the ring's length),
+never in a value of a shape axis (``shapes``); within that, runs of equal values are adjacent.
 """
 
 from __future__ import annotations
@@ -20,8 +22,17 @@ import yaml
 from platoon_ros.sweep.spec import SweepSpec
 
 VECTOR_KEYS = ("model.a", "model.b")  # the engine runs these as arrays in one batch
-SHAPE_KEYS = ("vehicles.count", "simulation.duration", "simulation.dt")  # change the array shapes
-PLAN_VERSION = 1
+# keys that can change engine.batch_key (N, steps, dt, road type, vehicle length, V's form, leader
+# type, world, controller per vehicle): a batch never mixes their values
+SHAPE_SECTIONS = ("vehicles", "simulation", "world")
+SHAPE_KEYS = ("model", "model.type", "road", "road.type", "optimal_velocity", "optimal_velocity.type")
+SHAPE_KEYS += ("leader", "leader.type")
+PLAN_VERSION = 2  # 2: the growth rate by the written-out least squares (its last bits): no resume across
+
+
+def shapes(key: str) -> bool:
+    """Whether an axis ``key`` may change the runs' ``engine.batch_key``."""
+    return key in SHAPE_KEYS or key.split(".", 1)[0] in SHAPE_SECTIONS
 
 
 @dataclass(frozen=True)
@@ -122,7 +133,7 @@ def make_plan(spec: SweepSpec, base_seed: int) -> Plan:
     pts = points(spec)
     repeats = spec.repeats
     vector = [i for i, c in enumerate(columns) if c in VECTOR_KEYS]
-    shape = [i for i, c in enumerate(columns) if c in SHAPE_KEYS]
+    shape = [i for i, c in enumerate(columns) if shapes(c)]
     rest = [i for i in range(len(columns)) if i not in vector and i not in shape]
 
     def order(run: int) -> tuple:
