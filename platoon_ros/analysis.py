@@ -199,8 +199,9 @@ def _first_at(v: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray
     """(target, step, column) of the first (step, column) of each run where v == target, in the
     order ``nanargmin``/``nanargmax`` of one run's (T, C) array scan it; ValueError if a run has none
     (all NaN), as they raise."""
-    if np.isnan(target).any():
-        raise ValueError("All-NaN slice encountered")
+    bad = np.isnan(target)
+    if bad.any():  # a run all NaN: numpy's own ValueError, as that run's nanargmin/nanargmax raise it
+        np.nanargmax(v[:, int(np.argmax(bad))])
     at = (v == target[None, :, None]).transpose(1, 0, 2).reshape(v.shape[1], -1).argmax(axis=1)
     step, col = np.divmod(at, v.shape[2])
     return target, step, col
@@ -235,7 +236,7 @@ def _collision_lists(h: np.ndarray, starts: np.ndarray, time: np.ndarray) -> lis
 def _converge_times(outside: np.ndarray, time: np.ndarray, hold: float) -> list[float | None]:
     """``time_to_converge`` of each run from its (T, R) ``outside`` mask."""
     steps = outside.shape[0]
-    ever = outside.any(axis=0)
+    ever = np.asarray(outside.any(axis=0))
     after = steps - np.argmax(outside[::-1], axis=0)  # one past each run's last step outside
     out: list[float | None] = []
     for r in range(outside.shape[1]):

@@ -68,6 +68,7 @@ BUILTIN_RAISES = {
     ("ros/world/recording.py", "ZeroDivisionError"),
     # the module __getattr__ protocol (PEP 562): an unknown attribute of the package must be an AttributeError
     ("__init__.py", "AttributeError"),
+    ("sweep/__init__.py", "AttributeError"),
     # KNOWN VIOLATION: model/controllers/ is another engineer's; Input's own checks should raise ControllerError
     ("model/controllers/base.py", "ValueError"),
     # KNOWN VIOLATION: ros/analysis_node.py is being rebuilt by another engineer; "no /world/... received" should

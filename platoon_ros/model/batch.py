@@ -101,7 +101,8 @@ def initial_state(sc: Scenario, V: OptimalVelocity) -> tuple[np.ndarray, np.ndar
 def channel_plan(sc: Scenario) -> ChannelPlan:
     net, n = sc.network, sc.vehicles.count
     link = lambda k: LinkImpairment(k.delay, k.jitter, k.loss)  # noqa: E731
-    return ChannelPlan(n, sc.steps, sc.simulation.dt, link(net.leader), link(net.predecessor), net.seed)
+    # model.channel is not typed yet (its owner's, listed in pyproject.toml)
+    return ChannelPlan(n, sc.steps, sc.simulation.dt, link(net.leader), link(net.predecessor), net.seed)  # type: ignore[no-untyped-call]
 
 
 def fault_plan(sc: Scenario, base: ChannelPlan) -> FaultPlan:
@@ -187,7 +188,7 @@ class Batch:
         p0 = self.platoons[0]
         params: dict[str, Any] = {}
         for name in p0.params or {}:
-            params[name] = self._param([p.params[name] for p in self.platoons], name in ("a", "b"))
+            params[name] = self._param([(p.params or {})[name] for p in self.platoons], name in ("a", "b"))
         params.update(self.extra)
         changes: dict[str, Any] = {"params": params}
         if self.distinct(lambda s: tuple(sorted(s.optimal_velocity.params.items()))):
@@ -196,7 +197,7 @@ class Batch:
             changes["ring_length"] = np.asarray(self.per_run([p.ring_length for p in self.platoons]), dtype=float)
         if p0.overrides:
             changes["overrides"] = {
-                vid: (name, {k: self._param([p.overrides[vid][1][k] for p in self.platoons]) for k in k0})
+                vid: (name, {k: self._param([(p.overrides or {})[vid][1][k] for p in self.platoons]) for k in k0})
                 for vid, (name, k0) in p0.overrides.items()
             }
         return replace(p0, **changes), params
@@ -250,7 +251,7 @@ def _stacked_V(Vs: list[OptimalVelocity], index: np.ndarray) -> OptimalVelocity:
     """One V whose parameters are (runs, 1) columns: V of each run, evaluated over its row."""
     cls = type(Vs[0])
     names = [f for f in cls.__dataclass_fields__]
-    cols = {
+    cols: dict[str, Any] = {
         f: np.asarray([getattr(Vs[i], f) for i in index.tolist()], dtype=float).reshape(-1, 1)
         for f in names
         if not all(getattr(v, f) == getattr(Vs[0], f) for v in Vs)

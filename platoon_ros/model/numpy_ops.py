@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,7 @@ class _NumpyOps:
 NUMPY_OPS = _NumpyOps()
 
 
-def array_V(V: Any):
+def array_V(V: Any) -> Callable[[np.ndarray], Any]:
     """V for the kernel's arrays: in place on its (fresh) argument where V offers it."""
-    inplace = getattr(V, "inplace", None)
+    inplace: Callable[[np.ndarray], Any] | None = getattr(V, "inplace", None)
     return inplace if inplace is not None else V

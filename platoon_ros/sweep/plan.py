@@ -25,8 +25,8 @@ VECTOR_KEYS = ("model.a", "model.b")  # the engine runs these as arrays in one b
 # keys that can change engine.batch_key (N, steps, dt, road type, vehicle length, V's form, leader
 # type, world, controller per vehicle): a batch never mixes their values
 SHAPE_SECTIONS = ("vehicles", "simulation", "world")
-SHAPE_KEYS = ("model", "model.type", "road", "road.type", "optimal_velocity", "optimal_velocity.type")
-SHAPE_KEYS += ("leader", "leader.type")
+SHAPE_KEYS: tuple[str, ...] = ("model", "model.type", "road", "road.type", "leader", "leader.type")
+SHAPE_KEYS += ("optimal_velocity", "optimal_velocity.type")
 PLAN_VERSION = 2  # 2: the growth rate by the written-out least squares (its last bits): no resume across
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from platoon_ros import analysis, engine, scenario, stability_report
+from platoon_ros import analysis, engine, scenario
 from platoon_ros.errors import InputError
 from platoon_ros.model.spec import Model, Perturbation, Scenario
 from platoon_ros.untrusted import show
@@ -255,6 +255,8 @@ def linear(s: Scenario) -> dict:
     hit = _linear_cache.get(key)
     if hit is not None:
         return hit
+    from platoon_ros import stability_report  # scipy: imported only by sweeps with the linear verdict
+
     out: dict[str, Any] = dict.fromkeys(LINEAR)
     try:
         rep = stability_report.analyse(s)
