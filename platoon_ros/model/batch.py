@@ -19,12 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from platoon_ros.model.channel import ChannelPlan, LinkImpairment
-from platoon_ros.model.disturbances import DisturbancePlan
+from platoon_ros.model.channel import ChannelPlan
 from platoon_ros.model.errors import ScenarioError
 from platoon_ros.model.faults import FaultPlan
-from platoon_ros.model.optimal_velocity import CosineOV, OptimalVelocity, TanhOV, TriangularOV
+from platoon_ros.model.optimal_velocity import OptimalVelocity, make_optimal_velocity
 from platoon_ros.model.platoon import Platoon
+from platoon_ros.model.platoon import channel_plan as channel_plan  # re-exported: the kernel's batching.*
+from platoon_ros.model.platoon import disturbance_plan as disturbance_plan
+from platoon_ros.model.platoon import initial_state as initial_state
 from platoon_ros.model.spec import Scenario
 
 
@@ -70,47 +72,21 @@ def _laws(sc: Scenario) -> dict[int, tuple[str, Mapping[str, float]]]:
     return out
 
 
+# one run's start, channel and disturbances are ``model.platoon``'s (imported above): one definition
+# for a run alone and a batch
+
+
 def optimal_velocity(sc: Scenario) -> OptimalVelocity:
-    k, kind = sc.optimal_velocity.params, sc.optimal_velocity.type
-    if kind == "cosine":
-        return CosineOV(k["h_min"], k["h_max"], k["v_max"])
-    if kind == "triangular":
-        return TriangularOV(k["v_max"], k["rho_c"], k["rho_max"], sc.vehicles.length)
-    return TanhOV(k["v_max"], k["h_c"], k.get("width", 1.0))
+    return make_optimal_velocity(sc.optimal_velocity, sc.vehicles.length)
 
 
 def platoon(sc: Scenario) -> Platoon:
     """The :class:`Platoon` of one run (as ``Platoon.from_scenario`` of its mapping)."""
-    # the scenario's platoon, with this module's V (its parameters may carry a run axis)
-    return replace(Platoon.from_scenario(sc), V=optimal_velocity(sc))
-
-
-def initial_state(sc: Scenario, V: OptimalVelocity) -> tuple[np.ndarray, np.ndarray]:
-    """``platoon.initial_state``: x_i(0) = h i + r_i, v_i(0) = V(h) + r'_i (r, then r', from the seed)."""
-    n, h, pert = sc.vehicles.count, sc.initial.headway, sc.initial.perturbation
-    rng = np.random.default_rng(pert.seed)
-    r = rng.uniform(pert.position[0], pert.position[1], n)
-    rv = rng.uniform(pert.velocity[0], pert.velocity[1], n)
-    x = h * np.arange(1, n + 1) + r
-    v = float(V(h)) + rv
-    if not sc.road.ring:
-        v[-1] = sc.leader.v0
-    return x, v
-
-
-def channel_plan(sc: Scenario) -> ChannelPlan:
-    net, n = sc.network, sc.vehicles.count
-    link = lambda k: LinkImpairment(k.delay, k.jitter, k.loss)  # noqa: E731
-    # model.channel is not typed yet (its owner's, listed in pyproject.toml)
-    return ChannelPlan(n, sc.steps, sc.simulation.dt, link(net.leader), link(net.predecessor), net.seed)  # type: ignore[no-untyped-call]
+    return Platoon.from_scenario(sc)
 
 
 def fault_plan(sc: Scenario, base: ChannelPlan) -> FaultPlan:
     return FaultPlan.from_scenario(sc, base)
-
-
-def disturbance_plan(sc: Scenario) -> DisturbancePlan:
-    return DisturbancePlan(sc.disturbances, sc.vehicles.count, sc.steps, sc.simulation.dt)
 
 
 def dynamics_arrays(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -68,30 +68,33 @@ def laws_of(s: Scenario) -> dict[int, tuple[str, dict[str, float]]]:
     return out
 
 
-def initial_state(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(s: Scenario, V: OptimalVelocity | None = None) -> tuple[np.ndarray, np.ndarray]:
     """x_i(0) = h i + r_i, v_i(0) = V(h) + r'_i, r and r' uniform on the perturbation ranges.
 
     r is drawn first (all N), then r', from numpy's default_rng(seed). On the open road the
-    leader's v(0) is the sinusoid's v0 + A sin(0) = v0.
+    leader's v(0) is the sinusoid's v0 + A sin(0) = v0. ``V``: the scenario's, if already built.
     """
-    p = Platoon.from_scenario(s)
+    n = s.vehicles.count
+    if V is None:
+        V = make_optimal_velocity(s.optimal_velocity, s.vehicles.length)
     h = s.initial.headway
     pert = s.initial.perturbation
     rng = np.random.default_rng(pert.seed)
-    r = rng.uniform(pert.position[0], pert.position[1], p.count)
-    rv = rng.uniform(pert.velocity[0], pert.velocity[1], p.count)
-    ids = np.arange(1, p.count + 1)
+    r = rng.uniform(pert.position[0], pert.position[1], n)
+    rv = rng.uniform(pert.velocity[0], pert.velocity[1], n)
+    ids = np.arange(1, n + 1)
     x = h * ids + r
-    v = float(p.V(h)) + rv
-    if not p.ring:
-        v[-1] = p.leader.v0
+    v = float(V(h)) + rv
+    if not s.road.ring:
+        v[-1] = s.leader.v0
     return x, v
 
 
 def channel_plan(s: Scenario) -> ChannelPlan:
-    p = Platoon.from_scenario(s)
     net = s.network
-    return ChannelPlan(p.count, p.steps, p.dt, _impairment(net.leader), _impairment(net.predecessor), net.seed)
+    return ChannelPlan(
+        s.vehicles.count, s.steps, s.simulation.dt, _impairment(net.leader), _impairment(net.predecessor), net.seed
+    )
 
 
 def _impairment(link: Link) -> LinkImpairment:
@@ -99,8 +102,7 @@ def _impairment(link: Link) -> LinkImpairment:
 
 
 def disturbance_plan(s: Scenario) -> DisturbancePlan:
-    p = Platoon.from_scenario(s)
-    return DisturbancePlan(s.disturbances, p.count, p.steps, p.dt)
+    return DisturbancePlan(s.disturbances, s.vehicles.count, s.steps, s.simulation.dt)
 
 
 def headways(position: np.ndarray, ring_length: float | None) -> np.ndarray:
