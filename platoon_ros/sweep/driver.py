@@ -22,6 +22,10 @@ from platoon_ros.sweep.plan import Plan, make_plan, yaml_text
 from platoon_ros.untrusted import show
 
 MAX_BAGS = 1000  # bags --keep-bags writes at most (each is a whole run's MCAP file)
+# Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536: freed memory goes back to the system at
+# once, so every batch's histories are fresh pages faulted in again (measured: 10x the page faults,
+# about 100 us of system time per run). The local cluster's workers keep up to this much for reuse.
+WORKER_TRIM_THRESHOLD = 1 << 30
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]{1,200}$")
 
 
@@ -104,15 +108,20 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
         previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         if scheduler is None:
-            cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                scheduler_port=0,
-                dashboard_address="127.0.0.1:0",  # loopback, a free port (None still binds :8787)
-                silence_logs=logging.CRITICAL,
-            )
+            import dask
+
+            environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+            environ["MALLOC_TRIM_THRESHOLD_"] = WORKER_TRIM_THRESHOLD
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+                cluster = LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    scheduler_port=0,
+                    dashboard_address="127.0.0.1:0",  # loopback, a free port (None still binds :8787)
+                    silence_logs=logging.CRITICAL,
+                )
             client = Client(cluster)
         else:
             try:

@@ -129,7 +129,8 @@ def _parts(result: Any) -> list[tuple[list[int], np.ndarray, np.ndarray]]:
 
 def _headways(position: np.ndarray, ring_length: np.ndarray | None) -> np.ndarray:
     """``platoon.headways`` of (T, R, N) positions with each run's ring length, the same values: one
-    contiguous shifted subtraction (whose wrapped-around last column is then overwritten)."""
+    contiguous shifted subtraction (whose wrapped-around last column is then overwritten; measured
+    faster than the per-step row subtraction on a block of the history, which needs no copy)."""
     x = np.ascontiguousarray(position, dtype=float)
     h = np.empty_like(x)
     xf, hf = x.reshape(-1), h.reshape(-1)
