@@ -1,28 +1,30 @@
 #!/usr/bin/env python
 """The sweep targets of issue 15, measured side by side in one run (not a test: nothing asserts).
 
-    .venv/bin/python bench/sweep_bench.py                  # 100 000 runs end to end + the 20 000-run pair
-    .venv/bin/python bench/sweep_bench.py --runs 2000 --pair 1000 --out /tmp/sb   # quick
+    .venv/bin/python bench/sweep_bench.py                          # 100 000 runs + the 20 000-run pair
+    .venv/bin/python bench/sweep_bench.py --runs 2000 --pair 1000 --out /tmp/sb   # quick, RESULTS.md untouched
 
-Every run is the paper's ring (config/ring_povm.yaml: P-OVM, N = 12, 60 s, dt 0.1), one
-``model.a`` value per run (linspace 0.2..2.4), so the engine vectorises each batch over ``a``.
-- ``end_to_end``: ``platoon sweep`` (the CLI, a fresh process, a local cluster of 2 workers) on
-  ``--runs`` runs, wall time to the written ``results.parquet``;
-- ``pair``: the same on ``--pair`` runs with 1 worker and with 2 (interleaved, ``--repeats`` each,
-  medians): the scaling ratio;
-- ``engine``: ``engine.simulate_batch`` alone on batches of the sweep's size, in this process, CPU
-  seconds per run; the sweep's overhead is (CPU seconds of the 1-worker sweep, its process and its
-  workers - the engine's CPU seconds for its runs) / the engine's (CPU, not wall: on a shared
-  machine the wall clock measures the neighbours);
-- ``parts``: per-run CPU costs of each piece on one batch in this process (resolution, metrics,
-  the linear verdict, the batch's Parquet write).
-Writes ``OUT/sweep_bench.json`` and prints a table.
+Every run is the paper's ring (config/ring_povm.yaml: P-OVM, N = 12, 60 s, dt 0.1), one ``model.a``
+per run (linspace 0.2..2.4), ``batch_size`` runs per task (default 256), ``linear: false``.
+- ``in_process``: one batch as a worker computes it, in this process, CPU per run: the engine
+  alone (``engine.simulate_batch``) and the whole task (``work.run_batch``: resolution, engine,
+  metrics, hashes, columns), and each piece; the task's overhead is (task - engine) / engine;
+- ``startup``: a sweep of one batch (``platoon sweep``, a fresh process, a local cluster), 1 and 2
+  workers: the fixed cost of a sweep; and a bare local cluster, processes against threads;
+- ``pair``: ``--pair`` runs with 1 worker and with 2, interleaved, ``--repeats`` each (medians):
+  the scaling ratio, and the marginal CPU per run of the sweep (CPU of the 1-worker pair minus
+  that of the 1-worker one-batch sweep, over the runs between them): its overhead over the engine;
+- ``end_to_end``: ``--runs`` runs, 2 workers, wall time to the written ``results.parquet``.
+CPU seconds are those of the sweep's process and its reaped workers (RUSAGE_CHILDREN). Writes
+``OUT/sweep_bench.json``; with the default ``--out``, also ``bench/sweep_results.json`` and the
+"Sweeps" section of ``bench/RESULTS.md`` (``bench/run.py`` keeps that section when it rewrites the file).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import resource
 import statistics
@@ -40,20 +42,21 @@ sys.path.insert(0, str(REPO))
 from machine import describe  # noqa: E402
 
 PLATOON = Path(sys.executable).parent / "platoon"
+RESULTS_JSON = BENCH / "sweep_results.json"
+BEGIN, END = "<!-- sweep_bench: begin -->", "<!-- sweep_bench: end -->"
 
 
-def sweep_file(directory: Path, runs: int, linear: bool) -> Path:
-    f = directory / f"ring_{runs}_{'lin' if linear else 'nolin'}.yaml"
+def sweep_file(directory: Path, runs: int, batch: int) -> Path:
+    f = directory / f"ring_{runs}.yaml"
     f.write_text(
-        f"scenario: {REPO / 'config' / 'ring_povm.yaml'}\nname: bench_{runs}\n"
-        f"linear: {str(linear).lower()}\nbatch_size: 256\n"
+        f"scenario: {REPO / 'config' / 'ring_povm.yaml'}\nname: bench_{runs}\nlinear: false\nbatch_size: {batch}\n"
         f"axes: {{model.a: {{linspace: [0.2, 2.4, {runs}]}}}}\n"
     )
     return f
 
 
-def timed_sweep(f: Path, out: Path, workers: int, cpu: list | None = None) -> float:
-    """Wall seconds of ``platoon sweep``; its CPU seconds (the process and its reaped workers) go to ``cpu``."""
+def timed_sweep(f: Path, out: Path, workers: int) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of ``platoon sweep``: the process and its reaped workers."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -65,15 +68,18 @@ def timed_sweep(f: Path, out: Path, workers: int, cpu: list | None = None) -> fl
     )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if cpu is not None:
-        cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     if res.returncode != 0:
         raise SystemExit(f"sweep failed: {res.stderr.strip()}")
-    return wall
+    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
 
 
-def engine_and_parts(f: Path, repeats: int) -> dict:
-    """Per-run seconds of the engine and of each piece of a batch, in this process."""
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def in_process(f: Path, repeats: int) -> dict:
+    """CPU seconds per run of one batch's pieces, in this process (medians of ``repeats``)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -87,91 +93,185 @@ def engine_and_parts(f: Path, repeats: int) -> dict:
     runs = plan.batches[len(plan.batches) // 2]
     fixed = [f"{k}={yaml_text(v)}" for k, v in sp.fixed]
     assign = [plan.assignments(r) for r in runs]
+    repeats_of = [plan.point_of(r)[1] for r in runs]
     n = len(runs)
-    out: dict = {"batch_runs": n}
-    samples: dict[str, list[float]] = {k: [] for k in ("engine", "resolve", "metrics", "linear", "parquet")}
+    keys = ("task", "engine", "resolve", "metrics", "hash", "parquet")
+    samples: dict[str, list[float]] = {k: [] for k in keys}
+    work.run_batch(sp.scenario, fixed, runs, repeats_of, assign, False)  # warm
     for _ in range(repeats):
-        t = time.process_time()
-        resolved = work.resolve_runs(sp.scenario, fixed, assign)
-        samples["resolve"].append((time.process_time() - t) / n)
-        t = time.process_time()
+        t = _cpu()
+        cols = work.run_batch(sp.scenario, fixed, runs, repeats_of, assign, False)
+        samples["task"].append((_cpu() - t) / n)
+        t = _cpu()
+        resolved, derived = work._resolve_runs(sp.scenario, fixed, assign)
+        samples["resolve"].append((_cpu() - t) / n)
+        t = _cpu()
         batch = engine.simulate_batch(resolved)
-        samples["engine"].append((time.process_time() - t) / n)
-        t = time.process_time()
+        samples["engine"].append((_cpu() - t) / n)
+        t = _cpu()
         work.batch_metrics(resolved, batch)
-        samples["metrics"].append((time.process_time() - t) / n)
-        work._linear_cache.clear()
-        t = time.process_time()
-        for s in resolved[:32]:
-            work.linear(s)
-        samples["linear"].append((time.process_time() - t) / min(32, n))
-        cols = work.run_batch(sp.scenario, fixed, runs[:1], [0], assign[:1], False)
-        cols = {k: v * n for k, v in cols.items()}
-        t = time.process_time()
+        samples["metrics"].append((_cpu() - t) / n)
+        del batch
+        t = _cpu()
+        work._hashes(resolved, derived)
+        samples["hash"].append((_cpu() - t) / n)
+        t = _cpu()
         with tempfile.TemporaryDirectory() as d:
             pq.write_table(pa.Table.from_pydict(cols, schema=BATCH_SCHEMA), Path(d) / "b.parquet")
-        samples["parquet"].append((time.process_time() - t) / n)
+        samples["parquet"].append((_cpu() - t) / n)
+    out: dict = {"batch_runs": n, "samples": samples}
     out.update({k: statistics.median(v) for k, v in samples.items()})
-    out["samples"] = samples
+    out["overhead_vs_engine"] = (out["task"] - out["engine"]) / out["engine"]
     return out
+
+
+def bare_cluster(processes: bool) -> dict:
+    """Wall and CPU seconds of a local cluster of 2 workers: start, a first task on each worker
+    (which imports ``sweep.work``), close."""
+    from distributed import Client, LocalCluster
+
+    def probe() -> int:
+        import platoon_ros.sweep.work  # noqa: F401
+
+        return os.getpid()
+
+    self0, kids0 = _cpu(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    net = {"host": "127.0.0.1", "scheduler_port": 0, "dashboard_address": "127.0.0.1:0"} if processes else {}
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=processes, silence_logs=logging.CRITICAL, **net)
+    client = Client(cluster)
+    t1 = time.perf_counter()
+    client.gather([client.submit(probe, pure=False) for _ in range(4)])
+    t2 = time.perf_counter()
+    client.close()
+    cluster.close()
+    t3 = time.perf_counter()
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = _cpu() - self0 + kids.ru_utime + kids.ru_stime - kids0.ru_utime - kids0.ru_stime
+    return {"start_s": t1 - t0, "first_tasks_s": t2 - t1, "close_s": t3 - t2, "wall_s": t3 - t0, "cpu_s": cpu}
+
+
+def measure(args: argparse.Namespace) -> dict:
+    out = args.out
+    loads: dict[str, float] = {}
+    result: dict = {"machine": describe(), "runs": args.runs, "pair_runs": args.pair, "batch_size": args.batch}
+    result["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    pair_file = sweep_file(out, args.pair, args.batch)
+    loads["in_process"] = os.getloadavg()[0]
+    result["in_process"] = in_process(pair_file, args.repeats)
+    loads["bare_cluster"] = os.getloadavg()[0]
+    result["bare_cluster"] = {"processes": bare_cluster(True), "threads": bare_cluster(False)}
+    small = sweep_file(out, args.batch, args.batch)  # one batch
+    loads["startup"] = os.getloadavg()[0]
+    result["startup"] = {w: dict(zip(("wall_s", "cpu_s"), timed_sweep(small, out / f"one_w{w}", w))) for w in (1, 2)}
+    loads["pair"] = os.getloadavg()[0]
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    cpus: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(args.repeats):
+        for w in (1, 2):
+            wall, cpu = timed_sweep(pair_file, out / f"pair_w{w}", w)
+            walls[w].append(wall)
+            cpus[w].append(cpu)
+    w1, w2 = statistics.median(walls[1]), statistics.median(walls[2])
+    c1 = statistics.median(cpus[1])
+    engine = result["in_process"]["engine"]
+    marginal = (c1 - result["startup"][1]["cpu_s"]) / (args.pair - args.batch)
+    result["pair"] = {
+        "wall_1_worker_s": w1,
+        "wall_2_workers_s": w2,
+        "speedup": w1 / w2,
+        "cpu_1_worker_s": c1,
+        "cpu_2_workers_s": statistics.median(cpus[2]),
+        "wall_samples": walls,
+        "cpu_samples": cpus,
+        "marginal_cpu_per_run_s": marginal,
+        "overhead_vs_engine": (marginal - engine) / engine,
+    }
+    loads["end_to_end"] = os.getloadavg()[0]
+    big = sweep_file(out, args.runs, args.batch)
+    wall, cpu = timed_sweep(big, out / "end_to_end", 2)
+    result["end_to_end"] = {"wall_s": wall, "cpu_s": cpu, "runs_per_s": args.runs / wall}
+    loads["end"] = os.getloadavg()[0]
+    result["load_1min"] = loads
+    return result
+
+
+def markdown(r: dict) -> list[str]:
+    """The "Sweeps" section of RESULTS.md from a ``sweep_results.json``."""
+    m, p, e, ip = r["machine"], r["pair"], r["end_to_end"], r["in_process"]
+    us = lambda s: f"{s * 1e6:.0f} us"  # noqa: E731
+    met = lambda ok: "**met**" if ok else "**missed**"  # noqa: E731
+    lines = [
+        "## Sweeps (issue 15, `bench/sweep_bench.py`)",
+        "",
+        f"Run {r['date']} on {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB; 1-minute load average "
+        + ", ".join(f"{k} {v:.1f}" for k, v in r["load_1min"].items())
+        + " (a shared machine). Every run: the paper's ring (P-OVM, N = 12, 60 s, dt 0.1), one `model.a` per run, "
+        f"{r['batch_size']} runs per task, no linear verdict. CPU = the sweep's process and its workers.",
+        "",
+        "| target | measured | limit | |",
+        "|---|---|---|---|",
+        f"| {r['runs']} runs end to end, 2 local workers | {e['wall_s']:.1f} s wall ({e['cpu_s']:.1f} s CPU) "
+        f"| 60 s | {met(e['wall_s'] <= 60)} |",
+        f"| 2 workers / 1 worker, {r['pair_runs']} runs (wall) | {p['speedup']:.2f}x ({p['wall_1_worker_s']:.1f} s / "
+        f"{p['wall_2_workers_s']:.1f} s; CPU {p['cpu_1_worker_s']:.1f} s / {p['cpu_2_workers_s']:.1f} s) | >= 1.7x "
+        f"| {met(p['speedup'] >= 1.7)} |",
+        f"| sweep overhead per run over the engine, end to end (marginal CPU {us(p['marginal_cpu_per_run_s'])} "
+        f"against the engine's {us(ip['engine'])}) | {100 * p['overhead_vs_engine']:.0f} % | 20 % "
+        f"| {met(p['overhead_vs_engine'] <= 0.2)} |",
+        f"| the same inside one task (a worker's batch: {us(ip['task'])} against {us(ip['engine'])}) "
+        f"| {100 * ip['overhead_vs_engine']:.0f} % | 20 % | {met(ip['overhead_vs_engine'] <= 0.2)} |",
+        "",
+        f"One task of {ip['batch_runs']} runs, CPU per run: engine {us(ip['engine'])}, resolution "
+        f"{us(ip['resolve'])}, metrics {us(ip['metrics'])}, scenario hashes {ip['hash'] * 1e6:.1f} us, "
+        f"Parquet {ip['parquet'] * 1e6:.1f} us; the whole task {us(ip['task'])}.",
+        "",
+        "| fixed cost | wall | CPU |",
+        "|---|---|---|",
+    ]
+    for w, s in r["startup"].items():
+        lines.append(f"| a sweep of one batch, {w} worker(s) | {s['wall_s']:.1f} s | {s['cpu_s']:.1f} s |")
+    for kind, s in r["bare_cluster"].items():
+        lines.append(
+            f"| a bare local cluster of 2 workers ({kind}): start {s['start_s']:.1f} s, first task "
+            f"{s['first_tasks_s']:.1f} s, close {s['close_s']:.1f} s | {s['wall_s']:.1f} s | {s['cpu_s']:.1f} s |"
+        )
+    return lines
+
+
+def write_results_md(r: dict, path: Path) -> None:
+    """Replace (or add, before the findings) the marked Sweeps section of RESULTS.md."""
+    text = path.read_text() if path.exists() else "# platoon_ros benchmark results\n"
+    section = "\n".join([BEGIN, *markdown(r), END])
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + section + rest.split(END, 1)[1]
+    elif "## Findings" in text:
+        head, rest = text.split("## Findings", 1)
+        text = head + section + "\n\n## Findings" + rest
+    else:
+        text = text.rstrip("\n") + "\n\n" + section + "\n"
+    path.write_text(text)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=100_000)
     ap.add_argument("--pair", type=int, default=20_000)
+    ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", type=Path, default=BENCH / "sweep_out")
+    ap.add_argument("--out", type=Path, default=None, help="scratch directory (default: a temporary one)")
     args = ap.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    result: dict = {"machine": describe(), "runs": args.runs, "pair_runs": args.pair}
-    pair_file = sweep_file(args.out, args.pair, linear=False)
-    parts = engine_and_parts(pair_file, args.repeats)
-    result["parts_s_per_run"] = parts
-    walls: dict[int, list[float]] = {1: [], 2: []}
-    cpus: dict[int, list[float]] = {1: [], 2: []}
-    for _ in range(args.repeats):
-        for w in (1, 2):
-            walls[w].append(timed_sweep(pair_file, args.out / f"pair_w{w}", w, cpus[w]))
-    w1, w2 = statistics.median(walls[1]), statistics.median(walls[2])
-    c1 = statistics.median(cpus[1])
-    engine_s = parts["engine"] * args.pair  # the engine's CPU seconds for these runs
-    result["pair"] = {
-        "wall_1_worker_s": w1,
-        "wall_2_workers_s": w2,
-        "speedup": w1 / w2,
-        "samples": walls,
-        "cpu_1_worker_s": c1,
-        "cpu_samples": cpus,
-        "engine_cpu_s": engine_s,
-        "overhead_cpu_vs_engine": (c1 - engine_s) / engine_s,
-    }
-    big = sweep_file(args.out, args.runs, linear=False)
-    big_cpu: list[float] = []
-    result["end_to_end_s"] = timed_sweep(big, args.out / "end_to_end", 2, big_cpu)
-    result["end_to_end_cpu_s"] = big_cpu[0]
-    lin = sweep_file(args.out, args.pair // 10, linear=True)
-    result["with_linear"] = {"runs": args.pair // 10, "wall_2_workers_s": timed_sweep(lin, args.out / "lin", 2)}
-    (args.out / "sweep_bench.json").write_text(json.dumps(result, indent=1) + "\n")
-    p = parts
-    print(
-        f"machine: {result['machine']['cpu']}, {result['machine']['cores']} cores, "
-        f"load at start {result['machine']['load_average_at_start']}"
-    )
-    print(
-        f"engine alone: {p['engine'] * 1e6:.0f} us/run (batch of {p['batch_runs']}); resolve "
-        f"{p['resolve'] * 1e6:.0f}, metrics {p['metrics'] * 1e6:.0f}, linear {p['linear'] * 1e6:.0f}, "
-        f"parquet {p['parquet'] * 1e6:.1f} us/run"
-    )
-    print(
-        f"{args.pair} runs: 1 worker {w1:.1f} s, 2 workers {w2:.1f} s wall, speedup {w1 / w2:.2f}x; the 1-worker "
-        f"sweep's CPU {c1:.1f} s against the engine's {engine_s:.1f} s: "
-        f"overhead {100 * (c1 - engine_s) / engine_s:.0f} %"
-    )
-    print(f"{args.runs} runs end to end, 2 workers: {result['end_to_end_s']:.1f} s wall, {big_cpu[0]:.1f} s CPU")
-    print(
-        f"{args.pair // 10} runs with the linear verdict, 2 workers: {result['with_linear']['wall_2_workers_s']:.1f} s"
-    )
+    default_out = args.out is None
+    with tempfile.TemporaryDirectory() as scratch:
+        args.out = Path(scratch) if default_out else args.out
+        args.out.mkdir(parents=True, exist_ok=True)
+        result = measure(args)
+        (args.out / "sweep_bench.json").write_text(json.dumps(result, indent=1) + "\n")
+    if default_out:
+        RESULTS_JSON.write_text(json.dumps(result, indent=1) + "\n")
+        write_results_md(result, BENCH / "RESULTS.md")
+    print("\n".join(markdown(result)))
 
 
 if __name__ == "__main__":

@@ -308,8 +308,12 @@ def run_metrics(
         "growth_rate": rate,
     }
     steps = time.size
-    jerks = np.diff(a, axis=0) / (float(time[1] - time[0]) if steps > 1 else 1.0)
-    out["max_abs_jerk"] = _max_abs_runs(jerks) if steps > 1 else np.zeros(runs)
+    dt = float(time[1] - time[0]) if steps > 1 else 1.0
+    if locate or not dt > 0:
+        jerks = np.diff(a, axis=0) / dt
+        out["max_abs_jerk"] = _max_abs_runs(jerks) if steps > 1 else np.zeros(runs)
+    else:  # max |d / dt| = max |d| / dt exactly: rounding a quotient by dt > 0 is monotonic
+        out["max_abs_jerk"] = _max_abs_runs(np.diff(a, axis=0)) / dt if steps > 1 else np.zeros(runs)
     amp: list[float | None] = [None] * runs
     if windowed and not ring and cols >= 2:
         amp = [float(std[r, 0] / std[r, -1]) if std[r, -1] > 0 else None for r in range(runs)]
