@@ -651,6 +651,11 @@ def markdown(result: dict, findings: str) -> str:
                     f"| {name} | {share:.2f} | {per_step:.0f} | {'-' if per_proc is None else f'{per_proc:.0f}'} |"
                 )
             lines.append(f"| all | {r['value']:.2f} (of 2 cores) | {r['value'] * x['step_ms'] * 1e3:.0f} | |")
+    sweeps = BENCH / "sweep_results.json"  # bench/sweep_bench.py's last full run (issue 15)
+    if sweeps.exists():
+        import sweep_bench
+
+        lines += ["", sweep_bench.BEGIN, *sweep_bench.markdown(json.loads(sweeps.read_text())), sweep_bench.END]
     if findings:
         lines += ["", findings.strip(), ""]
     return "\n".join(lines) + "\n"
