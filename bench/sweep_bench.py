@@ -229,12 +229,13 @@ def markdown(r: dict) -> list[str]:
         "| fixed cost | wall | CPU |",
         "|---|---|---|",
     ]
-    for w, s in r["startup"].items():
-        lines.append(f"| a sweep of one batch, {w} worker(s) | {s['wall_s']:.1f} s | {s['cpu_s']:.1f} s |")
-    for kind, s in r["bare_cluster"].items():
+    for w, cost in r["startup"].items():
+        lines.append(f"| a sweep of one batch, {w} worker(s) | {cost['wall_s']:.1f} s | {cost['cpu_s']:.1f} s |")
+    for kind, cost in r["bare_cluster"].items():
         lines.append(
-            f"| a bare local cluster of 2 workers ({kind}): start {s['start_s']:.1f} s, first task "
-            f"{s['first_tasks_s']:.1f} s, close {s['close_s']:.1f} s | {s['wall_s']:.1f} s | {s['cpu_s']:.1f} s |"
+            f"| a bare local cluster of 2 workers ({kind}): start {cost['start_s']:.1f} s, first task "
+            f"{cost['first_tasks_s']:.1f} s, close {cost['close_s']:.1f} s | {cost['wall_s']:.1f} s "
+            f"| {cost['cpu_s']:.1f} s |"
         )
     return lines
 

@@ -211,12 +211,15 @@ def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[st
 def _template(origin: Scenario) -> tuple[list[str], list[Any]] | None:
     """``origin``'s sorted JSON split at its controller parameters and seed (the texts between
     them), and how to read each of those values from a derived run; None if a slot is not unique."""
-    d = origin.to_dict()
     names = sorted(origin.model.params)
-    for i, name in enumerate(names):
-        d["model"][name] = _SLOT.format(i)
-    d["network"]["seed"] = _SLOT.format(len(names))
-    parts = _SLOTS.split(json.dumps(d, sort_keys=True, default=repr))
+    slots: dict[str, Any] = {name: _SLOT.format(i) for i, name in enumerate(names)}
+    seed: Any = _SLOT.format(len(names))
+    marked = dataclasses.replace(
+        origin,
+        model=Model(origin.model.type, slots),
+        network=dataclasses.replace(origin.network, seed=seed),
+    )
+    parts = _SLOTS.split(json.dumps(marked.to_dict(), sort_keys=True, default=repr))
     texts, order = parts[0::2], [int(i) for i in parts[1::2]]
     if sorted(order) != list(range(len(names) + 1)):
         return None
