@@ -267,9 +267,12 @@ def same_bits(x, y) -> bool:
     return type(x) is type(y) and repr(x) == repr(y)
 
 
-def test_batch_metrics_equal_analyze_of_each_run_bit_for_bit():
+@pytest.mark.parametrize("chunk_values", [None, 1])  # the default blocks, and blocks of 2 runs
+def test_batch_metrics_equal_analyze_of_each_run_bit_for_bit(monkeypatch, chunk_values):
     from platoon_ros.sweep import work
 
+    if chunk_values is not None:
+        monkeypatch.setattr(work, "CHUNK_VALUES", chunk_values)
     ss = varied_runs()
     batch = engine.simulate_batch(ss)
     assert len({engine.batch_key(s) for s in ss}) == 4  # several engine batches in one sweep batch
