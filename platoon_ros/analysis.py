@@ -1,13 +1,11 @@
 """Series and metrics of a run, from arrays alone (pure numpy, no ROS, no files).
 
-A run's states are arrays of shape (states, N) for vehicles 1..N (vehicle N leads).
-:func:`series` turns them and the run's resolved scenario into a :class:`Series`
-(headways and the equilibrium the deviations are measured from); :func:`analyze`
-computes every metric into a dict whose keys are stable and documented in the README
-("Analysis metrics"). Each metric is also a function of plain arrays, so it can be
-checked on hand-built series with known answers. :func:`run_metrics` computes them for many
-runs at once ((T, R, C) arrays: ``platoon sweep``); ``analyze`` is it with one run, so a run's
-values are the same bits in a batch and alone.
+A run's states are arrays of shape (states, N) for vehicles 1..N (vehicle N leads). :func:`series`
+turns them and the run's resolved scenario into a :class:`Series` (headways and the equilibrium the
+deviations are measured from); :func:`analyze` computes every metric into a dict whose keys are
+stable and documented (docs/reference/metrics.md). Each metric is also a function of plain arrays,
+checked on hand-built series with known answers. :func:`run_metrics` computes them for many runs at
+once ((T, R, C) arrays: ``platoon sweep``); ``analyze`` is it with one run: the same bits either way.
 """
 
 from __future__ import annotations
@@ -95,8 +93,8 @@ def series(scenario: Scenario, time, position, velocity, acceleration) -> Series
 
 
 # --- metrics of plain arrays -------------------------------------------------------------
-# Each works on one run's (T, C) arrays; the ``_runs`` helpers below take R runs as (T, R, C) and
-# are what ``analyze`` uses with R = 1 (one definition: a run in a batch has the bits of the run alone).
+# Each works on one run's (T, C) arrays through the helpers below, which take R runs as (T, R, C),
+# as ``run_metrics`` does: one definition, so a run in a batch has the bits of the run alone.
 
 
 def window(time: np.ndarray, transient: float) -> np.ndarray:
@@ -354,12 +352,9 @@ def table_columns(m: Mapping[str, Any]) -> dict[str, list]:
 def analyze(s: Series, transient: float = DEFAULT_TRANSIENT, epsilon: float = DEFAULT_EPSILON) -> dict:
     """Every metric of a run as a dict of plain JSON values (keys: README "Analysis metrics"):
     ``run_metrics`` of a batch of one."""
-    cols = s.considered
-    h = s.headway[:, cols]
-    m = run_metrics(
-        s.time, h[:, None, :], s.acceleration[:, None, :], s.equilibrium_headway, s.vehicle_length,
-        s.road == "ring", transient, epsilon,
-    )  # fmt: skip
+    cols, one = s.considered, (slice(None), None)  # (T, 1, C): a batch of one run
+    args = (s.headway[:, cols][one], s.acceleration[one], s.equilibrium_headway, s.vehicle_length)
+    m = run_metrics(s.time, *args, s.road == "ring", transient, epsilon)
     row = {k: v[0] for k, v in table_columns(m).items()}
     # a run that ends before the transient has no windowed metrics: undefined (None, "-"), never 0
     windowed = m["windowed"]
