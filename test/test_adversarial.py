@@ -16,6 +16,7 @@ import struct
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -223,13 +224,17 @@ def test_content_rejections_complete_their_slot_but_never_move_the_held_message(
     assert c.reported == {"rejected": 1}
 
 
-def test_foreign_copies_are_refused_before_decoding_and_counted(controller):
+def test_foreign_copies_are_refused_before_decoding_and_counted(controller, monkeypatch):
     c = controller
+    # All copies arrive at one instant: the intake's clock stands still, so the bucket cannot
+    # refill however slowly this loop runs (each admitted copy asks the graph for its name).
+    # The refill at RATE is checked on its own in test_token_bucket_admits_the_burst_then_the_rate.
+    monkeypatch.setattr(intake, "time", SimpleNamespace(monotonic=lambda: 1000.0))
     for _ in range(int(intake.BURST) * 3):
         c.foreign(4, b"x" * 16, b"\x00\x01\x00\x00\x01\x02\x03")
     s = c.book.senders[b"x" * 16]
     assert s.refused == intake.BURST * 3 and c.refused["foreign"] == intake.BURST * 3
-    assert 2 * intake.BURST - 1 <= s.flooded <= 2 * intake.BURST  # the burst, then (almost) nothing
+    assert s.flooded == 2 * intake.BURST  # the burst, then nothing
     assert s.first.startswith("7 bytes that are not a VehicleState")
     c.tick(final=True)  # the name is unknown (no such endpoint): reported anyway, and the flood
     assert s.foreign_reported and s.flooded == 0

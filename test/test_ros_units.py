@@ -81,3 +81,45 @@ def test_run_environment_keeps_discovery_on_loopback_unless_overridden():
     env = domain.ros_environment(33, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.99.0.2"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_STATIC_PEERS"] == "10.99.0.2"
     assert "FASTDDS_BUILTIN_TRANSPORTS" not in env  # a multi-host run needs its UDP transport
+
+
+def test_the_parameter_service_thread_has_left_its_wait_when_stop_returns(monkeypatch):
+    """A vehicle process died by SIGSEGV under load: ``ServiceThread.stop`` gave up joining after
+    0.4 s and the nodes were destroyed while the thread still waited on their services (faulthandler:
+    the thread in ``ws.wait``, the main thread in ``destroy_node``). Here the thread is held inside a
+    request for longer than that bounded join: stop must still return only once it has left."""
+    import threading
+
+    import rclpy
+    from rcl_interfaces.srv import ListParameters
+
+    from platoon_ros.ros import runtime
+
+    entered, release = threading.Event(), threading.Event()
+
+    def held(_srv) -> None:  # the thread, descheduled under load, in the middle of a request
+        entered.set()
+        release.wait()
+
+    monkeypatch.setattr(runtime, "_serve", held)
+    with domain.acquire() as lease:
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=lease.domain_id)
+        try:
+            node = rclpy.create_node("served", context=context)
+            asker = rclpy.create_node("asker", context=context)
+            services = runtime.ServiceThread(context, [node]).start()
+            client = asker.create_client(ListParameters, "/served/list_parameters")
+            assert client.wait_for_service(timeout_sec=30)
+            client.call_async(ListParameters.Request())
+            assert entered.wait(timeout=30)
+            releaser = threading.Timer(1.0, release.set)  # later than the old join's 0.4 s
+            releaser.start()
+            services.stop()
+            assert release.is_set() and not services._thread.is_alive()
+            releaser.join()
+            node.destroy_node()  # safe now: nothing waits on its services
+            asker.destroy_node()
+        finally:
+            release.set()
+            context.try_shutdown()

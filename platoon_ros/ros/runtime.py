@@ -195,7 +195,8 @@ class ServiceThread:
     def __init__(self, context, nodes: Iterable):
         self._srvs = [srv for node in nodes for srv in node.services]
         self._by_ptr = {s.handle.pointer: s for s in self._srvs}
-        self._ws = _rclpy.WaitSet(0, 0, 0, 0, len(self._srvs), 0, context.handle)
+        self._wake = _rclpy.GuardCondition(context.handle)  # stop() ends the wait at once
+        self._ws = _rclpy.WaitSet(0, 1, 0, 0, len(self._srvs), 0, context.handle)
         self._running = True
         self._thread = threading.Thread(target=self._loop, name="parameter-services", daemon=True)
 
@@ -208,6 +209,7 @@ class ServiceThread:
         while self._running:
             ws = self._ws
             ws.clear_entities()
+            ws.add_guard_condition(self._wake)
             for s in self._srvs:
                 ws.add_service(s.handle)
             ws.wait(POLL_NS)
@@ -217,9 +219,14 @@ class ServiceThread:
                 _serve(self._by_ptr[ptr])
 
     def stop(self) -> None:
+        """Returns only once the thread has left its wait: the caller destroys the nodes next, and
+        a wait on destroyed services crashes the process (SIGSEGV, seen under load when a bounded
+        join gave up; docs/design/testing.md)."""
         self._running = False
         if self._thread.is_alive():
-            self._thread.join(timeout=2 * POLL_NS / 1e9)
+            self._wake.trigger_guard_condition()
+            self._thread.join()
+        self._wake.destroy_when_not_in_use()
 
 
 def take_all(sub) -> list:
