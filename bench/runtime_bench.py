@@ -28,6 +28,11 @@ from pathlib import Path
 
 import yaml
 
+# The world's own limits (its parameters here): the graph must complete within GRAPH_TIMEOUT_S of
+# the world's start, and every step within STEP_TIMEOUT_S, or the world ends the run itself. A run
+# is given up on only past them: on a loaded machine start-up alone can outlast a fixed budget.
+GRAPH_TIMEOUT_S, STEP_TIMEOUT_S = 60.0, 10.0
+
 
 def scenario(count: int, steps: int, a: float = 2.4) -> dict:
     """The benchmark ring: the paper's cosine V, h = 22 m (L = 22 N), OVM (the peer's law), a = 2.4 (stable)."""
@@ -59,18 +64,23 @@ def run_graph(
 ) -> dict:
     """One run: seconds from launch to the world's exit, the world's summary, the bag size.
 
+    It is given up on (RuntimeError) ``timeout`` s past the world's own limits (GRAPH_TIMEOUT_S and
+    STEP_TIMEOUT_S per step), which end a run that cannot go on.
+
     With ``profile_dir``, py-spy samples the world and the first vehicle process from
     ``profile_after`` s after launch (past start-up) to the end, into raw stack-count files there.
     ``env_extra`` is added to the processes' environment (``PLATOON_SCHED=normal``, say).
     With ``cpu_window = (start, length)``, the CPU time of every thread of every process is read
-    from /proc ``start`` s after launch and ``length`` s later: ``thread_cpu`` in the result,
-    {"world main": share of one core, "vehicle dds.shm": ..., ...}, summed over processes.
+    from /proc ``start`` s after the world said its graph was complete (every process's DDS
+    threads exist and step 0 comes next, however long start-up took) and ``length`` s later,
+    while the world still steps: ``thread_cpu`` in the result, {"world main": share of one core,
+    "vehicle dds.shm": ..., ...}, summed over processes.
     """
     import sys
 
     from platoon_ros.ros import domain as domains
     from platoon_ros.ros.launcher import Run, vehicle_groups
-    from platoon_ros.ros.runtime import PARENT_ENV
+    from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
     from platoon_ros.scenario import dump
 
     with domains.acquire() as lease, tempfile.TemporaryDirectory(prefix="platoon_bench_run-") as tmp_name:
@@ -87,9 +97,11 @@ def run_graph(
                             "bag_dir": str(bag) if record else "",
                             "compression": "none",
                             "time_mode": "lockstep",
-                            "step_timeout": 10.0,
+                            "step_timeout": STEP_TIMEOUT_S,
+                            "graph_timeout": GRAPH_TIMEOUT_S,
                             "start_hold": 0.0,
-                            "progress": False,
+                            # a CPU window starts from the world's "graph complete" line (step 0 next)
+                            "progress": cpu_window is not None,
                             "summary_file": str(summary_file),
                         }
                     }
@@ -104,12 +116,33 @@ def run_graph(
         env.update(env_extra or {})
         py = sys.executable
         launch = Run()
+        # beyond the world's own limits (start-up, graph, every step), plus the caller's margin
+        bound = timeout + GRAPH_TIMEOUT_S + (s.simulation.steps + 1) * STEP_TIMEOUT_S
         spies: list[subprocess.Popen] = []
+        world_err = None
         try:
             t0 = time.monotonic()
-            launch.world = launch.start(
-                [py, "-m", "platoon_ros.ros.world_node", "--ros-args", "--params-file", str(tmp / "world.yaml")], env
-            )
+            world_argv = [
+                py,
+                "-m",
+                "platoon_ros.ros.world_node",
+                "--ros-args",
+                "--params-file",
+                str(tmp / "world.yaml"),
+            ]
+            if cpu_window is None:
+                launch.world = launch.start(world_argv, env)
+            else:  # as Run.start does, with the world's stderr (its progress lines) in a file
+                world_err = open(tmp / "world.stderr", "w")  # noqa: SIM115 (closed in finally)
+                launch.world = subprocess.Popen(
+                    world_argv,
+                    env=env,
+                    stdin=subprocess.DEVNULL,
+                    stderr=world_err,
+                    start_new_session=True,
+                    preexec_fn=die_with_parent,
+                )
+                launch.children[launch.world.pid] = launch.world
             groups = vehicle_groups(s.vehicles.count, per_process)
             procs = [
                 launch.start(
@@ -129,11 +162,14 @@ def run_graph(
             ]
             thread_cpu = None
             if cpu_window is not None:
+                _await_line(launch.world, tmp / "world.stderr", "graph complete", t0 + bound)
                 time.sleep(cpu_window[0])
                 pids = {launch.world.pid: "world", **{p.pid: "vehicle" for p in procs}}
                 first, t_first = _thread_times(pids), time.monotonic()
                 time.sleep(cpu_window[1])
                 last, t_last = _thread_times(pids), time.monotonic()
+                if launch.world.poll() is not None:
+                    raise RuntimeError(f"the run ended inside the CPU window: {s.simulation.steps} steps are too few")
                 thread_cpu = _shares(first, last, t_last - t_first)
             if profile_dir is not None:
                 time.sleep(profile_after)
@@ -141,12 +177,14 @@ def run_graph(
                     _spy(launch.world.pid, profile_dir / "world.txt", profile_rate),
                     _spy(procs[0].pid, profile_dir / f"vehicles_{len(groups[0])}.txt", profile_rate),
                 ]
-            code = launch.world.wait(timeout=timeout)
+            code = launch.world.wait(timeout=bound)
             total = time.monotonic() - t0
         except subprocess.TimeoutExpired:
-            raise RuntimeError(f"the run did not finish within {timeout:g} s") from None
+            raise RuntimeError(f"the run did not finish within {bound:g} s") from None
         finally:
             launch.stop_all()
+            if world_err is not None:
+                world_err.close()
             for spy in spies:
                 try:
                     spy.wait(timeout=30)
@@ -168,6 +206,16 @@ def run_graph(
             "bag_bytes": bag_bytes,
             "thread_cpu": thread_cpu,
         }
+
+
+def _await_line(proc: subprocess.Popen, path: Path, needle: str, deadline: float) -> None:
+    """Until ``needle`` is in the file proc writes its stderr to (RuntimeError if proc ends first)."""
+    while needle not in path.read_text():
+        if proc.poll() is not None:
+            raise RuntimeError(f"the world ended with status {proc.returncode} before '{needle}'")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"no '{needle}' from the world within the run's timeout")
+        time.sleep(0.05)  # a file has nothing to wait on
 
 
 def _thread_times(pids: dict[int, str]) -> dict[tuple[int, int], tuple[str, float]]:

@@ -8,7 +8,8 @@ on ``/vehicle_<k>/position``, as the world does. Step by step (lockstep: step j 
 command of step j arrived) it sends step j's odometry and broadcasts and records the command.
 With ``--bad``, before step 2's odometry it sends four that must be refused: a NaN position, the
 frame ``map``, bytes that are no Odometry and step 0 again; before step 4's, node ``/intruder``
-sends a plausible one 50 m ahead from a second publisher. It prints one JSON line: the states it
+sends a plausible one 50 m ahead from a second publisher, and waits until the vehicle's
+reader acknowledged it and the vehicle reported it. It prints one JSON line: the states it
 sent, the commands (step, value, stamp ns, frame_id) and the vehicle's events (kind, detail).
 """
 
@@ -23,6 +24,7 @@ import rclpy
 from geometry_msgs.msg import AccelStamped, Twist
 from nav_msgs.msg import Odometry
 from platoon_msgs.msg import VehicleState, WorldEvent
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from platoon_ros.ros import qos
@@ -101,6 +103,16 @@ def main() -> int:
                 print(json.dumps({"error": "the vehicle never matched the intruder"}), flush=True)
                 return 1
             forged.publish(odometry(x + 50.0, v, j * dt_ns))
+            # in the vehicle's reader before step 4's own odometry: a reader that has not matched
+            # this writer yet drops the copy, and its resend may come after the vehicle finished
+            if not forged.wait_for_all_acked(Duration(seconds=TIMEOUT_S)):
+                print(json.dumps({"error": "the vehicle never acknowledged the intruder's copy"}), flush=True)
+                return 1
+            # and reported (at once if its graph names /intruder, else once it waited NAME_WAIT_S
+            # for discovery to), before the run goes on
+            if not spin_until(lambda: any(kind == "foreign_broadcast" for kind, _ in events)):
+                print(json.dumps({"error": "the intruder's copy was never reported", "events": events}), flush=True)
+                return 1
         odom_pub.publish(odometry(x, v, j * dt_ns))
         sent[j] = {vid: [x, v]}
         for k, pub in pubs.items():

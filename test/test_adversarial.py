@@ -11,7 +11,6 @@ The other cases drive one vehicle's intake in-process with bytes from the world'
 from __future__ import annotations
 
 import math
-import os
 import struct
 import subprocess
 import sys
@@ -46,27 +45,23 @@ def twin_equal(out: Path) -> bag.RecordedRun:
     return rec
 
 
-def attacked_run(live, name: str, attack: str, topic: str, listeners: int, *extra: str):  # noqa: F811
-    """(exit status, stdout, adversary gid hex, copies sent, recorded run) of a run under attack."""
-    sets = [a for o in OVERRIDES for a in ("--set", o)]
-    run = live(name, str(SCENARIO), *sets, "--wait-observers", "1", "--step-timeout", "10")
-    domain = run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1)  # the run holds this domain's lease
-    env = {
-        **os.environ,
-        "ROS_DOMAIN_ID": domain,
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-        "FASTDDS_BUILTIN_TRANSPORTS": "SHM",
-    }
+def attack(run, attack: str, topic: str, listeners: int, *extra: str, timeout: float = 120):
+    """(exit status, stdout, adversary gid hex, copies sent) of a live run (``--wait-observers 1``)
+    that test/adversary.py attacks on ``topic`` once ``listeners`` vehicle readers matched it; the
+    adversary is stopped by pid, on failure too."""
+    from platoon_ros.ros import domain
+
+    domain_id = int(run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1))  # the run holds this domain's lease
     adv = subprocess.Popen(
-        [sys.executable, str(ADVERSARY), attack, topic, str(listeners), "--steps", str(STEPS), *extra],
-        env=env,
+        [sys.executable, str(ADVERSARY), attack, topic, str(listeners), *extra],
+        env=domain.ros_environment(domain_id),  # the launcher's: loopback, its transport
         stdout=subprocess.PIPE,
         text=True,
     )
     try:
         ready = adv.stdout.readline().split()
         assert ready and ready[0] == "ready", run.stderr()
-        code, stdout = run.finish(timeout=120)
+        code, stdout = run.finish(timeout=timeout)
         out, _ = adv.communicate(timeout=60)
     finally:
         if adv.poll() is None:
@@ -74,7 +69,15 @@ def attacked_run(live, name: str, attack: str, topic: str, listeners: int, *extr
             adv.wait(timeout=10)
     sent = int(out.split()[-1])
     assert sent > 0
-    return code, stdout, ready[1], sent, twin_equal(run.out)
+    return code, stdout, ready[1], sent
+
+
+def attacked_run(live, name: str, attack_kind: str, topic: str, listeners: int, *extra: str):  # noqa: F811
+    """(exit status, stdout, adversary gid hex, copies sent, recorded run) of a run under attack."""
+    sets = [a for o in OVERRIDES for a in ("--set", o)]
+    run = live(name, str(SCENARIO), *sets, "--wait-observers", "1", "--step-timeout", "10")
+    code, stdout, gid, sent = attack(run, attack_kind, topic, listeners, "--steps", str(STEPS), *extra)
+    return code, stdout, gid, sent, twin_equal(run.out)
 
 
 def assert_foreign_refused(rec, stdout: str, gid: str, topic: str, listeners: list[int]) -> None:

@@ -10,6 +10,8 @@ import re
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pytest
@@ -150,14 +152,13 @@ def await_true(condition, timeout_s: float, what: str) -> None:
         time.sleep(0.05)
 
 
-@pytest.fixture
-def agent_proc(lease, tmp_path):
-    from platoon_ros.ros import domain
-
-    env = domain.ros_environment(lease.domain_id)
-    log = tmp_path / "agent.log"
+@contextmanager
+def host_agent(env: dict, log: Path, name: str, *extra: str) -> Iterator[subprocess.Popen]:
+    """``platoon host --name NAME EXTRA`` in a session of its own, its output in ``log``; on the way
+    out (on failure too) stopped by SIGTERM to its process group (it stops its children); one that
+    has not exited 30 s later is killed and fails the test."""
     p = subprocess.Popen(
-        [str(VENV_BIN / "platoon"), "host", "--name", "t1", "--lease", "2"],
+        [str(VENV_BIN / "platoon"), "host", "--name", name, *extra],
         env=env,
         stdin=subprocess.DEVNULL,
         stdout=log.open("w"),
@@ -165,11 +166,26 @@ def agent_proc(lease, tmp_path):
         start_new_session=True,
     )
     try:
-        yield p, log, env
+        yield p
     finally:
         if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
+            os.killpg(p.pid, signal.SIGTERM)
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+                raise AssertionError(f"platoon host {name} did not stop within 30 s of SIGTERM") from None
+
+
+@pytest.fixture
+def agent_proc(lease, tmp_path):
+    from platoon_ros.ros import domain
+
+    env = domain.ros_environment(lease.domain_id)
+    log = tmp_path / "agent.log"
+    with host_agent(env, log, "t1", "--lease", "2") as p:
+        yield p, log, env
 
 
 def raw_call(remote, names: list[str]) -> dict:
@@ -242,15 +258,7 @@ def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(t
     with domain.acquire(namespace="/host_agent_test") as held:  # shared with the run's namespace
         env = domain.ros_environment(held.domain_id)
         log = tmp_path / "agent.log"
-        agent = subprocess.Popen(
-            [str(VENV_BIN / "platoon"), "host", "--name", "t2", "--launch-prefix", "sh -c 'exit 3'"],
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=log.open("w"),
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        try:
+        with host_agent(env, log, "t2", "--launch-prefix", "sh -c 'exit 3'") as agent:
             r = platoon_cli(
                 "run",
                 str(CONFIG / "ring_povm.yaml"),
@@ -276,9 +284,6 @@ def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(t
             await_true(lambda: "exit statuses" in log.read_text(), 30, "the agent did not report the stop")
             assert "exit statuses {" in log.read_text() and ": 3" in log.read_text()
             assert agent.poll() is None
-        finally:
-            os.killpg(agent.pid, signal.SIGTERM)
-            agent.wait(timeout=30)
 
 
 @pytest.mark.slow  # a ROS run with an agent: about 20 s
@@ -288,17 +293,11 @@ def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the
     from platoon_ros import bag
     from platoon_ros.ros import domain
 
-    with domain.acquire(namespace="/host_agent_test") as held:
+    with ExitStack() as stack:  # the lease is released last, after the agent has stopped
+        held = stack.enter_context(domain.acquire(namespace="/host_agent_test"))
         env = domain.ros_environment(held.domain_id)
         log = tmp_path / "agent.log"
-        agent = subprocess.Popen(
-            [str(VENV_BIN / "platoon"), "host", "--name", "t3"],
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=log.open("w"),
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
+        agent = stack.enter_context(host_agent(env, log, "t3"))
         err = tmp_path / "run.err"
         argv = [str(VENV_BIN / "platoon"), "run", str(CONFIG / "ring_povm.yaml"), "--duration", "600"]
         argv += ["--out", str(tmp_path / "bag"), "--hosts", "t3", "--vehicles-per-process", "6"]
@@ -321,5 +320,3 @@ def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the
             if run.poll() is None:
                 run.kill()
                 run.wait()
-            os.killpg(agent.pid, signal.SIGTERM)
-            agent.wait(timeout=30)

@@ -87,38 +87,43 @@ def test_an_unknown_parameter_names_the_known_ones(plugin_env, tmp_path):
     )
 
 
-def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path):
-    a, b = tmp_path / "inprocess", tmp_path / "ros"
-    got = platoon_cli(
-        "run",
-        str(SCENARIO),
-        "--set",
-        "simulation.duration=20",
-        "--backend",
-        "inprocess",
-        "--out",
-        str(a),
-        env=plugin_env,
-    )
+def run_inprocess(env: dict | None, out, sets: list[str]) -> bag.RecordedRun:
+    """``platoon run SCENARIO --set ... --backend inprocess``, read back."""
+    args = [a for s in sets for a in ("--set", s)]
+    got = platoon_cli("run", str(SCENARIO), *args, "--backend", "inprocess", "--out", str(out), env=env)
     assert got.returncode == 0, got.stderr
+    return bag.read_run(out)
+
+
+def run_on_both_backends(env: dict, tmp_path, sets: list[str], per_process: int) -> bag.RecordedRun:
+    """The scenario with ``sets`` in process and on ROS (``per_process`` vehicles a process): both
+    complete and equal bit for bit in position, velocity and acceleration; the in-process run."""
+    ra = run_inprocess(env, tmp_path / "inprocess", sets)
+    args = [a for s in sets for a in ("--set", s)]
+    b = tmp_path / "ros"
     got = platoon_cli(
         "run",
         str(SCENARIO),
-        "--set",
-        "simulation.duration=20",
+        *args,
         "--vehicles-per-process",
-        "3",
+        str(per_process),
         "--out",
         str(b),
         "--no-progress",
-        env=plugin_env,
+        env=env,
         timeout=300,
     )
     assert got.returncode == 0, got.stderr
-    ra, rb = bag.read_run(a), bag.read_run(b)
-    assert ra.complete and rb.complete and ra.position.shape == (201, 12)
+    rb = bag.read_run(b)
+    assert ra.complete and rb.complete
     for name in ("position", "velocity", "acceleration"):
         assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
+    return ra
+
+
+def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path):
+    ra = run_on_both_backends(plugin_env, tmp_path, ["simulation.duration=20"], 3)
+    assert ra.position.shape == (201, 12)
     # the law itself, by hand at step 0: kappa [V(h) - v] + lambda (v_{i+1} - v_i), cosine V (7, 37, 20)
     x, v, acc = ra.position[0], ra.velocity[0], ra.acceleration[0]
     for i in range(11):
@@ -127,20 +132,8 @@ def test_the_plugin_runs_bit_for_bit_equal_on_both_backends(plugin_env, tmp_path
         want = 0.41 * (10.0 * (1.0 - np.cos(np.pi * s)) - v[i]) + 0.5 * (v[i + 1] - v[i])
         assert acc[i] == pytest.approx(want, rel=1e-12, abs=1e-12)
     # the velocity term matters: OVM with a = kappa is another run
-    got = platoon_cli(
-        "run",
-        str(SCENARIO),
-        "--set",
-        "simulation.duration=20",
-        "--set",
-        "model={type: ovm, a: 0.41}",
-        "--backend",
-        "inprocess",
-        "--out",
-        str(tmp_path / "ovm"),
-    )
-    assert got.returncode == 0, got.stderr
-    assert not np.array_equal(bag.read_run(tmp_path / "ovm").velocity, ra.velocity)
+    ovm = run_inprocess(None, tmp_path / "ovm", ["simulation.duration=20", "model={type: ovm, a: 0.41}"])
+    assert not np.array_equal(ovm.velocity, ra.velocity)
 
 
 @pytest.mark.parametrize("lam", [0.5, 0.9])
@@ -169,38 +162,8 @@ def test_the_plugin_with_lag_delay_loss_and_a_mix_is_bit_identical_on_ros(plugin
         "network.seed=2",
         "vehicles.mix={model: {type: idm, T: 1.0}, fraction: 0.3, seed: 1}",
     ]
-    args = [a for s in sets for a in ("--set", s)]
-    a, b = tmp_path / "inprocess", tmp_path / "ros"
-    got = platoon_cli("run", str(SCENARIO), *args, "--backend", "inprocess", "--out", str(a), env=plugin_env)
-    assert got.returncode == 0, got.stderr
-    got = platoon_cli(
-        "run",
-        str(SCENARIO),
-        *args,
-        "--vehicles-per-process",
-        "4",
-        "--out",
-        str(b),
-        "--no-progress",
-        env=plugin_env,
-        timeout=300,
-    )
-    assert got.returncode == 0, got.stderr
-    ra, rb = bag.read_run(a), bag.read_run(b)
-    assert ra.complete and rb.complete and ra.position.shape == (81, 12)
+    ra = run_on_both_backends(plugin_env, tmp_path, sets, 4)
+    assert ra.position.shape == (81, 12)
     assert {o.model.type for o in ra.scenario.vehicles.overrides} == {"idm"}
-    for name in ("position", "velocity", "acceleration"):
-        assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
-    plain = platoon_cli(
-        "run",
-        str(SCENARIO),
-        "--set",
-        "simulation.duration=8",
-        "--backend",
-        "inprocess",
-        "--out",
-        str(tmp_path / "p"),
-        env=plugin_env,
-    )
-    assert plain.returncode == 0, plain.stderr
-    assert not np.array_equal(bag.read_run(tmp_path / "p").acceleration, ra.acceleration)  # the impairments acted
+    plain = run_inprocess(plugin_env, tmp_path / "p", ["simulation.duration=8"])
+    assert not np.array_equal(plain.acceleration, ra.acceleration)  # the impairments acted

@@ -57,20 +57,36 @@ def procs():
                 pass
 
 
-def _wait_line(p: subprocess.Popen, needle: str, timeout: float = 30.0) -> list[str]:
-    """Read p's stdout until a line contains needle; the lines read."""
+def _wait_line(p: subprocess.Popen, needle: str) -> list[str]:
+    """Read p's stdout until a line contains needle; the lines read. It waits for that line or for p
+    to end, not for a time: the recorder subscribes (a line each) before it says 'recording to',
+    which took over 30 s under a load of 47 (a hang is bounded by pytest.ini's per-test timeout)."""
     seen = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = p.stdout.readline()
-        if not line:
-            if p.poll() is not None:
-                break
-            continue
+    while line := p.stdout.readline():
         seen.append(line)
         if needle in line:
             return seen
-    raise AssertionError(f"{needle!r} not printed; got {seen!r}, stderr {p.stderr.read() if p.poll() else ''}")
+    p.wait()
+    raise AssertionError(f"{needle!r} not printed; got {seen!r}, status {p.returncode}, stderr {p.stderr.read()}")
+
+
+def _observed_run(procs, tmp_path, until: str, *extra: str) -> tuple[subprocess.Popen, int, str]:
+    """``platoon run`` of sim1_1_povm_a0p8 (5 s, on ROS, into tmp_path/run) whose step 0 waits for one
+    observer: (the run, its domain id, the first stderr line that contains ``until``)."""
+    run = procs(
+        [PLATOON, "run", str(PAPER / "sim1_1_povm_a0p8.yaml"), "--backend", "ros", "--out", str(tmp_path / "run")]
+        + ["--set", "simulation.duration=5", *extra, "--wait-observers", "1"],
+        {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
+    domain_id = None  # the line or the run's end, not a time: the world's graph_timeout bounds start-up
+    while until not in (line := run.stderr.readline()):
+        assert line, "the run ended before it started"
+        if m := re.search(r"ROS_DOMAIN_ID=(\d+)", line):
+            domain_id = int(m.group(1))
+    if m := re.search(r"ROS_DOMAIN_ID=(\d+)", line):
+        domain_id = int(m.group(1))
+    assert domain_id is not None, "the run did not name its domain"
+    return run, domain_id, line
 
 
 def _source_bag(tmp_path, duration=None, name="sim1_1_ovm_a0p8.yaml") -> tuple[Path, dict]:
@@ -179,31 +195,7 @@ def test_a_run_that_waits_for_an_observer_is_analysed_live_from_step_0(tmp_path,
     from platoon_ros.ros import domain
 
     # the launcher leases the run's domain and holds it; the observer joins the domain it names
-    run = procs(
-        [
-            PLATOON,
-            "run",
-            str(PAPER / "sim1_1_povm_a0p8.yaml"),
-            "--backend",
-            "ros",
-            "--out",
-            str(tmp_path / "run"),
-            "--set",
-            "simulation.duration=5",
-            "--vehicles-per-process",
-            "12",
-            "--wait-observers",
-            "1",
-        ],
-        {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
-    )
-    deadline = time.monotonic() + 60
-    domain_id = None
-    while "graph complete" not in (line := run.stderr.readline()):
-        assert time.monotonic() < deadline and line, "the run did not start"
-        if m := re.search(r"ROS_DOMAIN_ID=(\d+)", line):
-            domain_id = int(m.group(1))
-    assert domain_id is not None
+    run, domain_id, line = _observed_run(procs, tmp_path, "graph complete", "--vehicles-per-process", "12")
     env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     # the vehicles are matched and the world waits: without an observer it would be done by now
     assert "waiting for 1 observer(s) on /world/states and /world/scenario" in line
@@ -424,26 +416,8 @@ def test_record_a_live_ros_runtime_run(tmp_path, procs):
 
     # the launcher leases the run's domain and holds it; step 0 waits for the recorder, started
     # on the domain the launcher names
-    run = procs(
-        [
-            PLATOON,
-            "run",
-            str(PAPER / "sim1_1_povm_a0p8.yaml"),
-            "--backend",
-            "ros",
-            "--out",
-            str(tmp_path / "run"),
-            "--set",
-            "simulation.duration=5",
-            "--wait-observers",
-            "1",
-        ],
-        {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
-    )
-    deadline = time.monotonic() + 60
-    while not (m := re.search(r"ROS_DOMAIN_ID=(\d+)", line := run.stderr.readline())):
-        assert time.monotonic() < deadline and line, "the run did not name its domain"
-    env = domain.ros_environment(int(m.group(1))) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    run, domain_id, _line = _observed_run(procs, tmp_path, "ROS_DOMAIN_ID=")
+    env = domain.ros_environment(domain_id) | {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     rec = procs([PLATOON, "record", "--out", str(tmp_path / "rec")], env)
     _wait_line(rec, "recording to")
     out, err = run.communicate(timeout=180)

@@ -289,12 +289,24 @@ def test_supervise_restarts_a_killed_vehicle_which_rejoins(live):  # noqa: F811
 ROGUE = """
 import sys, time
 import rclpy
+from rclpy.duration import Duration
 from platoon_msgs.msg import AccelerationCommand
 from platoon_ros.ros import qos
 rclpy.init()
 node = rclpy.create_node("rogue")
 pub = node.create_publisher(AccelerationCommand, "/vehicle_3/cmd", qos.STEP)
-# also an observer of the run, so that --wait-observers 1 holds step 0 until the world knows it
+def rogue(step):
+    return AccelerationCommand(vehicle_id=3, step=step, acceleration=50.0, mode="rogue")
+# the world's reader holds a first rogue command before this process becomes the observer that
+# step 0 waits for: the world takes (and reports) it however slowly discovery goes
+deadline = time.monotonic() + 60
+while pub.get_subscription_count() < 1:
+    if time.monotonic() > deadline:
+        sys.exit("the world never matched the rogue's publisher")
+    time.sleep(0.01)
+pub.publish(rogue(0))
+if not pub.wait_for_all_acked(Duration(seconds=60)):
+    sys.exit("the world never acknowledged the rogue command")
 from platoon_msgs.msg import PlatoonState
 from std_msgs.msg import String
 node.create_subscription(PlatoonState, "/world/states", lambda m: None, qos.OBSERVER, raw=True)
@@ -303,14 +315,15 @@ mine = [e for e in node.get_publishers_info_by_topic("/vehicle_3/cmd") if e.node
 print("ready", bytes(mine[0].endpoint_gid).hex(), flush=True)
 while True:
     for step in range(60):
-        pub.publish(AccelerationCommand(vehicle_id=3, step=step, acceleration=50.0, mode="rogue"))
+        pub.publish(rogue(step))
         time.sleep(0.002)
 """
 
 
 def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # noqa: F811
-    # the launcher leases the domain and holds it; step 0 waits until the rogue is matched
-    run = live("rogue", str(RING), "--set", "simulation.duration=5", "--hold-start", "1", "--wait-observers", "1")
+    # the launcher leases the domain and holds it; step 0 waits until the rogue, whose first
+    # command the world has acknowledged, is matched as an observer
+    run = live("rogue", str(RING), "--set", "simulation.duration=5", "--wait-observers", "1")
     env = {
         **os.environ,
         "ROS_DOMAIN_ID": str(run.domain_id),

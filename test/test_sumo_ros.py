@@ -137,38 +137,17 @@ def test_ros_vehicle_nodes_drive_behind_a_sensed_human(tmp_path):
 def test_forged_sensed_copies_are_refused_and_the_run_equals_the_engine(live):  # noqa: F811
     """Only the world may publish a vehicle's sensed topic: poison on /vehicle_1/sensed from
     another node is refused before decoding, reported once, and changes nothing."""
-    import os
-    import subprocess
-    import sys
-
-    from test_adversarial import ADVERSARY, assert_foreign_refused
+    from test_adversarial import assert_foreign_refused, attack
 
     overrides = ["world.seed=10", "simulation.duration=5"]
     sets = [a for o in overrides for a in ("--set", o)]
     path = CONFIG / "sumo_highway.yaml"
     topic = "/vehicle_1/sensed"
     run = live("sensed_poison", str(path), *sets, "--wait-observers", "1", "--step-timeout", "10")
-    domain = run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1)  # the run holds this domain's lease
-    env = {**os.environ, "ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    adv = subprocess.Popen(
-        [sys.executable, str(ADVERSARY), "poison", topic, "1", "--steps", "50"],
-        env=env,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        ready = adv.stdout.readline().split()
-        assert ready and ready[0] == "ready", run.stderr()
-        code, stdout = run.finish(timeout=180)
-        out, _ = adv.communicate(timeout=60)
-    finally:
-        if adv.poll() is None:
-            adv.kill()
-            adv.wait(timeout=10)
-    assert int(out.split()[-1]) > 0
+    code, stdout, gid, _sent = attack(run, "poison", topic, 1, "--steps", "50", timeout=180)
     assert code == 3, stdout  # faults were reported
     rec = bag.read_run(run.out)
     ref = engine.simulate(load_scenario(path, overrides))
     assert rec.position.tobytes() == ref.position[:, 0].tobytes()
     assert rec.velocity.tobytes() == ref.velocity[:, 0].tobytes()
-    assert_foreign_refused(rec, stdout, ready[1], topic, [1])
+    assert_foreign_refused(rec, stdout, gid, topic, [1])

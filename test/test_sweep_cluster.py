@@ -12,6 +12,9 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -39,53 +42,51 @@ def _stop(procs: list[subprocess.Popen]) -> None:
             p.wait()
 
 
-@pytest.fixture(scope="module")
-def scheduler(tmp_path_factory):
-    """tcp://127.0.0.1:PORT of a scheduler with two single-threaded workers (workers import this tree)."""
+@contextmanager
+def dask_cluster(env: dict, workers: int, logs: Path | None = None, cwd: str | None = None) -> Iterator[str]:
+    """tcp://127.0.0.1:PORT of a ``dask scheduler`` with ``workers`` single-threaded ``dask worker``
+    processes (``env`` says which platoon_ros they import), every one of them connected; all are
+    stopped by pid on the way out, on failure too. ``logs``: where their stderr goes."""
     from distributed import Client
 
-    logs = tmp_path_factory.mktemp("dask")
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    def err(name: str):
+        return subprocess.DEVNULL if logs is None else open(logs / f"{name}.log", "w")  # noqa: SIM115
+
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask = str(VENV_BIN / "dask")
+    common = {"env": env, "cwd": cwd, "stdout": subprocess.DEVNULL}
     procs: list[subprocess.Popen] = []
     try:
         procs.append(
             subprocess.Popen(
                 [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=open(logs / "scheduler.log", "w"),
+                stderr=err("scheduler"),
+                **common,
             )
         )
-        for k in range(2):
+        for k in range(workers):
             procs.append(
                 subprocess.Popen(
-                    [
-                        dask,
-                        "worker",
-                        address,
-                        "--nthreads",
-                        "1",
-                        "--no-nanny",
-                        "--no-dashboard",
-                        "--host",
-                        "127.0.0.1",
-                        "--name",
-                        f"w{k}",
-                    ],
-                    env=env,
-                    stdout=subprocess.DEVNULL,
-                    stderr=open(logs / f"worker{k}.log", "w"),
+                    [dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard"]
+                    + ["--host", "127.0.0.1", "--name", f"w{k}"],
+                    stderr=err(f"worker{k}"),
+                    **common,
                 )
             )
         with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=90)
-            assert len(client.scheduler_info()["workers"]) == 2
+            client.wait_for_workers(workers, timeout=90)
+            assert len(client.scheduler_info()["workers"]) == workers
         yield address
     finally:
         _stop(procs)
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    """A scheduler with two workers that import this tree."""
+    with dask_cluster(dict(os.environ, PYTHONPATH=str(REPO)), 2, logs=tmp_path_factory.mktemp("dask")) as address:
+        yield address
 
 
 def test_rows_through_the_scheduler_equal_single_runs_analysed_from_their_bags(scheduler, tmp_path):
@@ -247,8 +248,6 @@ def test_sigterm_stops_a_local_sweep_with_its_workers_and_keeps_the_stored_batch
 
 def test_a_worker_without_the_sweep_code_fails_the_sweep_in_one_line_exit_1(tmp_path):
     """A worker whose platoon_ros is another version: here a package of that name with no sweep in it."""
-    from distributed import Client
-
     other = tmp_path / "other" / "platoon_ros"
     other.mkdir(parents=True)
     (other / "__init__.py").write_text('"""Another version of platoon_ros, without platoon_ros.sweep."""\n')
@@ -256,32 +255,7 @@ def test_a_worker_without_the_sweep_code_fails_the_sweep_in_one_line_exit_1(tmp_
     # package (it maps submodules by name): the other version's sweep is one that cannot be imported
     (other / "sweep").mkdir()
     (other / "sweep" / "__init__.py").write_text('raise ImportError("this platoon_ros has no sweep")\n')
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    env = dict(os.environ, PYTHONPATH=str(other.parent))
-    dask = str(VENV_BIN / "dask")
-    procs: list[subprocess.Popen] = []
-    try:
-        procs.append(
-            subprocess.Popen(
-                [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                env=env,
-                cwd="/tmp",
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
-        procs.append(
-            subprocess.Popen(
-                [dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
-                env=env,
-                cwd="/tmp",
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(1, timeout=90)
+    with dask_cluster(dict(os.environ, PYTHONPATH=str(other.parent)), 1, cwd="/tmp") as address:
         sweep_file = tmp_path / "s.yaml"
         sweep_file.write_text(f"scenario: {RING}\naxes: {{model.a: [0.8]}}\nset: {{simulation.duration: 5}}\n")
         res = platoon_cli(
@@ -297,5 +271,3 @@ def test_a_worker_without_the_sweep_code_fails_the_sweep_in_one_line_exit_1(tmp_
         assert res.returncode == 1, res.stderr
         assert res.stderr.count("\n") == 1 and "batch 0 (runs 0..0) failed on the cluster" in res.stderr, res.stderr
         assert not (tmp_path / "o" / "results.parquet").exists()
-    finally:
-        _stop(procs)
