@@ -122,6 +122,10 @@ class SimStamps:
         return self.values[i]
 
 
+# Samples written after a stop, at most (what DDS already holds; a live stream is not followed)
+DRAIN_MAX = 100_000
+
+
 class Recorder:
     """Subscribe to the domain's topics and write what arrives. Single-threaded: call :meth:`spin`."""
 
@@ -246,6 +250,20 @@ class Recorder:
             executor.spin_once(timeout_sec=0.05)
             if deadline is not None and time.monotonic() >= deadline:
                 break
+        if self.failed is None:
+            self.drain()
+
+    def drain(self, most: int = DRAIN_MAX) -> None:
+        """After a stop: the samples DDS already holds are written too, at most ``most`` of them. Their
+        writers may have gone, having seen them acknowledged (a run's world waits for that before it
+        exits); seen under load: a recorder stopped right after the run lost its last 9 states."""
+        self.stopping = False  # _guarded writes again; a failed write sets it (and ends this)
+        for sub in list(self.subscriptions.values()):
+            handle, msg_type = sub.handle, sub.msg_type
+            while not self.stopping and most > 0 and (got := handle.take_message(msg_type, sub.raw)) is not None:
+                most -= 1
+                sub.callback(*got)
+        self.stopping = True
 
     def close(self) -> Path:
         self.stopping = True
