@@ -160,7 +160,13 @@ class Recorder:
 
     def discover(self) -> None:
         """Subscribe to every new wanted topic whose type we can record."""
-        for topic, types in self.node.get_topic_names_and_types():
+        # /clock first (it stamps what follows), then the world's topics: a run waiting for an
+        # observer (--wait-observers) waits for its /world/states and /world/scenario reader, and
+        # each subscription takes a while under load
+        topics = sorted(
+            self.node.get_topic_names_and_types(), key=lambda tt: (tt[0] != CLOCK_TOPIC, "/world/" not in tt[0])
+        )
+        for topic, types in topics:
             if topic in self.subscriptions or topic in self.skipped:
                 continue
             if topic == CLOCK_TOPIC and self.clock_sub is None and not self.options.wall_time:
