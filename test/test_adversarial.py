@@ -11,11 +11,11 @@ The other cases drive one vehicle's intake in-process with bytes from the world'
 from __future__ import annotations
 
 import math
-import os
 import struct
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -45,27 +45,23 @@ def twin_equal(out: Path) -> bag.RecordedRun:
     return rec
 
 
-def attacked_run(live, name: str, attack: str, topic: str, listeners: int, *extra: str):  # noqa: F811
-    """(exit status, stdout, adversary gid hex, copies sent, recorded run) of a run under attack."""
-    sets = [a for o in OVERRIDES for a in ("--set", o)]
-    run = live(name, str(SCENARIO), *sets, "--wait-observers", "1", "--step-timeout", "10")
-    domain = run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1)  # the run holds this domain's lease
-    env = {
-        **os.environ,
-        "ROS_DOMAIN_ID": domain,
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-        "FASTDDS_BUILTIN_TRANSPORTS": "SHM",
-    }
+def attack(run, attack: str, topic: str, listeners: int, *extra: str, timeout: float = 120):
+    """(exit status, stdout, adversary gid hex, copies sent) of a live run (``--wait-observers 1``)
+    that test/adversary.py attacks on ``topic`` once ``listeners`` vehicle readers matched it; the
+    adversary is stopped by pid, on failure too."""
+    from platoon_ros.ros import domain
+
+    domain_id = int(run.wait_for(r"ROS_DOMAIN_ID=(\d+)").group(1))  # the run holds this domain's lease
     adv = subprocess.Popen(
-        [sys.executable, str(ADVERSARY), attack, topic, str(listeners), "--steps", str(STEPS), *extra],
-        env=env,
+        [sys.executable, str(ADVERSARY), attack, topic, str(listeners), *extra],
+        env=domain.ros_environment(domain_id),  # the launcher's: loopback, its transport
         stdout=subprocess.PIPE,
         text=True,
     )
     try:
         ready = adv.stdout.readline().split()
         assert ready and ready[0] == "ready", run.stderr()
-        code, stdout = run.finish(timeout=120)
+        code, stdout = run.finish(timeout=timeout)
         out, _ = adv.communicate(timeout=60)
     finally:
         if adv.poll() is None:
@@ -73,7 +69,15 @@ def attacked_run(live, name: str, attack: str, topic: str, listeners: int, *extr
             adv.wait(timeout=10)
     sent = int(out.split()[-1])
     assert sent > 0
-    return code, stdout, ready[1], sent, twin_equal(run.out)
+    return code, stdout, ready[1], sent
+
+
+def attacked_run(live, name: str, attack_kind: str, topic: str, listeners: int, *extra: str):  # noqa: F811
+    """(exit status, stdout, adversary gid hex, copies sent, recorded run) of a run under attack."""
+    sets = [a for o in OVERRIDES for a in ("--set", o)]
+    run = live(name, str(SCENARIO), *sets, "--wait-observers", "1", "--step-timeout", "10")
+    code, stdout, gid, sent = attack(run, attack_kind, topic, listeners, "--steps", str(STEPS), *extra)
+    return code, stdout, gid, sent, twin_equal(run.out)
 
 
 def assert_foreign_refused(rec, stdout: str, gid: str, topic: str, listeners: list[int]) -> None:
@@ -223,13 +227,17 @@ def test_content_rejections_complete_their_slot_but_never_move_the_held_message(
     assert c.reported == {"rejected": 1}
 
 
-def test_foreign_copies_are_refused_before_decoding_and_counted(controller):
+def test_foreign_copies_are_refused_before_decoding_and_counted(controller, monkeypatch):
     c = controller
+    # All copies arrive at one instant: the intake's clock stands still, so the bucket cannot
+    # refill however slowly this loop runs (each admitted copy asks the graph for its name).
+    # The refill at RATE is checked on its own in test_token_bucket_admits_the_burst_then_the_rate.
+    monkeypatch.setattr(intake, "time", SimpleNamespace(monotonic=lambda: 1000.0))
     for _ in range(int(intake.BURST) * 3):
         c.foreign(4, b"x" * 16, b"\x00\x01\x00\x00\x01\x02\x03")
     s = c.book.senders[b"x" * 16]
     assert s.refused == intake.BURST * 3 and c.refused["foreign"] == intake.BURST * 3
-    assert 2 * intake.BURST - 1 <= s.flooded <= 2 * intake.BURST  # the burst, then (almost) nothing
+    assert s.flooded == 2 * intake.BURST  # the burst, then nothing
     assert s.first.startswith("7 bytes that are not a VehicleState")
     c.tick(final=True)  # the name is unknown (no such endpoint): reported anyway, and the flood
     assert s.foreign_reported and s.flooded == 0

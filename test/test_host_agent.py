@@ -10,6 +10,8 @@ import re
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pytest
@@ -156,14 +158,13 @@ def await_true(condition, timeout_s: float, what: str) -> None:
         time.sleep(0.05)
 
 
-@pytest.fixture
-def agent_proc(lease, tmp_path):
-    from platoon_ros.ros import domain
-
-    env = domain.ros_environment(lease.domain_id)
-    log = tmp_path / "agent.log"
+@contextmanager
+def host_agent(env: dict, log: Path, name: str, *extra: str) -> Iterator[subprocess.Popen]:
+    """``platoon host --name NAME EXTRA`` in a session of its own, its output in ``log``; on the way
+    out (on failure too) stopped by SIGTERM to its process group (it stops its children); one that
+    has not exited 30 s later is killed and fails the test."""
     p = subprocess.Popen(
-        [str(VENV_BIN / "platoon"), "host", "--name", "t1", "--lease", "2"],
+        [str(VENV_BIN / "platoon"), "host", "--name", name, *extra],
         env=env,
         stdin=subprocess.DEVNULL,
         stdout=log.open("w"),
@@ -171,11 +172,26 @@ def agent_proc(lease, tmp_path):
         start_new_session=True,
     )
     try:
-        yield p, log, env
+        yield p
     finally:
         if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
+            os.killpg(p.pid, signal.SIGTERM)
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+                raise AssertionError(f"platoon host {name} did not stop within 30 s of SIGTERM") from None
+
+
+@pytest.fixture
+def agent_proc(lease, tmp_path):
+    from platoon_ros.ros import domain
+
+    env = domain.ros_environment(lease.domain_id)
+    log = tmp_path / "agent.log"
+    with host_agent(env, log, "t1", "--lease", "2") as p:
+        yield p, log, env
 
 
 def raw_call(remote, names: list[str]) -> dict:
@@ -253,15 +269,7 @@ def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(t
     with domain.acquire(namespace="/host_agent_test") as held:  # shared with the run's namespace
         env = domain.ros_environment(held.domain_id)
         log = tmp_path / "agent.log"
-        agent = subprocess.Popen(
-            [str(VENV_BIN / "platoon"), "host", "--name", "t2", "--launch-prefix", "sh -c 'exit 3'"],
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=log.open("w"),
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        try:
+        with host_agent(env, log, "t2", "--launch-prefix", "sh -c 'exit 3'") as agent:
             r = platoon_cli(
                 "run",
                 str(CONFIG / "ring_povm.yaml"),
@@ -287,9 +295,6 @@ def test_a_remote_vehicle_process_that_fails_fails_the_run_with_its_host_named(t
             await_true(lambda: "exit statuses" in log.read_text(), 30, "the agent did not report the stop")
             assert "exit statuses {" in log.read_text() and ": 3" in log.read_text()
             assert agent.poll() is None
-        finally:
-            os.killpg(agent.pid, signal.SIGTERM)
-            agent.wait(timeout=30)
 
 
 @pytest.mark.slow  # a ROS run with an agent: about 20 s
@@ -299,17 +304,11 @@ def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the
     from platoon_ros import bag
     from platoon_ros.ros import domain
 
-    with domain.acquire(namespace="/host_agent_test") as held:
+    with ExitStack() as stack:  # the lease is released last, after the agent has stopped
+        held = stack.enter_context(domain.acquire(namespace="/host_agent_test"))
         env = domain.ros_environment(held.domain_id)
         log = tmp_path / "agent.log"
-        agent = subprocess.Popen(
-            [str(VENV_BIN / "platoon"), "host", "--name", "t3"],
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=log.open("w"),
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
+        agent = stack.enter_context(host_agent(env, log, "t3"))
         err = tmp_path / "run.err"
         argv = [str(VENV_BIN / "platoon"), "run", str(CONFIG / "ring_povm.yaml"), "--duration", "600"]
         argv += ["--out", str(tmp_path / "bag"), "--hosts", "t3", "--vehicles-per-process", "6"]
@@ -332,8 +331,6 @@ def test_ctrl_c_to_a_run_with_hosts_stops_every_remote_process_and_finalizes_the
             if run.poll() is None:
                 run.kill()
                 run.wait()
-            os.killpg(agent.pid, signal.SIGTERM)
-            agent.wait(timeout=30)
 
 
 @pytest.mark.slow  # a ROS run of six remote vehicle processes: about 25 s
@@ -352,59 +349,49 @@ def test_a_kill_vehicle_fault_of_a_remote_vehicle_is_carried_out_by_its_agent(tm
         "safety.timeout_policy=brake",
         "faults=[{kind: kill_vehicle, time: 1.5, vehicle: 5}]",
     ]
-    with domain.acquire(namespace="/host_agent_test") as held:
+    with ExitStack() as stack:  # the lease is released last, after the agent has stopped
+        held = stack.enter_context(domain.acquire(namespace="/host_agent_test"))
         env = domain.ros_environment(held.domain_id)
         log = tmp_path / "agent.log"
-        agent = subprocess.Popen(
-            [str(VENV_BIN / "platoon"), "host", "--name", "t5"],
+        agent = stack.enter_context(host_agent(env, log, "t5"))
+        sets = [a for o in overrides for a in ("--set", o)]
+        r = platoon_cli(
+            "run",
+            str(CONFIG / "ring_povm.yaml"),
+            *sets,
+            "--out",
+            str(tmp_path / "bag"),
+            "--hosts",
+            "t5",
+            "--time-mode",
+            "lockstep",
+            "--domain-id",
+            str(held.domain_id),
+            "--namespace",
+            "k",
+            timeout=180,
             env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=log.open("w"),
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
         )
-        try:
-            sets = [a for o in overrides for a in ("--set", o)]
-            r = platoon_cli(
-                "run",
-                str(CONFIG / "ring_povm.yaml"),
-                *sets,
-                "--out",
-                str(tmp_path / "bag"),
-                "--hosts",
-                "t5",
-                "--time-mode",
-                "lockstep",
-                "--domain-id",
-                str(held.domain_id),
-                "--namespace",
-                "k",
-                timeout=180,
-                env=env,
-            )
-            assert r.returncode == 3, r.stderr
-            assert "faults: kill_vehicle x1; reactions: timeout_policy x1; dead vehicle(s) [5]" in r.stdout
-            started = {}
-            for line in log.read_text().splitlines():
-                if " started as pid " in line:
-                    started[line.split("vehicle(s) [", 1)[1].split("]", 1)[0]] = int(line.rsplit(" ", 1)[1])
-            assert sorted(started) == ["1", "2", "3", "4", "5", "6"]
-            doomed = started["5"]
-            assert f"(pid {doomed}) killed on request: -9" in log.read_text()
-            assert not alive(doomed) and not [p for p in started.values() if alive(p)]
-            rec = bag.read_run(tmp_path / "bag")
-            (policy,) = [e for e in rec.events if e["kind"] == "timeout_policy"]
-            assert policy["step"] == 15 and policy["vehicle_id"] == 5
-            assert f"process {doomed} on host t5 killed by its agent (exit status -9)" in policy["detail"]
-            ref = engine.simulate(load_scenario(CONFIG / "ring_povm.yaml", overrides))
-            for name in ("position", "velocity", "acceleration"):
-                assert getattr(rec, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), name
-            steps = [codec.decode_command(d)[2] for _t, d in bag.read_topic(tmp_path / "bag", "/k/vehicle_5/cmd")]
-            assert max(steps) == 14  # it never answered the kill step
-            assert agent.poll() is None
-        finally:
-            os.killpg(agent.pid, signal.SIGTERM)
-            agent.wait(timeout=30)
+        assert r.returncode == 3, r.stderr
+        assert "faults: kill_vehicle x1; reactions: timeout_policy x1; dead vehicle(s) [5]" in r.stdout
+        started = {}
+        for line in log.read_text().splitlines():
+            if " started as pid " in line:
+                started[line.split("vehicle(s) [", 1)[1].split("]", 1)[0]] = int(line.rsplit(" ", 1)[1])
+        assert sorted(started) == ["1", "2", "3", "4", "5", "6"]
+        doomed = started["5"]
+        assert f"(pid {doomed}) killed on request: -9" in log.read_text()
+        assert not alive(doomed) and not [p for p in started.values() if alive(p)]
+        rec = bag.read_run(tmp_path / "bag")
+        (policy,) = [e for e in rec.events if e["kind"] == "timeout_policy"]
+        assert policy["step"] == 15 and policy["vehicle_id"] == 5
+        assert f"process {doomed} on host t5 killed by its agent (exit status -9)" in policy["detail"]
+        ref = engine.simulate(load_scenario(CONFIG / "ring_povm.yaml", overrides))
+        for name in ("position", "velocity", "acceleration"):
+            assert getattr(rec, name).tobytes() == getattr(ref, name)[:, 0].tobytes(), name
+        steps = [codec.decode_command(d)[2] for _t, d in bag.read_topic(tmp_path / "bag", "/k/vehicle_5/cmd")]
+        assert max(steps) == 14  # it never answered the kill step
+        assert agent.poll() is None
 
 
 @pytest.mark.slow  # a ROS run with two agents, one killed: about 40 s
@@ -417,19 +404,13 @@ def test_an_agent_killed_mid_run_takes_its_children_and_the_run_ends_under_the_f
 
     hosts_file = tmp_path / "hosts.yaml"
     hosts_file.write_text("t8: [1, 2, 3]\nt9: [4, 5, 6]\n")
-    with domain.acquire(namespace="/host_agent_test") as held:
+    with ExitStack() as stack:  # the lease is released last, after the agents have stopped
+        held = stack.enter_context(domain.acquire(namespace="/host_agent_test"))
         env = domain.ros_environment(held.domain_id)
         agents, logs = {}, {}
         for name in ("t8", "t9"):
             logs[name] = tmp_path / f"{name}.log"
-            agents[name] = subprocess.Popen(
-                [str(VENV_BIN / "platoon"), "host", "--name", name],
-                env=env,
-                stdin=subprocess.DEVNULL,
-                stdout=logs[name].open("w"),
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-            )
+            agents[name] = stack.enter_context(host_agent(env, logs[name], name))
         err = tmp_path / "run.err"
         argv = [str(VENV_BIN / "platoon"), "run", str(CONFIG / "ring_povm.yaml"), "--out", str(tmp_path / "bag")]
         argv += ["--set", "vehicles.count=6", "--set", "road.length=132", "--duration", "200"]  # ~15 s of steps
@@ -461,7 +442,3 @@ def test_an_agent_killed_mid_run_takes_its_children_and_the_run_ends_under_the_f
             if run.poll() is None:
                 run.kill()
                 run.wait()
-            for p in agents.values():
-                if p.poll() is None:
-                    os.killpg(p.pid, signal.SIGTERM)
-                p.wait(timeout=30)
