@@ -31,7 +31,7 @@ import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, TypeGuard
+from typing import Any, NamedTuple, TypeGuard
 
 import numpy as np
 
@@ -210,9 +210,8 @@ class ReceiverLimits:
     period: float
 
 
-@dataclass(frozen=True)
-class Held:
-    """The message a receiver holds from one sender."""
+class Held(NamedTuple):
+    """The message a receiver holds from one sender (a tuple: built for every accepted copy)."""
 
     stamp: float
     position: float

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import controllers, integrator
-from platoon_ros.model.controllers.base import Controller, Neighbour, Observation, sender_of
+from platoon_ros.model.controllers.base import Controller, Observation, sender_of
 from platoon_ros.model.platoon import Platoon
 
 
@@ -111,58 +111,91 @@ def command(
     controller's fallback, "ovm" for P-OVM and T-OVM). ``acceleration``, ``last_command``: the
     vehicle's own of the step before; ``memory``: the law's state, updated in place.
     """
-    n = p.count
-    if vehicle_id == n and not p.ring:
-        # The open-road leader tracks the prescribed sinusoid exactly.
-        ld = p.leader
-        assert ld.v0 is not None and ld.amplitude is not None and ld.period is not None  # validated: a sinusoid
-        v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, ld.v0, ld.amplitude, ld.period)
-        return float((v_next - velocity) / p.dt)
-    law, k = law_of(p, vehicle_id, model)
-    to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
-    obs = Observation(
-        position=position,
-        velocity=velocity,
-        vehicles_to_leader=to_leader,
-        V=p.V.scalar,
-        ops=FLOAT_OPS,
-        dt=p.dt,
-        vehicle_length=p.vehicle_length,
-        acceleration=acceleration,
-        command=last_command,
-    )
-    for inp in law.inputs:
-        setattr(obs, inp.source, _neighbour(p, vehicle_id, inp.source, inp.fields, position, inputs))
-    if not law.memory:
-        return float(law.acceleration(k, obs))
-    state = memory if memory is not None else {}
-    obs.memory = {m: state.get(m, 0.0) for m in law.memory}
-    u, new = law.acceleration(k, obs)
-    state.update((m, float(new[m])) for m in law.memory)
-    return float(u)
+    plan = CommandPlan(p, vehicle_id, model)
+    return plan(step, position, velocity, inputs, acceleration, last_command, memory)
 
 
-def _neighbour(
-    p: Platoon, i: int, source: str, fields: tuple[str, ...], position: float, inputs: Mapping[int, Any]
-) -> Neighbour:
-    """The ``source`` neighbour of vehicle i as the engine's Fleet builds it, from the held broadcasts."""
+class CommandPlan:
+    """:func:`command` for one vehicle and one law, with everything that does not change from step
+    to step looked up once (the law, its parameters, which sender fills which neighbour and how its
+    position shifts): a vehicle node keeps one per law it may run and calls it every step.
+
+    The observation is built with the same values in the same order as :func:`command` always
+    did, so the bits are the same (the controller is the engine's, on floats)."""
+
+    def __init__(self, p: Platoon, vehicle_id: int, model: str | None = None):
+        n = p.count
+        self.p = p
+        self.leader_track = vehicle_id == n and not p.ring  # the open-road leader: the prescribed sinusoid
+        if self.leader_track:
+            return
+        law, k = law_of(p, vehicle_id, model)
+        self.law, self.k = law, k
+        self.to_leader = 1 if vehicle_id == n else n - vehicle_id  # the ring leader's leader is vehicle 1
+        self.memory = tuple(law.memory)
+        # One observation, refilled every call: a law reads it and returns fresh values (never keeps it).
+        obs = self.obs = Observation(
+            position=0.0,
+            velocity=0.0,
+            vehicles_to_leader=self.to_leader,
+            V=p.V.scalar,
+            ops=FLOAT_OPS,
+            dt=p.dt,
+            vehicle_length=p.vehicle_length,
+        )
+        links = []
+        for inp in law.inputs:
+            sender, shift = _link(p, vehicle_id, inp.source)
+            links.append((getattr(obs, inp.source), sender, shift, inp.fields))
+        self.links = tuple(links)  # (the observation's neighbour, sender, shift, fields)
+
+    def __call__(
+        self,
+        step: int,
+        position: float,
+        velocity: float,
+        inputs: Mapping[int, Any],
+        acceleration: float = 0.0,
+        last_command: float = 0.0,
+        memory: dict[str, float] | None = None,
+    ) -> float:
+        p = self.p
+        if self.leader_track:
+            ld = p.leader
+            assert ld.v0 is not None and ld.amplitude is not None and ld.period is not None  # validated: a sinusoid
+            v_next = integrator.sinusoid_leader_velocity(step + 1, p.dt, ld.v0, ld.amplitude, ld.period)
+            return float((v_next - velocity) / p.dt)
+        obs = self.obs
+        obs.position, obs.velocity, obs.acceleration, obs.command = position, velocity, acceleration, last_command
+        for nb, k, shift, fields in self.links:
+            held = inputs[k]
+            bare = not hasattr(held, "position")  # (a bare position)
+            for f in fields:
+                value = held if bare else getattr(held, f)
+                if f == "position":
+                    if shift == "extrapolate":  # open road: vehicle N-1 sees x_N + (x_N - x_{N-1})
+                        value = 2.0 * value - position
+                    elif isinstance(shift, float):
+                        value = value + shift
+                setattr(nb, f, value)
+        law = self.law
+        if not self.memory:
+            return float(law.acceleration(self.k, obs))
+        state = memory if memory is not None else {}
+        obs.memory = {m: state.get(m, 0.0) for m in self.memory}
+        u, new = law.acceleration(self.k, obs)
+        state.update((m, float(new[m])) for m in self.memory)
+        return float(u)
+
+
+def _link(p: Platoon, i: int, source: str) -> tuple[int, float | str | None]:
+    """(sender, shift) of vehicle i's ``source`` neighbour as the engine's Fleet builds it: the shift
+    is a ring's length to add, "extrapolate" (open road: vehicle N-1 sees x_N + (x_N - x_{N-1}))
+    or None."""
     n = p.count
-    shift: float | str | None  # a ring's length to add, "extrapolate" (open road), or nothing
     if source == "leader":
-        k, shift = (1, p.ring_length) if i == n else (n, None)  # (the ring leader's is vehicle 1)
-    else:
-        k = i + 1 if source == "predecessor" else i + 2
-        shift = None
-        if k > n:
-            k, shift = (k - n, p.ring_length) if p.ring else (n, "extrapolate")
-    held = inputs[k]
-    got: dict[str, float] = {}
-    for f in fields:
-        value = getattr(held, f) if hasattr(held, "position") else held  # (a bare position)
-        if f == "position":
-            if shift == "extrapolate":  # open road: vehicle N-1 sees x_N + (x_N - x_{N-1})
-                value = 2.0 * value - position
-            elif isinstance(shift, float):
-                value = value + shift
-        got[f] = value
-    return Neighbour(**got)
+        return (1, p.ring_length) if i == n else (n, None)  # (the ring leader's is vehicle 1)
+    k = i + 1 if source == "predecessor" else i + 2
+    if k > n:
+        return (k - n, p.ring_length) if p.ring else (n, "extrapolate")
+    return k, None

@@ -214,28 +214,28 @@ class GuardedInputs:
         self.world_prefix, self.world_gid = bind_world(self.node, topics)
         return self.world_prefix is not None
 
-    def take(self, sub, k: int) -> bool:
+    def take(self, sub: Any, k: int) -> bool:
         """Up to ``MAX_TAKE`` copies of one input (k: sender k, 0: the ego state), each
         checked for its publisher first; True if more may be waiting."""
         handle, msg_type = sub.handle, sub.msg_type
         world = self.world_gid.get(k)
+        world_raw = None if world is None else list(world)  # as rclpy hands a gid: compared without a copy
+        use = self.on_input if k > 0 else self.on_ego if k == 0 else self.on_sensed
         for _ in range(MAX_TAKE):
             got = handle.take_message(msg_type, True)
             if got is None:
                 return False
             data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            if gid != world:
+            raw = info["publisher_gid"]["data"]
+            if raw != world_raw and (gid := bytes(raw)) != world:
                 if not self._late_bind(k, gid):
                     self.foreign(k, gid, data)
                     continue
-                world = gid
+                world, world_raw = gid, list(gid)
             if k > 0:
-                self.on_input(k, data)
-            elif k == 0:
-                self.on_ego(data)
+                use(k, data)  # type: ignore[call-arg]
             else:
-                self.on_sensed(data)
+                use(data)  # type: ignore[call-arg]
         return True
 
     def _late_bind(self, k: int, gid: bytes) -> bool:
