@@ -231,9 +231,14 @@ class VehicleController(intake.GuardedInputs):
         if step < self.next_step:
             return
         complete = self.complete
+        behind = False
         for k in self.inputs:
-            if complete.get(k, -1) < step:
+            got = complete.get(k, -1)
+            if got < step:
                 return  # slot `step` of link k has not arrived yet (late, not lost)
+            behind = behind or got > step
+        if behind and self.realtime:
+            return  # its deadline is past: the world sent the next step (its ego state follows), answer that
         if self.sensor is not None and not self.sensor.ready(step):
             return  # what its sensor sees at `step` has not arrived yet
         law = self.own_law
