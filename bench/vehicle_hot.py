@@ -129,7 +129,8 @@ def main() -> None:
             cpu, wall = time.process_time() - c0, time.perf_counter() - w0
             n = steps - warm
             print(
-                f"vehicle_hot: {args.vehicles} vehicle(s), {n} steps: CPU {cpu / n * 1e6:.1f} us/step, wall {wall / n * 1e6:.1f} us/step; load {os.getloadavg()[0]:.1f}"
+                f"vehicle_hot: {args.vehicles} vehicle(s), {n} steps: CPU {cpu / n * 1e6:.1f} us/step, "
+                f"wall {wall / n * 1e6:.1f} us/step; load {os.getloadavg()[0]:.1f}"
             )
             if prof:
                 pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(25)

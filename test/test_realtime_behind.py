@@ -13,6 +13,7 @@ import time
 
 import pytest
 from conftest import CONFIG
+from test_ros_runtime import live  # noqa: F401  (the fixture)
 
 from platoon_ros import codec
 from platoon_ros.scenario import load_scenario
@@ -194,3 +195,56 @@ def test_a_realtime_copy_from_another_publisher_is_refused(graph):
         assert c.complete[2] == 0 and c.receivers[2].held.position == 22.0
     finally:
         intruder.destroy_node()
+
+
+# ----- a real graph: one vehicle process stopped and resumed during a realtime run -----------------
+
+
+@pytest.mark.slow
+def test_a_realtime_run_with_a_stalled_vehicle_holds_only_its_missed_steps(live):  # noqa: F811
+    import os
+    import signal
+    from pathlib import Path
+
+    import yaml
+
+    from platoon_ros import bag
+
+    dt, pauses = 0.1, (0.35, 0.5, 0.35)
+    run = live(
+        "stalled",
+        str(CONFIG / "ring_povm.yaml"),
+        "--set",
+        "simulation.duration=8",
+        "--set",
+        f"simulation.dt={dt}",
+        "--time-mode",
+        "realtime",
+        "--vehicles-per-process",
+        "1",
+    )
+    run.wait_for(r"\[world\] t =")
+    procs = {}
+    for pid in run.children():
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        if b"--vehicle-ids" in argv:
+            procs[int(argv[argv.index(b"--vehicle-ids") + 1])] = pid
+    assert len(procs) == 12
+    slow = 5
+    for pause in pauses:  # descheduled for several periods, three times
+        os.kill(procs[slow], signal.SIGSTOP)
+        time.sleep(pause)
+        os.kill(procs[slow], signal.SIGCONT)
+        time.sleep(0.6)
+    code, _ = run.finish()
+    assert code == 0, run.stderr()
+    rec = bag.read_run(run.out)
+    assert len(rec.step) == 81
+    held = [e["vehicle_id"] for e in rec.events if e["kind"] == "command_held"]
+    ahead = [e for e in rec.events if e["kind"] == "rejected" and ": ahead (" in e["detail"]]
+    assert ahead == []  # before: a vehicle one step behind refused every next slot (a cascade)
+    custom = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert int(custom["held_commands"]) == len(held)
+    others = max(held.count(i) for i in range(1, 13) if i != slow)  # what the machine's load alone cost
+    missed = sum(round(p / dt) + 2 for p in pauses)  # the periods it was stopped, and one either side
+    assert 1 <= held.count(slow) <= missed + others, held

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model import controllers, integrator
-from platoon_ros.model.controllers.base import Controller, Observation, sender_of
+from platoon_ros.model.controllers.base import Controller, Neighbour, Observation, sender_of
 from platoon_ros.model.platoon import Platoon
 
 
@@ -172,12 +172,7 @@ class CommandPlan:
             bare = not hasattr(held, "position")  # (a bare position)
             for f in fields:
                 value = held if bare else getattr(held, f)
-                if f == "position":
-                    if shift == "extrapolate":  # open road: vehicle N-1 sees x_N + (x_N - x_{N-1})
-                        value = 2.0 * value - position
-                    elif isinstance(shift, float):
-                        value = value + shift
-                setattr(nb, f, value)
+                setattr(nb, f, _shifted(value, shift, position) if f == "position" else value)
         law = self.law
         if not self.memory:
             return float(law.acceleration(self.k, obs))
@@ -199,3 +194,27 @@ def _link(p: Platoon, i: int, source: str) -> tuple[int, float | str | None]:
     if k > n:
         return (k - n, p.ring_length) if p.ring else (n, "extrapolate")
     return k, None
+
+
+def _shifted(value: float, shift: float | str | None, position: float) -> float:
+    """A delivered position as vehicle i sees it (``_link``'s shift; ``position``: its own)."""
+    if shift == "extrapolate":  # open road: vehicle N-1 sees x_N + (x_N - x_{N-1})
+        return 2.0 * value - position
+    if isinstance(shift, float):
+        return value + shift
+    return value
+
+
+def _neighbour(
+    p: Platoon, i: int, source: str, fields: tuple[str, ...], position: float, inputs: Mapping[int, Any]
+) -> Neighbour:
+    """The ``source`` neighbour of vehicle i as the engine's Fleet builds it, from the held broadcasts
+    (``sumo/sensed.py`` builds an observation of its own with it)."""
+    k, shift = _link(p, i, source)
+    held = inputs[k]
+    bare = not hasattr(held, "position")  # (a bare position)
+    got: dict[str, float] = {}
+    for f in fields:
+        value = held if bare else getattr(held, f)
+        got[f] = _shifted(value, shift, position) if f == "position" else value
+    return Neighbour(**got)

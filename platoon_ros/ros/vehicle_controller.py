@@ -97,7 +97,9 @@ class VehicleController(intake.GuardedInputs):
         self.fallback_inputs: tuple[int, ...] = ()
         senders = triggers(own, p.ring, vehicle_id, n)
         if senders:
-            fallback = own.fallback(own_k)[0]
+            got = own.fallback(own_k)
+            assert got is not None  # a law with trigger links declares its fallback (degradation.triggers)
+            fallback = got[0]
             self.watch = FallbackWatch(own, fallback.name, {k: limits[k] for k in senders})
             self.fallback_inputs = vehicle_model.senders_of(fallback, road, vehicle_id, n)
         self.plans: dict[str, tuple[vehicle_model.CommandPlan, bytes]] = {}  # law -> (its plan, mode bytes)
@@ -254,8 +256,9 @@ class VehicleController(intake.GuardedInputs):
                 return
             seen[k] = held
         if law != self.own_law and self.own_memory:  # its own law's state runs on, as in the engine
-            own = {"acceleration": own_acc, "last_command": self.last_command, "memory": self.memory}
-            vehicle_model.command(self.p, self.vehicle_id, step, x, v, seen, **own)
+            vehicle_model.command(
+                self.p, self.vehicle_id, step, x, v, seen, None, own_acc, self.last_command, self.memory
+            )
         plan, mode = self.plans.get(law) or self._plan(law)
         on_sensed = None
         if self.sensor is not None:  # a non-member ahead: the law (or its fallback) on what it senses

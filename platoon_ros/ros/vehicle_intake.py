@@ -128,7 +128,7 @@ class SenderBook:
         return out
 
 
-def endpoints(node, topic: str) -> list[tuple[bytes, str]]:
+def endpoints(node: Any, topic: str) -> list[tuple[bytes, str]]:
     """(gid, node name with namespace) of every publisher the graph knows on ``topic``."""
     out = []
     for e in node.get_publishers_info_by_topic(topic):
@@ -139,7 +139,7 @@ def endpoints(node, topic: str) -> list[tuple[bytes, str]]:
     return out
 
 
-def bind_world(node, topics: dict[int, str]) -> tuple[bytes | None, dict[int, bytes]]:
+def bind_world(node: Any, topics: dict[int, str]) -> tuple[bytes | None, dict[int, bytes]]:
     """(the world's participant prefix, {key: the world's publisher gid on topics[key]}), or
     (None, {}) while no single participant publishes every topic from a node named
     ``/world`` (not yet discovered, or two candidates: then the vehicle never starts and the
@@ -162,7 +162,7 @@ def bind_world(node, topics: dict[int, str]) -> tuple[bytes | None, dict[int, by
     return prefix, gids
 
 
-def describe(data) -> str:
+def describe(data: Any) -> str:
     """A short, safe description of a copy's content for a report."""
     got = wire.read_vehicle_state(data)
     if got is None:
@@ -248,7 +248,7 @@ class GuardedInputs:
         self.world_gid[k] = gid
         return True
 
-    def foreign(self, k: int, gid: bytes, data) -> None:
+    def foreign(self, k: int, gid: bytes, data: Any) -> None:
         """A copy from a publisher that is not the world's: refused; reported once per sender
         (when discovery names its node, or after NAME_WAIT_S), floods counted."""
         now = time.monotonic()
@@ -262,7 +262,7 @@ class GuardedInputs:
                 s.foreign_reported = True
                 self._report_foreign(s)
 
-    def _report_foreign(self, s) -> None:
+    def _report_foreign(self, s: Sender) -> None:
         who = "unknown node" if s.name == UNKNOWN_NODE else s.name
         detail = (
             f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
@@ -305,7 +305,7 @@ class GuardedInputs:
             self.report(self.next_step, FAULT, "flood", float(count), detail)
 
 
-def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
+def _publisher_name(node: Any, topic: str, gid: bytes, deadline: float) -> str:
     """The node name of publisher gid on topic, once discovery has named it (until deadline)."""
     while True:
         name = next((n for g, n in endpoints(node, topic) if g == gid), UNKNOWN_NODE)
@@ -314,7 +314,7 @@ def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
         time.sleep(0.01)  # discovery names it within milliseconds; nothing to wait on instead
 
 
-def scenario_from_world(node, stop, usage_error, timeout_s: float = 30.0) -> dict:
+def scenario_from_world(node: Any, stop: Any, usage_error: Any, timeout_s: float = 30.0) -> dict[str, Any]:
     """The resolved scenario the world latches on world/scenario: only from the node named
     world in this node's namespace, parsed with the bounded YAML loader (anything else is bad input)."""
     from std_msgs.msg import String

@@ -2,22 +2,9 @@
 
 Vehicle i subscribes to exactly its ``/vehicle_<i>/ego_state`` and the broadcasts
 ``/vehicle_<k>/position`` that its law needs (``model.vehicle.inputs_of``, from the controller's inputs), and publishes
-``/vehicle_<i>/cmd``. It answers step j once it holds its ego state of step j and slot j
-(the ``step`` field) of every input link, whatever order DDS delivered them in. The world
-publishes exactly one message per link per slot, repeating the newest held state under
-loss, so a lost message never stalls a step and the stamp tells a stale one (under duplicate
-and reorder faults, the slot's last copy is the one without ``frame_id = "more"``).
-
-Every input is the world's: a copy from any other publisher (``vehicle_intake.bind_world``) is refused
-and reported once per sender as ``foreign_broadcast``; bytes that do not decode, a wrong
-vehicle id or a slot the run cannot be at yet are refused and change nothing
-(docs/design/network-input.md). Each accepted copy goes through a ``model.faults.Receiver``
-per sender (NaN/inf, future, out of order, stale, impossible speed or jump are rejected,
-logged and reported on ``/vehicles/events``). A follower whose controller declares a fallback
-runs it while a message of its ``fallback_when`` links is stale (``model.degradation.FallbackWatch``:
-P-OVM/T-OVM to OVM on the leader, the CACCs to ACC on the predecessor or leader), subscribing
-then to what the fallback reads if it did not already; the command's ``mode`` names the law
-that produced it.
+``/vehicle_<i>/cmd``. This module is the process: its flags and parameters, and its loop (one wait set over
+every hosted vehicle's subscriptions); what one vehicle holds, refuses and answers is
+``vehicle_controller.VehicleController``, what it takes from whom ``vehicle_intake`` (docs/design/network-input.md).
 
 Run by hand, ROS-style::
 
@@ -41,6 +28,7 @@ import argparse
 import re
 import sys
 import time
+from typing import Any
 
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.model.platoon import Platoon
@@ -64,7 +52,7 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 LINGER_S = 10.0
 
 
-def declare_parameters(node, vehicle_id: int):
+def declare_parameters(node: Any, vehicle_id: int) -> tuple[int, str]:
     from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 
     from platoon_ros.scenario import MAX_VEHICLES
@@ -91,7 +79,7 @@ def declare_parameters(node, vehicle_id: int):
     return int(node.get_parameter("vehicle_id").value), str(node.get_parameter("scenario_file").value)
 
 
-def _vehicle_ids(opts, ros_args: list[str]) -> list[int]:
+def _vehicle_ids(opts: argparse.Namespace, ros_args: list[str]) -> list[int]:
     """From --vehicle-ids, else ``-p vehicle_id:=N``, else the params files' ``vehicle_id``."""
     if opts.vehicle_ids:
         try:
@@ -120,7 +108,7 @@ def _vehicle_ids(opts, ros_args: list[str]) -> list[int]:
     return [vid]
 
 
-def _vehicle_id_from_params_file(path: str):
+def _vehicle_id_from_params_file(path: str) -> str | None:
     from platoon_ros.untrusted import load_yaml_file
 
     try:
@@ -150,7 +138,7 @@ def _one_name_for_all(ids: list[int], ros_args: list[str]) -> None:
             )
 
 
-def _distinct_names(nodes, ids: list[int]) -> None:
+def _distinct_names(nodes: list[Any], ids: list[int]) -> None:
     """The world tells vehicles apart by their nodes: one process's nodes need distinct names
     (a process-wide ``-r __node:=NAME`` gives them all one; ``-r vehicle_4:__node:=car4`` does not)."""
     names: dict[str, int] = {}
@@ -238,10 +226,10 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
 
 
-def run_controllers(nodes, controllers: list[VehicleController], stop: StopFlag) -> int:
+def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop: StopFlag) -> int:
     """The process's loop: one wait set over every hosted vehicle's subscriptions."""
 
-    def wait_set():
+    def wait_set() -> tuple[dict[Any, tuple[VehicleController, int]], Waiter]:
         # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
         # only once it holds an ego state, so a restarted one knows the step the run is at
         route = {c.ego_sub: (c, 0) for c in controllers}
