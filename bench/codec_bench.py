@@ -14,7 +14,6 @@ message (seconds for the bag). Not a test: nothing here asserts a speed.
 from __future__ import annotations
 
 import statistics
-import struct
 import sys
 import time
 
@@ -220,10 +219,19 @@ def hour_bag_decode(states: int, repeats: int) -> dict:
     return out
 
 
-def clock_by_hand_us(n: int, repeats: int) -> list[float]:
-    """What a hand-written Clock encoder would cost (one struct.pack): the saving it would buy."""
-    pack = struct.Struct("<4siI").pack
-    return _per_call_us(lambda: pack(b"\x00\x01\x00\x00", 12, 300_000_000), n, repeats)
+def first_event_cpu_s(encoder: str) -> float:
+    """CPU seconds of a fresh process's first WorldEvent through ``encoder`` (``codec`` or
+    ``codec.public``, rosbags): what a vehicle process pays at its first report."""
+    import subprocess
+
+    code = (
+        "import time\nfrom platoon_ros import codec\nfrom platoon_ros.codec import public\n"
+        f"t = time.process_time()\n{encoder}.encode_event(0, 0, 0, 'x', 1, 0.0, '')\n"
+        "print(time.process_time() - t)\n"
+    )
+    root = str(__import__("pathlib").Path(__file__).resolve().parent.parent)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
+    return float(out.stdout)
 
 
 def main(argv: list[str]) -> int:
@@ -249,7 +257,8 @@ def main(argv: list[str]) -> int:
             f"{r['type']:26} {r['bytes']:5} | {cells[0]} {cells[1]:>11} {cells[2]} | {cells[3]} {cells[4]:>11} "
             f"{cells[5]}"
         )
-    print(f"Clock by hand (struct.pack): {med(clock_by_hand_us(n, repeats)):.2f} us")
+    firsts = {e: med(first_event_cpu_s(e) for _ in range(repeats)) for e in ("codec", "public")}
+    print(f"first WorldEvent of a process, CPU: codec {firsts['codec']:.4f} s, rosbags {firsts['public']:.4f} s")
     h = hour_bag_decode(states, repeats)
     print(f"decode {h['states']} PlatoonStates: codec {med(h['codec_s']):.3f} s, rosbags {med(h['rosbags_s']):.3f} s")
     return 0

@@ -214,15 +214,16 @@ def bench_codec(z: dict) -> list[Measurement]:
                             "platoon_ros.codec" if impl == "codec" else "public serializer",
                         )
                     )
-    rows.append(
-        measurement(
-            "codec.clock_encode_hand",
-            "codec",
-            "encode one Clock by hand (one struct.pack), for comparison",
-            codec_bench.clock_by_hand_us(z["codec_calls"], z["codec_repeats"]),
-            "us",
+    for impl, module in (("codec", "codec"), ("rosbags", "public")):
+        rows.append(
+            measurement(
+                f"codec.first_event_{impl}",
+                "codec",
+                f"a fresh process's first WorldEvent, CPU: {impl} (rosbags builds its typestore then)",
+                [codec_bench.first_event_cpu_s(module) for _ in range(z["codec_repeats"])],
+                "s",
+            )
         )
-    )
     h = codec_bench.hour_bag_decode(z["codec_bag_states"], z["codec_repeats"])
     for impl in ("codec", "rosbags"):
         rows.append(

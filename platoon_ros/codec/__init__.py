@@ -6,13 +6,15 @@ message             encoder                        total decoder (-> values or M
 VehicleState        :func:`encode_vehicle_state`    :func:`decode_vehicle_state`   hand (hot)
 AccelerationCommand :func:`encode_command`          :func:`decode_command`         hand (hot)
 PlatoonState        :func:`encode_platoon_state`    :func:`decode_platoon_state`   hand (numpy)
-WorldEvent          :func:`encode_event`            :func:`decode_event`           rosbags
+WorldEvent          :func:`encode_event`            :func:`decode_event`           hand (start-up)
 std_msgs/String     :func:`encode_string`           :func:`decode_string`          rosbags
-rosgraph_msgs/Clock :func:`encode_clock`            :func:`decode_clock`           rosbags
+rosgraph_msgs/Clock :func:`encode_clock`            :func:`decode_clock`           hand (per step)
 =================== ============================== =========================================
 
-"hand": a hand-written encoder, kept because ``bench/codec_bench.py`` measures that it pays;
-"rosbags": encoded by rosbags' public ``Typestore.serialize_cdr``. Every decoder is total:
+"hand": a hand-written encoder, kept because ``bench/codec_bench.py`` measures that it pays (the
+WorldEvent's: a process's first rosbags encode builds the typestore, about 0.2 s of CPU, which every
+vehicle process paid at its first event); "rosbags": encoded by rosbags' public
+``Typestore.serialize_cdr`` (``codec.public`` keeps the rosbags encoders of all of them). Every decoder is total:
 on any bytes it returns plain values of bounded size or raises :class:`Malformed` (an
 :class:`~platoon_ros.errors.InputError`, one line), never struct.error or UnicodeDecodeError.
 :func:`decode` / :func:`encode` give rosbags message objects of any registered type.
@@ -28,7 +30,9 @@ from platoon_ros.codec.hand import (
     decode_platoon_state,
     decode_platoon_state_general,
     decode_vehicle_state,
+    encode_clock,
     encode_command,
+    encode_event,
     encode_platoon_state,
     encode_vehicle_state,
 )
@@ -45,8 +49,6 @@ from platoon_ros.codec.public import (
     decode_event,
     decode_string,
     encode,
-    encode_clock,
-    encode_event,
     encode_string,
     typestore,
     warm,

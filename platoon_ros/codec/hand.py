@@ -1,6 +1,7 @@
-"""Hand-written CDR for the three per-step messages, where ``bench/codec_bench.py`` measures
-that it pays: VehicleState and AccelerationCommand (each one ``struct`` call, in every vehicle
-and world loop) and PlatoonState (numpy, per world step and per state of a bag).
+"""Hand-written CDR where ``bench/codec_bench.py`` measures that it pays: VehicleState and
+AccelerationCommand (each one ``struct`` call, in every vehicle and world loop), PlatoonState
+(numpy, per world step and per state of a bag), Clock (per world step) and WorldEvent (a process's
+first event would otherwise build rosbags' typestore: about 0.2 s of CPU in every vehicle process).
 
 Encoders write XCDR1 little endian, byte for byte what rclpy's ``serialize_message`` writes
 (test/test_codec.py). Decoders are total: bytes from the network or a bag either decode to
@@ -206,3 +207,46 @@ def decode_platoon_state_general(data, max_vehicles: int = MAX_VEHICLES):
     if any(len(a) != n for a in arrays):
         raise Malformed(f"platoon state: arrays of {n}, {', '.join(str(len(a)) for a in arrays)} elements")
     return stamp, step, arrays[0], arrays[1], arrays[2]
+
+
+# ----- WorldEvent and Clock ------------------------------------------------------------------------------
+MAX_KIND, MAX_DETAIL = 64, 1000  # characters (codec.public has the same limits for its decoder)
+_U64, _U32_MAX = 2**64 - 1, 2**32 - 1
+_CLOCK = struct.Struct("<4siI")
+
+
+def _clamp(value: int, low: int, high: int) -> int:
+    return low if value < low else high if value > high else value
+
+
+def _cdr_string(buf: bytearray, text: str) -> None:
+    _pad(buf, 4)
+    raw = text.encode(errors="replace") + b"\x00"  # a lone surrogate becomes "?"
+    buf.extend(_U32.pack(len(raw)))
+    buf.extend(raw)
+
+
+def encode_event(
+    stamp_ns: int, step: int, category: int, kind: str, vehicle_id: int, value: float, detail: str
+) -> bytes:
+    """platoon_msgs/msg/WorldEvent. Total: integers are clamped into their fields' ranges, kind
+    and detail cut to ``MAX_KIND`` / ``MAX_DETAIL`` characters (an event reports bad input)."""
+    if len(detail) > MAX_DETAIL:
+        detail = detail[: MAX_DETAIL - 3] + "..."
+    buf = bytearray(ENCAPSULATION)
+    buf.extend(_header(stamp_ns, ""))
+    _pad(buf, 8)
+    buf.extend(struct.pack("<QB", _clamp(int(step), 0, _U64), _clamp(int(category), 0, 255)))
+    _cdr_string(buf, kind[:MAX_KIND])
+    _pad(buf, 4)
+    buf.extend(_U32.pack(_clamp(int(vehicle_id), 0, _U32_MAX)))
+    _pad(buf, 8)
+    buf.extend(struct.pack("<d", float(value)))
+    _cdr_string(buf, detail)
+    return bytes(buf)
+
+
+def encode_clock(stamp_ns: int) -> bytes:
+    """rosgraph_msgs/msg/Clock (the stamp clamped into Time's range)."""
+    sec, nsec = clamp_stamp(stamp_ns)
+    return _CLOCK.pack(ENCAPSULATION, sec, nsec)

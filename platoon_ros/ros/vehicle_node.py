@@ -25,6 +25,7 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
     guard()
 
 import argparse
+import os
 import re
 import sys
 import time
@@ -186,7 +187,11 @@ def main(argv: list[str] | None = None) -> int:
         scenario: Scenario | None = None
         for vid in ids:
             # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
-            node = Node(node_name(vid), parameter_overrides=[Parameter("vehicle_id", value=vid)])
+            node = Node(
+                node_name(vid),
+                parameter_overrides=[Parameter("vehicle_id", value=vid)],
+                start_parameter_services=os.environ.get("XP_SERVICES", "1") == "1",
+            )
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
             adapters.append(vehicle_adapter.config_of(node, vid))
