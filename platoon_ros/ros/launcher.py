@@ -34,6 +34,9 @@ DEFAULT_STEP_TIMEOUT = 5.0
 MAX_RESTARTS = 3
 # How long children get to finish (a world finalizing its bag) before SIGKILL.
 STOP_GRACE_S = 10.0
+# A vehicle process of more vehicles runs them without parameter services (--no-parameter-services):
+# 12 DDS endpoints per node, most of a large group's start-up (bench/FINDINGS.md, wave 2).
+SERVICES_UP_TO = 12
 
 
 class LaunchError(InputError):
@@ -377,6 +380,7 @@ def run(
                     "platoon_ros.ros.vehicle_node",
                     "--vehicle-ids",
                     ",".join(map(str, ids)),
+                    *(["--no-parameter-services"] if len(ids) > SERVICES_UP_TO else []),
                     "--ros-args",
                     *remap,
                     "--params-file",

@@ -25,7 +25,6 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
     guard()
 
 import argparse
-import os
 import re
 import sys
 import time
@@ -169,6 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
     parser = argparse.ArgumentParser(prog="vehicle_node", description="one (or several) platoon vehicle nodes")
     parser.add_argument("--vehicle-ids", help="host these vehicles (comma-separated ids) in this process")
+    parser.add_argument(
+        "--no-parameter-services",
+        action="store_true",
+        help="its nodes offer no parameter services (12 DDS endpoints fewer per node: a large group starts faster)",
+    )
     opts = parser.parse_args(remove_ros_args(argv)[1:])
     ros_args = argv[argv.index("--ros-args") + 1 :] if "--ros-args" in argv else []
     stop = StopFlag().install()
@@ -190,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             node = Node(
                 node_name(vid),
                 parameter_overrides=[Parameter("vehicle_id", value=vid)],
-                start_parameter_services=os.environ.get("XP_SERVICES", "1") == "1",
+                start_parameter_services=not opts.no_parameter_services,
             )
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
