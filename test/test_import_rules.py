@@ -175,7 +175,7 @@ def test_the_world_side_and_the_vehicle_side_share_only_leaves():
     """A node module does not import the other side's node modules; shared names are in ros/interface.py."""
     graph, _ = import_graph(PACKAGE)
     world = {m for m in graph if m == "platoon_ros.ros.world_node" or m.startswith("platoon_ros.ros.world.")}
-    vehicle = {"platoon_ros.ros.vehicle_node", "platoon_ros.ros.vehicle_intake"}
+    vehicle = {"platoon_ros.ros.vehicle_node", "platoon_ros.ros.vehicle_controller", "platoon_ros.ros.vehicle_intake"}
     assert len(world) >= 8
     crossing = sorted((m, t) for a, b in ((world, vehicle), (vehicle, world)) for m in a for t in graph[m] if t in b)
     assert crossing == []
