@@ -58,6 +58,7 @@ class WorldIntake(WorldState):
             "disturb": intake.Budget(per_step=1, per_second=10, burst=20),
         }
         self.reported: set = set()  # (kind, sender, reason) of malformed events, reported once
+        self._cmd_sender: dict[int, tuple] = {}  # vehicle index -> its last command sender (_take)
 
     def _take(self, sub, j: int, have) -> None:
         """At most MAX_TAKE messages of one subscription (the wait loop comes back for more)."""
@@ -71,15 +72,20 @@ class WorldIntake(WorldState):
         bag = self.bag
         handle, msg_type = sub.handle, sub.msg_type
         spend, steps, now = self.budgets["cmd"].spend, self.step_done + 1, time.monotonic()
+        # the last sender's gid as rclpy hands it, its bytes and budget key: no copies for the usual one
+        known_raw, gid, key = self._cmd_sender.get(i, (None, b"", b""))
         for _ in range(MAX_TAKE):
             got = handle.take_message(msg_type, True)
             if got is None:
-                return
+                break
             data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            verdict = spend(gid + b"%d" % i, steps, now)
+            raw = info["publisher_gid"]["data"]
+            if raw != known_raw:
+                known_raw, gid = raw, bytes(raw)
+                key = gid + b"%d" % i
+            verdict = spend(key, steps, now)
             if verdict:
-                self._flood(verdict, "cmd", gid + b"%d" % i, gid, self.cmd_topics[i], j, i + 1)
+                self._flood(verdict, "cmd", key, gid, self.cmd_topics[i], j, i + 1)
                 continue
             if gid != self.cmd_gid[i] and not self._from_vehicle(i, gid, j):
                 continue
@@ -107,6 +113,7 @@ class WorldIntake(WorldState):
                 self.late_commands += 1
                 if step >= 0:
                     self.latency.add(now - self.step_sent[step])
+        self._cmd_sender[i] = (known_raw, gid, key)
 
     def _refuse_acceleration(self, j: int, i: int, step: int, a: float, gid: bytes, have) -> None:
         """A command of vehicle i+1's own node whose acceleration is not finite or beyond
