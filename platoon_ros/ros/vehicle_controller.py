@@ -28,14 +28,13 @@ from platoon_ros.model.degradation import FallbackWatch, triggers
 from platoon_ros.model.faults import LEADER_LAWS, REACTION, FaultPlan, Receiver, slot_limit
 from platoon_ros.model.platoon import Platoon
 from platoon_ros.model.spec import Scenario
-from platoon_ros.ros import qos, vehicle_adapter, vehicle_sensed
+from platoon_ros.ros import qos, vehicle_adapter, vehicle_sensed, wire
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros.interface import INFO, VEHICLE_EVENTS_TOPIC, cmd_topic, ego_topic, position_topic
 from platoon_ros.ros.runtime import StopFlag
 
 _decode = codec.decode_vehicle_state
 _Malformed = codec.Malformed
-_encode_command = codec.encode_command
 
 
 def _noop(_msg: Any) -> None:
@@ -273,7 +272,8 @@ class VehicleController(intake.GuardedInputs):
         if not self._cmd_matched:
             self._wait_world(stop)
         if self.adapter is None:
-            self._publish_raw(_encode_command(step * self.dt_ns, self.vehicle_id, step, acc, mode))
+            # wire's name, looked up at the call: test/poison_site replaces it to send poisoned commands
+            self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, mode))
         else:
             self.adapter.publish(step, acc, v)
         self.next_step = step + 1
