@@ -35,7 +35,7 @@ MAX_RESTARTS = 3
 # How long children get to finish (a world finalizing its bag) before SIGKILL.
 STOP_GRACE_S = 10.0
 # A vehicle process of more vehicles runs them without parameter services (--no-parameter-services):
-# 12 DDS endpoints per node, most of a large group's start-up (bench/FINDINGS.md, wave 2).
+# 14 DDS endpoints per node, most of a large group's start-up (bench/FINDINGS.md, wave 3).
 SERVICES_UP_TO = 12
 
 

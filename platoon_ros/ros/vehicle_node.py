@@ -171,7 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--no-parameter-services",
         action="store_true",
-        help="its nodes offer no parameter services (12 DDS endpoints fewer per node: a large group starts faster)",
+        help="its nodes offer no parameter (or type description) services: 14 DDS endpoints fewer per node, "
+        "so a large group starts faster",
     )
     opts = parser.parse_args(remove_ros_args(argv)[1:])
     ros_args = argv[argv.index("--ros-args") + 1 :] if "--ros-args" in argv else []
@@ -191,11 +192,11 @@ def main(argv: list[str] | None = None) -> int:
         scenario: Scenario | None = None
         for vid in ids:
             # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
-            node = Node(
-                node_name(vid),
-                parameter_overrides=[Parameter("vehicle_id", value=vid)],
-                start_parameter_services=not opts.no_parameter_services,
-            )
+            services = not opts.no_parameter_services
+            overrides = [Parameter("vehicle_id", value=vid)]
+            if not services:  # rclpy's type description service too: the node then offers no service
+                overrides.append(Parameter("start_type_description_service", value=False))
+            node = Node(node_name(vid), parameter_overrides=overrides, start_parameter_services=services)
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
             adapters.append(vehicle_adapter.config_of(node, vid))
