@@ -192,11 +192,11 @@ def main(argv: list[str] | None = None) -> int:
         scenario: Scenario | None = None
         for vid in ids:
             # -r __node:=NAME may rename it: the vehicle_id parameter, not the name, says which vehicle it is
-            services = not opts.no_parameter_services
+            offer = not opts.no_parameter_services
             overrides = [Parameter("vehicle_id", value=vid)]
-            if not services:  # rclpy's type description service too: the node then offers no service
+            if not offer:  # rclpy's type description service too: the node then offers no service
                 overrides.append(Parameter("start_type_description_service", value=False))
-            node = Node(node_name(vid), parameter_overrides=overrides, start_parameter_services=services)
+            node = Node(node_name(vid), parameter_overrides=overrides, start_parameter_services=offer)
             nodes.append(node)
             _vid, scenario_file = declare_parameters(node, vid)
             adapters.append(vehicle_adapter.config_of(node, vid))

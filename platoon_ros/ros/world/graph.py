@@ -34,7 +34,10 @@ class GraphWaits(WorldState):
         if not all(self.cmd_gid[i] is not None or self.bind_commands(i) for i in range(self.n)):
             return False
         bound = set(self.event_vehicle.values())
-        return all(i in bound or self.bind_events(i) for i in range(self.n))
+        if len(bound) >= self.n:
+            return True
+        publishers = self.event_publishers()  # one graph query for every vehicle still unbound
+        return all(i in bound or self.bind_events(i, publishers=publishers) for i in range(self.n))
 
     def wait_graph(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

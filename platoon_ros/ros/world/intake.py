@@ -202,18 +202,26 @@ class WorldIntake(WorldState):
             )
         return False
 
-    def bind_events(self, i: int, old: set[bytes] | frozenset = frozenset()) -> bool:
+    def bind_events(
+        self, i: int, old: set[bytes] | frozenset = frozenset(), publishers: list[tuple[bytes, str]] | None = None
+    ) -> bool:
         """Accept ``/vehicles/events`` from every publisher of vehicle i+1's node; True if it has
-        one that is not in ``old`` (the gids of its node before a restart)."""
-        gids = [
-            bytes(e.endpoint_gid)
-            for e in self.node.get_publishers_info_by_topic(self.vevents_topic)
-            if i in self.vehicle_names and node_of(e) == self.vehicle_names[i]
-        ]
+        one that is not in ``old`` (the gids of its node before a restart). ``publishers``: the
+        topic's (gid, node) from :meth:`event_publishers`, when the caller binds many vehicles at once
+        (one graph query for all: at N = 1000 one per vehicle was 10^6 endpoints a poll)."""
+        name = self.vehicle_names.get(i)
+        if name is None:
+            return False
+        found = self.event_publishers() if publishers is None else publishers
+        gids = [g for g, node in found if node == name]
         for g in gids:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[g] = i
         return any(g not in old for g in gids)
+
+    def event_publishers(self) -> list[tuple[bytes, str]]:
+        """(gid, node) of every publisher on ``/vehicles/events`` the graph knows."""
+        return [(bytes(e.endpoint_gid), node_of(e)) for e in self.node.get_publishers_info_by_topic(self.vevents_topic)]
 
     def _event_sender(self, gid: bytes, j: int) -> int | None:
         """Vehicle index whose node published ``gid`` on /vehicles/events, or None (a foreign

@@ -105,6 +105,7 @@ class WorldState:
     _take: Callable[..., None]  # intake
     _within_budget: Callable[..., Any]  # intake
     bind_events: Callable[..., bool]  # intake
+    event_publishers: Callable[[], list[tuple[bytes, str]]]  # intake
     _take_disturbances: Callable[[int], None]  # disturb
     _idle: Callable[[int], None]  # graph
     bind_commands: Callable[..., bool]  # liveness
