@@ -231,6 +231,8 @@ class VehicleController(intake.GuardedInputs):
         step, x, v, own_acc = ego
         if step < self.next_step:
             return
+        if not self._cmd_matched and not self.world_matched():
+            return  # the process loop comes back (vehicle_node: a short wait while one is unmatched)
         complete = self.complete
         behind = False
         for k in self.inputs:
@@ -269,8 +271,6 @@ class VehicleController(intake.GuardedInputs):
         else:
             acc = plan(step, x, v, seen, own_acc, self.last_command, self.memory)
         self.last_command = acc
-        if not self._cmd_matched:
-            self._wait_world(stop)
         if self.adapter is None:
             # wire's name, looked up at the call: test/poison_site replaces it to send poisoned commands
             self._publish_raw(wire.acceleration_command(step * self.dt_ns, self.vehicle_id, step, acc, mode))
@@ -322,13 +322,18 @@ class VehicleController(intake.GuardedInputs):
                 return k
         return None
 
-    def _wait_world(self, stop: StopFlag) -> None:
-        # Once, before the first command: a volatile sample written before the world's
-        # subscription matched would never reach it.
-        # (a real vehicle's command topic has no world, and maybe no one, on /vehicles/events)
+    def world_matched(self) -> bool:
+        """Whether the world's subscriptions to this vehicle's command (and events) have matched:
+        a volatile sample written before would never reach it. Checked, never waited for, so one
+        vehicle of a large group does not hold up the others (a real vehicle's command topic has no
+        world, and maybe no one on /vehicles/events)."""
         events = self.adapter is None
-        while (
-            self.cmd_pub.get_subscription_count() == 0 or (events and self.event_pub.get_subscription_count() == 0)
-        ) and not stop.stopped:
+        self._cmd_matched = self.cmd_pub.get_subscription_count() > 0 and (
+            not events or self.event_pub.get_subscription_count() > 0
+        )
+        return self._cmd_matched
+
+    def _wait_world(self, stop: StopFlag) -> None:
+        """Until :meth:`world_matched` (tests that drive one controller by hand)."""
+        while not self.world_matched() and not stop.stopped:
             time.sleep(0.002)
-        self._cmd_matched = True

@@ -50,6 +50,8 @@ from platoon_ros.ros.vehicle_controller import VehicleController
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # After the last step, how long a vehicle waits for the world to take its last command.
 LINGER_S = 10.0
+# While a hosted vehicle's command topic is not matched yet, the loop looks again this often.
+UNMATCHED_POLL_NS = 2_000_000
 
 
 def declare_parameters(node: Any, vehicle_id: int) -> tuple[int, str]:
@@ -261,8 +263,14 @@ def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop
             waiter.wait(5_000_000)
     running = len(controllers)
     next_tick = 0.0
+    unmatched = list(controllers)  # whose command the world may not hear yet (VehicleController.world_matched)
     while running and not stop.stopped:
-        ready = waiter.wait(POLL_NS)
+        ready = waiter.wait(UNMATCHED_POLL_NS if unmatched else POLL_NS)
+        if unmatched:  # answer the steps they hold once their command topic is matched
+            for c in unmatched:
+                c.try_answer(stop)
+            unmatched = [c for c in unmatched if not c.world_matched()]
+            running = sum(not x.done for x in controllers)
         now = time.monotonic()
         if now >= next_tick:  # one clock read per wake-up, not one tick per hosted vehicle
             next_tick = now + intake.TICK_S
