@@ -139,7 +139,7 @@ class Recorder:
             max_bytes=options.max_bytes,
             max_duration_ns=None if options.max_duration is None else int(round(options.max_duration * 1e9)),
         )
-        self.subscriptions: dict[str, object] = {}
+        self.subscriptions: dict[str, Any] = {}
         self.skipped: set[str] = set()
         self.stopping = False
         self.failed: str | None = None

@@ -128,7 +128,7 @@ class SenderBook:
         return out
 
 
-def endpoints(node, topic: str) -> list[tuple[bytes, str]]:
+def endpoints(node: Any, topic: str) -> list[tuple[bytes, str]]:
     """(gid, node name with namespace) of every publisher the graph knows on ``topic``."""
     out = []
     for e in node.get_publishers_info_by_topic(topic):
@@ -139,7 +139,7 @@ def endpoints(node, topic: str) -> list[tuple[bytes, str]]:
     return out
 
 
-def bind_world(node, topics: dict[int, str]) -> tuple[bytes | None, dict[int, bytes]]:
+def bind_world(node: Any, topics: dict[int, str]) -> tuple[bytes | None, dict[int, bytes]]:
     """(the world's participant prefix, {key: the world's publisher gid on topics[key]}), or
     (None, {}) while no single participant publishes every topic from a node named
     ``/world`` (not yet discovered, or two candidates: then the vehicle never starts and the
@@ -162,7 +162,7 @@ def bind_world(node, topics: dict[int, str]) -> tuple[bytes | None, dict[int, by
     return prefix, gids
 
 
-def describe(data) -> str:
+def describe(data: Any) -> str:
     """A short, safe description of a copy's content for a report."""
     got = wire.read_vehicle_state(data)
     if got is None:
@@ -214,28 +214,28 @@ class GuardedInputs:
         self.world_prefix, self.world_gid = bind_world(self.node, topics)
         return self.world_prefix is not None
 
-    def take(self, sub, k: int) -> bool:
+    def take(self, sub: Any, k: int) -> bool:
         """Up to ``MAX_TAKE`` copies of one input (k: sender k, 0: the ego state), each
         checked for its publisher first; True if more may be waiting."""
         handle, msg_type = sub.handle, sub.msg_type
         world = self.world_gid.get(k)
+        world_raw = None if world is None else list(world)  # as rclpy hands a gid: compared without a copy
+        use = self.on_input if k > 0 else self.on_ego if k == 0 else self.on_sensed
         for _ in range(MAX_TAKE):
             got = handle.take_message(msg_type, True)
             if got is None:
                 return False
             data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            if gid != world:
+            raw = info["publisher_gid"]["data"]
+            if raw != world_raw and (gid := bytes(raw)) != world:
                 if not self._late_bind(k, gid):
                     self.foreign(k, gid, data)
                     continue
-                world = gid
+                world, world_raw = gid, list(gid)
             if k > 0:
-                self.on_input(k, data)
-            elif k == 0:
-                self.on_ego(data)
+                use(k, data)  # type: ignore[call-arg]
             else:
-                self.on_sensed(data)
+                use(data)  # type: ignore[call-arg]
         return True
 
     def _late_bind(self, k: int, gid: bytes) -> bool:
@@ -248,7 +248,7 @@ class GuardedInputs:
         self.world_gid[k] = gid
         return True
 
-    def foreign(self, k: int, gid: bytes, data) -> None:
+    def foreign(self, k: int, gid: bytes, data: Any) -> None:
         """A copy from a publisher that is not the world's: refused; reported once per sender
         (when discovery names its node, or after NAME_WAIT_S), floods counted."""
         now = time.monotonic()
@@ -262,7 +262,7 @@ class GuardedInputs:
                 s.foreign_reported = True
                 self._report_foreign(s)
 
-    def _report_foreign(self, s) -> None:
+    def _report_foreign(self, s: Sender) -> None:
         who = "unknown node" if s.name == UNKNOWN_NODE else s.name
         detail = (
             f"vehicle {self.vehicle_id} refuses copies on {s.topic} from a publisher that is not the "
@@ -305,7 +305,7 @@ class GuardedInputs:
             self.report(self.next_step, FAULT, "flood", float(count), detail)
 
 
-def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
+def _publisher_name(node: Any, topic: str, gid: bytes, deadline: float) -> str:
     """The node name of publisher gid on topic, once discovery has named it (until deadline)."""
     while True:
         name = next((n for g, n in endpoints(node, topic) if g == gid), UNKNOWN_NODE)
@@ -314,7 +314,7 @@ def _publisher_name(node, topic: str, gid: bytes, deadline: float) -> str:
         time.sleep(0.01)  # discovery names it within milliseconds; nothing to wait on instead
 
 
-def scenario_from_world(node, stop, usage_error, timeout_s: float = 30.0) -> dict:
+def scenario_from_world(node: Any, stop: Any, usage_error: Any, timeout_s: float = 30.0) -> dict[str, Any]:
     """The resolved scenario the world latches on world/scenario: only from the node named
     world in this node's namespace, parsed with the bounded YAML loader (anything else is bad input)."""
     from std_msgs.msg import String

@@ -34,6 +34,7 @@ class LawSwitch:
         own, own_k = vehicle_model.law_of(p, vid, step=step)
         c.own_law, c.own_memory = own.name, bool(own.memory)
         c.memory.clear()  # the new law's state starts at 0 (as the engine's Fleet of the new segment)
+        c.plans.clear()  # the plans of the stretch before (a law's parameters may change with it)
         c.watch, c.fallback_inputs = None, ()
         senders = triggers(own, p.ring, vid, p.count)
         if senders:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from platoon_ros.model.faults.kinds import _EPS
 
@@ -23,9 +24,8 @@ class ReceiverLimits:
     period: float
 
 
-@dataclass(frozen=True)
-class Held:
-    """The message a receiver holds from one sender."""
+class Held(NamedTuple):
+    """The message a receiver holds from one sender (a tuple: built for every accepted copy)."""
 
     stamp: float
     position: float

@@ -58,6 +58,7 @@ class WorldIntake(WorldState):
             "disturb": intake.Budget(per_step=1, per_second=10, burst=20),
         }
         self.reported: set = set()  # (kind, sender, reason) of malformed events, reported once
+        self._cmd_sender: dict[int, tuple] = {}  # vehicle index -> its last command sender (_take)
 
     def _take(self, sub, j: int, have) -> None:
         """At most MAX_TAKE messages of one subscription (the wait loop comes back for more)."""
@@ -71,15 +72,20 @@ class WorldIntake(WorldState):
         bag = self.bag
         handle, msg_type = sub.handle, sub.msg_type
         spend, steps, now = self.budgets["cmd"].spend, self.step_done + 1, time.monotonic()
+        # the last sender's gid as rclpy hands it, its bytes and budget key: no copies for the usual one
+        known_raw, gid, key = self._cmd_sender.get(i, (None, b"", b""))
         for _ in range(MAX_TAKE):
             got = handle.take_message(msg_type, True)
             if got is None:
-                return
+                break
             data, info = got
-            gid = bytes(info["publisher_gid"]["data"])
-            verdict = spend(gid + b"%d" % i, steps, now)
+            raw = info["publisher_gid"]["data"]
+            if raw != known_raw:
+                known_raw, gid = raw, bytes(raw)
+                key = gid + b"%d" % i
+            verdict = spend(key, steps, now)
             if verdict:
-                self._flood(verdict, "cmd", gid + b"%d" % i, gid, self.cmd_topics[i], j, i + 1)
+                self._flood(verdict, "cmd", key, gid, self.cmd_topics[i], j, i + 1)
                 continue
             if gid != self.cmd_gid[i] and not self._from_vehicle(i, gid, j):
                 continue
@@ -107,6 +113,7 @@ class WorldIntake(WorldState):
                 self.late_commands += 1
                 if step >= 0:
                     self.latency.add(now - self.step_sent[step])
+        self._cmd_sender[i] = (known_raw, gid, key)
 
     def _refuse_acceleration(self, j: int, i: int, step: int, a: float, gid: bytes, have) -> None:
         """A command of vehicle i+1's own node whose acceleration is not finite or beyond
@@ -195,18 +202,26 @@ class WorldIntake(WorldState):
             )
         return False
 
-    def bind_events(self, i: int, old: set[bytes] | frozenset = frozenset()) -> bool:
+    def bind_events(
+        self, i: int, old: set[bytes] | frozenset = frozenset(), publishers: list[tuple[bytes, str]] | None = None
+    ) -> bool:
         """Accept ``/vehicles/events`` from every publisher of vehicle i+1's node; True if it has
-        one that is not in ``old`` (the gids of its node before a restart)."""
-        gids = [
-            bytes(e.endpoint_gid)
-            for e in self.node.get_publishers_info_by_topic(self.vevents_topic)
-            if i in self.vehicle_names and node_of(e) == self.vehicle_names[i]
-        ]
+        one that is not in ``old`` (the gids of its node before a restart). ``publishers``: the
+        topic's (gid, node) from :meth:`event_publishers`, when the caller binds many vehicles at once
+        (one graph query for all: at N = 1000 one per vehicle was 10^6 endpoints a poll)."""
+        name = self.vehicle_names.get(i)
+        if name is None:
+            return False
+        found = self.event_publishers() if publishers is None else publishers
+        gids = [g for g, node in found if node == name]
         for g in gids:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[g] = i
         return any(g not in old for g in gids)
+
+    def event_publishers(self) -> list[tuple[bytes, str]]:
+        """(gid, node) of every publisher on ``/vehicles/events`` the graph knows."""
+        return [(bytes(e.endpoint_gid), node_of(e)) for e in self.node.get_publishers_info_by_topic(self.vevents_topic)]
 
     def _event_sender(self, gid: bytes, j: int) -> int | None:
         """Vehicle index whose node published ``gid`` on /vehicles/events, or None (a foreign
