@@ -123,3 +123,30 @@ def test_the_parameter_service_thread_has_left_its_wait_when_stop_returns(monkey
         finally:
             release.set()
             context.try_shutdown()
+
+
+TEARDOWN_PROGRAM = """
+import sys, threading
+from platoon_ros.ros.runtime import bounded_teardown
+print("work written", flush=True)
+with bounded_teardown("vehicle_node", lambda: int(sys.argv[2]), seconds=float(sys.argv[1])):
+    if sys.argv[3] == "hang":
+        threading.Event().wait()  # as Fast DDS's teardown did under load: blocked for ever
+sys.exit(0)
+"""
+
+
+@pytest.mark.parametrize("mode", ["hang", "quick"])
+def test_a_teardown_that_hangs_ends_the_process_with_its_exit_status_and_one_line(mode):
+    """A process whose DDS teardown blocks (seen: a world orphaned by its launcher's death, in a
+    futex for half an hour) exits past the bound with the run's status and says so; a teardown that
+    ends is left alone (status 0, nothing said)."""
+    r = subprocess.run(
+        [sys.executable, "-c", TEARDOWN_PROGRAM, "0.5", "3", mode], capture_output=True, text=True, timeout=60
+    )
+    assert r.stdout == "work written\n"
+    if mode == "hang":
+        assert r.returncode == 3
+        assert r.stderr == "vehicle_node: the DDS teardown did not end within 0.5 s: exiting without it\n"
+    else:
+        assert (r.returncode, r.stderr) == (0, "")

@@ -149,6 +149,30 @@ def stop_on_signals(target) -> None:
     signal.signal(signal.SIGTERM, stop)
 
 
+TEARDOWN_S = 10.0  # how long a process's DDS teardown may take once its work is written
+
+
+@contextmanager
+def bounded_teardown(program: str, code: Callable[[], int], seconds: float = TEARDOWN_S) -> Iterator[None]:
+    """Around a process's DDS teardown (``destroy_node``, shutdown), once its bag, summary or last
+    command is out: seen under load, Fast DDS can block there for ever on an interprocess mutex
+    (``rcl_service_fini`` -> its shared-memory port), and a world whose launcher had died stayed
+    behind as an orphan. Past ``seconds`` the process says so in one line and exits with ``code()``."""
+    done = threading.Event()
+
+    def watch() -> None:
+        if not done.wait(seconds):
+            sys.stderr.write(f"{program}: the DDS teardown did not end within {seconds:g} s: exiting without it\n")
+            sys.stderr.flush()
+            os._exit(code())
+
+    threading.Thread(target=watch, name="teardown-watch", daemon=True).start()
+    try:
+        yield
+    finally:
+        done.set()
+
+
 def die_with_parent(sig: int = signal.SIGTERM) -> None:
     """For ``preexec_fn``: the kernel sends ``sig`` to this process when its parent dies."""
     libc = ctypes.CDLL(None, use_errno=True)

@@ -44,7 +44,16 @@ from platoon_ros.ros.interface import (  # noqa: F401 (the names tests and tools
     node_name,
     position_topic,
 )
-from platoon_ros.ros.runtime import POLL_NS, ServiceThread, StopFlag, Waiter, init_rclpy, set_scheduling, sim_time
+from platoon_ros.ros.runtime import (
+    POLL_NS,
+    ServiceThread,
+    StopFlag,
+    Waiter,
+    bounded_teardown,
+    init_rclpy,
+    set_scheduling,
+    sim_time,
+)
 from platoon_ros.ros.vehicle_controller import VehicleController
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -160,12 +169,7 @@ class UsageError(InputError):
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
-    from rclpy.exceptions import ParameterException
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
     from rclpy.utilities import remove_ros_args
-
-    from platoon_ros.scenario import load_scenario, resolve
 
     argv = sys.argv if argv is None else argv
     parser = argparse.ArgumentParser(prog="vehicle_node", description="one (or several) platoon vehicle nodes")
@@ -187,7 +191,26 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     if not set_scheduling("vehicle_node") or not init_rclpy(argv, "vehicle_node"):
         return EXIT_USAGE
-    nodes = []
+    nodes: list[Any] = []
+    code = EXIT_FAILED
+    try:
+        code = _host(opts, ros_args, ids, stop, nodes)
+    finally:
+        with bounded_teardown("vehicle_node", lambda: code):
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return code
+
+
+def _host(opts: argparse.Namespace, ros_args: list[str], ids: list[int], stop: StopFlag, nodes: list[Any]) -> int:
+    """Create the vehicles' nodes (into ``nodes``, for the caller's teardown) and run them: the exit status."""
+    from rclpy.exceptions import ParameterException
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from platoon_ros.scenario import load_scenario, resolve
+
     try:
         controllers = []
         adapters = []
@@ -232,10 +255,6 @@ def main(argv: list[str] | None = None) -> int:
     except ParameterException as err:
         print(f"vehicle_node: error: bad parameter: {str(err).splitlines()[0]}", file=sys.stderr)
         return EXIT_USAGE
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop: StopFlag) -> int:

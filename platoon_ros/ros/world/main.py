@@ -12,7 +12,7 @@ from pathlib import Path
 from platoon_ros import bag as bagio
 from platoon_ros import jsonout
 from platoon_ros.ros.interface import FAULT
-from platoon_ros.ros.runtime import ServiceThread, StopFlag, init_rclpy, set_scheduling, sim_time
+from platoon_ros.ros.runtime import ServiceThread, StopFlag, bounded_teardown, init_rclpy, set_scheduling, sim_time
 from platoon_ros.ros.world import sumo_world
 from platoon_ros.ros.world.node import WorldNode
 from platoon_ros.ros.world.outcome import (
@@ -135,9 +135,10 @@ def main(argv: list[str] | None = None) -> int:
             sumo_world.close(world.sumo)
         if services is not None:
             services.stop()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with bounded_teardown("world_node", lambda: code):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 
