@@ -7,7 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
+# One BLAS thread for the suite and every process it starts: an eigenvalue computed with 2 OpenBLAS
+# threads differs in its last bits from one computed with 1 (seen: the CLI's CACC analysis against the
+# library's, after a Dask test had set OMP_NUM_THREADS=1 for what the suite started next). Set before
+# numpy is imported, or it has no effect.
+assert "numpy" not in sys.modules, "test/conftest.py must run before numpy is imported"
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import pytest  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config"

@@ -230,7 +230,7 @@ def test_stability_experiment_rings_against_the_hand_built_ring(quick):
         assert rows[law]["linear_continuous_max_real_per_s"] == pytest.approx(cont, abs=1e-6)
         assert rows[law]["linear_headway_growth_per_s"] == pytest.approx(math.log(rho) / 0.1, abs=1e-8)
         assert rows[law]["family_dimension"] == 0
-    assert rows["ovm"]["simulation"] == "unstable" and rows["povm"]["simulation"] == "stable"
+    assert rows["ovm"]["simulation_verdict"] == "unstable" and rows["povm"]["simulation_verdict"] == "stable"
     for r in rows.values():
         assert r["agrees"] is True, r["ring"]
         # the fitted rate is the linear one to within the fit's error over 110 s

@@ -129,7 +129,7 @@ def _ring_row(key: str, sc: Scenario, s: analysis.Series) -> tuple[dict[str, Any
         "label": RINGS[key][0],
         "simulated_growth_per_s": rate,
         "settled_at_s": settled,
-        "simulation": sim,
+        "simulation_verdict": sim,
         "linear_headway_growth_per_s": None if a is None else a.headway_growth,
         "linear_headway_verdict": lin_v,
         "family_dimension": None if a is None else a.family_dimension,

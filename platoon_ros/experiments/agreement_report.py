@@ -61,7 +61,7 @@ def outcome(
     for r in rings:
         md.append(
             f"| {r['label']} | {fmt(r['equilibrium_velocity'])} | {fmt(r['family_dimension'])} "
-            f"| {fmt(r['simulated_growth_per_s'], 4)} | {r['simulation']} "
+            f"| {fmt(r['simulated_growth_per_s'], 4)} | {r['simulation_verdict']} "
             f"| {fmt(r['linear_headway_growth_per_s'], 4)} | {r['linear_headway_verdict'] or '-'} "
             f"| {fmt(r['agrees'])} | {r['linear_rest_verdict'] or '-'} ({fmt(r['linear_rest_growth_per_s'], 4)}) "
             f"| {r['linear_continuous_verdict'] or '-'} | {_run_text(r)} |"
@@ -106,7 +106,7 @@ def outcome(
         )
     for r in untested:
         disagreements.append(
-            f"{r['label']}: the sign is not tested (simulation {r['simulation']}, linear "
+            f"{r['label']}: the sign is not tested (simulation {r['simulation_verdict']}, linear "
             f"{r['linear_headway_verdict'] or 'none: ' + r['linear_note']})."
         )
     for r in rings:

@@ -87,7 +87,7 @@ class PlatoonAnalysis:
     @property
     def headway_verdict(self) -> str:
         v = verdict(self.headway_growth)
-        if self.sides and len({s["headway_verdict"] for s in self.sides.values()}) > 1:
+        if self.sides and len({side["headway_verdict"] for side in self.sides.values()}) > 1:
             return KINK
         return v
 
@@ -172,7 +172,7 @@ class PlatoonAnalysis:
         disagree; None on the ring."""
         if self.string is None:
             return None
-        if self.sides and len({s.get("string_stable") for s in self.sides.values()}) > 1:
+        if self.sides and len({side.get("string_stable") for side in self.sides.values()}) > 1:
             return KINK
         return "string stable" if self.string["discrete"].stable else "string unstable"
 
