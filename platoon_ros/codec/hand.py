@@ -210,7 +210,14 @@ def decode_platoon_state_general(data, max_vehicles: int = MAX_VEHICLES):
 
 
 # ----- WorldEvent and Clock ------------------------------------------------------------------------------
-MAX_KIND, MAX_DETAIL = 64, 1000  # characters (codec.public has the same limits for its decoder)
+MAX_KIND, MAX_DETAIL = 64, 1000  # characters (codec.public's encoder and decoder use them too)
+
+
+def cut_detail(detail: str) -> str:
+    """An event's detail as both encoders write it: at most ``MAX_DETAIL`` characters, "..." if cut."""
+    return detail if len(detail) <= MAX_DETAIL else detail[: MAX_DETAIL - 3] + "..."
+
+
 _U64, _U32_MAX = 2**64 - 1, 2**32 - 1
 _CLOCK = struct.Struct("<4siI")
 
@@ -231,8 +238,7 @@ def encode_event(
 ) -> bytes:
     """platoon_msgs/msg/WorldEvent. Total: integers are clamped into their fields' ranges, kind
     and detail cut to ``MAX_KIND`` / ``MAX_DETAIL`` characters (an event reports bad input)."""
-    if len(detail) > MAX_DETAIL:
-        detail = detail[: MAX_DETAIL - 3] + "..."
+    detail = cut_detail(detail)
     buf = bytearray(ENCAPSULATION)
     buf.extend(_header(stamp_ns, ""))
     _pad(buf, 8)

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import functools
 
-from platoon_ros.codec.hand import clamp_stamp
+from platoon_ros.codec.hand import MAX_DETAIL, MAX_KIND, clamp_stamp, cut_detail
 from platoon_ros.codec.reader import Malformed, Reader
 
 OUR_TYPES = ("AccelerationCommand", "PlatoonState", "VehicleState", "WorldEvent", "TrafficState")
 WORLD_EVENT, STRING, CLOCK = "platoon_msgs/msg/WorldEvent", "std_msgs/msg/String", "rosgraph_msgs/msg/Clock"
-# An event's kind and detail are cut to these many characters when encoded (a report never grows
-# unbounded); decoded, they may hold up to 4 UTF-8 bytes per character.
-MAX_KIND, MAX_DETAIL = 64, 1000
+# An event's kind and detail are cut to MAX_KIND / MAX_DETAIL characters when encoded (codec.hand: a
+# report never grows unbounded); decoded, they may hold up to 4 UTF-8 bytes per character.
 MAX_EVENT_BYTES = 8192
 MAX_STRING_BYTES = 1 << 20  # a scenario's YAML text (untrusted.MAX_FILE_BYTES)
 _U64, _U32 = 2**64 - 1, 2**32 - 1
@@ -86,8 +85,7 @@ def encode_event(
 ) -> bytes:
     """platoon_msgs/msg/WorldEvent. Total: integers are clamped into their fields' ranges, kind
     and detail cut to ``MAX_KIND`` / ``MAX_DETAIL`` characters (an event reports bad input)."""
-    if len(detail) > MAX_DETAIL:
-        detail = detail[: MAX_DETAIL - 3] + "..."
+    detail = cut_detail(detail)
     msg = typestore().types[WORLD_EVENT](
         header=_header(stamp_ns),
         step=_clamp(int(step), 0, _U64),
