@@ -136,6 +136,7 @@ class StepKernel:
         if not p.ring:
             self._actuated[-1] = False
         self._half_step = np.empty((self.runs, self.n))
+        self._leader_columns = (self.position[:, :, -1], self.velocity[:, :, -1])  # (steps + 1, runs) views
 
     def _setup_channel(self, channels: batching.Facts) -> None:
         """The delivered steps: one (N, steps + 1) plan shared by every run, or, where the runs'
@@ -326,16 +327,20 @@ class StepKernel:
         if profile is None:
             return
         target = profile[j + 1]
+        x_leader, v_leader = self._leader_columns
         if self.shared_disturbances:
-            rows: Any = slice(None) if not np.isfinite(self.disturbances.acceleration[j, -1]) else None
-        else:
-            free = self._dist_leader_free[j]
-            rows = slice(None) if free.all() else (free if free.any() else None)
+            if math.isfinite(self.disturbances.acceleration[j, -1]):
+                return
+            # the prescribed velocity exactly, not v + ((v' - v) / dt) dt with its round-off
+            v_leader[j + 1] = target
+            x_leader[j + 1] = x_leader[j] + 0.5 * (v_leader[j] + target) * dt
+            return
+        free = self._dist_leader_free[j]
+        rows: Any = slice(None) if free.all() else (free if free.any() else None)
         if rows is None:
             return
         if isinstance(rows, np.ndarray) and np.ndim(target):
             target = target[rows]
-        # the prescribed velocity exactly, not v + ((v' - v) / dt) dt with its round-off
         v_next[rows, -1] = target
         x_next[rows, -1] = x[rows, -1] + 0.5 * (v[rows, -1] + target) * dt
 
