@@ -7,7 +7,7 @@ STAMP := $(VENV)/.platoon-setup
 MSG_STAMP := $(VENV)/.platoon-msgs
 OUT ?= runs
 
-.PHONY: setup run test test-slow test-all test-ci lint typecheck clean msgs bench tools gui-tools
+.PHONY: pyc setup run test test-slow test-all test-ci lint typecheck clean msgs bench tools gui-tools
 
 setup: $(STAMP)
 
@@ -68,19 +68,24 @@ lint: setup
 typecheck: setup
 	$(VENV)/bin/mypy
 
-test: setup lint gui-tools
+# Bytecode for the package, written once: with PYTHONDONTWRITEBYTECODE set (as on CI's machines) an
+# editable install is never cached, and every world and vehicle process would compile it again.
+pyc: setup
+	@$(PY) -m compileall -q -j 0 platoon_ros
+
+test: setup lint gui-tools pyc
 	$(PY) -m pytest -q -rs -m "not slow" test
 
-test-slow: setup gui-tools
+test-slow: setup gui-tools pyc
 	$(PY) -m pytest -q -rs -m slow --durations=10 test
 
-test-all: setup gui-tools
+test-all: setup gui-tools pyc
 	$(PY) -m pytest -q -rs test
 
 # what CI runs (.ci/run): the fast set, then the slow set (docs/design/testing.md has the budget)
 test-ci: test test-slow
 
-bench: setup
+bench: setup pyc
 	$(PY) bench/run.py
 
 clean:

@@ -48,6 +48,9 @@ def export(commit: str, into: Path) -> Path:
         f.seek(0)
         with tarfile.open(fileobj=f) as tar:
             tar.extractall(out, filter="data")
+    # bytecode written once, as an installed package has it: with PYTHONDONTWRITEBYTECODE set, every
+    # process of a run would compile the tree again (start-up CPU that grows with the module count)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(out / "platoon_ros")], check=True)
     return out
 
 
