@@ -620,8 +620,18 @@ def _thread_policies(pid: int) -> dict[str, int]:
     return out
 
 
+def _fifo_permitted() -> bool:
+    """Whether a process of this user may take SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+FIFO = os.SCHED_FIFO if _fifo_permitted() else os.SCHED_OTHER  # fifo falls back to the default policy
+
+
 @pytest.mark.parametrize(
-    "setting,policy", [(None, os.SCHED_BATCH), ("batch", os.SCHED_BATCH), ("normal", os.SCHED_OTHER)]
+    "setting,policy",
+    [(None, os.SCHED_BATCH), ("batch", os.SCHED_BATCH), ("normal", os.SCHED_OTHER), ("fifo", FIFO)],
 )
 def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_path, setting, policy):
     """PLATOON_SCHED (default batch) is set before rclpy starts, so every DDS thread inherits it."""
@@ -647,6 +657,8 @@ def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_pat
                 time.sleep(0.05)
             policies = _thread_policies(proc.pid)
             assert set(policies.values()) == {policy}, policies
+            if policy == os.SCHED_FIFO:  # a vehicle below the world
+                assert os.sched_getparam(proc.pid).sched_priority == 1
         finally:
             proc.terminate()
             try:
@@ -663,9 +675,61 @@ def test_a_bad_scheduling_policy_is_refused_with_one_line(prog):
         capture_output=True,
         text=True,
         timeout=60,
-        env={**os.environ, "PLATOON_SCHED": "fifo"},
+        env={**os.environ, "PLATOON_SCHED": "idle"},
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        f"{prog}: error: PLATOON_SCHED = 'fifo': must be one of batch, normal"
+        f"{prog}: error: PLATOON_SCHED = 'idle': must be one of batch, normal, fifo"
     ], proc.stderr
+
+
+def test_a_realtime_run_puts_the_world_above_its_vehicles_under_sched_fifo(live):
+    """The launcher gives a realtime run SCHED_FIFO (world priority 2, vehicles 1) where it is
+    permitted; where it is not, the processes keep the default policy and the world says so once."""
+    run = live("rt_fifo", str(RING), "--set", "simulation.duration=20", "--time-mode", "realtime")
+    run.wait_for(r"graph complete|step 0", timeout=90)
+    kids = {}
+    deadline = time.monotonic() + 60
+    while len(kids) < 13:  # the world and 12 vehicle processes, each with its DDS threads
+        assert time.monotonic() < deadline, f"processes seen: {kids}"
+        for pid in run.children():
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if any(name.startswith("dds.") for name in _thread_policies(pid)):
+                kids[pid] = "world" if b"world_node" in cmd else "vehicle"
+        time.sleep(0.05)
+    for pid, kind in kids.items():
+        policies = _thread_policies(pid)
+        assert set(policies.values()) == {FIFO}, (kind, policies)
+        if FIFO == os.SCHED_FIFO:
+            assert os.sched_getparam(pid).sched_priority == (2 if kind == "world" else 1), kind
+    os.kill(run.proc.pid, signal.SIGINT)
+    code, _ = run.finish()
+    assert code == 130, run.stderr()
+    assert ("SCHED_FIFO not permitted" in run.stderr()) == (FIFO != os.SCHED_FIFO)
+
+
+@pytest.mark.parametrize("prog", ["world_node", "vehicle_node"])
+def test_sched_fifo_where_it_is_not_permitted_keeps_the_default_policy(prog):
+    """Without CAP_SYS_NICE (dropped by setpriv; the rtprio limit is 0), PLATOON_SCHED=fifo leaves
+    the process under SCHED_OTHER and goes on; the world says so in one line, the vehicles not."""
+    code = (
+        "import os; from platoon_ros.ros.runtime import set_scheduling; "
+        f"print(set_scheduling({prog!r}), os.sched_getscheduler(0) == os.SCHED_OTHER)"
+    )
+    proc = subprocess.run(
+        ["setpriv", "--bounding-set=-sys_nice", "--inh-caps=-sys_nice", sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PLATOON_SCHED": "fifo"},
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["True", "True"]
+    lines = proc.stderr.strip().splitlines()
+    if prog == "world_node":
+        assert lines == ["world_node: SCHED_FIFO not permitted (Operation not permitted): the default policy"], lines
+    else:
+        assert lines == [], lines

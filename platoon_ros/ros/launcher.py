@@ -38,7 +38,7 @@ from platoon_ros.ros.launch_options import (  # noqa: F401 (the launcher's names
     vehicle_groups,
 )
 from platoon_ros.ros.launch_report import _read_summary, _report, _steps_line, remote_count  # noqa: F401
-from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
+from platoon_ros.ros.runtime import PARENT_ENV, SCHED_ENV, die_with_parent
 
 DEFAULT_STEP_TIMEOUT = 5.0
 # --supervise: how many times one vehicle process is restarted at most.
@@ -264,6 +264,8 @@ def run(
         vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(scenario_file)}}}))
         env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
+        if (time_mode or scenario.simulation.time_mode) == "realtime":
+            env.setdefault(SCHED_ENV, "fifo")  # deadlines: runtime.set_scheduling says why
         launch.env, launch.pids_file, launch.supervise = env, tmp / "pids.json", supervise
         launch.stop_reason_file = tmp / "stop_reason.txt"
         py = sys.executable

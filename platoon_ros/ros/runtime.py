@@ -24,7 +24,10 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 POLL_NS = 200_000_000
 PARENT_ENV = "PLATOON_PARENT_PID"
 SCHED_ENV = "PLATOON_SCHED"
-SCHED_POLICIES = ("batch", "normal")
+SCHED_POLICIES = ("batch", "normal", "fifo")
+# SCHED_FIFO priorities (1..99): the world above its vehicles, so that a step's publications go out
+# before the readers they wake run; low, so that the kernel's own real-time threads stay above both
+FIFO_PRIORITY = {"world_node": 2, "vehicle_node": 1}
 _PR_SET_PDEATHSIG = 1
 # consume an iterator in C (runs map() without a Python loop)
 _drain: Callable[[Iterable[Any]], None] = deque(maxlen=0).extend
@@ -90,31 +93,52 @@ def sim_time(node, time_mode: str) -> str | None:
 
 
 def set_scheduling(prog: str) -> bool:
-    """Put this process under ``SCHED_BATCH`` (``$PLATOON_SCHED``: ``batch``, the default, or
-    ``normal``); False, after one line on stderr, for any other value.
+    """Put this process under ``$PLATOON_SCHED``: ``batch`` (the default), ``normal`` or ``fifo``;
+    False, after one line on stderr, for any other value.
 
     It covers the threads there are and, called before rclpy creates a node, the DDS threads
     created later, which inherit it.
-    Why: a lockstep step is a burst of many small deliveries between 13 processes on 2 cores.
-    Under the default policy every delivery wakes its reader, which preempts the sender
+    Why ``batch`` for lockstep: a step is a burst of many small deliveries between 13 processes on
+    2 cores. Under the default policy every delivery wakes its reader, which preempts the sender
     mid-burst (the world's publish loop, a vehicle's command); ``SCHED_BATCH`` lets a woken
     thread wait for the running one to block, so a burst is sent, then read (bench/RESULTS.md:
     up to 1.6x fewer milliseconds per step). It needs no privileges and changes no result.
+    Why ``fifo`` for realtime (the launcher's choice for a realtime run unless the variable is set):
+    a deadline is missed when a vehicle waits behind other work on the machine; ``SCHED_FIFO``
+    (priority ``FIFO_PRIORITY``) runs it as soon as its input arrives. It needs CAP_SYS_NICE or an
+    rtprio limit; without them the process stays under the default policy, and the world says so
+    in one line (the vehicles silently). The kernel's real-time throttling (95 % of each second by
+    default) keeps the machine responsive if a process spins.
     """
     policy = os.environ.get(SCHED_ENV, "batch")
     if policy not in SCHED_POLICIES:
         print(f"{prog}: error: {SCHED_ENV} = {policy!r}: must be one of {', '.join(SCHED_POLICIES)}", file=sys.stderr)
         return False
-    if policy == "batch" and hasattr(os, "SCHED_BATCH"):
-        try:  # every thread there is (numpy's start at import), and so every later one
-            tids = [int(t) for t in os.listdir("/proc/self/task")]
-        except OSError:
-            tids = [0]
+    if policy == "normal" or not hasattr(os, "SCHED_BATCH"):
+        return True
+    try:  # every thread there is (numpy's start at import), and so every later one
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    if policy == "fifo":
+        param = os.sched_param(FIFO_PRIORITY.get(prog, 1))
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)  # this thread first: is it permitted?
+        except OSError as err:
+            if prog == "world_node":
+                print(f"{prog}: SCHED_FIFO not permitted ({err.strerror}): the default policy", file=sys.stderr)
+            return True
         for tid in tids:
             try:
-                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
-            except OSError:  # a thread that just ended, or a sandbox that forbids it: only slower
+                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            except OSError:  # a thread that just ended
                 pass
+        return True
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:  # a thread that just ended, or a sandbox that forbids it: only slower
+            pass
     return True
 
 
