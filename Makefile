@@ -85,8 +85,13 @@ test-all: setup gui-tools pyc
 # what CI runs (.ci/run): the fast set, then the slow set (docs/design/testing.md has the budget)
 test-ci: test test-slow
 
+# the benchmark, then issue 11's side-by-side check against 4c2e78a (before the kernel rebuild): the
+# engine (bench/engine_ab.py) and the ROS runtime (bench/ab_runtime.py), ratios of alternated runs
+BENCH_BASE ?= 4c2e78a
 bench: setup pyc
 	$(PY) bench/run.py
+	$(PY) bench/engine_ab.py $(BENCH_BASE) HEAD --rounds 9 --repeats 5 --json bench/engine_ab.json
+	$(PY) bench/ab_runtime.py --a $(BENCH_BASE) --b HEAD --repeats 7 --steps 1000 --short 100 --json bench/ab_results.json
 
 clean:
 	rm -rf $(BUILD) $(VENV) runs
