@@ -24,6 +24,7 @@ import numpy as np
 from scipy import optimize
 
 from platoon_ros.model import stability as st
+from platoon_ros.model.linear_solve import deflate_eigenvector, newton_det
 
 
 def chebyshev(M: int) -> tuple[np.ndarray, np.ndarray]:
@@ -116,17 +117,7 @@ def characteristic(lin: st.Linearisation, lam: complex) -> tuple[np.ndarray, np.
 
 def newton_root(lin: st.Linearisation, lam0: complex, tol: float = 1e-12, max_iter: int = 30) -> tuple[complex, bool]:
     """Newton on det Delta = 0 from lam0; returns (root, converged)."""
-    lam = complex(lam0)
-    for _ in range(max_iter):
-        Delta, dDelta = characteristic(lin, lam)
-        try:
-            step = 1.0 / np.trace(np.linalg.solve(Delta, dDelta))
-        except np.linalg.LinAlgError:
-            return lam, True  # Delta exactly singular: lam is a root
-        lam -= step
-        if abs(step) < tol * max(1.0, abs(lam)):
-            return lam, True
-    return lam, False
+    return newton_det(lambda lam: characteristic(lin, lam), lam0, tol, max_iter)
 
 
 @dataclass(frozen=True)
@@ -147,7 +138,7 @@ def rightmost_roots(lin: st.Linearisation, M: int = 16, count: int = 8) -> Roots
         return Roots(ev[:count], float(ev.real.max()), 0, 0)
     G = generator_matrix(lin, M)
     if lin.terms.ring:
-        G = st.deflate(G, st.translation_mode(lin.n_state, G.shape[0] - 2 * lin.n_state))
+        G = deflate_eigenvector(G, st.translation_mode(lin.n_state, G.shape[0] - 2 * lin.n_state))
     ev = np.linalg.eigvals(G)
     # candidates: the rightmost ones; skip spurious roots far out (they converge slowly)
     ev = ev[np.argsort(-ev.real)][: 3 * count]

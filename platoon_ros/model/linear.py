@@ -31,6 +31,7 @@ import numpy as np
 
 from platoon_ros.errors import InputError
 from platoon_ros.model.controllers.base import Controller
+from platoon_ros.model.integrator import linear_step
 from platoon_ros.model.linear_equilibrium import (
     FIELDS,
     LINKS,
@@ -141,11 +142,7 @@ def one_step_map(lm: LinearModel) -> tuple[np.ndarray, np.ndarray]:
         for col, k in enumerate(senders):
             A[:, first + (lag[f][k] - 1) * senders.size + col] += G[f][:, k]
     P = np.zeros((size, size))
-    P[:m, :m] = np.eye(m)
-    P[:m, m : 2 * m] = dt * np.eye(m)
-    P[:m] += 0.5 * dt * dt * A
-    P[m : 2 * m, m : 2 * m] = np.eye(m)
-    P[m : 2 * m] += dt * A
+    linear_step(P, A, m, dt)
     mode = np.zeros(size)
     mode[:m] = 1.0
     for f, (senders, depth, first) in lines.items():

@@ -12,24 +12,21 @@ controller itself. Vehicles are indexed 0..N-1 (the leader is N - 1).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import optimize
 
 from platoon_ros.errors import InputError
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
 from platoon_ros.model.fleet import NUMPY_OPS, array_V
+from platoon_ros.model.linear_solve import EquilibriumError as EquilibriumError
+from platoon_ros.model.linear_solve import bracket_root, check_road, continue_in_delay, is_number
 
 LINKS = ("leader", "predecessor")
 SOURCES = ("predecessor", "leader", "second_ahead")
 FIELDS = ("position", "velocity", "acceleration")
-
-
-class EquilibriumError(InputError):
-    """No equilibrium was found for the given law, V and road (one line)."""
 
 
 # --------------------------------------------------------------------------- the platoon as the Fleet sees it
@@ -50,12 +47,7 @@ class Assembly:
     ):
         if isinstance(count, bool) or not isinstance(count, int) or count < 2:
             raise InputError(f"count = {count!r}: must be an integer >= 2")
-        if ring_length is not None and not (_number(ring_length) and ring_length > 0):
-            raise InputError(f"ring_length = {ring_length!r}: must be a finite number > 0 (or None: open road)")
-        if not (_number(dt) and dt > 0):
-            raise InputError(f"dt = {dt!r}: must be a finite number > 0")
-        if not (_number(vehicle_length) and vehicle_length >= 0):
-            raise InputError(f"vehicle_length = {vehicle_length!r}: must be a finite number >= 0")
+        check_road(ring_length, dt, vehicle_length)
         self.law, self.k = controller, _checked_params(controller, params)
         self.V, self.n, self.L, self.dt = array_V(V), count, ring_length, float(dt)
         self.ring = ring_length is not None
@@ -167,10 +159,6 @@ def sender_map(n: int, ring: bool, src: str, f: str) -> tuple[np.ndarray, np.nda
     return sender, c_sender, c_own
 
 
-def _number(x: Any) -> bool:
-    return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
-
-
 def _checked_params(controller: Controller, params: Mapping[str, Any]) -> dict[str, float]:
     known = {p.name: p for p in controller.params}
     unknown = sorted(set(params) - set(known))
@@ -277,35 +265,6 @@ def link_delays(n: int, delay: Mapping[str, float] | None) -> np.ndarray:
     return tau
 
 
-def _bracket_root(f_batch: Callable[[np.ndarray], np.ndarray], centre: float, scale: float, label: str) -> float:
-    """The root of a scalar function nearest ``centre``: one vectorised scan of centre +- scale 2^k,
-    then Brent. ``f_batch`` maps an array of arguments to an array of values."""
-    offsets = scale * 2.0 ** np.arange(-30, 31)
-    grid = np.concatenate([centre - offsets[::-1], [centre], centre + offsets])
-    vals = f_batch(grid)
-    if not np.all(np.isfinite(vals)):
-        vals = np.where(np.isfinite(vals), vals, np.nan)
-    exact = np.nonzero(vals == 0.0)[0]
-    change = np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]
-    if exact.size and (
-        not change.size or np.min(np.abs(grid[exact] - centre)) <= np.min(np.abs(grid[change] - centre))
-    ):
-        return float(grid[exact[np.argmin(np.abs(grid[exact] - centre))]])
-    if not change.size:
-        raise EquilibriumError(f"no {label} makes the commanded acceleration 0 (searched {grid[0]:g}..{grid[-1]:g})")
-    j = change[np.argmin(np.abs(0.5 * (grid[change] + grid[change + 1]) - centre))]
-    return float(
-        optimize.brentq(
-            lambda s: float(f_batch(np.array([s]))[0]),
-            grid[j],
-            grid[j + 1],
-            xtol=1e-14,
-            rtol=4 * np.finfo(float).eps,
-            maxiter=200,
-        )
-    )
-
-
 def ring_equilibrium(pl: Assembly, delay: Mapping[str, float] | None = None, steps: int = 8) -> Equilibrium:
     """The uniform flow (headway L/N, the v* where every command is 0), continued in the delay by Newton."""
     n, L = pl.n, float(pl.L or 0.0)
@@ -317,10 +276,15 @@ def ring_equilibrium(pl: Assembly, delay: Mapping[str, float] | None = None, ste
         return pl.at_rest(np.repeat(x[None, :], v.size, axis=0), v[:, None], zero)[:, 0]
 
     guess = float(np.asarray(pl.V(np.array([h])), dtype=float)[0])
-    v = _bracket_root(f, guess if math.isfinite(guess) else 0.0, 1e-3, f"speed on the uniform ring (h = {h:g} m)")
+    v = bracket_root(f, guess if math.isfinite(guess) else 0.0, 1e-3, f"speed on the uniform ring (h = {h:g} m)")
     tau = link_delays(n, delay)
     if np.max(np.abs(pl.at_rest(x[None, :], np.array([[v]]), zero))) > 1e-9 or np.any(tau > 0):
-        x, v = _continue_in_delay(pl, x, v, tau, steps)
+
+        def solve(xv: tuple[np.ndarray, float], f: float) -> tuple[tuple[np.ndarray, float], bool]:
+            x, v, ok = _newton_ring(pl, *xv, f * tau)
+            return (x, v), ok
+
+        x, v = continue_in_delay(solve, (x, v), tau, 1.0 / steps)
     return _equilibrium(pl, x, v, tau)
 
 
@@ -346,27 +310,9 @@ def _newton_ring(
     return x, v, bool(np.max(np.abs(r)) < 1e-9)
 
 
-def _continue_in_delay(pl: Assembly, x: np.ndarray, v: float, tau: np.ndarray, steps: int) -> tuple[np.ndarray, float]:
-    x, v, ok = _newton_ring(pl, x, v, np.zeros_like(tau))
-    frac, step = 0.0, 1.0 / steps
-    while ok and frac < 1.0 and np.any(tau > 0):
-        target = min(1.0, frac + step)
-        xt, vt, good = _newton_ring(pl, x, v, target * tau)
-        if good:
-            x, v, frac, step = xt, vt, target, min(2.0 * step, 1.0 / steps)
-        else:
-            step *= 0.5
-            ok = step > 1e-4
-    if not ok:
-        raise EquilibriumError(
-            f"Newton found no relative equilibrium on the ring (delays {tau[-1]:g} s leader, {tau[0]:g} s predecessor)"
-        )
-    return x, v
-
-
 def open_equilibrium(pl: Assembly, leader_velocity: float, delay: Mapping[str, float] | None = None) -> Equilibrium:
     """The leader at 0 cruising at v0; follower N-1, then N-2, ..., at the gap where its command is 0."""
-    if not _number(leader_velocity):
+    if not is_number(leader_velocity):
         raise InputError(f"leader_velocity = {leader_velocity!r}: must be a finite number (m/s)")
     n, v0 = pl.n, float(leader_velocity)
     tau = link_delays(n, delay)
@@ -379,9 +325,9 @@ def open_equilibrium(pl: Assembly, leader_velocity: float, delay: Mapping[str, f
             X[:, : i + 1] = x[i + 1] - gaps[:, None] * (1.0 + np.arange(i, -1, -1))[None, :]
             return pl.at_rest(X, np.array([[v0]]), tau)[:, i]
 
-        x[: i + 1] = x[i + 1] - _bracket_root(
-            f, hint, 1e-3, f"gap of vehicle {i + 1} behind a leader at {v0:g} m/s"
-        ) * (1.0 + np.arange(i, -1, -1))
+        x[: i + 1] = x[i + 1] - bracket_root(f, hint, 1e-3, f"gap of vehicle {i + 1} behind a leader at {v0:g} m/s") * (
+            1.0 + np.arange(i, -1, -1)
+        )
     return _equilibrium(pl, x, v0, tau)
 
 

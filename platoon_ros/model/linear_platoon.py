@@ -23,16 +23,8 @@ import numpy as np
 from platoon_ros.errors import InputError
 from platoon_ros.model.controllers.base import Controller, Neighbour, Observation
 from platoon_ros.model.fleet import NUMPY_OPS, array_V
-from platoon_ros.model.linear_equilibrium import (
-    SOURCES,
-    EquilibriumError,
-    _bracket_root,
-    _checked_params,
-    _gap_hint,
-    _number,
-    assemble,
-    sender_map,
-)
+from platoon_ros.model.linear_equilibrium import SOURCES, _checked_params, _gap_hint, assemble, sender_map
+from platoon_ros.model.linear_solve import EquilibriumError, bracket_root, check_road, is_number
 
 FIELDS = ("position", "velocity", "acceleration", "command")
 OWN = ("position", "velocity", "acceleration", "command")  # x_j, v_j, alpha_{j-1}, u_{j-1}
@@ -63,14 +55,9 @@ class MixedPlatoon:
         n = len(laws)
         if n < 2:
             raise InputError(f"count = {n}: must be an integer >= 2")
-        if ring_length is not None and not (_number(ring_length) and ring_length > 0):
-            raise InputError(f"ring_length = {ring_length!r}: must be a finite number > 0 (or None: open road)")
-        if not (_number(dt) and dt > 0):
-            raise InputError(f"dt = {dt!r}: must be a finite number > 0")
-        if not (_number(vehicle_length) and vehicle_length >= 0):
-            raise InputError(f"vehicle_length = {vehicle_length!r}: must be a finite number >= 0")
+        check_road(ring_length, dt, vehicle_length)
         lags = [0.0] * n if lags is None else list(lags)
-        if len(lags) != n or not all(_number(t) and t >= 0 for t in lags):
+        if len(lags) != n or not all(is_number(t) and t >= 0 for t in lags):
             raise InputError(f"lags = {lags!r}: must be {n} finite numbers of seconds >= 0")
         self.n, self.L, self.ring, self.dt = n, ring_length, ring_length is not None, float(dt)
         self.V, self.vehicle_length = array_V(V), float(vehicle_length)
@@ -202,7 +189,7 @@ def _newton(f: Any, z: np.ndarray, tol: float = 1e-11, iters: int = 50, h: float
 def open_equilibrium(pl: MixedPlatoon, leader_velocity: float, tau: np.ndarray) -> MixedEquilibrium:
     """The leader at 0 cruising at v0; followers front to back, each at the gap where its own law
     commands 0 (memory 0), then Newton on (x_1..x_{N-1}, memory) with every law at once."""
-    if not _number(leader_velocity):
+    if not is_number(leader_velocity):
         raise InputError(f"leader_velocity = {leader_velocity!r}: must be a finite number (m/s)")
     n, v0, M = pl.n, float(leader_velocity), len(pl.memory)
     x = np.zeros(n)
@@ -215,7 +202,7 @@ def open_equilibrium(pl: MixedPlatoon, leader_velocity: float, tau: np.ndarray) 
             X[:, : i + 1] = x[i + 1] - gaps[:, None] * (1.0 + np.arange(i, -1, -1))[None, :]
             return pl.residual(X, np.array([[v0]]), np.repeat(zero_mem, gaps.size, axis=0), tau)[:, i]
 
-        g = _bracket_root(f, hint, 1e-3, f"gap of vehicle {i + 1} behind a leader at {v0:g} m/s")
+        g = bracket_root(f, hint, 1e-3, f"gap of vehicle {i + 1} behind a leader at {v0:g} m/s")
         x[: i + 1] = x[i + 1] - g * (1.0 + np.arange(i, -1, -1))
     if M:
 

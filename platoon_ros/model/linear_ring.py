@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from platoon_ros.model.controllers.base import Controller
-from platoon_ros.model.linear_equilibrium import EquilibriumError, _bracket_root
 from platoon_ros.model.linear_platoon import MixedEquilibrium, MixedPlatoon, _equilibrium, _newton
+from platoon_ros.model.linear_solve import EquilibriumError, bracket_root, continue_in_delay
 
 ZERO = 1e-12  # m/s^2: a command this small is 0 (a law that ignores its gap gives exact zeros)
 
@@ -39,7 +39,7 @@ def _spaced(pl: MixedPlatoon, law: Controller, k: dict[str, float]) -> Any:
 def _uniform_gap(pl: MixedPlatoon, law: Controller, k: dict[str, float], v: float, centre: float) -> float:
     """The spacing h at which ``law`` commands 0 with every vehicle h apart at speed v (a guess)."""
     f = _spaced(pl, law, k)
-    return _bracket_root(lambda h: f(h, np.full(h.size, v)), centre, 1e-3, f"gap of {law.name} at {v:g} m/s")
+    return bracket_root(lambda h: f(h, np.full(h.size, v)), centre, 1e-3, f"gap of {law.name} at {v:g} m/s")
 
 
 def free_interval(
@@ -88,7 +88,7 @@ def _free_ring(pl: MixedPlatoon, L: float, guess: float) -> tuple[np.ndarray, fl
         f = _spaced(pl, law, k)
         for probe in (L / n, 0.5 * L):
             try:
-                v = _bracket_root(_at_gap(f, probe), guess, 1e-3, "free speed")
+                v = bracket_root(_at_gap(f, probe), guess, 1e-3, "free speed")
             except EquilibriumError:
                 continue
             span = free_interval(pl, law, k, v, probe)
@@ -147,27 +147,16 @@ def ring_equilibrium(pl: MixedPlatoon, tau: np.ndarray) -> MixedEquilibrium:
             x, v = _free_ring(pl, L, v0)
     M = len(pl.memory)
 
-    def solve(x: np.ndarray, v: float, mem: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, bool]:
-        def f(Z: np.ndarray) -> np.ndarray:
+    def solve(z: np.ndarray, f: float) -> tuple[np.ndarray, bool]:  # z: x_1..x_{N-1}, v, memory
+        t = f * tau
+
+        def g(Z: np.ndarray) -> np.ndarray:
             X = np.concatenate([Z[:, : n - 1], np.full((Z.shape[0], 1), x[-1])], axis=1)
             return pl.residual(X, Z[:, n - 1 : n], Z[:, n:], t)
 
-        return _newton(f, np.concatenate([x[:-1], [v], mem]))
+        return _newton(g, z)
 
-    frac, step = 0.0, 1.0
-    z, ok = solve(x, v, np.zeros(M), 0.0 * tau)
-    while ok and frac < 1.0 and np.any(tau > 0):
-        target = min(1.0, frac + step)
-        zt, good = solve(np.append(z[: n - 1], x[-1]), z[n - 1], z[n:], target * tau)
-        if good:
-            z, frac, step = zt, target, min(2 * step, 1.0)
-        else:
-            step *= 0.5
-            ok = step > 1e-4
-    if not ok:
-        raise EquilibriumError(
-            f"Newton found no relative equilibrium on the ring (delays {tau[-1]:g} s leader, {tau[0]:g} s predecessor)"
-        )
+    z = continue_in_delay(solve, np.concatenate([x[:-1], [v], np.zeros(M)]), tau, 1.0)
     x = np.append(z[: n - 1], x[-1])
     return _equilibrium(pl, x, float(z[n - 1]), z[n:], tau)
 
@@ -180,7 +169,7 @@ def _ring_speed(pl: MixedPlatoon, law: Controller, k: dict[str, float], h: float
         X = np.repeat(x[None, :], v.size, axis=0)
         return one.residual(X, v[:, None], np.zeros((v.size, len(one.memory))), np.zeros(pl.n))[:, 0]
 
-    return _bracket_root(f, centre, 1e-3, f"speed on the uniform ring (h = {h:g} m)")
+    return bracket_root(f, centre, 1e-3, f"speed on the uniform ring (h = {h:g} m)")
 
 
 def _scalar_root(f: Any, centre: float) -> float:

@@ -31,6 +31,7 @@ from scipy import signal
 
 from platoon_ros.model.linear_modes import quotient
 from platoon_ros.model.linear_platoon import FIELDS, OWN, MixedJacobian, MixedPlatoon
+from platoon_ros.model.linear_solve import deflate_eigenvector, newton_det
 
 PADE_ORDER = 6
 
@@ -171,17 +172,7 @@ def characteristic(sys: Continuous, s: complex) -> tuple[np.ndarray, np.ndarray]
 
 
 def newton_root(sys: Continuous, s0: complex, tol: float = 1e-12, iters: int = 40) -> tuple[complex, bool]:
-    s = complex(s0)
-    for _ in range(iters):
-        D, dD = characteristic(sys, s)
-        try:
-            step = 1.0 / np.trace(np.linalg.solve(D, dD))
-        except np.linalg.LinAlgError:
-            return s, True
-        s -= step
-        if abs(step) < tol * max(1.0, abs(s)):
-            return s, True
-    return s, False
+    return newton_det(lambda s: characteristic(sys, s), s0, tol, iters)
 
 
 @dataclass(frozen=True)
@@ -272,12 +263,7 @@ def deflate(A: np.ndarray, mode: np.ndarray, value: float) -> np.ndarray | None:
     scale = max(1.0, float(np.abs(A).max()))
     if np.max(np.abs(A @ mode - value * mode)) > 1e-7 * scale:
         return None
-    p = int(np.argmax(np.abs(mode)))
-    T = np.eye(A.shape[0])
-    T[:, p] = mode
-    B = np.linalg.solve(T, A @ T)
-    keep = np.arange(A.shape[0]) != p
-    return B[np.ix_(keep, keep)]
+    return deflate_eigenvector(A, mode)
 
 
 # --------------------------------------------------------------------------- discrete time

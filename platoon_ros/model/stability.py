@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from platoon_ros.model.integrator import linear_step
+from platoon_ros.model.linear_solve import deflate_eigenvector
 from platoon_ros.model.stability_terms import LINKS as LINKS  # re-exported: stability's first half
 from platoon_ros.model.stability_terms import MODELS as MODELS
 from platoon_ros.model.stability_terms import Equilibrium as Equilibrium
@@ -50,20 +52,6 @@ def state_matrix(lin: Linearisation) -> np.ndarray:
     return A
 
 
-def deflate(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
-    """The matrix restricted to the complement of a known right eigenvector (exact, by a similarity).
-
-    With T = I whose column p is replaced by the eigenvector, T^-1 A T has column p equal to
-    mu e_p, so deleting row and column p leaves every other eigenvalue.
-    """
-    p = int(np.argmax(np.abs(vector)))
-    T = np.eye(matrix.shape[0])
-    T[:, p] = vector
-    B = np.linalg.solve(T, matrix @ T)
-    keep = np.arange(matrix.shape[0]) != p
-    return B[np.ix_(keep, keep)]
-
-
 def translation_mode(n_vehicles: int, extra_blocks: int = 0) -> np.ndarray:
     """The ring's translation mode in (y, y', history...) coordinates: every position 1, velocities 0."""
     v = np.zeros(2 * n_vehicles + extra_blocks)
@@ -77,7 +65,7 @@ def eigenvalues(lin: Linearisation) -> np.ndarray:
     """Continuous-time eigenvalues without delay; on the ring the translation zero mode is removed."""
     A = state_matrix(lin)
     if lin.terms.ring:
-        A = deflate(A, translation_mode(lin.terms.count))
+        A = deflate_eigenvector(A, translation_mode(lin.terms.count))
     return np.linalg.eigvals(A)
 
 
@@ -168,11 +156,7 @@ def one_step_map(lin: Linearisation, dt: float) -> tuple[np.ndarray, int]:
         for col, k in enumerate(senders):
             G[:, base + col] += M[:, k]
     P = np.zeros((size, size))
-    P[:m, :m] = np.eye(m)
-    P[:m, m : 2 * m] = dt * np.eye(m)
-    P[:m] += 0.5 * dt * dt * G
-    P[m : 2 * m, m : 2 * m] = np.eye(m)
-    P[m : 2 * m] += dt * G
+    linear_step(P, G, m, dt)
     if D:
         P[2 * m + np.arange(ns), senders] = 1.0  # newest history block <- y_S[j]
         for blk in range(1, D):
@@ -185,7 +169,7 @@ def discrete_eigenvalues(lin: Linearisation, dt: float) -> np.ndarray:
     """Eigenvalues of the one-step map; on the ring the translation mode (eigenvalue 1) is removed."""
     P, hist = one_step_map(lin, dt)
     if lin.terms.ring:
-        P = deflate(P, translation_mode(lin.n_state, hist))
+        P = deflate_eigenvector(P, translation_mode(lin.n_state, hist))
     return np.linalg.eigvals(P)
 
 

@@ -23,3 +23,26 @@ class OVM(Controller):
         u -= obs.velocity
         u *= k["a"]
         return u
+
+
+class TwoTermOVM(Controller):
+    """a [V(x_{i+1} - x_i) - v_i] + b [V(g_i) - v_i], one subclass per far gap g_i (T-OVM, F-OVM)."""
+
+    @classmethod
+    def check(cls, k: Params) -> str | None:
+        return None if k["a"] + k["b"] > 0 else f"a + b = {k['a'] + k['b']:g}: must be > 0"
+
+    def far_gap(self, obs: Observation) -> Any:
+        """g_i, a fresh value (``V`` may consume it)."""
+        raise NotImplementedError
+
+    def acceleration(self, k: Params, obs: Observation) -> Any:
+        v = obs.velocity
+        u = obs.V(obs.headway())
+        u -= v
+        u *= k["a"]
+        w = obs.V(self.far_gap(obs))
+        w -= v
+        w *= k["b"]
+        u += w
+        return u

@@ -6,34 +6,22 @@ from __future__ import annotations
 from typing import Any
 
 from platoon_ros.model.controllers.base import Controller, Input, Observation, Param, Params
-from platoon_ros.model.controllers.ovm import OVM, TERM_SENSITIVITY
+from platoon_ros.model.controllers.ovm import OVM, TERM_SENSITIVITY, TwoTermOVM
 
 LEADER_SENSITIVITY = Param("b", 0.0, 0.0, unit="1/s", doc="sensitivity to the leader term")
 
 
-class TOVM(Controller):
+class TOVM(TwoTermOVM):
     name = "tovm"
     summary = "a [V(x_{i+1} - x_i) - v_i] + b [V((x_N - x_i) / (N - i)) - v_i]"
     source = "Hui & Zhang, A new platooning model for connected and autonomous vehicles to improve string stability"
     params = (TERM_SENSITIVITY, LEADER_SENSITIVITY)
     inputs = (Input("predecessor", ("position",)), Input("leader", ("position",)))
 
-    @classmethod
-    def check(cls, k: Params) -> str | None:
-        return None if k["a"] + k["b"] > 0 else f"a + b = {k['a'] + k['b']:g}: must be > 0"
-
-    def acceleration(self, k: Params, obs: Observation) -> Any:
-        v = obs.velocity
-        u = obs.V(obs.headway())
-        u -= v
-        u *= k["a"]
+    def far_gap(self, obs: Observation) -> Any:
         gap = obs.leader_gap()
         gap /= obs.vehicles_to_leader
-        w = obs.V(gap)
-        w -= v
-        w *= k["b"]
-        u += w
-        return u
+        return gap
 
     def ring_closure(self, k: Params) -> tuple[Controller, dict[str, Any]]:
         """The ring leader follows vehicle 1 by OVM with a + b (the paper's Theorem 3.3): T-OVM
