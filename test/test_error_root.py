@@ -28,7 +28,7 @@ BAD_INPUT = {
     "platoon_ros.cli.UsageError",
     "platoon_ros.model.controllers.ControllerError",
     "platoon_ros.model.errors.ScenarioError",
-    "platoon_ros.model.linear_equilibrium.EquilibriumError",
+    "platoon_ros.model.linear_solve.EquilibriumError",
     "platoon_ros.outdir.OutDirError",
     "platoon_ros.codec.reader.Malformed",
     "platoon_ros.ros.launch_options.LaunchError",

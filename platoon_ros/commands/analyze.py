@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from platoon_ros.commands.options import DOMAIN_ID_HELP, add_domain_id_argument, check_domain_id, check_number
 from platoon_ros.jsonout import dumps
 
 
@@ -27,7 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--timeout", type=float, metavar="S", help="--live: give up waiting after S seconds and analyse what arrived"
     )
-    p.add_argument("--domain-id", type=int, metavar="ID", help="--live: ROS domain (default: $ROS_DOMAIN_ID)")
+    add_domain_id_argument(p, "--live: " + DOMAIN_ID_HELP)
     p.add_argument(
         "--namespace",
         metavar="NAME",
@@ -82,15 +83,12 @@ def analyze_bag(path: str, transient: float, epsilon: float, namespace: str | No
 
 
 def main(args) -> int:
-    import math
 
     from platoon_ros import analysis
     from platoon_ros.cli import UsageError
 
-    if not (math.isfinite(args.transient) and args.transient >= 0):
-        raise UsageError(f"--transient {args.transient!r}: must be a number >= 0")
-    if not (math.isfinite(args.epsilon) and args.epsilon > 0):
-        raise UsageError(f"--epsilon {args.epsilon!r}: must be a number > 0")
+    check_number("--transient", args.transient, zero=True)
+    check_number("--epsilon", args.epsilon)
     if args.live:
         return _live(args)
     if not args.bags:
@@ -134,18 +132,6 @@ def main(args) -> int:
     if plots:
         print(f"plots ({len(plots)} files): {Path(args.plot)}", flush=True)
     return 0
-
-
-def check_domain_id(domain_id: int | None) -> None:
-    """UsageError unless ``domain_id`` is None or a ROS domain id the runtime accepts."""
-    from platoon_ros.cli import UsageError
-    from platoon_ros.ros.domain import validate_domain_id
-
-    if domain_id is not None:
-        try:
-            validate_domain_id(domain_id)
-        except ValueError as err:
-            raise UsageError(str(err)) from None
 
 
 def _live(args) -> int:

@@ -72,7 +72,8 @@ def main(args) -> int:
 
 def _demo(args, config: Path, root: Path) -> int:
     from platoon_ros import analysis, bag
-    from platoon_ros.commands.run import prepare_out, run_inprocess
+    from platoon_ros.commands.options import prepare_out
+    from platoon_ros.commands.run import run_inprocess
     from platoon_ros.plots import runs
     from platoon_ros.runs import run_scenario
     from platoon_ros.scenario import load_scenario

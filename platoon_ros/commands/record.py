@@ -3,9 +3,16 @@ to a rosbag2 (MCAP) bag, like ``ros2 bag record``."""
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
+
+from platoon_ros.commands.options import (
+    add_compression_argument,
+    add_domain_id_argument,
+    check_domain_id,
+    check_number,
+    prepare_out,
+)
 
 
 def add_parser(sub) -> None:
@@ -51,12 +58,7 @@ def add_parser(sub) -> None:
         action="store_true",
         help="stamp messages with their receive time even when /clock is published (default: sim time then)",
     )
-    p.add_argument(
-        "--compression",
-        choices=("none", "zstd", "lz4"),
-        default="none",
-        help="MCAP chunk compression (default: %(default)s)",
-    )
+    add_compression_argument(p)
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until a signal)")
     p.add_argument(
         "--flush-period",
@@ -65,19 +67,15 @@ def add_parser(sub) -> None:
         metavar="S",
         help="close the open chunk and flush to disk every S seconds (default: %(default)s)",
     )
-    p.add_argument("--domain-id", type=int, metavar="ID", help="ROS domain (default: $ROS_DOMAIN_ID)")
+    add_domain_id_argument(p)
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
     from platoon_ros.cli import UsageError
-    from platoon_ros.commands.analyze import check_domain_id
-    from platoon_ros.commands.run import prepare_out
 
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise UsageError(f"--duration {args.duration!r}: must be a number > 0")
-    if not (math.isfinite(args.flush_period) and args.flush_period > 0):
-        raise UsageError(f"--flush-period {args.flush_period!r}: must be a number > 0")
+    check_number("--duration", args.duration)
+    check_number("--flush-period", args.flush_period)
     check_domain_id(args.domain_id)
     topics = list(args.topics or ()) + list(args.topics_option or ())
     for t in topics:
@@ -93,8 +91,7 @@ def main(args) -> int:
                 raise UsageError(f"{flag} {pattern!r}: not a regular expression ({err})") from None
     if args.max_bag_size is not None and args.max_bag_size <= 0:
         raise UsageError(f"--max-bag-size {args.max_bag_size}: must be an integer > 0")
-    if args.max_bag_duration is not None and not (math.isfinite(args.max_bag_duration) and args.max_bag_duration > 0):
-        raise UsageError(f"--max-bag-duration {args.max_bag_duration!r}: must be a number > 0")
+    check_number("--max-bag-duration", args.max_bag_duration)
     out = prepare_out(args.out, force=False)
     from platoon_ros.ros.recorder import RecorderOptions, record
 

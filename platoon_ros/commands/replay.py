@@ -3,8 +3,9 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
+
+from platoon_ros.commands.options import add_domain_id_argument, check_domain_id, check_number
 
 
 def add_parser(sub) -> None:
@@ -49,23 +50,19 @@ def add_parser(sub) -> None:
         metavar="K",
         help="before publishing, wait (up to 30 s) until every topic has K subscribers (default: 0)",
     )
-    p.add_argument("--domain-id", type=int, metavar="ID", help="ROS domain (default: $ROS_DOMAIN_ID)")
+    add_domain_id_argument(p)
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
     from platoon_ros.bag import bag_info
     from platoon_ros.cli import UsageError
-    from platoon_ros.commands.analyze import check_domain_id
 
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise UsageError(f"--rate {args.rate!r}: must be a number > 0")
+    check_number("--rate", args.rate)
     if args.wait_subscribers < 0:
         raise UsageError(f"--wait-subscribers {args.wait_subscribers}: must be >= 0")
-    if args.clock is not None and not (math.isfinite(args.clock) and args.clock > 0):
-        raise UsageError(f"--clock {args.clock!r}: must be a rate in Hz > 0")
-    if not (math.isfinite(args.start_offset) and args.start_offset >= 0):
-        raise UsageError(f"--start-offset {args.start_offset!r}: must be a number >= 0")
+    check_number("--clock", args.clock, "a rate in Hz")
+    check_number("--start-offset", args.start_offset, zero=True)
     remap = {}
     for rule in args.remap:
         old, sep, new = rule.partition(":=")

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # only for the annotations: the command imports its modules in main
     from platoon_ros.model.spec import Scenario
 
+from platoon_ros.commands.options import add_compression_argument, add_scenario_arguments, check_number, prepare_out
+
 BACKENDS = ("inprocess", "ros")
 
 
@@ -18,15 +20,7 @@ def add_parser(sub) -> None:
         help="run one scenario and record it to a rosbag2 (MCAP) bag",
         description="Run SCENARIO.yaml and record it to a rosbag2 directory with an MCAP file.",
     )
-    p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="dotted.key=value",
-        help="override a scenario key, e.g. --set model.a=1.6 (repeatable; value is YAML)",
-    )
+    add_scenario_arguments(p, "model.a=1.6 (repeatable; value is YAML)")
     p.add_argument(
         "--duration",
         type=float,
@@ -46,12 +40,7 @@ def add_parser(sub) -> None:
         help="replace the bag in DIR: remove its metadata.yaml and the files it names "
         "(anything else in DIR: refused, nothing removed)",
     )
-    p.add_argument(
-        "--compression",
-        choices=("none", "zstd", "lz4"),
-        default="none",
-        help="MCAP chunk compression (default: %(default)s)",
-    )
+    add_compression_argument(p)
     p.add_argument(
         "--sumo-gui",
         action="store_true",
@@ -164,25 +153,13 @@ def host_options(args, count: int) -> dict:
     return {"hosts": placed, "launch_prefix": getattr(args, "launch_prefix", "")}
 
 
-def prepare_out(out: str, force: bool) -> Path:
-    """``--out`` checked and writable: absent or empty, or (with ``force``) a bag this tool wrote,
-    whose files alone are removed (:func:`platoon_ros.outdir.prepare_bag_dir`)."""
-    from platoon_ros.outdir import prepare_bag_dir
-
-    return prepare_bag_dir(out, force)
-
-
 def main(args) -> int:
-    import math
 
     from platoon_ros.scenario import load_scenario
 
     overrides = list(args.overrides)
     if args.duration is not None:  # beyond this, the scenario's own checks (the step limit) name the key
-        if not (math.isfinite(args.duration) and args.duration > 0):
-            from platoon_ros.cli import UsageError
-
-            raise UsageError(f"--duration {args.duration!r}: must be a number of seconds > 0 (simulation.duration)")
+        check_number("--duration", args.duration, "a number of seconds", note=" (simulation.duration)")
         overrides.append(f"simulation.duration={args.duration!r}")
     if getattr(args, "sumo_gui", False):
         from platoon_ros.sumo.binaries import check_display

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from platoon_ros.commands.options import add_scenario_arguments
 from platoon_ros.jsonout import dumps
 
 if TYPE_CHECKING:  # only for the annotations: the command imports its modules in main
@@ -19,15 +20,7 @@ def add_parser(sub) -> None:
         "closed-form criterion, delays from network.*.delay, and on the open road the "
         "frequency response from the leader to every follower.",
     )
-    p.add_argument("scenario", metavar="SCENARIO.yaml", help="scenario file (see config/)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="dotted.key=value",
-        help="override a scenario key, e.g. --set network.leader.delay=0.5 (repeatable)",
-    )
+    add_scenario_arguments(p, "network.leader.delay=0.5 (repeatable)")
     p.add_argument("--json", action="store_true", help="print the report as strict JSON (a non-finite number is null)")
     p.add_argument(
         "--critical-delay",
