@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from conftest import CONFIG, PAPER
 
+from platoon_ros.model import controllers
 from platoon_ros.model import faults as F
 from platoon_ros.model.channel import ChannelPlan, LinkImpairment
+from platoon_ros.model.degradation import FallbackWatch
 from platoon_ros.model.faults import (
     FaultPlan,
     Held,
-    LeaderWatch,
     ReceiverLimits,
-    fallback_law,
     newest_delivered,
     stamp_rejection,
     timeout_acceleration,
@@ -154,39 +154,6 @@ def test_future_tolerance_and_stale_boundary():
     assert stamp_rejection(2.0, 1.0, None, lim) is None  # exactly max_age old
     assert stamp_rejection(2.0, 0.99, None, lim) == "stale"
     assert stamp_rejection(2.0, 0.5, 0.5, lim) is None  # held copy again: not judged again
-
-
-# --- degradation ---------------------------------------------------------------------------
-
-
-def test_leader_watch_degrades_and_recovers():
-    w = LeaderWatch("povm", has_predecessor=True, limit=1.0)
-    assert w.law == "povm"
-    assert w.update(1.0, 0.9) is None and not w.degraded
-    assert w.update(2.0, 1.0) is None  # exactly at the limit: still fresh
-    assert w.update(2.1, 1.0) == "degraded" and w.law == "ovm"
-    assert w.update(2.2, 1.0) is None and w.degraded  # reported once
-    assert w.update(2.3, 2.3) == "recovered" and w.law == "povm"
-    assert w.update(2.4, None) == "degraded"  # nothing held at all is stale too
-
-
-@pytest.mark.parametrize(
-    "model,has_pred,expected",
-    [
-        ("povm", True, "ovm"),
-        ("tovm", True, "ovm"),
-        ("povm", False, "povm"),
-        ("ovm", True, "ovm"),
-        ("fovm", True, "fovm"),
-    ],
-)
-def test_fallback_law(model, has_pred, expected):
-    assert fallback_law(model, has_pred) == expected
-
-
-def test_leader_watch_ignores_laws_without_the_leader():
-    w = LeaderWatch("ovm", True, 1.0)
-    assert w.update(100.0, 0.0) is None and w.law == "ovm"
 
 
 # --- timeout policies ----------------------------------------------------------------------
@@ -378,7 +345,7 @@ def test_models_without_the_leader_never_degrade():
     assert np.all(fp.channel.source[11, 100:130] == 99)  # the ring leader's broadcast is still held
 
 
-def test_plan_degradation_equals_stepping_leader_watch():
+def test_plan_degradation_equals_stepping_the_vehicle_nodes_watch():
     s = scenario(
         [
             {"kind": "outage", "time": 10.0, "duration": 3.0},
@@ -387,10 +354,10 @@ def test_plan_degradation_equals_stepping_leader_watch():
         "network.leader.jitter=0.2",
     )
     fp = FaultPlan.from_scenario(s)
-    watch = LeaderWatch("povm", True, fp.limits[12].max_age)
+    watch = FallbackWatch(controllers.get("povm"), "ovm", {12: fp.limits[12]})  # as a P-OVM vehicle node
     stepped = []
     for j in range(fp.steps + 1):
-        watch.update(j * fp.dt, float(fp.held_stamp[11, j]))
+        watch.update(j * fp.dt, {12: float(fp.held_stamp[11, j])})
         stepped.append(watch.degraded)
     assert np.array_equal(np.asarray(stepped), fp.degraded)
     assert fp.degraded.any()

@@ -21,7 +21,7 @@ import numpy as np
 
 from platoon_ros.model import controllers
 from platoon_ros.model.controllers.base import Controller, sender_of
-from platoon_ros.model.faults import _EPS, LEADER_LAWS, REACTION, FaultPlan, ReceiverLimits, state_change
+from platoon_ros.model.faults import _EPS, LEADER_LAWS, REACTION, FaultPlan, ReceiverLimits
 from platoon_ros.model.spec import Scenario
 
 
@@ -112,6 +112,13 @@ class Degradation:
             else:
                 out.append((j, REACTION, "recovered", vid, age, f"vehicle {vid}: fresh messages, back to {law.name}"))
         return out
+
+
+def state_change(degraded: bool, stale: bool) -> str | None:
+    """A watch's event when its state goes from ``degraded`` to ``stale``: 'degraded', 'recovered' or None."""
+    if stale == degraded:
+        return None
+    return "degraded" if stale else "recovered"
 
 
 class FallbackWatch:

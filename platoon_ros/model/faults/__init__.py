@@ -18,14 +18,14 @@ broadcast is one transmission, so every receiver of sender k gets the same copie
 
 Receivers check every copy (:func:`validate_broadcast`) and keep the newest valid one; a
 follower whose leader message is older than the limit falls back to OVM
-(:class:`LeaderWatch`). :class:`FaultPlan` works all of this out in advance from the
+(``model.degradation``). :class:`FaultPlan` works all of this out in advance from the
 scenario: :attr:`FaultPlan.link` is what the world publishes each slot,
 :attr:`FaultPlan.channel` what receivers hold after validation, :attr:`FaultPlan.degraded`
 the slots at which followers run OVM. The in-process engine delivers from
 ``FaultPlan.channel``, which is why a lockstep ROS run under faults can equal it.
 
 The package by job: ``kinds`` (names and defaults), ``validation`` (the scenario's ``faults:`` and
-``safety:``), ``receivers`` (a receiver's checks), ``leader_watch`` (the degradation watch),
+``safety:``), ``receivers`` (a receiver's checks),
 ``timeout`` (the timeout policy), ``copies`` and ``plan`` (:class:`FaultPlan`). Every name is here.
 """
 
@@ -48,7 +48,6 @@ from platoon_ros.model.faults.kinds import (
     SAFETY_DEFAULTS,
     TIMEOUT_POLICIES,
 )
-from platoon_ros.model.faults.leader_watch import LeaderWatch, fallback_law, state_change
 from platoon_ros.model.faults.plan import FaultPlan, newest_delivered
 from platoon_ros.model.faults.receivers import (
     Held,
@@ -81,17 +80,14 @@ __all__ = [
     "Corruption",
     "FaultPlan",
     "Held",
-    "LeaderWatch",
     "Receiver",
     "ReceiverLimits",
     "Rejection",
     "corrupt",
-    "fallback_law",
     "newest_delivered",
     "slot_limit",
     "slot_rejection",
     "stamp_rejection",
-    "state_change",
     "timeout_acceleration",
     "validate_broadcast",
     "validate_faults",
