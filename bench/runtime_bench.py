@@ -79,7 +79,7 @@ def run_graph(
     import sys
 
     from platoon_ros.ros import domain as domains
-    from platoon_ros.ros.launcher import Run, vehicle_groups
+    from platoon_ros.ros.launcher import Run, vehicle_argv, vehicle_groups
     from platoon_ros.ros.runtime import PARENT_ENV, die_with_parent
     from platoon_ros.scenario import dump
 
@@ -144,22 +144,7 @@ def run_graph(
                 )
                 launch.children[launch.world.pid] = launch.world
             groups = vehicle_groups(s.vehicles.count, per_process)
-            procs = [
-                launch.start(
-                    [
-                        py,
-                        "-m",
-                        "platoon_ros.ros.vehicle_node",
-                        "--vehicle-ids",
-                        ",".join(map(str, ids)),
-                        "--ros-args",
-                        "--params-file",
-                        str(tmp / "vehicles.yaml"),
-                    ],
-                    env,
-                )
-                for ids in groups
-            ]
+            procs = [launch.start(vehicle_argv(py, ids, tmp / "vehicles.yaml", []), env) for ids in groups]
             thread_cpu = None
             if cpu_window is not None:
                 _await_line(launch.world, tmp / "world.stderr", "graph complete", t0 + bound)

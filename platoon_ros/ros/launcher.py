@@ -52,6 +52,22 @@ SERVICES_UP_TO = 12
 RUN_DIR_PREFIX = "platoon_ros-run-"
 
 
+def vehicle_argv(py: str, ids: list[int], params_file: Path, remap: list[str]) -> list[str]:
+    """One vehicle process's command line, as the launcher starts it (``bench/runtime_bench`` too)."""
+    services = ["--no-parameter-services"] if len(ids) > SERVICES_UP_TO else []
+    vehicles = ["--vehicle-ids", ",".join(map(str, ids)), *services]
+    return [
+        py,
+        "-m",
+        "platoon_ros.ros.vehicle_node",
+        *vehicles,
+        "--ros-args",
+        *remap,
+        "--params-file",
+        str(params_file),
+    ]
+
+
 def _remove_stale_run_dirs() -> None:
     """Temporary directories of launchers that died without cleaning up (SIGKILL)."""
     for d in Path(tempfile.gettempdir()).glob(f"{RUN_DIR_PREFIX}*-*"):
@@ -278,21 +294,7 @@ def run(
             start_remote(launch, hosts, groups, ns, scenario_file.read_text(), progress)
             groups = []
         for ids in groups:
-            launch.start_vehicles(
-                [
-                    py,
-                    "-m",
-                    "platoon_ros.ros.vehicle_node",
-                    "--vehicle-ids",
-                    ",".join(map(str, ids)),
-                    *(["--no-parameter-services"] if len(ids) > SERVICES_UP_TO else []),
-                    "--ros-args",
-                    *remap,
-                    "--params-file",
-                    str(vehicle_params),
-                ],
-                ids,
-            )
+            launch.start_vehicles(vehicle_argv(py, ids, vehicle_params, remap), ids)
         launch.write_pids()
         if progress:
             print(
