@@ -37,17 +37,7 @@ def study(scenario: str | Path, models: list[str], sensitivities: list[float], o
             run = api.run(s, out=None if out is None else out / f"{model}_a{a:g}")
             m = api.analyze(run)
             c = api.stability(s)["continuous"]
-            rows.append(
-                {
-                    "model": model,
-                    "a": a,
-                    "b": s.model.params.get("b", 0.0),
-                    "growth_rate_per_s": m["growth_rate_per_s"],
-                    "measured": {True: "stable", False: "unstable", None: "neutral"}[m["stable"]],
-                    "max_real_part": c["max_real_part"],
-                    "predicted": c["verdict"],
-                }
-            )
+            rows.append(row(s, m["growth_rate_per_s"], m["stable"], c["max_real_part"], c["verdict"]))
     return rows
 
 
@@ -64,18 +54,21 @@ def sweep_study(
     rows = []
     for r in done.rows():  # run order: model.type outer, model.a inner (the last axis varies fastest)
         s = api.load_scenario(scenario, {"model.type": r["model.type"], "model.a": r["model.a"]})
-        rows.append(
-            {
-                "model": r["model.type"],
-                "a": r["model.a"],
-                "b": s.model.params.get("b", 0.0),
-                "growth_rate_per_s": r["growth_rate_per_s"],
-                "measured": {True: "stable", False: "unstable", None: "neutral"}[r["stable"]],
-                "max_real_part": r["linear_max_real_part_per_s"],
-                "predicted": r["linear_verdict"],
-            }
-        )
+        rows.append(row(s, r["growth_rate_per_s"], r["stable"], r["linear_max_real_part_per_s"], r["linear_verdict"]))
     return rows
+
+
+def row(s: api.Scenario, growth: float, stable: bool | None, max_real_part: float, predicted: str) -> dict:
+    """One printed row: the run's scenario, its measured growth and verdict, the linear prediction."""
+    return {
+        "model": s.model.type,
+        "a": s.model.params["a"],
+        "b": s.model.params.get("b", 0.0),
+        "growth_rate_per_s": growth,
+        "measured": {True: "stable", False: "unstable", None: "neutral"}[stable],
+        "max_real_part": max_real_part,
+        "predicted": predicted,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

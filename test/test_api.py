@@ -27,18 +27,24 @@ def _table(stdout: str) -> list[dict]:
     return [dict(zip(head, line.split("\t"))) for line in lines[1:]]
 
 
-@pytest.mark.slow  # nine CLI processes
-def test_example_study_prints_what_the_cli_computes(tmp_path):
+def _example_rows(tmp_path, *args: str, timeout: float) -> list[dict]:
+    """``examples/experiment.py --a 0.6,1.4 ARGS`` run as a user runs it: its table, checked for its four rows."""
     got = subprocess.run(
-        [sys.executable, str(REPO / "examples" / "experiment.py"), "--a", "0.6,1.4"],
+        [sys.executable, str(REPO / "examples" / "experiment.py"), "--a", "0.6,1.4", *args],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=timeout,
         cwd=tmp_path,
     )
     assert got.returncode == 0, got.stderr
     rows = _table(got.stdout)
     assert [(r["model"], float(r["a"])) for r in rows] == [("ovm", 0.6), ("ovm", 1.4), ("povm", 0.6), ("povm", 1.4)]
+    return rows
+
+
+@pytest.mark.slow  # nine CLI processes
+def test_example_study_prints_what_the_cli_computes(tmp_path):
+    rows = _example_rows(tmp_path, timeout=120)
     bags = []
     for r in rows:
         out = tmp_path / f"{r['model']}_{r['a']}"
@@ -67,16 +73,7 @@ def test_example_as_one_sweep_prints_the_rows_of_single_api_runs(tmp_path):
     run's scenario, run here one at a time; the table is the sweep's own results.parquet."""
     import pyarrow.parquet as pq
 
-    got = subprocess.run(
-        [sys.executable, str(REPO / "examples" / "experiment.py"), "--a", "0.6,1.4", "--sweep", str(tmp_path / "sw")],
-        capture_output=True,
-        text=True,
-        timeout=180,
-        cwd=tmp_path,
-    )
-    assert got.returncode == 0, got.stderr
-    rows = _table(got.stdout)
-    assert [(r["model"], float(r["a"])) for r in rows] == [("ovm", 0.6), ("ovm", 1.4), ("povm", 0.6), ("povm", 1.4)]
+    rows = _example_rows(tmp_path, "--sweep", str(tmp_path / "sw"), timeout=180)
     assert pq.read_table(tmp_path / "sw" / "results.parquet").num_rows == 4
     for r in rows:
         s = api.load_scenario(RING, {"model.type": r["model"], "model.a": float(r["a"])})

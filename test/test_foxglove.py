@@ -105,6 +105,21 @@ def _serve(args: list[str]) -> tuple[subprocess.Popen, str]:
     return p, m.group(0)
 
 
+def _stream(args: list[str], topics: list[str], count: int, subprotocol: str, timeout: float) -> tuple[dict, str]:
+    """``platoon ARGS`` serving the live view, ``count`` messages of ``topics`` collected from it, and
+    the process's stdout once it exits with status 0 (killed if the collection fails)."""
+    p, url = _serve(args)
+    try:
+        got = asyncio.run(_collect(url, topics, count, subprotocol=subprotocol))
+        stdout, stderr = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, stderr
+    return got, stdout
+
+
 def _check_states(stamped: list, out, steps: int):
     run = bag.read_run(out)
     states = [m for _t, m in stamped]
@@ -163,29 +178,19 @@ def _check_ros_channels(got: dict, out, namespace: str = "") -> None:
 @pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
 def test_inprocess_run_streams_every_state_and_event(tmp_path, subprotocol):
     out = tmp_path / "bag"
-    p, url = _serve(
-        [
-            "run",
-            str(PAPER / "sim1_1_ovm_a0p4.yaml"),
-            "--backend",
-            "inprocess",
-            "--out",
-            str(out),
-            "--foxglove",
-            "0",
-            "--foxglove-rate",
-            "40",
-        ]
-    )
-    try:
-        topics = ["/platoon/state", *ROS_TOPICS]
-        got = asyncio.run(_collect(url, topics, 600, subprotocol=subprotocol))
-        stdout, stderr = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
-    assert p.returncode == 0, stderr
+    args = [
+        "run",
+        str(PAPER / "sim1_1_ovm_a0p4.yaml"),
+        "--backend",
+        "inprocess",
+        "--out",
+        str(out),
+        "--foxglove",
+        "0",
+        "--foxglove-rate",
+        "40",
+    ]
+    got, stdout = _stream(args, ["/platoon/state", *ROS_TOPICS], 600, subprotocol, timeout=60)
     assert "streamed 601 states" in stdout
     _check_states(got["/platoon/state"], out, 600)
     assert [(e.step, e.kind) for _t, e in got["/world/events"]] and all(
@@ -221,41 +226,26 @@ def test_a_client_offering_neither_subprotocol_is_refused():
 def test_ros_run_is_bridged_to_foxglove(tmp_path, namespace, subprotocol):
     """Each subprotocol; namespaced, the bridge listens under /live1 (the run's topics are /live1/world/states ...)."""
     out = tmp_path / "bag"
-    p, url = _serve(
-        [
-            "run",
-            str(CONFIG / "ring_povm.yaml"),
-            "--backend",
-            "ros",
-            "--out",
-            str(out),
-            "--set",
-            "simulation.duration=3",
-            "--foxglove",
-            "0",
-            "--no-progress",
-            # time for the bridge's on-demand readers to discover the vehicles' writers before step 0
-            "--hold-start",
-            "3",
-            *namespace,
-        ]
-    )
+    args = [
+        "run",
+        str(CONFIG / "ring_povm.yaml"),
+        "--backend",
+        "ros",
+        "--out",
+        str(out),
+        "--set",
+        "simulation.duration=3",
+        "--foxglove",
+        "0",
+        "--no-progress",
+        # time for the bridge's on-demand readers to discover the vehicles' writers before step 0
+        "--hold-start",
+        "3",
+        *namespace,
+    ]
     vehicles = [f"/vehicle_{k}/{leaf}" for k in range(1, 13) for leaf in ("position", "cmd")]
-    try:
-        got = asyncio.run(
-            _collect(
-                url,
-                ["/platoon/state", "/world/states", "/world/scenario", "/clock", *vehicles],
-                30,
-                subprotocol=subprotocol,
-            )
-        )
-        stdout, stderr = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
-    assert p.returncode == 0, stderr
+    topics = ["/platoon/state", "/world/states", "/world/scenario", "/clock", *vehicles]
+    got, stdout = _stream(args, topics, 30, subprotocol, timeout=120)
     assert "forwarded 31 states" in stdout
     _check_states(got["/platoon/state"], out, 30)
     assert bag.read_run(out).namespace == ("/live1" if namespace else "/")
