@@ -26,6 +26,10 @@ MAX_BAGS = 1000  # bags --keep-bags writes at most (each is a whole run's MCAP f
 # once, so every batch's histories are fresh pages faulted in again (measured: 10x the page faults,
 # about 100 us of system time per run). The local cluster's workers keep up to this much for reuse.
 WORKER_TRIM_THRESHOLD = 1 << 30
+# Setting the trim threshold also fixes glibc's mmap threshold at 128 KiB: every larger numpy
+# temporary (a metrics block's 1 MB) was a fresh mmap, faulted in and unmapped again (measured in
+# one process: 480 -> 340 us CPU a run). Blocks up to glibc's maximum, 32 MiB, come from the heap.
+WORKER_MMAP_THRESHOLD = 1 << 25
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]{1,200}$")
 
 
@@ -112,6 +116,7 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
 
             environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
             environ["MALLOC_TRIM_THRESHOLD_"] = WORKER_TRIM_THRESHOLD
+            environ["MALLOC_MMAP_THRESHOLD_"] = WORKER_MMAP_THRESHOLD
             with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
                 cluster = LocalCluster(
                     n_workers=workers or os.cpu_count() or 1,
