@@ -137,8 +137,8 @@ def time_to_converge(deviation: np.ndarray, time: np.ndarray, epsilon: float, ho
     None if the series ends outside the band, or has been inside it for less than ``hold``
     seconds at the end (a wave passing through the band at the last sample is not convergence).
     """
-    outside = np.any(np.abs(np.asarray(deviation)) > epsilon, axis=1)
-    return _converge_times(outside[:, None], time, hold)[0]
+    dev = np.asarray(deviation, dtype=float)[:, None, :]
+    return _converge_times(_last_outside(dev, 0.0, dev[:0], dev.shape[0], epsilon), time, hold)[0]
 
 
 def max_abs(values: np.ndarray) -> tuple[float, int]:
@@ -231,19 +231,53 @@ def _collision_lists(h: np.ndarray, starts: np.ndarray, time: np.ndarray) -> lis
     return out
 
 
-def _converge_times(outside: np.ndarray, time: np.ndarray, hold: float) -> list[float | None]:
-    """``time_to_converge`` of each run from its (T, R) ``outside`` mask."""
-    steps = outside.shape[0]
-    ever = np.asarray(outside.any(axis=0))
-    after = steps - np.argmax(outside[::-1], axis=0)  # one past each run's last step outside
+def _last_outside(
+    h: np.ndarray, h_eq: float | np.ndarray, dev_tail: np.ndarray, tail: int, epsilon: float
+) -> np.ndarray:
+    """Each run's last step where some |h - h_eq| > epsilon (-1: none), scanned backward from the
+    end in chunks that double: a run that ends outside the band is settled by the last rows, one that
+    converged after its last excursion (no pass over the rest). ``dev_tail`` is ``h[tail:] - h_eq``,
+    already computed; earlier rows are subtracted here, elementwise, so with the same bits."""
+    steps, runs = h.shape[0], h.shape[1]
+    last = np.full(runs, -1, dtype=np.int64)
+    pending = np.arange(runs)
+    hi, chunk = steps, 32
+    per_run = np.ndim(h_eq) > 0
+    while hi > 0 and pending.size:
+        lo = max(tail, hi - chunk) if hi > tail else max(0, hi - chunk)
+        every = pending.size == runs
+        if lo >= tail:
+            d = dev_tail[lo - tail : hi - tail] if every else dev_tail[lo - tail : hi - tail, pending]
+        else:
+            eq = (
+                (np.asarray(h_eq)[None, :, None] if every else np.asarray(h_eq)[None, pending, None])
+                if per_run
+                else h_eq
+            )
+            d = (h[lo:hi] if every else h[lo:hi, pending]) - eq
+        out = np.abs(d) > epsilon  # (rows, pending, C)
+        # over the rows first, then the columns (numpy's fast axis; an any over axis 2 is not)
+        col_any = out.any(axis=0)
+        hit = col_any.any(axis=1)
+        col_last = np.where(col_any, hi - 1 - np.argmax(out[::-1], axis=0), -1)
+        last[pending[hit]] = col_last[hit].max(axis=1)
+        pending = pending[~hit]
+        hi, chunk = lo, 2 * chunk
+    return last
+
+
+def _converge_times(last: np.ndarray, time: np.ndarray, hold: float) -> list[float | None]:
+    """``time_to_converge`` of each run from its last step outside the band (``_last_outside``)."""
+    steps = time.size
     out: list[float | None] = []
-    for r in range(outside.shape[1]):
-        if not ever[r]:
+    for r in last.tolist():
+        after = r + 1  # one past the run's last step outside
+        if r < 0:
             out.append(float(time[0]))
-        elif after[r] >= steps or time[-1] - time[after[r]] < hold - 1e-9:
+        elif after >= steps or time[-1] - time[after] < hold - 1e-9:
             out.append(None)
         else:
-            out.append(float(time[after[r]]))
+            out.append(float(time[after]))
     return out
 
 
@@ -285,23 +319,36 @@ def run_metrics(
     a = np.asarray(acceleration, dtype=float)
     runs, cols = h.shape[1], h.shape[2]
     h_eq = np.asarray(equilibrium_headway, dtype=float)
-    dev = h - (h_eq[None, :, None] if h_eq.ndim else h_eq)
+    eq = h_eq[None, :, None] if h_eq.ndim else h_eq
     sel = _select(window(time, transient))
     windowed = bool((time >= transient - 1e-9).any())
     w = h[sel]
     std = _time_std(w)  # (R, C)
     p2p = w.max(axis=0) - w.min(axis=0)
-    starts = _collision_starts(h, vehicle_length)
-    rate = _growth_rates(dev[sel], time[sel]) if windowed else np.full(runs, math.nan)
+    min_h = _per_run(np.fmin, h)
+    # only a run whose minimum is below the length (or all NaN) can collide: the others skip the scan
+    hit = np.flatnonzero(~(min_h >= vehicle_length))
+    h_hit = h if hit.size == runs else h[:, hit]
+    starts = _collision_starts(h_hit, vehicle_length)
+    count = np.zeros(runs, dtype=np.int64)
+    count[hit] = starts.sum(axis=0, dtype=np.int64).sum(axis=1)
+    # the deviations of the window (t >= transient, to the end: the growth rate's) computed once,
+    # also the last rows the convergence scan reads; a window that is not the series' tail: none
+    tail = sel.start if isinstance(sel, slice) and sel.stop == h.shape[0] else h.shape[0]
+    dev_tail = h[tail:] - eq
+    if windowed:
+        rate = _growth_rates(dev_tail if tail < h.shape[0] else h[sel] - eq, time[sel])
+    else:
+        rate = np.full(runs, math.nan)
     out: dict[str, Any] = {
         "windowed": windowed,
         "std": std,
         "peak_to_peak": p2p,
         "headway_std": std.mean(axis=1),
         "peak_to_peak_max": p2p.max(axis=1),
-        "min_headway": _per_run(np.fmin, h),
-        "collision_count": starts.sum(axis=0, dtype=np.int64).sum(axis=1),
-        "converge_time": _converge_times(np.any(np.abs(dev) > epsilon, axis=2), time, CONVERGE_HOLD),
+        "min_headway": min_h,
+        "collision_count": count,
+        "converge_time": _converge_times(_last_outside(h, h_eq, dev_tail, tail, epsilon), time, CONVERGE_HOLD),
         "max_abs_acceleration": _max_abs_runs(a),
         "growth_rate": rate,
     }
@@ -318,7 +365,10 @@ def run_metrics(
     out["amplification"] = amp
     if locate:
         _, out["min_step"], out["min_column"] = _first_at(h, out["min_headway"])
-        out["collisions"] = _collision_lists(h, starts, time)
+        lists: list[list[dict]] = [[] for _ in range(runs)]
+        for r, episodes in zip(hit.tolist(), _collision_lists(h_hit, starts, time)):
+            lists[r] = episodes
+        out["collisions"] = lists
         _, _, out["max_abs_acceleration_column"] = _first_at(np.abs(a), out["max_abs_acceleration"])
         if steps > 1:
             _, _, out["max_abs_jerk_column"] = _first_at(np.abs(jerks), out["max_abs_jerk"])

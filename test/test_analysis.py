@@ -324,3 +324,26 @@ def test_growth_rate_is_the_least_squares_slope_numpy_polyfit_finds():
         m = analysis.window(time, 10.0)
         want = np.polyfit(time[m], np.log(np.sum(d[m] ** 2, axis=1)), 1)[0] / 2
         assert analysis.growth_rate(d, time, 10.0) == pytest.approx(want, rel=1e-11, abs=1e-15)
+
+
+def test_convergence_times_of_a_batch_from_excursions_placed_by_hand():
+    """The backward scan (chunks from the end, doubling, across the transient's edge, on a shrinking
+    set of runs) against the definition: one past each run's last step outside the band, by hand."""
+    t = np.arange(601) / 10.0
+    last = [None, 0, 5, 99, 100, 101, 300, 536, 537, 544, 545, 549, 550, 590, 600]  # None: never outside
+    dev = np.zeros((t.size, len(last), 3))
+    for r, step in enumerate(last):
+        if step is not None:
+            dev[: step + 1 : 7, r, r % 3] = 0.3  # excursions up to the last one, in one column
+            dev[step, r, (r + 1) % 3] = -0.25
+    h_eq = np.linspace(20.0, 24.0, len(last))
+    h = h_eq[None, :, None] + dev
+    m = analysis.run_metrics(t, h, np.zeros_like(h), h_eq, 5.0, True, locate=False)
+    want = [
+        0.0 if s is None else (None if s + 1 >= t.size or t[-1] - t[s + 1] < 5.0 - 1e-9 else float(t[s + 1]))
+        for s in last
+    ]
+    assert m["converge_time"] == want
+    assert want[:3] == [0.0, 0.1, 0.6] and want[-4:] == [55.0, None, None, None]  # the hold: 5 s inside at the end
+    for r, s in enumerate(last):  # one run alone: the same
+        assert analysis.time_to_converge(dev[:, r], t, 0.1, hold=5.0) == want[r]

@@ -128,13 +128,15 @@ def _parts(result: Any) -> list[tuple[list[int], np.ndarray, np.ndarray]]:
 
 
 def _headways(position: np.ndarray, ring_length: np.ndarray | None) -> np.ndarray:
-    """``platoon.headways`` of (T, R, N) positions with each run's ring length, the same values: one
-    contiguous shifted subtraction (whose wrapped-around last column is then overwritten; measured
-    faster than the per-step row subtraction on a block of the history, which needs no copy)."""
-    x = np.ascontiguousarray(position, dtype=float)
-    h = np.empty_like(x)
-    xf, hf = x.reshape(-1), h.reshape(-1)
-    np.subtract(xf[1:], xf[:-1], out=hf[:-1])
+    """``platoon.headways`` of (T, R, N) positions with each run's ring length, the same values: a
+    shifted subtraction along each step's row of R x N values (whose wrapped-around last columns are
+    then overwritten), read straight from a block of runs of the history: no copy of the block."""
+    x = np.asarray(position, dtype=float)
+    h = np.empty(x.shape)
+    steps = x.shape[0]
+    xf = x.reshape(steps, -1)  # a view for a block of runs of a C-ordered history (else a copy)
+    hf = h.reshape(steps, -1)
+    np.subtract(xf[:, 1:], xf[:, :-1], out=hf[:, :-1])
     h[..., -1] = x[..., 0] + ring_length - x[..., -1] if ring_length is not None else np.nan
     return h
 
