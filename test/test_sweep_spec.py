@@ -297,6 +297,8 @@ def test_the_fast_scenario_hash_equals_the_hash_of_the_resolved_mapping():
         "scenario: ring_povm.yaml\nset: {simulation.duration: 5, model: {type: tovm, a: 0.6, b: 0.4}}\n"
         "axes: {model.a: [0.5, 1, 1.5], model.b: {linspace: [0.1, 0.3, 2]}}\nrepeats: 3",
         "scenario: ring_povm.yaml\nset: {simulation.duration: 5}\naxes: {network.leader.delay: [0, 0.2]}\nrepeats: 2",
+        "scenario: ring_povm.yaml\nset: {simulation.duration: 5}\naxes: {network.predecessor.jitter: [0, 0.1], "
+        "network.leader.loss: [0.1, 0.3], network.predecessor.delay: [0.2], model.a: [0.5, 1.5]}",
     ):
         sp = parse(text)
         p = sweep_plan.make_plan(sp, 1)
@@ -325,7 +327,27 @@ def test_with_values_equals_a_full_resolution_and_refuses_as_it_does():
         want = scenario.resolve({**raw, "model": {"type": "tovm", "a": a, "b": b}, "network": {"seed": seed}})
         assert got == want and got.to_dict() == want.to_dict()
         assert type(got.model.params["a"]) is float  # an int axis value is a float, as resolve makes it
-    for items in ([("model.a", -1.0)], [("model.a", "x")], [("network.seed", -2)], [("network.seed", 1.5)]):
+    for delay, jitter, loss, p_delay in ((0.2, 0.05, 0.1, 0.0), (1, 0, 0.5, 0.3), (0.0, 0.2, 0, 2)):
+        items = [("network.leader.delay", delay), ("network.leader.jitter", jitter), ("network.leader.loss", loss)]
+        items += [("network.predecessor.delay", p_delay), ("model.a", 0.8), ("network.seed", 3)]
+        got = scenario.with_values(first, items)
+        net = {"leader": {"delay": delay, "jitter": jitter, "loss": loss}, "predecessor": {"delay": p_delay}, "seed": 3}
+        want = scenario.resolve({**raw, "model": {"type": "tovm", "a": 0.8, "b": 0.4}, "network": net})
+        assert got == want and got.to_dict() == want.to_dict() and got.network.leader.delay == delay
+        assert type(got.network.predecessor.delay) is float and type(got.network.leader.loss) is float
+    for items in (
+        [("model.a", -1.0)],
+        [("model.a", "x")],
+        [("network.seed", -2)],
+        [("network.seed", 1.5)],
+        [("network.leader.delay", -0.1)],
+        [("network.predecessor.jitter", "x")],
+        [("network.leader.loss", 1.0)],
+        [("network.predecessor.loss", True)],
+        [("network.leader.delay", float("inf"))],
+        [("network.predecessor.loss", 1.0), ("network.leader.delay", -1)],  # resolve's order: the leader first
+        [("network.leader.delay", -1), ("model.a", -1.0)],  # the model before the network
+    ):
         with pytest.raises(scenario.ScenarioError) as fast:
             scenario.with_values(first, items)
         bad = copy.deepcopy(raw)
@@ -335,7 +357,8 @@ def test_with_values_equals_a_full_resolution_and_refuses_as_it_does():
             scenario.resolve(bad)
         assert str(fast.value) == str(full.value) and "\n" not in str(fast.value)
     # keys other fields derive from or are checked against: resolved in full
-    assert scenario.with_values(first, [("network.leader.delay", 0.2)]) is None
+    assert scenario.with_values(first, [("road.length", 300.0)]) is None
+    assert scenario.with_values(first, [("network.leader.delay", None)]) is None
     assert scenario.with_values(first, [("model.type", "ovm")]) is None
     assert scenario.with_values(first, [("network.seed", None)]) is None
     mixed = scenario.resolve({**raw, "vehicles": {"overrides": [{"ids": [2], "model": {"type": "ovm"}}]}})

@@ -22,11 +22,11 @@ import yaml
 from platoon_ros.errors import InputError
 from platoon_ros.model import controllers
 from platoon_ros.model.errors import ScenarioError as ScenarioError  # re-exported
-from platoon_ros.model.spec import Model
+from platoon_ros.model.spec import Link, Model
 from platoon_ros.model.spec import Scenario as Scenario  # re-exported
 from platoon_ros.model.spec import steps_of as steps_of  # re-exported
 from platoon_ros.scenario.checks import _check_dynamics as _check_dynamics
-from platoon_ros.scenario.checks import _check_model, _validate
+from platoon_ros.scenario.checks import _check_model, _num, _validate
 from platoon_ros.scenario.disturbances import disturbance as disturbance
 from platoon_ros.scenario.merge import _derive, _is_int, _merge
 from platoon_ros.scenario.schema import _DISTURBANCE_KEYS as _DISTURBANCE_KEYS
@@ -78,18 +78,23 @@ def resolve(raw: Mapping[str, Any], overrides: list[str] | None = None, base: Pa
     return Scenario.from_dict(merged)
 
 
+_LINK_CHECKS = {"delay": {"nonneg": True}, "jitter": {"nonneg": True}, "loss": {"below_one": True}}
+
+
 def with_values(s: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario | None:
     """``s`` (resolved) with the (dotted key, value) ``items`` set and checked as :func:`resolve`
     checks them, with the same one-line errors, without resolving the whole scenario again (the
     sweep's hot path). Only for keys nothing else derives from or is checked against: a parameter
-    of ``s``'s controller (no ``vehicles.overrides``) and ``network.seed``; None for any other key
-    (then resolve in full)."""
+    of ``s``'s controller (no ``vehicles.overrides``), a link's ``network.{leader,predecessor}.
+    {delay,jitter,loss}`` and ``network.seed``; None for any other key (then resolve in full)."""
     law = controllers.registry()[s.model.type]
     names = {prm.name for prm in law.params}
     model: dict[str, Any] | None = None
+    links: dict[str, dict[str, Any]] = {}
     seed: Any = s.network.seed
     for key, value in items:
         section, _, name = key.partition(".")
+        link, _, field = name.partition(".")
         if value is None:  # null: a default or a derived value
             return None
         if section == "model" and name in names and not s.vehicles.overrides:
@@ -97,17 +102,31 @@ def with_values(s: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario | Non
             model[name] = value
         elif key == "network.seed":
             seed = value
+        elif section == "network" and link in ("leader", "predecessor") and field in _LINK_CHECKS:
+            links.setdefault(link, {})[field] = value
         else:
             return None
-    if model is not None:  # resolve's order: the model before the network
+    if model is not None:  # resolve's order: the model, the links (leader first, as listed), the seed
         _check_model(model, "model")
+    network = s.network
+    for link in ("leader", "predecessor"):
+        if link in links:
+            mapping = {"network": {link: {**getattr(network, link).to_dict(), **links[link]}}}
+            checked = {f: _num(mapping, f"network.{link}.{f}", **kw) for f, kw in _LINK_CHECKS.items()}
+            changed = Link(**checked)
+            if link == "leader":
+                network = dataclasses.replace(network, leader=changed)
+            else:
+                network = dataclasses.replace(network, predecessor=changed)
     if not _is_int(seed) or seed < 0:
         raise ScenarioError(f"network.seed = {show(seed)}: must be a whole number >= 0")
     out = s
     if model is not None:
         out = dataclasses.replace(out, model=Model(s.model.type, {k: v for k, v in model.items() if k != "type"}))
-    if seed != s.network.seed:
-        out = dataclasses.replace(out, network=dataclasses.replace(s.network, seed=seed))
+    if seed != network.seed:
+        network = dataclasses.replace(network, seed=seed)
+    if network is not s.network:
+        out = dataclasses.replace(out, network=network)
     return out
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from platoon_ros import analysis, engine, scenario
 from platoon_ros.errors import InputError
-from platoon_ros.model.spec import Model, Perturbation, Scenario
+from platoon_ros.model.spec import Link, Model, Perturbation, Scenario
 from platoon_ros.untrusted import show
 
 # metrics of `platoon analyze --json` that go into the table, by the same names
@@ -191,8 +191,9 @@ _SLOTS = re.compile(r'"@@platoon-sweep-slot-(\d+)@@"')
 
 def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[str]:
     """``scenario_hash`` of each run. A run derived from another by ``with_values`` differs from it
-    only in the controller's parameters and ``network.seed``: its JSON text is the other's with those
-    values written in (one text per batch, split at the values), so only the SHA-256 is per run."""
+    only in the controller's parameters, the links' delay, jitter and loss and ``network.seed``: its
+    JSON text is the other's with those values written in (one text per batch, split at the values),
+    so only the SHA-256 is per run."""
     templates: dict[int, tuple[list[str], list[Any]] | None] = {}
     out = []
     for s, origin in zip(resolved, derived):
@@ -210,25 +211,33 @@ def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[st
     return out
 
 
+_LINKS = tuple((link, field) for link in ("leader", "predecessor") for field in ("delay", "jitter", "loss"))
+
+
 def _template(origin: Scenario) -> tuple[list[str], list[Any]] | None:
-    """``origin``'s sorted JSON split at its controller parameters and seed (the texts between
-    them), and how to read each of those values from a derived run; None if a slot is not unique."""
+    """``origin``'s sorted JSON split at its controller parameters, link values and seed (the texts
+    between them), and how to read each of those values from a derived run; None if a slot is not unique."""
     names = sorted(origin.model.params)
     slots: dict[str, Any] = {name: _SLOT.format(i) for i, name in enumerate(names)}
-    seed: Any = _SLOT.format(len(names))
+    link_slot: dict[tuple[str, str], Any] = {lf: _SLOT.format(len(names) + i) for i, lf in enumerate(_LINKS)}
+    seed: Any = _SLOT.format(len(names) + len(_LINKS))
+    marked_links = {
+        link: Link(**{f: link_slot[(link, f)] for f in ("delay", "jitter", "loss")})
+        for link in ("leader", "predecessor")
+    }
     marked = dataclasses.replace(
         origin,
         model=Model(origin.model.type, slots),
-        network=dataclasses.replace(origin.network, seed=seed),
+        network=dataclasses.replace(origin.network, seed=seed, **marked_links),
     )
     parts = _SLOTS.split(json.dumps(marked.to_dict(), sort_keys=True, default=repr))
     texts, order = parts[0::2], [int(i) for i in parts[1::2]]
-    if sorted(order) != list(range(len(names) + 1)):
+    if sorted(order) != list(range(len(names) + len(_LINKS) + 1)):
         return None
-    getters: list[Any] = [
-        (lambda s, n=names[i]: s.model.params[n]) if i < len(names) else (lambda s: s.network.seed) for i in order
-    ]
-    return texts, getters
+    readers: list[Any] = [lambda s, n=n: s.model.params[n] for n in names]
+    readers += [lambda s, lf=lf: getattr(getattr(s.network, lf[0]), lf[1]) for lf in _LINKS]
+    readers.append(lambda s: s.network.seed)
+    return texts, [readers[i] for i in order]
 
 
 def set_dotted(raw: dict, key: str, value: Any) -> None:
