@@ -138,3 +138,31 @@ def test_plot_draws_a_metric_over_two_axes(done, capsys):
     assert "not a numeric column" in capsys.readouterr().err
     assert cli.main(["sweep", "plot", str(d / "out"), "--x", "model.b"]) == 2
     assert "no such column" in capsys.readouterr().err
+
+
+def test_the_local_clusters_workers_run_without_the_profiler_and_with_the_allocator_settings():
+    """What the sweep's own cluster gives its worker processes (read inside each worker): no
+    statistical profiler, a slower event-loop tick, glibc's trim and mmap thresholds raised."""
+    from distributed import Client
+
+    from platoon_ros.sweep import driver
+
+    def settings() -> dict:  # nested: pickled by value (a worker cannot import this test module)
+        import os
+
+        import dask
+
+        keys = ("distributed.worker.profile.enabled", "distributed.admin.tick.interval")
+        env = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
+        return {**{k: dask.config.get(k) for k in keys}, **{k: os.environ.get(k) for k in env}, "pid": os.getpid()}
+
+    cluster = driver.local_cluster(2)
+    try:
+        with Client(cluster) as client:
+            got = client.run(settings)
+    finally:
+        cluster.close()
+    assert len(got) == 2 and len({s["pid"] for s in got.values()} | {os.getpid()}) == 3
+    for s in got.values():
+        assert s["distributed.worker.profile.enabled"] is False and s["distributed.admin.tick.interval"] == "500ms"
+        assert (s["MALLOC_TRIM_THRESHOLD_"], s["MALLOC_MMAP_THRESHOLD_"]) == (str(1 << 30), str(1 << 25))

@@ -398,3 +398,22 @@ def test_a_batch_is_one_engine_batch_and_only_shape_axes_split_batches():
         assert len(keys) == 1
     assert not sweep_plan.shapes("network.leader.delay") and not sweep_plan.shapes("optimal_velocity.v_max")
     assert sweep_plan.shapes("vehicles.mix.fraction") and sweep_plan.shapes("simulation.dt")
+
+
+def test_tasks_hold_about_a_second_of_batches_and_every_worker_several_tasks():
+    """``driver.task_groups`` by hand: 1000 batches of 256 runs at 0.35 ms a run (0.0896 s a batch)
+    go 12 to a task (11 make 0.986 s, under TASK_SECONDS); 40 batches on 2 workers go 3 to a task
+    (at least 8 tasks a worker); a resumed sweep's pending batches keep their order, each once."""
+    from platoon_ros.sweep import driver
+
+    sp = parse("scenario: ring_povm.yaml\naxes: {model.a: {linspace: [0.2, 2.4, 256000]}}\nbatch_size: 256")
+    p = sweep_plan.make_plan(sp, 1)
+    assert len(p.batches) == 1000 and driver.TASK_SECONDS == 1.0 and driver.TASKS_PER_WORKER == 8
+    big = driver.task_groups(p, list(range(1000)), 2, 0.35e-3)
+    assert [len(g) for g in big] == [12] * 83 + [4] and sum(big, []) == list(range(1000))
+    few = driver.task_groups(p, list(range(40)), 2, 0.35e-3)
+    assert [len(g) for g in few] == [3] * 13 + [1]
+    assert driver.task_groups(p, list(range(40)), 5, 0.35e-3) == [[i] for i in range(40)]
+    pending = [0, 2, 3, 7, 8, 9, 500, 999]
+    assert driver.task_groups(p, pending, 1, 0.35e-3) == [[i] for i in pending]
+    assert driver.task_groups(p, pending, 1, 1.0) == [[i] for i in pending]  # a batch over a second: alone

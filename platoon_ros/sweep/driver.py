@@ -13,13 +13,16 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from platoon_ros import scenario
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.sweep import predicate, spec, store, work
 from platoon_ros.sweep.plan import Plan, make_plan, yaml_text
 from platoon_ros.untrusted import show
+
+if TYPE_CHECKING:
+    from distributed import LocalCluster
 
 MAX_BAGS = 1000  # bags --keep-bags writes at most (each is a whole run's MCAP file)
 # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536: freed memory goes back to the system at
@@ -30,6 +33,25 @@ WORKER_TRIM_THRESHOLD = 1 << 30
 # temporary (a metrics block's 1 MB) was a fresh mmap, faulted in and unmapped again (measured in
 # one process: 480 -> 340 us CPU a run). Blocks up to glibc's maximum, 32 MiB, come from the heap.
 WORKER_MMAP_THRESHOLD = 1 << 25
+# Dask's own periodic work, for the local cluster only (a --scheduler cluster keeps its settings):
+# the worker's statistical profiler (a thread sampling every 10 ms), the event-loop health tick
+# (every 20 ms in each server), the system and memory monitors. An idle cluster of 2 workers
+# (client, scheduler, nannies, workers), measured: 0.09-0.13 -> 0.02 CPU s per second of wall.
+LOCAL_CLUSTER_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.profile.interval": "1s",
+    "distributed.worker.profile.cycle": "10s",
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.disk": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+# a Dask task holds batches worth about this much CPU (a run's cost estimated from its vehicle-
+# steps), and each worker gets at least TASKS_PER_WORKER tasks, so the last ones end together
+TASK_SECONDS = 1.0
+TASKS_PER_WORKER = 8
+SECONDS_PER_VEHICLE_STEP = 5e-8  # engine and metrics, measured: ~0.35 ms a run of 12 x 600 steps
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]{1,200}$")
 
 
@@ -73,7 +95,8 @@ def sweep(
     pending = [i for i in range(len(plan.batches)) if i not in stored]
     bar = _Bar(progress, plan.runs, sum(len(plan.batches[i]) for i in stored), sp.name)
     if pending:
-        _execute(plan, pending, root, workers, scheduler, bar)
+        run_seconds = base.vehicles.count * base.steps * SECONDS_PER_VEHICLE_STEP
+        _execute(plan, pending, root, workers, scheduler, bar, run_seconds)
     bar.close()
     table = store.write_results(root, plan)
     bags = _write_bags(root, plan, table, keep, progress) if keep is not None else []
@@ -100,8 +123,47 @@ def _keep(keep_bags: str | bool | None, plan: Plan):
     return predicate.parse(str(keep_bags), set(work.COMPUTED) | set(plan.columns))
 
 
-def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, scheduler: str | None, bar) -> None:
-    from distributed import Client, LocalCluster, as_completed
+def local_cluster(workers: int) -> LocalCluster:
+    """The sweep's own ``LocalCluster``: single-threaded worker processes on loopback, with the
+    workers' allocator settings and ``LOCAL_CLUSTER_CONFIG``."""
+    import dask
+    from distributed import LocalCluster
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ["MALLOC_TRIM_THRESHOLD_"] = WORKER_TRIM_THRESHOLD
+    environ["MALLOC_MMAP_THRESHOLD_"] = WORKER_MMAP_THRESHOLD
+    # the nannies pass this process's configuration on to their workers
+    with dask.config.set({**LOCAL_CLUSTER_CONFIG, "distributed.nanny.pre-spawn-environ": environ}):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            scheduler_port=0,
+            dashboard_address="127.0.0.1:0",  # loopback, a free port (None still binds :8787)
+            silence_logs=logging.CRITICAL,
+        )
+
+
+def task_groups(plan: Plan, pending: list[int], workers: int, run_seconds: float) -> list[list[int]]:
+    """The pending batches in tasks of consecutive batches: each about ``TASK_SECONDS`` of work
+    (``run_seconds`` a run), at least ``TASKS_PER_WORKER`` tasks a worker while there are batches."""
+    cap = max(1, -(-len(pending) // (TASKS_PER_WORKER * max(1, workers))))
+    groups: list[list[int]] = []
+    seconds = 0.0
+    for i in pending:
+        if not groups or len(groups[-1]) >= cap or seconds >= TASK_SECONDS:
+            groups.append([])
+            seconds = 0.0
+        groups[-1].append(i)
+        seconds += len(plan.batches[i]) * run_seconds
+    return groups
+
+
+def _execute(
+    plan: Plan, pending: list[int], root: Path, workers: int | None, scheduler: str | None, bar, run_seconds: float
+) -> None:
+    from distributed import Client, as_completed
 
     for name in ("distributed", "tornado", "asyncio"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
@@ -112,21 +174,7 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
         previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         if scheduler is None:
-            import dask
-
-            environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-            environ["MALLOC_TRIM_THRESHOLD_"] = WORKER_TRIM_THRESHOLD
-            environ["MALLOC_MMAP_THRESHOLD_"] = WORKER_MMAP_THRESHOLD
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
-                cluster = LocalCluster(
-                    n_workers=workers or os.cpu_count() or 1,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    scheduler_port=0,
-                    dashboard_address="127.0.0.1:0",  # loopback, a free port (None still binds :8787)
-                    silence_logs=logging.CRITICAL,
-                )
+            cluster = local_cluster(workers or os.cpu_count() or 1)
             client = Client(cluster)
         else:
             try:
@@ -137,26 +185,30 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
             base = client.scatter(plan.spec.scenario, broadcast=True)
             fixed = [f"{k}={yaml_text(v)}" for k, v in plan.spec.fixed]
             tag = plan.fingerprint()[:12]
+            size = sum(client.nthreads().values()) if cluster is None else len(cluster.workers)
             tasks = {}
-            for i in pending:
-                runs = plan.batches[i]
+            for group in task_groups(plan, pending, size, run_seconds):
+                batches = [
+                    (plan.batches[i], [plan.point_of(r)[1] for r in plan.batches[i]])
+                    + ([plan.assignments(r) for r in plan.batches[i]],)
+                    for i in group
+                ]
                 fut = client.submit(
-                    work.run_batch,
+                    work.run_batches,
                     base,
                     fixed,
-                    runs,
-                    [plan.point_of(r)[1] for r in runs],
-                    [plan.assignments(r) for r in runs],
+                    batches,
                     plan.spec.linear,
-                    key=f"platoon-sweep-{tag}-{i}",
+                    key=f"platoon-sweep-{tag}-{group[0]}",
                     pure=False,
                     retries=0,
                 )
-                tasks[fut] = i
+                tasks[fut] = group
             for fut in as_completed(tasks):
-                i = tasks[fut]
-                store.write_batch(root, i, _checked(fut, plan.batches[i], i))
-                bar.add(len(plan.batches[i]))
+                group = tasks[fut]
+                for i, cols in zip(group, _checked(fut, [plan.batches[i] for i in group], group)):
+                    store.write_batch(root, i, cols)  # resume: each batch stored on its own
+                    bar.add(len(plan.batches[i]))
     finally:
         if cluster is not None:
             cluster.close()
@@ -164,23 +216,26 @@ def _execute(plan: Plan, pending: list[int], root: Path, workers: int | None, sc
             signal.signal(signal.SIGTERM, previous)
 
 
-def _checked(fut, runs: list[int], index: int) -> dict:
-    """A batch's columns from the cluster: its own errors (bad input) as they are, anything else as
-    one line; the answer itself is input from the network and is checked before it is stored."""
+def _checked(fut, batches: list[list[int]], indices: list[int]) -> list[dict]:
+    """A task's batches' columns from the cluster: its own errors (bad input) as they are, anything
+    else as one line; the answer itself is input from the network and is checked before it is stored."""
     try:
-        cols = fut.result()
+        answer = fut.result()
     except PlatoonError:
         raise
     except Exception as err:  # a worker's crash, a lost connection, a worker without this package
-        raise SweepFailed(
-            f"batch {index} (runs {runs[0]}..{runs[-1]}) failed on the cluster: {type(err).__name__}: {err}"
-        ) from None
-    ok = isinstance(cols, dict) and all(
-        isinstance(cols.get(c), list) and len(cols[c]) == len(runs) for c in work.COMPUTED
-    )
-    if not ok or cols["run"] != list(runs):
-        raise spec.SweepError(f"batch {index}: the cluster's answer is not the batch's columns (another version?)")
-    return cols
+        first, last = batches[0][0], batches[-1][-1]
+        what = f"batch {indices[0]}" if len(indices) == 1 else f"batches {indices[0]}..{indices[-1]}"
+        raise SweepFailed(f"{what} (runs {first}..{last}) failed on the cluster: {type(err).__name__}: {err}") from None
+    if not isinstance(answer, list) or len(answer) != len(batches):
+        raise spec.SweepError(f"batch {indices[0]}: the cluster's answer is not the task's batches (another version?)")
+    for cols, runs, index in zip(answer, batches, indices):
+        ok = isinstance(cols, dict) and all(
+            isinstance(cols.get(c), list) and len(cols[c]) == len(runs) for c in work.COMPUTED
+        )
+        if not ok or cols["run"] != list(runs):
+            raise spec.SweepError(f"batch {index}: the cluster's answer is not the batch's columns (another version?)")
+    return answer
 
 
 class SweepFailed(PlatoonError):

@@ -77,6 +77,17 @@ def run_batch(
     return {c: cols[c] for c in COMPUTED}
 
 
+def run_batches(
+    base: dict,
+    fixed: list[str],
+    batches: list[tuple[list[int], list[int], list[list[tuple[str, Any]]]]],
+    with_linear: bool = True,
+) -> list[dict[str, list]]:
+    """``run_batch`` of each (runs, repeats, assignments) of a task: one Dask task holds several
+    batches, so that Dask's cost per task is paid once per second or so of work, not per batch."""
+    return [run_batch(base, fixed, runs, repeats, assign, with_linear) for runs, repeats, assign in batches]
+
+
 CHUNK_VALUES = 1 << 17  # values of a (T, runs, N) block the metrics take at once: it stays in cache
 
 
