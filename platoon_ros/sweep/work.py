@@ -205,14 +205,16 @@ def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[st
     only in the controller's parameters, the links' delay, jitter and loss and ``network.seed``: its
     JSON text is the other's with those values written in (one text per batch, split at the values),
     so only the SHA-256 is per run."""
-    templates: dict[int, tuple[list[str], list[Any]] | None] = {}
+    templates: dict[tuple[int, bool], tuple[list[str], list[Any]] | None] = {}
     out = []
     for s, origin in zip(resolved, derived):
         t = None
         if origin is not None and s.model.params.keys() == origin.model.params.keys():
-            if id(origin) not in templates:
-                templates[id(origin)] = _template(origin)
-            t = templates[id(origin)]
+            net, first = s.network, origin.network  # with_values keeps a link it does not change
+            key = (id(origin), net.leader is not first.leader or net.predecessor is not first.predecessor)
+            if key not in templates:
+                templates[key] = _template(origin, key[1])
+            t = templates[key]
         if t is None:
             out.append(scenario_hash(s))
             continue
@@ -225,29 +227,27 @@ def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[st
 _LINKS = tuple((link, field) for link in ("leader", "predecessor") for field in ("delay", "jitter", "loss"))
 
 
-def _template(origin: Scenario) -> tuple[list[str], list[Any]] | None:
-    """``origin``'s sorted JSON split at its controller parameters, link values and seed (the texts
-    between them), and how to read each of those values from a derived run; None if a slot is not unique."""
+def _template(origin: Scenario, links: bool) -> tuple[list[str], list[Any]] | None:
+    """``origin``'s sorted JSON split at its controller parameters, seed and (``links``) the links'
+    values (the texts between them), and how to read each of those values from a derived run; None
+    if a slot is not unique. Without ``links`` the links are the origin's (written in as text)."""
     names = sorted(origin.model.params)
     slots: dict[str, Any] = {name: _SLOT.format(i) for i, name in enumerate(names)}
-    link_slot: dict[tuple[str, str], Any] = {lf: _SLOT.format(len(names) + i) for i, lf in enumerate(_LINKS)}
-    seed: Any = _SLOT.format(len(names) + len(_LINKS))
-    marked_links = {
-        link: Link(**{f: link_slot[(link, f)] for f in ("delay", "jitter", "loss")})
-        for link in ("leader", "predecessor")
-    }
-    marked = dataclasses.replace(
-        origin,
-        model=Model(origin.model.type, slots),
-        network=dataclasses.replace(origin.network, seed=seed, **marked_links),
-    )
+    seed: Any = _SLOT.format(len(names))
+    net = dataclasses.replace(origin.network, seed=seed)
+    if links:
+        mark: dict[tuple[str, str], Any] = {lf: _SLOT.format(len(names) + 1 + i) for i, lf in enumerate(_LINKS)}
+        leader = Link(mark["leader", "delay"], mark["leader", "jitter"], mark["leader", "loss"])
+        pred = Link(mark["predecessor", "delay"], mark["predecessor", "jitter"], mark["predecessor", "loss"])
+        net = dataclasses.replace(net, leader=leader, predecessor=pred)
+    marked = dataclasses.replace(origin, model=Model(origin.model.type, slots), network=net)
     parts = _SLOTS.split(json.dumps(marked.to_dict(), sort_keys=True, default=repr))
     texts, order = parts[0::2], [int(i) for i in parts[1::2]]
-    if sorted(order) != list(range(len(names) + len(_LINKS) + 1)):
+    if sorted(order) != list(range(len(names) + 1 + (len(_LINKS) if links else 0))):
         return None
     readers: list[Any] = [lambda s, n=n: s.model.params[n] for n in names]
-    readers += [lambda s, lf=lf: getattr(getattr(s.network, lf[0]), lf[1]) for lf in _LINKS]
     readers.append(lambda s: s.network.seed)
+    readers += [lambda s, lf=lf: getattr(getattr(s.network, lf[0]), lf[1]) for lf in _LINKS]
     return texts, [readers[i] for i in order]
 
 
