@@ -5,9 +5,10 @@
     .venv/bin/python bench/sweep_bench.py --runs 2000 --pair 1000 --out /tmp/sb   # quick, RESULTS.md untouched
 
 Every run is the paper's ring (config/ring_povm.yaml: P-OVM, N = 12, 60 s, dt 0.1), one ``model.a``
-per run (linspace 0.2..2.4), ``batch_size`` runs per task (default 256), ``linear: false``.
-- ``in_process``: one batch as a worker computes it, in this process, CPU per run: the engine
-  alone (``engine.simulate_batch``) and the whole task (``work.run_batch``: resolution, engine,
+per run (linspace 0.2..2.4), ``batch_size`` runs per batch (default 256; a Dask task holds several), ``linear: false``.
+- ``in_process``: one batch as a worker computes it, in this process (with the workers' allocator
+  settings), CPU per run: the engine
+  alone (``engine.simulate_batch``) and the whole batch (``work.run_batch``: resolution, engine,
   metrics, hashes, columns), and each piece; the task's overhead is (task - engine) / engine;
 - ``startup``: a sweep of one batch (``platoon sweep``, a fresh process, a local cluster), 1 and 2
   workers: the fixed cost of a sweep; and a bare local cluster, processes against threads;
@@ -78,8 +79,21 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def as_a_worker() -> None:
+    """The local cluster's workers' glibc allocator settings (``driver.WORKER_*``), in this process,
+    so that ``in_process`` measures what a worker computes (their absence cost ~140 us a run)."""
+    import ctypes
+
+    from platoon_ros.sweep import driver
+
+    libc = ctypes.CDLL(None)
+    libc.mallopt(-1, driver.WORKER_TRIM_THRESHOLD)  # M_TRIM_THRESHOLD
+    libc.mallopt(-3, driver.WORKER_MMAP_THRESHOLD)  # M_MMAP_THRESHOLD
+
+
 def in_process(f: Path, repeats: int) -> dict:
-    """CPU seconds per run of one batch's pieces, in this process (medians of ``repeats``)."""
+    """CPU seconds per run of one batch's pieces, in this process (medians of ``repeats``), with a
+    worker's allocator settings."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -88,6 +102,7 @@ def in_process(f: Path, repeats: int) -> dict:
     from platoon_ros.sweep.plan import make_plan, yaml_text
     from platoon_ros.sweep.store import BATCH_SCHEMA
 
+    as_a_worker()
     sp = spec.load(f)
     plan = make_plan(sp, int(scenario.resolve(sp.scenario).network.seed))
     runs = plan.batches[len(plan.batches) // 2]
@@ -137,8 +152,12 @@ def bare_cluster(processes: bool) -> dict:
 
     self0, kids0 = _cpu(), resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    net = {"host": "127.0.0.1", "scheduler_port": 0, "dashboard_address": "127.0.0.1:0"} if processes else {}
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=processes, silence_logs=logging.CRITICAL, **net)
+    if processes:  # the sweep's own cluster (its configuration and the workers' allocator settings)
+        from platoon_ros.sweep import driver
+
+        cluster = driver.local_cluster(2)
+    else:
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, silence_logs=logging.CRITICAL)
     client = Client(cluster)
     t1 = time.perf_counter()
     client.gather([client.submit(probe, pure=False) for _ in range(4)])
@@ -207,7 +226,7 @@ def markdown(r: dict) -> list[str]:
         f"Run {r['date']} on {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB; 1-minute load average "
         + ", ".join(f"{k} {v:.1f}" for k, v in r["load_1min"].items())
         + " (a shared machine). Every run: the paper's ring (P-OVM, N = 12, 60 s, dt 0.1), one `model.a` per run, "
-        f"{r['batch_size']} runs per task, no linear verdict. CPU = the sweep's process and its workers.",
+        f"{r['batch_size']} runs per batch, no linear verdict. CPU = the sweep's process and its workers.",
         "",
         "| target | measured | limit | |",
         "|---|---|---|---|",
@@ -219,12 +238,12 @@ def markdown(r: dict) -> list[str]:
         f"| sweep overhead per run over the engine, end to end (marginal CPU {us(p['marginal_cpu_per_run_s'])} "
         f"against the engine's {us(ip['engine'])}) | {100 * p['overhead_vs_engine']:.0f} % | 20 % "
         f"| {met(p['overhead_vs_engine'] <= 0.2)} |",
-        f"| the same inside one task (a worker's batch: {us(ip['task'])} against {us(ip['engine'])}) "
+        f"| the same inside one batch (what a worker computes: {us(ip['task'])} against {us(ip['engine'])}) "
         f"| {100 * ip['overhead_vs_engine']:.0f} % | 20 % | {met(ip['overhead_vs_engine'] <= 0.2)} |",
         "",
-        f"One task of {ip['batch_runs']} runs, CPU per run: engine {us(ip['engine'])}, resolution "
+        f"One batch of {ip['batch_runs']} runs, CPU per run: engine {us(ip['engine'])}, resolution "
         f"{us(ip['resolve'])}, metrics {us(ip['metrics'])}, scenario hashes {ip['hash'] * 1e6:.1f} us, "
-        f"Parquet {ip['parquet'] * 1e6:.1f} us; the whole task {us(ip['task'])}.",
+        f"Parquet {ip['parquet'] * 1e6:.1f} us; the whole batch {us(ip['task'])}.",
         "",
         "| fixed cost | wall | CPU |",
         "|---|---|---|",
