@@ -18,7 +18,7 @@ from platoon_ros.untrusted import load_yaml_file, show, show_path
 MAX_RUNS = 10_000_000  # runs in one sweep (points x repeats)
 MAX_AXIS_VALUES = 1_000_000  # values of one grid axis
 MAX_BATCH = 100_000
-MAX_DEFAULT_BATCH = 256  # runs per task: large enough for the engine's numpy calls, small enough to resume
+MAX_DEFAULT_BATCH = 256  # runs per batch: large enough for the engine's numpy calls, small enough to resume
 TASKS = 64  # a small sweep is still cut into about this many tasks, so every worker gets some
 KEYS = ("scenario", "set", "axes", "repeats", "samples", "seed", "batch_size", "name", "linear")
 RANDOM_KINDS = ("uniform", "lhs")
