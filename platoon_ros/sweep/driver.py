@@ -189,9 +189,8 @@ def _execute(
             tasks = {}
             for group in task_groups(plan, pending, size, run_seconds):
                 batches = [
-                    (plan.batches[i], [plan.point_of(r)[1] for r in plan.batches[i]])
-                    + ([plan.assignments(r) for r in plan.batches[i]],)
-                    for i in group
+                    (runs, [plan.point_of(r)[1] for r in runs], [plan.assignments(r) for r in runs])
+                    for runs in (plan.batches[i] for i in group)
                 ]
                 fut = client.submit(
                     work.run_batches,
