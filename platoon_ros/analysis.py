@@ -17,6 +17,18 @@ from typing import Any
 
 import numpy as np
 
+from platoon_ros.analysis_runs import (
+    _collision_lists,
+    _collision_starts,
+    _converge_times,
+    _first_at,
+    _growth_rates,
+    _last_outside,
+    _max_abs_runs,
+    _per_run,
+    _select,
+    _time_std,
+)
 from platoon_ros.analysis_table import SUMMARY_COLUMNS, comparison_table  # noqa: F401 (re-exported)
 from platoon_ros.model.optimal_velocity import make_optimal_velocity
 from platoon_ros.model.platoon import headways
@@ -137,8 +149,8 @@ def time_to_converge(deviation: np.ndarray, time: np.ndarray, epsilon: float, ho
     None if the series ends outside the band, or has been inside it for less than ``hold``
     seconds at the end (a wave passing through the band at the last sample is not convergence).
     """
-    outside = np.any(np.abs(np.asarray(deviation)) > epsilon, axis=1)
-    return _converge_times(outside[:, None], time, hold)[0]
+    dev = np.asarray(deviation, dtype=float)[:, None, :]
+    return _converge_times(_last_outside(dev, 0.0, dev[:0], dev.shape[0], epsilon), time, hold)[0]
 
 
 def max_abs(values: np.ndarray) -> tuple[float, int]:
@@ -172,99 +184,6 @@ def stability(rate: float | None) -> bool | None:
     return rate < 0
 
 
-# --- the same over R runs at once: (T, R, C) arrays --------------------------------------
-
-
-def _select(mask: np.ndarray) -> slice | np.ndarray:
-    """``mask`` as a slice where it is a run of True (a view: the same values as the mask's copy)."""
-    idx = np.flatnonzero(mask)
-    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return mask
-
-
-def _time_std(w: np.ndarray) -> np.ndarray:
-    """``w.std(axis=0)``. numpy sums a lone column (one run, one vehicle) pairwise and R x C > 1
-    columns row by row; a lone column is doubled so that it always sums row by row."""
-    if w.ndim == 2:
-        return _time_std(w[:, None, :])[0]
-    if w.shape[1] * w.shape[2] == 1:
-        return np.concatenate([w, w], axis=2).std(axis=0)[:, :1]
-    return w.std(axis=0)
-
-
-def _first_at(v: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(target, step, column) of the first (step, column) of each run where v == target, in the
-    order ``nanargmin``/``nanargmax`` of one run's (T, C) array scan it; ValueError if a run has none
-    (all NaN), as they raise."""
-    bad = np.isnan(target)
-    if bad.any():  # a run all NaN: numpy's own ValueError, as that run's nanargmin/nanargmax raise it
-        np.nanargmax(v[:, int(np.argmax(bad))])
-    at = (v == target[None, :, None]).transpose(1, 0, 2).reshape(v.shape[1], -1).argmax(axis=1)
-    step, col = np.divmod(at, v.shape[2])
-    return target, step, col
-
-
-def _max_abs_runs(v: np.ndarray) -> np.ndarray:
-    """max |v| over axes 0 and 2 per run, NaN ignored: max(max v, -min v), exactly (+ 0.0: never -0)."""
-    return np.fmax(_per_run(np.fmax, v), -_per_run(np.fmin, v)) + 0.0
-
-
-def _per_run(f: np.ufunc, v: np.ndarray) -> np.ndarray:
-    """``f.reduce`` over axes 0 and 2 of (T, R, C), over time first (contiguous rows: numpy's fast
-    path; a reduction over both at once is several times slower). For order-free reductions only."""
-    return f.reduce(f.reduce(v, axis=0), axis=1)
-
-
-def _collision_starts(h: np.ndarray, vehicle_length: float) -> np.ndarray:
-    below = h < vehicle_length
-    starts = below.copy()
-    starts[1:] &= ~below[:-1]
-    return starts
-
-
-def _collision_lists(h: np.ndarray, starts: np.ndarray, time: np.ndarray) -> list[list[dict]]:
-    step, run, col = np.nonzero(starts)  # by step, then run, then column
-    out: list[list[dict]] = [[] for _ in range(h.shape[1])]
-    for j, r, k in zip(step.tolist(), run.tolist(), col.tolist()):
-        out[r].append({"vehicle": k + 1, "step": j, "time_s": float(time[j]), "headway_m": float(h[j, r, k])})
-    return out
-
-
-def _converge_times(outside: np.ndarray, time: np.ndarray, hold: float) -> list[float | None]:
-    """``time_to_converge`` of each run from its (T, R) ``outside`` mask."""
-    steps = outside.shape[0]
-    ever = np.asarray(outside.any(axis=0))
-    after = steps - np.argmax(outside[::-1], axis=0)  # one past each run's last step outside
-    out: list[float | None] = []
-    for r in range(outside.shape[1]):
-        if not ever[r]:
-            out.append(float(time[0]))
-        elif after[r] >= steps or time[-1] - time[after[r]] < hold - 1e-9:
-            out.append(None)
-        else:
-            out.append(float(time[after[r]]))
-    return out
-
-
-def _growth_rates(dev: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """``growth_rate`` of each run from its windowed (W, R, C) deviations and the window's times:
-    half the least-squares slope of ln E, written out (centred sums over each run's contiguous row,
-    so the bits do not depend on R); NaN where E vanishes or fewer than two samples are left."""
-    energy = np.sum(dev**2, axis=2)  # (W, R): each row over its contiguous columns
-    runs = energy.shape[1]
-    if t.size < 2:
-        return np.full(runs, math.nan)
-    ok = np.all(energy > 0, axis=0)
-    tc = np.asarray(t, dtype=float) - np.mean(t)
-    with np.errstate(divide="ignore", invalid="ignore"):  # ln 0 of the rows set to NaN below
-        y = np.log(np.ascontiguousarray(energy.T))  # (R, W)
-        yc = y - y.mean(axis=1, keepdims=True)
-        rate = np.sum(yc * tc, axis=1) / np.sum(tc * tc) / 2.0
-    rate[~ok] = math.nan
-    return rate
-
-
 def run_metrics(
     time: np.ndarray,
     headway: np.ndarray,
@@ -285,23 +204,36 @@ def run_metrics(
     a = np.asarray(acceleration, dtype=float)
     runs, cols = h.shape[1], h.shape[2]
     h_eq = np.asarray(equilibrium_headway, dtype=float)
-    dev = h - (h_eq[None, :, None] if h_eq.ndim else h_eq)
+    eq = h_eq[None, :, None] if h_eq.ndim else h_eq
     sel = _select(window(time, transient))
     windowed = bool((time >= transient - 1e-9).any())
     w = h[sel]
     std = _time_std(w)  # (R, C)
     p2p = w.max(axis=0) - w.min(axis=0)
-    starts = _collision_starts(h, vehicle_length)
-    rate = _growth_rates(dev[sel], time[sel]) if windowed else np.full(runs, math.nan)
+    min_h = _per_run(np.fmin, h)
+    # only a run whose minimum is below the length (or all NaN) can collide: the others skip the scan
+    hit = np.flatnonzero(~(min_h >= vehicle_length))
+    h_hit = h if hit.size == runs else h[:, hit]
+    starts = _collision_starts(h_hit, vehicle_length)
+    count = np.zeros(runs, dtype=np.int64)
+    count[hit] = starts.sum(axis=0, dtype=np.int64).sum(axis=1)
+    # the deviations of the window (t >= transient, to the end: the growth rate's) computed once,
+    # also the last rows the convergence scan reads; a window that is not the series' tail: none
+    tail = sel.start if isinstance(sel, slice) and sel.stop == h.shape[0] else h.shape[0]
+    dev_tail = h[tail:] - eq
+    if windowed:
+        rate = _growth_rates(dev_tail if tail < h.shape[0] else h[sel] - eq, time[sel])
+    else:
+        rate = np.full(runs, math.nan)
     out: dict[str, Any] = {
         "windowed": windowed,
         "std": std,
         "peak_to_peak": p2p,
         "headway_std": std.mean(axis=1),
         "peak_to_peak_max": p2p.max(axis=1),
-        "min_headway": _per_run(np.fmin, h),
-        "collision_count": starts.sum(axis=0, dtype=np.int64).sum(axis=1),
-        "converge_time": _converge_times(np.any(np.abs(dev) > epsilon, axis=2), time, CONVERGE_HOLD),
+        "min_headway": min_h,
+        "collision_count": count,
+        "converge_time": _converge_times(_last_outside(h, h_eq, dev_tail, tail, epsilon), time, CONVERGE_HOLD),
         "max_abs_acceleration": _max_abs_runs(a),
         "growth_rate": rate,
     }
@@ -318,7 +250,10 @@ def run_metrics(
     out["amplification"] = amp
     if locate:
         _, out["min_step"], out["min_column"] = _first_at(h, out["min_headway"])
-        out["collisions"] = _collision_lists(h, starts, time)
+        lists: list[list[dict]] = [[] for _ in range(runs)]
+        for r, episodes in zip(hit.tolist(), _collision_lists(h_hit, starts, time)):
+            lists[r] = episodes
+        out["collisions"] = lists
         _, _, out["max_abs_acceleration_column"] = _first_at(np.abs(a), out["max_abs_acceleration"])
         if steps > 1:
             _, _, out["max_abs_jerk_column"] = _first_at(np.abs(jerks), out["max_abs_jerk"])

@@ -19,7 +19,7 @@ import numpy as np
 
 from platoon_ros import analysis, engine, scenario
 from platoon_ros.errors import InputError
-from platoon_ros.model.spec import Model, Perturbation, Scenario
+from platoon_ros.model.spec import Link, Model, Perturbation, Scenario
 from platoon_ros.untrusted import show
 
 # metrics of `platoon analyze --json` that go into the table, by the same names
@@ -77,6 +77,17 @@ def run_batch(
     return {c: cols[c] for c in COMPUTED}
 
 
+def run_batches(
+    base: dict,
+    fixed: list[str],
+    batches: list[tuple[list[int], list[int], list[list[tuple[str, Any]]]]],
+    with_linear: bool = True,
+) -> list[dict[str, list]]:
+    """``run_batch`` of each (runs, repeats, assignments) of a task: one Dask task holds several
+    batches, so that Dask's cost per task is paid once per second or so of work, not per batch."""
+    return [run_batch(base, fixed, runs, repeats, assign, with_linear) for runs, repeats, assign in batches]
+
+
 CHUNK_VALUES = 1 << 17  # values of a (T, runs, N) block the metrics take at once: it stays in cache
 
 
@@ -128,13 +139,15 @@ def _parts(result: Any) -> list[tuple[list[int], np.ndarray, np.ndarray]]:
 
 
 def _headways(position: np.ndarray, ring_length: np.ndarray | None) -> np.ndarray:
-    """``platoon.headways`` of (T, R, N) positions with each run's ring length, the same values: one
-    contiguous shifted subtraction (whose wrapped-around last column is then overwritten; measured
-    faster than the per-step row subtraction on a block of the history, which needs no copy)."""
-    x = np.ascontiguousarray(position, dtype=float)
-    h = np.empty_like(x)
-    xf, hf = x.reshape(-1), h.reshape(-1)
-    np.subtract(xf[1:], xf[:-1], out=hf[:-1])
+    """``platoon.headways`` of (T, R, N) positions with each run's ring length, the same values: a
+    shifted subtraction along each step's row of R x N values (whose wrapped-around last columns are
+    then overwritten), read straight from a block of runs of the history: no copy of the block."""
+    x = np.asarray(position, dtype=float)
+    h = np.empty(x.shape)
+    steps = x.shape[0]
+    xf = x.reshape(steps, -1)  # a view for a block of runs of a C-ordered history (else a copy)
+    hf = h.reshape(steps, -1)
+    np.subtract(xf[:, 1:], xf[:, :-1], out=hf[:, :-1])
     h[..., -1] = x[..., 0] + ring_length - x[..., -1] if ring_length is not None else np.nan
     return h
 
@@ -189,16 +202,19 @@ _SLOTS = re.compile(r'"@@platoon-sweep-slot-(\d+)@@"')
 
 def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[str]:
     """``scenario_hash`` of each run. A run derived from another by ``with_values`` differs from it
-    only in the controller's parameters and ``network.seed``: its JSON text is the other's with those
-    values written in (one text per batch, split at the values), so only the SHA-256 is per run."""
-    templates: dict[int, tuple[list[str], list[Any]] | None] = {}
+    only in the controller's parameters, the links' delay, jitter and loss and ``network.seed``: its
+    JSON text is the other's with those values written in (one text per batch, split at the values),
+    so only the SHA-256 is per run."""
+    templates: dict[tuple[int, bool], tuple[list[str], list[Any]] | None] = {}
     out = []
     for s, origin in zip(resolved, derived):
         t = None
         if origin is not None and s.model.params.keys() == origin.model.params.keys():
-            if id(origin) not in templates:
-                templates[id(origin)] = _template(origin)
-            t = templates[id(origin)]
+            net, first = s.network, origin.network  # with_values keeps a link it does not change
+            key = (id(origin), net.leader is not first.leader or net.predecessor is not first.predecessor)
+            if key not in templates:
+                templates[key] = _template(origin, key[1])
+            t = templates[key]
         if t is None:
             out.append(scenario_hash(s))
             continue
@@ -208,25 +224,31 @@ def _hashes(resolved: list[Scenario], derived: list[Scenario | None]) -> list[st
     return out
 
 
-def _template(origin: Scenario) -> tuple[list[str], list[Any]] | None:
-    """``origin``'s sorted JSON split at its controller parameters and seed (the texts between
-    them), and how to read each of those values from a derived run; None if a slot is not unique."""
+_LINKS = tuple((link, field) for link in ("leader", "predecessor") for field in ("delay", "jitter", "loss"))
+
+
+def _template(origin: Scenario, links: bool) -> tuple[list[str], list[Any]] | None:
+    """``origin``'s sorted JSON split at its controller parameters, seed and (``links``) the links'
+    values (the texts between them), and how to read each of those values from a derived run; None
+    if a slot is not unique. Without ``links`` the links are the origin's (written in as text)."""
     names = sorted(origin.model.params)
     slots: dict[str, Any] = {name: _SLOT.format(i) for i, name in enumerate(names)}
     seed: Any = _SLOT.format(len(names))
-    marked = dataclasses.replace(
-        origin,
-        model=Model(origin.model.type, slots),
-        network=dataclasses.replace(origin.network, seed=seed),
-    )
+    net = dataclasses.replace(origin.network, seed=seed)
+    if links:
+        mark: dict[tuple[str, str], Any] = {lf: _SLOT.format(len(names) + 1 + i) for i, lf in enumerate(_LINKS)}
+        leader = Link(mark["leader", "delay"], mark["leader", "jitter"], mark["leader", "loss"])
+        pred = Link(mark["predecessor", "delay"], mark["predecessor", "jitter"], mark["predecessor", "loss"])
+        net = dataclasses.replace(net, leader=leader, predecessor=pred)
+    marked = dataclasses.replace(origin, model=Model(origin.model.type, slots), network=net)
     parts = _SLOTS.split(json.dumps(marked.to_dict(), sort_keys=True, default=repr))
     texts, order = parts[0::2], [int(i) for i in parts[1::2]]
-    if sorted(order) != list(range(len(names) + 1)):
+    if sorted(order) != list(range(len(names) + 1 + (len(_LINKS) if links else 0))):
         return None
-    getters: list[Any] = [
-        (lambda s, n=names[i]: s.model.params[n]) if i < len(names) else (lambda s: s.network.seed) for i in order
-    ]
-    return texts, getters
+    readers: list[Any] = [lambda s, n=n: s.model.params[n] for n in names]
+    readers.append(lambda s: s.network.seed)
+    readers += [lambda s, lf=lf: getattr(getattr(s.network, lf[0]), lf[1]) for lf in _LINKS]
+    return texts, [readers[i] for i in order]
 
 
 def set_dotted(raw: dict, key: str, value: Any) -> None:
