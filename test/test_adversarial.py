@@ -14,6 +14,7 @@ import math
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -242,6 +243,51 @@ def test_foreign_copies_are_refused_before_decoding_and_counted(controller, monk
     c.tick(final=True)  # the name is unknown (no such endpoint): reported anyway, and the flood
     assert s.foreign_reported and s.flooded == 0
     assert c.reported == {"foreign_broadcast": 1, "flood": 1}
+
+
+def test_a_flooding_foreign_sender_is_reported_once_the_world_can_take_the_report(controller, monkeypatch):
+    """The ego and sensed topics are taken from the start, before the world has bound the
+    vehicle's events (the SUMO sensed-poison run once lost its foreign_broadcast so): reports
+    are held until the first ego state, then sent in the order made, the foreign one first."""
+    import rclpy
+    from platoon_msgs.msg import WorldEvent
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+
+    from platoon_ros.ros import qos
+    from platoon_ros.ros.interface import VEHICLE_EVENTS_TOPIC
+
+    c = controller
+    clock = [1000.0]
+    monkeypatch.setattr(intake, "time", SimpleNamespace(monotonic=lambda: clock[0]))
+    got: list[tuple[str, int]] = []
+    observer = rclpy.create_node("world", context=c.node.context)
+    observer.create_subscription(
+        WorldEvent, VEHICLE_EVENTS_TOPIC, lambda m: got.append((m.kind, m.vehicle_id)), qos.STEP
+    )
+    executor = SingleThreadedExecutor(context=c.node.context)
+    executor.add_node(observer)
+    try:
+        for _ in range(int(intake.BURST) * 3):  # on the ego topic, before any ego state
+            c.foreign(0, b"x" * 16, b"\x00\x01\x00\x00\x01\x02\x03")
+        clock[0] += intake.NAME_WAIT_S + 0.1  # past the name's wait and the flood's window
+        c.tick()
+        assert c.reported == {"foreign_broadcast": 1, "flood": 1}
+        deadline = time.monotonic() + 20
+        while c.event_pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert c.event_pub.get_subscription_count() == 1
+        # whatever the writer sent is acknowledged, so in the reader: nothing was sent
+        assert c.event_pub.wait_for_all_acked(Duration(seconds=20))
+        executor.spin_once(timeout_sec=0.0)
+        assert got == []
+        c.on_ego(state(0.0, 1, 0.0, 10.0, 0))
+        while len(got) < 2 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert got == [("foreign_broadcast", 1), ("flood", 1)]
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        observer.destroy_node()
 
 
 # ----- the pieces, against hand computation ---------------------------------------------------

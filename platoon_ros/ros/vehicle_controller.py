@@ -37,6 +37,11 @@ _decode = codec.decode_vehicle_state
 _Malformed = codec.Malformed
 
 
+# Events held before the world can take them: refusals are rate-limited (vehicle_intake), so
+# this is reached only by a flood of many senders; the rest are counted in one log line.
+MAX_HELD_REPORTS = 1024
+
+
 def _noop(_msg: Any) -> None:
     """Messages are taken by the wait loop, not by callbacks."""
 
@@ -111,6 +116,8 @@ class VehicleController(intake.GuardedInputs):
         self._cmd_type = AccelerationCommand
         self._cmd_matched = False
         self._publish_raw: Any = None
+        self._held: list[bytes] = []  # events reported before the world can take them (report)
+        self.dropped_reports = 0
 
     def _subscribe(self, k: int) -> Any:
         return self.node.create_subscription(
@@ -118,11 +125,41 @@ class VehicleController(intake.GuardedInputs):
         )
 
     def report(self, step: int, category: int, kind: str, value: float, detail: str) -> None:
+        """An event on /vehicles/events; held (in order) until the world can take it (:meth:`flush_reports`)."""
         step = min(max(step, 0), self.last_step)  # never an absurd step from the input it reports
         self.reported[kind] += 1
-        self.event_pub.handle.publish_raw(
-            cdr.world_event(step * self.dt_ns, step, category, kind, self.vehicle_id, value, detail)
-        )
+        data = cdr.world_event(step * self.dt_ns, step, category, kind, self.vehicle_id, value, detail)
+        if not self._held and self._events_ready():
+            self.event_pub.handle.publish_raw(data)
+        elif len(self._held) < MAX_HELD_REPORTS:
+            self._held.append(data)
+        else:
+            self.dropped_reports += 1
+
+    def _events_ready(self) -> bool:
+        """The world takes this vehicle's events once it has bound them, before its step 0 ego
+        state, and a volatile sample reaches only a reader the writer has matched: a refusal of a
+        copy taken before (the ego and sensed topics are taken from the start) waits for both."""
+        if self.ego is None:
+            return False
+        return self.adapter is not None or self._cmd_matched or self.event_pub.get_subscription_count() > 0
+
+    def flush_reports(self, final: bool = False) -> None:
+        """The held events, in the order they were reported (``final``: now, whoever listens)."""
+        if self._held and (final or self._events_ready()):
+            publish = self.event_pub.handle.publish_raw
+            for data in self._held:
+                publish(data)
+            self._held.clear()
+            if self.dropped_reports:
+                self.log.warning(
+                    f"vehicle {self.vehicle_id}: {self.dropped_reports} events over {MAX_HELD_REPORTS} held"
+                )
+
+    def tick(self, final: bool = False) -> None:
+        self.flush_reports()
+        super().tick(final)
+        self.flush_reports(final)
 
     def subscriptions(self) -> list[Any]:
         extra = [] if self.sensor is None else [self.sensor.sub]
@@ -174,9 +211,11 @@ class VehicleController(intake.GuardedInputs):
         )
         if reason is not None:
             return self.refuse(0, reason, describe(data))
-        if self.ego is None:
-            self.changed = True  # its inputs join the wait set now (run_controllers)
+        first = self.ego is None
         self.ego = (step, x, v, a)
+        if first:
+            self.changed = True  # its inputs join the wait set now (run_controllers)
+            self.flush_reports()
 
     def on_sensed(self, data: Any) -> None:
         """The world's ``vehicle_<i>/sensed``: held, or refused (it changes nothing)."""
