@@ -29,7 +29,7 @@ BOMB = "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
 
 
 def spawn(**changes) -> str:
-    req = {"op": "spawn", "run": "r1", "vehicle_ids": [1, 2], "namespace": "/", "scenario": SCENARIO}
+    req = {"op": "spawn", "id": "s1", "run": "r1", "vehicle_ids": [1, 2], "namespace": "/", "scenario": SCENARIO}
     req.update(changes)
     return json.dumps({k: v for k, v in req.items() if v is not ...})
 
@@ -62,11 +62,17 @@ def spawn(**changes) -> str:
         (spawn(scenario=""), "scenario: must be"),
         (spawn(scenario=BOMB), "scenario"),  # a million nodes through aliases
         (spawn(scenario="x" * proto.MAX_SCENARIO_CHARS + "x"), "scenario: must be"),
-        (json.dumps({"op": "kill", "run": "r1", "pid": 0}), "pid 0"),
-        (json.dumps({"op": "kill", "run": "r1", "pid": True}), "pid True"),
-        (json.dumps({"op": "kill", "run": "r1", "pid": "1"}), "pid '1'"),
-        (json.dumps({"op": "kill", "run": "r1", "pid": (1 << 22) + 1}), "pid"),
-        (json.dumps({"op": "kill", "run": "r1"}), "missing key(s) ['pid']"),
+        (json.dumps({"op": "kill", "id": "k", "run": "r1", "pid": 0}), "pid 0"),
+        (json.dumps({"op": "kill", "id": "k", "run": "r1", "pid": True}), "pid True"),
+        (json.dumps({"op": "kill", "id": "k", "run": "r1", "pid": "1"}), "pid '1'"),
+        (json.dumps({"op": "kill", "id": "k", "run": "r1", "pid": (1 << 22) + 1}), "pid"),
+        (json.dumps({"op": "kill", "id": "k", "run": "r1"}), "missing key(s) ['pid']"),
+        (spawn(id=...), "missing key(s) ['id']"),
+        (spawn(id=""), "id ''"),
+        (spawn(id=7), "id 7"),
+        (spawn(id="a/b"), "id 'a/b'"),
+        (spawn(id="x" * 65), "id 'xxx"),
+        (json.dumps({"op": "ping", "id": "p", "run": "r1"}), "unknown key(s) ['run']"),
     ],
 )
 def test_a_malformed_or_forbidden_request_is_refused_with_one_line(text, says):
@@ -77,9 +83,14 @@ def test_a_malformed_or_forbidden_request_is_refused_with_one_line(text, says):
 
 def test_a_good_request_is_parsed_exactly():
     req = proto.parse(spawn(namespace="p1", vehicle_ids=[3, 1]))
-    assert req == proto.Request("spawn", "r1", (3, 1), "/p1", SCENARIO)
-    assert proto.parse('{"op": "kill", "run": "r1", "pid": 4194304}') == proto.Request("kill", "r1", pid=4194304)
-    assert proto.parse('{"op": "stop", "run": "a.b-c_1"}') == proto.Request("stop", "a.b-c_1")
+    assert req == proto.Request("spawn", "r1", (3, 1), "/p1", SCENARIO, id="s1")
+    kill = proto.parse('{"op": "kill", "id": "a:1", "run": "r1", "pid": 4194304}')
+    assert kill == proto.Request("kill", "r1", pid=4194304, id="a:1")
+    assert proto.parse('{"op": "stop", "id": "9", "run": "a.b-c_1"}') == proto.Request("stop", "a.b-c_1", id="9")
+    assert proto.parse('{"op": "ping", "id": "p-2"}') == proto.Request("ping", "", id="p-2")
+    # the cache's key, also of a request that is refused; none without a valid id
+    assert proto.request_id(spawn(vehicle_ids=[0])) == "s1"
+    assert [proto.request_id(t) for t in (None, "{", "[1]", spawn(id=7), spawn(id=...))] == [None] * 5
 
 
 @settings(max_examples=300, deadline=None)
@@ -194,10 +205,12 @@ def agent_proc(lease, tmp_path):
         yield p, log, env
 
 
-def raw_call(remote, names: list[str]) -> dict:
+def raw_call(remote, names: list[str], host: str = "t1") -> dict:
+    """One request sent once (some have no id to resend under): after ``wait_ready``, whose ping
+    was answered, the agent's answers reach this client."""
     req = remote.srv_type.Request()
     req.names = names
-    future = remote._client("t1").call_async(req)
+    future = remote._client(host).call_async(req)
     remote.executor.spin_until_future_complete(future, timeout_sec=20)
     assert future.done(), "the agent did not answer"
     return remote._answer(future)
@@ -216,7 +229,7 @@ def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent
             [json.dumps({"op": "spawn", "run": "run1", "argv": ["/bin/sh"]})],
             ["a", "b"],  # not exactly one string
             [spawn(run="run1", vehicle_ids=[-1])],
-            [json.dumps({"op": "status", "run": "nope"})],
+            [json.dumps({"op": "status", "id": "b5", "run": "nope"})],
         ]
         for n, names in enumerate(bad, 1):
             answer = raw_call(remote, names)
@@ -228,13 +241,13 @@ def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent
         text = dump(load_scenario(CONFIG / "ring_povm.yaml", ["vehicles.count=2", "road.length=44"]))
         first = remote.spawn("t1", [1, 2], "/", text)
         assert alive(first)
-        assert raw_call(remote, [json.dumps({"op": "status", "run": "run1"})]) == {
+        assert raw_call(remote, [json.dumps({"op": "status", "id": "st1", "run": "run1"})]) == {
             "ok": True,
             "processes": {str(first): None},
         }
         # kill takes only a pid the run's own: not the agent itself, not this test
         for pid in (p.pid, os.getpid()):
-            answer = raw_call(remote, [json.dumps({"op": "kill", "run": "run1", "pid": pid})])
+            answer = raw_call(remote, [json.dumps({"op": "kill", "id": f"k{pid}", "run": "run1", "pid": pid})])
             assert answer["ok"] is False and f"pid {pid} is not one of its processes" in answer["error"], answer
         assert alive(first) and p.poll() is None
         # the requester vanishes (no status for the 2 s lease): the agent stops the child
@@ -257,6 +270,60 @@ def test_the_agent_refuses_bad_requests_counts_them_and_kills_its_children(agent
     os.kill(p.pid, signal.SIGTERM)
     assert p.wait(timeout=30) == 0
     assert not alive(second)
+
+
+def children(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid`` (read from /proc: an independent count)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(d.name))
+    return out
+
+
+def test_a_repeated_request_id_is_done_once_and_a_first_request_sent_before_matching_is_answered(lease, tmp_path):
+    """The ROS 2 service race: an answer can be lost while the service has not matched the
+    client's response reader. The client resends (same id) until answered, the agent answers a
+    repeated id from its cache: one process per spawn, however many copies arrived."""
+    from platoon_ros.ros import domain
+    from platoon_ros.ros.hosts import RemoteVehicles
+    from platoon_ros.scenario import dump, load_scenario
+
+    env = domain.ros_environment(lease.domain_id)
+    log = tmp_path / "agent.log"
+    text = dump(load_scenario(CONFIG / "ring_povm.yaml", ["vehicles.count=3", "road.length=66"]))
+    with host_agent(env, log, "t4") as p:
+        remote = RemoteVehicles(env, "run1")
+        other = None
+        try:
+            # no wait_ready: the first copy goes out before this client has matched the service
+            first = remote.spawn("t4", [1], "/", text)
+            assert children(p.pid) == [first]
+            # a requester whose answer was lost: the same id again, from a client of its own
+            names = [spawn(id="dup-1", run="run1", vehicle_ids=[2, 3], scenario=text)]
+            answer = raw_call(remote, names, "t4")
+            assert answer["ok"] is True and type(answer["pid"]) is int, answer
+            other = RemoteVehicles(env, "run1")
+            other.wait_ready(["t4"])
+            assert raw_call(other, names, "t4") == answer
+            assert sorted(children(p.pid)) == sorted([first, answer["pid"]])
+            started = [line for line in log.read_text().splitlines() if " started as pid " in line]
+            assert len(started) == 2, started
+            assert "answered a repeated request dup-1 from the cache" in log.read_text()
+            # a new id is a new request: the same vehicles again are refused, nothing started
+            again = raw_call(other, [spawn(id="dup-2", run="run1", vehicle_ids=[2, 3], scenario=text)], "t4")
+            assert again["ok"] is False and "already started" in again["error"], again
+            assert len(children(p.pid)) == 2
+        finally:
+            remote.close()
+            if other is not None:
+                other.close()
 
 
 @pytest.mark.slow  # a ROS run with an agent: about 20 s

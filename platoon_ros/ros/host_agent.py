@@ -7,7 +7,8 @@ own session and a parent-death signal, as the launcher's do, so none outlives th
 agent stops every child of a run whose requester has not been heard for ``lease_s`` seconds (the
 launcher polls ``status`` twice a second), and every child when it is itself stopped. ``kill``
 SIGKILLs one child of a run (a ``kill_vehicle`` fault, asked by the run's world) and answers once
-it is reaped.
+it is reaped. A request whose ``id`` it has answered before gets that answer again from a cache
+(``MAX_ANSWERS``), not a second execution: the requester resends until answered (host_protocol).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +35,7 @@ MAX_PROCESSES = 128  # vehicle processes at once, over all runs (a run has at mo
 MAX_RUNS = 16
 STOP_GRACE_S = 10.0
 KILL_WAIT_S = 5.0  # a SIGKILLed child is reaped within ms; an answer comes at the latest after this
+MAX_ANSWERS = 1024  # answers kept by request id (a requester resends within seconds)
 
 
 @dataclass
@@ -54,12 +57,28 @@ class Agent:
         self.name, self.prefix, self.env, self.lease_s = name, prefix, env, lease_s
         self.runs: dict[str, RunOnHost] = {}
         self.refused = 0
+        self.repeated = 0  # requests answered from the cache
+        self.answers: OrderedDict[str, dict] = OrderedDict()  # request id -> its answer
         self.tmp = Path(tempfile.mkdtemp(prefix=f"platoon_ros-host-{os.getpid()}-"))
 
     def log(self, text: str) -> None:
         print(f"[host {self.name}] {text}", file=sys.stderr, flush=True)
 
     def handle(self, text: object) -> dict:
+        """The answer to one request; a repeated id gets its first answer again, nothing redone."""
+        rid = proto.request_id(text)
+        if rid is not None and rid in self.answers:
+            self.repeated += 1
+            self.log(f"answered a repeated request {rid} from the cache ({self.repeated} so far)")
+            return self.answers[rid]
+        answer = self._handle(text)
+        if rid is not None:
+            self.answers[rid] = answer
+            if len(self.answers) > MAX_ANSWERS:
+                self.answers.popitem(last=False)
+        return answer
+
+    def _handle(self, text: object) -> dict:
         try:
             req = proto.parse(text)
             return self._do(req)
@@ -72,6 +91,8 @@ class Agent:
             return {"ok": False, "error": f"host {self.name}: {err}"}
 
     def _do(self, req: proto.Request) -> dict:
+        if req.op == "ping":
+            return {"ok": True, "host": self.name}
         run = self.runs.get(req.run)
         if req.op == "spawn":
             return {"ok": True, "pid": self._spawn(req, run)}

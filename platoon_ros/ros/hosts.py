@@ -107,6 +107,7 @@ class RemoteVehicles:
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.srv_type = GetParameters
+        self.ids = proto.RequestIds()
         self.clients: dict[str, Any] = {}  # rclpy clients (no type information)
         self.procs: dict[tuple[str, int], list[int]] = {}  # (host, pid) -> vehicle ids
         self.exited: dict[tuple[str, int], int] = {}
@@ -121,15 +122,21 @@ class RemoteVehicles:
             self.clients[host] = self.node.create_client(self.srv_type, proto.service_name(host))
         return self.clients[host]
 
-    def _future(self, host: str, request: dict):
+    def _request(self, request: dict) -> Any:
         req = self.srv_type.Request()
-        req.names = [proto.encode(request)]
-        return self._client(host).call_async(req)
+        req.names = [proto.encode({**request, "id": self.ids.next()})]
+        return req
+
+    def _future(self, host: str, request: dict):
+        return self._client(host).call_async(self._request(request))
 
     @staticmethod
-    def _answer(future) -> dict:
+    def _answer(response) -> dict:
+        """The agent's answer in a response (or a done future's)."""
+        if hasattr(response, "result"):
+            response = response.result()
         try:
-            answer = json.loads(future.result().values[0].string_value)
+            answer = json.loads(response.values[0].string_value)
         except (ValueError, IndexError, AttributeError, TypeError):
             answer = None
         if not isinstance(answer, dict):
@@ -137,13 +144,9 @@ class RemoteVehicles:
         return answer
 
     def call(self, host: str, request: dict, timeout_s: float = CALL_TIMEOUT_S) -> dict | None:
-        """The agent's answer, or None if it gave none within ``timeout_s``."""
-        future = self._future(host, request)
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        if not future.done():
-            self._client(host).remove_pending_request(future)
-            return None
-        return self._answer(future)
+        """The agent's answer, or None if it gave none within ``timeout_s`` (resent meanwhile)."""
+        response = proto.call(self._client(host), self.executor, self._request(request), timeout_s)
+        return None if response is None else self._answer(response)
 
     def wait_ready(self, hosts: list[str], timeout_s: float = READY_TIMEOUT_S) -> None:
         deadline = time.monotonic() + timeout_s
@@ -154,6 +157,11 @@ class RemoteVehicles:
                     f"host {host}: no 'platoon host --name {host}' answered on ROS_DOMAIN_ID={domain} "
                     f"within {timeout_s:g} s"
                 )
+            # discovered is not yet answered: a ping, resent until its answer comes back
+            answer = self.call(host, {"op": "ping"}, max(0.0, deadline - time.monotonic()))
+            if answer is None or not answer.get("ok"):
+                why = "no answer to 'ping'" if answer is None else show(answer.get("error", answer))
+                raise HostUnavailable(f"host {host}: its agent was discovered but {why} within {timeout_s:g} s")
 
     def spawn(self, host: str, ids: list[int], namespace: str, scenario_text: str) -> int:
         request = {"op": "spawn", "run": self.run_id, "vehicle_ids": ids, "namespace": namespace}

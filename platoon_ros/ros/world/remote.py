@@ -44,6 +44,7 @@ class HostClient:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.clients: dict[str, Any] = {}
+        self.ids = proto.RequestIds()
 
     def client(self, host: str) -> Any:
         """The client of ``host``'s agent, created early so that discovery is done by the fault's step."""
@@ -57,14 +58,12 @@ class HostClient:
         if not client.wait_for_service(timeout_sec=wait_s):
             return False, f"host {host}'s agent did not answer within {wait_s:g} s"
         request = self.srv_type.Request()
-        request.names = [proto.encode({"op": "kill", "run": self.run, "pid": pid})]
-        future = client.call_async(request)
-        self.executor.spin_until_future_complete(future, timeout_sec=wait_s + CALL_MARGIN_S)
-        if not future.done():
-            client.remove_pending_request(future)
+        request.names = [proto.encode({"op": "kill", "id": self.ids.next(), "run": self.run, "pid": pid})]
+        response = proto.call(client, self.executor, request, wait_s + CALL_MARGIN_S)
+        if response is None:
             return False, f"host {host}'s agent did not answer the kill within {wait_s + CALL_MARGIN_S:g} s"
         try:
-            answer = json.loads(future.result().values[0].string_value)
+            answer = json.loads(response.values[0].string_value)
         except (ValueError, IndexError, AttributeError, TypeError):
             answer = None
         if not isinstance(answer, dict) or not answer.get("ok"):
