@@ -101,6 +101,14 @@ def _raw(path, topic):
     return [data for t, _type, _ts, data in bag.iter_raw(path) if t == topic]
 
 
+def _recorded(path, topic) -> int:
+    """Messages on ``topic`` in the complete chunks of a recording still being written."""
+    try:
+        return sum(1 for _ in bag.iter_raw(path, {topic}))
+    except (bag.BagError, OSError):
+        return 0  # no file yet, or no complete chunk
+
+
 def _stop(p: subprocess.Popen, sig=signal.SIGINT, timeout=30) -> tuple[int, str, str]:
     p.send_signal(sig)
     out, err = p.communicate(timeout=timeout)
@@ -344,7 +352,12 @@ def test_replay_clock_and_loop(tmp_path, ros_env, procs):
     while sum("subscribed to" in x for x in lines) < 2:
         assert time.monotonic() < deadline
         lines.append(rec.stdout.readline())
-    time.sleep(3)  # let it loop (the bag is 1 s long at rate 5: 0.2 s per pass)
+    # it loops (the bag is 1 s long at rate 5: 0.2 s per pass) until the recording, as the
+    # recorder flushes it (every 0.5 s, whole chunks), holds more than two passes
+    deadline = time.monotonic() + 120
+    while _recorded(tmp_path / "rec", "/world/states") <= 2 * 11:
+        assert time.monotonic() < deadline and play.poll() is None and rec.poll() is None
+        time.sleep(0.1)  # polling the file: the recorder says nothing per message
     code, out, err = _stop(play)
     assert code == 0, err
     _stop(rec)

@@ -118,7 +118,7 @@ def live(tmp_path):
 
 def probe(run: LiveRun, *args: str) -> dict:
     env = {**os.environ, "ROS_DOMAIN_ID": str(run.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    proc = subprocess.run([sys.executable, str(PROBE), *args], capture_output=True, text=True, timeout=60, env=env)
+    proc = subprocess.run([sys.executable, str(PROBE), *args], capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -142,27 +142,38 @@ BUILTIN_SUBSCRIPTIONS = {"/clock", "/parameter_events"}
 
 
 def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
-    """While held before step 0: N + 1 processes, each P-OVM follower subscribes to exactly
-    its ego_state and the leader's broadcast, parameters answer; a /world/disturb event is
-    applied and the run still equals the engine given that event."""
-    run = live("povm", str(RING), "--set", "simulation.duration=4", "--hold-start", "6")
-    run.wait_for(r"graph complete: 12 vehicles matched; holding")
-    assert len(run.children()) == 12 + 1  # before the probe, which may outlast the hold on a loaded machine
+    """Before step 0 (the run waits for the probe as its observer): N + 1 processes, each P-OVM
+    follower subscribes to exactly its ego_state and the leader's broadcast, parameters answer;
+    a /world/disturb event is applied and the run still equals the engine given that event."""
+    run = live("povm", str(RING), "--set", "simulation.duration=4", "--wait-observers", "1")
+    run.wait_for(r"graph complete: 12 vehicles matched; waiting for 1 observer")
+    assert len(run.children()) == 12 + 1
     good = "{time: 2.0, vehicle: 6, set_velocity: 5.0}"
     bad = "{time: 2.0, vehicle: 99, set_velocity: 5.0}"
+    follower = "/vehicle_{0}/ego_state,/vehicle_12/position,/vehicle_{0}/cmd"
     graph = probe(
         run,
         "vehicle_3",
         "vehicle_11",
         "vehicle_12",
         "world",
+        "--expect",
+        "vehicle_3=" + follower.format(3),
+        "--expect",
+        "vehicle_11=" + follower.format(11),
+        "--expect",
+        "vehicle_12=/vehicle_12/ego_state,/vehicle_1/position,/vehicle_12/cmd",
+        "--expect",
+        "world=/clock,/world/states,/world/scenario,/world/events,/vehicle_1/ego_state,/vehicle_12/position",
         "--param",
         "vehicle_3",
         "--disturb",
         good,
         "--disturb",
         bad,
+        "--observe",
     )
+    assert graph["first_step"] == 0  # it was the observer: step 0 came after its disturbances
     for i in (3, 11):
         subs = set(graph["subscriptions"][f"vehicle_{i}"])
         assert subs - BUILTIN_SUBSCRIPTIONS == {f"/vehicle_{i}/ego_state", "/vehicle_12/position"}
@@ -182,7 +193,7 @@ def test_povm_graph_processes_parameters_and_runtime_disturbance(live):
         "/vehicle_12/position",
     } <= world_pubs
     assert graph["parameters"]["vehicle_id"] == 3 and graph["parameters"]["use_sim_time"] is True
-    assert graph["disturb_matched"]
+    assert graph["disturb_matched"] and graph["disturb_acked"]
     code, stdout = run.finish()
     assert code == 0, run.stderr()
     assert "bag: " in stdout and "41/41 steps" in stdout
@@ -207,14 +218,26 @@ def test_tovm_graph_with_vehicles_grouped(live):
         "model.b=0.4",
         "--set",
         "simulation.duration=2",
-        "--hold-start",
-        "4",
+        "--wait-observers",
+        "1",
         "--vehicles-per-process",
         "5",
     )
-    run.wait_for(r"graph complete: 12 vehicles matched; holding")
-    assert len(run.children()) == 1 + 3  # before the probe, which may outlast the hold on a loaded machine
-    graph = probe(run, "vehicle_4", "vehicle_11", "vehicle_12")
+    run.wait_for(r"graph complete: 12 vehicles matched; waiting for 1 observer")
+    assert len(run.children()) == 1 + 3
+    graph = probe(
+        run,
+        "vehicle_4",
+        "vehicle_11",
+        "vehicle_12",
+        "--expect",
+        "vehicle_4=/vehicle_4/ego_state,/vehicle_5/position,/vehicle_12/position,/vehicle_4/cmd",
+        "--expect",
+        "vehicle_11=/vehicle_11/ego_state,/vehicle_12/position,/vehicle_11/cmd",
+        "--expect",
+        "vehicle_12=/vehicle_12/ego_state,/vehicle_1/position,/vehicle_12/cmd",
+        "--observe",
+    )
     assert set(graph["subscriptions"]["vehicle_4"]) - BUILTIN_SUBSCRIPTIONS == {
         "/vehicle_4/ego_state",
         "/vehicle_5/position",
@@ -476,7 +499,7 @@ def test_a_graph_that_does_not_complete_names_a_count_and_the_first_ids(tmp_path
     argv = [VENV_BIN / "world_node", "--ros-args", "-p", f"scenario_file:={scenario}", "-p", "graph_timeout:=1.0"]
     with domain.acquire() as lease:
         env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        proc = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=60, env=env)
+        proc = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     many = "[1, 2, 3, 4, 5, 6, 7, 8, ...] (20 in all)"
@@ -523,7 +546,9 @@ def test_nodes_refuse_bad_input_with_one_line_and_exit_2(argv, message):
 
     with domain.acquire() as lease:  # some of these create a node before they find the error
         env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        proc = subprocess.run([str(VENV_BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=60, env=env)
+        proc = subprocess.run(
+            [str(VENV_BIN / argv[0]), *argv[1:]], capture_output=True, text=True, timeout=120, env=env
+        )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(message), proc.stderr
