@@ -11,6 +11,7 @@ The other cases drive one vehicle's intake in-process with bytes from the world'
 from __future__ import annotations
 
 import math
+import signal
 import struct
 import subprocess
 import sys
@@ -29,6 +30,7 @@ from platoon_ros import bag, cdr, engine
 from platoon_ros.model.faults import FAULT, REACTION, slot_limit, slot_rejection
 from platoon_ros.ros import vehicle_intake as intake
 from platoon_ros.ros import wire
+from platoon_ros.ros.runtime import die_with_parent
 from platoon_ros.scenario import load_scenario
 
 ADVERSARY = Path(__file__).resolve().parent / "adversary.py"
@@ -58,6 +60,7 @@ def attack(run, attack: str, topic: str, listeners: int, *extra: str, timeout: f
         env=domain.ros_environment(domain_id),  # the launcher's: loopback, its transport
         stdout=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: die_with_parent(signal.SIGKILL),  # no orphan publishing on a domain freed
     )
     try:
         ready = adv.stdout.readline().split()

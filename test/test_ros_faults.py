@@ -26,6 +26,7 @@ from platoon_ros.model import controllers
 from platoon_ros.model.faults import FAULT, REACTION, FaultPlan
 from platoon_ros.model.vehicle import senders_of
 from platoon_ros.ros import wire
+from platoon_ros.ros.runtime import die_with_parent
 from platoon_ros.scenario import load_scenario
 
 RING = CONFIG / "ring_povm.yaml"
@@ -330,7 +331,15 @@ def test_a_rogue_command_publisher_is_ignored_and_reported(live, tmp_path):  # n
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         "FASTDDS_BUILTIN_TRANSPORTS": "SHM",
     }
-    rogue = subprocess.Popen([sys.executable, "-c", ROGUE], env=env, stdout=subprocess.PIPE, text=True)
+    # SIGKILL with this process: a rogue orphaned by a killed test would go on publishing on a domain
+    # that the next run may lock (seen: one orphan's commands in another test's run, 19 min later)
+    rogue = subprocess.Popen(
+        [sys.executable, "-c", ROGUE],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: die_with_parent(signal.SIGKILL),
+    )
     try:
         ready, gid = rogue.stdout.readline().split()
         assert ready == "ready"
