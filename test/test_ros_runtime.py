@@ -758,3 +758,38 @@ def test_sched_fifo_where_it_is_not_permitted_keeps_the_default_policy(prog):
         assert lines == ["world_node: SCHED_FIFO not permitted (Operation not permitted): the default policy"], lines
     else:
         assert lines == [], lines
+
+
+@pytest.mark.parametrize("prog", ["world_node", "vehicle_node"])
+def test_a_crashing_node_process_leaves_its_python_stacks_on_stderr(prog):
+    """faulthandler is on in both node processes: a SIGSEGV (as a crash in rclpy or Fast DDS would
+    raise) prints every thread's Python stack before the process dies of the signal."""
+    from platoon_ros.ros import domain
+
+    args = ["-p", f"scenario_file:={RING}"] + (["-p", "vehicle_id:=2"] if prog == "vehicle_node" else [])
+    with domain.acquire() as lease:  # a node that waits for a graph that never completes
+        env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        proc = subprocess.Popen(
+            [str(VENV_BIN / prog), "--ros-args", *args],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            deadline = time.monotonic() + 60
+            while not any(name.startswith("dds.") for name in _thread_policies(proc.pid)):
+                assert proc.poll() is None, proc.stderr.read()
+                assert time.monotonic() < deadline, "the node never started its DDS threads"
+                time.sleep(0.05)
+            os.kill(proc.pid, signal.SIGSEGV)
+            _, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == -signal.SIGSEGV
+    assert "Fatal Python error: Segmentation fault" in err, err
+    assert (
+        "most recent call first" in err and f"platoon_ros/ros/{prog if prog == 'vehicle_node' else 'world'}" in err
+    ), err

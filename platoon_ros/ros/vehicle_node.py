@@ -25,6 +25,7 @@ if __name__ == "__main__":  # started as a program: hold on to a stop request du
     guard()
 
 import argparse
+import faulthandler
 import re
 import sys
 import time
@@ -189,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"vehicle_node: error: {err}", file=sys.stderr)
         return EXIT_USAGE
+    faulthandler.enable()  # a crash in rclpy or Fast DDS leaves every thread's Python stack on stderr
     if not set_scheduling("vehicle_node") or not init_rclpy(argv, "vehicle_node"):
         return EXIT_USAGE
     nodes: list[Any] = []

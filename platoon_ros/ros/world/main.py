@@ -6,6 +6,7 @@ Exit statuses are ``outcome``'s: 0 ok, 1 failed, 2 bad input, 3 finished with fa
 
 from __future__ import annotations
 
+import faulthandler
 import sys
 from pathlib import Path
 
@@ -36,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     from platoon_ros.scenario import TIME_MODES, ScenarioError, load_scenario
 
     argv = sys.argv if argv is None else argv
+    faulthandler.enable()  # a crash in rclpy or Fast DDS leaves every thread's Python stack on stderr
     stop = StopFlag().install()
     if not set_scheduling("world_node") or not init_rclpy(argv, "world_node"):
         return EXIT_USAGE
