@@ -509,3 +509,24 @@ def test_an_agent_killed_mid_run_takes_its_children_and_the_run_ends_under_the_f
             if run.poll() is None:
                 run.kill()
                 run.wait()
+
+
+def test_remote_clients_leave_the_process_environment_as_they_found_it(lease):
+    """The launcher's agent clients set the DDS variables only while their context starts: two of
+    them, closed in the order they were opened (not nested), leave os.environ unchanged (seen: the
+    second restored the first's ROS_DOMAIN_ID, and every later run of the test process took it)."""
+    from platoon_ros.ros import domain
+    from platoon_ros.ros.hosts import DDS_KEYS, RemoteVehicles
+
+    before = {key: os.environ.get(key) for key in DDS_KEYS}
+    env = domain.ros_environment(lease.domain_id)
+    opened = [RemoteVehicles(env, "run1")]
+    try:
+        assert {key: os.environ.get(key) for key in DDS_KEYS} == before  # not while it runs either
+        opened.append(RemoteVehicles(env, "run2"))
+        assert {key: os.environ.get(key) for key in DDS_KEYS} == before
+    finally:
+        for remote in opened:  # first opened, first closed
+            remote.close()
+    assert {key: os.environ.get(key) for key in DDS_KEYS} == before
+    assert before["ROS_DOMAIN_ID"] != str(lease.domain_id)

@@ -204,6 +204,13 @@ def test_unknown_keys_are_refused_at_every_level(path, key):
         "future_tolerance",
         "timeout_policy",
         "brake_deceleration",
+        "net",  # road keys of road.type sumo: refused elsewhere as "only for road.type sumo"
+        "route",
+        "lane",
+        "lanes",
+        "mix",  # vehicles.mix, and the top-level world: known keys whose value 1 is refused as a non-mapping
+        "world",
+        "dynamics",
         "count",
         "a",
         "b",

@@ -90,20 +90,30 @@ class RemoteVehicles:
     def __init__(self, env: dict[str, str], run_id: str):
         import rclpy
         from rcl_interfaces.srv import GetParameters
-
-        self.saved_env = {key: os.environ.get(key) for key in DDS_KEYS}
-        for key in DDS_KEYS:  # rcl reads these from the process environment at init (restored on close)
-            if key in env:
-                os.environ[key] = env[key]
-        self.run_id = run_id
-        self.context = rclpy.Context()
         from rclpy.signals import SignalHandlerOptions
 
-        # no rclpy signal handlers: SIGINT/SIGTERM stay the launcher's, which passes them on
-        rclpy.init(
-            context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]), signal_handler_options=SignalHandlerOptions.NO
-        )
-        self.node = rclpy.create_node(f"platoon_run_{os.getpid()}", context=self.context)
+        self.run_id = run_id
+        self.context = rclpy.Context()
+        # rcl reads these from the process environment when the context and its node start; restored
+        # right after, so that nothing (a second client, a later run in this process) inherits them
+        saved = {key: os.environ.get(key) for key in DDS_KEYS}
+        try:
+            for key in DDS_KEYS:
+                if key in env:
+                    os.environ[key] = env[key]
+            # no rclpy signal handlers: SIGINT/SIGTERM stay the launcher's, which passes them on
+            rclpy.init(
+                context=self.context,
+                domain_id=int(env["ROS_DOMAIN_ID"]),
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+            self.node = rclpy.create_node(f"platoon_run_{os.getpid()}", context=self.context)
+        finally:
+            for key, value in saved.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.srv_type = GetParameters
@@ -248,11 +258,6 @@ class RemoteVehicles:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.context.try_shutdown()
-        for key, value in self.saved_env.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 def start_remote(
