@@ -645,6 +645,15 @@ def _thread_policies(pid: int) -> dict[str, int]:
     return out
 
 
+def _await_dds_threads(proc: subprocess.Popen, timeout: float = 60) -> None:
+    """Until the node process has Fast DDS's threads (``dds.*``): its participant is up."""
+    deadline = time.monotonic() + timeout
+    while not any(name.startswith("dds.") for name in _thread_policies(proc.pid)):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the node never started its DDS threads"
+        time.sleep(0.05)
+
+
 def _fifo_permitted() -> bool:
     """Whether a process of this user may take SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
     probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
@@ -675,11 +684,7 @@ def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_pat
             text=True,
         )
         try:
-            deadline = time.monotonic() + 60
-            while not any(name.startswith("dds.") for name in _thread_policies(proc.pid)):  # Fast DDS's
-                assert proc.poll() is None, proc.stderr.read()
-                assert time.monotonic() < deadline, "the vehicle never started its DDS threads"
-                time.sleep(0.05)
+            _await_dds_threads(proc)
             policies = _thread_policies(proc.pid)
             assert set(policies.values()) == {policy}, policies
             if policy == os.SCHED_FIFO:  # a vehicle below the world
@@ -777,11 +782,7 @@ def test_a_crashing_node_process_leaves_its_python_stacks_on_stderr(prog):
             text=True,
         )
         try:
-            deadline = time.monotonic() + 60
-            while not any(name.startswith("dds.") for name in _thread_policies(proc.pid)):
-                assert proc.poll() is None, proc.stderr.read()
-                assert time.monotonic() < deadline, "the node never started its DDS threads"
-                time.sleep(0.05)
+            _await_dds_threads(proc)
             os.kill(proc.pid, signal.SIGSEGV)
             _, err = proc.communicate(timeout=30)
         finally:
