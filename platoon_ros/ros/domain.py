@@ -7,6 +7,9 @@ Runs under a ROS namespace (``platoon run --namespace NS``) may share a domain t
 each holds ``<id>.lock`` shared and ``<id>@NS.lock`` exclusively, so two platoons under
 different namespaces run at once, while a run that wants the whole domain is refused.
 The lock directory is ``$PLATOON_DOMAIN_LOCK_DIR`` or ``/tmp/platoon_ros-domains``.
+
+Taking a domain and giving it back both remove the Fast DDS shared-memory ports of the domain
+that nobody listens on (``shm_ports``: a port a killed participant left can crash the next one).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 
 from platoon_ros.errors import InputError, PlatoonError
 from platoon_ros.ros.interface import namespace_of, namespace_problem
+from platoon_ros.ros.shm_ports import remove_unheard_ports
 
 # 0..101 are valid for Fast DDS on Linux with the default port mapping (ROS 2 docs);
 # the allocator itself picks from 1..101 and leaves 0 (everyone's default) alone.
@@ -54,6 +58,8 @@ class DomainLease:
         self.path = path
 
     def close(self) -> None:
+        if self._fds:  # the run's processes are gone: their ports go too (live listeners' stay)
+            remove_unheard_ports(self.domain_id)
         for fd in self._fds:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
@@ -97,6 +103,7 @@ def _try_lock(domain_id: int, namespace: str = "/", fresh: bool = True) -> Domai
     if not shared:
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
+        remove_unheard_ports(domain_id)
         return DomainLease(domain_id, fd, path)
     if fresh:
         fcntl.flock(fd, fcntl.LOCK_SH)  # taken while free; now others' namespaces may join
@@ -106,6 +113,7 @@ def _try_lock(domain_id: int, namespace: str = "/", fresh: bool = True) -> Domai
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
         return None
+    remove_unheard_ports(domain_id)
     return DomainLease(domain_id, fd, path, (ns_fd,))
 
 
