@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -34,6 +35,11 @@ PARTICIPANT = textwrap.dedent("""
     node.destroy_node()
     rclpy.shutdown()
 """)
+
+
+def no_core_dump() -> None:
+    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # the crash is expected: no core file anywhere
+    die_with_parent(signal.SIGKILL)
 
 
 def dds_env(domain_id: int) -> dict[str, str]:
@@ -90,7 +96,12 @@ def test_a_damaged_port_kills_a_participant_and_the_domain_lease_removes_such_po
         damaged = poison(d)
         assert damaged, "the killed participant left no port file of its domain"
         bare = subprocess.run(
-            [sys.executable, "-c", PARTICIPANT, "0.2"], env=dds_env(d), capture_output=True, text=True, timeout=60
+            [sys.executable, "-c", PARTICIPANT, "0.2"],
+            env=dds_env(d),
+            capture_output=True,
+            text=True,
+            timeout=60,
+            preexec_fn=no_core_dump,
         )
         assert bare.returncode == -signal.SIGSEGV, (bare.returncode, bare.stderr[-300:])  # the hazard is real
         damaged = poison(d)
