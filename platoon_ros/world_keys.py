@@ -61,7 +61,7 @@ def validate(s: dict, base: Path | None) -> None:
                 raise ScenarioError("world.traffic_flow > 0: background traffic needs road.type sumo (a network)")
             laws = {s["model"]["type"], *(o["model"]["type"] for o in s["vehicles"].get("overrides", ()))}
             for name in sorted(laws):
-                if controllers.registry()[name].memory:
+                if controllers.law_class(name).memory:
                     raise ScenarioError(
                         f"model.type = {name}: a law with memory cannot take a cut-in's sensed predecessor yet "
                         "(world.traffic_flow must be 0)"

@@ -69,6 +69,9 @@ BUILTIN_RAISES = {
     # the module __getattr__ protocol (PEP 562): an unknown attribute of the package must be an AttributeError
     ("__init__.py", "AttributeError"),
     ("sweep/__init__.py", "AttributeError"),
+    ("ros/qos.py", "AttributeError"),
+    # the Mapping protocol: an unknown controller name in the scenario's table of controllers must be a KeyError
+    ("scenario/merge.py", "KeyError"),
     # KNOWN VIOLATION: model/controllers/ is another engineer's; Input's own checks should raise ControllerError
     ("model/controllers/base.py", "ValueError"),
     # KNOWN VIOLATION: ros/analysis_node.py is being rebuilt by another engineer; "no /world/... received" should

@@ -477,3 +477,21 @@ def test_predecessor_laws_are_bit_for_bit_equal_on_both_backends(model, tmp_path
     for name in ("position", "velocity", "acceleration"):
         assert getattr(ra, name).tobytes() == getattr(rb, name).tobytes(), name
     assert np.abs(ra.acceleration).max() > 0.1  # the law acted
+
+
+def test_a_built_in_law_is_resolved_without_reading_the_entry_points():
+    # the entry points are read only to list the controllers or to find one that is not built in:
+    # every world and vehicle process loads its scenario at start-up, and reading them costs ~55 ms
+    from platoon_ros.scenario import load_scenario
+
+    controllers.registry.cache_clear()
+    for law, where in (
+        ("povm", CONFIG / "ring_povm.yaml"),
+        ("cacc_ploeg", CONFIG / "experiments" / "open_cacc_ploeg.yaml"),
+    ):
+        s = load_scenario(str(where))
+        assert s.model.type == law and controllers.get(law).name == law
+    assert controllers.registry.cache_info().misses == 0
+    with pytest.raises(Exception, match=r"model.type = 'nope': must be one of ovm, povm, tovm, fovm, idm"):
+        load_scenario(str(CONFIG / "ring_povm.yaml"), ["model.type=nope"])
+    assert controllers.registry.cache_info().misses == 1

@@ -181,3 +181,27 @@ def test_only_unheard_ports_of_the_domain_are_removed(tmp_path):
     assert f"fastdds_port{names['stale_el']}_el" not in left
     assert f"fastdds_port{names['heard_el']}_el" in left and f"fastdds_port{names['heard_sl']}_sl" in left
     assert "fastdds_0123456789abcdef" in left
+
+
+def test_ports_are_cleaned_only_while_nobody_else_holds_the_domain(tmp_path, monkeypatch):
+    # namespaced runs share a domain: one of them may be starting a participant (its port file
+    # exists before its listener lock), so only the first to take it and the last to leave clean
+    monkeypatch.setenv("PLATOON_DOMAIN_LOCK_DIR", str(tmp_path))
+    cleaned: list[int] = []
+    monkeypatch.setattr(domain, "remove_unheard_ports", lambda d: cleaned.append(d) or [])
+    a = domain.acquire(5, namespace="/a")
+    assert cleaned == [5]
+    b = domain.acquire(5, namespace="/b")
+    assert cleaned == [5]
+    a.close()
+    assert cleaned == [5]
+    b.close()
+    assert cleaned == [5, 5]
+    whole = domain.acquire()
+    assert cleaned == [5, 5, whole.domain_id]
+    whole.close()
+    assert cleaned == [5, 5, whole.domain_id, whole.domain_id]
+    fresh_shared = domain.acquire(namespace="/c")
+    assert cleaned[-1] == fresh_shared.domain_id and len(cleaned) == 5
+    fresh_shared.close()
+    assert len(cleaned) == 6

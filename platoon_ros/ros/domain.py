@@ -8,8 +8,9 @@ each holds ``<id>.lock`` shared and ``<id>@NS.lock`` exclusively, so two platoon
 different namespaces run at once, while a run that wants the whole domain is refused.
 The lock directory is ``$PLATOON_DOMAIN_LOCK_DIR`` or ``/tmp/platoon_ros-domains``.
 
-Taking a domain and giving it back both remove the Fast DDS shared-memory ports of the domain
-that nobody listens on (``shm_ports``: a port a killed participant left can crash the next one).
+Taking a domain nobody holds, and giving back one nobody else holds, both remove the Fast DDS
+shared-memory ports of the domain that nobody listens on (``shm_ports``: a port a killed
+participant left can crash the next one).
 """
 
 from __future__ import annotations
@@ -58,7 +59,10 @@ class DomainLease:
         self.path = path
 
     def close(self) -> None:
-        if self._fds:  # the run's processes are gone: their ports go too (live listeners' stay)
+        # the run's processes are gone: their ports go too, unless another run shares the domain
+        # (namespaces: it may be starting a participant right now); a shared lock that becomes
+        # exclusive says nobody else holds it
+        if self._fds and _flock(self._fds[0], fcntl.LOCK_EX):
             remove_unheard_ports(self.domain_id)
         for fd in self._fds:
             fcntl.flock(fd, fcntl.LOCK_UN)
@@ -97,7 +101,12 @@ def _try_lock(domain_id: int, namespace: str = "/", fresh: bool = True) -> Domai
     path = lock_dir() / f"{domain_id}.lock"
     fd = _lock_file(path.name)
     shared = namespace != "/"
-    if not _flock(fd, fcntl.LOCK_EX if fresh or not shared else fcntl.LOCK_SH):
+    if shared and not fresh and _flock(fd, fcntl.LOCK_EX):  # nobody holds it yet: leftovers only
+        remove_unheard_ports(domain_id)
+        if not _flock(fd, fcntl.LOCK_SH):  # a whole-domain run took it in between
+            os.close(fd)
+            return None
+    elif not _flock(fd, fcntl.LOCK_EX if fresh or not shared else fcntl.LOCK_SH):
         os.close(fd)
         return None
     if not shared:
@@ -106,6 +115,7 @@ def _try_lock(domain_id: int, namespace: str = "/", fresh: bool = True) -> Domai
         remove_unheard_ports(domain_id)
         return DomainLease(domain_id, fd, path)
     if fresh:
+        remove_unheard_ports(domain_id)  # while nobody else holds it: a namespaced run joining later keeps its ports
         fcntl.flock(fd, fcntl.LOCK_SH)  # taken while free; now others' namespaces may join
     ns_fd = _lock_file(f"{domain_id}{namespace.replace('/', '@')}.lock")
     if not _flock(ns_fd, fcntl.LOCK_EX):
@@ -113,7 +123,6 @@ def _try_lock(domain_id: int, namespace: str = "/", fresh: bool = True) -> Domai
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
         return None
-    remove_unheard_ports(domain_id)
     return DomainLease(domain_id, fd, path, (ns_fd,))
 
 

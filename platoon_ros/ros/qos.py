@@ -15,9 +15,9 @@ answer). In lockstep one ego state per vehicle is in flight at a time, so depth 
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from typing import Any
 
-from platoon_ros.bag import Qos
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 DEPTH = 100
 
@@ -54,7 +54,20 @@ OBSERVER = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-# The same profiles as rosbag2 metadata records them.
-BAG_STEP = Qos(depth=DEPTH)
-BAG_BROADCAST = Qos(durability="transient_local", depth=DEPTH)
-BAG_LATCHED = Qos(durability="transient_local", depth=1)
+# The same profiles as rosbag2 metadata records them (``bag.Qos`` keyword arguments).
+_BAG: dict[str, dict[str, Any]] = {
+    "BAG_STEP": {"depth": DEPTH},
+    "BAG_BROADCAST": {"durability": "transient_local", "depth": DEPTH},
+    "BAG_LATCHED": {"durability": "transient_local", "depth": 1},
+}
+
+
+def __getattr__(name: str) -> Any:
+    """``BAG_STEP``, ``BAG_BROADCAST``, ``BAG_LATCHED`` as ``bag.Qos``, made at first use: the bag
+    package imports mcap (about 40 ms), which a vehicle process, importing this module, never needs."""
+    if name in _BAG:
+        from platoon_ros.bag import Qos
+
+        value = globals()[name] = Qos(**_BAG[name])
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -87,7 +87,7 @@ def with_values(s: Scenario, items: Sequence[tuple[str, Any]]) -> Scenario | Non
     sweep's hot path). Only for keys nothing else derives from or is checked against: a parameter
     of ``s``'s controller (no ``vehicles.overrides``), a link's ``network.{leader,predecessor}.
     {delay,jitter,loss}`` and ``network.seed``; None for any other key (then resolve in full)."""
-    law = controllers.registry()[s.model.type]
+    law = controllers.law_class(s.model.type)
     names = {prm.name for prm in law.params}
     model: dict[str, Any] | None = None
     links: dict[str, dict[str, Any]] = {}

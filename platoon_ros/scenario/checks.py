@@ -31,7 +31,7 @@ def _check_dynamics(d: dict[str, Any], key: str) -> None:
 
 def _check_model(model: dict[str, Any], key: str) -> None:
     """Each parameter of the controller against its declared range, then the controller's own check."""
-    law = controllers.registry()[model["type"]]
+    law = controllers.law_class(model["type"])
     for prm in law.params:
         reason = prm.check(model[prm.name])
         if reason is not None:

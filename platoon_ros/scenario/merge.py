@@ -4,6 +4,7 @@ the typed sections (``model``, ``optimal_velocity``, ``leader``) completed from 
 from __future__ import annotations
 
 import copy
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 from platoon_ros.model import controllers
@@ -66,16 +67,45 @@ def _derive(s: dict[str, Any]) -> None:
         s["name"] = "scenario"
 
 
-def _controller_keys() -> dict[str, dict[str, Any]]:
-    """Every registered controller's keys and defaults, as ``model:`` takes them."""
-    try:
-        registry = controllers.registry()
-    except controllers.ControllerError as err:
-        raise ScenarioError(str(err)) from None
-    return {name: {"type": name, **cls.defaults()} for name, cls in registry.items()}
+class _ControllerKeys(Mapping[str, dict[str, Any]]):
+    """Every registered controller's keys and defaults, as ``model:`` takes them, by name. A
+    built-in's are had without reading the entry points (``controllers.law_class``); listing them
+    all (an unknown type's message) reads them."""
+
+    def __getitem__(self, name: str) -> dict[str, Any]:
+        if not isinstance(name, str) or not self._has(name):
+            raise KeyError(name)
+        return {"type": name, **controllers.law_class(name).defaults()}
+
+    def __contains__(self, name: object) -> bool:
+        return isinstance(name, str) and self._has(name)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+    @staticmethod
+    def _has(name: str) -> bool:
+        try:
+            return controllers.is_registered(name)
+        except controllers.ControllerError as err:
+            raise ScenarioError(str(err)) from None
+
+    @staticmethod
+    def _all() -> dict[str, Any]:
+        try:
+            return controllers.registry()
+        except controllers.ControllerError as err:
+            raise ScenarioError(str(err)) from None
 
 
-def _typed(given: Any, table: dict[str, Any], key: str, what: str = "type") -> dict[str, Any]:
+def _controller_keys() -> Mapping[str, dict[str, Any]]:
+    return _ControllerKeys()
+
+
+def _typed(given: Any, table: Mapping[str, Any], key: str, what: str = "type") -> dict[str, Any]:
     if not isinstance(given, dict):
         raise ScenarioError(f"{key} = {show(given)}: must be a mapping with a 'type'")
     kind = given.get("type")

@@ -31,7 +31,20 @@ GROUP = "platoon_ros.controllers"
 # the paper's laws, then the ones the field compares against
 BUILT_IN: tuple[type[Controller], ...] = (OVM, POVM, TOVM, FOVM, IDM, ACC, CACCPloeg, CACCPath, FollowerStopper)
 
-__all__ = ["GROUP", "BUILT_IN", "Controller", "Input", "Observation", "Param", "ControllerError", "registry", "get"]
+__all__ = [
+    "GROUP",
+    "BUILT_IN",
+    "Controller",
+    "Input",
+    "Observation",
+    "Param",
+    "ControllerError",
+    "registry",
+    "law_class",
+    "is_registered",
+    "get",
+]
+_BUILT_IN = {c.name: c for c in BUILT_IN}
 
 
 class ControllerError(InputError):
@@ -61,9 +74,23 @@ def registry() -> dict[str, type[Controller]]:
     return out
 
 
-def get(name: str) -> Controller:
-    """An instance of the controller registered as ``name``."""
+def law_class(name: str) -> type[Controller]:
+    """The controller class registered as ``name``. A built-in is found without reading the entry
+    points: that reads the metadata of every installed distribution (about 55 ms in a ROS venv),
+    which every world and vehicle process would pay at start-up."""
+    cls = _BUILT_IN.get(name)
+    if cls is not None:
+        return cls
     known = registry()
     if name not in known:
         raise ControllerError(f"model.type = {name!r}: must be one of {', '.join(known)}")
-    return known[name]()
+    return known[name]
+
+
+def is_registered(name: str) -> bool:
+    return name in _BUILT_IN or name in registry()
+
+
+def get(name: str) -> Controller:
+    """An instance of the controller registered as ``name``."""
+    return law_class(name)()
