@@ -461,3 +461,18 @@ def test_budget_by_hand():
     assert b.spend(b"b", 0, 10.0) == ok
     assert [b.spend(s, 0, 10.0) for s in (b"c", b"d", b"e", b"f")] == [ok, ok, ok, report]
     assert b.refused(b"zzz") == 1
+
+
+def test_a_sender_discovery_has_not_named_is_an_unknown_node_in_the_event():
+    # rmw names an endpoint's node "_NODE_NAMESPACE_UNKNOWN_"/"_NODE_NAME_UNKNOWN_" until discovery
+    # gives it; an event then says "unknown node" (a flood's detail was 216 characters with them)
+    from types import SimpleNamespace
+
+    from platoon_ros.ros.world.intake import _describe
+
+    gid = bytes(range(16))
+    placeholder = SimpleNamespace(node_namespace="_NODE_NAMESPACE_UNKNOWN_", node_name="_NODE_NAME_UNKNOWN_")
+    assert _describe(placeholder, gid) == f"unknown node, gid {gid.hex()}"
+    assert _describe(None, gid) == f"unknown node, gid {gid.hex()}"
+    named = SimpleNamespace(node_namespace="/p1", node_name="rogue")
+    assert _describe(named, gid) == f"/p1/rogue, gid {gid.hex()}"

@@ -39,7 +39,10 @@ def intake_qos():
 
 def _describe(node, gid: bytes) -> str:
     """A sender as the graph knows it: its node's name (if discovery named it) and its gid."""
-    name = "unknown node" if node is None else f"{node.node_namespace.rstrip('/')}/{node.node_name}"
+    if node is None or node.node_name == UNKNOWN_NODE:  # rmw's placeholders until discovery names it
+        name = "unknown node"
+    else:
+        name = f"{node.node_namespace.rstrip('/')}/{node.node_name}"
     return f"{name}, gid {gid.hex()}"
 
 
