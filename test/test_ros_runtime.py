@@ -6,6 +6,7 @@ launcher allocates, on loopback only, and stops whatever it started by pid, on f
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -654,6 +655,34 @@ def _await_dds_threads(proc: subprocess.Popen, timeout: float = 60) -> None:
         time.sleep(0.05)
 
 
+@contextlib.contextmanager
+def _waiting_node(prog: str, args: list[str], env: dict[str, str]):
+    """A node process on a leased domain, waiting for a graph that never completes, once its DDS
+    threads are up; stopped (by its pid) at the end, on failure too."""
+    from platoon_ros.ros import domain
+
+    with domain.acquire() as lease:
+        env = {**env, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        proc = subprocess.Popen(
+            [str(VENV_BIN / prog), "--ros-args", *args],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            _await_dds_threads(proc)
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+                try:
+                    proc.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+
+
 def _fifo_permitted() -> bool:
     """Whether a process of this user may take SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
     probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
@@ -669,33 +698,15 @@ FIFO = os.SCHED_FIFO if _fifo_permitted() else os.SCHED_OTHER  # fifo falls back
 )
 def test_node_processes_and_their_dds_threads_take_the_scheduling_policy(tmp_path, setting, policy):
     """PLATOON_SCHED (default batch) is set before rclpy starts, so every DDS thread inherits it."""
-    from platoon_ros.ros import domain
-
     env = {k: v for k, v in os.environ.items() if k != "PLATOON_SCHED"}
     if setting is not None:
         env["PLATOON_SCHED"] = setting
-    with domain.acquire() as lease:  # a vehicle that waits for a world that never comes
-        env.update({"ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-        proc = subprocess.Popen(
-            [str(VENV_BIN / "vehicle_node"), "--ros-args", "-p", "vehicle_id:=2", "-p", f"scenario_file:={RING}"],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        try:
-            _await_dds_threads(proc)
-            policies = _thread_policies(proc.pid)
-            assert set(policies.values()) == {policy}, policies
-            if policy == os.SCHED_FIFO:  # a vehicle below the world
-                assert os.sched_getparam(proc.pid).sched_priority == 1
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    # a vehicle that waits for a world that never comes
+    with _waiting_node("vehicle_node", ["-p", "vehicle_id:=2", "-p", f"scenario_file:={RING}"], env) as proc:
+        policies = _thread_policies(proc.pid)
+        assert set(policies.values()) == {policy}, policies
+        if policy == os.SCHED_FIFO:  # a vehicle below the world
+            assert os.sched_getparam(proc.pid).sched_priority == 1
 
 
 @pytest.mark.parametrize("prog", ["world_node", "vehicle_node"])
@@ -769,26 +780,10 @@ def test_sched_fifo_where_it_is_not_permitted_keeps_the_default_policy(prog):
 def test_a_crashing_node_process_leaves_its_python_stacks_on_stderr(prog):
     """faulthandler is on in both node processes: a SIGSEGV (as a crash in rclpy or Fast DDS would
     raise) prints every thread's Python stack before the process dies of the signal."""
-    from platoon_ros.ros import domain
-
     args = ["-p", f"scenario_file:={RING}"] + (["-p", "vehicle_id:=2"] if prog == "vehicle_node" else [])
-    with domain.acquire() as lease:  # a node that waits for a graph that never completes
-        env = {**os.environ, "ROS_DOMAIN_ID": str(lease.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-        proc = subprocess.Popen(
-            [str(VENV_BIN / prog), "--ros-args", *args],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        try:
-            _await_dds_threads(proc)
-            os.kill(proc.pid, signal.SIGSEGV)
-            _, err = proc.communicate(timeout=30)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    with _waiting_node(prog, args, dict(os.environ)) as proc:
+        os.kill(proc.pid, signal.SIGSEGV)
+        _, err = proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGSEGV
     assert "Fatal Python error: Segmentation fault" in err, err
     assert (

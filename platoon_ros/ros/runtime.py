@@ -120,24 +120,19 @@ def set_scheduling(prog: str) -> bool:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         tids = [0]
+    kind, param = os.SCHED_BATCH, os.sched_param(0)
     if policy == "fifo":
-        param = os.sched_param(FIFO_PRIORITY.get(prog, 1))
+        kind, param = os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY.get(prog, 1))
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, param)  # this thread first: is it permitted?
+            os.sched_setscheduler(0, kind, param)  # this thread first: is it permitted?
         except OSError as err:
             if prog == "world_node":
                 print(f"{prog}: SCHED_FIFO not permitted ({err.strerror}): the default policy", file=sys.stderr)
             return True
-        for tid in tids:
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
-            except OSError:  # a thread that just ended
-                pass
-        return True
     for tid in tids:
         try:
-            os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
-        except OSError:  # a thread that just ended, or a sandbox that forbids it: only slower
+            os.sched_setscheduler(tid, kind, param)
+        except OSError:  # a thread that just ended, or a sandbox that forbids batch: only slower
             pass
     return True
 

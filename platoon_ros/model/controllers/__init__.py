@@ -54,7 +54,7 @@ class ControllerError(InputError):
 @lru_cache(maxsize=1)
 def registry() -> dict[str, type[Controller]]:
     """Every registered controller by name: the built-ins first, then entry points."""
-    out: dict[str, type[Controller]] = {c.name: c for c in BUILT_IN}
+    out: dict[str, type[Controller]] = dict(_BUILT_IN)
     for ep in sorted(entry_points(group=GROUP), key=lambda e: e.name):
         if ep.value.startswith("platoon_ros.model.controllers."):
             continue  # our own, listed above
