@@ -13,8 +13,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from mcap.writer import Writer
 
+from platoon_ros.bag.mcap_writer import McapWriter
 from platoon_ros.bag.writer import BagWriter, _CountingFile
 from platoon_ros.msgdefs import message_definition
 
@@ -74,8 +74,7 @@ class SplitBagWriter(BagWriter):
         self.file_name = f"{self.directory.name}_{len(self._files)}.mcap"
         self._file = open(self.directory / self.file_name, "wb")
         self._out = _CountingFile(self._file)
-        # the counting wrapper is file-like enough for mcap (bag.BagWriter does the same)
-        self._writer = Writer(self._out, chunk_size=self._chunk_size, compression=self._kind())  # type: ignore[arg-type]
+        self._writer = McapWriter(self._out, chunk_size=self._chunk_size, compression=self.compression)
         self._writer.start(profile="ros2", library="platoon_ros")
         self._schemas = {}
         for topic, meta in self._topics.items():
@@ -94,12 +93,6 @@ class SplitBagWriter(BagWriter):
         self._chunk_start = None
         self._file_first = self._file_last = None
         self._file_count = 0
-
-    def _kind(self):
-        from mcap.writer import CompressionType
-
-        kinds = {"": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
-        return kinds[self.compression or ""]
 
     def _write_metadata(self, counts: dict[str, int], custom_data: dict[str, str]) -> None:
         super()._write_metadata(counts, custom_data)

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
-from mcap.writer import CompressionType, Writer
 
 from platoon_ros.bag.errors import BagError, BagWriteFailed
+from platoon_ros.bag.mcap_writer import McapWriter
 from platoon_ros.msgdefs import message_definition
 
 # libyaml's dumper where PyYAML has it: the same YAML (long strings fold at other places) in about
@@ -59,8 +59,8 @@ CHUNK_NS = 1_000_000_000
 
 
 class _CountingFile:
-    """The bag file as mcap's Writer sees it: counts the bytes written, so that the writer can
-    tell (without a syscall per message) that mcap ended a chunk."""
+    """The bag file as the MCAP writer sees it: counts the bytes written, so that the bag writer
+    can tell (without a syscall per message) that a chunk ended."""
 
     def __init__(self, f):
         self._f = f
@@ -87,7 +87,7 @@ class BagWriter:
 
     Chunks end at ``chunk_size`` bytes or when a message's log time is ``chunk_ns`` past the
     first message of the open chunk, whichever comes first; each ended chunk is handed to the
-    OS at once (mcap's public ``Writer.flush``). A write that fails (ENOSPC, EIO) marks the
+    OS at once. A write that fails (ENOSPC, EIO) marks the
     writer failed (``failed`` holds the one-line reason, ``durable`` the per-topic counts of
     the complete chunks) and raises :class:`BagWriteFailed`; nothing is written after that.
     """
@@ -103,17 +103,10 @@ class BagWriter:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.file_name = f"{self.directory.name}_0.mcap"
         self._file = open(self.directory / self.file_name, "wb")
-        kind = {
-            None: CompressionType.NONE,
-            "none": CompressionType.NONE,
-            "zstd": CompressionType.ZSTD,
-            "lz4": CompressionType.LZ4,
-        }[compression]
-        self.compression = "" if kind == CompressionType.NONE else compression
+        self.compression = "" if compression in (None, "none") else compression
         self.chunk_ns = chunk_ns
         self._out = _CountingFile(self._file)
-        # mcap annotates IO; it calls only write() and tell(), which _CountingFile has
-        self._writer = Writer(self._out, chunk_size=chunk_size, compression=kind)  # type: ignore[arg-type]
+        self._writer = McapWriter(self._out, chunk_size=chunk_size, compression=self.compression)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._qos_text: dict[Qos, str] = {}
@@ -127,7 +120,7 @@ class BagWriter:
         self.failed: str | None = None
         self.closed = False
         self._guard(lambda: self._writer.start(profile="ros2", library="platoon_ros"))
-        self._pos = self._out.written  # a change means mcap wrote a chunk
+        self._pos = self._out.written  # a change means a chunk was written
 
     def _guard(self, action):
         """Run a write; an OSError fails the writer for good (one-line reason)."""
@@ -185,18 +178,18 @@ class BagWriter:
             raise BagWriteFailed(self.failed)
         try:  # inline, not _guard: this is the hot path
             self._writer.add_message(
-                channel_id=self._channels[topic],
-                log_time=timestamp_ns,
-                data=data,
-                publish_time=timestamp_ns if publish_time_ns is None else publish_time_ns,
-                sequence=self._sequence,
+                self._channels[topic],
+                timestamp_ns,
+                data,
+                timestamp_ns if publish_time_ns is None else publish_time_ns,
+                self._sequence,
             )
         except OSError as err:
             failure = err  # bound for the lambda, which _guard calls at once
             self._guard(lambda: _raise(failure))
         self._sequence += 1
         self._counts[topic] += 1
-        if self._out.written != self._pos:  # mcap ended a chunk by size (this message is in it)
+        if self._out.written != self._pos:  # a chunk ended by size (this message is in it)
             self._guard(self._file.flush)
             self._pos = self._out.written
             self._chunk_start = None

@@ -157,8 +157,10 @@ class CommandPlan:
         links = []
         for inp in law.inputs:
             sender, shift = _link(p, vehicle_id, inp.source)
-            links.append((getattr(obs, inp.source), sender, shift, inp.fields))
-        self.links = tuple(links)  # (the observation's neighbour, sender, shift, fields)
+            others = tuple(f for f in inp.fields if f != "position")
+            links.append((getattr(obs, inp.source), sender, shift, "position" in inp.fields, others))
+        # (the observation's neighbour, sender, shift, whether it reads the position, its other fields)
+        self.links = tuple(links)
 
     def __call__(
         self,
@@ -178,12 +180,13 @@ class CommandPlan:
             return float((v_next - velocity) / p.dt)
         obs = self.obs
         obs.position, obs.velocity, obs.acceleration, obs.command = position, velocity, acceleration, last_command
-        for nb, k, shift, fields in self.links:
-            held = inputs[k]
-            bare = not hasattr(held, "position")  # (a bare position)
-            for f in fields:
-                value = held if bare else getattr(held, f)
-                setattr(nb, f, _shifted(value, shift, position) if f == "position" else value)
+        for nb, k, shift, reads_position, others in self.links:
+            held = inputs[k]  # a held broadcast, or a bare position
+            if reads_position:
+                value = getattr(held, "position", held)
+                nb.position = value if shift is None else _shifted(value, shift, position)
+            for f in others:
+                setattr(nb, f, getattr(held, f, held))
         law = self.law
         if not self.memory:
             return float(law.acceleration(self.k, obs))

@@ -81,6 +81,7 @@ class VehicleController(intake.GuardedInputs):
         # bound before the command publisher is offered (bind_world); refused copies by reason.
         self.world_prefix: bytes | None = None
         self.world_gid: dict[int, bytes] = {}
+        self._world_raw: dict[int, tuple[bytes | None, list[int] | None]] = {}  # (intake.take)
         self.book = intake.SenderBook()
         self.refused: Counter[str] = Counter()
         self.next_tick = 0.0

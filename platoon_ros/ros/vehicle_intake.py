@@ -191,6 +191,7 @@ class GuardedInputs:
     next_tick: float
     world_prefix: bytes | None
     world_gid: dict[int, bytes]
+    _world_raw: dict[int, tuple[bytes | None, list[int] | None]]
     on_input: Callable[[int, Any], None]
     on_ego: Callable[[Any], None]
     on_sensed: Callable[[Any], None]
@@ -219,7 +220,11 @@ class GuardedInputs:
         checked for its publisher first; True if more may be waiting."""
         handle, msg_type = sub.handle, sub.msg_type
         world = self.world_gid.get(k)
-        world_raw = None if world is None else list(world)  # as rclpy hands a gid: compared without a copy
+        # the gid as rclpy hands it (a list), made once per binding: compared without a copy
+        cached = self._world_raw.get(k)
+        if cached is None or cached[0] is not world:
+            cached = self._world_raw[k] = (world, None if world is None else list(world))
+        world_raw = cached[1]
         use = self.on_input if k > 0 else self.on_ego if k == 0 else self.on_sensed
         for _ in range(MAX_TAKE):
             got = handle.take_message(msg_type, True)
