@@ -81,7 +81,7 @@ class VehicleController(intake.GuardedInputs):
         # bound before the command publisher is offered (bind_world); refused copies by reason.
         self.world_prefix: bytes | None = None
         self.world_gid: dict[int, bytes] = {}
-        self._world_raw: dict[int, tuple[bytes | None, list[int] | None]] = {}  # (intake.take)
+        self._take_plans: dict[int, tuple[Any, bytes | None, list[int] | None, Any, Any, Any]] = {}  # intake.take
         self.book = intake.SenderBook()
         self.refused: Counter[str] = Counter()
         self.next_tick = 0.0
@@ -215,7 +215,7 @@ class VehicleController(intake.GuardedInputs):
         first = self.ego is None
         self.ego = (step, x, v, a)
         if first:
-            self.changed = True  # its inputs join the wait set now (run_controllers)
+            self.changed = True  # its inputs join the wait set now (vehicle_node.StepLoop.build)
             self.flush_reports()
 
     def on_sensed(self, data: Any) -> None:

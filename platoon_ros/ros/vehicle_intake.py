@@ -191,7 +191,7 @@ class GuardedInputs:
     next_tick: float
     world_prefix: bytes | None
     world_gid: dict[int, bytes]
-    _world_raw: dict[int, tuple[bytes | None, list[int] | None]]
+    _take_plans: dict[int, tuple[Any, bytes | None, list[int] | None, Any, Any, Any]]
     on_input: Callable[[int, Any], None]
     on_ego: Callable[[Any], None]
     on_sensed: Callable[[Any], None]
@@ -218,16 +218,17 @@ class GuardedInputs:
     def take(self, sub: Any, k: int) -> bool:
         """Up to ``MAX_TAKE`` copies of one input (k: sender k, 0: the ego state), each
         checked for its publisher first; True if more may be waiting."""
-        handle, msg_type = sub.handle, sub.msg_type
+        # what a take needs, looked up once per subscription and binding: the world's gid as
+        # rclpy hands it (a list, so a copy's is compared without a copy), the bound take
         world = self.world_gid.get(k)
-        # the gid as rclpy hands it (a list), made once per binding: compared without a copy
-        cached = self._world_raw.get(k)
-        if cached is None or cached[0] is not world:
-            cached = self._world_raw[k] = (world, None if world is None else list(world))
-        world_raw = cached[1]
-        use = self.on_input if k > 0 else self.on_ego if k == 0 else self.on_sensed
+        plan = self._take_plans.get(k)
+        if plan is None or plan[0] is not sub or plan[1] is not world:
+            use = self.on_input if k > 0 else self.on_ego if k == 0 else self.on_sensed
+            raw_gid = None if world is None else list(world)
+            plan = self._take_plans[k] = (sub, world, raw_gid, sub.handle.take_message, sub.msg_type, use)
+        _sub, world, world_raw, take_message, msg_type, use = plan
         for _ in range(MAX_TAKE):
-            got = handle.take_message(msg_type, True)
+            got = take_message(msg_type, True)
             if got is None:
                 return False
             data, info = got

@@ -259,12 +259,22 @@ def _host(opts: argparse.Namespace, ros_args: list[str], ids: list[int], stop: S
         return EXIT_USAGE
 
 
-def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop: StopFlag) -> int:
-    """The process's loop: one wait set over every hosted vehicle's subscriptions."""
+class StepLoop:
+    """The process's loop over its hosted vehicles: one wait set over every vehicle's
+    subscriptions; :meth:`once` is one wake-up (take what is ready, then let every vehicle that
+    took something answer, once)."""
 
-    def wait_set() -> tuple[dict[Any, tuple[VehicleController, int]], Waiter]:
-        # ego states first (a copy's slot is judged against the ego step); a vehicle's inputs
-        # only once it holds an ego state, so a restarted one knows the step the run is at
+    def __init__(self, nodes: list[Any], controllers: list[VehicleController], stop: StopFlag):
+        self.nodes, self.controllers, self.stop = nodes, controllers, stop
+        self.unmatched = list(controllers)  # whose command the world may not hear yet (VehicleController.world_matched)
+        self.running = len(controllers)
+        self.next_tick = 0.0
+        self.build()
+
+    def build(self) -> None:
+        """The wait set: ego states first (a copy's slot is judged against the ego step); a
+        vehicle's inputs only once it holds an ego state, so a restarted one knows the step the run is at."""
+        controllers = self.controllers
         route = {c.ego_sub: (c, 0) for c in controllers}
         route.update((c.sensor.sub, (c, vehicle_sensed.SENSED)) for c in controllers if c.sensor is not None)
         for c in controllers:
@@ -272,40 +282,53 @@ def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop
                 for k, s in c.input_subs.items():
                     route[s] = (c, k)
             c.changed = False
-        return route, Waiter(nodes[0].context, list(route))
+        self.route, self.waiter = route, Waiter(self.nodes[0].context, list(route))
 
-    route, waiter = wait_set()
-    pending = list(controllers)
-    while pending and not stop.stopped:  # match the inputs, bind them to the world, then offer the command topic
-        for c in [c for c in pending if c.inputs_matched() and c.bind()]:
-            c.create_command_publisher()
-            pending.remove(c)
-        if pending:
-            waiter.wait(5_000_000)
-    running = len(controllers)
-    next_tick = 0.0
-    unmatched = list(controllers)  # whose command the world may not hear yet (VehicleController.world_matched)
-    while running and not stop.stopped:
-        ready = waiter.wait(UNMATCHED_POLL_NS if unmatched else POLL_NS)
-        if unmatched:  # answer the steps they hold once their command topic is matched
-            for c in unmatched:
+    def start(self) -> None:
+        """Match the inputs, bind them to the world, then offer the command topic."""
+        pending = list(self.controllers)
+        while pending and not self.stop.stopped:
+            for c in [c for c in pending if c.inputs_matched() and c.bind()]:
+                c.create_command_publisher()
+                pending.remove(c)
+            if pending:
+                self.waiter.wait(5_000_000)
+
+    def once(self) -> None:
+        stop, controllers = self.stop, self.controllers
+        ready = self.waiter.wait(UNMATCHED_POLL_NS if self.unmatched else POLL_NS)
+        if self.unmatched:  # answer the steps they hold once their command topic is matched
+            for c in self.unmatched:
                 c.try_answer(stop)
-            unmatched = [c for c in unmatched if not c.world_matched()]
-            running = sum(not x.done for x in controllers)
+            self.unmatched = [c for c in self.unmatched if not c.world_matched()]
+            self.running = sum(not x.done for x in controllers)
         now = time.monotonic()
-        if now >= next_tick:  # one clock read per wake-up, not one tick per hosted vehicle
-            next_tick = now + intake.TICK_S
+        if now >= self.next_tick:  # one clock read per wake-up, not one tick per hosted vehicle
+            self.next_tick = now + intake.TICK_S
             for c in controllers:
                 c.tick()
+        route = self.route
+        took: dict[VehicleController, None] = {}  # in the order they took (an ordered set)
         for sub in ready:
             c, k = route[sub]
             c.take(sub, k)
+            took[c] = None
+        rebuild = False
+        for c in took:  # every copy of this wake-up taken: one answer per vehicle, not one per copy
             c.try_answer(stop)
-            if c.changed:  # a degraded follower subscribed to its predecessor
-                route, waiter = wait_set()
-                break
+            rebuild = rebuild or c.changed  # its first ego state, or a degraded follower's new input
             if c.done:
-                running = sum(not x.done for x in controllers)
+                self.running = sum(not x.done for x in controllers)
+        if rebuild:
+            self.build()
+
+
+def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop: StopFlag) -> int:
+    """The process's loop (:class:`StepLoop`) until every hosted vehicle sent its last command."""
+    loop = StepLoop(nodes, controllers, stop)
+    loop.start()
+    while loop.running and not stop.stopped:
+        loop.once()
     if stop.stopped:
         return EXIT_OK if stop.signal is not None else EXIT_FAILED
     deadline = time.monotonic() + LINGER_S  # let the world take the last commands before we vanish
@@ -314,7 +337,7 @@ def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop
         and not stop.stopped
         and any(c.cmd_pub.get_subscription_count() for c in controllers)
     ):
-        waiter.wait(20_000_000)
+        loop.waiter.wait(20_000_000)
     return EXIT_OK
 
 
