@@ -261,8 +261,8 @@ def _host(opts: argparse.Namespace, ros_args: list[str], ids: list[int], stop: S
 
 class StepLoop:
     """The process's loop over its hosted vehicles: one wait set over every vehicle's
-    subscriptions; :meth:`once` is one wake-up (take what is ready, then let every vehicle that
-    took something answer, once)."""
+    subscriptions; :meth:`once` is one wake-up (each ready subscription taken, and its vehicle
+    answers if it can)."""
 
     def __init__(self, nodes: list[Any], controllers: list[VehicleController], stop: StopFlag):
         self.nodes, self.controllers, self.stop = nodes, controllers, stop
@@ -308,19 +308,15 @@ class StepLoop:
             for c in controllers:
                 c.tick()
         route = self.route
-        took: dict[VehicleController, None] = {}  # in the order they took (an ordered set)
-        for sub in ready:
+        for sub in ready:  # each answer as soon as it can go: the world takes it while the rest compute
             c, k = route[sub]
             c.take(sub, k)
-            took[c] = None
-        rebuild = False
-        for c in took:  # every copy of this wake-up taken: one answer per vehicle, not one per copy
             c.try_answer(stop)
-            rebuild = rebuild or c.changed  # its first ego state, or a degraded follower's new input
+            if c.changed:  # its first ego state, or a degraded follower's new input: a new wait set
+                self.build()
+                break
             if c.done:
                 self.running = sum(not x.done for x in controllers)
-        if rebuild:
-            self.build()
 
 
 def run_controllers(nodes: list[Any], controllers: list[VehicleController], stop: StopFlag) -> int:
