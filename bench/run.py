@@ -570,7 +570,30 @@ def _fmt(x, unit: str = "") -> str:
     return f"{x:.3g}"
 
 
-def markdown(result: dict, findings: str) -> str:
+HAND_RUN = "## Hand-run figures"  # sections written by hand into RESULTS.md: kept by every rewrite
+
+
+def hand_run_sections(text: str) -> list[str]:
+    """The lines of every ``## Hand-run figures ...`` section of a RESULTS.md, in their order."""
+    out: list[str] = []
+    keep = False
+    for line in text.splitlines():
+        if line.startswith("## "):
+            keep = line.startswith(HAND_RUN)
+        if keep:
+            out.append(line)
+    while out and not out[-1].strip():
+        out.pop()
+    return out
+
+
+def write_results(path: Path, result: dict, findings: str) -> None:
+    """RESULTS.md from ``result``, with the hand-run sections of the file it replaces."""
+    kept = hand_run_sections(path.read_text()) if path.is_file() else []
+    path.write_text(markdown(result, findings, kept))
+
+
+def markdown(result: dict, findings: str, kept: list[str] | None = None) -> str:
     m = result["machine"]
     lines = [
         "# platoon_ros benchmark results",
@@ -591,6 +614,8 @@ def markdown(result: dict, findings: str) -> str:
         + ", ".join(f"{k} {a:.1f} -> {b:.1f}" for k, (a, b) in result.get("section_load", {}).items()),
         "",
     ]
+    if kept:
+        lines += [*kept, ""]
     lines += ["## Targets (issue 7)", "", "| target | measured | limit | met | margin |", "|---|---|---|---|---|"]
     for t in result["targets"]:
         met = "-" if t["met"] is None else ("**met**" if t["met"] else "**missed**")
@@ -693,7 +718,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         findings_file = BENCH / "FINDINGS.md"
         findings = findings_file.read_text() if findings_file.is_file() and not result["quick"] else ""
-        (out_dir / "RESULTS.md").write_text(markdown(result, findings))
+        write_results(out_dir / "RESULTS.md", result, findings)
         return 0
     sections = list(SECTIONS)
     if args.only:
@@ -763,7 +788,7 @@ def main(argv: list[str] | None = None) -> int:
     findings_file = BENCH / "FINDINGS.md"
     findings = findings_file.read_text() if findings_file.is_file() and not args.quick else ""
     (out_dir / "results.json").write_text(json.dumps(result, indent=1) + "\n")
-    (out_dir / "RESULTS.md").write_text(markdown(result, findings))
+    write_results(out_dir / "RESULTS.md", result, findings)
     print(f"[bench] wrote {out_dir / 'RESULTS.md'} and {out_dir / 'results.json'}", file=sys.stderr)
     return 1 if result["errors"] else 0
 

@@ -96,3 +96,30 @@ def test_bad_flags_are_one_line_and_status_2(tmp_path):
     f.write_text("x")
     done = run_bench("--quick", "--out", str(f))
     assert done.returncode == 2 and "not a directory" in done.stderr
+
+
+def test_render_keeps_the_hand_run_sections_of_results_md(tmp_path):
+    """RESULTS.md is regenerated from results.json, but its "## Hand-run figures ..." sections are
+    written by hand: a rewrite keeps each of them whole, in order, after the machine section."""
+    (tmp_path / "results.json").write_text((REPO / "bench" / "results.json").read_text())
+    hand = [
+        "## Hand-run figures, 2026-01-02 (one)",
+        "",
+        "first, | a table | row |",
+        "### a sub-heading inside it",
+        "more",
+        "",
+        "## Hand-run figures, 2026-01-01 (two)",
+        "second",
+    ]
+    old = ["# platoon_ros benchmark results", "", "## Machine", "- old", "", *hand, "", "## Targets (issue 7)", "old"]
+    (tmp_path / "RESULTS.md").write_text("\n".join(old) + "\n")
+    done = run_bench("--render", "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    md = (tmp_path / "RESULTS.md").read_text().splitlines()
+    start = md.index(hand[0])
+    assert md[start : start + len(hand)] == hand
+    assert md.index("## Machine") < start < md.index("## Targets (issue 7)")
+    assert "- old" not in md and "old" not in md  # the generated sections are new
+    done = run_bench("--render", "--out", str(tmp_path))  # and again: nothing doubles
+    assert (tmp_path / "RESULTS.md").read_text().splitlines().count(hand[0]) == 1
