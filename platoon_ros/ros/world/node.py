@@ -235,9 +235,6 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         dist, kernel = self.dist, self.kernel
         pos, vel, acc, cmd = self.pos, self.vel, self.acc, self.cmd
         kernel.begin(j)
-        for vid, kind, value in dist.events_at(j):
-            self.event(j, DISTURBANCE, kind, vid, value, f"{kind} {value:g} on vehicle {vid}")
-        self._collisions(j)
         x, v = pos[j].tolist(), vel[j].tolist()
         applied = acc[j - 1].tolist() if j else [0.0] * self.n
         commanded = cmd[j - 1].tolist() if j else [0.0] * self.n
@@ -281,6 +278,11 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
             data = encode(t_ns, i + 1, x[i], v[i], applied[i], commanded[i], j)
             sent[i] = mono()
             publish(data)
+        # reports only: after the ego states, while the vehicles compute (a step's events: its faults,
+        # switches and kills first, then these)
+        for vid, kind, value in dist.events_at(j):
+            self.event(j, DISTURBANCE, kind, vid, value, f"{kind} {value:g} on vehicle {vid}")
+        self._collisions(j)
         bag = self.bag
         if bag is not None:  # while the vehicles compute: the last step's commands and states, this one's broadcasts
             add = bag.add
