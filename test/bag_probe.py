@@ -24,6 +24,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from platoon_ros.ros.runtime import bounded_teardown
+
 TYPES = {"clock": Clock, "states": PlatoonState, "scenario": String}
 
 
@@ -103,8 +105,11 @@ def main() -> int:
                     call(name)
     finally:
         emit(event="done", counts=counts)
-        node.destroy_node()
-        rclpy.shutdown()
+        # its answer is out: a DDS teardown that blocks (seen under load, as the product's own
+        # processes saw it: runtime.bounded_teardown) must not hang the test
+        with bounded_teardown("bag_probe", lambda: 0):
+            node.destroy_node()
+            rclpy.shutdown()
     return 0
 
 
