@@ -126,6 +126,8 @@ class McapWriter:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
         record = _MESSAGE.pack(0x05, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+        # the file's, then the open chunk's, time range: spelled out, since min()/max() here cost
+        # half this method's time (bench/bag_writer.py: 17.5 -> 26.7 us a step)
         if self._message_count:
             if log_time < self._start_time:
                 self._start_time = log_time
