@@ -23,6 +23,7 @@ import os
 import re
 import resource
 import shlex
+import shutil
 import statistics
 import subprocess
 import sys
@@ -105,10 +106,25 @@ def one_run(tree: Path, env: dict, count: int, per_process: int, steps: int, out
     m = STEPS_LINE.search(proc.stdout)
     if proc.returncode != 0 or m is None or int(m.group(1)) != int(m.group(2)):
         tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-        raise SystemExit(f"ab_runtime: {tree.name} N={count}x{per_process}: exit {proc.returncode}: {tail}")
+        kept = keep_failed(out, proc)
+        raise SystemExit(
+            f"ab_runtime: {tree.name} N={count}x{per_process}: exit {proc.returncode}: {tail}"
+            f" (bag and output kept in {kept})"
+        )
     done, stepping = int(m.group(1)), float(m.group(3))
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     return {"ms_per_step": stepping / done * 1e3, "cpu_s": cpu, "wall_s": wall}
+
+
+def keep_failed(out: Path, proc: subprocess.CompletedProcess) -> Path:
+    """A failed run's bag and output, moved out of the temporary directory (which is removed on
+    exit): its events name the step and the vehicles, which is what finding a stall needs."""
+    kept = Path(tempfile.mkdtemp(prefix="platoon_ab-failed-"))
+    if out.exists():
+        shutil.move(str(out), kept / out.name)
+    (kept / "stdout.txt").write_text(proc.stdout)
+    (kept / "stderr.txt").write_text(proc.stderr)
+    return kept
 
 
 def main() -> None:

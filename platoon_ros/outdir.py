@@ -22,7 +22,7 @@ from pathlib import Path, PurePosixPath
 from typing import NoReturn
 
 from platoon_ros.errors import InputError
-from platoon_ros.untrusted import load_yaml_file, read_text, show, show_path
+from platoon_ros.untrusted import MAX_METADATA_BYTES, load_yaml_file, read_text, show, show_path
 
 MANIFEST = ".platoon-manifest.json"
 METADATA = "metadata.yaml"
@@ -147,7 +147,7 @@ def _bag_files(path: Path, entries, out, flag: str) -> list[str]:
     if not stat.S_ISREG(meta.st_mode):
         _not_ours(out, METADATA, f"is {_kind(meta)}", flag)
     try:
-        info = load_yaml_file(path / METADATA, METADATA)["rosbag2_bagfile_information"]
+        info = load_yaml_file(path / METADATA, METADATA, max_bytes=MAX_METADATA_BYTES)["rosbag2_bagfile_information"]
         named = info["relative_file_paths"]
         if not isinstance(named, list) or not all(isinstance(n, str) for n in named):
             raise TypeError

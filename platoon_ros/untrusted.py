@@ -20,12 +20,19 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.resolver import Resolver
 
 from platoon_ros.errors import SHOW_CHARS as SHOW_CHARS  # re-exported
 from platoon_ros.errors import InputError
 from platoon_ros.errors import show as show  # re-exported
 
-MAX_FILE_BYTES = 1 << 20  # a scenario, a sweep file, a bag's metadata.yaml
+MAX_FILE_BYTES = 1 << 20  # a scenario, a sweep file
+# A run's metadata.yaml lists every topic the world records (about 350 bytes each): 1.05 MB at
+# N = 1000 (scenario.MAX_VEHICLES, 2004 topics). Four times that, so a namespaced or SUMO run at
+# the maximum still reads; MAX_NODES bounds the parse as well.
+MAX_METADATA_BYTES = 4 << 20
 MAX_DEPTH = 50
 MAX_NODES = 200_000  # YAML nodes with every alias expanded
 MAX_INT_CHARS = 64  # an integer literal (longer ones cost quadratic time, or fail in int())
@@ -89,8 +96,25 @@ class _Limit(InputError):
     """A bound crossed while composing; :func:`load_yaml` names the document."""
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """SafeLoader that counts nesting and expanded size while it composes the node graph."""
+if yaml.__with_libyaml__:
+    from yaml._yaml import CParser
+
+    class _Parsed(Composer, CParser, SafeConstructor, Resolver):
+        """libyaml's scanner and parser (C: a 1 MB rosbag2 metadata.yaml in 0.5 s, not 2.3 s),
+        PyYAML's own composer first in the MRO, so the bounds below still see every node."""
+
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)
+            Composer.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
+
+else:  # a PyYAML built without libyaml: the same, in Python
+    _Parsed = yaml.SafeLoader  # type: ignore[misc,assignment]
+
+
+class _BoundedLoader(_Parsed):
+    """A safe loader that counts nesting and expanded size while it composes the node graph."""
 
     max_depth = MAX_DEPTH
     max_nodes = MAX_NODES
@@ -126,7 +150,7 @@ class _BoundedLoader(yaml.SafeLoader):
         return super().construct_yaml_int(node)
 
 
-_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)  # type: ignore[type-var]
 _BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 

@@ -18,7 +18,7 @@ from conftest import CONFIG, VENV_BIN
 from platoon_ros import scenario as sc
 from platoon_ros.ros import launcher
 from platoon_ros.scenario import ScenarioError, load_scenario
-from platoon_ros.untrusted import MAX_FILE_BYTES
+from platoon_ros.untrusted import MAX_FILE_BYTES, MAX_METADATA_BYTES
 
 RING = str(CONFIG / "ring_povm.yaml")
 HANG_GUARD_S = 60  # far above the fraction of a second these take; only catches a hang
@@ -157,8 +157,8 @@ def bad_bag(kind: str, d: Path, good: Path) -> str:
         meta.write_text("rosbag2_bagfile_information: " + "{a: " * 80 + "1" + "}" * 80 + "\n")
     elif kind == "metadata_not_utf8":
         meta.write_bytes(b"rosbag2_bagfile_information: \xff\n")
-    elif kind == "metadata_over_1_MB":
-        meta.write_text("# x\n" * (MAX_FILE_BYTES // 4 + 1))
+    elif kind == "metadata_over_its_limit":
+        meta.write_text("# x\n" * (MAX_METADATA_BYTES // 4 + 1))
     elif kind == "metadata_names_a_fifo":
         meta.write_text((good / "metadata.yaml").read_text().replace("bag_0.mcap", "pipe.mcap"))
         os.mkfifo(d / "pipe.mcap")
@@ -179,7 +179,7 @@ BAD_BAGS = {
     "metadata_fifo": "not a regular file",
     "metadata_deep": "nested deeper than 50 levels",
     "metadata_not_utf8": "not UTF-8",
-    "metadata_over_1_MB": f"over the limit of {MAX_FILE_BYTES} bytes",
+    "metadata_over_its_limit": f"over the limit of {MAX_METADATA_BYTES} bytes",
     "metadata_names_a_fifo": "not a regular file",
     "mcap_fifo": "not a regular file",
     "mcap_link_to_device": "not a regular file",

@@ -112,3 +112,47 @@ def test_project_reader_equals_engine(engine_bag):
     run = bag.read_run(out)
     assert np.array_equal(run.position, result.position[:, 0])
     assert np.allclose(run.time, np.arange(601) * 0.1, atol=1e-12)
+
+
+def test_a_bag_with_every_topic_of_a_run_at_the_maximum_vehicle_count_reads(tmp_path):
+    """A ROS run at scenario.MAX_VEHICLES records each vehicle's position and cmd topic: its
+    metadata.yaml (1 054 052 bytes, seen at N = 1000 without a namespace) is over the 1 MiB bound
+    of a scenario file. The bag, here under a namespace, must still be read, analysed, its status
+    shown, and overwritten with --force as ours."""
+    from platoon_ros import codec
+    from platoon_ros.bag.metadata import run_status
+    from platoon_ros.scenario import dump
+    from platoon_ros.scenario.schema import MAX_VEHICLES
+    from platoon_ros.untrusted import MAX_FILE_BYTES
+
+    n, ns = MAX_VEHICLES, "/lab/platoon"
+    scenario = tmp_path / "big.yaml"
+    raw = yaml.safe_load((PAPER / "sim1_1_ovm_a2p4.yaml").read_text())
+    raw["vehicles"]["count"], raw["road"]["length"], raw["simulation"]["duration"] = n, 22.0 * n, 1.0
+    scenario.write_text(yaml.safe_dump(raw))
+    s = load_scenario(scenario)
+    result = simulate(s)
+    out = tmp_path / "run"
+    w = bag.BagWriter(out)
+    w.add_topic(f"{ns}/world/scenario", bag.STRING, bag.TRANSIENT_LOCAL)
+    w.add_topic(f"{ns}/world/states", bag.PLATOON_STATE)
+    w.add_topic(f"{ns}/world/events", bag.WORLD_EVENT)
+    for i in range(1, n + 1):  # what the world records (ros/world/node.py, open_bag)
+        w.add_topic(f"{ns}/vehicle_{i}/position", bag.VEHICLE_STATE, bag.Qos(durability="transient_local"))
+        w.add_topic(f"{ns}/vehicle_{i}/cmd", bag.ACCELERATION_COMMAND)
+    w.write(f"{ns}/world/scenario", 0, codec.encode_string(dump(s)))
+    dt_ns = int(round(s.simulation.dt * 1e9))
+    for j in range(result.position.shape[0]):
+        x, v, a = result.position[j, 0], result.velocity[j, 0], result.acceleration[j, 0]
+        w.write(f"{ns}/world/states", j * dt_ns, codec.encode_platoon_state(j * dt_ns, j, x, v, a))
+    w.close({"backend": "ros", "status": "faults", "reason": "finished with faults: step_timeout x3"})
+    assert (out / "metadata.yaml").stat().st_size > MAX_FILE_BYTES  # the case this test is about
+
+    got = bag.read_run(out)
+    assert np.array_equal(got.position, result.position[:, 0])
+    assert run_status(out) == ("faults", "finished with faults: step_timeout x3")
+    analyzed = platoon_cli("analyze", str(out), "--json")
+    assert analyzed.returncode == 0, analyzed.stderr
+    rerun = platoon_cli("run", str(scenario), "--backend", "inprocess", "--out", str(out), "--force")
+    assert rerun.returncode == 0, rerun.stderr
+    assert run_status(out) == ("ok", "")

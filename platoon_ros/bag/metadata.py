@@ -71,13 +71,14 @@ def run_status(path: str | Path) -> tuple[str, str]:
     the file is then incomplete too) or metadata without these keys (another recorder).
     """
     from platoon_ros.errors import PlatoonError
-    from platoon_ros.untrusted import load_yaml_file
+    from platoon_ros.untrusted import MAX_METADATA_BYTES, load_yaml_file
 
     meta = Path(path) / "metadata.yaml"
     if not meta.is_file():
         return "", ""
     try:
-        custom = load_yaml_file(meta, "metadata")["rosbag2_bagfile_information"]["custom_data"]
+        info = load_yaml_file(meta, "metadata", max_bytes=MAX_METADATA_BYTES)["rosbag2_bagfile_information"]
+        custom = info["custom_data"]
     except (PlatoonError, KeyError, TypeError):
         return "", ""
     if not isinstance(custom, dict):

@@ -27,7 +27,7 @@ def mcap_files(path: str | Path) -> list[Path]:
     device (opening one would block or read forever); metadata.yaml is read within
     ``platoon_ros.untrusted``'s bounds."""
     from platoon_ros.errors import InputError
-    from platoon_ros.untrusted import load_yaml_file, show, show_path
+    from platoon_ros.untrusted import MAX_METADATA_BYTES, load_yaml_file, show, show_path
 
     path = Path(path)
     kind = _file_kind(path)
@@ -40,7 +40,7 @@ def mcap_files(path: str | Path) -> list[Path]:
     meta = path / "metadata.yaml"
     if _file_kind(meta) is not None:
         try:
-            info = load_yaml_file(meta, "metadata.yaml")["rosbag2_bagfile_information"]
+            info = load_yaml_file(meta, "metadata.yaml", max_bytes=MAX_METADATA_BYTES)["rosbag2_bagfile_information"]
             files = info["relative_file_paths"]
         except InputError as err:
             raise BagError(f"bag {show_path(path)}: {err}") from None
