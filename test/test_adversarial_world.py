@@ -461,6 +461,34 @@ def test_budget_by_hand():
     assert b.spend(b"b", 0, 10.0) == ok
     assert [b.spend(s, 0, 10.0) for s in (b"c", b"d", b"e", b"f")] == [ok, ok, ok, report]
     assert b.refused(b"zzz") == 1
+    # a known sender (reserved) has a full bucket of its own, however many others there are
+    for k in range(3):
+        b.reserve(b"vehicle %d" % k)
+    assert [b.spend(b"vehicle 2", 0, 10.0) for _ in range(4)] == [ok, ok, ok, report]
+    assert b.spend(b"vehicle 0", 0, 10.0) == ok  # not drawn from the shared bucket, nor from vehicle 2's
+    assert b.spend(b"g", 0, 10.0) == refused  # a new unknown sender still shares the spent one
+    b.reserve(b"c")  # it shared the others' bucket: now a full one of its own
+    assert [b.spend(b"c", 0, 10.0) for _ in range(4)] == [ok, ok, ok, report]
+    b.reserve(b"a")  # tracked apart before: keeps its spent bucket (reported at 99.0 s)
+    assert b.spend(b"a", 100, 99.0) == refused
+
+
+def test_a_thousand_bound_vehicles_each_keep_their_own_command_budget():
+    """At N = 1000 the world's cmd budget tracked 256 senders; the rest shared one bucket of 200
+    commands, so 744 honest vehicles were dropped as a flood within a step (seen: 930 step
+    timeouts). Every bound vehicle's publisher has its own bucket: 1000 of them send a burst of
+    200 each and none is refused; an unknown 1001st sender still is, past its shared burst."""
+    from platoon_ros.ros.intake import Budget
+
+    b = Budget(per_step=4, per_second=50, burst=200)
+    vehicles = [b"gid-%04d" % i for i in range(1000)]
+    for key in vehicles:
+        b.reserve(key)
+    assert all(b.spend(key, 1, 5.0) == Budget.OK for _ in range(200) for key in vehicles)
+    assert all(b.spend(key, 1, 5.0) == Budget.REPORT for key in vehicles)  # each over its own, once
+    rogues = [b"rogue-%04d" % i for i in range(300)]  # 256 tracked apart, 44 share one bucket
+    assert [b.spend(r, 1, 5.0) for r in rogues].count(Budget.OK) == 300
+    assert [b.spend(b"rogue-late", 1, 5.0) for _ in range(200)].count(Budget.OK) == 200 - 44
 
 
 def test_a_sender_discovery_has_not_named_is_an_unknown_node_in_the_event():

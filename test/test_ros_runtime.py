@@ -259,6 +259,23 @@ def test_tovm_graph_with_vehicles_grouped(live):
     assert "command latency p50 " in stdout
 
 
+def test_three_hundred_vehicles_in_three_processes_equal_the_engine(live):
+    """More vehicles than the 256 senders an input budget tracks apart (ros/intake.Budget):
+    each bound vehicle keeps a command and an events budget of its own. Before, the vehicles past
+    the 256th shared one bucket, and their honest commands were dropped as a flood (this run:
+    flood x3, step_timeout x43; at N = 1000, 930 step timeouts)."""
+    overrides = ["vehicles.count=300", "road.length=6600", "simulation.duration=3"]
+    args = [str(RING), *(x for o in overrides for x in ("--set", o)), "--vehicles-per-process", "100", "--no-progress"]
+    run = live("three_hundred", *args)
+    code, stdout = run.finish()
+    assert code == 0, run.stderr()
+    assert_equals_engine(run.out, load_scenario(RING, overrides))
+    got = bag.read_run(run.out)
+    assert [e for e in got.events if e["kind"] in ("flood", "step_timeout")] == []
+    custom = yaml.safe_load((run.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["custom_data"]
+    assert custom["status"] == "ok" and custom["command_latency_count"] == str(300 * 31)
+
+
 def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
     """Two runs on one machine, each on its own domain: a leader delay of 5 steps (whose
     delivered stamps lag the slot by 5 steps after the pre-start clamp), and jitter + loss."""

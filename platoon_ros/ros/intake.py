@@ -108,7 +108,10 @@ class Budget:
     refilled by ``per_step`` per world step begun and ``per_second`` per wall-clock second.
     At most ``max_senders`` are tracked apart; later ones share one bucket (so many writers
     cannot grow memory). :meth:`spend` says OK, REFUSED, or REPORT (refused, and the first
-    refusal of that sender for ``window_s`` seconds: the caller reports a ``flood``)."""
+    refusal of that sender for ``window_s`` seconds: the caller reports a ``flood``).
+    A sender the world knows (a bound vehicle's publisher, :meth:`reserve`) has its own bucket
+    whatever the count of others: at N = 1000 the 745th vehicle used to share the one bucket of
+    every unknown sender, and its honest commands were dropped as a flood."""
 
     OK, REFUSED, REPORT = 0, 1, 2
     OTHERS = b"*"
@@ -117,11 +120,18 @@ class Budget:
         self.per_step, self.per_second, self.burst, self.window_s = per_step, per_second, burst, window_s
         self.max_senders = max_senders
         self._state: dict[bytes, list] = {}  # sender -> [tokens, steps, time, refused, last report]
+        self._reserved: set[bytes] = set()  # known senders: not counted against max_senders
+
+    def reserve(self, sender: bytes) -> None:
+        """A known sender: a bucket of its own from now on (full, if it had none)."""
+        if sender not in self._reserved:
+            self._reserved.add(sender)
+            self._state.setdefault(sender, [self.burst, 0, -math.inf, 0, -math.inf])
 
     def spend(self, sender: bytes, steps: int, now: float) -> int:
         st = self._state.get(sender)
         if st is None:
-            if len(self._state) >= self.max_senders:
+            if len(self._state) - len(self._reserved) >= self.max_senders:
                 sender = self.OTHERS
                 st = self._state.get(sender)
             if st is None:

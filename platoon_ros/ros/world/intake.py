@@ -220,6 +220,7 @@ class WorldIntake(WorldState):
         for g in gids:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[g] = i
+                self.budgets["events"].reserve(g)
         return any(g not in old for g in gids)
 
     def event_publishers(self) -> list[tuple[bytes, str]]:
@@ -235,6 +236,7 @@ class WorldIntake(WorldState):
         if i is not None:
             if len(self.event_vehicle) < 16 * self.n:  # restarts add gids; bounded all the same
                 self.event_vehicle[gid] = i
+                self.budgets["events"].reserve(gid)
             return i
         if node is None and (any(self.dead) or self.rejoining):
             return None

@@ -104,6 +104,7 @@ class Liveness(WorldState):
         gids = [g for g in self.vehicle_gids(i) if g != old]
         if gids:
             self.cmd_gid[i] = gids[-1]
+            self.budgets["cmd"].reserve(gids[-1] + b"%d" % i)  # the key WorldIntake._take spends
         return bool(gids)
 
     def mark_dead(self, j: int, i: int, kind: str, detail: str) -> None:

@@ -100,6 +100,7 @@ class WorldState:
     cmd_gid: list[bytes | None]
     event_vehicle: dict[bytes, int]
     rogue_reported: set[bytes]
+    budgets: dict[str, Any]  # input -> ros.intake.Budget (intake)
     vehicle_index: dict[str, int]
     vehicle_names: dict[int, str]
     # what one part calls on another (defined in the part named)
