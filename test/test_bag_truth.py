@@ -14,6 +14,7 @@ import os
 import re
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -267,12 +268,21 @@ def _crash_vehicle_at(step: int) -> str:
     )
 
 
-def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, capfd):
+@pytest.mark.parametrize("launcher_late_s", [0.0, 1.0], ids=["launcher_on_time", "launcher_late"])
+def test_a_vehicle_dying_with_a_traceback_fails_the_run(tmp_path, monkeypatch, capfd, launcher_late_s):
     """The launcher sees the vehicle process exit with status 1 mid-run, writes why and stops
-    the world: the bag says failed with that reason, not interrupted."""
+    the world: the bag says failed with that reason, not interrupted. Also when the launcher
+    notices late (a loaded machine): the world, which sees the process gone but not its status,
+    used to run its remaining steps under the policy first and end 'faults'."""
     from platoon_ros.ros import launcher
 
-    real_start = launcher.Run.start
+    real_start, real_stop = launcher.Run.start, launcher.Run.stop_for_failure
+
+    def late_stop(self, pid, status):
+        time.sleep(launcher_late_s)
+        real_stop(self, pid, status)
+
+    monkeypatch.setattr(launcher.Run, "stop_for_failure", late_stop)
 
     def start(self, argv, env):
         if "platoon_ros.ros.vehicle_node" in argv:

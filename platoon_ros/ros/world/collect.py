@@ -30,18 +30,20 @@ class Collection(WorldState):
             if self.stop.stopped:
                 raise Interrupted()
             if not ready and self.pidfds:  # a quiet wait: has a process we wait for died?
-                for i in self.exited():
-                    if not have[i]:
-                        self.mark_dead(
-                            j,
-                            i,
-                            "vehicle_dead",
-                            f"vehicle {i + 1}'s process (pid {self.pids.get(i + 1)}) exited before answering step {j}",
-                        )
-                        if self.supervised and self.time_mode == "lockstep":
-                            self.restart_due.add(i)
-                        have[i] = True
-                        self._got += 1
+                gone = [i for i in self.exited() if not have[i]]
+                if gone:
+                    deadline += self.await_verdict()  # the others' commands wait meanwhile: not late
+                for i in gone:
+                    self.mark_dead(
+                        j,
+                        i,
+                        "vehicle_dead",
+                        f"vehicle {i + 1}'s process (pid {self.pids.get(i + 1)}) exited before answering step {j}",
+                    )
+                    if self.supervised and self.time_mode == "lockstep":
+                        self.restart_due.add(i)
+                    have[i] = True
+                    self._got += 1
             if time.monotonic() > deadline:
                 self.on_step_timeout(j, [i + 1 for i in range(self.n) if not have[i]])
                 break

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from platoon_ros.errors import show_ids
 from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE, node_of
-from platoon_ros.ros.world.outcome import KILL_WAIT_S, Interrupted
+from platoon_ros.ros.world.outcome import KILL_WAIT_S, VERDICT_WAIT_S, Interrupted
 from platoon_ros.ros.world.state import WorldState
 
 
@@ -72,6 +72,20 @@ class Liveness(WorldState):
         for fd in fds:
             poller.register(fd, select.POLLIN)
         return sorted(fds[fd] for fd, _ev in poller.poll(0))
+
+    def await_verdict(self) -> float:
+        """A vehicle process exited on its own (not a planned kill, not supervised): give the
+        launcher, which knows its exit status, up to VERDICT_WAIT_S to stop the run as failed (it
+        writes ``stop_reason_file``, then its SIGINT); else the run goes on under the policy.
+        The seconds waited."""
+        if self.supervised or not self.stop_reason_file:
+            return 0.0
+        t0 = time.monotonic()
+        while time.monotonic() < t0 + VERDICT_WAIT_S:
+            if self.stop.stopped or os.path.exists(self.stop_reason_file):
+                raise Interrupted()  # world/main reads the reason: failed
+            time.sleep(0.02)  # the commands wait in their readers' histories meanwhile
+        return time.monotonic() - t0
 
     def vehicle_node(self, i: int) -> str | None:
         """The fully qualified name of vehicle i+1's node: the one node that both publishes its

@@ -66,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         world = WorldNode(node, scenario, time_mode, float(prm["step_timeout"]), stop, bool(prm["publish_clock"]))
         follow_parameters(node, world)
         world.pids_file = prm["pids_file"]
+        world.stop_reason_file = prm["stop_reason_file"]
         world.supervised = bool(prm["supervised"])
         world.graph_timeout = float(prm["graph_timeout"])
         if prm["observers"] < 0:

@@ -175,6 +175,7 @@ class WorldNode(WorldIntake, RuntimeDisturbances, Liveness, GraphWaits, Collecti
         self.pids: dict[int, int] = {}  # vehicle id -> pid (from pids_file)
         self.pidfds: dict[int, int] = {}  # vehicle index -> pidfd of its process
         self.pids_file = ""
+        self.stop_reason_file = ""
         self.remote: dict[int, tuple[str, int]] = {}
         self.host_client = None
         self.pids_mtime = 0.0

@@ -8,6 +8,11 @@ from platoon_ros.errors import PlatoonError
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_FAULTS, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 # How long the world waits for a killed vehicle's process to be gone.
 KILL_WAIT_S = 5.0
+# How long the world waits, after a vehicle process exited on its own, for its launcher's verdict: the
+# launcher (the parent, which polls every 0.2 s) knows the exit status, and a crash (status > 0) fails
+# the run. Without the wait, a world that no longer waits for anyone ran to the end first (status
+# `faults`, while the launcher said `failed`).
+VERDICT_WAIT_S = 2.0
 # How long, at the end, for outside readers to acknowledge every state and event (flush_observers).
 OBSERVER_ACK_S = 5.0
 

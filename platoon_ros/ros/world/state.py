@@ -93,6 +93,7 @@ class WorldState:
     pids: dict[int, int]
     pidfds: dict[int, int]
     pids_file: str
+    stop_reason_file: str  # where the launcher writes why it stops the run ("" without a launcher)
     remote: dict[int, tuple[str, int]]  # vehicle id -> (host, pid) of a vehicle placed with --hosts
     host_client: Any  # world.remote.HostClient, while a kill_vehicle fault of a remote vehicle is planned
     kills: dict[int, list[int]]
@@ -117,3 +118,4 @@ class WorldState:
     exited: Callable[[], list[int]]  # liveness
     on_step_timeout: Callable[[int, list[int]], None]  # liveness
     read_pids: Callable[[], bool]  # liveness
+    await_verdict: Callable[[], float]  # liveness
