@@ -172,7 +172,34 @@ def test_lockstep_still_refuses_a_slot_past_the_limit(graph):
         publish_ego(j)
     _ready(c)
     c.take(c.input_subs[2], 2)
-    assert c.refused == {"ahead": 2} and c.complete[2] == 1  # slots 2 and 3 refused, ego 0 held
+    # ego 0 answered: the limit is slot 1. Slot 2, one past it, is kept (not used); slot 3 refused
+    assert c.refused == {"ahead": 1} and c.complete[2] == 1 and len(c.parked[2]) == 1
+
+
+def test_a_restarted_lockstep_vehicle_keeps_the_current_slot_that_came_before_its_ego_state(graph):
+    """A restarted vehicle is handed the histories: its ego topic's ends at the step before the
+    world's current one, its inputs' already holds the current slot (the world publishes a step's
+    broadcasts before its ego states). The current slot is kept until the ego state comes. Before,
+    it was refused as 'ahead', the step was never answered and the vehicle was killed as stalled
+    (the extra rejected events of test_ros_faults' supervise tests)."""
+    from platoon_ros.ros.runtime import StopFlag
+
+    stop = StopFlag()
+    c, publish_ego, publish_broadcast, commands = graph("lockstep")
+    publish_broadcast(4)
+    publish_ego(4)  # the newest ego state the world had sent this vehicle before it died
+    publish_broadcast(5)  # the step the world is at, waiting for the vehicle to rejoin
+    _ready(c)
+    _until(lambda: c.take(c.ego_sub, 0) is False and c.ego is not None, "no ego state")
+    assert c.ego[0] == 4
+    _until(lambda: (c.take(c.input_subs[2], 2), c.complete.get(2, -1))[1] >= 4, "no slot 4")
+    assert c.refused == {} and c.complete[2] == 4
+    c.try_answer(stop)  # step 4: late, the world ignores it; then slot 5 is judged again, and used
+    assert c.complete[2] == 5 and c.parked == {}
+    publish_ego(5)
+    _until(lambda: c.take(c.ego_sub, 0) is False and c.ego[0] == 5, "no ego state 5")
+    c.try_answer(stop)
+    assert commands(2) == [4, 5] and c.next_step == 6 and not c.refused
 
 
 def test_a_realtime_copy_from_another_publisher_is_refused(graph):

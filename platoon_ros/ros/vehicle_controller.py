@@ -40,6 +40,7 @@ _Malformed = codec.Malformed
 # Events held before the world can take them: refusals are rate-limited (vehicle_intake), so
 # this is reached only by a flood of many senders; the rest are counted in one log line.
 MAX_HELD_REPORTS = 1024
+MAX_PARKED = 64  # lockstep copies one slot ahead kept per sender (a slot of a faulty channel has few)
 
 
 def _noop(_msg: Any) -> None:
@@ -112,6 +113,7 @@ class VehicleController(intake.GuardedInputs):
         # vehicles.overrides with from_time: the law changes at its switch steps (ros/vehicle_switch.py)
         self.switch = vehicle_switch.LawSwitch(self, p, vehicle_id, limits) if p.switches else None
         self.changed = False  # a subscription was added: the process loop rebuilds its wait set
+        self.parked: dict[int, list[Any]] = {}  # sender -> lockstep copies one slot ahead (_park)
         self.event_pub = node.create_publisher(WorldEvent, VEHICLE_EVENTS_TOPIC, qos.STEP)
         self.log = node.get_logger()
         self._cmd_type = AccelerationCommand
@@ -214,6 +216,8 @@ class VehicleController(intake.GuardedInputs):
             return self.refuse(0, reason, describe(data))
         first = self.ego is None
         self.ego = (step, x, v, a)
+        if self.parked:
+            self._unpark()
         if first:
             self.changed = True  # its inputs join the wait set now (vehicle_node.StepLoop.build)
             self.flush_reports()
@@ -246,6 +250,8 @@ class VehicleController(intake.GuardedInputs):
         if slot > self.slot_limit():
             # realtime: the world sent this slot after a newer ego state than the one held; take it
             if not (self.realtime and self._newer_ego() and slot <= self.slot_limit()):
+                if not self.realtime and slot == self.slot_limit() + 1 and self._park(k, data):
+                    return  # lockstep, one step ahead: a restarted vehicle's held ego lags (see _park)
                 return self.refuse(k, "ahead", intake.describe(data))
         stamp = stamp_ns / 1e9
         reason = self.receivers[k].offer(slot * self.p.dt, stamp, x, v, a, u)
@@ -258,6 +264,25 @@ class VehicleController(intake.GuardedInputs):
             )
         if not frame and slot > self.complete.get(k, -1):  # an empty frame_id: the slot's last copy
             self.complete[k] = slot
+
+    def _park(self, k: int, data: Any) -> bool:
+        """Keep a lockstep copy one slot past :meth:`slot_limit` until the limit reaches it. Only a
+        (re)started vehicle sees one: the ego topic's history hands it the step before the world's
+        current one, the broadcast history already holds the current slot, and its ego state comes
+        next. Refused, that copy was lost, the vehicle never answered the step and was killed for a
+        stall (the rejected x6 of the supervise tests). At most MAX_PARKED a sender."""
+        copies = self.parked.setdefault(k, [])
+        if len(copies) >= MAX_PARKED:
+            return False
+        copies.append(data)
+        return True
+
+    def _unpark(self) -> None:
+        """The parked copies, judged again in the order they came (the limit has grown)."""
+        parked, self.parked = self.parked, {}
+        for k, copies in parked.items():
+            for data in copies:
+                self.on_input(k, data)
 
     def _newer_ego(self) -> bool:
         """Take the ego states waiting now (realtime, a copy ahead of the held one); True if one was newer."""
@@ -321,6 +346,8 @@ class VehicleController(intake.GuardedInputs):
         else:
             self.adapter.publish(step, acc, v)
         self.next_step = step + 1
+        if self.parked:
+            self._unpark()
         self.done = step >= self.last_step
         if self.done:
             self.tick(final=True)  # every refusal is reported before 'finished'
