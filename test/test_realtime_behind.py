@@ -1,6 +1,7 @@
 """A vehicle that falls behind in realtime mode skips to the newest ego step with the newest
-broadcasts (docs/design/lockstep.md, "A vehicle that falls behind"); lockstep keeps refusing a slot
-the world cannot have sent, and a copy from any other publisher is still refused.
+broadcasts (docs/design/lockstep.md, "A vehicle that falls behind"); lockstep keeps a slot one past
+its limit until the limit reaches it (a restarted vehicle) and refuses one further ahead, which the
+world cannot have sent; a copy from any other publisher is still refused.
 
 In one process: a real rclpy node named ``world`` publishes on the vehicle's topics as the world
 does (broadcasts of slot j before the ego state of step j), and a real ``VehicleController`` takes
