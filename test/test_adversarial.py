@@ -195,7 +195,6 @@ def test_refused_copies_from_the_world_gid_change_nothing(controller):
         b"",
         state(0.1, 4, 67.0, 10.0, 1)[:50],  # malformed
         state(0.1, 3, 67.0, 10.0, 1),  # names another vehicle
-        state(0.1, 4, 67.0, 10.0, 1),
         state(100.0, 4, 1066.0, 10.0, 1000),  # ahead of the slot limit
         state(0.1, 4, math.nan, 10.0, 2**63),
         state(0.0, 4, 66.0, 10.0, 2**64 - 1),
@@ -203,7 +202,12 @@ def test_refused_copies_from_the_world_gid_change_nothing(controller):
     for data in bad:
         c.on_input(4, data)
     assert c.receivers[4].held is held and c.complete == complete
-    assert c.refused == {"malformed": 3, "wrong_vehicle": 1, "ahead": 4}
+    assert c.refused == {"malformed": 3, "wrong_vehicle": 1, "ahead": 3}
+    # slot 1 before step 0 is answered: one past the limit, kept aside (judged once the limit moves)
+    one_ahead = state(0.1, 4, 67.0, 10.0, 1)
+    c.on_input(4, one_ahead)
+    assert c.receivers[4].held is held and c.complete == complete and c.parked == {4: [one_ahead]}
+    assert c.refused["ahead"] == 3
     for data in (
         b"\x01",
         state(0.1, 2, 0.0, 10.0, 1),
@@ -214,7 +218,7 @@ def test_refused_copies_from_the_world_gid_change_nothing(controller):
     assert c.ego == (0, 0.0, 10.0, 0.0)  # (step, position, velocity, applied acceleration)
     assert c.refused["beyond_run"] == 1 and c.refused["not_finite"] == 1
     c.tick(final=True)
-    assert c.reported == {"rejected": 12}  # each one reported (under the burst), none as foreign
+    assert c.reported == {"rejected": 11}  # each refusal reported (under the burst), none as foreign
 
 
 def test_content_rejections_complete_their_slot_but_never_move_the_held_message(controller):
