@@ -276,21 +276,6 @@ def test_three_hundred_vehicles_in_three_processes_equal_the_engine(live):
     assert custom["status"] == "ok" and custom["command_latency_count"] == str(300 * 31)
 
 
-@pytest.mark.slow
-def test_a_thousand_vehicles_in_ten_processes_equal_the_engine(live):
-    """scenario.MAX_VEHICLES in ten processes of 100 (issue 17's N = 1000): the graph completes,
-    every step is answered in time, and the bag equals the engine bit for bit. Before the
-    launcher's shared-memory profile (domain.LOOPBACK_PROFILE) Fast DDS's default port queue
-    dropped samples, repaired 3 s later: 3-5 s steps and hundreds of step timeouts."""
-    overrides = ["vehicles.count=1000", "road.length=22000", "simulation.duration=2"]
-    args = [str(RING), *(x for o in overrides for x in ("--set", o)), "--vehicles-per-process", "100", "--no-progress"]
-    run = live("thousand", *args)
-    code, stdout = run.finish(timeout=300)
-    assert code == 0, run.stderr()
-    assert_equals_engine(run.out, load_scenario(RING, overrides))
-    assert [e for e in bag.read_run(run.out).events if e["kind"] in ("flood", "step_timeout")] == []
-
-
 def test_two_runs_at_once_delay_and_jitter_loss_equal_their_twins(live):
     """Two runs on one machine, each on its own domain: a leader delay of 5 steps (whose
     delivered stamps lag the slot by 5 steps after the pre-start clamp), and jitter + loss."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -82,35 +81,6 @@ def test_run_environment_keeps_discovery_on_loopback_unless_overridden():
     env = domain.ros_environment(33, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.99.0.2"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_STATIC_PEERS"] == "10.99.0.2"
     assert "FASTDDS_BUILTIN_TRANSPORTS" not in env  # a multi-host run needs its UDP transport
-
-
-def test_a_run_on_loopback_gets_a_larger_shared_memory_transport_unless_the_user_configured_one(tmp_path):
-    """The profile the launcher writes into its run directory: Fast DDS's SHM transport alone,
-    its segment and port queue 32 times the defaults (512 KiB, 512 descriptors), which dropped
-    samples at N = 1000. A user's own Fast DDS settings, or a multi-host run, are left alone."""
-    import xml.etree.ElementTree as ET
-
-    env = domain.ros_environment(33, base={"PATH": "/bin"}, run_dir=tmp_path)
-    profile = Path(env["FASTDDS_DEFAULT_PROFILES_FILE"])
-    assert profile.parent == tmp_path and env["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM"
-    ns = {"d": "http://www.eprosima.com"}
-    root = ET.fromstring(profile.read_text())
-    (transport,) = root.findall("d:profiles/d:transport_descriptors/d:transport_descriptor", ns)
-    assert transport.findtext("d:type", namespaces=ns) == "SHM"
-    assert int(transport.findtext("d:segment_size", namespaces=ns)) == 32 * 512 * 1024
-    assert int(transport.findtext("d:port_queue_capacity", namespaces=ns)) == 32 * 512
-    (participant,) = root.findall("d:profiles/d:participant", ns)
-    assert participant.get("is_default_profile") == "true"
-    assert participant.findtext("d:rtps/d:userTransports/d:transport_id", namespaces=ns) == "platoon_shm"
-    assert participant.findtext("d:rtps/d:useBuiltinTransports", namespaces=ns) == "false"
-    for users in ({"FASTDDS_DEFAULT_PROFILES_FILE": "/etc/mine.xml"}, {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}):
-        other = tmp_path / "other"
-        other.mkdir(exist_ok=True)
-        env = domain.ros_environment(33, base=dict(users), run_dir=other)
-        assert all(env[k] == v for k, v in users.items()) and list(other.iterdir()) == []
-    subnet = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.99.0.2"}
-    env = domain.ros_environment(33, base=subnet, run_dir=tmp_path / "other")
-    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in env and list((tmp_path / "other").iterdir()) == []
 
 
 def test_the_parameter_service_thread_has_left_its_wait_when_stop_returns(monkeypatch):

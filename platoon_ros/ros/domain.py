@@ -175,37 +175,7 @@ def acquire(
     )
 
 
-# Fast DDS's shared-memory transport as a run on loopback uses it. Its defaults (a 512 KiB segment a
-# participant, 512 descriptors a listening port) drop samples once a step's burst outgrows them:
-# at N = 1000 in 10 processes the world's port takes 1000 commands at once. A dropped sample of a
-# reliable topic is repaired at the writer's next heartbeat, 3 s later, so lockstep steps took
-# 3-5 s and 235 vehicles timed out; with these sizes the run steps at 12/s, no timeouts.
-LOOPBACK_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com">
-  <profiles>
-    <transport_descriptors>
-      <transport_descriptor>
-        <transport_id>platoon_shm</transport_id>
-        <type>SHM</type>
-        <segment_size>16777216</segment_size>
-        <port_queue_capacity>16384</port_queue_capacity>
-      </transport_descriptor>
-    </transport_descriptors>
-    <participant profile_name="platoon_loopback" is_default_profile="true">
-      <rtps>
-        <userTransports>
-          <transport_id>platoon_shm</transport_id>
-        </userTransports>
-        <useBuiltinTransports>false</useBuiltinTransports>
-      </rtps>
-    </participant>
-  </profiles>
-</dds>
-"""
-LOOPBACK_PROFILE_NAME = "fastdds_loopback.xml"
-
-
-def ros_environment(domain_id: int, base: dict[str, str] | None = None, run_dir: Path | None = None) -> dict[str, str]:
+def ros_environment(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
     """The environment of a run's processes: its domain, discovery on loopback by default.
 
     ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``ROS_STATIC_PEERS`` pass through when the user
@@ -213,19 +183,11 @@ def ros_environment(domain_id: int, base: dict[str, str] | None = None, run_dir:
     otherwise discovery is ``LOCALHOST``. On loopback, Fast DDS is told to use only its
     shared-memory transport (``FASTDDS_BUILTIN_TRANSPORTS=SHM``, unless set): about 15 %
     faster per step here and quicker to discover. Other processes with the default
-    transports (UDP + SHM) on the same machine still see the run. With ``run_dir`` (the
-    launcher's private directory of the run), and unless the user set either variable, that
-    transport gets a larger segment and port queue (:data:`LOOPBACK_PROFILE`, written there
-    and named by ``FASTDDS_DEFAULT_PROFILES_FILE``).
+    transports (UDP + SHM) on the same machine still see the run.
     """
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and not env.get("ROS_STATIC_PEERS"):
-        mine = "FASTDDS_BUILTIN_TRANSPORTS" not in env and "FASTDDS_DEFAULT_PROFILES_FILE" not in env
         env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
-        if mine and run_dir is not None:
-            profile = Path(run_dir) / LOOPBACK_PROFILE_NAME
-            profile.write_text(LOOPBACK_PROFILE)
-            env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
     return env

@@ -278,7 +278,7 @@ def run(
         )
         vehicle_params = tmp / "vehicles.yaml"
         vehicle_params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario_file": str(scenario_file)}}}))
-        env = domains.ros_environment(lease.domain_id, run_dir=tmp)
+        env = domains.ros_environment(lease.domain_id)
         env[PARENT_ENV] = str(os.getpid())
         if (time_mode or scenario.simulation.time_mode) == "realtime":
             env.setdefault(SCHED_ENV, "fifo")  # deadlines: runtime.set_scheduling says why
