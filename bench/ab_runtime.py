@@ -74,29 +74,29 @@ def side_env(tree: Path, build: Path | None) -> dict[str, str]:
     return base
 
 
-def one_run(tree: Path, env: dict, count: int, per_process: int, steps: int, out: Path) -> dict:
-    """One ``platoon run --backend ros``: ms per step (the world's stepping time) and CPU seconds."""
+def ring_run_argv(tree: Path, count: int, per_process: int, steps: int, out: Path) -> list[str]:
+    """``platoon run`` of the paper's OVM ring at N = ``count`` (L = 22 N), lockstep, recording
+    into ``out``, ``per_process`` vehicles a process (also bench/large_graph.py)."""
     scenario = tree / "config" / "paper" / "sim1_1_ovm_a2p4.yaml"
-    argv = [
+    sets = [f"vehicles.count={count}", f"road.length={22.0 * count}", f"simulation.duration={steps * 0.1:.1f}"]
+    return [
         str(PLATOON),
         "run",
         str(scenario),
         "--backend",
         "ros",
-        "--set",
-        f"vehicles.count={count}",
-        "--set",
-        f"road.length={22.0 * count}",
-        "--set",
-        f"simulation.duration={steps * 0.1:.1f}",
-        "--set",
-        "simulation.time_mode=lockstep",
+        *(x for item in [*sets, "simulation.time_mode=lockstep"] for x in ("--set", item)),
         "--vehicles-per-process",
         str(per_process),
         "--no-progress",
         "--out",
         str(out),
     ]
+
+
+def one_run(tree: Path, env: dict, count: int, per_process: int, steps: int, out: Path) -> dict:
+    """One ``platoon run --backend ros``: ms per step (the world's stepping time) and CPU seconds."""
+    argv = ring_run_argv(tree, count, per_process, steps, out)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
     # cwd: the node processes start with ``python -m``, which puts the working directory first on sys.path

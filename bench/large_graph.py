@@ -23,31 +23,13 @@ from pathlib import Path
 
 BENCH = Path(__file__).resolve().parent
 REPO = BENCH.parent
-PLATOON = Path(sys.executable).with_name("platoon")
 STEPS_LINE = re.compile(r"(\d+)/(\d+) steps in ([\d.]+) s \(.*?; ([\d.]+) s with start-up\)")
 
 
 def ours(count: int, per_process: int, steps: int, out: Path) -> dict:
-    argv = [
-        str(PLATOON),
-        "run",
-        str(REPO / "config" / "paper" / "sim1_1_ovm_a2p4.yaml"),
-        "--backend",
-        "ros",
-        "--set",
-        f"vehicles.count={count}",
-        "--set",
-        f"road.length={22.0 * count}",
-        "--set",
-        f"simulation.duration={steps * 0.1:.1f}",
-        "--set",
-        "simulation.time_mode=lockstep",
-        "--vehicles-per-process",
-        str(per_process),
-        "--no-progress",
-        "--out",
-        str(out),
-    ]
+    import ab_runtime
+
+    argv = ab_runtime.ring_run_argv(REPO, count, per_process, steps, out)
     proc = subprocess.run(argv, capture_output=True, text=True, cwd=REPO, timeout=3600)
     m = STEPS_LINE.search(proc.stdout)
     if m is None:
