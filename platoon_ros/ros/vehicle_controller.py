@@ -40,7 +40,6 @@ _Malformed = codec.Malformed
 # Events held before the world can take them: refusals are rate-limited (vehicle_intake), so
 # this is reached only by a flood of many senders; the rest are counted in one log line.
 MAX_HELD_REPORTS = 1024
-MAX_PARKED = 64  # lockstep copies one slot ahead kept per sender (a slot of a faulty channel has few)
 
 
 def _noop(_msg: Any) -> None:
@@ -264,25 +263,6 @@ class VehicleController(intake.GuardedInputs):
             )
         if not frame and slot > self.complete.get(k, -1):  # an empty frame_id: the slot's last copy
             self.complete[k] = slot
-
-    def _park(self, k: int, data: Any) -> bool:
-        """Keep a lockstep copy one slot past :meth:`slot_limit` until the limit reaches it. Only a
-        (re)started vehicle sees one: the ego topic's history hands it the step before the world's
-        current one, the broadcast history already holds the current slot, and its ego state comes
-        next. Refused, that copy was lost, the vehicle never answered the step and was killed for a
-        stall (the rejected x6 of the supervise tests). At most MAX_PARKED a sender."""
-        copies = self.parked.setdefault(k, [])
-        if len(copies) >= MAX_PARKED:
-            return False
-        copies.append(data)
-        return True
-
-    def _unpark(self) -> None:
-        """The parked copies, judged again in the order they came (the limit has grown)."""
-        parked, self.parked = self.parked, {}
-        for k, copies in parked.items():
-            for data in copies:
-                self.on_input(k, data)
 
     def _newer_ego(self) -> bool:
         """Take the ego states waiting now (realtime, a copy ahead of the held one); True if one was newer."""

@@ -57,6 +57,7 @@ INPUT_EGO = QoSProfile(
     history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
 INPUT_BROADCAST = INPUT_EGO
+MAX_PARKED = 64  # lockstep copies one slot ahead kept per sender (a slot of a faulty channel has few)
 TICK_S = 0.1  # how often the loop reports floods and foreign senders whose name discovery gave late
 
 
@@ -197,6 +198,7 @@ class GuardedInputs:
     on_sensed: Callable[[Any], None]
     report: Callable[[int, int, str, float, str], None]
     log: Any  # the node's rclpy logger
+    parked: dict[int, list[Any]]  # sender -> lockstep copies one slot ahead (_park)
 
     def topic_of(self, k: int) -> str:
         """The resolved name (in the node's namespace) of input k (0: the ego state, -1: sensed)."""
@@ -276,6 +278,25 @@ class GuardedInputs:
         )
         self.log.warning(detail)
         self.report(self.next_step, FAULT, "foreign_broadcast", float(_sender_of(s.topic)), detail)
+
+    def _park(self, k: int, data: Any) -> bool:
+        """Keep a lockstep copy one slot past :meth:`slot_limit` until the limit reaches it. Only a
+        (re)started vehicle sees one: the ego topic's history hands it the step before the world's
+        current one, the broadcast history already holds the current slot, and its ego state comes
+        next. Refused, that copy was lost, the vehicle never answered the step and was killed for a
+        stall (the rejected x6 of the supervise tests). At most MAX_PARKED a sender."""
+        copies = self.parked.setdefault(k, [])
+        if len(copies) >= MAX_PARKED:
+            return False
+        copies.append(data)
+        return True
+
+    def _unpark(self) -> None:
+        """The parked copies, judged again in the order they came (the limit has grown)."""
+        parked, self.parked = self.parked, {}
+        for k, copies in parked.items():
+            for data in copies:
+                self.on_input(k, data)
 
     def refuse(self, k: int, reason: str, what: str) -> None:
         """A copy from the world's publisher that cannot be used (it does not decode, names another
