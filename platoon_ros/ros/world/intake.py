@@ -46,6 +46,12 @@ def _describe(node, gid: bytes) -> str:
     return f"{name}, gid {gid.hex()}"
 
 
+def cmd_budget_key(gid: bytes, i: int) -> bytes:
+    """The cmd budget's key of a sender: its gid and the vehicle index (one writer on two cmd
+    topics spends two budgets)."""
+    return gid + b"%d" % i
+
+
 class WorldIntake(WorldState):
     def init_intake(self) -> None:
         """Events are taken only from publishers of the vehicle nodes (gid -> vehicle index);
@@ -85,7 +91,7 @@ class WorldIntake(WorldState):
             raw = info["publisher_gid"]["data"]
             if raw != known_raw:
                 known_raw, gid = raw, bytes(raw)
-                key = gid + b"%d" % i
+                key = cmd_budget_key(gid, i)
             verdict = spend(key, steps, now)
             if verdict:
                 self._flood(verdict, "cmd", key, gid, self.cmd_topics[i], j, i + 1)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from platoon_ros.errors import show_ids
 from platoon_ros.ros.interface import FAULT, INFO, REACTION, UNKNOWN_NODE, node_of
+from platoon_ros.ros.world.intake import cmd_budget_key
 from platoon_ros.ros.world.outcome import KILL_WAIT_S, VERDICT_WAIT_S, Interrupted
 from platoon_ros.ros.world.state import WorldState
 
@@ -118,7 +119,7 @@ class Liveness(WorldState):
         gids = [g for g in self.vehicle_gids(i) if g != old]
         if gids:
             self.cmd_gid[i] = gids[-1]
-            self.budgets["cmd"].reserve(gids[-1] + b"%d" % i)  # the key WorldIntake._take spends
+            self.budgets["cmd"].reserve(cmd_budget_key(gids[-1], i))
         return bool(gids)
 
     def mark_dead(self, j: int, i: int, kind: str, detail: str) -> None:
